@@ -1,0 +1,1 @@
+# Deployment files (systemd, Docker, nginx) arrive with the deployment issue.

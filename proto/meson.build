@@ -1,0 +1,1 @@
+# The binary protocol codec (spec + one C codec) arrives with the server issue.

@@ -1,0 +1,25 @@
+# The model library: character loading, training and reconstruction. C11, with
+# a thin C++ shim over OpenMesh behind mesh_io.h.
+model_inc = include_directories('model')
+model_lib = static_library('sketchface_model',
+  'model/sf_error.c',
+  'model/linalg.c',
+  'model/tsv.c',
+  'model/mesh_io_openmesh.cpp',
+  'model/character.c',
+  'model/kmeans.c',
+  'model/gmm.c',
+  'model/ppca.c',
+  'model/mppca.c',
+  'model/dual_ppca.c',
+  'model/model.c',
+  'model/model_file.c',
+  'model/model_summary.c',
+  include_directories : model_inc,
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
+model_dep = declare_dependency(link_with : model_lib,
+  include_directories : model_inc,
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
+
+sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
+  dependencies : model_dep, install : true)

@@ -1,0 +1,422 @@
+#include "character.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "mesh_io.h"
+#include "tsv.h"
+
+/* Groups whose FPs form closed loops; every other group is an open chain. */
+static int group_is_closed(const char *name)
+{
+    return strncmp(name, "eye", 3) == 0 || strncmp(name, "lip", 3) == 0;
+}
+
+static int parse_int(const char *s, long lo, long hi, int *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi)
+        return 0;
+    *out = (int)v;
+    return 1;
+}
+
+static int copy_field(char *dst, size_t cap, const char *src)
+{
+    size_t n = strlen(src);
+    if (n == 0 || n >= cap)
+        return 0;
+    memcpy(dst, src, n + 1);
+    return 1;
+}
+
+static void path_join(char *out, size_t cap, const char *dir, const char *name)
+{
+    snprintf(out, cap, "%s/%s", dir, name);
+}
+
+/* Parse features.tsv; *lines_out gets each FP's line number (for messages
+ * about it later), to be freed by the caller. */
+static sf_code load_features(sf_character *c, const char *path,
+                             int **lines_out, sf_error *err)
+{
+    int *lines = NULL;
+    static const char *const header[] = {"id", "name", "group", "vertex",
+                                         "sketchable", "boundary"};
+    sf_tsv t;
+    sf_code rc = sf_tsv_open(&t, path, err);
+    if (rc != SF_OK)
+        return rc;
+    int r = sf_tsv_next(&t, err);
+    if (r <= 0) {
+        sf_tsv_close(&t);
+        return r < 0 ? err->code : sf_fail(err, SF_ERR_FORMAT, "%s: empty file", path);
+    }
+    if ((rc = sf_tsv_expect_header(&t, header, 6, err)) != SF_OK)
+        goto fail;
+    int cap = 0;
+    while ((r = sf_tsv_next(&t, err)) > 0) {
+        if (t.n_fields != 6) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: expected 6 fields, found %d",
+                         path, t.line, t.n_fields);
+            goto fail;
+        }
+        if (c->n_features == cap) {
+            cap = cap ? 2 * cap : 64;
+            sf_feature *nf = realloc(c->features, sizeof *nf * cap);
+            sf_feature_group *ng = realloc(c->groups, sizeof *ng * cap);
+            int *nl = realloc(lines, sizeof *nl * cap);
+            if (nf) c->features = nf;
+            if (ng) c->groups = ng;
+            if (nl) lines = nl;
+            if (!nf || !ng || !nl) {
+                rc = sf_fail(err, SF_ERR_NOMEM, "%s: out of memory", path);
+                goto fail;
+            }
+        }
+        sf_feature *f = &c->features[c->n_features];
+        memset(f, 0, sizeof *f);
+        if (!copy_field(f->id, sizeof f->id, t.fields[0]) ||
+            !copy_field(f->name, sizeof f->name, t.fields[1])) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: id and name must be 1-%d characters",
+                         path, t.line, SF_ID_LEN - 1);
+            goto fail;
+        }
+        if (!parse_int(t.fields[3], 0, INT_MAX, &f->vertex)) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: vertex '%s' is not a non-negative integer",
+                         path, t.line, t.fields[3]);
+            goto fail;
+        }
+        if (!parse_int(t.fields[4], 0, 1, &f->sketchable) ||
+            !parse_int(t.fields[5], 0, 1, &f->boundary)) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: sketchable and boundary must be 0 or 1",
+                         path, t.line);
+            goto fail;
+        }
+        for (int i = 0; i < c->n_features; i++)
+            if (strcmp(c->features[i].id, f->id) == 0) {
+                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: duplicate feature id '%s' (first on line %d)",
+                             path, t.line, f->id, lines[i]);
+                goto fail;
+            }
+        /* Rows of one group must be contiguous: their order is the path. */
+        sf_feature_group *last = c->n_groups ? &c->groups[c->n_groups - 1] : NULL;
+        if (!last || strcmp(last->name, t.fields[2]) != 0) {
+            for (int g = 0; g < c->n_groups; g++)
+                if (strcmp(c->groups[g].name, t.fields[2]) == 0) {
+                    rc = sf_fail(err, SF_ERR_FORMAT,
+                                 "%s:%d: rows of group '%s' must be contiguous (path order)",
+                                 path, t.line, t.fields[2]);
+                    goto fail;
+                }
+            last = &c->groups[c->n_groups++];
+            memset(last, 0, sizeof *last);
+            if (!copy_field(last->name, sizeof last->name, t.fields[2])) {
+                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: bad group name", path, t.line);
+                goto fail;
+            }
+            last->first = c->n_features;
+            last->closed = group_is_closed(last->name);
+        }
+        f->group = c->n_groups - 1;
+        f->order = last->count++;
+        last->sketchable += f->sketchable;
+        lines[c->n_features++] = t.line;
+    }
+    if (r < 0) {
+        rc = err->code;
+        goto fail;
+    }
+    if (c->n_features == 0) {
+        rc = sf_fail(err, SF_ERR_FORMAT, "%s: no feature points", path);
+        goto fail;
+    }
+    /* A group is sketchable as a whole: a stroke follows all of its FPs. */
+    for (int g = 0; g < c->n_groups; g++) {
+        sf_feature_group *gr = &c->groups[g];
+        if (gr->sketchable != 0 && gr->sketchable != gr->count) {
+            rc = sf_fail(err, SF_ERR_FORMAT,
+                         "%s:%d: group '%s' has %d sketchable FPs of %d; all or none must be",
+                         path, lines[gr->first], gr->name, gr->sketchable, gr->count);
+            goto fail;
+        }
+        if (gr->sketchable && gr->count < 2) {
+            rc = sf_fail(err, SF_ERR_FORMAT,
+                         "%s:%d: sketchable group '%s' needs at least 2 FPs",
+                         path, lines[gr->first], gr->name);
+            goto fail;
+        }
+        gr->sketchable = gr->sketchable > 0;
+    }
+    sf_tsv_close(&t);
+    *lines_out = lines;
+    return SF_OK;
+fail:
+    free(lines);
+    sf_tsv_close(&t);
+    return rc;
+}
+
+/* 1-based line of the index-th "v" record of an OBJ file, for messages. */
+static int obj_vertex_line(const char *path, int index)
+{
+    FILE *f = fopen(path, "r");
+    if (!f)
+        return 0;
+    char buf[512];
+    int line = 0, seen = 0, at_start = 1, found = 0;
+    while (fgets(buf, sizeof buf, f)) {
+        size_t n = strlen(buf);
+        if (at_start) {
+            line++;
+            if (buf[0] == 'v' && (buf[1] == ' ' || buf[1] == '\t') && seen++ == index) {
+                found = line;
+                break;
+            }
+        }
+        at_start = n > 0 && buf[n - 1] == '\n';
+    }
+    fclose(f);
+    return found;
+}
+
+static int same_connectivity(const sf_mesh *a, const sf_character *c)
+{
+    if (a->n_faces != c->n_faces)
+        return 0;
+    int corners = c->face_start[c->n_faces];
+    return memcmp(a->face_start, c->face_start, sizeof(int) * (c->n_faces + 1)) == 0 &&
+           memcmp(a->face_vertices, c->face_vertices, sizeof(int) * corners) == 0;
+}
+
+/* Read one pose's mesh into slot p, checking it against the neutral. */
+static sf_code load_pose_mesh(sf_character *c, int p, const char *path,
+                              const char *table, int table_line, sf_error *err)
+{
+    sf_mesh m;
+    sf_code rc = sf_mesh_read(path, &m, err);
+    if (rc != SF_OK) {
+        char why[sizeof err->message];
+        memcpy(why, err->message, sizeof why);
+        return sf_fail(err, rc, "%s:%d: %s", table, table_line, why);
+    }
+    if (m.n_vertices == 0 || m.n_faces == 0) {
+        rc = sf_fail(err, SF_ERR_FORMAT, "%s: no vertices or faces", path);
+    } else if (p == 0) {
+        c->n_vertices = m.n_vertices;
+        c->n_faces = m.n_faces;
+        c->face_start = m.face_start;
+        c->face_vertices = m.face_vertices;
+        m.face_start = m.face_vertices = NULL;
+        c->poses = malloc(sizeof *c->poses * 3 * (size_t)c->n_vertices * c->n_poses);
+        if (!c->poses)
+            rc = sf_fail(err, SF_ERR_NOMEM, "%s: out of memory", path);
+    } else if (m.n_vertices != c->n_vertices) {
+        rc = sf_fail(err, SF_ERR_FORMAT, "%s: %d vertices, the neutral (%s) has %d",
+                     path, m.n_vertices, c->pose_names[0], c->n_vertices);
+    } else if (!same_connectivity(&m, c)) {
+        rc = sf_fail(err, SF_ERR_FORMAT,
+                     "%s: face connectivity differs from the neutral (%s)", path,
+                     c->pose_names[0]);
+    }
+    if (rc == SF_OK) {
+        for (int i = 0; i < 3 * m.n_vertices; i++)
+            if (!isfinite(m.positions[i])) {
+                int v = i / 3;
+                rc = sf_fail(err, SF_ERR_FORMAT,
+                             "%s:%d: vertex %d has a non-finite coordinate", path,
+                             obj_vertex_line(path, v), v);
+                break;
+            }
+    }
+    if (rc == SF_OK)
+        memcpy(c->poses + 3 * (size_t)c->n_vertices * p, m.positions,
+               sizeof *c->poses * 3 * (size_t)c->n_vertices);
+    sf_mesh_free(&m);
+    return rc;
+}
+
+typedef struct pose_row {
+    int line;
+    char file[1024];
+} pose_row;
+
+static sf_code load_poses(sf_character *c, const char *dir, const char *path,
+                          sf_error *err)
+{
+    static const char *const header[] = {"index", "name", "file",
+                                         "blendshape_weights"};
+    sf_tsv t;
+    pose_row *rows = NULL;
+    sf_code rc = sf_tsv_open(&t, path, err);
+    if (rc != SF_OK)
+        return rc;
+    int r = sf_tsv_next(&t, err), cap = 0;
+    if (r <= 0) {
+        rc = r < 0 ? err->code : sf_fail(err, SF_ERR_FORMAT, "%s: empty file", path);
+        goto done;
+    }
+    /* The provenance column is optional. */
+    if ((rc = sf_tsv_expect_header(&t, header, t.n_fields == 3 ? 3 : 4, err)) != SF_OK)
+        goto done;
+    int n_cols = t.n_fields;
+    while ((r = sf_tsv_next(&t, err)) > 0) {
+        int index;
+        if (t.n_fields != n_cols) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: expected %d fields, found %d",
+                         path, t.line, n_cols, t.n_fields);
+            goto done;
+        }
+        if (!parse_int(t.fields[0], 0, INT_MAX, &index) || index != c->n_poses) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: index must be %d (rows in order from 0)",
+                         path, t.line, c->n_poses);
+            goto done;
+        }
+        if (c->n_poses == cap) {
+            cap = cap ? 2 * cap : 64;
+            pose_row *nr = realloc(rows, sizeof *nr * cap);
+            char (*nn)[SF_NAME_LEN] = realloc(c->pose_names, sizeof *nn * cap);
+            if (nr) rows = nr;
+            if (nn) c->pose_names = nn;
+            if (!nr || !nn) {
+                rc = sf_fail(err, SF_ERR_NOMEM, "%s: out of memory", path);
+                goto done;
+            }
+        }
+        if (!copy_field(c->pose_names[c->n_poses], SF_NAME_LEN, t.fields[1])) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: pose name must be 1-%d characters",
+                         path, t.line, SF_NAME_LEN - 1);
+            goto done;
+        }
+        for (int i = 0; i < c->n_poses; i++)
+            if (strcmp(c->pose_names[i], t.fields[1]) == 0) {
+                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: duplicate pose name '%s'",
+                             path, t.line, t.fields[1]);
+                goto done;
+            }
+        rows[c->n_poses].line = t.line;
+        if (!*t.fields[2] ||
+            snprintf(rows[c->n_poses].file, sizeof rows->file, "%s/%s", dir,
+                     t.fields[2]) >= (int)sizeof rows->file) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: bad file name", path, t.line);
+            goto done;
+        }
+        c->n_poses++;
+    }
+    if (r < 0) {
+        rc = err->code;
+        goto done;
+    }
+    if (c->n_poses < 2) {
+        rc = sf_fail(err, SF_ERR_FORMAT, "%s: need at least 2 poses, found %d",
+                     path, c->n_poses);
+        goto done;
+    }
+    for (int p = 0; p < c->n_poses && rc == SF_OK; p++)
+        rc = load_pose_mesh(c, p, rows[p].file, path, rows[p].line, err);
+done:
+    free(rows);
+    sf_tsv_close(&t);
+    return rc;
+}
+
+sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err)
+{
+    sf_error local;
+    if (!err)
+        err = &local; /* the loaders below read back err->code */
+    memset(c, 0, sizeof *c);
+    char path[1024];
+    int *lines = NULL;
+    size_t n = strlen(dir);
+    while (n > 1 && dir[n - 1] == '/')
+        n--;
+    const char *base = dir + n;
+    while (base > dir && base[-1] != '/')
+        base--;
+    snprintf(c->name, sizeof c->name, "%.*s", (int)(dir + n - base), base);
+
+    path_join(path, sizeof path, dir, "features.tsv");
+    sf_code rc = load_features(c, path, &lines, err);
+    if (rc == SF_OK) {
+        char poses_path[1024];
+        path_join(poses_path, sizeof poses_path, dir, "poses.tsv");
+        rc = load_poses(c, dir, poses_path, err);
+    }
+    for (int i = 0; rc == SF_OK && i < c->n_features; i++)
+        if (c->features[i].vertex >= c->n_vertices)
+            rc = sf_fail(err, SF_ERR_FORMAT,
+                         "%s:%d: feature '%s' vertex %d is out of range (mesh has %d vertices)",
+                         path, lines[i], c->features[i].id, c->features[i].vertex,
+                         c->n_vertices);
+    free(lines);
+    if (rc != SF_OK)
+        sf_character_free(c);
+    return rc;
+}
+
+void sf_character_free(sf_character *c)
+{
+    free(c->poses);
+    free(c->pose_names);
+    free(c->face_start);
+    free(c->face_vertices);
+    free(c->features);
+    free(c->groups);
+    memset(c, 0, sizeof *c);
+}
+
+double *sf_character_feature_matrix(const sf_character *c)
+{
+    int cols = 3 * c->n_features;
+    double *P = malloc(sizeof *P * (size_t)c->n_poses * cols);
+    if (!P)
+        return NULL;
+    for (int p = 0; p < c->n_poses; p++)
+        for (int f = 0; f < c->n_features; f++)
+            for (int j = 0; j < 3; j++)
+                P[(size_t)p * cols + 3 * f + j] =
+                    c->poses[((size_t)p * c->n_vertices + c->features[f].vertex) * 3 + j];
+    return P;
+}
+
+int sf_character_sketchable_count(const sf_character *c)
+{
+    int n = 0;
+    for (int i = 0; i < c->n_features; i++)
+        n += c->features[i].sketchable;
+    return n;
+}
+
+static void *dup_bytes(const void *src, size_t n)
+{
+    void *p = malloc(n ? n : 1);
+    if (p && n)
+        memcpy(p, src, n);
+    return p;
+}
+
+sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
+                                   sf_error *err)
+{
+    *dst = *src;
+    dst->poses = NULL;
+    dst->pose_names = dup_bytes(src->pose_names, sizeof *src->pose_names * src->n_poses);
+    dst->face_start = dup_bytes(src->face_start, sizeof(int) * (src->n_faces + 1));
+    dst->face_vertices = dup_bytes(src->face_vertices,
+                                   sizeof(int) * src->face_start[src->n_faces]);
+    dst->features = dup_bytes(src->features, sizeof *src->features * src->n_features);
+    dst->groups = dup_bytes(src->groups, sizeof *src->groups * src->n_groups);
+    if (!dst->pose_names || !dst->face_start || !dst->face_vertices ||
+        !dst->features || !dst->groups) {
+        sf_character_free(dst);
+        return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");
+    }
+    return SF_OK;
+}

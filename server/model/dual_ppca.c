@@ -1,0 +1,222 @@
+#include "dual_ppca.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "kmeans.h"
+#include "linalg.h"
+
+void sf_dual_ppca_free(sf_dual_ppca *m)
+{
+    sf_ppca_free(&m->fp);
+    sf_ppca_free(&m->mesh);
+    sf_gmm_free(&m->map);
+    sf_gmm_free(&m->marginal);
+    free(m->fp_proj);
+    free(m->mesh_back);
+    free(m->regress);
+    memset(m, 0, sizeof *m);
+}
+
+/* Latents of every row of X under p (n × q). */
+static sf_code latents(const sf_ppca *p, const double *X, int n, double *Z,
+                       sf_error *err)
+{
+    for (int i = 0; i < n; i++) {
+        sf_code rc = sf_ppca_latent(p, X + (size_t)i * p->d, Z + (size_t)i * p->q, err);
+        if (rc != SF_OK)
+            return rc;
+    }
+    return SF_OK;
+}
+
+static sf_code fit_map(sf_dual_ppca *m, const double *Z, int n,
+                       const sf_dual_opts *o, sf_error *err)
+{
+    int dz = m->fp.q + m->mesh.q, k = o->k_map;
+    sf_code rc = sf_gmm_alloc(&m->map, k, dz, err);
+    if (rc != SF_OK)
+        return rc;
+    double *resp = calloc((size_t)n * k, sizeof *resp);
+    double *centres = malloc(sizeof *centres * (size_t)k * dz);
+    int *labels = malloc(sizeof *labels * n);
+    if (!resp || !centres || !labels) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+        goto done;
+    }
+    sf_kmeans_opts ko = {.k = k, .max_iter = 100, .restarts = 10, .seed = o->seed};
+    if ((rc = sf_kmeans(Z, n, dz, &ko, centres, labels, NULL, err)) != SF_OK)
+        goto done;
+    for (int i = 0; i < n; i++)
+        resp[(size_t)i * k + labels[i]] = 1.0;
+    if ((rc = sf_gmm_mstep(&m->map, Z, n, resp, 0.0, o->map_var_floor, err)) != SF_OK)
+        goto done;
+    if (k > 1) {
+        sf_em_opts eo = {.max_iter = 200, .tol = 1e-8, .var_floor = o->map_var_floor};
+        rc = sf_gmm_fit_em(&m->map, Z, n, &eo, NULL, NULL, err);
+    }
+done:
+    free(resp), free(centres), free(labels);
+    return rc;
+}
+
+sf_code sf_dual_ppca_fit(sf_dual_ppca *m, const double *P, int d_fp,
+                         const double *V, int d_mesh, int n,
+                         const sf_dual_opts *o, sf_error *err)
+{
+    memset(m, 0, sizeof *m);
+    int qf = o->q_fp, qm = o->q_mesh, dz = qf + qm;
+    double *Z = NULL, *zf = NULL, *zm = NULL;
+    sf_code rc;
+    if ((rc = sf_ppca_alloc(&m->fp, d_fp, qf, err)) != SF_OK ||
+        (rc = sf_ppca_alloc(&m->mesh, d_mesh, qm, err)) != SF_OK ||
+        (rc = sf_ppca_fit(&m->fp, P, n, NULL, o->fp_var_floor, err)) != SF_OK ||
+        (rc = sf_ppca_fit(&m->mesh, V, n, NULL, o->mesh_var_floor, err)) != SF_OK)
+        goto done;
+    Z = malloc(sizeof *Z * (size_t)n * dz);
+    zf = malloc(sizeof *zf * (size_t)n * qf);
+    zm = malloc(sizeof *zm * (size_t)n * qm);
+    if (!Z || !zf || !zm) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+        goto done;
+    }
+    if ((rc = latents(&m->fp, P, n, zf, err)) != SF_OK ||
+        (rc = latents(&m->mesh, V, n, zm, err)) != SF_OK)
+        goto done;
+    for (int i = 0; i < n; i++) {
+        memcpy(Z + (size_t)i * dz, zf + (size_t)i * qf, sizeof *Z * qf);
+        memcpy(Z + (size_t)i * dz + qf, zm + (size_t)i * qm, sizeof *Z * qm);
+    }
+    if ((rc = fit_map(m, Z, n, o, err)) == SF_OK)
+        rc = sf_dual_ppca_prepare(m, err);
+done:
+    free(Z), free(zf), free(zm);
+    if (rc != SF_OK)
+        sf_dual_ppca_free(m);
+    return rc;
+}
+
+/* M = WᵀW + σ²I into out (q×q). */
+static void m_matrix(const sf_ppca *p, double *out)
+{
+    la_gemm(1, 0, p->q, p->q, p->d, 1.0, p->W, p->q, p->W, p->q, 0.0, out, p->q);
+    for (int j = 0; j < p->q; j++)
+        out[j * p->q + j] += p->sigma2;
+}
+
+sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err)
+{
+    int qf = m->fp.q, qm = m->mesh.q, df = m->fp.d, dm = m->mesh.d;
+    int k = m->map.k, dz = m->map.d;
+    if (dz != qf + qm)
+        return sf_fail(err, SF_ERR_INVALID, "dual PPCA: map dimension %d != %d + %d",
+                       dz, qf, qm);
+    free(m->fp_proj), free(m->mesh_back), free(m->regress);
+    sf_gmm_free(&m->marginal);
+    m->fp_proj = malloc(sizeof *m->fp_proj * (size_t)qf * df);
+    m->mesh_back = malloc(sizeof *m->mesh_back * (size_t)dm * qm);
+    m->regress = malloc(sizeof *m->regress * (size_t)k * qm * qf);
+    int qmax = qf > qm ? qf : qm;
+    double *A = malloc(sizeof *A * (size_t)qmax * qmax);
+    double *B = malloc(sizeof *B * (size_t)qmax * qmax);
+    double *C = malloc(sizeof *C * (size_t)qf * qm);
+    sf_code rc = SF_OK;
+    if (!m->fp_proj || !m->mesh_back || !m->regress || !A || !B || !C) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+        goto done;
+    }
+    /* eq. 8: fp_proj = M⁻¹Wᵀ, solving M X = Wᵀ. */
+    m_matrix(&m->fp, A);
+    for (int a = 0; a < qf; a++)
+        for (int j = 0; j < df; j++)
+            m->fp_proj[(size_t)a * df + j] = m->fp.W[(size_t)j * qf + a];
+    if (la_cholesky(qf, A) != 0 || la_cholesky_solve(qf, A, df, m->fp_proj) != 0) {
+        rc = sf_fail(err, SF_ERR_NUMERIC, "dual PPCA: FP-space M is singular");
+        goto done;
+    }
+    /* eq. 9: mesh_back = W (WᵀW)⁻¹ M. With G = WᵀW, (WᵀW)⁻¹M = I + σ²G⁻¹. */
+    la_gemm(1, 0, qm, qm, dm, 1.0, m->mesh.W, qm, m->mesh.W, qm, 0.0, A, qm);
+    for (int a = 0; a < qm * qm; a++)
+        B[a] = 0.0;
+    for (int a = 0; a < qm; a++)
+        B[a * qm + a] = m->mesh.sigma2;
+    for (int a = 0; a < qm; a++)
+        if (A[a * qm + a] <= 0.0)
+            A[a * qm + a] = 1.0; /* zero column of W: its latent is always 0 */
+    if (la_cholesky(qm, A) != 0 || la_cholesky_solve(qm, A, qm, B) != 0) {
+        rc = sf_fail(err, SF_ERR_NUMERIC, "dual PPCA: mesh-space WᵀW is singular");
+        goto done;
+    }
+    for (int a = 0; a < qm; a++)
+        B[a * qm + a] += 1.0;
+    la_gemm(0, 0, dm, qm, qm, 1.0, m->mesh.W, qm, B, qm, 0.0, m->mesh_back, qm);
+
+    /* Per component: marginal of x_fp, and the regression Σ_mf Σ_ff⁻¹. */
+    if ((rc = sf_gmm_alloc(&m->marginal, k, qf, err)) != SF_OK)
+        goto done;
+    for (int c = 0; c < k; c++) {
+        const double *S = m->map.covs + (size_t)c * dz * dz;
+        m->marginal.weights[c] = m->map.weights[c];
+        memcpy(m->marginal.means + (size_t)c * qf, m->map.means + (size_t)c * dz,
+               sizeof(double) * qf);
+        double *Sff = m->marginal.covs + (size_t)c * qf * qf;
+        for (int a = 0; a < qf; a++)
+            for (int b = 0; b < qf; b++)
+                Sff[a * qf + b] = S[a * dz + b];
+        /* Solve Σ_ff X = Σ_fm, then regress = Xᵀ (q_mesh × q_fp). */
+        for (int a = 0; a < qf; a++)
+            for (int b = 0; b < qm; b++)
+                C[a * qm + b] = S[a * dz + qf + b];
+        memcpy(A, Sff, sizeof *A * qf * qf);
+        if (la_cholesky(qf, A) != 0 || la_cholesky_solve(qf, A, qm, C) != 0) {
+            rc = sf_fail(err, SF_ERR_NUMERIC,
+                         "dual PPCA: map component %d has a singular FP block", c);
+            goto done;
+        }
+        double *R = m->regress + (size_t)c * qm * qf;
+        for (int a = 0; a < qm; a++)
+            for (int b = 0; b < qf; b++)
+                R[a * qf + b] = C[b * qm + a];
+    }
+    rc = sf_gmm_prepare(&m->marginal, err);
+done:
+    free(A), free(B), free(C);
+    return rc;
+}
+
+sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
+                         int *component, sf_error *err)
+{
+    int qf = m->fp.q, qm = m->mesh.q, df = m->fp.d, dm = m->mesh.d, dz = m->map.d;
+    double buf[512];
+    double *work = (size_t)df + 2 * qf + qm <= 512 ? buf
+                   : malloc(sizeof *work * ((size_t)df + 2 * qf + qm));
+    if (!work)
+        return sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+    double *y = work, *xf = y + df, *dxf = xf + qf, *xm = dxf + qf;
+    for (int j = 0; j < df; j++)
+        y[j] = t[j] - m->fp.mean[j];
+    la_gemv(0, qf, df, 1.0, m->fp_proj, df, y, 0.0, xf);
+    int best = 0;
+    double best_lp = -INFINITY;
+    for (int c = 0; c < m->marginal.k && m->marginal.k > 1; c++) {
+        double lp = sf_gmm_log_weighted_density(&m->marginal, c, xf);
+        if (lp > best_lp) {
+            best_lp = lp;
+            best = c;
+        }
+    }
+    const double *mu = m->map.means + (size_t)best * dz;
+    for (int a = 0; a < qf; a++)
+        dxf[a] = xf[a] - mu[a];
+    memcpy(xm, mu + qf, sizeof *xm * qm);
+    la_gemv(0, qm, qf, 1.0, m->regress + (size_t)best * qm * qf, qf, dxf, 1.0, xm);
+    memcpy(v, m->mesh.mean, sizeof *v * dm);
+    la_gemv(0, dm, qm, 1.0, m->mesh_back, qm, xm, 1.0, v);
+    if (work != buf)
+        free(work);
+    if (component)
+        *component = best;
+    return SF_OK;
+}

@@ -1,0 +1,84 @@
+#include "linalg.h"
+
+#include <cblas.h>
+#include <lapacke.h>
+#include <stdlib.h>
+#include <math.h>
+#include <string.h>
+
+int la_cholesky(int n, double *A)
+{
+    int info = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'L', n, A, n);
+    if (info != 0)
+        return info;
+    for (int i = 0; i < n; i++)
+        for (int j = i + 1; j < n; j++)
+            A[i * n + j] = 0.0;
+    return 0;
+}
+
+double la_cholesky_logdet(int n, const double *L)
+{
+    double s = 0.0;
+    for (int i = 0; i < n; i++)
+        s += log(L[i * n + i]);
+    return 2.0 * s;
+}
+
+int la_cholesky_solve(int n, const double *L, int nrhs, double *B)
+{
+    return LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'L', n, nrhs, L, n, B, nrhs);
+}
+
+void la_cholesky_forward(int n, const double *L, double *x)
+{
+    cblas_dtrsv(CblasRowMajor, CblasLower, CblasNoTrans, CblasNonUnit, n, L, n,
+                x, 1);
+}
+
+int la_sym_eig_desc(int n, double *A, double *w)
+{
+    int info = LAPACKE_dsyevd(LAPACK_ROW_MAJOR, 'V', 'L', n, A, n, w);
+    if (info != 0)
+        return info;
+    /* LAPACK returns ascending order; reverse columns and values. */
+    for (int a = 0, b = n - 1; a < b; a++, b--) {
+        double t = w[a];
+        w[a] = w[b];
+        w[b] = t;
+        for (int i = 0; i < n; i++) {
+            t = A[i * n + a];
+            A[i * n + a] = A[i * n + b];
+            A[i * n + b] = t;
+        }
+    }
+    return 0;
+}
+
+int la_svd_thin(int m, int n, double *A, double *s, double *U, double *Vt)
+{
+    int r = m < n ? m : n;
+    double *u = U;
+    if (!u && !(u = malloc(sizeof *u * (size_t)m * (size_t)r)))
+        return -1;
+    int info = LAPACKE_dgesdd(LAPACK_ROW_MAJOR, 'S', m, n, A, n, s, u, r, Vt, n);
+    if (u != U)
+        free(u);
+    return info;
+}
+
+void la_gemm(int trans_a, int trans_b, int m, int n, int k, double alpha,
+             const double *A, int lda, const double *B, int ldb, double beta,
+             double *C, int ldc)
+{
+    cblas_dgemm(CblasRowMajor, trans_a ? CblasTrans : CblasNoTrans,
+                trans_b ? CblasTrans : CblasNoTrans, m, n, k, alpha, A, lda, B,
+                ldb, beta, C, ldc);
+}
+
+void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
+             int lda, const double *x, double beta, double *y)
+{
+    cblas_dgemv(CblasRowMajor, trans ? CblasTrans : CblasNoTrans, rows, cols,
+                alpha, A, lda, x, 1, beta, y, 1);
+}

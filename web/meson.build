@@ -1,0 +1,1 @@
+# The browser sketch client arrives with its own issue; the server will serve it.
