@@ -8,7 +8,7 @@ void sf_train_opts_default(sf_train_opts *o)
 {
     memset(o, 0, sizeof *o);
     o->fp_k = 1;
-    o->fp_q = 29;
+    o->fp_q = 22; /* best leave-one-out error, see README */
     o->fp_var_floor = (sf_var_floor){1e-12, 1e-9};
     o->emission_max_iter = 100;
     o->emission_var_floor = 1e-4; /* (0.01 cm)² */

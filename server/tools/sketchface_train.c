@@ -19,7 +19,7 @@ static void usage(FILE *f)
             "  -o, --output FILE   model file to write\n"
             "  -q, --quiet         no progress output\n"
             "      --fp-k N        FP pose MPPCA components (default 1)\n"
-            "      --fp-q N        FP pose MPPCA latent dimension (default 29)\n"
+            "      --fp-q N        FP pose MPPCA latent dimension (default 22)\n"
             "      --dual-q N      dual PPCA latent size, both spaces (default n-1;\n"
             "                      the variance floor keeps the numerical rank)\n"
             "      --map-k N       dual PPCA mapping components (default 1)\n"

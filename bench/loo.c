@@ -1,0 +1,212 @@
+/* sketchface-loo: leave-one-out accuracy of the FP pose model's K and q.
+ *
+ * For every pose p: train on the other poses, give the model pose p's
+ * sketchable FPs only, complete the rest with the MPPCA (eq. 6-7), map to a
+ * mesh with the dual PPCA (eq. 8-9) and measure the per-vertex distance to
+ * the true mesh. The dual PPCA is fitted once per fold; each (K, q) refits
+ * only the FP MPPCA. Two baselines use the same folds: the nearest training
+ * pose (in the observed FPs) and least squares over pose deltas. */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "character.h"
+#include "linalg.h"
+#include "model.h"
+
+typedef struct stat_acc {
+    double sum, max;
+    long n;
+} stat_acc;
+
+/* Accumulate the per-vertex distances between two meshes. */
+static void add_errors(stat_acc *s, const double *a, const double *b, int nv)
+{
+    for (int v = 0; v < nv; v++) {
+        double dx = a[3 * v] - b[3 * v], dy = a[3 * v + 1] - b[3 * v + 1],
+               dz = a[3 * v + 2] - b[3 * v + 2];
+        double e = sqrt(dx * dx + dy * dy + dz * dz);
+        s->sum += e;
+        s->n++;
+        if (e > s->max)
+            s->max = e;
+    }
+}
+
+/* The character without pose `out` (poses copied, topology shared). */
+static int subset(const sf_character *c, int out, sf_character *sub)
+{
+    size_t V3 = 3 * (size_t)c->n_vertices;
+    *sub = *c;
+    sub->n_poses = c->n_poses - 1;
+    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
+    if (!sub->poses)
+        return 0;
+    for (int p = 0, q = 0; p < c->n_poses; p++)
+        if (p != out)
+            memcpy(sub->poses + V3 * q++, c->poses + V3 * p, sizeof *sub->poses * V3);
+    return 1;
+}
+
+/* Least squares over pose deltas: weights w minimising the observed-FP
+ * residual of neutral + Σ w_i (pose_i − neutral), then the same blend of
+ * meshes. Solved by SVD-based least squares (minimum norm). */
+static void least_squares_baseline(const sf_character *sub, const double *fps,
+                                   const double *target_fps,
+                                   const unsigned char *obs, double *mesh)
+{
+    int F3 = 3 * sub->n_features, n = sub->n_poses - 1, m = 0;
+    size_t V3 = 3 * (size_t)sub->n_vertices;
+    for (int j = 0; j < F3; j++)
+        m += obs[j];
+    double *A = malloc(sizeof *A * (size_t)m * n), *b = malloc(sizeof *b * (m > n ? m : n));
+    double *s = malloc(sizeof *s * n);
+    for (int j = 0, r = 0; j < F3; j++) {
+        if (!obs[j])
+            continue;
+        for (int i = 0; i < n; i++)
+            A[(size_t)r * n + i] = fps[(size_t)(i + 1) * F3 + j] - fps[j];
+        b[r++] = target_fps[j] - fps[j];
+    }
+    double *At = malloc(sizeof *At * (size_t)m * n);
+    memcpy(At, A, sizeof *At * (size_t)m * n);
+    /* Minimum-norm least squares via pseudo-inverse: w = V Σ⁺ Uᵀ b. */
+    double *U = malloc(sizeof *U * (size_t)m * n), *Vt = malloc(sizeof *Vt * (size_t)n * n);
+    la_svd_thin(m, n, At, s, U, Vt);
+    double *c = calloc(n, sizeof *c), *w = calloc(n, sizeof *w);
+    for (int k = 0; k < n; k++) {
+        if (s[k] <= 1e-9 * s[0])
+            continue;
+        double d = 0.0;
+        for (int r = 0; r < m; r++)
+            d += U[(size_t)r * n + k] * b[r];
+        c[k] = d / s[k];
+    }
+    for (int i = 0; i < n; i++)
+        for (int k = 0; k < n; k++)
+            w[i] += Vt[(size_t)k * n + i] * c[k];
+    memcpy(mesh, sub->poses, sizeof *mesh * V3);
+    for (int i = 0; i < n; i++)
+        for (size_t j = 0; j < V3; j++)
+            mesh[j] += w[i] * (sub->poses[(i + 1) * V3 + j] - sub->poses[j]);
+    free(A), free(b), free(s), free(At), free(U), free(Vt), free(c), free(w);
+}
+
+static int nearest_pose(const double *fps, int n, int F3, const double *target,
+                        const unsigned char *obs)
+{
+    int best = 0;
+    double bd = DBL_MAX;
+    for (int p = 0; p < n; p++) {
+        double d = 0.0;
+        for (int j = 0; j < F3; j++)
+            if (obs[j]) {
+                double t = fps[(size_t)p * F3 + j] - target[j];
+                d += t * t;
+            }
+        if (d < bd) {
+            bd = d;
+            best = p;
+        }
+    }
+    return best;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        fprintf(stderr, "usage: sketchface-loo CHARACTER_DIR [K,q ...]\n");
+        return 2;
+    }
+    static const int default_configs[][2] = {
+        {1, 5}, {1, 10}, {1, 15}, {1, 20}, {1, 25}, {1, 29},
+        {2, 5}, {2, 10}, {2, 20}, {2, 29}, {3, 5}, {3, 10}, {3, 20}};
+    int n_cfg = argc > 2 ? argc - 2 : (int)(sizeof default_configs / sizeof *default_configs);
+    int (*cfg)[2] = malloc(sizeof *cfg * n_cfg);
+    for (int i = 0; i < n_cfg; i++) {
+        if (argc > 2) {
+            if (sscanf(argv[i + 2], "%d,%d", &cfg[i][0], &cfg[i][1]) != 2) {
+                fprintf(stderr, "sketchface-loo: bad K,q '%s'\n", argv[i + 2]);
+                return 2;
+            }
+        } else {
+            cfg[i][0] = default_configs[i][0];
+            cfg[i][1] = default_configs[i][1];
+        }
+    }
+    sf_error err = {0};
+    sf_character c;
+    if (sf_character_load(argv[1], &c, &err) != SF_OK) {
+        fprintf(stderr, "sketchface-loo: %s\n", err.message);
+        return 1;
+    }
+    int F3 = 3 * c.n_features, nv = c.n_vertices;
+    size_t V3 = 3 * (size_t)nv;
+    double *all_fps = sf_character_feature_matrix(&c);
+    unsigned char *obs = calloc(F3, 1);
+    for (int f = 0; f < c.n_features; f++)
+        if (c.features[f].sketchable)
+            obs[3 * f] = obs[3 * f + 1] = obs[3 * f + 2] = 1;
+    stat_acc *acc = calloc(n_cfg, sizeof *acc), nearest = {0}, lsq = {0}, train = {0};
+    double *t = malloc(sizeof *t * F3), *mesh = malloc(sizeof *mesh * V3);
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    o.emission_max_iter = 0;
+    int worst_cfg_comp = 0;
+    for (int p = 0; p < c.n_poses; p++) {
+        sf_character sub;
+        sf_model m;
+        if (!subset(&c, p, &sub) || sf_model_train(&sub, &o, &m, &err) != SF_OK) {
+            fprintf(stderr, "sketchface-loo: fold %d: %s\n", p, err.message);
+            return 1;
+        }
+        const double *truth = c.poses + V3 * p, *target = all_fps + (size_t)p * F3;
+        for (int i = 0; i < n_cfg; i++) {
+            sf_mppca_opts mo = {.k = cfg[i][0], .q = cfg[i][1], .max_iter = o.max_iter,
+                                .tol = o.tol, .var_floor = o.fp_var_floor, .seed = o.seed};
+            sf_mppca fp;
+            int comp;
+            if (sf_mppca_alloc(&fp, mo.k, F3, mo.q, &err) != SF_OK ||
+                sf_mppca_fit(&fp, m.fp_poses, sub.n_poses, &mo, NULL, NULL, &err) != SF_OK) {
+                fprintf(stderr, "sketchface-loo: fold %d K=%d q=%d: %s\n", p, mo.k, mo.q,
+                        err.message);
+                return 1;
+            }
+            memcpy(t, target, sizeof *t * F3);
+            if (sf_mppca_complete(&fp, t, obs, &comp, &err) != SF_OK ||
+                sf_model_fps_to_mesh(&m, t, mesh, &err) != SF_OK) {
+                fprintf(stderr, "sketchface-loo: %s\n", err.message);
+                return 1;
+            }
+            worst_cfg_comp |= comp < 0;
+            add_errors(&acc[i], mesh, truth, nv);
+            sf_mppca_free(&fp);
+        }
+        int np = nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
+        add_errors(&nearest, sub.poses + V3 * np, truth, nv);
+        least_squares_baseline(&sub, m.fp_poses, target, obs, mesh);
+        add_errors(&lsq, mesh, truth, nv);
+        /* Exactness on the fold's own training poses, all FPs given. */
+        for (int q = 0; q < sub.n_poses; q++) {
+            sf_model_fps_to_mesh(&m, m.fp_poses + (size_t)q * F3, mesh, &err);
+            add_errors(&train, mesh, sub.poses + V3 * q, nv);
+        }
+        sf_model_free(&m);
+        free(sub.poses);
+    }
+    printf("leave-one-out on %s: %d folds, %d sketchable FPs observed, mean/max vertex error (cm)\n\n",
+           c.name, c.n_poses, sf_character_sketchable_count(&c));
+    printf("| method | mean | max |\n|---|---|---|\n");
+    for (int i = 0; i < n_cfg; i++)
+        printf("| MPPCA K=%d q=%d | %.4f | %.3f |\n", cfg[i][0], cfg[i][1],
+               acc[i].sum / acc[i].n, acc[i].max);
+    printf("| nearest training pose | %.4f | %.3f |\n", nearest.sum / nearest.n, nearest.max);
+    printf("| least squares over pose deltas | %.4f | %.3f |\n", lsq.sum / lsq.n, lsq.max);
+    printf("\ntraining poses from all FPs (every fold): mean %.2e, max %.2e cm\n",
+           train.sum / train.n, train.max);
+    free(cfg), free(acc), free(t), free(mesh), free(obs), free(all_fps);
+    sf_character_free(&c);
+    return 0;
+}
