@@ -1,0 +1,16 @@
+# Unit tests (cmocka) and the scikit-learn cross-check, run by `meson test`.
+if not cmocka_dep.found()
+  subdir_done()
+endif
+
+test_util = static_library('test_util', 'test_util.c', dependencies : m_dep)
+test_env = ['CMOCKA_MESSAGE_OUTPUT=stdout']
+test_args = ['-DCHARACTERS_DIR="' + characters_dir + '"']
+
+foreach t : ['character']
+  exe = executable('test_' + t, 'test_' + t + '.c',
+    c_args : test_args,
+    link_with : test_util,
+    dependencies : [model_dep, cmocka_dep])
+  test(t, exe, env : test_env, timeout : 300)
+endforeach

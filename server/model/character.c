@@ -163,27 +163,43 @@ fail:
     return rc;
 }
 
-/* 1-based line of the index-th "v" record of an OBJ file, for messages. */
-static int obj_vertex_line(const char *path, int index)
+/* Check every "v" record of an OBJ file: three finite numbers. OpenMesh
+ * silently drops a record it cannot parse, so this pass is what lets a bad
+ * coordinate be reported with its line. *count gets the number of records. */
+static sf_code check_obj_vertices(const char *path, int *count, sf_error *err)
 {
     FILE *f = fopen(path, "r");
     if (!f)
-        return 0;
-    char buf[512];
-    int line = 0, seen = 0, at_start = 1, found = 0;
-    while (fgets(buf, sizeof buf, f)) {
-        size_t n = strlen(buf);
-        if (at_start) {
-            line++;
-            if (buf[0] == 'v' && (buf[1] == ' ' || buf[1] == '\t') && seen++ == index) {
-                found = line;
-                break;
-            }
+        return sf_fail(err, SF_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    char *line = NULL;
+    size_t cap = 0;
+    int n = 0, lineno = 0;
+    sf_code rc = SF_OK;
+    while (getline(&line, &cap, f) >= 0) {
+        lineno++;
+        if (line[0] != 'v' || (line[1] != ' ' && line[1] != '\t'))
+            continue;
+        char *p = line + 2;
+        for (int j = 0; j < 3 && rc == SF_OK; j++) {
+            char *end;
+            double x = strtod(p, &end);
+            if (end == p)
+                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: vertex %d needs 3 coordinates",
+                             path, lineno, n);
+            else if (!isfinite(x))
+                rc = sf_fail(err, SF_ERR_FORMAT,
+                             "%s:%d: vertex %d has a non-finite coordinate", path,
+                             lineno, n);
+            p = end;
         }
-        at_start = n > 0 && buf[n - 1] == '\n';
+        if (rc != SF_OK)
+            break;
+        n++;
     }
+    free(line);
     fclose(f);
-    return found;
+    *count = n;
+    return rc;
 }
 
 static int same_connectivity(const sf_mesh *a, const sf_character *c)
@@ -200,7 +216,10 @@ static sf_code load_pose_mesh(sf_character *c, int p, const char *path,
                               const char *table, int table_line, sf_error *err)
 {
     sf_mesh m;
-    sf_code rc = sf_mesh_read(path, &m, err);
+    int records = 0;
+    sf_code rc = check_obj_vertices(path, &records, err);
+    if (rc == SF_OK)
+        rc = sf_mesh_read(path, &m, err);
     if (rc != SF_OK) {
         char why[sizeof err->message];
         memcpy(why, err->message, sizeof why);
@@ -208,6 +227,10 @@ static sf_code load_pose_mesh(sf_character *c, int p, const char *path,
     }
     if (m.n_vertices == 0 || m.n_faces == 0) {
         rc = sf_fail(err, SF_ERR_FORMAT, "%s: no vertices or faces", path);
+    } else if (m.n_vertices != records) {
+        rc = sf_fail(err, SF_ERR_FORMAT,
+                     "%s: %d vertex records but the mesh reader kept %d", path,
+                     records, m.n_vertices);
     } else if (p == 0) {
         c->n_vertices = m.n_vertices;
         c->n_faces = m.n_faces;
@@ -224,16 +247,6 @@ static sf_code load_pose_mesh(sf_character *c, int p, const char *path,
         rc = sf_fail(err, SF_ERR_FORMAT,
                      "%s: face connectivity differs from the neutral (%s)", path,
                      c->pose_names[0]);
-    }
-    if (rc == SF_OK) {
-        for (int i = 0; i < 3 * m.n_vertices; i++)
-            if (!isfinite(m.positions[i])) {
-                int v = i / 3;
-                rc = sf_fail(err, SF_ERR_FORMAT,
-                             "%s:%d: vertex %d has a non-finite coordinate", path,
-                             obj_vertex_line(path, v), v);
-                break;
-            }
     }
     if (rc == SF_OK)
         memcpy(c->poses + 3 * (size_t)c->n_vertices * p, m.positions,

@@ -1,0 +1,247 @@
+/* Character loading: the bundled characters, a synthetic one, and every
+ * rejection the loader promises (with the file and line it names). */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "character.h"
+#include "test_util.h"
+
+#ifndef CHARACTERS_DIR
+#error "CHARACTERS_DIR must point at the bundled characters"
+#endif
+
+static void test_bundled_characters_load(void **state)
+{
+    (void)state;
+    const char *names[] = {"ict-generic", "ict-identity-b"};
+    for (int i = 0; i < 2; i++) {
+        char dir[1024];
+        snprintf(dir, sizeof dir, "%s/%s", CHARACTERS_DIR, names[i]);
+        sf_character c;
+        sf_error err = {0};
+        assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+        assert_string_equal(c.name, names[i]);
+        assert_int_equal(c.n_poses, 36);
+        assert_int_equal(c.n_vertices, 9409);
+        assert_int_equal(c.n_faces, 9230);
+        assert_int_equal(c.n_features, 46);
+        assert_int_equal(sf_character_sketchable_count(&c), 32);
+        assert_string_equal(c.pose_names[0], "neutral");
+        assert_string_equal(c.features[14].id, "8.4");
+        assert_int_equal(c.features[14].vertex, 5708);
+        assert_true(c.features[14].boundary);
+        /* Groups in path order, loops for eyes and lips. */
+        assert_int_equal(c.n_groups, 9);
+        assert_string_equal(c.groups[4].name, "lips_outer");
+        assert_int_equal(c.groups[4].count, 10);
+        assert_true(c.groups[4].closed);
+        assert_false(c.groups[0].closed);
+        assert_false(c.groups[6].sketchable);
+        if (i == 0) { /* first vertex of its neutral: v 0.00000 -2.48251 11.83870 */
+            assert_float_equal(c.poses[1], -2.48251, 1e-9);
+            assert_float_equal(c.poses[2], 11.83870, 1e-9);
+        }
+        /* Quads in file order: f 874 12 871 873 (1-based). */
+        assert_int_equal(c.face_start[1] - c.face_start[0], 4);
+        assert_int_equal(c.face_vertices[0], 873);
+        assert_int_equal(c.face_vertices[1], 11);
+        sf_character_free(&c);
+    }
+}
+
+static void test_synthetic_character_loads(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(5, 7);
+    sf_character c;
+    sf_error err = {0};
+    assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_int_equal(c.n_vertices, TU_GRID * TU_GRID);
+    assert_int_equal(c.n_poses, 5);
+    assert_int_equal(c.n_features, 9);
+    assert_int_equal(c.n_groups, 3);
+    assert_int_equal(c.features[6].order, 3);
+    double *P = sf_character_feature_matrix(&c);
+    assert_float_equal(P[3 * 8 + 0], 3.0, 1e-12); /* nose_bridge on vertex 3 of the neutral */
+    free(P);
+    sf_character_free(&c);
+    tu_remove_dir(dir);
+}
+
+/* Load must fail with `code` and a message containing every needle. */
+static void expect_rejection(const char *dir, sf_code code, const char *needle1,
+                             const char *needle2)
+{
+    sf_character c;
+    sf_error err = {0};
+    sf_code rc = sf_character_load(dir, &c, &err);
+    if (rc != code || !strstr(err.message, needle1) ||
+        (needle2 && !strstr(err.message, needle2)))
+        fail_msg("expected %s error mentioning '%s'%s%s, got %s: %s",
+                 sf_code_name(code), needle1, needle2 ? " and " : "",
+                 needle2 ? needle2 : "", sf_code_name(rc), err.message);
+    /* Nothing is left allocated on failure. */
+    assert_null(c.poses);
+    assert_null(c.features);
+}
+
+static void test_missing_files(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(4, 1);
+    char path[4200];
+    snprintf(path, sizeof path, "%s/poses/02.obj", dir);
+    unlink(path);
+    expect_rejection(dir, SF_ERR_IO, "poses.tsv:4", "02.obj: cannot open");
+    snprintf(path, sizeof path, "%s/poses.tsv", dir);
+    unlink(path);
+    expect_rejection(dir, SF_ERR_IO, "poses.tsv", "cannot open");
+    snprintf(path, sizeof path, "%s/features.tsv", dir);
+    unlink(path);
+    expect_rejection(dir, SF_ERR_IO, "features.tsv", "cannot open");
+    tu_remove_dir(dir);
+    expect_rejection("/nonexistent/character", SF_ERR_IO, "features.tsv", NULL);
+}
+
+static void test_vertex_count_mismatch(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(4, 2);
+    size_t n;
+    char *obj = tu_read_file(dir, "poses/03.obj", &n);
+    char *extra = malloc(n + 64);
+    char *f = strstr(obj, "\nf ");
+    snprintf(extra, n + 64, "%.*s\nv 9 9 9%s", (int)(f - obj), obj, f);
+    tu_write_file(dir, "poses/03.obj", extra);
+    expect_rejection(dir, SF_ERR_FORMAT, "03.obj", "37 vertices");
+    free(obj), free(extra);
+    tu_remove_dir(dir);
+}
+
+static void test_connectivity_mismatch(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(4, 3);
+    tu_replace_in_file(dir, "poses/02.obj", "f 1 2 8 7", "f 1 2 8 7 13");
+    /* OpenMesh may refuse the odd face outright; either way it is rejected
+     * as this pose's problem. */
+    sf_character c;
+    sf_error err = {0};
+    assert_int_not_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_non_null(strstr(err.message, "02.obj"));
+    tu_replace_in_file(dir, "poses/02.obj", "f 1 2 8 7 13", "f 2 8 7 1");
+    expect_rejection(dir, SF_ERR_FORMAT, "02.obj", "connectivity differs");
+    tu_remove_dir(dir);
+}
+
+static void test_non_finite_coordinates(void **state)
+{
+    (void)state;
+    const char *bad[] = {"nan", "inf", "-inf", "1e999"};
+    for (int i = 0; i < 4; i++) {
+        char *dir = tu_make_character(3, 4);
+        char *obj = tu_read_file(dir, "poses/01.obj", NULL);
+        /* Third vertex record, on line 4 (line 1 is a comment). */
+        char *l = strstr(strstr(strstr(obj, "\nv ") + 1, "\nv ") + 1, "\nv ");
+        char *eol = strchr(l + 1, '\n');
+        char repl[64];
+        snprintf(repl, sizeof repl, "\nv 0 %s 0", bad[i]);
+        size_t n = strlen(obj) + 64;
+        char *out = malloc(n);
+        snprintf(out, n, "%.*s%s%s", (int)(l - obj), obj, repl, eol);
+        tu_write_file(dir, "poses/01.obj", out);
+        sf_character c;
+        sf_error err = {0};
+        sf_code rc = sf_character_load(dir, &c, &err);
+        assert_int_equal(rc, SF_ERR_FORMAT);
+        if (!strstr(err.message, "01.obj:4: vertex 2 has a non-finite"))
+            fail_msg("(%s) rejected as: %s", bad[i], err.message);
+        free(obj), free(out);
+        tu_remove_dir(dir);
+    }
+}
+
+static void test_feature_table_rejections(void **state)
+{
+    (void)state;
+    struct {
+        const char *from, *to, *needle1, *needle2;
+    } cases[] = {
+        {"\t20\t1\t1", "\t36\t1\t1", "features.tsv:7", "out of range"},
+        {"\t20\t1\t1", "\t-1\t1\t1", "features.tsv:7", "non-negative"},
+        {"\t20\t1\t1", "\tx\t1\t1", "features.tsv:7", "not a non-negative"},
+        {"3.12\t", "4.4\t", "features.tsv:7", "duplicate feature id '4.4' (first on line 3)"},
+        {"eye_upper\teye_r\t19\t1", "eye_upper\teye_r\t19\t0", "group 'eye_r' has 3 sketchable FPs of 4", "features.tsv:5"},
+        {"eye_upper\teye_r", "eye_upper\tbrow_r", "features.tsv:6", "contiguous"},
+        {"\t1\t0\n9.3", "\t2\t0\n9.3", "features.tsv:8", "0 or 1"},
+        {"boundary\n", "edge\n", "features.tsv:1", "header"},
+        {"\tnose\t2\t0\t0", "\tnose\t2\t0", "features.tsv:9", "6 fields"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
+        char *dir = tu_make_character(3, 5);
+        tu_replace_in_file(dir, "features.tsv", cases[i].from, cases[i].to);
+        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
+        tu_remove_dir(dir);
+    }
+    /* A sketchable group of one FP cannot carry a stroke. */
+    char *dir = tu_make_character(3, 5);
+    tu_write_file(dir, "features.tsv",
+                  "id\tname\tgroup\tvertex\tsketchable\tboundary\n"
+                  "1\ta\tsolo\t1\t1\t1\n");
+    expect_rejection(dir, SF_ERR_FORMAT, "features.tsv:2", "at least 2 FPs");
+    tu_write_file(dir, "features.tsv", "");
+    expect_rejection(dir, SF_ERR_FORMAT, "features.tsv", "empty");
+    tu_remove_dir(dir);
+}
+
+static void test_pose_table_rejections(void **state)
+{
+    (void)state;
+    struct {
+        const char *from, *to, *needle1, *needle2;
+    } cases[] = {
+        {"2\tpose_2", "7\tpose_2", "poses.tsv:4", "index must be 2"},
+        {"pose_2", "pose_1", "poses.tsv:4", "duplicate pose name"},
+        {"index\tname", "idx\tname", "poses.tsv:1", "header"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
+        char *dir = tu_make_character(4, 6);
+        tu_replace_in_file(dir, "poses.tsv", cases[i].from, cases[i].to);
+        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
+        tu_remove_dir(dir);
+    }
+    char *dir = tu_make_character(1, 6);
+    expect_rejection(dir, SF_ERR_FORMAT, "poses.tsv", "at least 2 poses");
+    tu_remove_dir(dir);
+    /* Garbage instead of a mesh. */
+    dir = tu_make_character(3, 6);
+    tu_write_file(dir, "poses/01.obj", "this is not a mesh\n\x01\x02\x03");
+    sf_character c;
+    sf_error err = {0};
+    assert_int_not_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_non_null(strstr(err.message, "01.obj"));
+    tu_remove_dir(dir);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_bundled_characters_load),
+        cmocka_unit_test(test_synthetic_character_loads),
+        cmocka_unit_test(test_missing_files),
+        cmocka_unit_test(test_vertex_count_mismatch),
+        cmocka_unit_test(test_connectivity_mismatch),
+        cmocka_unit_test(test_non_finite_coordinates),
+        cmocka_unit_test(test_feature_table_rejections),
+        cmocka_unit_test(test_pose_table_rejections),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
