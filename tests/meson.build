@@ -7,7 +7,7 @@ test_util = static_library('test_util', 'test_util.c', dependencies : m_dep)
 test_env = ['CMOCKA_MESSAGE_OUTPUT=stdout']
 test_args = ['-DCHARACTERS_DIR="' + characters_dir + '"']
 
-foreach t : ['character']
+foreach t : ['character', 'mixtures']
   exe = executable('test_' + t, 'test_' + t + '.c',
     c_args : test_args,
     link_with : test_util,

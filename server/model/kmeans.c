@@ -62,18 +62,17 @@ static void seed_plus_plus(const double *X, int n, int d, int k,
     }
 }
 
-/* Lloyd iterations; an emptied cluster takes the point farthest from its
- * centre so every cluster stays populated. Returns the inertia. */
+/* Lloyd iterations. Ties keep a point's current cluster (so duplicates
+ * settle), and an emptied cluster takes the point farthest from its centre,
+ * so every cluster stays populated. Returns the inertia. */
 static double lloyd(const double *X, int n, int d, int k, int max_iter,
                     double *centres, int *labels, int *counts, double *dist)
 {
-    double inertia = 0.0;
     for (int it = 0; it <= max_iter; it++) {
         int changed = 0;
-        inertia = 0.0;
         for (int i = 0; i < n; i++) {
-            int best = 0;
-            double bd = DBL_MAX;
+            int best = it == 0 ? 0 : labels[i];
+            double bd = sqdist(X + (size_t)i * d, centres + (size_t)best * d, d);
             for (int c = 0; c < k; c++) {
                 double t = sqdist(X + (size_t)i * d, centres + (size_t)c * d, d);
                 if (t < bd) {
@@ -85,24 +84,21 @@ static double lloyd(const double *X, int n, int d, int k, int max_iter,
                 changed = 1;
             labels[i] = best;
             dist[i] = bd;
-            inertia += bd;
         }
-        if (!changed || it == max_iter)
-            break;
         memset(counts, 0, sizeof *counts * k);
         for (int i = 0; i < n; i++)
             counts[labels[i]]++;
         for (int c = 0; c < k; c++) {
             if (counts[c] > 0)
                 continue;
-            int far = 0;
-            for (int i = 1; i < n; i++)
-                if (dist[i] > dist[far] && counts[labels[i]] > 1)
+            int far = -1;
+            for (int i = 0; i < n; i++)
+                if (counts[labels[i]] > 1 && (far < 0 || dist[i] > dist[far]))
                     far = i;
-            counts[labels[far]]--;
+            counts[labels[far]]--; /* k <= n guarantees a donor exists */
             labels[far] = c;
             counts[c] = 1;
-            dist[far] = 0.0;
+            changed = 1;
         }
         memset(centres, 0, sizeof *centres * (size_t)k * d);
         for (int i = 0; i < n; i++)
@@ -111,7 +107,12 @@ static double lloyd(const double *X, int n, int d, int k, int max_iter,
         for (int c = 0; c < k; c++)
             for (int j = 0; j < d; j++)
                 centres[(size_t)c * d + j] /= counts[c];
+        if (!changed)
+            break;
     }
+    double inertia = 0.0;
+    for (int i = 0; i < n; i++)
+        inertia += sqdist(X + (size_t)i * d, centres + (size_t)labels[i] * d, d);
     return inertia;
 }
 
