@@ -7,10 +7,18 @@ test_util = static_library('test_util', 'test_util.c', dependencies : m_dep)
 test_env = ['CMOCKA_MESSAGE_OUTPUT=stdout']
 test_args = ['-DCHARACTERS_DIR="' + characters_dir + '"']
 
-foreach t : ['character', 'mixtures']
+foreach t : ['character', 'mixtures', 'model']
   exe = executable('test_' + t, 'test_' + t + '.c',
     c_args : test_args,
     link_with : test_util,
     dependencies : [model_dep, cmocka_dep])
   test(t, exe, env : test_env, timeout : 300)
 endforeach
+
+em_tool = executable('em_tool', 'em_tool.c', dependencies : model_dep)
+python_sklearn = find_program('/usr/bin/python3', required : false)
+if python_sklearn.found()
+  test('crosscheck-sklearn', python_sklearn,
+    args : [files('crosscheck_sklearn.py'), em_tool, characters_dir],
+    timeout : 300)
+endif

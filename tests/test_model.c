@@ -1,0 +1,236 @@
+/* Training on the bundled characters, exact reconstruction of the training
+ * poses, and the model file: round trip and rejection of every kind of
+ * damage. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "character.h"
+#include "model.h"
+#include "model_file.h"
+#include "test_util.h"
+
+typedef struct fixture {
+    sf_character c;
+    sf_model m;
+} fixture;
+
+static fixture generic; /* ict-generic, trained once for the whole file */
+
+static int setup(void **state)
+{
+    (void)state;
+    sf_error err = {0};
+    if (sf_character_load(CHARACTERS_DIR "/ict-generic", &generic.c, &err) != SF_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        return -1;
+    }
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    if (sf_model_train(&generic.c, &o, &generic.m, &err) != SF_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        return -1;
+    }
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    sf_model_free(&generic.m);
+    sf_character_free(&generic.c);
+    return 0;
+}
+
+static double max_vertex_error(const double *a, const double *b, int nv)
+{
+    double worst = 0;
+    for (int v = 0; v < nv; v++) {
+        double e = 0;
+        for (int j = 0; j < 3; j++)
+            e += (a[3 * v + j] - b[3 * v + j]) * (a[3 * v + j] - b[3 * v + j]);
+        if (sqrt(e) > worst)
+            worst = sqrt(e);
+    }
+    return worst;
+}
+
+/* Every training pose, given its 46 FPs, comes back within 1e-3 cm. */
+static void assert_training_poses_exact(const sf_model *m, const sf_character *c)
+{
+    int F3 = 3 * c->n_features;
+    double *mesh = malloc(sizeof *mesh * 3 * c->n_vertices), worst = 0;
+    for (int p = 0; p < c->n_poses; p++) {
+        assert_int_equal(sf_model_fps_to_mesh(m, m->fp_poses + (size_t)p * F3, mesh, NULL), SF_OK);
+        double e = max_vertex_error(mesh, c->poses + (size_t)p * 3 * c->n_vertices, c->n_vertices);
+        if (e > worst)
+            worst = e;
+    }
+    print_message("  %s: worst training-pose vertex error %.2e cm\n", c->name, worst);
+    assert_true(worst < 1e-3);
+    free(mesh);
+}
+
+static void test_train_generic(void **state)
+{
+    (void)state;
+    const sf_model *m = &generic.m;
+    assert_int_equal(m->n_sketchable, 32);
+    assert_int_equal(m->emission.k, 32);
+    assert_int_equal(m->emission.d, 3);
+    assert_int_equal(m->fp_model.d, 138);
+    assert_int_equal(m->dual.mesh.d, 3 * 9409);
+    /* The data have numerical rank 29; the floor finds it in both spaces. */
+    assert_int_equal(sf_ppca_rank(&m->dual.fp), 29);
+    assert_int_equal(sf_ppca_rank(&m->dual.mesh), 29);
+    double sum = 0;
+    for (int c = 0; c < m->emission.k; c++)
+        sum += m->emission.weights[c];
+    assert_float_equal(sum, 1.0, 1e-9);
+    assert_training_poses_exact(m, &generic.c);
+}
+
+static void test_train_identity_b(void **state)
+{
+    (void)state;
+    sf_character c;
+    sf_model m;
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    assert_int_equal(sf_character_load(CHARACTERS_DIR "/ict-identity-b", &c, NULL), SF_OK);
+    assert_int_equal(sf_model_train(&c, &o, &m, NULL), SF_OK);
+    assert_training_poses_exact(&m, &c);
+    sf_model_free(&m);
+    sf_character_free(&c);
+}
+
+static void test_train_rejects_bad_options(void **state)
+{
+    (void)state;
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    o.fp_k = 40; /* more components than poses */
+    sf_model m;
+    sf_error err;
+    assert_int_equal(sf_model_train(&generic.c, &o, &m, &err), SF_ERR_INVALID);
+}
+
+static void test_model_file_round_trip(void **state)
+{
+    (void)state;
+    char path[] = "/tmp/sf-model-XXXXXX";
+    int fd = mkstemp(path);
+    assert_true(fd >= 0);
+    close(fd);
+    size_t bytes;
+    sf_error err = {0};
+    assert_int_equal(sf_model_save(&generic.m, path, &bytes, &err), SF_OK);
+    sf_model back;
+    assert_int_equal(sf_model_load(path, &back, &err), SF_OK);
+    const sf_model *m = &generic.m;
+    assert_string_equal(back.character.name, "ict-generic");
+    assert_int_equal(back.character.n_faces, 9230);
+    assert_memory_equal(back.character.face_vertices, m->character.face_vertices,
+                        sizeof(int) * m->character.face_start[m->character.n_faces]);
+    assert_string_equal(back.character.features[45].id, "5.3");
+    assert_string_equal(back.character.pose_names[35], m->character.pose_names[35]);
+    assert_memory_equal(back.dual.mesh.W, m->dual.mesh.W,
+                        sizeof(double) * m->dual.mesh.d * m->dual.mesh.q);
+    assert_memory_equal(back.emission.covs, m->emission.covs, sizeof(double) * 32 * 9);
+    assert_int_equal(back.fp_model.q, m->fp_model.q);
+    /* The reloaded model reconstructs bit-for-bit like the trained one. */
+    int nv = 9409;
+    double *a = malloc(sizeof *a * 3 * nv), *b = malloc(sizeof *b * 3 * nv);
+    sf_model_fps_to_mesh(m, m->fp_poses + 138 * 9, a, NULL);
+    sf_model_fps_to_mesh(&back, back.fp_poses + 138 * 9, b, NULL);
+    assert_memory_equal(a, b, sizeof *a * 3 * nv);
+    free(a), free(b);
+    sf_model_free(&back);
+    unlink(path);
+}
+
+static void expect_corrupt(const unsigned char *data, size_t size, const char *needle)
+{
+    sf_model m;
+    sf_error err = {0};
+    sf_code rc = sf_model_decode(data, size, &m, &err);
+    if (rc != SF_ERR_CORRUPT || (needle && !strstr(err.message, needle)))
+        fail_msg("expected corrupt error with '%s', got %s: %s", needle ? needle : "",
+                 sf_code_name(rc), err.message);
+}
+
+static void put_u32(unsigned char *p, uint32_t v)
+{
+    for (int i = 0; i < 4; i++)
+        p[i] = (unsigned char)(v >> (8 * i));
+}
+
+static void test_model_file_rejects_damage(void **state)
+{
+    (void)state;
+    unsigned char *data;
+    size_t size;
+    assert_int_equal(sf_model_encode(&generic.m, &data, &size, NULL), SF_OK);
+    unsigned char *copy = malloc(size);
+
+    /* Truncated anywhere: header, payload, checksum. */
+    size_t cuts[] = {0, 7, 23, 24, 1000, size / 2, size - 5, size - 1};
+    for (size_t i = 0; i < sizeof cuts / sizeof *cuts; i++)
+        expect_corrupt(data, cuts[i], NULL);
+    expect_corrupt(data, size - 1, "truncated");
+    /* One flipped bit anywhere is caught by the checksum. */
+    size_t flips[] = {30, 5000, size / 3, size - 10};
+    for (size_t i = 0; i < sizeof flips / sizeof *flips; i++) {
+        memcpy(copy, data, size);
+        copy[flips[i]] ^= 0x10;
+        expect_corrupt(copy, size, "checksum");
+    }
+    memcpy(copy, data, size);
+    copy[0] = 'X';
+    expect_corrupt(copy, size, "magic");
+    memcpy(copy, data, size);
+    put_u32(copy + 8, 99);
+    expect_corrupt(copy, size, "version 99");
+    memcpy(copy, data, size);
+    put_u32(copy + 12, 0x04030201u);
+    expect_corrupt(copy, size, "byte-order");
+
+    /* Structurally bad but correctly checksummed: a face index out of range,
+     * with the CRC recomputed, is still refused. */
+    sf_model m = generic.m;
+    int saved = m.character.face_vertices[10];
+    m.character.face_vertices[10] = 1 << 20;
+    unsigned char *bad;
+    size_t bad_size;
+    assert_int_equal(sf_model_encode(&m, &bad, &bad_size, NULL), SF_OK);
+    generic.m.character.face_vertices[10] = saved;
+    expect_corrupt(bad, bad_size, "face vertex index");
+    free(bad);
+
+    /* A missing or unreadable file is an I/O error, not a crash. */
+    sf_model out;
+    sf_error err;
+    assert_int_equal(sf_model_load("/nonexistent/model.skm", &out, &err), SF_ERR_IO);
+    free(copy);
+    free(data);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_train_generic),
+        cmocka_unit_test(test_train_identity_b),
+        cmocka_unit_test(test_train_rejects_bad_options),
+        cmocka_unit_test(test_model_file_round_trip),
+        cmocka_unit_test(test_model_file_rejects_damage),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
