@@ -47,8 +47,10 @@ P, sketch = load_fps(chars + "/ict-generic")
 fps = np.flatnonzero(sketch)[:7]
 X = np.concatenate([P[:, f, :] for f in fps])
 k, d = len(fps), 3
-means0 = np.array([P[:, f, :].mean(0) for f in fps])
-covs0 = np.array([np.eye(3) * 0.05 for _ in fps])
+# Started off the FP means, with broad overlapping clusters, so EM has work.
+shift = np.array([0.4, -0.3, 0.2])
+means0 = np.array([P[:, f, :].mean(0) + (1 if i % 2 else -1) * shift for i, f in enumerate(fps)])
+covs0 = np.array([np.eye(3) * 0.5 for _ in fps])
 w0 = np.full(k, 1.0 / k)
 text = f"{len(X)} {d} {k}\n" + "\n".join(" ".join(map(repr, r)) for r in X) + "\n"
 text += " ".join(map(repr, w0)) + "\n" + " ".join(map(repr, means0.ravel())) + "\n"
