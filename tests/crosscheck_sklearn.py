@@ -37,7 +37,9 @@ def load_fps(folder):
 
 
 def run(mode, text):
-    out = subprocess.run([tool, mode], input=text, capture_output=True, text=True, check=True)
+    out = subprocess.run([tool, mode], input=text, capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.exit(f"{tool} {mode} failed ({out.returncode}):\n{out.stderr}")
     return [np.array(l.split(), float) for l in out.stdout.strip().splitlines()]
 
 

@@ -58,8 +58,9 @@ int main(int argc, char **argv)
     }
     sf_gmm g;
     sf_gmm_alloc(&g, k, d, NULL);
-    memcpy(g.weights, read_doubles(k), sizeof(double) * k);
-    double *mu = read_doubles((size_t)k * d), *cv = read_doubles((size_t)k * d * d);
+    double *w = read_doubles(k), *mu = read_doubles((size_t)k * d),
+           *cv = read_doubles((size_t)k * d * d);
+    memcpy(g.weights, w, sizeof(double) * k);
     memcpy(g.means, mu, sizeof(double) * k * d);
     memcpy(g.covs, cv, sizeof(double) * k * d * d);
     double ll;
@@ -80,7 +81,7 @@ int main(int argc, char **argv)
     for (int i = 0; i < k * d * d; i++)
         printf("%.17g ", g.covs[i]);
     printf("\n");
-    free(mu), free(cv), free(X);
+    free(w), free(mu), free(cv), free(X);
     sf_gmm_free(&g);
     return 0;
 }

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Install the Debian packages sketchface builds, runs and tests with.
+# Idempotent: only missing packages are installed (apt-get, as root or via sudo).
+set -euo pipefail
+
+packages=(
+  build-essential pkg-config meson ninja-build
+  libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
+  libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
+  libcmocka-dev python3 python3-numpy python3-sklearn
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+[ ${#missing[@]} -eq 0 ] && exit 0
+
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo="sudo"
+echo "installing: ${missing[*]}"
+$sudo apt-get update -q
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
