@@ -121,8 +121,9 @@ int main(int argc, char **argv)
         return 2;
     }
     static const int default_configs[][2] = {
-        {1, 5}, {1, 10}, {1, 15}, {1, 20}, {1, 25}, {1, 29},
-        {2, 5}, {2, 10}, {2, 20}, {2, 29}, {3, 5}, {3, 10}, {3, 20}};
+        {1, 5}, {1, 10}, {1, 15}, {1, 20}, {1, 21}, {1, 22}, {1, 23},
+        {1, 24}, {1, 25}, {1, 29}, {2, 10}, {2, 20}, {2, 22}, {2, 29},
+        {3, 10}, {3, 20}, {3, 22}};
     int n_cfg = argc > 2 ? argc - 2 : (int)(sizeof default_configs / sizeof *default_configs);
     int (*cfg)[2] = malloc(sizeof *cfg * n_cfg);
     for (int i = 0; i < n_cfg; i++) {

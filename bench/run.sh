@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Benchmarks: every figure in README.md comes from this script.
+#   bench/run.sh [BUILD_DIR]    (default: build-bench, a release build)
+# Bounded: a few training runs per character and the leave-one-out study.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build-bench}
+[ -d "$build" ] || meson setup "$build" --buildtype=release >/dev/null
+meson compile -C "$build" >/dev/null
+
+runs=5
+echo "## Training (median of $runs runs; machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ //'))"
+echo
+echo "| character | load + train (wall) | train only | model file |"
+echo "|---|---|---|---|"
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+for dir in characters/*/; do
+  name=$(basename "$dir")
+  walls=() trains=()
+  for _ in $(seq $runs); do
+    t0=$(date +%s.%N)
+    "$build/server/sketchface-train" -q "$dir" -o "$tmp/$name.skm"
+    t1=$(date +%s.%N)
+    walls+=("$(awk -v a="$t0" -v b="$t1" 'BEGIN {print b - a}')")
+    trains+=("$("$build/server/sketchface-train" --summary "$tmp/$name.skm" | awk '/training time/ {print $3}')")
+  done
+  median() { printf '%s\n' "$@" | sort -g | sed -n "$(( ($# + 1) / 2 ))p"; }
+  bytes=$(stat -c %s "$tmp/$name.skm")
+  printf '| %s | %.2f s | %.2f s | %.2f MB |\n' "$name" "$(median "${walls[@]}")" \
+    "$(median "${trains[@]}")" "$(awk -v b="$bytes" 'BEGIN {print b / 1e6}')"
+done
+echo
+echo "## Leave-one-out: K and q of the FP pose model"
+echo
+for dir in characters/*/; do
+  "$build/bench/sketchface-loo" "$dir"
+  echo
+done
