@@ -13,6 +13,7 @@
 #include <string.h>
 
 #include "character.h"
+#include "completion.h"
 #include "linalg.h"
 #include "model.h"
 
@@ -155,6 +156,10 @@ int main(int argc, char **argv)
     sf_train_opts o;
     sf_train_opts_default(&o);
     o.emission_max_iter = 0;
+    sf_fp_obs *fobs = calloc(c.n_features, sizeof *fobs);
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    sf_completion_opts keep = {.keep_observed = 1};
     int worst_cfg_comp = 0;
     for (int p = 0; p < c.n_poses; p++) {
         sf_character sub;
@@ -164,6 +169,10 @@ int main(int argc, char **argv)
             return 1;
         }
         const double *truth = c.poses + V3 * p, *target = all_fps + (size_t)p * F3;
+        for (int f = 0; f < c.n_features; f++) {
+            fobs[f].kind = c.features[f].sketchable ? SF_OBS_FULL : SF_OBS_NONE;
+            memcpy(fobs[f].value, target + 3 * f, sizeof fobs[f].value);
+        }
         for (int i = 0; i < n_cfg; i++) {
             sf_mppca_opts mo = {.k = cfg[i][0], .q = cfg[i][1], .max_iter = o.max_iter,
                                 .tol = o.tol, .var_floor = o.fp_var_floor, .seed = o.seed};
@@ -175,8 +184,7 @@ int main(int argc, char **argv)
                         err.message);
                 return 1;
             }
-            memcpy(t, target, sizeof *t * F3);
-            if (sf_mppca_complete(&fp, t, obs, &comp, &err) != SF_OK ||
+            if (sf_complete_pose(&fp, fobs, &front, &keep, t, &comp, &err) != SF_OK ||
                 sf_model_fps_to_mesh(&m, t, mesh, &err) != SF_OK) {
                 fprintf(stderr, "sketchface-loo: %s\n", err.message);
                 return 1;
@@ -207,7 +215,7 @@ int main(int argc, char **argv)
     printf("| least squares over pose deltas | %.4f | %.3f |\n", lsq.sum / lsq.n, lsq.max);
     printf("\ntraining poses from all FPs (every fold): mean %.2e, max %.2e cm\n",
            train.sum / train.n, train.max);
-    free(cfg), free(acc), free(t), free(mesh), free(obs), free(all_fps);
+    free(cfg), free(acc), free(t), free(mesh), free(obs), free(fobs), free(all_fps);
     sf_character_free(&c);
     return 0;
 }

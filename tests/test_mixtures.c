@@ -10,12 +10,14 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "completion.h"
 #include "gmm.h"
 #include "kmeans.h"
 #include "linalg.h"
 #include "mppca.h"
 #include "ppca.h"
 #include "test_util.h"
+#include "view.h"
 
 #define PI 3.14159265358979323846
 
@@ -309,9 +311,9 @@ static void test_ppca_floor_sets_rank(void **state)
 static void test_mppca_em_monotone_and_complete(void **state)
 {
     (void)state;
-    /* Two clusters, each on its own 2-D subspace of R^8. */
-    int per = 150, d = 8, q = 2, n = 2 * per;
-    double b1[16], b2[16], m1[8], m2[8];
+    /* Two clusters, each on its own 2-D subspace of R^9 (three "FPs"). */
+    int per = 150, d = 9, q = 2, n = 2 * per;
+    double b1[18], b2[18], m1[9], m2[9];
     double *A = subspace_data(per, d, q, 0.05, 1, b1, m1);
     double *B = subspace_data(per, d, q, 0.05, 2, b2, m2);
     double *X = malloc(sizeof *X * (size_t)n * d);
@@ -331,22 +333,34 @@ static void test_mppca_em_monotone_and_complete(void **state)
     double resp[2];
     sf_mppca_responsibilities(&m, X, resp);
     assert_float_equal(resp[0] + resp[1], 1.0, 1e-12);
-    /* Complete a sample of the second cluster from half its coordinates: the
-     * right component is chosen and the rest is close (noise-level). */
+    /* Complete a sample of the second cluster from FP 0 in full and FP 1 in
+     * the front view: the right component is chosen, FP 1's depth and FP 2
+     * come back close (noise level), the observed as given. */
     const double *x = X + (size_t)(per + 7) * d;
-    double tt[8];
-    unsigned char obs[8] = {1, 1, 1, 1, 1, 0, 0, 0};
-    memcpy(tt, x, sizeof tt);
-    for (int j = 5; j < 8; j++)
-        tt[j] = 0.0;
+    sf_fp_obs obs[3] = {{.kind = SF_OBS_FULL, .value = {x[0], x[1], x[2]}},
+                        {.kind = SF_OBS_VIEW, .value = {x[3], x[4]}},
+                        {.kind = SF_OBS_NONE}};
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    sf_completion_opts co = {.keep_observed = 1};
+    double tt[9];
     int comp;
-    assert_int_equal(sf_mppca_complete(&m, tt, obs, &comp, NULL), SF_OK);
+    assert_int_equal(sf_complete_pose(&m, obs, &front, &co, tt, &comp, NULL), SF_OK);
     sf_mppca_responsibilities(&m, x, resp);
     assert_true(resp[comp] > 0.99);
     for (int j = 0; j < 5; j++)
-        assert_float_equal(tt[j], x[j], 0.0); /* observed come back as given */
-    for (int j = 5; j < 8; j++)
+        assert_float_equal(tt[j], x[j], 1e-12);
+    for (int j = 5; j < 9; j++)
         assert_true(fabs(tt[j] - x[j]) < 0.3);
+    /* Without keep_observed the observed come back as the posterior mean:
+     * close to, not equal to, what was given. */
+    co.keep_observed = 0;
+    assert_int_equal(sf_complete_pose(&m, obs, &front, &co, tt, &comp, NULL), SF_OK);
+    assert_true(fabs(tt[0] - x[0]) < 0.3);
+    /* Non-finite observations are refused. */
+    obs[0].value[1] = NAN;
+    sf_error err;
+    assert_int_equal(sf_complete_pose(&m, obs, &front, &co, tt, &comp, &err), SF_ERR_INVALID);
     /* More components than samples is refused. */
     sf_mppca big;
     sf_mppca_alloc(&big, 5, d, q, NULL);

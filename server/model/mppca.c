@@ -5,9 +5,6 @@
 #include <string.h>
 
 #include "kmeans.h"
-#include "linalg.h"
-
-#define LOG_2PI 1.8378770664093453
 
 sf_code sf_mppca_alloc(sf_mppca *m, int k, int d, int q, sf_error *err)
 {
@@ -151,89 +148,4 @@ sf_code sf_mppca_fit(sf_mppca *m, const double *X, int n,
 done:
     free(resp), free(w), free(centres), free(labels);
     return rc;
-}
-
-/* Through the latent: with Wo the observed rows of W,
- * Mo = WoᵀWo + σ²I, x̂ = Mo⁻¹ Woᵀ (to − µo), tu = µu + Wu x̂, and
- * log N(to; µo, WoWoᵀ + σ²I) by Woodbury, all O(dq²). */
-static double complete_one(const sf_ppca *p, const double *t,
-                           const unsigned char *observed, double *out,
-                           double *work)
-{
-    int d = p->d, q = p->q, n_obs = 0;
-    double *L = work, *u = L + (size_t)q * q, *v = u + q;
-    memset(L, 0, sizeof *L * (size_t)q * q);
-    memset(u, 0, sizeof *u * q);
-    double yy = 0.0;
-    for (int j = 0; j < d; j++) {
-        if (!observed[j])
-            continue;
-        n_obs++;
-        const double *wj = p->W + (size_t)j * q;
-        double y = t[j] - p->mean[j];
-        yy += y * y;
-        for (int a = 0; a < q; a++) {
-            u[a] += wj[a] * y;
-            for (int b = 0; b <= a; b++)
-                L[a * q + b] += wj[a] * wj[b];
-        }
-    }
-    for (int a = 0; a < q; a++) {
-        L[a * q + a] += p->sigma2;
-        for (int b = 0; b < a; b++)
-            L[b * q + a] = L[a * q + b];
-    }
-    if (la_cholesky(q, L) != 0)
-        return -INFINITY;
-    memcpy(v, u, sizeof *v * q);
-    la_cholesky_forward(q, L, v);
-    double umu = 0.0;
-    for (int a = 0; a < q; a++)
-        umu += v[a] * v[a];
-    la_cholesky_solve(q, L, 1, u); /* u = x̂ */
-    for (int j = 0; j < d; j++) {
-        if (observed[j]) {
-            out[j] = t[j];
-            continue;
-        }
-        double s = p->mean[j];
-        for (int a = 0; a < q; a++)
-            s += p->W[(size_t)j * q + a] * u[a];
-        out[j] = s;
-    }
-    double logdet = (n_obs - q) * log(p->sigma2) + la_cholesky_logdet(q, L);
-    return -0.5 * (n_obs * LOG_2PI + logdet + (yy - umu) / p->sigma2);
-}
-
-sf_code sf_mppca_complete(const sf_mppca *m, double *t,
-                          const unsigned char *observed, int *component,
-                          sf_error *err)
-{
-    int d = m->d, q = m->q;
-    double *work = malloc(sizeof *work * ((size_t)q * q + 2 * (size_t)q + 2 * (size_t)d));
-    if (!work)
-        return sf_fail(err, SF_ERR_NOMEM, "MPPCA: out of memory");
-    double *cand = work + (size_t)q * q + 2 * (size_t)q, *best = cand + d;
-    double best_lp = -INFINITY;
-    int best_c = -1;
-    for (int c = 0; c < m->k; c++) {
-        if (!(m->weights[c] > 0.0))
-            continue;
-        double lp = log(m->weights[c]) +
-                    complete_one(&m->comp[c], t, observed, cand, work);
-        if (!(lp > -INFINITY))
-            continue; /* singular for this observation pattern */
-        if (lp > best_lp || best_c < 0) {
-            best_lp = lp;
-            best_c = c;
-            memcpy(best, cand, sizeof *best * d);
-        }
-    }
-    if (best_c >= 0)
-        memcpy(t, best, sizeof *t * d);
-    free(work);
-    if (component)
-        *component = best_c;
-    return best_c >= 0 ? SF_OK
-                       : sf_fail(err, SF_ERR_NUMERIC, "MPPCA: no usable component");
 }

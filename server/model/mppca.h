@@ -40,13 +40,4 @@ sf_code sf_mppca_fit(sf_mppca *m, const double *X, int n,
 double sf_mppca_responsibilities(const sf_mppca *m, const double *t,
                                  double *resp);
 
-/* Complete a partially observed vector (paper eq. 6-7): observed[j] says
- * whether t[j] is known. For each component the conditional Gaussian of the
- * unknown coordinates given the known is formed; the component with the
- * largest πk p(t_obs | k) is chosen and its conditional mean fills t's
- * unknown entries. Known entries are left as given. *component may be NULL. */
-sf_code sf_mppca_complete(const sf_mppca *m, double *t,
-                          const unsigned char *observed, int *component,
-                          sf_error *err);
-
 #endif

@@ -1,0 +1,28 @@
+/* Orthographic views. A view is given by its right and up unit vectors in
+ * model coordinates; a stroke point (u, v) is the model point u·right +
+ * v·up + depth·toward, toward = right × up pointing at the viewer, with the
+ * depth unknown. */
+#ifndef SF_VIEW_H
+#define SF_VIEW_H
+
+#include "sf_error.h"
+
+typedef struct sf_view {
+    double right[3], up[3], toward[3];
+} sf_view;
+
+/* "front" (XY plane, depth z), "left"/"right" (camera on the subject's
+ * left/right), "top" (camera above, face toward the bottom of the view). */
+sf_code sf_view_named(const char *name, sf_view *view, sf_error *err);
+
+/* From explicit axes: each must be unit length and the two orthogonal
+ * (within 1e-4), else SF_ERR_INVALID. */
+sf_code sf_view_from_axes(const double right[3], const double up[3],
+                          sf_view *view, sf_error *err);
+
+/* (u, v) of a model point, and the model point of (u, v) at a depth. */
+void sf_view_project(const sf_view *view, const double p[3], double uv[2]);
+void sf_view_unproject(const sf_view *view, const double uv[2], double depth,
+                       double p[3]);
+
+#endif
