@@ -8,96 +8,132 @@
 
 #define LOG_2PI 1.8378770664093453
 
-/* The observation y = A t + noise, as rows: each row of A combines the three
- * coordinates of one FP with weights a (a unit vector). */
-typedef struct obs_rows {
-    int n;
-    int *fp;        /* FP of each row */
-    double *a;      /* n×3 */
-    double *y;      /* n */
-    double *noise;  /* n, extra variance */
-} obs_rows;
+sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err)
+{
+    memset(info, 0, sizeof *info);
+    info->q = q;
+    info->P = calloc((size_t)q * q + q, sizeof *info->P);
+    if (!info->P)
+        return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
+    info->b = info->P + (size_t)q * q;
+    return SF_OK;
+}
 
-static int build_rows(const sf_fp_obs *obs, int n_fp, const sf_view *view,
-                      obs_rows *r)
+void sf_obs_info_clear(sf_obs_info *info)
+{
+    memset(info->P, 0, sizeof *info->P * ((size_t)info->q * info->q + info->q));
+    info->rr = info->logdet = 0.0;
+    info->rows = 0;
+}
+
+void sf_obs_info_free(sf_obs_info *info)
+{
+    free(info->P);
+    memset(info, 0, sizeof *info);
+}
+
+/* One observed row: y = aᵀ t_fp + noise, a a unit vector. */
+static void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a,
+                    double y, double noise)
+{
+    int q = p->q;
+    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
+    double bbuf[64];
+    double *b = q <= 64 ? bbuf : malloc(sizeof *b * q);
+    if (!b)
+        return;
+    for (int c = 0; c < q; c++)
+        b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
+    double v = p->sigma2 + noise, r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]);
+    for (int i = 0; i < q; i++) {
+        double bi = b[i] / v;
+        info->b[i] += bi * r;
+        for (int j = 0; j <= i; j++)
+            info->P[i * q + j] += bi * b[j];
+    }
+    info->rr += r * r / v;
+    info->logdet += log(v);
+    info->rows++;
+    if (b != bbuf)
+        free(b);
+}
+
+void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
+                        const sf_fp_obs *o, const sf_view *view)
 {
     static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
-    int n = 0;
-    for (int i = 0; i < n_fp; i++)
-        n += obs[i].kind == SF_OBS_FULL ? 3 : obs[i].kind == SF_OBS_VIEW ? 2 : 0;
-    r->n = n;
-    r->fp = malloc(sizeof *r->fp * (n + 1));
-    r->a = malloc(sizeof *r->a * 3 * (n + 1));
-    r->y = malloc(sizeof *r->y * (n + 1));
-    r->noise = malloc(sizeof *r->noise * (n + 1));
-    if (!r->fp || !r->a || !r->y || !r->noise)
-        return 0;
-    int k = 0;
-    for (int i = 0; i < n_fp; i++) {
-        int rows = obs[i].kind == SF_OBS_FULL ? 3 : obs[i].kind == SF_OBS_VIEW ? 2 : 0;
-        for (int j = 0; j < rows; j++, k++) {
-            const double *a = obs[i].kind == SF_OBS_FULL ? axes[j]
-                              : j == 0 ? view->right : view->up;
-            r->fp[k] = i;
-            memcpy(r->a + 3 * k, a, sizeof(double) * 3);
-            r->y[k] = obs[i].value[j];
-            r->noise[k] = obs[i].noise;
+    if (o->kind == SF_OBS_FULL)
+        for (int j = 0; j < 3; j++)
+            add_row(info, p, fp, axes[j], o->value[j], o->noise);
+    else if (o->kind == SF_OBS_VIEW && o->noise_tangent > 0.0) {
+        /* Rows across and along the stroke, in model coordinates. */
+        double t[2] = {o->tangent[0], o->tangent[1]}, n[2] = {-t[1], t[0]}, at[3], an[3];
+        for (int j = 0; j < 3; j++) {
+            at[j] = t[0] * view->right[j] + t[1] * view->up[j];
+            an[j] = n[0] * view->right[j] + n[1] * view->up[j];
         }
+        add_row(info, p, fp, an, n[0] * o->value[0] + n[1] * o->value[1], o->noise);
+        add_row(info, p, fp, at, t[0] * o->value[0] + t[1] * o->value[1], o->noise_tangent);
+    } else if (o->kind == SF_OBS_VIEW) {
+        add_row(info, p, fp, view->right, o->value[0], o->noise);
+        add_row(info, p, fp, view->up, o->value[1], o->noise);
     }
-    return 1;
 }
 
-static void free_rows(obs_rows *r)
+void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
 {
-    free(r->fp), free(r->a), free(r->y), free(r->noise);
+    size_t n = (size_t)dst->q * dst->q + dst->q;
+    for (size_t i = 0; i < n; i++)
+        dst->P[i] += src->P[i];
+    dst->rr += src->rr;
+    dst->logdet += src->logdet;
+    dst->rows += src->rows;
 }
 
-/* For one PPCA component: latent posterior mean x (q) given the rows, and
- * log N(y; Aµ, A(WWᵀ + σ²I)Aᵀ + diag(noise)), both through the q×q
- * precision I + BᵀDB with B = AW and D = diag(1/(σ² + noise)). */
-static double condition(const sf_ppca *p, const obs_rows *r, double *x,
-                        double *work)
+int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
+                      double *log_lik, double *work)
 {
-    int q = p->q, n = r->n;
-    double *B = work, *P = B + (size_t)n * q, *res = P + (size_t)q * q, *v = res + n;
-    double quad = 0.0, logdet_d = 0.0;
-    for (int k = 0; k < n; k++) {
-        const double *a = r->a + 3 * k;
-        const double *w = p->W + (size_t)3 * r->fp[k] * q;
-        for (int c = 0; c < q; c++)
-            B[(size_t)k * q + c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
-        const double *mu = p->mean + 3 * r->fp[k];
-        res[k] = r->y[k] - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]);
-        double var = p->sigma2 + r->noise[k];
-        logdet_d += log(var);
-        quad += res[k] * res[k] / var;
-    }
-    /* P = I + BᵀDB, x = BᵀD res. */
-    memset(P, 0, sizeof *P * (size_t)q * q);
-    memset(x, 0, sizeof *x * q);
-    for (int k = 0; k < n; k++) {
-        double dk = 1.0 / (p->sigma2 + r->noise[k]);
-        const double *b = B + (size_t)k * q;
-        for (int a = 0; a < q; a++) {
-            x[a] += b[a] * dk * res[k];
-            for (int c = 0; c <= a; c++)
-                P[a * q + c] += b[a] * dk * b[c];
+    int q = info->q;
+    double *L = work, *v = work + (size_t)q * q;
+    /* Precision of the latent given the rows: I + Σ b bᵀ / v. */
+    for (int i = 0; i < q; i++)
+        for (int j = 0; j <= i; j++) {
+            double s = info->P[i * q + j] + (i == j ? 1.0 : 0.0);
+            L[i * q + j] = L[j * q + i] = s;
         }
-    }
-    for (int a = 0; a < q; a++) {
-        P[a * q + a] += 1.0;
-        for (int c = 0; c < a; c++)
-            P[c * q + a] = P[a * q + c];
-    }
-    if (la_cholesky(q, P) != 0)
-        return -INFINITY;
-    memcpy(v, x, sizeof *v * q);
-    la_cholesky_forward(q, P, v);
+    if (la_cholesky(q, L) != 0)
+        return -1;
+    memcpy(v, info->b, sizeof *v * q);
+    la_cholesky_forward(q, L, v);
     double explained = 0.0;
-    for (int a = 0; a < q; a++)
-        explained += v[a] * v[a];
-    la_cholesky_solve(q, P, 1, x);
-    return -0.5 * (n * LOG_2PI + logdet_d + la_cholesky_logdet(q, P) + quad - explained);
+    for (int i = 0; i < q; i++)
+        explained += v[i] * v[i];
+    double m = info->rr - explained; /* Woodbury: rᵀ(BBᵀ + D⁻¹)⁻¹r */
+    if (maha)
+        *maha = m;
+    if (log_lik)
+        *log_lik = -0.5 * (info->rows * LOG_2PI + info->logdet +
+                           la_cholesky_logdet(q, L) + m);
+    if (x) {
+        memcpy(x, info->b, sizeof *x * q);
+        la_cholesky_solve(q, L, 1, x);
+    }
+    return 0;
+}
+
+static sf_code check_obs(const sf_fp_obs *obs, int n_fp, sf_error *err)
+{
+    for (int i = 0; i < n_fp; i++) {
+        int dims = obs[i].kind == SF_OBS_FULL ? 3 : obs[i].kind == SF_OBS_VIEW ? 2 : 0;
+        for (int j = 0; j < dims; j++)
+            if (!isfinite(obs[i].value[j]))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "feature point %d: coordinate is not a finite number", i);
+        if (!(obs[i].noise >= 0.0) || !isfinite(obs[i].noise) ||
+            !(obs[i].noise_tangent >= 0.0) || !isfinite(obs[i].noise_tangent))
+            return sf_fail(err, SF_ERR_INVALID, "feature point %d: bad noise variance", i);
+    }
+    return SF_OK;
 }
 
 sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
@@ -105,45 +141,45 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
                          double *fps, int *component, sf_error *err)
 {
     int d = m->d, q = m->q, n_fp = d / 3;
-    for (int i = 0; i < n_fp; i++) {
-        int dims = obs[i].kind == SF_OBS_FULL ? 3 : obs[i].kind == SF_OBS_VIEW ? 2 : 0;
-        for (int j = 0; j < dims; j++)
-            if (!isfinite(obs[i].value[j]))
-                return sf_fail(err, SF_ERR_INVALID, "feature point %d: coordinate is not a finite number", i);
-        if (!(obs[i].noise >= 0.0) || !isfinite(obs[i].noise))
-            return sf_fail(err, SF_ERR_INVALID, "feature point %d: bad noise variance", i);
-    }
-    obs_rows r = {0};
-    if (!build_rows(obs, n_fp, view, &r)) {
-        free_rows(&r);
-        return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
-    }
-    double *work = malloc(sizeof *work * ((size_t)r.n * q + (size_t)q * q + r.n + 3 * (size_t)q + 1));
+    sf_code rc = check_obs(obs, n_fp, err);
+    if (rc != SF_OK)
+        return rc;
+    sf_obs_info info;
+    if ((rc = sf_obs_info_init(&info, q, err)) != SF_OK)
+        return rc;
+    double *work = malloc(sizeof *work * ((size_t)q * q + 3 * (size_t)q));
     if (!work) {
-        free_rows(&r);
+        sf_obs_info_free(&info);
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
     }
-    double *x = work + (size_t)r.n * q + (size_t)q * q + r.n + q, *best_x = x + q;
+    double *x = work + (size_t)q * q + q, *best_x = x + q;
     int best = -1;
     double best_lp = -INFINITY;
     for (int c = 0; c < m->k; c++) {
         if (!(m->weights[c] > 0.0))
             continue;
-        double lp = log(m->weights[c]) + condition(&m->comp[c], &r, x, work);
-        if (lp > best_lp || (best < 0 && lp > -INFINITY)) {
+        sf_obs_info_clear(&info);
+        for (int i = 0; i < n_fp; i++)
+            sf_obs_info_add_fp(&info, &m->comp[c], i, &obs[i], view);
+        double ll;
+        if (sf_obs_info_solve(&info, x, NULL, &ll, work) != 0)
+            continue;
+        double lp = log(m->weights[c]) + ll;
+        if (best < 0 || lp > best_lp) {
             best_lp = lp;
             best = c;
             memcpy(best_x, x, sizeof *x * q);
         }
     }
+    sf_obs_info_free(&info);
     if (best < 0) {
         free(work);
-        free_rows(&r);
         return sf_fail(err, SF_ERR_NUMERIC, "completion: no mixture component fits");
     }
     const sf_ppca *p = &m->comp[best];
     memcpy(fps, p->mean, sizeof *fps * d);
     la_gemv(0, d, q, 1.0, p->W, q, best_x, 1.0, fps);
+    free(work);
     if (opts->keep_observed)
         for (int i = 0; i < n_fp; i++) {
             double *t = fps + 3 * i;
@@ -158,7 +194,5 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
         }
     if (component)
         *component = best;
-    free(work);
-    free_rows(&r);
     return SF_OK;
 }

@@ -19,6 +19,11 @@ typedef struct sf_fp_obs {
     sf_obs_kind kind;
     double value[3];
     double noise; /* variance (cm²) of each observed coordinate; 0: exact */
+    /* SF_OBS_VIEW on a stroke: a unit tangent (u, v) and a larger variance
+     * along it - a sketched FP is sure across the stroke, less so along it.
+     * noise_tangent 0: isotropic. */
+    double tangent[2];
+    double noise_tangent;
 } sf_fp_obs;
 
 typedef struct sf_completion_opts {
@@ -34,5 +39,30 @@ typedef struct sf_completion_opts {
 sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
                          const sf_view *view, const sf_completion_opts *opts,
                          double *fps, int *component, sf_error *err);
+
+/* Observations of FPs under one PPCA component in information form: with
+ * b = Wᵀa per observed row a, v = σ² + noise and r = y − aᵀµ,
+ * P = Σ b bᵀ/v, b = Σ b r/v, rr = Σ r²/v. Sums over disjoint sets of rows
+ * add, so candidate labellings of several strokes are scored cheaply. */
+typedef struct sf_obs_info {
+    int q;
+    double *P;    /* q×q (lower triangle accumulated) */
+    double *b;    /* q */
+    double rr, logdet;
+    int rows;
+} sf_obs_info;
+
+sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err);
+void sf_obs_info_clear(sf_obs_info *info);
+void sf_obs_info_free(sf_obs_info *info);
+void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
+                        const sf_fp_obs *o, const sf_view *view);
+void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src);
+
+/* Latent posterior mean x (q, may be NULL), Mahalanobis² of the rows under
+ * the component's marginal and its log-likelihood (either may be NULL).
+ * work: q² + q doubles. Returns 0, or -1 if the precision is singular. */
+int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
+                      double *log_lik, double *work);
 
 #endif

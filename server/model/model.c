@@ -1,5 +1,6 @@
 #include "model.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -148,6 +149,34 @@ sf_code sf_model_fps_to_mesh(const sf_model *m, const double *fps,
                              double *vertices, sf_error *err)
 {
     return sf_dual_ppca_map(&m->dual, fps, vertices, NULL, err);
+}
+
+void sf_model_feature_normals(const sf_model *m, double *normals)
+{
+    const sf_character *c = &m->character;
+    memset(normals, 0, sizeof *normals * 3 * c->n_features);
+    for (int f = 0; f < c->n_faces; f++) {
+        int a = c->face_start[f], b = c->face_start[f + 1];
+        /* Newell's method: twice the polygon's area-weighted normal. */
+        double n[3] = {0, 0, 0};
+        for (int i = a; i < b; i++) {
+            const double *p = m->neutral + 3 * c->face_vertices[i];
+            const double *q = m->neutral + 3 * c->face_vertices[i + 1 < b ? i + 1 : a];
+            n[0] += (p[1] - q[1]) * (p[2] + q[2]);
+            n[1] += (p[2] - q[2]) * (p[0] + q[0]);
+            n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+        }
+        for (int i = a; i < b; i++)
+            for (int k = 0; k < c->n_features; k++)
+                if (c->features[k].vertex == c->face_vertices[i])
+                    for (int j = 0; j < 3; j++)
+                        normals[3 * k + j] += n[j];
+    }
+    for (int k = 0; k < c->n_features; k++) {
+        double *n = normals + 3 * k, len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+        for (int j = 0; j < 3 && len > 0; j++)
+            n[j] /= len;
+    }
 }
 
 void sf_model_free(sf_model *m)

@@ -1,0 +1,101 @@
+/* Stroke → feature points (paper §4.3, and a better default).
+ *
+ * SF_METHOD_PAPER is the paper taken literally: an HMM whose states are the
+ * sketchable FPs, emissions the responsibilities of the 32-cluster emission
+ * GMM projected onto the view, the initial distribution from the first point
+ * (one-hot on a boundary FP), transitions ρ ∝ exp(-½((γ-1)/σs)²) from path
+ * lengths γ within a feature group (σs = 0.3, γ = 1000 across groups), solved
+ * by Viterbi in log space; of several points on one FP the one with the
+ * highest emission is kept.
+ *
+ * SF_METHOD_DEFAULT treats a stroke as the new shape of one run of
+ * consecutive FPs along a feature: every run (group, first FP, last FP,
+ * direction) is a hypothesis; its FPs are placed on the stroke (resampled
+ * and smoothed) at the arc-length fractions they have along the mean feature
+ * in this view, scored by how plausible those positions are for the FPs
+ * (per-FP Gaussians of the training poses) and how well the stroke's length
+ * matches the run's. The best few per stroke then go into a joint search over
+ * all strokes of the request, scored by the FP pose model on all placed FPs
+ * together, with no FP claimed by two strokes except a shared end. */
+#ifndef SF_LABELING_H
+#define SF_LABELING_H
+
+#include "model.h"
+#include "sf_error.h"
+#include "view.h"
+
+typedef enum sf_method { SF_METHOD_DEFAULT = 0, SF_METHOD_PAPER = 1 } sf_method;
+
+#define SF_STROKE_MAX_POINTS 10000
+#define SF_STROKE_FAR_CM 3.0 /* a stroke this far from every FP is refused */
+
+/* A run of FPs along one group, in stroke order (a default-mode hypothesis). */
+typedef struct sf_run {
+    int group, first, length; /* first: offset into sf_labeler.run_states */
+} sf_run;
+
+/* View-independent state, built once per model. */
+typedef struct sf_labeler {
+    const sf_model *model;
+    int n_states;        /* = model->n_sketchable; state s is FP model->sketchable[s] */
+    int *state_of_fp;    /* n_features entries, -1 for non-sketchable FPs */
+    double *log_trans;   /* n_states² paper transitions, [from][to] */
+    double *fp_mean;     /* n_states×3: each FP's mean over the training poses */
+    double *fp_cov;      /* n_states×9: and its covariance */
+    double *fp_radius;   /* n_states: farthest training position from the mean */
+    int n_runs;
+    sf_run *runs;
+    int *run_states;
+} sf_labeler;
+
+sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err);
+void sf_labeler_free(sf_labeler *l);
+
+/* An FP that a stroke placed: its view-plane position. */
+typedef struct sf_placed_fp {
+    int feature;  /* index into the FP table */
+    double uv[2];
+    double weight; /* paper: emission of the chosen point; default: 1 */
+    double arc;    /* default: arc length of uv along the stroke's curve */
+} sf_placed_fp;
+
+typedef struct sf_stroke_labels {
+    int n_points;
+    int *point_feature; /* per stroke point: FP index it was labelled, or -1 */
+    int n_placed;
+    sf_placed_fp *placed;
+    int group;          /* default mode: the chosen feature group */
+    double score;       /* default mode: the chosen hypothesis' score (lower is better) */
+    int curve_n;        /* default mode: the resampled, smoothed stroke */
+    double *curve;      /* curve_n×2 */
+} sf_stroke_labels;
+
+/* The point of a stroke's curve nearest to uv among arc lengths [lo, hi]:
+ * its position, unit tangent and arc length. */
+void sf_stroke_curve_nearest(const sf_stroke_labels *s, const double uv[2],
+                             double lo, double hi, double out[2],
+                             double tangent[2], double *arc);
+
+/* Unit tangent of the curve at arc length `arc`. */
+void sf_stroke_curve_tangent(const sf_stroke_labels *s, double arc, double tangent[2]);
+
+typedef struct sf_stroke {
+    int n;            /* points */
+    const double *uv; /* n×2 view-plane coordinates */
+} sf_stroke;
+
+/* Label the strokes of one request (out: n_strokes entries). The paper
+ * labels each stroke on its own; the default decodes them jointly, so two
+ * strokes do not claim one feature and their FPs form a plausible face.
+ * Errors (naming the stroke): fewer than 2 or more than SF_STROKE_MAX_POINTS
+ * points, non-finite coordinates, zero length, far from every FP. */
+sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
+                         const sf_stroke *strokes, int n_strokes, sf_method method,
+                         sf_stroke_labels *out, sf_error *err);
+
+void sf_stroke_labels_free(sf_stroke_labels *s);
+
+const char *sf_method_name(sf_method m);
+sf_code sf_method_parse(const char *name, sf_method *m, sf_error *err);
+
+#endif

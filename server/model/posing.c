@@ -1,0 +1,181 @@
+#include "posing.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "completion.h"
+
+/* Default mode: variance (cm²) of a sketched FP across and along its stroke. */
+static double env_or(const char *name, double v) { const char *e = getenv(name); return e ? atof(e) : v; }
+static double sketch_noise(void) { return env_or("SF_NOISE", 0.0025); }
+static double sketch_noise_tangent(void) { return env_or("SF_NOISE_T", 0.04); }
+static int refine_iterations(void) { return (int)env_or("SF_REFINE", 3); }
+
+sf_code sf_poser_init(sf_poser *p, const sf_model *m, sf_error *err)
+{
+    p->model = m;
+    return sf_labeler_init(&p->labeler, m, err);
+}
+
+void sf_poser_free(sf_poser *p)
+{
+    sf_labeler_free(&p->labeler);
+}
+
+int sf_model_feature_index(const sf_model *m, const char *id)
+{
+    for (int f = 0; f < m->character.n_features; f++)
+        if (strcmp(m->character.features[f].id, id) == 0)
+            return f;
+    return -1;
+}
+
+void sf_pose_result_free(sf_pose_result *r)
+{
+    for (int s = 0; r->labels && s < r->n_strokes; s++)
+        sf_stroke_labels_free(&r->labels[s]);
+    free(r->labels);
+    free(r->fps);
+    free(r->vertices);
+    memset(r, 0, sizeof *r);
+}
+
+/* Merge what the strokes placed into per-FP observations. The paper keeps
+ * the highest-emission placement of an FP. The default averages them (a lip
+ * corner ends both lip strokes): an FP on one stroke is an observation sure
+ * across the stroke and loose along it; one where strokes meet is sure. */
+static void merge_placements(const sf_pose_request *req, const sf_pose_result *out,
+                             sf_fp_obs *obs, double *weight)
+{
+    for (int s = 0; s < out->n_strokes; s++)
+        for (int j = 0; j < out->labels[s].n_placed; j++) {
+            const sf_placed_fp *p = &out->labels[s].placed[j];
+            sf_fp_obs *o = &obs[p->feature];
+            if (req->method == SF_METHOD_PAPER) {
+                if (o->kind == SF_OBS_NONE || p->weight > weight[p->feature]) {
+                    o->kind = SF_OBS_VIEW;
+                    o->value[0] = p->uv[0];
+                    o->value[1] = p->uv[1];
+                    weight[p->feature] = p->weight;
+                }
+                continue;
+            }
+            double w = weight[p->feature];
+            o->kind = SF_OBS_VIEW;
+            o->value[0] = (o->value[0] * w + p->uv[0]) / (w + 1.0);
+            o->value[1] = (o->value[1] * w + p->uv[1]) / (w + 1.0);
+            weight[p->feature] = w + 1.0;
+            o->noise = sketch_noise();
+            if (w == 0.0) {
+                sf_stroke_curve_tangent(&out->labels[s], p->arc, o->tangent);
+                o->noise_tangent = sketch_noise_tangent();
+            } else {
+                o->noise_tangent = 0.0;
+            }
+        }
+}
+
+/* Slide every FP that lies on one stroke along it to where the model puts
+ * it: complete the pose from the current placements, move each FP to the
+ * curve point nearest its prediction (between its neighbours on the
+ * stroke), repeat. Fits the arc-length correspondence to the face. */
+static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
+                                 sf_pose_result *out, sf_fp_obs *obs,
+                                 const double *weight, sf_error *err)
+{
+    const sf_model *m = p->model;
+    sf_completion_opts co = {.keep_observed = 0};
+    for (int it = 0; it < refine_iterations(); it++) {
+        sf_code rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
+                                      &out->component, err);
+        if (rc != SF_OK)
+            return rc;
+        for (int s = 0; s < out->n_strokes; s++) {
+            sf_stroke_labels *l = &out->labels[s];
+            double len = 0.0;
+            for (int i = 0; i + 1 < l->curve_n; i++)
+                len += hypot(l->curve[2 * i + 2] - l->curve[2 * i], l->curve[2 * i + 3] - l->curve[2 * i + 1]);
+            for (int j = 0; j < l->n_placed; j++) {
+                sf_placed_fp *pf = &l->placed[j];
+                if (weight[pf->feature] != 1.0)
+                    continue; /* where strokes meet, stay put */
+                double lo = j > 0 ? 0.5 * (l->placed[j - 1].arc + pf->arc) : 0.0;
+                double hi = j + 1 < l->n_placed ? 0.5 * (pf->arc + l->placed[j + 1].arc) : len;
+                double pred[2];
+                sf_view_project(&req->view, out->fps + 3 * pf->feature, pred);
+                sf_fp_obs *o = &obs[pf->feature];
+                sf_stroke_curve_nearest(l, pred, lo, hi, pf->uv, o->tangent, &pf->arc);
+                o->value[0] = pf->uv[0];
+                o->value[1] = pf->uv[1];
+            }
+        }
+    }
+    return SF_OK;
+}
+
+sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
+                sf_pose_result *out, sf_error *err)
+{
+    const sf_model *m = p->model;
+    int nf = m->character.n_features;
+    memset(out, 0, sizeof *out);
+    if (req->n_strokes < 0 || req->n_strokes > SF_MAX_STROKES)
+        return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request", SF_MAX_STROKES);
+    if (req->n_strokes == 0 && req->n_fixed == 0)
+        return sf_fail(err, SF_ERR_INVALID, "request has neither strokes nor feature points");
+    for (int i = 0; i < req->n_fixed; i++) {
+        if (req->fixed[i].feature < 0 || req->fixed[i].feature >= nf)
+            return sf_fail(err, SF_ERR_INVALID, "feature point index %d out of range",
+                           req->fixed[i].feature);
+        for (int j = 0; j < 3; j++)
+            if (!isfinite(req->fixed[i].xyz[j]))
+                return sf_fail(err, SF_ERR_INVALID, "feature point %s: coordinate is not a finite number",
+                               m->character.features[req->fixed[i].feature].id);
+    }
+    sf_fp_obs *obs = calloc(nf, sizeof *obs);
+    double *weight = calloc(nf, sizeof *weight);
+    out->fps = malloc(sizeof *out->fps * 3 * nf);
+    out->labels = calloc(req->n_strokes + 1, sizeof *out->labels);
+    sf_code rc = SF_OK;
+    if (!obs || !weight || !out->fps || !out->labels) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+        goto done;
+    }
+    if (req->n_strokes > 0) {
+        rc = sf_label_strokes(&p->labeler, &req->view, req->strokes, req->n_strokes,
+                              req->method, out->labels, err);
+        if (rc != SF_OK)
+            goto done;
+        out->n_strokes = req->n_strokes;
+    }
+    merge_placements(req, out, obs, weight);
+    if (req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 &&
+        (rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
+        goto done;
+    for (int i = 0; i < req->n_fixed; i++) {
+        sf_fp_obs *o = &obs[req->fixed[i].feature];
+        o->kind = SF_OBS_FULL;
+        memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
+        o->noise = 0.0;
+    }
+    sf_completion_opts co = {.keep_observed = 1};
+    if (getenv("SF_KEEP") && req->method == SF_METHOD_DEFAULT)
+        co.keep_observed = atoi(getenv("SF_KEEP"));
+    if ((rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
+                               &out->component, err)) != SF_OK)
+        goto done;
+    if (req->want_mesh) {
+        out->vertices = malloc(sizeof *out->vertices * 3 * m->character.n_vertices);
+        if (!out->vertices)
+            rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+        else
+            rc = sf_model_fps_to_mesh(m, out->fps, out->vertices, err);
+    }
+done:
+    free(obs);
+    free(weight);
+    if (rc != SF_OK)
+        sf_pose_result_free(out);
+    return rc;
+}

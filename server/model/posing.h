@@ -1,0 +1,52 @@
+/* The online pipeline (paper §4.3-4.5): strokes and/or explicit FPs →
+ * labelled FPs → completed pose → mesh. */
+#ifndef SF_POSING_H
+#define SF_POSING_H
+
+#include "labeling.h"
+#include "model.h"
+#include "sf_error.h"
+#include "view.h"
+
+#define SF_MAX_STROKES 64
+
+typedef struct sf_fixed_fp {
+    int feature;      /* index into the FP table */
+    double xyz[3];
+} sf_fixed_fp;
+
+typedef struct sf_pose_request {
+    sf_view view;
+    sf_method method;
+    int n_strokes;
+    const sf_stroke *strokes;
+    int n_fixed;          /* explicit 3-D FPs; they win over strokes */
+    const sf_fixed_fp *fixed;
+    int want_mesh;        /* 0: FPs only */
+} sf_pose_request;
+
+typedef struct sf_pose_result {
+    double *fps;          /* 3·n_features, FP table order */
+    double *vertices;     /* 3·n_vertices (NULL unless want_mesh) */
+    int component;        /* FP pose model component used */
+    int n_strokes;
+    sf_stroke_labels *labels; /* per stroke */
+} sf_pose_result;
+
+/* Everything per model that posing needs beyond the model itself. */
+typedef struct sf_poser {
+    const sf_model *model;
+    sf_labeler labeler;
+} sf_poser;
+
+sf_code sf_poser_init(sf_poser *p, const sf_model *m, sf_error *err);
+void sf_poser_free(sf_poser *p);
+
+sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
+                sf_pose_result *out, sf_error *err);
+void sf_pose_result_free(sf_pose_result *r);
+
+/* FP index of an id such as "8.3", or -1. */
+int sf_model_feature_index(const sf_model *m, const char *id);
+
+#endif
