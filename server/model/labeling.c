@@ -4,14 +4,15 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-#include <stdio.h>
 
 #include "completion.h"
 
 #define SIGMA_S 0.3          /* paper: transition width in FP steps */
 #define GAMMA_ACROSS 1000.0  /* paper: "large" path length across groups */
-#define SPREAD_FLOOR (getenv("SF_SPREAD") ? atof(getenv("SF_SPREAD")) : 0.01)
+#define SPREAD_FLOOR 0.01    /* cm²: per-FP Gaussians are at least this wide */
 #define STROKE_NOISE 0.01    /* cm²: sketched position noise in re-ranking */
+#define MAX_RUN 256          /* FPs in one sketchable group (checked at init) */
+#define HIDDEN_COS -0.2      /* FP normal·view direction below this: facing away */
 #define LOG_2PI 1.8378770664093453
 
 const char *sf_method_name(sf_method m)
@@ -37,6 +38,7 @@ void sf_labeler_free(sf_labeler *l)
     free(l->fp_mean);
     free(l->fp_cov);
     free(l->fp_radius);
+    free(l->fp_normal);
     free(l->runs);
     free(l->run_states);
     memset(l, 0, sizeof *l);
@@ -127,12 +129,27 @@ sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
     l->fp_mean = calloc((size_t)n * 3, sizeof *l->fp_mean);
     l->fp_cov = calloc((size_t)n * 9, sizeof *l->fp_cov);
     l->fp_radius = calloc(n, sizeof *l->fp_radius);
-    if (!l->state_of_fp || !l->log_trans || !l->fp_mean || !l->fp_cov || !l->fp_radius) {
+    l->fp_normal = malloc(sizeof *l->fp_normal * 3 * (n + 1));
+    double *normals = malloc(sizeof *normals * 3 * c->n_features);
+    if (!l->state_of_fp || !l->log_trans || !l->fp_mean || !l->fp_cov || !l->fp_radius ||
+        !l->fp_normal || !normals) {
+        free(normals);
         sf_labeler_free(l);
         return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
     }
+    for (int g = 0; g < c->n_groups; g++)
+        if (c->groups[g].sketchable && c->groups[g].count > MAX_RUN) {
+            free(normals);
+            sf_labeler_free(l);
+            return sf_fail(err, SF_ERR_INVALID, "group '%s' has %d FPs; at most %d can be sketched",
+                           c->groups[g].name, c->groups[g].count, MAX_RUN);
+        }
     for (int f = 0; f < c->n_features; f++)
         l->state_of_fp[f] = -1;
+    sf_model_feature_normals(m, normals);
+    for (int s = 0; s < n; s++)
+        memcpy(l->fp_normal + 3 * s, normals + 3 * m->sketchable[s], sizeof(double) * 3);
+    free(normals);
     for (int s = 0; s < n; s++) {
         int f = m->sketchable[s];
         l->state_of_fp[f] = s;
@@ -327,7 +344,7 @@ typedef struct prepared {
 } prepared;
 
 #define RESAMPLE_CM 0.25
-#define CANDIDATES (getenv("SF_CANDS") ? atoi(getenv("SF_CANDS")) : 6)
+#define CANDIDATES 20      /* hypotheses per stroke kept for the joint search */
 #define W_INDEP 0.5       /* weight of the per-FP term in the joint objective */
 #define CONFLICT 1000.0   /* two strokes claiming one FP (other than shared ends) */
 
@@ -439,7 +456,7 @@ typedef struct candidate {
 
 typedef struct stroke_cands {
     int n;
-    candidate c[32];
+    candidate c[CANDIDATES];
 } stroke_cands;
 
 static void free_cands(stroke_cands *sc, int n_strokes, int k)
@@ -454,20 +471,35 @@ static void free_cands(stroke_cands *sc, int n_strokes, int k)
     free(sc);
 }
 
+/* A run with an FP whose surface faces away from the viewer: in a side
+ * view the far brow projects onto the near one, and only the near one can
+ * be drawn on. */
+static int run_hidden(const sf_labeler *l, const sf_run *r, const sf_view *view)
+{
+    for (int j = 0; j < r->length; j++) {
+        const double *n = l->fp_normal + 3 * l->run_states[r->first + j];
+        if (n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS)
+            return 1;
+    }
+    return 0;
+}
+
 /* Score every run on its own (per-FP plausibility + length) and keep the
- * best CANDIDATES for the joint search. */
+ * best CANDIDATES for the joint search; runs facing away only if nothing
+ * else fits. */
 static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
                                const prepared *p, const gauss2 *g, double *frac,
                                stroke_cands *out, sf_error *err)
 {
     const sf_model *m = l->model;
-    struct { int run; double indep, length; } top[32];
+    struct { int run; double indep, length; } top[CANDIDATES];
     int n_top = 0;
     double pt[2];
+    for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         double run_len = run_fractions(l, r, g, frac);
-        if (run_len <= 0.0)
+        if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, view)))
             continue;
         double d2 = 0.0;
         for (int j = 0; j < r->length; j++) {
@@ -493,16 +525,6 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
     if (n_top == 0)
         return sf_fail(err, SF_ERR_INVALID, "stroke matches no feature in this view");
     int k = m->fp_model.k;
-    if (getenv("SF_DEBUG_CANDS")) {
-        fprintf(stderr, "stroke len %.2f:\n", p->len);
-        for (int i = 0; i < n_top; i++) {
-            const sf_run *r = &l->runs[top[i].run];
-            fprintf(stderr, "   indep %.2f len %.2f:", top[i].indep, top[i].length);
-            for (int j = 0; j < r->length; j++)
-                fprintf(stderr, " %s", m->character.features[m->sketchable[l->run_states[r->first + j]]].name);
-            fprintf(stderr, "\n");
-        }
-    }
     for (int i = 0; i < n_top; i++) {
         candidate *c = &out->c[out->n++];
         const sf_run *r = &l->runs[top[i].run];
@@ -543,18 +565,17 @@ typedef struct beam_entry {
 } beam_entry;
 
 /* Order the training poses never break: margin[a][b] = smallest
- * (coordinate of FP a − coordinate of FP b) over the training poses, for the
- * view's right and up axes. A positive margin says a is always right of
- * (above) b - the inner upper lip never rises over the outer one - and a
- * labelling that reverses such a pair by more than ORDER_TOL is penalised. */
+ * (height of FP a − height of FP b) in the view over the training poses. A
+ * clearly positive margin says a is always above b - the inner upper lip
+ * never rises over the outer one - and a labelling that reverses such a pair
+ * by more than ORDER_TOL is penalised. */
 #define ORDER_TOL 0.1   /* cm */
 #define ORDER_SCALE 0.1 /* cm: a violation of this much costs 1 */
-#define ORDER_MARGIN (getenv("SF_MARGIN") ? atof(getenv("SF_MARGIN")) : 0.2)
-#define ORDER_FIRST_AXIS (getenv("SF_AXES") ? atoi(getenv("SF_AXES")) : 1)
+#define ORDER_MARGIN 0.2 /* cm: only pairs this clearly ordered in training */
 
 typedef struct order_margins {
     int n;
-    double *right, *up; /* n×n */
+    double *up; /* n×n */
 } order_margins;
 
 static int build_margins(const sf_labeler *l, const sf_view *view, order_margins *om)
@@ -562,10 +583,9 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
     const sf_model *m = l->model;
     int n = l->n_states, np = m->character.n_poses, F3 = 3 * m->character.n_features;
     om->n = n;
-    om->right = malloc(sizeof *om->right * (size_t)n * n);
     om->up = malloc(sizeof *om->up * (size_t)n * n);
     double *uv = malloc(sizeof *uv * 2 * (size_t)n * np);
-    if (!om->right || !om->up || !uv) {
+    if (!om->up || !uv) {
         free(uv);
         return 0;
     }
@@ -575,13 +595,9 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
                             uv + 2 * ((size_t)p * n + a));
     for (int a = 0; a < n; a++)
         for (int b = 0; b < n; b++) {
-            double mr = INFINITY, mu = INFINITY;
-            for (int p = 0; p < np; p++) {
-                const double *pa = uv + 2 * ((size_t)p * n + a), *pb = uv + 2 * ((size_t)p * n + b);
-                mr = fmin(mr, pa[0] - pb[0]);
-                mu = fmin(mu, pa[1] - pb[1]);
-            }
-            om->right[a * n + b] = mr;
+            double mu = INFINITY;
+            for (int p = 0; p < np; p++)
+                mu = fmin(mu, uv[2 * ((size_t)p * n + a) + 1] - uv[2 * ((size_t)p * n + b) + 1]);
             om->up[a * n + b] = mu;
         }
     free(uv);
@@ -597,21 +613,19 @@ static double order_cost(const order_margins *om, const beam_entry *e, int a, co
             continue;
         const double *pb = e->pos + 2 * b;
         double d[2] = {uv[0] - pb[0], uv[1] - pb[1]};
-        const double *mg[2] = {om->right, om->up};
-        for (int ax = ORDER_FIRST_AXIS; ax < 2; ax++) {
-            double v = 0.0;
-            if (mg[ax][a * om->n + b] > ORDER_MARGIN && d[ax] < -ORDER_TOL)
-                v = (-d[ax] - ORDER_TOL) / ORDER_SCALE;
-            else if (mg[ax][b * om->n + a] > ORDER_MARGIN && -d[ax] < -ORDER_TOL)
-                v = (d[ax] - ORDER_TOL) / ORDER_SCALE;
-            cost += v * v;
-        }
+        /* Vertical order only: along a lip, placement errors are mostly
+         * horizontal, and left/right is settled by the runs themselves. */
+        double v = 0.0;
+        if (om->up[a * om->n + b] > ORDER_MARGIN && d[1] < -ORDER_TOL)
+            v = (-d[1] - ORDER_TOL) / ORDER_SCALE;
+        else if (om->up[b * om->n + a] > ORDER_MARGIN && -d[1] < -ORDER_TOL)
+            v = (d[1] - ORDER_TOL) / ORDER_SCALE;
+        cost += v * v;
     }
     return cost;
 }
 
 #define BEAM 8
-#define SYNTH_RUN_MAX 256 /* longest run (FPs in one group) */
 
 /* Whether candidate c can join claims: an FP may be shared only by the
  * ends of two runs (a lip corner closes the upper and the lower lip). */
@@ -744,7 +758,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     for (int comp = 0; comp < k; comp++)
                         sf_obs_info_accumulate(&trial.info[comp], &c->info[comp]);
                     const sf_run *r = &l->runs[c->run];
-                    unsigned char before[SYNTH_RUN_MAX];
+                    unsigned char before[MAX_RUN];
                     double ord = 0.0;
                     /* Order against what is placed, including this run's
                      * earlier FPs; then claim the run properly. */
@@ -791,7 +805,7 @@ done:
     for (int i = 0; next && i < BEAM; i++)
         free_entry(&next[i], k);
     free_entry(&trial, k);
-    free(cur), free(next), free(order), free(work), free(om.right), free(om.up);
+    free(cur), free(next), free(order), free(work), free(om.up);
     return rc;
 }
 
@@ -901,8 +915,12 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
         project_gauss(view, l->fp_mean + 3 * s, l->fp_cov + 9 * s, SPREAD_FLOOR, &g[s]);
     sf_code rc = SF_OK;
     for (int k = 0; k < n_strokes && rc == SF_OK; k++) {
-        if ((rc = check_stroke(&strokes[k], err)) != SF_OK)
+        if ((rc = check_stroke(&strokes[k], err)) != SF_OK) {
+            char why[sizeof err->message];
+            memcpy(why, err->message, sizeof why);
+            rc = sf_fail(err, rc, "stroke %d: %s", k, why);
             break;
+        }
         /* Refuse a stroke far from every FP's range of motion in this view. */
         double nearest = INFINITY;
         for (int s = 0; s < S; s++)
@@ -913,8 +931,8 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
             }
         if (nearest > SF_STROKE_FAR_CM)
             rc = sf_fail(err, SF_ERR_INVALID,
-                         "stroke is %.1f cm from every sketchable feature point's range",
-                         nearest);
+                         "stroke %d: %.1f cm from every sketchable feature point's range",
+                         k, nearest);
     }
     if (rc == SF_OK && method == SF_METHOD_PAPER)
         for (int k = 0; k < n_strokes && rc == SF_OK; k++)

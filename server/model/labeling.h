@@ -43,6 +43,7 @@ typedef struct sf_labeler {
     double *fp_mean;     /* n_states×3: each FP's mean over the training poses */
     double *fp_cov;      /* n_states×9: and its covariance */
     double *fp_radius;   /* n_states: farthest training position from the mean */
+    double *fp_normal;   /* n_states×3: the neutral surface's normal at the FP */
     int n_runs;
     sf_run *runs;
     int *run_states;

@@ -5,6 +5,8 @@
 #include <string.h>
 #include <time.h>
 
+#define NORMAL_RADIUS_CM 1.0
+
 void sf_train_opts_default(sf_train_opts *o)
 {
     memset(o, 0, sizeof *o);
@@ -153,28 +155,49 @@ sf_code sf_model_fps_to_mesh(const sf_model *m, const double *fps,
 
 void sf_model_feature_normals(const sf_model *m, double *normals)
 {
+    /* Faces within NORMAL_RADIUS_CM of the FP: an FP on a rim (eyelid, inner
+     * lip) sits where the surface turns into the eye or mouth, and only the
+     * skin around it says which way the feature faces. */
+    const double r2 = NORMAL_RADIUS_CM * NORMAL_RADIUS_CM;
     const sf_character *c = &m->character;
     memset(normals, 0, sizeof *normals * 3 * c->n_features);
     for (int f = 0; f < c->n_faces; f++) {
         int a = c->face_start[f], b = c->face_start[f + 1];
         /* Newell's method: twice the polygon's area-weighted normal. */
-        double n[3] = {0, 0, 0};
+        double n[3] = {0, 0, 0}, mid[3] = {0, 0, 0};
         for (int i = a; i < b; i++) {
             const double *p = m->neutral + 3 * c->face_vertices[i];
             const double *q = m->neutral + 3 * c->face_vertices[i + 1 < b ? i + 1 : a];
             n[0] += (p[1] - q[1]) * (p[2] + q[2]);
             n[1] += (p[2] - q[2]) * (p[0] + q[0]);
             n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+            for (int j = 0; j < 3; j++)
+                mid[j] += p[j] / (b - a);
         }
-        for (int i = a; i < b; i++)
-            for (int k = 0; k < c->n_features; k++)
-                if (c->features[k].vertex == c->face_vertices[i])
-                    for (int j = 0; j < 3; j++)
-                        normals[3 * k + j] += n[j];
+        for (int k = 0; k < c->n_features; k++) {
+            const double *v = m->neutral + 3 * c->features[k].vertex;
+            double d2 = (v[0] - mid[0]) * (v[0] - mid[0]) + (v[1] - mid[1]) * (v[1] - mid[1]) +
+                        (v[2] - mid[2]) * (v[2] - mid[2]);
+            if (d2 < r2)
+                for (int j = 0; j < 3; j++)
+                    normals[3 * k + j] += n[j];
+        }
+    }
+    /* Winding order is the artist's: orient the normals outward, away
+     * from the mesh's centroid, whichever way the faces turn. */
+    double centroid[3] = {0, 0, 0}, outward = 0.0;
+    for (int v = 0; v < c->n_vertices; v++)
+        for (int j = 0; j < 3; j++)
+            centroid[j] += m->neutral[3 * v + j] / c->n_vertices;
+    for (int k = 0; k < c->n_features; k++) {
+        const double *p = m->neutral + 3 * c->features[k].vertex, *n = normals + 3 * k;
+        outward += n[0] * (p[0] - centroid[0]) + n[1] * (p[1] - centroid[1]) + n[2] * (p[2] - centroid[2]);
     }
     for (int k = 0; k < c->n_features; k++) {
         double *n = normals + 3 * k, len = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-        for (int j = 0; j < 3 && len > 0; j++)
+        if (outward < 0.0)
+            len = -len;
+        for (int j = 0; j < 3 && len != 0.0; j++)
             n[j] /= len;
     }
 }

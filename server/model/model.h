@@ -59,8 +59,8 @@ sf_code sf_model_prepare(sf_model *m, sf_error *err);
 sf_code sf_model_fps_to_mesh(const sf_model *m, const double *fps,
                              double *vertices, sf_error *err);
 
-/* Unit normals of the neutral mesh at each FP's vertex (n_features×3),
- * area-weighted over the faces around it. */
+/* Outward unit normals of the neutral surface around each FP
+ * (n_features×3): area-weighted over the faces within 1 cm. */
 void sf_model_feature_normals(const sf_model *m, double *normals);
 
 void sf_model_free(sf_model *m);

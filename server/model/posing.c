@@ -6,11 +6,12 @@
 
 #include "completion.h"
 
-/* Default mode: variance (cm²) of a sketched FP across and along its stroke. */
-static double env_or(const char *name, double v) { const char *e = getenv(name); return e ? atof(e) : v; }
-static double sketch_noise(void) { return env_or("SF_NOISE", 0.0025); }
-static double sketch_noise_tangent(void) { return env_or("SF_NOISE_T", 0.04); }
-static int refine_iterations(void) { return (int)env_or("SF_REFINE", 3); }
+/* Default mode: variance (cm²) of a sketched FP across and along its stroke
+ * in the completion (chosen by the synthetic-stroke study, README), and the
+ * rounds of sliding FPs along their strokes. */
+#define SKETCH_NOISE 0.01
+#define SKETCH_NOISE_TANGENT 0.02
+#define REFINE_ROUNDS 3
 
 sf_code sf_poser_init(sf_poser *p, const sf_model *m, sf_error *err)
 {
@@ -66,10 +67,10 @@ static void merge_placements(const sf_pose_request *req, const sf_pose_result *o
             o->value[0] = (o->value[0] * w + p->uv[0]) / (w + 1.0);
             o->value[1] = (o->value[1] * w + p->uv[1]) / (w + 1.0);
             weight[p->feature] = w + 1.0;
-            o->noise = sketch_noise();
+            o->noise = SKETCH_NOISE;
             if (w == 0.0) {
                 sf_stroke_curve_tangent(&out->labels[s], p->arc, o->tangent);
-                o->noise_tangent = sketch_noise_tangent();
+                o->noise_tangent = SKETCH_NOISE_TANGENT;
             } else {
                 o->noise_tangent = 0.0;
             }
@@ -86,7 +87,7 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
 {
     const sf_model *m = p->model;
     sf_completion_opts co = {.keep_observed = 0};
-    for (int it = 0; it < refine_iterations(); it++) {
+    for (int it = 0; it < REFINE_ROUNDS; it++) {
         sf_code rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                       &out->component, err);
         if (rc != SF_OK)
@@ -160,8 +161,6 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         o->noise = 0.0;
     }
     sf_completion_opts co = {.keep_observed = 1};
-    if (getenv("SF_KEEP") && req->method == SF_METHOD_DEFAULT)
-        co.keep_observed = atoi(getenv("SF_KEEP"));
     if ((rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                &out->component, err)) != SF_OK)
         goto done;
