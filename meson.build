@@ -18,6 +18,7 @@ lapacke_dep = dependency('lapacke')
 openmesh_dep = dependency('openmesh')
 draco_dep = dependency('draco')
 zlib_dep = dependency('zlib')
+jansson_dep = dependency('jansson')
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 
 characters_dir = meson.project_source_root() / 'characters'

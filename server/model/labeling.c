@@ -906,6 +906,9 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
                          const sf_stroke *strokes, int n_strokes, sf_method method,
                          sf_stroke_labels *out, sf_error *err)
 {
+    sf_error local;
+    if (!err)
+        err = &local; /* messages are prefixed with the stroke below */
     memset(out, 0, sizeof *out * n_strokes);
     int S = l->n_states;
     gauss2 *g = malloc(sizeof *g * S);

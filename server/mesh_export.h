@@ -1,0 +1,15 @@
+/* Mesh output formats that need no library: OBJ text and raw float32. */
+#ifndef SF_MESH_EXPORT_H
+#define SF_MESH_EXPORT_H
+
+#include <stdio.h>
+
+#include "character.h"
+
+/* OBJ: "v x y z" per vertex, then the character's faces (1-based). */
+int sf_write_obj(FILE *f, const sf_character *c, const double *vertices);
+
+/* Little-endian float32 x, y, z per vertex, in OBJ vertex order. */
+int sf_write_raw(FILE *f, int n_vertices, const double *vertices);
+
+#endif

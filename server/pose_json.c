@@ -1,0 +1,152 @@
+#include "pose_json.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void sf_pose_json_free(sf_pose_json *p)
+{
+    free(p->strokes);
+    free(p->points);
+    free(p->fixed);
+    memset(p, 0, sizeof *p);
+}
+
+/* A JSON array of exactly n finite numbers into out. */
+static int numbers(const json_t *a, int n, double *out)
+{
+    if (!json_is_array(a) || (int)json_array_size(a) != n)
+        return 0;
+    for (int i = 0; i < n; i++) {
+        const json_t *v = json_array_get(a, i);
+        if (!json_is_number(v))
+            return 0;
+        out[i] = json_number_value(v);
+        if (!isfinite(out[i]))
+            return 0;
+    }
+    return 1;
+}
+
+static sf_code parse_view(const json_t *v, sf_view *view, sf_error *err)
+{
+    if (!v)
+        return sf_view_named("front", view, err);
+    if (json_is_string(v))
+        return sf_view_named(json_string_value(v), view, err);
+    double r[3], u[3];
+    if (json_is_object(v) && numbers(json_object_get(v, "right"), 3, r) &&
+        numbers(json_object_get(v, "up"), 3, u))
+        return sf_view_from_axes(r, u, view, err);
+    return sf_fail(err, SF_ERR_INVALID,
+                   "\"view\" must be a name or {\"right\": [x,y,z], \"up\": [x,y,z]}");
+}
+
+static sf_code parse_strokes(const json_t *a, sf_pose_json *out, sf_error *err)
+{
+    if (!a)
+        return SF_OK;
+    if (!json_is_array(a))
+        return sf_fail(err, SF_ERR_INVALID, "\"strokes\" must be an array of strokes");
+    size_t n = json_array_size(a), total = 0;
+    if (n > SF_MAX_STROKES)
+        return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request (got %zu)",
+                       SF_MAX_STROKES, n);
+    for (size_t s = 0; s < n; s++) {
+        const json_t *st = json_array_get(a, s);
+        if (!json_is_array(st))
+            return sf_fail(err, SF_ERR_INVALID, "stroke %zu must be an array of [u, v] points", s);
+        if (json_array_size(st) > SF_STROKE_MAX_POINTS)
+            return sf_fail(err, SF_ERR_INVALID, "stroke %zu: a stroke has at most %d points (has %zu)",
+                           s, SF_STROKE_MAX_POINTS, json_array_size(st));
+        total += json_array_size(st);
+    }
+    out->strokes = calloc(n + 1, sizeof *out->strokes);
+    out->points = malloc(sizeof *out->points * 2 * (total + 1));
+    if (!out->strokes || !out->points)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    size_t at = 0;
+    for (size_t s = 0; s < n; s++) {
+        const json_t *st = json_array_get(a, s);
+        out->strokes[s].n = (int)json_array_size(st);
+        out->strokes[s].uv = out->points + 2 * at;
+        for (size_t i = 0; i < json_array_size(st); i++, at++)
+            if (!numbers(json_array_get(st, i), 2, out->points + 2 * at))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "stroke %zu point %zu must be [u, v] with finite numbers", s, i);
+    }
+    out->req.n_strokes = (int)n;
+    out->req.strokes = out->strokes;
+    return SF_OK;
+}
+
+static sf_code parse_fixed(const json_t *o, const sf_model *m, sf_pose_json *out,
+                           sf_error *err)
+{
+    if (!o)
+        return SF_OK;
+    if (!json_is_object(o))
+        return sf_fail(err, SF_ERR_INVALID,
+                       "\"feature_points\" must be an object {\"id\": [x,y,z], ...}");
+    out->fixed = calloc(json_object_size(o) + 1, sizeof *out->fixed);
+    if (!out->fixed)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    const char *key;
+    const json_t *v;
+    json_object_foreach((json_t *)o, key, v) {
+        int f = sf_model_feature_index(m, key);
+        if (f < 0)
+            return sf_fail(err, SF_ERR_INVALID, "unknown feature point id \"%.32s\"", key);
+        sf_fixed_fp *fx = &out->fixed[out->req.n_fixed++];
+        fx->feature = f;
+        if (!numbers(v, 3, fx->xyz))
+            return sf_fail(err, SF_ERR_INVALID,
+                           "feature point \"%.32s\" must be [x, y, z] with finite numbers", key);
+    }
+    out->req.fixed = out->fixed;
+    return SF_OK;
+}
+
+sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
+                           sf_pose_json *out, sf_error *err)
+{
+    memset(out, 0, sizeof *out);
+    json_error_t je;
+    json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &je);
+    if (!root)
+        return sf_fail(err, SF_ERR_INVALID, "bad JSON at line %d column %d: %s", je.line,
+                       je.column, je.text);
+    sf_code rc = SF_OK;
+    if (!json_is_object(root)) {
+        rc = sf_fail(err, SF_ERR_INVALID, "the request must be a JSON object");
+        goto done;
+    }
+    const char *key;
+    json_t *v;
+    json_object_foreach(root, key, v) {
+        if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
+            strcmp(key, "feature_points")) {
+            rc = sf_fail(err, SF_ERR_INVALID,
+                         "unknown key \"%.32s\" (view, method, strokes, feature_points)", key);
+            goto done;
+        }
+    }
+    const json_t *method = json_object_get(root, "method");
+    if (method && !json_is_string(method)) {
+        rc = sf_fail(err, SF_ERR_INVALID, "\"method\" must be \"default\" or \"paper\"");
+        goto done;
+    }
+    if ((method && (rc = sf_method_parse(json_string_value(method), &out->req.method, err)) != SF_OK) ||
+        (rc = parse_view(json_object_get(root, "view"), &out->req.view, err)) != SF_OK ||
+        (rc = parse_strokes(json_object_get(root, "strokes"), out, err)) != SF_OK ||
+        (rc = parse_fixed(json_object_get(root, "feature_points"), m, out, err)) != SF_OK)
+        goto done;
+    if (out->req.n_strokes == 0 && out->req.n_fixed == 0)
+        rc = sf_fail(err, SF_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
+done:
+    json_decref(root);
+    if (rc != SF_OK)
+        sf_pose_json_free(out);
+    return rc;
+}

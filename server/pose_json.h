@@ -1,0 +1,29 @@
+/* Pose requests as JSON (CLI files and the HTTP API):
+ *   {"view": "front" | {"right": [x,y,z], "up": [x,y,z]},
+ *    "method": "default" | "paper",
+ *    "strokes": [[[u,v], ...], ...],
+ *    "feature_points": {"8.3": [x,y,z], ...}}
+ * All keys optional, but a request needs strokes or feature points. */
+#ifndef SF_POSE_JSON_H
+#define SF_POSE_JSON_H
+
+#include <stddef.h>
+
+#include "posing.h"
+
+/* A parsed request and the buffers it points into. */
+typedef struct sf_pose_json {
+    sf_pose_request req;
+    sf_stroke *strokes;
+    double *points;       /* all stroke points */
+    sf_fixed_fp *fixed;
+} sf_pose_json;
+
+/* Parse text (len bytes) for model m. On error returns SF_ERR_INVALID with a
+ * message naming the offending key or position. */
+sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
+                           sf_pose_json *out, sf_error *err);
+
+void sf_pose_json_free(sf_pose_json *p);
+
+#endif
