@@ -14,7 +14,7 @@
 
 #include "character.h"
 #include "completion.h"
-#include "linalg.h"
+#include "baselines.h"
 #include "model.h"
 
 typedef struct stat_acc {
@@ -49,70 +49,6 @@ static int subset(const sf_character *c, int out, sf_character *sub)
         if (p != out)
             memcpy(sub->poses + V3 * q++, c->poses + V3 * p, sizeof *sub->poses * V3);
     return 1;
-}
-
-/* Least squares over pose deltas: weights w minimising the observed-FP
- * residual of neutral + Σ w_i (pose_i − neutral), then the same blend of
- * meshes. Solved by SVD-based least squares (minimum norm). */
-static void least_squares_baseline(const sf_character *sub, const double *fps,
-                                   const double *target_fps,
-                                   const unsigned char *obs, double *mesh)
-{
-    int F3 = 3 * sub->n_features, n = sub->n_poses - 1, m = 0;
-    size_t V3 = 3 * (size_t)sub->n_vertices;
-    for (int j = 0; j < F3; j++)
-        m += obs[j];
-    double *A = malloc(sizeof *A * (size_t)m * n), *b = malloc(sizeof *b * (m > n ? m : n));
-    double *s = malloc(sizeof *s * n);
-    for (int j = 0, r = 0; j < F3; j++) {
-        if (!obs[j])
-            continue;
-        for (int i = 0; i < n; i++)
-            A[(size_t)r * n + i] = fps[(size_t)(i + 1) * F3 + j] - fps[j];
-        b[r++] = target_fps[j] - fps[j];
-    }
-    double *At = malloc(sizeof *At * (size_t)m * n);
-    memcpy(At, A, sizeof *At * (size_t)m * n);
-    /* Minimum-norm least squares via pseudo-inverse: w = V Σ⁺ Uᵀ b. */
-    double *U = malloc(sizeof *U * (size_t)m * n), *Vt = malloc(sizeof *Vt * (size_t)n * n);
-    la_svd_thin(m, n, At, s, U, Vt);
-    double *c = calloc(n, sizeof *c), *w = calloc(n, sizeof *w);
-    for (int k = 0; k < n; k++) {
-        if (s[k] <= 1e-9 * s[0])
-            continue;
-        double d = 0.0;
-        for (int r = 0; r < m; r++)
-            d += U[(size_t)r * n + k] * b[r];
-        c[k] = d / s[k];
-    }
-    for (int i = 0; i < n; i++)
-        for (int k = 0; k < n; k++)
-            w[i] += Vt[(size_t)k * n + i] * c[k];
-    memcpy(mesh, sub->poses, sizeof *mesh * V3);
-    for (int i = 0; i < n; i++)
-        for (size_t j = 0; j < V3; j++)
-            mesh[j] += w[i] * (sub->poses[(i + 1) * V3 + j] - sub->poses[j]);
-    free(A), free(b), free(s), free(At), free(U), free(Vt), free(c), free(w);
-}
-
-static int nearest_pose(const double *fps, int n, int F3, const double *target,
-                        const unsigned char *obs)
-{
-    int best = 0;
-    double bd = DBL_MAX;
-    for (int p = 0; p < n; p++) {
-        double d = 0.0;
-        for (int j = 0; j < F3; j++)
-            if (obs[j]) {
-                double t = fps[(size_t)p * F3 + j] - target[j];
-                d += t * t;
-            }
-        if (d < bd) {
-            bd = d;
-            best = p;
-        }
-    }
-    return best;
 }
 
 int main(int argc, char **argv)
@@ -193,9 +129,9 @@ int main(int argc, char **argv)
             add_errors(&acc[i], mesh, truth, nv);
             sf_mppca_free(&fp);
         }
-        int np = nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
+        int np = baseline_nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
         add_errors(&nearest, sub.poses + V3 * np, truth, nv);
-        least_squares_baseline(&sub, m.fp_poses, target, obs, mesh);
+        baseline_least_squares(&sub, m.fp_poses, target, obs, mesh);
         add_errors(&lsq, mesh, truth, nv);
         /* Exactness on the fold's own training poses, all FPs given. */
         for (int q = 0; q < sub.n_poses; q++) {

@@ -15,6 +15,13 @@ foreach t : ['character', 'mixtures', 'model']
   test(t, exe, env : test_env, timeout : 300)
 endforeach
 
+test_posing = executable('test_posing', 'test_posing.c',
+  c_args : test_args,
+  include_directories : bench_inc,
+  link_with : bench_lib,
+  dependencies : [core_dep, cmocka_dep])
+test('posing', test_posing, env : test_env, timeout : 900)
+
 em_tool = executable('em_tool', 'em_tool.c', dependencies : model_dep)
 python_sklearn = find_program('/usr/bin/python3', required : false)
 if python_sklearn.found()

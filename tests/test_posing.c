@@ -1,0 +1,448 @@
+/* Online reconstruction on the bundled character: exactness on the training
+ * poses, leave-one-out accuracy from exact FPs and from synthetic strokes
+ * (default and paper methods, and the baselines, in the same folds), and
+ * every kind of bad input. Figures are printed for the README. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "baselines.h"
+#include "character.h"
+#include "model.h"
+#include "pose_json.h"
+#include "posing.h"
+#include "synthetic_strokes.h"
+
+#if defined(__SANITIZE_ADDRESS__)
+#define SANITIZED 1 /* leave-one-out on a spread of folds only: ~10× slower */
+#else
+#define SANITIZED 0
+#endif
+
+static sf_character ch;
+static sf_model full;
+static sf_poser poser;
+
+static int setup(void **state)
+{
+    (void)state;
+    sf_error err = {0};
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    if (sf_character_load(CHARACTERS_DIR "/ict-generic", &ch, &err) != SF_OK ||
+        sf_model_train(&ch, &o, &full, &err) != SF_OK || sf_poser_init(&poser, &full, &err) != SF_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        return -1;
+    }
+    return 0;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    sf_poser_free(&poser);
+    sf_model_free(&full);
+    sf_character_free(&ch);
+    return 0;
+}
+
+static void vertex_errors(const double *a, const double *b, int nv, double *mean, double *max)
+{
+    double s = 0, mx = 0;
+    for (int v = 0; v < nv; v++) {
+        double e = sqrt((a[3 * v] - b[3 * v]) * (a[3 * v] - b[3 * v]) +
+                        (a[3 * v + 1] - b[3 * v + 1]) * (a[3 * v + 1] - b[3 * v + 1]) +
+                        (a[3 * v + 2] - b[3 * v + 2]) * (a[3 * v + 2] - b[3 * v + 2]));
+        s += e;
+        mx = e > mx ? e : mx;
+    }
+    *mean = s / nv;
+    *max = mx;
+}
+
+static int fixed_fps(const sf_character *c, const double *fps, int sketchable_only, sf_fixed_fp *out)
+{
+    int n = 0;
+    for (int f = 0; f < c->n_features; f++)
+        if (!sketchable_only || c->features[f].sketchable) {
+            out[n].feature = f;
+            memcpy(out[n++].xyz, fps + 3 * f, sizeof(double) * 3);
+        }
+    return n;
+}
+
+static void test_training_poses_exact(void **state)
+{
+    (void)state;
+    sf_fixed_fp fx[64];
+    double worst = 0;
+    for (int p = 0; p < ch.n_poses; p++) {
+        sf_pose_request req = {.n_fixed = fixed_fps(&ch, full.fp_poses + (size_t)p * 3 * ch.n_features, 0, fx),
+                               .fixed = fx, .want_mesh = 1};
+        sf_view_named("front", &req.view, NULL);
+        sf_pose_result r;
+        assert_int_equal(sf_pose(&poser, &req, &r, NULL), SF_OK);
+        double mean, max;
+        vertex_errors(r.vertices, ch.poses + (size_t)p * 3 * ch.n_vertices, ch.n_vertices, &mean, &max);
+        worst = max > worst ? max : worst;
+        /* The observed FPs come back as given. */
+        assert_memory_equal(r.fps, full.fp_poses + (size_t)p * 3 * ch.n_features,
+                            sizeof(double) * 3 * ch.n_features);
+        sf_pose_result_free(&r);
+    }
+    print_message("  training poses from all 46 FPs: worst vertex error %.2e cm\n", worst);
+    assert_true(worst < 1e-3);
+}
+
+/* Folds to run: all poses, or a spread of them in the sanitizer build. */
+static int fold_list(int *folds)
+{
+    int n = 0;
+    for (int p = 0; p < ch.n_poses; p++)
+        if (!SANITIZED || p % 7 == 0)
+            folds[n++] = p;
+    return n;
+}
+
+static void train_without(int out, sf_character *sub, sf_model *m, sf_poser *ps, int emission)
+{
+    size_t V3 = 3 * (size_t)ch.n_vertices;
+    *sub = ch;
+    sub->n_poses = ch.n_poses - 1;
+    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
+    for (int i = 0, k = 0; i < ch.n_poses; i++)
+        if (i != out)
+            memcpy(sub->poses + V3 * k++, ch.poses + V3 * i, sizeof *sub->poses * V3);
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    if (!emission)
+        o.emission_max_iter = 0;
+    assert_int_equal(sf_model_train(sub, &o, m, NULL), SF_OK);
+    assert_int_equal(sf_poser_init(ps, m, NULL), SF_OK);
+}
+
+static void test_leave_one_out_exact_fps(void **state)
+{
+    (void)state;
+    int folds[64], nf = fold_list(folds), F3 = 3 * ch.n_features;
+    size_t V3 = 3 * (size_t)ch.n_vertices;
+    double sum[4] = {0}, mx[4] = {0};
+    double *mesh = malloc(sizeof *mesh * V3);
+    unsigned char *obs = calloc(F3, 1);
+    for (int f = 0; f < ch.n_features; f++)
+        if (ch.features[f].sketchable)
+            obs[3 * f] = obs[3 * f + 1] = obs[3 * f + 2] = 1;
+    for (int i = 0; i < nf; i++) {
+        int p = folds[i];
+        sf_character sub;
+        sf_model m;
+        sf_poser ps;
+        train_without(p, &sub, &m, &ps, 0);
+        const double *truth = ch.poses + V3 * p, *target = full.fp_poses + (size_t)p * F3;
+        sf_fixed_fp fx[64];
+        double mean, max;
+        for (int method = 0; method < 2; method++) {
+            sf_pose_request req = {.method = method, .n_fixed = fixed_fps(&ch, target, 1, fx),
+                                   .fixed = fx, .want_mesh = 1};
+            sf_view_named("front", &req.view, NULL);
+            sf_pose_result r;
+            assert_int_equal(sf_pose(&ps, &req, &r, NULL), SF_OK);
+            vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
+            sum[method] += mean, mx[method] = fmax(mx[method], max);
+            sf_pose_result_free(&r);
+        }
+        int np = baseline_nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
+        vertex_errors(sub.poses + V3 * np, truth, ch.n_vertices, &mean, &max);
+        sum[2] += mean, mx[2] = fmax(mx[2], max);
+        baseline_least_squares(&sub, m.fp_poses, target, obs, mesh);
+        vertex_errors(mesh, truth, ch.n_vertices, &mean, &max);
+        sum[3] += mean, mx[3] = fmax(mx[3], max);
+        sf_poser_free(&ps);
+        sf_model_free(&m);
+        free(sub.poses);
+    }
+    const char *names[4] = {"default", "paper", "nearest training pose", "least squares over pose deltas"};
+    print_message("  leave-one-out from the 32 sketchable FPs (%d folds), vertex error cm:\n", nf);
+    for (int k = 0; k < 4; k++)
+        print_message("    %-32s mean %.4f  max %.3f\n", names[k], sum[k] / nf, mx[k]);
+    /* Both methods share the completion for exact FPs; the default must
+     * beat both baselines and hold its measured level. */
+    assert_true(sum[0] < sum[2] && sum[0] < sum[3]);
+    if (!SANITIZED)
+        assert_true(sum[0] / nf <= 0.040);
+    free(mesh), free(obs);
+}
+
+typedef struct stroke_tally {
+    long hit, expected;
+    double mesh;
+} stroke_tally;
+
+static void test_leave_one_out_synthetic_strokes(void **state)
+{
+    (void)state;
+    static const struct {
+        const char *name;
+        double right[3], up[3];
+        int mid, visible;
+    } scen[] = {
+        {"front, from a corner", {1, 0, 0}, {0, 1, 0}, 0, 0},
+        {"front, from mid-feature", {1, 0, 0}, {0, 1, 0}, 1, 0},
+        {"oblique 35 deg", {0.819152, 0, -0.573576}, {0, 1, 0}, 0, 1},
+        {"left side", {0, 0, -1}, {0, 1, 0}, 0, 1},
+    };
+    enum { NS = 4 };
+    int folds[64], nf = fold_list(folds), F3 = 3 * ch.n_features;
+    size_t V3 = 3 * (size_t)ch.n_vertices;
+    stroke_tally t[NS][2] = {{{0}}};
+    double exact = 0, normals[3 * 64];
+    for (int i = 0; i < nf; i++) {
+        int p = folds[i];
+        sf_character sub;
+        sf_model m;
+        sf_poser ps;
+        train_without(p, &sub, &m, &ps, 1);
+        sf_model_feature_normals(&m, normals);
+        const double *truth = ch.poses + V3 * p, *tfps = full.fp_poses + (size_t)p * F3;
+        sf_fixed_fp fx[64];
+        sf_pose_request ref = {.n_fixed = fixed_fps(&ch, tfps, 1, fx), .fixed = fx, .want_mesh = 1};
+        sf_view_named("front", &ref.view, NULL);
+        sf_pose_result r;
+        double mean, max;
+        assert_int_equal(sf_pose(&ps, &ref, &r, NULL), SF_OK);
+        vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
+        exact += mean;
+        sf_pose_result_free(&r);
+        for (int s = 0; s < NS; s++) {
+            sf_view view;
+            assert_int_equal(sf_view_from_axes(scen[s].right, scen[s].up, &view, NULL), SF_OK);
+            synth_opts so = {.spacing = 0.15, .noise = 0.05, .mid_feature = scen[s].mid,
+                             .visible_only = scen[s].visible, .seed = 1000u * p + s};
+            synth_stroke st[32];
+            int ns = synth_strokes(&m, tfps, normals, &view, &so, st, 32);
+            sf_stroke in[32];
+            for (int k = 0; k < ns; k++)
+                in[k] = (sf_stroke){st[k].n, st[k].uv};
+            for (int method = 0; method < 2; method++) {
+                sf_pose_request req = {.view = view, .method = method, .n_strokes = ns,
+                                       .strokes = in, .want_mesh = 1};
+                assert_int_equal(sf_pose(&ps, &req, &r, NULL), SF_OK);
+                stroke_tally *ty = &t[s][method];
+                for (int k = 0; k < ns; k++)
+                    for (int j = 0; j < st[k].n_fps; j++) {
+                        double tuv[2];
+                        sf_view_project(&view, tfps + 3 * st[k].fps[j], tuv);
+                        ty->expected++;
+                        for (int q = 0; q < r.labels[k].n_placed; q++)
+                            if (r.labels[k].placed[q].feature == st[k].fps[j] &&
+                                hypot(r.labels[k].placed[q].uv[0] - tuv[0],
+                                      r.labels[k].placed[q].uv[1] - tuv[1]) < 0.3) {
+                                ty->hit++;
+                                break;
+                            }
+                    }
+                vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
+                ty->mesh += mean;
+                sf_pose_result_free(&r);
+            }
+            synth_strokes_free(st, ns);
+        }
+        sf_poser_free(&ps);
+        sf_model_free(&m);
+        free(sub.poses);
+    }
+    print_message("  synthetic strokes, leave-one-out (%d folds); exact-FP mesh error %.4f cm\n",
+                  nf, exact / nf);
+    for (int s = 0; s < NS; s++)
+        for (int method = 0; method < 2; method++)
+            print_message("    %-24s %-7s FPs within 0.3 cm %5.1f %%  mesh error %.4f cm\n",
+                          scen[s].name, sf_method_name(method),
+                          100.0 * t[s][method].hit / t[s][method].expected, t[s][method].mesh / nf);
+    double frac = (double)t[0][0].hit / t[0][0].expected;
+    /* The default beats the paper everywhere; on all folds it holds the
+     * measured levels (README: 95.1 %, 2.14 × the exact-FP error). */
+    for (int s = 0; s < NS; s++)
+        assert_true(t[s][0].hit > t[s][1].hit && t[s][0].mesh < t[s][1].mesh);
+    if (!SANITIZED) {
+        assert_true(frac >= 0.95);
+        assert_true(t[0][0].mesh / nf <= 2.2 * exact / nf);
+    }
+}
+
+/* Pose with one stroke and expect a clean SF_ERR_INVALID naming it. */
+static void expect_stroke_error(const double *uv, int n, const char *needle)
+{
+    sf_stroke st = {n, uv};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st, .want_mesh = 1};
+    sf_view_named("front", &req.view, NULL);
+    for (int method = 0; method < 2; method++) {
+        req.method = method;
+        sf_pose_result r;
+        sf_error err = {0};
+        sf_code rc = sf_pose(&poser, &req, &r, &err);
+        if (rc != SF_ERR_INVALID || !strstr(err.message, needle))
+            fail_msg("expected invalid '%s', got %s: %s", needle, sf_code_name(rc), err.message);
+    }
+}
+
+static void test_bad_input(void **state)
+{
+    (void)state;
+    double one[2] = {0, -2.5};
+    expect_stroke_error(one, 0, "at least 2 points");
+    expect_stroke_error(one, 1, "at least 2 points");
+    double same[4] = {0, -2.5, 0, -2.5};
+    expect_stroke_error(same, 2, "zero length");
+    double bad[4] = {0, -2.5, NAN, -2.5};
+    expect_stroke_error(bad, 2, "not a finite number");
+    bad[2] = INFINITY;
+    expect_stroke_error(bad, 2, "not a finite number");
+    double far[4] = {40, 40, 41, 41};
+    expect_stroke_error(far, 2, "from every sketchable feature");
+    int big = 100000;
+    double *many = malloc(sizeof *many * 2 * big);
+    for (int i = 0; i < big; i++)
+        many[2 * i] = -3 + 6.0 * i / big, many[2 * i + 1] = -2.5;
+    expect_stroke_error(many, big, "at most 10000 points");
+    /* The most a stroke may have is fine. */
+    sf_stroke st = {SF_STROKE_MAX_POINTS, many};
+    for (int i = 0; i < SF_STROKE_MAX_POINTS; i++)
+        many[2 * i] = -3 + 6.0 * i / SF_STROKE_MAX_POINTS;
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r;
+    assert_int_equal(sf_pose(&poser, &req, &r, NULL), SF_OK);
+    sf_pose_result_free(&r);
+    free(many);
+    /* Nothing to pose from; a fixed FP out of range or not finite. */
+    sf_pose_request empty = {0};
+    sf_view_named("front", &empty.view, NULL);
+    sf_error err;
+    assert_int_equal(sf_pose(&poser, &empty, &r, &err), SF_ERR_INVALID);
+    sf_fixed_fp fx = {.feature = 46};
+    empty.n_fixed = 1;
+    empty.fixed = &fx;
+    assert_int_equal(sf_pose(&poser, &empty, &r, &err), SF_ERR_INVALID);
+    fx.feature = 3;
+    fx.xyz[1] = NAN;
+    assert_int_equal(sf_pose(&poser, &empty, &r, &err), SF_ERR_INVALID);
+    /* Degenerate and unknown views. */
+    sf_view v;
+    double a[3] = {1, 0, 0}, b[3] = {0.7, 0.7, 0}, c[3] = {0, 2, 0}, z[3] = {0, 0, 0};
+    assert_int_equal(sf_view_from_axes(a, b, &v, &err), SF_ERR_INVALID);
+    assert_int_equal(sf_view_from_axes(a, c, &v, &err), SF_ERR_INVALID);
+    assert_int_equal(sf_view_from_axes(a, z, &v, &err), SF_ERR_INVALID);
+    assert_int_equal(sf_view_named("bottom", &v, &err), SF_ERR_INVALID);
+}
+
+static void expect_json_error(const char *text, const char *needle)
+{
+    sf_pose_json pj;
+    sf_error err = {0};
+    sf_code rc = sf_pose_json_parse(text, strlen(text), &full, &pj, &err);
+    if (rc != SF_ERR_INVALID || !strstr(err.message, needle))
+        fail_msg("%s: expected invalid '%s', got %s: %s", text, needle, sf_code_name(rc), err.message);
+}
+
+static void test_json_requests(void **state)
+{
+    (void)state;
+    const char *ok = "{\"view\": {\"right\": [0, 0, -1], \"up\": [0, 1, 0]}, \"method\": \"paper\","
+                     " \"strokes\": [[[0, -2], [0.5, -2.1]], [[1, 1], [2, 1], [3, 1.2]]],"
+                     " \"feature_points\": {\"8.3\": [3.2, -2.4, 11.0]}}";
+    sf_pose_json pj;
+    assert_int_equal(sf_pose_json_parse(ok, strlen(ok), &full, &pj, NULL), SF_OK);
+    assert_int_equal(pj.req.method, SF_METHOD_PAPER);
+    assert_int_equal(pj.req.n_strokes, 2);
+    assert_int_equal(pj.req.strokes[1].n, 3);
+    assert_float_equal(pj.req.strokes[1].uv[5], 1.2, 1e-12);
+    assert_int_equal(pj.req.n_fixed, 1);
+    assert_string_equal(full.character.features[pj.req.fixed[0].feature].id, "8.3");
+    assert_float_equal(pj.req.view.toward[0], 1.0, 1e-12);
+    sf_pose_json_free(&pj);
+    expect_json_error("{\"strokes\": [[[0,0],[1,1]]", "bad JSON");
+    expect_json_error("[1, 2]", "must be a JSON object");
+    expect_json_error("{}", "needs \"strokes\" or \"feature_points\"");
+    expect_json_error("{\"feature_points\": {\"99.9\": [0,0,0]}}", "unknown feature point id \"99.9\"");
+    expect_json_error("{\"feature_points\": {\"8.3\": [0,0]}}", "must be [x, y, z]");
+    expect_json_error("{\"strokes\": [[[0,0],[1]]]}", "stroke 0 point 1");
+    expect_json_error("{\"strokes\": [[[0,0],[1e999,1]]]}", "bad JSON");
+    expect_json_error("{\"strokes\": 3}", "\"strokes\" must be an array");
+    expect_json_error("{\"view\": \"under\", \"strokes\": [[[0,0],[1,1]]]}", "unknown view");
+    expect_json_error("{\"view\": {\"right\": [1,0,0], \"up\": [1,0,0]}, \"strokes\": [[[0,0],[1,1]]]}", "orthogonal");
+    expect_json_error("{\"method\": \"magic\", \"strokes\": [[[0,0],[1,1]]]}", "unknown method");
+    expect_json_error("{\"colour\": 1}", "unknown key");
+    expect_json_error("{\"strokes\": [], \"strokes\": []}", "bad JSON");
+}
+
+static void test_views(void **state)
+{
+    (void)state;
+    const char *names[] = {"front", "left", "right", "top"};
+    const double toward[4][3] = {{0, 0, 1}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0}};
+    for (int i = 0; i < 4; i++) {
+        sf_view v;
+        assert_int_equal(sf_view_named(names[i], &v, NULL), SF_OK);
+        for (int j = 0; j < 3; j++)
+            assert_float_equal(v.toward[j], toward[i][j], 1e-12);
+        double p[3] = {1.5, -2, 7}, uv[2], back[3];
+        sf_view_project(&v, p, uv);
+        double depth = p[0] * v.toward[0] + p[1] * v.toward[1] + p[2] * v.toward[2];
+        sf_view_unproject(&v, uv, depth, back);
+        for (int j = 0; j < 3; j++)
+            assert_float_equal(back[j], p[j], 1e-12);
+    }
+}
+
+/* A clean stroke along a training pose's upper lip, in stroke order, is
+ * labelled as exactly those FPs, with point labels in path order. */
+static void test_labels_follow_the_stroke(void **state)
+{
+    (void)state;
+    const char *ids[] = {"8.3", "8.5", "8.9", "8.1", "8.10", "8.6", "8.4"};
+    const double *fps = full.fp_poses + (size_t)1 * 3 * ch.n_features; /* smile */
+    double uv[2 * 61];
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    int n = 0;
+    for (int k = 0; k + 1 < 7; k++) {
+        double a[2], b[2];
+        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k]), a);
+        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k + 1]), b);
+        for (int t = 0; t < 10; t++, n++)
+            for (int j = 0; j < 2; j++)
+                uv[2 * n + j] = a[j] + (b[j] - a[j]) * t / 10.0;
+        if (k == 5)
+            uv[2 * n] = b[0], uv[2 * n + 1] = b[1], n++;
+    }
+    sf_stroke st = {n, uv};
+    sf_stroke_labels out;
+    assert_int_equal(sf_label_strokes(&poser.labeler, &front, &st, 1, SF_METHOD_DEFAULT, &out, NULL), SF_OK);
+    assert_int_equal(out.n_placed, 7);
+    for (int k = 0; k < 7; k++)
+        assert_string_equal(full.character.features[out.placed[k].feature].id, ids[k]);
+    assert_string_equal(full.character.features[out.point_feature[0]].id, "8.3");
+    assert_string_equal(full.character.features[out.point_feature[n - 1]].id, "8.4");
+    sf_stroke_labels_free(&out);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_views),
+        cmocka_unit_test(test_training_poses_exact),
+        cmocka_unit_test(test_labels_follow_the_stroke),
+        cmocka_unit_test(test_bad_input),
+        cmocka_unit_test(test_json_requests),
+        cmocka_unit_test(test_leave_one_out_exact_fps),
+        cmocka_unit_test(test_leave_one_out_synthetic_strokes),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
