@@ -7,3 +7,5 @@ sketchface_loo = executable('sketchface-loo', 'loo.c', link_with : bench_lib,
   dependencies : model_dep)
 sketchface_strokes = executable('sketchface-strokes', 'stroke_eval.c',
   link_with : bench_lib, dependencies : model_dep)
+sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
+  link_with : bench_lib, dependencies : model_dep)

@@ -6,9 +6,12 @@
 #include <math.h>
 #include <string.h>
 
+/* The row-major lower triangle of a symmetric matrix is the column-major
+ * upper one: calling the column-major _work routines avoids LAPACKE's
+ * transposed copy, which dominates for the small q×q systems of posing. */
 int la_cholesky(int n, double *A)
 {
-    int info = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'L', n, A, n);
+    int info = LAPACKE_dpotrf_work(LAPACK_COL_MAJOR, 'U', n, A, n);
     if (info != 0)
         return info;
     for (int i = 0; i < n; i++)
@@ -27,6 +30,8 @@ double la_cholesky_logdet(int n, const double *L)
 
 int la_cholesky_solve(int n, const double *L, int nrhs, double *B)
 {
+    if (nrhs == 1) /* a vector is the same in both layouts */
+        return LAPACKE_dpotrs_work(LAPACK_COL_MAJOR, 'U', n, 1, L, n, B, n);
     return LAPACKE_dpotrs(LAPACK_ROW_MAJOR, 'L', n, nrhs, L, n, B, nrhs);
 }
 

@@ -3,6 +3,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "completion.h"
 
@@ -12,6 +13,13 @@
 #define SKETCH_NOISE 0.01
 #define SKETCH_NOISE_TANGENT 0.02
 #define REFINE_ROUNDS 3
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 sf_code sf_poser_init(sf_poser *p, const sf_model *m, sf_error *err)
 {
@@ -143,6 +151,7 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
         goto done;
     }
+    double t0 = now();
     if (req->n_strokes > 0) {
         rc = sf_label_strokes(&p->labeler, &req->view, req->strokes, req->n_strokes,
                               req->method, out->labels, err);
@@ -150,6 +159,8 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
             goto done;
         out->n_strokes = req->n_strokes;
     }
+    double t1 = now();
+    out->stage_seconds[0] = t1 - t0;
     merge_placements(req, out, obs, weight);
     if (req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 &&
         (rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
@@ -164,12 +175,15 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     if ((rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                &out->component, err)) != SF_OK)
         goto done;
+    double t2 = now();
+    out->stage_seconds[1] = t2 - t1;
     if (req->want_mesh) {
         out->vertices = malloc(sizeof *out->vertices * 3 * m->character.n_vertices);
         if (!out->vertices)
             rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
         else
             rc = sf_model_fps_to_mesh(m, out->fps, out->vertices, err);
+        out->stage_seconds[2] = now() - t2;
     }
 done:
     free(obs);

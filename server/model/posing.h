@@ -31,6 +31,9 @@ typedef struct sf_pose_result {
     int component;        /* FP pose model component used */
     int n_strokes;
     sf_stroke_labels *labels; /* per stroke */
+    /* Wall time of each stage (labelling, completion with refinement,
+     * mesh), for metrics and benchmarks. */
+    double stage_seconds[3];
 } sf_pose_result;
 
 /* Everything per model that posing needs beyond the model itself. */
