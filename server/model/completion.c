@@ -152,34 +152,43 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
         sf_obs_info_free(&info);
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
     }
-    double *x = work + (size_t)q * q + q, *best_x = x + q;
     int best = -1;
     double best_lp = -INFINITY;
-    for (int c = 0; c < m->k; c++) {
-        if (!(m->weights[c] > 0.0))
+    const sf_ppca *alt = opts->alternative;
+    for (int c = 0; c <= m->k; c++) {
+        /* Components m->k is the alternative model, if any. */
+        const sf_ppca *p = c < m->k ? &m->comp[c] : alt;
+        if (!p || (c < m->k && !(m->weights[c] > 0.0)) || p->d != d)
             continue;
+        if (p->q != info.q) {
+            sf_obs_info_free(&info);
+            double *nw = realloc(work, sizeof *work * ((size_t)p->q * p->q + 3 * (size_t)p->q));
+            if (!nw || (rc = sf_obs_info_init(&info, p->q, err)) != SF_OK) {
+                free(nw ? nw : work);
+                return nw ? rc : sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
+            }
+            work = nw;
+        }
+        double *x = work + (size_t)p->q * p->q + p->q;
         sf_obs_info_clear(&info);
         for (int i = 0; i < n_fp; i++)
-            sf_obs_info_add_fp(&info, &m->comp[c], i, &obs[i], view);
+            sf_obs_info_add_fp(&info, p, i, &obs[i], view);
         double ll;
         if (sf_obs_info_solve(&info, x, NULL, &ll, work) != 0)
             continue;
-        double lp = log(m->weights[c]) + ll;
+        double lp = (c < m->k ? log(m->weights[c]) : 0.0) + ll;
         if (best < 0 || lp > best_lp) {
             best_lp = lp;
             best = c;
-            memcpy(best_x, x, sizeof *x * q);
+            /* The winner's pose now: a later candidate may resize work. */
+            memcpy(fps, p->mean, sizeof *fps * d);
+            la_gemv(0, d, p->q, 1.0, p->W, p->q, x, 1.0, fps);
         }
     }
     sf_obs_info_free(&info);
-    if (best < 0) {
-        free(work);
-        return sf_fail(err, SF_ERR_NUMERIC, "completion: no mixture component fits");
-    }
-    const sf_ppca *p = &m->comp[best];
-    memcpy(fps, p->mean, sizeof *fps * d);
-    la_gemv(0, d, q, 1.0, p->W, q, best_x, 1.0, fps);
     free(work);
+    if (best < 0)
+        return sf_fail(err, SF_ERR_NUMERIC, "completion: no mixture component fits");
     if (opts->keep_observed)
         for (int i = 0; i < n_fp; i++) {
             double *t = fps + 3 * i;

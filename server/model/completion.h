@@ -31,11 +31,17 @@ typedef struct sf_completion_opts {
      * every FP is the model's posterior mean, so noisy sketched FPs are
      * pulled toward a plausible face. */
     int keep_observed;
+    /* Optional second model, competing with the mixture's components on
+     * evidence (the likelihood of the observations): the interpolating
+     * PPCA of the training poses, which wins when the observed FPs lie in
+     * their span and loses to the regularised mixture when they do not. */
+    const sf_ppca *alternative;
 } sf_completion_opts;
 
 /* obs has one entry per FP (table order); view is used by SF_OBS_VIEW
  * entries. fps (3·n_features) receives the completed pose; *component (may be
- * NULL) the mixture component with the largest πk p(observed | k). */
+ * NULL) the mixture component with the largest πk p(observed | k), or m->k
+ * when the alternative model won. */
 sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
                          const sf_view *view, const sf_completion_opts *opts,
                          double *fps, int *component, sf_error *err);

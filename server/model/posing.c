@@ -14,6 +14,14 @@
 #define SKETCH_NOISE_TANGENT 0.02
 #define REFINE_ROUNDS 3
 
+/* The paper completes from the mixture alone; the default lets the
+ * interpolating PPCA of the training poses (the dual model's FP space)
+ * compete on evidence. */
+static const sf_ppca *completion_alternative(const sf_model *m, const sf_pose_request *req)
+{
+    return req->method == SF_METHOD_DEFAULT ? &m->dual.fp : NULL;
+}
+
 static double now(void)
 {
     struct timespec ts;
@@ -94,7 +102,7 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
                                  const double *weight, sf_error *err)
 {
     const sf_model *m = p->model;
-    sf_completion_opts co = {.keep_observed = 0};
+    sf_completion_opts co = {.keep_observed = 0, .alternative = completion_alternative(m, req)};
     for (int it = 0; it < REFINE_ROUNDS; it++) {
         sf_code rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                       &out->component, err);
@@ -171,7 +179,7 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
         o->noise = 0.0;
     }
-    sf_completion_opts co = {.keep_observed = 1};
+    sf_completion_opts co = {.keep_observed = 1, .alternative = completion_alternative(m, req)};
     if ((rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                &out->component, err)) != SF_OK)
         goto done;
