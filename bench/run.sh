@@ -37,3 +37,13 @@ for dir in characters/*/; do
   "$build/bench/sketchface-loo" "$dir"
   echo
 done
+
+echo "## Posing from synthetic strokes (leave-one-out)"
+echo
+"$build/bench/sketchface-strokes" characters/ict-generic
+echo
+
+echo "## Posing cost per request (one core)"
+echo
+"$build/server/sketchface-train" -q characters/ict-generic -o "$tmp/ict-generic.skm"
+OPENBLAS_NUM_THREADS=1 "$build/bench/sketchface-pose-bench" "$tmp/ict-generic.skm" 20

@@ -6,7 +6,8 @@
  *  - the mean vertex error of the posed mesh,
  * per view and stroke variant, for the default and the paper method; and, as
  * the reference, the error from the exact 32 sketchable FPs.
- *   sketchface-strokes CHARACTER_DIR [FOLDS]   (FOLDS: first N poses) */
+ *   sketchface-strokes CHARACTER_DIR [FOLDS]   (FOLDS: first N poses)
+ * SF_DEBUG=1 in the environment prints every mislabelled stroke. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>

@@ -101,10 +101,10 @@ int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
             double s = info->P[i * q + j] + (i == j ? 1.0 : 0.0);
             L[i * q + j] = L[j * q + i] = s;
         }
-    if (la_cholesky(q, L) != 0)
+    if (la_small_cholesky(q, L) != 0)
         return -1;
     memcpy(v, info->b, sizeof *v * q);
-    la_cholesky_forward(q, L, v);
+    la_small_forward(q, L, v);
     double explained = 0.0;
     for (int i = 0; i < q; i++)
         explained += v[i] * v[i];
@@ -116,7 +116,7 @@ int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
                            la_cholesky_logdet(q, L) + m);
     if (x) {
         memcpy(x, info->b, sizeof *x * q);
-        la_cholesky_solve(q, L, 1, x);
+        la_small_solve(q, L, x);
     }
     return 0;
 }

@@ -15,6 +15,12 @@
 #define HIDDEN_COS -0.2      /* FP normal·view direction below this: facing away */
 #define LOG_2PI 1.8378770664093453
 
+/* hypot() guards against overflow we cannot have here, and is slow. */
+static inline double dist2d(double dx, double dy)
+{
+    return sqrt(dx * dx + dy * dy);
+}
+
 const char *sf_method_name(sf_method m)
 {
     return m == SF_METHOD_PAPER ? "paper" : "default";
@@ -377,7 +383,7 @@ static void cumulative(const double *uv, int n, double *cum)
 {
     cum[0] = 0.0;
     for (int t = 1; t < n; t++)
-        cum[t] = cum[t - 1] + hypot(uv[2 * t] - uv[2 * t - 2], uv[2 * t + 1] - uv[2 * t - 1]);
+        cum[t] = cum[t - 1] + dist2d(uv[2 * t] - uv[2 * t - 2], uv[2 * t + 1] - uv[2 * t - 1]);
 }
 
 static int prepare(const double *uv, int n, prepared *p)
@@ -429,7 +435,7 @@ static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *
     const int *st = l->run_states + r->first;
     frac[0] = 0.0;
     for (int j = 1; j < r->length; j++)
-        frac[j] = frac[j - 1] + hypot(g[st[j]].mu[0] - g[st[j - 1]].mu[0],
+        frac[j] = frac[j - 1] + dist2d(g[st[j]].mu[0] - g[st[j - 1]].mu[0],
                                       g[st[j]].mu[1] - g[st[j - 1]].mu[1]);
     double len = frac[r->length - 1];
     if (len < 1e-9)
@@ -562,6 +568,7 @@ typedef struct beam_entry {
     unsigned char *claim;
     double *pos;         /* n_states×2: where claimed FPs were placed */
     double own, score;
+    double maha;         /* the joint Mahalanobis² part of score, unnormalised */
 } beam_entry;
 
 /* Order the training poses never break: margin[a][b] = smallest
@@ -604,27 +611,6 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
     return 1;
 }
 
-/* Cost of placing state a at uv given the FPs the entry already holds. */
-static double order_cost(const order_margins *om, const beam_entry *e, int a, const double *uv)
-{
-    double cost = 0.0;
-    for (int b = 0; b < om->n; b++) {
-        if (!e->claim[b] || b == a)
-            continue;
-        const double *pb = e->pos + 2 * b;
-        double d[2] = {uv[0] - pb[0], uv[1] - pb[1]};
-        /* Vertical order only: along a lip, placement errors are mostly
-         * horizontal, and left/right is settled by the runs themselves. */
-        double v = 0.0;
-        if (om->up[a * om->n + b] > ORDER_MARGIN && d[1] < -ORDER_TOL)
-            v = (-d[1] - ORDER_TOL) / ORDER_SCALE;
-        else if (om->up[b * om->n + a] > ORDER_MARGIN && -d[1] < -ORDER_TOL)
-            v = (d[1] - ORDER_TOL) / ORDER_SCALE;
-        cost += v * v;
-    }
-    return cost;
-}
-
 #define BEAM 8
 
 /* Whether candidate c can join claims: an FP may be shared only by the
@@ -649,17 +635,52 @@ static void claim_run(const sf_labeler *l, const candidate *c, unsigned char *cl
     }
 }
 
+/* Cost of FP a at pa against FP b at pb: vertical order only - along a
+ * lip, placement errors are mostly horizontal, and left/right is settled by
+ * the runs themselves. */
+static double pair_cost(const order_margins *om, int a, const double *pa, int b,
+                        const double *pb)
+{
+    double d = pa[1] - pb[1], v = 0.0;
+    if (om->up[a * om->n + b] > ORDER_MARGIN && d < -ORDER_TOL)
+        v = (-d - ORDER_TOL) / ORDER_SCALE;
+    else if (om->up[b * om->n + a] > ORDER_MARGIN && -d < -ORDER_TOL)
+        v = (d - ORDER_TOL) / ORDER_SCALE;
+    return v * v;
+}
+
+/* Order cost of adding candidate c to entry e: against the FPs e holds and
+ * among c's own FPs. */
+static double run_order_cost(const sf_labeler *l, const order_margins *om,
+                             const beam_entry *e, const candidate *c)
+{
+    const sf_run *r = &l->runs[c->run];
+    const int *st = l->run_states + r->first;
+    double cost = 0.0;
+    for (int j = 0; j < r->length; j++) {
+        for (int b = 0; b < om->n; b++)
+            if (e->claim[b] && b != st[j])
+                cost += pair_cost(om, st[j], c->uv + 2 * j, b, e->pos + 2 * b);
+        for (int k = 0; k < j; k++)
+            cost += pair_cost(om, st[j], c->uv + 2 * j, st[k], c->uv + 2 * k);
+    }
+    return cost;
+}
+
 /* Joint score of an entry: the FP pose model's per-coordinate
  * Mahalanobis² of all placed FPs (best component) plus the strokes' own
  * terms, averaged over the strokes placed so far. */
-static double joint_score(const sf_mppca *fm, const beam_entry *e, int depth, double *work)
+static double joint_score(const sf_mppca *fm, beam_entry *e, int depth, double *work)
 {
     double best = INFINITY;
+    e->maha = INFINITY;
     for (int comp = 0; comp < fm->k; comp++) {
         double maha;
         if (fm->weights[comp] > 0.0 && sf_obs_info_solve(&e->info[comp], NULL, &maha, NULL, work) == 0 &&
-            maha / e->info[comp].rows < best)
+            maha / e->info[comp].rows < best) {
             best = maha / e->info[comp].rows;
+            e->maha = maha;
+        }
     }
     return best + e->own / depth;
 }
@@ -699,6 +720,7 @@ static void copy_entry(beam_entry *dst, const beam_entry *src, int n_strokes, in
     }
     dst->own = src->own;
     dst->score = src->score;
+    dst->maha = src->maha;
 }
 
 /* Beam search over the strokes, most confident first: extend every entry
@@ -744,6 +766,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
         sf_obs_info_clear(&cur[0].info[c]);
     memset(cur[0].claim, 0, S);
     cur[0].own = 0.0;
+    cur[0].maha = 0.0;
     for (int depth = 0; depth < n_strokes; depth++) {
         int s = order[depth], n_next = 0;
         for (int pass = 0; pass < 2 && n_next == 0; pass++) /* pass 1 allows conflicts */
@@ -753,27 +776,26 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     int fits = compatible(l, c, cur[e].claim);
                     if (pass == 0 && !fits)
                         continue;
+                    double own = cur[e].own + c->length + W_INDEP * c->indep +
+                                 run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
+                    /* Adding rows never lowers the Mahalanobis², so this bounds
+                     * the score from below: skip the solve if it cannot enter. */
+                    int rows = cur[e].info[0].rows + c->info[0].rows;
+                    if (n_next == BEAM &&
+                        cur[e].maha / rows + own / (depth + 1) >= next[BEAM - 1].score)
+                        continue;
                     copy_entry(&trial, &cur[e], n_strokes, k, S);
                     trial.choice[s] = i;
                     for (int comp = 0; comp < k; comp++)
                         sf_obs_info_accumulate(&trial.info[comp], &c->info[comp]);
                     const sf_run *r = &l->runs[c->run];
-                    unsigned char before[MAX_RUN];
-                    double ord = 0.0;
-                    /* Order against what is placed, including this run's
-                     * earlier FPs; then claim the run properly. */
                     for (int j = 0; j < r->length; j++) {
                         int st = l->run_states[r->first + j];
-                        before[j] = trial.claim[st];
-                        ord += order_cost(&om, &trial, st, c->uv + 2 * j);
                         trial.pos[2 * st] = c->uv[2 * j];
                         trial.pos[2 * st + 1] = c->uv[2 * j + 1];
-                        trial.claim[st] = trial.claim[st] ? trial.claim[st] : 1;
                     }
-                    for (int j = 0; j < r->length; j++)
-                        trial.claim[l->run_states[r->first + j]] = before[j];
                     claim_run(l, c, trial.claim);
-                    trial.own += c->length + W_INDEP * c->indep + ord + (fits ? 0.0 : CONFLICT);
+                    trial.own = own;
                     trial.score = joint_score(fm, &trial, depth + 1, work);
                     int pos;
                     if (n_next < BEAM)
@@ -863,7 +885,7 @@ static sf_code label_default(const sf_labeler *l, const sf_view *view,
         double cum = 0.0;
         for (int t = 0, j = 0; t < strokes[s].n; t++) {
             if (t > 0)
-                cum += hypot(strokes[s].uv[2 * t] - strokes[s].uv[2 * t - 2],
+                cum += dist2d(strokes[s].uv[2 * t] - strokes[s].uv[2 * t - 2],
                              strokes[s].uv[2 * t + 1] - strokes[s].uv[2 * t - 1]);
             double f = cum / prep[s].raw_len;
             while (j + 1 < r->length && fabs(frac[j + 1] - f) <= fabs(frac[j] - f))
@@ -895,7 +917,7 @@ static sf_code check_stroke(const sf_stroke *st, sf_error *err)
         if (!isfinite(st->uv[2 * t]) || !isfinite(st->uv[2 * t + 1]))
             return sf_fail(err, SF_ERR_INVALID, "point %d is not a finite number", t);
         if (t > 0)
-            len += hypot(st->uv[2 * t] - st->uv[2 * t - 2], st->uv[2 * t + 1] - st->uv[2 * t - 1]);
+            len += dist2d(st->uv[2 * t] - st->uv[2 * t - 2], st->uv[2 * t + 1] - st->uv[2 * t - 1]);
     }
     if (!(len > 1e-6))
         return sf_fail(err, SF_ERR_INVALID, "stroke has zero length");
@@ -928,7 +950,7 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
         double nearest = INFINITY;
         for (int s = 0; s < S; s++)
             for (int t = 0; t < strokes[k].n; t++) {
-                double d = hypot(strokes[k].uv[2 * t] - g[s].mu[0],
+                double d = dist2d(strokes[k].uv[2 * t] - g[s].mu[0],
                                  strokes[k].uv[2 * t + 1] - g[s].mu[1]) - l->fp_radius[s];
                 nearest = d < nearest ? d : nearest;
             }
@@ -954,7 +976,7 @@ void sf_stroke_curve_tangent(const sf_stroke_labels *s, double arc, double tange
     double acc = 0.0;
     int seg = s->curve_n - 2;
     for (int i = 0; i + 1 < s->curve_n; i++) {
-        double len = hypot(s->curve[2 * i + 2] - s->curve[2 * i], s->curve[2 * i + 3] - s->curve[2 * i + 1]);
+        double len = dist2d(s->curve[2 * i + 2] - s->curve[2 * i], s->curve[2 * i + 3] - s->curve[2 * i + 1]);
         if (acc + len >= arc) {
             seg = i;
             break;
@@ -964,7 +986,7 @@ void sf_stroke_curve_tangent(const sf_stroke_labels *s, double arc, double tange
     /* Chord over the neighbouring segments: smoother than one segment. */
     int a = seg > 0 ? seg - 1 : 0, b = seg + 2 < s->curve_n ? seg + 2 : s->curve_n - 1;
     double tx = s->curve[2 * b] - s->curve[2 * a], ty = s->curve[2 * b + 1] - s->curve[2 * a + 1];
-    double n = hypot(tx, ty);
+    double n = dist2d(tx, ty);
     tangent[0] = n > 0 ? tx / n : 1.0;
     tangent[1] = n > 0 ? ty / n : 0.0;
 }
@@ -986,7 +1008,7 @@ void sf_stroke_curve_nearest(const sf_stroke_labels *s, const double uv[2],
         }
         t = t < 0 ? 0 : t > 1 ? 1 : t;
         t = t < t_lo ? t_lo : t > t_hi ? t_hi : t;
-        double px = a[0] + t * dx, py = a[1] + t * dy, d = hypot(uv[0] - px, uv[1] - py);
+        double px = a[0] + t * dx, py = a[1] + t * dy, d = dist2d(uv[0] - px, uv[1] - py);
         if (d < best) {
             best = d;
             out[0] = px;

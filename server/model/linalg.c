@@ -87,3 +87,47 @@ void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
     cblas_dgemv(CblasRowMajor, trans ? CblasTrans : CblasNoTrans, rows, cols,
                 alpha, A, lda, x, 1, beta, y, 1);
 }
+
+int la_small_cholesky(int n, double *A)
+{
+    for (int j = 0; j < n; j++) {
+        double *rj = A + (size_t)j * n;
+        double d = rj[j];
+        for (int k = 0; k < j; k++)
+            d -= rj[k] * rj[k];
+        if (!(d > 0.0))
+            return j + 1; /* like dpotrf: the order of the failing minor */
+        d = sqrt(d);
+        rj[j] = d;
+        for (int i = j + 1; i < n; i++) {
+            double *ri = A + (size_t)i * n, s = ri[j];
+            for (int k = 0; k < j; k++)
+                s -= ri[k] * rj[k];
+            ri[j] = s / d;
+        }
+        for (int k = j + 1; k < n; k++)
+            rj[k] = 0.0;
+    }
+    return 0;
+}
+
+void la_small_forward(int n, const double *L, double *x)
+{
+    for (int i = 0; i < n; i++) {
+        double s = x[i];
+        for (int k = 0; k < i; k++)
+            s -= L[(size_t)i * n + k] * x[k];
+        x[i] = s / L[(size_t)i * n + i];
+    }
+}
+
+void la_small_solve(int n, const double *L, double *x)
+{
+    la_small_forward(n, L, x);
+    for (int i = n - 1; i >= 0; i--) {
+        double s = x[i];
+        for (int k = i + 1; k < n; k++)
+            s -= L[(size_t)k * n + i] * x[k];
+        x[i] = s / L[(size_t)i * n + i];
+    }
+}

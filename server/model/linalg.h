@@ -7,6 +7,14 @@
 /* In-place Cholesky A = L Lᵀ (lower triangle holds L; upper is zeroed). */
 int la_cholesky(int n, double *A);
 
+/* The same three operations as plain loops, for the small (q ≤ ~64)
+ * systems solved hundreds of times per posing request: there LAPACK's
+ * per-column BLAS calls cost more than the arithmetic. Same layout and
+ * results as la_cholesky / la_cholesky_forward / la_cholesky_solve. */
+int la_small_cholesky(int n, double *A);
+void la_small_forward(int n, const double *L, double *x);
+void la_small_solve(int n, const double *L, double *x);
+
 /* log|A| from its Cholesky factor L. */
 double la_cholesky_logdet(int n, const double *L);
 
