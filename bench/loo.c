@@ -5,7 +5,9 @@
  * mesh with the dual PPCA (eq. 8-9) and measure the per-vertex distance to
  * the true mesh. The dual PPCA is fitted once per fold; each (K, q) refits
  * only the FP MPPCA. Two baselines use the same folds: the nearest training
- * pose (in the observed FPs) and least squares over pose deltas. */
+ * pose (in the observed FPs) and least squares over pose deltas. The
+ * default method's completion (the trained FP model against the
+ * interpolating PPCA, by evidence) is reported too. */
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
@@ -87,7 +89,7 @@ int main(int argc, char **argv)
     for (int f = 0; f < c.n_features; f++)
         if (c.features[f].sketchable)
             obs[3 * f] = obs[3 * f + 1] = obs[3 * f + 2] = 1;
-    stat_acc *acc = calloc(n_cfg, sizeof *acc), nearest = {0}, lsq = {0}, train = {0};
+    stat_acc *acc = calloc(n_cfg, sizeof *acc), *acc_alt = calloc(n_cfg, sizeof *acc_alt), nearest = {0}, lsq = {0}, train = {0}, evidence = {0};
     double *t = malloc(sizeof *t * F3), *mesh = malloc(sizeof *mesh * V3);
     sf_train_opts o;
     sf_train_opts_default(&o);
@@ -95,8 +97,6 @@ int main(int argc, char **argv)
     sf_fp_obs *fobs = calloc(c.n_features, sizeof *fobs);
     sf_view front;
     sf_view_named("front", &front, NULL);
-    sf_completion_opts keep = {.keep_observed = 1};
-    int worst_cfg_comp = 0;
     for (int p = 0; p < c.n_poses; p++) {
         sf_character sub;
         sf_model m;
@@ -120,15 +120,27 @@ int main(int argc, char **argv)
                         err.message);
                 return 1;
             }
-            if (sf_complete_pose(&fp, fobs, &front, &keep, t, &comp, &err) != SF_OK ||
-                sf_model_fps_to_mesh(&m, t, mesh, &err) != SF_OK) {
-                fprintf(stderr, "sketchface-loo: %s\n", err.message);
-                return 1;
+            for (int with_alt = 0; with_alt < 2; with_alt++) {
+                sf_completion_opts co = {.keep_observed = 1,
+                                         .alternative = with_alt ? &m.dual.fp : NULL};
+                if (sf_complete_pose(&fp, fobs, &front, &co, t, &comp, &err) != SF_OK ||
+                    sf_model_fps_to_mesh(&m, t, mesh, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-loo: %s\n", err.message);
+                    return 1;
+                }
+                add_errors(with_alt ? &acc_alt[i] : &acc[i], mesh, truth, nv);
             }
-            worst_cfg_comp |= comp < 0;
-            add_errors(&acc[i], mesh, truth, nv);
             sf_mppca_free(&fp);
         }
+        /* The default method: the trained FP model (K=1 q=22) against the
+         * interpolating PPCA, chosen per request by evidence. */
+        sf_completion_opts evid = {.keep_observed = 1, .alternative = &m.dual.fp};
+        if (sf_complete_pose(&m.fp_model, fobs, &front, &evid, t, NULL, &err) != SF_OK ||
+            sf_model_fps_to_mesh(&m, t, mesh, &err) != SF_OK) {
+            fprintf(stderr, "sketchface-loo: %s\n", err.message);
+            return 1;
+        }
+        add_errors(&evidence, mesh, truth, nv);
         int np = baseline_nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
         add_errors(&nearest, sub.poses + V3 * np, truth, nv);
         baseline_least_squares(&sub, m.fp_poses, target, obs, mesh);
@@ -143,15 +155,17 @@ int main(int argc, char **argv)
     }
     printf("leave-one-out on %s: %d folds, %d sketchable FPs observed, mean/max vertex error (cm)\n\n",
            c.name, c.n_poses, sf_character_sketchable_count(&c));
-    printf("| method | mean | max |\n|---|---|---|\n");
+    printf("| FP model | mean | max | mean, with the interpolating PPCA by evidence | max |\n|---|---|---|---|---|\n");
     for (int i = 0; i < n_cfg; i++)
-        printf("| MPPCA K=%d q=%d | %.4f | %.3f |\n", cfg[i][0], cfg[i][1],
-               acc[i].sum / acc[i].n, acc[i].max);
-    printf("| nearest training pose | %.4f | %.3f |\n", nearest.sum / nearest.n, nearest.max);
-    printf("| least squares over pose deltas | %.4f | %.3f |\n", lsq.sum / lsq.n, lsq.max);
+        printf("| MPPCA K=%d q=%d | %.4f | %.3f | %.4f | %.3f |\n", cfg[i][0], cfg[i][1],
+               acc[i].sum / acc[i].n, acc[i].max, acc_alt[i].sum / acc_alt[i].n, acc_alt[i].max);
+    printf("| nearest training pose (baseline) | %.4f | %.3f | | |\n", nearest.sum / nearest.n, nearest.max);
+    printf("| least squares over pose deltas (baseline) | %.4f | %.3f | | |\n", lsq.sum / lsq.n, lsq.max);
+    printf("\ndefault method (the trained K=%d q=%d model with the interpolating PPCA): mean %.4f, max %.3f\n",
+           o.fp_k, o.fp_q, evidence.sum / evidence.n, evidence.max);
     printf("\ntraining poses from all FPs (every fold): mean %.2e, max %.2e cm\n",
            train.sum / train.n, train.max);
-    free(cfg), free(acc), free(t), free(mesh), free(obs), free(fobs), free(all_fps);
+    free(cfg), free(acc), free(acc_alt), free(t), free(mesh), free(obs), free(fobs), free(all_fps);
     sf_character_free(&c);
     return 0;
 }
