@@ -1,6 +1,6 @@
 # Benchmarks and accuracy studies; bench/run.sh runs them and prints figures.
 # Shared with the tests: synthetic strokes and the baselines.
-bench_lib = static_library('bench_support', 'synthetic_strokes.c', 'baselines.c',
+bench_lib = static_library('bench_support', 'synthetic_strokes.c', 'baselines.c', 'stroke_study.c',
   dependencies : model_dep)
 bench_inc = include_directories('.')
 sketchface_loo = executable('sketchface-loo', 'loo.c', link_with : bench_lib,

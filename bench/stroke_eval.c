@@ -1,11 +1,12 @@
 /* sketchface-strokes: leave-one-out accuracy of posing from synthetic
  * strokes. For every pose: train on the others, draw strokes over the
- * held-out pose (synthetic_strokes.h), pose from them, and measure
+ * held-out pose (stroke_study.h), pose from them, and measure
  *  - the fraction of the FPs the strokes pass that the labelling placed
  *    within 0.3 cm (in the view) of the true FP, and
  *  - the mean vertex error of the posed mesh,
  * per view and stroke variant, for the default and the paper method; and, as
- * the reference, the error from the exact 32 sketchable FPs.
+ * references, the error from the exact 32 sketchable FPs and from their exact
+ * front-view (u, v) with the depth inferred.
  *   sketchface-strokes CHARACTER_DIR [FOLDS]   (FOLDS: first N poses)
  * SF_DEBUG=1 in the environment prints every mislabelled stroke. */
 #include <math.h>
@@ -15,22 +16,7 @@
 
 #include "character.h"
 #include "completion.h"
-#include "posing.h"
-#include "synthetic_strokes.h"
-
-typedef struct scenario {
-    const char *name;
-    double right[3], up[3];
-    int mid_feature, visible_only;
-} scenario;
-
-typedef struct tally {
-    long hit, expected;
-    double err_sum;
-    long err_n;
-    double fp3d_sum, uv_sum;
-    long fp3d_n;
-} tally;
+#include "stroke_study.h"
 
 static double mean_vertex_error(const double *a, const double *b, int nv)
 {
@@ -48,14 +34,6 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: sketchface-strokes CHARACTER_DIR [FOLDS]\n");
         return 2;
     }
-    const double c35 = cos(35 * 3.14159265358979 / 180), s35 = sin(35 * 3.14159265358979 / 180);
-    const scenario scen[] = {
-        {"front, from a corner", {1, 0, 0}, {0, 1, 0}, 0, 0},
-        {"front, from mid-feature", {1, 0, 0}, {0, 1, 0}, 1, 0},
-        {"oblique 35°, visible features", {c35, 0, -s35}, {0, 1, 0}, 0, 1},
-        {"left side, visible features", {0, 0, -1}, {0, 1, 0}, 0, 1},
-    };
-    enum { NS = sizeof scen / sizeof *scen };
     sf_error err = {0};
     sf_character c;
     if (sf_character_load(argv[1], &c, &err) != SF_OK) {
@@ -68,8 +46,12 @@ int main(int argc, char **argv)
     int F3 = 3 * c.n_features, nv = c.n_vertices;
     size_t V3 = 3 * (size_t)nv;
     double *all_fps = sf_character_feature_matrix(&c);
-    double *normals = malloc(sizeof *normals * F3);
-    tally t[NS][2] = {{{0}}}, exact = {0}, exact2d = {0};
+    double *normals = malloc(sizeof *normals * F3), *fp = malloc(sizeof *fp * F3),
+           *mesh = malloc(sizeof *mesh * V3);
+    sf_fp_obs *fo = calloc(c.n_features, sizeof *fo);
+    stroke_tally t[8][2] = {{{0}}};
+    double exact = 0, exact2d = 0;
+    FILE *debug = getenv("SF_DEBUG") ? stderr : NULL;
     sf_train_opts o;
     sf_train_opts_default(&o);
     for (int p = 0; p < folds; p++) {
@@ -88,108 +70,37 @@ int main(int argc, char **argv)
         sf_model_feature_normals(&m, normals);
         const double *truth = c.poses + V3 * p, *tfps = all_fps + (size_t)p * F3;
 
-        /* Reference: the exact sketchable FPs. */
-        sf_fixed_fp fixed[64];
-        int nfix = 0;
+        /* References: the exact 3-D sketchable FPs (default completion),
+         * and their exact front-view (u, v) with the depth inferred. */
+        sf_view front;
+        sf_view_named("front", &front, NULL);
+        memset(fo, 0, sizeof *fo * c.n_features);
         for (int f = 0; f < c.n_features; f++)
             if (c.features[f].sketchable) {
-                fixed[nfix].feature = f;
-                memcpy(fixed[nfix++].xyz, tfps + 3 * f, sizeof(double) * 3);
+                fo[f].kind = SF_OBS_FULL;
+                memcpy(fo[f].value, tfps + 3 * f, sizeof fo[f].value);
             }
-        sf_pose_request req = {.n_fixed = nfix, .fixed = fixed, .want_mesh = 1};
-        sf_view_named("front", &req.view, NULL);
-        sf_pose_result res;
-        if (sf_pose(&poser, &req, &res, &err) != SF_OK) {
-            fprintf(stderr, "sketchface-strokes: %s\n", err.message);
-            return 1;
-        }
-        exact.err_sum += mean_vertex_error(res.vertices, truth, nv);
-        exact.err_n++;
-        sf_pose_result_free(&res);
-        /* Reference: the exact view-plane positions of the sketchable FPs
-         * (front), depth inferred: what perfect labelling could reach. */
-        {
-            sf_fp_obs *fo = calloc(c.n_features, sizeof *fo);
-            sf_view front;
-            sf_view_named("front", &front, NULL);
-            for (int f = 0; f < c.n_features; f++)
-                if (c.features[f].sketchable) {
-                    fo[f].kind = SF_OBS_VIEW;
-                    sf_view_project(&front, tfps + 3 * f, fo[f].value);
-                }
-            sf_completion_opts co = {.keep_observed = 1};
-            double *fp = malloc(sizeof *fp * F3), *mesh = malloc(sizeof *mesh * V3);
-            sf_complete_pose(&m.fp_model, fo, &front, &co, fp, NULL, NULL);
-            sf_model_fps_to_mesh(&m, fp, mesh, NULL);
-            exact2d.err_sum += mean_vertex_error(mesh, truth, nv);
-            exact2d.err_n++;
-            free(fo), free(fp), free(mesh);
-        }
+        sf_completion_opts co = {.keep_observed = 1, .alternative = &m.dual.fp};
+        sf_complete_pose(&m.fp_model, fo, &front, &co, fp, NULL, NULL);
+        sf_model_fps_to_mesh(&m, fp, mesh, NULL);
+        exact += mean_vertex_error(mesh, truth, nv);
+        for (int f = 0; f < c.n_features; f++)
+            if (c.features[f].sketchable) {
+                fo[f].kind = SF_OBS_VIEW;
+                sf_view_project(&front, tfps + 3 * f, fo[f].value);
+            }
+        co.alternative = NULL;
+        sf_complete_pose(&m.fp_model, fo, &front, &co, fp, NULL, NULL);
+        sf_model_fps_to_mesh(&m, fp, mesh, NULL);
+        exact2d += mean_vertex_error(mesh, truth, nv);
 
-        for (int s = 0; s < NS; s++) {
-            sf_view view;
-            sf_view_from_axes(scen[s].right, scen[s].up, &view, NULL);
-            synth_opts so = {.spacing = 0.15, .noise = 0.05, .mid_feature = scen[s].mid_feature,
-                             .visible_only = scen[s].visible_only, .seed = 1000u * p + s};
-            synth_stroke strokes[32];
-            int ns = synth_strokes(&m, tfps, normals, &view, &so, strokes, 32);
-            sf_stroke in[32];
-            for (int k = 0; k < ns; k++)
-                in[k] = (sf_stroke){strokes[k].n, strokes[k].uv};
-            for (int meth = 0; meth < 2; meth++) {
-                sf_pose_request r = {.view = view, .method = meth, .n_strokes = ns,
-                                     .strokes = in, .want_mesh = 1};
-                tally *ty = &t[s][meth];
-                for (int k = 0; k < ns; k++)
-                    ty->expected += strokes[k].n_fps;
-                if (sf_pose(&poser, &r, &res, &err) != SF_OK) {
-                    fprintf(stderr, "  fold %d %s %s: %s\n", p, scen[s].name,
+        for (int s = 0; s < n_stroke_scenarios; s++)
+            for (int meth = 0; meth < 2; meth++)
+                if (stroke_study_run(&poser, tfps, truth, normals, &stroke_scenarios[s], meth,
+                                     1000u * p + s, &t[s][meth], meth == 0 ? debug : NULL,
+                                     &err) != SF_OK)
+                    fprintf(stderr, "  fold %d %s %s: %s\n", p, stroke_scenarios[s].name,
                             sf_method_name(meth), err.message);
-                    continue;
-                }
-                for (int k = 0; k < ns && getenv("SF_DEBUG") && meth == 0; k++) {
-                    int same = res.labels[k].n_placed == strokes[k].n_fps;
-                    for (int j = 0; same && j < strokes[k].n_fps; j++)
-                        same = res.labels[k].placed[j].feature == strokes[k].fps[j];
-                    if (same)
-                        continue;
-                    fprintf(stderr, "fold %d %s: want", p, scen[s].name);
-                    for (int j = 0; j < strokes[k].n_fps; j++)
-                        fprintf(stderr, " %s", c.features[strokes[k].fps[j]].name);
-                    fprintf(stderr, "\n   got");
-                    for (int j = 0; j < res.labels[k].n_placed; j++)
-                        fprintf(stderr, " %s", c.features[res.labels[k].placed[j].feature].name);
-                    fprintf(stderr, " (score %.2f)\n", res.labels[k].score);
-                }
-                for (int k = 0; k < ns; k++)
-                    for (int j = 0; j < strokes[k].n_fps; j++) {
-                        int f = strokes[k].fps[j];
-                        double tuv[2];
-                        sf_view_project(&view, tfps + 3 * f, tuv);
-                        for (int q = 0; q < res.labels[k].n_placed; q++)
-                            if (res.labels[k].placed[q].feature == f &&
-                                hypot(res.labels[k].placed[q].uv[0] - tuv[0],
-                                      res.labels[k].placed[q].uv[1] - tuv[1]) < 0.3) {
-                                ty->hit++;
-                                break;
-                            }
-                        const double *a = res.fps + 3 * f, *b = tfps + 3 * f;
-                        double auv[2];
-                        sf_view_project(&view, a, auv);
-                        ty->uv_sum += hypot(auv[0] - tuv[0], auv[1] - tuv[1]);
-                        ty->fp3d_sum += sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                                             (a[2] - b[2]) * (a[2] - b[2]));
-                        ty->fp3d_n++;
-                    }
-                if (getenv("SF_DEBUG") && s == 0)
-                    fprintf(stderr, "fold %d %s mesh error %.4f\n", p, sf_method_name(meth),
-                            mean_vertex_error(res.vertices, truth, nv));
-                ty->err_sum += mean_vertex_error(res.vertices, truth, nv);
-                ty->err_n++;
-                sf_pose_result_free(&res);
-            }
-            synth_strokes_free(strokes, ns);
-        }
         sf_poser_free(&poser);
         sf_model_free(&m);
         free(sub.poses);
@@ -199,20 +110,18 @@ int main(int argc, char **argv)
            c.name, folds);
     printf("| strokes | method | FPs within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
     printf("|---|---|---|---|---|---|\n");
-    for (int s = 0; s < NS; s++)
+    for (int s = 0; s < n_stroke_scenarios; s++)
         for (int meth = 0; meth < 2; meth++) {
-            tally *ty = &t[s][meth];
-            printf("| %s | %s | %.1f %% | %.3f | %.3f | %.4f |\n", scen[s].name, sf_method_name(meth),
-                   100.0 * ty->hit / (ty->expected ? ty->expected : 1),
-                   ty->fp3d_n ? ty->uv_sum / ty->fp3d_n : NAN,
-                   ty->fp3d_n ? ty->fp3d_sum / ty->fp3d_n : NAN,
-                   ty->err_n ? ty->err_sum / ty->err_n : NAN);
+            const stroke_tally *ty = &t[s][meth];
+            printf("| %s | %s | %.1f %% | %.3f | %.3f | %.4f |\n", stroke_scenarios[s].name,
+                   sf_method_name(meth), 100.0 * ty->hit / (ty->expected ? ty->expected : 1),
+                   ty->fp_n ? ty->uv_sum / ty->fp_n : NAN, ty->fp_n ? ty->fp3d_sum / ty->fp_n : NAN,
+                   ty->mesh_n ? ty->mesh_sum / ty->mesh_n : NAN);
         }
-    printf("| exact 32 sketchable FPs (reference) | default | - | - | - | %.4f |\n",
-           exact.err_sum / exact.err_n);
-    printf("| exact front-view (u, v) of the 32, depth inferred (reference) | default | - | - | - | %.4f |\n",
-           exact2d.err_sum / exact2d.err_n);
-    free(all_fps), free(normals);
+    printf("| exact 32 sketchable FPs (reference) | default | - | - | - | %.4f |\n", exact / folds);
+    printf("| exact front-view (u, v) of the 32, depth inferred (reference) | - | - | - | - | %.4f |\n",
+           exact2d / folds);
+    free(all_fps), free(normals), free(fp), free(mesh), free(fo);
     sf_character_free(&c);
     return 0;
 }

@@ -18,7 +18,7 @@
 #include "model.h"
 #include "pose_json.h"
 #include "posing.h"
-#include "synthetic_strokes.h"
+#include "stroke_study.h"
 
 #if defined(__SANITIZE_ADDRESS__)
 #define SANITIZED 1 /* leave-one-out on a spread of folds only: ~10× slower */
@@ -183,28 +183,12 @@ static void test_leave_one_out_exact_fps(void **state)
     }
 }
 
-typedef struct stroke_tally {
-    long hit, expected;
-    double mesh;
-} stroke_tally;
-
 static void test_leave_one_out_synthetic_strokes(void **state)
 {
     (void)state;
-    static const struct {
-        const char *name;
-        double right[3], up[3];
-        int mid, visible;
-    } scen[] = {
-        {"front, from a corner", {1, 0, 0}, {0, 1, 0}, 0, 0},
-        {"front, from mid-feature", {1, 0, 0}, {0, 1, 0}, 1, 0},
-        {"oblique 35 deg", {0.819152, 0, -0.573576}, {0, 1, 0}, 0, 1},
-        {"left side", {0, 0, -1}, {0, 1, 0}, 0, 1},
-    };
-    enum { NS = 4 };
     int folds[64], nf = fold_list(folds), F3 = 3 * ch.n_features;
     size_t V3 = 3 * (size_t)ch.n_vertices;
-    stroke_tally t[NS][2] = {{{0}}};
+    stroke_tally t[8][2] = {{{0}}};
     double exact = 0, normals[3 * 64];
     for (int i = 0; i < nf; i++) {
         int p = folds[i];
@@ -223,60 +207,32 @@ static void test_leave_one_out_synthetic_strokes(void **state)
         vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
         exact += mean;
         sf_pose_result_free(&r);
-        for (int s = 0; s < NS; s++) {
-            sf_view view;
-            assert_int_equal(sf_view_from_axes(scen[s].right, scen[s].up, &view, NULL), SF_OK);
-            synth_opts so = {.spacing = 0.15, .noise = 0.05, .mid_feature = scen[s].mid,
-                             .visible_only = scen[s].visible, .seed = 1000u * p + s};
-            synth_stroke st[32];
-            int ns = synth_strokes(&m, tfps, normals, &view, &so, st, 32);
-            sf_stroke in[32];
-            for (int k = 0; k < ns; k++)
-                in[k] = (sf_stroke){st[k].n, st[k].uv};
-            for (int method = 0; method < 2; method++) {
-                sf_pose_request req = {.view = view, .method = method, .n_strokes = ns,
-                                       .strokes = in, .want_mesh = 1};
-                assert_int_equal(sf_pose(&ps, &req, &r, NULL), SF_OK);
-                stroke_tally *ty = &t[s][method];
-                for (int k = 0; k < ns; k++)
-                    for (int j = 0; j < st[k].n_fps; j++) {
-                        double tuv[2];
-                        sf_view_project(&view, tfps + 3 * st[k].fps[j], tuv);
-                        ty->expected++;
-                        for (int q = 0; q < r.labels[k].n_placed; q++)
-                            if (r.labels[k].placed[q].feature == st[k].fps[j] &&
-                                hypot(r.labels[k].placed[q].uv[0] - tuv[0],
-                                      r.labels[k].placed[q].uv[1] - tuv[1]) < 0.3) {
-                                ty->hit++;
-                                break;
-                            }
-                    }
-                vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
-                ty->mesh += mean;
-                sf_pose_result_free(&r);
-            }
-            synth_strokes_free(st, ns);
-        }
+        for (int s = 0; s < n_stroke_scenarios; s++)
+            for (int method = 0; method < 2; method++)
+                assert_int_equal(stroke_study_run(&ps, tfps, truth, normals, &stroke_scenarios[s],
+                                                  method, 1000u * p + s, &t[s][method], NULL, NULL),
+                                 SF_OK);
         sf_poser_free(&ps);
         sf_model_free(&m);
         free(sub.poses);
     }
     print_message("  synthetic strokes, leave-one-out (%d folds); exact-FP mesh error %.4f cm\n",
                   nf, exact / nf);
-    for (int s = 0; s < NS; s++)
+    for (int s = 0; s < n_stroke_scenarios; s++)
         for (int method = 0; method < 2; method++)
-            print_message("    %-24s %-7s FPs within 0.3 cm %5.1f %%  mesh error %.4f cm\n",
-                          scen[s].name, sf_method_name(method),
-                          100.0 * t[s][method].hit / t[s][method].expected, t[s][method].mesh / nf);
+            print_message("    %-30s %-7s FPs within 0.3 cm %5.1f %%  mesh error %.4f cm\n",
+                          stroke_scenarios[s].name, sf_method_name(method),
+                          100.0 * t[s][method].hit / t[s][method].expected,
+                          t[s][method].mesh_sum / nf);
     double frac = (double)t[0][0].hit / t[0][0].expected;
     /* The default beats the paper everywhere; on all folds it reaches 95 %
      * and holds its measured mesh error (README: 0.0835 cm, 3.5 × the
      * exact-FP error - the issue's 2 × is not reached yet). */
-    for (int s = 0; s < NS; s++)
-        assert_true(t[s][0].hit > t[s][1].hit && t[s][0].mesh < t[s][1].mesh);
+    for (int s = 0; s < n_stroke_scenarios; s++)
+        assert_true(t[s][0].hit > t[s][1].hit && t[s][0].mesh_sum < t[s][1].mesh_sum);
     if (!SANITIZED) {
         assert_true(frac >= 0.95);
-        assert_true(t[0][0].mesh / nf <= 0.09);
+        assert_true(t[0][0].mesh_sum / nf <= 0.09);
     }
 }
 

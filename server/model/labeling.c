@@ -10,7 +10,7 @@
 #define SIGMA_S 0.3          /* paper: transition width in FP steps */
 #define GAMMA_ACROSS 1000.0  /* paper: "large" path length across groups */
 #define SPREAD_FLOOR 0.01    /* cm²: per-FP Gaussians are at least this wide */
-#define STROKE_NOISE 0.01    /* cm²: sketched position noise in re-ranking */
+#define STROKE_NOISE 0.01    /* cm²: sketched position noise in the joint search */
 #define MAX_RUN 256          /* FPs in one sketchable group (checked at init) */
 #define HIDDEN_COS -0.2      /* FP normal·view direction below this: facing away */
 #define LOG_2PI 1.8378770664093453
