@@ -18,16 +18,6 @@
 #include "completion.h"
 #include "stroke_study.h"
 
-static double mean_vertex_error(const double *a, const double *b, int nv)
-{
-    double s = 0;
-    for (int v = 0; v < nv; v++)
-        s += sqrt((a[3 * v] - b[3 * v]) * (a[3 * v] - b[3 * v]) +
-                  (a[3 * v + 1] - b[3 * v + 1]) * (a[3 * v + 1] - b[3 * v + 1]) +
-                  (a[3 * v + 2] - b[3 * v + 2]) * (a[3 * v + 2] - b[3 * v + 2]));
-    return s / nv;
-}
-
 int main(int argc, char **argv)
 {
     if (argc < 2) {

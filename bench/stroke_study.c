@@ -14,7 +14,7 @@ const stroke_scenario stroke_scenarios[] = {
 };
 const int n_stroke_scenarios = sizeof stroke_scenarios / sizeof *stroke_scenarios;
 
-static double mean_vertex_error(const double *a, const double *b, int nv)
+double mean_vertex_error(const double *a, const double *b, int nv)
 {
     double s = 0;
     for (int v = 0; v < nv; v++)

@@ -36,4 +36,7 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
                          sf_method method, unsigned seed, stroke_tally *t,
                          FILE *debug, sf_error *err);
 
+/* Mean distance between corresponding vertices of two meshes (nv×3). */
+double mean_vertex_error(const double *a, const double *b, int nv);
+
 #endif
