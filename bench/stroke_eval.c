@@ -60,8 +60,9 @@ int main(int argc, char **argv)
         sf_model_feature_normals(&m, normals);
         const double *truth = c.poses + V3 * p, *tfps = all_fps + (size_t)p * F3;
 
-        /* References: the exact 3-D sketchable FPs (default completion),
-         * and their exact front-view (u, v) with the depth inferred. */
+        /* References, with the default completion: the exact 3-D
+         * sketchable FPs, and their exact front-view (u, v) with the depth
+         * inferred (what perfect labelling and placement would give). */
         sf_view front;
         sf_view_named("front", &front, NULL);
         memset(fo, 0, sizeof *fo * c.n_features);
@@ -79,7 +80,6 @@ int main(int argc, char **argv)
                 fo[f].kind = SF_OBS_VIEW;
                 sf_view_project(&front, tfps + 3 * f, fo[f].value);
             }
-        co.alternative = NULL;
         sf_complete_pose(&m.fp_model, fo, &front, &co, fp, NULL, NULL);
         sf_model_fps_to_mesh(&m, fp, mesh, NULL);
         exact2d += mean_vertex_error(mesh, truth, nv);
