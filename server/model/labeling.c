@@ -457,7 +457,8 @@ typedef struct candidate {
     int run;
     double indep, length;
     double *uv;         /* run length × 2 */
-    sf_obs_info *info;  /* one per FP-model component */
+    sf_obs_info *info;  /* one per FP-model component, filled on first use */
+    int info_ready;
 } candidate;
 
 typedef struct stroke_cands {
@@ -548,12 +549,6 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
             sf_code rc = sf_obs_info_init(&c->info[comp], m->fp_model.q, err);
             if (rc != SF_OK)
                 return rc;
-            for (int j = 0; j < r->length; j++) {
-                sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE,
-                               .value = {c->uv[2 * j], c->uv[2 * j + 1]}};
-                sf_obs_info_add_fp(&c->info[comp], &m->fp_model.comp[comp],
-                                   m->sketchable[l->run_states[r->first + j]], &o, view);
-            }
         }
     }
     return SF_OK;
@@ -723,12 +718,32 @@ static void copy_entry(beam_entry *dst, const beam_entry *src, int n_strokes, in
     dst->maha = src->maha;
 }
 
+/* The candidate's observations in information form, built the first time
+ * the search needs them: most candidates are pruned before that. */
+static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *view,
+                                         candidate *c)
+{
+    const sf_model *m = l->model;
+    const sf_run *r = &l->runs[c->run];
+    if (!c->info_ready) {
+        for (int comp = 0; comp < m->fp_model.k; comp++)
+            for (int j = 0; j < r->length; j++) {
+                sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE,
+                               .value = {c->uv[2 * j], c->uv[2 * j + 1]}};
+                sf_obs_info_add_fp(&c->info[comp], &m->fp_model.comp[comp],
+                                   m->sketchable[l->run_states[r->first + j]], &o, view);
+            }
+        c->info_ready = 1;
+    }
+    return c->info;
+}
+
 /* Beam search over the strokes, most confident first: extend every entry
  * by every compatible candidate of the next stroke and keep the BEAM best.
  * If no compatible extension exists the conflict is allowed (and costed),
  * so a labelling always results. choice gets one candidate per stroke. */
 static sf_code joint_search(const sf_labeler *l, const sf_view *view,
-                            const stroke_cands *sc, int n_strokes, int *choice,
+                            stroke_cands *sc, int n_strokes, int *choice,
                             double *score, sf_error *err)
 {
     const sf_mppca *fm = &l->model->fp_model;
@@ -772,7 +787,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
         for (int pass = 0; pass < 2 && n_next == 0; pass++) /* pass 1 allows conflicts */
             for (int e = 0; e < n_cur; e++)
                 for (int i = 0; i < sc[s].n; i++) {
-                    const candidate *c = &sc[s].c[i];
+                    candidate *c = &sc[s].c[i];
                     int fits = compatible(l, c, cur[e].claim);
                     if (pass == 0 && !fits)
                         continue;
@@ -780,14 +795,15 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                                  run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
                     /* Adding rows never lowers the Mahalanobis², so this bounds
                      * the score from below: skip the solve if it cannot enter. */
-                    int rows = cur[e].info[0].rows + c->info[0].rows;
+                    int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
                     if (n_next == BEAM &&
                         cur[e].maha / rows + own / (depth + 1) >= next[BEAM - 1].score)
                         continue;
                     copy_entry(&trial, &cur[e], n_strokes, k, S);
                     trial.choice[s] = i;
+                    const sf_obs_info *ci = candidate_info(l, view, c);
                     for (int comp = 0; comp < k; comp++)
-                        sf_obs_info_accumulate(&trial.info[comp], &c->info[comp]);
+                        sf_obs_info_accumulate(&trial.info[comp], &ci[comp]);
                     const sf_run *r = &l->runs[c->run];
                     for (int j = 0; j < r->length; j++) {
                         int st = l->run_states[r->first + j];
