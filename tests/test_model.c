@@ -173,6 +173,29 @@ static void put_u32(unsigned char *p, uint32_t v)
         p[i] = (unsigned char)(v >> (8 * i));
 }
 
+static void edit_drop_sketchable(sf_model *m)
+{
+    m->n_sketchable--;
+    m->emission.k--;
+}
+
+static void edit_group_flag(sf_model *m)
+{
+    m->character.groups[6].sketchable = 1; /* nose, whose FPs are not */
+}
+
+static void edit_face_offsets(sf_model *m)
+{
+    m->character.face_start[1] = INT32_MAX;
+    m->character.face_start[2] = INT32_MIN + 2;
+    m->character.face_start[3] = -10;
+}
+
+static void edit_duplicate_sketchable(sf_model *m)
+{
+    m->sketchable[1] = m->sketchable[0];
+}
+
 static void test_model_file_rejects_damage(void **state)
 {
     (void)state;
@@ -214,6 +237,31 @@ static void test_model_file_rejects_damage(void **state)
     generic.m.character.face_vertices[10] = saved;
     expect_corrupt(bad, bad_size, "face vertex index");
     free(bad);
+
+    /* Edits that a re-computed checksum would hide, each of which once
+     * reached out-of-bounds accesses in posing: a sketchable list that
+     * disagrees with the table, a group whose flag disagrees with its FPs,
+     * face offsets whose differences overflow. */
+    struct {
+        const char *what;
+        void (*edit)(sf_model *);
+    } edits[] = {
+        {"sketchable count", edit_drop_sketchable},
+        {"feature table", edit_group_flag},
+        {"face offsets", edit_face_offsets},
+        {"sketchable index", edit_duplicate_sketchable},
+    };
+    for (size_t i = 0; i < sizeof edits / sizeof *edits; i++) {
+        sf_model e;
+        assert_int_equal(sf_model_encode(&generic.m, &bad, &bad_size, NULL), SF_OK);
+        assert_int_equal(sf_model_decode(bad, bad_size, &e, NULL), SF_OK);
+        free(bad);
+        edits[i].edit(&e);
+        assert_int_equal(sf_model_encode(&e, &bad, &bad_size, NULL), SF_OK);
+        expect_corrupt(bad, bad_size, edits[i].what);
+        free(bad);
+        sf_model_free(&e);
+    }
 
     /* A missing or unreadable file is an I/O error, not a crash. */
     sf_model out;

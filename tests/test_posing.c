@@ -264,6 +264,8 @@ static void test_bad_input(void **state)
     expect_stroke_error(bad, 2, "not a finite number");
     bad[2] = INFINITY;
     expect_stroke_error(bad, 2, "not a finite number");
+    double huge[8] = {-2, -2.5, 0, -2.5, 1e200, 0, 2, -2.5};
+    expect_stroke_error(huge, 4, "beyond");
     double far[4] = {40, 40, 41, 41};
     expect_stroke_error(far, 2, "from every sketchable feature");
     int big = 100000;
@@ -285,6 +287,8 @@ static void test_bad_input(void **state)
     sf_pose_request empty = {0};
     sf_view_named("front", &empty.view, NULL);
     sf_error err;
+    assert_int_equal(sf_pose(&poser, &empty, &r, &err), SF_ERR_INVALID);
+    empty.n_fixed = -1;
     assert_int_equal(sf_pose(&poser, &empty, &r, &err), SF_ERR_INVALID);
     sf_fixed_fp fx = {.feature = 46};
     empty.n_fixed = 1;

@@ -12,10 +12,11 @@ sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err)
 {
     memset(info, 0, sizeof *info);
     info->q = q;
-    info->P = calloc((size_t)q * q + q, sizeof *info->P);
+    info->P = calloc((size_t)q * q + 2 * (size_t)q, sizeof *info->P);
     if (!info->P)
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
     info->b = info->P + (size_t)q * q;
+    info->scratch = info->b + q;
     return SF_OK;
 }
 
@@ -38,10 +39,7 @@ static void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a
 {
     int q = p->q;
     const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
-    double bbuf[64];
-    double *b = q <= 64 ? bbuf : malloc(sizeof *b * q);
-    if (!b)
-        return;
+    double *b = info->scratch;
     for (int c = 0; c < q; c++)
         b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
     double v = p->sigma2 + noise, r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]);
@@ -54,8 +52,6 @@ static void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a
     info->rr += r * r / v;
     info->logdet += log(v);
     info->rows++;
-    if (b != bbuf)
-        free(b);
 }
 
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,

@@ -54,6 +54,7 @@ typedef struct sf_obs_info {
     int q;
     double *P;    /* q×q (lower triangle accumulated) */
     double *b;    /* q */
+    double *scratch; /* q: a row's Wᵀa while it is added */
     double rr, logdet;
     int rows;
 } sf_obs_info;

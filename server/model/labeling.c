@@ -11,11 +11,13 @@
 #define GAMMA_ACROSS 1000.0  /* paper: "large" path length across groups */
 #define SPREAD_FLOOR 0.01    /* cm²: per-FP Gaussians are at least this wide */
 #define STROKE_NOISE 0.01    /* cm²: sketched position noise in the joint search */
-#define MAX_RUN 256          /* FPs in one sketchable group (checked at init) */
+#define MAX_RUN 64           /* FPs in one sketchable group (checked at init) */
+#define MAX_COORD 1e6        /* cm: stroke coordinates beyond this are refused */
 #define HIDDEN_COS -0.2      /* FP normal·view direction below this: facing away */
 #define LOG_2PI 1.8378770664093453
 
-/* hypot() guards against overflow we cannot have here, and is slow. */
+/* hypot() guards against overflow, which coordinates bounded by MAX_COORD
+ * cannot reach, and is slow. */
 static inline double dist2d(double dx, double dy)
 {
     return sqrt(dx * dx + dy * dy);
@@ -88,10 +90,10 @@ static void build_transitions(sf_labeler *l)
 static int build_runs(sf_labeler *l)
 {
     const sf_character *c = &l->model->character;
-    int cap_runs = 0, cap_states = 0;
+    size_t cap_runs = 0, cap_states = 0; /* n ≤ MAX_RUN per group, checked by the caller */
     for (int g = 0; g < c->n_groups; g++)
         if (c->groups[g].sketchable) {
-            int n = c->groups[g].count;
+            size_t n = (size_t)c->groups[g].count;
             cap_runs += 2 * n * n;
             cap_states += 2 * n * n * n;
         }
@@ -175,6 +177,14 @@ sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
                 l->fp_radius[s] = sqrt(r2);
         }
     }
+    for (int g = 0; g < c->n_groups; g++)
+        for (int j = 0; c->groups[g].sketchable && j < c->groups[g].count; j++)
+            if (l->state_of_fp[c->groups[g].first + j] < 0) {
+                sf_labeler_free(l);
+                return sf_fail(err, SF_ERR_INVALID,
+                               "group '%s' is sketchable but its FP %d is not",
+                               c->groups[g].name, c->groups[g].first + j);
+            }
     build_transitions(l);
     if (!build_runs(l)) {
         sf_labeler_free(l);
@@ -932,6 +942,8 @@ static sf_code check_stroke(const sf_stroke *st, sf_error *err)
     for (int t = 0; t < n; t++) {
         if (!isfinite(st->uv[2 * t]) || !isfinite(st->uv[2 * t + 1]))
             return sf_fail(err, SF_ERR_INVALID, "point %d is not a finite number", t);
+        if (fabs(st->uv[2 * t]) > MAX_COORD || fabs(st->uv[2 * t + 1]) > MAX_COORD)
+            return sf_fail(err, SF_ERR_INVALID, "point %d is beyond ±%g cm", t, MAX_COORD);
         if (t > 0)
             len += dist2d(st->uv[2 * t] - st->uv[2 * t - 2], st->uv[2 * t + 1] - st->uv[2 * t - 1]);
     }
@@ -1018,7 +1030,7 @@ void sf_stroke_curve_nearest(const sf_stroke_labels *s, const double uv[2],
         double t = len2 > 0 ? ((uv[0] - a[0]) * dx + (uv[1] - a[1]) * dy) / len2 : 0.0;
         /* Clamp to the segment and to the allowed arc range. */
         double t_lo = len > 0 ? (lo - acc) / len : 0.0, t_hi = len > 0 ? (hi - acc) / len : 0.0;
-        if (t_lo > 1.0 || t_hi < 0.0) {
+        if (t_lo > 1.0 || t_hi < 0.0 || (len == 0.0 && (acc < lo || acc > hi))) {
             acc += len;
             continue;
         }

@@ -300,7 +300,9 @@ static void put_model(writer *w, const sf_model *m)
     put_gmm(w, &m->dual.map);
 }
 
-/* Structural checks that bounds-checking alone does not give. */
+/* Structural checks that bounds-checking alone does not give: everything
+ * the character loader guarantees must hold again, since a file can be
+ * edited and re-checksummed. Differences are taken in 64 bits. */
 static const char *check_model(const sf_model *m)
 {
     const sf_character *c = &m->character;
@@ -308,28 +310,40 @@ static const char *check_model(const sf_model *m)
     if (c->face_start[0] != 0)
         return "face offsets";
     for (int f = 0; f < c->n_faces; f++)
-        if (c->face_start[f + 1] - c->face_start[f] < 3)
+        if ((int64_t)c->face_start[f + 1] - c->face_start[f] < 3 ||
+            c->face_start[f + 1] > corners)
             return "face offsets";
     for (int i = 0; i < corners; i++)
         if (c->face_vertices[i] < 0 || c->face_vertices[i] >= c->n_vertices)
             return "face vertex index";
-    for (int f = 0; f < c->n_features; f++) {
-        const sf_feature *ft = &c->features[f];
-        if (ft->vertex < 0 || ft->vertex >= c->n_vertices || ft->group < 0 ||
-            ft->group >= c->n_groups || (ft->sketchable & ~1) || (ft->boundary & ~1))
-            return "feature table";
-    }
     for (int g = 0, next = 0; g < c->n_groups; g++) {
         const sf_feature_group *gr = &c->groups[g];
-        if (gr->first != next || gr->count < 1 || gr->first + gr->count > c->n_features)
+        if (gr->first != next || gr->count < 1 || gr->count > c->n_features - gr->first ||
+            (gr->closed & ~1) || (gr->sketchable & ~1) || (gr->sketchable && gr->count < 2))
             return "feature groups";
         next += gr->count;
         if (g == c->n_groups - 1 && next != c->n_features)
             return "feature groups";
     }
+    int n_sketchable = 0;
+    for (int f = 0; f < c->n_features; f++) {
+        const sf_feature *ft = &c->features[f];
+        if (ft->vertex < 0 || ft->vertex >= c->n_vertices || ft->group < 0 ||
+            ft->group >= c->n_groups || (ft->sketchable & ~1) || (ft->boundary & ~1))
+            return "feature table";
+        const sf_feature_group *gr = &c->groups[ft->group];
+        /* In its group's rows, at its place on the path, sketchable as the group is. */
+        if (f < gr->first || f >= gr->first + gr->count || ft->order != f - gr->first ||
+            ft->sketchable != gr->sketchable)
+            return "feature table";
+        n_sketchable += ft->sketchable;
+    }
+    /* The sketchable list: every sketchable FP once, in table order. */
+    if (m->n_sketchable != n_sketchable)
+        return "sketchable count";
     for (int s = 0; s < m->n_sketchable; s++)
         if (m->sketchable[s] < 0 || m->sketchable[s] >= c->n_features ||
-            !c->features[m->sketchable[s]].sketchable)
+            !c->features[m->sketchable[s]].sketchable || (s > 0 && m->sketchable[s] <= m->sketchable[s - 1]))
             return "sketchable index";
     if (m->dual.map.d != m->dual.fp.q + m->dual.mesh.q)
         return "dual PPCA map dimension";
@@ -445,7 +459,7 @@ sf_code sf_model_encode(const sf_model *m, unsigned char **data, size_t *size,
     uint64_t payload = w.len - HEADER_BYTES;
     for (int i = 0; i < 8; i++)
         w.buf[16 + i] = (unsigned char)(payload >> (8 * i));
-    uint32_t crc = (uint32_t)crc32(0L, w.buf, (uInt)w.len);
+    uint32_t crc = (uint32_t)crc32_z(0L, w.buf, w.len);
     put_u32(&w, crc);
     if (w.failed) {
         free(w.buf);
@@ -479,7 +493,7 @@ sf_code sf_model_decode(const unsigned char *data, size_t size, sf_model *m,
                        (unsigned long long)payload, size - HEADER_BYTES - 4);
     reader t = {data + size - 4, data + size, NULL};
     uint32_t stored = get_u32(&t, "checksum");
-    uint32_t crc = (uint32_t)crc32(0L, data, (uInt)(size - 4));
+    uint32_t crc = (uint32_t)crc32_z(0L, data, size - 4);
     if (crc != stored)
         return sf_fail(err, SF_ERR_CORRUPT,
                        "model file: checksum mismatch (stored 0x%08x, computed 0x%08x)",
@@ -495,7 +509,8 @@ sf_code sf_model_decode(const unsigned char *data, size_t size, sf_model *m,
         char why[sizeof err->message];
         snprintf(why, sizeof why, "%s", err ? err->message : "");
         sf_model_free(m);
-        return sf_fail(err, SF_ERR_CORRUPT, "model file: %s", why);
+        /* Out of memory is not the file's fault; anything else is. */
+        return sf_fail(err, rc == SF_ERR_NOMEM ? rc : SF_ERR_CORRUPT, "model file: %s", why);
     }
     return SF_OK;
 }

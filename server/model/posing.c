@@ -137,8 +137,10 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     const sf_model *m = p->model;
     int nf = m->character.n_features;
     memset(out, 0, sizeof *out);
-    if (req->n_strokes < 0 || req->n_strokes > SF_MAX_STROKES)
+    if (req->n_strokes < 0 || req->n_strokes > SF_MAX_STROKES || (req->n_strokes > 0 && !req->strokes))
         return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request", SF_MAX_STROKES);
+    if (req->n_fixed < 0 || req->n_fixed > nf || (req->n_fixed > 0 && !req->fixed))
+        return sf_fail(err, SF_ERR_INVALID, "at most %d feature points per request", nf);
     if (req->n_strokes == 0 && req->n_fixed == 0)
         return sf_fail(err, SF_ERR_INVALID, "request has neither strokes nor feature points");
     for (int i = 0; i < req->n_fixed; i++) {
