@@ -169,12 +169,27 @@ static void test_non_finite_coordinates(void **state)
     }
 }
 
+/* One edit of a file of a fresh synthetic character, and the rejection it
+ * must cause. */
+typedef struct edit_case {
+    const char *from, *to, *needle1, *needle2;
+} edit_case;
+
+static void run_edit_cases(const char *file, const edit_case *cases, size_t n,
+                           int n_poses, unsigned seed)
+{
+    for (size_t i = 0; i < n; i++) {
+        char *dir = tu_make_character(n_poses, seed);
+        tu_replace_in_file(dir, file, cases[i].from, cases[i].to);
+        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
+        tu_remove_dir(dir);
+    }
+}
+
 static void test_feature_table_rejections(void **state)
 {
     (void)state;
-    struct {
-        const char *from, *to, *needle1, *needle2;
-    } cases[] = {
+    static const edit_case cases[] = {
         {"\t20\t1\t1", "\t36\t1\t1", "features.tsv:7", "out of range"},
         {"\t20\t1\t1", "\t-1\t1\t1", "features.tsv:7", "non-negative"},
         {"\t20\t1\t1", "\tx\t1\t1", "features.tsv:7", "not a non-negative"},
@@ -185,12 +200,7 @@ static void test_feature_table_rejections(void **state)
         {"boundary\n", "edge\n", "features.tsv:1", "header"},
         {"\tnose\t2\t0\t0", "\tnose\t2\t0", "features.tsv:9", "6 fields"},
     };
-    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
-        char *dir = tu_make_character(3, 5);
-        tu_replace_in_file(dir, "features.tsv", cases[i].from, cases[i].to);
-        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
-        tu_remove_dir(dir);
-    }
+    run_edit_cases("features.tsv", cases, sizeof cases / sizeof *cases, 3, 5);
     /* A sketchable group of one FP cannot carry a stroke. */
     char *dir = tu_make_character(3, 5);
     tu_write_file(dir, "features.tsv",
@@ -205,19 +215,12 @@ static void test_feature_table_rejections(void **state)
 static void test_pose_table_rejections(void **state)
 {
     (void)state;
-    struct {
-        const char *from, *to, *needle1, *needle2;
-    } cases[] = {
+    static const edit_case cases[] = {
         {"2\tpose_2", "7\tpose_2", "poses.tsv:4", "index must be 2"},
         {"pose_2", "pose_1", "poses.tsv:4", "duplicate pose name"},
         {"index\tname", "idx\tname", "poses.tsv:1", "header"},
     };
-    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
-        char *dir = tu_make_character(4, 6);
-        tu_replace_in_file(dir, "poses.tsv", cases[i].from, cases[i].to);
-        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
-        tu_remove_dir(dir);
-    }
+    run_edit_cases("poses.tsv", cases, sizeof cases / sizeof *cases, 4, 6);
     char *dir = tu_make_character(1, 6);
     expect_rejection(dir, SF_ERR_FORMAT, "poses.tsv", "at least 2 poses");
     tu_remove_dir(dir);
