@@ -29,3 +29,8 @@ if python_sklearn.found()
     args : [files('crosscheck_sklearn.py'), em_tool, characters_dir],
     timeout : 300)
 endif
+
+test_draco = executable('test_draco', 'test_draco.c',
+  c_args : test_args,
+  dependencies : [core_dep, cmocka_dep])
+test('draco', test_draco, env : test_env, timeout : 300)

@@ -1,13 +1,14 @@
 /* sketchface: command-line posing.
  *   sketchface pose --model FILE (--strokes S.json | --fps F.json)
  *                   [--view front|left|right|top] [--method default|paper]
- *                   [--format obj|raw] -o OUT
+ *                   [--format obj|raw|drc] -o OUT
  * Prints each stroke's labels and the chosen mixture component. */
 #include <getopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "draco_codec.h"
 #include "mesh_export.h"
 #include "model_file.h"
 #include "pose_json.h"
@@ -18,7 +19,7 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: sketchface pose --model FILE (--strokes S.json | --fps F.json)\n"
             "                       [--view front|left|right|top] [--method default|paper]\n"
-            "                       [--format obj|raw] -o OUT\n"
+            "                       [--format obj|raw|drc] -o OUT\n"
             "  S.json: {\"view\": \"front\", \"strokes\": [[[u,v], ...], ...]}\n"
             "  F.json: {\"feature_points\": {\"8.3\": [x,y,z], ...}}\n"
             "  (one file may hold both; --view/--method override the file's)\n");
@@ -90,8 +91,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
-    if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0)
-        return fail("--format must be obj or raw", "");
+    if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0 && strcmp(format, "drc") != 0)
+        return fail("--format must be obj, raw or drc", "");
     sf_error err = {0};
     sf_model model;
     if (sf_model_load(model_path, &model, &err) != SF_OK)
@@ -142,8 +143,19 @@ int main(int argc, char **argv)
         fail(output, "cannot create");
         goto out_result;
     }
-    int werr = strcmp(format, "raw") == 0 ? sf_write_raw(f, c->n_vertices, res.vertices)
-                                           : sf_write_obj(f, c, res.vertices);
+    int werr;
+    if (strcmp(format, "drc") == 0) {
+        sf_draco_opts dopts = {.position_bits = 14, .speed = 5};
+        sf_draco_encoder *enc = sf_draco_encoder_new(c, &dopts, &err);
+        const unsigned char *data;
+        size_t size;
+        werr = !enc || sf_draco_encode(enc, res.vertices, &data, &size, &err) != SF_OK ||
+               fwrite(data, 1, size, f) != size;
+        sf_draco_encoder_free(enc);
+    } else {
+        werr = strcmp(format, "raw") == 0 ? sf_write_raw(f, c->n_vertices, res.vertices)
+                                          : sf_write_obj(f, c, res.vertices);
+    }
     if ((f != stdout && fclose(f) != 0) || werr != 0)
         fail(output, "write failed");
     else

@@ -1,0 +1,128 @@
+// Draco shim: mesh encoding and decoding for the C code. Nothing of Draco (or
+// C++ exceptions) crosses this file's boundary.
+#include "draco_codec.h"
+
+#include <draco/compression/decode.h>
+#include <draco/compression/encode.h>
+#include <draco/mesh/mesh.h>
+
+#include <cstdlib>
+#include <cstring>
+#include <exception>
+#include <memory>
+#include <new>
+
+struct sf_draco_encoder {
+    draco::Mesh mesh;
+    draco::PointAttribute *positions = nullptr;
+    draco::Encoder encoder;
+    draco::EncoderBuffer buffer;
+    int n_vertices = 0;
+};
+
+extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
+                                                  sf_error *err)
+{
+    if (o->position_bits < 1 || o->position_bits > 30 || o->speed < 0 || o->speed > 10) {
+        sf_fail(err, SF_ERR_INVALID, "Draco: position bits must be 1-30 and speed 0-10");
+        return nullptr;
+    }
+    try {
+        std::unique_ptr<sf_draco_encoder> e(new sf_draco_encoder);
+        e->n_vertices = c->n_vertices;
+        e->mesh.set_num_points(c->n_vertices);
+        draco::GeometryAttribute ga;
+        ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+                sizeof(float) * 3, 0);
+        int id = e->mesh.AddAttribute(ga, true, c->n_vertices);
+        if (id < 0) {
+            sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+            return nullptr;
+        }
+        e->positions = e->mesh.attribute(id);
+        for (int f = 0; f < c->n_faces; f++) {
+            const int *v = c->face_vertices + c->face_start[f];
+            int n = c->face_start[f + 1] - c->face_start[f];
+            for (int k = 1; k + 1 < n; k++) // fan: the quads become two triangles
+                e->mesh.AddFace({draco::PointIndex(v[0]), draco::PointIndex(v[k]),
+                                 draco::PointIndex(v[k + 1])});
+        }
+        e->encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+        e->encoder.SetSpeedOptions(o->speed, o->speed);
+        e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
+                                                   : draco::MESH_EDGEBREAKER_ENCODING);
+        return e.release();
+    } catch (const std::exception &ex) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+    return nullptr;
+}
+
+extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
+                                   const unsigned char **data, size_t *size, sf_error *err)
+{
+    try {
+        for (int v = 0; v < e->n_vertices; v++) {
+            float p[3] = {static_cast<float>(vertices[3 * v]), static_cast<float>(vertices[3 * v + 1]),
+                          static_cast<float>(vertices[3 * v + 2])};
+            e->positions->SetAttributeValue(draco::AttributeValueIndex(v), p);
+        }
+        e->buffer.Clear();
+        draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
+        if (!s.ok())
+            return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
+        *data = reinterpret_cast<const unsigned char *>(e->buffer.data());
+        *size = e->buffer.size();
+        return SF_OK;
+    } catch (const std::exception &ex) {
+        return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+}
+
+extern "C" void sf_draco_encoder_free(sf_draco_encoder *e)
+{
+    delete e;
+}
+
+extern "C" sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,
+                                   float **positions, int *n_triangles, int **triangles,
+                                   sf_error *err)
+{
+    *positions = nullptr;
+    *triangles = nullptr;
+    try {
+        draco::DecoderBuffer buf;
+        buf.Init(reinterpret_cast<const char *>(data), size);
+        draco::Decoder decoder;
+        auto result = decoder.DecodeMeshFromBuffer(&buf);
+        if (!result.ok())
+            return sf_fail(err, SF_ERR_FORMAT, "Draco: %s", result.status().error_msg());
+        const draco::Mesh &m = *result.value();
+        const draco::PointAttribute *pa = m.GetNamedAttribute(draco::GeometryAttribute::POSITION);
+        if (!pa || pa->num_components() != 3)
+            return sf_fail(err, SF_ERR_FORMAT, "Draco: no 3-D position attribute");
+        *n_vertices = static_cast<int>(m.num_points());
+        *n_triangles = static_cast<int>(m.num_faces());
+        *positions = static_cast<float *>(std::malloc(sizeof(float) * 3 * (*n_vertices + 1)));
+        *triangles = static_cast<int *>(std::malloc(sizeof(int) * 3 * (*n_triangles + 1)));
+        if (!*positions || !*triangles) {
+            std::free(*positions);
+            std::free(*triangles);
+            *positions = nullptr;
+            *triangles = nullptr;
+            return sf_fail(err, SF_ERR_NOMEM, "Draco: out of memory");
+        }
+        for (draco::PointIndex i(0); i < m.num_points(); ++i)
+            pa->GetMappedValue(i, *positions + 3 * i.value());
+        for (draco::FaceIndex f(0); f < m.num_faces(); ++f)
+            for (int k = 0; k < 3; k++)
+                (*triangles)[3 * f.value() + k] = static_cast<int>(m.face(f)[k].value());
+        return SF_OK;
+    } catch (const std::exception &ex) {
+        std::free(*positions);
+        std::free(*triangles);
+        *positions = nullptr;
+        *triangles = nullptr;
+        return sf_fail(err, SF_ERR_FORMAT, "Draco: %s", ex.what());
+    }
+}

@@ -1,0 +1,47 @@
+/* Draco mesh compression behind a C interface; the implementation is a thin
+ * C++ shim over libdraco (draco_codec.cpp). The encoder is built once per
+ * character: connectivity never changes between poses, so each encode only
+ * rewrites the positions. */
+#ifndef SF_DRACO_CODEC_H
+#define SF_DRACO_CODEC_H
+
+#include <stddef.h>
+
+#include "character.h"
+#include "sf_error.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct sf_draco_opts {
+    int position_bits; /* quantisation of positions, 1-30 (14 is a good default) */
+    int speed;         /* Draco encoding speed 0 (smallest) - 10 (fastest) */
+    int sequential;    /* 1: sequential connectivity (keeps vertex order, larger) */
+} sf_draco_opts;
+
+typedef struct sf_draco_encoder sf_draco_encoder;
+
+/* An encoder for meshes with c's topology (polygons are fanned into
+ * triangles). NULL on failure, with err set. */
+sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
+                                       sf_error *err);
+
+/* Encode one pose (n_vertices×3 positions). *data stays valid until the next
+ * call or sf_draco_encoder_free. */
+sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
+                        const unsigned char **data, size_t *size, sf_error *err);
+
+void sf_draco_encoder_free(sf_draco_encoder *e);
+
+/* Decode a Draco mesh: positions (n×3 floats) and triangles (m×3 indices),
+ * both malloc'd for the caller. */
+sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,
+                        float **positions, int *n_triangles, int **triangles,
+                        sf_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

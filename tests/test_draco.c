@@ -1,0 +1,131 @@
+/* The Draco shim: a posed face survives encode → decode within the
+ * quantisation step, connectivity included; the encoder is reusable; bad
+ * bitstreams and options are refused. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "character.h"
+#include "draco_codec.h"
+
+static sf_character ch;
+
+static int setup(void **state)
+{
+    (void)state;
+    return sf_character_load(CHARACTERS_DIR "/ict-generic", &ch, NULL) == SF_OK ? 0 : -1;
+}
+
+static int teardown(void **state)
+{
+    (void)state;
+    sf_character_free(&ch);
+    return 0;
+}
+
+/* Largest extent of the bounding box: what the quantisation grid spans. */
+static double extent(const double *v, int n)
+{
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, e = 0;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < 3; j++) {
+            lo[j] = fmin(lo[j], v[3 * i + j]);
+            hi[j] = fmax(hi[j], v[3 * i + j]);
+        }
+    for (int j = 0; j < 3; j++)
+        e = fmax(e, hi[j] - lo[j]);
+    return e;
+}
+
+static void test_sequential_round_trip(void **state)
+{
+    (void)state;
+    sf_draco_opts o = {.position_bits = 14, .speed = 5, .sequential = 1};
+    sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
+    assert_non_null(e);
+    for (int p = 0; p < 3; p++) { /* the same encoder, pose after pose */
+        const double *v = ch.poses + (size_t)p * 3 * ch.n_vertices;
+        const unsigned char *data;
+        size_t size;
+        assert_int_equal(sf_draco_encode(e, v, &data, &size, NULL), SF_OK);
+        int nv, nt, *tri;
+        float *pos;
+        assert_int_equal(sf_draco_decode(data, size, &nv, &pos, &nt, &tri, NULL), SF_OK);
+        assert_int_equal(nv, ch.n_vertices);
+        assert_int_equal(nt, 2 * ch.n_faces); /* every quad fanned into two */
+        double step = extent(v, ch.n_vertices) / ((1 << 14) - 1), worst = 0;
+        for (int i = 0; i < 3 * nv; i++)
+            worst = fmax(worst, fabs(pos[i] - v[i]));
+        if (p == 0)
+            print_message("  %d vertices: %zu bytes, worst coordinate error %.5f cm (step %.5f)\n",
+                          nv, size, worst, step);
+        assert_true(worst <= step);
+        /* Sequential encoding keeps the vertex order: the first quad's
+         * fan is (873, 11, 870) in 0-based OBJ indices. */
+        assert_int_equal(tri[0], ch.face_vertices[0]);
+        assert_int_equal(tri[1], ch.face_vertices[1]);
+        assert_int_equal(tri[2], ch.face_vertices[2]);
+        free(pos), free(tri);
+    }
+    sf_draco_encoder_free(e);
+}
+
+static void test_edgebreaker_is_smaller(void **state)
+{
+    (void)state;
+    size_t sizes[2];
+    for (int seq = 0; seq < 2; seq++) {
+        sf_draco_opts o = {.position_bits = 14, .speed = 5, .sequential = seq};
+        sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
+        const unsigned char *data;
+        assert_int_equal(sf_draco_encode(e, ch.poses, &data, &sizes[seq], NULL), SF_OK);
+        int nv, nt, *tri;
+        float *pos;
+        assert_int_equal(sf_draco_decode(data, sizes[seq], &nv, &pos, &nt, &tri, NULL), SF_OK);
+        assert_int_equal(nt, 2 * ch.n_faces);
+        free(pos), free(tri);
+        sf_draco_encoder_free(e);
+    }
+    print_message("  edgebreaker %zu bytes, sequential %zu bytes\n", sizes[0], sizes[1]);
+    assert_true(sizes[0] < sizes[1]);
+}
+
+static void test_bad_input(void **state)
+{
+    (void)state;
+    sf_draco_opts o = {.position_bits = 40, .speed = 5};
+    sf_error err;
+    assert_null(sf_draco_encoder_new(&ch, &o, &err));
+    assert_int_equal(err.code, SF_ERR_INVALID);
+    unsigned char junk[64];
+    for (size_t i = 0; i < sizeof junk; i++)
+        junk[i] = (unsigned char)(i * 37 + 11);
+    int nv, nt, *tri;
+    float *pos;
+    assert_int_equal(sf_draco_decode(junk, sizeof junk, &nv, &pos, &nt, &tri, &err), SF_ERR_FORMAT);
+    assert_null(pos);
+    /* A valid stream cut short. */
+    o.position_bits = 12;
+    sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
+    const unsigned char *data;
+    size_t size;
+    assert_int_equal(sf_draco_encode(e, ch.poses, &data, &size, NULL), SF_OK);
+    assert_int_equal(sf_draco_decode(data, size / 2, &nv, &pos, &nt, &tri, &err), SF_ERR_FORMAT);
+    sf_draco_encoder_free(e);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_sequential_round_trip),
+        cmocka_unit_test(test_edgebreaker_is_smaller),
+        cmocka_unit_test(test_bad_input),
+    };
+    return cmocka_run_group_tests(tests, setup, teardown);
+}
