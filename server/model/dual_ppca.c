@@ -15,6 +15,7 @@ void sf_dual_ppca_free(sf_dual_ppca *m)
     sf_gmm_free(&m->marginal);
     free(m->fp_proj);
     free(m->mesh_back);
+    free(m->back_cols);
     free(m->regress);
     memset(m, 0, sizeof *m);
 }
@@ -112,17 +113,20 @@ sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err)
     if (dz != qf + qm)
         return sf_fail(err, SF_ERR_INVALID, "dual PPCA: map dimension %d != %d + %d",
                        dz, qf, qm);
-    free(m->fp_proj), free(m->mesh_back), free(m->regress);
+    free(m->fp_proj), free(m->mesh_back), free(m->back_cols), free(m->regress);
+    m->mesh_back = NULL;
+    m->back_cols = NULL;
     sf_gmm_free(&m->marginal);
     m->fp_proj = malloc(sizeof *m->fp_proj * (size_t)qf * df);
-    m->mesh_back = malloc(sizeof *m->mesh_back * (size_t)dm * qm);
+    double *back = malloc(sizeof *back * (size_t)dm * qm);
+    m->back_cols = malloc(sizeof *m->back_cols * qm);
     m->regress = malloc(sizeof *m->regress * (size_t)k * qm * qf);
     int qmax = qf > qm ? qf : qm;
     double *A = malloc(sizeof *A * (size_t)qmax * qmax);
     double *B = malloc(sizeof *B * (size_t)qmax * qmax);
     double *C = malloc(sizeof *C * (size_t)qf * qm);
     sf_code rc = SF_OK;
-    if (!m->fp_proj || !m->mesh_back || !m->regress || !A || !B || !C) {
+    if (!m->fp_proj || !back || !m->back_cols || !m->regress || !A || !B || !C) {
         rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
         goto done;
     }
@@ -150,7 +154,23 @@ sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err)
     }
     for (int a = 0; a < qm; a++)
         B[a * qm + a] += 1.0;
-    la_gemm(0, 0, dm, qm, qm, 1.0, m->mesh.W, qm, B, qm, 0.0, m->mesh_back, qm);
+    la_gemm(0, 0, dm, qm, qm, 1.0, m->mesh.W, qm, B, qm, 0.0, back, qm);
+    m->back_rank = 0;
+    for (int j = 0; j < qm; j++) {
+        int nonzero = 0;
+        for (int a = 0; a < dm && !nonzero; a++)
+            nonzero = back[(size_t)a * qm + j] != 0.0;
+        if (nonzero)
+            m->back_cols[m->back_rank++] = j;
+    }
+    m->mesh_back = malloc(sizeof *m->mesh_back * (size_t)dm * (m->back_rank + 1));
+    if (!m->mesh_back) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+        goto done;
+    }
+    for (int a = 0; a < dm; a++)
+        for (int j = 0; j < m->back_rank; j++)
+            m->mesh_back[(size_t)a * m->back_rank + j] = (float)back[(size_t)a * qm + m->back_cols[j]];
 
     /* Per component: marginal of x_fp, and the regression Σ_mf Σ_ff⁻¹. */
     if ((rc = sf_gmm_alloc(&m->marginal, k, qf, err)) != SF_OK)
@@ -181,7 +201,7 @@ sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err)
     }
     rc = sf_gmm_prepare(&m->marginal, err);
 done:
-    free(A), free(B), free(C);
+    free(A), free(B), free(C), free(back);
     return rc;
 }
 
@@ -212,8 +232,19 @@ sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
         dxf[a] = xf[a] - mu[a];
     memcpy(xm, mu + qf, sizeof *xm * qm);
     la_gemv(0, qm, qf, 1.0, m->regress + (size_t)best * qm * qf, qf, dxf, 1.0, xm);
-    memcpy(v, m->mesh.mean, sizeof *v * dm);
-    la_gemv(0, dm, qm, 1.0, m->mesh_back, qm, xm, 1.0, v);
+    int r = m->back_rank;
+    float *out = calloc((size_t)dm + r, sizeof *out), *xr = out + dm;
+    if (!out) {
+        if (work != buf)
+            free(work);
+        return sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+    }
+    for (int j = 0; j < r; j++)
+        xr[j] = (float)xm[m->back_cols[j]];
+    la_sgemv_add(dm, r, m->mesh_back, xr, out);
+    for (int j = 0; j < dm; j++)
+        v[j] = m->mesh.mean[j] + out[j];
+    free(out);
     if (work != buf)
         free(work);
     if (component)

@@ -15,7 +15,12 @@ typedef struct sf_dual_ppca {
     sf_gmm map;        /* over [x_fp, x_mesh], dimension q_fp + q_mesh */
     /* Derived by sf_dual_ppca_prepare(); not stored in model files. */
     double *fp_proj;   /* q_fp × d_fp: M⁻¹Wᵀ (eq. 8) */
-    double *mesh_back; /* d_mesh × q_mesh: W(WᵀW)⁻¹M (eq. 9) */
+    /* eq. 9, W(WᵀW)⁻¹M, keeping only its non-zero columns (the rank) and in
+     * single precision: the product with it is the cost of every pose, and
+     * it is memory-bound. */
+    float *mesh_back;  /* d_mesh × back_rank */
+    int *back_cols;    /* back_rank mesh-latent indices */
+    int back_rank;
     double *regress;   /* k × q_mesh × q_fp: Σ_mf Σ_ff⁻¹ per component */
     sf_gmm marginal;   /* the map's marginal over x_fp, to pick a component */
 } sf_dual_ppca;

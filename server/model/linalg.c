@@ -131,3 +131,8 @@ void la_small_solve(int n, const double *L, double *x)
         x[i] = s / L[(size_t)i * n + i];
     }
 }
+
+void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y)
+{
+    cblas_sgemv(CblasRowMajor, CblasNoTrans, rows, cols, 1.0f, A, cols, x, 1, 1.0f, y, 1);
+}

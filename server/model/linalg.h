@@ -42,4 +42,7 @@ void la_gemm(int trans_a, int trans_b, int m, int n, int k, double alpha,
 void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
              int lda, const double *x, double beta, double *y);
 
+/* Single-precision y = A x + y for row-major A (rows×cols). */
+void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y);
+
 #endif
