@@ -43,13 +43,14 @@ static void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a
     for (int c = 0; c < q; c++)
         b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
     double v = p->sigma2 + noise, r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]);
+    double inv = 1.0 / v;
     for (int i = 0; i < q; i++) {
-        double bi = b[i] / v;
+        double bi = b[i] * inv;
         info->b[i] += bi * r;
         for (int j = 0; j <= i; j++)
             info->P[i * q + j] += bi * b[j];
     }
-    info->rr += r * r / v;
+    info->rr += r * r * inv;
     info->logdet += log(v);
     info->rows++;
 }

@@ -596,23 +596,28 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
     int n = l->n_states, np = m->character.n_poses, F3 = 3 * m->character.n_features;
     om->n = n;
     om->up = malloc(sizeof *om->up * (size_t)n * n);
-    double *uv = malloc(sizeof *uv * 2 * (size_t)n * np);
-    if (!om->up || !uv) {
-        free(uv);
+    double *h = malloc(sizeof *h * (size_t)n * np); /* h[a][p]: height of FP a in pose p */
+    if (!om->up || !h) {
+        free(h);
         return 0;
     }
-    for (int p = 0; p < np; p++)
-        for (int a = 0; a < n; a++)
-            sf_view_project(view, m->fp_poses + (size_t)p * F3 + 3 * m->sketchable[a],
-                            uv + 2 * ((size_t)p * n + a));
+    const double *u = view->up;
+    for (int a = 0; a < n; a++)
+        for (int p = 0; p < np; p++) {
+            const double *x = m->fp_poses + (size_t)p * F3 + 3 * m->sketchable[a];
+            h[(size_t)a * np + p] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2];
+        }
     for (int a = 0; a < n; a++)
         for (int b = 0; b < n; b++) {
+            const double *ha = h + (size_t)a * np, *hb = h + (size_t)b * np;
             double mu = INFINITY;
-            for (int p = 0; p < np; p++)
-                mu = fmin(mu, uv[2 * ((size_t)p * n + a) + 1] - uv[2 * ((size_t)p * n + b) + 1]);
+            for (int p = 0; p < np; p++) {
+                double d = ha[p] - hb[p];
+                mu = d < mu ? d : mu;
+            }
             om->up[a * n + b] = mu;
         }
-    free(uv);
+    free(h);
     return 1;
 }
 
