@@ -47,3 +47,20 @@ echo "## Posing cost per request (one core)"
 echo
 "$build/server/sketchface-train" -q characters/ict-generic -o "$tmp/ict-generic.skm"
 OPENBLAS_NUM_THREADS=1 "$build/bench/sketchface-pose-bench" "$tmp/ict-generic.skm" 20
+
+echo
+echo "## Instructions per posing request (callgrind: repeatable where wall time is not)"
+echo
+if command -v valgrind >/dev/null && command -v callgrind_annotate >/dev/null; then
+  OPENBLAS_NUM_THREADS=1 valgrind --tool=callgrind --callgrind-out-file="$tmp/cg.out" \
+    "$build/bench/sketchface-pose-bench" "$tmp/ict-generic.skm" 1 >/dev/null 2>&1
+  requests=$(( $(ls characters/ict-generic/poses | wc -l) * 3 )) # the bench's stroke sets, once each
+  echo "| function (inclusive) | instructions per request |"
+  echo "|---|---|"
+  callgrind_annotate --inclusive=yes "$tmp/cg.out" 2>/dev/null |
+    grep -E ':(sf_pose|sf_label_strokes|sf_complete_pose|sf_dual_ppca_map) ' |
+    awk -v n="$requests" '{ gsub(",", "", $1); name = $0; sub(/^[^:]*:/, "", name); sub(/ .*/, "", name);
+                            printf "| %s | %.2f M |\n", name, $1 / n / 1e6 }'
+else
+  echo "(valgrind not installed)"
+fi
