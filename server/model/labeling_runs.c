@@ -1,0 +1,598 @@
+/* The default labelling (SF_METHOD_DEFAULT): runs of FPs placed on the
+ * stroke by arc length, decoded jointly over a request's strokes by a beam
+ * search, as labeling.h describes. */
+#include <float.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "completion.h"
+#include "labeling_internal.h"
+
+/* A stroke prepared for matching: resampled by arc length at about
+ * RESAMPLE_CM and smoothed, so its length and shape are not inflated by
+ * jitter. */
+typedef struct prepared {
+    int n;
+    double *uv, *cum; /* n×2 points, cumulative length */
+    double len;
+    double raw_len;
+    const double *raw_uv;
+    int raw_n;
+} prepared;
+
+#define RESAMPLE_CM 0.25
+#define CANDIDATES 20      /* hypotheses per stroke kept for the joint search */
+#define W_INDEP 0.5       /* weight of the per-FP term in the joint objective */
+#define CONFLICT 1000.0   /* two strokes claiming one FP (other than shared ends) */
+
+/* Point at arc length s along a polyline (cum: cumulative lengths). */
+static void polyline_at(const double *uv, const double *cum, int n, double s,
+                        double *out)
+{
+    int lo = 0, hi = n - 1;
+    if (s <= 0.0) {
+        out[0] = uv[0], out[1] = uv[1];
+        return;
+    }
+    if (s >= cum[n - 1]) {
+        out[0] = uv[2 * (n - 1)], out[1] = uv[2 * (n - 1) + 1];
+        return;
+    }
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (cum[mid] <= s)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    double seg = cum[hi] - cum[lo], a = seg > 0 ? (s - cum[lo]) / seg : 0.0;
+    out[0] = uv[2 * lo] + a * (uv[2 * hi] - uv[2 * lo]);
+    out[1] = uv[2 * lo + 1] + a * (uv[2 * hi + 1] - uv[2 * lo + 1]);
+}
+
+static void cumulative(const double *uv, int n, double *cum)
+{
+    cum[0] = 0.0;
+    for (int t = 1; t < n; t++)
+        cum[t] = cum[t - 1] + dist2d(uv[2 * t] - uv[2 * t - 2], uv[2 * t + 1] - uv[2 * t - 1]);
+}
+
+static int prepare(const double *uv, int n, prepared *p)
+{
+    memset(p, 0, sizeof *p);
+    p->raw_uv = uv;
+    p->raw_n = n;
+    double *raw_cum = malloc(sizeof *raw_cum * n);
+    if (!raw_cum)
+        return 0;
+    cumulative(uv, n, raw_cum);
+    p->raw_len = raw_cum[n - 1];
+    int m = (int)(p->raw_len / RESAMPLE_CM) + 1;
+    m = m < 8 ? 8 : m > 256 ? 256 : m;
+    p->n = m;
+    p->uv = malloc(sizeof *p->uv * 2 * m);
+    p->cum = malloc(sizeof *p->cum * m);
+    double *tmp = malloc(sizeof *tmp * 2 * m);
+    if (!p->uv || !p->cum || !tmp) {
+        free(raw_cum), free(tmp);
+        return 0;
+    }
+    for (int i = 0; i < m; i++)
+        polyline_at(uv, raw_cum, n, p->raw_len * i / (m - 1), p->uv + 2 * i);
+    for (int pass = 0; pass < 2; pass++) {
+        memcpy(tmp, p->uv, sizeof *tmp * 2 * m);
+        for (int i = 1; i + 1 < m; i++)
+            for (int j = 0; j < 2; j++)
+                p->uv[2 * i + j] = 0.25 * tmp[2 * i - 2 + j] + 0.5 * tmp[2 * i + j] +
+                                   0.25 * tmp[2 * i + 2 + j];
+    }
+    cumulative(p->uv, m, p->cum);
+    p->len = p->cum[m - 1];
+    free(raw_cum), free(tmp);
+    return 1;
+}
+
+static void release(prepared *p)
+{
+    free(p->uv);
+    free(p->cum);
+}
+
+/* Arc-length fractions of a run's FPs along its mean shape in this view;
+ * returns the run's length (0 if degenerate). */
+static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *g,
+                            double *frac)
+{
+    const int *st = l->run_states + r->first;
+    frac[0] = 0.0;
+    for (int j = 1; j < r->length; j++)
+        frac[j] = frac[j - 1] + dist2d(g[st[j]].mu[0] - g[st[j - 1]].mu[0],
+                                      g[st[j]].mu[1] - g[st[j - 1]].mu[1]);
+    double len = frac[r->length - 1];
+    if (len < 1e-9)
+        return 0.0;
+    for (int j = 1; j < r->length; j++)
+        frac[j] /= len;
+    return len;
+}
+
+static double length_term(double stroke_len, double run_len)
+{
+    double z = (stroke_len - run_len) / (0.25 * run_len + 0.1);
+    return z * z;
+}
+
+/* One hypothesis for one stroke: a run, its FPs placed on the stroke, its
+ * own scores and its observations in information form (per component). */
+typedef struct candidate {
+    int run;
+    double indep, length;
+    double *uv;         /* run length × 2 */
+    sf_obs_info *info;  /* one per FP-model component, filled on first use */
+    int info_ready;
+} candidate;
+
+typedef struct stroke_cands {
+    int n;
+    candidate c[CANDIDATES];
+} stroke_cands;
+
+static void free_cands(stroke_cands *sc, int n_strokes, int k)
+{
+    for (int s = 0; s < n_strokes; s++)
+        for (int i = 0; i < sc[s].n; i++) {
+            for (int c = 0; c < k && sc[s].c[i].info; c++)
+                sf_obs_info_free(&sc[s].c[i].info[c]);
+            free(sc[s].c[i].info);
+            free(sc[s].c[i].uv);
+        }
+    free(sc);
+}
+
+/* A run with an FP whose surface faces away from the viewer: in a side
+ * view the far brow projects onto the near one, and only the near one can
+ * be drawn on. */
+static int run_hidden(const sf_labeler *l, const sf_run *r, const sf_view *view)
+{
+    for (int j = 0; j < r->length; j++) {
+        const double *n = l->fp_normal + 3 * l->run_states[r->first + j];
+        if (n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS)
+            return 1;
+    }
+    return 0;
+}
+
+/* Score every run on its own (per-FP plausibility + length) and keep the
+ * best CANDIDATES for the joint search; runs facing away only if nothing
+ * else fits. */
+static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
+                               const prepared *p, const gauss2 *g, double *frac,
+                               stroke_cands *out, sf_error *err)
+{
+    const sf_model *m = l->model;
+    struct { int run; double indep, length; } top[CANDIDATES];
+    int n_top = 0;
+    double pt[2];
+    for (int pass = 0; pass < 2 && n_top == 0; pass++)
+    for (int i = 0; i < l->n_runs; i++) {
+        const sf_run *r = &l->runs[i];
+        double run_len = run_fractions(l, r, g, frac);
+        if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, view)))
+            continue;
+        double d2 = 0.0;
+        for (int j = 0; j < r->length; j++) {
+            polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
+            d2 += lab_maha2(&g[l->run_states[r->first + j]], pt);
+        }
+        double indep = d2 / r->length, len = length_term(p->len, run_len);
+        int pos;
+        if (n_top < CANDIDATES)
+            pos = n_top++;
+        else if (indep + len < top[CANDIDATES - 1].indep + top[CANDIDATES - 1].length)
+            pos = CANDIDATES - 1;
+        else
+            continue;
+        while (pos > 0 && top[pos - 1].indep + top[pos - 1].length > indep + len) {
+            top[pos] = top[pos - 1];
+            pos--;
+        }
+        top[pos].run = i;
+        top[pos].indep = indep;
+        top[pos].length = len;
+    }
+    if (n_top == 0)
+        return sf_fail(err, SF_ERR_INVALID, "stroke matches no feature in this view");
+    int k = m->fp_model.k;
+    for (int i = 0; i < n_top; i++) {
+        candidate *c = &out->c[out->n++];
+        const sf_run *r = &l->runs[top[i].run];
+        c->run = top[i].run;
+        c->indep = top[i].indep;
+        c->length = top[i].length;
+        c->uv = malloc(sizeof *c->uv * 2 * r->length);
+        c->info = calloc(k, sizeof *c->info);
+        if (!c->uv || !c->info)
+            return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+        run_fractions(l, r, g, frac);
+        for (int j = 0; j < r->length; j++)
+            polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, c->uv + 2 * j);
+        for (int comp = 0; comp < k; comp++) {
+            sf_code rc = sf_obs_info_init(&c->info[comp], m->fp_model.q, err);
+            if (rc != SF_OK)
+                return rc;
+        }
+    }
+    return SF_OK;
+}
+
+/* One partial labelling in the beam: a candidate for each of the first
+ * `depth` strokes (in search order), its observations summed per component,
+ * and which FPs it has claimed (1: inside a run, 2: at a run's end). */
+typedef struct beam_entry {
+    int *choice;
+    sf_obs_info *info;   /* per component */
+    unsigned char *claim;
+    double *pos;         /* n_states×2: where claimed FPs were placed */
+    double own, score;
+    double maha;         /* the joint Mahalanobis² part of score, unnormalised */
+} beam_entry;
+
+/* Order the training poses never break: margin[a][b] = smallest
+ * (height of FP a − height of FP b) in the view over the training poses. A
+ * clearly positive margin says a is always above b - the inner upper lip
+ * never rises over the outer one - and a labelling that reverses such a pair
+ * by more than ORDER_TOL is penalised. */
+#define ORDER_TOL 0.1   /* cm */
+#define ORDER_SCALE 0.1 /* cm: a violation of this much costs 1 */
+#define ORDER_MARGIN 0.2 /* cm: only pairs this clearly ordered in training */
+
+typedef struct order_margins {
+    int n;
+    double *up; /* n×n */
+} order_margins;
+
+static int build_margins(const sf_labeler *l, const sf_view *view, order_margins *om)
+{
+    const sf_model *m = l->model;
+    int n = l->n_states, np = m->character.n_poses, F3 = 3 * m->character.n_features;
+    om->n = n;
+    om->up = malloc(sizeof *om->up * (size_t)n * n);
+    double *h = malloc(sizeof *h * (size_t)n * np); /* h[a][p]: height of FP a in pose p */
+    if (!om->up || !h) {
+        free(h);
+        return 0;
+    }
+    const double *u = view->up;
+    for (int a = 0; a < n; a++)
+        for (int p = 0; p < np; p++) {
+            const double *x = m->fp_poses + (size_t)p * F3 + 3 * m->sketchable[a];
+            h[(size_t)a * np + p] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2];
+        }
+    for (int a = 0; a < n; a++)
+        for (int b = 0; b < n; b++) {
+            const double *ha = h + (size_t)a * np, *hb = h + (size_t)b * np;
+            double mu = INFINITY;
+            for (int p = 0; p < np; p++) {
+                double d = ha[p] - hb[p];
+                mu = d < mu ? d : mu;
+            }
+            om->up[a * n + b] = mu;
+        }
+    free(h);
+    return 1;
+}
+
+#define BEAM 8
+
+/* Whether candidate c can join claims: an FP may be shared only by the
+ * ends of two runs (a lip corner closes the upper and the lower lip). */
+static int compatible(const sf_labeler *l, const candidate *c, const unsigned char *claim)
+{
+    const sf_run *r = &l->runs[c->run];
+    for (int j = 0; j < r->length; j++) {
+        int st = l->run_states[r->first + j], end = j == 0 || j == r->length - 1;
+        if (claim[st] && !(end && claim[st] == 2))
+            return 0;
+    }
+    return 1;
+}
+
+static void claim_run(const sf_labeler *l, const candidate *c, unsigned char *claim)
+{
+    const sf_run *r = &l->runs[c->run];
+    for (int j = 0; j < r->length; j++) {
+        int st = l->run_states[r->first + j], end = j == 0 || j == r->length - 1;
+        claim[st] = claim[st] ? 1 : end ? 2 : 1;
+    }
+}
+
+/* Cost of FP a at pa against FP b at pb: vertical order only - along a
+ * lip, placement errors are mostly horizontal, and left/right is settled by
+ * the runs themselves. */
+static double pair_cost(const order_margins *om, int a, const double *pa, int b,
+                        const double *pb)
+{
+    double d = pa[1] - pb[1], v = 0.0;
+    if (om->up[a * om->n + b] > ORDER_MARGIN && d < -ORDER_TOL)
+        v = (-d - ORDER_TOL) / ORDER_SCALE;
+    else if (om->up[b * om->n + a] > ORDER_MARGIN && -d < -ORDER_TOL)
+        v = (d - ORDER_TOL) / ORDER_SCALE;
+    return v * v;
+}
+
+/* Order cost of adding candidate c to entry e: against the FPs e holds and
+ * among c's own FPs. */
+static double run_order_cost(const sf_labeler *l, const order_margins *om,
+                             const beam_entry *e, const candidate *c)
+{
+    const sf_run *r = &l->runs[c->run];
+    const int *st = l->run_states + r->first;
+    double cost = 0.0;
+    for (int j = 0; j < r->length; j++) {
+        for (int b = 0; b < om->n; b++)
+            if (e->claim[b] && b != st[j])
+                cost += pair_cost(om, st[j], c->uv + 2 * j, b, e->pos + 2 * b);
+        for (int k = 0; k < j; k++)
+            cost += pair_cost(om, st[j], c->uv + 2 * j, st[k], c->uv + 2 * k);
+    }
+    return cost;
+}
+
+/* Joint score of an entry: the FP pose model's per-coordinate
+ * Mahalanobis² of all placed FPs (best component) plus the strokes' own
+ * terms, averaged over the strokes placed so far. */
+static double joint_score(const sf_mppca *fm, beam_entry *e, int depth, double *work)
+{
+    double best = INFINITY;
+    e->maha = INFINITY;
+    for (int comp = 0; comp < fm->k; comp++) {
+        double maha;
+        if (fm->weights[comp] > 0.0 && sf_obs_info_solve(&e->info[comp], NULL, &maha, NULL, work) == 0 &&
+            maha / e->info[comp].rows < best) {
+            best = maha / e->info[comp].rows;
+            e->maha = maha;
+        }
+    }
+    return best + e->own / depth;
+}
+
+static int alloc_entry(beam_entry *e, int n_strokes, int k, int q, int n_states)
+{
+    e->choice = calloc(n_strokes, sizeof *e->choice);
+    e->info = calloc(k, sizeof *e->info);
+    e->claim = calloc(n_states, 1);
+    e->pos = calloc(2 * (size_t)n_states, sizeof *e->pos);
+    if (!e->choice || !e->info || !e->claim || !e->pos)
+        return 0;
+    for (int c = 0; c < k; c++)
+        if (sf_obs_info_init(&e->info[c], q, NULL) != SF_OK)
+            return 0;
+    return 1;
+}
+
+static void free_entry(beam_entry *e, int k)
+{
+    for (int c = 0; e->info && c < k; c++)
+        sf_obs_info_free(&e->info[c]);
+    free(e->info), free(e->choice), free(e->claim), free(e->pos);
+}
+
+static void copy_entry(beam_entry *dst, const beam_entry *src, int n_strokes, int k, int n_states)
+{
+    memcpy(dst->choice, src->choice, sizeof *dst->choice * n_strokes);
+    memcpy(dst->claim, src->claim, n_states);
+    memcpy(dst->pos, src->pos, sizeof *dst->pos * 2 * n_states);
+    for (int c = 0; c < k; c++) {
+        int q = src->info[c].q;
+        memcpy(dst->info[c].P, src->info[c].P, sizeof(double) * ((size_t)q * q + q));
+        dst->info[c].rr = src->info[c].rr;
+        dst->info[c].logdet = src->info[c].logdet;
+        dst->info[c].rows = src->info[c].rows;
+    }
+    dst->own = src->own;
+    dst->score = src->score;
+    dst->maha = src->maha;
+}
+
+/* The candidate's observations in information form, built the first time
+ * the search needs them: most candidates are pruned before that. */
+static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *view,
+                                         candidate *c)
+{
+    const sf_model *m = l->model;
+    const sf_run *r = &l->runs[c->run];
+    if (!c->info_ready) {
+        for (int comp = 0; comp < m->fp_model.k; comp++)
+            for (int j = 0; j < r->length; j++) {
+                sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE,
+                               .value = {c->uv[2 * j], c->uv[2 * j + 1]}};
+                sf_obs_info_add_fp(&c->info[comp], &m->fp_model.comp[comp],
+                                   m->sketchable[l->run_states[r->first + j]], &o, view);
+            }
+        c->info_ready = 1;
+    }
+    return c->info;
+}
+
+/* Beam search over the strokes, most confident first: extend every entry
+ * by every compatible candidate of the next stroke and keep the BEAM best.
+ * If no compatible extension exists the conflict is allowed (and costed),
+ * so a labelling always results. choice gets one candidate per stroke. */
+static sf_code joint_search(const sf_labeler *l, const sf_view *view,
+                            stroke_cands *sc, int n_strokes, int *choice,
+                            double *score, sf_error *err)
+{
+    const sf_mppca *fm = &l->model->fp_model;
+    int k = fm->k, q = fm->q, S = l->n_states;
+    int *order = malloc(sizeof *order * n_strokes);
+    beam_entry *cur = calloc(BEAM, sizeof *cur), *next = calloc(BEAM, sizeof *next);
+    beam_entry trial = {0};
+    double *work = malloc(sizeof *work * ((size_t)q * q + q));
+    order_margins om = {0};
+    sf_code rc = SF_OK;
+    int ok = order && cur && next && work && build_margins(l, view, &om) &&
+             alloc_entry(&trial, n_strokes, k, q, S);
+    for (int i = 0; ok && i < BEAM; i++)
+        ok = alloc_entry(&cur[i], n_strokes, k, q, S) && alloc_entry(&next[i], n_strokes, k, q, S);
+    if (!ok) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+        goto done;
+    }
+    /* Most confident first: the widest gap between a stroke's best two. */
+    for (int s = 0; s < n_strokes; s++)
+        order[s] = s;
+    for (int a = 1; a < n_strokes; a++)
+        for (int b = a; b > 0; b--) {
+            const stroke_cands *x = &sc[order[b]], *y = &sc[order[b - 1]];
+            double gx = x->n > 1 ? x->c[1].indep + x->c[1].length - x->c[0].indep - x->c[0].length : 1e9;
+            double gy = y->n > 1 ? y->c[1].indep + y->c[1].length - y->c[0].indep - y->c[0].length : 1e9;
+            if (gx <= gy)
+                break;
+            int t = order[b];
+            order[b] = order[b - 1];
+            order[b - 1] = t;
+        }
+    int n_cur = 1;
+    for (int c = 0; c < k; c++)
+        sf_obs_info_clear(&cur[0].info[c]);
+    memset(cur[0].claim, 0, S);
+    cur[0].own = 0.0;
+    cur[0].maha = 0.0;
+    for (int depth = 0; depth < n_strokes; depth++) {
+        int s = order[depth], n_next = 0;
+        for (int pass = 0; pass < 2 && n_next == 0; pass++) /* pass 1 allows conflicts */
+            for (int e = 0; e < n_cur; e++)
+                for (int i = 0; i < sc[s].n; i++) {
+                    candidate *c = &sc[s].c[i];
+                    int fits = compatible(l, c, cur[e].claim);
+                    if (pass == 0 && !fits)
+                        continue;
+                    double own = cur[e].own + c->length + W_INDEP * c->indep +
+                                 run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
+                    /* Adding rows never lowers the Mahalanobis², so this bounds
+                     * the score from below: skip the solve if it cannot enter. */
+                    int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
+                    if (n_next == BEAM &&
+                        cur[e].maha / rows + own / (depth + 1) >= next[BEAM - 1].score)
+                        continue;
+                    copy_entry(&trial, &cur[e], n_strokes, k, S);
+                    trial.choice[s] = i;
+                    const sf_obs_info *ci = candidate_info(l, view, c);
+                    for (int comp = 0; comp < k; comp++)
+                        sf_obs_info_accumulate(&trial.info[comp], &ci[comp]);
+                    const sf_run *r = &l->runs[c->run];
+                    for (int j = 0; j < r->length; j++) {
+                        int st = l->run_states[r->first + j];
+                        trial.pos[2 * st] = c->uv[2 * j];
+                        trial.pos[2 * st + 1] = c->uv[2 * j + 1];
+                    }
+                    claim_run(l, c, trial.claim);
+                    trial.own = own;
+                    trial.score = joint_score(fm, &trial, depth + 1, work);
+                    int pos;
+                    if (n_next < BEAM)
+                        pos = n_next++;
+                    else if (trial.score < next[BEAM - 1].score)
+                        pos = BEAM - 1;
+                    else
+                        continue;
+                    /* Insert keeping next sorted: rotate the displaced entry's
+                     * buffers into the slot that falls off. */
+                    beam_entry spare = next[pos];
+                    while (pos > 0 && next[pos - 1].score > trial.score) {
+                        next[pos] = next[pos - 1];
+                        pos--;
+                    }
+                    next[pos] = trial;
+                    trial = spare;
+                }
+        beam_entry *t = cur;
+        cur = next;
+        next = t;
+        n_cur = n_next;
+    }
+    memcpy(choice, cur[0].choice, sizeof *choice * n_strokes);
+    *score = cur[0].score;
+done:
+    for (int i = 0; cur && i < BEAM; i++)
+        free_entry(&cur[i], k);
+    for (int i = 0; next && i < BEAM; i++)
+        free_entry(&next[i], k);
+    free_entry(&trial, k);
+    free(cur), free(next), free(order), free(work), free(om.up);
+    return rc;
+}
+
+sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke *strokes,
+                       int n_strokes, const gauss2 *g, sf_stroke_labels *out,
+                       sf_error *err)
+{
+    const sf_model *m = l->model;
+    int maxlen = 0;
+    for (int i = 0; i < l->n_runs; i++)
+        maxlen = l->runs[i].length > maxlen ? l->runs[i].length : maxlen;
+    prepared *prep = calloc(n_strokes, sizeof *prep);
+    stroke_cands *sc = calloc(n_strokes, sizeof *sc);
+    double *frac = malloc(sizeof *frac * (maxlen + 1));
+    int *choice = calloc(n_strokes, sizeof *choice);
+    sf_code rc = SF_OK;
+    if (!prep || !sc || !frac || !choice) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+        goto done;
+    }
+    for (int s = 0; s < n_strokes; s++) {
+        if (!prepare(strokes[s].uv, strokes[s].n, &prep[s])) {
+            rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+            goto done;
+        }
+        if ((rc = find_candidates(l, view, &prep[s], g, frac, &sc[s], err)) != SF_OK) {
+            char why[sizeof err->message];
+            memcpy(why, err->message, sizeof why);
+            rc = sf_fail(err, rc, "stroke %d: %s", s, why);
+            goto done;
+        }
+    }
+    double cur = 0.0;
+    if ((rc = joint_search(l, view, sc, n_strokes, choice, &cur, err)) != SF_OK)
+        goto done;
+    for (int s = 0; s < n_strokes; s++) {
+        const candidate *c = &sc[s].c[choice[s]];
+        const sf_run *r = &l->runs[c->run];
+        sf_stroke_labels *o = &out[s];
+        if ((rc = lab_alloc_labels(o, strokes[s].n, r->length, err)) != SF_OK)
+            goto done;
+        run_fractions(l, r, g, frac);
+        for (int j = 0; j < r->length; j++) {
+            sf_placed_fp *pf = &o->placed[o->n_placed++];
+            pf->feature = m->sketchable[l->run_states[r->first + j]];
+            pf->uv[0] = c->uv[2 * j];
+            pf->uv[1] = c->uv[2 * j + 1];
+            pf->weight = 1.0;
+            pf->arc = frac[j] * prep[s].len;
+        }
+        o->curve_n = prep[s].n;
+        o->curve = prep[s].uv;
+        prep[s].uv = NULL; /* handed over */
+        /* Each raw point takes the FP nearest to it along the stroke. */
+        double cum = 0.0;
+        for (int t = 0, j = 0; t < strokes[s].n; t++) {
+            if (t > 0)
+                cum += dist2d(strokes[s].uv[2 * t] - strokes[s].uv[2 * t - 2],
+                             strokes[s].uv[2 * t + 1] - strokes[s].uv[2 * t - 1]);
+            double f = cum / prep[s].raw_len;
+            while (j + 1 < r->length && fabs(frac[j + 1] - f) <= fabs(frac[j] - f))
+                j++;
+            o->point_feature[t] = o->placed[j].feature;
+        }
+        o->group = r->group;
+        o->score = cur;
+    }
+done:
+    for (int s = 0; prep && s < n_strokes; s++)
+        release(&prep[s]);
+    if (sc)
+        free_cands(sc, n_strokes, m->fp_model.k);
+    free(prep), free(frac), free(choice);
+    return rc;
+}
