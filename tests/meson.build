@@ -34,3 +34,8 @@ test_draco = executable('test_draco', 'test_draco.c',
   c_args : test_args,
   dependencies : [core_dep, cmocka_dep])
 test('draco', test_draco, env : test_env, timeout : 300)
+
+test('cli', find_program('bash'),
+  args : [files('cli_test.sh'), meson.project_build_root() / 'server', characters_dir,
+          meson.current_source_dir() / 'data'],
+  depends : [sketchface_train, sketchface_cli], timeout : 300)
