@@ -387,6 +387,24 @@ static void test_labels_follow_the_stroke(void **state)
             uv[2 * n] = b[0], uv[2 * n + 1] = b[1], n++;
     }
     sf_stroke st = {n, uv};
+    /* Strokes and explicit FPs together: the explicit FP wins where both
+     * give one, every stroke FP keeps its (u, v). */
+    sf_fixed_fp corner = {.feature = sf_model_feature_index(&full, "8.4"), .xyz = {-3.5, -2.0, 9.0}};
+    sf_pose_request both = {.view = front, .n_strokes = 1, .strokes = &st, .n_fixed = 1,
+                            .fixed = &corner, .want_mesh = 1};
+    sf_pose_result r;
+    assert_int_equal(sf_pose(&poser, &both, &r, NULL), SF_OK);
+    assert_memory_equal(r.fps + 3 * corner.feature, corner.xyz, sizeof corner.xyz);
+    for (int j = 0; j < r.labels[0].n_placed; j++) {
+        const sf_placed_fp *pf = &r.labels[0].placed[j];
+        if (pf->feature == corner.feature)
+            continue;
+        double got[2];
+        sf_view_project(&front, r.fps + 3 * pf->feature, got);
+        assert_float_equal(got[0], pf->uv[0], 1e-9);
+        assert_float_equal(got[1], pf->uv[1], 1e-9);
+    }
+    sf_pose_result_free(&r);
     sf_stroke_labels out;
     assert_int_equal(sf_label_strokes(&poser.labeler, &front, &st, 1, SF_METHOD_DEFAULT, &out, NULL), SF_OK);
     assert_int_equal(out.n_placed, 7);
