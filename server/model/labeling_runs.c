@@ -117,6 +117,27 @@ static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *
     return len;
 }
 
+/* Every run's fractions (frac, indexed like run_states) and length (len,
+ * 0 for a degenerate run) in this view: they depend on the view only, so
+ * they are computed once per request, not once per stroke. */
+typedef struct run_shapes {
+    double *frac, *len;
+} run_shapes;
+
+static int build_run_shapes(const sf_labeler *l, const gauss2 *g, run_shapes *rs)
+{
+    size_t total = 0;
+    for (int i = 0; i < l->n_runs; i++)
+        total += (size_t)l->runs[i].length;
+    rs->frac = malloc(sizeof *rs->frac * (total + 1));
+    rs->len = malloc(sizeof *rs->len * (l->n_runs + 1));
+    if (!rs->frac || !rs->len)
+        return 0;
+    for (int i = 0; i < l->n_runs; i++)
+        rs->len[i] = run_fractions(l, &l->runs[i], g, rs->frac + l->runs[i].first);
+    return 1;
+}
+
 static double length_term(double stroke_len, double run_len)
 {
     double z = (stroke_len - run_len) / (0.25 * run_len + 0.1);
@@ -167,7 +188,7 @@ static int run_hidden(const sf_labeler *l, const sf_run *r, const sf_view *view)
  * best CANDIDATES for the joint search; runs facing away only if nothing
  * else fits. */
 static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
-                               const prepared *p, const gauss2 *g, double *frac,
+                               const prepared *p, const gauss2 *g, const run_shapes *rs,
                                stroke_cands *out, sf_error *err)
 {
     const sf_model *m = l->model;
@@ -177,7 +198,7 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
-        double run_len = run_fractions(l, r, g, frac);
+        const double *frac = rs->frac + r->first, run_len = rs->len[i];
         if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, view)))
             continue;
         double d2 = 0.0;
@@ -214,7 +235,7 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
         c->info = calloc(k, sizeof *c->info);
         if (!c->uv || !c->info)
             return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-        run_fractions(l, r, g, frac);
+        const double *frac = rs->frac + r->first;
         for (int j = 0; j < r->length; j++)
             polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, c->uv + 2 * j);
         for (int comp = 0; comp < k; comp++) {
@@ -529,15 +550,12 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
                        sf_error *err)
 {
     const sf_model *m = l->model;
-    int maxlen = 0;
-    for (int i = 0; i < l->n_runs; i++)
-        maxlen = l->runs[i].length > maxlen ? l->runs[i].length : maxlen;
     prepared *prep = calloc(n_strokes, sizeof *prep);
     stroke_cands *sc = calloc(n_strokes, sizeof *sc);
-    double *frac = malloc(sizeof *frac * (maxlen + 1));
     int *choice = calloc(n_strokes, sizeof *choice);
+    run_shapes rs = {0};
     sf_code rc = SF_OK;
-    if (!prep || !sc || !frac || !choice) {
+    if (!prep || !sc || !choice || !build_run_shapes(l, g, &rs)) {
         rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
         goto done;
     }
@@ -546,7 +564,7 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
             rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
             goto done;
         }
-        if ((rc = find_candidates(l, view, &prep[s], g, frac, &sc[s], err)) != SF_OK) {
+        if ((rc = find_candidates(l, view, &prep[s], g, &rs, &sc[s], err)) != SF_OK) {
             char why[sizeof err->message];
             memcpy(why, err->message, sizeof why);
             rc = sf_fail(err, rc, "stroke %d: %s", s, why);
@@ -562,7 +580,7 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
         sf_stroke_labels *o = &out[s];
         if ((rc = lab_alloc_labels(o, strokes[s].n, r->length, err)) != SF_OK)
             goto done;
-        run_fractions(l, r, g, frac);
+        const double *frac = rs.frac + r->first;
         for (int j = 0; j < r->length; j++) {
             sf_placed_fp *pf = &o->placed[o->n_placed++];
             pf->feature = m->sketchable[l->run_states[r->first + j]];
@@ -593,6 +611,6 @@ done:
         release(&prep[s]);
     if (sc)
         free_cands(sc, n_strokes, m->fp_model.k);
-    free(prep), free(frac), free(choice);
+    free(prep), free(choice), free(rs.frac), free(rs.len);
     return rc;
 }
