@@ -20,18 +20,6 @@ void sf_dual_ppca_free(sf_dual_ppca *m)
     memset(m, 0, sizeof *m);
 }
 
-/* Latents of every row of X under p (n × q). */
-static sf_code latents(const sf_ppca *p, const double *X, int n, double *Z,
-                       sf_error *err)
-{
-    for (int i = 0; i < n; i++) {
-        sf_code rc = sf_ppca_latent(p, X + (size_t)i * p->d, Z + (size_t)i * p->q, err);
-        if (rc != SF_OK)
-            return rc;
-    }
-    return SF_OK;
-}
-
 static sf_code fit_map(sf_dual_ppca *m, const double *Z, int n,
                        const sf_dual_opts *o, sf_error *err)
 {
@@ -82,8 +70,8 @@ sf_code sf_dual_ppca_fit(sf_dual_ppca *m, const double *P, int d_fp,
         rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
         goto done;
     }
-    if ((rc = latents(&m->fp, P, n, zf, err)) != SF_OK ||
-        (rc = latents(&m->mesh, V, n, zm, err)) != SF_OK)
+    if ((rc = sf_ppca_latents(&m->fp, P, n, zf, err)) != SF_OK ||
+        (rc = sf_ppca_latents(&m->mesh, V, n, zm, err)) != SF_OK)
         goto done;
     for (int i = 0; i < n; i++) {
         memcpy(Z + (size_t)i * dz, zf + (size_t)i * qf, sizeof *Z * qf);

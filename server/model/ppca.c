@@ -109,22 +109,27 @@ static int factor_m(const sf_ppca *p, double *L)
     return la_cholesky(q, L);
 }
 
-sf_code sf_ppca_latent(const sf_ppca *p, const double *t, double *x,
-                       sf_error *err)
+sf_code sf_ppca_latents(const sf_ppca *p, const double *T, int n, double *X,
+                        sf_error *err)
 {
     int d = p->d, q = p->q;
     double *L = malloc(sizeof *L * ((size_t)q * q + d));
     if (!L)
         return sf_fail(err, SF_ERR_NOMEM, "PPCA: out of memory");
     double *y = L + (size_t)q * q;
-    for (int j = 0; j < d; j++)
-        y[j] = t[j] - p->mean[j];
     sf_code rc = SF_OK;
+    /* M depends on the model only: factor it once for all rows. */
     if (factor_m(p, L) != 0) {
         rc = sf_fail(err, SF_ERR_NUMERIC, "PPCA: M is singular");
     } else {
-        la_gemv(1, d, q, 1.0, p->W, q, y, 0.0, x);
-        la_cholesky_solve(q, L, 1, x);
+        for (int i = 0; i < n; i++) {
+            const double *t = T + (size_t)i * d;
+            double *x = X + (size_t)i * q;
+            for (int j = 0; j < d; j++)
+                y[j] = t[j] - p->mean[j];
+            la_gemv(1, d, q, 1.0, p->W, q, y, 0.0, x);
+            la_cholesky_solve(q, L, 1, x);
+        }
     }
     free(L);
     return rc;

@@ -35,10 +35,10 @@ sf_code sf_ppca_fit(sf_ppca *p, const double *X, int n, const double *w,
 /* Number of non-zero columns of W: the rank the model actually uses. */
 int sf_ppca_rank(const sf_ppca *p);
 
-/* Posterior mean of the latent (paper eq. 8): x = M⁻¹ Wᵀ (t − µ),
- * M = WᵀW + σ²I. */
-sf_code sf_ppca_latent(const sf_ppca *p, const double *t, double *x,
-                       sf_error *err);
+/* Posterior means of the latents of n rows T (n×d) into X (n×q), paper
+ * eq. 8: x = M⁻¹ Wᵀ (t − µ), M = WᵀW + σ²I. */
+sf_code sf_ppca_latents(const sf_ppca *p, const double *T, int n, double *X,
+                        sf_error *err);
 
 /* log N(t; µ, WWᵀ + σ²I), by the Woodbury identity (O(dq) per point). */
 double sf_ppca_log_density(const sf_ppca *p, const double *t);
