@@ -1,10 +1,39 @@
 #include "baselines.h"
 
 #include <float.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "linalg.h"
+
+void vertex_errors(const double *a, const double *b, int nv, double *mean, double *max)
+{
+    double s = 0, mx = 0;
+    for (int v = 0; v < nv; v++) {
+        double e = sqrt((a[3 * v] - b[3 * v]) * (a[3 * v] - b[3 * v]) +
+                        (a[3 * v + 1] - b[3 * v + 1]) * (a[3 * v + 1] - b[3 * v + 1]) +
+                        (a[3 * v + 2] - b[3 * v + 2]) * (a[3 * v + 2] - b[3 * v + 2]));
+        s += e;
+        mx = e > mx ? e : mx;
+    }
+    *mean = s / nv;
+    *max = mx;
+}
+
+int loo_without_pose(const sf_character *c, int out, sf_character *sub)
+{
+    size_t V3 = 3 * (size_t)c->n_vertices;
+    *sub = *c;
+    sub->n_poses = c->n_poses - 1;
+    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
+    if (!sub->poses)
+        return 0;
+    for (int p = 0, q = 0; p < c->n_poses; p++)
+        if (p != out)
+            memcpy(sub->poses + V3 * q++, c->poses + V3 * p, sizeof *sub->poses * V3);
+    return 1;
+}
 
 /* Least squares over pose deltas: weights w minimising the observed-FP
  * residual of neutral + Σ w_i (pose_i − neutral), then the same blend of

@@ -1,9 +1,17 @@
-/* The two baselines posing is measured against (leave-one-out studies and
- * tests): the nearest training pose, and least squares over pose deltas. */
+/* Leave-one-out support shared by the studies and the tests: the fold's
+ * training character, and the two baselines posing is measured against -
+ * the nearest training pose, and least squares over pose deltas. */
 #ifndef SF_BASELINES_H
 #define SF_BASELINES_H
 
 #include "character.h"
+
+/* The character without pose `out`: topology shared with c, poses copied
+ * (free sub->poses only). Returns 0 if out of memory. */
+int loo_without_pose(const sf_character *c, int out, sf_character *sub);
+
+/* Mean and largest distance between corresponding vertices (nv×3 each). */
+void vertex_errors(const double *a, const double *b, int nv, double *mean, double *max);
 
 /* Mesh = neutral + Σ w_i (pose_i − neutral), w the minimum-norm least
  * squares fit of the observed FP coordinates (obs[j] marks coordinate j of

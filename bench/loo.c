@@ -27,30 +27,12 @@ typedef struct stat_acc {
 /* Accumulate the per-vertex distances between two meshes. */
 static void add_errors(stat_acc *s, const double *a, const double *b, int nv)
 {
-    for (int v = 0; v < nv; v++) {
-        double dx = a[3 * v] - b[3 * v], dy = a[3 * v + 1] - b[3 * v + 1],
-               dz = a[3 * v + 2] - b[3 * v + 2];
-        double e = sqrt(dx * dx + dy * dy + dz * dz);
-        s->sum += e;
-        s->n++;
-        if (e > s->max)
-            s->max = e;
-    }
-}
-
-/* The character without pose `out` (poses copied, topology shared). */
-static int subset(const sf_character *c, int out, sf_character *sub)
-{
-    size_t V3 = 3 * (size_t)c->n_vertices;
-    *sub = *c;
-    sub->n_poses = c->n_poses - 1;
-    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
-    if (!sub->poses)
-        return 0;
-    for (int p = 0, q = 0; p < c->n_poses; p++)
-        if (p != out)
-            memcpy(sub->poses + V3 * q++, c->poses + V3 * p, sizeof *sub->poses * V3);
-    return 1;
+    double mean, max;
+    vertex_errors(a, b, nv, &mean, &max);
+    s->sum += mean * nv;
+    s->n += nv;
+    if (max > s->max)
+        s->max = max;
 }
 
 int main(int argc, char **argv)
@@ -100,7 +82,7 @@ int main(int argc, char **argv)
     for (int p = 0; p < c.n_poses; p++) {
         sf_character sub;
         sf_model m;
-        if (!subset(&c, p, &sub) || sf_model_train(&sub, &o, &m, &err) != SF_OK) {
+        if (!loo_without_pose(&c, p, &sub) || sf_model_train(&sub, &o, &m, &err) != SF_OK) {
             fprintf(stderr, "sketchface-loo: fold %d: %s\n", p, err.message);
             return 1;
         }

@@ -16,6 +16,7 @@
 
 #include "character.h"
 #include "completion.h"
+#include "baselines.h"
 #include "stroke_study.h"
 
 int main(int argc, char **argv)
@@ -45,15 +46,10 @@ int main(int argc, char **argv)
     sf_train_opts o;
     sf_train_opts_default(&o);
     for (int p = 0; p < folds; p++) {
-        sf_character sub = c;
-        sub.n_poses = c.n_poses - 1;
-        sub.poses = malloc(sizeof *sub.poses * V3 * sub.n_poses);
-        for (int i = 0, k = 0; i < c.n_poses; i++)
-            if (i != p)
-                memcpy(sub.poses + V3 * k++, c.poses + V3 * i, sizeof *sub.poses * V3);
+        sf_character sub;
         sf_model m;
         sf_poser poser;
-        if (sf_model_train(&sub, &o, &m, &err) != SF_OK || sf_poser_init(&poser, &m, &err) != SF_OK) {
+        if (!loo_without_pose(&c, p, &sub) || sf_model_train(&sub, &o, &m, &err) != SF_OK || sf_poser_init(&poser, &m, &err) != SF_OK) {
             fprintf(stderr, "sketchface-strokes: fold %d: %s\n", p, err.message);
             return 1;
         }

@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "baselines.h"
 #include "synthetic_strokes.h"
 
 const stroke_scenario stroke_scenarios[] = {
@@ -16,12 +17,9 @@ const int n_stroke_scenarios = sizeof stroke_scenarios / sizeof *stroke_scenario
 
 double mean_vertex_error(const double *a, const double *b, int nv)
 {
-    double s = 0;
-    for (int v = 0; v < nv; v++)
-        s += sqrt((a[3 * v] - b[3 * v]) * (a[3 * v] - b[3 * v]) +
-                  (a[3 * v + 1] - b[3 * v + 1]) * (a[3 * v + 1] - b[3 * v + 1]) +
-                  (a[3 * v + 2] - b[3 * v + 2]) * (a[3 * v + 2] - b[3 * v + 2]));
-    return s / nv;
+    double mean, max;
+    vertex_errors(a, b, nv, &mean, &max);
+    return mean;
 }
 
 static void report_mislabel(FILE *debug, const sf_character *c, const stroke_scenario *sc,

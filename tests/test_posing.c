@@ -53,20 +53,6 @@ static int teardown(void **state)
     return 0;
 }
 
-static void vertex_errors(const double *a, const double *b, int nv, double *mean, double *max)
-{
-    double s = 0, mx = 0;
-    for (int v = 0; v < nv; v++) {
-        double e = sqrt((a[3 * v] - b[3 * v]) * (a[3 * v] - b[3 * v]) +
-                        (a[3 * v + 1] - b[3 * v + 1]) * (a[3 * v + 1] - b[3 * v + 1]) +
-                        (a[3 * v + 2] - b[3 * v + 2]) * (a[3 * v + 2] - b[3 * v + 2]));
-        s += e;
-        mx = e > mx ? e : mx;
-    }
-    *mean = s / nv;
-    *max = mx;
-}
-
 static int fixed_fps(const sf_character *c, const double *fps, int sketchable_only, sf_fixed_fp *out)
 {
     int n = 0;
@@ -113,13 +99,7 @@ static int fold_list(int *folds)
 
 static void train_without(int out, sf_character *sub, sf_model *m, sf_poser *ps, int emission)
 {
-    size_t V3 = 3 * (size_t)ch.n_vertices;
-    *sub = ch;
-    sub->n_poses = ch.n_poses - 1;
-    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
-    for (int i = 0, k = 0; i < ch.n_poses; i++)
-        if (i != out)
-            memcpy(sub->poses + V3 * k++, ch.poses + V3 * i, sizeof *sub->poses * V3);
+    assert_true(loo_without_pose(&ch, out, sub));
     sf_train_opts o;
     sf_train_opts_default(&o);
     if (!emission)
