@@ -2,15 +2,20 @@
 // C++ exceptions) crosses this file's boundary.
 #include "draco_codec.h"
 
+#include <draco/attributes/attribute_quantization_transform.h>
 #include <draco/compression/decode.h>
 #include <draco/compression/encode.h>
+#include <draco/core/quantization_utils.h>
 #include <draco/mesh/mesh.h>
 
+#include <algorithm>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <memory>
 #include <new>
+#include <vector>
 
 struct sf_draco_encoder {
     draco::Mesh mesh;
@@ -18,6 +23,9 @@ struct sf_draco_encoder {
     draco::Encoder encoder;
     draco::EncoderBuffer buffer;
     int n_vertices = 0;
+    int position_bits = 0;
+    bool encoded = false;   // positions hold a pose
+    std::vector<int> used;  // the vertices some face references: those a decoder sees
 };
 
 extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
@@ -30,6 +38,7 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
     try {
         std::unique_ptr<sf_draco_encoder> e(new sf_draco_encoder);
         e->n_vertices = c->n_vertices;
+        e->position_bits = o->position_bits;
         e->mesh.set_num_points(c->n_vertices);
         draco::GeometryAttribute ga;
         ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
@@ -40,9 +49,15 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
             return nullptr;
         }
         e->positions = e->mesh.attribute(id);
+        std::vector<bool> seen(c->n_vertices);
         for (int f = 0; f < c->n_faces; f++) {
             const int *v = c->face_vertices + c->face_start[f];
             int n = c->face_start[f + 1] - c->face_start[f];
+            for (int k = 0; k < n; k++)
+                if (!seen[v[k]]) {
+                    seen[v[k]] = true;
+                    e->used.push_back(v[k]);
+                }
             for (int k = 1; k + 1 < n; k++) // fan: the quads become two triangles
                 e->mesh.AddFace({draco::PointIndex(v[0]), draco::PointIndex(v[k]),
                                  draco::PointIndex(v[k + 1])});
@@ -73,6 +88,7 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
             return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
         *data = reinterpret_cast<const unsigned char *>(e->buffer.data());
         *size = e->buffer.size();
+        e->encoded = true;
         return SF_OK;
     } catch (const std::exception &ex) {
         return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
@@ -82,6 +98,50 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
 extern "C" void sf_draco_encoder_free(sf_draco_encoder *e)
 {
     delete e;
+}
+
+extern "C" int sf_draco_position_id(const sf_draco_encoder *e)
+{
+    return static_cast<int>(e->positions->unique_id());
+}
+
+// The encoder's quantisation replayed with Draco's own classes: the grid
+// (min corner, cubic range) comes from every value of the attribute, each
+// coordinate becomes round((x - min)/step), and the decoder returns
+// k·step + min in float, as here.
+extern "C" sf_code sf_draco_decoded_bounds(const sf_draco_encoder *e, float min[3], float max[3],
+                                           sf_error *err)
+{
+    if (!e->encoded || e->used.empty())
+        return sf_fail(err, SF_ERR_INVALID, "Draco: no pose encoded yet, or no faces");
+    try {
+        draco::AttributeQuantizationTransform grid;
+        if (!grid.ComputeParameters(*e->positions, e->position_bits))
+            return sf_fail(err, SF_ERR_INVALID, "Draco: positions are not finite");
+        const int32_t top = static_cast<int32_t>((1u << e->position_bits) - 1);
+        draco::Quantizer quantizer;
+        quantizer.Init(grid.range(), top);
+        draco::Dequantizer dequantizer;
+        if (!dequantizer.Init(grid.range(), top))
+            return sf_fail(err, SF_ERR_INVALID, "Draco: empty quantisation range");
+        int32_t lo[3] = {INT32_MAX, INT32_MAX, INT32_MAX}, hi[3] = {INT32_MIN, INT32_MIN, INT32_MIN};
+        for (int v : e->used) {
+            float p[3];
+            e->positions->GetValue(draco::AttributeValueIndex(v), p);
+            for (int j = 0; j < 3; j++) {
+                int32_t k = quantizer.QuantizeFloat(p[j] - grid.min_value(j));
+                lo[j] = std::min(lo[j], k);
+                hi[j] = std::max(hi[j], k);
+            }
+        }
+        for (int j = 0; j < 3; j++) {
+            min[j] = dequantizer.DequantizeFloat(lo[j]) + grid.min_value(j);
+            max[j] = dequantizer.DequantizeFloat(hi[j]) + grid.min_value(j);
+        }
+        return SF_OK;
+    } catch (const std::exception &ex) {
+        return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
 }
 
 extern "C" sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,

@@ -34,6 +34,19 @@ sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
 
 void sf_draco_encoder_free(sf_draco_encoder *e);
 
+/* The Draco unique id of the position attribute in e's bitstreams (what a
+ * glTF KHR_draco_mesh_compression primitive names as its POSITION). */
+int sf_draco_position_id(const sf_draco_encoder *e);
+
+/* Per-axis bounds of the positions a decoder gets from the last
+ * sf_draco_encode's bitstream, bit for bit, without decoding: quantisation
+ * snaps each coordinate to the grid min + k·range/(2^bits - 1), so a decoded
+ * maximum can lie up to half a step beyond the input's (tests/test_gltf.c
+ * holds this to the decoder's output). SF_ERR_INVALID before the first
+ * encode. */
+sf_code sf_draco_decoded_bounds(const sf_draco_encoder *e, float min[3], float max[3],
+                                sf_error *err);
+
 /* Decode a Draco mesh: positions (n×3 floats) and triangles (m×3 indices),
  * both malloc'd for the caller. */
 sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,

@@ -39,3 +39,8 @@ test('cli', find_program('bash'),
   args : [files('cli_test.sh'), meson.project_build_root() / 'server', characters_dir,
           meson.current_source_dir() / 'data'],
   depends : [sketchface_train, sketchface_cli], timeout : 300)
+
+test_gltf = executable('test_gltf', 'test_gltf.c',
+  c_args : test_args,
+  dependencies : [core_dep, cmocka_dep])
+test('gltf', test_gltf, env : test_env, timeout : 300)
