@@ -65,7 +65,10 @@ typedef struct sfp_header {
 } sfp_header;
 
 /* Parse a frame header from the first n bytes of data. SFP_NEED_MORE while
- * n < SFP_HEADER_SIZE; SFP_TOO_LARGE when length > max_payload. */
+ * n < SFP_HEADER_SIZE; then SFP_BAD_MAGIC, SFP_BAD_VERSION, or SFP_TOO_LARGE
+ * when length > max_payload. Once n >= SFP_HEADER_SIZE, h is filled even on
+ * error, so the caller can answer with the frame's request id. The type is
+ * not checked: that is the caller's job. */
 sfp_status sfp_header_decode(const void *data, size_t n, size_t max_payload,
                              sfp_header *h);
 
@@ -76,7 +79,8 @@ typedef struct sfp_str {
     uint16_t len;
 } sfp_str;
 
-/* ---- Growable output buffer used by every encoder ---- */
+/* ---- Growable output buffer used by every encoder ----
+ * Start from a zeroed sfp_buf ({0}); frames are appended back to back. */
 typedef struct sfp_buf {
     unsigned char *data;
     size_t len, cap;
@@ -85,7 +89,8 @@ typedef struct sfp_buf {
 
 void sfp_buf_free(sfp_buf *b);
 /* Start a frame: writes the header with a length to be patched by
- * sfp_frame_end. Returns the frame's offset in b. */
+ * sfp_frame_end. Returns the frame's offset in b. A payload-less request
+ * (SFP_LIST_CHARACTERS) is sfp_frame_begin then sfp_frame_end. */
 size_t sfp_frame_begin(sfp_buf *b, sfp_type type, uint32_t request_id);
 void sfp_frame_end(sfp_buf *b, size_t frame_offset);
 /* Primitive writers (little-endian). */
@@ -96,7 +101,10 @@ void sfp_put_f32(sfp_buf *b, float v);
 void sfp_put_str(sfp_buf *b, const char *s, size_t len); /* len clipped to 65535 */
 void sfp_put_bytes(sfp_buf *b, const void *p, size_t n);
 
-/* ---- Messages ---- */
+/* ---- Messages ----
+ * Encoders append one whole frame to b and do not validate their input.
+ * Decoders take a payload (the bytes after the header) and check every
+ * field; on any status but SFP_OK, m holds nothing to free. */
 
 /* SFP_ERROR: an HTTP-style status (400, 404, 413, ...), a short error and a
  * detail, as in the HTTP API's {"error", "detail"}. */

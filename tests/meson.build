@@ -44,3 +44,12 @@ test_gltf = executable('test_gltf', 'test_gltf.c',
   c_args : test_args,
   dependencies : [core_dep, cmocka_dep])
 test('gltf', test_gltf, env : test_env, timeout : 300)
+
+# The protocol codec; --wrap lets the test count and fail the codec's allocations.
+test_proto_wrap = ['-Wl,--wrap=malloc', '-Wl,--wrap=realloc']
+test_proto_counts = cc.has_multi_link_arguments(test_proto_wrap)
+test_proto = executable('test_proto', 'test_proto.c',
+  c_args : test_proto_counts ? ['-DCOUNT_ALLOCATIONS'] : [],
+  link_args : test_proto_counts ? test_proto_wrap : [],
+  dependencies : [proto_dep, cmocka_dep])
+test('proto', test_proto, env : test_env, timeout : 120)
