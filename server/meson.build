@@ -30,7 +30,7 @@ model_dep = declare_dependency(link_with : model_lib,
 sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
   dependencies : model_dep, install : true)
 
-# Request/response formats shared by the CLI and (later) the server.
+# Request/response formats shared by the CLI and the server.
 # The Draco shim (C++17) sits here too: the server's mesh replies use it.
 core_lib = static_library('sketchface_core', 'pose_json.c', 'mesh_export.c', 'draco_codec.cpp', 'gltf_export.c',
   dependencies : [model_dep, jansson_dep, draco_dep])
@@ -39,3 +39,17 @@ core_dep = declare_dependency(link_with : core_lib, include_directories : includ
 
 sketchface_cli = executable('sketchface', 'tools/sketchface.c',
   dependencies : core_dep, install : true)
+
+# sketchfaced: the epoll server (HTTP/1.1 + the binary protocol).
+server_sources = [
+  'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',
+  'http_session.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
+  'binary_session.c', 'pose_service.c', 'pose_frames.c', 'mesh_formats.c',
+]
+server_lib = static_library('sketchface_server', server_sources,
+  c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"',
+            '-DSKETCHFACE_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
+  dependencies : [core_dep, proto_dep, http_parser_dep])
+sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c',
+  link_with : server_lib,
+  dependencies : [core_dep, proto_dep, http_parser_dep], install : true)

@@ -1,0 +1,259 @@
+#include "connection.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include "server.h"
+
+#define READ_CHUNK (64u << 10)
+
+static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events);
+
+static unsigned ip_slot(const sf_conn *c)
+{
+    uint32_t h = 2166136261u; /* FNV-1a */
+    for (int i = 0; i < c->addr_len; i++)
+        h = (h ^ c->addr[i]) * 16777619u;
+    return h % 4096u;
+}
+
+size_t sf_conn_pending(const sf_conn *c) { return c->out.len - c->out_off; }
+
+int sf_conn_output_full(const sf_conn *c)
+{
+    return sf_conn_pending(c) >= c->srv->cfg.max_output_bytes;
+}
+
+void sf_conn_close_after_write(sf_conn *c) { c->close_after_write = 1; }
+
+static void record_peer(sf_conn *c, const struct sockaddr_storage *sa)
+{
+    if (sa->ss_family == AF_INET6) {
+        const struct sockaddr_in6 *a = (const void *)sa;
+        memcpy(c->addr, &a->sin6_addr, 16);
+        c->addr_len = 16;
+        inet_ntop(AF_INET6, &a->sin6_addr, c->peer, sizeof c->peer);
+    } else {
+        const struct sockaddr_in *a = (const void *)sa;
+        memcpy(c->addr, &a->sin_addr, 4);
+        c->addr_len = 4;
+        inet_ntop(AF_INET, &a->sin_addr, c->peer, sizeof c->peer);
+    }
+}
+
+sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_proto *proto,
+                     const void *refusal, size_t refusal_len)
+{
+    sf_conn *c = calloc(1, sizeof *c);
+    if (!c) {
+        close(fd);
+        return NULL;
+    }
+    c->srv = s;
+    c->fd = fd;
+    c->proto = proto;
+    c->last_activity_ms = sf_loop_now_ms(s->loop);
+    record_peer(c, sockaddr);
+    int one = 1;
+    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+    if (refusal) {
+        sfp_put_bytes(&c->out, refusal, refusal_len);
+        c->close_after_write = 1;
+    } else if (proto->init(c) != 0) {
+        free(c);
+        close(fd);
+        return NULL;
+    }
+    if (sf_loop_watch(s->loop, fd, SF_READABLE | SF_WRITABLE, on_event, c) != 0) {
+        if (!refusal)
+            proto->free(c);
+        sfp_buf_free(&c->out);
+        free(c);
+        close(fd);
+        return NULL;
+    }
+    c->next = s->conns;
+    if (s->conns)
+        s->conns->prev = c;
+    s->conns = c;
+    s->metrics.connections_open++;
+    if (!refusal) {
+        c->counted = 1;
+        s->ip_counts[ip_slot(c)]++;
+    }
+    return c;
+}
+
+void sf_conn_free(sf_conn *c)
+{
+    sf_server *s = c->srv;
+    sf_loop_unwatch(s->loop, c->fd);
+    close(c->fd);
+    if (c->prev)
+        c->prev->next = c->next;
+    else
+        s->conns = c->next;
+    if (c->next)
+        c->next->prev = c->prev;
+    s->metrics.connections_open--;
+    if (c->counted) {
+        s->ip_counts[ip_slot(c)]--;
+        c->proto->free(c);
+    }
+    sfp_buf_free(&c->in);
+    sfp_buf_free(&c->out);
+    free(c);
+}
+
+/* Room for at least extra more bytes at the end of b. */
+static int reserve(sfp_buf *b, size_t extra)
+{
+    if (b->cap - b->len >= extra)
+        return 0;
+    size_t cap = b->cap ? b->cap : 4096;
+    while (cap - b->len < extra)
+        cap *= 2;
+    unsigned char *d = realloc(b->data, cap);
+    if (!d)
+        return -1;
+    b->data = d;
+    b->cap = cap;
+    return 0;
+}
+
+/* Read what is available. -1: the connection failed. */
+static int conn_read(sf_conn *c)
+{
+    /* Drop consumed input so the buffer only holds what the protocol has not
+     * parsed yet (a partial frame or a request after a paused one). */
+    if (c->in_off == c->in.len) {
+        c->in.len = c->in_off = 0;
+    } else if (c->in_off > READ_CHUNK) {
+        memmove(c->in.data, c->in.data + c->in_off, c->in.len - c->in_off);
+        c->in.len -= c->in_off;
+        c->in_off = 0;
+    }
+    if (reserve(&c->in, READ_CHUNK) != 0)
+        return -1;
+    ssize_t n = read(c->fd, c->in.data + c->in.len, c->in.cap - c->in.len);
+    if (n > 0) {
+        c->in.len += (size_t)n;
+        c->last_activity_ms = sf_loop_now_ms(c->srv->loop);
+        return 0;
+    }
+    if (n == 0) {
+        c->peer_eof = 1;
+        return 0;
+    }
+    return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR ? 0 : -1;
+}
+
+/* After the reply: stop sending, then read and discard until the client
+ * closes too (or the sweep gives up), so a refused upload doesn't turn our
+ * FIN into a reset that destroys the reply in flight. */
+static void start_lingering(sf_conn *c)
+{
+    shutdown(c->fd, SHUT_WR);
+    c->lingering = 1;
+    c->last_activity_ms = sf_loop_now_ms(c->srv->loop);
+}
+
+/* Write queued output. Returns 0 if the connection was freed. */
+static int conn_write(sf_conn *c)
+{
+    while (sf_conn_pending(c) > 0) {
+        ssize_t n = send(c->fd, c->out.data + c->out_off, sf_conn_pending(c), MSG_NOSIGNAL);
+        if (n < 0) {
+            if (errno == EAGAIN || errno == EWOULDBLOCK)
+                break;
+            if (errno == EINTR)
+                continue;
+            sf_conn_free(c);
+            return 0;
+        }
+        c->out_off += (size_t)n;
+        c->srv->metrics.bytes_sent += (uint64_t)n;
+        c->last_activity_ms = sf_loop_now_ms(c->srv->loop);
+    }
+    if (sf_conn_pending(c) == 0) {
+        c->out.len = c->out_off = 0;
+        if (c->out.cap > (1u << 20)) { /* don't keep a big reply's buffer */
+            sfp_buf_free(&c->out);
+            c->out = (sfp_buf){0};
+        }
+        if (c->close_after_write && !c->lingering)
+            start_lingering(c);
+    }
+    return 1;
+}
+
+static void update_events(sf_conn *c)
+{
+    unsigned mask = 0;
+    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof))
+        mask |= SF_READABLE;
+    if (sf_conn_pending(c) > 0)
+        mask |= SF_WRITABLE;
+    sf_loop_set_mask(c->srv->loop, c->fd, mask);
+}
+
+/* Let the protocol consume input, write, and resume a paused reader once
+ * its replies have drained. Returns 0 if the connection was freed. */
+static int conn_progress(sf_conn *c)
+{
+    for (;;) {
+        if (!c->close_after_write && c->counted)
+            c->proto->feed(c);
+        if (c->peer_eof && !c->close_after_write)
+            c->close_after_write = 1; /* answer what was asked, then close */
+        if (!conn_write(c))
+            return 0;
+        if (c->read_paused && !c->close_after_write &&
+            sf_conn_pending(c) < c->srv->cfg.max_output_bytes / 2) {
+            c->read_paused = 0;
+            if (c->in_off < c->in.len)
+                continue; /* pipelined requests wait in the input buffer */
+        }
+        break;
+    }
+    if (c->lingering && sf_conn_pending(c) == 0 && c->peer_eof) {
+        sf_conn_free(c);
+        return 0;
+    }
+    update_events(c);
+    return 1;
+}
+
+static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
+{
+    (void)loop;
+    (void)fd;
+    sf_conn *c = ctx;
+    if (events & SF_READABLE) {
+        if (c->lingering) {
+            char sink[4096];
+            ssize_t n;
+            while ((n = read(c->fd, sink, sizeof sink)) > 0)
+                ;
+            if (n == 0 || (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) {
+                sf_conn_free(c);
+                return;
+            }
+        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof) {
+            if (conn_read(c) != 0) {
+                sf_conn_free(c);
+                return;
+            }
+        }
+    }
+    conn_progress(c);
+}
+
+/* The sweep (server.c) calls this after a protocol timeout reply. */
+int sf_conn_progress(sf_conn *c) { return conn_progress(c); }

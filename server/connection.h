@@ -1,0 +1,72 @@
+/* One client connection: its socket, input and output buffers, timeouts
+ * and the protocol spoken on it (HTTP or binary frames). The connection
+ * layer moves bytes; the protocol layer (http_session.c, binary_session.c)
+ * turns input into replies appended to out. */
+#ifndef SF_CONNECTION_H
+#define SF_CONNECTION_H
+
+#include <stdint.h>
+
+#include "sketchface_proto.h"
+
+typedef struct sf_server sf_server;
+typedef struct sf_conn sf_conn;
+
+typedef struct sf_conn_proto {
+    const char *name;
+    int (*init)(sf_conn *c);
+    /* Consume input from c->in (starting at c->in_off); may append replies
+     * to c->out, pause reading (sf_conn_output_full) or ask to close. */
+    void (*feed)(sf_conn *c);
+    /* 1 when no request is partly received or being answered. */
+    int (*idle)(const sf_conn *c);
+    /* The request took longer than the request timeout: reply and close. */
+    void (*timeout)(sf_conn *c);
+    void (*free)(sf_conn *c);
+} sf_conn_proto;
+
+struct sf_conn {
+    sf_server *srv;
+    const sf_conn_proto *proto;
+    void *session;               /* the protocol's state */
+    int fd;
+    unsigned char addr[16];      /* peer address (IPv4 uses the first 4) */
+    int addr_len;
+    char peer[48];               /* printable peer address, for logs */
+    sfp_buf in;
+    size_t in_off;               /* bytes of in already consumed */
+    sfp_buf out;
+    size_t out_off;              /* bytes of out already written */
+    uint64_t request_started_ms; /* 0 unless a request is partly received */
+    uint64_t last_activity_ms;   /* last byte read or written */
+    int read_paused;             /* too much output queued: not reading */
+    int peer_eof;                /* the client shut down its sending side */
+    int close_after_write;       /* finish writing out, then close */
+    int lingering;               /* closing: draining unread input first */
+    int counted;                 /* holds a slot in the connection limits */
+    sf_conn *prev, *next;        /* the server's list of connections */
+};
+
+/* Too much output is queued: the protocol must stop consuming input. */
+int sf_conn_output_full(const sf_conn *c);
+
+/* Close once the queued output is written (with a lingering close, so a
+ * client still sending a body it was refused receives the reply). */
+void sf_conn_close_after_write(sf_conn *c);
+
+/* A new connection on fd speaking proto; refusal (a reply already
+ * encoded, e.g. 503) makes it answer with those bytes and close. NULL (and
+ * fd closed) on failure. */
+sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_proto *proto,
+                     const void *refusal, size_t refusal_len);
+/* Close and free now. */
+void sf_conn_free(sf_conn *c);
+
+/* Feed, write and update the events waited for (after replies were queued
+ * outside an I/O event, e.g. by a timeout). 0 if the connection was freed. */
+int sf_conn_progress(sf_conn *c);
+
+/* Bytes queued and not yet written. */
+size_t sf_conn_pending(const sf_conn *c);
+
+#endif

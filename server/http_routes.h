@@ -1,0 +1,19 @@
+/* The HTTP API: which handler answers which method and path. */
+#ifndef SF_HTTP_ROUTES_H
+#define SF_HTTP_ROUTES_H
+
+#include "http_session.h"
+
+/* Answer r on c (always queues exactly one response). */
+void sf_http_route(sf_conn *c, sf_http_request *r);
+
+/* Handlers living in their own files. */
+void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len);
+void sf_static_file(sf_conn *c, sf_http_request *r);
+
+/* Percent-decode src (n bytes) into dst (cap bytes, NUL-terminated); '+'
+ * means a space in query strings only. Returns the length, or -1 on a bad
+ * escape, an encoded NUL or overflow. */
+int sf_url_decode(const char *src, size_t n, char *dst, size_t cap, int plus_is_space);
+
+#endif

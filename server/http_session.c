@@ -1,0 +1,385 @@
+#include "http_session.h"
+
+#include <ctype.h>
+#include <http_parser.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+#include "http_routes.h"
+#include "server.h"
+
+/* Per-connection parsing state. The request line and headers are copied
+ * into one buffer sized by the header limit, so a request can't make it
+ * grow; the body has its own buffer, bounded by the body limit. */
+typedef struct http_session {
+    http_parser parser;
+    char *head;                 /* target and headers, NUL-separated */
+    size_t head_len, head_cap;
+    size_t name_off[SF_HTTP_MAX_HEADERS], value_off[SF_HTTP_MAX_HEADERS];
+    int n_headers;
+    enum { IN_TARGET, IN_NAME, IN_VALUE } part;
+    sfp_buf body;
+    int in_message;
+    int early_status;           /* a limit refused the request while parsing */
+    const char *early_detail;
+    sf_http_request req;
+} http_session;
+
+static int on_message_begin(http_parser *p);
+static int on_url(http_parser *p, const char *at, size_t len);
+static int on_header_field(http_parser *p, const char *at, size_t len);
+static int on_header_value(http_parser *p, const char *at, size_t len);
+static int on_headers_complete(http_parser *p);
+static int on_body(http_parser *p, const char *at, size_t len);
+static int on_message_complete(http_parser *p);
+
+static const http_parser_settings settings = {
+    .on_message_begin = on_message_begin,
+    .on_url = on_url,
+    .on_header_field = on_header_field,
+    .on_header_value = on_header_value,
+    .on_headers_complete = on_headers_complete,
+    .on_body = on_body,
+    .on_message_complete = on_message_complete,
+};
+
+static sf_conn *conn_of(http_parser *p) { return p->data; }
+static http_session *session_of(http_parser *p) { return conn_of(p)->session; }
+
+static int refuse(http_session *h, int status, const char *detail)
+{
+    h->early_status = status;
+    h->early_detail = detail;
+    return -1; /* stops the parser with HPE_CB_*; feed() replies */
+}
+
+/* Append to the head buffer; lower-case for header names. */
+static int head_append(http_session *h, const char *at, size_t len, int lower)
+{
+    /* 2 bytes per header are reserved for the NULs between parts. */
+    if (h->head_len + len + 2 > h->head_cap)
+        return refuse(h, 431, "the request line and headers exceed the header limit");
+    for (size_t i = 0; i < len; i++)
+        h->head[h->head_len++] = lower ? (char)tolower((unsigned char)at[i]) : at[i];
+    return 0;
+}
+
+static void head_terminate(http_session *h) { h->head[h->head_len++] = 0; }
+
+static int on_message_begin(http_parser *p)
+{
+    sf_conn *c = conn_of(p);
+    http_session *h = session_of(p);
+    h->head_len = 0;
+    h->n_headers = 0;
+    h->part = IN_TARGET;
+    h->body.len = 0;
+    h->in_message = 1;
+    memset(&h->req, 0, sizeof h->req);
+    h->req.started = sf_monotonic_seconds();
+    c->request_started_ms = sf_loop_now_ms(c->srv->loop);
+    if (!c->request_started_ms)
+        c->request_started_ms = 1;
+    return 0;
+}
+
+static int on_url(http_parser *p, const char *at, size_t len)
+{
+    return head_append(session_of(p), at, len, 0);
+}
+
+static int on_header_field(http_parser *p, const char *at, size_t len)
+{
+    http_session *h = session_of(p);
+    if (h->part != IN_NAME) {
+        head_terminate(h); /* the target or the previous value */
+        if (h->n_headers == SF_HTTP_MAX_HEADERS)
+            return refuse(h, 431, "too many header fields");
+        h->name_off[h->n_headers] = h->head_len;
+        h->value_off[h->n_headers] = 0;
+        h->n_headers++;
+        h->part = IN_NAME;
+    }
+    return head_append(h, at, len, 1);
+}
+
+static int on_header_value(http_parser *p, const char *at, size_t len)
+{
+    http_session *h = session_of(p);
+    if (h->part != IN_VALUE) {
+        head_terminate(h);
+        h->value_off[h->n_headers - 1] = h->head_len;
+        h->part = IN_VALUE;
+    }
+    return head_append(h, at, len, 0);
+}
+
+const char *sf_http_header_value(const sf_http_request *r, const char *name)
+{
+    for (int i = 0; i < r->n_headers; i++)
+        if (strcmp(r->headers[i].name, name) == 0)
+            return r->headers[i].value;
+    return NULL;
+}
+
+static int on_headers_complete(http_parser *p)
+{
+    sf_conn *c = conn_of(p);
+    http_session *h = session_of(p);
+    head_terminate(h);
+    sf_http_request *r = &h->req;
+    r->method = p->method;
+    r->method_name = http_method_str(p->method);
+    r->head = p->method == HTTP_HEAD;
+    r->target = h->head;
+    r->target_len = strlen(h->head);
+    r->n_headers = h->n_headers;
+    for (int i = 0; i < h->n_headers; i++) {
+        r->headers[i].name = h->head + h->name_off[i];
+        /* A field without a value callback has an empty value. */
+        r->headers[i].value = h->value_off[i] ? h->head + h->value_off[i] : "";
+    }
+    struct http_parser_url u;
+    http_parser_url_init(&u);
+    if (http_parser_parse_url(r->target, r->target_len, p->method == HTTP_CONNECT, &u) != 0 ||
+        !(u.field_set & (1u << UF_PATH)))
+        return refuse(h, 400, "the request target is not a valid path");
+    r->path = r->target + u.field_data[UF_PATH].off;
+    r->path_len = u.field_data[UF_PATH].len;
+    if (u.field_set & (1u << UF_QUERY)) {
+        r->query = r->target + u.field_data[UF_QUERY].off;
+        r->query_len = u.field_data[UF_QUERY].len;
+    }
+    const size_t limit = c->srv->cfg.max_body_bytes;
+    int chunked = (p->flags & F_CHUNKED) != 0;
+    int has_length = (p->flags & F_CONTENTLENGTH) != 0;
+    if (has_length && p->content_length > limit)
+        return refuse(h, 413, "the request body exceeds the body limit");
+    if ((p->method == HTTP_POST || p->method == HTTP_PUT) && !chunked && !has_length)
+        return refuse(h, 411, "a request body needs a Content-Length");
+    /* curl and others wait for this before sending a body. */
+    const char *expect = sf_http_header_value(r, "expect");
+    if (expect && strcasecmp(expect, "100-continue") == 0 && (chunked || p->content_length > 0)) {
+        static const char cont[] = "HTTP/1.1 100 Continue\r\n\r\n";
+        sfp_put_bytes(&c->out, cont, sizeof cont - 1);
+    }
+    return 0;
+}
+
+static int on_body(http_parser *p, const char *at, size_t len)
+{
+    sf_conn *c = conn_of(p);
+    http_session *h = session_of(p);
+    if (h->body.len + len > c->srv->cfg.max_body_bytes)
+        return refuse(h, 413, "the request body exceeds the body limit");
+    sfp_put_bytes(&h->body, at, len);
+    return h->body.failed ? refuse(h, 503, "out of memory for the request body") : 0;
+}
+
+static int on_message_complete(http_parser *p)
+{
+    sf_conn *c = conn_of(p);
+    http_session *h = session_of(p);
+    sf_http_request *r = &h->req;
+    r->body = h->body.data;
+    r->body_len = h->body.len;
+    r->keep_alive = http_should_keep_alive(p) && !c->srv->draining;
+    sf_http_route(c, r);
+    h->in_message = 0;
+    c->request_started_ms = 0;
+    if (!r->keep_alive)
+        sf_conn_close_after_write(c);
+    /* Stop after each request: feed() decides whether to go on. */
+    http_parser_pause(p, 1);
+    return 0;
+}
+
+static int http_init(sf_conn *c)
+{
+    http_session *h = calloc(1, sizeof *h);
+    if (!h)
+        return -1;
+    h->head_cap = c->srv->cfg.max_header_bytes + 2 * SF_HTTP_MAX_HEADERS + 2;
+    if (!(h->head = malloc(h->head_cap))) {
+        free(h);
+        return -1;
+    }
+    http_parser_init(&h->parser, HTTP_REQUEST);
+    h->parser.data = c;
+    c->session = h;
+    return 0;
+}
+
+static void http_free(sf_conn *c)
+{
+    http_session *h = c->session;
+    sfp_buf_free(&h->body);
+    free(h->head);
+    free(h);
+}
+
+/* A request that can't be parsed or breaks a limit: reply and close,
+ * since the rest of the byte stream can't be trusted. */
+static void reply_parse_error(sf_conn *c, http_session *h)
+{
+    enum http_errno e = HTTP_PARSER_ERRNO(&h->parser);
+    int status = h->early_status ? h->early_status : 400;
+    const char *detail = h->early_status ? h->early_detail : http_errno_description(e);
+    if (e == HPE_HEADER_OVERFLOW)
+        status = 431;
+    const char *error = status == 413 ? "request body too large"
+                        : status == 431 ? "request header fields too large"
+                        : status == 411 ? "length required"
+                        : status == 503 ? "server overloaded"
+                                        : "malformed HTTP request";
+    sf_http_request *r = &h->req;
+    if (!h->in_message || !r->method_name) {
+        memset(r, 0, sizeof *r);
+        r->started = sf_monotonic_seconds();
+    }
+    if (!r->method_name)
+        r->method_name = "-";
+    r->route = SF_ROUTE_OTHER;
+    r->keep_alive = 0;
+    sf_http_respond_error(c, r, status, error, detail);
+    h->in_message = 0;
+    c->request_started_ms = 0;
+    sf_conn_close_after_write(c);
+}
+
+static void http_feed(sf_conn *c)
+{
+    http_session *h = c->session;
+    while (!c->close_after_write && c->in_off < c->in.len) {
+        if (sf_conn_output_full(c)) {
+            c->read_paused = 1; /* resumed once the client reads its replies */
+            return;
+        }
+        size_t avail = c->in.len - c->in_off;
+        size_t n = http_parser_execute(&h->parser, &settings, (const char *)c->in.data + c->in_off,
+                                       avail);
+        c->in_off += n;
+        enum http_errno e = HTTP_PARSER_ERRNO(&h->parser);
+        if (e == HPE_PAUSED) {
+            http_parser_pause(&h->parser, 0);
+            continue;
+        }
+        if (e != HPE_OK) {
+            reply_parse_error(c, h);
+            return;
+        }
+    }
+    /* A client that closes mid-request gets no reply: there is no request. */
+}
+
+static int http_idle(const sf_conn *c)
+{
+    const http_session *h = c->session;
+    return !h->in_message && c->in_off == c->in.len;
+}
+
+static void http_timeout(sf_conn *c)
+{
+    http_session *h = c->session;
+    h->early_status = 408;
+    h->early_detail = "the request was not received in time";
+    sf_http_request *r = &h->req;
+    if (!r->method_name)
+        r->method_name = "-";
+    r->route = SF_ROUTE_OTHER;
+    r->keep_alive = 0;
+    sf_http_respond_error(c, r, 408, "request timeout", h->early_detail);
+    h->in_message = 0;
+    c->request_started_ms = 0;
+    sf_conn_close_after_write(c);
+}
+
+const sf_conn_proto sf_http_proto = {
+    .name = "http",
+    .init = http_init,
+    .feed = http_feed,
+    .idle = http_idle,
+    .timeout = http_timeout,
+    .free = http_free,
+};
+
+const char *sf_http_reason(int status)
+{
+    switch (status) {
+    case 200: return "OK";
+    case 204: return "No Content";
+    case 301: return "Moved Permanently";
+    case 304: return "Not Modified";
+    case 400: return "Bad Request";
+    case 403: return "Forbidden";
+    case 404: return "Not Found";
+    case 405: return "Method Not Allowed";
+    case 406: return "Not Acceptable";
+    case 408: return "Request Timeout";
+    case 411: return "Length Required";
+    case 413: return "Payload Too Large";
+    case 415: return "Unsupported Media Type";
+    case 422: return "Unprocessable Entity";
+    case 429: return "Too Many Requests";
+    case 431: return "Request Header Fields Too Large";
+    case 500: return "Internal Server Error";
+    case 503: return "Service Unavailable";
+    default: return "Unknown";
+    }
+}
+
+void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
+                     const void *body, size_t body_len, const char *extra_headers)
+{
+    char head[1024];
+    int keep = r->keep_alive && !c->srv->draining;
+    int n = snprintf(head, sizeof head,
+                     "HTTP/1.1 %d %s\r\nServer: sketchface\r\nContent-Type: %s\r\n"
+                     "Content-Length: %zu\r\nConnection: %s\r\n%s\r\n",
+                     status, sf_http_reason(status), content_type, body_len,
+                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "");
+    if (n < 0 || (size_t)n >= sizeof head)
+        n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"
+                                        "Content-Length: 0\r\nConnection: close\r\n\r\n");
+    sfp_put_bytes(&c->out, head, (size_t)n);
+    if (!r->head && body_len)
+        sfp_put_bytes(&c->out, body, body_len);
+    if (!keep)
+        sf_conn_close_after_write(c);
+    double seconds = sf_monotonic_seconds() - r->started;
+    sf_metrics_request(&c->srv->metrics, r->route, status, seconds);
+    sf_server_log(c->srv, c, r->method_name ? r->method_name : "-", r->target ? r->target : "-",
+                  r->target ? r->target_len : 1, status, body_len, seconds);
+}
+
+/* JSON string contents with quotes, backslashes and control bytes escaped. */
+static size_t json_escape(char *out, size_t cap, const char *s)
+{
+    size_t n = 0;
+    for (; s && *s && n + 7 < cap; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') {
+            out[n++] = '\\';
+            out[n++] = (char)ch;
+        } else if (ch < 0x20) {
+            n += (size_t)snprintf(out + n, cap - n, "\\u%04x", ch);
+        } else {
+            out[n++] = (char)ch;
+        }
+    }
+    out[n] = 0;
+    return n;
+}
+
+void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
+                           const char *detail)
+{
+    char e[256], d[1200], body[1600];
+    json_escape(e, sizeof e, error);
+    json_escape(d, sizeof d, detail ? detail : "");
+    int n = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"%s\"}\n", e, d);
+    sf_http_respond(c, r, status, "application/json", body, (size_t)n,
+                    status == 503 || status == 429 ? "Retry-After: 1\r\n" : NULL);
+}

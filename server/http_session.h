@@ -1,0 +1,52 @@
+/* HTTP/1.1 on a connection: libhttp-parser turns bytes into requests
+ * (keep-alive and pipelining included), limits are enforced while parsing,
+ * and each complete request is answered in order by http_routes.c. */
+#ifndef SF_HTTP_SESSION_H
+#define SF_HTTP_SESSION_H
+
+#include <stddef.h>
+
+#include "connection.h"
+#include "metrics.h"
+
+#define SF_HTTP_MAX_HEADERS 64
+
+extern const sf_conn_proto sf_http_proto;
+
+typedef struct sf_http_header {
+    const char *name;  /* lower-case */
+    const char *value;
+} sf_http_header;
+
+typedef struct sf_http_request {
+    int method;                 /* enum http_method */
+    const char *method_name;
+    const char *target;         /* the request target as received */
+    size_t target_len;
+    const char *path, *query;   /* parts of target (query NULL when absent) */
+    size_t path_len, query_len;
+    int n_headers;
+    sf_http_header headers[SF_HTTP_MAX_HEADERS];
+    const unsigned char *body;
+    size_t body_len;
+    int keep_alive;
+    int head;                   /* HEAD: headers only */
+    double started;             /* monotonic seconds at the first byte */
+    sf_route route;             /* set by the router, for metrics */
+} sf_http_request;
+
+/* The value of a header (name in lower case), or NULL. */
+const char *sf_http_header_value(const sf_http_request *r, const char *name);
+
+/* Queue a complete response. extra_headers: "Name: value\r\n" lines or NULL. */
+void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
+                     const void *body, size_t body_len, const char *extra_headers);
+
+/* Queue {"error": error, "detail": detail} with status. */
+void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
+                           const char *detail);
+
+/* The reason phrase of a status code. */
+const char *sf_http_reason(int status);
+
+#endif

@@ -1,0 +1,23 @@
+/* The mesh encodings a reply can carry, chosen by the client (HTTP Accept
+ * or the binary protocol's mesh format). */
+#ifndef SF_MESH_FORMATS_H
+#define SF_MESH_FORMATS_H
+
+#include "registry.h"
+#include "sketchface_proto.h"
+
+typedef enum sf_mesh_format {
+    SF_MESH_FORMAT_DRACO,  /* application/x-draco: Draco bitstream */
+    SF_MESH_FORMAT_RAW,    /* application/octet-stream: float32 LE xyz, OBJ order */
+    SF_MESH_FORMAT_OBJ,    /* model/obj */
+    SF_MESH_FORMAT_GLB,    /* model/gltf-binary with KHR_draco_mesh_compression */
+    SF_MESH_FORMAT_COUNT
+} sf_mesh_format;
+
+const char *sf_mesh_media_type(sf_mesh_format f);
+
+/* Append the mesh (n_vertices×3 positions of e's topology) to out. */
+sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format f,
+                       sfp_buf *out, sf_error *err);
+
+#endif

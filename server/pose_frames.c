@@ -1,0 +1,250 @@
+#include "pose_frames.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#include "labeling.h"
+
+static int frame_error(sfp_buf *b, uint32_t id, int status, const char *error, const char *detail)
+{
+    sfp_encode_error(b, id, (uint16_t)status, error, detail);
+    return status;
+}
+
+sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
+                              sf_error *err)
+{
+    memset(out, 0, sizeof *out);
+    sf_pose_request *req = &out->req;
+    sf_code rc;
+    if (m->view_kind == SFP_VIEW_NAMED) {
+        char name[32] = "front";
+        if (m->view_name.len >= sizeof name)
+            return sf_fail(err, SF_ERR_INVALID, "unknown view name");
+        if (m->view_name.len) {
+            memcpy(name, m->view_name.s, m->view_name.len);
+            name[m->view_name.len] = 0;
+        }
+        rc = sf_view_named(name, &req->view, err);
+    } else {
+        double r[3], u[3];
+        for (int i = 0; i < 3; i++) {
+            r[i] = m->right[i];
+            u[i] = m->up[i];
+        }
+        rc = sf_view_from_axes(r, u, &req->view, err);
+    }
+    if (rc != SF_OK)
+        return rc;
+    req->method = m->method == 1 ? SF_METHOD_PAPER : SF_METHOD_DEFAULT;
+    if (m->n_strokes > SF_MAX_STROKES)
+        return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request (got %u)",
+                       SF_MAX_STROKES, m->n_strokes);
+    size_t total = 0;
+    for (int s = 0; s < m->n_strokes; s++) {
+        if (m->strokes[s].n > SF_STROKE_MAX_POINTS)
+            return sf_fail(err, SF_ERR_INVALID, "stroke %d: a stroke has at most %d points (has %u)",
+                           s, SF_STROKE_MAX_POINTS, m->strokes[s].n);
+        total += m->strokes[s].n;
+    }
+    const sf_character *c = &e->model.character;
+    out->strokes = calloc((size_t)m->n_strokes + 1, sizeof *out->strokes);
+    out->points = malloc(sizeof *out->points * 2 * (total + 1));
+    out->fixed = calloc((size_t)m->n_fixed + 1, sizeof *out->fixed);
+    if (!out->strokes || !out->points || !out->fixed) {
+        sf_frame_request_free(out);
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    }
+    size_t at = 0;
+    for (int s = 0; s < m->n_strokes; s++) {
+        out->strokes[s].n = (int)m->strokes[s].n;
+        out->strokes[s].uv = out->points + 2 * at;
+        for (uint32_t i = 0; i < 2 * m->strokes[s].n; i++)
+            out->points[2 * at + i] = m->strokes[s].uv[i];
+        at += m->strokes[s].n;
+    }
+    for (int i = 0; i < m->n_fixed; i++) {
+        if (m->fixed[i].feature >= c->n_features) {
+            sf_frame_request_free(out);
+            return sf_fail(err, SF_ERR_INVALID, "feature point index %u is out of range (0-%d)",
+                           m->fixed[i].feature, c->n_features - 1);
+        }
+        out->fixed[i].feature = m->fixed[i].feature;
+        for (int k = 0; k < 3; k++)
+            out->fixed[i].xyz[k] = m->fixed[i].xyz[k];
+    }
+    req->n_strokes = m->n_strokes;
+    req->strokes = out->strokes;
+    req->n_fixed = m->n_fixed;
+    req->fixed = out->fixed;
+    if (req->n_strokes == 0 && req->n_fixed == 0) {
+        sf_frame_request_free(out);
+        return sf_fail(err, SF_ERR_INVALID, "a request needs strokes or feature points");
+    }
+    return SF_OK;
+}
+
+void sf_frame_request_free(sf_frame_request *r)
+{
+    free(r->strokes);
+    free(r->points);
+    free(r->fixed);
+    memset(r, 0, sizeof *r);
+}
+
+int sf_frame_mesh_format(const sfp_pose_request *m, sf_mesh_format *f)
+{
+    *f = m->mesh_format == SFP_MESH_RAW ? SF_MESH_FORMAT_RAW : SF_MESH_FORMAT_DRACO;
+    return m->mesh_format != SFP_MESH_NONE;
+}
+
+void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
+                         const sfp_pose_request *m, const sf_pose_outcome *o)
+{
+    const sf_character *c = &e->model.character;
+    const sf_pose_result *res = &o->result;
+    size_t frame = sfp_frame_begin(b, SFP_POSE_REPLY, request_id);
+    sfp_put_u16(b, (uint16_t)res->component);
+    sfp_put_u16(b, (uint16_t)c->n_features);
+    for (int i = 0; i < 3 * c->n_features; i++)
+        sfp_put_f32(b, (float)res->fps[i]);
+    for (int s = 0; s < SF_STAGE_COUNT; s++)
+        sfp_put_f32(b, (float)(o->stage_seconds[s] * 1e3));
+    sfp_put_u16(b, (uint16_t)res->n_strokes);
+    for (int s = 0; s < res->n_strokes; s++) {
+        const sf_stroke_labels *l = &res->labels[s];
+        sfp_put_u32(b, (uint32_t)l->n_points);
+        for (int t = 0; t < l->n_points; t++)
+            sfp_put_u16(b, (uint16_t)(int16_t)l->point_feature[t]);
+        sfp_put_u16(b, (uint16_t)l->n_placed);
+        for (int j = 0; j < l->n_placed; j++) {
+            sfp_put_u16(b, (uint16_t)l->placed[j].feature);
+            sfp_put_f32(b, (float)l->placed[j].uv[0]);
+            sfp_put_f32(b, (float)l->placed[j].uv[1]);
+        }
+    }
+    sfp_put_u8(b, m->mesh_format);
+    sfp_put_u32(b, (uint32_t)o->mesh.len);
+    sfp_put_bytes(b, o->mesh.data, o->mesh.len);
+    sfp_frame_end(b, frame);
+}
+
+void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
+{
+    size_t frame = sfp_frame_begin(b, SFP_CHARACTERS, request_id);
+    sfp_put_u16(b, (uint16_t)r->n);
+    for (int i = 0; i < r->n; i++) {
+        const sf_character *c = &r->entries[i].model.character;
+        sfp_put_str(b, c->name, strlen(c->name));
+        sfp_put_u32(b, (uint32_t)c->n_vertices);
+        sfp_put_u32(b, (uint32_t)c->n_faces);
+        sfp_put_u16(b, (uint16_t)c->n_features);
+        for (int f = 0; f < c->n_features; f++) {
+            const sf_feature *ft = &c->features[f];
+            const char *group = c->groups[ft->group].name;
+            sfp_put_str(b, ft->id, strlen(ft->id));
+            sfp_put_str(b, ft->name, strlen(ft->name));
+            sfp_put_str(b, group, strlen(group));
+            sfp_put_u8(b, (uint8_t)((ft->sketchable ? SFP_FP_SKETCHABLE : 0) |
+                                    (ft->boundary ? SFP_FP_BOUNDARY : 0)));
+        }
+        sfp_put_u16(b, (uint16_t)c->n_poses);
+        for (int p = 0; p < c->n_poses; p++)
+            sfp_put_str(b, c->pose_names[p], strlen(c->pose_names[p]));
+    }
+    sfp_frame_end(b, frame);
+}
+
+int sf_frame_serve_pose(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                        const char *default_id, size_t default_len, const void *payload, size_t n,
+                        sf_metrics *metrics)
+{
+    sfp_pose_request m;
+    sfp_status st = sfp_decode_pose_request(payload, n, &m);
+    if (st != SFP_OK)
+        return frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
+    const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)
+                                        : sf_registry_find(r, default_id, default_len);
+    int status;
+    if (!e) {
+        status = frame_error(b, request_id, 404, "unknown character",
+                             "GET /v1/characters lists the characters");
+        sfp_pose_request_free(&m);
+        return status;
+    }
+    sf_error err = {0};
+    sf_frame_request fr;
+    if (sf_frame_request_from(e, &m, &fr, &err) != SF_OK) {
+        status = frame_error(b, request_id, sf_status_of(err.code), "bad pose request", err.message);
+        sfp_pose_request_free(&m);
+        return status;
+    }
+    sf_mesh_format format;
+    int with_mesh = sf_frame_mesh_format(&m, &format);
+    sf_pose_outcome o;
+    status = sf_pose_serve(e, &fr.req, with_mesh, format, metrics, &o, &err);
+    if (status == 200)
+        sf_frame_pose_reply(b, request_id, e, &m, &o);
+    else
+        frame_error(b, request_id, status, status == 400 ? "bad pose request" : "posing failed",
+                    err.message);
+    sf_pose_outcome_free(&o);
+    sf_frame_request_free(&fr);
+    sfp_pose_request_free(&m);
+    return status;
+}
+
+double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err)
+{
+    const sf_model *m = &e->model;
+    size_t n = 3 * (size_t)m->character.n_vertices;
+    double *v = malloc(sizeof *v * n);
+    if (!v) {
+        sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        return NULL;
+    }
+    if (pose <= 0) {
+        memcpy(v, m->neutral, sizeof *v * n);
+        return v;
+    }
+    const double *fps = m->fp_poses + (size_t)pose * 3 * m->character.n_features;
+    if (sf_model_fps_to_mesh(m, fps, v, err) != SF_OK) {
+        free(v);
+        return NULL;
+    }
+    return v;
+}
+
+int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, const void *payload,
+                        size_t n)
+{
+    sfp_mesh_request m;
+    sfp_status st = sfp_decode_mesh_request(payload, n, &m);
+    if (st != SFP_OK)
+        return frame_error(b, request_id, 400, "malformed mesh request", sfp_status_message(st));
+    const sf_entry *e = sf_registry_find(r, m.character.s, m.character.len);
+    if (!e)
+        return frame_error(b, request_id, 404, "unknown character",
+                           "GET /v1/characters lists the characters");
+    int pose = m.pose.len ? sf_entry_pose_index(e, m.pose.s, m.pose.len) : 0;
+    if (pose < 0)
+        return frame_error(b, request_id, 404, "unknown pose",
+                           "the character list names each character's poses");
+    sf_error err = {0};
+    double *v = sf_training_pose_mesh(e, pose, &err);
+    sfp_buf mesh = {0};
+    sf_mesh_format f = m.mesh_format == SFP_MESH_RAW ? SF_MESH_FORMAT_RAW : SF_MESH_FORMAT_DRACO;
+    int status = 200;
+    if (!v || sf_mesh_encode(e, v, f, &mesh, &err) != SF_OK) {
+        status = frame_error(b, request_id, 500, "mesh encoding failed", err.message);
+    } else {
+        sfp_mesh_reply rep = {.mesh_format = m.mesh_format,
+                              .n_vertices = (uint32_t)e->model.character.n_vertices,
+                              .mesh_size = (uint32_t)mesh.len,
+                              .mesh = mesh.data};
+        sfp_encode_mesh_reply(b, request_id, &rep);
+    }
+    free(v);
+    sfp_buf_free(&mesh);
+    return status;
+}

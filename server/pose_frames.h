@@ -1,0 +1,47 @@
+/* Binary-protocol pose requests and replies ↔ the posing library's types
+ * (shared by the binary port and HTTP bodies of type application/x-sketchface). */
+#ifndef SF_POSE_FRAMES_H
+#define SF_POSE_FRAMES_H
+
+#include "pose_service.h"
+#include "sketchface_proto.h"
+
+/* What a decoded frame asks for, in library terms. The arrays live in
+ * storage (free with sf_frame_request_free). */
+typedef struct sf_frame_request {
+    sf_pose_request req;
+    sf_stroke *strokes;
+    double *points;
+    sf_fixed_fp *fixed;
+} sf_frame_request;
+
+sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
+                              sf_error *err);
+void sf_frame_request_free(sf_frame_request *r);
+
+/* mesh format of the frame → ours; 0 when the frame asks for no mesh. */
+int sf_frame_mesh_format(const sfp_pose_request *m, sf_mesh_format *f);
+
+/* Append the SFP_POSE_REPLY frame of an outcome. */
+void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
+                         const sfp_pose_request *m, const sf_pose_outcome *o);
+
+/* Append the SFP_CHARACTERS frame listing every character. */
+void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r);
+
+/* Serve one SFP_POSE payload for the character named in it (or, when that
+ * is empty, default_id): append the reply or an SFP_ERROR frame. Returns the
+ * HTTP-style status. */
+int sf_frame_serve_pose(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                        const char *default_id, size_t default_len, const void *payload,
+                        size_t n, sf_metrics *metrics);
+
+/* Serve one SFP_MESH payload likewise. */
+int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                        const void *payload, size_t n);
+
+/* A training pose's mesh (pose -1: neutral): reconstructed from its FPs,
+ * which gives the training OBJ back to within 1e-5 cm. Caller frees. */
+double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err);
+
+#endif

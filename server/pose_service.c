@@ -1,0 +1,44 @@
+#include "pose_service.h"
+
+#include <string.h>
+
+#include "event_loop.h"
+
+int sf_status_of(sf_code code)
+{
+    switch (code) {
+    case SF_OK: return 200;
+    case SF_ERR_INVALID:
+    case SF_ERR_FORMAT: return 400;
+    case SF_ERR_NOMEM: return 503;
+    default: return 500;
+    }
+}
+
+int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mesh_format format,
+                  sf_metrics *metrics, sf_pose_outcome *out, sf_error *err)
+{
+    memset(out, 0, sizeof *out);
+    req->want_mesh = with_mesh;
+    sf_code rc = sf_pose(&e->poser, req, &out->result, err);
+    if (rc != SF_OK)
+        return sf_status_of(rc);
+    for (int s = 0; s < 3; s++)
+        out->stage_seconds[s] = out->result.stage_seconds[s];
+    if (with_mesh) {
+        double t0 = sf_monotonic_seconds();
+        rc = sf_mesh_encode(e, out->result.vertices, format, &out->mesh, err);
+        out->stage_seconds[3] = sf_monotonic_seconds() - t0;
+        if (rc != SF_OK)
+            return sf_status_of(rc);
+    }
+    sf_metrics_stages(metrics, out->stage_seconds);
+    return 200;
+}
+
+void sf_pose_outcome_free(sf_pose_outcome *o)
+{
+    sf_pose_result_free(&o->result);
+    sfp_buf_free(&o->mesh);
+    memset(o, 0, sizeof *o);
+}

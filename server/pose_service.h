@@ -1,0 +1,26 @@
+/* One posing request, whichever transport it came by: run the pipeline,
+ * encode the mesh, account the stage times. */
+#ifndef SF_POSE_SERVICE_H
+#define SF_POSE_SERVICE_H
+
+#include "mesh_formats.h"
+#include "metrics.h"
+#include "posing.h"
+#include "registry.h"
+
+typedef struct sf_pose_outcome {
+    sf_pose_result result;
+    double stage_seconds[SF_STAGE_COUNT]; /* labelling, completion, mesh, encoding */
+    sfp_buf mesh;                         /* the encoded mesh (empty without one) */
+} sf_pose_outcome;
+
+/* Pose req on e; with_mesh 0 skips the mesh. Returns the HTTP-style status
+ * (200, or 400/500/503 with err set). The outcome must be freed either way. */
+int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mesh_format format,
+                  sf_metrics *metrics, sf_pose_outcome *out, sf_error *err);
+void sf_pose_outcome_free(sf_pose_outcome *o);
+
+/* The HTTP-style status of a library error. */
+int sf_status_of(sf_code code);
+
+#endif

@@ -1,0 +1,181 @@
+#include "registry.h"
+
+#include <dirent.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "character.h"
+#include "model_file.h"
+
+static int by_name(const void *a, const void *b)
+{
+    return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+/* Names of the sub-folders of dir holding a features.tsv, sorted. */
+static char **character_folders(const char *dir, int *n, sf_error *err)
+{
+    DIR *d = opendir(dir);
+    if (!d) {
+        sf_fail(err, SF_ERR_IO, "%s: cannot open the characters folder", dir);
+        return NULL;
+    }
+    char **names = NULL;
+    int cap = 0;
+    *n = 0;
+    for (struct dirent *de; (de = readdir(d));) {
+        if (de->d_name[0] == '.')
+            continue;
+        char path[4096];
+        struct stat st;
+        snprintf(path, sizeof path, "%s/%s/features.tsv", dir, de->d_name);
+        if (stat(path, &st) != 0 || !S_ISREG(st.st_mode))
+            continue;
+        if (*n == cap) {
+            char **nn = realloc(names, sizeof *names * (size_t)(cap = cap ? 2 * cap : 8));
+            if (!nn)
+                break;
+            names = nn;
+        }
+        if (!(names[*n] = strdup(de->d_name)))
+            break;
+        ++*n;
+    }
+    closedir(d);
+    if (names)
+        qsort(names, (size_t)*n, sizeof *names, by_name);
+    return names;
+}
+
+/* A cached model that matches the character folder's name, else NULL. */
+static int load_cached(const char *path, const char *name, sf_model *m, FILE *log)
+{
+    if (access(path, R_OK) != 0)
+        return 0;
+    sf_error err = {0};
+    if (sf_model_load(path, m, &err) != SF_OK) {
+        if (log)
+            fprintf(log, "sketchfaced: %s: %s; retraining\n", path, err.message);
+        return 0;
+    }
+    if (strcmp(m->character.name, name) != 0) {
+        if (log)
+            fprintf(log, "sketchfaced: %s holds character %s, not %s; retraining\n", path,
+                    m->character.name, name);
+        sf_model_free(m);
+        return 0;
+    }
+    return 1;
+}
+
+static sf_code train(const char *dir, sf_model *m, sf_error *err)
+{
+    sf_character c;
+    sf_code rc = sf_character_load(dir, &c, err);
+    if (rc != SF_OK)
+        return rc;
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    rc = sf_model_train(&c, &o, m, err);
+    sf_character_free(&c);
+    return rc;
+}
+
+static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *name,
+                          const char *models_dir, const sf_draco_opts *draco, FILE *log,
+                          sf_error *err)
+{
+    char dir[4096], cache[4096];
+    snprintf(dir, sizeof dir, "%s/%s", characters_dir, name);
+    snprintf(cache, sizeof cache, "%s/%s.skfm", models_dir ? models_dir : "", name);
+    sf_code rc = SF_OK;
+    if (models_dir && load_cached(cache, name, &e->model, log)) {
+        if (log)
+            fprintf(log, "sketchfaced: %s: loaded %s\n", name, cache);
+    } else {
+        if ((rc = train(dir, &e->model, err)) != SF_OK)
+            return rc;
+        if (log)
+            fprintf(log, "sketchfaced: %s: trained in %.2f s\n", name, e->model.train_seconds);
+        if (models_dir) {
+            sf_error werr = {0};
+            if (sf_model_save(&e->model, cache, NULL, &werr) != SF_OK && log)
+                fprintf(log, "sketchfaced: cannot cache the model: %s\n", werr.message);
+        }
+    }
+    e->id = e->model.character.name;
+    if ((rc = sf_poser_init(&e->poser, &e->model, err)) != SF_OK) {
+        sf_model_free(&e->model);
+        return rc;
+    }
+    if (!(e->draco = sf_draco_encoder_new(&e->model.character, draco, err))) {
+        sf_poser_free(&e->poser);
+        sf_model_free(&e->model);
+        return err ? err->code : SF_ERR_INVALID;
+    }
+    if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK) {
+        sf_draco_encoder_free(e->draco);
+        sf_poser_free(&e->poser);
+        sf_model_free(&e->model);
+        return rc;
+    }
+    return SF_OK;
+}
+
+sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char *models_dir,
+                         const sf_draco_opts *draco, FILE *log, sf_error *err)
+{
+    memset(r, 0, sizeof *r);
+    r->draco = *draco;
+    int n = 0;
+    char **names = character_folders(characters_dir, &n, err);
+    if (!names && n == 0 && err && err->code)
+        return err->code;
+    sf_code rc = SF_OK;
+    if (n == 0)
+        rc = sf_fail(err, SF_ERR_INVALID, "%s: no character folders (with features.tsv)",
+                     characters_dir);
+    else if (!(r->entries = calloc((size_t)n, sizeof *r->entries)))
+        rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    for (int i = 0; rc == SF_OK && i < n; i++) {
+        rc = load_entry(&r->entries[i], characters_dir, names[i], models_dir, draco, log, err);
+        if (rc == SF_OK)
+            r->n++;
+    }
+    for (int i = 0; i < n; i++)
+        free(names[i]);
+    free(names);
+    if (rc != SF_OK)
+        sf_registry_free(r);
+    return rc;
+}
+
+void sf_registry_free(sf_registry *r)
+{
+    for (int i = 0; i < r->n; i++) {
+        sf_draco_encoder_free(r->entries[i].draco);
+        sf_poser_free(&r->entries[i].poser);
+        sf_model_free(&r->entries[i].model);
+    }
+    free(r->entries);
+    memset(r, 0, sizeof *r);
+}
+
+const sf_entry *sf_registry_find(const sf_registry *r, const char *id, size_t len)
+{
+    for (int i = 0; i < r->n; i++)
+        if (strlen(r->entries[i].id) == len && memcmp(r->entries[i].id, id, len) == 0)
+            return &r->entries[i];
+    return NULL;
+}
+
+int sf_entry_pose_index(const sf_entry *e, const char *name, size_t len)
+{
+    const sf_character *c = &e->model.character;
+    for (int p = 0; p < c->n_poses; p++)
+        if (strlen(c->pose_names[p]) == len && memcmp(c->pose_names[p], name, len) == 0)
+            return p;
+    return -1;
+}

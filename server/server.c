@@ -1,0 +1,347 @@
+/* accept4 is a Linux extension. */
+#define _GNU_SOURCE
+
+#include "server.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/signalfd.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "binary_session.h"
+#include "http_session.h"
+
+#define SWEEP_MS 100
+#define LINGER_MS 2000
+
+/* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket. */
+static int listen_on(const char *spec, sf_error *err)
+{
+    char host[128];
+    const char *colon = strrchr(spec, ':');
+    size_t hl = colon ? (size_t)(colon - spec) : 0;
+    if (!colon || hl == 0 || hl >= sizeof host) {
+        sf_fail(err, SF_ERR_INVALID, "listen address \"%s\" must be HOST:PORT", spec);
+        return -1;
+    }
+    memcpy(host, spec, hl);
+    host[hl] = 0;
+    char *end;
+    long port = strtol(colon + 1, &end, 10);
+    if (*end || port < 0 || port > 65535) {
+        sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": bad port", spec);
+        return -1;
+    }
+    struct sockaddr_storage ss = {0};
+    socklen_t len;
+    if (host[0] == '[' && host[hl - 1] == ']') {
+        struct sockaddr_in6 *a = (void *)&ss;
+        host[hl - 1] = 0;
+        a->sin6_family = AF_INET6;
+        a->sin6_port = htons((uint16_t)port);
+        if (inet_pton(AF_INET6, host + 1, &a->sin6_addr) != 1)
+            goto bad_host;
+        len = sizeof *a;
+    } else {
+        struct sockaddr_in *a = (void *)&ss;
+        a->sin_family = AF_INET;
+        a->sin_port = htons((uint16_t)port);
+        if (inet_pton(AF_INET, host, &a->sin_addr) != 1)
+            goto bad_host;
+        len = sizeof *a;
+    }
+    int fd = socket(ss.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    int one = 1;
+    if (fd < 0 || setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one) != 0 ||
+        bind(fd, (struct sockaddr *)&ss, len) != 0 || listen(fd, 511) != 0) {
+        sf_fail(err, SF_ERR_IO, "cannot listen on %s: %s", spec, strerror(errno));
+        if (fd >= 0)
+            close(fd);
+        return -1;
+    }
+    return fd;
+bad_host:
+    sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": the host must be a numeric IP address",
+            spec);
+    return -1;
+}
+
+/* The port actually bound (for :0 listeners), printed at start-up. */
+static int bound_port(int fd)
+{
+    struct sockaddr_storage ss;
+    socklen_t len = sizeof ss;
+    if (getsockname(fd, (struct sockaddr *)&ss, &len) != 0)
+        return -1;
+    return ntohs(ss.ss_family == AF_INET6 ? ((struct sockaddr_in6 *)&ss)->sin6_port
+                                          : ((struct sockaddr_in *)&ss)->sin_port);
+}
+
+static unsigned slot_of(const struct sockaddr_storage *sa)
+{
+    const unsigned char *p;
+    int n;
+    if (sa->ss_family == AF_INET6) {
+        p = (const unsigned char *)&((const struct sockaddr_in6 *)sa)->sin6_addr;
+        n = 16;
+    } else {
+        p = (const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr;
+        n = 4;
+    }
+    uint32_t h = 2166136261u; /* the same FNV-1a as connection.c */
+    for (int i = 0; i < n; i++)
+        h = (h ^ p[i]) * 16777619u;
+    return h % 4096u;
+}
+
+/* A canned refusal in the listener's protocol. */
+static void refusal(const sf_conn_proto *proto, int status, sfp_buf *out)
+{
+    const char *error = status == 429 ? "too many connections from this address"
+                                      : "the server is at its connection limit";
+    if (proto == &sf_binary_proto) {
+        sfp_encode_error(out, 0, (uint16_t)status, error, "retry later");
+        return;
+    }
+    char body[160], head[256];
+    int bl = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"retry later\"}\n", error);
+    int hl = snprintf(head, sizeof head,
+                      "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n"
+                      "Retry-After: 1\r\nConnection: close\r\n\r\n",
+                      status, status == 429 ? "Too Many Requests" : "Service Unavailable", bl);
+    sfp_put_bytes(out, head, (size_t)hl);
+    sfp_put_bytes(out, body, (size_t)bl);
+}
+
+static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
+{
+    (void)events;
+    (void)loop;
+    sf_listener *l = ctx;
+    sf_server *s = l->srv;
+    const sf_conn_proto *proto = l->proto;
+    for (int i = 0; i < 64; i++) {
+        struct sockaddr_storage sa;
+        socklen_t len = sizeof sa;
+        int cfd = accept4(fd, (struct sockaddr *)&sa, &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
+        int status = 0;
+        if (cfd < 0 && (errno == EMFILE || errno == ENFILE) && s->spare_fd >= 0) {
+            /* Out of descriptors: use the spare one to tell a client so. */
+            close(s->spare_fd);
+            cfd = accept4(fd, (struct sockaddr *)&sa, &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
+            if (cfd >= 0) {
+                sfp_buf b = {0};
+                refusal(proto, 503, &b);
+                if (b.data)
+                    (void)!send(cfd, b.data, b.len, MSG_NOSIGNAL | MSG_DONTWAIT);
+                sfp_buf_free(&b);
+                close(cfd);
+                s->metrics.connections_rejected++;
+            }
+            s->spare_fd = open("/dev/null", O_RDONLY | O_CLOEXEC);
+            continue;
+        }
+        if (cfd < 0)
+            break;
+        s->metrics.connections_accepted++;
+        int open_counted = 0;
+        for (sf_conn *c = s->conns; c; c = c->next)
+            open_counted += c->counted;
+        if (open_counted >= s->cfg.max_connections)
+            status = 503;
+        else if (s->ip_counts[slot_of(&sa)] >= (unsigned)s->cfg.max_connections_per_ip)
+            status = 429;
+        if (status) {
+            s->metrics.connections_rejected++;
+            sfp_buf b = {0};
+            refusal(proto, status, &b);
+            sf_conn_new(s, cfd, &sa, proto, b.data, b.len);
+            sfp_buf_free(&b);
+        } else {
+            sf_conn_new(s, cfd, &sa, proto, NULL, 0);
+        }
+    }
+}
+
+static void close_listener(sf_server *s, sf_listener *l)
+{
+    if (l->fd < 0)
+        return;
+    sf_loop_unwatch(s->loop, l->fd);
+    close(l->fd);
+    l->fd = -1;
+}
+
+static void close_listeners(sf_server *s)
+{
+    close_listener(s, &s->http);
+    close_listener(s, &s->binary);
+}
+
+/* Timeouts, lingering closes and draining, every SWEEP_MS. */
+static void sweep(sf_loop *loop, void *ctx)
+{
+    sf_server *s = ctx;
+    uint64_t now = sf_loop_now_ms(loop);
+    for (sf_conn *c = s->conns, *next; c; c = next) {
+        next = c->next;
+        uint64_t quiet = now - c->last_activity_ms;
+        if (c->lingering) {
+            if (quiet > LINGER_MS)
+                sf_conn_free(c);
+        } else if (sf_conn_pending(c) > 0) {
+            if (quiet > (uint64_t)s->cfg.write_timeout_ms)
+                sf_conn_free(c); /* the client stopped reading its replies */
+        } else if (!c->counted) {
+            continue;
+        } else if (c->request_started_ms &&
+                   now - c->request_started_ms > (uint64_t)s->cfg.request_timeout_ms) {
+            c->proto->timeout(c);
+            sf_conn_progress(c);
+        } else if (c->proto->idle(c) &&
+                   (s->draining || quiet > (uint64_t)s->cfg.idle_timeout_ms)) {
+            sf_conn_free(c);
+        }
+    }
+    if (s->draining && (!s->conns || now > s->drain_deadline_ms)) {
+        while (s->conns)
+            sf_conn_free(s->conns);
+        sf_loop_stop(loop);
+    }
+}
+
+static void on_signal(sf_loop *loop, int fd, void *ctx, unsigned events)
+{
+    (void)events;
+    sf_server *s = ctx;
+    struct signalfd_siginfo si;
+    while (read(fd, &si, sizeof si) == sizeof si) {
+        if (s->draining)
+            continue;
+        fprintf(stderr, "sketchfaced: %s: draining %s\n", strsignal((int)si.ssi_signo),
+                s->conns ? "open connections" : "(none open)");
+        s->draining = 1;
+        s->drain_deadline_ms = sf_loop_now_ms(loop) + (uint64_t)s->cfg.drain_timeout_ms;
+        close_listeners(s);
+        sweep(loop, s);
+    }
+}
+
+static FILE *open_access_log(const char *spec, sf_error *err)
+{
+    if (!spec || strcmp(spec, "off") == 0)
+        return NULL;
+    if (strcmp(spec, "-") == 0)
+        return stderr;
+    FILE *f = fopen(spec, "a");
+    if (!f)
+        sf_fail(err, SF_ERR_IO, "%s: cannot open the access log: %s", spec, strerror(errno));
+    else
+        setvbuf(f, NULL, _IOLBF, 0);
+    return f;
+}
+
+sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err)
+{
+    memset(s, 0, sizeof *s);
+    s->cfg = *cfg;
+    s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
+    s->binary = (sf_listener){.srv = s, .proto = &sf_binary_proto, .fd = -1};
+    s->signal_fd = s->spare_fd = s->web_fd = -1;
+    signal(SIGPIPE, SIG_IGN);
+    /* Every fd the hard limit allows: each connection holds one. */
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < rl.rlim_max) {
+        rl.rlim_cur = rl.rlim_max;
+        setrlimit(RLIMIT_NOFILE, &rl);
+    }
+    int max_fds = getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < (1u << 20)
+                      ? (int)rl.rlim_cur : 1 << 20;
+    sf_code rc;
+    if ((rc = sf_registry_load(&s->registry, cfg->characters_dir, cfg->models_dir, &cfg->draco,
+                               stderr, err)) != SF_OK)
+        return rc;
+    if (!(s->loop = sf_loop_new(max_fds))) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
+        goto fail;
+    }
+    s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (s->web_fd < 0)
+        fprintf(stderr, "sketchfaced: %s: no static files will be served\n", cfg->web_dir);
+    if (!(s->access_log = open_access_log(cfg->access_log, err)) && err && err->code) {
+        rc = err->code;
+        goto fail;
+    }
+    if ((s->http.fd = listen_on(cfg->listen, err)) < 0 ||
+        (cfg->listen_binary && (s->binary.fd = listen_on(cfg->listen_binary, err)) < 0)) {
+        rc = err ? err->code : SF_ERR_IO;
+        goto fail;
+    }
+    sf_loop_watch(s->loop, s->http.fd, SF_READABLE, on_accept, &s->http);
+    fprintf(stderr, "sketchfaced: HTTP on port %d\n", bound_port(s->http.fd));
+    if (s->binary.fd >= 0) {
+        sf_loop_watch(s->loop, s->binary.fd, SF_READABLE, on_accept, &s->binary);
+        fprintf(stderr, "sketchfaced: binary protocol on port %d\n", bound_port(s->binary.fd));
+    }
+    sigset_t mask;
+    sigemptyset(&mask);
+    sigaddset(&mask, SIGTERM);
+    sigaddset(&mask, SIGINT);
+    sigprocmask(SIG_BLOCK, &mask, NULL);
+    s->signal_fd = signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC);
+    sf_loop_watch(s->loop, s->signal_fd, SF_READABLE, on_signal, s);
+    sf_loop_every(s->loop, SWEEP_MS, sweep, s);
+    s->spare_fd = open("/dev/null", O_RDONLY | O_CLOEXEC);
+    return SF_OK;
+fail:
+    sf_server_free(s);
+    return rc;
+}
+
+void sf_server_run(sf_server *s) { sf_loop_run(s->loop); }
+
+void sf_server_free(sf_server *s)
+{
+    while (s->conns)
+        sf_conn_free(s->conns);
+    if (s->loop)
+        close_listeners(s);
+    int fds[] = {s->signal_fd, s->spare_fd, s->web_fd};
+    for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
+        if (fds[i] >= 0)
+            close(fds[i]);
+    if (s->access_log && s->access_log != stderr)
+        fclose(s->access_log);
+    sf_loop_free(s->loop);
+    sf_registry_free(&s->registry);
+    memset(s, 0, sizeof *s);
+}
+
+void sf_server_log(sf_server *s, const sf_conn *c, const char *method, const char *target,
+                   size_t target_len, int status, size_t bytes, double seconds)
+{
+    if (!s->access_log)
+        return;
+    char when[32];
+    time_t t = time(NULL);
+    struct tm tm;
+    strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", gmtime_r(&t, &tm));
+    /* Targets are logged as received but clipped and with control bytes
+     * replaced, so a hostile URL can't forge log lines. */
+    char safe[256];
+    size_t n = target_len < sizeof safe - 1 ? target_len : sizeof safe - 1;
+    for (size_t i = 0; i < n; i++)
+        safe[i] = (unsigned char)target[i] < 0x20 || target[i] == 0x7f || target[i] == '"'
+                      ? '?' : target[i];
+    safe[n] = 0;
+    fprintf(s->access_log, "%s %s \"%s %s\" %d %zu %.3fms\n", when, c->peer, method, safe, status,
+            bytes, seconds * 1e3);
+}

@@ -1,0 +1,48 @@
+/* sketchfaced's state: listeners, connections, the characters held in
+ * memory, metrics and the access log; and its lifecycle (start, run until
+ * SIGTERM/SIGINT, drain, stop). */
+#ifndef SF_SERVER_H
+#define SF_SERVER_H
+
+#include <stdio.h>
+
+#include "connection.h"
+#include "event_loop.h"
+#include "metrics.h"
+#include "registry.h"
+#include "server_config.h"
+
+/* A listening socket and the protocol its connections speak. */
+typedef struct sf_listener {
+    sf_server *srv;
+    const sf_conn_proto *proto;
+    int fd;                      /* -1 when closed */
+} sf_listener;
+
+struct sf_server {
+    sf_server_config cfg;
+    sf_loop *loop;
+    sf_registry registry;
+    sf_metrics metrics;
+    FILE *access_log;            /* NULL: off */
+    sf_listener http, binary;
+    int signal_fd;
+    int spare_fd;                /* released to refuse a client politely at EMFILE */
+    int web_fd;                  /* the static files' folder, -1 if absent */
+    sf_conn *conns;              /* every open connection */
+    int draining;                /* SIGTERM seen: no new connections or requests */
+    uint64_t drain_deadline_ms;
+    unsigned ip_counts[4096];    /* open connections per peer-address hash */
+};
+
+/* Load the characters and bind the listeners. Messages go to stderr. */
+sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err);
+/* Serve until a signal asks to stop and the connections have drained. */
+void sf_server_run(sf_server *s);
+void sf_server_free(sf_server *s);
+
+/* The access log line of one request (when the log is on). */
+void sf_server_log(sf_server *s, const sf_conn *c, const char *method, const char *target,
+                   size_t target_len, int status, size_t bytes, double seconds);
+
+#endif

@@ -1,0 +1,32 @@
+/* Everything configurable about sketchfaced, with the defaults documented
+ * in README.md ("Limits"). */
+#ifndef SF_SERVER_CONFIG_H
+#define SF_SERVER_CONFIG_H
+
+#include <stddef.h>
+
+#include "draco_codec.h"
+
+typedef struct sf_server_config {
+    const char *listen;          /* HTTP, "127.0.0.1:8080" */
+    const char *listen_binary;   /* binary protocol port, NULL: none */
+    const char *characters_dir;
+    const char *models_dir;      /* model file cache, NULL: train at start-up */
+    const char *web_dir;         /* static files served at / */
+    const char *access_log;      /* "-" stderr, a path, or "off" */
+    int max_connections;         /* over it: 503 (binary: error frame) */
+    int max_connections_per_ip;  /* over it: 429 */
+    size_t max_header_bytes;     /* request line + headers: 431 */
+    size_t max_body_bytes;       /* HTTP body: 413 (411 without a length) */
+    size_t max_frame_bytes;      /* binary payload: error 413 */
+    size_t max_output_bytes;     /* replies queued per connection before it stops reading */
+    int request_timeout_ms;      /* first byte to complete request: 408 */
+    int idle_timeout_ms;         /* keep-alive connection with nothing to do */
+    int write_timeout_ms;        /* reply bytes pending without progress */
+    int drain_timeout_ms;        /* after SIGTERM, in-flight work gets this long */
+    sf_draco_opts draco;
+} sf_server_config;
+
+void sf_server_config_default(sf_server_config *c);
+
+#endif

@@ -1,0 +1,126 @@
+/* sketchfaced: the posing server. One process, one epoll loop; see README.md
+ * ("The server") for the API and every limit. */
+#include <errno.h>
+#include <getopt.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "server.h"
+
+static void usage(FILE *f, const sf_server_config *d)
+{
+    fprintf(f,
+            "usage: sketchfaced [options]\n"
+            "  --listen HOST:PORT          HTTP (default %s; port 0 picks one)\n"
+            "  --listen-binary HOST:PORT   binary protocol port (default: none)\n"
+            "  --characters DIR            character folders (default %s)\n"
+            "  --models DIR                model file cache: load DIR/<id>.skfm, train and write if absent\n"
+            "  --web DIR                   static files served at / (default %s)\n"
+            "  --access-log -|FILE|off     one line per request (default -, stderr)\n"
+            "  --max-connections N         over it: 503 (default %d)\n"
+            "  --max-connections-per-ip N  over it: 429 (default %d)\n"
+            "  --max-header-bytes N        request line + headers, else 431 (default %zu)\n"
+            "  --max-body-bytes N          HTTP body, else 413 (default %zu)\n"
+            "  --max-frame-bytes N         binary frame payload, else error 413 (default %zu)\n"
+            "  --max-output-bytes N        replies queued per connection before it stops reading (default %zu)\n"
+            "  --request-timeout-ms N      first byte to whole request, else 408 (default %d)\n"
+            "  --idle-timeout-ms N         idle keep-alive connections close (default %d)\n"
+            "  --write-timeout-ms N        a client not reading its reply is dropped (default %d)\n"
+            "  --drain-timeout-ms N        SIGTERM: time given to in-flight requests (default %d)\n"
+            "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
+            "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n",
+            d->listen, d->characters_dir, d->web_dir, d->max_connections,
+            d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
+            d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
+            d->write_timeout_ms, d->drain_timeout_ms, d->draco.position_bits, d->draco.speed);
+}
+
+/* A whole decimal number in [lo, hi], or exit with a message. */
+static long long number(const char *opt, const char *s, long long lo, long long hi)
+{
+    char *end;
+    errno = 0;
+    long long v = strtoll(s, &end, 10);
+    if (errno || end == s || *end || v < lo || v > hi) {
+        fprintf(stderr, "sketchfaced: --%s must be a whole number in %lld-%lld\n", opt, lo, hi);
+        exit(2);
+    }
+    return v;
+}
+
+int main(int argc, char **argv)
+{
+    sf_server_config cfg;
+    sf_server_config_default(&cfg);
+    enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
+           MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
+           WRITE_TIMEOUT, DRAIN_TIMEOUT, DRACO_BITS, DRACO_SPEED };
+    static const struct option opts[] = {
+        {"listen", required_argument, NULL, LISTEN},
+        {"listen-binary", required_argument, NULL, LISTEN_BINARY},
+        {"characters", required_argument, NULL, CHARACTERS},
+        {"models", required_argument, NULL, MODELS},
+        {"web", required_argument, NULL, WEB},
+        {"access-log", required_argument, NULL, ACCESS_LOG},
+        {"max-connections", required_argument, NULL, MAX_CONN},
+        {"max-connections-per-ip", required_argument, NULL, MAX_CONN_IP},
+        {"max-header-bytes", required_argument, NULL, MAX_HEADER},
+        {"max-body-bytes", required_argument, NULL, MAX_BODY},
+        {"max-frame-bytes", required_argument, NULL, MAX_FRAME},
+        {"max-output-bytes", required_argument, NULL, MAX_OUTPUT},
+        {"request-timeout-ms", required_argument, NULL, REQ_TIMEOUT},
+        {"idle-timeout-ms", required_argument, NULL, IDLE_TIMEOUT},
+        {"write-timeout-ms", required_argument, NULL, WRITE_TIMEOUT},
+        {"drain-timeout-ms", required_argument, NULL, DRAIN_TIMEOUT},
+        {"draco-bits", required_argument, NULL, DRACO_BITS},
+        {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"help", no_argument, NULL, 'h'},
+        {NULL, 0, NULL, 0}};
+    int ch;
+    while ((ch = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
+        const char *name = NULL;
+        for (const struct option *o = opts; o->name; o++)
+            if (o->val == ch)
+                name = o->name;
+        switch (ch) {
+        case LISTEN: cfg.listen = optarg; break;
+        case LISTEN_BINARY: cfg.listen_binary = optarg; break;
+        case CHARACTERS: cfg.characters_dir = optarg; break;
+        case MODELS: cfg.models_dir = optarg; break;
+        case WEB: cfg.web_dir = optarg; break;
+        case ACCESS_LOG: cfg.access_log = optarg; break;
+        case MAX_CONN: cfg.max_connections = (int)number(name, optarg, 1, 1 << 20); break;
+        case MAX_CONN_IP: cfg.max_connections_per_ip = (int)number(name, optarg, 1, 1 << 20); break;
+        case MAX_HEADER: cfg.max_header_bytes = (size_t)number(name, optarg, 256, 1 << 20); break;
+        case MAX_BODY: cfg.max_body_bytes = (size_t)number(name, optarg, 16, 1 << 30); break;
+        case MAX_FRAME: cfg.max_frame_bytes = (size_t)number(name, optarg, 16, 1 << 30); break;
+        case MAX_OUTPUT: cfg.max_output_bytes = (size_t)number(name, optarg, 4096, 1LL << 32); break;
+        case REQ_TIMEOUT: cfg.request_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
+        case IDLE_TIMEOUT: cfg.idle_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
+        case WRITE_TIMEOUT: cfg.write_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
+        case DRAIN_TIMEOUT: cfg.drain_timeout_ms = (int)number(name, optarg, 0, INT_MAX); break;
+        case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
+        case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case 'h': usage(stdout, &cfg); return 0;
+        default: usage(stderr, &cfg); return 2;
+        }
+    }
+    if (optind != argc) {
+        usage(stderr, &cfg);
+        return 2;
+    }
+    sf_server s;
+    sf_error err = {0};
+    if (sf_server_start(&s, &cfg, &err) != SF_OK) {
+        fprintf(stderr, "sketchfaced: %s\n", err.message);
+        return 1;
+    }
+    fprintf(stderr, "sketchfaced: ready, %d character%s\n", s.registry.n,
+            s.registry.n == 1 ? "" : "s");
+    sf_server_run(&s);
+    sf_server_free(&s);
+    fprintf(stderr, "sketchfaced: stopped\n");
+    return 0;
+}
