@@ -1,1 +1,23 @@
-# The C client library, CLI and load generator arrive with the server issue.
+# libsketchface-client (blocking C client for studio tools), the
+# sketchface-client CLI and the sketchface-load load generator.
+# The library needs only the protocol codec, libc, http-parser and jansson;
+# the CLI also links core_dep for Draco decoding (OBJ output).
+client_lib = static_library('sketchface-client',
+  'sfc_error.c',
+  'sfc_arena.c',
+  'sfc_socket.c',
+  'sfc_transport_binary.c',
+  'sfc_transport_http.c',
+  'sfc_characters.c',
+  'sfc_request_json.c',
+  'sfc_client.c',
+  dependencies : [proto_dep, http_parser_dep, jansson_dep, m_dep])
+client_dep = declare_dependency(link_with : client_lib,
+  include_directories : include_directories('.'),
+  dependencies : [proto_dep, http_parser_dep, jansson_dep, m_dep])
+
+sketchface_client_cli = executable('sketchface-client', 'sketchface_client_cli.c',
+  dependencies : [client_dep, core_dep], install : true)
+
+sketchface_load = executable('sketchface-load', 'sketchface_load.c',
+  dependencies : [client_dep, http_parser_dep, m_dep], install : true)

@@ -1,0 +1,196 @@
+/* Pose requests from the JSON files of `sketchface pose` (server/pose_json.h),
+ * checked the same way, with FP ids mapped through the server's FP table. */
+#include <jansson.h>
+#include <math.h>
+#include <string.h>
+
+#include "sfc_internal.h"
+
+void sfc_pose_json_free(sfc_pose_json *p)
+{
+    if (!p)
+        return;
+    sfc_arena_free(p->storage_);
+    memset(p, 0, sizeof *p);
+}
+
+void sfc_request_set_view(sfp_pose_request *req, const char *name)
+{
+    req->view_kind = SFP_VIEW_NAMED;
+    req->view_name.s = name;
+    size_t n = strlen(name);
+    req->view_name.len = (uint16_t)(n > SFP_MAX_STRING ? SFP_MAX_STRING : n);
+}
+
+int sfc_method_parse(const char *name)
+{
+    if (strcmp(name, "default") == 0)
+        return 0;
+    if (strcmp(name, "paper") == 0)
+        return 1;
+    return -1;
+}
+
+/* A JSON array of exactly n finite numbers that stay finite as floats. */
+static int numbers(const json_t *a, int n, float *out)
+{
+    if (!json_is_array(a) || (int)json_array_size(a) != n)
+        return 0;
+    for (int i = 0; i < n; i++) {
+        const json_t *v = json_array_get(a, i);
+        if (!json_is_number(v))
+            return 0;
+        out[i] = (float)json_number_value(v);
+        if (!isfinite(out[i]))
+            return 0;
+    }
+    return 1;
+}
+
+static sfc_code parse_view(const json_t *v, sfp_pose_request *r, sfc_arena **a, sfc_error *err)
+{
+    if (!v || json_is_string(v)) {
+        const char *name = v ? json_string_value(v) : "front";
+        size_t n = strlen(name);
+        if (n > 255)
+            return sfc_fail(err, SFC_ERR_INVALID, "\"view\" name over 255 bytes");
+        char *s = sfc_arena_strndup(a, name, n);
+        if (!s)
+            return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+        sfc_request_set_view(r, s);
+        return SFC_OK;
+    }
+    if (json_is_object(v) && numbers(json_object_get(v, "right"), 3, r->right) &&
+        numbers(json_object_get(v, "up"), 3, r->up)) {
+        r->view_kind = SFP_VIEW_AXES;
+        r->view_name.s = "";
+        r->view_name.len = 0;
+        return SFC_OK;
+    }
+    return sfc_fail(err, SFC_ERR_INVALID,
+                    "\"view\" must be a name or {\"right\": [x,y,z], \"up\": [x,y,z]}");
+}
+
+static sfc_code parse_strokes(const json_t *arr, sfp_pose_request *r, sfc_arena **a,
+                              sfc_error *err)
+{
+    if (!arr)
+        return SFC_OK;
+    if (!json_is_array(arr))
+        return sfc_fail(err, SFC_ERR_INVALID, "\"strokes\" must be an array of strokes");
+    size_t n = json_array_size(arr), total = 0;
+    if (n > 65535)
+        return sfc_fail(err, SFC_ERR_INVALID, "too many strokes (%zu)", n);
+    for (size_t s = 0; s < n; s++) {
+        const json_t *st = json_array_get(arr, s);
+        if (!json_is_array(st))
+            return sfc_fail(err, SFC_ERR_INVALID, "stroke %zu must be an array of [u, v] points",
+                            s);
+        total += json_array_size(st);
+    }
+    sfp_stroke *strokes = sfc_arena_alloc(a, sizeof *strokes * (n + 1));
+    float *uv = sfc_arena_alloc(a, sizeof *uv * 2 * (total + 1));
+    if (!strokes || !uv)
+        return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+    for (size_t s = 0; s < n; s++) {
+        const json_t *st = json_array_get(arr, s);
+        strokes[s].n = (uint32_t)json_array_size(st);
+        strokes[s].uv = uv;
+        for (size_t i = 0; i < json_array_size(st); i++, uv += 2)
+            if (!numbers(json_array_get(st, i), 2, uv))
+                return sfc_fail(err, SFC_ERR_INVALID,
+                                "stroke %zu point %zu must be [u, v] with finite numbers", s, i);
+    }
+    r->n_strokes = (uint16_t)n;
+    r->strokes = strokes;
+    return SFC_OK;
+}
+
+static sfc_code parse_fixed(const json_t *o, const sfc_character *ch, sfp_pose_request *r,
+                            sfc_arena **a, sfc_error *err)
+{
+    if (!o)
+        return SFC_OK;
+    if (!json_is_object(o))
+        return sfc_fail(err, SFC_ERR_INVALID,
+                        "\"feature_points\" must be an object {\"id\": [x,y,z], ...}");
+    if (json_object_size(o) > 65535)
+        return sfc_fail(err, SFC_ERR_INVALID, "too many feature points");
+    if (!ch && json_object_size(o) > 0)
+        return sfc_fail(err, SFC_ERR_INVALID, "feature points need the character's FP table");
+    sfp_fixed_fp *fixed = sfc_arena_alloc(a, sizeof *fixed * (json_object_size(o) + 1));
+    if (!fixed)
+        return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+    const char *key;
+    json_t *v;
+    json_object_foreach((json_t *)o, key, v) {
+        int f = sfc_feature_index(ch, key);
+        if (f < 0)
+            return sfc_fail(err, SFC_ERR_INVALID, "unknown feature point id \"%.32s\" for %s",
+                            key, ch->id);
+        sfp_fixed_fp *fx = &fixed[r->n_fixed++];
+        fx->feature = (uint16_t)f;
+        if (!numbers(v, 3, fx->xyz))
+            return sfc_fail(err, SFC_ERR_INVALID,
+                            "feature point \"%.32s\" must be [x, y, z] with finite numbers", key);
+    }
+    r->fixed = fixed;
+    return SFC_OK;
+}
+
+sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *ch,
+                             sfc_pose_json *out, sfc_error *err)
+{
+    memset(out, 0, sizeof *out);
+    json_error_t je;
+    json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &je);
+    if (!root)
+        return sfc_fail(err, SFC_ERR_INVALID, "bad JSON at line %d column %d: %s", je.line,
+                        je.column, je.text);
+    sfc_arena *a = NULL;
+    sfp_pose_request *r = &out->req;
+    sfc_code rc = SFC_OK;
+    if (!json_is_object(root)) {
+        rc = sfc_fail(err, SFC_ERR_INVALID, "the request must be a JSON object");
+        goto done;
+    }
+    const char *key;
+    json_t *v;
+    json_object_foreach(root, key, v) {
+        if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
+            strcmp(key, "feature_points")) {
+            rc = sfc_fail(err, SFC_ERR_INVALID,
+                          "unknown key \"%.32s\" (view, method, strokes, feature_points)", key);
+            goto done;
+        }
+    }
+    const json_t *method = json_object_get(root, "method");
+    int m = method && json_is_string(method) ? sfc_method_parse(json_string_value(method)) : 0;
+    if ((method && !json_is_string(method)) || m < 0) {
+        rc = sfc_fail(err, SFC_ERR_INVALID, "\"method\" must be \"default\" or \"paper\"");
+        goto done;
+    }
+    r->method = (uint8_t)m;
+    r->mesh_format = SFP_MESH_DRACO;
+    const char *cid = ch ? ch->id : "";
+    if (!(r->character.s = sfc_arena_strndup(&a, cid, strlen(cid)))) {
+        rc = sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+        goto done;
+    }
+    r->character.len = (uint16_t)strlen(cid);
+    if ((rc = parse_view(json_object_get(root, "view"), r, &a, err)) != SFC_OK ||
+        (rc = parse_strokes(json_object_get(root, "strokes"), r, &a, err)) != SFC_OK ||
+        (rc = parse_fixed(json_object_get(root, "feature_points"), ch, r, &a, err)) != SFC_OK)
+        goto done;
+    if (r->n_strokes == 0 && r->n_fixed == 0)
+        rc = sfc_fail(err, SFC_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
+done:
+    json_decref(root);
+    if (rc != SFC_OK) {
+        sfc_arena_free(a);
+        memset(out, 0, sizeof *out);
+    } else {
+        out->storage_ = a;
+    }
+    return rc;
+}

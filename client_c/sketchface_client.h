@@ -1,0 +1,192 @@
+/* libsketchface-client: a small blocking C client for the sketchface server,
+ * for studio tools.
+ *
+ * One sfc_client is one connection (not thread-safe: use one per thread) to a
+ * numeric IPv4 or IPv6 address, over one of two transports:
+ *   SFC_HTTP    HTTP/1.1 keep-alive to the server's HTTP port. The character
+ *               list comes as JSON; pose requests and replies travel as binary
+ *               protocol frames (Content-Type: application/x-sketchface).
+ *   SFC_BINARY  the server's binary port: protocol frames back to back
+ *               (proto/sketchface_proto.h).
+ * Both transports give the same result types.
+ *
+ * Every call blocks for at most the client's timeout (connect, send and
+ * receive together). A connection the server has closed (idle keep-alive,
+ * restart) is reopened once, transparently, before a call fails; after a
+ * timeout or a malformed reply the connection is dropped and the next call
+ * opens a fresh one.
+ *
+ * Errors, in the SQLite style of the model library: every fallible call
+ * returns an sfc_code and, when given an sfc_error, leaves a message there.
+ * When the server itself refused a request (an SFP_ERROR frame, or an HTTP
+ * 4xx/5xx reply) the code is SFC_ERR_SERVER and err->status, err->error and
+ * err->detail hold what the server said.
+ *
+ * Example:
+ *     sfc_error err;
+ *     sfc_client *c = sfc_connect("127.0.0.1", 8080, SFC_HTTP, 5000, &err);
+ *     if (!c) { fprintf(stderr, "%s\n", err.message); return 1; }
+ *     sfc_characters list;
+ *     if (sfc_list_characters(c, &list, &err) == SFC_OK) {
+ *         printf("%s has %d FPs\n", list.characters[0].id,
+ *                list.characters[0].n_features);
+ *         sfc_characters_free(&list);
+ *     }
+ *     sfc_close(c);
+ */
+#ifndef SKETCHFACE_CLIENT_H
+#define SKETCHFACE_CLIENT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "sketchface_proto.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* ---- Errors ---- */
+
+typedef enum sfc_code {
+    SFC_OK = 0,
+    SFC_ERR_INVALID,  /* a bad argument or request (nothing was sent) */
+    SFC_ERR_CONNECT,  /* the connection could not be opened */
+    SFC_ERR_TIMEOUT,  /* the call did not complete within the timeout */
+    SFC_ERR_IO,       /* send/receive failed, or the server closed the connection */
+    SFC_ERR_PROTOCOL, /* the server's reply is malformed or unexpected */
+    SFC_ERR_SERVER,   /* the server refused the request: see status/error/detail */
+    SFC_ERR_NOMEM     /* allocation failed */
+} sfc_code;
+
+typedef struct sfc_error {
+    sfc_code code;
+    int status;        /* SFC_ERR_SERVER: HTTP-style status (400, 404, 413, 503...) */
+    char error[64];    /* SFC_ERR_SERVER: the server's short error */
+    char detail[512];  /* SFC_ERR_SERVER: the server's detail (may be empty) */
+    char message[640]; /* always: one human-readable line */
+} sfc_error;
+
+/* Short name of a code, e.g. "timeout". */
+const char *sfc_code_name(sfc_code code);
+
+/* ---- Connections ---- */
+
+typedef enum sfc_transport {
+    SFC_HTTP = 0,
+    SFC_BINARY = 1
+} sfc_transport;
+
+typedef struct sfc_client sfc_client;
+
+#define SFC_DEFAULT_TIMEOUT_MS 30000
+
+/* Connect to addr:port. addr is a numeric IPv4 or IPv6 address ("127.0.0.1",
+ * "::1", "[::1]"); host names are refused (no DNS). timeout_ms bounds every
+ * later call (<= 0: SFC_DEFAULT_TIMEOUT_MS). NULL on failure, with err set. */
+sfc_client *sfc_connect(const char *addr, int port, sfc_transport transport,
+                        int timeout_ms, sfc_error *err);
+
+/* Close the connection and free c (NULL is ignored). */
+void sfc_close(sfc_client *c);
+
+void sfc_set_timeout(sfc_client *c, int timeout_ms);
+sfc_transport sfc_client_transport(const sfc_client *c);
+
+/* ---- Characters ---- */
+
+/* Library-owned, NUL-terminated copies of the server's character table; all
+ * of it lives until sfc_characters_free. */
+typedef struct sfc_feature {
+    const char *id;    /* MPEG-4 FP id, e.g. "8.3" */
+    const char *name;  /* e.g. "lip_corner_l" */
+    const char *group; /* e.g. "outer_lip" */
+    int sketchable, boundary;
+} sfc_feature;
+
+typedef struct sfc_character {
+    const char *id;
+    uint32_t n_vertices, n_faces;
+    int n_features;
+    const sfc_feature *features; /* FP table order: index = sfp_fixed_fp.feature */
+    int n_poses;
+    const char *const *poses;    /* training pose names */
+} sfc_character;
+
+typedef struct sfc_characters {
+    int n;
+    const sfc_character *characters;
+    void *storage_;
+} sfc_characters;
+
+sfc_code sfc_list_characters(sfc_client *c, sfc_characters *out, sfc_error *err);
+void sfc_characters_free(sfc_characters *list);
+
+/* The character called id, or NULL. */
+const sfc_character *sfc_find_character(const sfc_characters *list, const char *id);
+/* Index of FP id (e.g. "8.3") in ch's FP table, or -1. */
+int sfc_feature_index(const sfc_character *ch, const char *fp_id);
+
+/* ---- Posing ---- */
+
+/* A decoded SFP_POSE_REPLY. reply.fps, reply.strokes and reply.mesh (the
+ * mesh_size bytes in reply.mesh_format) stay valid until sfc_pose_result_free. */
+typedef struct sfc_pose_result {
+    sfp_pose_reply reply;
+    void *payload_;
+} sfc_pose_result;
+
+/* Pose character from req (strokes in view coordinates and/or fixed FPs, as
+ * in sfp_pose_request; req->mesh_format picks the mesh encoding in the
+ * reply). character may be NULL to use req->character. On success the
+ * caller frees out with sfc_pose_result_free; on failure out is zeroed. */
+sfc_code sfc_pose(sfc_client *c, const char *character, const sfp_pose_request *req,
+                  sfc_pose_result *out, sfc_error *err);
+void sfc_pose_result_free(sfc_pose_result *r);
+
+/* ---- Training meshes ---- */
+
+typedef struct sfc_mesh_result {
+    sfp_mesh_format format;
+    uint32_t n_vertices;   /* 0 where the transport does not say (Draco over HTTP) */
+    size_t size;
+    unsigned char *data;   /* size bytes: a Draco bitstream, or float32 xyz per vertex */
+} sfc_mesh_result;
+
+/* A training pose's mesh (pose NULL or "": neutral) as SFP_MESH_DRACO or
+ * SFP_MESH_RAW. The caller frees out with sfc_mesh_result_free. */
+sfc_code sfc_mesh(sfc_client *c, const char *character, const char *pose,
+                  sfp_mesh_format format, sfc_mesh_result *out, sfc_error *err);
+void sfc_mesh_result_free(sfc_mesh_result *m);
+
+/* ---- Pose requests from JSON ---- */
+
+/* A request parsed from the JSON of the `sketchface pose` tool and the HTTP
+ * API (server/pose_json.h):
+ *   {"view": "front" | {"right": [x,y,z], "up": [x,y,z]},
+ *    "method": "default" | "paper",
+ *    "strokes": [[[u,v], ...], ...],
+ *    "feature_points": {"8.3": [x,y,z], ...}}
+ * FP ids are mapped to indices with ch's FP table (ch may be NULL when the
+ * request has no "feature_points"). req.character is ch->id (or empty) and
+ * req.mesh_format SFP_MESH_DRACO; both may be changed before sending. */
+typedef struct sfc_pose_json {
+    sfp_pose_request req;
+    void *storage_;
+} sfc_pose_json;
+
+sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *ch,
+                             sfc_pose_json *out, sfc_error *err);
+void sfc_pose_json_free(sfc_pose_json *p);
+
+/* Set req's view to a named one ("front", "left", "right", "top"; the server
+ * checks the name). name must outlive req. */
+void sfc_request_set_view(sfp_pose_request *req, const char *name);
+/* Parse a method name: "default" -> 0, "paper" -> 1; -1 if unknown. */
+int sfc_method_parse(const char *name);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

@@ -1,0 +1,344 @@
+/* sketchface-client: the sketchface server from the command line.
+ *   sketchface-client [options] characters
+ *   sketchface-client [options] mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT
+ *   sketchface-client [options] pose CHARACTER (--strokes S.json | --fps F.json)
+ *                     [--view V] [--method M] [--format drc|raw|obj] -o OUT
+ * Request files are those of `sketchface pose`; FP ids are mapped to indices
+ * with the character list fetched from the server. */
+#include <errno.h>
+#include <getopt.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "draco_codec.h"
+#include "sketchface_client.h"
+
+static void usage(FILE *f)
+{
+    fprintf(f,
+        "usage: sketchface-client [--addr A] [--port P] [--http|--binary] [--timeout MS] COMMAND\n"
+        "  characters\n"
+        "      list the server's characters, their feature points and training poses\n"
+        "  mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT\n"
+        "      a training pose's mesh (default: neutral)\n"
+        "  pose CHARACTER (--strokes S.json | --fps F.json) [--view front|left|right|top]\n"
+        "       [--method default|paper] [--format drc|raw|obj] [--timings] -o OUT\n"
+        "      pose from strokes and/or feature points; prints the chosen component and\n"
+        "      each stroke's labels (FP ids)\n"
+        "        S.json: {\"view\": \"front\", \"strokes\": [[[u,v], ...], ...]}\n"
+        "        F.json: {\"feature_points\": {\"8.3\": [x,y,z], ...}}\n"
+        "        (one file may hold both; --view/--method override the file's)\n"
+        "options:\n"
+        "  --addr A       numeric IPv4/IPv6 address of the server (default 127.0.0.1)\n"
+        "  --port P       port (default 8080 with --http, 8081 with --binary)\n"
+        "  --http         HTTP/1.1 transport (default)\n"
+        "  --binary       binary protocol transport (the server's --listen-binary port)\n"
+        "  --timeout MS   per-request timeout (default 30000)\n"
+        "formats (-o - writes to standard output):\n"
+        "  drc  the Draco bitstream as the server sent it (default)\n"
+        "  raw  little-endian float32 x, y, z per vertex, in the training OBJ's vertex order\n"
+        "  obj  OBJ text decoded from Draco: positions are quantised and Draco may\n"
+        "       reorder vertices, so the vertex order can differ from the training OBJ;\n"
+        "       use raw for exact OBJ-order vertices\n");
+}
+
+static int fail(const char *what, const char *msg)
+{
+    fprintf(stderr, "sketchface-client: %s%s%s\n", what, *msg ? ": " : "", msg);
+    return 1;
+}
+
+static char *read_all(const char *path, size_t *len)
+{
+    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
+    if (!f)
+        return NULL;
+    size_t cap = 1 << 16, n = 0;
+    char *buf = malloc(cap);
+    for (size_t got; buf && (got = fread(buf + n, 1, cap - n, f)) > 0;) {
+        n += got;
+        if (n == cap) {
+            char *nb = cap < (1u << 30) ? realloc(buf, cap *= 2) : NULL;
+            if (!nb)
+                free(buf);
+            buf = nb;
+        }
+    }
+    if (buf && ferror(f)) {
+        free(buf);
+        buf = NULL;
+    }
+    if (f != stdin)
+        fclose(f);
+    *len = n;
+    return buf;
+}
+
+typedef enum { FMT_DRC, FMT_RAW, FMT_OBJ } out_format;
+
+/* Write a mesh as received (drc/raw), or decode Draco into OBJ text. */
+static int write_mesh(const char *output, out_format fmt, const char *character,
+                      const unsigned char *data, size_t size)
+{
+    int n_vertices = 0, n_triangles = 0;
+    float *positions = NULL;
+    int *triangles = NULL;
+    if (fmt == FMT_OBJ) {
+        sf_error derr = {0};
+        if (sf_draco_decode(data, size, &n_vertices, &positions, &n_triangles, &triangles,
+                            &derr) != SF_OK)
+            return fail("Draco decode", derr.message);
+    }
+    FILE *f = strcmp(output, "-") == 0 ? stdout : fopen(output, "wb");
+    int rc = 0;
+    if (!f) {
+        rc = fail(output, strerror(errno));
+        goto out;
+    }
+    int werr = 0;
+    if (fmt == FMT_OBJ) {
+        werr |= fprintf(f, "# sketchface pose of %s (decoded from Draco: quantised positions, "
+                           "vertex order may differ from the training OBJ)\n", character) < 0;
+        for (int v = 0; v < n_vertices && !werr; v++)
+            werr |= fprintf(f, "v %.5f %.5f %.5f\n", positions[3 * v], positions[3 * v + 1],
+                            positions[3 * v + 2]) < 0;
+        for (int t = 0; t < n_triangles && !werr; t++)
+            werr |= fprintf(f, "f %d %d %d\n", triangles[3 * t] + 1, triangles[3 * t + 1] + 1,
+                            triangles[3 * t + 2] + 1) < 0;
+    } else {
+        werr = size && fwrite(data, 1, size, f) != size;
+    }
+    if (f == stdout)
+        werr |= fflush(f) != 0;
+    else
+        werr |= fclose(f) != 0;
+    if (werr)
+        rc = fail(output, "write failed");
+out:
+    free(positions);
+    free(triangles);
+    return rc;
+}
+
+static int server_fail(const char *what, const sfc_error *err)
+{
+    return fail(what, err->message);
+}
+
+static int cmd_characters(sfc_client *c)
+{
+    sfc_error err;
+    sfc_characters list;
+    if (sfc_list_characters(c, &list, &err) != SFC_OK)
+        return server_fail("characters", &err);
+    for (int i = 0; i < list.n; i++) {
+        const sfc_character *ch = &list.characters[i];
+        int sketchable = 0;
+        for (int f = 0; f < ch->n_features; f++)
+            sketchable += ch->features[f].sketchable;
+        printf("%s: %u vertices, %u faces, %d feature points (%d sketchable), %d poses\n",
+               ch->id, (unsigned)ch->n_vertices, (unsigned)ch->n_faces, ch->n_features,
+               sketchable, ch->n_poses);
+        printf("  poses:");
+        for (int p = 0; p < ch->n_poses; p++)
+            printf(" %s", ch->poses[p]);
+        printf("\n");
+        for (int f = 0; f < ch->n_features; f++) {
+            const sfc_feature *fp = &ch->features[f];
+            printf("  %-6s %-24s %-14s%s%s\n", fp->id, fp->name, fp->group,
+                   fp->sketchable ? " sketchable" : "", fp->boundary ? " boundary" : "");
+        }
+    }
+    sfc_characters_free(&list);
+    return 0;
+}
+
+static int cmd_mesh(sfc_client *c, const char *character, const char *pose, out_format fmt,
+                    const char *output)
+{
+    sfc_error err;
+    sfc_mesh_result m;
+    if (sfc_mesh(c, character, pose, fmt == FMT_RAW ? SFP_MESH_RAW : SFP_MESH_DRACO, &m, &err) !=
+        SFC_OK)
+        return server_fail("mesh", &err);
+    int rc = write_mesh(output, fmt, character, m.data, m.size);
+    sfc_mesh_result_free(&m);
+    return rc;
+}
+
+static const char *fp_id(const sfc_character *ch, int f)
+{
+    static char buf[16];
+    if (f < 0)
+        return "-";
+    if (f < ch->n_features)
+        return ch->features[f].id;
+    snprintf(buf, sizeof buf, "#%d", f);
+    return buf;
+}
+
+static int cmd_pose(sfc_client *c, const char *character, const char *input, const char *view,
+                    const char *method, out_format fmt, int timings, const char *output)
+{
+    sfc_error err;
+    int m = method ? sfc_method_parse(method) : 0;
+    if (m < 0)
+        return fail("--method must be default or paper", "");
+    size_t len;
+    char *text = read_all(input, &len);
+    if (!text)
+        return fail(input, "cannot read");
+    int rc = 1;
+    sfc_characters list = {0};
+    sfc_pose_json pj = {0};
+    sfc_pose_result res = {0};
+    const sfc_character *ch;
+    if (sfc_list_characters(c, &list, &err) != SFC_OK) {
+        server_fail("characters", &err);
+        goto out;
+    }
+    if (!(ch = sfc_find_character(&list, character))) {
+        fail(character, "no such character on the server (see `characters`)");
+        goto out;
+    }
+    if (sfc_pose_json_parse(text, len, ch, &pj, &err) != SFC_OK) {
+        fail(input, err.message);
+        goto out;
+    }
+    if (view)
+        sfc_request_set_view(&pj.req, view);
+    if (method)
+        pj.req.method = (uint8_t)m;
+    pj.req.mesh_format = fmt == FMT_RAW ? SFP_MESH_RAW : SFP_MESH_DRACO;
+    if (sfc_pose(c, character, &pj.req, &res, &err) != SFC_OK) {
+        server_fail("pose", &err);
+        goto out;
+    }
+    const sfp_pose_reply *r = &res.reply;
+    FILE *info = strcmp(output, "-") == 0 ? stderr : stdout;
+    fprintf(info, "method %s, FP model component %d\n", pj.req.method ? "paper" : "default",
+            r->component);
+    for (int s = 0; s < r->n_strokes; s++) {
+        const sfp_stroke_labels *l = &r->strokes[s];
+        fprintf(info, "stroke %d (%u points):", s, (unsigned)l->n_points);
+        for (int j = 0; j < l->n_placed; j++) {
+            int f = l->placed[j].feature;
+            fprintf(info, " %s(%s)@%.2f,%.2f", fp_id(ch, f),
+                    f < ch->n_features ? ch->features[f].name : "?", l->placed[j].uv[0],
+                    l->placed[j].uv[1]);
+        }
+        fprintf(info, "\n  point labels:");
+        for (uint32_t t = 0; t < l->n_points; t++)
+            fprintf(info, " %s", fp_id(ch, l->point_feature[t]));
+        fprintf(info, "\n");
+    }
+    if (timings)
+        fprintf(info, "server ms: labelling %.3f, completion %.3f, mesh %.3f, encoding %.3f\n",
+                r->stage_ms[0], r->stage_ms[1], r->stage_ms[2], r->stage_ms[3]);
+    if (r->mesh_format != pj.req.mesh_format || !r->mesh_size) {
+        fail("pose", "the reply holds no mesh in the format asked for");
+        goto out;
+    }
+    rc = write_mesh(output, fmt, character, r->mesh, r->mesh_size);
+out:
+    sfc_pose_result_free(&res);
+    sfc_pose_json_free(&pj);
+    sfc_characters_free(&list);
+    free(text);
+    return rc;
+}
+
+int main(int argc, char **argv)
+{
+    enum { O_ADDR = 256, O_PORT, O_HTTP, O_BINARY, O_TIMEOUT, O_POSE, O_FORMAT, O_STROKES,
+           O_FPS, O_VIEW, O_METHOD, O_TIMINGS };
+    static const struct option longopts[] = {
+        {"addr", required_argument, NULL, O_ADDR},     {"port", required_argument, NULL, O_PORT},
+        {"http", no_argument, NULL, O_HTTP},           {"binary", no_argument, NULL, O_BINARY},
+        {"timeout", required_argument, NULL, O_TIMEOUT},
+        {"pose", required_argument, NULL, O_POSE},     {"format", required_argument, NULL, O_FORMAT},
+        {"strokes", required_argument, NULL, O_STROKES}, {"fps", required_argument, NULL, O_FPS},
+        {"view", required_argument, NULL, O_VIEW},     {"method", required_argument, NULL, O_METHOD},
+        {"timings", no_argument, NULL, O_TIMINGS},
+        {"output", required_argument, NULL, 'o'},      {"help", no_argument, NULL, 'h'},
+        {NULL, 0, NULL, 0}};
+    const char *addr = "127.0.0.1", *pose = NULL, *format = "drc", *input = NULL, *view = NULL,
+               *method = NULL, *output = NULL;
+    int port = 0, timeout_ms = SFC_DEFAULT_TIMEOUT_MS, timings = 0;
+    sfc_transport transport = SFC_HTTP;
+    int ch;
+    while ((ch = getopt_long(argc, argv, "o:h", longopts, NULL)) != -1) {
+        char *end;
+        switch (ch) {
+        case O_ADDR: addr = optarg; break;
+        case O_PORT:
+        case O_TIMEOUT: {
+            errno = 0;
+            long v = strtol(optarg, &end, 10);
+            if (errno || *end || end == optarg || v < 1 || v > (ch == O_PORT ? 65535 : 3600000))
+                return fail(ch == O_PORT ? "--port" : "--timeout", "out of range"), 2;
+            if (ch == O_PORT)
+                port = (int)v;
+            else
+                timeout_ms = (int)v;
+            break;
+        }
+        case O_HTTP: transport = SFC_HTTP; break;
+        case O_BINARY: transport = SFC_BINARY; break;
+        case O_POSE: pose = optarg; break;
+        case O_FORMAT: format = optarg; break;
+        case O_STROKES: case O_FPS:
+            if (input)
+                return fail("give one of --strokes and --fps (a file may hold both)", ""), 2;
+            input = optarg;
+            break;
+        case O_VIEW: view = optarg; break;
+        case O_METHOD: method = optarg; break;
+        case O_TIMINGS: timings = 1; break;
+        case 'o': output = optarg; break;
+        case 'h': usage(stdout); return 0;
+        default: usage(stderr); return 2;
+        }
+    }
+    if (optind >= argc) {
+        usage(stderr);
+        return 2;
+    }
+    const char *cmd = argv[optind];
+    int nargs = argc - optind - 1;
+    out_format fmt;
+    if (strcmp(format, "drc") == 0 || strcmp(format, "draco") == 0)
+        fmt = FMT_DRC;
+    else if (strcmp(format, "raw") == 0)
+        fmt = FMT_RAW;
+    else if (strcmp(format, "obj") == 0)
+        fmt = FMT_OBJ;
+    else
+        return fail("--format must be drc, raw or obj", ""), 2;
+    int is_chars = strcmp(cmd, "characters") == 0, is_mesh = strcmp(cmd, "mesh") == 0,
+        is_pose = strcmp(cmd, "pose") == 0;
+    if (!is_chars && !is_mesh && !is_pose)
+        return fail(cmd, "unknown command (characters, mesh, pose)"), 2;
+    if ((is_chars && nargs != 0) || (!is_chars && (nargs != 1 || !output)) ||
+        (is_pose && !input) || (!is_pose && (input || view || method || timings)) ||
+        (!is_mesh && pose)) {
+        usage(stderr);
+        return 2;
+    }
+    if (!port)
+        port = transport == SFC_BINARY ? 8081 : 8080;
+    sfc_error err;
+    sfc_client *c = sfc_connect(addr, port, transport, timeout_ms, &err);
+    if (!c)
+        return fail("connect", err.message);
+    int rc;
+    if (is_chars)
+        rc = cmd_characters(c);
+    else if (is_mesh)
+        rc = cmd_mesh(c, argv[optind + 1], pose, fmt, output);
+    else
+        rc = cmd_pose(c, argv[optind + 1], input, view, method, fmt, timings, output);
+    sfc_close(c);
+    return rc;
+}
