@@ -11,7 +11,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/resource.h>
-#include <sys/signalfd.h>
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
@@ -218,21 +217,44 @@ static void sweep(sf_loop *loop, void *ctx)
     }
 }
 
+/* SIGTERM and SIGINT reach the loop through a pipe (the self-pipe trick):
+ * OpenBLAS starts threads before main, so a signal may land on any thread,
+ * and a handler that only writes a byte is safe on all of them. */
+static int signal_pipe[2] = {-1, -1};
+
+static void on_signal_handler(int signo)
+{
+    int saved = errno;
+    unsigned char b = (unsigned char)signo;
+    (void)!write(signal_pipe[1], &b, 1);
+    errno = saved;
+}
+
 static void on_signal(sf_loop *loop, int fd, void *ctx, unsigned events)
 {
     (void)events;
     sf_server *s = ctx;
-    struct signalfd_siginfo si;
-    while (read(fd, &si, sizeof si) == sizeof si) {
+    unsigned char signo;
+    while (read(fd, &signo, 1) == 1) {
         if (s->draining)
             continue;
-        fprintf(stderr, "sketchfaced: %s: draining %s\n", strsignal((int)si.ssi_signo),
+        fprintf(stderr, "sketchfaced: %s: draining %s\n", strsignal(signo),
                 s->conns ? "open connections" : "(none open)");
         s->draining = 1;
         s->drain_deadline_ms = sf_loop_now_ms(loop) + (uint64_t)s->cfg.drain_timeout_ms;
         close_listeners(s);
         sweep(loop, s);
     }
+}
+
+static int install_signals(void)
+{
+    if (signal_pipe[0] < 0 && pipe2(signal_pipe, O_NONBLOCK | O_CLOEXEC) != 0)
+        return -1;
+    struct sigaction sa = {.sa_handler = on_signal_handler};
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = SA_RESTART;
+    return sigaction(SIGTERM, &sa, NULL) | sigaction(SIGINT, &sa, NULL);
 }
 
 static FILE *open_access_log(const char *spec, sf_error *err)
@@ -255,7 +277,7 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
     s->cfg = *cfg;
     s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
     s->binary = (sf_listener){.srv = s, .proto = &sf_binary_proto, .fd = -1};
-    s->signal_fd = s->spare_fd = s->web_fd = -1;
+    s->spare_fd = s->web_fd = -1;
     signal(SIGPIPE, SIG_IGN);
     /* Every fd the hard limit allows: each connection holds one. */
     struct rlimit rl;
@@ -291,13 +313,11 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         sf_loop_watch(s->loop, s->binary.fd, SF_READABLE, on_accept, &s->binary);
         fprintf(stderr, "sketchfaced: binary protocol on port %d\n", bound_port(s->binary.fd));
     }
-    sigset_t mask;
-    sigemptyset(&mask);
-    sigaddset(&mask, SIGTERM);
-    sigaddset(&mask, SIGINT);
-    sigprocmask(SIG_BLOCK, &mask, NULL);
-    s->signal_fd = signalfd(-1, &mask, SFD_NONBLOCK | SFD_CLOEXEC);
-    sf_loop_watch(s->loop, s->signal_fd, SF_READABLE, on_signal, s);
+    if (install_signals() != 0) {
+        rc = sf_fail(err, SF_ERR_IO, "cannot install the signal handlers: %s", strerror(errno));
+        goto fail;
+    }
+    sf_loop_watch(s->loop, signal_pipe[0], SF_READABLE, on_signal, s);
     sf_loop_every(s->loop, SWEEP_MS, sweep, s);
     s->spare_fd = open("/dev/null", O_RDONLY | O_CLOEXEC);
     return SF_OK;
@@ -314,7 +334,7 @@ void sf_server_free(sf_server *s)
         sf_conn_free(s->conns);
     if (s->loop)
         close_listeners(s);
-    int fds[] = {s->signal_fd, s->spare_fd, s->web_fd};
+    int fds[] = {s->spare_fd, s->web_fd};
     for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
         if (fds[i] >= 0)
             close(fds[i]);

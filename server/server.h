@@ -26,7 +26,6 @@ struct sf_server {
     sf_metrics metrics;
     FILE *access_log;            /* NULL: off */
     sf_listener http, binary;
-    int signal_fd;
     int spare_fd;                /* released to refuse a client politely at EMFILE */
     int web_fd;                  /* the static files' folder, -1 if absent */
     sf_conn *conns;              /* every open connection */

@@ -53,3 +53,10 @@ test_proto = executable('test_proto', 'test_proto.c',
   link_args : test_proto_counts ? test_proto_wrap : [],
   dependencies : [proto_dep, cmocka_dep])
 test('proto', test_proto, env : test_env, timeout : 120)
+
+# The real server on loopback ports (Python standard library client).
+draco_check = executable('draco_check', 'draco_check.c', dependencies : core_dep)
+python3 = find_program('python3')
+test('server', python3,
+  args : [files('test_server.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)

@@ -1,0 +1,635 @@
+#!/usr/bin/env python3
+"""Integration tests: the real sketchfaced on ephemeral loopback ports.
+
+usage: test_server.py BUILD_DIR CHARACTERS_DIR
+
+Every endpoint and media type, the binary protocol on its own port and in
+HTTP bodies, pipelining, concurrency, every error status, slow clients and
+SIGTERM draining. Standard library only; Draco replies are decoded with
+Draco's own decoder through tests/draco_check.
+"""
+import json
+import math
+import os
+import re
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import unittest
+
+BUILD, CHARACTERS = sys.argv[1], sys.argv[2]
+SERVER = os.path.join(BUILD, "server", "sketchfaced")
+DRACO_CHECK = os.path.join(BUILD, "tests", "draco_check")
+CHAR = "ict-generic"
+MODELS = tempfile.mkdtemp(prefix="sketchface-models-")
+
+
+class Server:
+    """A sketchfaced process on ports chosen by the kernel."""
+
+    def __init__(self, *args, web=None):
+        self.web = web
+        cmd = [SERVER, "--listen", "127.0.0.1:0", "--listen-binary", "127.0.0.1:0",
+               "--characters", CHARACTERS, "--models", MODELS, "--access-log", "off"]
+        if web:
+            cmd += ["--web", web]
+        self.proc = subprocess.Popen(cmd + list(args), stderr=subprocess.PIPE, text=True)
+        self.log = []
+        self.http_port = self.binary_port = None
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            line = self.proc.stderr.readline()
+            if not line:
+                raise RuntimeError("sketchfaced exited: " + "".join(self.log))
+            self.log.append(line)
+            m = re.search(r"HTTP on port (\d+)", line)
+            if m:
+                self.http_port = int(m.group(1))
+            m = re.search(r"binary protocol on port (\d+)", line)
+            if m:
+                self.binary_port = int(m.group(1))
+            if "ready" in line:
+                break
+        threading.Thread(target=self._drain_stderr, daemon=True).start()
+
+    def _drain_stderr(self):
+        for line in self.proc.stderr:
+            self.log.append(line)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(timeout=30)
+
+
+def connect(port, timeout=20):
+    s = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return s
+
+
+def read_response(sock, buf=b""):
+    """One HTTP response from sock: (status, headers, body, rest)."""
+    while b"\r\n\r\n" not in buf:
+        chunk = sock.recv(65536)
+        if not chunk:
+            raise EOFError("connection closed before the headers")
+        buf += chunk
+    head, buf = buf.split(b"\r\n\r\n", 1)
+    lines = head.decode("latin-1").split("\r\n")
+    status = int(lines[0].split()[1])
+    headers = {}
+    for line in lines[1:]:
+        k, v = line.split(":", 1)
+        headers[k.strip().lower()] = v.strip()
+    if status == 100:
+        return read_response(sock, buf)
+    n = int(headers.get("content-length", "0"))
+    while len(buf) < n:
+        chunk = sock.recv(65536)
+        if not chunk:
+            raise EOFError("connection closed inside the body")
+        buf += chunk
+    return status, headers, buf[:n], buf[n:]
+
+
+def request(port, method, path, body=None, headers=None, sock=None):
+    """One request (on a fresh connection unless sock is given)."""
+    own = sock is None
+    sock = sock or connect(port)
+    hdrs = {"Host": "127.0.0.1"}
+    hdrs.update(headers or {})
+    if body is not None:
+        hdrs.setdefault("Content-Length", str(len(body)))
+    text = "%s %s HTTP/1.1\r\n" % (method, path)
+    text += "".join("%s: %s\r\n" % kv for kv in hdrs.items()) + "\r\n"
+    sock.sendall(text.encode() + (body or b""))
+    status, headers_out, data, _ = read_response(sock)
+    if own:
+        sock.close()
+    return status, headers_out, data
+
+
+def post_json(port, path, doc, accept=None):
+    h = {"Content-Type": "application/json"}
+    if accept:
+        h["Accept"] = accept
+    return request(port, "POST", path, json.dumps(doc).encode(), h)
+
+
+def read_obj_vertices(path):
+    out = []
+    with open(path) as f:
+        for line in f:
+            if line.startswith("v "):
+                out.append(tuple(float(x) for x in line.split()[1:4]))
+    return out
+
+
+def raw_vertices(data):
+    floats = struct.unpack("<%df" % (len(data) // 4), data)
+    return [floats[i:i + 3] for i in range(0, len(floats), 3)]
+
+
+def max_error(a, b):
+    return max(math.dist(p, q) for p, q in zip(a, b))
+
+
+def features():
+    rows = []
+    with open(os.path.join(CHARACTERS, CHAR, "features.tsv")) as f:
+        next(f)
+        for line in f:
+            fid, name, group, vertex, sketchable, boundary = line.rstrip("\n").split("\t")
+            rows.append((fid, int(vertex), sketchable == "1"))
+    return rows
+
+
+def pose_obj(index):
+    folder = os.path.join(CHARACTERS, CHAR, "poses")
+    name = sorted(os.listdir(folder))[index]
+    return os.path.join(folder, name), name[3:-4]
+
+
+# ---- binary protocol (proto/PROTOCOL.md), written independently of the C codec ----
+MAGIC = b"SKFP"
+
+
+def frame(ftype, rid, payload=b"", version=1):
+    return MAGIC + struct.pack("<BBHII", version, ftype, 0, rid, len(payload)) + payload
+
+
+def pstr(s):
+    b = s.encode()
+    return struct.pack("<H", len(b)) + b
+
+
+def pose_payload(character="", strokes=(), fixed=(), mesh_format=2, view="front"):
+    p = pstr(character) + b"\x00" + pstr(view) + bytes([0, mesh_format])
+    p += struct.pack("<H", len(strokes))
+    for st in strokes:
+        p += struct.pack("<I", len(st)) + b"".join(struct.pack("<ff", u, v) for u, v in st)
+    p += struct.pack("<H", len(fixed))
+    for f, xyz in fixed:
+        p += struct.pack("<Hfff", f, *xyz)
+    return p
+
+
+def read_frame(sock, buf=b""):
+    while len(buf) < 16:
+        chunk = sock.recv(65536)
+        if not chunk:
+            raise EOFError("closed before a frame header")
+        buf += chunk
+    magic, version, ftype, flags, rid, n = struct.unpack("<4sBBHII", buf[:16])
+    assert magic == MAGIC, magic
+    while len(buf) < 16 + n:
+        chunk = sock.recv(65536)
+        if not chunk:
+            raise EOFError("closed inside a frame")
+        buf += chunk
+    return ftype, rid, buf[16:16 + n], buf[16 + n:]
+
+
+def parse_error(payload):
+    status, = struct.unpack_from("<H", payload, 0)
+    n, = struct.unpack_from("<H", payload, 2)
+    error = payload[4:4 + n].decode()
+    return status, error
+
+
+def parse_pose_reply(payload):
+    at = 0
+    component, nf = struct.unpack_from("<HH", payload, at)
+    at += 4
+    fps = struct.unpack_from("<%df" % (3 * nf), payload, at)
+    at += 12 * nf + 16
+    ns, = struct.unpack_from("<H", payload, at)
+    at += 2
+    strokes = []
+    for _ in range(ns):
+        npts, = struct.unpack_from("<I", payload, at)
+        at += 4
+        labels = struct.unpack_from("<%dh" % npts, payload, at)
+        at += 2 * npts
+        nplaced, = struct.unpack_from("<H", payload, at)
+        at += 2 + 10 * nplaced
+        strokes.append(labels)
+    fmt, size = struct.unpack_from("<BI", payload, at)
+    at += 5
+    return {"component": component, "fps": fps, "strokes": strokes, "mesh_format": fmt,
+            "mesh": payload[at:at + size], "trailing": len(payload) - at - size}
+
+
+def training_fps(index):
+    path, _ = pose_obj(index)
+    verts = read_obj_vertices(path)
+    return verts, [(fid, verts[v]) for fid, v, _ in features()]
+
+
+SMILE = json.load(open(os.path.join(os.path.dirname(__file__), "data", "smile_lips.json")))
+
+
+class ServerTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.web = tempfile.mkdtemp(prefix="sketchface-web-")
+        with open(os.path.join(cls.web, "index.html"), "w") as f:
+            f.write("<!doctype html><title>sketchface</title>")
+        os.mkdir(os.path.join(cls.web, "js"))
+        with open(os.path.join(cls.web, "js", "app.js"), "w") as f:
+            f.write("export {};\n")
+        with open(os.path.join(cls.web, ".secret"), "w") as f:
+            f.write("hidden")
+        cls.srv = Server(web=cls.web)
+        cls.port = cls.srv.http_port
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    # ---- endpoints and media types ----
+    def test_characters(self):
+        status, h, body = request(self.port, "GET", "/v1/characters")
+        self.assertEqual(status, 200)
+        self.assertEqual(h["content-type"], "application/json")
+        doc = json.loads(body)
+        ids = [c["id"] for c in doc["characters"]]
+        self.assertEqual(ids, sorted(ids))
+        self.assertIn(CHAR, ids)
+        c = doc["characters"][ids.index(CHAR)]
+        self.assertEqual(c["vertices"], 9409)
+        self.assertEqual(len(c["feature_points"]), 46)
+        self.assertEqual(len(c["poses"]), 36)
+        fp = c["feature_points"][0]
+        self.assertEqual(set(fp), {"id", "name", "group", "sketchable", "boundary"})
+        self.assertEqual([f["id"] for f in c["feature_points"]], [f[0] for f in features()])
+        status, _, body = request(self.port, "GET", "/v1/characters/" + CHAR)
+        self.assertEqual((status, json.loads(body)["id"]), (200, CHAR))
+
+    def test_mesh_media_types(self):
+        path, name = pose_obj(5)
+        ref = read_obj_vertices(path)
+        base = "/v1/characters/%s/mesh?pose=%s" % (CHAR, name)
+        status, h, raw = request(self.port, "GET", base, headers={"Accept": "application/octet-stream"})
+        self.assertEqual((status, h["content-type"], len(raw)), (200, "application/octet-stream", 9409 * 12))
+        self.assertLess(max_error(raw_vertices(raw), ref), 1e-3)
+        status, h, obj = request(self.port, "GET", base, headers={"Accept": "model/obj"})
+        self.assertEqual((status, h["content-type"]), (200, "model/obj"))
+        self.assertEqual(obj.count(b"\nv "), 9409)
+        status, h, glb = request(self.port, "GET", base, headers={"Accept": "model/gltf-binary"})
+        self.assertEqual((status, h["content-type"]), (200, "model/gltf-binary"))
+        magic, version, length = struct.unpack_from("<4sII", glb, 0)
+        self.assertEqual((magic, version, length), (b"glTF", 2, len(glb)))
+        jlen, jtype = struct.unpack_from("<I4s", glb, 12)
+        gltf = json.loads(glb[20:20 + jlen])
+        self.assertEqual(jtype, b"JSON")
+        self.assertIn("KHR_draco_mesh_compression", gltf["extensionsRequired"])
+        status, h, drc = request(self.port, "GET", base)  # Draco is the default
+        self.assertEqual((status, h["content-type"]), (200, "application/x-draco"))
+        self.assertLess(len(drc), len(raw) / 3)
+        status, _, neutral = request(self.port, "GET", "/v1/characters/%s/mesh" % CHAR,
+                                     headers={"Accept": "application/octet-stream"})
+        self.assertLess(max_error(raw_vertices(neutral), read_obj_vertices(pose_obj(0)[0])), 1e-4)
+        self.assertEqual(request(self.port, "GET", base, headers={"Accept": "text/html"})[0], 406)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?pose=nope" % CHAR)[0], 404)
+        # HEAD: the same headers, no body.
+        sock = connect(self.port)
+        sock.sendall(("HEAD %s HTTP/1.1\r\nHost: x\r\n\r\nGET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+                      % base).encode())
+        buf = b""
+        while b"\r\n\r\n" not in buf:
+            buf += sock.recv(65536)
+        head, rest = buf.split(b"\r\n\r\n", 1)
+        self.assertIn(b"Content-Length: %d" % len(drc), head)
+        status, _, body, _ = read_response(sock, rest)
+        self.assertEqual((status, json.loads(body)["status"]), (200, "ok"))
+        sock.close()
+
+    def test_pose_from_all_fps_reconstructs_training_mesh(self):
+        for index in (3, 17, 30):
+            verts, fps = training_fps(index)
+            doc = {"feature_points": {fid: list(xyz) for fid, xyz in fps}}
+            status, h, raw = post_json(self.port, "/v1/characters/%s/pose" % CHAR, doc,
+                                       "application/octet-stream")
+            self.assertEqual(status, 200)
+            self.assertLess(max_error(raw_vertices(raw), verts), 1e-3)
+
+    def test_pose_json_reply(self):
+        status, h, body = post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE,
+                                    "application/json")
+        self.assertEqual(status, 200)
+        doc = json.loads(body)
+        self.assertEqual([f["id"] for f in doc["feature_points"]], [f[0] for f in features()])
+        self.assertEqual(len(doc["strokes"]), len(SMILE["strokes"]))
+        for st, pts in zip(doc["strokes"], SMILE["strokes"]):
+            self.assertEqual(len(st["point_labels"]), len(pts))
+        sources = {f["source"] for f in doc["feature_points"]}
+        self.assertEqual(sources, {"sketched", "completed"})
+        self.assertIn("component", doc)
+        self.assertEqual(set(doc["timing_ms"]), {"labelling", "completion", "mesh", "encoding"})
+
+    def test_pose_draco_decodes_within_quantisation(self):
+        path = "/v1/characters/%s/pose" % CHAR
+        status, h, drc = post_json(self.port, path, SMILE)
+        self.assertEqual((status, h["content-type"]), (200, "application/x-draco"))
+        status, _, raw = post_json(self.port, path, SMILE, "application/octet-stream")
+        with tempfile.TemporaryDirectory() as d:
+            for name, data in (("m.drc", drc), ("m.raw", raw)):
+                with open(os.path.join(d, name), "wb") as f:
+                    f.write(data)
+            out = subprocess.run([DRACO_CHECK, os.path.join(d, "m.drc"), os.path.join(d, "m.raw")],
+                                 capture_output=True, text=True, check=True).stdout
+        points, err = int(out.split()[1]), float(out.split()[-1])
+        self.assertEqual(points, 9409)
+        # 14-bit positions over a ~30 cm box: half a step is ~0.001 cm per axis.
+        self.assertLess(err, 0.003)
+        for accept, ctype in (("model/obj", "model/obj"), ("model/gltf-binary", "model/gltf-binary"),
+                              ("*/*", "application/x-draco")):
+            status, h, _ = post_json(self.port, path, SMILE, accept)
+            self.assertEqual((status, h["content-type"]), (200, ctype))
+
+    def test_binary_frames_in_http(self):
+        verts, fps = training_fps(8)
+        index = {fid: i for i, (fid, _, _) in enumerate(features())}
+        payload = pose_payload(fixed=[(index[fid], xyz) for fid, xyz in fps])
+        status, h, body = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR,
+                                  frame(2, 41, payload), {"Content-Type": "application/x-sketchface"})
+        self.assertEqual((status, h["content-type"]), (200, "application/x-sketchface"))
+        ftype, rid, reply, rest = read_frame(None, body)
+        self.assertEqual((ftype, rid, rest), (0x82, 41, b""))
+        rep = parse_pose_reply(reply)
+        self.assertEqual(rep["trailing"], 0)
+        self.assertLess(max_error(raw_vertices(rep["mesh"]), verts), 1e-3)
+        # A bad frame in a body: 400 with an error frame.
+        status, h, body = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR,
+                                  frame(2, 5, payload)[:-3], {"Content-Type": "application/x-sketchface"})
+        self.assertEqual(status, 400)
+        self.assertEqual(read_frame(None, body)[0], 0xff)
+
+    # ---- the binary port ----
+    def test_binary_port(self):
+        sock = connect(self.srv.binary_port)
+        index = {fid: i for i, (fid, _, _) in enumerate(features())}
+        verts, fps = training_fps(12)
+        # Pipelined: list, pose, mesh, unknown type, pose of an unknown character.
+        sock.sendall(frame(1, 1) +
+                     frame(2, 2, pose_payload(CHAR, fixed=[(index[f], x) for f, x in fps])) +
+                     frame(3, 3, pstr(CHAR) + pstr("") + b"\x01") +
+                     frame(0x42, 4) +
+                     frame(2, 5, pose_payload("nobody", strokes=SMILE["strokes"])))
+        buf = b""
+        replies = []
+        for _ in range(5):
+            ftype, rid, payload, buf = read_frame(sock, buf)
+            replies.append((ftype, rid, payload))
+        self.assertEqual([(t, r) for t, r, _ in replies],
+                         [(0x81, 1), (0x82, 2), (0x83, 3), (0xff, 4), (0xff, 5)])
+        n, = struct.unpack_from("<H", replies[0][2], 0)
+        self.assertEqual(n, len([d for d in os.listdir(CHARACTERS)
+                                 if os.path.exists(os.path.join(CHARACTERS, d, "features.tsv"))]))
+        self.assertLess(max_error(raw_vertices(parse_pose_reply(replies[1][2])["mesh"]), verts), 1e-3)
+        self.assertEqual(parse_error(replies[3][2]), (400, "unknown message type"))
+        self.assertEqual(parse_error(replies[4][2])[0], 404)
+        # Strokes over the binary port give the same labels as over HTTP/JSON.
+        sock.sendall(frame(2, 6, pose_payload(CHAR, strokes=SMILE["strokes"], mesh_format=0)))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        rep = parse_pose_reply(payload)
+        _, _, body = post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE, "application/json")
+        ids = [f[0] for f in features()]
+        json_labels = [[l for l in st["point_labels"]] for st in json.loads(body)["strokes"]]
+        self.assertEqual([[ids[i] if i >= 0 else None for i in st] for st in rep["strokes"]],
+                         json_labels)
+        # A NaN point is refused with an error frame; the connection stays usable.
+        sock.sendall(frame(2, 7, pose_payload(CHAR, strokes=[[(float("nan"), 0.0), (1.0, 1.0)]])))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        self.assertEqual((ftype, rid, parse_error(payload)[0]), (0xff, 7, 400))
+        sock.sendall(frame(1, 8))
+        self.assertEqual(read_frame(sock, buf)[:2], (0x81, 8))
+        sock.close()
+
+    def test_binary_framing_errors_close(self):
+        for data, status in ((b"HTTP/1.1 GET /\r\n\r\n", 400),                 # bad magic
+                             (frame(1, 9, version=9), 400),                    # unknown version
+                             (MAGIC + struct.pack("<BBHII", 1, 2, 0, 3, 1 << 30), 413)):  # oversize
+            sock = connect(self.srv.binary_port)
+            sock.sendall(data)
+            ftype, rid, payload, rest = read_frame(sock)
+            self.assertEqual((ftype, parse_error(payload)[0]), (0xff, status))
+            self.assertEqual(sock.recv(100), b"")  # closed after the error
+            sock.close()
+        # A truncated frame followed by the peer closing: no reply, no crash.
+        sock = connect(self.srv.binary_port)
+        sock.sendall(frame(2, 1, pose_payload(CHAR, strokes=SMILE["strokes"]))[:40])
+        sock.shutdown(socket.SHUT_WR)
+        self.assertEqual(sock.recv(100), b"")
+        sock.close()
+        self.assertEqual(request(self.port, "GET", "/healthz")[0], 200)
+
+    # ---- connections ----
+    def test_http_pipelining_and_keep_alive(self):
+        sock = connect(self.port)
+        body = json.dumps(SMILE).encode()
+        pose = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                "Accept: application/json\r\nContent-Length: %d\r\n\r\n" % (CHAR, len(body))).encode() + body
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n" + pose +
+                     b"GET /v1/characters/nobody HTTP/1.1\r\nHost: x\r\n\r\n" + pose +
+                     b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        rest = b""
+        statuses = []
+        for _ in range(5):
+            status, h, data, rest = read_response(sock, rest)
+            statuses.append(status)
+        self.assertEqual(statuses, [200, 200, 404, 200, 200])
+        self.assertEqual(h["connection"], "close")
+        self.assertEqual(sock.recv(100), b"")
+        sock.close()
+
+    def test_concurrent_clients(self):
+        results, errors = [], []
+
+        def client(k):
+            try:
+                sock = connect(self.port)
+                for _ in range(4):
+                    status, _, _ = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR,
+                                           json.dumps(SMILE).encode(),
+                                           {"Content-Type": "application/json"}, sock=sock)
+                    results.append(status)
+                sock.close()
+            except Exception as e:  # noqa: BLE001 - reported below
+                errors.append(repr(e))
+
+        threads = [threading.Thread(target=client, args=(k,)) for k in range(8)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(errors, [])
+        self.assertEqual(results, [200] * 32)
+
+    def test_stalled_client_does_not_block_others(self):
+        stalled = connect(self.port)
+        stalled.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: "
+                        b"application/json\r\nContent-Length: 500\r\n\r\n{\"strokes\":" % CHAR.encode())
+        t0 = time.time()
+        for _ in range(5):
+            self.assertEqual(post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE)[0], 200)
+        self.assertLess(time.time() - t0, 5)
+        stalled.close()
+
+    # ---- errors ----
+    def assertError(self, got, status):
+        self.assertEqual(got[0], status, got[2][:200])
+        doc = json.loads(got[2])
+        self.assertEqual(set(doc), {"error", "detail"})
+        self.assertEqual(got[1]["content-type"], "application/json")
+
+    def test_error_statuses(self):
+        pose = "/v1/characters/%s/pose" % CHAR
+        js = {"Content-Type": "application/json"}
+        self.assertError(request(self.port, "POST", pose, b"{not json", js), 400)
+        self.assertError(request(self.port, "POST", pose, b'{"strokes":[[]]}', js), 400)
+        self.assertError(request(self.port, "POST", pose, b'{"strokes":[[[NaN,1]]]}', js), 400)
+        self.assertError(request(self.port, "POST", pose, b'{"strokes":[[[1e999,1],[2,2]]]}', js), 400)
+        self.assertError(request(self.port, "POST", pose, b'{"feature_points":{"99.9":[0,0,0]}}', js), 400)
+        self.assertError(request(self.port, "POST", pose, b'{"view":{"right":[1,0,0],"up":[1,0,0]},'
+                                 b'"strokes":[[[0,0],[1,1]]]}', js), 400)
+        far = {"strokes": [[[100 + i, 100] for i in range(10)]]}
+        self.assertError(post_json(self.port, pose, far), 400)
+        huge = {"strokes": [[[0.001 * i, 0] for i in range(100000)]]}
+        self.assertIn(post_json(self.port, pose, huge)[0], (400, 413))
+        self.assertError(request(self.port, "GET", "/v1/characters/nobody"), 404)
+        self.assertError(request(self.port, "POST", "/v1/characters/nobody/pose", b"{}", js), 404)
+        self.assertError(request(self.port, "GET", "/v1/nothing"), 404)
+        got = request(self.port, "DELETE", "/v1/characters")
+        self.assertError(got, 405)
+        self.assertEqual(got[1]["allow"], "GET, HEAD")
+        self.assertError(request(self.port, "GET", pose), 405)
+        self.assertError(request(self.port, "POST", pose, b"a=b",
+                                 {"Content-Type": "application/x-www-form-urlencoded"}), 415)
+        self.assertError(post_json(self.port, pose, SMILE, "text/html"), 406)
+        sock = connect(self.port)  # POST without a length: 411
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\r\n" % pose).encode())
+        self.assertError(read_response(sock)[:3], 411)
+        sock.close()
+        sock = connect(self.port)  # an announced body over the limit: 413 before it is sent
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                      "Content-Length: 999999999\r\n\r\n" % pose).encode() + b"x" * 100000)
+        self.assertError(read_response(sock)[:3], 413)
+        sock.close()
+        sock = connect(self.port)  # a chunked body over the limit: 413
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                      "Transfer-Encoding: chunked\r\n\r\n" % pose).encode())
+        try:
+            for _ in range(40):
+                sock.sendall(b"10000\r\n" + b" " * 0x10000 + b"\r\n")
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+        self.assertError(read_response(sock)[:3], 413)
+        sock.close()
+        self.assertError(request(self.port, "GET", "/", headers={"X-Big": "a" * 20000}), 431)
+        sock = connect(self.port)
+        sock.sendall(b"BREW /pot HTCPCP/1.0\r\n\r\n")
+        self.assertError(read_response(sock)[:3], 400)
+        sock.close()
+        self.assertEqual(request(self.port, "GET", "/healthz")[0], 200)
+
+    def test_static_files_and_traversal(self):
+        status, h, body = request(self.port, "GET", "/")
+        self.assertEqual((status, h["content-type"]), (200, "text/html; charset=utf-8"))
+        self.assertIn(b"sketchface", body)
+        status, h, _ = request(self.port, "GET", "/js/app.js")
+        self.assertEqual((status, h["content-type"]), (200, "text/javascript; charset=utf-8"))
+        for bad in ("/../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/js/..%2f..%2fetc%2fpasswd",
+                    "/.secret", "/js/", "//etc/passwd", "/index.html%00.js", "/js/%2e/app.js",
+                    "/nope.html"):
+            self.assertEqual(request(self.port, "GET", bad)[0], 404, bad)
+
+    def test_metrics_and_health(self):
+        post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE)
+        status, h, body = request(self.port, "GET", "/metrics")
+        self.assertEqual(status, 200)
+        self.assertTrue(h["content-type"].startswith("text/plain"))
+        text = body.decode()
+        self.assertRegex(text, r'sketchface_requests_total\{route="pose",status="200"\} \d+')
+        self.assertIn('sketchface_request_duration_seconds_bucket{route="pose",le="+Inf"}', text)
+        self.assertRegex(text, r"sketchface_open_connections \d+")
+        self.assertRegex(text, r'sketchface_pose_stage_seconds_total\{stage="labelling"\} [0-9.]+')
+
+
+class LimitsTest(unittest.TestCase):
+    """A server with tight limits: connection caps and the request timeout."""
+
+    def test_connection_limits_and_timeout(self):
+        srv = Server("--max-connections", "3", "--max-connections-per-ip", "2",
+                     "--request-timeout-ms", "400", "--idle-timeout-ms", "60000")
+        try:
+            a, b = connect(srv.http_port), connect(srv.http_port)
+            time.sleep(0.2)
+            c = connect(srv.http_port)
+            status, h, body, _ = read_response(c)
+            self.assertEqual(status, 429)
+            self.assertEqual(json.loads(body)["error"], "too many connections from this address")
+            c.close()
+            a.close()
+            b.close()
+            time.sleep(0.3)
+            # 503 over the total limit: three from 127.0.0.1 and 127.0.0.2 (two addresses).
+            conns = [connect(srv.http_port)]
+            s2 = socket.socket()
+            s2.bind(("127.0.0.2", 0))
+            s2.connect(("127.0.0.1", srv.http_port))
+            s3 = socket.socket()
+            s3.bind(("127.0.0.3", 0))
+            s3.connect(("127.0.0.1", srv.http_port))
+            time.sleep(0.2)
+            s4 = socket.socket()
+            s4.bind(("127.0.0.4", 0))
+            s4.connect(("127.0.0.1", srv.http_port))
+            self.assertEqual(read_response(s4)[0], 503)
+            for s in conns + [s2, s3, s4]:
+                s.close()
+            # A half-sent request times out with 408.
+            slow = connect(srv.http_port)
+            slow.sendall(b"GET /healthz HTTP/1.1\r\nHo")
+            t0 = time.time()
+            status, _, body, _ = read_response(slow)
+            self.assertEqual(status, 408)
+            self.assertLess(time.time() - t0, 3)
+            slow.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+    def test_sigterm_finishes_in_flight_requests(self):
+        srv = Server()
+        body = json.dumps(SMILE).encode()
+        sock = connect(srv.http_port)
+        head = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                "Content-Length: %d\r\n\r\n" % (CHAR, len(body))).encode()
+        sock.sendall(head + body[:100])
+        idle = connect(srv.http_port)
+        time.sleep(0.2)
+        srv.proc.send_signal(signal.SIGTERM)
+        time.sleep(0.2)
+        sock.sendall(body[100:])
+        status, h, data, _ = read_response(sock)
+        self.assertEqual((status, h["connection"]), (200, "close"))
+        self.assertEqual(idle.recv(10), b"")  # idle connections are closed
+        self.assertEqual(srv.proc.wait(timeout=20), 0)
+        with self.assertRaises(OSError):
+            connect(srv.http_port, timeout=2)
+        sock.close()
+        idle.close()
+
+
+if __name__ == "__main__":
+    result = unittest.main(argv=[sys.argv[0], "-v"], exit=False).result
+    failed = len(result.failures) + len(result.errors)
+    print("%d passed, %d failed" % (result.testsRun - failed, failed))
+    sys.exit(1 if failed else 0)
