@@ -9,3 +9,4 @@ sketchface_strokes = executable('sketchface-strokes', 'stroke_eval.c',
   link_with : bench_lib, dependencies : model_dep)
 sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
   link_with : bench_lib, dependencies : model_dep)
+sketchface_draco = executable('sketchface-draco', 'draco_tradeoff.c', dependencies : core_dep)

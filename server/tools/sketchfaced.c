@@ -7,6 +7,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include <cblas.h>
+
 #include "server.h"
 
 static void usage(FILE *f, const sf_server_config *d)
@@ -111,6 +113,9 @@ int main(int argc, char **argv)
         usage(stderr, &cfg);
         return 2;
     }
+    /* One process, one core: requests are small and many, so BLAS threads
+     * would only contend with the event loop. Scale out with processes. */
+    openblas_set_num_threads(1);
     sf_server s;
     sf_error err = {0};
     if (sf_server_start(&s, &cfg, &err) != SF_OK) {

@@ -1,0 +1,107 @@
+/* sketchface-draco: the size/error/time trade-off of Draco position
+ * quantisation and encoder speed, over every training pose of a character.
+ * Chooses sketchfaced's default (--draco-bits, --draco-speed).
+ *   sketchface-draco CHARACTER_DIR */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "character.h"
+#include "draco_codec.h"
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+/* Largest distance from a decoded point to its nearest input vertex (Draco
+ * may reorder points). Brute force: it runs once per setting. */
+static double max_error(const sf_character *c, const double *v, const float *pos, int n)
+{
+    double worst = 0;
+    for (int i = 0; i < n; i++) {
+        double best = DBL_MAX;
+        for (int j = 0; j < c->n_vertices; j++) {
+            double dx = pos[3 * i] - v[3 * j], dy = pos[3 * i + 1] - v[3 * j + 1],
+                   dz = pos[3 * i + 2] - v[3 * j + 2];
+            double d = dx * dx + dy * dy + dz * dz;
+            if (d < best)
+                best = d;
+        }
+        if (best > worst)
+            worst = best;
+    }
+    return sqrt(worst);
+}
+
+int main(int argc, char **argv)
+{
+    if (argc != 2) {
+        fprintf(stderr, "usage: sketchface-draco CHARACTER_DIR\n");
+        return 2;
+    }
+    sf_character c;
+    sf_error err = {0};
+    if (sf_character_load(argv[1], &c, &err) != SF_OK) {
+        fprintf(stderr, "sketchface-draco: %s\n", err.message);
+        return 1;
+    }
+    static const int bits[] = {10, 11, 12, 13, 14, 16};
+    static const int speeds[] = {0, 5, 10};
+    const size_t raw = 12u * (size_t)c.n_vertices;
+    printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
+           "point from its vertex (neutral pose); time: one encode, mean over the poses.\n\n",
+           c.name, c.n_poses, raw);
+    printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | "
+           "max error (cm) |\n");
+    printf("|---|---|---|---|---|---|---|---|\n");
+    for (int seq = 0; seq < 2; seq++)
+    for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
+        if (seq && bits[b] != 12 && bits[b] != 14)
+            continue; /* sequential: a few rows suffice to compare */
+        for (size_t s = 0; s < sizeof speeds / sizeof *speeds; s++) {
+            sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s], .sequential = seq};
+            sf_draco_encoder *e = sf_draco_encoder_new(&c, &o, &err);
+            if (!e) {
+                fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                return 1;
+            }
+            double bytes = 0, t_enc = 0, t_dec = 0, error = 0;
+            for (int p = 0; p < c.n_poses; p++) {
+                const double *v = c.poses + (size_t)p * 3 * c.n_vertices;
+                const unsigned char *data;
+                size_t size;
+                double t0 = now();
+                if (sf_draco_encode(e, v, &data, &size, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                    return 1;
+                }
+                double t1 = now();
+                int nv, nt, *tri;
+                float *pos;
+                if (sf_draco_decode(data, size, &nv, &pos, &nt, &tri, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                    return 1;
+                }
+                t_dec += now() - t1;
+                t_enc += t1 - t0;
+                bytes += (double)size;
+                if (p == 0)
+                    error = max_error(&c, v, pos, nv);
+                free(pos);
+                free(tri);
+            }
+            sf_draco_encoder_free(e);
+            printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n",
+                   seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
+                   bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
+                   t_dec / c.n_poses * 1e3, error);
+        }
+    }
+    sf_character_free(&c);
+    return 0;
+}
