@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # One command from a fresh Debian machine: install packages, build, train the
-# bundled characters into build/models/ and print their summaries.
+# bundled characters into build/models/ (once; later starts load the files)
+# and run the server on http://127.0.0.1:8080 (binary protocol on 8081).
+# Extra arguments go to sketchfaced, e.g. --listen 0.0.0.0:8080.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -8,8 +10,5 @@ bash deploy/install-deps.sh
 [ -d build ] || meson setup build --buildtype=release
 meson compile -C build
 mkdir -p build/models
-for dir in characters/*/; do
-  name=$(basename "$dir")
-  ./build/server/sketchface-train "$dir" -o "build/models/$name.skm"
-  echo
-done
+exec ./build/server/sketchfaced --characters characters --models build/models \
+  --web web --listen 127.0.0.1:8080 --listen-binary 127.0.0.1:8081 "$@"
