@@ -21,3 +21,8 @@ sketchface_client_cli = executable('sketchface-client', 'sketchface_client_cli.c
 
 sketchface_load = executable('sketchface-load', 'sketchface_load.c',
   dependencies : [client_dep, http_parser_dep, m_dep], install : true)
+
+# A by-hand check of the library against a scripted fake server (and, with
+# --live HTTP_PORT BINARY_PORT, a running sketchfaced); not in the test suite.
+sfc_selfcheck = executable('sfc-selfcheck', 'sfc_selfcheck.c',
+  dependencies : client_dep, install : false)

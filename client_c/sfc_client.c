@@ -331,6 +331,8 @@ static sfc_code mesh_exchange(sfc_client *c, void *ctx, int64_t deadline, sfc_er
         } else if (r.content_type[0] && strcmp(r.content_type, type) != 0) {
             rc = sfc_fail(err, SFC_ERR_PROTOCOL, "mesh reply is %s, asked for %s",
                           r.content_type, type);
+        } else if (r.body_len == 0) {
+            rc = sfc_fail(err, SFC_ERR_PROTOCOL, "mesh reply with an empty body");
         } else if (x->format == SFP_MESH_RAW && r.body_len % 12 != 0) {
             rc = sfc_fail(err, SFC_ERR_PROTOCOL,
                           "raw mesh of %zu bytes is not a whole number of vertices", r.body_len);

@@ -189,10 +189,21 @@ sfc_code sfc_http_call(sfc_client *c, const sfp_buf *request, sfc_http_response 
     parser.data = &x;
     char buf[16384];
     int extra = 0; /* bytes after the response: the stream is out of step */
+    size_t prefix = 0;
     for (int first = 1; !x.complete; first = 0) {
         size_t got;
         if ((rc = sfc_sock_recv(c, buf, sizeof buf, &got, deadline, err)) != SFC_OK)
             goto fail;
+        /* http_parser is built lenient: check the status line's "HTTP/" here. */
+        for (size_t i = 0; i < got && prefix < 5; i++, prefix++)
+            if (buf[i] != "HTTP/"[prefix]) {
+                if (first && got >= 4 && memcmp(buf, "SKFP", 4) == 0)
+                    rc = sfc_fail(err, SFC_ERR_PROTOCOL, "%s answered with a binary protocol "
+                                  "frame: it is the binary port, not the HTTP one", c->host);
+                else
+                    rc = sfc_fail(err, SFC_ERR_PROTOCOL, "malformed HTTP response: no status line");
+                goto fail;
+            }
         size_t used = http_parser_execute(&parser, &settings, buf, got);
         enum http_errno e = HTTP_PARSER_ERRNO(&parser);
         if (x.complete) {
@@ -208,12 +219,8 @@ sfc_code sfc_http_call(sfc_client *c, const sfp_buf *request, sfc_http_response 
             goto fail;
         }
         if (e != HPE_OK) {
-            if (first && got >= 4 && memcmp(buf, "SKFP", 4) == 0)
-                rc = sfc_fail(err, SFC_ERR_PROTOCOL, "%s answered with a binary protocol "
-                              "frame: it is the binary port, not the HTTP one", c->host);
-            else
-                rc = sfc_fail(err, SFC_ERR_PROTOCOL, "malformed HTTP response: %s",
-                              http_errno_description(e));
+            rc = sfc_fail(err, SFC_ERR_PROTOCOL, "malformed HTTP response: %s",
+                          http_errno_description(e));
             goto fail;
         }
         if (got == 0) { /* end of stream; http_parser was told (length 0) */
@@ -265,9 +272,10 @@ sfc_code sfc_http_error(const sfc_http_response *r, sfc_error *err)
         }
         json_decref(root);
     }
-    /* Anything else: the reason phrase is gone, keep a little of the body. */
+    /* Anything else (not the sketchface server?): keep a little of the body. */
     size_t n = r->body_len < 200 ? r->body_len : 200;
     while (n > 0 && isspace(r->body[n - 1]))
         n--;
-    return sfc_server_error(err, r->status, "http", 4, (const char *)r->body, n);
+    const char *e = "HTTP error without a sketchface error body";
+    return sfc_server_error(err, r->status, e, strlen(e), (const char *)r->body, n);
 }

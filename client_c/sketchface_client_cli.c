@@ -183,8 +183,6 @@ static int cmd_pose(sfc_client *c, const char *character, const char *input, con
 {
     sfc_error err;
     int m = method ? sfc_method_parse(method) : 0;
-    if (m < 0)
-        return fail("--method must be default or paper", "");
     size_t len;
     char *text = read_all(input, &len);
     if (!text)
@@ -326,6 +324,8 @@ int main(int argc, char **argv)
         usage(stderr);
         return 2;
     }
+    if (method && sfc_method_parse(method) < 0)
+        return fail("--method must be default or paper", ""), 2;
     if (!port)
         port = transport == SFC_BINARY ? 8081 : 8080;
     sfc_error err;
