@@ -11,10 +11,10 @@ client_lib = static_library('sketchface-client',
   'sfc_characters.c',
   'sfc_request_json.c',
   'sfc_client.c',
-  dependencies : [proto_dep, http_parser_dep, jansson_dep, m_dep])
+  dependencies : [proto_dep, http_parser_dep, jansson_dep])
 client_dep = declare_dependency(link_with : client_lib,
   include_directories : include_directories('.'),
-  dependencies : [proto_dep, http_parser_dep, jansson_dep, m_dep])
+  dependencies : [proto_dep, http_parser_dep, jansson_dep])
 
 sketchface_client_cli = executable('sketchface-client', 'sketchface_client_cli.c',
   dependencies : [client_dep, core_dep], install : true)
