@@ -60,3 +60,10 @@ python3 = find_program('python3')
 test('server', python3,
   args : [files('test_server.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+
+# The C client library, CLI and load generator against the real server.
+test('client', find_program('bash'),
+  args : [files('client_test.sh'), meson.project_build_root(), characters_dir,
+          meson.current_source_dir() / 'data'],
+  depends : [sketchfaced, sketchface_client_cli, sketchface_load, sfc_selfcheck],
+  timeout : 300, is_parallel : false)
