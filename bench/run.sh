@@ -64,3 +64,13 @@ if command -v valgrind >/dev/null && command -v callgrind_annotate >/dev/null; t
 else
   echo "(valgrind not installed)"
 fi
+
+echo
+echo "## Draco: size, time and error (sketchface-draco)"
+echo
+"$build/bench/sketchface-draco" characters/ict-generic
+
+echo
+echo "## The server over loopback (sketchface-load; server and load generator share the machine)"
+echo
+bash bench/server_load.sh "$build"
