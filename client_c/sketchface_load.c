@@ -798,7 +798,7 @@ int main(int argc, char **argv)
     }
     sfc_pose_json pj = {0};
     sfp_stroke smile[2];
-    float smile_uv[2 * 64];
+    float smile_uv[2 * (6 * STEPS + 1 + 4 * STEPS + 1)]; /* both strokes */
     sfp_pose_request req = {.character = {chr->id, (uint16_t)strlen(chr->id)},
                             .view_kind = SFP_VIEW_NAMED};
     if (strokes) {

@@ -15,13 +15,15 @@
 
 static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events);
 
-static unsigned ip_slot(const sf_conn *c)
+unsigned sf_addr_slot(const unsigned char *addr, int len)
 {
     uint32_t h = 2166136261u; /* FNV-1a */
-    for (int i = 0; i < c->addr_len; i++)
-        h = (h ^ c->addr[i]) * 16777619u;
-    return h % 4096u;
+    for (int i = 0; i < len; i++)
+        h = (h ^ addr[i]) * 16777619u;
+    return h % SF_ADDR_SLOTS;
 }
+
+static unsigned ip_slot(const sf_conn *c) { return sf_addr_slot(c->addr, c->addr_len); }
 
 size_t sf_conn_pending(const sf_conn *c) { return c->out.len - c->out_off; }
 

@@ -66,6 +66,11 @@ void sf_conn_free(sf_conn *c);
  * outside an I/O event, e.g. by a timeout). 0 if the connection was freed. */
 int sf_conn_progress(sf_conn *c);
 
+/* Peer addresses are counted in SF_ADDR_SLOTS hashed slots (for the
+ * per-address connection limit; a collision only makes it stricter). */
+#define SF_ADDR_SLOTS 4096u
+unsigned sf_addr_slot(const unsigned char *addr, int len);
+
 /* Bytes queued and not yet written. */
 size_t sf_conn_pending(const sf_conn *c);
 

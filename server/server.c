@@ -86,19 +86,9 @@ static int bound_port(int fd)
 
 static unsigned slot_of(const struct sockaddr_storage *sa)
 {
-    const unsigned char *p;
-    int n;
-    if (sa->ss_family == AF_INET6) {
-        p = (const unsigned char *)&((const struct sockaddr_in6 *)sa)->sin6_addr;
-        n = 16;
-    } else {
-        p = (const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr;
-        n = 4;
-    }
-    uint32_t h = 2166136261u; /* the same FNV-1a as connection.c */
-    for (int i = 0; i < n; i++)
-        h = (h ^ p[i]) * 16777619u;
-    return h % 4096u;
+    if (sa->ss_family == AF_INET6)
+        return sf_addr_slot((const unsigned char *)&((const struct sockaddr_in6 *)sa)->sin6_addr, 16);
+    return sf_addr_slot((const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr, 4);
 }
 
 /* A canned refusal in the listener's protocol. */

@@ -31,7 +31,7 @@ struct sf_server {
     sf_conn *conns;              /* every open connection */
     int draining;                /* SIGTERM seen: no new connections or requests */
     uint64_t drain_deadline_ms;
-    unsigned ip_counts[4096];    /* open connections per peer-address hash */
+    unsigned ip_counts[SF_ADDR_SLOTS]; /* open connections per peer-address slot */
 };
 
 /* Load the characters and bind the listeners. Messages go to stderr. */
