@@ -19,6 +19,7 @@ openmesh_dep = dependency('openmesh')
 draco_dep = dependency('draco')
 zlib_dep = dependency('zlib')
 jansson_dep = dependency('jansson')
+sqlite_dep = dependency('sqlite3')
 http_parser_dep = cc.find_library('http_parser')
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 

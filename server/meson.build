@@ -40,6 +40,13 @@ core_dep = declare_dependency(link_with : core_lib, include_directories : includ
 sketchface_cli = executable('sketchface', 'tools/sketchface.c',
   dependencies : core_dep, install : true)
 
+# Durable shared posing sessions over SQLite.
+session_store_lib = static_library('sketchface_store', 'session_store.c',
+  dependencies : [model_dep, sqlite_dep])
+session_store_dep = declare_dependency(link_with : session_store_lib,
+  include_directories : include_directories('.'),
+  dependencies : [model_dep, sqlite_dep])
+
 # sketchfaced: the epoll server (HTTP/1.1 + the binary protocol).
 server_sources = [
   'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',

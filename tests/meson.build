@@ -67,3 +67,8 @@ test('client', find_program('bash'),
           meson.current_source_dir() / 'data'],
   depends : [sketchfaced, sketchface_client_cli, sketchface_load, sfc_selfcheck],
   timeout : 300, is_parallel : false)
+
+# The session store: round trips, rollback, and durability across kill -9.
+test_store = executable('test_store', 'test_store.c',
+  dependencies : [session_store_dep, cmocka_dep])
+test('store', test_store, env : test_env, timeout : 120)
