@@ -21,6 +21,7 @@ model_lib = static_library('sketchface_model',
   'model/model.c',
   'model/model_file.c',
   'model/model_summary.c',
+  'model/animation.c',
   include_directories : model_inc,
   dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
 model_dep = declare_dependency(link_with : model_lib,
