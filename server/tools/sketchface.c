@@ -1,14 +1,24 @@
-/* sketchface: command-line posing.
+/* sketchface: command-line posing and keyframe animation.
  *   sketchface pose --model FILE (--strokes S.json | --fps F.json)
  *                   [--view front|left|right|top] [--method default|paper]
  *                   [--format obj|raw|drc] -o OUT
- * Prints each stroke's labels and the chosen mixture component. */
+ * Prints each stroke's labels and the chosen mixture component.
+ *   sketchface animate --model FILE --keyframes K.json [--fps 24] [--tension C]
+ *                      [--obj-dir DIR] [--glb OUT.glb]
+ * Samples the keyframes' cardinal spline (animation.h) into an OBJ per frame
+ * and/or one glTF binary with a morph target per keyframe. */
+#include <errno.h>
 #include <getopt.h>
+#include <jansson.h>
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
+#include "animation.h"
 #include "draco_codec.h"
+#include "gltf_animation.h"
 #include "mesh_export.h"
 #include "model_file.h"
 #include "pose_json.h"
@@ -22,7 +32,13 @@ static void usage(FILE *f)
             "                       [--format obj|raw|drc] -o OUT\n"
             "  S.json: {\"view\": \"front\", \"strokes\": [[[u,v], ...], ...]}\n"
             "  F.json: {\"feature_points\": {\"8.3\": [x,y,z], ...}}\n"
-            "  (one file may hold both; --view/--method override the file's)\n");
+            "  (one file may hold both; --view/--method override the file's)\n"
+            "       sketchface animate --model FILE --keyframes K.json [--fps 24] [--tension C]\n"
+            "                          [--obj-dir DIR] [--glb OUT.glb]\n"
+            "  K.json: {\"tension\": 0, \"keyframes\": [{\"time\": 0.0, \"pose\": \"smile\"},\n"
+            "           {\"time\": 0.5, \"feature_points\": {\"8.3\": [x,y,z], ...every FP...}}]}\n"
+            "  (a keyframe may carry a \"name\"; --tension overrides the file's; at least one\n"
+            "   of --obj-dir, which gets DIR/frame_0000.obj ..., and --glb)\n");
 }
 
 static char *read_all(const char *path, size_t *len)
@@ -55,12 +71,8 @@ static int fail(const char *what, const char *msg)
     return 1;
 }
 
-int main(int argc, char **argv)
+static int pose_main(int argc, char **argv)
 {
-    if (argc < 2 || strcmp(argv[1], "pose") != 0) {
-        usage(argc >= 2 && strcmp(argv[1], "--help") == 0 ? stdout : stderr);
-        return argc >= 2 && strcmp(argv[1], "--help") == 0 ? 0 : 2;
-    }
     static const struct option longopts[] = {
         {"model", required_argument, NULL, 'm'}, {"strokes", required_argument, NULL, 's'},
         {"fps", required_argument, NULL, 'f'},   {"view", required_argument, NULL, 'v'},
@@ -170,4 +182,274 @@ out_model:
     free(text);
     sf_model_free(&model);
     return rc;
+}
+
+/* One keyframe of K.json into row i of k: {"time": t, "pose": name} or
+ * {"time": t, "feature_points": {every id: [x,y,z]}}, optional "name". */
+static sf_code parse_keyframe(const json_t *o, int i, const sf_model *m, sf_keyframes *k,
+                              sf_error *err)
+{
+    const sf_character *c = &m->character;
+    if (!json_is_object(o))
+        return sf_fail(err, SF_ERR_INVALID, "keyframe %d must be an object", i);
+    const char *key;
+    const json_t *v;
+    json_object_foreach((json_t *)o, key, v) {
+        if (strcmp(key, "time") && strcmp(key, "pose") && strcmp(key, "feature_points") &&
+            strcmp(key, "name"))
+            return sf_fail(err, SF_ERR_INVALID,
+                           "keyframe %d: unknown key \"%.32s\" (time, pose, feature_points, name)",
+                           i, key);
+    }
+    const json_t *time = json_object_get(o, "time"), *pose = json_object_get(o, "pose"),
+                 *fps = json_object_get(o, "feature_points"), *name = json_object_get(o, "name");
+    if (!json_is_number(time) || !isfinite(json_number_value(time)))
+        return sf_fail(err, SF_ERR_INVALID, "keyframe %d: \"time\" must be a finite number (s)", i);
+    k->times[i] = json_number_value(time);
+    if ((pose != NULL) == (fps != NULL))
+        return sf_fail(err, SF_ERR_INVALID,
+                       "keyframe %d: give one of \"pose\" and \"feature_points\"", i);
+    if (name && !json_is_string(name))
+        return sf_fail(err, SF_ERR_INVALID, "keyframe %d: \"name\" must be a string", i);
+    double *row = k->values + (size_t)i * k->dim;
+    if (pose) {
+        const char *want = json_string_value(pose);
+        int p = 0;
+        while (want && p < c->n_poses && strcmp(c->pose_names[p], want) != 0)
+            p++;
+        if (!want || p == c->n_poses)
+            return sf_fail(err, SF_ERR_INVALID, "keyframe %d: no training pose named \"%.32s\"", i,
+                           want ? want : "(not a string)");
+        memcpy(row, m->fp_poses + (size_t)p * k->dim, sizeof *row * k->dim);
+        snprintf(k->labels[i], SF_NAME_LEN, "%s", c->pose_names[p]);
+    } else {
+        if (!json_is_object(fps))
+            return sf_fail(err, SF_ERR_INVALID,
+                           "keyframe %d: \"feature_points\" must be an object {\"id\": [x,y,z], ...}",
+                           i);
+        for (int f = 0; f < c->n_features; f++) {
+            const json_t *xyz = json_object_get(fps, c->features[f].id);
+            if (!xyz)
+                return sf_fail(err, SF_ERR_INVALID,
+                               "keyframe %d: feature point \"%s\" is missing (keyframes are whole "
+                               "FP poses)", i, c->features[f].id);
+            for (int j = 0; j < 3; j++) {
+                const json_t *x = json_array_get(xyz, (size_t)j);
+                if (!json_is_array(xyz) || json_array_size(xyz) != 3 || !json_is_number(x) ||
+                    !isfinite(json_number_value(x)))
+                    return sf_fail(err, SF_ERR_INVALID,
+                                   "keyframe %d: feature point \"%s\" must be [x, y, z] with "
+                                   "finite numbers", i, c->features[f].id);
+                row[3 * f + j] = json_number_value(x);
+            }
+        }
+        json_object_foreach((json_t *)fps, key, v) {
+            if (sf_model_feature_index(m, key) < 0)
+                return sf_fail(err, SF_ERR_INVALID, "keyframe %d: unknown feature point id \"%.32s\"",
+                               i, key);
+        }
+        snprintf(k->labels[i], SF_NAME_LEN, "key%d", i);
+    }
+    if (name)
+        snprintf(k->labels[i], SF_NAME_LEN, "%s", json_string_value(name));
+    return SF_OK;
+}
+
+/* K.json into k (sorted and checked); tension < 0: the file's (default 0). */
+static sf_code parse_keyframes(const char *text, size_t len, const sf_model *m, double tension,
+                               sf_keyframes *k, sf_error *err)
+{
+    memset(k, 0, sizeof *k);
+    json_error_t jerr;
+    json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &jerr);
+    if (!root)
+        return sf_fail(err, SF_ERR_FORMAT, "line %d: %s", jerr.line, jerr.text);
+    sf_code rc = SF_OK;
+    const json_t *keys = json_object_get(root, "keyframes"),
+                 *file_tension = json_object_get(root, "tension");
+    const char *key;
+    const json_t *v;
+    if (!json_is_object(root)) {
+        rc = sf_fail(err, SF_ERR_INVALID, "the file must hold an object {\"keyframes\": [...]}");
+        goto out;
+    }
+    json_object_foreach(root, key, v) {
+        if (strcmp(key, "keyframes") && strcmp(key, "tension")) {
+            rc = sf_fail(err, SF_ERR_INVALID, "unknown key \"%.32s\" (keyframes, tension)", key);
+            goto out;
+        }
+    }
+    if (!json_is_array(keys) || json_array_size(keys) < 1) {
+        rc = sf_fail(err, SF_ERR_INVALID, "\"keyframes\" must be a non-empty array");
+        goto out;
+    }
+    if (file_tension && !json_is_number(file_tension)) {
+        rc = sf_fail(err, SF_ERR_INVALID, "\"tension\" must be a number in [0, 1)");
+        goto out;
+    }
+    size_t n = json_array_size(keys);
+    if (n > SF_ANIM_MAX_KEYFRAMES) {
+        rc = sf_fail(err, SF_ERR_INVALID, "%zu keyframes (at most %d)", n, SF_ANIM_MAX_KEYFRAMES);
+        goto out;
+    }
+    rc = sf_keyframes_alloc(k, (int)n, 3 * m->character.n_features, err);
+    if (rc != SF_OK)
+        goto out;
+    k->tension = tension >= 0 ? tension : file_tension ? json_number_value(file_tension) : 0.0;
+    for (size_t i = 0; i < n && rc == SF_OK; i++)
+        rc = parse_keyframe(json_array_get(keys, i), (int)i, m, k, err);
+    if (rc == SF_OK)
+        rc = sf_keyframes_sort(k, err);
+    if (rc != SF_OK)
+        sf_keyframes_free(k);
+out:
+    json_decref(root);
+    return rc;
+}
+
+/* Every frame's FPs posed and written as DIR/frame_NNNN.obj. */
+static int write_obj_frames(const char *dir, const sf_model *m, const sf_keyframes *k,
+                            const sf_anim_frames *frames)
+{
+    if (mkdir(dir, 0777) != 0 && errno != EEXIST)
+        return fail(dir, strerror(errno));
+    const sf_character *c = &m->character;
+    size_t path_len = strlen(dir) + 32;
+    char *path = malloc(path_len);
+    double *fps = malloc(sizeof *fps * k->dim),
+           *mesh = malloc(sizeof *mesh * 3 * c->n_vertices);
+    int rc = 0;
+    if (!path || !fps || !mesh)
+        rc = fail("animate", "out of memory");
+    for (int j = 0; j < frames->n_frames && rc == 0; j++) {
+        sf_error err = {0};
+        sf_spline_blend(frames->weights + (size_t)j * k->n, k->n, k->values, k->dim, fps);
+        if (sf_model_fps_to_mesh(m, fps, mesh, &err) != SF_OK) {
+            rc = fail("animate", err.message);
+            break;
+        }
+        snprintf(path, path_len, "%s/frame_%04d.obj", dir, j);
+        FILE *f = fopen(path, "wb");
+        if (!f) {
+            rc = fail(path, "cannot create");
+            break;
+        }
+        int werr = sf_write_obj(f, c, mesh);
+        if (fclose(f) != 0 || werr != 0)
+            rc = fail(path, "write failed");
+    }
+    free(path), free(fps), free(mesh);
+    return rc;
+}
+
+static int animate_main(int argc, char **argv)
+{
+    static const struct option longopts[] = {
+        {"model", required_argument, NULL, 'm'},   {"keyframes", required_argument, NULL, 'k'},
+        {"fps", required_argument, NULL, 'f'},     {"tension", required_argument, NULL, 't'},
+        {"obj-dir", required_argument, NULL, 'd'}, {"glb", required_argument, NULL, 'g'},
+        {"help", no_argument, NULL, 'h'},          {NULL, 0, NULL, 0}};
+    const char *model_path = NULL, *input = NULL, *obj_dir = NULL, *glb = NULL;
+    double fps = SF_ANIM_DEFAULT_FPS, tension = -1;
+    int ch;
+    char *end;
+    optind = 2;
+    while ((ch = getopt_long(argc, argv, "h", longopts, NULL)) != -1) {
+        switch (ch) {
+        case 'm': model_path = optarg; break;
+        case 'k': input = optarg; break;
+        case 'f':
+            fps = strtod(optarg, &end);
+            if (end == optarg || *end || !(fps > 0 && fps <= SF_ANIM_MAX_FPS))
+                return fail("--fps must be a number in (0, 240]", "");
+            break;
+        case 't':
+            tension = strtod(optarg, &end);
+            if (end == optarg || *end || !(tension >= 0 && tension < 1))
+                return fail("--tension must be a number in [0, 1)", "");
+            break;
+        case 'd': obj_dir = optarg; break;
+        case 'g': glb = optarg; break;
+        case 'h': usage(stdout); return 0;
+        default: usage(stderr); return 2;
+        }
+    }
+    if (!model_path || !input || (!obj_dir && !glb) || optind != argc) {
+        usage(stderr);
+        return 2;
+    }
+    sf_error err = {0};
+    sf_model model;
+    if (sf_model_load(model_path, &model, &err) != SF_OK)
+        return fail("model", err.message);
+    size_t len;
+    char *text = read_all(input, &len);
+    if (!text) {
+        sf_model_free(&model);
+        return fail(input, "cannot read");
+    }
+    int rc = 1;
+    sf_keyframes keys;
+    sf_anim_frames frames = {0};
+    sf_gltf_buf out = {0};
+    if (parse_keyframes(text, len, &model, tension, &keys, &err) != SF_OK) {
+        fail(input, err.message);
+        goto out_model;
+    }
+    if (sf_animation_frames(keys.times, keys.n, keys.tension, fps, &frames, &err) != SF_OK) {
+        fail("animate", err.message);
+        goto out_keys;
+    }
+    printf("%d keyframes from %g to %g s, tension %g: %d frames at %g fps\n", keys.n,
+           keys.times[0], keys.times[keys.n - 1], keys.tension, frames.n_frames, fps);
+    /* The GLB is built first: a file glTF cannot hold leaves no OBJs behind. */
+    if (glb) {
+        if (model.dual.map.k > 1)
+            fprintf(stderr, "sketchface: warning: the model has %d FP-to-mesh mapping components; "
+                            "the glTF frames blend the keyframe meshes, which posing each frame "
+                            "could not match exactly\n", model.dual.map.k);
+        if (sf_gltf_keyframe_animation(&model, &keys, fps, &out, NULL, &err) != SF_OK) {
+            fail(glb, err.message);
+            goto out_keys;
+        }
+    }
+    if (obj_dir) {
+        if (write_obj_frames(obj_dir, &model, &keys, &frames) != 0)
+            goto out_keys;
+        printf("wrote %s/frame_0000.obj .. frame_%04d.obj\n", obj_dir, frames.n_frames - 1);
+    }
+    if (glb) {
+        FILE *f = strcmp(glb, "-") == 0 ? stdout : fopen(glb, "wb");
+        if (!f) {
+            fail(glb, "cannot create");
+            goto out_keys;
+        }
+        int werr = fwrite(out.data, 1, out.len, f) != out.len;
+        if ((f != stdout && fclose(f) != 0) || werr) {
+            fail(glb, "write failed");
+            goto out_keys;
+        }
+        if (f != stdout)
+            printf("wrote %s (%zu bytes, %d morph targets)\n", glb, out.len, keys.n);
+    }
+    rc = 0;
+out_keys:
+    sf_keyframes_free(&keys);
+out_model:
+    free(out.data);
+    sf_anim_frames_free(&frames);
+    free(text);
+    sf_model_free(&model);
+    return rc;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc >= 2 && strcmp(argv[1], "pose") == 0)
+        return pose_main(argc, argv);
+    if (argc >= 2 && strcmp(argv[1], "animate") == 0)
+        return animate_main(argc, argv);
+    int help = argc >= 2 && strcmp(argv[1], "--help") == 0;
+    usage(help ? stdout : stderr);
+    return help ? 0 : 2;
 }
