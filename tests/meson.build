@@ -72,3 +72,9 @@ test('client', find_program('bash'),
 test_store = executable('test_store', 'test_store.c',
   dependencies : [session_store_dep, cmocka_dep])
 test('store', test_store, env : test_env, timeout : 120)
+
+# Keyframe animation: spline weights, frames, the affine blend and the GLB.
+test_animation = executable('test_animation', 'test_animation.c',
+  c_args : test_args,
+  dependencies : [core_dep, cmocka_dep])
+test('animation', test_animation, env : test_env, timeout : 300)
