@@ -20,6 +20,8 @@ draco_dep = dependency('draco')
 zlib_dep = dependency('zlib')
 jansson_dep = dependency('jansson')
 sqlite_dep = dependency('sqlite3')
+wslay_dep = cc.find_library('wslay') # Debian ships no .pc for it
+crypto_dep = dependency('libcrypto')
 http_parser_dep = cc.find_library('http_parser')
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 

@@ -19,52 +19,6 @@ static const sf_mesh_format offer_format[N_OFFERS] = {
     SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_RAW, SF_MESH_FORMAT_OBJ,
     SF_MESH_FORMAT_GLB};
 
-/* Where each FP of the reply came from. */
-static const char *fp_source(const sf_pose_request *req, const sf_pose_result *res, int f)
-{
-    for (int i = 0; i < req->n_fixed; i++)
-        if (req->fixed[i].feature == f)
-            return "given";
-    for (int s = 0; s < res->n_strokes; s++)
-        for (int j = 0; j < res->labels[s].n_placed; j++)
-            if (res->labels[s].placed[j].feature == f)
-                return "sketched";
-    return "completed";
-}
-
-static json_t *reply_json(const sf_entry *e, const sf_pose_request *req, const sf_pose_outcome *o)
-{
-    const sf_character *c = &e->model.character;
-    const sf_pose_result *res = &o->result;
-    json_t *fps = json_array(), *strokes = json_array();
-    for (int f = 0; f < c->n_features; f++)
-        json_array_append_new(
-            fps, json_pack("{s:s, s:s, s:[f,f,f], s:s}", "id", c->features[f].id, "name",
-                           c->features[f].name, "xyz", res->fps[3 * f], res->fps[3 * f + 1],
-                           res->fps[3 * f + 2], "source", fp_source(req, res, f)));
-    for (int s = 0; s < res->n_strokes; s++) {
-        const sf_stroke_labels *l = &res->labels[s];
-        json_t *labels = json_array(), *placed = json_array();
-        for (int t = 0; t < l->n_points; t++)
-            json_array_append_new(labels, l->point_feature[t] >= 0
-                                              ? json_string(c->features[l->point_feature[t]].id)
-                                              : json_null());
-        for (int j = 0; j < l->n_placed; j++)
-            json_array_append_new(placed, json_pack("{s:s, s:[f,f]}", "id",
-                                                    c->features[l->placed[j].feature].id, "uv",
-                                                    l->placed[j].uv[0], l->placed[j].uv[1]));
-        json_t *group = l->group >= 0 && l->group < c->n_groups ? json_string(c->groups[l->group].name)
-                                                                 : json_null();
-        json_array_append_new(strokes, json_pack("{s:o, s:o, s:o}", "group", group,
-                                                 "point_labels", labels, "placed", placed));
-    }
-    return json_pack("{s:s, s:s, s:i, s:o, s:o, s:{s:f, s:f, s:f, s:f}}", "character", e->id,
-                     "method", sf_method_name(req->method), "component", res->component,
-                     "feature_points", fps, "strokes", strokes, "timing_ms", "labelling",
-                     o->stage_seconds[0] * 1e3, "completion", o->stage_seconds[1] * 1e3, "mesh",
-                     o->stage_seconds[2] * 1e3, "encoding", o->stage_seconds[3] * 1e3);
-}
-
 static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
 {
     int offer = sf_http_negotiate(sf_http_header_value(r, "accept"), pose_offers, N_OFFERS);
@@ -87,7 +41,7 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
         sf_http_respond_error(c, r, status, status == 400 ? "bad pose request" : "posing failed",
                               err.message);
     } else if (offer == OFFER_JSON) {
-        json_t *doc = reply_json(e, &pj.req, &o);
+        json_t *doc = sf_pose_outcome_json(e, &pj.req, &o);
         char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
         json_decref(doc);
         if (text)

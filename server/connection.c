@@ -108,6 +108,7 @@ void sf_conn_free(sf_conn *c)
         s->ip_counts[ip_slot(c)]--;
         c->proto->free(c);
     }
+    free(c->next_ctx);
     sfp_buf_free(&c->in);
     sfp_buf_free(&c->out);
     free(c);
@@ -212,10 +213,32 @@ static int conn_progress(sf_conn *c)
     for (;;) {
         if (!c->close_after_write && c->counted)
             c->proto->feed(c);
+        if (c->next_proto) {
+            /* An upgrade (HTTP → WebSocket): the rest of the input belongs
+             * to the new protocol. */
+            c->proto->free(c);
+            c->session = NULL;
+            c->proto = c->next_proto;
+            c->next_proto = NULL;
+            if (c->proto->init(c) != 0) {
+                c->counted = 0; /* nothing of the new protocol to free */
+                sf_conn_free(c);
+                return 0;
+            }
+            continue;
+        }
         if (c->peer_eof && !c->close_after_write)
             c->close_after_write = 1; /* answer what was asked, then close */
+        size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
             return 0;
+        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused &&
+            c->proto->tick) {
+            /* Drained: a protocol that pushes (WebSocket) may have more. */
+            c->proto->feed(c);
+            if (sf_conn_pending(c) && !conn_write(c))
+                return 0;
+        }
         if (c->read_paused && !c->close_after_write &&
             sf_conn_pending(c) < c->srv->cfg.max_output_bytes / 2) {
             c->read_paused = 0;

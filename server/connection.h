@@ -22,6 +22,8 @@ typedef struct sf_conn_proto {
     int (*idle)(const sf_conn *c);
     /* The request took longer than the request timeout: reply and close. */
     void (*timeout)(sf_conn *c);
+    /* Optional: called by the sweep (keep-alive pings, own timeouts). */
+    void (*tick)(sf_conn *c, uint64_t now_ms);
     void (*free)(sf_conn *c);
 } sf_conn_proto;
 
@@ -29,6 +31,8 @@ struct sf_conn {
     sf_server *srv;
     const sf_conn_proto *proto;
     void *session;               /* the protocol's state */
+    const sf_conn_proto *next_proto; /* set by an upgrade: spoken after this request */
+    void *next_ctx;              /* handed to next_proto->init */
     int fd;
     unsigned char addr[16];      /* peer address (IPv4 uses the first 4) */
     int addr_len;

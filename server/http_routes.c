@@ -9,6 +9,7 @@
 #include "mesh_formats.h"
 #include "pose_frames.h"
 #include "server.h"
+#include "sessions.h"
 
 static int hexval(char ch)
 {
@@ -230,6 +231,9 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
     } else if (r->path_len > sizeof prefix - 1 &&
                memcmp(r->path, prefix, sizeof prefix - 1) == 0) {
         character_routes(c, r);
+    } else if (r->path_len >= 12 && memcmp(r->path, "/v1/sessions", 12) == 0 &&
+               (r->path_len == 12 || r->path[12] == '/')) {
+        sf_http_sessions(c, r);
     } else if (r->path_len >= 3 && memcmp(r->path, "/v1", 3) == 0 &&
                (r->path_len == 3 || r->path[3] == '/')) {
         r->route = SF_ROUTE_OTHER;

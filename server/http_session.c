@@ -189,7 +189,7 @@ static int on_message_complete(http_parser *p)
     sf_http_route(c, r);
     h->in_message = 0;
     c->request_started_ms = 0;
-    if (!r->keep_alive)
+    if (!r->keep_alive && !c->next_proto)
         sf_conn_close_after_write(c);
     /* Stop after each request: feed() decides whether to go on. */
     http_parser_pause(p, 1);
@@ -261,6 +261,8 @@ static void http_feed(sf_conn *c)
         size_t n = http_parser_execute(&h->parser, &settings, (const char *)c->in.data + c->in_off,
                                        avail);
         c->in_off += n;
+        if (c->next_proto)
+            return; /* upgraded: what follows is not HTTP */
         enum http_errno e = HTTP_PARSER_ERRNO(&h->parser);
         if (e == HPE_PAUSED) {
             http_parser_pause(&h->parser, 0);

@@ -10,7 +10,7 @@ static const double bucket_le[SF_LATENCY_BUCKETS] = {0.0005, 0.001, 0.0025, 0.00
 const char *sf_route_name(sf_route r)
 {
     static const char *const names[SF_ROUTE_COUNT] = {
-        "characters", "mesh", "pose", "healthz", "metrics", "static", "binary", "other"};
+        "characters", "mesh", "pose", "healthz", "metrics", "static", "binary", "sessions", "other"};
     return (unsigned)r < SF_ROUTE_COUNT ? names[r] : "other";
 }
 

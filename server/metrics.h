@@ -14,6 +14,7 @@ typedef enum sf_route {
     SF_ROUTE_METRICS,
     SF_ROUTE_STATIC,      /* files of web/ */
     SF_ROUTE_BINARY,      /* frames on the binary port */
+    SF_ROUTE_SESSIONS,    /* /v1/sessions... (the WebSocket upgrade included) */
     SF_ROUTE_OTHER,       /* unknown routes and unparsable requests */
     SF_ROUTE_COUNT
 } sf_route;

@@ -20,6 +20,13 @@ int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mes
                   sf_metrics *metrics, sf_pose_outcome *out, sf_error *err);
 void sf_pose_outcome_free(sf_pose_outcome *o);
 
+/* The outcome as a JSON object {"character", "method", "component",
+ * "feature_points": [{"id", "name", "xyz", "source"}], "strokes": [...],
+ * "timing_ms": {...}} (pose_reply_json.c). NULL on OOM. */
+struct json_t;
+struct json_t *sf_pose_outcome_json(const sf_entry *e, const sf_pose_request *req,
+                                    const sf_pose_outcome *o);
+
 /* The HTTP-style status of a library error. */
 int sf_status_of(sf_code code);
 

@@ -17,6 +17,8 @@
 
 #include "binary_session.h"
 #include "http_session.h"
+#include "session_store.h"
+#include "sessions.h"
 
 #define SWEEP_MS 100
 #define LINGER_MS 2000
@@ -183,6 +185,11 @@ static void sweep(sf_loop *loop, void *ctx)
     for (sf_conn *c = s->conns, *next; c; c = next) {
         next = c->next;
         uint64_t quiet = now - c->last_activity_ms;
+        if (c->counted && !c->lingering && c->proto->tick) {
+            c->proto->tick(c, now);
+            if (!sf_conn_progress(c))
+                continue;
+        }
         if (c->lingering) {
             if (quiet > LINGER_MS)
                 sf_conn_free(c);
@@ -281,6 +288,16 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
     if ((rc = sf_registry_load(&s->registry, cfg->characters_dir, cfg->models_dir, &cfg->draco,
                                stderr, err)) != SF_OK)
         return rc;
+    char data_dir[4096];
+    if (cfg->data_dir)
+        snprintf(data_dir, sizeof data_dir, "%s", cfg->data_dir);
+    else if (sf_store_default_dir(data_dir, sizeof data_dir) != 0) {
+        rc = sf_fail(err, SF_ERR_INVALID, "no folder for the sessions database: give --data DIR");
+        goto fail;
+    }
+    if ((rc = sf_sessions_open(s, data_dir, &s->sessions, err)) != SF_OK)
+        goto fail;
+    fprintf(stderr, "sketchfaced: sessions in %s/sketchface.db\n", data_dir);
     if (!(s->loop = sf_loop_new(max_fds))) {
         rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
         goto fail;
@@ -331,6 +348,7 @@ void sf_server_free(sf_server *s)
     if (s->access_log && s->access_log != stderr)
         fclose(s->access_log);
     sf_loop_free(s->loop);
+    sf_sessions_free(s->sessions);
     sf_registry_free(&s->registry);
     memset(s, 0, sizeof *s);
 }

@@ -23,6 +23,7 @@ struct sf_server {
     sf_server_config cfg;
     sf_loop *loop;
     sf_registry registry;
+    struct sf_sessions *sessions; /* shared posing sessions (sessions.h) */
     sf_metrics metrics;
     FILE *access_log;            /* NULL: off */
     sf_listener http, binary;

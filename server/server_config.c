@@ -24,6 +24,8 @@ void sf_server_config_default(sf_server_config *c)
         .idle_timeout_ms = 60000,
         .write_timeout_ms = 30000,
         .drain_timeout_ms = 10000,
+        .max_sessions = 1000,
+        .max_participants = 64,
         .draco = {.position_bits = 14, .speed = 5, .sequential = 0},
     };
 }

@@ -24,6 +24,9 @@ typedef struct sf_server_config {
     int idle_timeout_ms;         /* keep-alive connection with nothing to do */
     int write_timeout_ms;        /* reply bytes pending without progress */
     int drain_timeout_ms;        /* after SIGTERM, in-flight work gets this long */
+    const char *data_dir;        /* sessions database folder, NULL: the per-user default */
+    int max_sessions;            /* open sessions: 503 beyond */
+    int max_participants;        /* WebSocket clients per session: 503 beyond */
     sf_draco_opts draco;
 } sf_server_config;
 

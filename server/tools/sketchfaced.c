@@ -31,12 +31,17 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --idle-timeout-ms N         idle keep-alive connections close (default %d)\n"
             "  --write-timeout-ms N        a client not reading its reply is dropped (default %d)\n"
             "  --drain-timeout-ms N        SIGTERM: time given to in-flight requests (default %d)\n"
+            "  --data DIR                  sessions database folder (default $SKETCHFACE_DATA,\n"
+            "                              else $XDG_DATA_HOME/sketchface or ~/.local/share/sketchface)\n"
+            "  --max-sessions N            open shared sessions (default %d)\n"
+            "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
-            d->write_timeout_ms, d->drain_timeout_ms, d->draco.position_bits, d->draco.speed);
+            d->write_timeout_ms, d->drain_timeout_ms, d->max_sessions, d->max_participants,
+            d->draco.position_bits, d->draco.speed);
 }
 
 /* A whole decimal number in [lo, hi], or exit with a message. */
@@ -58,7 +63,8 @@ int main(int argc, char **argv)
     sf_server_config_default(&cfg);
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
-           WRITE_TIMEOUT, DRAIN_TIMEOUT, DRACO_BITS, DRACO_SPEED };
+           WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
+           DRACO_SPEED };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -76,6 +82,9 @@ int main(int argc, char **argv)
         {"idle-timeout-ms", required_argument, NULL, IDLE_TIMEOUT},
         {"write-timeout-ms", required_argument, NULL, WRITE_TIMEOUT},
         {"drain-timeout-ms", required_argument, NULL, DRAIN_TIMEOUT},
+        {"data", required_argument, NULL, DATA},
+        {"max-sessions", required_argument, NULL, MAX_SESSIONS},
+        {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"help", no_argument, NULL, 'h'},
@@ -103,6 +112,9 @@ int main(int argc, char **argv)
         case IDLE_TIMEOUT: cfg.idle_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
         case WRITE_TIMEOUT: cfg.write_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
         case DRAIN_TIMEOUT: cfg.drain_timeout_ms = (int)number(name, optarg, 0, INT_MAX); break;
+        case DATA: cfg.data_dir = optarg; break;
+        case MAX_SESSIONS: cfg.max_sessions = (int)number(name, optarg, 1, 1 << 20); break;
+        case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
         case 'h': usage(stdout, &cfg); return 0;

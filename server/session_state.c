@@ -1,0 +1,353 @@
+#include "session_state.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define STATE_VERSION 1u
+
+void sf_session_state_free(sf_session_state *s)
+{
+    if (!s)
+        return;
+    for (int k = 0; k < s->n_keys; k++)
+        free(s->keys[k].fps);
+    free(s->keys);
+    free(s->stroke_n);
+    free(s->points);
+    free(s->fixed_mask);
+    free(s->fixed);
+    free(s->fps);
+    free(s);
+}
+
+static void *dup(const void *p, size_t n)
+{
+    void *q = malloc(n ? n : 1);
+    if (q && n)
+        memcpy(q, p, n);
+    return q;
+}
+
+sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps)
+{
+    sf_session_state *s = calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    s->n_fp3 = 3 * n_features;
+    sf_view_named("front", &s->view, NULL);
+    s->fixed_mask = calloc((size_t)n_features, 1);
+    s->fixed = calloc((size_t)s->n_fp3, sizeof *s->fixed);
+    s->fps = dup(neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
+    s->stroke_n = malloc(sizeof *s->stroke_n);
+    s->points = malloc(sizeof *s->points);
+    s->keys = malloc(sizeof *s->keys);
+    s->component = -1;
+    s->next_key_id = 1;
+    if (!s->fixed_mask || !s->fixed || !s->fps || !s->stroke_n || !s->points || !s->keys) {
+        sf_session_state_free(s);
+        return NULL;
+    }
+    return s;
+}
+
+sf_session_state *sf_session_state_copy(const sf_session_state *o)
+{
+    sf_session_state *s = calloc(1, sizeof *s);
+    if (!s)
+        return NULL;
+    *s = *o;
+    int nf = o->n_fp3 / 3;
+    s->stroke_n = dup(o->stroke_n, sizeof *s->stroke_n * (size_t)o->n_strokes);
+    s->points = dup(o->points, sizeof *s->points * 2 * (size_t)o->n_points);
+    s->fixed_mask = dup(o->fixed_mask, (size_t)nf);
+    s->fixed = dup(o->fixed, sizeof *s->fixed * (size_t)o->n_fp3);
+    s->fps = dup(o->fps, sizeof *s->fps * (size_t)o->n_fp3);
+    s->keys = calloc((size_t)o->n_keys + 1, sizeof *s->keys);
+    int ok = s->stroke_n && s->points && s->fixed_mask && s->fixed && s->fps && s->keys;
+    for (int k = 0; ok && k < o->n_keys; k++) {
+        s->keys[k] = o->keys[k];
+        ok = (s->keys[k].fps = dup(o->keys[k].fps, sizeof(double) * (size_t)o->n_fp3)) != NULL;
+    }
+    if (!ok) {
+        if (!s->keys)
+            s->n_keys = 0;
+        sf_session_state_free(s);
+        return NULL;
+    }
+    return s;
+}
+
+static int same_view(const sf_view *a, const sf_view *b)
+{
+    for (int i = 0; i < 3; i++)
+        if (fabs(a->right[i] - b->right[i]) > 1e-9 || fabs(a->up[i] - b->up[i]) > 1e-9)
+            return 0;
+    return 1;
+}
+
+int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_strokes,
+                                 const sf_stroke *strokes, const sf_pose_result *placed)
+{
+    if (s->n_strokes && !same_view(&s->view, v)) {
+        /* A new view: what the old strokes placed stays where it is. */
+        for (int k = 0; placed && k < placed->n_strokes; k++)
+            for (int j = 0; j < placed->labels[k].n_placed; j++) {
+                int f = placed->labels[k].placed[j].feature;
+                s->fixed_mask[f] = 1;
+                memcpy(s->fixed + 3 * f, s->fps + 3 * f, sizeof(double) * 3);
+            }
+        s->n_strokes = s->n_points = 0;
+    }
+    s->view = *v;
+    if (s->n_strokes + n_strokes > SF_MAX_STROKES)
+        return -1;
+    int add = 0;
+    for (int k = 0; k < n_strokes; k++)
+        add += strokes[k].n;
+    int *sn = realloc(s->stroke_n, sizeof *sn * (size_t)(s->n_strokes + n_strokes));
+    if (!sn)
+        return -1;
+    s->stroke_n = sn;
+    double *pts = realloc(s->points, sizeof *pts * 2 * (size_t)(s->n_points + add));
+    if (!pts)
+        return -1;
+    s->points = pts;
+    for (int k = 0; k < n_strokes; k++) {
+        s->stroke_n[s->n_strokes++] = strokes[k].n;
+        memcpy(s->points + 2 * s->n_points, strokes[k].uv, sizeof(double) * 2 * (size_t)strokes[k].n);
+        s->n_points += strokes[k].n;
+    }
+    return 0;
+}
+
+void sf_session_state_request(const sf_session_state *s, sf_method method, sf_stroke *strokes,
+                              sf_fixed_fp *fixed_buf, sf_pose_request *req)
+{
+    memset(req, 0, sizeof *req);
+    req->view = s->view;
+    req->method = method;
+    int at = 0;
+    for (int k = 0; k < s->n_strokes; k++) {
+        strokes[k].n = s->stroke_n[k];
+        strokes[k].uv = s->points + 2 * at;
+        at += s->stroke_n[k];
+    }
+    req->n_strokes = s->n_strokes;
+    req->strokes = strokes;
+    for (int f = 0; f < s->n_fp3 / 3; f++)
+        if (s->fixed_mask[f]) {
+            fixed_buf[req->n_fixed].feature = f;
+            memcpy(fixed_buf[req->n_fixed].xyz, s->fixed + 3 * f, sizeof(double) * 3);
+            req->n_fixed++;
+        }
+    req->fixed = fixed_buf;
+}
+
+static int by_time(const void *a, const void *b)
+{
+    const sf_session_keyframe *x = a, *y = b;
+    return (x->time > y->time) - (x->time < y->time);
+}
+
+static int find_key(const sf_session_state *s, int64_t id)
+{
+    for (int k = 0; k < s->n_keys; k++)
+        if (s->keys[k].id == id)
+            return k;
+    return -1;
+}
+
+static int time_taken(const sf_session_state *s, double t, int64_t except)
+{
+    for (int k = 0; k < s->n_keys; k++)
+        if (s->keys[k].id != except && fabs(s->keys[k].time - t) < 1e-6)
+            return 1;
+    return 0;
+}
+
+int sf_session_state_add_keyframe(sf_session_state *s, double time, int64_t *id)
+{
+    if (s->n_keys >= SF_SESSION_MAX_KEYFRAMES || time_taken(s, time, -1))
+        return -1;
+    sf_session_keyframe *keys = realloc(s->keys, sizeof *keys * (size_t)(s->n_keys + 1));
+    if (!keys)
+        return -1;
+    s->keys = keys;
+    double *fps = dup(s->fps, sizeof *fps * (size_t)s->n_fp3);
+    if (!fps)
+        return -1;
+    *id = s->next_key_id++;
+    s->keys[s->n_keys++] = (sf_session_keyframe){.id = *id, .time = time, .fps = fps};
+    qsort(s->keys, (size_t)s->n_keys, sizeof *s->keys, by_time);
+    return 0;
+}
+
+int sf_session_state_move_keyframe(sf_session_state *s, int64_t id, double time)
+{
+    int k = find_key(s, id);
+    if (k < 0 || time_taken(s, time, id))
+        return -1;
+    s->keys[k].time = time;
+    qsort(s->keys, (size_t)s->n_keys, sizeof *s->keys, by_time);
+    return 0;
+}
+
+int sf_session_state_delete_keyframe(sf_session_state *s, int64_t id)
+{
+    int k = find_key(s, id);
+    if (k < 0)
+        return -1;
+    free(s->keys[k].fps);
+    memmove(s->keys + k, s->keys + k + 1, sizeof *s->keys * (size_t)(s->n_keys - k - 1));
+    s->n_keys--;
+    return 0;
+}
+
+/* ---- blob: little-endian, versioned ---- */
+
+static void put_f64(sfp_buf *b, double v)
+{
+    uint64_t u;
+    memcpy(&u, &v, 8);
+    sfp_put_u32(b, (uint32_t)u);
+    sfp_put_u32(b, (uint32_t)(u >> 32));
+}
+
+static void put_f64s(sfp_buf *b, const double *v, size_t n)
+{
+    for (size_t i = 0; i < n; i++)
+        put_f64(b, v[i]);
+}
+
+void sf_session_state_encode(const sf_session_state *s, sfp_buf *b)
+{
+    sfp_put_u32(b, STATE_VERSION);
+    sfp_put_u32(b, (uint32_t)s->n_fp3);
+    put_f64s(b, s->view.right, 3);
+    put_f64s(b, s->view.up, 3);
+    sfp_put_u32(b, (uint32_t)s->n_strokes);
+    for (int k = 0; k < s->n_strokes; k++)
+        sfp_put_u32(b, (uint32_t)s->stroke_n[k]);
+    put_f64s(b, s->points, 2 * (size_t)s->n_points);
+    sfp_put_bytes(b, s->fixed_mask, (size_t)s->n_fp3 / 3);
+    put_f64s(b, s->fixed, (size_t)s->n_fp3);
+    put_f64s(b, s->fps, (size_t)s->n_fp3);
+    sfp_put_u32(b, (uint32_t)(int32_t)s->component);
+    sfp_put_u32(b, (uint32_t)s->n_keys);
+    for (int k = 0; k < s->n_keys; k++) {
+        put_f64(b, (double)s->keys[k].id);
+        put_f64(b, s->keys[k].time);
+        put_f64s(b, s->keys[k].fps, (size_t)s->n_fp3);
+    }
+    put_f64(b, (double)s->next_key_id);
+}
+
+typedef struct reader {
+    const unsigned char *p;
+    size_t left;
+    int bad;
+} reader;
+
+static uint32_t get_u32(reader *r)
+{
+    if (r->left < 4) {
+        r->bad = 1;
+        return 0;
+    }
+    uint32_t v = (uint32_t)r->p[0] | (uint32_t)r->p[1] << 8 | (uint32_t)r->p[2] << 16 |
+                 (uint32_t)r->p[3] << 24;
+    r->p += 4;
+    r->left -= 4;
+    return v;
+}
+
+static double get_f64(reader *r)
+{
+    uint64_t lo = get_u32(r), hi = get_u32(r);
+    uint64_t u = lo | hi << 32;
+    double v;
+    memcpy(&v, &u, 8);
+    if (!isfinite(v))
+        r->bad = 1;
+    return v;
+}
+
+static int get_f64s(reader *r, double *out, size_t n)
+{
+    if (r->left / 8 < n) {
+        r->bad = 1;
+        return -1;
+    }
+    for (size_t i = 0; i < n; i++)
+        out[i] = get_f64(r);
+    return r->bad ? -1 : 0;
+}
+
+sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp3)
+{
+    reader r = {.p = data, .left = len};
+    if (get_u32(&r) != STATE_VERSION || get_u32(&r) != (uint32_t)n_fp3)
+        return NULL;
+    double neutral[3 * 256] = {0};
+    if (n_fp3 > (int)(sizeof neutral / sizeof *neutral))
+        return NULL;
+    sf_session_state *s = sf_session_state_new(n_fp3 / 3, neutral);
+    if (!s)
+        return NULL;
+    double right[3], up[3];
+    get_f64s(&r, right, 3);
+    get_f64s(&r, up, 3);
+    if (r.bad || sf_view_from_axes(right, up, &s->view, NULL) != SF_OK)
+        goto bad;
+    uint32_t ns = get_u32(&r);
+    if (r.bad || ns > SF_MAX_STROKES || r.left / 4 < ns)
+        goto bad;
+    free(s->stroke_n);
+    if (!(s->stroke_n = malloc(sizeof *s->stroke_n * (ns + 1))))
+        goto bad;
+    size_t total = 0;
+    for (uint32_t k = 0; k < ns; k++) {
+        s->stroke_n[k] = (int)get_u32(&r);
+        if (s->stroke_n[k] < 0 || s->stroke_n[k] > SF_STROKE_MAX_POINTS)
+            goto bad;
+        total += (size_t)s->stroke_n[k];
+    }
+    s->n_strokes = (int)ns;
+    if (r.left / 16 < total)
+        goto bad;
+    free(s->points);
+    if (!(s->points = malloc(sizeof *s->points * 2 * (total + 1))))
+        goto bad;
+    s->n_points = (int)total;
+    if (get_f64s(&r, s->points, 2 * total) != 0 || r.left < (size_t)n_fp3 / 3)
+        goto bad;
+    memcpy(s->fixed_mask, r.p, (size_t)n_fp3 / 3);
+    r.p += n_fp3 / 3;
+    r.left -= (size_t)n_fp3 / 3;
+    if (get_f64s(&r, s->fixed, (size_t)n_fp3) || get_f64s(&r, s->fps, (size_t)n_fp3))
+        goto bad;
+    s->component = (int)(int32_t)get_u32(&r);
+    uint32_t nk = get_u32(&r);
+    if (r.bad || nk > SF_SESSION_MAX_KEYFRAMES || r.left / 8 / (size_t)(n_fp3 + 2) < nk)
+        goto bad;
+    free(s->keys);
+    if (!(s->keys = calloc(nk + 1, sizeof *s->keys)))
+        goto bad;
+    for (uint32_t k = 0; k < nk; k++) {
+        s->keys[k].id = (int64_t)get_f64(&r);
+        s->keys[k].time = get_f64(&r);
+        if (!(s->keys[k].fps = malloc(sizeof(double) * (size_t)n_fp3)))
+            goto bad;
+        s->n_keys = (int)k + 1;
+        if (get_f64s(&r, s->keys[k].fps, (size_t)n_fp3))
+            goto bad;
+    }
+    s->next_key_id = (int64_t)get_f64(&r);
+    if (r.bad || r.left)
+        goto bad;
+    return s;
+bad:
+    sf_session_state_free(s);
+    return NULL;
+}

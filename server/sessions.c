@@ -1,0 +1,758 @@
+#include "sessions.h"
+
+#include <http_parser.h>
+#include <jansson.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/random.h>
+#include <time.h>
+
+#include "http_routes.h"
+#include "pose_frames.h"
+#include "pose_json.h"
+#include "server.h"
+#include "session_state.h"
+#include "session_store.h"
+#include "websocket.h"
+
+#define HISTORY 100        /* undo steps kept per session */
+/* A participant this far behind (messages queued, or bytes not yet taken
+ * by its socket) is sent only the latest state once it catches up. */
+#define STALE_QUEUE 8
+#define STALE_BYTES (512u << 10)
+
+typedef struct sf_session sf_session;
+
+typedef struct participant {
+    sf_conn *conn;
+    sf_session *session;
+    int id;
+    char name[64];
+    int stale;             /* skipped states: send the latest when it drains */
+    struct participant *next;
+} participant;
+
+struct sf_session {
+    char id[33];
+    const sf_entry *entry;
+    double created;
+    int64_t seq;
+    sf_session_state *history[HISTORY];
+    int n_history, cursor;
+    int64_t base_idx;      /* store index of history[0] */
+    sf_pose_outcome current; /* the pose of history[cursor] */
+    participant *participants;
+    int n_participants, next_pid;
+    sfp_buf text, frame;   /* the latest state message and pose frame */
+};
+
+struct sf_sessions {
+    sf_server *srv;
+    sf_store *store;
+    sf_session **list;
+    int n, cap;
+};
+
+static double wall_seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
+static sf_session_state *current_state(const sf_session *s) { return s->history[s->cursor]; }
+
+/* ---- posing a state ---- */
+
+/* The pose and mesh of st (neutral without input). */
+static int pose_state(sf_session *s, sf_session_state *st, sf_metrics *m, sf_pose_outcome *o,
+                      sf_error *err)
+{
+    const sf_model *model = &s->entry->model;
+    int nf = model->character.n_features;
+    sf_stroke strokes[SF_MAX_STROKES];
+    sf_fixed_fp fixed[256];
+    sf_pose_request req;
+    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
+    if (req.n_strokes || req.n_fixed) {
+        int status = sf_pose_serve(s->entry, &req, 1, SF_MESH_FORMAT_DRACO, m, o, err);
+        if (status == 200) {
+            memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
+            st->component = o->result.component;
+        }
+        return status;
+    }
+    memset(o, 0, sizeof *o);
+    size_t nv = 3 * (size_t)model->character.n_vertices;
+    o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf);
+    o->result.vertices = malloc(sizeof(double) * nv);
+    if (!o->result.fps || !o->result.vertices)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
+    memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
+    memcpy(o->result.vertices, model->neutral, sizeof(double) * nv);
+    o->result.component = -1;
+    memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
+    st->component = -1;
+    return sf_mesh_encode(s->entry, o->result.vertices, SF_MESH_FORMAT_DRACO, &o->mesh, err) == SF_OK
+               ? 200 : 500;
+}
+
+/* ---- messages ---- */
+
+static json_t *participants_json(const sf_session *s)
+{
+    json_t *a = json_array();
+    for (const participant *p = s->participants; p; p = p->next)
+        json_array_append_new(a, json_pack("{s:i, s:s}", "id", p->id, "name", p->name));
+    return a;
+}
+
+static json_t *keyframes_json(const sf_session_state *st)
+{
+    json_t *a = json_array();
+    for (int k = 0; k < st->n_keys; k++)
+        json_array_append_new(a, json_pack("{s:I, s:f}", "id", (json_int_t)st->keys[k].id, "time",
+                                           st->keys[k].time));
+    return a;
+}
+
+/* {"session", "character", "seq", "pose", "keyframes", "can_undo", "can_redo", "participants"} */
+static json_t *state_json(const sf_session *s)
+{
+    const sf_session_state *st = current_state(s);
+    sf_stroke strokes[SF_MAX_STROKES];
+    sf_fixed_fp fixed[256];
+    sf_pose_request req;
+    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
+    json_t *pose = sf_pose_outcome_json(s->entry, &req, &s->current);
+    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:b, s:b, s:o}", "session", s->id, "character",
+                     s->entry->id, "seq", (json_int_t)s->seq, "pose", pose ? pose : json_null(),
+                     "keyframes", keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
+                     s->cursor + 1 < s->n_history, "participants", participants_json(s));
+}
+
+static int send_json(participant *p, json_t *doc)
+{
+    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
+    json_decref(doc);
+    int rc = text ? sf_ws_send(p->conn, 0, text, strlen(text)) : -1;
+    free(text);
+    if (rc != 0)
+        sf_ws_close(p->conn, 1008, "too far behind"); /* its queue is full: a slow consumer */
+    return rc;
+}
+
+/* Rebuild the latest state message and pose frame (encoded once, sent to all). */
+static void render_latest(sf_session *s, int by, const char *edit)
+{
+    json_t *doc = state_json(s);
+    json_object_set_new(doc, "type", json_string("state"));
+    json_object_set_new(doc, "by", by ? json_integer(by) : json_null());
+    json_object_set_new(doc, "edit", json_string(edit));
+    char *text = json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7));
+    json_decref(doc);
+    s->text.len = 0;
+    if (text)
+        sfp_put_bytes(&s->text, text, strlen(text));
+    free(text);
+    s->frame.len = 0;
+    sfp_pose_request m = {.mesh_format = SFP_MESH_DRACO};
+    sf_frame_pose_reply(&s->frame, (uint32_t)s->seq, s->entry, &m, &s->current);
+}
+
+static void send_latest(participant *p)
+{
+    sf_session *s = p->session;
+    if (sf_ws_send(p->conn, 0, s->text.data, s->text.len) != 0 ||
+        sf_ws_send(p->conn, 1, s->frame.data, s->frame.len) != 0)
+        sf_ws_close(p->conn, 1008, "too far behind");
+    p->stale = 0;
+}
+
+/* Queue the latest state to everyone; a participant far behind gets it
+ * when its queue drains (older states are skipped). Then flush the others'
+ * connections, never the one whose event we are in. */
+static void broadcast(sf_session *s, sf_conn *current)
+{
+    sf_conn *flush[256];
+    int n_flush = 0;
+    for (participant *p = s->participants; p; p = p->next) {
+        if (sf_ws_queued(p->conn) > STALE_QUEUE || sf_conn_pending(p->conn) > STALE_BYTES)
+            p->stale = 1;
+        else
+            send_latest(p);
+        if (p->conn != current && n_flush < 256)
+            flush[n_flush++] = p->conn;
+    }
+    for (int i = 0; i < n_flush; i++)
+        sf_ws_flush(flush[i]); /* may free that connection, and only that one */
+}
+
+static void broadcast_participants(sf_session *s, participant *except)
+{
+    for (participant *p = s->participants; p; p = p->next)
+        if (p != except)
+            send_json(p, json_pack("{s:s, s:o}", "type", "participants", "participants",
+                                   participants_json(s)));
+}
+
+static void reply_error(participant *p, json_t *ref, int status, const char *error,
+                        const char *detail)
+{
+    send_json(p, json_pack("{s:s, s:O, s:i, s:s, s:s}", "type", "error", "ref",
+                           ref ? ref : json_null(), "status", status, "error", error, "detail",
+                           detail ? detail : ""));
+}
+
+/* ---- edits ---- */
+
+/* Commit a new state (or, with next NULL, a cursor move to new_cursor) and
+ * make it current. Returns 0, or -1 with err set (nothing changed). */
+static int commit(sf_sessions *all, sf_session *s, const char *kind, const char *payload,
+                  sf_session_state *next, int new_cursor, sf_error *err)
+{
+    sfp_buf blob = {0};
+    int cursor = next ? s->cursor + 1 : new_cursor;
+    int drop = 0; /* oldest history entries to forget */
+    if (next && cursor == HISTORY)
+        drop = 1;
+    if (next)
+        sf_session_state_encode(next, &blob);
+    if (blob.failed) {
+        sfp_buf_free(&blob);
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory"), -1;
+    }
+    sf_store_edit e = {.session = s->id, .seq = s->seq + 1, .kind = kind, .payload = payload,
+                       .at = wall_seconds(), .state_idx = s->base_idx + cursor, .state = blob.data,
+                       .state_len = blob.len, .cursor = s->base_idx + cursor,
+                       .keep_from = s->base_idx + drop};
+    sf_code rc = sf_store_commit_edit(all->store, &e, err);
+    sfp_buf_free(&blob);
+    if (rc != SF_OK)
+        return -1;
+    s->seq++;
+    if (next) {
+        for (int i = cursor; i < s->n_history; i++) /* the redo branch is gone */
+            sf_session_state_free(s->history[i]);
+        s->n_history = cursor;
+        if (drop) {
+            sf_session_state_free(s->history[0]);
+            memmove(s->history, s->history + 1, sizeof *s->history * (HISTORY - 1));
+            s->base_idx++;
+            s->n_history--;
+            cursor--;
+        }
+        s->history[s->n_history++] = next;
+    }
+    s->cursor = cursor;
+    return 0;
+}
+
+/* Apply one edit from p: JSON text or a binary SFP_POSE frame. */
+static void apply_edit(sf_sessions *all, participant *p, int binary, const unsigned char *data,
+                       size_t len)
+{
+    sf_session *s = p->session;
+    sf_error err = {0};
+    json_t *doc = NULL, *ref = NULL;
+    const char *type = NULL;
+    sf_pose_json pj = {0};
+    sf_frame_request fr = {0};
+    sfp_pose_request m = {0};
+    int have_pj = 0, have_fr = 0, have_m = 0;
+    const sf_pose_request *input = NULL;
+    if (binary) {
+        sfp_header h;
+        sfp_status st = sfp_header_decode(data, len, all->srv->cfg.max_frame_bytes, &h);
+        if (st == SFP_OK && (h.type != SFP_POSE || h.length != len - SFP_HEADER_SIZE))
+            st = h.type != SFP_POSE ? SFP_UNKNOWN_TYPE : SFP_TRUNCATED;
+        if (st == SFP_OK)
+            st = sfp_decode_pose_request(data + SFP_HEADER_SIZE, h.length, &m);
+        if (st != SFP_OK) {
+            reply_error(p, NULL, 400, "malformed frame", sfp_status_message(st));
+            return;
+        }
+        have_m = 1;
+        if (sf_frame_request_from(s->entry, &m, &fr, &err) != SF_OK) {
+            reply_error(p, NULL, 400, "bad pose request", err.message);
+            goto done;
+        }
+        have_fr = 1;
+        input = &fr.req;
+        type = fr.req.n_strokes ? "stroke" : "set_fps";
+    } else {
+        json_error_t je;
+        doc = json_loadb((const char *)data, len, 0, &je);
+        type = doc ? json_string_value(json_object_get(doc, "type")) : NULL;
+        ref = doc ? json_object_get(doc, "ref") : NULL;
+        if (!type) {
+            reply_error(p, ref, 400, "bad message",
+                        doc ? "a message needs a \"type\"" : "not valid JSON");
+            goto done;
+        }
+        if (!strcmp(type, "stroke") || !strcmp(type, "set_fps")) {
+            /* The pose request's own keys, as in POST .../pose. */
+            json_t *copy = json_deep_copy(doc);
+            json_object_del(copy, "type");
+            json_object_del(copy, "ref");
+            char *text = json_dumps(copy, JSON_COMPACT);
+            json_decref(copy);
+            sf_code rc = text ? sf_pose_json_parse(text, strlen(text), &s->entry->model, &pj, &err)
+                              : sf_fail(&err, SF_ERR_NOMEM, "out of memory");
+            free(text);
+            if (rc != SF_OK) {
+                reply_error(p, ref, 400, "bad edit", err.message);
+                goto done;
+            }
+            have_pj = 1;
+            input = &pj.req;
+        }
+    }
+    const sf_session_state *cur = current_state(s);
+    sf_session_state *next = NULL;
+    int cursor = s->cursor, repose = 0, status = 400;
+    const char *problem = NULL;
+    double t = 0;
+    int64_t key = 0;
+    if (!strcmp(type, "undo") || !strcmp(type, "redo")) {
+        cursor += !strcmp(type, "undo") ? -1 : 1;
+        if (cursor < 0 || cursor >= s->n_history)
+            problem = !strcmp(type, "undo") ? "nothing to undo" : "nothing to redo";
+        repose = 1;
+    } else if (input) {
+        if (!(next = sf_session_state_copy(cur))) {
+            problem = "out of memory", status = 503;
+        } else if (input->n_strokes &&
+                   sf_session_state_add_strokes(next, &input->view, input->n_strokes,
+                                                input->strokes, &s->current.result) != 0) {
+            problem = "too many strokes in this pose (clear it, or keep it as a keyframe)";
+        } else {
+            for (int i = 0; i < input->n_fixed; i++) {
+                int f = input->fixed[i].feature;
+                next->fixed_mask[f] = 1;
+                memcpy(next->fixed + 3 * f, input->fixed[i].xyz, sizeof(double) * 3);
+            }
+            repose = 1;
+        }
+    } else if (!strcmp(type, "clear")) {
+        if ((next = sf_session_state_copy(cur))) {
+            next->n_strokes = next->n_points = 0;
+            memset(next->fixed_mask, 0, (size_t)next->n_fp3 / 3);
+            repose = 1;
+        } else {
+            problem = "out of memory", status = 503;
+        }
+    } else if (!strncmp(type, "keyframe_", 9)) {
+        json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
+        t = json_is_number(jt) ? json_number_value(jt) : -1;
+        key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
+        int needs_time = strcmp(type, "keyframe_delete") != 0;
+        if (needs_time && !(t >= 0 && t <= 3600))
+            problem = "\"time\" must be a number of seconds in 0-3600";
+        else if (!(next = sf_session_state_copy(cur)))
+            problem = "out of memory", status = 503;
+        else if (!strcmp(type, "keyframe_add") ? sf_session_state_add_keyframe(next, t, &key)
+                 : !strcmp(type, "keyframe_move") ? sf_session_state_move_keyframe(next, key, t)
+                 : !strcmp(type, "keyframe_delete") ? sf_session_state_delete_keyframe(next, key)
+                                                    : (problem = "unknown keyframe edit", -1))
+            problem = problem ? problem
+                              : "no such keyframe, a keyframe already at that time, or too many";
+    } else {
+        problem = "unknown edit type (stroke, set_fps, clear, undo, redo, keyframe_add, "
+                  "keyframe_move, keyframe_delete)";
+    }
+    if (problem) {
+        sf_session_state_free(next);
+        reply_error(p, ref, status, "edit refused", problem);
+        goto done;
+    }
+    /* Pose first: an edit that can't be posed is refused, not committed. */
+    sf_pose_outcome o = {0};
+    sf_session_state *target = next ? next : s->history[cursor];
+    if (repose && (status = pose_state(s, target, &all->srv->metrics, &o, &err)) != 200) {
+        sf_pose_outcome_free(&o);
+        sf_session_state_free(next);
+        reply_error(p, ref, status, "edit refused", err.message);
+        goto done;
+    }
+    char payload[512];
+    if (binary)
+        snprintf(payload, sizeof payload, "{\"frame\": \"POSE\", \"strokes\": %d, \"fixed\": %d}",
+                 input->n_strokes, input->n_fixed);
+    if (commit(all, s, type, binary ? payload : (const char *)data, next, cursor, &err) != 0) {
+        sf_pose_outcome_free(&o);
+        sf_session_state_free(next);
+        reply_error(p, ref, 500, "edit not saved", err.message);
+        goto done;
+    }
+    if (repose) {
+        sf_pose_outcome_free(&s->current);
+        s->current = o;
+    }
+    render_latest(s, p->id, type);
+    json_t *ack = json_pack("{s:s, s:O, s:I}", "type", "ack", "ref", ref ? ref : json_null(), "seq",
+                            (json_int_t)s->seq);
+    if (!strcmp(type, "keyframe_add"))
+        json_object_set_new(ack, "keyframe", json_integer(key));
+    send_json(p, ack);
+    broadcast(s, p->conn);
+done:
+    if (have_pj)
+        sf_pose_json_free(&pj);
+    if (have_fr)
+        sf_frame_request_free(&fr);
+    if (have_m)
+        sfp_pose_request_free(&m);
+    json_decref(doc);
+}
+
+/* ---- WebSocket handler ---- */
+
+static sf_sessions *sessions_of(const sf_conn *c) { return c->srv->sessions; }
+
+static void on_open(sf_conn *c, void *ctx)
+{
+    participant *p = ctx;
+    p->conn = c;
+    sf_session *s = p->session;
+    p->next = s->participants;
+    s->participants = p;
+    s->n_participants++;
+    json_t *hello = state_json(s);
+    json_object_set_new(hello, "type", json_string("welcome"));
+    json_object_set_new(hello, "you", json_pack("{s:i, s:s}", "id", p->id, "name", p->name));
+    if (send_json(p, hello) == 0 && sf_ws_send(c, 1, s->frame.data, s->frame.len) != 0)
+        sf_ws_close(c, 1008, "too far behind");
+    broadcast_participants(s, p);
+}
+
+static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *data, size_t len)
+{
+    participant *p = ctx;
+    if (p->session) /* NULL once the session was deleted: the close is on its way */
+        apply_edit(sessions_of(c), p, binary, data, len);
+}
+
+static void on_drained(sf_conn *c, void *ctx)
+{
+    (void)c;
+    participant *p = ctx;
+    if (p->stale && p->session)
+        send_latest(p);
+}
+
+static void on_close(sf_conn *c, void *ctx)
+{
+    (void)c;
+    participant *p = ctx;
+    sf_session *s = p->session;
+    if (s) {
+        for (participant **pp = &s->participants; *pp; pp = &(*pp)->next)
+            if (*pp == p) {
+                *pp = p->next;
+                s->n_participants--;
+                break;
+            }
+        broadcast_participants(s, NULL);
+    }
+    free(p);
+}
+
+static const sf_ws_handler ws_handler = {on_open, on_message, on_drained, on_close};
+
+/* ---- the session table ---- */
+
+static sf_session *find(const sf_sessions *all, const char *id, size_t len)
+{
+    for (int i = 0; i < all->n; i++)
+        if (strlen(all->list[i]->id) == len && memcmp(all->list[i]->id, id, len) == 0)
+            return all->list[i];
+    return NULL;
+}
+
+static void session_free(sf_session *s)
+{
+    for (participant *p = s->participants; p; p = p->next)
+        p->session = NULL; /* their connections close on their own */
+    for (int i = 0; i < s->n_history; i++)
+        sf_session_state_free(s->history[i]);
+    sf_pose_outcome_free(&s->current);
+    sfp_buf_free(&s->text);
+    sfp_buf_free(&s->frame);
+    free(s);
+}
+
+static int add(sf_sessions *all, sf_session *s)
+{
+    if (all->n == all->cap) {
+        int cap = all->cap ? 2 * all->cap : 16;
+        sf_session **l = realloc(all->list, sizeof *l * (size_t)cap);
+        if (!l)
+            return -1;
+        all->list = l;
+        all->cap = cap;
+    }
+    all->list[all->n++] = s;
+    return 0;
+}
+
+static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err)
+{
+    sf_sessions *all = ctx;
+    const sf_entry *e = sf_registry_find(&all->srv->registry, ss->character, strlen(ss->character));
+    if (!e) {
+        fprintf(stderr, "sketchfaced: session %s: character %s is not loaded; skipped\n", ss->id,
+                ss->character);
+        return SF_OK;
+    }
+    sf_session *s = calloc(1, sizeof *s);
+    if (!s)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    snprintf(s->id, sizeof s->id, "%s", ss->id);
+    s->entry = e;
+    s->created = ss->created;
+    s->seq = ss->seq;
+    int n = ss->n_states < HISTORY ? ss->n_states : HISTORY;
+    int first = ss->n_states - n;
+    s->base_idx = n ? ss->states[first].idx : 0;
+    for (int i = 0; i < n; i++) {
+        const sf_stored_state *st = &ss->states[first + i];
+        sf_session_state *x = st->idx == s->base_idx + i
+                                  ? sf_session_state_decode(st->blob, st->len,
+                                                            3 * e->model.character.n_features)
+                                  : NULL;
+        if (!x) {
+            session_free(s);
+            return sf_fail(err, SF_ERR_CORRUPT, "session %s: state %lld can't be read", ss->id,
+                           (long long)st->idx);
+        }
+        s->history[s->n_history++] = x;
+    }
+    s->cursor = (int)(ss->cursor - s->base_idx);
+    if (s->n_history == 0 || s->cursor < 0 || s->cursor >= s->n_history) {
+        session_free(s);
+        return sf_fail(err, SF_ERR_CORRUPT, "session %s: its cursor is outside its history", ss->id);
+    }
+    if (pose_state(s, current_state(s), &all->srv->metrics, &s->current, err) != 200 ||
+        add(all, s) != 0) {
+        session_free(s);
+        return err && err->code ? err->code : SF_ERR_NOMEM;
+    }
+    render_latest(s, 0, "restore");
+    return SF_OK;
+}
+
+sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out, sf_error *err)
+{
+    sf_sessions *all = calloc(1, sizeof *all);
+    if (!all)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    all->srv = srv;
+    sf_code rc = sf_store_open(data_dir, &all->store, err);
+    if (rc == SF_OK)
+        rc = sf_store_load(all->store, restore_one, all, err);
+    if (rc != SF_OK) {
+        sf_sessions_free(all);
+        return rc;
+    }
+    *out = all;
+    return SF_OK;
+}
+
+void sf_sessions_free(sf_sessions *all)
+{
+    if (!all)
+        return;
+    for (int i = 0; i < all->n; i++)
+        session_free(all->list[i]);
+    free(all->list);
+    sf_store_close(all->store);
+    free(all);
+}
+
+/* ---- HTTP ---- */
+
+static void respond_json(sf_conn *c, sf_http_request *r, int status, json_t *doc)
+{
+    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
+    json_decref(doc);
+    if (text)
+        sf_http_respond(c, r, status, "application/json", text, strlen(text), NULL);
+    else
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+    free(text);
+}
+
+static void method_not_allowed(sf_conn *c, sf_http_request *r, const char *allow)
+{
+    char hdr[64], body[128];
+    snprintf(hdr, sizeof hdr, "Allow: %s\r\n", allow);
+    int n = snprintf(body, sizeof body,
+                     "{\"error\":\"method not allowed\",\"detail\":\"use %s\"}\n", allow);
+    sf_http_respond(c, r, 405, "application/json", body, (size_t)n, hdr);
+}
+
+static void create_session(sf_conn *c, sf_http_request *r)
+{
+    sf_sessions *all = sessions_of(c);
+    json_error_t je;
+    json_t *doc = json_loadb((const char *)r->body, r->body_len, 0, &je);
+    const char *character = doc ? json_string_value(json_object_get(doc, "character")) : NULL;
+    const sf_entry *e = character ? sf_registry_find(&c->srv->registry, character, strlen(character))
+                                  : NULL;
+    if (!character) {
+        sf_http_respond_error(c, r, 400, "bad request", "the body must be {\"character\": ID}");
+    } else if (!e) {
+        sf_http_respond_error(c, r, 404, "unknown character",
+                              "GET /v1/characters lists the characters");
+    } else if (all->n >= c->srv->cfg.max_sessions) {
+        sf_http_respond_error(c, r, 503, "too many sessions", "delete one, or raise --max-sessions");
+    } else {
+        unsigned char raw[16];
+        sf_session *s = calloc(1, sizeof *s);
+        sf_error err = {0};
+        sfp_buf blob = {0};
+        if (!s || getrandom(raw, sizeof raw, 0) != (ssize_t)sizeof raw) {
+            free(s);
+            sf_http_respond_error(c, r, 503, "cannot create a session", "out of memory or entropy");
+            json_decref(doc);
+            return;
+        }
+        for (int i = 0; i < 16; i++)
+            snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
+        s->entry = e;
+        s->created = wall_seconds();
+        s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);
+        s->n_history = s->history[0] ? 1 : 0;
+        if (s->history[0])
+            sf_session_state_encode(s->history[0], &blob);
+        int status = !s->history[0] || blob.failed ? 503
+                     : sf_store_create_session(all->store, s->id, e->id, s->created, blob.data,
+                                               blob.len, &err) != SF_OK ? 500
+                     : pose_state(s, s->history[0], &c->srv->metrics, &s->current, &err);
+        sfp_buf_free(&blob);
+        if (status == 200 && add(all, s) != 0)
+            status = 503;
+        if (status != 200) {
+            session_free(s);
+            sf_http_respond_error(c, r, status, "cannot create a session", err.message);
+        } else {
+            render_latest(s, 0, "create");
+            char ws[96];
+            snprintf(ws, sizeof ws, "/v1/sessions/%s/ws", s->id);
+            respond_json(c, r, 201, json_pack("{s:s, s:s, s:s}", "id", s->id, "character", e->id,
+                                              "ws", ws));
+        }
+    }
+    json_decref(doc);
+}
+
+static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
+{
+    sf_sessions *all = sessions_of(c);
+    sf_error err = {0};
+    if (sf_store_delete_session(all->store, s->id, &err) != SF_OK) {
+        sf_http_respond_error(c, r, 500, "cannot delete the session", err.message);
+        return;
+    }
+    for (participant *p = s->participants; p; p = p->next)
+        sf_ws_close(p->conn, 4000, "session deleted");
+    for (int i = 0; i < all->n; i++)
+        if (all->list[i] == s) {
+            all->list[i] = all->list[--all->n];
+            break;
+        }
+    sf_conn *flush[256];
+    int n = 0;
+    for (participant *p = s->participants; p && n < 256; p = p->next)
+        flush[n++] = p->conn;
+    session_free(s);
+    for (int i = 0; i < n; i++)
+        sf_ws_flush(flush[i]);
+    sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
+}
+
+static void join(sf_conn *c, sf_http_request *r, sf_session *s)
+{
+    if (s->n_participants >= c->srv->cfg.max_participants) {
+        sf_http_respond_error(c, r, 503, "session full", "raise --max-participants");
+        return;
+    }
+    participant *p = calloc(1, sizeof *p);
+    if (!p) {
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+        return;
+    }
+    p->session = s;
+    p->id = ++s->next_pid;
+    char name[64] = "";
+    const char *q = r->query;
+    for (size_t i = 0; q && i + 5 <= r->query_len; i++)
+        if ((i == 0 || q[i - 1] == '&') && !memcmp(q + i, "name=", 5)) {
+            const char *end = memchr(q + i + 5, '&', r->query_len - i - 5);
+            size_t n = end ? (size_t)(end - q - i - 5) : r->query_len - i - 5;
+            if (sf_url_decode(q + i + 5, n, name, sizeof name, 1) < 0)
+                name[0] = 0;
+            break;
+        }
+    for (char *ch = name; *ch; ch++)
+        if ((unsigned char)*ch < 0x20)
+            *ch = '?';
+    if (name[0])
+        snprintf(p->name, sizeof p->name, "%s", name);
+    else
+        snprintf(p->name, sizeof p->name, "guest %d", p->id);
+    int status = sf_ws_accept(c, r, &ws_handler, p);
+    if (status) {
+        free(p);
+        sf_http_respond_error(c, r, status, status == 426 ? "upgrade required" : "bad handshake",
+                              "a WebSocket upgrade (version 13) is expected here");
+    }
+}
+
+void sf_http_sessions(sf_conn *c, sf_http_request *r)
+{
+    sf_sessions *all = sessions_of(c);
+    static const char prefix[] = "/v1/sessions";
+    const char *rest = r->path + sizeof prefix - 1, *end = r->path + r->path_len;
+    r->route = SF_ROUTE_SESSIONS;
+    if (rest == end) {
+        if (r->method == HTTP_POST) {
+            create_session(c, r);
+        } else if (r->method == HTTP_GET || r->method == HTTP_HEAD) {
+            json_t *list = json_array();
+            for (int i = 0; i < all->n; i++)
+                json_array_append_new(
+                    list, json_pack("{s:s, s:s, s:I, s:i}", "id", all->list[i]->id, "character",
+                                    all->list[i]->entry->id, "seq", (json_int_t)all->list[i]->seq,
+                                    "participants", all->list[i]->n_participants));
+            respond_json(c, r, 200, json_pack("{s:o}", "sessions", list));
+        } else {
+            method_not_allowed(c, r, "GET, HEAD, POST");
+        }
+        return;
+    }
+    if (*rest != '/') {
+        sf_http_respond_error(c, r, 404, "not found", "no such route");
+        return;
+    }
+    const char *id = rest + 1, *slash = memchr(id, '/', (size_t)(end - id));
+    sf_session *s = find(all, id, (size_t)((slash ? slash : end) - id));
+    const char *action = slash ? slash + 1 : NULL;
+    size_t action_len = action ? (size_t)(end - action) : 0;
+    if (!s) {
+        sf_http_respond_error(c, r, 404, "unknown session", "POST /v1/sessions creates one");
+    } else if (!action) {
+        if (r->method == HTTP_DELETE)
+            delete_session(c, r, s);
+        else if (r->method == HTTP_GET || r->method == HTTP_HEAD)
+            respond_json(c, r, 200, state_json(s));
+        else
+            method_not_allowed(c, r, "GET, HEAD, DELETE");
+    } else if (action_len == 2 && !memcmp(action, "ws", 2) && r->method == HTTP_GET) {
+        join(c, r, s);
+    } else {
+        sf_http_respond_error(c, r, 404, "not found", "routes of a session: /ws (WebSocket)");
+    }
+}

@@ -1,0 +1,47 @@
+/* WebSocket (RFC 6455) on a connection: the HTTP upgrade (handshake with
+ * OpenSSL's SHA-1 and base64), then framing by libwslay inside our epoll
+ * loop. Applications (sessions.c) see whole messages through a handler. */
+#ifndef SF_WEBSOCKET_H
+#define SF_WEBSOCKET_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "connection.h"
+#include "http_session.h"
+
+extern const sf_conn_proto sf_ws_proto;
+
+typedef struct sf_ws_handler {
+    /* The upgrade is done: the connection speaks WebSocket. */
+    void (*on_open)(sf_conn *c, void *ctx);
+    /* A whole text (binary 0) or binary message. */
+    void (*on_message)(sf_conn *c, void *ctx, int binary, const unsigned char *data, size_t len);
+    /* Every queued message went out: a slow client may catch up now. */
+    void (*on_drained)(sf_conn *c, void *ctx);
+    /* The connection is going away (called once, from its free). */
+    void (*on_close)(sf_conn *c, void *ctx);
+} sf_ws_handler;
+
+/* Answer the upgrade request r: 0 once the 101 reply is queued (the
+ * connection switches to WebSocket after this request), or the HTTP status
+ * to refuse it with (400 bad handshake, 426 wrong version). */
+int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, void *ctx);
+
+/* Queue a message. -1 if the connection's queue is over its cap (the caller
+ * decides: drop, coalesce or close). */
+int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len);
+
+/* Messages queued and not yet handed to the socket. */
+size_t sf_ws_queued(const sf_conn *c);
+
+/* Start the closing handshake with code and reason (RFC 6455 §7.4). */
+void sf_ws_close(sf_conn *c, uint16_t code, const char *reason);
+
+/* Send the queued messages now (after queueing outside the connection's
+ * own event). 0 if the connection was freed. */
+int sf_ws_flush(sf_conn *c);
+
+#define SF_WS_MAX_QUEUED 256 /* messages; past it sf_ws_send refuses */
+
+#endif

@@ -1,0 +1,361 @@
+#!/usr/bin/env python3
+"""Shared sessions over WebSocket against the real sketchfaced.
+
+usage: test_sessions.py BUILD_DIR CHARACTERS_DIR
+
+Several real WebSocket clients (RFC 6455, written here on the standard
+library) on one session: identical ordering, late join, undo/redo,
+keyframes, slow consumers, bad frames, persistence across kill -9.
+"""
+import base64
+import hashlib
+import json
+import os
+import signal
+import socket
+import sqlite3
+import struct
+import sys
+import tempfile
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(__file__))
+import test_server as ts  # noqa: E402  (the Server helper and HTTP client)
+
+CHAR = ts.CHAR
+SMILE = ts.SMILE
+
+
+class WS:
+    """A minimal WebSocket client: masked frames out, whole messages in."""
+
+    def __init__(self, port, path, timeout=20):
+        self.sock = ts.connect(port, timeout)
+        key = base64.b64encode(os.urandom(16)).decode()
+        self.sock.sendall(("GET %s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
+                           "Connection: Upgrade\r\nSec-WebSocket-Key: %s\r\n"
+                           "Sec-WebSocket-Version: 13\r\n\r\n" % (path, key)).encode())
+        buf = b""
+        while b"\r\n\r\n" not in buf:
+            chunk = self.sock.recv(4096)
+            if not chunk:
+                raise EOFError("closed during the handshake")
+            buf += chunk
+        head, self.buf = buf.split(b"\r\n\r\n", 1)
+        self.status = int(head.split()[1])
+        accept = base64.b64encode(hashlib.sha1(
+            (key + "258EAFA5-E914-47DA-95CA-C5AB0DC85B11").encode()).digest()).decode()
+        if self.status == 101:
+            assert ("Sec-WebSocket-Accept: " + accept).encode() in head, head
+        self.close_code = None
+
+    def send_frame(self, opcode, payload, fin=True, mask=True):
+        b0 = (0x80 if fin else 0) | opcode
+        n = len(payload)
+        if n < 126:
+            head = struct.pack("!BB", b0, (0x80 if mask else 0) | n)
+        elif n < 65536:
+            head = struct.pack("!BBH", b0, (0x80 if mask else 0) | 126, n)
+        else:
+            head = struct.pack("!BBQ", b0, (0x80 if mask else 0) | 127, n)
+        if mask:
+            key = os.urandom(4)
+            payload = bytes(b ^ key[i % 4] for i, b in enumerate(payload))
+            head += key
+        self.sock.sendall(head + payload)
+
+    def send_json(self, doc):
+        self.send_frame(1, json.dumps(doc).encode())
+
+    def _read(self, n):
+        while len(self.buf) < n:
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise EOFError("connection closed")
+            self.buf += chunk
+        out, self.buf = self.buf[:n], self.buf[n:]
+        return out
+
+    def recv(self):
+        """(opcode, payload) of the next data message; answers pings."""
+        while True:
+            b0, b1 = self._read(2)
+            n = b1 & 0x7f
+            if n == 126:
+                n, = struct.unpack("!H", self._read(2))
+            elif n == 127:
+                n, = struct.unpack("!Q", self._read(8))
+            payload = self._read(n)
+            opcode = b0 & 0x0f
+            if opcode == 9:
+                self.send_frame(10, payload)
+                continue
+            if opcode == 8:
+                self.close_code = struct.unpack("!H", payload[:2])[0] if len(payload) >= 2 else 1005
+                return 8, payload
+            return opcode, payload
+
+    def recv_json(self, want=None):
+        """The next text message (of type want, skipping others)."""
+        while True:
+            op, payload = self.recv()
+            if op == 8:
+                raise EOFError("closed with %s" % self.close_code)
+            if op == 1:
+                doc = json.loads(payload)
+                if want is None or doc["type"] in want:
+                    return doc
+
+    def recv_state(self):
+        """A state (or welcome) message and the binary pose frame after it."""
+        doc = self.recv_json(("state", "welcome"))
+        op, frame = self.recv()
+        assert op == 2, op
+        ftype, rid, payload, _ = ts.read_frame(None, frame)
+        assert ftype == 0x82 and rid == doc["seq"] & 0xffffffff, (ftype, rid, doc["seq"])
+        return doc, ts.parse_pose_reply(payload)
+
+    def close(self):
+        self.sock.close()
+
+
+def http(srv, method, path, doc=None):
+    body = json.dumps(doc).encode() if doc is not None else None
+    status, h, data = ts.request(srv.http_port, method, path, body,
+                                 {"Content-Type": "application/json"} if body else None)
+    return status, (json.loads(data) if data and h.get("content-type") == "application/json" else data)
+
+
+def fps_of(state):
+    return [f["xyz"] for f in state["pose"]["feature_points"]]
+
+
+class SessionTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="sketchface-data-")
+        cls.srv = ts.Server("--data", cls.data)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    def new_session(self):
+        status, doc = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})
+        self.assertEqual(status, 201)
+        return doc["id"]
+
+    def join(self, sid, name="t"):
+        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=%s" % (sid, name))
+        self.assertEqual(ws.status, 101)
+        return ws
+
+    def test_http_session_lifecycle(self):
+        self.assertEqual(http(self.srv, "POST", "/v1/sessions", {"character": "nobody"})[0], 404)
+        self.assertEqual(http(self.srv, "POST", "/v1/sessions", {"who": 1})[0], 400)
+        sid = self.new_session()
+        status, doc = http(self.srv, "GET", "/v1/sessions/" + sid)
+        self.assertEqual((status, doc["seq"], doc["keyframes"], doc["participants"]), (200, 0, [], []))
+        self.assertEqual(len(doc["pose"]["feature_points"]), 46)
+        self.assertIn(sid, [s["id"] for s in http(self.srv, "GET", "/v1/sessions")[1]["sessions"]])
+        self.assertEqual(http(self.srv, "DELETE", "/v1/sessions/" + sid)[0], 204)
+        self.assertEqual(http(self.srv, "GET", "/v1/sessions/" + sid)[0], 404)
+        self.assertEqual(http(self.srv, "DELETE", "/v1/sessions")[0], 405)
+        # Not an upgrade: 400; the wrong version: 426.
+        self.assertEqual(ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/ws" % self.new_session())[0], 400)
+
+    def test_two_clients_same_order(self):
+        sid = self.new_session()
+        a, b = self.join(sid, "alice"), self.join(sid, "bob")
+        wa, _ = a.recv_state()
+        wb, _ = b.recv_state()
+        self.assertEqual((wa["type"], wa["you"]["name"], wb["you"]["name"]), ("welcome", "alice", "bob"))
+        self.assertEqual([p["name"] for p in a.recv_json(("participants",))["participants"]],
+                         ["bob", "alice"])
+        # Both send edits at once; both see the same sequence of states.
+        a.send_json({"type": "stroke", "ref": "a1", "view": "front", "strokes": SMILE["strokes"][:1]})
+        b.send_json({"type": "keyframe_add", "ref": "b1", "time": 0.0})
+        a.send_json({"type": "stroke", "ref": "a2", "view": "front", "strokes": SMILE["strokes"][1:2]})
+        b.send_json({"type": "undo", "ref": "b2"})
+        seen = {}
+        for name, ws in (("a", a), ("b", b)):
+            states = []
+            while len(states) < 4:
+                doc = ws.recv_json(("state", "ack", "error"))
+                if doc["type"] == "state":
+                    ws.recv()  # its pose frame
+                    states.append((doc["seq"], doc["edit"], json.dumps(fps_of(doc)),
+                                   len(doc["keyframes"])))
+                else:
+                    self.assertEqual(doc["type"], "ack", doc)
+            seen[name] = states
+        self.assertEqual(seen["a"], seen["b"])
+        self.assertEqual([s[0] for s in seen["a"]], [1, 2, 3, 4])
+        a.close()
+        b.close()
+
+    def test_late_join_gets_state_and_undo_redo(self):
+        sid = self.new_session()
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        a.send_json({"type": "stroke", "view": "front", "strokes": SMILE["strokes"]})
+        self.assertEqual(a.recv_json(("ack",))["seq"], 1)
+        smiled, frame = a.recv_state()
+        self.assertNotEqual(fps_of(smiled), fps_of(neutral))
+        self.assertTrue(smiled["can_undo"])
+        self.assertGreater(len(frame["mesh"]), 1000)
+        late = self.join(sid)
+        welcome, _ = late.recv_state()
+        self.assertEqual((welcome["seq"], fps_of(welcome)), (1, fps_of(smiled)))
+        a.send_json({"type": "undo"})
+        undone, _ = a.recv_state()
+        self.assertEqual(fps_of(undone), fps_of(neutral))
+        self.assertTrue(undone["can_redo"])
+        a.send_json({"type": "redo"})
+        redone, _ = a.recv_state()
+        self.assertEqual(fps_of(redone), fps_of(smiled))
+        a.send_json({"type": "redo"})
+        self.assertEqual(a.recv_json(("error",))["detail"], "nothing to redo")
+        # The late joiner saw the same two states.
+        self.assertEqual(fps_of(late.recv_state()[0]), fps_of(neutral))
+        self.assertEqual(fps_of(late.recv_state()[0]), fps_of(smiled))
+        # Clear, and a bad edit refused without a new sequence number.
+        a.send_json({"type": "clear"})
+        self.assertEqual(fps_of(a.recv_state()[0]), fps_of(neutral))
+        a.send_json({"type": "stroke", "strokes": [[[0, 0]]]})
+        err = a.recv_json(("error",))
+        self.assertEqual(err["status"], 400)
+        a.send_json({"type": "fly"})
+        self.assertEqual(a.recv_json(("error",))["status"], 400)
+        self.assertEqual(http(self.srv, "GET", "/v1/sessions/" + sid)[1]["seq"], 4)
+        a.close()
+        late.close()
+
+    def test_binary_pose_frames_as_edits(self):
+        sid = self.new_session()
+        a = self.join(sid)
+        a.recv_state()
+        verts, fps = ts.training_fps(9)
+        index = {fid: i for i, (fid, _, _) in enumerate(ts.features())}
+        a.send_frame(2, ts.frame(2, 1, ts.pose_payload(fixed=[(index[f], x) for f, x in fps])))
+        a.recv_json(("ack",))
+        state, rep = a.recv_state()
+        got = [f["xyz"] for f in state["pose"]["feature_points"]]
+        self.assertLess(max(ts.math.dist(g, x) for g, (_, x) in zip(got, fps)), 1e-3)
+        a.send_frame(2, b"SKFP\x01\x02")
+        self.assertEqual(a.recv_json(("error",))["error"], "malformed frame")
+        a.close()
+
+    def test_keyframes(self):
+        sid = self.new_session()
+        a = self.join(sid)
+        a.recv_state()
+        a.send_json({"type": "keyframe_add", "time": 0.0})
+        k0 = a.recv_json(("ack",))["keyframe"]
+        a.recv_state()
+        a.send_json({"type": "stroke", "strokes": SMILE["strokes"]})
+        a.recv_state()
+        a.send_json({"type": "keyframe_add", "time": 1.0})
+        k1 = a.recv_json(("ack",))["keyframe"]
+        st, _ = a.recv_state()
+        self.assertEqual([k["time"] for k in st["keyframes"]], [0.0, 1.0])
+        a.send_json({"type": "keyframe_add", "time": 1.0})
+        self.assertEqual(a.recv_json(("error",))["status"], 400)
+        a.send_json({"type": "keyframe_move", "id": k1, "time": 2.0})
+        st, _ = a.recv_state()
+        self.assertEqual([k["time"] for k in st["keyframes"]], [0.0, 2.0])
+        a.send_json({"type": "keyframe_delete", "id": k0})
+        st, _ = a.recv_state()
+        self.assertEqual([k["id"] for k in st["keyframes"]], [k1])
+        a.close()
+
+    def test_slow_consumer_gets_latest(self):
+        sid = self.new_session()
+        slow = self.join(sid)
+        slow.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        fast = self.join(sid)
+        fast.recv_state()
+        edits = 300  # ~9 MB of states: far more than the socket buffers hold
+        for i in range(edits):
+            fast.send_json({"type": "keyframe_add" if i % 2 == 0 else "keyframe_delete",
+                            "time": 1.0, "id": i // 2 + 1})
+            fast.recv_json(("ack",))
+            fast.recv_state()
+        # The slow client reads only now: it ends at the latest state, and
+        # older states it fell behind on were skipped, not queued.
+        received = 0
+        while True:
+            doc = slow.recv_json(("state", "welcome"))
+            slow.recv()
+            received += 1
+            if doc["seq"] == edits:
+                break
+        self.assertLess(received, edits)
+        status, doc = http(self.srv, "GET", "/v1/sessions/" + sid)
+        self.assertEqual(doc["seq"], edits)
+        slow.close()
+        fast.close()
+
+    def test_bad_frames_close_with_codes(self):
+        sid = self.new_session()
+        a = self.join(sid)
+        a.recv_state()
+        a.send_frame(1, b'{"type":"undo"}', mask=False)  # clients must mask: protocol error
+        code = None
+        while code is None:
+            op, payload = a.recv()
+            if op == 8:
+                code = a.close_code
+        self.assertEqual(code, 1002)
+        a.close()
+        b = self.join(sid)
+        b.recv_state()
+        b.send_frame(1, b"\xff\xfe not utf-8")
+        while b.recv()[0] != 8:
+            pass
+        self.assertEqual(b.close_code, 1007)
+        b.close()
+        self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
+
+
+class PersistenceTest(unittest.TestCase):
+    def test_kill_9_keeps_acked_edits(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+        a.recv_state()
+        a.send_json({"type": "stroke", "strokes": SMILE["strokes"]})
+        a.recv_json(("ack",))
+        posed, _ = a.recv_state()
+        a.send_json({"type": "keyframe_add", "time": 0.5})
+        self.assertEqual(a.recv_json(("ack",))["seq"], 2)
+        srv.proc.send_signal(signal.SIGKILL)
+        srv.proc.wait()
+        a.close()
+        db = sqlite3.connect(os.path.join(data, "sketchface.db"))
+        self.assertEqual(db.execute("PRAGMA integrity_check").fetchone()[0], "ok")
+        db.close()
+        srv = ts.Server("--data", data)
+        try:
+            status, doc = http(srv, "GET", "/v1/sessions/" + sid)
+            self.assertEqual(status, 200)
+            self.assertEqual(doc["seq"], 2)
+            self.assertEqual([k["time"] for k in doc["keyframes"]], [0.5])
+            self.assertEqual(fps_of(doc), fps_of(posed))
+            b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            welcome, _ = b.recv_state()
+            self.assertTrue(welcome["can_undo"])
+            b.send_json({"type": "undo"})
+            self.assertEqual(b.recv_json(("ack",))["seq"], 3)
+            b.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
+if __name__ == "__main__":
+    result = unittest.main(argv=[sys.argv[0], "-v"], exit=False).result
+    failed = len(result.failures) + len(result.errors)
+    print("%d passed, %d failed" % (result.testsRun - failed, failed))
+    sys.exit(1 if failed else 0)
