@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/socket.h>
 #include <wslay/wslay.h>
 
 #include "event_loop.h"
@@ -89,6 +90,10 @@ static int ws_init(sf_conn *c)
     }
     /* wslay answers an over-long message with close code 1009. */
     wslay_event_config_set_max_recv_msg_length(w->ctx, c->srv->cfg.max_frame_bytes);
+    /* Pushed poses should wait in our queue, where a newer one can replace
+     * them, not in megabytes of kernel buffer on their way to a slow client. */
+    int sndbuf = 256 << 10;
+    setsockopt(c->fd, SOL_SOCKET, SO_SNDBUF, &sndbuf, sizeof sndbuf);
     w->h = p->h;
     w->hctx = p->hctx;
     w->last_ping_ms = sf_loop_now_ms(c->srv->loop);
@@ -110,7 +115,7 @@ static void ws_feed(sf_conn *c)
         return;
     }
     c->in_off = c->in.len; /* after a close frame, input is ignored */
-    if (wslay_event_get_queued_msg_count(w->ctx) == 0 && !sf_conn_output_full(c))
+    if (wslay_event_get_queued_msg_count(w->ctx) == 0 && sf_conn_pending(c) == 0)
         w->h->on_drained(c, w->hctx);
     if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
         sf_conn_close_after_write(c);

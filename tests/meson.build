@@ -78,3 +78,8 @@ test_animation = executable('test_animation', 'test_animation.c',
   c_args : test_args,
   dependencies : [core_dep, cmocka_dep])
 test('animation', test_animation, env : test_env, timeout : 300)
+
+# Shared sessions over WebSocket, with persistence across kill -9.
+test('sessions', python3,
+  args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)

@@ -30,8 +30,14 @@ SMILE = ts.SMILE
 class WS:
     """A minimal WebSocket client: masked frames out, whole messages in."""
 
-    def __init__(self, port, path, timeout=20):
-        self.sock = ts.connect(port, timeout)
+    def __init__(self, port, path, timeout=20, rcvbuf=None):
+        if rcvbuf:  # before connect, so the TCP window really is small
+            self.sock = socket.socket()
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+            self.sock.settimeout(timeout)
+            self.sock.connect(("127.0.0.1", port))
+        else:
+            self.sock = ts.connect(port, timeout)
         key = base64.b64encode(os.urandom(16)).decode()
         self.sock.sendall(("GET %s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
                            "Connection: Upgrade\r\nSec-WebSocket-Key: %s\r\n"
@@ -146,8 +152,8 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(status, 201)
         return doc["id"]
 
-    def join(self, sid, name="t"):
-        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=%s" % (sid, name))
+    def join(self, sid, name="t", rcvbuf=None):
+        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=%s" % (sid, name), rcvbuf=rcvbuf)
         self.assertEqual(ws.status, 101)
         return ws
 
@@ -272,11 +278,10 @@ class SessionTest(unittest.TestCase):
 
     def test_slow_consumer_gets_latest(self):
         sid = self.new_session()
-        slow = self.join(sid)
-        slow.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        slow = self.join(sid, rcvbuf=65536)
         fast = self.join(sid)
         fast.recv_state()
-        edits = 300  # ~9 MB of states: far more than the socket buffers hold
+        edits = 200  # ~6 MB of states: far more than the socket buffers hold
         for i in range(edits):
             fast.send_json({"type": "keyframe_add" if i % 2 == 0 else "keyframe_delete",
                             "time": 1.0, "id": i // 2 + 1})
@@ -291,7 +296,7 @@ class SessionTest(unittest.TestCase):
             received += 1
             if doc["seq"] == edits:
                 break
-        self.assertLess(received, edits)
+        self.assertLess(received, edits / 2)
         status, doc = http(self.srv, "GET", "/v1/sessions/" + sid)
         self.assertEqual(doc["seq"], edits)
         slow.close()
