@@ -42,9 +42,7 @@ int sf_url_decode(const char *src, size_t n, char *dst, size_t cap, int plus_is_
     return (int)o;
 }
 
-/* The value of key in a query string (decoded into out). 1 found, 0 absent,
- * -1 malformed. */
-static int query_param(const sf_http_request *r, const char *key, char *out, size_t cap)
+int sf_http_query_param(const sf_http_request *r, const char *key, char *out, size_t cap)
 {
     size_t kl = strlen(key);
     for (const char *p = r->query, *end = r->query + r->query_len; p && p < end;) {
@@ -103,7 +101,7 @@ static const char *const mesh_offers[] = {"application/x-draco", "application/oc
 static void get_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
 {
     char pose_name[128];
-    int found = query_param(r, "pose", pose_name, sizeof pose_name);
+    int found = sf_http_query_param(r, "pose", pose_name, sizeof pose_name);
     if (found < 0) {
         sf_http_respond_error(c, r, 400, "bad query", "pose=NAME must be URL-encoded");
         return;
@@ -176,13 +174,14 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     const char *action = slash ? slash + 1 : NULL;
     char decoded[128];
     int idl = sf_url_decode(id, (size_t)((slash ? slash : end) - id), decoded, sizeof decoded, 0);
-    r->route = action && (size_t)(end - action) == 4 && memcmp(action, "pose", 4) == 0
+    int animate = action && (size_t)(end - action) == 7 && memcmp(action, "animate", 7) == 0;
+    r->route = animate || (action && (size_t)(end - action) == 4 && memcmp(action, "pose", 4) == 0)
                    ? SF_ROUTE_POSE
                : action && (size_t)(end - action) == 4 && memcmp(action, "mesh", 4) == 0
                    ? SF_ROUTE_MESH
                : action ? SF_ROUTE_OTHER : SF_ROUTE_CHARACTERS;
     if (r->route == SF_ROUTE_OTHER) {
-        sf_http_respond_error(c, r, 404, "not found", "routes under a character: /mesh, /pose");
+        sf_http_respond_error(c, r, 404, "not found", "routes under a character: /mesh, /pose, /animate");
         return;
     }
     const char *allow = r->route == SF_ROUTE_POSE ? "POST" : "GET, HEAD";
@@ -196,7 +195,9 @@ static void character_routes(sf_conn *c, sf_http_request *r)
                               "GET /v1/characters lists the characters");
         return;
     }
-    if (r->route == SF_ROUTE_POSE)
+    if (animate)
+        sf_api_animate(c, r, e, NULL);
+    else if (r->route == SF_ROUTE_POSE)
         sf_api_pose(c, r, e->id, strlen(e->id));
     else if (r->route == SF_ROUTE_MESH)
         get_mesh(c, r, e);

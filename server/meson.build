@@ -34,7 +34,7 @@ sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
 # Request/response formats shared by the CLI and the server.
 # The Draco shim (C++17) sits here too: the server's mesh replies use it.
 core_lib = static_library('sketchface_core', 'pose_json.c', 'mesh_export.c', 'draco_codec.cpp', 'gltf_export.c',
-  'gltf_animation.c',
+  'gltf_animation.c', 'keyframes_json.c',
   dependencies : [model_dep, jansson_dep, draco_dep])
 core_dep = declare_dependency(link_with : core_lib, include_directories : include_directories('.'),
   dependencies : [model_dep, jansson_dep, draco_dep])
@@ -54,7 +54,7 @@ server_sources = [
   'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',
   'http_session.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
   'binary_session.c', 'pose_service.c', 'pose_frames.c', 'pose_reply_json.c', 'mesh_formats.c',
-  'websocket.c', 'session_state.c', 'sessions.c',
+  'websocket.c', 'session_state.c', 'sessions.c', 'api_animate.c',
 ]
 server_lib = static_library('sketchface_server', server_sources,
   c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"',

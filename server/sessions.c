@@ -8,6 +8,7 @@
 #include <sys/random.h>
 #include <time.h>
 
+#include "animation.h"
 #include "http_routes.h"
 #include "pose_frames.h"
 #include "pose_json.h"
@@ -711,6 +712,29 @@ static void join(sf_conn *c, sf_http_request *r, sf_session *s)
     }
 }
 
+/* The session's keyframes as an animation (api_animate.c). */
+static void session_animation(sf_conn *c, sf_http_request *r, sf_session *s)
+{
+    const sf_session_state *st = current_state(s);
+    sf_keyframes k;
+    sf_error err = {0};
+    if (st->n_keys == 0) {
+        sf_http_respond_error(c, r, 404, "no keyframes", "add keyframes to the session first");
+        return;
+    }
+    if (sf_keyframes_alloc(&k, st->n_keys, st->n_fp3, &err) != SF_OK) {
+        sf_http_respond_error(c, r, 503, "out of memory", err.message);
+        return;
+    }
+    for (int i = 0; i < st->n_keys; i++) {
+        k.times[i] = st->keys[i].time;
+        memcpy(k.values + (size_t)i * st->n_fp3, st->keys[i].fps, sizeof(double) * (size_t)st->n_fp3);
+        snprintf(k.labels[i], sizeof k.labels[i], "keyframe %lld", (long long)st->keys[i].id);
+    }
+    sf_api_animate(c, r, s->entry, &k);
+    sf_keyframes_free(&k);
+}
+
 void sf_http_sessions(sf_conn *c, sf_http_request *r)
 {
     sf_sessions *all = sessions_of(c);
@@ -752,7 +776,12 @@ void sf_http_sessions(sf_conn *c, sf_http_request *r)
             method_not_allowed(c, r, "GET, HEAD, DELETE");
     } else if (action_len == 2 && !memcmp(action, "ws", 2) && r->method == HTTP_GET) {
         join(c, r, s);
+    } else if (((action_len == 9 && !memcmp(action, "animation", 9)) ||
+                (action_len == 13 && !memcmp(action, "animation.glb", 13))) &&
+               (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
+        session_animation(c, r, s);
     } else {
-        sf_http_respond_error(c, r, 404, "not found", "routes of a session: /ws (WebSocket)");
+        sf_http_respond_error(c, r, 404, "not found",
+                              "routes of a session: /ws (WebSocket), /animation, /animation.glb");
     }
 }

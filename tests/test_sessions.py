@@ -271,10 +271,45 @@ class SessionTest(unittest.TestCase):
         a.send_json({"type": "keyframe_move", "id": k1, "time": 2.0})
         st, _ = a.recv_state()
         self.assertEqual([k["time"] for k in st["keyframes"]], [0.0, 2.0])
+        # The animation: glTF, and frames whose ends are the keyframe poses.
+        status, h, glb = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/animation.glb" % sid)
+        self.assertEqual((status, h["content-type"], glb[:4]), (200, "model/gltf-binary", b"glTF"))
+        jlen, = struct.unpack_from("<I", glb, 12)
+        gltf = json.loads(glb[20:20 + jlen])
+        self.assertEqual(len(gltf["animations"]), 1)
+        self.assertEqual(len(gltf["meshes"][0]["primitives"][0]["targets"]), 2)
+        status, h, body = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/animation?fps=10" % sid,
+                                     headers={"Accept": "application/json"})
+        frames = json.loads(body)["frames"]
+        self.assertEqual(len(frames), 21)
+        self.assertEqual([frames[0]["time"], frames[-1]["time"]], [0.0, 2.0])
+        neutral = http(self.srv, "GET", "/v1/sessions/" + self.new_session())[1]
+        for got, want in ((frames[0]["feature_points"], fps_of(neutral)),
+                          (frames[-1]["feature_points"], fps_of(st))):
+            self.assertLess(max(ts.math.dist(g, w) for g, w in zip(got, want)), 1e-4)
         a.send_json({"type": "keyframe_delete", "id": k0})
         st, _ = a.recv_state()
         self.assertEqual([k["id"] for k in st["keyframes"]], [k1])
         a.close()
+        self.assertEqual(ts.request(self.srv.http_port, "GET",
+                                    "/v1/sessions/%s/animation" % self.new_session())[0], 404)
+
+    def test_stateless_animate(self):
+        path = "/v1/characters/%s/animate" % CHAR
+        body = open(os.path.join(os.path.dirname(__file__), "data", "keyframes.json"), "rb").read()
+        status, h, glb = ts.request(self.srv.http_port, "POST", path, body,
+                                    {"Content-Type": "application/json"})
+        self.assertEqual((status, h["content-type"], glb[:4]), (200, "model/gltf-binary", b"glTF"))
+        status, h, data = ts.request(self.srv.http_port, "POST", path + "?fps=24", body,
+                                     {"Content-Type": "application/json", "Accept": "application/json"})
+        doc = json.loads(data)
+        self.assertEqual((status, doc["fps"], len(doc["frames"])), (200, 24, 25))
+        for bad in (b'{"keyframes": []}', b'{"keyframes": [{"time": 0, "pose": "nope"}]}',
+                    b'{"keyframes": [{"time": 0, "pose": "smile"}, {"time": 0, "pose": "neutral"}]}'):
+            self.assertEqual(ts.request(self.srv.http_port, "POST", path, bad,
+                                        {"Content-Type": "application/json"})[0], 400)
+        self.assertEqual(ts.request(self.srv.http_port, "POST", path + "?fps=9999", body,
+                                    {"Content-Type": "application/json"})[0], 400)
 
     def test_slow_consumer_gets_latest(self):
         sid = self.new_session()
