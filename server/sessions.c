@@ -381,7 +381,17 @@ static void apply_edit(sf_sessions *all, participant *p, int binary, const unsig
     if (binary)
         snprintf(payload, sizeof payload, "{\"frame\": \"POSE\", \"strokes\": %d, \"fixed\": %d}",
                  input->n_strokes, input->n_fixed);
-    if (commit(all, s, type, binary ? payload : (const char *)data, next, cursor, &err) != 0) {
+    /* The log keeps the edit as sent; a WebSocket message has no NUL. */
+    char *logged = binary ? NULL : malloc(len + 1);
+    if (logged) {
+        memcpy(logged, data, len);
+        logged[len] = 0;
+    }
+    int failed = !binary && !logged
+                     ? (sf_fail(&err, SF_ERR_NOMEM, "out of memory"), 1)
+                     : commit(all, s, type, binary ? payload : logged, next, cursor, &err) != 0;
+    free(logged);
+    if (failed) {
         sf_pose_outcome_free(&o);
         sf_session_state_free(next);
         reply_error(p, ref, 500, "edit not saved", err.message);
