@@ -7,39 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum {
-    GLB_HEADER = 12,           /* magic, version, total length */
-    GLB_CHUNK_HEADER = 8,      /* length, type */
-    GLB_MAGIC = 0x46546C67,    /* "glTF" */
-    GLB_JSON = 0x4E4F534A,     /* "JSON" */
-    GLB_BIN = 0x004E4942,      /* "BIN\0" */
-    GL_ARRAY_BUFFER = 34962,
-    GL_ELEMENT_ARRAY_BUFFER = 34963,
-    GL_UNSIGNED_INT = 5125,
-    GL_FLOAT = 5126,
-    GL_TRIANGLES = 4
-};
-
-static void put32(unsigned char *p, uint32_t v)
-{
-    p[0] = (unsigned char)v;
-    p[1] = (unsigned char)(v >> 8);
-    p[2] = (unsigned char)(v >> 16);
-    p[3] = (unsigned char)(v >> 24);
-}
-
-static unsigned char *put_float(unsigned char *p, float x)
-{
-    uint32_t u;
-    memcpy(&u, &x, sizeof u);
-    put32(p, u);
-    return p + 4;
-}
-
-static size_t pad4(size_t n)
-{
-    return (n + 3) & ~(size_t)3;
-}
+#include "glb_container.h"
 
 /* Per-axis float32 bounds of (float)(v − base) (base may be NULL); 0 if
  * some value is not finite in float32. */
@@ -166,7 +134,7 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     set(prim, "attributes", attrs, &bad);
     set(attrs, "POSITION", json_integer(0), &bad);
     set(prim, "indices", json_integer(1), &bad);
-    set(prim, "mode", json_integer(GL_TRIANGLES), &bad);
+    set(prim, "mode", json_integer(SF_GL_TRIANGLES), &bad);
     set(prim, "targets", targets, &bad);
     set(mesh, "weights", weights, &bad);
     set(mesh, "extras", extras, &bad);
@@ -189,19 +157,19 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     /* Accessors and buffer views share their numbering: accessor i reads
      * view i. */
     set(root, "accessors", accessors, &bad);
-    append(accessors, accessor(0, GL_FLOAT, nv, "VEC3", bounds[0][0], bounds[0][1], 3, &bad), &bad);
-    append(accessors, accessor(1, GL_UNSIGNED_INT, n_indices, "SCALAR", NULL, NULL, 0, &bad), &bad);
+    append(accessors, accessor(0, SF_GL_FLOAT, nv, "VEC3", bounds[0][0], bounds[0][1], 3, &bad), &bad);
+    append(accessors, accessor(1, SF_GL_UNSIGNED_INT, n_indices, "SCALAR", NULL, NULL, 0, &bad), &bad);
     for (int i = 0; i < T; i++)
-        append(accessors, accessor(2 + i, GL_FLOAT, nv, "VEC3", bounds[1 + i][0],
+        append(accessors, accessor(2 + i, SF_GL_FLOAT, nv, "VEC3", bounds[1 + i][0],
                                    bounds[1 + i][1], 3, &bad), &bad);
-    append(accessors, accessor(2 + T, GL_FLOAT, a->n_frames, "SCALAR", &t_lo, &t_hi, 1, &bad),
+    append(accessors, accessor(2 + T, SF_GL_FLOAT, a->n_frames, "SCALAR", &t_lo, &t_hi, 1, &bad),
            &bad);
-    append(accessors, accessor(3 + T, GL_FLOAT, (json_int_t)a->n_frames * T, "SCALAR", NULL,
+    append(accessors, accessor(3 + T, SF_GL_FLOAT, (json_int_t)a->n_frames * T, "SCALAR", NULL,
                                NULL, 0, &bad), &bad);
     set(root, "bufferViews", views, &bad);
     size_t offset = 0;
     for (int v = 0; v < 4 + T; v++) {
-        int tgt = v == 1 ? GL_ELEMENT_ARRAY_BUFFER : v < 2 + T ? GL_ARRAY_BUFFER : 0;
+        int tgt = v == 1 ? SF_GL_ELEMENT_ARRAY_BUFFER : v < 2 + T ? SF_GL_ARRAY_BUFFER : 0;
         append(views, buffer_view(offset, view_len[v], tgt, &bad), &bad);
         offset += view_len[v];
     }
@@ -313,60 +281,30 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
     free(view_len);
     if (!json)
         return sf_fail(err, SF_ERR_NOMEM, "glTF animation: out of memory for the JSON chunk");
-    size_t json_len = strlen(json), json_chunk = pad4(json_len);
-    size_t total = GLB_HEADER + GLB_CHUNK_HEADER + json_chunk + GLB_CHUNK_HEADER + bin;
-    if (total > UINT32_MAX) {
-        free(json);
-        return sf_fail(err, SF_ERR_INVALID, "glTF animation: %zu bytes is over the GLB limit",
-                       total);
-    }
-    if (out->cap < total) {
-        unsigned char *p = realloc(out->data, total);
-        if (!p) {
-            free(json);
-            return sf_fail(err, SF_ERR_NOMEM, "glTF animation: out of memory for %zu bytes",
-                           total);
-        }
-        out->data = p;
-        out->cap = total;
-    }
-    unsigned char *p = out->data;
-    put32(p, GLB_MAGIC);
-    put32(p + 4, 2);
-    put32(p + 8, (uint32_t)total);
-    p += GLB_HEADER;
-    put32(p, (uint32_t)json_chunk);
-    put32(p + 4, GLB_JSON);
-    p += GLB_CHUNK_HEADER;
-    memcpy(p, json, json_len);
-    memset(p + json_len, ' ', json_chunk - json_len);
+    unsigned char *p = sf_glb_layout(out, json, strlen(json), bin, "glTF animation", err);
     free(json);
-    p += json_chunk;
-    put32(p, (uint32_t)bin);
-    put32(p + 4, GLB_BIN);
-    p += GLB_CHUNK_HEADER;
+    if (!p)
+        return err && err->code ? err->code : SF_ERR_NOMEM;
     for (int i = 0; i < 3 * nv; i++)
-        p = put_float(p, (float)a->base[i]);
+        p = sf_glb_put_float(p, (float)a->base[i]);
     for (int f = 0; f < c->n_faces; f++) {
         const int *fv = c->face_vertices + c->face_start[f];
         int deg = c->face_start[f + 1] - c->face_start[f];
         for (int k = 1; k + 1 < deg; k++) {
-            put32(p, (uint32_t)fv[0]);
-            put32(p + 4, (uint32_t)fv[k]);
-            put32(p + 8, (uint32_t)fv[k + 1]);
-            p += 12;
+            p = sf_glb_put32(p, (uint32_t)fv[0]);
+            p = sf_glb_put32(p, (uint32_t)fv[k]);
+            p = sf_glb_put32(p, (uint32_t)fv[k + 1]);
         }
     }
     for (int i = 0; i < T; i++) {
         const double *t = a->targets + (size_t)i * 3 * nv;
         for (int j = 0; j < 3 * nv; j++)
-            p = put_float(p, (float)(t[j] - a->base[j]));
+            p = sf_glb_put_float(p, (float)(t[j] - a->base[j]));
     }
     for (int j = 0; j < nf; j++)
-        p = put_float(p, (float)a->times[j]);
+        p = sf_glb_put_float(p, (float)a->times[j]);
     for (size_t j = 0; j < (size_t)nf * T; j++)
-        p = put_float(p, (float)a->weights[j]);
-    out->len = total;
+        p = sf_glb_put_float(p, (float)a->weights[j]);
     return SF_OK;
 }
 

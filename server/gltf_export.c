@@ -6,29 +6,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-enum {
-    GLB_HEADER = 12,           /* magic, version, total length */
-    GLB_CHUNK_HEADER = 8,      /* length, type */
-    GLB_MAGIC = 0x46546C67,    /* "glTF" */
-    GLB_JSON = 0x4E4F534A,     /* "JSON" */
-    GLB_BIN = 0x004E4942,      /* "BIN\0" */
-    GL_UNSIGNED_INT = 5125,
-    GL_FLOAT = 5126,
-    GL_TRIANGLES = 4
-};
-
-static void put32(unsigned char *p, uint32_t v)
-{
-    p[0] = (unsigned char)v;
-    p[1] = (unsigned char)(v >> 8);
-    p[2] = (unsigned char)(v >> 16);
-    p[3] = (unsigned char)(v >> 24);
-}
-
-static size_t pad4(size_t n)
-{
-    return (n + 3) & ~(size_t)3;
-}
+#include "glb_container.h"
 
 /* The shortest %g text that reads back as exactly (double)x: JSON readers
  * parse doubles, and the accessor bounds must not round inwards. */
@@ -60,9 +38,9 @@ static int write_json(char *dst, size_t cap, const sf_gltf_draco_layout *l, size
         "{\"componentType\":%d,\"count\":%lld,\"type\":\"SCALAR\"}],"
         "\"bufferViews\":[{\"buffer\":0,\"byteLength\":%zu}],"
         "\"buffers\":[{\"byteLength\":%zu}]}",
-        GL_TRIANGLES, l->position_id,
-        GL_FLOAT, l->n_points, bounds[0], bounds[1], bounds[2], bounds[3], bounds[4], bounds[5],
-        GL_UNSIGNED_INT, 3LL * l->n_triangles,
+        SF_GL_TRIANGLES, l->position_id,
+        SF_GL_FLOAT, l->n_points, bounds[0], bounds[1], bounds[2], bounds[3], bounds[4], bounds[5],
+        SF_GL_UNSIGNED_INT, 3LL * l->n_triangles,
         size, size);
 }
 
@@ -104,37 +82,16 @@ sf_code sf_gltf_write_glb(const sf_gltf_draco_layout *l, const unsigned char *dr
         format_float(bounds[3 + j], max[j]);
     }
     int json_len = write_json(NULL, 0, l, size, bounds);
-    if (json_len < 0)
-        return sf_fail(err, SF_ERR_INVALID, "glTF: cannot format the JSON chunk");
-    size_t json_chunk = pad4((size_t)json_len), bin_chunk = pad4(size);
-    size_t total = GLB_HEADER + GLB_CHUNK_HEADER + json_chunk + GLB_CHUNK_HEADER + bin_chunk;
-    if (size > UINT32_MAX || total > UINT32_MAX)
-        return sf_fail(err, SF_ERR_INVALID, "glTF: %zu bytes is over the GLB limit", total);
-    /* +1: snprintf's terminating NUL, overwritten by the padding. */
-    if (out->cap < total + 1) {
-        unsigned char *p = realloc(out->data, total + 1);
-        if (!p)
-            return sf_fail(err, SF_ERR_NOMEM, "glTF: out of memory for %zu bytes", total);
-        out->data = p;
-        out->cap = total + 1;
-    }
-    unsigned char *p = out->data;
-    put32(p, GLB_MAGIC);
-    put32(p + 4, 2);
-    put32(p + 8, (uint32_t)total);
-    p += GLB_HEADER;
-    put32(p, (uint32_t)json_chunk);
-    put32(p + 4, GLB_JSON);
-    p += GLB_CHUNK_HEADER;
-    write_json((char *)p, (size_t)json_len + 1, l, size, bounds);
-    memset(p + json_len, ' ', json_chunk - (size_t)json_len);
-    p += json_chunk;
-    put32(p, (uint32_t)bin_chunk);
-    put32(p + 4, GLB_BIN);
-    p += GLB_CHUNK_HEADER;
-    memcpy(p, draco, size);
-    memset(p + size, 0, bin_chunk - size);
-    out->len = total;
+    char *json = json_len >= 0 ? malloc((size_t)json_len + 1) : NULL;
+    if (!json)
+        return json_len < 0 ? sf_fail(err, SF_ERR_INVALID, "glTF: cannot format the JSON chunk")
+                            : sf_fail(err, SF_ERR_NOMEM, "glTF: out of memory");
+    write_json(json, (size_t)json_len + 1, l, size, bounds);
+    unsigned char *bin = sf_glb_layout(out, json, (size_t)json_len, size, "glTF", err);
+    free(json);
+    if (!bin)
+        return err && err->code ? err->code : SF_ERR_NOMEM;
+    memcpy(bin, draco, size);
     return SF_OK;
 }
 
