@@ -33,15 +33,9 @@ static void frames_json(sf_conn *c, sf_http_request *r, const sf_keyframes *k, d
                                                 "feature_points", xyz));
     }
     free(fp);
-    json_t *doc = json_pack("{s:f, s:f, s:i, s:o}", "fps", fps, "tension", k->tension, "keyframes",
-                            k->n, "frames", frames);
-    char *text = json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7));
-    json_decref(doc);
-    if (text)
-        sf_http_respond(c, r, 200, "application/json", text, strlen(text), NULL);
-    else
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-    free(text);
+    sf_http_respond_json(c, r, 200,
+                         json_pack("{s:f, s:f, s:i, s:o}", "fps", fps, "tension", k->tension,
+                                   "keyframes", k->n, "frames", frames));
     sf_anim_frames_free(&f);
 }
 

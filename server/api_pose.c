@@ -41,14 +41,7 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
         sf_http_respond_error(c, r, status, status == 400 ? "bad pose request" : "posing failed",
                               err.message);
     } else if (offer == OFFER_JSON) {
-        json_t *doc = sf_pose_outcome_json(e, &pj.req, &o);
-        char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
-        json_decref(doc);
-        if (text)
-            sf_http_respond(c, r, 200, "application/json", text, strlen(text), NULL);
-        else
-            sf_http_respond_error(c, r, 503, "out of memory", "");
-        free(text);
+        sf_http_respond_json(c, r, 200, sf_pose_outcome_json(e, &pj.req, &o));
     } else {
         char hdr[128];
         snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n",

@@ -55,20 +55,6 @@ int sf_http_query_param(const sf_http_request *r, const char *key, char *out, si
     return 0;
 }
 
-static void respond_json(sf_conn *c, sf_http_request *r, int status, json_t *doc)
-{
-    char *text = doc ? json_dumps(doc, JSON_COMPACT) : NULL;
-    json_decref(doc);
-    if (!text) {
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-        return;
-    }
-    size_t n = strlen(text);
-    text[n] = '\n'; /* over the NUL: the body doesn't need one */
-    sf_http_respond(c, r, status, "application/json", text, n + 1, NULL);
-    free(text);
-}
-
 static json_t *character_json(const sf_entry *e)
 {
     const sf_character *c = &e->model.character;
@@ -92,7 +78,7 @@ static void get_characters(sf_conn *c, sf_http_request *r)
     json_t *list = json_array();
     for (int i = 0; i < reg->n; i++)
         json_array_append_new(list, character_json(&reg->entries[i]));
-    respond_json(c, r, 200, json_pack("{s:o}", "characters", list));
+    sf_http_respond_json(c, r, 200, json_pack("{s:o}", "characters", list));
 }
 
 static const char *const mesh_offers[] = {"application/x-draco", "application/octet-stream",
@@ -146,19 +132,6 @@ static int is_get(const sf_http_request *r)
     return r->method == HTTP_GET || r->method == HTTP_HEAD;
 }
 
-static void method_not_allowed(sf_conn *c, sf_http_request *r, const char *allow)
-{
-    char hdr[64];
-    snprintf(hdr, sizeof hdr, "Allow: %s\r\n", allow);
-    char detail[96];
-    snprintf(detail, sizeof detail, "%s is not allowed here; use %s", r->method_name, allow);
-    /* Can't use sf_http_respond_error: it has no slot for the Allow header. */
-    char body[160];
-    int n = snprintf(body, sizeof body, "{\"error\":\"method not allowed\",\"detail\":\"%s\"}\n",
-                     detail);
-    sf_http_respond(c, r, 405, "application/json", body, (size_t)n, hdr);
-}
-
 static int path_is(const sf_http_request *r, const char *p)
 {
     return r->path_len == strlen(p) && memcmp(r->path, p, r->path_len) == 0;
@@ -186,7 +159,7 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     }
     const char *allow = r->route == SF_ROUTE_POSE ? "POST" : "GET, HEAD";
     if (r->route == SF_ROUTE_POSE ? r->method != HTTP_POST : !is_get(r)) {
-        method_not_allowed(c, r, allow);
+        sf_http_method_not_allowed(c, r, allow);
         return;
     }
     const sf_entry *e = idl > 0 ? sf_registry_find(&c->srv->registry, decoded, (size_t)idl) : NULL;
@@ -202,7 +175,7 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     else if (r->route == SF_ROUTE_MESH)
         get_mesh(c, r, e);
     else
-        respond_json(c, r, 200, character_json(e));
+        sf_http_respond_json(c, r, 200, character_json(e));
 }
 
 void sf_http_route(sf_conn *c, sf_http_request *r)
@@ -211,22 +184,22 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
     if (path_is(r, "/healthz")) {
         r->route = SF_ROUTE_HEALTHZ;
         if (!is_get(r))
-            method_not_allowed(c, r, "GET, HEAD");
+            sf_http_method_not_allowed(c, r, "GET, HEAD");
         else if (c->srv->draining)
             sf_http_respond_error(c, r, 503, "draining", "the server is shutting down");
         else
-            respond_json(c, r, 200, json_pack("{s:s, s:i}", "status", "ok", "characters",
+            sf_http_respond_json(c, r, 200, json_pack("{s:s, s:i}", "status", "ok", "characters",
                                               c->srv->registry.n));
     } else if (path_is(r, "/metrics")) {
         r->route = SF_ROUTE_METRICS;
         if (!is_get(r))
-            method_not_allowed(c, r, "GET, HEAD");
+            sf_http_method_not_allowed(c, r, "GET, HEAD");
         else
             get_metrics(c, r);
     } else if (path_is(r, "/v1/characters")) {
         r->route = SF_ROUTE_CHARACTERS;
         if (!is_get(r))
-            method_not_allowed(c, r, "GET, HEAD");
+            sf_http_method_not_allowed(c, r, "GET, HEAD");
         else
             get_characters(c, r);
     } else if (r->path_len > sizeof prefix - 1 &&
@@ -244,7 +217,7 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
     } else {
         r->route = SF_ROUTE_STATIC;
         if (!is_get(r))
-            method_not_allowed(c, r, "GET, HEAD");
+            sf_http_method_not_allowed(c, r, "GET, HEAD");
         else
             sf_static_file(c, r);
     }

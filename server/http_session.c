@@ -2,6 +2,7 @@
 
 #include <ctype.h>
 #include <http_parser.h>
+#include <jansson.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -220,6 +221,26 @@ static void http_free(sf_conn *c)
     free(h);
 }
 
+/* Answer the request being received with an error and close: the rest of
+ * the byte stream can't be trusted (or won't come in time). */
+static void abort_request(sf_conn *c, http_session *h, int status, const char *error,
+                          const char *detail)
+{
+    sf_http_request *r = &h->req;
+    if (!h->in_message || !r->method_name) {
+        memset(r, 0, sizeof *r);
+        r->started = sf_monotonic_seconds();
+    }
+    if (!r->method_name)
+        r->method_name = "-";
+    r->route = SF_ROUTE_OTHER;
+    r->keep_alive = 0;
+    sf_http_respond_error(c, r, status, error, detail);
+    h->in_message = 0;
+    c->request_started_ms = 0;
+    sf_conn_close_after_write(c);
+}
+
 /* A request that can't be parsed or breaks a limit: reply and close,
  * since the rest of the byte stream can't be trusted. */
 static void reply_parse_error(sf_conn *c, http_session *h)
@@ -234,19 +255,7 @@ static void reply_parse_error(sf_conn *c, http_session *h)
                         : status == 411 ? "length required"
                         : status == 503 ? "server overloaded"
                                         : "malformed HTTP request";
-    sf_http_request *r = &h->req;
-    if (!h->in_message || !r->method_name) {
-        memset(r, 0, sizeof *r);
-        r->started = sf_monotonic_seconds();
-    }
-    if (!r->method_name)
-        r->method_name = "-";
-    r->route = SF_ROUTE_OTHER;
-    r->keep_alive = 0;
-    sf_http_respond_error(c, r, status, error, detail);
-    h->in_message = 0;
-    c->request_started_ms = 0;
-    sf_conn_close_after_write(c);
+    abort_request(c, h, status, error, detail);
 }
 
 static void http_feed(sf_conn *c)
@@ -284,18 +293,7 @@ static int http_idle(const sf_conn *c)
 
 static void http_timeout(sf_conn *c)
 {
-    http_session *h = c->session;
-    h->early_status = 408;
-    h->early_detail = "the request was not received in time";
-    sf_http_request *r = &h->req;
-    if (!r->method_name)
-        r->method_name = "-";
-    r->route = SF_ROUTE_OTHER;
-    r->keep_alive = 0;
-    sf_http_respond_error(c, r, 408, "request timeout", h->early_detail);
-    h->in_message = 0;
-    c->request_started_ms = 0;
-    sf_conn_close_after_write(c);
+    abort_request(c, c->session, 408, "request timeout", "the request was not received in time");
 }
 
 const sf_conn_proto sf_http_proto = {
@@ -375,13 +373,41 @@ static size_t json_escape(char *out, size_t cap, const char *s)
     return n;
 }
 
-void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
-                           const char *detail)
+static void respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
+                          const char *detail, const char *extra_headers)
 {
     char e[256], d[1200], body[1600];
     json_escape(e, sizeof e, error);
     json_escape(d, sizeof d, detail ? detail : "");
     int n = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"%s\"}\n", e, d);
-    sf_http_respond(c, r, status, "application/json", body, (size_t)n,
-                    status == 503 || status == 429 ? "Retry-After: 1\r\n" : NULL);
+    sf_http_respond(c, r, status, "application/json", body, (size_t)n, extra_headers);
+}
+
+void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
+                           const char *detail)
+{
+    respond_error(c, r, status, error, detail,
+                  status == 503 || status == 429 ? "Retry-After: 1\r\n" : NULL);
+}
+
+void sf_http_method_not_allowed(sf_conn *c, const sf_http_request *r, const char *allow)
+{
+    char hdr[64], detail[96];
+    snprintf(hdr, sizeof hdr, "Allow: %s\r\n", allow);
+    snprintf(detail, sizeof detail, "%s is not allowed here; use %s", r->method_name, allow);
+    respond_error(c, r, 405, "method not allowed", detail, hdr);
+}
+
+void sf_http_respond_json(sf_conn *c, const sf_http_request *r, int status, json_t *doc)
+{
+    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
+    json_decref(doc);
+    if (!text) {
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+        return;
+    }
+    size_t n = strlen(text);
+    text[n] = '\n'; /* over the NUL: the body doesn't need one */
+    sf_http_respond(c, r, status, "application/json", text, n + 1, NULL);
+    free(text);
 }

@@ -46,6 +46,14 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
 void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
                            const char *detail);
 
+/* Queue the JSON document doc (this takes its reference; NULL, as from a
+ * failed json_pack, gives 503). */
+struct json_t;
+void sf_http_respond_json(sf_conn *c, const sf_http_request *r, int status, struct json_t *doc);
+
+/* 405 with the Allow header, e.g. allow "GET, HEAD". */
+void sf_http_method_not_allowed(sf_conn *c, const sf_http_request *r, const char *allow);
+
 /* The reason phrase of a status code. */
 const char *sf_http_reason(int status);
 

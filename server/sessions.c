@@ -584,26 +584,6 @@ void sf_sessions_free(sf_sessions *all)
 
 /* ---- HTTP ---- */
 
-static void respond_json(sf_conn *c, sf_http_request *r, int status, json_t *doc)
-{
-    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
-    json_decref(doc);
-    if (text)
-        sf_http_respond(c, r, status, "application/json", text, strlen(text), NULL);
-    else
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-    free(text);
-}
-
-static void method_not_allowed(sf_conn *c, sf_http_request *r, const char *allow)
-{
-    char hdr[64], body[128];
-    snprintf(hdr, sizeof hdr, "Allow: %s\r\n", allow);
-    int n = snprintf(body, sizeof body,
-                     "{\"error\":\"method not allowed\",\"detail\":\"use %s\"}\n", allow);
-    sf_http_respond(c, r, 405, "application/json", body, (size_t)n, hdr);
-}
-
 static void create_session(sf_conn *c, sf_http_request *r)
 {
     sf_sessions *all = sessions_of(c);
@@ -652,7 +632,7 @@ static void create_session(sf_conn *c, sf_http_request *r)
             render_latest(s, 0, "create");
             char ws[96];
             snprintf(ws, sizeof ws, "/v1/sessions/%s/ws", s->id);
-            respond_json(c, r, 201, json_pack("{s:s, s:s, s:s}", "id", s->id, "character", e->id,
+            sf_http_respond_json(c, r, 201, json_pack("{s:s, s:s, s:s}", "id", s->id, "character", e->id,
                                               "ws", ws));
         }
     }
@@ -698,15 +678,8 @@ static void join(sf_conn *c, sf_http_request *r, sf_session *s)
     p->session = s;
     p->id = ++s->next_pid;
     char name[64] = "";
-    const char *q = r->query;
-    for (size_t i = 0; q && i + 5 <= r->query_len; i++)
-        if ((i == 0 || q[i - 1] == '&') && !memcmp(q + i, "name=", 5)) {
-            const char *end = memchr(q + i + 5, '&', r->query_len - i - 5);
-            size_t n = end ? (size_t)(end - q - i - 5) : r->query_len - i - 5;
-            if (sf_url_decode(q + i + 5, n, name, sizeof name, 1) < 0)
-                name[0] = 0;
-            break;
-        }
+    if (sf_http_query_param(r, "name", name, sizeof name) < 0)
+        name[0] = 0; /* a malformed name: a guest */
     for (char *ch = name; *ch; ch++)
         if ((unsigned char)*ch < 0x20)
             *ch = '?';
@@ -761,9 +734,9 @@ void sf_http_sessions(sf_conn *c, sf_http_request *r)
                     list, json_pack("{s:s, s:s, s:I, s:i}", "id", all->list[i]->id, "character",
                                     all->list[i]->entry->id, "seq", (json_int_t)all->list[i]->seq,
                                     "participants", all->list[i]->n_participants));
-            respond_json(c, r, 200, json_pack("{s:o}", "sessions", list));
+            sf_http_respond_json(c, r, 200, json_pack("{s:o}", "sessions", list));
         } else {
-            method_not_allowed(c, r, "GET, HEAD, POST");
+            sf_http_method_not_allowed(c, r, "GET, HEAD, POST");
         }
         return;
     }
@@ -781,9 +754,9 @@ void sf_http_sessions(sf_conn *c, sf_http_request *r)
         if (r->method == HTTP_DELETE)
             delete_session(c, r, s);
         else if (r->method == HTTP_GET || r->method == HTTP_HEAD)
-            respond_json(c, r, 200, state_json(s));
+            sf_http_respond_json(c, r, 200, state_json(s));
         else
-            method_not_allowed(c, r, "GET, HEAD, DELETE");
+            sf_http_method_not_allowed(c, r, "GET, HEAD, DELETE");
     } else if (action_len == 2 && !memcmp(action, "ws", 2) && r->method == HTTP_GET) {
         join(c, r, s);
     } else if (((action_len == 9 && !memcmp(action, "animation", 9)) ||
