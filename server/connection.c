@@ -87,6 +87,7 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
     s->metrics.connections_open++;
     if (!refusal) {
         c->counted = 1;
+        s->n_counted++;
         s->ip_counts[ip_slot(c)]++;
     }
     return c;
@@ -106,7 +107,9 @@ void sf_conn_free(sf_conn *c)
     s->metrics.connections_open--;
     if (c->counted) {
         s->ip_counts[ip_slot(c)]--;
-        c->proto->free(c);
+        s->n_counted--;
+        if (c->proto)
+            c->proto->free(c);
     }
     free(c->next_ctx);
     sfp_buf_free(&c->in);
@@ -221,7 +224,7 @@ static int conn_progress(sf_conn *c)
             c->proto = c->next_proto;
             c->next_proto = NULL;
             if (c->proto->init(c) != 0) {
-                c->counted = 0; /* nothing of the new protocol to free */
+                c->proto = NULL; /* nothing of the new protocol to free */
                 sf_conn_free(c);
                 return 0;
             }
@@ -232,8 +235,7 @@ static int conn_progress(sf_conn *c)
         size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
             return 0;
-        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused &&
-            c->proto->tick) {
+        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
             c->proto->feed(c);
             if (sf_conn_pending(c) && !conn_write(c))

@@ -143,10 +143,7 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
         if (cfd < 0)
             break;
         s->metrics.connections_accepted++;
-        int open_counted = 0;
-        for (sf_conn *c = s->conns; c; c = c->next)
-            open_counted += c->counted;
-        if (open_counted >= s->cfg.max_connections)
+        if (s->n_counted >= s->cfg.max_connections)
             status = 503;
         else if (s->ip_counts[slot_of(&sa)] >= (unsigned)s->cfg.max_connections_per_ip)
             status = 429;

@@ -30,6 +30,7 @@ struct sf_server {
     int spare_fd;                /* released to refuse a client politely at EMFILE */
     int web_fd;                  /* the static files' folder, -1 if absent */
     sf_conn *conns;              /* every open connection */
+    int n_counted;               /* of them, those held against the limits (not refusals) */
     int draining;                /* SIGTERM seen: no new connections or requests */
     uint64_t drain_deadline_ms;
     unsigned ip_counts[SF_ADDR_SLOTS]; /* open connections per peer-address slot */

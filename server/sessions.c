@@ -85,13 +85,12 @@ static int pose_state(sf_session *s, sf_session_state *st, sf_metrics *m, sf_pos
         return status;
     }
     memset(o, 0, sizeof *o);
-    size_t nv = 3 * (size_t)model->character.n_vertices;
     o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf);
-    o->result.vertices = malloc(sizeof(double) * nv);
-    if (!o->result.fps || !o->result.vertices)
+    if (!o->result.fps)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
+    if (!(o->result.vertices = sf_training_pose_mesh(s->entry, 0, err)))
+        return 503;
     memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
-    memcpy(o->result.vertices, model->neutral, sizeof(double) * nv);
     o->result.component = -1;
     memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
     st->component = -1;
@@ -171,23 +170,30 @@ static void send_latest(participant *p)
     p->stale = 0;
 }
 
+/* Send what is queued on each connection of the list from p on but skip.
+ * Sending may close (and free) that connection and its participant, and
+ * only that one, so the next is taken first. */
+static void flush_participants(participant *p, const sf_conn *skip)
+{
+    for (participant *next; p; p = next) {
+        next = p->next;
+        if (p->conn != skip)
+            sf_conn_progress(p->conn);
+    }
+}
+
 /* Queue the latest state to everyone; a participant far behind gets it
- * when its queue drains (older states are skipped). Then flush the others'
- * connections, never the one whose event we are in. */
+ * when its queue drains (older states are skipped). Then send on the
+ * others' connections, never the one whose event we are in. */
 static void broadcast(sf_session *s, sf_conn *current)
 {
-    sf_conn *flush[256];
-    int n_flush = 0;
     for (participant *p = s->participants; p; p = p->next) {
         if (sf_ws_queued(p->conn) > STALE_QUEUE || sf_conn_pending(p->conn) > STALE_BYTES)
             p->stale = 1;
         else
             send_latest(p);
-        if (p->conn != current && n_flush < 256)
-            flush[n_flush++] = p->conn;
     }
-    for (int i = 0; i < n_flush; i++)
-        sf_ws_flush(flush[i]); /* may free that connection, and only that one */
+    flush_participants(s->participants, current);
 }
 
 static void broadcast_participants(sf_session *s, participant *except)
@@ -654,13 +660,9 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
             all->list[i] = all->list[--all->n];
             break;
         }
-    sf_conn *flush[256];
-    int n = 0;
-    for (participant *p = s->participants; p && n < 256; p = p->next)
-        flush[n++] = p->conn;
-    session_free(s);
-    for (int i = 0; i < n; i++)
-        sf_ws_flush(flush[i]);
+    participant *closing = s->participants;
+    session_free(s); /* the participants outlive it until their connections close */
+    flush_participants(closing, NULL);
     sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
 }
 

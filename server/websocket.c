@@ -123,8 +123,6 @@ static void ws_feed(sf_conn *c)
     }
     if (!wslay_event_want_read(w->ctx) && !wslay_event_want_write(w->ctx))
         sf_conn_close_after_write(c); /* the closing handshake is over */
-    else if (wslay_event_want_write(w->ctx) && !sf_conn_output_full(c))
-        c->read_paused = 0;
 }
 
 /* Never closed as idle by the generic sweep: pings keep it alive. */
@@ -249,4 +247,3 @@ void sf_ws_close(sf_conn *c, uint16_t code, const char *reason)
     wslay_event_queue_close(w->ctx, code, (const uint8_t *)reason, reason ? strlen(reason) : 0);
 }
 
-int sf_ws_flush(sf_conn *c) { return sf_conn_progress(c); }

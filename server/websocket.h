@@ -38,10 +38,6 @@ size_t sf_ws_queued(const sf_conn *c);
 /* Start the closing handshake with code and reason (RFC 6455 §7.4). */
 void sf_ws_close(sf_conn *c, uint16_t code, const char *reason);
 
-/* Send the queued messages now (after queueing outside the connection's
- * own event). 0 if the connection was freed. */
-int sf_ws_flush(sf_conn *c);
-
 #define SF_WS_MAX_QUEUED 256 /* messages; past it sf_ws_send refuses */
 
 #endif
