@@ -179,6 +179,10 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
                              sfc_pose_json *out, sfc_error *err);
 void sfc_pose_json_free(sfc_pose_json *p);
 
+/* The whole of a request file ("-": standard input), malloc'd, at most
+ * 256 MiB; NULL if it can't be read. */
+char *sfc_read_file(const char *path, size_t *len);
+
 /* Set req's view to a named one ("front", "left", "right", "top"; the server
  * checks the name). name must outlive req. */
 void sfc_request_set_view(sfp_pose_request *req, const char *name);

@@ -49,32 +49,6 @@ static int fail(const char *what, const char *msg)
     return 1;
 }
 
-static char *read_all(const char *path, size_t *len)
-{
-    FILE *f = strcmp(path, "-") == 0 ? stdin : fopen(path, "rb");
-    if (!f)
-        return NULL;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap);
-    for (size_t got; buf && (got = fread(buf + n, 1, cap - n, f)) > 0;) {
-        n += got;
-        if (n == cap) {
-            char *nb = cap < (1u << 30) ? realloc(buf, cap *= 2) : NULL;
-            if (!nb)
-                free(buf);
-            buf = nb;
-        }
-    }
-    if (buf && ferror(f)) {
-        free(buf);
-        buf = NULL;
-    }
-    if (f != stdin)
-        fclose(f);
-    *len = n;
-    return buf;
-}
-
 typedef enum { FMT_DRC, FMT_RAW, FMT_OBJ } out_format;
 
 /* Write a mesh as received (drc/raw), or decode Draco into OBJ text. */
@@ -184,7 +158,7 @@ static int cmd_pose(sfc_client *c, const char *character, const char *input, con
     sfc_error err;
     int m = method ? sfc_method_parse(method) : 0;
     size_t len;
-    char *text = read_all(input, &len);
+    char *text = sfc_read_file(input, &len);
     if (!text)
         return fail(input, "cannot read");
     int rc = 1;

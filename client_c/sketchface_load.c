@@ -566,27 +566,6 @@ static uint32_t polyline(const float (*ctrl)[2], int n, float *out)
     return k + 1;
 }
 
-static char *read_all(const char *path, size_t *len)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return NULL;
-    size_t cap = 1 << 16, n = 0;
-    char *buf = malloc(cap);
-    for (size_t got; buf && (got = fread(buf + n, 1, cap - n, f)) > 0;) {
-        n += got;
-        if (n == cap) {
-            char *nb = cap < (1u << 28) ? realloc(buf, cap *= 2) : NULL;
-            if (!nb)
-                free(buf);
-            buf = nb;
-        }
-    }
-    fclose(f);
-    *len = n;
-    return buf;
-}
-
 static void usage(FILE *f)
 {
     fprintf(f,
@@ -803,7 +782,7 @@ int main(int argc, char **argv)
                             .view_kind = SFP_VIEW_NAMED};
     if (strokes) {
         size_t len;
-        char *text = read_all(strokes, &len);
+        char *text = sfc_read_file(strokes, &len);
         if (!text) {
             fprintf(stderr, "sketchface-load: %s: cannot read\n", strokes);
             return 1;
