@@ -106,13 +106,11 @@ static void get_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
         return;
     }
     sf_error err = {0};
-    double *v = sf_training_pose_mesh(e, pose, &err);
     sfp_buf mesh = {0};
-    if (!v || sf_mesh_encode(e, v, (sf_mesh_format)f, &mesh, &err) != SF_OK)
+    if (sf_training_pose_encode(e, pose, (sf_mesh_format)f, &mesh, &err) != SF_OK)
         sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
     else
         sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len, "Vary: Accept\r\n");
-    free(v);
     sfp_buf_free(&mesh);
 }
 

@@ -215,6 +215,15 @@ double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err)
     return v;
 }
 
+sf_code sf_training_pose_encode(const sf_entry *e, int pose, sf_mesh_format f, sfp_buf *out,
+                                sf_error *err)
+{
+    double *v = sf_training_pose_mesh(e, pose, err);
+    sf_code rc = v ? sf_mesh_encode(e, v, f, out, err) : err ? err->code : SF_ERR_NOMEM;
+    free(v);
+    return rc;
+}
+
 int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, const void *payload,
                         size_t n)
 {
@@ -231,11 +240,10 @@ int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, c
         return frame_error(b, request_id, 404, "unknown pose",
                            "the character list names each character's poses");
     sf_error err = {0};
-    double *v = sf_training_pose_mesh(e, pose, &err);
     sfp_buf mesh = {0};
     sf_mesh_format f = m.mesh_format == SFP_MESH_RAW ? SF_MESH_FORMAT_RAW : SF_MESH_FORMAT_DRACO;
     int status = 200;
-    if (!v || sf_mesh_encode(e, v, f, &mesh, &err) != SF_OK) {
+    if (sf_training_pose_encode(e, pose, f, &mesh, &err) != SF_OK) {
         status = frame_error(b, request_id, 500, "mesh encoding failed", err.message);
     } else {
         sfp_mesh_reply rep = {.mesh_format = m.mesh_format,
@@ -244,7 +252,6 @@ int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, c
                               .mesh = mesh.data};
         sfp_encode_mesh_reply(b, request_id, &rep);
     }
-    free(v);
     sfp_buf_free(&mesh);
     return status;
 }

@@ -44,4 +44,8 @@ int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r,
  * which gives the training OBJ back to within 1e-5 cm. Caller frees. */
 double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err);
 
+/* That mesh encoded as f, appended to out. */
+sf_code sf_training_pose_encode(const sf_entry *e, int pose, sf_mesh_format f, sfp_buf *out,
+                                sf_error *err);
+
 #endif

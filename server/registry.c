@@ -106,22 +106,22 @@ static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *n
         }
     }
     e->id = e->model.character.name;
-    if ((rc = sf_poser_init(&e->poser, &e->model, err)) != SF_OK) {
-        sf_model_free(&e->model);
-        return rc;
-    }
+    if ((rc = sf_poser_init(&e->poser, &e->model, err)) != SF_OK)
+        goto no_poser;
     if (!(e->draco = sf_draco_encoder_new(&e->model.character, draco, err))) {
-        sf_poser_free(&e->poser);
-        sf_model_free(&e->model);
-        return err ? err->code : SF_ERR_INVALID;
+        rc = err ? err->code : SF_ERR_INVALID;
+        goto no_encoder;
     }
-    if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK) {
-        sf_draco_encoder_free(e->draco);
-        sf_poser_free(&e->poser);
-        sf_model_free(&e->model);
-        return rc;
-    }
+    if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK)
+        goto no_layout;
     return SF_OK;
+no_layout:
+    sf_draco_encoder_free(e->draco);
+no_encoder:
+    sf_poser_free(&e->poser);
+no_poser:
+    sf_model_free(&e->model);
+    return rc;
 }
 
 sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char *models_dir,
