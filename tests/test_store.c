@@ -73,7 +73,7 @@ static sf_store *open_ok(const char *dir)
     sf_error err = {0};
     sf_code c = sf_store_open(dir, &s, &err);
     if (c != SF_OK)
-        print_error("open %s: %s\n", dir, err.message);
+        print_error("open %s: %s\n", dir ? dir : "(the default folder)", err.message);
     assert_int_equal(c, SF_OK);
     assert_non_null(s);
     return s;

@@ -93,7 +93,10 @@ sf_code sf_keyframes_sort(sf_keyframes *k, sf_error *err)
         int from = order[i].index;
         k->times[i] = order[i].t;
         memcpy(values + (size_t)i * dim, k->values + (size_t)from * dim, sizeof *values * dim);
-        memcpy(labels[i], k->labels ? k->labels[from] : "", SF_NAME_LEN);
+        if (k->labels)
+            memcpy(labels[i], k->labels[from], SF_NAME_LEN);
+        else
+            memset(labels[i], 0, SF_NAME_LEN); /* not a copy of "": that reads past it */
         labels[i][SF_NAME_LEN - 1] = '\0';
     }
     free(order);
