@@ -1,6 +1,7 @@
 # Benchmarks and accuracy studies; bench/run.sh runs them and prints figures.
 # Shared with the tests: synthetic strokes and the baselines.
 bench_lib = static_library('bench_support', 'synthetic_strokes.c', 'baselines.c', 'stroke_study.c',
+  'stroke_sets.c',
   dependencies : model_dep)
 bench_inc = include_directories('.')
 sketchface_loo = executable('sketchface-loo', 'loo.c', link_with : bench_lib,
@@ -10,3 +11,10 @@ sketchface_strokes = executable('sketchface-strokes', 'stroke_eval.c',
 sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
   link_with : bench_lib, dependencies : model_dep)
 sketchface_draco = executable('sketchface-draco', 'draco_tradeoff.c', dependencies : core_dep)
+# The issue-7 suite (bench/run.sh): the benchmark's pose requests as JSON
+# lines, Draco's own encode time (the ceiling), a subdivided character.
+sketchface_bench_requests = executable('sketchface-bench-requests', 'bench_requests.c',
+  link_with : bench_lib, dependencies : model_dep)
+sketchface_draco_ceiling = executable('sketchface-draco-ceiling', 'draco_ceiling.cpp',
+  dependencies : [model_dep, draco_dep])
+sketchface_subdivide = executable('sketchface-subdivide', 'subdivide.c', dependencies : model_dep)

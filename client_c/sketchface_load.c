@@ -142,7 +142,10 @@ typedef struct conn {
     int hp_done, hp_status, hp_keep_alive;
     int64_t start_ns;        /* latency origin: the scheduled or actual send time */
     int64_t deadline_ns;
-    int64_t retry_ns;        /* C_DOWN: reconnect at */
+    int64_t retry_ns;
+    const unsigned char *wreq; /* the request being sent */
+    size_t wlen;
+    unsigned char *wbuf;     /* binary: this connection's copy (its own request id) */        /* C_DOWN: reconnect at */
     uint32_t req_id;
     uint32_t gen;            /* bumped at each (re)connect: tells stale events apart */
     uint64_t k_next;         /* open loop: this connection's next request number */
@@ -157,8 +160,9 @@ typedef struct load {
     int64_t t0, t_end, duration_ns, timeout_ns;
     double rate;             /* 0: closed loop */
     uint64_t max_requests;   /* 0: no cap */
-    unsigned char *req;      /* one request, sent again and again */
-    size_t req_len;
+    unsigned char **reqs;    /* the requests, sent in turn, again and again */
+    size_t *req_lens, max_req_len;
+    size_t n_reqs;
     /* state */
     int ep, tfd;
     conn *conns;
@@ -222,8 +226,8 @@ static void conn_open(load *L, conn *c)
 
 static void conn_write(load *L, conn *c)
 {
-    while (c->wpos < L->req_len) {
-        ssize_t w = send(c->fd, L->req + c->wpos, L->req_len - c->wpos, MSG_NOSIGNAL);
+    while (c->wpos < c->wlen) {
+        ssize_t w = send(c->fd, c->wreq + c->wpos, c->wlen - c->wpos, MSG_NOSIGNAL);
         if (w < 0) {
             if (errno == EINTR)
                 continue;
@@ -244,12 +248,17 @@ static void conn_send(load *L, conn *c, int64_t start_ns)
     c->deadline_ns = now_ns() + L->timeout_ns;
     c->wpos = 0;
     c->rlen = 0;
+    size_t k = (size_t)(L->started % L->n_reqs);
+    c->wreq = L->reqs[k];
+    c->wlen = L->req_lens[k];
     L->started++;
     if (L->transport == SFC_BINARY) {
         c->req_id = L->next_id++;
         if (!L->next_id)
             L->next_id = 1;
-        unsigned char *p = L->req + 8; /* the request id in the header */
+        memcpy(c->wbuf, c->wreq, c->wlen);
+        c->wreq = c->wbuf;
+        unsigned char *p = c->wbuf + 8; /* the request id in the header */
         p[0] = (unsigned char)c->req_id;
         p[1] = (unsigned char)(c->req_id >> 8);
         p[2] = (unsigned char)(c->req_id >> 16);
@@ -432,7 +441,7 @@ static void conn_event(load *L, conn *c, uint32_t events)
         if (c->state == C_DOWN)
             return;
     }
-    if (c->state == C_BUSY && (events & EPOLLOUT) && c->wpos < L->req_len) {
+    if (c->state == C_BUSY && (events & EPOLLOUT) && c->wpos < c->wlen) {
         conn_write(L, c);
         if (c->state == C_DOWN)
             return;
@@ -592,6 +601,8 @@ static void usage(FILE *f)
         "  --character ID   default: the first character the server lists\n"
         "  --strokes FILE   a pose request as for `sketchface pose` (strokes and/or\n"
         "                   feature_points); default: a built-in smile, front view\n"
+        "  --requests-file F  JSON lines, one such request per line, sent in turn\n"
+        "                   (each checked once first; bench/ writes 108 stroke sets)\n"
         "  --format F       mesh in the replies (default draco)\n"
         "  --timeout MS     per request and connect (default 10000)\n"
         "  --json           print the results as one JSON line\n"
@@ -668,7 +679,7 @@ static void report(const load *L, double elapsed_s, const char *character, int j
 int main(int argc, char **argv)
 {
     enum { O_CONN = 256, O_DUR, O_RATE, O_REQS, O_HTTP, O_BINARY, O_ADDR, O_PORT, O_CHAR,
-           O_STROKES, O_FORMAT, O_TIMEOUT, O_JSON };
+           O_STROKES, O_REQFILE, O_FORMAT, O_TIMEOUT, O_JSON };
     static const struct option longopts[] = {
         {"connections", required_argument, NULL, O_CONN},
         {"duration", required_argument, NULL, O_DUR},
@@ -680,13 +691,15 @@ int main(int argc, char **argv)
         {"port", required_argument, NULL, O_PORT},
         {"character", required_argument, NULL, O_CHAR},
         {"strokes", required_argument, NULL, O_STROKES},
+        {"requests-file", required_argument, NULL, O_REQFILE},
         {"format", required_argument, NULL, O_FORMAT},
         {"timeout", required_argument, NULL, O_TIMEOUT},
         {"json", no_argument, NULL, O_JSON},
         {"help", no_argument, NULL, 'h'},
         {NULL, 0, NULL, 0}};
     double conns = 8, duration = 10, rate = 0, requests = 0, port = 0, timeout_ms = 10000;
-    const char *addr = "127.0.0.1", *character = NULL, *strokes = NULL, *format = "draco";
+    const char *addr = "127.0.0.1", *character = NULL, *strokes = NULL, *format = "draco",
+               *requests_file = NULL;
     int addr_given = 0, json = 0;
     sfc_transport transport = SFC_HTTP;
     int ch;
@@ -704,6 +717,7 @@ int main(int argc, char **argv)
         case O_ADDR: addr = optarg; addr_given = 1; break;
         case O_CHAR: character = optarg; break;
         case O_STROKES: strokes = optarg; break;
+        case O_REQFILE: requests_file = optarg; break;
         case O_FORMAT: format = optarg; break;
         case O_JSON: json = 1; break;
         case 'h': usage(stdout); return 0;
@@ -775,67 +789,112 @@ int main(int argc, char **argv)
                 character ? "no such character on the server" : "the server has no characters");
         return 1;
     }
-    sfc_pose_json pj = {0};
+    /* The requests: the built-in smile, the --strokes file, or every line of
+     * --requests-file (so no cache can answer them all). */
+    size_t n_pj = 0;
+    sfc_pose_json *pj = NULL;
     sfp_stroke smile[2];
     float smile_uv[2 * (6 * STEPS + 1 + 4 * STEPS + 1)]; /* both strokes */
-    sfp_pose_request req = {.character = {chr->id, (uint16_t)strlen(chr->id)},
-                            .view_kind = SFP_VIEW_NAMED};
-    if (strokes) {
+    sfp_pose_request smile_req = {.character = {chr->id, (uint16_t)strlen(chr->id)},
+                                  .view_kind = SFP_VIEW_NAMED};
+    if (strokes || requests_file) {
         size_t len;
-        char *text = sfc_read_file(strokes, &len);
+        const char *path = requests_file ? requests_file : strokes;
+        char *text = sfc_read_file(path, &len);
         if (!text) {
-            fprintf(stderr, "sketchface-load: %s: cannot read\n", strokes);
+            fprintf(stderr, "sketchface-load: %s: cannot read\n", path);
             return 1;
         }
-        if (sfc_pose_json_parse(text, len, chr, &pj, &err) != SFC_OK) {
-            fprintf(stderr, "sketchface-load: %s: %s\n", strokes, err.message);
+        size_t lines = 1;
+        for (size_t i = 0; i < len; i++)
+            lines += text[i] == '\n';
+        pj = calloc(lines, sizeof *pj);
+        if (!pj) {
+            fprintf(stderr, "sketchface-load: out of memory\n");
             return 1;
+        }
+        for (size_t at = 0, line = 1; at < len; line++) {
+            size_t end = at;
+            if (requests_file)
+                while (end < len && text[end] != '\n')
+                    end++;
+            else
+                end = len;
+            size_t skip = at;
+            while (skip < end && (text[skip] == ' ' || text[skip] == '\t' || text[skip] == '\r'))
+                skip++;
+            if (skip < end) {
+                if (sfc_pose_json_parse(text + at, end - at, chr, &pj[n_pj], &err) != SFC_OK) {
+                    fprintf(stderr, "sketchface-load: %s:%zu: %s\n", path, line, err.message);
+                    return 1;
+                }
+                n_pj++;
+            }
+            at = end + 1;
         }
         free(text);
-        req = pj.req;
+        if (!n_pj) {
+            fprintf(stderr, "sketchface-load: %s: no request in it\n", path);
+            return 1;
+        }
     } else {
         smile[0].n = polyline(upper_ctrl, 7, smile_uv);
         smile[0].uv = smile_uv;
         smile[1].uv = smile_uv + 2 * smile[0].n;
         smile[1].n = polyline(lower_ctrl, 5, smile_uv + 2 * smile[0].n);
-        sfc_request_set_view(&req, "front");
-        req.n_strokes = 2;
-        req.strokes = smile;
+        sfc_request_set_view(&smile_req, "front");
+        smile_req.n_strokes = 2;
+        smile_req.strokes = smile;
     }
-    req.mesh_format = mesh_format;
-    sfc_pose_result trial;
-    if (sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
-        fprintf(stderr, "sketchface-load: the trial request failed: %s\n", err.message);
-        return 1;
-    }
-    sfc_pose_result_free(&trial);
-    sfc_close(cl);
-
-    sfp_buf b = {0};
-    if (transport == SFC_BINARY) {
-        sfp_encode_pose_request(&b, 0, &req);
-    } else {
-        sfp_buf frame = {0}, path = {0};
-        req.character.s = "";
-        req.character.len = 0;
-        sfp_encode_pose_request(&frame, 0, &req);
-        sfp_put_bytes(&path, "/v1/characters/", 15);
-        sfc_http_put_escaped(&path, chr->id);
-        sfp_put_bytes(&path, "/pose", 6);
-        if (!path.failed)
-            sfc_http_write_request(&b, "POST", (const char *)path.data, host,
-                                   "application/x-sketchface", "application/x-sketchface",
-                                   frame.data, frame.len);
-        b.failed |= frame.failed | path.failed;
-        sfp_buf_free(&frame);
-        sfp_buf_free(&path);
-    }
-    if (b.failed) {
+    size_t n_reqs = n_pj ? n_pj : 1;
+    L->reqs = calloc(n_reqs, sizeof *L->reqs);
+    L->req_lens = calloc(n_reqs, sizeof *L->req_lens);
+    if (!L->reqs || !L->req_lens) {
         fprintf(stderr, "sketchface-load: out of memory\n");
         return 1;
     }
-    L->req = b.data;
-    L->req_len = b.len;
+    uint32_t n_strokes = 0, n_fixed = 0;
+    for (size_t k = 0; k < n_reqs; k++) {
+        sfp_pose_request req = n_pj ? pj[k].req : smile_req;
+        req.mesh_format = mesh_format;
+        n_strokes = req.n_strokes, n_fixed = req.n_fixed;
+        /* Each request checked once with the blocking client. */
+        sfc_pose_result trial;
+        if (sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
+            fprintf(stderr, "sketchface-load: trial request %zu failed: %s\n", k + 1, err.message);
+            return 1;
+        }
+        sfc_pose_result_free(&trial);
+        sfp_buf b = {0};
+        if (transport == SFC_BINARY) {
+            sfp_encode_pose_request(&b, 0, &req);
+        } else {
+            sfp_buf frame = {0}, path = {0};
+            req.character.s = "";
+            req.character.len = 0;
+            sfp_encode_pose_request(&frame, 0, &req);
+            sfp_put_bytes(&path, "/v1/characters/", 15);
+            sfc_http_put_escaped(&path, chr->id);
+            sfp_put_bytes(&path, "/pose", 6);
+            if (!path.failed)
+                sfc_http_write_request(&b, "POST", (const char *)path.data, host,
+                                       "application/x-sketchface", "application/x-sketchface",
+                                       frame.data, frame.len);
+            b.failed |= frame.failed | path.failed;
+            sfp_buf_free(&frame);
+            sfp_buf_free(&path);
+        }
+        if (b.failed) {
+            fprintf(stderr, "sketchface-load: out of memory\n");
+            return 1;
+        }
+        L->reqs[k] = b.data;
+        L->req_lens[k] = b.len;
+        if (b.len > L->max_req_len)
+            L->max_req_len = b.len;
+    }
+    sfc_close(cl);
+    L->n_reqs = n_reqs;
     L->transport = transport;
     L->n_conns = (int)conns;
     L->rate = rate;
@@ -843,6 +902,11 @@ int main(int argc, char **argv)
     L->timeout_ns = (int64_t)(timeout_ms * 1e6);
     L->next_id = 1;
     L->conns = calloc((size_t)L->n_conns, sizeof *L->conns);
+    for (int i = 0; L->conns && transport == SFC_BINARY && i < L->n_conns; i++)
+        if (!(L->conns[i].wbuf = malloc(L->max_req_len))) {
+            fprintf(stderr, "sketchface-load: out of memory\n");
+            return 1;
+        }
     L->ep = epoll_create1(EPOLL_CLOEXEC);
     L->tfd = timerfd_create(CLOCK_MONOTONIC, TFD_NONBLOCK | TFD_CLOEXEC);
     struct epoll_event tev = {.events = EPOLLIN, .data.u64 = 0};
@@ -855,8 +919,10 @@ int main(int argc, char **argv)
                         "+ %u FPs, mesh %s\n",
                 transport == SFC_BINARY ? "binary" : "http", host, L->n_conns,
                 rate > 0 ? "open loop" : "closed loop", duration,
-                L->max_requests ? " (or the request cap)" : "", chr->id, req.n_strokes,
-                req.n_fixed, format);
+                L->max_requests ? " (or the request cap)" : "", chr->id, n_strokes,
+                n_fixed, format);
+    if (!json && L->n_reqs > 1)
+        fprintf(stderr, "sketchface-load: %zu different requests, sent in turn\n", L->n_reqs);
     L->duration_ns = (int64_t)(duration * 1e9);
     run(L);
     double elapsed = (double)(now_ns() - L->t0) / 1e9;
@@ -873,12 +939,18 @@ int main(int argc, char **argv)
         if (L->conns[i].fd >= 0)
             close(L->conns[i].fd);
         free(L->conns[i].rbuf);
+        free(L->conns[i].wbuf);
     }
     close(L->ep);
     close(L->tfd);
     free(L->conns);
-    sfp_buf_free(&b);
-    sfc_pose_json_free(&pj);
+    for (size_t k = 0; k < L->n_reqs; k++)
+        free(L->reqs[k]);
+    free(L->reqs);
+    free(L->req_lens);
+    for (size_t k = 0; k < n_pj; k++)
+        sfc_pose_json_free(&pj[k]);
+    free(pj);
     sfc_characters_free(&list);
     int failed = L->completed == 0;
     free(L);
