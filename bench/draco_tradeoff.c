@@ -1,11 +1,12 @@
 /* sketchface-draco: the size/error/time trade-off of Draco position
  * quantisation and encoder speed, over every training pose of a character.
  * Chooses sketchfaced's default (--draco-bits, --draco-speed).
- *   sketchface-draco CHARACTER_DIR */
+ *   sketchface-draco CHARACTER_DIR [--json]   (--json: one JSON line per row) */
 #include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 #include "character.h"
@@ -40,8 +41,9 @@ static double max_error(const sf_character *c, const double *v, const float *pos
 
 int main(int argc, char **argv)
 {
-    if (argc != 2) {
-        fprintf(stderr, "usage: sketchface-draco CHARACTER_DIR\n");
+    int json = argc == 3 && strcmp(argv[2], "--json") == 0;
+    if (argc != 2 && !json) {
+        fprintf(stderr, "usage: sketchface-draco CHARACTER_DIR [--json]\n");
         return 2;
     }
     sf_character c;
@@ -53,12 +55,14 @@ int main(int argc, char **argv)
     static const int bits[] = {10, 11, 12, 13, 14, 16};
     static const int speeds[] = {0, 5, 10};
     const size_t raw = 12u * (size_t)c.n_vertices;
+    if (!json) {
     printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
            "point from its vertex (neutral pose); time: one encode, mean over the poses.\n\n",
            c.name, c.n_poses, raw);
     printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | "
            "max error (cm) |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
+    }
     for (int seq = 0; seq < 2; seq++)
     for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
         if (seq && bits[b] != 12 && bits[b] != 14)
@@ -96,6 +100,14 @@ int main(int argc, char **argv)
                 free(tri);
             }
             sf_draco_encoder_free(e);
+            if (json)
+                printf("{\"connectivity\":\"%s\",\"bits\":%d,\"speed\":%d,\"mean_bytes\":%.0f,"
+                       "\"ratio_to_raw\":%.3f,\"encode_ms\":%.3f,\"decode_ms\":%.3f,"
+                       "\"max_error_cm\":%.5f}\n",
+                       seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
+                       bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
+                       t_dec / c.n_poses * 1e3, error);
+            else
             printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n",
                    seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
                    bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
