@@ -56,12 +56,12 @@ int main(int argc, char **argv)
     static const int speeds[] = {0, 5, 10};
     const size_t raw = 12u * (size_t)c.n_vertices;
     if (!json) {
-    printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
-           "point from its vertex (neutral pose); time: one encode, mean over the poses.\n\n",
-           c.name, c.n_poses, raw);
-    printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | "
-           "max error (cm) |\n");
-    printf("|---|---|---|---|---|---|---|---|\n");
+        printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
+               "point from its vertex (neutral pose); time: one encode, mean over the poses.\n\n",
+               c.name, c.n_poses, raw);
+        printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | "
+               "max error (cm) |\n");
+        printf("|---|---|---|---|---|---|---|---|\n");
     }
     for (int seq = 0; seq < 2; seq++)
     for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
@@ -108,10 +108,10 @@ int main(int argc, char **argv)
                        bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
                        t_dec / c.n_poses * 1e3, error);
             else
-            printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n",
-                   seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
-                   bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
-                   t_dec / c.n_poses * 1e3, error);
+                printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n",
+                       seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
+                       bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
+                       t_dec / c.n_poses * 1e3, error);
         }
     }
     sf_character_free(&c);
