@@ -19,6 +19,7 @@ start_server() {
   if ! grep -q ready "$log"; then
     echo "bench: sketchfaced did not start:" >&2; cat "$log" >&2; return 1
   fi
+  bench_pids+=("$pid")
   printf -v "${name}_pid" %s "$pid"
   printf -v "${name}_http" %s "$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$log")"
   printf -v "${name}_bin" %s "$(sed -n 's/.*binary protocol on port \([0-9]*\).*/\1/p' "$log")"

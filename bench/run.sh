@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
 # Benchmarks: every figure in README.md comes from this script.
 #   bench/run.sh [BUILD_DIR]    (default: build-bench, a release build)
-# Bounded: a few training runs per character and the leave-one-out study.
+# Bounded (about 7-9 minutes on 2 cores): a few training runs per character,
+# the leave-one-out study, then the performance suite (bench/ceilings.sh:
+# our figures against Draco's own encoder, nginx and each other), whose rows
+# go to bench/results.json. BENCH_NOTE="..." marks results.json provisional
+# (e.g. BENCH_NOTE="shared machine" on a busy machine). Needs wrk, nginx and
+# curl (deploy/install-deps.sh); without them their rows are skipped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build-bench}
+started=$(date +%s)
+jsonl=$(mktemp)
 [ -d "$build" ] || meson setup "$build" --buildtype=release >/dev/null
 meson compile -C "$build" >/dev/null
 
@@ -14,7 +21,7 @@ echo
 echo "| character | load + train (wall) | train only | model file |"
 echo "|---|---|---|---|"
 tmp=$(mktemp -d)
-trap 'rm -rf "$tmp"' EXIT
+trap 'rm -rf "$tmp" "$jsonl"' EXIT
 for dir in characters/*/; do
   name=$(basename "$dir")
   walls=() trains=()
@@ -66,11 +73,24 @@ else
 fi
 
 echo
-echo "## Draco: size, time and error (sketchface-draco)"
+echo "## Draco: size, time and error (sketchface-draco; the table is printed with the results below)"
 echo
-"$build/bench/sketchface-draco" characters/ict-generic
+"$build/bench/sketchface-draco" characters/ict-generic --json |
+  python3 -c 'import json, sys
+for l in sys.stdin: r = json.loads(l); r["section"] = "draco_settings"; print(json.dumps(r))' >>"$jsonl"
 
 echo
 echo "## The server over loopback (sketchface-load; server and load generator share the machine)"
 echo
 bash bench/server_load.sh "$build"
+
+echo
+echo "## Against the ceilings (bench/ceilings.sh)"
+echo
+bash bench/ceilings.sh "$build" "$jsonl"
+echo
+echo "## Results"
+echo
+python3 bench/results.py "$jsonl" bench/results.json "${BENCH_NOTE:-}"
+echo
+echo "bench/run.sh took $(( $(date +%s) - started )) s; results in bench/results.json"

@@ -602,7 +602,7 @@ static void usage(FILE *f)
         "  --strokes FILE   a pose request as for `sketchface pose` (strokes and/or\n"
         "                   feature_points); default: a built-in smile, front view\n"
         "  --requests-file F  JSON lines, one such request per line, sent in turn\n"
-        "                   (each checked once first; bench/ writes 108 stroke sets)\n"
+        "                   (bench/run.sh writes 108 stroke sets this way)\n"
         "  --format F       mesh in the replies (default draco)\n"
         "  --timeout MS     per request and connect (default 10000)\n"
         "  --json           print the results as one JSON line\n"
@@ -858,13 +858,15 @@ int main(int argc, char **argv)
         sfp_pose_request req = n_pj ? pj[k].req : smile_req;
         req.mesh_format = mesh_format;
         n_strokes = req.n_strokes, n_fixed = req.n_fixed;
-        /* Each request checked once with the blocking client. */
+        /* The first request checked with the blocking client (the others'
+         * failures count as errors). */
         sfc_pose_result trial;
-        if (sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
-            fprintf(stderr, "sketchface-load: trial request %zu failed: %s\n", k + 1, err.message);
+        if (k == 0 && sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
+            fprintf(stderr, "sketchface-load: the trial request failed: %s\n", err.message);
             return 1;
         }
-        sfc_pose_result_free(&trial);
+        if (k == 0)
+            sfc_pose_result_free(&trial);
         sfp_buf b = {0};
         if (transport == SFC_BINARY) {
             sfp_encode_pose_request(&b, 0, &req);

@@ -8,6 +8,8 @@ packages=(
   libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
   libcmocka-dev python3 python3-numpy python3-sklearn
+  # bench/run.sh only: load (wrk), the HTTP peer (nginx), curl, instruction counts
+  wrk nginx curl valgrind
 )
 
 missing=()
