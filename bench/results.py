@@ -53,7 +53,6 @@ ceil_cloud = get(ceil, "point_cloud_sequential", "encode_ms")
 met = find("stages", source="/metrics")
 inproc = find("stages", source="in-process")
 pose_total = get(inproc, "total", "p50_ms")
-pose_mean = get(inproc, "total", "mean_ms")
 
 
 def pose(label, tool, transport, conns):
@@ -72,18 +71,18 @@ for tool, transport in (("wrk", "http"), ("sketchface-load", "binary")):
     r = pose("draco", tool, transport, 64)
     row(f"pose + Draco reply, {transport}{' JSON' if tool == 'wrk' else ''}, 64 connections "
         f"({tool}, req/s; ceiling: one core doing only posing + Draco encode)",
-        get(r, "req_per_s"), 1000 / (pose_mean + ceil_mesh) if pose_mean and ceil_mesh else None,
+        get(r, "req_per_s"), 1000 / (pose_total + ceil_mesh) if pose_total and ceil_mesh else None,
         "one event-loop thread: posing and encoding are serial on one core; the load "
         "generator shares the 2 cores", "req/s")
 r = pose("none", "sketchface-load", "http", 64)
 row("pose without mesh, HTTP binary frame, 64 connections (req/s; ceiling: one core doing "
-    "only posing)", get(r, "req_per_s"), 1000 / pose_mean if pose_mean else None,
+    "only posing)", get(r, "req_per_s"), 1000 / pose_total if pose_total else None,
     "labelling's joint search; one thread", "req/s")
 s = find("pose", label="stream", tool="wrk", transport="http", connections=64)
 row("pose stream (positions as a Draco point cloud), HTTP, 64 connections (req/s; ceiling: "
     "posing + point-cloud encode on one core)",
     get(s, "req_per_s") if s and s.get("available", True) else None,
-    1000 / (pose_mean + ceil_cloud) if pose_mean and ceil_cloud else None,
+    1000 / (pose_total + ceil_cloud) if pose_total and ceil_cloud else None,
     "the stream branch's format: not in this tree" if not s or not s.get("available", True)
     else "sequential point-cloud encode", "req/s")
 for c in (1, 64):
@@ -102,13 +101,14 @@ mem = find("memory")
 if mem:
     row("resident memory per loaded character (MB; peer: its model file)",
         mem["per_character_kb"] / 1024, mem["model_file_bytes"] / 1e6,
-        "the model (dual PPCA mesh basis in single precision, 29 x 28 227) + posing state + "
-        "Draco encoder", "MB")
+        "the model and posing state (about 13 MB in process, sketchface-pose-bench) plus the "
+        "character's 36 poses and its Draco encoder's mesh", "MB")
 anim = find("animation")
 one = get(pose("draco", "wrk", "http", 1), "latency_ms", "p50")
 row("12-frame in-between (paper Fig. 10) as glTF, end to end, p50 (ms; peer: 12 separate "
     "pose requests with Draco replies)", get(anim, "glb", "p50_ms"), 12 * one if one else None,
-    "Draco-encoding the neutral and one morph target per keyframe", "ms")
+    "one GLB of plain float32 accessors (neutral + a morph target per keyframe): bytes, "
+    "not compute; 12 pose requests pay 12 Draco encodes", "ms")
 fan = find("fanout")
 row("fan-out: edit to the last of 200 WebSocket clients, p50 (ms)",
     get(fan, "p50_ms") if fan and fan.get("available", True) else None, None,
@@ -118,7 +118,8 @@ p10k = find("scaling_points", source="in-process", points_per_stroke=10000)
 p50 = find("scaling_points", source="in-process", points_per_stroke=50)
 row("posing 4 strokes x 10 000 points vs x 50 points, in process, p50 (ms)",
     get(p10k, "total", "p50_ms"), get(p50, "total", "p50_ms"),
-    "labelling resamples every stroke at 0.25 cm first, so cost grows slowly with points", "ms")
+    "labelling: resampling and smoothing are linear in points; up to ~1000 points the "
+    "fixed-size joint search dominates", "ms")
 x1 = find("scaling_mesh", source="in-process", character="ict-generic")
 x4 = find("scaling_mesh", source="in-process", character="ict-generic-x4")
 row("FPs to mesh, 37 280 vs 9409 vertices, in process, p50 (ms)", get(x4, "mesh", "p50_ms"),
