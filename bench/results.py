@@ -110,8 +110,9 @@ row("12-frame in-between (paper Fig. 10) as glTF, end to end, p50 (ms; peer: 12 
     "one GLB of plain float32 accessors (neutral + a morph target per keyframe): bytes, "
     "not compute; 12 pose requests pay 12 Draco encodes", "ms")
 fan = find("fanout")
-row("fan-out: edit to the last of 200 WebSocket clients, p50 (ms)",
-    get(fan, "p50_ms") if fan and fan.get("available", True) else None, None,
+fan_ok = fan and fan.get("available", True)
+row("fan-out: edit to the last of 200 WebSocket clients, p50 / p99 (ms; bench/fanout.sh)",
+    f"{fmt(get(fan, 'p50_ms'))} / {fmt(get(fan, 'p99_ms'))}" if fan_ok else None, None,
     "bench/fanout.sh (branch fanout)" if not fan or not fan.get("available", True)
     else "one Draco encode per state, then 200 socket writes", "ms")
 p10k = find("scaling_points", source="in-process", points_per_stroke=10000)
