@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The performance suite of issue 7: our figures next to their physical
 # ceilings and peers, all on loopback, each row a JSON line in RESULTS.
-#   bench/ceilings.sh [BUILD_DIR] [RESULTS.jsonl]     (bench/run.sh runs it)
+#   bench/ceilings.sh [BUILD_DIR] [RESULTS.jsonl]   (bench/run.sh runs it)
 # BENCH_SECONDS (default 3) per load row; WRK_THREADS (default 1). Items:
 # 1 bench/pose_load.sh, 2a sketchface-draco-ceiling (here), 2b/2c
 # bench/http_peers.sh, 3 bench/stages.sh, 5 bench/memory.sh, 6
@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build-bench}
-results=${2:-bench/results.jsonl}
+results=${2:-/dev/null} # the rows are printed either way
 secs=${BENCH_SECONDS:-3}
 tmp=$(mktemp -d)
 bench_pids=()
