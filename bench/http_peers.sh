@@ -38,6 +38,7 @@ http {
 CONF
     "${run[@]}" nginx -p "$dir" -c "$dir/nginx.conf" -e "$dir/error.log" 2>>"$dir/stderr" &
     nginx_pid=$!
+    bench_pids+=("$nginx_pid")
     for _ in $(seq 50); do
       curl -s -o /dev/null "http://127.0.0.1:$nginx_port/healthz" && return 0
       kill -0 $nginx_pid 2>/dev/null || break
