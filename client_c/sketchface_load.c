@@ -803,7 +803,7 @@ int main(int argc, char **argv)
         char *text = sfc_read_file(path, &len);
         if (!text) {
             fprintf(stderr, "sketchface-load: %s: cannot read\n", path);
-            return 1;
+            goto bad_requests;
         }
         size_t lines = 1;
         for (size_t i = 0; i < len; i++)
@@ -811,7 +811,8 @@ int main(int argc, char **argv)
         pj = calloc(lines, sizeof *pj);
         if (!pj) {
             fprintf(stderr, "sketchface-load: out of memory\n");
-            return 1;
+            free(text);
+            goto bad_requests;
         }
         for (size_t at = 0, line = 1; at < len; line++) {
             size_t end = at;
@@ -826,7 +827,8 @@ int main(int argc, char **argv)
             if (skip < end) {
                 if (sfc_pose_json_parse(text + at, end - at, chr, &pj[n_pj], &err) != SFC_OK) {
                     fprintf(stderr, "sketchface-load: %s:%zu: %s\n", path, line, err.message);
-                    return 1;
+                    free(text);
+                    goto bad_requests;
                 }
                 n_pj++;
             }
@@ -835,7 +837,7 @@ int main(int argc, char **argv)
         free(text);
         if (!n_pj) {
             fprintf(stderr, "sketchface-load: %s: no request in it\n", path);
-            return 1;
+            goto bad_requests;
         }
     } else {
         smile[0].n = polyline(upper_ctrl, 7, smile_uv);
@@ -851,7 +853,7 @@ int main(int argc, char **argv)
     L->req_lens = calloc(n_reqs, sizeof *L->req_lens);
     if (!L->reqs || !L->req_lens) {
         fprintf(stderr, "sketchface-load: out of memory\n");
-        return 1;
+        goto bad_requests;
     }
     uint32_t n_strokes = 0, n_fixed = 0;
     for (size_t k = 0; k < n_reqs; k++) {
@@ -863,7 +865,7 @@ int main(int argc, char **argv)
         sfc_pose_result trial;
         if (k == 0 && sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
             fprintf(stderr, "sketchface-load: the trial request failed: %s\n", err.message);
-            return 1;
+            goto bad_requests;
         }
         if (k == 0)
             sfc_pose_result_free(&trial);
@@ -888,15 +890,16 @@ int main(int argc, char **argv)
         }
         if (b.failed) {
             fprintf(stderr, "sketchface-load: out of memory\n");
-            return 1;
+            goto bad_requests;
         }
         L->reqs[k] = b.data;
         L->req_lens[k] = b.len;
+        L->n_reqs = k + 1;
         if (b.len > L->max_req_len)
             L->max_req_len = b.len;
     }
     sfc_close(cl);
-    L->n_reqs = n_reqs;
+    cl = NULL;
     L->transport = transport;
     L->n_conns = (int)conns;
     L->rate = rate;
@@ -957,4 +960,17 @@ int main(int argc, char **argv)
     int failed = L->completed == 0;
     free(L);
     return failed ? 1 : 0;
+
+bad_requests: /* a request that can't be read, parsed, encoded or tried */
+    for (size_t k = 0; k < L->n_reqs; k++)
+        free(L->reqs[k]);
+    free(L->reqs);
+    free(L->req_lens);
+    for (size_t k = 0; k < n_pj; k++)
+        sfc_pose_json_free(&pj[k]);
+    free(pj);
+    sfc_close(cl);
+    sfc_characters_free(&list);
+    free(L);
+    return 1;
 }
