@@ -111,10 +111,13 @@ row("12-frame in-between (paper Fig. 10) as glTF, end to end, p50 (ms; peer: 12 
     "not compute; 12 pose requests pay 12 Draco encodes", "ms")
 fan = find("fanout")
 fan_ok = fan and fan.get("available", True)
-row("fan-out: edit to the last of 200 WebSocket clients, p50 / p99 (ms; bench/fanout.sh)",
-    f"{fmt(get(fan, 'p50_ms'))} / {fmt(get(fan, 'p99_ms'))}" if fan_ok else None, None,
-    "bench/fanout.sh (branch fanout)" if not fan or not fan.get("available", True)
-    else "one Draco encode per state, then 200 socket writes", "ms")
+last50 = get(fan, "last_ms", "p50") or get(fan, "p50_ms")
+last99 = get(fan, "last_ms", "p99") or get(fan, "p99_ms")
+row(f"fan-out: edit to the last of {get(fan, 'clients') or 200} WebSocket clients, p50 (ms; "
+    f"peer: edit to the first client; p99 last {fmt(last99)} ms; bench/fanout.sh)",
+    last50 if fan_ok else None, get(fan, "first_ms", "p50") if fan_ok else None,
+    "one Draco encode per state, then one write per client on the event-loop thread"
+    if fan_ok else "bench/fanout.sh (branch fanout) not in this tree", "ms")
 p10k = find("scaling_points", source="in-process", points_per_stroke=10000)
 p50 = find("scaling_points", source="in-process", points_per_stroke=50)
 row("posing 4 strokes x 10 000 points vs x 50 points, in process, p50 (ms)",
