@@ -82,15 +82,17 @@ static sfc_code wait_fd(sfc_client *c, short events, int64_t deadline, const cha
 {
     for (;;) {
         int64_t left = deadline - sfc_now_ms();
-        if (left <= 0)
-            return sfc_fail(err, SFC_ERR_TIMEOUT, "%s: timed out after %d ms", what,
-                            c->timeout_ms);
+        /* Past the deadline, one look without waiting: what has already
+         * arrived is not a timeout (a zero timeout means "only that"). */
         struct pollfd p = {.fd = c->fd, .events = events};
-        int r = poll(&p, 1, left > 1000000 ? 1000000 : (int)left);
+        int r = poll(&p, 1, left <= 0 ? 0 : left > 1000000 ? 1000000 : (int)left);
         if (r > 0)
             return SFC_OK; /* ready, or an error the next syscall reports */
         if (r < 0 && errno != EINTR)
             return sfc_fail(err, SFC_ERR_IO, "%s: poll: %s", what, strerror(errno));
+        if (r == 0 && left <= 0)
+            return sfc_fail(err, SFC_ERR_TIMEOUT, "%s: timed out after %d ms", what,
+                            c->timeout_ms);
     }
 }
 

@@ -159,6 +159,78 @@ sfc_code sfc_mesh(sfc_client *c, const char *character, const char *pose,
                   sfp_mesh_format format, sfc_mesh_result *out, sfc_error *err);
 void sfc_mesh_result_free(sfc_mesh_result *m);
 
+/* ---- Shared sessions (WebSocket) ---- */
+
+/* A session is created over HTTP (c must be an SFC_HTTP client); id
+ * receives its id. Then any number of participants join it, each on its own
+ * WebSocket connection (an sfc_session). The server orders every edit: each
+ * participant sees the same states, with the same sequence numbers, in the
+ * same order (README "Shared sessions"). */
+#define SFC_SESSION_ID_SIZE 65
+sfc_code sfc_session_create(sfc_client *c, const char *character, char id[SFC_SESSION_ID_SIZE],
+                            sfc_error *err);
+
+typedef struct sfc_session sfc_session;
+
+typedef struct sfc_session_options {
+    const char *name; /* shown to the others; NULL: the server names a guest */
+    int timeout_ms;   /* bounds the join and every send (<= 0: SFC_DEFAULT_TIMEOUT_MS) */
+    int rcvbuf;       /* > 0: the socket's SO_RCVBUF (tests of slow consumers) */
+} sfc_session_options;
+
+/* Join session_id on the server's HTTP port at addr:port: the WebSocket
+ * upgrade (the server's Sec-WebSocket-Accept is checked). opt may be NULL.
+ * NULL on failure with err set (SFC_ERR_SERVER with the server's status,
+ * e.g. 404 unknown session, 503 session full). */
+sfc_session *sfc_session_join(const char *addr, int port, const char *session_id,
+                              const sfc_session_options *opt, sfc_error *err);
+
+/* Sends one message (every frame masked with a fresh random key). Edits are
+ * JSON text, e.g. {"type": "undo", "ref": 7} (README lists them); a binary
+ * message is an SFP_POSE frame (sfc_session_send_pose builds it). */
+sfc_code sfc_session_send(sfc_session *s, int binary, const void *data, size_t len,
+                          sfc_error *err);
+sfc_code sfc_session_send_json(sfc_session *s, const char *text, sfc_error *err);
+sfc_code sfc_session_send_pose(sfc_session *s, const sfp_pose_request *req, uint32_t id,
+                               sfc_error *err);
+/* Bytes written to the socket as they are, bypassing the framing: only for
+ * tests of the server's protocol checks. */
+sfc_code sfc_session_send_raw(sfc_session *s, const void *bytes, size_t n, sfc_error *err);
+
+typedef enum sfc_event_kind {
+    SFC_EVENT_JSON,   /* a text message: type is its "type" (welcome, state, ack,
+                         error, participants); seq its "seq" (-1 if none);
+                         status an error's status */
+    SFC_EVENT_POSE,   /* a binary SFP_POSE_REPLY: seq is its request id (the state's
+                         sequence number); pose is decoded, its mesh Draco */
+    SFC_EVENT_CLOSED  /* the connection is over: close_code is the server's close
+                         code (1000, 1001, 1002, 1007, 1008, 1009, 4000), 0 without one */
+} sfc_event_kind;
+
+typedef struct sfc_event {
+    sfc_event_kind kind;
+    char type[32];
+    int64_t seq;
+    int status;
+    const unsigned char *data; /* the message as received (text NUL-terminated) */
+    size_t len;
+    sfp_pose_reply pose;
+    int close_code;
+    void *storage_;
+} sfc_event;
+
+/* The next message of the session. Waits at most timeout_ms (0: only what
+ * has already arrived, never blocking: for an event loop polling
+ * sfc_session_fd; < 0: the session's timeout); SFC_ERR_TIMEOUT when nothing
+ * came. Once closed, every call gives SFC_EVENT_CLOSED. Free ev with
+ * sfc_event_free (also after a failed call). */
+sfc_code sfc_session_next_event(sfc_session *s, int timeout_ms, sfc_event *ev, sfc_error *err);
+void sfc_event_free(sfc_event *ev);
+/* The socket, for poll/epoll (readable: call sfc_session_next_event with 0). */
+int sfc_session_fd(const sfc_session *s);
+/* Sends a close (1000) when the connection is still open, and frees s. */
+void sfc_session_close(sfc_session *s);
+
 /* ---- Pose requests from JSON ---- */
 
 /* A request parsed from the JSON of the `sketchface pose` tool and the HTTP

@@ -3,6 +3,7 @@
  *   sketchface-client [options] mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT
  *   sketchface-client [options] pose CHARACTER (--strokes S.json | --fps F.json)
  *                     [--view V] [--method M] [--format drc|raw|obj] -o OUT
+ *   sketchface-client [options] session create|watch|edit|bad ...  (sketchface_client_session.c)
  * Request files are those of `sketchface pose`; FP ids are mapped to indices
  * with the character list fetched from the server. */
 #include <errno.h>
@@ -13,6 +14,7 @@
 
 #include "draco_codec.h"
 #include "sketchface_client.h"
+#include "sketchface_client_session.h"
 
 static void usage(FILE *f)
 {
@@ -40,7 +42,18 @@ static void usage(FILE *f)
         "  raw  little-endian float32 x, y, z per vertex, in the training OBJ's vertex order\n"
         "  obj  OBJ text decoded from Draco: positions are quantised and Draco may\n"
         "       reorder vertices, so the vertex order can differ from the training OBJ;\n"
-        "       use raw for exact OBJ-order vertices\n");
+        "       use raw for exact OBJ-order vertices\n"
+        "shared sessions (WebSocket, on the HTTP port):\n"
+        "  session create CHARACTER                   prints the new session's id\n"
+        "  session watch ID [--until-seq S] [--count N] [--name N] [--rcvbuf BYTES]\n"
+        "                [--ready FILE] [--stall-until FILE]\n"
+        "      print every event, one a line (welcome, state, pose, ack, error,\n"
+        "      participants, closed); --stall-until: read nothing until FILE exists\n"
+        "  session edit ID [--name N] [--repeat N] EDIT...\n"
+        "      send each edit after the previous one's ack: undo, redo, clear,\n"
+        "      @S.json (a stroke / set_fps edit), bin:S.json (strokes as a POSE frame),\n"
+        "      or a JSON message; exit 3 if the server refused one\n"
+        "  session bad ID unmasked|utf8|oversize      a broken frame; prints the close code\n");
 }
 
 static int fail(const char *what, const char *msg)
@@ -239,8 +252,13 @@ int main(int argc, char **argv)
                *method = NULL, *output = NULL;
     int port = 0, timeout_ms = SFC_DEFAULT_TIMEOUT_MS, timings = 0;
     sfc_transport transport = SFC_HTTP;
+    /* `session` has options of its own: the global ones come before it. */
+    int session_at = 0;
+    for (int i = 1; i < argc && !session_at; i++)
+        if (strcmp(argv[i], "session") == 0 && strcmp(argv[i - 1], "--addr") != 0)
+            session_at = i;
     int ch;
-    while ((ch = getopt_long(argc, argv, "o:h", longopts, NULL)) != -1) {
+    while ((ch = getopt_long(session_at ? session_at : argc, argv, "o:h", longopts, NULL)) != -1) {
         char *end;
         switch (ch) {
         case O_ADDR: addr = optarg; break;
@@ -272,6 +290,14 @@ int main(int argc, char **argv)
         case 'h': usage(stdout); return 0;
         default: usage(stderr); return 2;
         }
+    }
+    if (session_at) {
+        if (optind != session_at || transport != SFC_HTTP) {
+            usage(stderr);
+            return 2;
+        }
+        return sfc_cli_session(addr, port ? port : 8080, timeout_ms, argc - session_at - 1,
+                               argv + session_at + 1);
     }
     if (optind >= argc) {
         usage(stderr);
