@@ -68,6 +68,13 @@ test('client', find_program('bash'),
   depends : [sketchfaced, sketchface_client_cli, sketchface_load, sfc_selfcheck],
   timeout : 300, is_parallel : false)
 
+# Shared sessions through the C client's WebSocket mode.
+test('session-client', find_program('bash'),
+  args : [files('session_client_test.sh'), meson.project_build_root(), characters_dir,
+          meson.current_source_dir() / 'data'],
+  depends : [sketchfaced, sketchface_client_cli],
+  timeout : 300, is_parallel : false)
+
 # The session store: round trips, rollback, and durability across kill -9.
 test_store = executable('test_store', 'test_store.c',
   dependencies : [session_store_dep, cmocka_dep])

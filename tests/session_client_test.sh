@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# Shared sessions through the C client's WebSocket mode (`sketchface-client
+# session ...`) against the real server: several clients on one session see
+# the same states in the same order, a late joiner gets the state, undo/redo,
+# a slow consumer skipped to the latest state while the others go on, bad
+# frames closed with their codes.
+#   session_client_test.sh BUILD_DIR CHARACTERS_DIR DATA_DIR
+set -uo pipefail
+build=$1 characters=$2 data=$3
+tmp=$(mktemp -d)
+passed=0 failed=0
+check() { # name, command...
+  local name=$1; shift
+  if "$@" >"$tmp/out" 2>&1; then passed=$((passed + 1)); echo "ok   $name"
+  else failed=$((failed + 1)); echo "FAIL $name"; sed 's/^/     /' "$tmp/out" | tail -20; fi
+}
+cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"; }
+trap cleanup EXIT
+
+"$build/server/sketchfaced" --listen 127.0.0.1:0 --characters "$characters" --models "$tmp" \
+  --data "$tmp/data" --access-log off 2>"$tmp/server.log" &
+pid=$!
+for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
+http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
+[ -n "$http" ] || { cat "$tmp/server.log"; echo "0 passed, 1 failed"; exit 1; }
+C() { "$build/client_c/sketchface-client" --port "$http" --timeout 60000 "$@"; }
+smile="$data/smile_lips.json" corners="$data/lip_corners.json"
+states() { grep -E '^(state|pose) ' "$1"; } # without the participant notices
+wait_files() { for _ in $(seq 300); do for f in "$@"; do [ -e "$f" ] || continue 2; done; return 0; done; return 1; }
+# Sequence numbers of the pose lines are 0 (welcome), then 1, 2, ... N with none missing.
+seqs_complete() { # file, N
+  [ "$(grep '^pose ' "$1" | sed 's/pose seq=\([0-9]*\).*/\1/' | tr '\n' ' ')" = "$(seq -s ' ' 0 "$2") " ]
+}
+pose_of() { grep "^pose seq=$2 " "$1" | cut -d' ' -f3-; } # file, seq: component, FP digest, mesh size
+
+# Three watchers, two editors at once (JSON and binary POSE frames): 12 edits.
+id=$(C session create ict-generic)
+check "session created" test -n "$id"
+watchers=()
+for w in 1 2 3; do C session watch "$id" --until-seq 12 --ready "$tmp/ready$w" >"$tmp/w$w" & watchers+=($!); done
+wait_files "$tmp/ready1" "$tmp/ready2" "$tmp/ready3"
+C session edit "$id" --name a --repeat 3 "@$smile" undo >"$tmp/ea" & ea=$!
+C session edit "$id" --name b --repeat 3 "bin:$smile" clear >"$tmp/eb" & eb=$!
+wait $ea; rc_a=$?; wait $eb; rc_b=$?
+wait "${watchers[@]}"
+check "two editors: every edit acknowledged" test "$rc_a$rc_b $(cat "$tmp/ea" "$tmp/eb" | grep -c '^ack ')" = "00 12"
+check "three watchers: states 0..12, none missing" bash -c "$(declare -f seqs_complete); seqs_complete '$tmp/w1' 12 && seqs_complete '$tmp/w2' 12 && seqs_complete '$tmp/w3' 12"
+states "$tmp/w1" >"$tmp/s1"; states "$tmp/w2" >"$tmp/s2"; states "$tmp/w3" >"$tmp/s3"
+check "three watchers: identical states in identical order" bash -c "cmp '$tmp/s1' '$tmp/s2' && cmp '$tmp/s1' '$tmp/s3'"
+check "both editors' edits interleaved in one order" bash -c "grep -q 'edit=undo' '$tmp/s1' && grep -q 'edit=clear' '$tmp/s1'"
+
+# A late joiner gets the latest state at once.
+C session watch "$id" --count 2 >"$tmp/late"
+check "late joiner: welcome at seq 12" grep -q '^welcome seq=12$' "$tmp/late"
+check "late joiner: the same pose as the others" test "$(pose_of "$tmp/late" 12)" = "$(pose_of "$tmp/w1" 12)"
+
+# Undo and redo give back the earlier poses exactly; refusals take no seq.
+id=$(C session create ict-generic)
+C session watch "$id" --until-seq 4 --ready "$tmp/ready_u" >"$tmp/wu" & wu=$!
+wait_files "$tmp/ready_u"
+check "undo/redo edits acknowledged" C session edit "$id" "@$smile" "@$corners" undo redo
+wait $wu
+check "undo: the pose before the last edit" test "$(pose_of "$tmp/wu" 3)" = "$(pose_of "$tmp/wu" 1)"
+check "redo: the pose of the undone edit" test "$(pose_of "$tmp/wu" 4)" = "$(pose_of "$tmp/wu" 2)"
+check "undo and redo differ" test "$(pose_of "$tmp/wu" 3)" != "$(pose_of "$tmp/wu" 4)"
+C session edit "$id" redo '{"type": "bogus"}' >"$tmp/refused"; rc=$?
+check "refused edits: exit 3, status 400" bash -c "[ $rc -eq 3 ] && [ \$(grep -c '^error status=400' '$tmp/refused') -eq 2 ]"
+check "refused edits: nothing to redo" grep -q 'nothing to redo' "$tmp/refused"
+C session watch "$id" --count 1 >"$tmp/after"
+check "refused edits take no sequence number" grep -q '^welcome seq=4$' "$tmp/after"
+
+# A slow consumer (stops reading, small receive buffer) is skipped to the
+# latest state; the others get every state meanwhile.
+id=$(C session create ict-generic)
+n=201
+C session watch "$id" --rcvbuf 65536 --stall-until "$tmp/go" --until-seq $n --ready "$tmp/ready_s" >"$tmp/slow" & slow=$!
+C session watch "$id" --until-seq $n --ready "$tmp/ready_f" >"$tmp/fast" & fast=$!
+wait_files "$tmp/ready_s" "$tmp/ready_f"
+C session edit "$id" '{"type": "keyframe_add", "time": 0}' >/dev/null
+check "slow consumer: 200 more edits acknowledged" C session edit "$id" --repeat 100 \
+  '{"type": "keyframe_move", "id": 1, "time": 1}' '{"type": "keyframe_move", "id": 1, "time": 2}'
+wait $fast
+check "slow consumer: the others get every state meanwhile" bash -c "$(declare -f seqs_complete); seqs_complete '$tmp/fast' $n"
+touch "$tmp/go"
+wait $slow
+got=$(grep -c '^pose ' "$tmp/slow")
+check "slow consumer: skipped to the latest state or closed 1008 ($got of $((n + 1)) states)" \
+  bash -c "grep -q '^pose seq=$n ' '$tmp/slow' && [ $got -lt $((n / 2)) ] || grep -q '^closed code=1008' '$tmp/slow'"
+
+# Bad frames close with the right code; the server carries on.
+check "unmasked frame: closed 1002" bash -c "$(declare -f C); http=$http build=$build; C session bad $id unmasked | grep -qx 'closed code=1002'"
+check "invalid UTF-8 text: closed 1007" bash -c "$(declare -f C); http=$http build=$build; C session bad $id utf8 | grep -qx 'closed code=1007'"
+check "message over --max-frame-bytes: closed 1009" bash -c "$(declare -f C); http=$http build=$build; C session bad $id oversize | grep -qx 'closed code=1009'"
+check "the session still serves after bad frames" bash -c "$(declare -f C); http=$http build=$build; C session watch $id --count 1 | grep -q '^welcome seq=$n$'"
+C session watch nosuch --count 1 >"$tmp/nosuch" 2>&1; rc=$?
+check "unknown session: exit 1 with the server's 404" bash -c "[ $rc -eq 1 ] && grep -q '404 unknown session' '$tmp/nosuch'"
+
+kill -TERM "$pid"; wait "$pid"; rc=$?; pid=
+check "server exits 0 on SIGTERM" test "$rc" -eq 0
+echo "$passed passed, $failed failed"
+[ "$failed" -eq 0 ]
