@@ -10,3 +10,6 @@ sketchface_strokes = executable('sketchface-strokes', 'stroke_eval.c',
 sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
   link_with : bench_lib, dependencies : model_dep)
 sketchface_draco = executable('sketchface-draco', 'draco_tradeoff.c', dependencies : core_dep)
+# Shared-session fan-out over WebSocket (bench/fanout.sh runs it).
+sketchface_fanout = executable('sketchface-fanout', 'fanout.c',
+  dependencies : [client_dep, jansson_dep])

@@ -358,6 +358,118 @@ sfc_code sfc_session_send_raw(sfc_session *s, const void *bytes, size_t n, sfc_e
     return sfc_sock_send(&s->sock, bytes, n, sfc_now_ms() + s->sock.timeout_ms, err);
 }
 
+/* ---- the top level of a JSON message ----
+ * Only "type", "seq" and "status" are needed to route a message, and a state
+ * message is 4 KB of pose: a scan of the top-level keys costs a fraction of
+ * a full parse (the caller has the whole text for anything else). */
+
+static const char *skip_ws(const char *p, const char *end)
+{
+    while (p < end && (*p == ' ' || *p == '\t' || *p == '\n' || *p == '\r'))
+        p++;
+    return p;
+}
+
+/* Past the string starting at p (a '"'); NULL if unterminated. */
+static const char *skip_string(const char *p, const char *end)
+{
+    for (p++; p < end; p++) {
+        if (*p == '\\')
+            p++;
+        else if (*p == '"')
+            return p + 1;
+    }
+    return NULL;
+}
+
+/* Past one value (object, array, string, number or literal); NULL if broken. */
+static const char *skip_value(const char *p, const char *end)
+{
+    int depth = 0;
+    do {
+        p = skip_ws(p, end);
+        if (p >= end)
+            return NULL;
+        if (*p == '"') {
+            if (!(p = skip_string(p, end)))
+                return NULL;
+        } else if (*p == '{' || *p == '[') {
+            depth++;
+            p++;
+        } else if (*p == '}' || *p == ']') {
+            if (--depth < 0)
+                return NULL;
+            p++;
+        } else if (*p == ',' || *p == ':') {
+            if (depth == 0)
+                return NULL;
+            p++;
+        } else {
+            const char *q = p;
+            while (p < end && *p != ',' && *p != '}' && *p != ']' && *p != ' ' && *p != '\n' &&
+                   *p != '\r' && *p != '\t' && *p != ':' && *p != '"' && *p != '{' && *p != '[')
+                p++;
+            if (p == q)
+                return NULL;
+        }
+    } while (depth > 0);
+    return p;
+}
+
+static int scan_top_level(const char *p, size_t n, sfc_event *ev)
+{
+    const char *end = p + n;
+    p = skip_ws(p, end);
+    if (p >= end || *p++ != '{')
+        return -1;
+    for (;;) {
+        p = skip_ws(p, end);
+        if (p < end && *p == '}')
+            return skip_ws(p + 1, end) == end ? 0 : -1;
+        if (p >= end || *p != '"')
+            return -1;
+        const char *key = p + 1, *key_end = skip_string(p, end);
+        if (!key_end)
+            return -1;
+        size_t key_len = (size_t)(key_end - 1 - key);
+        p = skip_ws(key_end, end);
+        if (p >= end || *p++ != ':')
+            return -1;
+        p = skip_ws(p, end);
+        const char *v = p;
+        if (!(p = skip_value(p, end)))
+            return -1;
+        if (key_len == 4 && !memcmp(key, "type", 4) && *v == '"') {
+            size_t len = (size_t)(p - v - 2);
+            if (len < sizeof ev->type && !memchr(v + 1, '\\', len)) {
+                memcpy(ev->type, v + 1, len);
+                ev->type[len] = 0;
+            }
+        } else if ((key_len == 3 && !memcmp(key, "seq", 3)) ||
+                   (key_len == 6 && !memcmp(key, "status", 6))) {
+            char num[24];
+            size_t len = (size_t)(p - v);
+            char *e;
+            if (len < sizeof num) {
+                memcpy(num, v, len);
+                num[len] = 0;
+                long long x = strtoll(num, &e, 10);
+                if (*e == 0 && len > 0) {
+                    if (key_len == 3)
+                        ev->seq = x;
+                    else
+                        ev->status = (int)x;
+                }
+            }
+        }
+        p = skip_ws(p, end);
+        if (p < end && *p == ',')
+            p++;
+        else if (p >= end || *p != '}')
+            return -1;
+    }
+}
+
 /* Fill ev from m (which ev then owns). */
 static sfc_code make_event(queued_msg *m, sfc_event *ev, sfc_error *err)
 {
@@ -384,20 +496,9 @@ static sfc_code make_event(queued_msg *m, sfc_event *ev, sfc_error *err)
     ev->kind = SFC_EVENT_JSON;
     ev->data = m->data;
     ev->len = m->len;
-    json_t *doc = json_loadb((const char *)m->data, m->len, 0, NULL);
-    const char *type = json_string_value(json_object_get(doc, "type"));
-    if (!type) {
-        json_decref(doc);
-        return sfc_fail(err, SFC_ERR_PROTOCOL, "a session message without a \"type\"");
-    }
-    snprintf(ev->type, sizeof ev->type, "%s", type);
-    json_t *seq = json_object_get(doc, "seq");
-    if (json_is_integer(seq))
-        ev->seq = (int64_t)json_integer_value(seq);
-    json_t *status = json_object_get(doc, "status");
-    if (json_is_integer(status))
-        ev->status = (int)json_integer_value(status);
-    json_decref(doc);
+    if (scan_top_level((const char *)m->data, m->len, ev) != 0 || !ev->type[0])
+        return sfc_fail(err, SFC_ERR_PROTOCOL, "a session message that is not a JSON object "
+                        "with a \"type\"");
     return SFC_OK;
 }
 
