@@ -311,6 +311,62 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(ts.request(self.srv.http_port, "POST", path + "?fps=9999", body,
                                     {"Content-Type": "application/json"})[0], 400)
 
+    def test_animation_draco_frames(self):
+        """Accept: application/x-sketchface: one POSE_REPLY frame per animation
+        frame (request id = frame index), a Draco mesh each; the frames at the
+        keyframes' times decode to the keyframes' meshes."""
+        path = "/v1/characters/%s/animate?fps=4" % CHAR
+        body = open(os.path.join(os.path.dirname(__file__), "data", "keyframes.json"), "rb").read()
+        status, h, data = ts.request(self.srv.http_port, "POST", path, body,
+                                     {"Content-Type": "application/json",
+                                      "Accept": "application/x-sketchface"})
+        self.assertEqual((status, h["content-type"]), (200, "application/x-sketchface"))
+        frames, at = [], 0
+        while at < len(data):
+            magic, ver, typ, _, rid, length = struct.unpack_from("<4sBBHII", data, at)
+            self.assertEqual((magic, ver, typ), (b"SKFP", 1, 0x82))
+            rep = ts.parse_pose_reply(data[at + 16:at + 16 + length])
+            self.assertEqual((rep["mesh_format"], rep["trailing"], rep["component"]), (1, 0, 0xffff))
+            frames.append((rid, rep))
+            at += 16 + length
+        # keyframes at 0, 0.5 and 1 s, 4 frames per second: 5 frames.
+        self.assertEqual([rid for rid, _ in frames], list(range(5)))
+        self.assertEqual(h["x-sketchface-frames"], "5")
+        with tempfile.TemporaryDirectory() as d:
+            for index, pose in ((0, "neutral"), (2, "smile_open"), (4, "surprise")):
+                _, _, raw = ts.request(self.srv.http_port, "GET",
+                                       "/v1/characters/%s/mesh?pose=%s" % (CHAR, pose),
+                                       headers={"Accept": "application/octet-stream"})
+                for name, blob in (("f.drc", frames[index][1]["mesh"]), ("k.raw", raw)):
+                    with open(os.path.join(d, name), "wb") as f:
+                        f.write(blob)
+                out = ts.subprocess.run([ts.DRACO_CHECK, os.path.join(d, "f.drc"),
+                                         os.path.join(d, "k.raw")],
+                                        capture_output=True, text=True, check=True).stdout
+                self.assertEqual(int(out.split()[1]), 9409)
+                self.assertLess(float(out.split()[-1]), 0.003, pose)  # 14-bit quantisation
+        # A session's animation in the same form: its keyframe count of frames.
+        sid = self.new_session()
+        a = self.join(sid)
+        a.recv_state()
+        for t in (0.0, 0.25):
+            a.send_json({"type": "keyframe_add", "time": t})
+            a.recv_json(("ack",))
+            a.recv_state()
+        status, h, data = ts.request(self.srv.http_port, "GET",
+                                     "/v1/sessions/%s/animation?fps=8" % sid,
+                                     headers={"Accept": "application/x-sketchface"})
+        self.assertEqual((status, h["x-sketchface-frames"]), (200, "3"))
+        a.close()
+        # Draco frames are bounded (each is encoded on the event loop).
+        status, _, data = ts.request(self.srv.http_port, "POST",
+                                     "/v1/characters/%s/animate?fps=240" % CHAR,
+                                     body.replace(b'"time": 1.0', b'"time": 10.0'),
+                                     {"Content-Type": "application/json",
+                                      "Accept": "application/x-sketchface"})
+        self.assertEqual(status, 400)
+        self.assertIn(b"too many frames", data)
+
     def test_slow_consumer_gets_latest(self):
         sid = self.new_session()
         slow = self.join(sid, rcvbuf=65536)
