@@ -74,3 +74,9 @@ echo
 echo "## The server over loopback (sketchface-load; server and load generator share the machine)"
 echo
 bash bench/server_load.sh "$build"
+
+# ---- shared-session fan-out (bench/fanout.sh prints one JSON line) ----
+echo
+echo "## Shared-session fan-out (200 WebSocket clients, one editor; bench/fanout.sh)"
+echo
+bash bench/fanout.sh "$build"
