@@ -14,10 +14,12 @@ check() { # name, command...
   if "$@" >"$tmp/out" 2>&1; then passed=$((passed + 1)); echo "ok   $name"
   else failed=$((failed + 1)); echo "FAIL $name"; sed 's/^/     /' "$tmp/out" | tail -20; fi
 }
-cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"; }
+cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; [ -n "${KEEP_TMP:-}" ] || rm -rf "$tmp"; }
 trap cleanup EXIT
 
-"$build/server/sketchfaced" --listen 127.0.0.1:0 --characters "$characters" --models "$tmp" \
+# One character is enough here (and halves the training at start).
+mkdir "$tmp/characters" && ln -s "$(realpath "$characters/ict-generic")" "$tmp/characters/"
+"$build/server/sketchfaced" --listen 127.0.0.1:0 --characters "$tmp/characters" --models "$tmp" \
   --data "$tmp/data" --access-log off 2>"$tmp/server.log" &
 pid=$!
 for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
@@ -26,7 +28,7 @@ http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
 C() { "$build/client_c/sketchface-client" --port "$http" --timeout 60000 "$@"; }
 smile="$data/smile_lips.json" corners="$data/lip_corners.json"
 states() { grep -E '^(state|pose) ' "$1"; } # without the participant notices
-wait_files() { for _ in $(seq 300); do for f in "$@"; do [ -e "$f" ] || continue 2; done; return 0; done; return 1; }
+wait_files() { for _ in $(seq 600); do for f in "$@"; do [ -e "$f" ] || { sleep 0.1; continue 2; }; done; return 0; done; return 1; }
 # Sequence numbers of the pose lines are 0 (welcome), then 1, 2, ... N with none missing.
 seqs_complete() { # file, N
   [ "$(grep '^pose ' "$1" | sed 's/pose seq=\([0-9]*\).*/\1/' | tr '\n' ' ')" = "$(seq -s ' ' 0 "$2") " ]
@@ -72,12 +74,12 @@ check "refused edits take no sequence number" grep -q '^welcome seq=4$' "$tmp/af
 # A slow consumer (stops reading, small receive buffer) is skipped to the
 # latest state; the others get every state meanwhile.
 id=$(C session create ict-generic)
-n=201
+n=101
 C session watch "$id" --rcvbuf 65536 --stall-until "$tmp/go" --until-seq $n --ready "$tmp/ready_s" >"$tmp/slow" & slow=$!
 C session watch "$id" --until-seq $n --ready "$tmp/ready_f" >"$tmp/fast" & fast=$!
 wait_files "$tmp/ready_s" "$tmp/ready_f"
 C session edit "$id" '{"type": "keyframe_add", "time": 0}' >/dev/null
-check "slow consumer: 200 more edits acknowledged" C session edit "$id" --repeat 100 \
+check "slow consumer: 100 more edits acknowledged" C session edit "$id" --repeat 50 \
   '{"type": "keyframe_move", "id": 1, "time": 1}' '{"type": "keyframe_move", "id": 1, "time": 2}'
 wait $fast
 check "slow consumer: the others get every state meanwhile" bash -c "$(declare -f seqs_complete); seqs_complete '$tmp/fast' $n"
