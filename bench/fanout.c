@@ -155,6 +155,7 @@ int main(int argc, char **argv)
                 return 1;
     }
 
+    fprintf(stderr, "sketchface-fanout: %d clients joined session %s\n", n_clients, id);
     size_t bytes0 = 0;
     int total = warmup + n_edits;
     for (int e = 0; e < total; e++) {
