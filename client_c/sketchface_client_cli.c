@@ -252,11 +252,23 @@ int main(int argc, char **argv)
                *method = NULL, *output = NULL;
     int port = 0, timeout_ms = SFC_DEFAULT_TIMEOUT_MS, timings = 0;
     sfc_transport transport = SFC_HTTP;
-    /* `session` has options of its own: the global ones come before it. */
+    /* `session` has options of its own: the global ones come before it, so
+     * it is the command when it is the first operand. */
     int session_at = 0;
-    for (int i = 1; i < argc && !session_at; i++)
-        if (strcmp(argv[i], "session") == 0 && strcmp(argv[i - 1], "--addr") != 0)
-            session_at = i;
+    for (int i = 1; i < argc; i++) {
+        if (argv[i][0] != '-') {
+            session_at = strcmp(argv[i], "session") == 0 ? i : 0;
+            break;
+        }
+        static const char *const with_value[] = {"--addr", "--port", "--timeout", "--pose",
+                                                 "--format", "--strokes", "--fps", "--view",
+                                                 "--method", "--output", "-o"};
+        for (size_t k = 0; k < sizeof with_value / sizeof *with_value; k++)
+            if (strcmp(argv[i], with_value[k]) == 0) {
+                i++; /* its value */
+                break;
+            }
+    }
     int ch;
     while ((ch = getopt_long(session_at ? session_at : argc, argv, "o:h", longopts, NULL)) != -1) {
         char *end;
