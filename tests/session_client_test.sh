@@ -20,7 +20,7 @@ trap cleanup EXIT
 # One character is enough here (and halves the training at start).
 mkdir "$tmp/characters" && ln -s "$(realpath "$characters/ict-generic")" "$tmp/characters/"
 "$build/server/sketchfaced" --listen 127.0.0.1:0 --characters "$tmp/characters" --models "$tmp" \
-  --data "$tmp/data" --access-log off 2>"$tmp/server.log" &
+  --data "$tmp/data" --max-participants 8 --access-log off 2>"$tmp/server.log" &
 pid=$!
 for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
 http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
@@ -96,6 +96,20 @@ check "message over --max-frame-bytes: closed 1009" bash -c "$(declare -f C); ht
 check "the session still serves after bad frames" bash -c "$(declare -f C); http=$http build=$build; C session watch $id --count 1 | grep -q '^welcome seq=$n$'"
 C session watch nosuch --count 1 >"$tmp/nosuch" 2>&1; rc=$?
 check "unknown session: exit 1 with the server's 404" bash -c "[ $rc -eq 1 ] && grep -q '404 unknown session' '$tmp/nosuch'"
+
+# A full session (--max-participants 8) refuses the next join with 503;
+# participants that vanish without a close free their places.
+id=$(C session create ict-generic)
+full=()
+for w in $(seq 8); do # not through C(): $! must be the client itself, to kill it
+  "$build/client_c/sketchface-client" --port "$http" session watch "$id" --ready "$tmp/full$w" >/dev/null 2>&1 & full+=($!)
+done
+wait_files $(for w in $(seq 8); do echo "$tmp/full$w"; done)
+C session watch "$id" --count 1 >"$tmp/ninth" 2>&1; rc=$?
+check "a full session: the 9th join refused with 503" bash -c "[ $rc -eq 1 ] && grep -q '503 session full' '$tmp/ninth'"
+kill "${full[@]}"; wait "${full[@]}" 2>/dev/null
+for _ in $(seq 100); do C session watch "$id" --count 1 >"$tmp/again" 2>&1 && break; sleep 0.1; done
+check "places freed by vanished participants" grep -q '^welcome seq=0$' "$tmp/again"
 
 kill -TERM "$pid"; wait "$pid"; rc=$?; pid=
 check "server exits 0 on SIGTERM" test "$rc" -eq 0
