@@ -18,3 +18,6 @@ sketchface_bench_requests = executable('sketchface-bench-requests', 'bench_reque
 sketchface_draco_ceiling = executable('sketchface-draco-ceiling', 'draco_ceiling.cpp',
   dependencies : [model_dep, draco_dep])
 sketchface_subdivide = executable('sketchface-subdivide', 'subdivide.c', dependencies : model_dep)
+# Shared-session fan-out over WebSocket (bench/fanout.sh runs it).
+sketchface_fanout = executable('sketchface-fanout', 'fanout.c',
+  dependencies : [client_dep, jansson_dep])

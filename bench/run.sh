@@ -85,7 +85,7 @@ echo
 bash bench/server_load.sh "$build"
 
 echo
-echo "## Against the ceilings (bench/ceilings.sh)"
+echo "## Against the ceilings (bench/ceilings.sh; it also runs bench/fanout.sh, the shared-session fan-out)"
 echo
 bash bench/ceilings.sh "$build" "$jsonl"
 echo
