@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Benchmarks: every figure in README.md comes from this script.
 #   bench/run.sh [BUILD_DIR]    (default: build-bench, a release build)
-# Bounded (12-19 minutes on the shared 2-core machine; less when quiet): a few training runs per character,
-# the leave-one-out study, then the performance suite (bench/ceilings.sh:
+# Bounded (12-19 minutes on the shared 2-core machine; less when quiet): a
+# few training runs per character, the leave-one-out study, then the performance suite (bench/ceilings.sh:
 # our figures against Draco's own encoder, nginx and each other), whose rows
 # go to bench/results.json. BENCH_NOTE="..." marks results.json provisional
 # (e.g. BENCH_NOTE="shared machine" on a busy machine). Needs wrk, nginx and
