@@ -7,8 +7,10 @@
 #include <draco/compression/encode.h>
 #include <draco/core/quantization_utils.h>
 #include <draco/mesh/mesh.h>
+#include <draco/point_cloud/point_cloud.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -183,6 +185,223 @@ extern "C" sf_code sf_draco_decode(const unsigned char *data, size_t size, int *
         std::free(*triangles);
         *positions = nullptr;
         *triangles = nullptr;
+        return sf_fail(err, SF_ERR_FORMAT, "Draco: %s", ex.what());
+    }
+}
+
+// ---- pose stream: positions only, in the decoded base mesh's point order ----
+
+struct sf_draco_stream {
+    draco::PointCloud cloud;
+    draco::PointAttribute *positions = nullptr;
+    draco::Encoder fixed;    // quantised on the character's padded bounding box
+    draco::Encoder own;      // a pose outside it: its own bounding box
+    draco::EncoderBuffer buffer;
+    std::vector<int> order;  // order[j]: our vertex that decoded point j is
+    float box_min[3] = {0, 0, 0};
+    float box_range = 0;
+    int n_vertices = 0;
+};
+
+// Decoded point j → our vertex: the vertex indices themselves, encoded as
+// integer positions by an encoder of the same connectivity method and speed
+// (the traversal's numbering depends on nothing else), come back exactly at
+// 20 bits (a step of 0.001 over a range of 1023).
+static bool decoded_order(const sf_character *c, const sf_draco_opts *o, std::vector<int> *order,
+                          std::vector<int> *triangles, sf_error *err)
+{
+    sf_draco_opts probe = *o;
+    probe.position_bits = 20;
+    std::unique_ptr<sf_draco_encoder, void (*)(sf_draco_encoder *)> e(
+        sf_draco_encoder_new(c, &probe, err), sf_draco_encoder_free);
+    if (!e)
+        return false;
+    std::vector<double> ids(3 * static_cast<size_t>(c->n_vertices));
+    for (int v = 0; v < c->n_vertices; v++) {
+        ids[3 * v] = v & 1023;
+        ids[3 * v + 1] = (v >> 10) & 1023;
+        ids[3 * v + 2] = v >> 20;
+    }
+    const unsigned char *data;
+    size_t size;
+    if (sf_draco_encode(e.get(), ids.data(), &data, &size, err) != SF_OK)
+        return false;
+    int nv, nt, *tri;
+    float *pos;
+    if (sf_draco_decode(data, size, &nv, &pos, &nt, &tri, err) != SF_OK)
+        return false;
+    bool ok = true;
+    order->resize(nv);
+    for (int j = 0; j < nv && ok; j++) {
+        long v = std::lround(pos[3 * j]) + 1024 * std::lround(pos[3 * j + 1]) +
+                 1048576 * std::lround(pos[3 * j + 2]);
+        ok = v >= 0 && v < c->n_vertices;
+        (*order)[j] = static_cast<int>(v);
+    }
+    triangles->assign(tri, tri + 3 * nt);
+    std::free(pos);
+    std::free(tri);
+    if (!ok)
+        sf_fail(err, SF_ERR_INVALID, "Draco stream: the decoded point order is not a vertex order");
+    return ok;
+}
+
+// The fact the stream rests on, checked on the neutral with the real
+// options: same triangles as the probe, and point j within half a
+// quantisation step (plus float rounding) of vertex order[j].
+static bool order_holds(const sf_character *c, const sf_draco_opts *o,
+                        const std::vector<int> &order, const std::vector<int> &triangles,
+                        sf_error *err)
+{
+    std::unique_ptr<sf_draco_encoder, void (*)(sf_draco_encoder *)> e(
+        sf_draco_encoder_new(c, o, err), sf_draco_encoder_free);
+    if (!e)
+        return false;
+    const unsigned char *data;
+    size_t size;
+    if (sf_draco_encode(e.get(), c->poses, &data, &size, err) != SF_OK)
+        return false;
+    int nv, nt, *tri;
+    float *pos;
+    if (sf_draco_decode(data, size, &nv, &pos, &nt, &tri, err) != SF_OK)
+        return false;
+    double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+    for (int v = 0; v < c->n_vertices; v++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = std::min(lo[k], c->poses[3 * v + k]);
+            hi[k] = std::max(hi[k], c->poses[3 * v + k]);
+        }
+    double range = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+    double tol = 0.5 * range / ((1 << o->position_bits) - 1) + 1e-5 * (range + 1);
+    bool ok = nv == static_cast<int>(order.size()) && 3 * static_cast<size_t>(nt) == triangles.size() &&
+              std::equal(triangles.begin(), triangles.end(), tri);
+    for (int j = 0; ok && j < nv; j++)
+        for (int k = 0; k < 3; k++)
+            ok = ok && std::fabs(pos[3 * j + k] - c->poses[3 * order[j] + k]) <= tol;
+    std::free(pos);
+    std::free(tri);
+    if (!ok)
+        sf_fail(err, SF_ERR_INVALID,
+                "Draco stream: the mesh encoder's point order differs from the probe's");
+    return ok;
+}
+
+extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_draco_opts *o,
+                                                sf_error *err)
+{
+    if (o->position_bits < 1 || o->position_bits > 30 || o->speed < 0 || o->speed > 10) {
+        sf_fail(err, SF_ERR_INVALID, "Draco: position bits must be 1-30 and speed 0-10");
+        return nullptr;
+    }
+    try {
+        std::unique_ptr<sf_draco_stream> s(new sf_draco_stream);
+        std::vector<int> triangles;
+        if (!decoded_order(c, o, &s->order, &triangles, err) ||
+            !order_holds(c, o, s->order, triangles, err))
+            return nullptr;
+        s->n_vertices = c->n_vertices;
+        int n = static_cast<int>(s->order.size());
+        s->cloud.set_num_points(n);
+        draco::GeometryAttribute ga;
+        ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+                sizeof(float) * 3, 0);
+        int id = s->cloud.AddAttribute(ga, true, n);
+        if (id < 0) {
+            sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+            return nullptr;
+        }
+        s->positions = s->cloud.attribute(id);
+        // The grid: every training pose's box, padded by 10 % of its largest
+        // extent on each side for poses beyond the examples.
+        double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
+        for (size_t i = 0; i < static_cast<size_t>(c->n_poses) * c->n_vertices; i++)
+            for (int k = 0; k < 3; k++) {
+                lo[k] = std::min(lo[k], c->poses[3 * i + k]);
+                hi[k] = std::max(hi[k], c->poses[3 * i + k]);
+            }
+        double range = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+        for (int k = 0; k < 3; k++)
+            s->box_min[k] = static_cast<float>(lo[k] - 0.1 * range);
+        s->box_range = static_cast<float>(1.2 * range);
+        for (draco::Encoder *enc : {&s->fixed, &s->own}) {
+            enc->SetSpeedOptions(o->speed, o->speed);
+            enc->SetEncodingMethod(draco::POINT_CLOUD_SEQUENTIAL_ENCODING);
+        }
+        s->fixed.SetAttributeExplicitQuantization(draco::GeometryAttribute::POSITION,
+                                                  o->position_bits, 3, s->box_min, s->box_range);
+        s->own.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+        return s.release();
+    } catch (const std::exception &ex) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+    return nullptr;
+}
+
+extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vertices,
+                                          const unsigned char **data, size_t *size, sf_error *err)
+{
+    try {
+        bool inside = true;
+        for (size_t j = 0; j < s->order.size(); j++) {
+            const double *v = vertices + 3 * static_cast<size_t>(s->order[j]);
+            float p[3] = {static_cast<float>(v[0]), static_cast<float>(v[1]),
+                          static_cast<float>(v[2])};
+            for (int k = 0; k < 3; k++)
+                inside = inside && p[k] >= s->box_min[k] && p[k] <= s->box_min[k] + s->box_range;
+            s->positions->SetAttributeValue(draco::AttributeValueIndex(static_cast<uint32_t>(j)), p);
+        }
+        s->buffer.Clear();
+        draco::Status st = (inside ? s->fixed : s->own).EncodePointCloudToBuffer(s->cloud, &s->buffer);
+        if (!st.ok())
+            return sf_fail(err, SF_ERR_INVALID, "Draco: %s", st.error_msg());
+        *data = reinterpret_cast<const unsigned char *>(s->buffer.data());
+        *size = s->buffer.size();
+        return SF_OK;
+    } catch (const std::exception &ex) {
+        return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+}
+
+extern "C" int sf_draco_stream_points(const sf_draco_stream *s)
+{
+    return static_cast<int>(s->order.size());
+}
+
+extern "C" const int *sf_draco_stream_order(const sf_draco_stream *s)
+{
+    return s->order.data();
+}
+
+extern "C" void sf_draco_stream_free(sf_draco_stream *s)
+{
+    delete s;
+}
+
+extern "C" sf_code sf_draco_decode_points(const unsigned char *data, size_t size, int *n_points,
+                                          float **positions, sf_error *err)
+{
+    *positions = nullptr;
+    try {
+        draco::DecoderBuffer buf;
+        buf.Init(reinterpret_cast<const char *>(data), size);
+        draco::Decoder decoder;
+        auto result = decoder.DecodePointCloudFromBuffer(&buf);
+        if (!result.ok())
+            return sf_fail(err, SF_ERR_FORMAT, "Draco: %s", result.status().error_msg());
+        const draco::PointCloud &pc = *result.value();
+        const draco::PointAttribute *pa = pc.GetNamedAttribute(draco::GeometryAttribute::POSITION);
+        if (!pa || pa->num_components() != 3)
+            return sf_fail(err, SF_ERR_FORMAT, "Draco: no 3-D position attribute");
+        *n_points = static_cast<int>(pc.num_points());
+        *positions = static_cast<float *>(std::malloc(sizeof(float) * 3 * (*n_points + 1)));
+        if (!*positions)
+            return sf_fail(err, SF_ERR_NOMEM, "Draco: out of memory");
+        for (draco::PointIndex i(0); i < pc.num_points(); ++i)
+            pa->GetMappedValue(i, *positions + 3 * i.value());
+        return SF_OK;
+    } catch (const std::exception &ex) {
+        std::free(*positions);
+        *positions = nullptr;
         return sf_fail(err, SF_ERR_FORMAT, "Draco: %s", ex.what());
     }
 }

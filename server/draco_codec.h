@@ -53,6 +53,42 @@ sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,
                         float **positions, int *n_triangles, int **triangles,
                         sf_error *err);
 
+/* Pose stream: the connectivity of a character never changes, so a client
+ * decodes one full mesh (the "stream base": any bitstream of an encoder with
+ * the same options, e.g. GET /v1/characters/{id}/mesh) and then, per pose,
+ * only positions: a Draco point cloud (sequential, so the point order is
+ * kept) whose point j is the base's decoded point j. Edgebreaker renumbers
+ * points by its traversal, which depends on the connectivity and the speed
+ * only, never on the positions; sf_draco_stream_new finds that numbering
+ * once, by encoding the vertex indices as positions, and checks it on the
+ * neutral. Positions are quantised on a fixed grid (the training poses'
+ * bounding box, padded) so a vertex that does not move does not jitter
+ * between poses; a pose outside it falls back to its own bounding box. */
+typedef struct sf_draco_stream sf_draco_stream;
+
+/* A stream encoder for c's topology, matching the mesh encoder of the same
+ * options (o->sequential must be 0 or 1 as there). NULL on failure. */
+sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_draco_opts *o,
+                                     sf_error *err);
+
+/* Encode one pose's positions (n_vertices×3, our vertex order) as a point
+ * cloud in the base's decoded order. *data stays valid until the next call
+ * or sf_draco_stream_free. */
+sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vertices,
+                               const unsigned char **data, size_t *size, sf_error *err);
+
+/* Points per stream frame (= vertices of the decoded base mesh), and the
+ * vertex of ours that decoded point j is (for tests and tools). */
+int sf_draco_stream_points(const sf_draco_stream *s);
+const int *sf_draco_stream_order(const sf_draco_stream *s);
+
+void sf_draco_stream_free(sf_draco_stream *s);
+
+/* Decode a Draco point cloud (or a mesh's points): n×3 floats malloc'd for
+ * the caller. */
+sf_code sf_draco_decode_points(const unsigned char *data, size_t size, int *n_points,
+                               float **positions, sf_error *err);
+
 #ifdef __cplusplus
 }
 #endif

@@ -96,6 +96,89 @@ static void test_edgebreaker_is_smaller(void **state)
     assert_true(sizes[0] < sizes[1]);
 }
 
+/* The facts the pose stream rests on (speeds 0 and 5: the valence and the
+ * standard edgebreaker): edgebreaker renumbers the points, but its index
+ * buffer is the same for every pose, and decoded point j is the stream
+ * order's vertex j; a stream frame (sequential point cloud) keeps its
+ * points in that order, within the fixed grid's step. */
+static void test_stream_order(void **state)
+{
+    (void)state;
+    for (int speed = 0; speed <= 5; speed += 5) {
+        sf_draco_opts o = {.position_bits = 14, .speed = speed};
+        sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
+        sf_draco_stream *s = sf_draco_stream_new(&ch, &o, NULL);
+        assert_non_null(e);
+        assert_non_null(s);
+        int n = sf_draco_stream_points(s);
+        const int *order = sf_draco_stream_order(s);
+        assert_int_equal(n, ch.n_vertices);
+        int *first = NULL, identity = 1;
+        for (int j = 0; j < n; j++)
+            identity &= order[j] == j;
+        assert_false(identity); /* edgebreaker did renumber */
+        double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        for (int i = 0; i < ch.n_poses * ch.n_vertices; i++)
+            for (int k = 0; k < 3; k++) {
+                lo[k] = fmin(lo[k], ch.poses[3 * i + k]);
+                hi[k] = fmax(hi[k], ch.poses[3 * i + k]);
+            }
+        double box = 1.2 * fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
+        double step = box / ((1 << 14) - 1);
+        for (int p = 0; p < ch.n_poses; p += 7) {
+            const double *v = ch.poses + (size_t)p * 3 * ch.n_vertices;
+            const unsigned char *data;
+            size_t size;
+            int nv, nt, *tri;
+            float *pos;
+            assert_int_equal(sf_draco_encode(e, v, &data, &size, NULL), SF_OK);
+            assert_int_equal(sf_draco_decode(data, size, &nv, &pos, &nt, &tri, NULL), SF_OK);
+            assert_int_equal(nv, n);
+            if (!first)
+                first = tri;
+            else
+                assert_memory_equal(first, tri, sizeof *tri * 3 * (size_t)nt), free(tri);
+            double mesh_step = extent(v, ch.n_vertices) / ((1 << 14) - 1), worst = 0;
+            for (int j = 0; j < nv; j++)
+                for (int k = 0; k < 3; k++)
+                    worst = fmax(worst, fabs(pos[3 * j + k] - v[3 * order[j] + k]));
+            assert_true(worst <= mesh_step);
+            free(pos);
+            assert_int_equal(sf_draco_stream_encode(s, v, &data, &size, NULL), SF_OK);
+            assert_int_equal(sf_draco_decode_points(data, size, &nv, &pos, NULL), SF_OK);
+            assert_int_equal(nv, n);
+            worst = 0;
+            for (int j = 0; j < nv; j++)
+                for (int k = 0; k < 3; k++)
+                    worst = fmax(worst, fabs(pos[3 * j + k] - v[3 * order[j] + k]));
+            if (p == 0)
+                print_message("  speed %d: stream frame %zu bytes, worst error %.5f cm (step %.5f)\n",
+                              speed, size, worst, step);
+            assert_true(worst <= 0.5 * step + 1e-5);
+            free(pos);
+        }
+        free(first);
+        /* A pose beyond the grid falls back to its own box. */
+        double *big = malloc(sizeof *big * 3 * (size_t)ch.n_vertices);
+        for (int i = 0; i < 3 * ch.n_vertices; i++)
+            big[i] = 3 * ch.poses[i];
+        const unsigned char *data;
+        size_t size;
+        int nv;
+        float *pos;
+        assert_int_equal(sf_draco_stream_encode(s, big, &data, &size, NULL), SF_OK);
+        assert_int_equal(sf_draco_decode_points(data, size, &nv, &pos, NULL), SF_OK);
+        double worst = 0, own = extent(big, ch.n_vertices) / ((1 << 14) - 1);
+        for (int j = 0; j < nv; j++)
+            for (int k = 0; k < 3; k++)
+                worst = fmax(worst, fabs(pos[3 * j + k] - big[3 * order[j] + k]));
+        assert_true(worst <= own);
+        free(pos), free(big);
+        sf_draco_stream_free(s);
+        sf_draco_encoder_free(e);
+    }
+}
+
 static void test_bad_input(void **state)
 {
     (void)state;
@@ -117,6 +200,9 @@ static void test_bad_input(void **state)
     size_t size;
     assert_int_equal(sf_draco_encode(e, ch.poses, &data, &size, NULL), SF_OK);
     assert_int_equal(sf_draco_decode(data, size / 2, &nv, &pos, &nt, &tri, &err), SF_ERR_FORMAT);
+    assert_int_equal(sf_draco_decode_points(junk, sizeof junk, &nv, &pos, &err), SF_ERR_FORMAT);
+    assert_null(pos);
+    assert_null(sf_draco_stream_new(&ch, &(sf_draco_opts){.position_bits = 0, .speed = 5}, &err));
     sf_draco_encoder_free(e);
 }
 
@@ -125,6 +211,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_sequential_round_trip),
         cmocka_unit_test(test_edgebreaker_is_smaller),
+        cmocka_unit_test(test_stream_order),
         cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
