@@ -293,7 +293,7 @@ static sfp_status check_end(const reader *r)
 
 static sfp_status check_mesh_format(uint8_t f)
 {
-    return f <= SFP_MESH_RAW ? SFP_OK : SFP_BAD_VALUE;
+    return f <= SFP_MESH_DRACO_POINTS ? SFP_OK : SFP_BAD_VALUE;
 }
 
 /* No mesh has no bytes; a raw mesh is whole xyz float32 triples. */
@@ -636,8 +636,9 @@ sfp_status sfp_decode_mesh_request(const void *payload, size_t n, sfp_mesh_reque
     TRY(get_str(&r, &m->character));
     TRY(get_str(&r, &m->pose));
     TRY(get_u8(&r, &m->mesh_format));
-    if (m->mesh_format != SFP_MESH_DRACO && m->mesh_format != SFP_MESH_RAW)
+    if (m->mesh_format == SFP_MESH_NONE)
         return SFP_BAD_VALUE; /* asking for no mesh asks for nothing */
+    TRY(check_mesh_format(m->mesh_format));
     return check_end(&r);
 }
 

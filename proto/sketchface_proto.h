@@ -38,7 +38,9 @@ typedef enum sfp_type {
 typedef enum sfp_mesh_format {
     SFP_MESH_NONE = 0,
     SFP_MESH_DRACO = 1, /* Draco bitstream */
-    SFP_MESH_RAW = 2    /* little-endian float32 xyz per vertex, OBJ order */
+    SFP_MESH_RAW = 2,   /* little-endian float32 xyz per vertex, OBJ order */
+    SFP_MESH_DRACO_POINTS = 3 /* pose stream: a Draco point cloud, positions only, in
+                               * the decoded order of the character's Draco mesh */
 } sfp_mesh_format;
 
 /* Result of a decode call. */
@@ -184,7 +186,7 @@ void sfp_pose_reply_free(sfp_pose_reply *m);
 /* SFP_MESH request: a training pose's mesh (empty pose name: neutral). */
 typedef struct sfp_mesh_request {
     sfp_str character, pose;
-    uint8_t mesh_format; /* SFP_MESH_DRACO or SFP_MESH_RAW */
+    uint8_t mesh_format; /* SFP_MESH_DRACO, SFP_MESH_RAW or SFP_MESH_DRACO_POINTS */
 } sfp_mesh_request;
 
 void sfp_encode_mesh_request(sfp_buf *b, uint32_t request_id, const sfp_mesh_request *r);

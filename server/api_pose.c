@@ -28,6 +28,9 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
                               "application/octet-stream, model/obj or model/gltf-binary");
         return;
     }
+    int stream = sf_http_mesh_stream(c, r, offer == OFFER_DRACO);
+    if (stream < 0)
+        return;
     sf_error err = {0};
     sf_pose_json pj;
     if (sf_pose_json_parse((const char *)r->body, r->body_len, &e->model, &pj, &err) != SF_OK) {
@@ -35,7 +38,8 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
         return;
     }
     sf_pose_outcome o;
-    int status = sf_pose_serve(e, &pj.req, offer != OFFER_JSON, offer_format[offer],
+    int status = sf_pose_serve(e, &pj.req, offer != OFFER_JSON,
+                               stream ? SF_MESH_FORMAT_DRACO_STREAM : offer_format[offer],
                                &c->srv->metrics, &o, &err);
     if (status != 200) {
         sf_http_respond_error(c, r, status, status == 400 ? "bad pose request" : "posing failed",
@@ -43,9 +47,9 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     } else if (offer == OFFER_JSON) {
         sf_http_respond_json(c, r, 200, sf_pose_outcome_json(e, &pj.req, &o));
     } else {
-        char hdr[128];
-        snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n",
-                 o.result.component);
+        char hdr[160];
+        snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n%s",
+                 o.result.component, stream ? "X-Sketchface-Mesh: stream\r\n" : "");
         sf_http_respond(c, r, 200, pose_offers[offer], o.mesh.data, o.mesh.len, hdr);
     }
     sf_pose_outcome_free(&o);

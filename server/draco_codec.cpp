@@ -249,7 +249,7 @@ static bool decoded_order(const sf_character *c, const sf_draco_opts *o, std::ve
 // The fact the stream rests on, checked on the neutral with the real
 // options: same triangles as the probe, and point j within half a
 // quantisation step (plus float rounding) of vertex order[j].
-static bool order_holds(const sf_character *c, const sf_draco_opts *o,
+static bool order_holds(const sf_character *c, const double *neutral, const sf_draco_opts *o,
                         const std::vector<int> &order, const std::vector<int> &triangles,
                         sf_error *err)
 {
@@ -259,25 +259,21 @@ static bool order_holds(const sf_character *c, const sf_draco_opts *o,
         return false;
     const unsigned char *data;
     size_t size;
-    if (sf_draco_encode(e.get(), c->poses, &data, &size, err) != SF_OK)
+    if (sf_draco_encode(e.get(), neutral, &data, &size, err) != SF_OK)
         return false;
     int nv, nt, *tri;
     float *pos;
     if (sf_draco_decode(data, size, &nv, &pos, &nt, &tri, err) != SF_OK)
         return false;
     double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-    for (int v = 0; v < c->n_vertices; v++)
-        for (int k = 0; k < 3; k++) {
-            lo[k] = std::min(lo[k], c->poses[3 * v + k]);
-            hi[k] = std::max(hi[k], c->poses[3 * v + k]);
-        }
+    sf_draco_box_grow(neutral, static_cast<size_t>(c->n_vertices), lo, hi);
     double range = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
     double tol = 0.5 * range / ((1 << o->position_bits) - 1) + 1e-5 * (range + 1);
     bool ok = nv == static_cast<int>(order.size()) && 3 * static_cast<size_t>(nt) == triangles.size() &&
               std::equal(triangles.begin(), triangles.end(), tri);
     for (int j = 0; ok && j < nv; j++)
         for (int k = 0; k < 3; k++)
-            ok = ok && std::fabs(pos[3 * j + k] - c->poses[3 * order[j] + k]) <= tol;
+            ok = ok && std::fabs(pos[3 * j + k] - neutral[3 * order[j] + k]) <= tol;
     std::free(pos);
     std::free(tri);
     if (!ok)
@@ -286,8 +282,18 @@ static bool order_holds(const sf_character *c, const sf_draco_opts *o,
     return ok;
 }
 
-extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_draco_opts *o,
-                                                sf_error *err)
+extern "C" void sf_draco_box_grow(const double *points, size_t n, double lo[3], double hi[3])
+{
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = std::min(lo[k], points[3 * i + k]);
+            hi[k] = std::max(hi[k], points[3 * i + k]);
+        }
+}
+
+extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const double *neutral,
+                                                const double lo[3], const double hi[3],
+                                                const sf_draco_opts *o, sf_error *err)
 {
     if (o->position_bits < 1 || o->position_bits > 30 || o->speed < 0 || o->speed > 10) {
         sf_fail(err, SF_ERR_INVALID, "Draco: position bits must be 1-30 and speed 0-10");
@@ -297,7 +303,7 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_
         std::unique_ptr<sf_draco_stream> s(new sf_draco_stream);
         std::vector<int> triangles;
         if (!decoded_order(c, o, &s->order, &triangles, err) ||
-            !order_holds(c, o, s->order, triangles, err))
+            !order_holds(c, neutral, o, s->order, triangles, err))
             return nullptr;
         s->n_vertices = c->n_vertices;
         int n = static_cast<int>(s->order.size());
@@ -311,14 +317,12 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_
             return nullptr;
         }
         s->positions = s->cloud.attribute(id);
-        // The grid: every training pose's box, padded by 10 % of its largest
-        // extent on each side for poses beyond the examples.
-        double lo[3] = {HUGE_VAL, HUGE_VAL, HUGE_VAL}, hi[3] = {-HUGE_VAL, -HUGE_VAL, -HUGE_VAL};
-        for (size_t i = 0; i < static_cast<size_t>(c->n_poses) * c->n_vertices; i++)
-            for (int k = 0; k < 3; k++) {
-                lo[k] = std::min(lo[k], c->poses[3 * i + k]);
-                hi[k] = std::max(hi[k], c->poses[3 * i + k]);
-            }
+        // The grid: the box, padded by 10 % of its largest extent on each
+        // side for poses beyond the examples.
+        if (!(lo[0] <= hi[0] && lo[1] <= hi[1] && lo[2] <= hi[2])) {
+            sf_fail(err, SF_ERR_INVALID, "Draco stream: an empty or non-finite box");
+            return nullptr;
+        }
         double range = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
         for (int k = 0; k < 3; k++)
             s->box_min[k] = static_cast<float>(lo[k] - 0.1 * range);

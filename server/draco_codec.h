@@ -67,9 +67,15 @@ sf_code sf_draco_decode(const unsigned char *data, size_t size, int *n_vertices,
 typedef struct sf_draco_stream sf_draco_stream;
 
 /* A stream encoder for c's topology, matching the mesh encoder of the same
- * options (o->sequential must be 0 or 1 as there). NULL on failure. */
-sf_draco_stream *sf_draco_stream_new(const sf_character *c, const sf_draco_opts *o,
-                                     sf_error *err);
+ * options; neutral (n_vertices×3) checks the point order; [lo, hi] is the
+ * box the grid covers (padded here), e.g. every training pose's, as
+ * sf_draco_box_grow accumulates it. NULL on failure. */
+sf_draco_stream *sf_draco_stream_new(const sf_character *c, const double *neutral,
+                                     const double lo[3], const double hi[3],
+                                     const sf_draco_opts *o, sf_error *err);
+
+/* Grow [lo, hi] (start at +inf/-inf) to hold n points (xyz). */
+void sf_draco_box_grow(const double *points, size_t n, double lo[3], double hi[3]);
 
 /* Encode one pose's positions (n_vertices×3, our vertex order) as a point
  * cloud in the base's decoded order. *data stays valid until the next call

@@ -55,6 +55,24 @@ int sf_http_query_param(const sf_http_request *r, const char *key, char *out, si
     return 0;
 }
 
+int sf_http_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco)
+{
+    char v[16];
+    int found = sf_http_query_param(r, "mesh", v, sizeof v);
+    if (found == 0 || (found > 0 && strcmp(v, "full") == 0))
+        return 0;
+    if (found < 0 || strcmp(v, "stream") != 0) {
+        sf_http_respond_error(c, r, 400, "bad query", "mesh= takes full or stream");
+        return -1;
+    }
+    if (!is_draco) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "mesh=stream replies are application/x-draco (a point cloud)");
+        return -1;
+    }
+    return 1;
+}
+
 static json_t *character_json(const sf_entry *e)
 {
     const sf_character *c = &e->model.character;
@@ -105,12 +123,18 @@ static void get_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
                               "model/obj or model/gltf-binary");
         return;
     }
+    int stream = sf_http_mesh_stream(c, r, f == SF_MESH_FORMAT_DRACO);
+    if (stream < 0)
+        return;
     sf_error err = {0};
     sfp_buf mesh = {0};
-    if (sf_training_pose_encode(e, pose, (sf_mesh_format)f, &mesh, &err) != SF_OK)
+    if (sf_training_pose_encode(e, pose, stream ? SF_MESH_FORMAT_DRACO_STREAM : (sf_mesh_format)f,
+                                &mesh, &err) != SF_OK)
         sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
     else
-        sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len, "Vary: Accept\r\n");
+        sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len,
+                        stream ? "Vary: Accept\r\nX-Sketchface-Mesh: stream\r\n"
+                               : "Vary: Accept\r\n");
     sfp_buf_free(&mesh);
 }
 

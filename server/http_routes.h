@@ -22,6 +22,12 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const struct sf_entry *e,
  * absent, -1 malformed. */
 int sf_http_query_param(const sf_http_request *r, const char *key, char *out, size_t cap);
 
+/* The mesh= query switch of mesh and pose routes: 1 for mesh=stream (a pose
+ * stream frame, which needs a Draco reply: is_draco), 0 for none or
+ * mesh=full; -1 after answering 400 (an unknown value) or 406 (stream but
+ * Accept chose another type). */
+int sf_http_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco);
+
 /* Percent-decode src (n bytes) into dst (cap bytes, NUL-terminated); '+'
  * means a space in query strings only. Returns the length, or -1 on a bad
  * escape, an encoded NUL or overflow. */

@@ -8,7 +8,8 @@
 const char *sf_mesh_media_type(sf_mesh_format f)
 {
     static const char *const types[SF_MESH_FORMAT_COUNT] = {
-        "application/x-draco", "application/octet-stream", "model/obj", "model/gltf-binary"};
+        "application/x-draco", "application/octet-stream", "model/obj", "model/gltf-binary",
+        "application/x-draco"};
     return (unsigned)f < SF_MESH_FORMAT_COUNT ? types[f] : "application/octet-stream";
 }
 
@@ -38,12 +39,17 @@ sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format
                        sfp_buf *out, sf_error *err)
 {
     const sf_character *c = &e->model.character;
+    sf_entry_codecs *k = sf_entry_codecs_here(e);
     const unsigned char *data;
     size_t size;
     sf_code rc = SF_OK;
     switch (f) {
     case SF_MESH_FORMAT_DRACO:
-        if ((rc = sf_draco_encode(e->draco, vertices, &data, &size, err)) == SF_OK)
+        if ((rc = sf_draco_encode(k->draco, vertices, &data, &size, err)) == SF_OK)
+            sfp_put_bytes(out, data, size);
+        break;
+    case SF_MESH_FORMAT_DRACO_STREAM:
+        if ((rc = sf_draco_stream_encode(k->stream, vertices, &data, &size, err)) == SF_OK)
             sfp_put_bytes(out, data, size);
         break;
     case SF_MESH_FORMAT_RAW:
@@ -54,7 +60,7 @@ sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format
         break;
     case SF_MESH_FORMAT_GLB: {
         sf_gltf_buf glb = {0};
-        if ((rc = sf_gltf_encode_glb(e->draco, &e->gltf, vertices, &glb, err)) == SF_OK)
+        if ((rc = sf_gltf_encode_glb(k->draco, &e->gltf, vertices, &glb, err)) == SF_OK)
             sfp_put_bytes(out, glb.data, glb.len);
         free(glb.data);
         break;

@@ -11,12 +11,15 @@ typedef enum sf_mesh_format {
     SF_MESH_FORMAT_RAW,    /* application/octet-stream: float32 LE xyz, OBJ order */
     SF_MESH_FORMAT_OBJ,    /* model/obj */
     SF_MESH_FORMAT_GLB,    /* model/gltf-binary with KHR_draco_mesh_compression */
+    SF_MESH_FORMAT_DRACO_STREAM, /* application/x-draco: a pose stream frame (positions
+                                  * only, a point cloud in the Draco mesh's decoded order) */
     SF_MESH_FORMAT_COUNT
 } sf_mesh_format;
 
 const char *sf_mesh_media_type(sf_mesh_format f);
 
-/* Append the mesh (n_vertices×3 positions of e's topology) to out. */
+/* Append the mesh (n_vertices×3 positions of e's topology) to out, with
+ * this thread's encoders (sf_codec_slot). */
 sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format f,
                        sfp_buf *out, sf_error *err);
 

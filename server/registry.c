@@ -1,6 +1,7 @@
 #include "registry.h"
 
 #include <dirent.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -8,6 +9,7 @@
 
 #include "character.h"
 #include "model_file.h"
+#include "pose_frames.h"
 
 static int by_name(const void *a, const void *b)
 {
@@ -83,6 +85,48 @@ static sf_code train(const char *dir, sf_model *m, sf_error *err)
     return rc;
 }
 
+_Thread_local int sf_codec_slot;
+
+static void codecs_free(sf_entry_codecs *k)
+{
+    sf_draco_encoder_free(k->draco);
+    sf_draco_stream_free(k->stream);
+    memset(k, 0, sizeof *k);
+}
+
+/* The box of every training pose (as the model reconstructs them): the
+ * stream's quantisation grid. */
+static sf_code training_box(const sf_entry *e, double lo[3], double hi[3], sf_error *err)
+{
+    for (int k = 0; k < 3; k++)
+        lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
+    for (int p = 0; p < e->model.character.n_poses; p++) {
+        double *v = sf_training_pose_mesh(e, p, err);
+        if (!v)
+            return err && err->code ? err->code : SF_ERR_NOMEM;
+        sf_draco_box_grow(v, (size_t)e->model.character.n_vertices, lo, hi);
+        free(v);
+    }
+    return SF_OK;
+}
+
+static sf_code codecs_init(sf_entry_codecs *k, const sf_entry *e, const sf_draco_opts *o,
+                           sf_error *err)
+{
+    memset(k, 0, sizeof *k);
+    const sf_character *c = &e->model.character;
+    double lo[3], hi[3];
+    sf_code rc = training_box(e, lo, hi, err);
+    if (rc != SF_OK)
+        return rc;
+    if (!(k->draco = sf_draco_encoder_new(c, o, err)) ||
+        !(k->stream = sf_draco_stream_new(c, e->model.neutral, lo, hi, o, err))) {
+        codecs_free(k);
+        return err && err->code ? err->code : SF_ERR_INVALID;
+    }
+    return SF_OK;
+}
+
 static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *name,
                           const char *models_dir, const sf_draco_opts *draco, FILE *log,
                           sf_error *err)
@@ -108,15 +152,20 @@ static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *n
     e->id = e->model.character.name;
     if ((rc = sf_poser_init(&e->poser, &e->model, err)) != SF_OK)
         goto no_poser;
-    if (!(e->draco = sf_draco_encoder_new(&e->model.character, draco, err))) {
-        rc = err ? err->code : SF_ERR_INVALID;
+    if (!(e->codecs = calloc(1, sizeof *e->codecs))) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
         goto no_encoder;
     }
+    if ((rc = codecs_init(e->codecs, e, draco, err)) != SF_OK)
+        goto no_codecs;
+    e->draco = e->codecs[0].draco;
     if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK)
         goto no_layout;
     return SF_OK;
 no_layout:
-    sf_draco_encoder_free(e->draco);
+    codecs_free(e->codecs);
+no_codecs:
+    free(e->codecs);
 no_encoder:
     sf_poser_free(&e->poser);
 no_poser:
@@ -144,6 +193,7 @@ sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char 
         if (rc == SF_OK)
             r->n++;
     }
+    r->n_slots = 1;
     for (int i = 0; i < n; i++)
         free(names[i]);
     free(names);
@@ -155,7 +205,9 @@ sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char 
 void sf_registry_free(sf_registry *r)
 {
     for (int i = 0; i < r->n; i++) {
-        sf_draco_encoder_free(r->entries[i].draco);
+        for (int k = 0; k < r->n_slots; k++)
+            codecs_free(&r->entries[i].codecs[k]);
+        free(r->entries[i].codecs);
         sf_poser_free(&r->entries[i].poser);
         sf_model_free(&r->entries[i].model);
     }
@@ -178,4 +230,36 @@ int sf_entry_pose_index(const sf_entry *e, const char *name, size_t len)
         if (strlen(c->pose_names[p]) == len && memcmp(c->pose_names[p], name, len) == 0)
             return p;
     return -1;
+}
+
+sf_entry_codecs *sf_entry_codecs_here(const sf_entry *e)
+{
+    return &e->codecs[sf_codec_slot];
+}
+
+sf_code sf_registry_set_slots(sf_registry *r, int n_slots, sf_error *err)
+{
+    for (int i = 0; i < r->n && n_slots > r->n_slots; i++) {
+        sf_entry *e = &r->entries[i];
+        sf_entry_codecs *k = realloc(e->codecs, sizeof *k * (size_t)n_slots);
+        if (!k)
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        e->codecs = k;
+        for (int s = r->n_slots; s < n_slots; s++) {
+            sf_code rc = codecs_init(&k[s], e, &r->draco, err);
+            if (rc != SF_OK) {
+                /* Entries before i got every slot; free theirs and ours beyond the old count. */
+                while (--s >= r->n_slots)
+                    codecs_free(&k[s]);
+                for (int j = 0; j < i; j++)
+                    for (int t = r->n_slots; t < n_slots; t++)
+                        codecs_free(&r->entries[j].codecs[t]);
+                return rc;
+            }
+        }
+        e->draco = k[0].draco;
+    }
+    if (n_slots > r->n_slots)
+        r->n_slots = n_slots;
+    return SF_OK;
 }

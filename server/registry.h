@@ -1,6 +1,8 @@
 /* The characters the server holds in memory: for each, its trained model,
- * posing state and Draco encoder. Built once at start-up and read-only
- * afterwards. */
+ * posing state and Draco encoders. Built once at start-up and read-only
+ * afterwards, except the encoders' scratch: each thread that encodes has its
+ * own slot of encoders (slot 0 the event loop's, then one per compute
+ * thread), picked through sf_codec_slot. */
 #ifndef SF_REGISTRY_H
 #define SF_REGISTRY_H
 
@@ -12,11 +14,18 @@
 #include "model.h"
 #include "posing.h"
 
+/* One thread's encoders for one character. */
+typedef struct sf_entry_codecs {
+    sf_draco_encoder *draco;   /* full mesh (edgebreaker) */
+    sf_draco_stream *stream;   /* pose stream frames (positions only) */
+} sf_entry_codecs;
+
 typedef struct sf_entry {
     const char *id;            /* = model.character.name, the folder's name */
     sf_model model;
-    sf_poser poser;
-    sf_draco_encoder *draco;
+    sf_poser poser;            /* read-only while posing: shared by all threads */
+    sf_draco_encoder *draco;   /* = codecs[0].draco, the event loop's */
+    sf_entry_codecs *codecs;   /* [registry's n_slots] */
     sf_gltf_draco_layout gltf; /* what a Draco decoder makes of this topology */
 } sf_entry;
 
@@ -24,7 +33,19 @@ typedef struct sf_registry {
     int n;
     sf_entry *entries;         /* sorted by id */
     sf_draco_opts draco;
+    int n_slots;               /* codec slots per entry (1 after load) */
 } sf_registry;
+
+/* This thread's codec slot: 0 (the default) for the event loop; a compute
+ * thread sets its own before it encodes. */
+extern _Thread_local int sf_codec_slot;
+
+/* This thread's encoders for e. */
+sf_entry_codecs *sf_entry_codecs_here(const sf_entry *e);
+
+/* Give every entry n_slots codec slots (n_slots ≥ the current count), before
+ * any thread other than the loop uses the registry. */
+sf_code sf_registry_set_slots(sf_registry *r, int n_slots, sf_error *err);
 
 /* Every character folder in characters_dir (one holding features.tsv).
  * With models_dir, a cached model file <models_dir>/<id>.skfm is loaded when

@@ -31,6 +31,7 @@ typedef struct participant {
     int id;
     char name[64];
     int stale;             /* skipped states: send the latest when it drains */
+    int stream;            /* ?mesh=stream: pose frames after the first carry positions only */
     struct participant *next;
 } participant;
 
@@ -46,6 +47,8 @@ struct sf_session {
     participant *participants;
     int n_participants, next_pid;
     sfp_buf text, frame;   /* the latest state message and pose frame */
+    sfp_buf stream_frame;  /* the same as a pose stream frame, once a participant needs it */
+    int stream_ready;
 };
 
 struct sf_sessions {
@@ -159,13 +162,39 @@ static void render_latest(sf_session *s, int by, const char *edit)
     s->frame.len = 0;
     sfp_pose_request m = {.mesh_format = SFP_MESH_DRACO};
     sf_frame_pose_reply(&s->frame, (uint32_t)s->seq, s->entry, &m, &s->current);
+    s->stream_ready = 0;
+}
+
+/* The latest pose frame for p: the full mesh, or for a stream participant
+ * (who got a full one on joining) positions only, encoded once per state
+ * for all of them. Falls back to the full frame if encoding fails. */
+static const sfp_buf *frame_for(participant *p)
+{
+    sf_session *s = p->session;
+    if (!p->stream || !s->current.result.vertices)
+        return &s->frame;
+    if (!s->stream_ready) {
+        sf_pose_outcome o = s->current;
+        o.mesh = (sfp_buf){0};
+        sf_error err = {0};
+        s->stream_frame.len = 0;
+        if (sf_mesh_encode(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO_STREAM,
+                           &o.mesh, &err) == SF_OK) {
+            sfp_pose_request m = {.mesh_format = SFP_MESH_DRACO_POINTS};
+            sf_frame_pose_reply(&s->stream_frame, (uint32_t)s->seq, s->entry, &m, &o);
+            s->stream_ready = !s->stream_frame.failed;
+        }
+        sfp_buf_free(&o.mesh);
+    }
+    return s->stream_ready ? &s->stream_frame : &s->frame;
 }
 
 static void send_latest(participant *p)
 {
     sf_session *s = p->session;
+    const sfp_buf *frame = frame_for(p);
     if (sf_ws_send(p->conn, 0, s->text.data, s->text.len) != 0 ||
-        sf_ws_send(p->conn, 1, s->frame.data, s->frame.len) != 0)
+        sf_ws_send(p->conn, 1, frame->data, frame->len) != 0)
         sf_ws_close(p->conn, 1008, "too far behind");
     p->stale = 0;
 }
@@ -497,6 +526,7 @@ static void session_free(sf_session *s)
     sf_pose_outcome_free(&s->current);
     sfp_buf_free(&s->text);
     sfp_buf_free(&s->frame);
+    sfp_buf_free(&s->stream_frame);
     free(s);
 }
 
@@ -672,12 +702,16 @@ static void join(sf_conn *c, sf_http_request *r, sf_session *s)
         sf_http_respond_error(c, r, 503, "session full", "raise --max-participants");
         return;
     }
+    int stream = sf_http_mesh_stream(c, r, 1);
+    if (stream < 0)
+        return;
     participant *p = calloc(1, sizeof *p);
     if (!p) {
         sf_http_respond_error(c, r, 503, "out of memory", "");
         return;
     }
     p->session = s;
+    p->stream = stream;
     p->id = ++s->next_pid;
     char name[64] = "";
     if (sf_http_query_param(r, "name", name, sizeof name) < 0)

@@ -107,7 +107,9 @@ static void test_stream_order(void **state)
     for (int speed = 0; speed <= 5; speed += 5) {
         sf_draco_opts o = {.position_bits = 14, .speed = speed};
         sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
-        sf_draco_stream *s = sf_draco_stream_new(&ch, &o, NULL);
+        double blo[3] = {INFINITY, INFINITY, INFINITY}, bhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        sf_draco_box_grow(ch.poses, (size_t)ch.n_poses * ch.n_vertices, blo, bhi);
+        sf_draco_stream *s = sf_draco_stream_new(&ch, ch.poses, blo, bhi, &o, NULL);
         assert_non_null(e);
         assert_non_null(s);
         int n = sf_draco_stream_points(s);
@@ -202,7 +204,12 @@ static void test_bad_input(void **state)
     assert_int_equal(sf_draco_decode(data, size / 2, &nv, &pos, &nt, &tri, &err), SF_ERR_FORMAT);
     assert_int_equal(sf_draco_decode_points(junk, sizeof junk, &nv, &pos, &err), SF_ERR_FORMAT);
     assert_null(pos);
-    assert_null(sf_draco_stream_new(&ch, &(sf_draco_opts){.position_bits = 0, .speed = 5}, &err));
+    double lo[3] = {0, 0, 0}, hi[3] = {1, 1, 1};
+    assert_null(sf_draco_stream_new(&ch, ch.poses, lo, hi,
+                                    &(sf_draco_opts){.position_bits = 0, .speed = 5}, &err));
+    o.position_bits = 14;
+    assert_null(sf_draco_stream_new(&ch, ch.poses, hi, lo, &o, &err)); /* empty box */
+    assert_int_equal(err.code, SF_ERR_INVALID);
     sf_draco_encoder_free(e);
 }
 

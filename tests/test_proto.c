@@ -399,6 +399,31 @@ static void test_error_frame_bytes(void **state)
     sfp_buf_free(&b);
 }
 
+static void test_stream_mesh_request_bytes(void **state)
+{
+    (void)state;
+    /* The third example in PROTOCOL.md: a pose stream frame of a training
+     * pose (mesh_format 3), and the request decoding back. */
+    static const unsigned char want[] = {'S', 'K', 'F', 'P', 1, 0x03, 0, 0, 3, 0, 0, 0,
+                                         6, 0, 0, 0, 1, 0, 'a', 0, 0, 3};
+    sfp_buf b = {0};
+    sfp_mesh_request m = {str_of("a"), str_of(""), SFP_MESH_DRACO_POINTS};
+    sfp_encode_mesh_request(&b, 3, &m);
+    assert_int_equal(b.len, sizeof want);
+    assert_memory_equal(b.data, want, sizeof want);
+    sfp_mesh_request back;
+    assert_int_equal(sfp_decode_mesh_request(b.data + 16, b.len - 16, &back), SFP_OK);
+    assert_int_equal(back.mesh_format, SFP_MESH_DRACO_POINTS);
+    sfp_buf_free(&b);
+    /* A stream frame's bytes are opaque, like Draco's: any size goes. */
+    sfp_mesh_reply mr = {SFP_MESH_DRACO_POINTS, 3, 5, (const unsigned char *)"DRACO"}, mb;
+    sfp_encode_mesh_reply(&b, 1, &mr);
+    assert_int_equal(sfp_decode_mesh_reply(b.data + 16, b.len - 16, &mb), SFP_OK);
+    assert_int_equal(mb.mesh_format, SFP_MESH_DRACO_POINTS);
+    assert_int_equal(mb.mesh_size, 5);
+    sfp_buf_free(&b);
+}
+
 static void test_header_decode(void **state)
 {
     (void)state;
@@ -971,9 +996,9 @@ static void test_pose_request_bad_values(void **state)
     expect_bad_value(&b, run_pose_request, "method 2");
     sfp_buf_free(&b);
     r = sample_pose_request(SFP_VIEW_NAMED);
-    r.mesh_format = 3;
+    r.mesh_format = 4;
     sfp_encode_pose_request(&b, 1, &r);
-    expect_bad_value(&b, run_pose_request, "mesh_format 3");
+    expect_bad_value(&b, run_pose_request, "mesh_format 4");
     sfp_buf_free(&b);
     /* No mesh wanted is fine in a pose request. */
     r.mesh_format = SFP_MESH_NONE;
@@ -988,7 +1013,7 @@ static void test_other_bad_values(void **state)
     sfp_buf b = {0};
     /* Mesh request: a mesh must be asked for in a known format. */
     sfp_mesh_request mq = sample_mesh_request();
-    const uint8_t bad_formats[] = {SFP_MESH_NONE, 3, 255};
+    const uint8_t bad_formats[] = {SFP_MESH_NONE, 4, 255};
     for (int i = 0; i < 3; i++) {
         mq.mesh_format = bad_formats[i];
         sfp_encode_mesh_request(&b, 1, &mq);
@@ -996,9 +1021,9 @@ static void test_other_bad_values(void **state)
         sfp_buf_free(&b);
     }
     /* Mesh reply: format, and the size a format implies. */
-    sfp_mesh_reply mr = {3, 0, 0, NULL};
+    sfp_mesh_reply mr = {4, 0, 0, NULL};
     sfp_encode_mesh_reply(&b, 1, &mr);
-    expect_bad_value(&b, run_mesh_reply, "mesh reply format 3");
+    expect_bad_value(&b, run_mesh_reply, "mesh reply format 4");
     sfp_buf_free(&b);
     mr = (sfp_mesh_reply){SFP_MESH_NONE, 0, 5, (const unsigned char *)"DRACO"};
     sfp_encode_mesh_reply(&b, 1, &mr);
@@ -1031,9 +1056,9 @@ static void test_other_bad_values(void **state)
     expect_bad_value(&b, run_pose_reply, "placed feature");
     sfp_buf_free(&b);
     placed1[0].feature = 2;
-    p.mesh_format = 3;
+    p.mesh_format = 4;
     sfp_encode_pose_reply(&b, 1, &p);
-    expect_bad_value(&b, run_pose_reply, "pose reply format 3");
+    expect_bad_value(&b, run_pose_reply, "pose reply format 4");
     sfp_buf_free(&b);
     p.mesh_format = SFP_MESH_RAW;
     p.mesh_size = 23;
@@ -1272,6 +1297,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_list_characters_frame_bytes),
         cmocka_unit_test(test_error_frame_bytes),
+        cmocka_unit_test(test_stream_mesh_request_bytes),
         cmocka_unit_test(test_header_decode),
         cmocka_unit_test(test_frames_back_to_back),
         cmocka_unit_test(test_put_primitives),

@@ -354,6 +354,42 @@ class ServerTest(unittest.TestCase):
             status, h, _ = post_json(self.port, path, SMILE, accept)
             self.assertEqual((status, h["content-type"]), (200, ctype))
 
+    def test_pose_stream_frames(self):
+        """?mesh=stream: a point cloud whose point j is point j of the stream
+        base (any full Draco mesh of the character) — checked against a full
+        Draco reply of the same request (both quantised, 14 bits) and of a
+        training pose, whose raw reply gives the exact positions."""
+        path = "/v1/characters/%s/pose" % CHAR
+        _, _, full = post_json(self.port, path, SMILE)
+        status, h, pts = post_json(self.port, path + "?mesh=stream", SMILE)
+        self.assertEqual((status, h["content-type"], h["x-sketchface-mesh"]),
+                         (200, "application/x-draco", "stream"))
+        self.assertLess(len(pts), 40000)
+        mesh = "/v1/characters/%s/mesh?pose=smile" % CHAR
+        _, _, smile_full = request(self.port, "GET", mesh)
+        status, _, smile_pts = request(self.port, "GET", mesh + "&mesh=stream")
+        self.assertEqual(status, 200)
+        with tempfile.TemporaryDirectory() as d:
+            files = {}
+            for name, data in (("full.drc", full), ("pts.drc", pts), ("smile.drc", smile_full),
+                               ("smile_pts.drc", smile_pts)):
+                files[name] = os.path.join(d, name)
+                with open(files[name], "wb") as f:
+                    f.write(data)
+            for frame, ref in (("pts.drc", "full.drc"), ("smile_pts.drc", "smile.drc")):
+                out = subprocess.run([DRACO_CHECK, "--points", files[frame], files[ref]],
+                                     capture_output=True, text=True, check=True).stdout
+                points, err = int(out.split()[1]), float(out.split()[-1])
+                self.assertEqual(points, 9409)
+                # Half a step of each grid (~0.001 cm + ~0.0011 cm).
+                self.assertLess(err, 0.003, (frame, ref))
+        # Refusals: an unknown switch, and stream with a non-Draco type.
+        self.assertEqual(post_json(self.port, path + "?mesh=points", SMILE)[0], 400)
+        self.assertEqual(post_json(self.port, path + "?mesh=stream", SMILE, "model/obj")[0], 406)
+        self.assertEqual(request(self.port, "GET", mesh + "&mesh=stream",
+                                 headers={"Accept": "application/octet-stream"})[0], 406)
+        self.assertEqual(post_json(self.port, path + "?mesh=full", SMILE)[2][:5], b"DRACO")
+
     def test_binary_frames_in_http(self):
         verts, fps = training_fps(8)
         index = {fid: i for i, (fid, _, _) in enumerate(features())}
@@ -410,7 +446,17 @@ class ServerTest(unittest.TestCase):
         ftype, rid, payload, buf = read_frame(sock, buf)
         self.assertEqual((ftype, rid, parse_error(payload)[0]), (0xff, 7, 400))
         sock.sendall(frame(1, 8))
-        self.assertEqual(read_frame(sock, buf)[:2], (0x81, 8))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        self.assertEqual((ftype, rid), (0x81, 8))
+        # Pose stream frames (mesh_format 3) for a pose and a mesh request.
+        sock.sendall(frame(2, 9, pose_payload(CHAR, strokes=SMILE["strokes"], mesh_format=3)) +
+                     frame(3, 10, pstr(CHAR) + pstr("smile") + b"\x03"))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        rep = parse_pose_reply(payload)
+        self.assertEqual((ftype, rid, rep["mesh_format"], rep["trailing"]), (0x82, 9, 3, 0))
+        self.assertEqual(rep["mesh"][:5], b"DRACO")
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        self.assertEqual((ftype, rid, payload[0]), (0x83, 10, 3))
         sock.close()
 
     def test_binary_framing_errors_close(self):
