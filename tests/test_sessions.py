@@ -15,6 +15,7 @@ import signal
 import socket
 import sqlite3
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -237,6 +238,36 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(http(self.srv, "GET", "/v1/sessions/" + sid)[1]["seq"], 4)
         a.close()
         late.close()
+
+    def test_stream_participants(self):
+        """?mesh=stream: the welcome frame carries the full Draco mesh (the
+        stream base), later frames positions only (mesh_format 3), the same
+        bytes for every stream participant; others keep full meshes."""
+        sid = self.new_session()
+        self.assertEqual(ts.request(self.srv.http_port, "GET",
+                                    "/v1/sessions/%s/ws?mesh=points" % sid)[0], 400)
+        s1 = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=s1&mesh=stream" % sid)
+        s2 = WS(self.srv.http_port, "/v1/sessions/%s/ws?mesh=stream" % sid)
+        full = self.join(sid, "full")
+        self.assertEqual([ws.recv_state()[1]["mesh_format"] for ws in (s1, s2, full)], [1, 1, 1])
+        s1.send_json({"type": "stroke", "ref": "x", "view": "front", "strokes": SMILE["strokes"]})
+        got = {}
+        for name, ws in (("s1", s1), ("s2", s2), ("full", full)):
+            _, rep = ws.recv_state()
+            got[name] = rep
+        self.assertEqual([got[n]["mesh_format"] for n in ("s1", "s2", "full")], [3, 3, 1])
+        self.assertEqual(got["s1"]["mesh"], got["s2"]["mesh"])
+        with tempfile.TemporaryDirectory() as d:
+            pts, mesh = os.path.join(d, "p.drc"), os.path.join(d, "m.drc")
+            for path, data in ((pts, got["s1"]["mesh"]), (mesh, got["full"]["mesh"])):
+                with open(path, "wb") as f:
+                    f.write(data)
+            out = subprocess.run([ts.DRACO_CHECK, "--points", pts, mesh], capture_output=True,
+                                 text=True, check=True).stdout
+        self.assertEqual(int(out.split()[1]), 9409)
+        self.assertLess(float(out.split()[-1]), 0.003)
+        for ws in (s1, s2, full):
+            ws.close()
 
     def test_binary_pose_frames_as_edits(self):
         sid = self.new_session()
