@@ -7,6 +7,7 @@
 #include "http_negotiate.h"
 #include "http_routes.h"
 #include "pose_frames.h"
+#include "pose_job.h"
 #include "pose_json.h"
 #include "server.h"
 
@@ -18,6 +19,24 @@ enum { OFFER_DRACO, OFFER_JSON, OFFER_RAW, OFFER_OBJ, OFFER_GLB, N_OFFERS };
 static const sf_mesh_format offer_format[N_OFFERS] = {
     SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_RAW, SF_MESH_FORMAT_OBJ,
     SF_MESH_FORMAT_GLB};
+
+static void json_reply(sf_pose_job *j, sf_conn *c)
+{
+    sf_http_request *r = sf_http_current_request(c);
+    if (j->status != 200) {
+        sf_http_respond_error(c, r, j->status,
+                              j->status == 400 ? "bad pose request" : "posing failed",
+                              j->err.message);
+    } else if (j->offer == OFFER_JSON) {
+        sf_http_respond_json(c, r, 200, sf_pose_outcome_json(j->entry, j->req, &j->outcome));
+    } else {
+        char hdr[160];
+        snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n%s",
+                 j->outcome.result.component, j->stream ? "X-Sketchface-Mesh: stream\r\n" : "");
+        sf_http_respond(c, r, 200, pose_offers[j->offer], j->outcome.mesh.data,
+                        j->outcome.mesh.len, hdr);
+    }
+}
 
 static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
 {
@@ -31,29 +50,39 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     int stream = sf_http_mesh_stream(c, r, offer == OFFER_DRACO);
     if (stream < 0)
         return;
-    sf_error err = {0};
-    sf_pose_json pj;
-    if (sf_pose_json_parse((const char *)r->body, r->body_len, &e->model, &pj, &err) != SF_OK) {
-        sf_http_respond_error(c, r, sf_status_of(err.code), "bad pose request", err.message);
+    sf_pose_job *j = sf_pose_job_new(e, json_reply);
+    if (!j) {
+        sf_http_respond_error(c, r, 503, "out of memory", "");
         return;
     }
-    sf_pose_outcome o;
-    int status = sf_pose_serve(e, &pj.req, offer != OFFER_JSON,
-                               stream ? SF_MESH_FORMAT_DRACO_STREAM : offer_format[offer],
-                               &c->srv->metrics, &o, &err);
-    if (status != 200) {
-        sf_http_respond_error(c, r, status, status == 400 ? "bad pose request" : "posing failed",
-                              err.message);
-    } else if (offer == OFFER_JSON) {
-        sf_http_respond_json(c, r, 200, sf_pose_outcome_json(e, &pj.req, &o));
-    } else {
-        char hdr[160];
-        snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n%s",
-                 o.result.component, stream ? "X-Sketchface-Mesh: stream\r\n" : "");
-        sf_http_respond(c, r, 200, pose_offers[offer], o.mesh.data, o.mesh.len, hdr);
+    sf_error err = {0};
+    if (sf_pose_json_parse((const char *)r->body, r->body_len, &e->model, &j->json, &err) != SF_OK) {
+        sf_http_respond_error(c, r, sf_status_of(err.code), "bad pose request", err.message);
+        sf_pose_job_free(j);
+        return;
     }
-    sf_pose_outcome_free(&o);
-    sf_pose_json_free(&pj);
+    j->req = &j->json.req;
+    j->offer = offer;
+    j->stream = stream;
+    j->with_mesh = offer != OFFER_JSON;
+    j->format = stream ? SF_MESH_FORMAT_DRACO_STREAM : offer_format[offer];
+    sf_pose_job_submit(j, c);
+}
+
+static void respond_frame(sf_conn *c, sf_http_request *r, int status, sfp_buf *reply)
+{
+    if (reply->failed)
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+    else
+        sf_http_respond(c, r, status, "application/x-sketchface", reply->data, reply->len, NULL);
+    sfp_buf_free(reply);
+}
+
+static void frame_reply(sf_pose_job *j, sf_conn *c)
+{
+    sfp_buf reply = {0};
+    int status = sf_frame_pose_job_reply(&reply, j);
+    respond_frame(c, sf_http_current_request(c), status, &reply);
 }
 
 static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size_t id_len)
@@ -64,19 +93,22 @@ static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size
     int status;
     if (st == SFP_OK && h.length != r->body_len - SFP_HEADER_SIZE)
         st = h.length > r->body_len - SFP_HEADER_SIZE ? SFP_TRUNCATED : SFP_TRAILING;
-    if (st != SFP_OK)
+    if (st != SFP_OK) {
         status = 400, sfp_encode_error(&reply, 0, 400, "malformed frame", sfp_status_message(st));
-    else if (h.type != SFP_POSE)
+    } else if (h.type != SFP_POSE) {
         status = 400, sfp_encode_error(&reply, h.request_id, 400, "unknown message type",
                                        "this route takes SFP_POSE frames");
-    else
-        status = sf_frame_serve_pose(&reply, h.request_id, &c->srv->registry, id, id_len,
-                                     r->body + SFP_HEADER_SIZE, h.length, &c->srv->metrics);
-    if (reply.failed)
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-    else
-        sf_http_respond(c, r, status, "application/x-sketchface", reply.data, reply.len, NULL);
-    sfp_buf_free(&reply);
+    } else {
+        sf_pose_job *j;
+        status = sf_frame_pose_job(&reply, h.request_id, &c->srv->registry, id, id_len,
+                                   r->body + SFP_HEADER_SIZE, h.length, &j);
+        if (j) {
+            j->reply = frame_reply;
+            sf_pose_job_submit(j, c);
+            return;
+        }
+    }
+    respond_frame(c, r, status, &reply);
 }
 
 void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len)

@@ -5,6 +5,7 @@
 
 #include "event_loop.h"
 #include "pose_frames.h"
+#include "pose_job.h"
 #include "server.h"
 
 typedef struct binary_session {
@@ -32,6 +33,22 @@ static void account(sf_conn *c, unsigned type, int status, size_t bytes)
     c->request_started_ms = 0;
 }
 
+/* After a reply was appended (from byte before): account it; -1 when the
+ * connection is to close. */
+static int finish_frame(sf_conn *c, unsigned type, int status, size_t before)
+{
+    if (c->out.failed) {
+        sf_conn_close_after_write(c); /* a reply was lost: don't leave the client waiting */
+        return -1;
+    }
+    account(c, type, status, c->out.len - before);
+    if (c->srv->draining) {
+        sf_conn_close_after_write(c);
+        return -1;
+    }
+    return 0;
+}
+
 /* Framing can't be trusted after a bad header: say why, then close. */
 static void framing_error(sf_conn *c, sfp_status st)
 {
@@ -43,6 +60,14 @@ static void framing_error(sf_conn *c, sfp_status st)
     account(c, 0, status, c->out.len - before);
     c->in_off = c->in.len;
     sf_conn_close_after_write(c);
+}
+
+/* A computed pose comes back: its frame, then go on with the input. */
+static void pose_reply(sf_pose_job *j, sf_conn *c)
+{
+    size_t before = c->out.len;
+    int status = sf_frame_pose_job_reply(&c->out, j);
+    finish_frame(c, SFP_POSE, status, before);
 }
 
 static int answer(sf_conn *c, const sfp_header *h, const unsigned char *payload)
@@ -57,9 +82,15 @@ static int answer(sf_conn *c, const sfp_header *h, const unsigned char *payload)
         }
         sf_frame_characters(&c->out, h->request_id, reg);
         return 200;
-    case SFP_POSE:
-        return sf_frame_serve_pose(&c->out, h->request_id, reg, "", 0, payload, h->length,
-                                   &c->srv->metrics);
+    case SFP_POSE: {
+        sf_pose_job *j;
+        int status = sf_frame_pose_job(&c->out, h->request_id, reg, "", 0, payload, h->length, &j);
+        if (j) {
+            j->reply = pose_reply;
+            sf_pose_job_submit(j, c);
+        }
+        return status; /* 0: answered by pose_reply */
+    }
     case SFP_MESH:
         return sf_frame_serve_mesh(&c->out, h->request_id, reg, payload, h->length);
     default:
@@ -72,7 +103,7 @@ static int answer(sf_conn *c, const sfp_header *h, const unsigned char *payload)
 static void binary_feed(sf_conn *c)
 {
     binary_session *b = c->session;
-    while (!c->close_after_write && c->in_off < c->in.len) {
+    while (!c->close_after_write && !c->job && c->in_off < c->in.len) {
         if (sf_conn_output_full(c)) {
             c->read_paused = 1;
             return;
@@ -96,13 +127,10 @@ static void binary_feed(sf_conn *c)
         size_t before = c->out.len;
         int status = answer(c, &h, at + SFP_HEADER_SIZE);
         c->in_off += SFP_HEADER_SIZE + h.length;
-        if (c->out.failed) {
-            sf_conn_close_after_write(c); /* a reply was lost: don't leave the client waiting */
+        if (status == 0)
+            return; /* computing: no further frame until its reply */
+        if (finish_frame(c, h.type, status, before) != 0)
             return;
-        }
-        account(c, h.type, status, c->out.len - before);
-        if (c->srv->draining)
-            sf_conn_close_after_write(c);
     }
 }
 
@@ -112,7 +140,7 @@ static int binary_init(sf_conn *c)
     return c->session ? 0 : -1;
 }
 
-static int binary_idle(const sf_conn *c) { return c->in_off == c->in.len; }
+static int binary_idle(const sf_conn *c) { return !c->job && c->in_off == c->in.len; }
 
 static void binary_timeout(sf_conn *c)
 {

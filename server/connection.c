@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "compute_pool.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -111,6 +112,8 @@ void sf_conn_free(sf_conn *c)
         if (c->proto)
             c->proto->free(c);
     }
+    if (c->job)
+        c->job->owner = NULL; /* its reply is dropped when it comes back */
     free(c->next_ctx);
     sfp_buf_free(&c->in);
     sfp_buf_free(&c->out);
@@ -193,7 +196,7 @@ static int conn_write(sf_conn *c)
             sfp_buf_free(&c->out);
             c->out = (sfp_buf){0};
         }
-        if (c->close_after_write && !c->lingering)
+        if (c->close_after_write && !c->lingering && !c->job)
             start_lingering(c);
     }
     return 1;
@@ -202,7 +205,7 @@ static int conn_write(sf_conn *c)
 static void update_events(sf_conn *c)
 {
     unsigned mask = 0;
-    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof))
+    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job))
         mask |= SF_READABLE;
     if (sf_conn_pending(c) > 0)
         mask |= SF_WRITABLE;
@@ -214,7 +217,7 @@ static void update_events(sf_conn *c)
 static int conn_progress(sf_conn *c)
 {
     for (;;) {
-        if (!c->close_after_write && c->counted)
+        if (!c->close_after_write && c->counted && !c->job)
             c->proto->feed(c);
         if (c->next_proto) {
             /* An upgrade (HTTP → WebSocket): the rest of the input belongs
@@ -230,12 +233,12 @@ static int conn_progress(sf_conn *c)
             }
             continue;
         }
-        if (c->peer_eof && !c->close_after_write)
+        if (c->peer_eof && !c->close_after_write && !c->job)
             c->close_after_write = 1; /* answer what was asked, then close */
         size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
             return 0;
-        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused) {
+        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused && !c->job) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
             c->proto->feed(c);
             if (sf_conn_pending(c) && !conn_write(c))
@@ -272,7 +275,7 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
                 sf_conn_free(c);
                 return;
             }
-        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof) {
+        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job) {
             if (conn_read(c) != 0) {
                 sf_conn_free(c);
                 return;

@@ -10,6 +10,7 @@
 #include "sketchface_proto.h"
 
 typedef struct sf_server sf_server;
+typedef struct sf_job sf_job;
 typedef struct sf_conn sf_conn;
 
 typedef struct sf_conn_proto {
@@ -48,6 +49,7 @@ struct sf_conn {
     int close_after_write;       /* finish writing out, then close */
     int lingering;               /* closing: draining unread input first */
     int counted;                 /* holds a slot in the connection limits */
+    sf_job *job;                 /* a request computing off the loop: read nothing more */
     sf_conn *prev, *next;        /* the server's list of connections */
 };
 

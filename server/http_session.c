@@ -190,11 +190,16 @@ static int on_message_complete(http_parser *p)
     sf_http_route(c, r);
     h->in_message = 0;
     c->request_started_ms = 0;
-    if (!r->keep_alive && !c->next_proto)
+    if (!r->keep_alive && !c->next_proto && !c->job) /* a job's reply closes it */
         sf_conn_close_after_write(c);
     /* Stop after each request: feed() decides whether to go on. */
     http_parser_pause(p, 1);
     return 0;
+}
+
+sf_http_request *sf_http_current_request(sf_conn *c)
+{
+    return &((http_session *)c->session)->req;
 }
 
 static int http_init(sf_conn *c)
@@ -261,7 +266,7 @@ static void reply_parse_error(sf_conn *c, http_session *h)
 static void http_feed(sf_conn *c)
 {
     http_session *h = c->session;
-    while (!c->close_after_write && c->in_off < c->in.len) {
+    while (!c->close_after_write && !c->job && c->in_off < c->in.len) {
         if (sf_conn_output_full(c)) {
             c->read_paused = 1; /* resumed once the client reads its replies */
             return;
@@ -288,7 +293,7 @@ static void http_feed(sf_conn *c)
 static int http_idle(const sf_conn *c)
 {
     const http_session *h = c->session;
-    return !h->in_message && c->in_off == c->in.len;
+    return !h->in_message && !c->job && c->in_off == c->in.len;
 }
 
 static void http_timeout(sf_conn *c)

@@ -35,6 +35,10 @@ typedef struct sf_http_request {
     sf_route route;             /* set by the router, for metrics */
 } sf_http_request;
 
+/* The request last received on c: the one a job (pose_job.h) answers; it
+ * stays intact until the next request is parsed, which waits for the job. */
+sf_http_request *sf_http_current_request(sf_conn *c);
+
 /* The value of a header (name in lower case), or NULL. */
 const char *sf_http_header_value(const sf_http_request *r, const char *name);
 

@@ -54,13 +54,17 @@ server_sources = [
   'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',
   'http_session.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
   'binary_session.c', 'pose_service.c', 'pose_frames.c', 'pose_reply_json.c', 'mesh_formats.c',
-  'websocket.c', 'session_state.c', 'sessions.c', 'api_animate.c',
+  'websocket.c', 'session_state.c', 'sessions.c', 'api_animate.c', 'compute_pool.c',
+  'pose_job.c',
 ]
+threads_dep = dependency('threads')
 server_lib = static_library('sketchface_server', server_sources,
   c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"',
             '-DSKETCHFACE_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
-  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep])
+  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
+                  threads_dep])
 sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c',
   link_with : server_lib,
-  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep],
+  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
+                  threads_dep],
   install : true)

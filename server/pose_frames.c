@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "labeling.h"
+#include "pose_job.h"
 
 static int frame_error(sfp_buf *b, uint32_t id, int status, const char *error, const char *detail)
 {
@@ -162,43 +163,48 @@ void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
     sfp_frame_end(b, frame);
 }
 
-int sf_frame_serve_pose(sfp_buf *b, uint32_t request_id, const sf_registry *r,
-                        const char *default_id, size_t default_len, const void *payload, size_t n,
-                        sf_metrics *metrics)
+int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                      const char *default_id, size_t default_len, const void *payload, size_t n,
+                      sf_pose_job **job)
 {
+    *job = NULL;
     sfp_pose_request m;
     sfp_status st = sfp_decode_pose_request(payload, n, &m);
     if (st != SFP_OK)
         return frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
     const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)
                                         : sf_registry_find(r, default_id, default_len);
-    int status;
-    if (!e) {
+    int status = 0;
+    sf_error err = {0};
+    sf_pose_job *j = NULL;
+    if (!e)
         status = frame_error(b, request_id, 404, "unknown character",
                              "GET /v1/characters lists the characters");
-        sfp_pose_request_free(&m);
-        return status;
-    }
-    sf_error err = {0};
-    sf_frame_request fr;
-    if (sf_frame_request_from(e, &m, &fr, &err) != SF_OK) {
+    else if (!(j = sf_pose_job_new(e, NULL)))
+        status = frame_error(b, request_id, 503, "out of memory", "");
+    else if (sf_frame_request_from(e, &m, &j->frame, &err) != SF_OK)
         status = frame_error(b, request_id, sf_status_of(err.code), "bad pose request", err.message);
-        sfp_pose_request_free(&m);
-        return status;
+    if (status) {
+        sf_pose_job_free(j);
+    } else {
+        j->req = &j->frame.req;
+        j->with_mesh = sf_frame_mesh_format(&m, &j->format);
+        j->request_id = request_id;
+        j->sfp_mesh_format = m.mesh_format;
+        *job = j;
     }
-    sf_mesh_format format;
-    int with_mesh = sf_frame_mesh_format(&m, &format);
-    sf_pose_outcome o;
-    status = sf_pose_serve(e, &fr.req, with_mesh, format, metrics, &o, &err);
-    if (status == 200)
-        sf_frame_pose_reply(b, request_id, e, &m, &o);
-    else
-        frame_error(b, request_id, status, status == 400 ? "bad pose request" : "posing failed",
-                    err.message);
-    sf_pose_outcome_free(&o);
-    sf_frame_request_free(&fr);
     sfp_pose_request_free(&m);
     return status;
+}
+
+int sf_frame_pose_job_reply(sfp_buf *b, const sf_pose_job *j)
+{
+    if (j->status != 200)
+        return frame_error(b, j->request_id, j->status,
+                           j->status == 400 ? "bad pose request" : "posing failed", j->err.message);
+    sfp_pose_request m = {.mesh_format = j->sfp_mesh_format};
+    sf_frame_pose_reply(b, j->request_id, j->entry, &m, &j->outcome);
+    return 200;
 }
 
 double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err)

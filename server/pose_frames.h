@@ -31,12 +31,17 @@ void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
 /* Append the SFP_CHARACTERS frame listing every character. */
 void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r);
 
-/* Serve one SFP_POSE payload for the character named in it (or, when that
- * is empty, default_id): append the reply or an SFP_ERROR frame. Returns the
+/* One SFP_POSE payload for the character named in it (or, when that is
+ * empty, default_id) as a job to compute (pose_job.h; its reply function
+ * still to set): 0 and *job, or an SFP_ERROR frame appended to b and its
  * HTTP-style status. */
-int sf_frame_serve_pose(sfp_buf *b, uint32_t request_id, const sf_registry *r,
-                        const char *default_id, size_t default_len, const void *payload,
-                        size_t n, sf_metrics *metrics);
+struct sf_pose_job;
+int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                      const char *default_id, size_t default_len, const void *payload, size_t n,
+                      struct sf_pose_job **job);
+
+/* Append a computed job's SFP_POSE_REPLY (or SFP_ERROR) frame; its status. */
+int sf_frame_pose_job_reply(sfp_buf *b, const struct sf_pose_job *j);
 
 /* Serve one SFP_MESH payload likewise. */
 int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r,

@@ -32,7 +32,8 @@ int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mes
         if (rc != SF_OK)
             return sf_status_of(rc);
     }
-    sf_metrics_stages(metrics, out->stage_seconds);
+    if (metrics)
+        sf_metrics_stages(metrics, out->stage_seconds);
     return 200;
 }
 

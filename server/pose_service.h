@@ -14,7 +14,8 @@ typedef struct sf_pose_outcome {
     sfp_buf mesh;                         /* the encoded mesh (empty without one) */
 } sf_pose_outcome;
 
-/* Pose req on e; with_mesh 0 skips the mesh. Returns the HTTP-style status
+/* Pose req on e; with_mesh 0 skips the mesh; metrics may be NULL (a compute
+ * thread: the loop accounts the stages). Returns the HTTP-style status
  * (200, or 400/500/503 with err set). The outcome must be freed either way. */
 int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mesh_format format,
                   sf_metrics *metrics, sf_pose_outcome *out, sf_error *err);

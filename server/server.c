@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 #include "binary_session.h"
+#include "compute_pool.h"
 #include "http_session.h"
 #include "session_store.h"
 #include "sessions.h"
@@ -299,6 +300,14 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
         goto fail;
     }
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    int threads = cfg->threads >= 0 ? cfg->threads : cpus > 0 ? (int)(cpus < 64 ? cpus : 64) : 1;
+    if ((rc = sf_registry_set_slots(&s->registry, threads + 1, err)) != SF_OK ||
+        !(s->pool = sf_pool_new(s->loop, threads, err))) {
+        rc = rc != SF_OK ? rc : err && err->code ? err->code : SF_ERR_NOMEM;
+        goto fail;
+    }
+    fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
     s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (s->web_fd < 0)
         fprintf(stderr, "sketchfaced: %s: no static files will be served\n", cfg->web_dir);
@@ -344,6 +353,7 @@ void sf_server_free(sf_server *s)
             close(fds[i]);
     if (s->access_log && s->access_log != stderr)
         fclose(s->access_log);
+    sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
     sf_loop_free(s->loop);
     sf_sessions_free(s->sessions);
     sf_registry_free(&s->registry);

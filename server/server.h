@@ -24,6 +24,7 @@ struct sf_server {
     sf_loop *loop;
     sf_registry registry;
     struct sf_sessions *sessions; /* shared posing sessions (sessions.h) */
+    struct sf_pool *pool;        /* compute threads for posing (compute_pool.h) */
     sf_metrics metrics;
     FILE *access_log;            /* NULL: off */
     sf_listener http, binary;

@@ -28,6 +28,7 @@ typedef struct sf_server_config {
     int max_sessions;            /* open sessions: 503 beyond */
     int max_participants;        /* WebSocket clients per session: 503 beyond */
     sf_draco_opts draco;
+    int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
 } sf_server_config;
 
 void sf_server_config_default(sf_server_config *c);

@@ -1,0 +1,45 @@
+/* A pose request computed off the event loop (compute_pool.h): the loop
+ * parses it into a job that owns its input, a compute thread poses and
+ * encodes (sf_pose_serve, with that thread's encoders), and back on the loop
+ * the transport's reply function queues the answer. A connection has at
+ * most one job in flight and reads no further request meanwhile, so
+ * pipelined replies keep their order. */
+#ifndef SF_POSE_JOB_H
+#define SF_POSE_JOB_H
+
+#include "compute_pool.h"
+#include "connection.h"
+#include "pose_frames.h"
+#include "pose_json.h"
+
+typedef struct sf_pose_job sf_pose_job;
+
+struct sf_pose_job {
+    sf_job job;                  /* job.owner: the connection, NULL once it closed */
+    const sf_entry *entry;
+    sf_pose_request *req;        /* into json or frame below */
+    sf_pose_json json;           /* the input, owned (one of the two) */
+    sf_frame_request frame;
+    int with_mesh;
+    sf_mesh_format format;
+    /* the result */
+    int status;                  /* 200, or an error status with err */
+    sf_error err;
+    sf_pose_outcome outcome;
+    /* the transport's reply, on the loop thread, while the connection lives */
+    void (*reply)(sf_pose_job *j, sf_conn *c);
+    int offer, stream;           /* HTTP: the negotiated type, ?mesh=stream */
+    uint32_t request_id;         /* frames: the request's id and mesh format */
+    uint8_t sfp_mesh_format;
+};
+
+/* A zeroed job for e (NULL out of memory). */
+sf_pose_job *sf_pose_job_new(const sf_entry *e, void (*reply)(sf_pose_job *j, sf_conn *c));
+
+/* Hand j to c's server pool; c reads nothing more until the reply is queued. */
+void sf_pose_job_submit(sf_pose_job *j, sf_conn *c);
+
+/* Free a job that was never submitted. */
+void sf_pose_job_free(sf_pose_job *j);
+
+#endif
