@@ -54,6 +54,13 @@ test_proto = executable('test_proto', 'test_proto.c',
   dependencies : [proto_dep, cmocka_dep])
 test('proto', test_proto, env : test_env, timeout : 120)
 
+# The compute pool (threads beside the event loop).
+test_compute_pool = executable('test_compute_pool', 'test_compute_pool.c',
+  link_with : server_lib,
+  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
+                  threads_dep, cmocka_dep])
+test('compute-pool', test_compute_pool, env : test_env, timeout : 120)
+
 # The real server on loopback ports (Python standard library client).
 draco_check = executable('draco_check', 'draco_check.c', dependencies : core_dep)
 python3 = find_program('python3')

@@ -609,6 +609,57 @@ class ServerTest(unittest.TestCase):
         self.assertRegex(text, r'sketchface_pose_stage_seconds_total\{stage="labelling"\} [0-9.]+')
 
 
+class ComputeThreadsTest(unittest.TestCase):
+    """Posing off the loop (--threads N), and on it (--threads 0): many
+    connections pipelining pose frames (binary port) and HTTP requests at
+    once each get their own replies, in their order."""
+
+    def check_pipelines(self, srv):
+        index = {fid: i for i, (fid, _, _) in enumerate(features())}
+        poses = [training_fps(i) for i in (3, 7, 11, 15)]
+        payloads = [pose_payload(CHAR, fixed=[(index[f], x) for f, x in fps]) for _, fps in poses]
+        socks = [connect(srv.binary_port) for _ in range(6)]
+        for k, sock in enumerate(socks):  # each its own order of the poses
+            sock.sendall(b"".join(frame(2, 100 * k + j, payloads[(j + k) % 4]) for j in range(8)))
+        for k, sock in enumerate(socks):
+            buf = b""
+            for j in range(8):
+                ftype, rid, payload, buf = read_frame(sock, buf)
+                self.assertEqual((ftype, rid), (0x82, 100 * k + j))
+                mesh = raw_vertices(parse_pose_reply(payload)["mesh"])
+                self.assertLess(max_error(mesh, poses[(j + k) % 4][0]), 1e-3)
+            sock.close()
+        # HTTP keep-alive pipelining: JSON poses and a health check between them.
+        sock = connect(srv.http_port)
+        body = json.dumps(SMILE).encode()
+        one = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+               "Accept: application/json\r\nContent-Length: %d\r\n\r\n" % (CHAR, len(body))).encode() + body
+        health = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+        sock.sendall(one + health + one + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        buf = b""
+        got = []
+        for _ in range(4):
+            status, h, data, buf = read_response(sock, buf)
+            got.append((status, h["content-type"].split(";")[0]))
+        self.assertEqual(got, [(200, "application/json"), (200, "application/json"),
+                               (200, "application/json"), (404, "application/json")])
+        sock.close()
+
+    def test_threads(self):
+        for threads in ("3", "0"):
+            srv = Server("--threads", threads)
+            try:
+                self.assertIn("%s compute thread" % threads, "".join(srv.log))
+                self.check_pipelines(srv)
+                # A client that sends a pose and leaves at once: the server stays up.
+                sock = connect(srv.binary_port)
+                sock.sendall(frame(2, 1, pose_payload(CHAR, strokes=SMILE["strokes"])))
+                sock.close()
+                self.assertEqual(request(srv.http_port, "GET", "/healthz")[0], 200)
+            finally:
+                self.assertEqual(srv.stop(), 0)
+
+
 class LimitsTest(unittest.TestCase):
     """A server with tight limits: connection caps and the request timeout."""
 
