@@ -571,7 +571,7 @@ static void usage(FILE *f)
     fprintf(f,
         "usage: sketchface-load [--connections N] [--duration S] [--rate R] [--requests N]\n"
         "                       [--http|--binary] [--addr A] [--port P] [--character ID]\n"
-        "                       [--strokes FILE] [--format draco|raw|none] [--timeout MS] [--json]\n"
+        "                       [--strokes FILE] [--format draco|stream|raw|none] [--timeout MS] [--json]\n"
         "Sends pose requests to a sketchface server and reports throughput and latency.\n"
         "  --connections N  connections, each with one request in flight (default 8, max %d)\n"
         "  --duration S     seconds of load (default 10, max %d)\n"
@@ -719,12 +719,14 @@ int main(int argc, char **argv)
     uint8_t mesh_format;
     if (strcmp(format, "draco") == 0 || strcmp(format, "drc") == 0)
         mesh_format = SFP_MESH_DRACO;
+    else if (strcmp(format, "stream") == 0)
+        mesh_format = SFP_MESH_DRACO_POINTS; /* pose stream frames: positions only */
     else if (strcmp(format, "raw") == 0)
         mesh_format = SFP_MESH_RAW;
     else if (strcmp(format, "none") == 0)
         mesh_format = SFP_MESH_NONE;
     else {
-        fprintf(stderr, "sketchface-load: --format must be draco, raw or none\n");
+        fprintf(stderr, "sketchface-load: --format must be draco, stream, raw or none\n");
         return 2;
     }
     if (port == 0)
