@@ -102,6 +102,54 @@ int main(int argc, char **argv)
                    t_dec / c.n_poses * 1e3, error);
         }
     }
+    /* Pose stream frames: positions only, in the decoded mesh's point order. */
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    sf_draco_box_grow(c.poses, (size_t)c.n_poses * c.n_vertices, lo, hi);
+    for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
+        if (bits[b] != 12 && bits[b] != 14)
+            continue;
+        for (size_t s = 0; s < sizeof speeds / sizeof *speeds; s++) {
+            sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s]};
+            sf_draco_stream *e = sf_draco_stream_new(&c, c.poses, lo, hi, &o, &err);
+            if (!e) {
+                fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                return 1;
+            }
+            const int *order = sf_draco_stream_order(e);
+            double bytes = 0, t_enc = 0, t_dec = 0, error = 0;
+            for (int p = 0; p < c.n_poses; p++) {
+                const double *v = c.poses + (size_t)p * 3 * c.n_vertices;
+                const unsigned char *data;
+                size_t size;
+                double t0 = now();
+                if (sf_draco_stream_encode(e, v, &data, &size, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                    return 1;
+                }
+                double t1 = now();
+                int nv;
+                float *pos;
+                if (sf_draco_decode_points(data, size, &nv, &pos, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                    return 1;
+                }
+                t_dec += now() - t1;
+                t_enc += t1 - t0;
+                bytes += (double)size;
+                for (int j = 0; j < nv; j++) {
+                    double d = 0;
+                    for (int k = 0; k < 3; k++)
+                        d += (pos[3 * j + k] - v[3 * order[j] + k]) * (pos[3 * j + k] - v[3 * order[j] + k]);
+                    error = fmax(error, sqrt(d));
+                }
+                free(pos);
+            }
+            sf_draco_stream_free(e);
+            printf("| stream (points) | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n", bits[b],
+                   speeds[s], bytes / c.n_poses, bytes / c.n_poses / (double)raw,
+                   t_enc / c.n_poses * 1e3, t_dec / c.n_poses * 1e3, error);
+        }
+    }
     sf_character_free(&c);
     return 0;
 }
