@@ -201,6 +201,7 @@ struct sf_draco_stream {
     float box_min[3] = {0, 0, 0};
     float box_range = 0;
     int n_vertices = 0;
+    sf_draco_opts opts = {};
 };
 
 // Decoded point j → our vertex: the vertex indices themselves, encoded as
@@ -282,6 +283,35 @@ static bool order_holds(const sf_character *c, const double *neutral, const sf_d
     return ok;
 }
 
+// The point cloud and its two encoders, once s->order is known.
+static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min[3], float range,
+                         const sf_draco_opts *o, sf_error *err)
+{
+    s->n_vertices = n_vertices;
+    s->opts = *o;
+    int n = static_cast<int>(s->order.size());
+    s->cloud.set_num_points(n);
+    draco::GeometryAttribute ga;
+    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+            sizeof(float) * 3, 0);
+    int id = s->cloud.AddAttribute(ga, true, n);
+    if (id < 0) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+        return false;
+    }
+    s->positions = s->cloud.attribute(id);
+    std::copy(box_min, box_min + 3, s->box_min);
+    s->box_range = range;
+    for (draco::Encoder *enc : {&s->fixed, &s->own}) {
+        enc->SetSpeedOptions(o->speed, o->speed);
+        enc->SetEncodingMethod(draco::POINT_CLOUD_SEQUENTIAL_ENCODING);
+    }
+    s->fixed.SetAttributeExplicitQuantization(draco::GeometryAttribute::POSITION, o->position_bits,
+                                              3, s->box_min, s->box_range);
+    s->own.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+    return true;
+}
+
 extern "C" void sf_draco_box_grow(const double *points, size_t n, double lo[3], double hi[3])
 {
     for (size_t i = 0; i < n; i++)
@@ -305,18 +335,6 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const dou
         if (!decoded_order(c, o, &s->order, &triangles, err) ||
             !order_holds(c, neutral, o, s->order, triangles, err))
             return nullptr;
-        s->n_vertices = c->n_vertices;
-        int n = static_cast<int>(s->order.size());
-        s->cloud.set_num_points(n);
-        draco::GeometryAttribute ga;
-        ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
-                sizeof(float) * 3, 0);
-        int id = s->cloud.AddAttribute(ga, true, n);
-        if (id < 0) {
-            sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
-            return nullptr;
-        }
-        s->positions = s->cloud.attribute(id);
         // The grid: the box, padded by 10 % of its largest extent on each
         // side for poses beyond the examples.
         if (!(lo[0] <= hi[0] && lo[1] <= hi[1] && lo[2] <= hi[2])) {
@@ -324,16 +342,11 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const dou
             return nullptr;
         }
         double range = std::max({hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]});
+        float box_min[3];
         for (int k = 0; k < 3; k++)
-            s->box_min[k] = static_cast<float>(lo[k] - 0.1 * range);
-        s->box_range = static_cast<float>(1.2 * range);
-        for (draco::Encoder *enc : {&s->fixed, &s->own}) {
-            enc->SetSpeedOptions(o->speed, o->speed);
-            enc->SetEncodingMethod(draco::POINT_CLOUD_SEQUENTIAL_ENCODING);
-        }
-        s->fixed.SetAttributeExplicitQuantization(draco::GeometryAttribute::POSITION,
-                                                  o->position_bits, 3, s->box_min, s->box_range);
-        s->own.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+            box_min[k] = static_cast<float>(lo[k] - 0.1 * range);
+        if (!stream_setup(s.get(), c->n_vertices, box_min, static_cast<float>(1.2 * range), o, err))
+            return nullptr;
         return s.release();
     } catch (const std::exception &ex) {
         sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
@@ -364,6 +377,20 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
     } catch (const std::exception &ex) {
         return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
     }
+}
+
+extern "C" sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, sf_error *err)
+{
+    try {
+        std::unique_ptr<sf_draco_stream> s(new sf_draco_stream);
+        s->order = from->order;
+        if (!stream_setup(s.get(), from->n_vertices, from->box_min, from->box_range, &from->opts, err))
+            return nullptr;
+        return s.release();
+    } catch (const std::exception &ex) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+    return nullptr;
 }
 
 extern "C" int sf_draco_stream_points(const sf_draco_stream *s)

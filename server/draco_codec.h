@@ -74,6 +74,10 @@ sf_draco_stream *sf_draco_stream_new(const sf_character *c, const double *neutra
                                      const double lo[3], const double hi[3],
                                      const sf_draco_opts *o, sf_error *err);
 
+/* Another encoder like from (for another thread), without finding the
+ * order again. NULL on failure. */
+sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, sf_error *err);
+
 /* Grow [lo, hi] (start at +inf/-inf) to hold n points (xyz). */
 void sf_draco_box_grow(const double *points, size_t n, double lo[3], double hi[3]);
 

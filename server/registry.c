@@ -110,17 +110,20 @@ static sf_code training_box(const sf_entry *e, double lo[3], double hi[3], sf_er
     return SF_OK;
 }
 
-static sf_code codecs_init(sf_entry_codecs *k, const sf_entry *e, const sf_draco_opts *o,
-                           sf_error *err)
+/* A slot's encoders: the first finds the stream's point order, the others
+ * copy it from like (slot 0). */
+static sf_code codecs_init(sf_entry_codecs *k, const sf_entry *e, const sf_entry_codecs *like,
+                           const sf_draco_opts *o, sf_error *err)
 {
     memset(k, 0, sizeof *k);
     const sf_character *c = &e->model.character;
     double lo[3], hi[3];
-    sf_code rc = training_box(e, lo, hi, err);
+    sf_code rc = like ? SF_OK : training_box(e, lo, hi, err);
     if (rc != SF_OK)
         return rc;
     if (!(k->draco = sf_draco_encoder_new(c, o, err)) ||
-        !(k->stream = sf_draco_stream_new(c, e->model.neutral, lo, hi, o, err))) {
+        !(k->stream = like ? sf_draco_stream_clone(like->stream, err)
+                           : sf_draco_stream_new(c, e->model.neutral, lo, hi, o, err))) {
         codecs_free(k);
         return err && err->code ? err->code : SF_ERR_INVALID;
     }
@@ -156,7 +159,7 @@ static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *n
         rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
         goto no_encoder;
     }
-    if ((rc = codecs_init(e->codecs, e, draco, err)) != SF_OK)
+    if ((rc = codecs_init(e->codecs, e, NULL, draco, err)) != SF_OK)
         goto no_codecs;
     e->draco = e->codecs[0].draco;
     if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK)
@@ -246,7 +249,7 @@ sf_code sf_registry_set_slots(sf_registry *r, int n_slots, sf_error *err)
             return sf_fail(err, SF_ERR_NOMEM, "out of memory");
         e->codecs = k;
         for (int s = r->n_slots; s < n_slots; s++) {
-            sf_code rc = codecs_init(&k[s], e, &r->draco, err);
+            sf_code rc = codecs_init(&k[s], e, &k[0], &r->draco, err);
             if (rc != SF_OK) {
                 /* Entries before i got every slot; free theirs and ours beyond the old count. */
                 while (--s >= r->n_slots)

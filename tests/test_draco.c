@@ -176,6 +176,16 @@ static void test_stream_order(void **state)
                 worst = fmax(worst, fabs(pos[3 * j + k] - big[3 * order[j] + k]));
         assert_true(worst <= own);
         free(pos), free(big);
+        /* A clone (another thread's encoder) writes the same bytes. */
+        sf_draco_stream *twin = sf_draco_stream_clone(s, NULL);
+        assert_non_null(twin);
+        const unsigned char *a, *b;
+        size_t na, nb;
+        assert_int_equal(sf_draco_stream_encode(s, ch.poses, &a, &na, NULL), SF_OK);
+        assert_int_equal(sf_draco_stream_encode(twin, ch.poses, &b, &nb, NULL), SF_OK);
+        assert_int_equal(na, nb);
+        assert_memory_equal(a, b, na);
+        sf_draco_stream_free(twin);
         sf_draco_stream_free(s);
         sf_draco_encoder_free(e);
     }
