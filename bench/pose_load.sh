@@ -4,19 +4,20 @@
 # at 1, 16 and 64 connections, for every reply configuration below.
 #
 # A configuration per line: name | Accept for wrk's JSON POSTs | sketchface-load
-# --format. A new format or option is one more line; one the server does not
-# offer is reported "not available".
+# --format | query string for wrk. A new format or option is one more line;
+# one the server does not offer is reported "not available".
 pose_configs=(
-  "draco|application/x-draco|draco"
-  "none|application/json|none"
-  "stream|application/x-sketchface-stream|stream"
+  "draco|application/x-draco|draco|"
+  "none|application/json|none|"
+  "stream|application/x-draco|stream|?mesh=stream"
 )
 pose_connections=(1 16 64)
 
 pose_load() {
-  local url="http://127.0.0.1:$s_http/v1/characters/ict-generic/pose" line name accept format
+  local base="http://127.0.0.1:$s_http/v1/characters/ict-generic/pose" line name accept format query
   for line in "${pose_configs[@]}"; do
-    IFS='|' read -r name accept format <<<"$line"
+    IFS='|' read -r name accept format query <<<"$line"
+    local url=$base$query
     local status
     status=$(head -1 "$requests" | curl -s -o /dev/null -w '%{http_code}' -H 'Content-Type: application/json' \
              -H "Accept: $accept" --data-binary @- "$url" || true)
