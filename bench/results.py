@@ -72,12 +72,12 @@ for tool, transport in (("wrk", "http"), ("sketchface-load", "binary")):
     row(f"pose + Draco reply, {transport}{' JSON' if tool == 'wrk' else ''}, 64 connections "
         f"({tool}, req/s; ceiling: one core doing only posing + Draco encode)",
         get(r, "req_per_s"), 1000 / (pose_total + ceil_mesh) if pose_total and ceil_mesh else None,
-        "one event-loop thread: posing and encoding are serial on one core; the load "
-        "generator shares the 2 cores", "req/s")
+        "posing + encoding per request, on the cores the load generator leaves to the "
+        "server's compute threads (--threads)", "req/s")
 r = pose("none", "sketchface-load", "http", 64)
 row("pose without mesh, HTTP binary frame, 64 connections (req/s; ceiling: one core doing "
     "only posing)", get(r, "req_per_s"), 1000 / pose_total if pose_total else None,
-    "labelling's joint search; one thread", "req/s")
+    "labelling's joint search, on the cores the load generator leaves", "req/s")
 s = find("pose", label="stream", tool="wrk", transport="http", connections=64)
 row("pose stream (positions as a Draco point cloud), HTTP, 64 connections (req/s; ceiling: "
     "posing + point-cloud encode on one core)",
