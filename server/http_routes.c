@@ -186,8 +186,9 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
         else if (c->srv->draining)
             sf_http_respond_error(c, r, 503, "draining", "the server is shutting down");
         else
-            sf_http_respond_json(c, r, 200, json_pack("{s:s, s:i}", "status", "ok", "characters",
-                                              c->srv->registry.n));
+            sf_http_respond_json(c, r, 200, json_pack("{s:s, s:i, s:s*}", "status", "ok", "characters",
+                                              c->srv->registry.n, "instance",
+                                              c->srv->cfg.instance_name));
     } else if (path_is(r, "/metrics")) {
         r->route = SF_ROUTE_METRICS;
         if (!is_get(r))

@@ -318,6 +318,7 @@ const char *sf_http_reason(int status)
     case 405: return "Method Not Allowed";
     case 406: return "Not Acceptable";
     case 408: return "Request Timeout";
+    case 409: return "Conflict";
     case 411: return "Length Required";
     case 413: return "Payload Too Large";
     case 415: return "Unsupported Media Type";
@@ -335,10 +336,12 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
 {
     char head[1024];
     int keep = r->keep_alive && !c->srv->draining;
+    const char *instance = c->srv->cfg.instance_name;
     int n = snprintf(head, sizeof head,
-                     "HTTP/1.1 %d %s\r\nServer: sketchface\r\nContent-Type: %s\r\n"
+                     "HTTP/1.1 %d %s\r\nServer: sketchface\r\n%s%s%sContent-Type: %s\r\n"
                      "Content-Length: %zu\r\nConnection: %s\r\n%s\r\n",
-                     status, sf_http_reason(status), content_type, body_len,
+                     status, sf_http_reason(status), instance ? "X-Sketchface-Instance: " : "",
+                     instance ? instance : "", instance ? "\r\n" : "", content_type, body_len,
                      keep ? "keep-alive" : "close", extra_headers ? extra_headers : "");
     if (n < 0 || (size_t)n >= sizeof head)
         n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"

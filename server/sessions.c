@@ -590,9 +590,22 @@ void sf_sessions_free(sf_sessions *all)
 
 /* ---- HTTP ---- */
 
+/* A client-proposed id: it goes into URLs and the database as is. */
+static int session_id_valid(const char *id)
+{
+    size_t n = strlen(id);
+    return n >= 1 && n <= 32 &&
+           strspn(id, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") == n;
+}
+
+/* POST /v1/sessions. The id is random unless the request proposes one in
+ * X-Sketchface-Session-Id: a proxy that routes sessions by a hash of their
+ * id (deploy/nginx.conf) proposes the key it hashed this request by, so the
+ * backend that creates the session is the one its id will be routed to. */
 static void create_session(sf_conn *c, sf_http_request *r)
 {
     sf_sessions *all = sessions_of(c);
+    const char *proposed = sf_http_header_value(r, "x-sketchface-session-id");
     json_error_t je;
     json_t *doc = json_loadb((const char *)r->body, r->body_len, 0, &je);
     const char *character = doc ? json_string_value(json_object_get(doc, "character")) : NULL;
@@ -603,6 +616,11 @@ static void create_session(sf_conn *c, sf_http_request *r)
     } else if (!e) {
         sf_http_respond_error(c, r, 404, "unknown character",
                               "GET /v1/characters lists the characters");
+    } else if (proposed && !session_id_valid(proposed)) {
+        sf_http_respond_error(c, r, 400, "bad session id",
+                              "X-Sketchface-Session-Id must be 1-32 of A-Z a-z 0-9 _ -");
+    } else if (proposed && find(all, proposed, strlen(proposed))) {
+        sf_http_respond_error(c, r, 409, "session exists", "propose another X-Sketchface-Session-Id");
     } else if (all->n >= c->srv->cfg.max_sessions) {
         sf_http_respond_error(c, r, 503, "too many sessions", "delete one, or raise --max-sessions");
     } else {
@@ -610,14 +628,17 @@ static void create_session(sf_conn *c, sf_http_request *r)
         sf_session *s = calloc(1, sizeof *s);
         sf_error err = {0};
         sfp_buf blob = {0};
-        if (!s || getrandom(raw, sizeof raw, 0) != (ssize_t)sizeof raw) {
+        if (!s || (!proposed && getrandom(raw, sizeof raw, 0) != (ssize_t)sizeof raw)) {
             free(s);
             sf_http_respond_error(c, r, 503, "cannot create a session", "out of memory or entropy");
             json_decref(doc);
             return;
         }
-        for (int i = 0; i < 16; i++)
-            snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
+        if (proposed)
+            snprintf(s->id, sizeof s->id, "%s", proposed);
+        else
+            for (int i = 0; i < 16; i++)
+                snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
         s->entry = e;
         s->created = wall_seconds();
         s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);

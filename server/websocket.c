@@ -208,9 +208,12 @@ int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, v
         return 503;
     *p = (ws_pending){.h = h, .hctx = ctx};
     char head[256];
+    const char *instance = c->srv->cfg.instance_name;
     int n = snprintf(head, sizeof head,
                      "HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\n"
-                     "Connection: Upgrade\r\nSec-WebSocket-Accept: %s\r\n\r\n", accept);
+                     "Connection: Upgrade\r\nSec-WebSocket-Accept: %s\r\n%s%s%s\r\n", accept,
+                     instance ? "X-Sketchface-Instance: " : "", instance ? instance : "",
+                     instance ? "\r\n" : "");
     sfp_put_bytes(&c->out, head, (size_t)n);
     free(c->next_ctx);
     c->next_proto = &sf_ws_proto;

@@ -36,7 +36,9 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --max-sessions N            open shared sessions (default %d)\n"
             "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
-            "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n",
+            "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
+            "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
+            "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
@@ -64,7 +66,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED };
+           DRACO_SPEED, INSTANCE_NAME };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -87,6 +89,7 @@ int main(int argc, char **argv)
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"help", no_argument, NULL, 'h'},
         {NULL, 0, NULL, 0}};
     int ch;
@@ -117,6 +120,16 @@ int main(int argc, char **argv)
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case INSTANCE_NAME:
+            /* It goes into a response header as is: only a token's bytes. */
+            if (!optarg[0] || strlen(optarg) > 64 ||
+                strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+                    strlen(optarg)) {
+                fprintf(stderr, "sketchfaced: --instance-name must be 1-64 of A-Z a-z 0-9 . _ -\n");
+                return 2;
+            }
+            cfg.instance_name = optarg;
+            break;
         case 'h': usage(stdout, &cfg); return 0;
         default: usage(stderr, &cfg); return 2;
         }
