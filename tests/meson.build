@@ -83,3 +83,11 @@ test('animation', test_animation, env : test_env, timeout : 300)
 test('sessions', python3,
   args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+
+# Deployment, hostile load, crash safety and soak (tests/deploy/).
+nginx = find_program('nginx', '/usr/sbin/nginx', required : false)
+if nginx.found()
+  test('deploy', python3,
+    args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced], timeout : 120, is_parallel : false)
+endif

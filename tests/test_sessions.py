@@ -30,8 +30,10 @@ SMILE = ts.SMILE
 class WS:
     """A minimal WebSocket client: masked frames out, whole messages in."""
 
-    def __init__(self, port, path, timeout=20, rcvbuf=None):
-        if rcvbuf:  # before connect, so the TCP window really is small
+    def __init__(self, port, path, timeout=20, rcvbuf=None, sock=None):
+        if sock:  # already connected (tests/deploy: TLS, through a proxy)
+            self.sock = sock
+        elif rcvbuf:  # before connect, so the TCP window really is small
             self.sock = socket.socket()
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
             self.sock.settimeout(timeout)
@@ -49,6 +51,7 @@ class WS:
                 raise EOFError("closed during the handshake")
             buf += chunk
         head, self.buf = buf.split(b"\r\n\r\n", 1)
+        self.head = head.decode("latin-1")
         self.status = int(head.split()[1])
         accept = base64.b64encode(hashlib.sha1(
             (key + "258EAFA5-E914-47DA-95CA-C5AB0DC85B11").encode()).digest()).decode()

@@ -1,0 +1,209 @@
+#!/usr/bin/env python3
+"""Scale-out behind nginx: two real sketchfaced processes and the real nginx.
+
+usage: test_deploy.py BUILD_DIR CHARACTERS_DIR
+
+nginx runs the production routing (deploy/nginx/*.conf.inc) over plain HTTP
+and TLS: a session created through nginx lands on one backend, its two
+WebSocket clients (ws:// and wss://) reach that backend and see each other's
+edits, many sessions spread over both backends and each stays on its own,
+stateless posing is answered by either backend with the same result. Also
+the systemd unit (systemd-analyze verify) and the Dockerfile's shape.
+"""
+import http.client
+import json
+import os
+import re
+import shutil
+import socket
+import ssl
+import subprocess
+import sys
+import tempfile
+import unittest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
+from test_sessions import WS  # noqa: E402
+from nginx_proxy import Nginx  # noqa: E402
+
+DEPLOY = os.path.join(os.path.dirname(os.path.dirname(HERE)), "deploy")
+INSTANCE = "x-sketchface-instance"
+
+
+def read(path):
+    with open(path) as f:
+        return f.read()
+
+
+class DeployTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.dirs = [tempfile.mkdtemp(prefix="sketchface-data-") for _ in range(2)]
+        cls.backends = {}
+        for name, data in zip(("alpha", "beta"), cls.dirs):  # beta loads alpha's cached models
+            cls.backends[name] = ts.Server("--data", data, "--instance-name", name)
+        cls.nginx = Nginx([s.http_port for s in cls.backends.values()])
+        cls.tls = ssl.create_default_context(cafile=cls.nginx.cert)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.nginx.cleanup()
+        for s in cls.backends.values():
+            s.stop()
+        for d in cls.dirs:
+            shutil.rmtree(d, ignore_errors=True)
+
+    def call(self, method, path, doc=None, headers=None, tls=False):
+        """One request through nginx: (status, headers, JSON or bytes)."""
+        if tls:
+            conn = http.client.HTTPSConnection("127.0.0.1", self.nginx.tls_port, timeout=20,
+                                               context=self.tls)
+        else:
+            conn = http.client.HTTPConnection("127.0.0.1", self.nginx.port, timeout=20)
+        h = dict(headers or {})
+        body = None
+        if doc is not None:
+            body = json.dumps(doc).encode()
+            h["Content-Type"] = "application/json"
+        conn.request(method, path, body, h)
+        resp = conn.getresponse()
+        data = resp.read()
+        conn.close()
+        hdrs = {k.lower(): v for k, v in resp.getheaders()}
+        if hdrs.get("content-type") == "application/json" and data:
+            data = json.loads(data)
+        return resp.status, hdrs, data
+
+    def join(self, sid, name, tls):
+        sock = socket.create_connection(("127.0.0.1", self.nginx.tls_port if tls else self.nginx.port),
+                                        timeout=20)
+        if tls:
+            sock = self.tls.wrap_socket(sock, server_hostname="127.0.0.1")
+        ws = WS(None, "/v1/sessions/%s/ws?name=%s" % (sid, name), sock=sock)
+        self.assertEqual(ws.status, 101, ws.head)
+        m = re.search(r"(?im)^x-sketchface-instance: *(\S+)", ws.head)
+        return ws, m and m.group(1)
+
+    def test_session_affinity_and_shared_edits(self):
+        status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR}, tls=True)
+        self.assertEqual(status, 201, doc)
+        sid, home = doc["id"], h[INSTANCE]
+        self.assertRegex(sid, "^[0-9a-f]{32}$")  # nginx's $request_id
+        a, home_a = self.join(sid, "alice", tls=True)
+        b, home_b = self.join(sid, "bob", tls=False)
+        self.assertEqual((home_a, home_b), (home, home))
+        a.recv_state()
+        b.recv_state()
+        a.send_json({"type": "stroke", "ref": "a1", "view": "front", "strokes": ts.SMILE["strokes"]})
+        b.send_json({"type": "keyframe_add", "ref": "b1", "time": 0.5})
+        seen = {}
+        for name, ws in (("a", a), ("b", b)):
+            states = []
+            while len(states) < 2:
+                m = ws.recv_json(("state", "ack", "error"))
+                self.assertNotEqual(m["type"], "error", m)
+                if m["type"] == "state":
+                    ws.recv()  # its pose frame
+                    states.append((m["seq"], m["edit"], len(m["keyframes"])))
+            seen[name] = states
+        self.assertEqual(seen["a"], seen["b"])
+        self.assertEqual([s[0] for s in seen["a"]], [1, 2])
+        a.close()
+        b.close()
+        # Every later request of the session reaches the same backend ...
+        for tls in (False, True, False, True):
+            status, h, doc = self.call("GET", "/v1/sessions/" + sid, tls=tls)
+            self.assertEqual((status, h[INSTANCE], doc["seq"], len(doc["keyframes"])), (200, home, 2, 1))
+        status, h, glb = self.call("GET", "/v1/sessions/%s/animation.glb" % sid)
+        self.assertEqual((status, h[INSTANCE], glb[:4]), (200, home, b"glTF"))
+        # ... and the other one does not have it.
+        other = next(s for n, s in self.backends.items() if n != home)
+        self.assertEqual(ts.request(other.http_port, "GET", "/v1/sessions/" + sid)[0], 404)
+        self.assertEqual(self.call("DELETE", "/v1/sessions/" + sid)[0], 204)
+
+    def test_sessions_spread_and_stay(self):
+        homes = {}
+        for _ in range(16):
+            status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR})
+            self.assertEqual(status, 201, doc)
+            homes[doc["id"]] = h[INSTANCE]
+        # With consistent hashing over random ids, 16 sessions all on one of
+        # two backends has a chance of 2^-15.
+        self.assertEqual(set(homes.values()), {"alpha", "beta"})
+        for sid, home in homes.items():
+            status, h, _ = self.call("GET", "/v1/sessions/" + sid)
+            self.assertEqual((status, h[INSTANCE]), (200, home))
+            self.assertEqual(self.call("DELETE", "/v1/sessions/" + sid)[1][INSTANCE], home)
+
+    def test_client_cannot_choose_the_id_through_nginx(self):
+        status, _, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR},
+                                   headers={"X-Sketchface-Session-Id": "mine"})
+        self.assertEqual(status, 201)
+        self.assertNotEqual(doc["id"], "mine")
+        self.assertEqual(self.call("DELETE", "/v1/sessions/" + doc["id"])[0], 204)
+
+    def test_proposed_id_on_a_backend(self):
+        port = self.backends["alpha"].http_port
+
+        def create(sid):
+            return ts.request(port, "POST", "/v1/sessions", json.dumps({"character": ts.CHAR}).encode(),
+                              {"Content-Type": "application/json", "X-Sketchface-Session-Id": sid})
+
+        status, _, body = create("take-1_A")
+        self.assertEqual((status, json.loads(body)["id"]), (201, "take-1_A"))
+        status, _, body = create("take-1_A")
+        self.assertEqual((status, json.loads(body)["error"]), (409, "session exists"))
+        for bad in ("", "a/b", "x" * 33, "sp ace", "%2e%2e"):
+            self.assertEqual(create(bad)[0], 400, bad)
+        self.assertEqual(ts.request(port, "DELETE", "/v1/sessions/take-1_A")[0], 204)
+
+    def test_stateless_posing_through_either_backend(self):
+        answers = {}
+        for i in range(8):
+            status, h, doc = self.call("POST", "/v1/characters/%s/pose" % ts.CHAR, ts.SMILE,
+                                       headers={"Accept": "application/json"}, tls=bool(i % 2))
+            self.assertEqual(status, 200, doc)
+            answers.setdefault(h[INSTANCE], []).append([f["xyz"] for f in doc["feature_points"]])
+        self.assertEqual(set(answers), {"alpha", "beta"})
+        self.assertEqual(answers["alpha"][0], answers["beta"][0])
+        status, h, doc = self.call("GET", "/healthz")
+        self.assertEqual((status, doc["instance"]), (200, h[INSTANCE]))
+        # A body over nginx's client_max_body_size: refused there, not spooled.
+        status, _, _ = self.call("POST", "/v1/characters/%s/pose" % ts.CHAR,
+                                 {"pad": "x" * (2 << 20)})
+        self.assertEqual(status, 413)
+
+    def test_systemd_unit(self):
+        unit = os.path.join(DEPLOY, "sketchfaced.service")
+        text = read(unit)
+        for want in ("DynamicUser=yes", "ProtectSystem=strict", "NoNewPrivileges=yes",
+                     "StateDirectory=sketchface", "--data ${STATE_DIRECTORY}"):
+            self.assertIn(want, text)
+        analyze = shutil.which("systemd-analyze")
+        if not analyze:
+            self.skipTest("no systemd-analyze")
+        # verify needs the ExecStart binary to exist: point a copy at ours.
+        with tempfile.TemporaryDirectory() as d:
+            copy = os.path.join(d, "sketchfaced.service")
+            with open(copy, "w") as f:
+                f.write(text.replace("/usr/local/bin/sketchfaced", os.path.abspath(ts.SERVER)))
+            r = subprocess.run([analyze, "verify", copy], capture_output=True, text=True)
+            problems = [line for line in (r.stdout + r.stderr).splitlines()
+                        if "sketchfaced.service" in line]
+            self.assertEqual(problems, [], r.stdout + r.stderr)
+
+    def test_dockerfile_shape(self):
+        text = read(os.path.join(DEPLOY, "Dockerfile"))
+        froms = re.findall(r"(?m)^FROM\s+(\S+)", text)
+        self.assertGreaterEqual(len(froms), 2)  # multi-stage
+        self.assertTrue(all(f.startswith("debian:bookworm") for f in froms), froms)
+        self.assertRegex(text, r"(?m)^USER\s+(?!root|0\b)\S+")
+        self.assertIn("meson", text)
+        self.assertRegex(text, r"(?m)^HEALTHCHECK")
+
+
+if __name__ == "__main__":
+    unittest.main(argv=sys.argv[:1], verbosity=2)
