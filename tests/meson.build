@@ -91,3 +91,6 @@ if nginx.found()
     args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
     depends : [sketchfaced], timeout : 120, is_parallel : false)
 endif
+test('crash', python3,
+  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced], timeout : 300, is_parallel : false)
