@@ -111,7 +111,14 @@ static void ws_feed(sf_conn *c)
         w->h->on_open(c, w->hctx);
     }
     if (c->in_off < c->in.len && wslay_event_want_read(w->ctx) && wslay_event_recv(w->ctx) != 0) {
-        sf_conn_close_after_write(c); /* wslay gave up on the stream */
+        /* wslay gave up on the stream: a malformed frame header (a length
+         * with the top bit set, a control frame fragmented or over 125
+         * bytes) it refuses without a close frame. Say 1002 ourselves. */
+        if (!wslay_event_get_close_sent(w->ctx)) {
+            static const unsigned char close_1002[] = {0x88, 0x02, 0x03, 0xea};
+            sfp_put_bytes(&c->out, close_1002, sizeof close_1002);
+        }
+        sf_conn_close_after_write(c);
         return;
     }
     c->in_off = c->in.len; /* after a close frame, input is ignored */

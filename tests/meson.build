@@ -94,3 +94,6 @@ endif
 test('crash', python3,
   args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced], timeout : 300, is_parallel : false)
+test('hostile', python3,
+  args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
