@@ -97,3 +97,6 @@ test('crash', python3,
 test('hostile', python3,
   args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+test('soak', python3,
+  args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
