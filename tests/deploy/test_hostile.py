@@ -64,15 +64,18 @@ def rss_kib(pid):
     return 0
 
 
-def closed(s):
-    """True once the peer has closed (or reset) s; reads whatever it sent."""
+def closed(s, got=None):
+    """True once the peer has closed (or reset) s; what it sent goes to got."""
     try:
         # select, not MSG_DONTWAIT: Python waits out a socket's timeout on EAGAIN.
         poll = select.poll()  # not select(): thousands of descriptors
         poll.register(s, select.POLLIN)
         while poll.poll(0):
-            if not s.recv(65536):
+            data = s.recv(65536)
+            if not data:
                 return True
+            if got is not None:
+                got.append(data)
         return False
     except OSError:
         return True
@@ -119,11 +122,11 @@ class HostileTest(unittest.TestCase):
             s = attacker(2, i)
             socks.append(s)
         line = b"GET /v1/characters HTTP/1.1\r\nHost: x\r\nX-Slow: " + b"a" * 10000
-        pos, cut = 0, []
+        pos, cut, replies = 0, [], []
         deadline = time.time() + REQUEST_TIMEOUT_S + 8
         while socks and time.time() < deadline:
             for s in list(socks):
-                if closed(s):
+                if closed(s, replies):
                     cut.append(time.time() - born.get(s, time.time()))
                     socks.remove(s)
                     s.close()
@@ -138,7 +141,8 @@ class HostileTest(unittest.TestCase):
             pos += 1
             time.sleep(1)
         res.put("slowloris", {"connections": N_SLOW, "cut": len(cut), "still_open": len(socks),
-                              "max_s_to_cut": round(max(cut), 1) if cut else None})
+                              "max_s_to_cut": round(max(cut), 1) if cut else None,
+                              "replies_408": sum(r.startswith(b"HTTP/1.1 408") for r in replies)})
         for s in socks:
             s.close()
 
@@ -360,6 +364,7 @@ class HostileTest(unittest.TestCase):
         self.assertLess(max(rss) - rss0, 256 * 1024, "RSS grew by more than 256 MiB")
         # Each attack shed the way it should.
         self.assertEqual(res["slowloris"]["still_open"], 0, res["slowloris"])
+        self.assertEqual(res["slowloris"]["replies_408"], N_SLOW, res["slowloris"])
         self.assertLessEqual(res["slowloris"]["max_s_to_cut"], REQUEST_TIMEOUT_S + 3)
         self.assertEqual(res["idle_opened"], N_IDLE)
         self.assertEqual(res["idle"]["still_open"], 0, res["idle"])
