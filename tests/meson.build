@@ -98,8 +98,12 @@ if nginx.found()
     args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
     depends : [sketchfaced], timeout : 120, is_parallel : false)
 endif
+# 50 rounds prove durability in the plain build; the sanitizer build, 5x
+# slower to restart, runs 10 for memory errors on the restore path.
+sanitized = get_option('b_sanitize') != 'none'
 test('crash', python3,
-  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir],
+  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir,
+          sanitized ? '10' : '50'],
   depends : [sketchfaced], timeout : 300, is_parallel : false)
 test('hostile', python3,
   args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],

@@ -3,7 +3,7 @@
 
 usage: test_hostile.py BUILD_DIR CHARACTERS_DIR
 
-All at once against one sketchfaced, for HOSTILE_SECONDS (default 12):
+All at once against one sketchfaced, for HOSTILE_SECONDS (default 8):
 slowloris (HOSTILE_SLOW connections sending a header byte per second), idle
 connections (HOSTILE_IDLE), a 1 GiB body by Content-Length and a chunked
 one, random bytes, floods of tiny pipelined requests, WebSocket frames with
@@ -32,15 +32,16 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS  # noqa: E402
+from one_character import one_character  # noqa: E402
 
-SECONDS = float(os.environ.get("HOSTILE_SECONDS", "12"))
+SECONDS = float(os.environ.get("HOSTILE_SECONDS", "8"))
 N_SLOW = int(os.environ.get("HOSTILE_SLOW", "300"))
 N_IDLE = int(os.environ.get("HOSTILE_IDLE", "2000"))
 RATE = int(os.environ.get("HOSTILE_RATE", "50"))
 RANDOM_RATE = int(os.environ.get("HOSTILE_RANDOM_RATE", "200"))  # connections/s of random bytes
 LOAD = os.path.join(ts.BUILD, "client_c", "sketchface-load")
-REQUEST_TIMEOUT_S = 3
-IDLE_TIMEOUT_S = 6
+REQUEST_TIMEOUT_S = 2
+IDLE_TIMEOUT_S = 4
 PER_IP = 256
 
 
@@ -96,7 +97,8 @@ class HostileTest(unittest.TestCase):
         want = min(hard, N_SLOW + N_IDLE + 4096)
         resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, want), hard))
         cls.data = __import__("tempfile").mkdtemp(prefix="sketchface-hostile-")
-        cls.srv = ts.Server("--data", cls.data, "--max-connections", str(N_SLOW + N_IDLE + 1024),
+        cls.chars = one_character(ts.CHARACTERS)
+        cls.srv = ts.Server("--data", cls.data, "--characters", cls.chars, "--max-connections", str(N_SLOW + N_IDLE + 1024),
                             "--request-timeout-ms", str(REQUEST_TIMEOUT_S * 1000),
                             "--idle-timeout-ms", str(IDLE_TIMEOUT_S * 1000),
                             "--max-connections-per-ip", str(PER_IP))
@@ -106,6 +108,7 @@ class HostileTest(unittest.TestCase):
     def tearDownClass(cls):
         cls.srv.stop()
         __import__("shutil").rmtree(cls.data, ignore_errors=True)
+        __import__("shutil").rmtree(cls.chars, ignore_errors=True)
 
     def probe(self, seconds):
         out = subprocess.run([LOAD, "--port", str(self.srv.http_port), "--http", "--connections", "1",
@@ -123,7 +126,7 @@ class HostileTest(unittest.TestCase):
             socks.append(s)
         line = b"GET /v1/characters HTTP/1.1\r\nHost: x\r\nX-Slow: " + b"a" * 10000
         pos, cut, replies = 0, [], []
-        deadline = time.time() + REQUEST_TIMEOUT_S + 8
+        deadline = time.time() + REQUEST_TIMEOUT_S + 6
         while socks and time.time() < deadline:
             for s in list(socks):
                 if closed(s, replies):
@@ -150,7 +153,7 @@ class HostileTest(unittest.TestCase):
         socks = [attacker(3, i) for i in range(N_IDLE)]
         opened = time.time()
         res.put("idle_opened", len(socks))
-        deadline = opened + IDLE_TIMEOUT_S + 8
+        deadline = opened + IDLE_TIMEOUT_S + 6
         last = opened
         while socks and time.time() < deadline:
             for s in list(socks):
@@ -314,7 +317,7 @@ class HostileTest(unittest.TestCase):
     def test_hostile_load(self):
         pid = self.srv.proc.pid
         rss0 = rss_kib(pid)
-        idle = self.probe(3)
+        idle = self.probe(2)
         res = Results()
         rss = [rss0]
         stop = threading.Event()

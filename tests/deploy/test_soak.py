@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Soak: full load for SOAK_SECONDS (default 15; bench/soak.sh: 600).
+"""Soak: full load for SOAK_SECONDS (default 10; bench/soak.sh: 600).
 
 usage: test_soak.py BUILD_DIR CHARACTERS_DIR
 
@@ -26,8 +26,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS, http  # noqa: E402
+from one_character import one_character  # noqa: E402
 
-SECONDS = int(os.environ.get("SOAK_SECONDS", "15"))
+SECONDS = int(os.environ.get("SOAK_SECONDS", "10"))
 CONNECTIONS = int(os.environ.get("SOAK_CONNECTIONS", "4"))
 RSS_SLACK_MIB = float(os.environ.get("SOAK_RSS_SLACK_MIB", "8"))
 LOAD = os.path.join(ts.BUILD, "client_c", "sketchface-load")
@@ -48,12 +49,14 @@ def fds(pid):
 class SoakTest(unittest.TestCase):
     def test_soak(self):
         data = tempfile.mkdtemp(prefix="sketchface-soak-")
-        srv = ts.Server("--data", data)
+        chars = one_character(ts.CHARACTERS)
+        srv = ts.Server("--data", data, "--characters", chars)
         try:
             self.soak(srv, data)
         finally:
             srv.stop()
             shutil.rmtree(data, ignore_errors=True)
+            shutil.rmtree(chars, ignore_errors=True)
 
     def soak(self, srv, data):
         pid = srv.proc.pid

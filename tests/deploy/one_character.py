@@ -1,0 +1,11 @@
+"""A characters folder holding only ict-generic (a link to the bundled one):
+servers in tests/deploy train or load one model, not two, so they start in
+half the time (a sanitizer build trains slowly)."""
+import os
+import tempfile
+
+
+def one_character(characters, name="ict-generic"):
+    d = tempfile.mkdtemp(prefix="sketchface-chars-")
+    os.symlink(os.path.join(os.path.abspath(characters), name), os.path.join(d, name))
+    return d
