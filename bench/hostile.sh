@@ -6,5 +6,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -d build-bench ] || meson setup build-bench --buildtype=release >/dev/null
 meson compile -C build-bench sketchfaced sketchface-load >/dev/null
-HOSTILE_SECONDS=${1:-60} HOSTILE_SLOW=${2:-1000} HOSTILE_IDLE=${3:-5000} \
+HOSTILE_LATENCY=strict HOSTILE_SECONDS=${1:-60} HOSTILE_SLOW=${2:-1000} HOSTILE_IDLE=${3:-5000} \
   python3 -W ignore tests/deploy/test_hostile.py build-bench characters 2>&1

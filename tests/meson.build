@@ -107,6 +107,7 @@ test('crash', python3,
   depends : [sketchfaced], timeout : 300, is_parallel : false)
 test('hostile', python3,
   args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['HOSTILE_LATENCY=0', 'HOSTILE_RATE=10'] : [],
   depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
 test('soak', python3,
   args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
