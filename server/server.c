@@ -22,6 +22,10 @@
 
 #define SWEEP_MS 100
 #define LINGER_MS 2000
+/* Closes and timeout replies per sweep: thousands of connections timing out
+ * together (an idle flood) would otherwise stall the loop for 100+ ms in
+ * one sweep; the rest wait for the next sweep, SWEEP_MS later. */
+#define SWEEP_CLOSE_BUDGET 128
 
 /* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket. */
 static int listen_on(const char *spec, sf_error *err)
@@ -179,6 +183,7 @@ static void sweep(sf_loop *loop, void *ctx)
 {
     sf_server *s = ctx;
     uint64_t now = sf_loop_now_ms(loop);
+    int budget = SWEEP_CLOSE_BUDGET;
     for (sf_conn *c = s->conns, *next; c; c = next) {
         next = c->next;
         uint64_t quiet = now - c->last_activity_ms;
@@ -187,21 +192,29 @@ static void sweep(sf_loop *loop, void *ctx)
             if (!sf_conn_progress(c))
                 continue;
         }
-        if (c->lingering) {
-            if (quiet > LINGER_MS)
+        if (budget <= 0) {
+            continue; /* the rest get their turn at the next sweep */
+        } else if (c->lingering) {
+            if (quiet > LINGER_MS) {
                 sf_conn_free(c);
+                budget--;
+            }
         } else if (sf_conn_pending(c) > 0) {
-            if (quiet > (uint64_t)s->cfg.write_timeout_ms)
+            if (quiet > (uint64_t)s->cfg.write_timeout_ms) {
                 sf_conn_free(c); /* the client stopped reading its replies */
+                budget--;
+            }
         } else if (!c->counted) {
             continue;
         } else if (c->request_started_ms &&
                    now - c->request_started_ms > (uint64_t)s->cfg.request_timeout_ms) {
             c->proto->timeout(c);
             sf_conn_progress(c);
+            budget--;
         } else if (c->proto->idle(c) &&
                    (s->draining || quiet > (uint64_t)s->cfg.idle_timeout_ms)) {
             sf_conn_free(c);
+            budget--;
         }
     }
     if (s->draining && (!s->conns || now > s->drain_deadline_ms)) {

@@ -340,6 +340,9 @@ class HostileTest(unittest.TestCase):
 
         attacks = [self.slowloris, self.idle, self.big_bodies, self.random_bytes,
                    self.pipeline_flood, self.bad_websocket, self.per_ip]
+        only = os.environ.get("HOSTILE_ONLY")  # e.g. "idle,slowloris": a subset, to find a culprit
+        if only:
+            attacks = [a for a in attacks if a.__name__ in only.split(",")]
         threads = [threading.Thread(target=sample)]
         errors = []
 
@@ -370,6 +373,8 @@ class HostileTest(unittest.TestCase):
         print("hostile figures:", json.dumps(figures, indent=1, default=str))
         self.assertEqual(errors, [])
         self.assertIsNone(self.srv.proc.poll(), "the server died")
+        if os.environ.get("HOSTILE_ONLY"):
+            return  # a subset: the figures above are the point
         # The normal client: served throughout, p99 bounded.
         self.assertEqual((loaded["errors"], after["errors"]), (0, 0), loaded)
         self.assertGreater(loaded["requests"], 0)
