@@ -89,7 +89,17 @@ class CrashLoopTest(unittest.TestCase):
                                  b'{"character": "%s"}' % ts.CHAR.encode(),
                                  {"Content-Type": "application/json", "X-Sketchface-Session-Id": SID})
         self.assertEqual(status, 201, doc)
-        known_seq, known = 0, {}  # the committed state as last read back
+        # How long one edit takes here (a sanitizer build is several times
+        # slower): kills then fall anywhere across a round's 8 edits.
+        ws = WS(srv.http_port, "/v1/sessions/%s/ws" % SID)
+        ws.recv_state()
+        t0 = time.time()
+        ws.send_json({"type": "keyframe_add", "time": 0.0})
+        self.assertEqual(ws.recv_json(("ack", "error"))["type"], "ack")
+        edit_s = time.time() - t0
+        window = max(0.15, 10 * edit_s)
+        ws.close()
+        known_seq, known = self.state(srv)  # the committed state as last read back
         next_time = 0.0
         acked_total = sent_total = restarts = 0
         started = time.time()
@@ -147,7 +157,7 @@ class CrashLoopTest(unittest.TestCase):
 
             reader = threading.Thread(target=read_acks)
             reader.start()
-            time.sleep(self.rng.uniform(0, 0.15))
+            time.sleep(self.rng.uniform(0, window))
             srv.proc.send_signal(signal.SIGKILL)
             srv.proc.wait()
             reader.join(10)
@@ -191,6 +201,7 @@ class CrashLoopTest(unittest.TestCase):
             known_seq, known = seq, got
         srv.stop()
         elapsed = time.time() - started
+        print("one edit took %.0f ms: kills 0-%.0f ms into each round" % (edit_s * 1000, window * 1000))
         print("crash loop: %d kill -9 (%d during start-up), %d edits sent, %d acknowledged, "
               "all acknowledged edits kept; %.1f s (%.0f ms per iteration)"
               % (ITERATIONS + ITERATIONS // 10, ITERATIONS // 10, sent_total, acked_total, elapsed,
