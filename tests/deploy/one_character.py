@@ -9,3 +9,11 @@ def one_character(characters, name="ict-generic"):
     d = tempfile.mkdtemp(prefix="sketchface-chars-")
     os.symlink(os.path.join(os.path.abspath(characters), name), os.path.join(d, name))
     return d
+
+
+def shared_models(build):
+    """A model cache the tests/deploy suites share within a build folder: the
+    first server trains (slow in a sanitizer build), the others load it."""
+    d = os.path.join(build, "tests", "deploy-models")
+    os.makedirs(d, exist_ok=True)
+    return d

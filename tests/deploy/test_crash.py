@@ -29,6 +29,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS, http  # noqa: E402
+from one_character import shared_models  # noqa: E402
 
 ITERATIONS = int(sys.argv[3]) if len(sys.argv) > 3 else 50
 SID = "crash-loop"
@@ -51,8 +52,7 @@ class CrashLoopTest(unittest.TestCase):
         os.mkdir(self.chars)
         os.symlink(os.path.join(os.path.abspath(ts.CHARACTERS), ts.CHAR),
                    os.path.join(self.chars, ts.CHAR))
-        self.models = os.path.join(self.tmp, "models")
-        os.mkdir(self.models)
+        self.models = shared_models(ts.BUILD)
         self.data = os.path.join(self.tmp, "data")
         self.rng = random.Random(int(os.environ.get("CRASH_SEED", "8")))
 

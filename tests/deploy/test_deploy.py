@@ -28,7 +28,7 @@ sys.path.insert(0, HERE)
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS  # noqa: E402
 from nginx_proxy import Nginx  # noqa: E402
-from one_character import one_character  # noqa: E402
+from one_character import one_character, shared_models  # noqa: E402
 
 DEPLOY = os.path.join(os.path.dirname(os.path.dirname(HERE)), "deploy")
 INSTANCE = "x-sketchface-instance"
@@ -48,7 +48,8 @@ class DeployTest(unittest.TestCase):
         cls.backends = {}
         for name, data in zip(("alpha", "beta"), cls.dirs):  # beta loads alpha's cached models
             cls.backends[name] = ts.Server("--data", data, "--instance-name", name,
-                                           "--characters", cls.chars)
+                                           "--characters", cls.chars,
+                                           "--models", shared_models(ts.BUILD))
         cls.nginx = Nginx([s.http_port for s in cls.backends.values()])
         cls.tls = ssl.create_default_context(cafile=cls.nginx.cert)
 

@@ -33,7 +33,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS  # noqa: E402
-from one_character import one_character  # noqa: E402
+from one_character import one_character, shared_models  # noqa: E402
 
 SECONDS = float(os.environ.get("HOSTILE_SECONDS", "8"))
 N_SLOW = int(os.environ.get("HOSTILE_SLOW", "300"))
@@ -105,7 +105,8 @@ class HostileTest(unittest.TestCase):
         resource.setrlimit(resource.RLIMIT_NOFILE, (max(soft, want), hard))
         cls.data = __import__("tempfile").mkdtemp(prefix="sketchface-hostile-")
         cls.chars = one_character(ts.CHARACTERS)
-        cls.srv = ts.Server("--data", cls.data, "--characters", cls.chars, "--max-connections", str(N_SLOW + N_IDLE + 1024),
+        cls.srv = ts.Server("--data", cls.data, "--characters", cls.chars,
+                            "--models", shared_models(ts.BUILD), "--max-connections", str(N_SLOW + N_IDLE + 1024),
                             "--request-timeout-ms", str(REQUEST_TIMEOUT_S * 1000),
                             "--idle-timeout-ms", str(IDLE_TIMEOUT_S * 1000),
                             "--max-connections-per-ip", str(PER_IP))

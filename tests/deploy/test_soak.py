@@ -26,7 +26,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS, http  # noqa: E402
-from one_character import one_character  # noqa: E402
+from one_character import one_character, shared_models  # noqa: E402
 
 SECONDS = int(os.environ.get("SOAK_SECONDS", "10"))
 CONNECTIONS = int(os.environ.get("SOAK_CONNECTIONS", "4"))
@@ -50,7 +50,7 @@ class SoakTest(unittest.TestCase):
     def test_soak(self):
         data = tempfile.mkdtemp(prefix="sketchface-soak-")
         chars = one_character(ts.CHARACTERS)
-        srv = ts.Server("--data", data, "--characters", chars)
+        srv = ts.Server("--data", data, "--characters", chars, "--models", shared_models(ts.BUILD))
         try:
             self.soak(srv, data)
         finally:
