@@ -109,6 +109,9 @@ test('hostile', python3,
   args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
   env : sanitized ? ['HOSTILE_LATENCY=0', 'HOSTILE_RATE=10'] : [],
   depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+# ASan's quarantine keeps up to 256 MiB of freed memory resident, so RSS
+# flatness is the plain build's check.
 test('soak', python3,
   args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['SOAK_RSS_SLACK_MIB=300'] : [],
   depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
