@@ -29,6 +29,7 @@ typedef struct sf_server_config {
     int max_participants;        /* WebSocket clients per session: 503 beyond */
     const char *instance_name;   /* X-Sketchface-Instance and /healthz, NULL: none */
     sf_draco_opts draco;
+    int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
 } sf_server_config;
 
 void sf_server_config_default(sf_server_config *c);

@@ -354,6 +354,42 @@ class ServerTest(unittest.TestCase):
             status, h, _ = post_json(self.port, path, SMILE, accept)
             self.assertEqual((status, h["content-type"]), (200, ctype))
 
+    def test_pose_stream_frames(self):
+        """?mesh=stream: a point cloud whose point j is point j of the stream
+        base (any full Draco mesh of the character) — checked against a full
+        Draco reply of the same request (both quantised, 14 bits) and of a
+        training pose, whose raw reply gives the exact positions."""
+        path = "/v1/characters/%s/pose" % CHAR
+        _, _, full = post_json(self.port, path, SMILE)
+        status, h, pts = post_json(self.port, path + "?mesh=stream", SMILE)
+        self.assertEqual((status, h["content-type"], h["x-sketchface-mesh"]),
+                         (200, "application/x-draco", "stream"))
+        self.assertLess(len(pts), 40000)
+        mesh = "/v1/characters/%s/mesh?pose=smile" % CHAR
+        _, _, smile_full = request(self.port, "GET", mesh)
+        status, _, smile_pts = request(self.port, "GET", mesh + "&mesh=stream")
+        self.assertEqual(status, 200)
+        with tempfile.TemporaryDirectory() as d:
+            files = {}
+            for name, data in (("full.drc", full), ("pts.drc", pts), ("smile.drc", smile_full),
+                               ("smile_pts.drc", smile_pts)):
+                files[name] = os.path.join(d, name)
+                with open(files[name], "wb") as f:
+                    f.write(data)
+            for frame, ref in (("pts.drc", "full.drc"), ("smile_pts.drc", "smile.drc")):
+                out = subprocess.run([DRACO_CHECK, "--points", files[frame], files[ref]],
+                                     capture_output=True, text=True, check=True).stdout
+                points, err = int(out.split()[1]), float(out.split()[-1])
+                self.assertEqual(points, 9409)
+                # Half a step of each grid (~0.001 cm + ~0.0011 cm).
+                self.assertLess(err, 0.003, (frame, ref))
+        # Refusals: an unknown switch, and stream with a non-Draco type.
+        self.assertEqual(post_json(self.port, path + "?mesh=points", SMILE)[0], 400)
+        self.assertEqual(post_json(self.port, path + "?mesh=stream", SMILE, "model/obj")[0], 406)
+        self.assertEqual(request(self.port, "GET", mesh + "&mesh=stream",
+                                 headers={"Accept": "application/octet-stream"})[0], 406)
+        self.assertEqual(post_json(self.port, path + "?mesh=full", SMILE)[2][:5], b"DRACO")
+
     def test_binary_frames_in_http(self):
         verts, fps = training_fps(8)
         index = {fid: i for i, (fid, _, _) in enumerate(features())}
@@ -410,7 +446,17 @@ class ServerTest(unittest.TestCase):
         ftype, rid, payload, buf = read_frame(sock, buf)
         self.assertEqual((ftype, rid, parse_error(payload)[0]), (0xff, 7, 400))
         sock.sendall(frame(1, 8))
-        self.assertEqual(read_frame(sock, buf)[:2], (0x81, 8))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        self.assertEqual((ftype, rid), (0x81, 8))
+        # Pose stream frames (mesh_format 3) for a pose and a mesh request.
+        sock.sendall(frame(2, 9, pose_payload(CHAR, strokes=SMILE["strokes"], mesh_format=3)) +
+                     frame(3, 10, pstr(CHAR) + pstr("smile") + b"\x03"))
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        rep = parse_pose_reply(payload)
+        self.assertEqual((ftype, rid, rep["mesh_format"], rep["trailing"]), (0x82, 9, 3, 0))
+        self.assertEqual(rep["mesh"][:5], b"DRACO")
+        ftype, rid, payload, buf = read_frame(sock, buf)
+        self.assertEqual((ftype, rid, payload[0]), (0x83, 10, 3))
         sock.close()
 
     def test_binary_framing_errors_close(self):
@@ -561,6 +607,57 @@ class ServerTest(unittest.TestCase):
         self.assertIn('sketchface_request_duration_seconds_bucket{route="pose",le="+Inf"}', text)
         self.assertRegex(text, r"sketchface_open_connections \d+")
         self.assertRegex(text, r'sketchface_pose_stage_seconds_total\{stage="labelling"\} [0-9.]+')
+
+
+class ComputeThreadsTest(unittest.TestCase):
+    """Posing off the loop (--threads N), and on it (--threads 0): many
+    connections pipelining pose frames (binary port) and HTTP requests at
+    once each get their own replies, in their order."""
+
+    def check_pipelines(self, srv):
+        index = {fid: i for i, (fid, _, _) in enumerate(features())}
+        poses = [training_fps(i) for i in (3, 7, 11, 15)]
+        payloads = [pose_payload(CHAR, fixed=[(index[f], x) for f, x in fps]) for _, fps in poses]
+        socks = [connect(srv.binary_port) for _ in range(6)]
+        for k, sock in enumerate(socks):  # each its own order of the poses
+            sock.sendall(b"".join(frame(2, 100 * k + j, payloads[(j + k) % 4]) for j in range(8)))
+        for k, sock in enumerate(socks):
+            buf = b""
+            for j in range(8):
+                ftype, rid, payload, buf = read_frame(sock, buf)
+                self.assertEqual((ftype, rid), (0x82, 100 * k + j))
+                mesh = raw_vertices(parse_pose_reply(payload)["mesh"])
+                self.assertLess(max_error(mesh, poses[(j + k) % 4][0]), 1e-3)
+            sock.close()
+        # HTTP keep-alive pipelining: JSON poses and a health check between them.
+        sock = connect(srv.http_port)
+        body = json.dumps(SMILE).encode()
+        one = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+               "Accept: application/json\r\nContent-Length: %d\r\n\r\n" % (CHAR, len(body))).encode() + body
+        health = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+        sock.sendall(one + health + one + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        buf = b""
+        got = []
+        for _ in range(4):
+            status, h, data, buf = read_response(sock, buf)
+            got.append((status, h["content-type"].split(";")[0]))
+        self.assertEqual(got, [(200, "application/json"), (200, "application/json"),
+                               (200, "application/json"), (404, "application/json")])
+        sock.close()
+
+    def test_threads(self):
+        for threads in ("3", "0"):
+            srv = Server("--threads", threads)
+            try:
+                self.assertIn("%s compute thread" % threads, "".join(srv.log))
+                self.check_pipelines(srv)
+                # A client that sends a pose and leaves at once: the server stays up.
+                sock = connect(srv.binary_port)
+                sock.sendall(frame(2, 1, pose_payload(CHAR, strokes=SMILE["strokes"])))
+                sock.close()
+                self.assertEqual(request(srv.http_port, "GET", "/healthz")[0], 200)
+            finally:
+                self.assertEqual(srv.stop(), 0)
 
 
 class LimitsTest(unittest.TestCase):
