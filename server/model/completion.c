@@ -33,35 +33,44 @@ void sf_obs_info_free(sf_obs_info *info)
     memset(info, 0, sizeof *info);
 }
 
-/* One observed row: y = aᵀ t_fp + noise, a a unit vector. */
-static void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a,
-                    double y, double noise)
+/* One observed row: y = aᵀ t_fp + noise, a a unit vector; `parts` says
+ * whether it adds to the precision P, to the rest (b, rr, logdet, rows),
+ * or both. The rank-1 update is an axpy per row of P (restrict: P, b and
+ * the scratch row are disjoint parts of one block), vectorised. */
+enum { ROW_PRECISION = 1, ROW_RHS = 2 };
+
+static LA_HOT void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a,
+                           double y, double noise, int parts)
 {
     int q = p->q;
-    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
-    double *b = info->scratch;
+    const double *restrict w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
+    double *restrict b = info->scratch, *restrict P = info->P, *restrict bsum = info->b;
     for (int c = 0; c < q; c++)
         b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
-    double v = p->sigma2 + noise, r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]);
-    double inv = 1.0 / v;
-    for (int i = 0; i < q; i++) {
-        double bi = b[i] * inv;
-        info->b[i] += bi * r;
-        for (int j = 0; j <= i; j++)
-            info->P[i * q + j] += bi * b[j];
+    double v = p->sigma2 + noise, inv = 1.0 / v;
+    if (parts & ROW_PRECISION)
+        for (int i = 0; i < q; i++) {
+            double bi = b[i] * inv, *restrict row = P + (size_t)i * q;
+            for (int j = i; j < q; j++)
+                row[j] += bi * b[j];
+        }
+    if (parts & ROW_RHS) {
+        double r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]), ri = r * inv;
+        for (int i = 0; i < q; i++)
+            bsum[i] += b[i] * ri;
+        info->rr += r * ri;
+        info->logdet += log(v);
+        info->rows++;
     }
-    info->rr += r * r * inv;
-    info->logdet += log(v);
-    info->rows++;
 }
 
-void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
-                        const sf_fp_obs *o, const sf_view *view)
+static void add_fp(sf_obs_info *info, const sf_ppca *p, int fp, const sf_fp_obs *o,
+                   const sf_view *view, int parts)
 {
     static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
     if (o->kind == SF_OBS_FULL)
         for (int j = 0; j < 3; j++)
-            add_row(info, p, fp, axes[j], o->value[j], o->noise);
+            add_row(info, p, fp, axes[j], o->value[j], o->noise, parts);
     else if (o->kind == SF_OBS_VIEW && o->noise_tangent > 0.0) {
         /* Rows across and along the stroke, in model coordinates. */
         double t[2] = {o->tangent[0], o->tangent[1]}, n[2] = {-t[1], t[0]}, at[3], an[3];
@@ -69,19 +78,48 @@ void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
             at[j] = t[0] * view->right[j] + t[1] * view->up[j];
             an[j] = n[0] * view->right[j] + n[1] * view->up[j];
         }
-        add_row(info, p, fp, an, n[0] * o->value[0] + n[1] * o->value[1], o->noise);
-        add_row(info, p, fp, at, t[0] * o->value[0] + t[1] * o->value[1], o->noise_tangent);
+        add_row(info, p, fp, an, n[0] * o->value[0] + n[1] * o->value[1], o->noise, parts);
+        add_row(info, p, fp, at, t[0] * o->value[0] + t[1] * o->value[1], o->noise_tangent, parts);
     } else if (o->kind == SF_OBS_VIEW) {
-        add_row(info, p, fp, view->right, o->value[0], o->noise);
-        add_row(info, p, fp, view->up, o->value[1], o->noise);
+        add_row(info, p, fp, view->right, o->value[0], o->noise, parts);
+        add_row(info, p, fp, view->up, o->value[1], o->noise, parts);
     }
 }
 
-void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
+void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
+                        const sf_fp_obs *o, const sf_view *view)
+{
+    add_fp(info, p, fp, o, view, ROW_PRECISION | ROW_RHS);
+}
+
+void sf_obs_info_add_fp_precision(sf_obs_info *info, const sf_ppca *p, int fp,
+                                  const sf_fp_obs *o, const sf_view *view)
+{
+    add_fp(info, p, fp, o, view, ROW_PRECISION);
+}
+
+void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
+                            const sf_fp_obs *o, const sf_view *view)
+{
+    add_fp(info, p, fp, o, view, ROW_RHS);
+}
+
+LA_HOT void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src)
+{
+    size_t n = (size_t)dst->q * dst->q;
+    double *restrict d = dst->P;
+    const double *restrict s = src->P;
+    for (size_t i = 0; i < n; i++)
+        d[i] += s[i];
+}
+
+LA_HOT void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
 {
     size_t n = (size_t)dst->q * dst->q + dst->q;
+    double *restrict d = dst->P;
+    const double *restrict s = src->P;
     for (size_t i = 0; i < n; i++)
-        dst->P[i] += src->P[i];
+        d[i] += s[i];
     dst->rr += src->rr;
     dst->logdet += src->logdet;
     dst->rows += src->rows;
@@ -92,12 +130,10 @@ int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
 {
     int q = info->q;
     double *L = work, *v = work + (size_t)q * q;
-    /* Precision of the latent given the rows: I + Σ b bᵀ / v. */
+    /* Precision of the latent given the rows: I + Σ b bᵀ / v (upper). */
+    memcpy(L, info->P, sizeof *L * (size_t)q * q);
     for (int i = 0; i < q; i++)
-        for (int j = 0; j <= i; j++) {
-            double s = info->P[i * q + j] + (i == j ? 1.0 : 0.0);
-            L[i * q + j] = L[j * q + i] = s;
-        }
+        L[i * q + i] += 1.0;
     if (la_small_cholesky(q, L) != 0)
         return -1;
     memcpy(v, info->b, sizeof *v * q);

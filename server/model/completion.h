@@ -52,7 +52,7 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
  * add, so candidate labellings of several strokes are scored cheaply. */
 typedef struct sf_obs_info {
     int q;
-    double *P;    /* q×q (lower triangle accumulated) */
+    double *P;    /* q×q (upper triangle accumulated) */
     double *b;    /* q */
     double *scratch; /* q: a row's Wᵀa while it is added */
     double rr, logdet;
@@ -65,6 +65,15 @@ void sf_obs_info_free(sf_obs_info *info);
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
                         const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src);
+/* The two halves of sf_obs_info_add_fp: the precision P depends on which
+ * FP is observed and how (the view, the noise), not on the observed value,
+ * so the labelling computes it once per FP and adds it with
+ * sf_obs_info_add_precision (P only) to each hypothesis placing that FP. */
+void sf_obs_info_add_fp_precision(sf_obs_info *info, const sf_ppca *p, int fp,
+                                  const sf_fp_obs *o, const sf_view *view);
+void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
+                            const sf_fp_obs *o, const sf_view *view);
+void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src);
 
 /* Latent posterior mean x (q, may be NULL), Mahalanobis² of the rows under
  * the component's marginal and its log-likelihood (either may be NULL).

@@ -37,6 +37,7 @@ void sf_labeler_free(sf_labeler *l)
     free(l->fp_cov);
     free(l->fp_radius);
     free(l->fp_normal);
+    free(l->order_up_y);
     free(l->runs);
     free(l->run_states);
     memset(l, 0, sizeof *l);
@@ -176,10 +177,12 @@ sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
                                c->groups[g].name, c->groups[g].first + j);
             }
     build_transitions(l);
-    if (!build_runs(l)) {
+    static const double up_y[3] = {0, 1, 0};
+    if (!(l->order_up_y = malloc(sizeof *l->order_up_y * ((size_t)n * n + 1))) || !build_runs(l)) {
         sf_labeler_free(l);
         return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
     }
+    lab_order_margins(l, up_y, l->order_up_y);
     return SF_OK;
 }
 

@@ -44,6 +44,7 @@ typedef struct sf_labeler {
     double *fp_cov;      /* n_states×9: and its covariance */
     double *fp_radius;   /* n_states: farthest training position from the mean */
     double *fp_normal;   /* n_states×3: the neutral surface's normal at the FP */
+    double *order_up_y;  /* n_states²: vertical-order margins for up = +y */
     int n_runs;
     sf_run *runs;
     int *run_states;

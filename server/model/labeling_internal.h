@@ -39,6 +39,10 @@ static inline double lab_maha2(const gauss2 *g, const double *p)
 /* Allocate a stroke's labels for n_points points and n_placed FPs. */
 sf_code lab_alloc_labels(sf_stroke_labels *out, int n_points, int n_placed, sf_error *err);
 
+/* up[a·n + b]: the smallest height of FP a over FP b along up_axis over
+ * the training poses (n = l->n_states; the default mode's order prior). */
+void lab_order_margins(const sf_labeler *l, const double up_axis[3], double *up);
+
 /* The two methods, on strokes already checked (labeling.c). g: the per-FP
  * Gaussians of the training poses in this view, one per state. */
 sf_code lab_label_paper(const sf_labeler *l, const sf_view *view, const double *uv,

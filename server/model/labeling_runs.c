@@ -26,11 +26,12 @@ typedef struct prepared {
 #define W_INDEP 0.5       /* weight of the per-FP term in the joint objective */
 #define CONFLICT 1000.0   /* two strokes claiming one FP (other than shared ends) */
 
-/* Point at arc length s along a polyline (cum: cumulative lengths). */
+/* Point at arc length s along a polyline (cum: cumulative lengths). The
+ * search starts where s would fall if the points were evenly spaced, which
+ * a prepared stroke nearly is, so it takes a step or two. */
 static void polyline_at(const double *uv, const double *cum, int n, double s,
                         double *out)
 {
-    int lo = 0, hi = n - 1;
     if (s <= 0.0) {
         out[0] = uv[0], out[1] = uv[1];
         return;
@@ -39,16 +40,15 @@ static void polyline_at(const double *uv, const double *cum, int n, double s,
         out[0] = uv[2 * (n - 1)], out[1] = uv[2 * (n - 1) + 1];
         return;
     }
-    while (hi - lo > 1) {
-        int mid = (lo + hi) / 2;
-        if (cum[mid] <= s)
-            lo = mid;
-        else
-            hi = mid;
-    }
-    double seg = cum[hi] - cum[lo], a = seg > 0 ? (s - cum[lo]) / seg : 0.0;
-    out[0] = uv[2 * lo] + a * (uv[2 * hi] - uv[2 * lo]);
-    out[1] = uv[2 * lo + 1] + a * (uv[2 * hi + 1] - uv[2 * lo + 1]);
+    int lo = (int)(s / cum[n - 1] * (n - 1));
+    lo = lo < 0 ? 0 : lo > n - 2 ? n - 2 : lo;
+    while (lo > 0 && cum[lo] > s)
+        lo--;
+    while (lo + 2 < n && cum[lo + 1] <= s)
+        lo++;
+    double seg = cum[lo + 1] - cum[lo], a = seg > 0 ? (s - cum[lo]) / seg : 0.0;
+    out[0] = uv[2 * lo] + a * (uv[2 * lo + 2] - uv[2 * lo]);
+    out[1] = uv[2 * lo + 1] + a * (uv[2 * lo + 3] - uv[2 * lo + 1]);
 }
 
 static void cumulative(const double *uv, int n, double *cum)
@@ -173,14 +173,12 @@ static void free_cands(stroke_cands *sc, int n_strokes, int k)
 
 /* A run with an FP whose surface faces away from the viewer: in a side
  * view the far brow projects onto the near one, and only the near one can
- * be drawn on. */
-static int run_hidden(const sf_labeler *l, const sf_run *r, const sf_view *view)
+ * be drawn on. hidden: per state, for this view. */
+static int run_hidden(const sf_labeler *l, const sf_run *r, const unsigned char *hidden)
 {
-    for (int j = 0; j < r->length; j++) {
-        const double *n = l->fp_normal + 3 * l->run_states[r->first + j];
-        if (n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS)
+    for (int j = 0; j < r->length; j++)
+        if (hidden[l->run_states[r->first + j]])
             return 1;
-    }
     return 0;
 }
 
@@ -195,11 +193,16 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
     struct { int run; double indep, length; } top[CANDIDATES];
     int n_top = 0;
     double pt[2];
+    unsigned char hidden[l->n_states + 1];
+    for (int st = 0; st < l->n_states; st++) {
+        const double *n = l->fp_normal + 3 * st;
+        hidden[st] = n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS;
+    }
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
-        if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, view)))
+        if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, hidden)))
             continue;
         double d2 = 0.0;
         for (int j = 0; j < r->length; j++) {
@@ -238,11 +241,6 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
         const double *frac = rs->frac + r->first;
         for (int j = 0; j < r->length; j++)
             polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, c->uv + 2 * j);
-        for (int comp = 0; comp < k; comp++) {
-            sf_code rc = sf_obs_info_init(&c->info[comp], m->fp_model.q, err);
-            if (rc != SF_OK)
-                return rc;
-        }
     }
     return SF_OK;
 }
@@ -270,37 +268,64 @@ typedef struct beam_entry {
 
 typedef struct order_margins {
     int n;
-    double *up; /* n×n */
+    const double *up;  /* n×n */
+    double *own;       /* up when computed for this request, else NULL */
+    /* partner[a*n + i], i < n_partners[a]: the FPs b ordered against a
+     * (either way), the only pairs pair_cost can charge. */
+    int *partner, *n_partners;
+    signed char *above; /* per partner entry: +1 a above b, -1 below */
 } order_margins;
 
-static int build_margins(const sf_labeler *l, const sf_view *view, order_margins *om)
+void lab_order_margins(const sf_labeler *l, const double up_axis[3], double *up)
 {
     const sf_model *m = l->model;
     int n = l->n_states, np = m->character.n_poses, F3 = 3 * m->character.n_features;
-    om->n = n;
-    om->up = malloc(sizeof *om->up * (size_t)n * n);
-    double *h = malloc(sizeof *h * (size_t)n * np); /* h[a][p]: height of FP a in pose p */
-    if (!om->up || !h) {
-        free(h);
-        return 0;
-    }
-    const double *u = view->up;
     for (int a = 0; a < n; a++)
-        for (int p = 0; p < np; p++) {
-            const double *x = m->fp_poses + (size_t)p * F3 + 3 * m->sketchable[a];
-            h[(size_t)a * np + p] = u[0] * x[0] + u[1] * x[1] + u[2] * x[2];
-        }
-    for (int a = 0; a < n; a++)
-        for (int b = 0; b < n; b++) {
-            const double *ha = h + (size_t)a * np, *hb = h + (size_t)b * np;
-            double mu = INFINITY;
-            for (int p = 0; p < np; p++) {
-                double d = ha[p] - hb[p];
-                mu = d < mu ? d : mu;
+        for (int b = 0; b < n; b++)
+            up[a * n + b] = INFINITY;
+    for (int p = 0; p < np; p++) {
+        const double *pose = m->fp_poses + (size_t)p * F3;
+        for (int a = 0; a < n; a++) {
+            const double *xa = pose + 3 * m->sketchable[a];
+            double ha = up_axis[0] * xa[0] + up_axis[1] * xa[1] + up_axis[2] * xa[2];
+            for (int b = 0; b < n; b++) {
+                const double *xb = pose + 3 * m->sketchable[b];
+                double d = ha - (up_axis[0] * xb[0] + up_axis[1] * xb[1] + up_axis[2] * xb[2]);
+                up[a * n + b] = d < up[a * n + b] ? d : up[a * n + b];
             }
-            om->up[a * n + b] = mu;
         }
-    free(h);
+    }
+}
+
+/* The margins for this view's up axis: precomputed for the upright views
+ * (front, left, right), else computed here. */
+static int build_margins(const sf_labeler *l, const sf_view *view, order_margins *om)
+{
+    int n = l->n_states;
+    const double *u = view->up;
+    om->n = n;
+    om->own = NULL;
+    om->partner = malloc(sizeof *om->partner * ((size_t)n * n + n));
+    om->above = malloc((size_t)n * n + 1);
+    if (!om->partner || !om->above)
+        return 0;
+    om->n_partners = om->partner + (size_t)n * n;
+    if (u[0] == 0.0 && u[1] == 1.0 && u[2] == 0.0) {
+        om->up = l->order_up_y;
+    } else {
+        if (!(om->own = malloc(sizeof *om->own * (size_t)n * n)))
+            return 0;
+        lab_order_margins(l, u, om->own);
+        om->up = om->own;
+    }
+    for (int a = 0; a < n; a++) {
+        om->n_partners[a] = 0;
+        for (int b = 0; b < n; b++)
+            if (om->up[a * n + b] > ORDER_MARGIN || om->up[b * n + a] > ORDER_MARGIN) {
+                om->above[a * n + om->n_partners[a]] = om->up[a * n + b] > ORDER_MARGIN ? 1 : -1;
+                om->partner[a * n + om->n_partners[a]++] = b;
+            }
+    }
     return 1;
 }
 
@@ -342,6 +367,17 @@ static double pair_cost(const order_margins *om, int a, const double *pa, int b,
     return v * v;
 }
 
+/* The same for a known ordered pair: above > 0 when a is always above b,
+ * < 0 when below (both cannot hold). */
+static double ordered_pair_cost(int above, const double *pa, const double *pb)
+{
+    double d = above > 0 ? pb[1] - pa[1] : pa[1] - pb[1]; /* how far it is reversed */
+    if (d <= ORDER_TOL)
+        return 0.0;
+    double v = (d - ORDER_TOL) / ORDER_SCALE;
+    return v * v;
+}
+
 /* Order cost of adding candidate c to entry e: against the FPs e holds and
  * among c's own FPs. */
 static double run_order_cost(const sf_labeler *l, const order_margins *om,
@@ -351,9 +387,13 @@ static double run_order_cost(const sf_labeler *l, const order_margins *om,
     const int *st = l->run_states + r->first;
     double cost = 0.0;
     for (int j = 0; j < r->length; j++) {
-        for (int b = 0; b < om->n; b++)
+        const int *partner = om->partner + st[j] * om->n;
+        for (int i = 0; i < om->n_partners[st[j]]; i++) {
+            int b = partner[i];
             if (e->claim[b] && b != st[j])
-                cost += pair_cost(om, st[j], c->uv + 2 * j, b, e->pos + 2 * b);
+                cost += ordered_pair_cost(om->above[st[j] * om->n + i], c->uv + 2 * j,
+                                          e->pos + 2 * b);
+        }
         for (int k = 0; k < j; k++)
             cost += pair_cost(om, st[j], c->uv + 2 * j, st[k], c->uv + 2 * k);
     }
@@ -416,21 +456,53 @@ static void copy_entry(beam_entry *dst, const beam_entry *src, int n_strokes, in
     dst->maha = src->maha;
 }
 
+/* The precision one sketched FP adds under each component, in this view:
+ * the same for every hypothesis placing it, so built once per request
+ * (the first time a candidate needs it). k × n_states entries. */
+typedef struct fp_precisions {
+    sf_obs_info *info;
+    unsigned char *ready;
+} fp_precisions;
+
+static const sf_obs_info *fp_precision(const sf_labeler *l, const sf_view *view,
+                                       fp_precisions *fpp, int comp, int st)
+{
+    const sf_model *m = l->model;
+    size_t i = (size_t)comp * l->n_states + st;
+    if (!fpp->ready[i]) {
+        if (sf_obs_info_init(&fpp->info[i], m->fp_model.q, NULL) != SF_OK)
+            return NULL;
+        sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE};
+        sf_obs_info_add_fp_precision(&fpp->info[i], &m->fp_model.comp[comp], m->sketchable[st],
+                                     &o, view);
+        fpp->ready[i] = 1;
+    }
+    return &fpp->info[i];
+}
+
 /* The candidate's observations in information form, built the first time
  * the search needs them: most candidates are pruned before that. */
 static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *view,
-                                         candidate *c)
+                                         fp_precisions *fpp, candidate *c)
 {
     const sf_model *m = l->model;
     const sf_run *r = &l->runs[c->run];
     if (!c->info_ready) {
-        for (int comp = 0; comp < m->fp_model.k; comp++)
+        for (int comp = 0; comp < m->fp_model.k; comp++) {
+            if (sf_obs_info_init(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
+                return NULL;
             for (int j = 0; j < r->length; j++) {
+                int st = l->run_states[r->first + j];
                 sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE,
                                .value = {c->uv[2 * j], c->uv[2 * j + 1]}};
-                sf_obs_info_add_fp(&c->info[comp], &m->fp_model.comp[comp],
-                                   m->sketchable[l->run_states[r->first + j]], &o, view);
+                const sf_obs_info *prec = fp_precision(l, view, fpp, comp, st);
+                if (!prec)
+                    return NULL;
+                sf_obs_info_add_precision(&c->info[comp], prec);
+                sf_obs_info_add_fp_rhs(&c->info[comp], &m->fp_model.comp[comp],
+                                       m->sketchable[st], &o, view);
             }
+        }
         c->info_ready = 1;
     }
     return c->info;
@@ -451,8 +523,9 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
     beam_entry trial = {0};
     double *work = malloc(sizeof *work * ((size_t)q * q + q));
     order_margins om = {0};
+    fp_precisions fpp = {calloc((size_t)k * S, sizeof *fpp.info), calloc((size_t)k * S, 1)};
     sf_code rc = SF_OK;
-    int ok = order && cur && next && work && build_margins(l, view, &om) &&
+    int ok = order && cur && next && work && fpp.info && fpp.ready && build_margins(l, view, &om) &&
              alloc_entry(&trial, n_strokes, k, q, S);
     for (int i = 0; ok && i < BEAM; i++)
         ok = alloc_entry(&cur[i], n_strokes, k, q, S) && alloc_entry(&next[i], n_strokes, k, q, S);
@@ -499,7 +572,11 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                         continue;
                     copy_entry(&trial, &cur[e], n_strokes, k, S);
                     trial.choice[s] = i;
-                    const sf_obs_info *ci = candidate_info(l, view, c);
+                    const sf_obs_info *ci = candidate_info(l, view, &fpp, c);
+                    if (!ci) {
+                        rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+                        goto done;
+                    }
                     for (int comp = 0; comp < k; comp++)
                         sf_obs_info_accumulate(&trial.info[comp], &ci[comp]);
                     const sf_run *r = &l->runs[c->run];
@@ -541,7 +618,10 @@ done:
     for (int i = 0; next && i < BEAM; i++)
         free_entry(&next[i], k);
     free_entry(&trial, k);
-    free(cur), free(next), free(order), free(work), free(om.up);
+    for (size_t i = 0; fpp.info && i < (size_t)k * S; i++)
+        sf_obs_info_free(&fpp.info[i]);
+    free(fpp.info), free(fpp.ready);
+    free(cur), free(next), free(order), free(work), free(om.own), free(om.partner), free(om.above);
     return rc;
 }
 

@@ -88,47 +88,71 @@ void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
                 alpha, A, lda, x, 1, beta, y, 1);
 }
 
-int la_small_cholesky(int n, double *A)
+/* Blocked right-looking Cholesky on the upper triangle, A = UᵀU: factor a
+ * panel of 4 rows, then update the rows below it with all 4 at once. Every
+ * inner loop runs along a row - a contiguous axpy that the compiler
+ * vectorises (a dot-product reduction it may not reorder) - and each row of
+ * the trailing matrix is read and written once per panel. Trailing rows are
+ * updated from the panel's end rather than from the diagonal: more
+ * arithmetic, but uniform vector loops; the lower triangle is zeroed at the
+ * end. */
+#define PANEL 4
+LA_HOT int la_small_cholesky(int n, double *A)
 {
-    for (int j = 0; j < n; j++) {
-        double *rj = A + (size_t)j * n;
-        double d = rj[j];
-        for (int k = 0; k < j; k++)
-            d -= rj[k] * rj[k];
-        if (!(d > 0.0))
-            return j + 1; /* like dpotrf: the order of the failing minor */
-        d = sqrt(d);
-        rj[j] = d;
-        for (int i = j + 1; i < n; i++) {
-            double *ri = A + (size_t)i * n, s = ri[j];
-            for (int k = 0; k < j; k++)
-                s -= ri[k] * rj[k];
-            ri[j] = s / d;
+    for (int jb = 0; jb < n; jb += PANEL) {
+        int nb = n - jb < PANEL ? n - jb : PANEL, end = jb + nb;
+        for (int t = 0; t < nb; t++) {
+            int j = jb + t;
+            double *restrict rj = A + (size_t)j * n, d = rj[j];
+            if (!(d > 0.0))
+                return j + 1; /* like dpotrf: the order of the failing minor */
+            d = sqrt(d);
+            double inv = 1.0 / d;
+            rj[j] = d;
+            for (int k = j + 1; k < n; k++)
+                rj[k] *= inv;
+            for (int u = j + 1; u < end; u++) { /* the rest of the panel */
+                double *restrict ru = A + (size_t)u * n, f = rj[u];
+                for (int k = u; k < n; k++)
+                    ru[k] -= f * rj[k];
+            }
         }
-        for (int k = j + 1; k < n; k++)
-            rj[k] = 0.0;
+        if (nb == PANEL) {
+            const double *r0 = A + (size_t)jb * n, *r1 = r0 + n, *r2 = r1 + n, *r3 = r2 + n;
+            for (int i = end; i < n; i++) {
+                double *restrict ri = A + (size_t)i * n;
+                double l0 = r0[i], l1 = r1[i], l2 = r2[i], l3 = r3[i];
+                for (int k = end; k < n; k++)
+                    ri[k] -= l0 * r0[k] + l1 * r1[k] + l2 * r2[k] + l3 * r3[k];
+            }
+        }
+        /* (a last, narrower panel ends the matrix: nothing below it) */
     }
+    for (int i = 1; i < n; i++)
+        memset(A + (size_t)i * n, 0, sizeof *A * i);
     return 0;
 }
 
-void la_small_forward(int n, const double *L, double *x)
+/* Uᵀ y = x: along the rows of U, an axpy per row. */
+LA_HOT void la_small_forward(int n, const double *U, double *x)
 {
-    for (int i = 0; i < n; i++) {
-        double s = x[i];
-        for (int k = 0; k < i; k++)
-            s -= L[(size_t)i * n + k] * x[k];
-        x[i] = s / L[(size_t)i * n + i];
+    for (int k = 0; k < n; k++) {
+        const double *restrict rk = U + (size_t)k * n;
+        double xk = x[k] /= rk[k];
+        for (int i = k + 1; i < n; i++)
+            x[i] -= rk[i] * xk;
     }
 }
 
-void la_small_solve(int n, const double *L, double *x)
+void la_small_solve(int n, const double *U, double *x)
 {
-    la_small_forward(n, L, x);
+    la_small_forward(n, U, x);
     for (int i = n - 1; i >= 0; i--) {
+        const double *ri = U + (size_t)i * n;
         double s = x[i];
         for (int k = i + 1; k < n; k++)
-            s -= L[(size_t)k * n + i] * x[k];
-        x[i] = s / L[(size_t)i * n + i];
+            s -= ri[k] * x[k];
+        x[i] = s / ri[i];
     }
 }
 

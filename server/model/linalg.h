@@ -4,16 +4,26 @@
 #ifndef SF_LINALG_H
 #define SF_LINALG_H
 
+/* Small kernels run hundreds of times per posing request get a second
+ * build for AVX2/FMA CPUs, chosen at load time (GCC function clones). */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
+#define LA_HOT __attribute__((target_clones("arch=x86-64-v3", "default")))
+#else
+#define LA_HOT
+#endif
+
 /* In-place Cholesky A = L Lᵀ (lower triangle holds L; upper is zeroed). */
 int la_cholesky(int n, double *A);
 
-/* The same three operations as plain loops, for the small (q ≤ ~64)
- * systems solved hundreds of times per posing request: there LAPACK's
- * per-column BLAS calls cost more than the arithmetic. Same layout and
- * results as la_cholesky / la_cholesky_forward / la_cholesky_solve. */
+/* Cholesky for the small (q ≤ ~64) systems solved hundreds of times per
+ * posing request, as plain loops: there LAPACK's per-column BLAS calls cost
+ * more than the arithmetic. Unlike la_cholesky it factors A = UᵀU into the
+ * upper triangle (only the upper triangle of A is read; the lower is
+ * zeroed), so that every loop runs along a row. la_small_forward solves
+ * Uᵀ y = x, la_small_solve A y = x, in place; la_cholesky_logdet takes U. */
 int la_small_cholesky(int n, double *A);
-void la_small_forward(int n, const double *L, double *x);
-void la_small_solve(int n, const double *L, double *x);
+void la_small_forward(int n, const double *U, double *x);
+void la_small_solve(int n, const double *U, double *x);
 
 /* log|A| from its Cholesky factor L. */
 double la_cholesky_logdet(int n, const double *L);
