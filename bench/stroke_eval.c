@@ -7,7 +7,11 @@
  * per view and stroke variant, for the default and the paper method; and, as
  * references, the error from the exact 32 sketchable FPs and from their exact
  * front-view (u, v) with the depth inferred.
- *   sketchface-strokes CHARACTER_DIR [FOLDS]   (FOLDS: first N poses)
+ *   sketchface-strokes CHARACTER_DIR [FOLDS [SEED_SET]]
+ * FOLDS: the first N poses (0: all). SEED_SET picks the strokes' noise and
+ * directions: 0 (the default) gives the figures in README.md; tune on
+ * others (1, 2, ...) and check on 0, so that no figure is fitted to its own
+ * noise.
  * SF_DEBUG=1 in the environment prints every mislabelled stroke. */
 #include <math.h>
 #include <stdio.h>
@@ -22,7 +26,7 @@
 int main(int argc, char **argv)
 {
     if (argc < 2) {
-        fprintf(stderr, "usage: sketchface-strokes CHARACTER_DIR [FOLDS]\n");
+        fprintf(stderr, "usage: sketchface-strokes CHARACTER_DIR [FOLDS [SEED_SET]]\n");
         return 2;
     }
     sf_error err = {0};
@@ -34,6 +38,7 @@ int main(int argc, char **argv)
     int folds = argc > 2 ? atoi(argv[2]) : c.n_poses;
     if (folds < 1 || folds > c.n_poses)
         folds = c.n_poses;
+    unsigned seed_set = argc > 3 ? (unsigned)strtoul(argv[3], NULL, 10) : 0u;
     int F3 = 3 * c.n_features, nv = c.n_vertices;
     size_t V3 = 3 * (size_t)nv;
     double *all_fps = sf_character_feature_matrix(&c);
@@ -83,7 +88,7 @@ int main(int argc, char **argv)
         for (int s = 0; s < n_stroke_scenarios; s++)
             for (int meth = 0; meth < 2; meth++)
                 if (stroke_study_run(&poser, tfps, truth, normals, &stroke_scenarios[s], meth,
-                                     1000u * p + s, &t[s][meth], meth == 0 ? debug : NULL,
+                                     1000u * p + s + 100000u * seed_set, &t[s][meth], meth == 0 ? debug : NULL,
                                      &err) != SF_OK)
                     fprintf(stderr, "  fold %d %s %s: %s\n", p, stroke_scenarios[s].name,
                             sf_method_name(meth), err.message);
@@ -92,8 +97,8 @@ int main(int argc, char **argv)
         free(sub.poses);
     }
     printf("posing from synthetic strokes on %s, leave-one-out over %d poses\n"
-           "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = 0.05 cm)\n\n",
-           c.name, folds);
+           "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = 0.05 cm; seed set %u)\n\n",
+           c.name, folds, seed_set);
     printf("| strokes | method | FPs within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
     printf("|---|---|---|---|---|---|\n");
     for (int s = 0; s < n_stroke_scenarios; s++)

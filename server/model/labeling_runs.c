@@ -554,7 +554,9 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
     cur[0].own = 0.0;
     cur[0].maha = 0.0;
     for (int depth = 0; depth < n_strokes; depth++) {
-        int s = order[depth], n_next = 0;
+        /* After the last stroke only the best entry is used: keeping one
+         * prunes far more candidates, with the same result. */
+        int s = order[depth], n_next = 0, width = depth + 1 == n_strokes ? 1 : BEAM;
         for (int pass = 0; pass < 2 && n_next == 0; pass++) /* pass 1 allows conflicts */
             for (int e = 0; e < n_cur; e++)
                 for (int i = 0; i < sc[s].n; i++) {
@@ -567,8 +569,8 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     /* Adding rows never lowers the Mahalanobis², so this bounds
                      * the score from below: skip the solve if it cannot enter. */
                     int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
-                    if (n_next == BEAM &&
-                        cur[e].maha / rows + own / (depth + 1) >= next[BEAM - 1].score)
+                    if (n_next == width &&
+                        cur[e].maha / rows + own / (depth + 1) >= next[width - 1].score)
                         continue;
                     copy_entry(&trial, &cur[e], n_strokes, k, S);
                     trial.choice[s] = i;
@@ -589,10 +591,10 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     trial.own = own;
                     trial.score = joint_score(fm, &trial, depth + 1, work);
                     int pos;
-                    if (n_next < BEAM)
+                    if (n_next < width)
                         pos = n_next++;
-                    else if (trial.score < next[BEAM - 1].score)
-                        pos = BEAM - 1;
+                    else if (trial.score < next[width - 1].score)
+                        pos = width - 1;
                     else
                         continue;
                     /* Insert keeping next sorted: rotate the displaced entry's

@@ -9,10 +9,11 @@
 
 /* Default mode: variance (cm²) of a sketched FP across and along its stroke
  * in the completion (chosen by the synthetic-stroke study, README), and the
- * rounds of sliding FPs along their strokes. */
+ * rounds of sliding FPs along their strokes (2: a third changed nothing
+ * on held-out noise seeds, README). */
 #define SKETCH_NOISE 0.01
 #define SKETCH_NOISE_TANGENT 0.02
-#define REFINE_ROUNDS 3
+#define REFINE_ROUNDS 2
 
 /* The paper completes from the mixture alone; the default lets the
  * interpolating PPCA of the training poses (the dual model's FP space)
