@@ -206,7 +206,7 @@ static void test_leave_one_out_synthetic_strokes(void **state)
                           t[s][method].mesh_sum / nf);
     double frac = (double)t[0][0].hit / t[0][0].expected;
     /* The default beats the paper everywhere; on all folds it reaches 95 %
-     * and holds its measured mesh error (README: 0.0835 cm, 3.5 × the
+     * and holds its measured mesh error (README: 0.0834 cm, 3.5 × the
      * exact-FP error - the issue's 2 × is not reached yet). */
     for (int s = 0; s < n_stroke_scenarios; s++)
         assert_true(t[s][0].hit > t[s][1].hit && t[s][0].mesh_sum < t[s][1].mesh_sum);
