@@ -19,6 +19,7 @@
 #include "pose_json.h"
 #include "posing.h"
 #include "stroke_study.h"
+#include "synthetic_strokes.h"
 
 #if defined(__SANITIZE_ADDRESS__)
 #define SANITIZED 1 /* leave-one-out on a spread of folds only: ~10× slower */
@@ -345,6 +346,42 @@ static void test_views(void **state)
     }
 }
 
+/* The vertical-order prior is precomputed for views whose up is +y and
+ * computed per request for any other: a view off +y by 1e-9 takes the
+ * second path and must label strokes as the front view does. */
+static void test_order_prior_any_view(void **state)
+{
+    (void)state;
+    sf_view front, tilted;
+    sf_view_named("front", &front, NULL);
+    const double right[3] = {1, 0, 0}, up[3] = {0, 1, 1e-9};
+    assert_int_equal(sf_view_from_axes(right, up, &tilted, NULL), SF_OK);
+    double normals[3 * 64];
+    sf_model_feature_normals(&full, normals);
+    for (int p = 0; p < 4; p++) {
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 77u + p};
+        synth_stroke st[32];
+        int ns = synth_strokes(&full, full.fp_poses + (size_t)p * 3 * ch.n_features, normals,
+                               &front, &so, st, 32);
+        sf_stroke in[32];
+        for (int k = 0; k < ns; k++)
+            in[k] = (sf_stroke){st[k].n, st[k].uv};
+        sf_pose_request a = {.view = front, .n_strokes = ns, .strokes = in}, b = a;
+        b.view = tilted;
+        sf_pose_result ra, rb;
+        assert_int_equal(sf_pose(&poser, &a, &ra, NULL), SF_OK);
+        assert_int_equal(sf_pose(&poser, &b, &rb, NULL), SF_OK);
+        for (int k = 0; k < ns; k++) {
+            assert_int_equal(ra.labels[k].n_placed, rb.labels[k].n_placed);
+            for (int j = 0; j < ra.labels[k].n_placed; j++)
+                assert_int_equal(ra.labels[k].placed[j].feature, rb.labels[k].placed[j].feature);
+        }
+        sf_pose_result_free(&ra);
+        sf_pose_result_free(&rb);
+        synth_strokes_free(st, ns);
+    }
+}
+
 /* A clean stroke along a training pose's upper lip, in stroke order, is
  * labelled as exactly those FPs, with point labels in path order. */
 static void test_labels_follow_the_stroke(void **state)
@@ -401,6 +438,7 @@ int main(void)
         cmocka_unit_test(test_views),
         cmocka_unit_test(test_training_poses_exact),
         cmocka_unit_test(test_labels_follow_the_stroke),
+        cmocka_unit_test(test_order_prior_any_view),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_json_requests),
         cmocka_unit_test(test_leave_one_out_exact_fps),
