@@ -38,7 +38,9 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
-            "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n",
+            "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
+            "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
+            "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
@@ -66,7 +68,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, THREADS };
+           DRACO_SPEED, THREADS, INSTANCE_NAME };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -90,6 +92,7 @@ int main(int argc, char **argv)
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"threads", required_argument, NULL, THREADS},
+        {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"help", no_argument, NULL, 'h'},
         {NULL, 0, NULL, 0}};
     int ch;
@@ -121,6 +124,16 @@ int main(int argc, char **argv)
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
+        case INSTANCE_NAME:
+            /* It goes into a response header as is: only a token's bytes. */
+            if (!optarg[0] || strlen(optarg) > 64 ||
+                strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+                    strlen(optarg)) {
+                fprintf(stderr, "sketchfaced: --instance-name must be 1-64 of A-Z a-z 0-9 . _ -\n");
+                return 2;
+            }
+            cfg.instance_name = optarg;
+            break;
         case 'h': usage(stdout, &cfg); return 0;
         default: usage(stderr, &cfg); return 2;
         }
