@@ -7,9 +7,25 @@ project('sketchface', ['c', 'cpp'],
     'cpp_std=c++17',
     'warning_level=2',        # -Wall -Wextra
     'buildtype=debugoptimized',
+    'b_pie=true',
   ])
 
 add_project_arguments('-D_POSIX_C_SOURCE=200809L', language : 'c')
+
+# Hardening (SECURITY.md): stack protector, full RELRO, PIE (b_pie above), no
+# format string from a variable. FORTIFY needs optimisation, and is left out
+# of sanitizer builds, whose interceptors do the checking.
+fuzz = get_option('fuzz')
+add_project_arguments('-fstack-protector-strong', '-Wformat=2', '-Wformat-security',
+                      language : ['c', 'cpp'])
+add_project_link_arguments('-Wl,-z,relro,-z,now', language : ['c', 'cpp'])
+if get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none' and not fuzz
+  add_project_arguments('-U_FORTIFY_SOURCE', '-D_FORTIFY_SOURCE=2', language : ['c', 'cpp'])
+endif
+if fuzz
+  # Coverage for libFuzzer in every library; the targets link -fsanitize=fuzzer.
+  add_project_arguments('-fsanitize=fuzzer-no-link', language : ['c', 'cpp'])
+endif
 
 cc = meson.get_compiler('c')
 m_dep = cc.find_library('m')
@@ -29,6 +45,10 @@ characters_dir = meson.project_source_root() / 'characters'
 
 subdir('proto')
 subdir('server')
+if fuzz # a fuzz build builds only what the targets need
+  subdir('tests/fuzz')
+  subdir_done()
+endif
 subdir('client_c')
 subdir('web')
 subdir('bench')

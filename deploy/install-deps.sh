@@ -8,6 +8,7 @@ packages=(
   libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
   libcmocka-dev python3 python3-numpy python3-sklearn
+  clang-14 libclang-rt-14-dev binutils  # the fuzz build (tests/fuzz), readelf for the hardening check
 )
 
 missing=()

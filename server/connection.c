@@ -96,8 +96,10 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
 void sf_conn_free(sf_conn *c)
 {
     sf_server *s = c->srv;
-    sf_loop_unwatch(s->loop, c->fd);
-    close(c->fd);
+    if (c->fd >= 0) {
+        sf_loop_unwatch(s->loop, c->fd);
+        close(c->fd);
+    }
     if (c->prev)
         c->prev->next = c->next;
     else
@@ -209,6 +211,21 @@ static void update_events(sf_conn *c)
     sf_loop_set_mask(c->srv->loop, c->fd, mask);
 }
 
+/* An upgrade (HTTP → WebSocket): the rest of the input belongs to the new
+ * protocol. -1 if it could not start (the connection must be freed). */
+static int switch_proto(sf_conn *c)
+{
+    c->proto->free(c);
+    c->session = NULL;
+    c->proto = c->next_proto;
+    c->next_proto = NULL;
+    if (c->proto->init(c) != 0) {
+        c->proto = NULL; /* nothing of the new protocol to free */
+        return -1;
+    }
+    return 0;
+}
+
 /* Let the protocol consume input, write, and resume a paused reader once
  * its replies have drained. Returns 0 if the connection was freed. */
 static int conn_progress(sf_conn *c)
@@ -217,14 +234,7 @@ static int conn_progress(sf_conn *c)
         if (!c->close_after_write && c->counted)
             c->proto->feed(c);
         if (c->next_proto) {
-            /* An upgrade (HTTP → WebSocket): the rest of the input belongs
-             * to the new protocol. */
-            c->proto->free(c);
-            c->session = NULL;
-            c->proto = c->next_proto;
-            c->next_proto = NULL;
-            if (c->proto->init(c) != 0) {
-                c->proto = NULL; /* nothing of the new protocol to free */
+            if (switch_proto(c) != 0) {
                 sf_conn_free(c);
                 return 0;
             }
@@ -284,3 +294,71 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
 
 /* The sweep (server.c) calls this after a protocol timeout reply. */
 int sf_conn_progress(sf_conn *c) { return conn_progress(c); }
+
+sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
+{
+    sf_conn *c = calloc(1, sizeof *c);
+    if (!c)
+        return NULL;
+    c->srv = s;
+    c->fd = -1;
+    c->proto = proto;
+    c->last_activity_ms = sf_loop_now_ms(s->loop);
+    static const unsigned char loopback[4] = {127, 0, 0, 1};
+    memcpy(c->addr, loopback, 4);
+    c->addr_len = 4;
+    strcpy(c->peer, "127.0.0.1");
+    if (proto->init(c) != 0) {
+        free(c);
+        return NULL;
+    }
+    c->next = s->conns;
+    if (s->conns)
+        s->conns->prev = c;
+    s->conns = c;
+    s->metrics.connections_open++;
+    c->counted = 1;
+    s->n_counted++;
+    s->ip_counts[ip_slot(c)]++;
+    return c;
+}
+
+/* Like conn_write, into a buffer that stands for the socket. */
+static void pump_write(sf_conn *c, sfp_buf *written)
+{
+    if (written)
+        sfp_put_bytes(written, c->out.data + c->out_off, sf_conn_pending(c));
+    c->srv->metrics.bytes_sent += sf_conn_pending(c);
+    c->out.len = c->out_off = 0;
+}
+
+int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written)
+{
+    if (c->close_after_write || !c->proto)
+        return 0;
+    if (len) {
+        if (c->in_off == c->in.len)
+            c->in.len = c->in_off = 0;
+        sfp_put_bytes(&c->in, data, len);
+        if (c->in.failed)
+            return 0;
+    }
+    /* The conn_progress loop, with a client that reads every reply at once;
+     * bounded, since a protocol that keeps pushing would never let it end. */
+    for (int round = 0; round < 1024 && !c->close_after_write; round++) {
+        size_t before = c->in_off;
+        c->proto->feed(c);
+        if (c->next_proto) {
+            if (switch_proto(c) != 0)
+                return 0;
+            continue;
+        }
+        size_t queued = sf_conn_pending(c);
+        pump_write(c, written);
+        c->read_paused = 0;
+        if (!queued && c->in_off == before)
+            break; /* nothing consumed, nothing said */
+    }
+    pump_write(c, written);
+    return !c->close_after_write;
+}

@@ -75,6 +75,15 @@ int sf_conn_progress(sf_conn *c);
 #define SF_ADDR_SLOTS 4096u
 unsigned sf_addr_slot(const unsigned char *addr, int len);
 
+/* A connection without a socket (fd -1, not watched), for the fuzz targets:
+ * sf_conn_pump hands it input and collects what it would write. */
+sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto);
+/* Feed len bytes through the protocol exactly as the event loop would (upgrades
+ * and pushed messages included) and append every byte it would send to
+ * written (may be NULL). Returns 1 while the connection would stay open,
+ * 0 once it asked to close (it is not freed: call sf_conn_free). */
+int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written);
+
 /* Bytes queued and not yet written. */
 size_t sf_conn_pending(const sf_conn *c);
 

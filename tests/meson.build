@@ -83,3 +83,4 @@ test('animation', test_animation, env : test_env, timeout : 300)
 test('sessions', python3,
   args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+subdir('fuzz')

@@ -1,0 +1,34 @@
+/* Shared by the fuzz targets: a tiny synthetic character (tests/test_util.c)
+ * trained once per process, and a server around it with no socket at all —
+ * requests go in and replies come out through sf_conn_pump. */
+#ifndef SF_FUZZ_COMMON_H
+#define SF_FUZZ_COMMON_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "model.h"
+#include "server.h"
+
+/* The entry points every target defines (libFuzzer's, or replay_main.c's). */
+int LLVMFuzzerInitialize(int *argc, char ***argv);
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+/* A private temporary folder, removed at exit. */
+const char *fuzz_temp_dir(void);
+
+/* The trained tiny character (id "tiny"); aborts if it can't be made. */
+const sf_model *fuzz_model(void);
+
+/* A server holding only the tiny character, its sessions database in the
+ * temporary folder, no listener and no access log. */
+sf_server *fuzz_server(void);
+
+/* One request-reply exchange on a fresh HTTP connection; the connection is
+ * freed. Returns what the server wrote (caller frees with sfp_buf_free). */
+sfp_buf fuzz_http_exchange(const void *request, size_t len);
+
+/* Delete every session (through the API), so each input starts alike. */
+void fuzz_delete_sessions(void);
+
+#endif
