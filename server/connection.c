@@ -326,7 +326,7 @@ sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
 /* Like conn_write, into a buffer that stands for the socket. */
 static void pump_write(sf_conn *c, sfp_buf *written)
 {
-    if (written)
+    if (written && sf_conn_pending(c))
         sfp_put_bytes(written, c->out.data + c->out_off, sf_conn_pending(c));
     c->srv->metrics.bytes_sent += sf_conn_pending(c);
     c->out.len = c->out_off = 0;

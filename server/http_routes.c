@@ -5,6 +5,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "http_cors.h"
 #include "http_negotiate.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"
@@ -44,8 +45,10 @@ int sf_url_decode(const char *src, size_t n, char *dst, size_t cap, int plus_is_
 
 int sf_http_query_param(const sf_http_request *r, const char *key, char *out, size_t cap)
 {
+    if (!r->query) /* NULL + 0 is undefined: no query, no parameter */
+        return 0;
     size_t kl = strlen(key);
-    for (const char *p = r->query, *end = r->query + r->query_len; p && p < end;) {
+    for (const char *p = r->query, *end = r->query + r->query_len; p < end;) {
         const char *amp = memchr(p, '&', (size_t)(end - p));
         const char *stop = amp ? amp : end;
         if ((size_t)(stop - p) > kl && memcmp(p, key, kl) == 0 && p[kl] == '=')
@@ -179,6 +182,8 @@ static void character_routes(sf_conn *c, sf_http_request *r)
 void sf_http_route(sf_conn *c, sf_http_request *r)
 {
     static const char prefix[] = "/v1/characters/";
+    if (sf_http_cors(c, r))
+        return;
     if (path_is(r, "/healthz")) {
         r->route = SF_ROUTE_HEALTHZ;
         if (!is_get(r))

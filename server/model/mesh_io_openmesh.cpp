@@ -4,7 +4,10 @@
 
 // OpenMesh's VectorT default constructor leaves its storage uninitialised on
 // purpose; GCC 12 flags the property containers that copy such values.
+// (clang, for the fuzz build, has no such warning.)
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 #include <OpenMesh/Core/IO/MeshIO.hh>
 #include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>

@@ -1,8 +1,8 @@
 /* The model file decoder (server/model/model_file.c) on the input as is,
  * and again with its length field and CRC-32 rewritten to match, so the
  * fuzzer gets past the checksum into the payload's counts and indices. A
- * model that decodes must encode back to the same bytes and must be
- * usable: a poser is built and its neutral FPs are mapped to a mesh. */
+ * model that decodes must round-trip (encode, decode, encode to the same
+ * bytes) and must be usable: a poser is built and its neutral FPs are mapped to a mesh. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -36,15 +36,25 @@ static void decode(const unsigned char *data, size_t size)
         }
         return;
     }
-    unsigned char *again = NULL;
-    size_t again_size = 0;
-    if (sf_model_encode(&m, &again, &again_size, &err) != SF_OK || again_size != size ||
-        memcmp(again, data, size) != 0) {
-        fprintf(stderr, "fuzz_model_file: a decoded model does not encode back: %s\n",
+    /* Encoding is canonical after one round (a file may spell a flag as 2
+     * where the encoder writes 1): encode ∘ decode is idempotent. */
+    unsigned char *once = NULL, *twice = NULL;
+    size_t once_size = 0, twice_size = 0;
+    sf_model m2;
+    int ok = sf_model_encode(&m, &once, &once_size, &err) == SF_OK &&
+             sf_model_decode(once, once_size, &m2, &err) == SF_OK;
+    if (ok) {
+        ok = sf_model_encode(&m2, &twice, &twice_size, &err) == SF_OK &&
+             twice_size == once_size && memcmp(once, twice, once_size) == 0;
+        sf_model_free(&m2);
+    }
+    if (!ok) {
+        fprintf(stderr, "fuzz_model_file: a decoded model does not round-trip: %s\n",
                 err.message);
         abort();
     }
-    free(again);
+    free(once);
+    free(twice);
     sf_poser poser;
     if (sf_poser_init(&poser, &m, &err) == SF_OK) {
         const sf_character *c = &m.character;
