@@ -336,13 +336,13 @@ const char *sf_http_reason(int status)
 void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
                      const void *body, size_t body_len, const char *extra_headers)
 {
-    char head[1024];
+    char head[2048];
     int keep = r->keep_alive && !c->srv->draining;
     int n = snprintf(head, sizeof head,
                      "HTTP/1.1 %d %s\r\nServer: sketchface\r\nContent-Type: %s\r\n"
-                     "Content-Length: %zu\r\nConnection: %s\r\n%s\r\n",
+                     "Content-Length: %zu\r\nConnection: %s\r\n%s%s\r\n",
                      status, sf_http_reason(status), content_type, body_len,
-                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "");
+                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "", r->cors);
     if (n < 0 || (size_t)n >= sizeof head)
         n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"
                                         "Content-Length: 0\r\nConnection: close\r\n\r\n");

@@ -33,6 +33,7 @@ typedef struct sf_http_request {
     int head;                   /* HEAD: headers only */
     double started;             /* monotonic seconds at the first byte */
     sf_route route;             /* set by the router, for metrics */
+    char cors[320];             /* CORS headers every reply carries (http_cors.h) */
 } sf_http_request;
 
 /* The value of a header (name in lower case), or NULL. */

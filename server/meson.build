@@ -52,7 +52,7 @@ session_store_dep = declare_dependency(link_with : session_store_lib,
 # sketchfaced: the epoll server (HTTP/1.1 + the binary protocol).
 server_sources = [
   'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',
-  'http_session.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
+  'http_session.c', 'http_cors.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
   'binary_session.c', 'pose_service.c', 'pose_frames.c', 'pose_reply_json.c', 'mesh_formats.c',
   'websocket.c', 'session_state.c', 'sessions.c', 'api_animate.c',
 ]

@@ -27,6 +27,7 @@ typedef struct sf_server_config {
     const char *data_dir;        /* sessions database folder, NULL: the per-user default */
     int max_sessions;            /* open sessions: 503 beyond */
     int max_participants;        /* WebSocket clients per session: 503 beyond */
+    const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
     sf_draco_opts draco;
 } sf_server_config;
 

@@ -6,6 +6,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include <cblas.h>
 
@@ -36,7 +37,10 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --max-sessions N            open shared sessions (default %d)\n"
             "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
-            "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n",
+            "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
+            "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
+            "                              (e.g. https://tools.studio.lan; default: same origin only)\n"
+            "  --allow-root                run as root on a non-loopback address (not advised)\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
@@ -57,6 +61,12 @@ static long long number(const char *opt, const char *s, long long lo, long long 
     return v;
 }
 
+/* A listen address on the loopback interface ("127.x.y.z:P" or "[::1]:P"). */
+static int is_loopback(const char *spec)
+{
+    return strncmp(spec, "127.", 4) == 0 || strncmp(spec, "[::1]:", 6) == 0;
+}
+
 int main(int argc, char **argv)
 {
     sf_server_config cfg;
@@ -64,7 +74,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED };
+           DRACO_SPEED, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -87,9 +97,11 @@ int main(int argc, char **argv)
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"cors-origin", required_argument, NULL, CORS_ORIGIN},
+        {"allow-root", no_argument, NULL, ALLOW_ROOT},
         {"help", no_argument, NULL, 'h'},
         {NULL, 0, NULL, 0}};
-    int ch;
+    int ch, allow_root = 0;
     while ((ch = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
         const char *name = NULL;
         for (const struct option *o = opts; o->name; o++)
@@ -117,6 +129,8 @@ int main(int argc, char **argv)
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case CORS_ORIGIN: cfg.cors_origins = optarg; break;
+        case ALLOW_ROOT: allow_root = 1; break;
         case 'h': usage(stdout, &cfg); return 0;
         default: usage(stderr, &cfg); return 2;
         }
@@ -124,6 +138,17 @@ int main(int argc, char **argv)
     if (optind != argc) {
         usage(stderr, &cfg);
         return 2;
+    }
+    if (geteuid() == 0) {
+        /* A bug exploited in a server running as root owns the machine. */
+        int exposed = !is_loopback(cfg.listen) ||
+                      (cfg.listen_binary && !is_loopback(cfg.listen_binary));
+        if (exposed && !allow_root) {
+            fprintf(stderr, "sketchfaced: refusing to serve a network as root: run it as an "
+                            "unprivileged user (SECURITY.md), or pass --allow-root\n");
+            return 2;
+        }
+        fprintf(stderr, "sketchfaced: warning: running as root; an unprivileged user is safer\n");
     }
     /* One process, one core: requests are small and many, so BLAS threads
      * would only contend with the event loop. Scale out with processes. */
