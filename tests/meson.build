@@ -83,4 +83,11 @@ test('animation', test_animation, env : test_env, timeout : 300)
 test('sessions', python3,
   args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+# PIE, RELRO/BIND_NOW, stack protector and (optimised, unsanitised) FORTIFY.
+hardening_fortify = get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none'
+test('hardening', find_program('bash'),
+  args : [files('hardening_test.sh'), hardening_fortify ? 'yes' : 'no', sketchfaced, sketchface_cli,
+          sketchface_train, sketchface_client_cli],
+  timeout : 60)
+
 subdir('fuzz')

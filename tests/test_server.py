@@ -628,6 +628,100 @@ class LimitsTest(unittest.TestCase):
         idle.close()
 
 
+class SecurityTest(unittest.TestCase):
+    """The cross-origin policy (SECURITY.md) and the refusal to serve as root."""
+
+    ALLOWED = "http://tools.studio.lan"
+
+    @classmethod
+    def setUpClass(cls):
+        cls.srv = Server("--cors-origin", "https://other.lan, " + cls.ALLOWED)
+        cls.port = cls.srv.http_port
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    def test_same_origin_and_no_origin(self):
+        host = "127.0.0.1:%d" % self.port
+        for origin in (None, "http://" + host, "https://" + host):
+            h = {"Host": host}
+            if origin:
+                h["Origin"] = origin
+            status, headers, _ = request(self.port, "GET", "/v1/characters", headers=h)
+            self.assertEqual(status, 200, origin)
+            self.assertNotIn("access-control-allow-origin", headers)
+
+    def test_listed_origin(self):
+        status, h, _ = request(self.port, "GET", "/v1/characters", headers={"Origin": self.ALLOWED})
+        self.assertEqual(status, 200)
+        self.assertEqual(h["access-control-allow-origin"], self.ALLOWED)
+        self.assertEqual(h["vary"], "Origin")
+        self.assertIn("X-Sketchface-Component", h["access-control-expose-headers"])
+        # A refusal carries it too, so the page can read the error.
+        status, h, _ = request(self.port, "GET", "/v1/characters/nobody",
+                               headers={"Origin": self.ALLOWED})
+        self.assertEqual((status, h["access-control-allow-origin"]), (404, self.ALLOWED))
+
+    def test_preflight(self):
+        pre = {"Origin": self.ALLOWED, "Access-Control-Request-Method": "POST",
+               "Access-Control-Request-Headers": "content-type"}
+        status, h, body = request(self.port, "OPTIONS", "/v1/characters/%s/pose" % CHAR,
+                                  headers=pre)
+        self.assertEqual((status, body), (204, b""))
+        self.assertEqual(h["access-control-allow-origin"], self.ALLOWED)
+        self.assertIn("POST", h["access-control-allow-methods"])
+        self.assertIn("Content-Type", h["access-control-allow-headers"])
+        self.assertEqual(h["access-control-max-age"], "600")
+        # OPTIONS that is not a preflight stays a method the route doesn't take.
+        status, h, _ = request(self.port, "OPTIONS", "/v1/characters")
+        self.assertEqual((status, h["allow"]), (405, "GET, HEAD"))
+
+    def test_other_origins_refused(self):
+        for origin in ("http://evil.example", "null", "http://tools.studio.lan.evil.example",
+                       "http://127.0.0.1:1", "https://other.lan/"):
+            for method, path, hdrs in (
+                    ("GET", "/v1/characters", {}),
+                    ("OPTIONS", "/v1/characters/%s/pose" % CHAR,
+                     {"Access-Control-Request-Method": "POST"}),
+                    ("POST", "/v1/sessions", {"Content-Type": "text/plain"})):
+                hdrs = dict(hdrs, Origin=origin)
+                body = b'{"character": "%s"}' % CHAR.encode() if method == "POST" else None
+                status, h, data = request(self.port, method, path, body, hdrs)
+                self.assertEqual(status, 403, (origin, method))
+                self.assertEqual(json.loads(data)["error"], "origin not allowed")
+                self.assertNotIn("access-control-allow-origin", h)
+        self.assertEqual(request(self.port, "GET", "/v1/sessions")[0], 200)
+        self.assertEqual(json.loads(request(self.port, "GET", "/v1/sessions")[2])["sessions"], [])
+
+    def test_websocket_from_another_origin_refused(self):
+        status, _, body = post_json(self.port, "/v1/sessions", {"character": CHAR})
+        self.assertEqual(status, 201)
+        sid = json.loads(body)["id"]
+        upgrade = {"Upgrade": "websocket", "Connection": "Upgrade",
+                   "Sec-WebSocket-Key": "dGhlIHNhbXBsZSBub25jZQ==",
+                   "Sec-WebSocket-Version": "13", "Origin": "http://evil.example"}
+        status, _, data = request(self.port, "GET", "/v1/sessions/%s/ws" % sid, headers=upgrade)
+        self.assertEqual((status, json.loads(data)["error"]), (403, "origin not allowed"))
+        sock = connect(self.port)
+        text = "GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: h:1\r\n" % sid
+        text += "".join("%s: %s\r\n" % kv for kv in dict(upgrade, Origin="http://h:1").items())
+        sock.sendall((text + "\r\n").encode())
+        self.assertTrue(sock.recv(64).startswith(b"HTTP/1.1 101 "))  # same origin: joined
+        sock.close()
+        self.assertEqual(request(self.port, "DELETE", "/v1/sessions/" + sid)[0], 204)
+
+    @unittest.skipUnless(os.geteuid() == 0, "only root is refused")
+    def test_root_refused_on_a_network_address(self):
+        for listen in (["--listen", "0.0.0.0:0"],
+                       ["--listen", "127.0.0.1:0", "--listen-binary", "[::]:0"]):
+            p = subprocess.run([SERVER, "--characters", CHARACTERS] + listen,
+                               capture_output=True, text=True, timeout=30)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("refusing to serve a network as root", p.stderr)
+        self.assertIn("warning: running as root", "".join(self.srv.log))
+
+
 if __name__ == "__main__":
     result = unittest.main(argv=[sys.argv[0], "-v"], exit=False).result
     failed = len(result.failures) + len(result.errors)
