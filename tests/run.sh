@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): install packages, then build and test
-# twice - a -Werror build and an ASan/UBSan build - with meson test.
+# twice - a -Werror build and an ASan/UBSan build - with meson test; then
+# the fuzz targets in a clang libFuzzer build.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,6 +28,8 @@ run_suite build-test
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 export ASAN_OPTIONS=detect_leaks=1
 run_suite build-asan -Db_sanitize=address,undefined -Db_lundef=false -Dbuildtype=debug
+# libFuzzer targets (tests/fuzz), each for a few seconds on the seed corpus.
+CC=clang-14 CXX=clang++-14 run_suite build-fuzz -Dfuzz=true -Db_sanitize=address,undefined -Db_lundef=false
 
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]

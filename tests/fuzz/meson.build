@@ -25,7 +25,7 @@ foreach t : fuzz_targets
   if fuzz
     test('fuzz-' + t, find_program('bash'),
       args : [files('run_fuzz.sh'), exe, fuzz_seconds] + inputs,
-      suite : 'fuzz', timeout : 120, is_parallel : false)
+      suite : 'fuzz', timeout : 120)
   else
     test('replay-' + t, exe, args : inputs, suite : 'fuzz', timeout : 120)
   endif
