@@ -28,6 +28,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
     (void)argc;
     (void)argv;
+    fuzz_init();
     snprintf(folder, sizeof folder, "%s/char", fuzz_temp_dir());
     return 0;
 }

@@ -1,5 +1,6 @@
 #include "fuzz_common.h"
 
+#include <cblas.h>
 #include <fcntl.h>
 #include <jansson.h>
 #include <stdio.h>
@@ -11,6 +12,8 @@
 #include "http_session.h"
 #include "sessions.h"
 #include "test_util.h"
+
+void fuzz_init(void) { openblas_set_num_threads(1); }
 
 static char temp_dir[64];
 

@@ -14,6 +14,10 @@
 int LLVMFuzzerInitialize(int *argc, char ***argv);
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
+/* Every target's first call: one BLAS thread, as sketchfaced runs (idle
+ * BLAS threads spinning on 2 cores cost most of an input's time). */
+void fuzz_init(void);
+
 /* A private temporary folder, removed at exit. */
 const char *fuzz_temp_dir(void);
 

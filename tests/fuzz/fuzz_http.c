@@ -15,6 +15,7 @@ int LLVMFuzzerInitialize(int *argc, char ***argv)
 {
     (void)argc;
     (void)argv;
+    fuzz_init();
     fuzz_server();
     return 0;
 }
