@@ -8,7 +8,7 @@ set -uo pipefail
 cd "$(dirname "$0")/../.."
 seconds=${1:-300} jobs=${2:-2} out=${3:-/tmp/sf-fuzz-long}
 build=${BUILD:-build-fuzz}
-targets=(proto http pose_json websocket character model_file)
+targets=(${TARGETS:-proto http pose_json websocket character model_file}) # TARGETS="a b" for some
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 mkdir -p "$out"
 run() {
