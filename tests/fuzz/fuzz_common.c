@@ -86,6 +86,7 @@ sf_server *fuzz_server(void)
     s->cfg.max_header_bytes = 4096;
     s->cfg.max_sessions = 4;
     s->cfg.max_participants = 4;
+    s->cfg.cors_origins = "http://studio.example, https://tools.example";
     s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
     s->binary = (sf_listener){.srv = s, .proto = NULL, .fd = -1};
     s->spare_fd = s->web_fd = -1;

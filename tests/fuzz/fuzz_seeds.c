@@ -143,6 +143,8 @@ static void http_seeds(void)
                      "{\"character\":\"tiny\"}GET /v1/sessions HTTP/1.1\r\n\r\n"},
         {"options", "OPTIONS /v1/characters/tiny/pose HTTP/1.1\r\nOrigin: http://studio.example\r\n"
                     "Access-Control-Request-Method: POST\r\n\r\n"},
+        {"origin_same", "GET /v1/characters HTTP/1.1\r\nHost: f:80\r\nOrigin: https://f:80\r\n\r\n"
+                        "GET /healthz HTTP/1.1\r\nHost: f\r\nOrigin: http://evil.example\r\n\r\n"},
         {"upgrade_unknown", "GET /v1/sessions/00/ws HTTP/1.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                             "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"},
         {"expect", "POST /v1/characters/tiny/pose HTTP/1.1\r\nExpect: 100-continue\r\nContent-Type: application/json\r\n"
