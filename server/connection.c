@@ -9,6 +9,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "compute_pool.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -113,6 +114,8 @@ void sf_conn_free(sf_conn *c)
         if (c->proto)
             c->proto->free(c);
     }
+    if (c->job)
+        c->job->owner = NULL; /* its reply is dropped when it comes back */
     free(c->next_ctx);
     sfp_buf_free(&c->in);
     sfp_buf_free(&c->out);
@@ -195,7 +198,7 @@ static int conn_write(sf_conn *c)
             sfp_buf_free(&c->out);
             c->out = (sfp_buf){0};
         }
-        if (c->close_after_write && !c->lingering)
+        if (c->close_after_write && !c->lingering && !c->job)
             start_lingering(c);
     }
     return 1;
@@ -204,7 +207,7 @@ static int conn_write(sf_conn *c)
 static void update_events(sf_conn *c)
 {
     unsigned mask = 0;
-    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof))
+    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job))
         mask |= SF_READABLE;
     if (sf_conn_pending(c) > 0)
         mask |= SF_WRITABLE;
@@ -231,7 +234,7 @@ static int switch_proto(sf_conn *c)
 static int conn_progress(sf_conn *c)
 {
     for (;;) {
-        if (!c->close_after_write && c->counted)
+        if (!c->close_after_write && c->counted && !c->job)
             c->proto->feed(c);
         if (c->next_proto) {
             if (switch_proto(c) != 0) {
@@ -240,12 +243,12 @@ static int conn_progress(sf_conn *c)
             }
             continue;
         }
-        if (c->peer_eof && !c->close_after_write)
+        if (c->peer_eof && !c->close_after_write && !c->job)
             c->close_after_write = 1; /* answer what was asked, then close */
         size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
             return 0;
-        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused) {
+        if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused && !c->job) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
             c->proto->feed(c);
             if (sf_conn_pending(c) && !conn_write(c))
@@ -282,7 +285,7 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
                 sf_conn_free(c);
                 return;
             }
-        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof) {
+        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job) {
             if (conn_read(c) != 0) {
                 sf_conn_free(c);
                 return;

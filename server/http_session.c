@@ -190,11 +190,16 @@ static int on_message_complete(http_parser *p)
     sf_http_route(c, r);
     h->in_message = 0;
     c->request_started_ms = 0;
-    if (!r->keep_alive && !c->next_proto)
+    if (!r->keep_alive && !c->next_proto && !c->job) /* a job's reply closes it */
         sf_conn_close_after_write(c);
     /* Stop after each request: feed() decides whether to go on. */
     http_parser_pause(p, 1);
     return 0;
+}
+
+sf_http_request *sf_http_current_request(sf_conn *c)
+{
+    return &((http_session *)c->session)->req;
 }
 
 static int http_init(sf_conn *c)
@@ -261,7 +266,7 @@ static void reply_parse_error(sf_conn *c, http_session *h)
 static void http_feed(sf_conn *c)
 {
     http_session *h = c->session;
-    while (!c->close_after_write && c->in_off < c->in.len) {
+    while (!c->close_after_write && !c->job && c->in_off < c->in.len) {
         if (sf_conn_output_full(c)) {
             c->read_paused = 1; /* resumed once the client reads its replies */
             return;
@@ -288,7 +293,7 @@ static void http_feed(sf_conn *c)
 static int http_idle(const sf_conn *c)
 {
     const http_session *h = c->session;
-    return !h->in_message && c->in_off == c->in.len;
+    return !h->in_message && !c->job && c->in_off == c->in.len;
 }
 
 static void http_timeout(sf_conn *c)
@@ -320,6 +325,7 @@ const char *sf_http_reason(int status)
     case 405: return "Method Not Allowed";
     case 406: return "Not Acceptable";
     case 408: return "Request Timeout";
+    case 409: return "Conflict";
     case 411: return "Length Required";
     case 413: return "Payload Too Large";
     case 415: return "Unsupported Media Type";
@@ -338,10 +344,12 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
 {
     char head[2048];
     int keep = r->keep_alive && !c->srv->draining;
+    const char *instance = c->srv->cfg.instance_name;
     int n = snprintf(head, sizeof head,
-                     "HTTP/1.1 %d %s\r\nServer: sketchface\r\nContent-Type: %s\r\n"
+                     "HTTP/1.1 %d %s\r\nServer: sketchface\r\n%s%s%sContent-Type: %s\r\n"
                      "Content-Length: %zu\r\nConnection: %s\r\n%s%s\r\n",
-                     status, sf_http_reason(status), content_type, body_len,
+                     status, sf_http_reason(status), instance ? "X-Sketchface-Instance: " : "",
+                     instance ? instance : "", instance ? "\r\n" : "", content_type, body_len,
                      keep ? "keep-alive" : "close", extra_headers ? extra_headers : "", r->cors);
     if (n < 0 || (size_t)n >= sizeof head)
         n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"

@@ -16,12 +16,17 @@
 #include <unistd.h>
 
 #include "binary_session.h"
+#include "compute_pool.h"
 #include "http_session.h"
 #include "session_store.h"
 #include "sessions.h"
 
 #define SWEEP_MS 100
 #define LINGER_MS 2000
+/* Closes and timeout replies per sweep: thousands of connections timing out
+ * together (an idle flood) would otherwise stall the loop for 100+ ms in
+ * one sweep; the rest wait for the next sweep, SWEEP_MS later. */
+#define SWEEP_CLOSE_BUDGET 128
 
 /* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket. */
 static int listen_on(const char *spec, sf_error *err)
@@ -179,6 +184,7 @@ static void sweep(sf_loop *loop, void *ctx)
 {
     sf_server *s = ctx;
     uint64_t now = sf_loop_now_ms(loop);
+    int budget = SWEEP_CLOSE_BUDGET;
     for (sf_conn *c = s->conns, *next; c; c = next) {
         next = c->next;
         uint64_t quiet = now - c->last_activity_ms;
@@ -187,21 +193,29 @@ static void sweep(sf_loop *loop, void *ctx)
             if (!sf_conn_progress(c))
                 continue;
         }
-        if (c->lingering) {
-            if (quiet > LINGER_MS)
+        if (budget <= 0) {
+            continue; /* the rest get their turn at the next sweep */
+        } else if (c->lingering) {
+            if (quiet > LINGER_MS) {
                 sf_conn_free(c);
+                budget--;
+            }
         } else if (sf_conn_pending(c) > 0) {
-            if (quiet > (uint64_t)s->cfg.write_timeout_ms)
+            if (quiet > (uint64_t)s->cfg.write_timeout_ms) {
                 sf_conn_free(c); /* the client stopped reading its replies */
+                budget--;
+            }
         } else if (!c->counted) {
             continue;
         } else if (c->request_started_ms &&
                    now - c->request_started_ms > (uint64_t)s->cfg.request_timeout_ms) {
             c->proto->timeout(c);
             sf_conn_progress(c);
+            budget--;
         } else if (c->proto->idle(c) &&
                    (s->draining || quiet > (uint64_t)s->cfg.idle_timeout_ms)) {
             sf_conn_free(c);
+            budget--;
         }
     }
     if (s->draining && (!s->conns || now > s->drain_deadline_ms)) {
@@ -299,6 +313,14 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
         goto fail;
     }
+    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    int threads = cfg->threads >= 0 ? cfg->threads : cpus > 0 ? (int)(cpus < 64 ? cpus : 64) : 1;
+    if ((rc = sf_registry_set_slots(&s->registry, threads + 1, err)) != SF_OK ||
+        !(s->pool = sf_pool_new(s->loop, threads, err))) {
+        rc = rc != SF_OK ? rc : err && err->code ? err->code : SF_ERR_NOMEM;
+        goto fail;
+    }
+    fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
     s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (s->web_fd < 0)
         fprintf(stderr, "sketchfaced: %s: no static files will be served\n", cfg->web_dir);
@@ -344,6 +366,7 @@ void sf_server_free(sf_server *s)
             close(fds[i]);
     if (s->access_log && s->access_log != stderr)
         fclose(s->access_log);
+    sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
     sf_loop_free(s->loop);
     sf_sessions_free(s->sessions);
     sf_registry_free(&s->registry);

@@ -54,6 +54,13 @@ test_proto = executable('test_proto', 'test_proto.c',
   dependencies : [proto_dep, cmocka_dep])
 test('proto', test_proto, env : test_env, timeout : 120)
 
+# The compute pool (threads beside the event loop).
+test_compute_pool = executable('test_compute_pool', 'test_compute_pool.c',
+  link_with : server_lib,
+  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
+                  threads_dep, cmocka_dep])
+test('compute-pool', test_compute_pool, env : test_env, timeout : 120)
+
 # The real server on loopback ports (Python standard library client).
 draco_check = executable('draco_check', 'draco_check.c', dependencies : core_dep)
 python3 = find_program('python3')
@@ -90,6 +97,32 @@ test('animation', test_animation, env : test_env, timeout : 300)
 test('sessions', python3,
   args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+
+# Deployment, hostile load, crash safety and soak (tests/deploy/).
+nginx = find_program('nginx', '/usr/sbin/nginx', required : false)
+if nginx.found()
+  test('deploy', python3,
+    args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced], timeout : 120, is_parallel : false)
+endif
+# 50 rounds prove durability in the plain build; the sanitizer build, 5x
+# slower to restart, runs 10 for memory errors on the restore path.
+sanitized = get_option('b_sanitize') != 'none'
+test('crash', python3,
+  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir,
+          sanitized ? '10' : '50'],
+  depends : [sketchfaced], timeout : 300, is_parallel : false)
+test('hostile', python3,
+  args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['HOSTILE_LATENCY=0', 'HOSTILE_RATE=10'] : [],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+# ASan's quarantine keeps up to 256 MiB of freed memory resident, so RSS
+# flatness is the plain build's check.
+test('soak', python3,
+  args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['SOAK_RSS_SLACK_MIB=300'] : [],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+
 # PIE, RELRO/BIND_NOW, stack protector and (optimised, unsanitised) FORTIFY.
 hardening_fortify = get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none'
 test('hardening', find_program('bash'),

@@ -15,6 +15,7 @@ import signal
 import socket
 import sqlite3
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,8 +31,10 @@ SMILE = ts.SMILE
 class WS:
     """A minimal WebSocket client: masked frames out, whole messages in."""
 
-    def __init__(self, port, path, timeout=20, rcvbuf=None):
-        if rcvbuf:  # before connect, so the TCP window really is small
+    def __init__(self, port, path, timeout=20, rcvbuf=None, sock=None):
+        if sock:  # already connected (tests/deploy: TLS, through a proxy)
+            self.sock = sock
+        elif rcvbuf:  # before connect, so the TCP window really is small
             self.sock = socket.socket()
             self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
             self.sock.settimeout(timeout)
@@ -49,6 +52,7 @@ class WS:
                 raise EOFError("closed during the handshake")
             buf += chunk
         head, self.buf = buf.split(b"\r\n\r\n", 1)
+        self.head = head.decode("latin-1")
         self.status = int(head.split()[1])
         accept = base64.b64encode(hashlib.sha1(
             (key + "258EAFA5-E914-47DA-95CA-C5AB0DC85B11").encode()).digest()).decode()
@@ -237,6 +241,36 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(http(self.srv, "GET", "/v1/sessions/" + sid)[1]["seq"], 4)
         a.close()
         late.close()
+
+    def test_stream_participants(self):
+        """?mesh=stream: the welcome frame carries the full Draco mesh (the
+        stream base), later frames positions only (mesh_format 3), the same
+        bytes for every stream participant; others keep full meshes."""
+        sid = self.new_session()
+        self.assertEqual(ts.request(self.srv.http_port, "GET",
+                                    "/v1/sessions/%s/ws?mesh=points" % sid)[0], 400)
+        s1 = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=s1&mesh=stream" % sid)
+        s2 = WS(self.srv.http_port, "/v1/sessions/%s/ws?mesh=stream" % sid)
+        full = self.join(sid, "full")
+        self.assertEqual([ws.recv_state()[1]["mesh_format"] for ws in (s1, s2, full)], [1, 1, 1])
+        s1.send_json({"type": "stroke", "ref": "x", "view": "front", "strokes": SMILE["strokes"]})
+        got = {}
+        for name, ws in (("s1", s1), ("s2", s2), ("full", full)):
+            _, rep = ws.recv_state()
+            got[name] = rep
+        self.assertEqual([got[n]["mesh_format"] for n in ("s1", "s2", "full")], [3, 3, 1])
+        self.assertEqual(got["s1"]["mesh"], got["s2"]["mesh"])
+        with tempfile.TemporaryDirectory() as d:
+            pts, mesh = os.path.join(d, "p.drc"), os.path.join(d, "m.drc")
+            for path, data in ((pts, got["s1"]["mesh"]), (mesh, got["full"]["mesh"])):
+                with open(path, "wb") as f:
+                    f.write(data)
+            out = subprocess.run([ts.DRACO_CHECK, "--points", pts, mesh], capture_output=True,
+                                 text=True, check=True).stdout
+        self.assertEqual(int(out.split()[1]), 9409)
+        self.assertLess(float(out.split()[-1]), 0.003)
+        for ws in (s1, s2, full):
+            ws.close()
 
     def test_binary_pose_frames_as_edits(self):
         sid = self.new_session()

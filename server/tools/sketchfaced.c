@@ -38,6 +38,10 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
+            "  --threads N                 compute threads posing and encoding beside the event\n"
+            "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
+            "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
+            "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n"
             "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
             "                              (e.g. https://tools.studio.lan; default: same origin only)\n"
             "  --allow-root                run as root on a non-loopback address (not advised)\n",
@@ -74,7 +78,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, THREADS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -97,6 +101,8 @@ int main(int argc, char **argv)
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"threads", required_argument, NULL, THREADS},
+        {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
         {"help", no_argument, NULL, 'h'},
@@ -129,6 +135,17 @@ int main(int argc, char **argv)
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
+        case INSTANCE_NAME:
+            /* It goes into a response header as is: only a token's bytes. */
+            if (!optarg[0] || strlen(optarg) > 64 ||
+                strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
+                    strlen(optarg)) {
+                fprintf(stderr, "sketchfaced: --instance-name must be 1-64 of A-Z a-z 0-9 . _ -\n");
+                return 2;
+            }
+            cfg.instance_name = optarg;
+            break;
         case CORS_ORIGIN: cfg.cors_origins = optarg; break;
         case ALLOW_ROOT: allow_root = 1; break;
         case 'h': usage(stdout, &cfg); return 0;

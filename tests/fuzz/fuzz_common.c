@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "compute_pool.h"
 #include "http_session.h"
 #include "sessions.h"
 #include "test_util.h"
@@ -86,6 +87,7 @@ sf_server *fuzz_server(void)
     s->cfg.max_header_bytes = 4096;
     s->cfg.max_sessions = 4;
     s->cfg.max_participants = 4;
+    s->cfg.threads = 0;
     s->cfg.cors_origins = "http://studio.example, https://tools.example";
     s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
     s->binary = (sf_listener){.srv = s, .proto = NULL, .fd = -1};
@@ -95,7 +97,11 @@ sf_server *fuzz_server(void)
     sf_error err = {0};
     if (sf_registry_load(&s->registry, s->cfg.characters_dir, NULL, &s->cfg.draco, NULL, &err) !=
             SF_OK ||
-        sf_sessions_open(s, data, &s->sessions, &err) != SF_OK || !(s->loop = sf_loop_new(64))) {
+        sf_sessions_open(s, data, &s->sessions, &err) != SF_OK || !(s->loop = sf_loop_new(64)) ||
+        /* No compute threads: each job runs inside the request, so an
+         * input's replies are all there when sf_conn_pump returns. */
+        sf_registry_set_slots(&s->registry, 1, &err) != SF_OK ||
+        !(s->pool = sf_pool_new(s->loop, 0, &err))) {
         fprintf(stderr, "fuzz: cannot start the server: %s\n", err.message);
         abort();
     }
