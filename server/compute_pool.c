@@ -152,6 +152,13 @@ void sf_pool_submit(sf_pool *p, sf_job *j)
 
 int sf_pool_in_flight(const sf_pool *p) { return p->in_flight; }
 
+void sf_pool_deliver(sf_pool *p)
+{
+    uint64_t n;
+    (void)!read(p->efd, &n, sizeof n); /* nothing left for the loop to wake on */
+    deliver(p);
+}
+
 void sf_pool_free(sf_pool *p)
 {
     if (!p)

@@ -31,6 +31,10 @@ sf_pool *sf_pool_new(sf_loop *loop, int n_threads, sf_error *err);
 /* Queue j (loop thread only). */
 void sf_pool_submit(sf_pool *p, sf_job *j);
 
+/* Call done() of the jobs finished so far, now (loop thread). For the fuzz
+ * targets' socketless connections, which have no loop running. */
+void sf_pool_deliver(sf_pool *p);
+
 /* Jobs submitted and not yet done. */
 int sf_pool_in_flight(const sf_pool *p);
 

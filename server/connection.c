@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include "compute_pool.h"
+#include "compute_pool.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -296,7 +297,12 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
 }
 
 /* The sweep (server.c) calls this after a protocol timeout reply. */
-int sf_conn_progress(sf_conn *c) { return conn_progress(c); }
+int sf_conn_progress(sf_conn *c)
+{
+    if (c->fd < 0)
+        return 1; /* detached: sf_conn_pump does the feeding and writing */
+    return conn_progress(c);
+}
 
 sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
 {
@@ -351,6 +357,8 @@ int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written)
     for (int round = 0; round < 1024 && !c->close_after_write; round++) {
         size_t before = c->in_off;
         c->proto->feed(c);
+        if (c->srv->pool)
+            sf_pool_deliver(c->srv->pool); /* jobs' replies (no loop to wait for) */
         if (c->next_proto) {
             if (switch_proto(c) != 0)
                 return 0;
