@@ -313,7 +313,9 @@ const sf_conn_proto sf_http_proto = {
 const char *sf_http_reason(int status)
 {
     switch (status) {
+    case 101: return "Switching Protocols";
     case 200: return "OK";
+    case 201: return "Created";
     case 204: return "No Content";
     case 301: return "Moved Permanently";
     case 304: return "Not Modified";
@@ -328,6 +330,7 @@ const char *sf_http_reason(int status)
     case 413: return "Payload Too Large";
     case 415: return "Unsupported Media Type";
     case 422: return "Unprocessable Entity";
+    case 426: return "Upgrade Required";
     case 429: return "Too Many Requests";
     case 431: return "Request Header Fields Too Large";
     case 500: return "Internal Server Error";
@@ -339,15 +342,15 @@ const char *sf_http_reason(int status)
 void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
                      const void *body, size_t body_len, const char *extra_headers)
 {
-    char head[1024];
+    char head[2048];
     int keep = r->keep_alive && !c->srv->draining;
     const char *instance = c->srv->cfg.instance_name;
     int n = snprintf(head, sizeof head,
                      "HTTP/1.1 %d %s\r\nServer: sketchface\r\n%s%s%sContent-Type: %s\r\n"
-                     "Content-Length: %zu\r\nConnection: %s\r\n%s\r\n",
+                     "Content-Length: %zu\r\nConnection: %s\r\n%s%s\r\n",
                      status, sf_http_reason(status), instance ? "X-Sketchface-Instance: " : "",
                      instance ? instance : "", instance ? "\r\n" : "", content_type, body_len,
-                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "");
+                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "", r->cors);
     if (n < 0 || (size_t)n >= sizeof head)
         n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"
                                         "Content-Length: 0\r\nConnection: close\r\n\r\n");

@@ -33,6 +33,7 @@ typedef struct sf_http_request {
     int head;                   /* HEAD: headers only */
     double started;             /* monotonic seconds at the first byte */
     sf_route route;             /* set by the router, for metrics */
+    char cors[320];             /* CORS headers every reply carries (http_cors.h) */
 } sf_http_request;
 
 /* The request last received on c: the one a job (pose_job.h) answers; it

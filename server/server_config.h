@@ -28,6 +28,7 @@ typedef struct sf_server_config {
     int max_sessions;            /* open sessions: 503 beyond */
     int max_participants;        /* WebSocket clients per session: 503 beyond */
     const char *instance_name;   /* X-Sketchface-Instance and /healthz, NULL: none */
+    const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
     sf_draco_opts draco;
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
 } sf_server_config;

@@ -122,3 +122,12 @@ test('soak', python3,
   args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
   env : sanitized ? ['SOAK_RSS_SLACK_MIB=300'] : [],
   depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+
+# PIE, RELRO/BIND_NOW, stack protector and (optimised, unsanitised) FORTIFY.
+hardening_fortify = get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none'
+test('hardening', find_program('bash'),
+  args : [files('hardening_test.sh'), hardening_fortify ? 'yes' : 'no', sketchfaced, sketchface_cli,
+          sketchface_train, sketchface_client_cli],
+  timeout : 60)
+
+subdir('fuzz')
