@@ -117,7 +117,25 @@ static json_t *keyframes_json(const sf_session_state *st)
     return a;
 }
 
-/* {"session", "character", "seq", "pose", "keyframes", "can_undo", "can_redo", "participants"} */
+/* The strokes the pose is computed from, so every participant can draw
+ * them: {"view": {"right", "up"}, "strokes": [[[u, v], ...], ...]}. */
+static json_t *input_json(const sf_session_state *st)
+{
+    json_t *strokes = json_array();
+    const double *uv = st->points;
+    for (int i = 0; i < st->n_strokes; uv += 2 * st->stroke_n[i], i++) {
+        json_t *points = json_array();
+        for (int t = 0; t < st->stroke_n[i]; t++)
+            json_array_append_new(points, json_pack("[f,f]", uv[2 * t], uv[2 * t + 1]));
+        json_array_append_new(strokes, points);
+    }
+    const double *r = st->view.right, *u = st->view.up;
+    return json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o}", "view", "right", r[0], r[1], r[2], "up",
+                     u[0], u[1], u[2], "strokes", strokes);
+}
+
+/* {"session", "character", "seq", "pose", "input", "keyframes", "can_undo", "can_redo",
+ * "participants"} */
 static json_t *state_json(const sf_session *s)
 {
     const sf_session_state *st = current_state(s);
@@ -126,9 +144,9 @@ static json_t *state_json(const sf_session *s)
     sf_pose_request req;
     sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
     json_t *pose = sf_pose_outcome_json(s->entry, &req, &s->current);
-    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:b, s:b, s:o}", "session", s->id, "character",
-                     s->entry->id, "seq", (json_int_t)s->seq, "pose", pose ? pose : json_null(),
-                     "keyframes", keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
+    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:b, s:b, s:o}", "session", s->id,
+                     "character", s->entry->id, "seq", (json_int_t)s->seq, "pose",
+                     pose ? pose : json_null(), "input", input_json(st), "keyframes", keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
                      s->cursor + 1 < s->n_history, "participants", participants_json(s));
 }
 
