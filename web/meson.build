@@ -1,1 +1,1 @@
-# The browser sketch client arrives with its own issue; the server will serve it.
+# Served as is by sketchfaced (--web web); web/build.sh vendors three.js into web/vendor/.

@@ -1,0 +1,397 @@
+// The sketch client: joins (or starts) a shared session, shows its posed
+// face, turns pointer strokes into `stroke` edits, and drives undo/reset,
+// keyframes, animation preview, export and the participants list.
+import * as THREE from 'three';
+import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
+import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { Viewer } from './viewer.js';
+import { SketchPad } from './sketch.js';
+import { SessionClient } from './session.js';
+import { Timeline, FPS } from './timeline.js';
+import { showError, showNotice, hideNotice } from './errors.js';
+
+const $ = (id) => document.getElementById(id);
+const GROUP_COLORS = ['#ff6b6b', '#ffa94d', '#ffd43b', '#69db7c', '#38d9a9', '#4dabf7', '#748ffc',
+  '#da77f2', '#f783ac', '#a9e34b', '#66d9e8', '#e599f7'];
+const UNLABELLED = '#7a7f88';
+
+async function api(path, options = {}) {
+  let reply;
+  try {
+    reply = await fetch(path, options);
+  } catch (e) {
+    throw Object.assign(new Error('cannot reach the sketchface server (' + e.message + ')'), { offline: true });
+  }
+  if (!reply.ok) {
+    let detail = reply.statusText;
+    try {
+      const body = await reply.json();
+      detail = body.detail ? `${body.error}: ${body.detail}` : body.error || detail;
+    } catch { /* not JSON */ }
+    throw Object.assign(new Error(detail), { status: reply.status });
+  }
+  return reply;
+}
+
+function download(blob, name) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function participantName() {
+  const asked = new URLSearchParams(location.search).get('name');
+  if (asked) return asked.slice(0, 40);
+  let n = localStorage.getItem('sketchface-name');
+  if (!n) {
+    n = 'artist-' + Math.random().toString(16).slice(2, 6);
+    localStorage.setItem('sketchface-name', n);
+  }
+  return n;
+}
+
+export async function start() {
+  const params = new URLSearchParams(location.search);
+  let characters;
+  try {
+    characters = (await (await api('/v1/characters')).json()).characters;
+  } catch (e) {
+    showNotice('Cannot load the characters: ' + e.message + '. Is <code>sketchfaced</code> running? Reload to retry.');
+    return;
+  }
+  // The session: ?session=ID joins one (the share link); otherwise start one.
+  let sessionId = params.get('session'), session;
+  try {
+    if (!sessionId) {
+      const character = params.get('character') || (characters.find((c) => c.id === 'ict-generic') || characters[0]).id;
+      const created = await (await api('/v1/sessions', { method: 'POST', headers: { 'Content-Type': 'application/json' },
+        body: JSON.stringify({ character }) })).json();
+      sessionId = created.id;
+      const url = new URL(location.href);
+      url.searchParams.set('session', sessionId);
+      url.searchParams.delete('character');
+      history.replaceState(null, '', url);
+    }
+    session = await (await api(`/v1/sessions/${encodeURIComponent(sessionId)}`)).json();
+  } catch (e) {
+    const what = e.status === 404 ? 'This session does not exist (any more)' : 'Cannot open the session: ' + e.message;
+    showNotice(`${what}. <a href="/">Start a new session</a>.`);
+    return;
+  }
+  const character = characters.find((c) => c.id === session.character);
+  new App(character, characters, sessionId).run();
+}
+
+class App {
+  constructor(character, characters, sessionId) {
+    this.character = character;
+    this.sessionId = sessionId;
+    this.state = null;
+    this.meshSeq = -1;
+    this.tool = 'sketch';
+    this.animation = null; // {key, scene, mixer} of the loaded animation glTF
+    this.previewing = false;
+
+    // FP id -> group colour.
+    const groups = [...new Set(character.feature_points.map((f) => f.group))];
+    this.groupColor = new Map(groups.map((g, i) => [g, GROUP_COLORS[i % GROUP_COLORS.length]]));
+    this.fpGroup = new Map(character.feature_points.map((f) => [f.id, f.group]));
+    this.fpName = new Map(character.feature_points.map((f) => [f.id, f.name]));
+    this.colorOf = (id) => (id === null ? UNLABELLED : this.groupColor.get(this.fpGroup.get(id)) || UNLABELLED);
+
+    const select = $('character');
+    for (const c of characters) select.append(new Option(c.id, c.id, false, c.id === character.id));
+    select.addEventListener('change', () => { location.href = '/?character=' + encodeURIComponent(select.value); });
+    $('share-url').value = location.href;
+    $('legend').replaceChildren(...[...this.groupColor].map(([g, col]) => {
+      const li = document.createElement('li');
+      li.innerHTML = `<i style="background:${col}"></i>`;
+      li.append(g);
+      return li;
+    }));
+
+    this.viewer = new Viewer($('gl'), $('ink'));
+    this.viewer.onViewChange = () => this.showViewName();
+    this.sketch = new SketchPad($('ink'), { enabled: () => this.tool === 'sketch', onStroke: (p) => this.stroke(p) });
+    this.draco = new DRACOLoader().setDecoderPath('/vendor/three/examples/jsm/libs/draco/');
+    this.gltf = new GLTFLoader().setDRACOLoader(this.draco);
+    this.timeline = new Timeline({
+      onTime: (t, o) => this.onTime(t, o),
+      onMoveKey: (id, t) => this.edit({ type: 'keyframe_move', id, time: t }),
+      onSelect: (id) => { $('key-delete').disabled = id === null; },
+    });
+    this.session = new SessionClient(sessionId, participantName());
+    this.session.addEventListener('state', (e) => this.onState(e.detail.state, e.detail.frame));
+    this.session.addEventListener('participants', (e) => this.showParticipants(e.detail));
+    this.session.addEventListener('status', (e) => this.onStatus(e.detail));
+    this.session.addEventListener('problem', (e) => showError(e.detail.title, e.detail.detail));
+    this.bindControls();
+    this.exposeTestHook();
+  }
+
+  run() { this.session.connect(); }
+
+  // ---- the session ----
+  onStatus({ online, code, reason, gone }) {
+    const pill = $('connection');
+    pill.textContent = online ? 'live' : 'offline';
+    pill.classList.toggle('live', online);
+    if (online) {
+      hideNotice();
+      if (this.lostError) { this.lostError.remove(); this.lostError = null; }
+    } else if (gone) {
+      showNotice('This session was deleted on the server. <a href="/">Start a new session</a>.');
+    } else if (!this.lostError) {
+      this.lostError = showError('Connection to the server lost', `reconnecting… (${code}${reason ? ' ' + reason : ''})`, { sticky: true });
+    }
+  }
+
+  async onState(state, frame) {
+    const keysChanged = JSON.stringify(state.keyframes) !== JSON.stringify(this.state && this.state.keyframes);
+    this.state = state;
+    $('undo').disabled = !state.can_undo;
+    $('redo').disabled = !state.can_redo;
+    this.showParticipants({ participants: state.participants, you: this.session.you });
+    if (keysChanged) this.timeline.setKeys(state.keyframes);
+    let geometry;
+    try {
+      geometry = await new Promise((resolve, reject) => this.draco.parse(frame.draco, resolve, reject));
+    } catch (e) {
+      showError('Cannot decode the mesh', String(e && e.message || e));
+      return;
+    }
+    if (state !== this.state) return; // a newer state arrived while decoding
+    this.viewer.setGeometry(geometry);
+    this.meshSeq = state.seq;
+    this.sketch.clear();
+    const pose = state.pose || { feature_points: [], strokes: [] };
+    this.viewer.setFeaturePoints(pose.feature_points, this.colorOf);
+    this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
+    this.showStrokes(pose.strokes);
+    this.applyLayers();
+    if (state.edit && !state.edit.startsWith('keyframe') && this.previewing) this.endPreview();
+  }
+
+  edit(msg) {
+    return this.session.edit(msg).catch((e) => {
+      showError(e.error || 'Edit refused', e.message);
+      this.sketch.clear();
+      return null;
+    });
+  }
+
+  // A finished pointer stroke: into the current view's plane, then a `stroke` edit.
+  stroke(clientPoints) {
+    if (this.previewing) this.endPreview();
+    const name = this.viewer.viewName();
+    const basis = this.viewer.basis();
+    const uv = clientPoints.map(([x, y]) => this.viewer.clientToUV(x, y, basis).map((c) => Math.round(c * 1e4) / 1e4));
+    // Drop repeated points (a pointer held still), which add nothing.
+    const points = uv.filter((p, i) => i === 0 || p[0] !== uv[i - 1][0] || p[1] !== uv[i - 1][1]);
+    if (points.length < 2) return this.sketch.clear();
+    this.edit({ type: 'stroke', view: name || basis, strokes: [points] });
+  }
+
+  // ---- panels ----
+  showParticipants({ participants, you }) {
+    $('participants').replaceChildren(...participants.map((p) => {
+      const li = document.createElement('li');
+      li.textContent = p.name + (you && p.id === you.id ? ' (you)' : '');
+      li.classList.toggle('me', !!(you && p.id === you.id));
+      return li;
+    }));
+  }
+
+  showStrokes(strokes) {
+    const list = $('stroke-list');
+    if (!strokes.length) {
+      list.innerHTML = '<li class="hint">none yet: draw on the face</li>';
+      return;
+    }
+    list.replaceChildren(...strokes.map((s) => {
+      const li = document.createElement('li');
+      const col = s.group ? this.groupColor.get(s.group) : UNLABELLED;
+      li.innerHTML = `<i style="background:${col}"></i> `;
+      li.append(`${s.group || 'unlabelled'}: ` + (s.placed.map((p) => this.fpName.get(p.id) || p.id).join(', ') || 'no FP placed'));
+      li.className = 'stroke-item';
+      return li;
+    }));
+  }
+
+  showViewName() {
+    const name = this.viewer.viewName();
+    $('view-name').textContent = name ? name + ' view' : 'current view (orthographic)';
+  }
+
+  applyLayers() {
+    this.viewer.setLayers({ fps: $('show-fps').checked && !this.previewing, labels: $('show-labels').checked && !this.previewing });
+    this.viewer.strokeLayer.visible = !this.previewing;
+  }
+
+  setTool(tool) {
+    this.tool = tool;
+    this.viewer.setTool(tool);
+    $('tool-sketch').classList.toggle('on', tool === 'sketch');
+    $('tool-orbit').classList.toggle('on', tool === 'orbit');
+    $('ink').classList.toggle('orbit', tool === 'orbit');
+  }
+
+  // ---- keyframes and animation ----
+  async addKeyframe() {
+    const t = this.timeline.time;
+    const ack = await this.edit({ type: 'keyframe_add', time: t });
+    if (ack) this.timeline.setTime(Math.round((t + 1) * FPS) / FPS); // ready for the next pose
+  }
+
+  deleteKeyframe() {
+    if (this.timeline.selected !== null) this.edit({ type: 'keyframe_delete', id: this.timeline.selected });
+  }
+
+  // The session's animation as glTF morph targets, fetched again only when the keyframes change.
+  async loadAnimation() {
+    const key = JSON.stringify(this.state.keyframes);
+    if (this.animation && this.animation.key === key) return this.animation;
+    if (this.loading && this.loading.key === key) return this.loading.promise;
+    const promise = (async () => {
+      const reply = await api(`/v1/sessions/${encodeURIComponent(this.sessionId)}/animation.glb?fps=${FPS}`);
+      const gltf = await this.gltf.parseAsync(await reply.arrayBuffer(), '');
+      const mixer = new THREE.AnimationMixer(gltf.scene);
+      const action = mixer.clipAction(gltf.animations[0]);
+      action.setLoop(THREE.LoopOnce, 1);
+      action.clampWhenFinished = true;
+      action.play();
+      let mesh = null;
+      gltf.scene.traverse((o) => { if (o.isMesh) mesh = o; });
+      this.animation = { key, scene: gltf.scene, mixer, mesh };
+      return this.animation;
+    })();
+    this.loading = { key, promise };
+    try {
+      return await promise;
+    } finally {
+      if (this.loading && this.loading.promise === promise) this.loading = null;
+    }
+  }
+
+  async onTime(t) {
+    if (!this.state || this.state.keyframes.length < 2) return;
+    let anim;
+    try {
+      anim = await this.loadAnimation();
+    } catch (e) {
+      this.timeline.pause();
+      showError('Cannot load the animation', e.message);
+      return;
+    }
+    if (!this.previewing || this.viewer.preview !== anim.scene) {
+      this.previewing = true;
+      this.viewer.setPreview(anim.scene);
+      $('preview-badge').hidden = false;
+      this.applyLayers();
+    }
+    anim.mixer.setTime(this.timeline.time);
+    this.viewer.requestRender();
+  }
+
+  endPreview() {
+    this.timeline.pause();
+    this.previewing = false;
+    this.viewer.setPreview(null);
+    $('preview-badge').hidden = true;
+    this.applyLayers();
+  }
+
+  togglePlay() {
+    if (this.timeline.playing) return this.timeline.pause();
+    if (!this.timeline.play()) showError('Nothing to play', 'add at least two keyframes (K) at different times');
+  }
+
+  // ---- export ----
+  async exportPose(accept, name) {
+    if (!this.state || !this.state.pose) return;
+    // The pose's 46 FPs given explicitly give back exactly this mesh.
+    const fps = Object.fromEntries(this.state.pose.feature_points.map((f) => [f.id, f.xyz]));
+    try {
+      const reply = await api(`/v1/characters/${encodeURIComponent(this.character.id)}/pose`, {
+        method: 'POST', headers: { 'Content-Type': 'application/json', Accept: accept },
+        body: JSON.stringify({ feature_points: fps }) });
+      download(await reply.blob(), name);
+    } catch (e) {
+      showError('Export failed', e.message);
+    }
+  }
+
+  async exportAnimation() {
+    if (!this.state || this.state.keyframes.length < 1) return showError('Nothing to export', 'add keyframes first (K)');
+    try {
+      const reply = await api(`/v1/sessions/${encodeURIComponent(this.sessionId)}/animation.glb?fps=${FPS}`);
+      download(await reply.blob(), `${this.character.id}-animation.glb`);
+    } catch (e) {
+      showError('Export failed', e.message);
+    }
+  }
+
+  // ---- input ----
+  bindControls() {
+    $('tool-sketch').onclick = () => this.setTool('sketch');
+    $('tool-orbit').onclick = () => this.setTool('orbit');
+    for (const b of document.querySelectorAll('[data-view]')) b.onclick = () => this.viewer.setView(b.dataset.view);
+    $('undo').onclick = () => this.edit({ type: 'undo' });
+    $('redo').onclick = () => this.edit({ type: 'redo' });
+    $('reset').onclick = () => this.edit({ type: 'clear' });
+    $('show-fps').onchange = $('show-labels').onchange = () => this.applyLayers();
+    $('export-obj').onclick = () => this.exportPose('model/obj', `${this.character.id}-pose.obj`);
+    $('export-glb').onclick = () => this.exportPose('model/gltf-binary', `${this.character.id}-pose.glb`);
+    $('export-anim').onclick = () => this.exportAnimation();
+    $('play').onclick = () => this.togglePlay();
+    $('key-add').onclick = () => this.addKeyframe();
+    $('key-delete').onclick = () => this.deleteKeyframe();
+    $('share').onclick = async () => {
+      $('share-url').select();
+      try { await navigator.clipboard.writeText(location.href); } catch { /* selected for copying by hand */ }
+    };
+    const views = { 1: 'front', 2: 'left', 3: 'right', 4: 'top' };
+    window.addEventListener('keydown', (e) => {
+      if (e.target.closest('input, select, textarea') || e.ctrlKey || e.metaKey || e.altKey) return;
+      const k = e.key;
+      if (k === 'z' || k === 'Z') this.edit({ type: e.shiftKey ? 'redo' : 'undo' });
+      else if (k === 'y') this.edit({ type: 'redo' });
+      else if (k === 'k') this.addKeyframe();
+      else if (k === ' ') this.togglePlay();
+      else if (k === 'r') this.edit({ type: 'clear' });
+      else if (k === 'Delete' || k === 'Backspace') this.deleteKeyframe();
+      else if (k === 's') this.setTool('sketch');
+      else if (k === 'o') this.setTool('orbit');
+      else if (k === 'f') { $('show-fps').checked = !$('show-fps').checked; this.applyLayers(); }
+      else if (k === 'l') { $('show-labels').checked = !$('show-labels').checked; this.applyLayers(); }
+      else if (k === 'Escape') { if (this.previewing) this.endPreview(); this.sketch.cancel(); }
+      else if (views[k]) this.viewer.setView(views[k]);
+      else return;
+      e.preventDefault();
+    });
+  }
+
+  // window.sketchface: read-only probes for the browser tests (tests/browser/).
+  exposeTestHook() {
+    const app = this;
+    window.sketchface = {
+      get seq() { return app.meshSeq; },
+      get state() { return app.state; },
+      get previewing() { return app.previewing; },
+      project: (x, y, z) => app.viewer.project(x, y, z),
+      featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,
+      positions: () => Array.from(app.viewer.face.geometry.getAttribute('position').array),
+      opaquePixels: () => app.viewer.opaquePixels(),
+      labelledPointsShown: () => (app.viewer.labelLayer.visible
+        ? app.viewer.labelLayer.children.reduce((n, p) => n + p.userData.labelled, 0) : 0),
+      animation: () => ({
+        playing: app.timeline.playing, time: app.timeline.time, frame: app.timeline.frame,
+        weights: app.animation && app.animation.mesh ? Array.from(app.animation.mesh.morphTargetInfluences) : null,
+      }),
+    };
+  }
+}

@@ -1,0 +1,41 @@
+// The SFP_POSE_REPLY frame a session pushes after each state
+// (proto/PROTOCOL.md): a 16-byte header, then the pose reply payload. Only
+// what the page needs is returned; the FPs and labels also come in the JSON
+// state, so the frame is walked to find the Draco mesh.
+const MAGIC = 0x50464b53; // "SKFP" little-endian
+const POSE_REPLY = 0x82;
+const MESH_DRACO = 1;
+
+export function parsePoseReply(buffer) {
+  const dv = new DataView(buffer);
+  let at = 0;
+  const need = (n) => {
+    if (at + n > dv.byteLength) throw new Error('truncated pose frame');
+  };
+  need(16);
+  if (dv.getUint32(0, true) !== MAGIC) throw new Error('not a sketchface frame');
+  if (dv.getUint8(4) !== 1) throw new Error('unsupported protocol version ' + dv.getUint8(4));
+  if (dv.getUint8(5) !== POSE_REPLY) throw new Error('unexpected frame type 0x' + dv.getUint8(5).toString(16));
+  const requestId = dv.getUint32(8, true), length = dv.getUint32(12, true);
+  if (16 + length !== dv.byteLength) throw new Error('pose frame length does not match the message');
+  at = 16;
+  need(4);
+  const component = dv.getUint16(at, true), nFeatures = dv.getUint16(at + 2, true);
+  at += 4 + nFeatures * 12 + 16;
+  need(2);
+  const nStrokes = dv.getUint16(at, true);
+  at += 2;
+  for (let s = 0; s < nStrokes; s++) {
+    need(4);
+    const nPoints = dv.getUint32(at, true);
+    at += 4 + 2 * nPoints;
+    need(2);
+    at += 2 + 10 * dv.getUint16(at, true);
+  }
+  need(5);
+  const format = dv.getUint8(at), size = dv.getUint32(at + 1, true);
+  at += 5;
+  need(size);
+  if (format !== MESH_DRACO) throw new Error('the pose frame carries no Draco mesh (format ' + format + ')');
+  return { requestId, component, nFeatures, draco: buffer.slice(at, at + size) };
+}

@@ -1,0 +1,238 @@
+// The 3D view: an orthographic camera (strokes are drawn in an orthographic
+// view plane, as the server interprets them), the face mesh, its feature
+// points and the session's strokes with their labels, and the animation
+// preview. Renders on demand; model units are cm.
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+
+// The server's named views (server/model/view.c): right and up in model coordinates.
+export const VIEWS = {
+  front: { right: [1, 0, 0], up: [0, 1, 0] },
+  left: { right: [0, 0, -1], up: [0, 1, 0] },
+  right: { right: [0, 0, 1], up: [0, 1, 0] },
+  top: { right: [1, 0, 0], up: [0, 0, -1] },
+};
+
+const CAMERA_DISTANCE = 200; // cm from the target; the camera is orthographic
+const FP_RADIUS = 0.18;
+
+const v3 = (a) => new THREE.Vector3(a[0], a[1], a[2]);
+
+export class Viewer {
+  constructor(canvas, inputElement) {
+    this.canvas = canvas;
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
+    this.renderer.setClearColor(0x000000, 0);
+    this.scene = new THREE.Scene();
+    this.camera = new THREE.OrthographicCamera(-1, 1, 1, -1, 1, 2 * CAMERA_DISTANCE);
+    this.scene.add(this.camera);
+    this.scene.add(new THREE.HemisphereLight(0xf4f6ff, 0x3a3230, 1.1));
+    const key = new THREE.DirectionalLight(0xffffff, 1.6);
+    key.position.set(0.4, 0.6, 1); // a headlight, slightly above and to the right
+    this.camera.add(key);
+
+    this.material = new THREE.MeshStandardMaterial({ color: 0xd8b6a0, roughness: 0.62, metalness: 0, side: THREE.DoubleSide });
+    this.face = new THREE.Mesh(new THREE.BufferGeometry(), this.material);
+    this.face.visible = false;
+    this.scene.add(this.face);
+    this.fpLayer = new THREE.Group();
+    this.strokeLayer = new THREE.Group();
+    this.labelLayer = new THREE.Group();
+    this.scene.add(this.fpLayer, this.strokeLayer, this.labelLayer);
+    this.preview = null; // the animation's scene while previewing
+
+    this.target = new THREE.Vector3();
+    this.halfHeight = 12;
+    this.controls = new OrbitControls(this.camera, inputElement);
+    this.controls.enableDamping = false;
+    this.controls.addEventListener('change', () => { this.requestRender(); this.onViewChange?.(); });
+    this.setTool('sketch');
+
+    this.frameRequested = false;
+    new ResizeObserver(() => this.resize()).observe(canvas.parentElement);
+    this.resize();
+  }
+
+  // Sketch: the primary button/finger draws, right drag orbits, middle pans,
+  // two fingers orbit and zoom. Orbit: the primary button orbits.
+  setTool(tool) {
+    const sketch = tool === 'sketch';
+    this.controls.mouseButtons = {
+      LEFT: sketch ? null : THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.PAN, RIGHT: THREE.MOUSE.ROTATE,
+    };
+    this.controls.touches = { ONE: sketch ? null : THREE.TOUCH.ROTATE, TWO: THREE.TOUCH.DOLLY_ROTATE };
+  }
+
+  resize() {
+    const w = this.canvas.parentElement.clientWidth, h = this.canvas.parentElement.clientHeight;
+    if (!w || !h) return;
+    this.renderer.setSize(w, h, false);
+    const aspect = w / h;
+    Object.assign(this.camera, { top: this.halfHeight, bottom: -this.halfHeight,
+      left: -this.halfHeight * aspect, right: this.halfHeight * aspect });
+    this.camera.updateProjectionMatrix();
+    this.render();
+  }
+
+  requestRender() {
+    if (this.frameRequested) return;
+    this.frameRequested = true;
+    requestAnimationFrame(() => { this.frameRequested = false; this.render(); });
+  }
+
+  render() { this.renderer.render(this.scene, this.camera); }
+
+  // Replace the face's geometry (a decoded Draco mesh); frames the camera the first time.
+  setGeometry(geometry) {
+    geometry.computeVertexNormals();
+    geometry.computeBoundingBox();
+    const first = !this.face.geometry.getAttribute('position');
+    this.face.geometry.dispose();
+    this.face.geometry = geometry;
+    this.face.visible = !this.preview;
+    if (first) this.frameFace();
+    this.requestRender();
+  }
+
+  frameFace() {
+    const box = this.face.geometry.boundingBox;
+    box.getCenter(this.target);
+    const size = box.getSize(new THREE.Vector3());
+    this.halfHeight = 0.55 * Math.max(size.y, size.x * 0.8);
+    this.sceneDepth = size.length();
+    this.resize();
+    this.setView('front');
+  }
+
+  // A named view or {right, up}.
+  setView(view) {
+    const v = typeof view === 'string' ? VIEWS[view] : view;
+    const right = v3(v.right), up = v3(v.up);
+    const toward = new THREE.Vector3().crossVectors(right, up);
+    this.camera.up.copy(up);
+    this.camera.position.copy(this.target).addScaledVector(toward, CAMERA_DISTANCE);
+    this.camera.zoom = 1;
+    this.camera.updateProjectionMatrix();
+    this.controls.target.copy(this.target);
+    this.camera.lookAt(this.target);
+    this.controls.update();
+    this.camera.up.set(0, 1, 0); // orbiting keeps the world's up
+    this.requestRender();
+  }
+
+  // The camera's view plane as right/up unit vectors in model coordinates.
+  basis() {
+    this.camera.updateMatrixWorld();
+    const e = this.camera.matrixWorld.elements;
+    const right = new THREE.Vector3(e[0], e[1], e[2]).normalize();
+    const up = new THREE.Vector3(e[4], e[5], e[6]);
+    up.addScaledVector(right, -up.dot(right)).normalize(); // exactly orthogonal
+    return { right: right.toArray(), up: up.toArray() };
+  }
+
+  // The server's name of the current view, or null for any other orientation.
+  viewName() {
+    const b = this.basis();
+    for (const [name, v] of Object.entries(VIEWS))
+      if (v3(v.right).distanceTo(v3(b.right)) < 1e-6 && v3(v.up).distanceTo(v3(b.up)) < 1e-6) return name;
+    return null;
+  }
+
+  // Client (CSS) pixels to the view plane's (u, v) of the given basis.
+  clientToUV(x, y, basis) {
+    const rect = this.canvas.getBoundingClientRect();
+    const p = new THREE.Vector3(((x - rect.left) / rect.width) * 2 - 1, 1 - ((y - rect.top) / rect.height) * 2, 0);
+    p.unproject(this.camera);
+    return [p.dot(v3(basis.right)), p.dot(v3(basis.up))];
+  }
+
+  // A model point to client pixels (the test hook uses it to draw strokes).
+  project(x, y, z) {
+    this.camera.updateMatrixWorld();
+    const rect = this.canvas.getBoundingClientRect();
+    const p = new THREE.Vector3(x, y, z).project(this.camera);
+    return { x: rect.left + ((p.x + 1) / 2) * rect.width, y: rect.top + ((1 - p.y) / 2) * rect.height };
+  }
+
+  // The FPs of the pose: larger where sketched or given, smaller where completed.
+  setFeaturePoints(fps, colorOf) {
+    this.fpLayer.clear();
+    const sphere = new THREE.SphereGeometry(FP_RADIUS, 12, 8);
+    for (const fp of fps) {
+      const m = new THREE.Mesh(sphere, new THREE.MeshBasicMaterial({ color: colorOf(fp.id), depthTest: false,
+        transparent: true, opacity: fp.source === 'completed' ? 0.55 : 1 }));
+      m.position.set(fp.xyz[0], fp.xyz[1], fp.xyz[2]);
+      m.scale.setScalar(fp.source === 'completed' ? 0.75 : 1.15);
+      m.renderOrder = 2;
+      m.userData.fp = fp.id;
+      this.fpLayer.add(m);
+    }
+    this.requestRender();
+  }
+
+  // The session's strokes, in their view plane in front of the face: a line
+  // per stroke and, on the label layer, each point in its FP's group colour.
+  setStrokes(input, poseStrokes, colorOf) {
+    this.strokeLayer.clear();
+    this.labelLayer.clear();
+    if (!input || !input.strokes.length) { this.requestRender(); return; }
+    const right = v3(input.view.right), up = v3(input.view.up);
+    const toward = new THREE.Vector3().crossVectors(right, up);
+    const depth = this.target.dot(toward) + (this.sceneDepth || 30) / 2;
+    input.strokes.forEach((stroke, i) => {
+      const pts = stroke.map(([u, v]) => new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v)
+        .addScaledVector(toward, depth));
+      const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts),
+        new THREE.LineBasicMaterial({ color: 0xffffff, depthTest: false, transparent: true, opacity: 0.8 }));
+      line.renderOrder = 3;
+      this.strokeLayer.add(line);
+      const labels = (poseStrokes[i] && poseStrokes[i].point_labels) || [];
+      const colors = [];
+      for (let t = 0; t < pts.length; t++) colors.push(...new THREE.Color(colorOf(labels[t] ?? null)).toArray());
+      const g = new THREE.BufferGeometry().setFromPoints(pts);
+      g.setAttribute('color', new THREE.Float32BufferAttribute(colors, 3));
+      const points = new THREE.Points(g, new THREE.PointsMaterial({ size: 6, sizeAttenuation: false, vertexColors: true, depthTest: false }));
+      points.renderOrder = 4;
+      points.userData.labelled = labels.filter((l) => l !== null).length;
+      this.labelLayer.add(points);
+    });
+    this.requestRender();
+  }
+
+  setLayers({ fps, labels }) {
+    this.fpLayer.visible = fps;
+    this.labelLayer.visible = labels;
+    this.requestRender();
+  }
+
+  // Show an animation scene (glTF, metres) instead of the posed face, or null.
+  setPreview(scene) {
+    if (this.preview) this.scene.remove(this.preview);
+    this.preview = scene;
+    if (scene) {
+      scene.scale.setScalar(100); // the glTF node scales cm to m; undo it
+      scene.traverse((o) => {
+        if (o.isMesh) {
+          o.geometry.computeVertexNormals();
+          o.material = this.material;
+        }
+      });
+      this.scene.add(scene);
+    }
+    this.face.visible = !scene && !!this.face.geometry.getAttribute('position');
+    this.requestRender();
+  }
+
+  // Opaque pixels of the last frame (the canvas is cleared transparent).
+  opaquePixels() {
+    this.render();
+    const gl = this.renderer.getContext();
+    const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
+    const px = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    let n = 0;
+    for (let i = 3; i < px.length; i += 4) if (px[i] > 0) n++;
+    return { opaque: n, total: w * h };
+  }
+}
