@@ -83,3 +83,15 @@ test('animation', test_animation, env : test_env, timeout : 300)
 test('sessions', python3,
   args : [files('test_sessions.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+
+# The browser client in headless Chromium (node --test + playwright-core from
+# web/node_modules, see web/build.sh) against the real server; normal build only.
+node = find_program('node', required : false)
+if node.found() and get_option('b_sanitize') == 'none'
+  test('browser', node,
+    args : ['--test', files('browser/client.test.mjs')],
+    env : {'SKETCHFACED' : sketchfaced.full_path(), 'SKETCHFACE_CHARACTERS' : characters_dir,
+           'SKETCHFACE_WEB' : meson.project_source_root() / 'web',
+           'SKETCHFACE_ARTIFACTS' : meson.project_source_root() / 'tests' / 'artifacts'},
+    depends : sketchfaced, timeout : 180, is_parallel : false)
+endif

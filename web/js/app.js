@@ -165,10 +165,10 @@ class App {
       return;
     }
     if (state !== this.state) return; // a newer state arrived while decoding
-    this.viewer.setGeometry(geometry);
+    const pose = state.pose || { feature_points: [], strokes: [] };
+    this.viewer.setGeometry(geometry, pose.feature_points.map((f) => f.xyz));
     this.meshSeq = state.seq;
     this.sketch.clear();
-    const pose = state.pose || { feature_points: [], strokes: [] };
     this.viewer.setFeaturePoints(pose.feature_points, this.colorOf);
     this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
     this.showStrokes(pose.strokes);

@@ -83,24 +83,26 @@ export class Viewer {
 
   render() { this.renderer.render(this.scene, this.camera); }
 
-  // Replace the face's geometry (a decoded Draco mesh); frames the camera the first time.
-  setGeometry(geometry) {
+  // Replace the face's geometry (a decoded Draco mesh). The first time, the
+  // camera frames focus (the FPs: the face, not the neck and scalp).
+  setGeometry(geometry, focus) {
     geometry.computeVertexNormals();
     geometry.computeBoundingBox();
     const first = !this.face.geometry.getAttribute('position');
     this.face.geometry.dispose();
     this.face.geometry = geometry;
     this.face.visible = !this.preview;
-    if (first) this.frameFace();
+    if (first) this.frameFace(focus);
     this.requestRender();
   }
 
-  frameFace() {
-    const box = this.face.geometry.boundingBox;
+  frameFace(focus) {
+    const mesh = this.face.geometry.boundingBox;
+    const box = focus && focus.length ? new THREE.Box3().setFromPoints(focus.map(v3)) : mesh;
     box.getCenter(this.target);
     const size = box.getSize(new THREE.Vector3());
-    this.halfHeight = 0.55 * Math.max(size.y, size.x * 0.8);
-    this.sceneDepth = size.length();
+    this.halfHeight = (box === mesh ? 0.55 : 0.8) * Math.max(size.y, size.x * 0.8);
+    this.sceneDepth = mesh.getSize(new THREE.Vector3()).length();
     this.resize();
     this.setView('front');
   }
@@ -184,7 +186,7 @@ export class Viewer {
       const pts = stroke.map(([u, v]) => new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v)
         .addScaledVector(toward, depth));
       const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts),
-        new THREE.LineBasicMaterial({ color: 0xffffff, depthTest: false, transparent: true, opacity: 0.8 }));
+        new THREE.LineBasicMaterial({ color: 0xffffff, depthTest: false, transparent: true, opacity: 0.45 }));
       line.renderOrder = 3;
       this.strokeLayer.add(line);
       const labels = (poseStrokes[i] && poseStrokes[i].point_labels) || [];

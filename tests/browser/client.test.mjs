@@ -1,0 +1,161 @@
+// The browser client in a real headless Chromium against a real sketchfaced:
+// the face is drawn, a mouse stroke along the upper lip poses it with labels,
+// a second browser context on the same session follows live, keyframes play,
+// exports download, errors show in the page. Run by `meson test --suite browser`.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { mkdirSync, readFileSync } from 'node:fs';
+import { join } from 'node:path';
+import { Server, launchBrowser, openClient, drawStroke, densify, ARTIFACTS } from './harness.mjs';
+
+let server, browser, context, page;
+
+before(async () => {
+  server = await Server.start();
+  browser = await launchBrowser();
+  context = await browser.newContext({ viewport: { width: 960, height: 640 }, acceptDownloads: true });
+});
+
+after(async () => {
+  await browser?.close();
+  if (server) assert.equal(await server.stop(), 0, 'sketchfaced exits 0 on SIGTERM');
+});
+
+const seq = (p) => p.evaluate(() => window.sketchface.seq);
+const waitSeq = (p, n) => p.waitForFunction((n) => window.sketchface.seq >= n, n, { timeout: 20000 });
+const maxDiff = (a, b) => a.reduce((m, v, i) => Math.max(m, Math.abs(v - b[i])), 0);
+
+// The upper outer lip, corner to corner, with the corners pulled up into a smile.
+async function smileStroke(p) {
+  const ids = ['8.4', '8.6', '8.10', '8.1', '8.9', '8.5', '8.3'];
+  const lift = [0.9, 0.45, 0.15, 0.1, 0.15, 0.45, 0.9];
+  const fps = await p.evaluate((ids) => ids.map((id) => window.sketchface.featurePoint(id)), ids);
+  return densify(fps.map(([x, y, z], i) => [x * (i === 0 || i === 6 ? 1.08 : 1), y + lift[i], z]));
+}
+
+test('the page loads and draws the neutral face', async () => {
+  page = await openClient(context, server.url);
+  assert.match(page.url(), /\?session=[0-9a-f]+/, 'a new session and its share link');
+  const { opaque, total } = await page.evaluate(() => window.sketchface.opaquePixels());
+  assert.ok(opaque > 0.05 * total, `the face covers ${opaque} of ${total} pixels`);
+  const positions = await page.evaluate(() => window.sketchface.positions());
+  assert.ok(positions.length >= 9409 * 3, 'the decoded mesh has the character\'s vertices');
+  assert.equal(await page.locator('#connection').textContent(), 'live');
+  assert.match(await page.locator('#participants').textContent(), /\(you\)/);
+  assert.deepEqual(page.errors, []);
+});
+
+test('a mouse stroke along the upper lip poses the face and shows its labels', async () => {
+  const neutral = await page.evaluate(() => window.sketchface.positions());
+  const cornerBefore = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
+  const before = await seq(page);
+  await drawStroke(page, await smileStroke(page));
+  await waitSeq(page, before + 1);
+  const state = await page.evaluate(() => window.sketchface.state);
+  assert.equal(state.edit, 'stroke');
+  assert.equal(state.input.strokes.length, 1);
+  assert.equal(state.pose.strokes[0].group, 'lips_outer', 'the stroke is read as the outer lips');
+  const posed = await page.evaluate(() => window.sketchface.positions());
+  assert.ok(maxDiff(posed, neutral) > 0.2, `the mesh moved (max ${maxDiff(posed, neutral).toFixed(3)} cm)`);
+  const corner = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
+  assert.ok(corner[1] > cornerBefore[1] + 0.3, 'the lip corner went up');
+  assert.ok(await page.evaluate(() => window.sketchface.labelledPointsShown()) > 10, 'labelled stroke points drawn');
+  assert.match(await page.locator('#stroke-list').textContent(), /lips_outer: .*lip_corner/);
+  mkdirSync(ARTIFACTS(), { recursive: true });
+  await page.screenshot({ path: join(ARTIFACTS(), 'posed-face.png') });
+  // The labels layer toggles off with L.
+  await page.keyboard.press('l');
+  assert.equal(await page.evaluate(() => window.sketchface.labelledPointsShown()), 0);
+  await page.keyboard.press('l');
+  // Undo (z) goes back to the neutral mesh.
+  await page.keyboard.press('z');
+  await waitSeq(page, before + 2);
+  assert.ok(maxDiff(await page.evaluate(() => window.sketchface.positions()), neutral) < 1e-6, 'undo restores neutral');
+  await page.keyboard.press('Shift+Z');
+  await waitSeq(page, before + 3);
+  assert.deepEqual(page.errors, []);
+});
+
+test('a stroke the server refuses is reported in the page', async () => {
+  const box = await page.locator('#gl').boundingBox();
+  await page.mouse.move(box.x + 20, box.y + 20);
+  await page.mouse.down();
+  await page.mouse.move(box.x + 80, box.y + 30, { steps: 8 });
+  await page.mouse.up();
+  await page.locator('#errors div').first().waitFor({ timeout: 10000 });
+  assert.match(await page.locator('#errors').textContent(), /edit refused/i);
+});
+
+test('a second browser on the share link sees the first one\'s edits live', async () => {
+  const other = await browser.newContext({ viewport: { width: 720, height: 540 } });
+  const page2 = await openClient(other, page.url());
+  await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 2);
+  assert.equal(await page2.locator('#participants li').count(), 2);
+  const n = await seq(page);
+  assert.equal(await seq(page2), n, 'the late joiner gets the current state');
+  // A brow raise in the first; the second decodes the same mesh.
+  const brow = await page.evaluate(() => ['4.6', '4.4', '4.2'].map((id) => window.sketchface.featurePoint(id)));
+  await drawStroke(page, densify(brow.map(([x, y, z]) => [x, y + 0.8, z])));
+  await waitSeq(page2, n + 1);
+  await waitSeq(page, n + 1);
+  assert.equal((await page2.evaluate(() => window.sketchface.state)).input.strokes.length, 2);
+  assert.deepEqual(await page2.evaluate(() => window.sketchface.positions()),
+    await page.evaluate(() => window.sketchface.positions()));
+  // And back: a keyframe added in the second shows on the first's timeline.
+  await page2.keyboard.press('k');
+  await waitSeq(page, n + 2);
+  await page.locator('#keys .key').first().waitFor({ timeout: 5000 });
+  assert.deepEqual(page2.errors, []);
+  await other.close();
+  await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 1);
+});
+
+test('two keyframes play as an animation whose frames change over time', async () => {
+  // A keyframe at 0 s exists (from the previous test). Reset, scrub to 1 s, keyframe there.
+  await page.keyboard.press('r');
+  const track = await page.locator('#track').boundingBox();
+  const duration = Number(await page.locator('#duration').inputValue());
+  await page.mouse.click(track.x + (track.width * 1) / duration, track.y + track.height / 2);
+  assert.equal(await page.locator('#time').textContent(), '1.00');
+  await page.keyboard.press('k');
+  await page.waitForFunction(() => window.sketchface.state.keyframes.length === 2, null, { timeout: 10000 });
+  await page.keyboard.press(' ');
+  await page.waitForFunction(() => window.sketchface.animation().weights !== null, null, { timeout: 15000 });
+  const samples = [];
+  for (let i = 0; i < 8; i++) {
+    samples.push(await page.evaluate(() => window.sketchface.animation()));
+    await page.waitForTimeout(120);
+  }
+  assert.ok(samples.every((s) => s.playing), 'playing (loop is on)');
+  const weights = new Set(samples.map((s) => s.weights.map((w) => w.toFixed(3)).join()));
+  const times = new Set(samples.map((s) => s.time));
+  assert.ok(weights.size >= 3, `the morph weights change (${weights.size} distinct of 8)`);
+  assert.ok(times.size >= 3, 'the playhead moves');
+  for (const s of samples) assert.ok(Math.abs(s.time * 24 - Math.round(s.time * 24)) < 1e-6, 'whole frames at 24 fps');
+  assert.ok(await page.evaluate(() => window.sketchface.previewing));
+  await page.keyboard.press(' ');
+  assert.equal((await page.evaluate(() => window.sketchface.animation())).playing, false);
+  await page.screenshot({ path: join(ARTIFACTS(), 'animation-frame.png') });
+  await page.keyboard.press('Escape');
+});
+
+test('the pose and the animation export as files', async () => {
+  const [obj] = await Promise.all([page.waitForEvent('download'), page.click('#export-obj')]);
+  const text = readFileSync(await obj.path(), 'utf8');
+  assert.ok(text.split('\n').filter((l) => l.startsWith('v ')).length === 9409, 'an OBJ of the face');
+  const [glb] = await Promise.all([page.waitForEvent('download'), page.click('#export-anim')]);
+  assert.equal(readFileSync(await glb.path()).subarray(0, 4).toString(), 'glTF');
+});
+
+test('missing vendored modules and a lost server are explained in the page', async () => {
+  const bare = await browser.newContext();
+  const p = await bare.newPage();
+  await p.route('**/vendor/versions.json', (r) => r.fulfill({ status: 404, body: '' }));
+  await p.goto(server.url);
+  await p.locator('#notice').waitFor({ state: 'visible', timeout: 10000 });
+  assert.match(await p.locator('#notice').textContent(), /web\/build\.sh/);
+  await bare.close();
+  assert.equal(await server.stop(), 0);
+  await page.locator('#errors', { hasText: 'Connection to the server lost' }).waitFor({ timeout: 10000 });
+  assert.equal(await page.locator('#connection').textContent(), 'offline');
+});
