@@ -8,7 +8,11 @@ packages=(
   libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
   libcmocka-dev python3 python3-numpy python3-sklearn
+  nodejs chromium
 )
+# The browser client's npm ci and tests: Debian's npm, unless node already
+# brings its own (a NodeSource nodejs, which conflicts with Debian's npm).
+command -v npm >/dev/null 2>&1 || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do

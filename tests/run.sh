@@ -5,6 +5,7 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 
 bash deploy/install-deps.sh || exit 1
+bash web/build.sh || exit 1 # npm ci: three.js for the page, playwright-core for its tests
 
 passed=0 failed=0
 run_suite() { # name, meson setup options...
