@@ -2,7 +2,7 @@
 // ports (as tests/test_server.py starts it) and Debian's Chromium, headless,
 // driven by playwright-core. Paths come from the environment meson sets.
 import { spawn } from 'node:child_process';
-import { mkdtempSync, mkdirSync, rmSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, rmSync, symlinkSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { createRequire } from 'node:module';
@@ -30,10 +30,13 @@ export class Server {
   static async start() {
     const s = new Server();
     s.data = mkdtempSync(join(tmpdir(), 'sketchface-browser-'));
-    const models = join(s.data, 'models'); // trained afresh: ~3 s for both characters
+    // One character (ict-generic), trained afresh: ~1.5 s.
+    const models = join(s.data, 'models'), characters = join(s.data, 'characters');
     mkdirSync(models);
+    mkdirSync(characters);
+    symlinkSync(join(env('SKETCHFACE_CHARACTERS'), 'ict-generic'), join(characters, 'ict-generic'));
     s.proc = spawn(SERVER(), ['--listen', '127.0.0.1:0', '--listen-binary', '127.0.0.1:0',
-      '--characters', env('SKETCHFACE_CHARACTERS'), '--models', models, '--web', env('SKETCHFACE_WEB'),
+      '--characters', characters, '--models', models, '--web', env('SKETCHFACE_WEB'),
       '--data', s.data, '--access-log', 'off'], { stdio: ['ignore', 'ignore', 'pipe'] });
     s.log = '';
     await new Promise((resolve, reject) => {

@@ -173,7 +173,10 @@ class App {
     this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
     this.showStrokes(pose.strokes);
     this.applyLayers();
-    if (state.edit && !state.edit.startsWith('keyframe') && this.previewing) this.endPreview();
+    // My own pose edit ends the preview; others' edits don't stop my playback.
+    const mine = this.session.you && state.by === this.session.you.id;
+    if (this.previewing && mine && state.edit && !state.edit.startsWith('keyframe')) this.endPreview();
+    else if (this.previewing && keysChanged) this.onTime(this.timeline.time);
   }
 
   edit(msg) {
@@ -278,7 +281,10 @@ class App {
   }
 
   async onTime(t) {
-    if (!this.state || this.state.keyframes.length < 2) return;
+    if (!this.state || this.state.keyframes.length < 2) {
+      if (this.previewing) this.endPreview(); // nothing left to preview
+      return;
+    }
     let anim;
     try {
       anim = await this.loadAnimation();
@@ -354,6 +360,8 @@ class App {
       $('share-url').select();
       try { await navigator.clipboard.writeText(location.href); } catch { /* selected for copying by hand */ }
     };
+    // A clicked button keeps no focus, so Space plays instead of clicking it again.
+    document.addEventListener('click', (e) => { const b = e.target.closest('button'); if (b) b.blur(); });
     const views = { 1: 'front', 2: 'left', 3: 'right', 4: 'top' };
     window.addEventListener('keydown', (e) => {
       if (e.target.closest('input, select, textarea') || e.ctrlKey || e.metaKey || e.altKey) return;
