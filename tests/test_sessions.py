@@ -214,6 +214,13 @@ class SessionTest(unittest.TestCase):
         late = self.join(sid)
         welcome, _ = late.recv_state()
         self.assertEqual((welcome["seq"], fps_of(welcome)), (1, fps_of(smiled)))
+        # The input strokes and view come with the state (float32-exact to 1e-6 cm).
+        self.assertEqual(welcome["input"]["view"], {"right": [1, 0, 0], "up": [0, 1, 0]})
+        self.assertEqual(len(welcome["input"]["strokes"]), len(SMILE["strokes"]))
+        for got, sent in zip(welcome["input"]["strokes"], SMILE["strokes"]):
+            self.assertEqual(len(got), len(sent))
+            self.assertLess(max(abs(g - w) for p, q in zip(got, sent) for g, w in zip(p, q)), 1e-6)
+        self.assertEqual(neutral["input"]["strokes"], [])
         a.send_json({"type": "undo"})
         undone, _ = a.recv_state()
         self.assertEqual(fps_of(undone), fps_of(neutral))
