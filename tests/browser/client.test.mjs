@@ -99,6 +99,7 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   await waitSeq(page2, n + 1);
   await waitSeq(page, n + 1);
   assert.equal((await page2.evaluate(() => window.sketchface.state)).input.strokes.length, 2);
+  assert.equal(await page.evaluate(() => window.sketchface.inkShown()), false, 'the 2D ink gives way to the posed stroke');
   assert.deepEqual(await page2.evaluate(() => window.sketchface.positions()),
     await page.evaluate(() => window.sketchface.positions()));
   // And back: a keyframe added in the second shows on the first's timeline.
@@ -108,6 +109,26 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   assert.deepEqual(page2.errors, []);
   await other.close();
   await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 1);
+});
+
+test('a stroke in an orbited view goes with that view\'s axes', async () => {
+  const box = await page.locator('#gl').boundingBox();
+  const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
+  await page.mouse.move(cx, cy);
+  await page.mouse.down({ button: 'right' }); // right drag orbits in the sketch tool
+  await page.mouse.move(cx + 60, cy + 25, { steps: 6 });
+  await page.mouse.up({ button: 'right' });
+  assert.match(await page.locator('#view-name').textContent(), /current view/);
+  const n = await seq(page);
+  const brow = await page.evaluate(() => ['4.1', '4.3', '4.5'].map((id) => window.sketchface.featurePoint(id)));
+  await drawStroke(page, densify(brow.map(([x, y, z]) => [x, y + 0.5, z])));
+  await waitSeq(page, n + 1);
+  const { input, pose } = await page.evaluate(() => window.sketchface.state);
+  assert.equal(input.strokes.length, 1, 'a new view starts a new set of strokes');
+  assert.ok(Math.abs(input.view.right[2]) > 0.05, `an oblique view (right ${input.view.right})`);
+  assert.equal(pose.strokes[0].group, 'brow_l');
+  await page.keyboard.press('1');
+  assert.equal(await page.locator('#view-name').textContent(), 'front view');
 });
 
 test('two keyframes play as an animation whose frames change over time', async () => {
@@ -137,6 +158,20 @@ test('two keyframes play as an animation whose frames change over time', async (
   assert.equal((await page.evaluate(() => window.sketchface.animation())).playing, false);
   await page.screenshot({ path: join(ARTIFACTS(), 'animation-frame.png') });
   await page.keyboard.press('Escape');
+  // Drag the second keyframe from 1 s to 2 s; select and delete the first.
+  const n = await seq(page);
+  const keys = page.locator('#keys .key');
+  const k1 = await keys.nth(1).boundingBox();
+  await page.mouse.move(k1.x + k1.width / 2, k1.y + k1.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(track.x + (track.width * 2) / duration, k1.y + k1.height / 2, { steps: 5 });
+  await page.mouse.up();
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state.keyframes)).map((k) => k.time), [0, 2]);
+  await keys.nth(0).click();
+  await page.keyboard.press('Delete');
+  await waitSeq(page, n + 2);
+  assert.equal((await page.evaluate(() => window.sketchface.state.keyframes)).length, 1);
 });
 
 test('the pose and the animation export as files', async () => {

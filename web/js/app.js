@@ -394,6 +394,7 @@ class App {
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,
       positions: () => Array.from(app.viewer.face.geometry.getAttribute('position').array),
       opaquePixels: () => app.viewer.opaquePixels(),
+      inkShown: () => !!(app.sketch.pending || app.sketch.active),
       labelledPointsShown: () => (app.viewer.labelLayer.visible
         ? app.viewer.labelLayer.children.reduce((n, p) => n + p.userData.labelled, 0) : 0),
       animation: () => ({

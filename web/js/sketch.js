@@ -32,7 +32,10 @@ export class SketchPad {
 
   down(e) {
     if (e.pointerType === 'touch') this.touches.add(e.pointerId);
-    if (this.touches.size > 1) return this.cancel(e);
+    if (this.touches.size > 1) { // a second finger: a gesture, not a stroke
+      this.active = null;
+      return this.redraw();
+    }
     if (!this.enabled() || !e.isPrimary || e.button !== 0) return;
     this.active = { id: e.pointerId, points: [[e.clientX, e.clientY]] };
     this.ink.setPointerCapture(e.pointerId);

@@ -43,7 +43,7 @@ export class Timeline {
 
   select(id) {
     this.selected = id;
-    this.layout();
+    for (const el of this.keysEl.children) el.classList.toggle('selected', Number(el.dataset.id) === id);
     this.onSelect(id);
   }
 
