@@ -93,5 +93,5 @@ if node.found() and get_option('b_sanitize') == 'none'
     env : {'SKETCHFACED' : sketchfaced.full_path(), 'SKETCHFACE_CHARACTERS' : characters_dir,
            'SKETCHFACE_WEB' : meson.project_source_root() / 'web',
            'SKETCHFACE_ARTIFACTS' : meson.project_source_root() / 'tests' / 'artifacts'},
-    depends : sketchfaced, timeout : 180, is_parallel : false)
+    depends : sketchfaced, timeout : 300, is_parallel : false)
 endif

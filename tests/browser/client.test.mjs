@@ -6,7 +6,7 @@ import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { mkdirSync, readFileSync } from 'node:fs';
 import { join } from 'node:path';
-import { Server, launchBrowser, openClient, drawStroke, densify, ARTIFACTS } from './harness.mjs';
+import { Server, launchBrowser, openClient, drawStroke, drawStrokeAs, densify, ARTIFACTS } from './harness.mjs';
 
 let server, browser, context, page;
 
@@ -129,6 +129,22 @@ test('a stroke in an orbited view goes with that view\'s axes', async () => {
   assert.equal(pose.strokes[0].group, 'brow_l');
   await page.keyboard.press('1');
   assert.equal(await page.locator('#view-name').textContent(), 'front view');
+});
+
+test('pen and touch strokes pose the face too', async () => {
+  const cdp = await context.newCDPSession(page);
+  const lower = await page.evaluate(() => ['8.4', '8.8', '8.2', '8.7', '8.3'].map((id) => window.sketchface.featurePoint(id)));
+  let n = await seq(page);
+  await drawStrokeAs(page, cdp, 'pen', densify(lower.map(([x, y, z]) => [x, y - 0.4, z])));
+  await waitSeq(page, n + 1);
+  assert.equal(await page.evaluate(() => window.sketchface.lastPointerType), 'pen');
+  const brow = await page.evaluate(() => ['4.6', '4.4', '4.2'].map((id) => window.sketchface.featurePoint(id)));
+  await drawStrokeAs(page, cdp, 'touch', densify(brow.map(([x, y, z]) => [x, y + 0.6, z])));
+  await waitSeq(page, n + 2);
+  assert.equal(await page.evaluate(() => window.sketchface.lastPointerType), 'touch');
+  const groups = (await page.evaluate(() => window.sketchface.state)).pose.strokes.map((s) => s.group);
+  assert.deepEqual(groups, ['lips_outer', 'brow_r']);
+  await cdp.detach();
 });
 
 test('two keyframes play as an animation whose frames change over time', async () => {

@@ -104,3 +104,22 @@ export function densify(pts, step = 0.25) {
   }
   return out;
 }
+
+// The same stroke from a pen or a finger, through the DevTools protocol's
+// input events (the page sees pointerType "pen" / "touch").
+export async function drawStrokeAs(page, cdp, kind, modelPoints) {
+  const px = await page.evaluate((pts) => pts.map(([x, y, z]) => window.sketchface.project(x, y, z)), modelPoints);
+  const last = px[px.length - 1];
+  if (kind === 'pen') {
+    const ev = (type, p, buttons) => cdp.send('Input.dispatchMouseEvent',
+      { type, x: p.x, y: p.y, button: 'left', buttons, clickCount: 1, pointerType: 'pen' });
+    await ev('mousePressed', px[0], 1);
+    for (const p of px.slice(1)) await ev('mouseMoved', p, 1);
+    await ev('mouseReleased', last, 0);
+  } else {
+    const ev = (type, p) => cdp.send('Input.dispatchTouchEvent', { type, touchPoints: p ? [{ x: p.x, y: p.y }] : [] });
+    await ev('touchStart', px[0]);
+    for (const p of px.slice(1)) await ev('touchMove', p);
+    await ev('touchEnd', null);
+  }
+}

@@ -395,6 +395,7 @@ class App {
       positions: () => Array.from(app.viewer.face.geometry.getAttribute('position').array),
       opaquePixels: () => app.viewer.opaquePixels(),
       inkShown: () => !!(app.sketch.pending || app.sketch.active),
+      get lastPointerType() { return app.sketch.lastPointerType; },
       labelledPointsShown: () => (app.viewer.labelLayer.visible
         ? app.viewer.labelLayer.children.reduce((n, p) => n + p.userData.labelled, 0) : 0),
       animation: () => ({

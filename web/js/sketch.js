@@ -38,6 +38,7 @@ export class SketchPad {
     }
     if (!this.enabled() || !e.isPrimary || e.button !== 0) return;
     this.active = { id: e.pointerId, points: [[e.clientX, e.clientY]] };
+    this.lastPointerType = e.pointerType;
     this.ink.setPointerCapture(e.pointerId);
     this.redraw();
   }
