@@ -66,6 +66,9 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   // The labels layer toggles off with L.
   await page.keyboard.press('l');
   assert.equal(await page.evaluate(() => window.sketchface.labelledPointsShown()), 0);
+  await page.keyboard.press('f');
+  await page.screenshot({ path: join(ARTIFACTS(), 'posed-face-clean.png') });
+  await page.keyboard.press('f');
   await page.keyboard.press('l');
   // Undo (z) goes back to the neutral mesh.
   await page.keyboard.press('z');
