@@ -74,3 +74,12 @@ echo
 echo "## The server over loopback (sketchface-load; server and load generator share the machine)"
 echo
 bash bench/server_load.sh "$build"
+
+echo
+echo "## The browser client: stroke to posed face (headless Chromium, SwiftShader WebGL)"
+echo
+if command -v node >/dev/null && [ -x /usr/bin/chromium ] && bash web/build.sh >/dev/null; then
+  node bench/browser_stroke.mjs "$build" 30
+else
+  echo "(skipped: needs node, /usr/bin/chromium and web/build.sh)"
+fi

@@ -157,6 +157,7 @@ class App {
     $('redo').disabled = !state.can_redo;
     this.showParticipants({ participants: state.participants, you: this.session.you });
     if (keysChanged) this.timeline.setKeys(state.keyframes);
+    const arrived = performance.now();
     let geometry;
     try {
       geometry = await new Promise((resolve, reject) => this.draco.parse(frame.draco, resolve, reject));
@@ -175,8 +176,20 @@ class App {
     this.applyLayers();
     // My own pose edit ends the preview; others' edits don't stop my playback.
     const mine = this.session.you && state.by === this.session.you.id;
+    if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived);
     if (this.previewing && mine && state.edit && !state.edit.startsWith('keyframe')) this.endPreview();
     else if (this.previewing && keysChanged) this.onTime(this.timeline.time);
+  }
+
+  // Stroke latency for bench/browser_stroke.mjs: pointer up to the state's
+  // arrival (server + network), its Draco decode and geometry update (mesh),
+  // and the posed face on screen two frames later (total).
+  timeStroke(sent, arrived) {
+    const decoded = performance.now();
+    this.strokeSent = null;
+    requestAnimationFrame(() => requestAnimationFrame(() => {
+      this.lastStrokeTiming = { server: arrived - sent, mesh: decoded - arrived, total: performance.now() - sent };
+    }));
   }
 
   edit(msg) {
@@ -196,6 +209,7 @@ class App {
     // Drop repeated points (a pointer held still), which add nothing.
     const points = uv.filter((p, i) => i === 0 || p[0] !== uv[i - 1][0] || p[1] !== uv[i - 1][1]);
     if (points.length < 2) return this.sketch.clear();
+    this.strokeSent = performance.now();
     this.edit({ type: 'stroke', view: name || basis, strokes: [points] });
   }
 
@@ -396,6 +410,7 @@ class App {
       opaquePixels: () => app.viewer.opaquePixels(),
       inkShown: () => !!(app.sketch.pending || app.sketch.active),
       get lastPointerType() { return app.sketch.lastPointerType; },
+      get lastStrokeTiming() { return app.lastStrokeTiming; },
       labelledPointsShown: () => (app.viewer.labelLayer.visible
         ? app.viewer.labelLayer.children.reduce((n, p) => n + p.userData.labelled, 0) : 0),
       animation: () => ({
