@@ -169,13 +169,13 @@ class App {
     const pose = state.pose || { feature_points: [], strokes: [] };
     this.viewer.setGeometry(geometry, pose.feature_points.map((f) => f.xyz));
     this.meshSeq = state.seq;
-    this.sketch.clear();
+    const mine = this.session.you && state.by === this.session.you.id;
+    if (mine) this.sketch.clear(); // my inked stroke is now drawn from the state
     this.viewer.setFeaturePoints(pose.feature_points, this.colorOf);
     this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
     this.showStrokes(pose.strokes);
     this.applyLayers();
     // My own pose edit ends the preview; others' edits don't stop my playback.
-    const mine = this.session.you && state.by === this.session.you.id;
     if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived);
     if (this.previewing && mine && state.edit && !state.edit.startsWith('keyframe')) this.endPreview();
     else if (this.previewing && keysChanged) this.onTime(this.timeline.time);
