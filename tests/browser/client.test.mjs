@@ -23,7 +23,6 @@ after(async () => {
 
 const seq = (p) => p.evaluate(() => window.sketchface.seq);
 const waitSeq = (p, n) => p.waitForFunction((n) => window.sketchface.seq >= n, n, { timeout: 20000 });
-const maxDiff = (a, b) => a.reduce((m, v, i) => Math.max(m, Math.abs(v - b[i])), 0);
 
 // The upper outer lip, corner to corner, with the corners pulled up into a smile.
 async function smileStroke(p) {
@@ -38,15 +37,14 @@ test('the page loads and draws the neutral face', async () => {
   assert.match(page.url(), /\?session=[0-9a-f]+/, 'a new session and its share link');
   const { opaque, total } = await page.evaluate(() => window.sketchface.opaquePixels());
   assert.ok(opaque > 0.05 * total, `the face covers ${opaque} of ${total} pixels`);
-  const positions = await page.evaluate(() => window.sketchface.positions());
-  assert.ok(positions.length >= 9409 * 3, 'the decoded mesh has the character\'s vertices');
+  assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the decoded mesh has the character\'s vertices');
   assert.equal(await page.locator('#connection').textContent(), 'live');
   assert.match(await page.locator('#participants').textContent(), /\(you\)/);
   assert.deepEqual(page.errors, []);
 });
 
 test('a mouse stroke along the upper lip poses the face and shows its labels', async () => {
-  const neutral = await page.evaluate(() => window.sketchface.positions());
+  await page.evaluate(() => window.sketchface.snapshot('neutral'));
   const cornerBefore = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
   const before = await seq(page);
   await drawStroke(page, await smileStroke(page));
@@ -55,8 +53,8 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   assert.equal(state.edit, 'stroke');
   assert.equal(state.input.strokes.length, 1);
   assert.equal(state.pose.strokes[0].group, 'lips_outer', 'the stroke is read as the outer lips');
-  const posed = await page.evaluate(() => window.sketchface.positions());
-  assert.ok(maxDiff(posed, neutral) > 0.2, `the mesh moved (max ${maxDiff(posed, neutral).toFixed(3)} cm)`);
+  const moved = await page.evaluate(() => window.sketchface.diffFrom('neutral'));
+  assert.ok(moved > 0.2, `the mesh moved (max ${moved.toFixed(3)} cm)`);
   const corner = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
   assert.ok(corner[1] > cornerBefore[1] + 0.3, 'the lip corner went up');
   assert.ok(await page.evaluate(() => window.sketchface.labelledPointsShown()) > 10, 'labelled stroke points drawn');
@@ -73,7 +71,7 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   // Undo (z) goes back to the neutral mesh.
   await page.keyboard.press('z');
   await waitSeq(page, before + 2);
-  assert.ok(maxDiff(await page.evaluate(() => window.sketchface.positions()), neutral) < 1e-6, 'undo restores neutral');
+  assert.ok(await page.evaluate(() => window.sketchface.diffFrom('neutral')) < 1e-6, 'undo restores neutral');
   await page.keyboard.press('Shift+Z');
   await waitSeq(page, before + 3);
   assert.deepEqual(page.errors, []);
@@ -103,8 +101,8 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   await waitSeq(page, n + 1);
   assert.equal((await page2.evaluate(() => window.sketchface.state)).input.strokes.length, 2);
   assert.equal(await page.evaluate(() => window.sketchface.inkShown()), false, 'the 2D ink gives way to the posed stroke');
-  assert.deepEqual(await page2.evaluate(() => window.sketchface.positions()),
-    await page.evaluate(() => window.sketchface.positions()));
+  assert.equal(await page2.evaluate(() => window.sketchface.meshHash()),
+    await page.evaluate(() => window.sketchface.meshHash()), 'the same mesh in both');
   // And back: a keyframe added in the second shows on the first's timeline.
   await page2.keyboard.press('k');
   await waitSeq(page, n + 2);

@@ -406,7 +406,22 @@ class App {
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,
-      positions: () => Array.from(app.viewer.face.geometry.getAttribute('position').array),
+      vertexCount: () => app.viewer.face.geometry.getAttribute('position').count,
+      // Mesh comparisons stay in the page (copying 28 000 floats out is slow).
+      snapshot(name) { (this.snapshots ||= {})[name] = app.viewer.face.geometry.getAttribute('position').array.slice(); },
+      diffFrom(name) {
+        const a = app.viewer.face.geometry.getAttribute('position').array, b = this.snapshots[name];
+        let m = 0;
+        for (let i = 0; i < a.length; i++) m = Math.max(m, Math.abs(a[i] - b[i]));
+        return m;
+      },
+      meshHash() { // FNV-1a over the position bytes
+        const a = app.viewer.face.geometry.getAttribute('position').array;
+        const u = new Uint32Array(a.buffer, a.byteOffset, a.length);
+        let h = 0x811c9dc5;
+        for (let i = 0; i < u.length; i++) h = Math.imul(h ^ u[i], 16777619) >>> 0;
+        return h.toString(16) + ':' + u.length;
+      },
       opaquePixels: () => app.viewer.opaquePixels(),
       inkShown: () => !!(app.sketch.pending || app.sketch.active),
       get lastPointerType() { return app.sketch.lastPointerType; },
