@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Vendor the browser client's third-party modules into web/vendor/ (served by
-# sketchfaced, gitignored): `npm ci` from the committed package-lock.json, then
+# sketchfaced, gitignored): `npm ci` from the committed package-lock.json (at
+# the repository root, so node_modules/ stays outside the served folder), then
 # copy the few three.js files the page imports. No bundler: the page is plain
 # ES modules with an import map (index.html). Idempotent; needs the npm
 # registry only when node_modules/ is missing or out of date.
 set -euo pipefail
-cd "$(dirname "$0")"
+cd "$(dirname "$0")/.."
 
 # node_modules/.lock-sha256 records the lock file the last `npm ci` installed.
 lock_sum=$(sha256sum package-lock.json | cut -d' ' -f1)
@@ -24,13 +25,13 @@ files=(
   examples/jsm/libs/draco/draco_decoder.js
   LICENSE
 )
-rm -rf vendor.tmp
+rm -rf web/vendor.tmp
 for f in "${files[@]}"; do
-  mkdir -p "vendor.tmp/three/$(dirname "$f")"
-  cp "$src/$f" "vendor.tmp/three/$f"
+  mkdir -p "web/vendor.tmp/three/$(dirname "$f")"
+  cp "$src/$f" "web/vendor.tmp/three/$f"
 done
 node -e 'console.log(JSON.stringify({three: require("./node_modules/three/package.json").version}))' \
-  > vendor.tmp/versions.json
-rm -rf vendor
-mv vendor.tmp vendor
+  > web/vendor.tmp/versions.json
+rm -rf web/vendor
+mv web/vendor.tmp web/vendor
 echo "web/vendor: three $(node -p 'require("./node_modules/three/package.json").version')"

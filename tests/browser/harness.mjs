@@ -16,9 +16,9 @@ const env = (name) => {
 export const SERVER = () => env('SKETCHFACED');
 export const ARTIFACTS = () => env('SKETCHFACE_ARTIFACTS');
 
-// playwright-core is a devDependency of web/ (npm ci in web/build.sh).
+// playwright-core is a devDependency in the root package.json (npm ci in web/build.sh).
 export function loadPlaywright() {
-  const require = createRequire(join(env('SKETCHFACE_WEB'), 'package.json'));
+  const require = createRequire(new URL('../../package.json', import.meta.url));
   try {
     return require('playwright-core');
   } catch {
