@@ -112,7 +112,18 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 1);
 });
 
-test('a stroke in an orbited view goes with that view\'s axes', async () => {
+test('strokes in the side view and in an orbited view go with their axes', async () => {
+  // The subject's left side (key 2): the left brow, raised.
+  await page.keyboard.press('2');
+  assert.equal(await page.locator('#view-name').textContent(), 'left view');
+  let n0 = await seq(page);
+  const side = await page.evaluate(() => ['4.1', '4.3', '4.5'].map((id) => window.sketchface.featurePoint(id)));
+  await drawStroke(page, densify(side.map(([x, y, z]) => [x, y + 0.7, z])));
+  await waitSeq(page, n0 + 1);
+  const sideState = await page.evaluate(() => window.sketchface.state);
+  assert.deepEqual(sideState.input.view, { right: [0, 0, -1], up: [0, 1, 0] });
+  assert.equal(sideState.pose.strokes[0].group, 'brow_l');
+  await page.keyboard.press('1');
   const box = await page.locator('#gl').boundingBox();
   const cx = box.x + box.width / 2, cy = box.y + box.height / 2;
   await page.mouse.move(cx, cy);

@@ -112,15 +112,17 @@ export class Viewer {
     const v = typeof view === 'string' ? VIEWS[view] : view;
     const right = v3(v.right), up = v3(v.up);
     const toward = new THREE.Vector3().crossVectors(right, up);
-    this.camera.up.copy(up);
+    // The world's up stays the camera's up (orbiting needs it). Looking down
+    // from the top, OrbitControls keeps the camera 1e-6 rad off the pole
+    // towards +z, which makes the screen's up -z: the top view within 1e-6.
+    this.camera.up.set(0, 1, 0);
     this.camera.position.copy(this.target).addScaledVector(toward, CAMERA_DISTANCE);
     this.camera.zoom = 1;
     this.camera.updateProjectionMatrix();
     this.controls.target.copy(this.target);
-    this.camera.lookAt(this.target);
     this.controls.update();
-    this.camera.up.set(0, 1, 0); // orbiting keeps the world's up
     this.requestRender();
+    this.onViewChange?.();
   }
 
   // The camera's view plane as right/up unit vectors in model coordinates.
@@ -137,7 +139,7 @@ export class Viewer {
   viewName() {
     const b = this.basis();
     for (const [name, v] of Object.entries(VIEWS))
-      if (v3(v.right).distanceTo(v3(b.right)) < 1e-6 && v3(v.up).distanceTo(v3(b.up)) < 1e-6) return name;
+      if (v3(v.right).distanceTo(v3(b.right)) < 1e-5 && v3(v.up).distanceTo(v3(b.up)) < 1e-5) return name;
     return null;
   }
 
