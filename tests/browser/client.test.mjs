@@ -13,7 +13,7 @@ let server, browser, context, page;
 before(async () => {
   server = await Server.start();
   browser = await launchBrowser();
-  context = await browser.newContext({ viewport: { width: 960, height: 640 }, acceptDownloads: true });
+  context = await browser.newContext({ viewport: { width: 820, height: 560 }, acceptDownloads: true });
 });
 
 after(async () => {
@@ -88,7 +88,7 @@ test('a stroke the server refuses is reported in the page', async () => {
 });
 
 test('a second browser on the share link sees the first one\'s edits live', async () => {
-  const other = await browser.newContext({ viewport: { width: 720, height: 540 } });
+  const other = await browser.newContext({ viewport: { width: 640, height: 480 } });
   const page2 = await openClient(other, page.url());
   await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 2);
   assert.equal(await page2.locator('#participants li').count(), 2);
