@@ -146,7 +146,8 @@ static json_t *state_json(const sf_session *s)
     json_t *pose = sf_pose_outcome_json(s->entry, &req, &s->current);
     return json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:b, s:b, s:o}", "session", s->id,
                      "character", s->entry->id, "seq", (json_int_t)s->seq, "pose",
-                     pose ? pose : json_null(), "input", input_json(st), "keyframes", keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
+                     pose ? pose : json_null(), "input", input_json(st), "keyframes",
+                     keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
                      s->cursor + 1 < s->n_history, "participants", participants_json(s));
 }
 
