@@ -92,7 +92,7 @@ test('sessions', python3,
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
 
 # The browser client in headless Chromium (node --test + playwright-core from
-# web/node_modules, see web/build.sh) against the real server; normal build only.
+# node_modules, installed by web/build.sh) against the real server; normal build only.
 node = find_program('node', required : false)
 if node.found() and get_option('b_sanitize') == 'none'
   test('browser', node,
