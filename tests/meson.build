@@ -109,3 +109,28 @@ if node.found() and get_option('b_sanitize') == 'none'
            'SKETCHFACE_ARTIFACTS' : meson.project_source_root() / 'tests' / 'artifacts'},
     depends : sketchfaced, timeout : 300, is_parallel : false)
 endif
+
+# Deployment, hostile load, crash safety and soak (tests/deploy/).
+nginx = find_program('nginx', '/usr/sbin/nginx', required : false)
+if nginx.found()
+  test('deploy', python3,
+    args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced], timeout : 120, is_parallel : false)
+endif
+# 50 rounds prove durability in the plain build; the sanitizer build, 5x
+# slower to restart, runs 10 for memory errors on the restore path.
+sanitized = get_option('b_sanitize') != 'none'
+test('crash', python3,
+  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir,
+          sanitized ? '10' : '50'],
+  depends : [sketchfaced], timeout : 300, is_parallel : false)
+test('hostile', python3,
+  args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['HOSTILE_LATENCY=0', 'HOSTILE_RATE=10'] : [],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+# ASan's quarantine keeps up to 256 MiB of freed memory resident, so RSS
+# flatness is the plain build's check.
+test('soak', python3,
+  args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
+  env : sanitized ? ['SOAK_RSS_SLACK_MIB=300'] : [],
+  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
