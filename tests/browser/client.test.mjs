@@ -22,7 +22,9 @@ after(async () => {
 });
 
 const seq = (p) => p.evaluate(() => window.sketchface.seq);
-const waitSeq = (p, n) => p.waitForFunction((n) => window.sketchface.seq >= n, n, { timeout: 20000 });
+// Waits for state n; a timeout reports what the page showed (a refused edit).
+const waitSeq = (p, n) => p.waitForFunction((n) => window.sketchface.seq >= n, n, { timeout: 20000 })
+  .catch(async (e) => { throw new Error(`${e.message}; page errors: ${await p.locator('#errors').textContent()}`); });
 
 // The upper outer lip, corner to corner, with the corners pulled up into a smile.
 async function smileStroke(p) {
