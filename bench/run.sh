@@ -84,6 +84,13 @@ echo "## The server over loopback (sketchface-load; server and load generator sh
 echo
 bash bench/server_load.sh "$build"
 
+echo "## The browser client: stroke to posed face (headless Chromium, SwiftShader WebGL)"
+echo
+if command -v node >/dev/null && [ -x /usr/bin/chromium ] && bash web/build.sh >/dev/null; then
+  node bench/browser_stroke.mjs "$build" 30
+else
+  echo "(skipped: needs node, /usr/bin/chromium and web/build.sh)"
+fi
 echo
 echo "## Against the ceilings (bench/ceilings.sh; it also runs bench/fanout.sh, the shared-session fan-out)"
 echo

@@ -8,11 +8,14 @@ packages=(
   libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
   libcmocka-dev python3 python3-numpy python3-sklearn
-  nginx openssl
+  nodejs chromium nginx openssl
   clang-14 libclang-rt-14-dev binutils  # the fuzz build (tests/fuzz), readelf for the hardening check
   # bench/run.sh only: load (wrk), curl, instruction counts (nginx, above, is also its HTTP peer)
   wrk curl valgrind
 )
+# The browser client's npm ci and tests: Debian's npm, unless node already
+# brings its own (a NodeSource nodejs, which conflicts with Debian's npm).
+command -v npm >/dev/null 2>&1 || packages+=(npm)
 
 missing=()
 for p in "${packages[@]}"; do
