@@ -84,6 +84,7 @@ echo "## The server over loopback (sketchface-load; server and load generator sh
 echo
 bash bench/server_load.sh "$build"
 
+echo
 echo "## The browser client: stroke to posed face (headless Chromium, SwiftShader WebGL)"
 echo
 if command -v node >/dev/null && [ -x /usr/bin/chromium ] && bash web/build.sh >/dev/null; then
