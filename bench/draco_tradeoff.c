@@ -39,6 +39,19 @@ static double max_error(const sf_character *c, const double *v, const float *pos
     return sqrt(worst);
 }
 
+/* One row of the table, as Markdown or as a JSON line (bench/run.sh). */
+static void print_row(int json, const char *connectivity, int bits, int speed, double bytes, double raw,
+                      double enc_s, double dec_s, double error)
+{
+    if (json)
+        printf("{\"connectivity\":\"%s\",\"bits\":%d,\"speed\":%d,\"mean_bytes\":%.0f,"
+               "\"ratio_to_raw\":%.3f,\"encode_ms\":%.3f,\"decode_ms\":%.3f,\"max_error_cm\":%.5f}\n",
+               connectivity, bits, speed, bytes, bytes / raw, enc_s * 1e3, dec_s * 1e3, error);
+    else
+        printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n", connectivity, bits, speed, bytes,
+               bytes / raw, enc_s * 1e3, dec_s * 1e3, error);
+}
+
 int main(int argc, char **argv)
 {
     int json = argc == 3 && strcmp(argv[2], "--json") == 0;
@@ -100,18 +113,8 @@ int main(int argc, char **argv)
                 free(tri);
             }
             sf_draco_encoder_free(e);
-            if (json)
-                printf("{\"connectivity\":\"%s\",\"bits\":%d,\"speed\":%d,\"mean_bytes\":%.0f,"
-                       "\"ratio_to_raw\":%.3f,\"encode_ms\":%.3f,\"decode_ms\":%.3f,"
-                       "\"max_error_cm\":%.5f}\n",
-                       seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
-                       bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
-                       t_dec / c.n_poses * 1e3, error);
-            else
-                printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n",
-                       seq ? "sequential" : "edgebreaker", bits[b], speeds[s],
-                       bytes / c.n_poses, bytes / c.n_poses / (double)raw, t_enc / c.n_poses * 1e3,
-                       t_dec / c.n_poses * 1e3, error);
+            print_row(json, seq ? "sequential" : "edgebreaker", bits[b], speeds[s], bytes / c.n_poses,
+                      (double)raw, t_enc / c.n_poses, t_dec / c.n_poses, error);
         }
     }
     /* Pose stream frames: positions only, in the decoded mesh's point order. */
@@ -157,9 +160,8 @@ int main(int argc, char **argv)
                 free(pos);
             }
             sf_draco_stream_free(e);
-            printf("| stream (points) | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n", bits[b],
-                   speeds[s], bytes / c.n_poses, bytes / c.n_poses / (double)raw,
-                   t_enc / c.n_poses * 1e3, t_dec / c.n_poses * 1e3, error);
+            print_row(json, "stream (points)", bits[b], speeds[s], bytes / c.n_poses, (double)raw,
+                      t_enc / c.n_poses, t_dec / c.n_poses, error);
         }
     }
     sf_character_free(&c);
