@@ -5,16 +5,20 @@
 # build time into /usr/local/share/sketchface/models, so a start only loads
 # them. The container runs as the unprivileged user sketchface (uid 10001).
 
-# ---- build: compile (no tests: cmocka is not installed here) and train ----
+# ---- build: the browser client's modules, compile (no tests: cmocka is not
+# installed here) and train ----
 FROM debian:bookworm AS build
 RUN apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
       build-essential pkg-config meson ninja-build \
       libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev \
       libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev \
+      nodejs npm ca-certificates \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
-RUN rm -rf build* \
+# web/build.sh vendors three.js (npm ci) into web/, which meson installs.
+RUN rm -rf build* node_modules web/vendor \
+    && bash web/build.sh \
     && meson setup /build --buildtype=release --prefix=/usr/local -Dwerror=true \
     && meson compile -C /build \
     && meson install -C /build --tags runtime --no-rebuild \

@@ -40,6 +40,7 @@ test('the page loads and draws the neutral face', async () => {
   const { opaque, total } = await page.evaluate(() => window.sketchface.opaquePixels());
   assert.ok(opaque > 0.05 * total, `the face covers ${opaque} of ${total} pixels`);
   assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the decoded mesh has the character\'s vertices');
+  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 1, 'a full Draco mesh on joining');
   assert.equal(await page.locator('#connection').textContent(), 'live');
   assert.match(await page.locator('#participants').textContent(), /\(you\)/);
   assert.deepEqual(page.errors, []);
@@ -57,6 +58,8 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   assert.equal(state.pose.strokes[0].group, 'lips_outer', 'the stroke is read as the outer lips');
   const moved = await page.evaluate(() => window.sketchface.diffFrom('neutral'));
   assert.ok(moved > 0.2, `the mesh moved (max ${moved.toFixed(3)} cm)`);
+  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 3, 'then positions only (pose stream mode)');
+  assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the stream frame fits the mesh');
   const corner = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
   assert.ok(corner[1] > cornerBefore[1] + 0.3, 'the lip corner went up');
   assert.ok(await page.evaluate(() => window.sketchface.labelledPointsShown()) > 10, 'labelled stroke points drawn');

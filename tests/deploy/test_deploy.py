@@ -207,6 +207,7 @@ class DeployTest(unittest.TestCase):
         self.assertTrue(all(f.startswith("debian:bookworm") for f in froms), froms)
         self.assertRegex(text, r"(?m)^USER\s+(?!root|0\b)\S+")
         self.assertIn("meson", text)
+        self.assertIn("web/build.sh", text)  # the browser client's vendored modules
         self.assertRegex(text, r"(?m)^HEALTHCHECK")
 
 

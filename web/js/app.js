@@ -7,6 +7,7 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { Viewer } from './viewer.js';
 import { SketchPad } from './sketch.js';
 import { SessionClient } from './session.js';
+import { MESH_STREAM } from './pose_frame.js';
 import { Timeline, FPS } from './timeline.js';
 import { showError, showNotice, hideNotice } from './errors.js';
 
@@ -161,6 +162,7 @@ class App {
     let geometry;
     try {
       geometry = await new Promise((resolve, reject) => this.draco.parse(frame.draco, resolve, reject));
+      geometry = this.withConnectivity(geometry, frame.format === MESH_STREAM);
     } catch (e) {
       showError('Cannot decode the mesh', String(e && e.message || e));
       return;
@@ -169,6 +171,7 @@ class App {
     const pose = state.pose || { feature_points: [], strokes: [] };
     this.viewer.setGeometry(geometry, pose.feature_points.map((f) => f.xyz));
     this.meshSeq = state.seq;
+    this.meshFormat = frame.format;
     const mine = this.session.you && state.by === this.session.you.id;
     if (mine) this.sketch.clear(); // my inked stroke is now drawn from the state
     this.viewer.setFeaturePoints(pose.feature_points, this.colorOf);
@@ -179,6 +182,25 @@ class App {
     if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived);
     if (this.previewing && mine && state.edit && !state.edit.startsWith('keyframe')) this.endPreview();
     else if (this.previewing && keysChanged) this.onTime(this.timeline.time);
+  }
+
+  // Pose stream mode (proto/PROTOCOL.md): the full mesh comes on joining, then
+  // each pose only as positions in its point order, so its triangles are kept.
+  withConnectivity(geometry, positionsOnly) {
+    if (!positionsOnly) {
+      this.baseIndex = geometry.getIndex();
+      return geometry;
+    }
+    const n = geometry.getAttribute('position').count;
+    if (!this.baseIndex || n !== this.baseCount())
+      throw new Error(`a pose stream frame of ${n} points does not fit the mesh`);
+    geometry.setIndex(this.baseIndex);
+    return geometry;
+  }
+
+  baseCount() {
+    const pos = this.viewer.face.geometry.getAttribute('position');
+    return pos ? pos.count : -1;
   }
 
   // Stroke latency for bench/browser_stroke.mjs: pointer up to the state's
@@ -402,6 +424,7 @@ class App {
     const app = this;
     window.sketchface = {
       get seq() { return app.meshSeq; },
+      get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream
       get state() { return app.state; },
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),

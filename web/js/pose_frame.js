@@ -1,10 +1,13 @@
 // The SFP_POSE_REPLY frame a session pushes after each state
 // (proto/PROTOCOL.md): a 16-byte header, then the pose reply payload. Only
 // what the page needs is returned; the FPs and labels also come in the JSON
-// state, so the frame is walked to find the Draco mesh.
+// state, so the frame is walked to find the Draco mesh: a full mesh
+// (format 1, on joining) or a pose stream frame (format 3: positions only, a
+// Draco point cloud in the full mesh's point order).
 const MAGIC = 0x50464b53; // "SKFP" little-endian
 const POSE_REPLY = 0x82;
-const MESH_DRACO = 1;
+export const MESH_DRACO = 1;
+export const MESH_STREAM = 3;
 
 export function parsePoseReply(buffer) {
   const dv = new DataView(buffer);
@@ -36,6 +39,7 @@ export function parsePoseReply(buffer) {
   const format = dv.getUint8(at), size = dv.getUint32(at + 1, true);
   at += 5;
   need(size);
-  if (format !== MESH_DRACO) throw new Error('the pose frame carries no Draco mesh (format ' + format + ')');
-  return { requestId, component, nFeatures, draco: buffer.slice(at, at + size) };
+  if (format !== MESH_DRACO && format !== MESH_STREAM)
+    throw new Error('the pose frame carries no Draco mesh (format ' + format + ')');
+  return { requestId, component, nFeatures, format, draco: buffer.slice(at, at + size) };
 }

@@ -19,7 +19,7 @@ export class SessionClient extends EventTarget {
 
   connect() {
     const scheme = location.protocol === 'https:' ? 'wss:' : 'ws:';
-    const url = `${scheme}//${location.host}/v1/sessions/${encodeURIComponent(this.id)}/ws?name=${encodeURIComponent(this.name)}`;
+    const url = `${scheme}//${location.host}/v1/sessions/${encodeURIComponent(this.id)}/ws?name=${encodeURIComponent(this.name)}&mesh=stream`;
     const ws = new WebSocket(url);
     ws.binaryType = 'arraybuffer';
     this.ws = ws;
