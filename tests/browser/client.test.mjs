@@ -73,10 +73,13 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   await page.screenshot({ path: join(ARTIFACTS(), 'posed-face-clean.png') });
   await page.keyboard.press('f');
   await page.keyboard.press('l');
-  // Undo (z) goes back to the neutral mesh.
+  // Undo (z) goes back to the neutral mesh: within Draco's quantisation step,
+  // since the joining full mesh is quantised on its own box and stream frames
+  // on the character's fixed grid.
   await page.keyboard.press('z');
   await waitSeq(page, before + 2);
-  assert.ok(await page.evaluate(() => window.sketchface.diffFrom('neutral')) < 1e-6, 'undo restores neutral');
+  const back = await page.evaluate(() => window.sketchface.diffFrom('neutral'));
+  assert.ok(back < 0.003, `undo restores neutral (max ${back.toFixed(4)} cm)`);
   await page.keyboard.press('Shift+Z');
   await waitSeq(page, before + 3);
   assert.deepEqual(page.errors, []);
