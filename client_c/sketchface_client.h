@@ -176,6 +176,7 @@ typedef struct sfc_session_options {
     const char *name; /* shown to the others; NULL: the server names a guest */
     int timeout_ms;   /* bounds the join and every send (<= 0: SFC_DEFAULT_TIMEOUT_MS) */
     int rcvbuf;       /* > 0: the socket's SO_RCVBUF (tests of slow consumers) */
+    int pose_stream;  /* 1: ?mesh=stream, pose stream frames after the joining full mesh */
 } sfc_session_options;
 
 /* Join session_id on the server's HTTP port at addr:port: the WebSocket
