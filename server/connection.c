@@ -51,6 +51,22 @@ static void record_peer(sf_conn *c, const struct sockaddr_storage *sa)
     }
 }
 
+/* Into the server's list of connections; counted ones hold a place under
+ * --max-connections and the per-address limit (a refusal being sent does not). */
+static void link_conn(sf_server *s, sf_conn *c, int counted)
+{
+    c->next = s->conns;
+    if (s->conns)
+        s->conns->prev = c;
+    s->conns = c;
+    s->metrics.connections_open++;
+    if (counted) {
+        c->counted = 1;
+        s->n_counted++;
+        s->ip_counts[ip_slot(c)]++;
+    }
+}
+
 sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_proto *proto,
                      const void *refusal, size_t refusal_len)
 {
@@ -82,16 +98,7 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
         close(fd);
         return NULL;
     }
-    c->next = s->conns;
-    if (s->conns)
-        s->conns->prev = c;
-    s->conns = c;
-    s->metrics.connections_open++;
-    if (!refusal) {
-        c->counted = 1;
-        s->n_counted++;
-        s->ip_counts[ip_slot(c)]++;
-    }
+    link_conn(s, c, !refusal);
     return c;
 }
 
@@ -321,14 +328,7 @@ sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
         free(c);
         return NULL;
     }
-    c->next = s->conns;
-    if (s->conns)
-        s->conns->prev = c;
-    s->conns = c;
-    s->metrics.connections_open++;
-    c->counted = 1;
-    s->n_counted++;
-    s->ip_counts[ip_slot(c)]++;
+    link_conn(s, c, 1);
     return c;
 }
 
