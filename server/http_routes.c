@@ -214,10 +214,13 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
             sf_http_method_not_allowed(c, r, "GET, HEAD");
         else if (c->srv->draining)
             sf_http_respond_error(c, r, 503, "draining", "the server is shutting down");
-        else
-            sf_http_respond_json(c, r, 200, json_pack("{s:s, s:i, s:s*}", "status", "ok", "characters",
-                                              c->srv->registry.n, "instance",
-                                              c->srv->cfg.instance_name));
+        else {
+            json_t *doc = json_pack("{s:s, s:i, s:s*}", "status", "ok", "characters",
+                                    c->srv->registry.n, "instance", c->srv->cfg.instance_name);
+            if (doc && c->srv->cfg.loops > 1) /* which loop answered (--loops) */
+                json_object_set_new(doc, "loop", json_integer(c->srv->loop_index));
+            sf_http_respond_json(c, r, 200, doc);
+        }
     } else if (path_is(r, "/metrics")) {
         r->route = SF_ROUTE_METRICS;
         if (!is_get(r))
@@ -235,7 +238,14 @@ void sf_http_route(sf_conn *c, sf_http_request *r)
         character_routes(c, r);
     } else if (r->path_len >= 12 && memcmp(r->path, "/v1/sessions", 12) == 0 &&
                (r->path_len == 12 || r->path[12] == '/')) {
-        sf_http_sessions(c, r);
+        if (c->srv->cfg.loops > 1) {
+            r->route = SF_ROUTE_SESSIONS;
+            sf_http_respond_error(c, r, 503, "shared sessions are off in --loops mode",
+                                  "the kernel spreads connections over the loops, and a session's "
+                                  "clients must share one: run sketchfaced without --loops");
+        } else {
+            sf_http_sessions(c, r);
+        }
     } else if (r->path_len >= 3 && memcmp(r->path, "/v1", 3) == 0 &&
                (r->path_len == 3 || r->path[3] == '/')) {
         r->route = SF_ROUTE_OTHER;

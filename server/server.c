@@ -7,6 +7,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <netinet/in.h>
+#include <pthread.h>
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
@@ -28,8 +29,11 @@
  * one sweep; the rest wait for the next sweep, SWEEP_MS later. */
 #define SWEEP_CLOSE_BUDGET 128
 
-/* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket. */
-static int listen_on(const char *spec, sf_error *err)
+/* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket;
+ * port ≥ 0 replaces the spec's (--loops: the port loop 0 was given), and
+ * reuseport lets the other loops' sockets share it, the kernel spreading
+ * new connections over them. */
+static int listen_on(const char *spec, int port_override, int reuseport, sf_error *err)
 {
     char host[128];
     const char *colon = strrchr(spec, ':');
@@ -46,6 +50,8 @@ static int listen_on(const char *spec, sf_error *err)
         sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": bad port", spec);
         return -1;
     }
+    if (port_override >= 0)
+        port = port_override;
     struct sockaddr_storage ss = {0};
     socklen_t len;
     if (host[0] == '[' && host[hl - 1] == ']') {
@@ -67,6 +73,7 @@ static int listen_on(const char *spec, sf_error *err)
     int fd = socket(ss.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
     int one = 1;
     if (fd < 0 || setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one) != 0 ||
+        (reuseport && setsockopt(fd, SOL_SOCKET, SO_REUSEPORT, &one, sizeof one) != 0) ||
         bind(fd, (struct sockaddr *)&ss, len) != 0 || listen(fd, 511) != 0) {
         sf_fail(err, SF_ERR_IO, "cannot listen on %s: %s", spec, strerror(errno));
         if (fd >= 0)
@@ -244,10 +251,13 @@ static void on_signal(sf_loop *loop, int fd, void *ctx, unsigned events)
     sf_server *s = ctx;
     unsigned char signo;
     while (read(fd, &signo, 1) == 1) {
+        for (int i = 0; i < s->n_peers; i++)
+            (void)!write(s->peers[i].wake_pipe[1], &signo, 1);
         if (s->draining)
             continue;
-        fprintf(stderr, "sketchfaced: %s: draining %s\n", strsignal(signo),
-                s->conns ? "open connections" : "(none open)");
+        if (!s->main)
+            fprintf(stderr, "sketchfaced: %s: draining %s\n", strsignal(signo),
+                    s->conns ? "open connections" : "(none open)");
         s->draining = 1;
         s->drain_deadline_ms = sf_loop_now_ms(loop) + (uint64_t)s->cfg.drain_timeout_ms;
         close_listeners(s);
@@ -279,22 +289,78 @@ static FILE *open_access_log(const char *spec, sf_error *err)
     return f;
 }
 
+/* Every fd the hard limit allows: each connection holds one. */
+static int raise_fd_limit(void)
+{
+    struct rlimit rl;
+    if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < rl.rlim_max) {
+        rl.rlim_cur = rl.rlim_max;
+        setrlimit(RLIMIT_NOFILE, &rl);
+    }
+    return getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < (1u << 20) ? (int)rl.rlim_cur
+                                                                          : 1 << 20;
+}
+
+/* The HTTP (and binary) listeners, watched by s's loop; port_of, when
+ * given, is the server whose ports these share (--loops). */
+static sf_code start_listeners(sf_server *s, const sf_server *port_of, sf_error *err)
+{
+    const sf_server_config *cfg = &s->cfg;
+    int reuse = cfg->loops > 1;
+    if ((s->http.fd = listen_on(cfg->listen, port_of ? bound_port(port_of->http.fd) : -1, reuse,
+                                err)) < 0 ||
+        (cfg->listen_binary &&
+         (s->binary.fd = listen_on(cfg->listen_binary,
+                                   port_of ? bound_port(port_of->binary.fd) : -1, reuse, err)) < 0))
+        return err ? err->code : SF_ERR_IO;
+    sf_loop_watch(s->loop, s->http.fd, SF_READABLE, on_accept, &s->http);
+    if (s->binary.fd >= 0)
+        sf_loop_watch(s->loop, s->binary.fd, SF_READABLE, on_accept, &s->binary);
+    return SF_OK;
+}
+
+/* Loop index of --loops: a server of its own that shares m's characters,
+ * access log and ports, poses on its own loop (no pool threads) and has no
+ * sessions. It runs once sf_server_run starts its thread. */
+static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf_error *err)
+{
+    memset(p, 0, sizeof *p);
+    p->cfg = m->cfg;
+    p->main = m;
+    p->loop_index = index;
+    p->registry = m->registry; /* read-only from here on; loop 0 frees it */
+    p->access_log = m->access_log;
+    p->http = (sf_listener){.srv = p, .proto = &sf_http_proto, .fd = -1};
+    p->binary = (sf_listener){.srv = p, .proto = &sf_binary_proto, .fd = -1};
+    p->spare_fd = p->wake_pipe[0] = p->wake_pipe[1] = -1;
+    p->web_fd = open(m->cfg.web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    sf_code rc;
+    if (!(p->loop = sf_loop_new(max_fds)))
+        return sf_fail(err, SF_ERR_NOMEM, "cannot create event loop %d", index);
+    if (!(p->pool = sf_pool_new(p->loop, 0, err)))
+        return err && err->code ? err->code : SF_ERR_NOMEM;
+    if ((rc = start_listeners(p, m, err)) != SF_OK)
+        return rc;
+    if (pipe2(p->wake_pipe, O_NONBLOCK | O_CLOEXEC) != 0)
+        return sf_fail(err, SF_ERR_IO, "event loop %d: cannot create its pipe: %s", index,
+                       strerror(errno));
+    sf_loop_watch(p->loop, p->wake_pipe[0], SF_READABLE, on_signal, p);
+    sf_loop_every(p->loop, SWEEP_MS, sweep, p);
+    p->spare_fd = open("/dev/null", O_RDONLY | O_CLOEXEC);
+    return SF_OK;
+}
+
 sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err)
 {
     memset(s, 0, sizeof *s);
     s->cfg = *cfg;
     s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
     s->binary = (sf_listener){.srv = s, .proto = &sf_binary_proto, .fd = -1};
-    s->spare_fd = s->web_fd = -1;
+    s->spare_fd = s->web_fd = s->wake_pipe[0] = s->wake_pipe[1] = -1;
     signal(SIGPIPE, SIG_IGN);
-    /* Every fd the hard limit allows: each connection holds one. */
-    struct rlimit rl;
-    if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < rl.rlim_max) {
-        rl.rlim_cur = rl.rlim_max;
-        setrlimit(RLIMIT_NOFILE, &rl);
-    }
-    int max_fds = getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < (1u << 20)
-                      ? (int)rl.rlim_cur : 1 << 20;
+    int max_fds = raise_fd_limit();
+    int loops = cfg->loops > 1 ? cfg->loops : 1;
+    s->cfg.loops = loops;
     sf_code rc;
     if ((rc = sf_registry_load(&s->registry, cfg->characters_dir, cfg->models_dir, &cfg->draco,
                                stderr, err)) != SF_OK)
@@ -306,21 +372,31 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         rc = sf_fail(err, SF_ERR_INVALID, "no folder for the sessions database: give --data DIR");
         goto fail;
     }
-    if ((rc = sf_sessions_open(s, data_dir, &s->sessions, err)) != SF_OK)
-        goto fail;
-    fprintf(stderr, "sketchfaced: sessions in %s/sketchface.db\n", data_dir);
+    /* --loops: a session's participants must share one loop, and the kernel
+     * picks the loop per connection, so sessions are off (503, README). */
+    if (loops == 1) {
+        if ((rc = sf_sessions_open(s, data_dir, &s->sessions, err)) != SF_OK)
+            goto fail;
+        fprintf(stderr, "sketchfaced: sessions in %s/sketchface.db\n", data_dir);
+    }
     if (!(s->loop = sf_loop_new(max_fds))) {
         rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
         goto fail;
     }
     long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-    int threads = cfg->threads >= 0 ? cfg->threads : cpus > 0 ? (int)(cpus < 64 ? cpus : 64) : 1;
-    if ((rc = sf_registry_set_slots(&s->registry, threads + 1, err)) != SF_OK ||
+    int threads = loops > 1 ? 0
+                  : cfg->threads >= 0 ? cfg->threads : cpus > 0 ? (int)(cpus < 64 ? cpus : 64) : 1;
+    int slots = threads + 1 > loops ? threads + 1 : loops;
+    if ((rc = sf_registry_set_slots(&s->registry, slots, err)) != SF_OK ||
         !(s->pool = sf_pool_new(s->loop, threads, err))) {
         rc = rc != SF_OK ? rc : err && err->code ? err->code : SF_ERR_NOMEM;
         goto fail;
     }
-    fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
+    if (loops > 1)
+        fprintf(stderr, "sketchfaced: %d event loops sharing the ports (SO_REUSEPORT), each "
+                        "posing on its own thread; sessions off\n", loops);
+    else
+        fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
     s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     if (s->web_fd < 0)
         fprintf(stderr, "sketchfaced: %s: no static files will be served\n", cfg->web_dir);
@@ -328,16 +404,21 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         rc = err->code;
         goto fail;
     }
-    if ((s->http.fd = listen_on(cfg->listen, err)) < 0 ||
-        (cfg->listen_binary && (s->binary.fd = listen_on(cfg->listen_binary, err)) < 0)) {
-        rc = err ? err->code : SF_ERR_IO;
+    if ((rc = start_listeners(s, NULL, err)) != SF_OK)
         goto fail;
-    }
-    sf_loop_watch(s->loop, s->http.fd, SF_READABLE, on_accept, &s->http);
     fprintf(stderr, "sketchfaced: HTTP on port %d\n", bound_port(s->http.fd));
-    if (s->binary.fd >= 0) {
-        sf_loop_watch(s->loop, s->binary.fd, SF_READABLE, on_accept, &s->binary);
+    if (s->binary.fd >= 0)
         fprintf(stderr, "sketchfaced: binary protocol on port %d\n", bound_port(s->binary.fd));
+    if (loops > 1) {
+        if (!(s->peers = calloc((size_t)loops - 1, sizeof *s->peers))) {
+            rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+            goto fail;
+        }
+        for (int i = 1; i < loops; i++) {
+            s->n_peers = i; /* sf_server_free frees the one that failed too */
+            if ((rc = start_peer(&s->peers[i - 1], s, i, max_fds, err)) != SF_OK)
+                goto fail;
+        }
     }
     if (install_signals() != 0) {
         rc = sf_fail(err, SF_ERR_IO, "cannot install the signal handlers: %s", strerror(errno));
@@ -352,24 +433,52 @@ fail:
     return rc;
 }
 
-void sf_server_run(sf_server *s) { sf_loop_run(s->loop); }
+static void *run_peer(void *arg)
+{
+    sf_server *p = arg;
+    sf_codec_slot = p->loop_index; /* its own encoders */
+    sf_loop_run(p->loop);
+    return NULL;
+}
+
+void sf_server_run(sf_server *s)
+{
+    int started = 0;
+    for (; started < s->n_peers; started++)
+        if (pthread_create(&s->peers[started].thread, NULL, run_peer, &s->peers[started]) != 0) {
+            fprintf(stderr, "sketchfaced: cannot start event loop %d: serving on %d\n",
+                    started + 1, started + 1);
+            break;
+        }
+    sf_loop_run(s->loop);
+    /* Loop 0 stopped (drained, normally): the others drain and stop too. */
+    unsigned char stop = SIGTERM;
+    for (int i = 0; i < started; i++) {
+        (void)!write(s->peers[i].wake_pipe[1], &stop, 1);
+        pthread_join(s->peers[i].thread, NULL);
+    }
+}
 
 void sf_server_free(sf_server *s)
 {
+    for (int i = 0; i < s->n_peers; i++)
+        sf_server_free(&s->peers[i]);
+    free(s->peers);
     while (s->conns)
         sf_conn_free(s->conns);
     if (s->loop)
         close_listeners(s);
-    int fds[] = {s->spare_fd, s->web_fd};
+    int fds[] = {s->spare_fd, s->web_fd, s->wake_pipe[0], s->wake_pipe[1]};
     for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
         if (fds[i] >= 0)
             close(fds[i]);
-    if (s->access_log && s->access_log != stderr)
+    if (s->access_log && s->access_log != stderr && !s->main)
         fclose(s->access_log);
     sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
     sf_loop_free(s->loop);
     sf_sessions_free(s->sessions);
-    sf_registry_free(&s->registry);
+    if (!s->main)
+        sf_registry_free(&s->registry);
     memset(s, 0, sizeof *s);
 }
 

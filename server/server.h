@@ -4,6 +4,7 @@
 #ifndef SF_SERVER_H
 #define SF_SERVER_H
 
+#include <pthread.h>
 #include <stdio.h>
 
 #include "connection.h"
@@ -35,6 +36,15 @@ struct sf_server {
     int draining;                /* SIGTERM seen: no new connections or requests */
     uint64_t drain_deadline_ms;
     unsigned ip_counts[SF_ADDR_SLOTS]; /* open connections per peer-address slot */
+    /* --loops N: loop 0 (this struct) holds N - 1 peers, each a whole server
+     * of its own (loop, listeners, connections, limits, metrics) on its own
+     * thread, sharing loop 0's read-only registry and access log. */
+    struct sf_server *peers;
+    int n_peers;
+    int loop_index;              /* 0 for loop 0 */
+    struct sf_server *main;      /* peers: loop 0; NULL on loop 0 */
+    int wake_pipe[2];            /* peers: loop 0 forwards SIGTERM here */
+    pthread_t thread;            /* peers: the thread running its loop */
 };
 
 /* Load the characters and bind the listeners. Messages go to stderr. */

@@ -31,6 +31,8 @@ typedef struct sf_server_config {
     const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
     sf_draco_opts draco;
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
+    int loops;                   /* event loops sharing the ports (SO_REUSEPORT), each posing on
+                                    its own thread; 1: one loop and the compute pool */
 } sf_server_config;
 
 void sf_server_config_default(sf_server_config *c);

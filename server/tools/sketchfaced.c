@@ -40,6 +40,9 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
             "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
+            "  --loops N                   N event loops on N threads sharing the ports\n"
+            "                              (SO_REUSEPORT), each posing itself; no compute threads,\n"
+            "                              no shared sessions; limits count per loop (default 1)\n"
             "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
             "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n"
             "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
@@ -78,7 +81,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, THREADS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, THREADS, LOOPS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -102,6 +105,7 @@ int main(int argc, char **argv)
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"threads", required_argument, NULL, THREADS},
+        {"loops", required_argument, NULL, LOOPS},
         {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
@@ -136,6 +140,7 @@ int main(int argc, char **argv)
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
+        case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
         case INSTANCE_NAME:
             /* It goes into a response header as is: only a token's bytes. */
             if (!optarg[0] || strlen(optarg) > 64 ||
@@ -154,6 +159,10 @@ int main(int argc, char **argv)
     }
     if (optind != argc) {
         usage(stderr, &cfg);
+        return 2;
+    }
+    if (cfg.loops > 1 && cfg.threads > 0) {
+        fprintf(stderr, "sketchfaced: --loops poses on each loop: give --threads 0 or leave it out\n");
         return 2;
     }
     if (geteuid() == 0) {
