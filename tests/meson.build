@@ -67,6 +67,9 @@ python3 = find_program('python3')
 test('server', python3,
   args : [files('test_server.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 300, is_parallel : false)
+test('loops', python3,
+  args : [files('test_loops.py'), meson.project_build_root(), characters_dir],
+  depends : [sketchfaced, draco_check], timeout : 120, is_parallel : false)
 
 # The C client library, CLI and load generator against the real server.
 test('client', find_program('bash'),
