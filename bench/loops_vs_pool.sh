@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# Loop per core vs compute pool (issue 7: "a worker thread per core with its
+# own epoll, or an event loop plus a compute pool - measure which is
+# better"). Three sketchfaced processes, up side by side, each measured in
+# turn per row so that drift on a shared machine hits them alike:
+#   pool-2  one event loop + 2 compute threads (--threads 2, the default here)
+#   loops-2 two event loops on two threads, SO_REUSEPORT (--loops 2)
+#   loop-1  one event loop posing itself (--threads 0): the one-core reference
+# Replies draco, stream (?mesh=stream / --format stream) and none, at 1, 16
+# and 64 connections, with wrk (JSON POSTs of the 108 stroke sets,
+# bench/wrk_pose.lua) and sketchface-load (binary frames over HTTP, the
+# same requests): req/s, p50/p99; then each server's RSS.
+#   bench/loops_vs_pool.sh [BUILD_DIR] [RESULTS.jsonl]   (bench/run.sh runs it)
+# BENCH_SECONDS (default 3) per row; LOOPS_TOOLS (default "wrk load").
+# Rows are JSON lines (section "loops"), printed and appended to RESULTS.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build-bench}
+out=${2:-/dev/null}
+secs=${BENCH_SECONDS:-3}
+tools=${LOOPS_TOOLS:-wrk load}
+tmp=$(mktemp -d)
+bench_pids=()
+cleanup() {
+  for pid in "${bench_pids[@]}"; do kill "$pid" 2>/dev/null || true; done
+  wait 2>/dev/null || true
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+results=$tmp/loops.jsonl # lib.sh's emit writes here; copied to OUT at the end
+: >"$results"
+# shellcheck source=/dev/null
+. bench/lib.sh
+[ -d "$build" ] || meson setup "$build" --buildtype=release >/dev/null
+meson compile -C "$build" >/dev/null
+command -v wrk >/dev/null || { echo "bench: wrk not installed: its rows are skipped" >&2; tools=${tools//wrk/}; }
+
+mkdir -p "$tmp/models"
+for dir in characters/*/; do
+  "$build/server/sketchface-train" -q "$dir" -o "$tmp/models/$(basename "$dir").skfm"
+done
+requests=$tmp/requests.jsonl
+"$build/bench/sketchface-bench-requests" "$tmp/models/ict-generic.skfm" 50 >"$requests"
+
+designs=(pool-2 loops-2 loop-1)
+start_server pool2 --threads 2 --data "$tmp"
+start_server loops2 --loops 2 --data "$tmp"
+start_server loop1 --threads 0 --data "$tmp"
+port_of() { case $1 in pool-2) echo "$pool2_http" ;; loops-2) echo "$loops2_http" ;; *) echo "$loop1_http" ;; esac; }
+pid_of() { case $1 in pool-2) echo "$pool2_pid" ;; loops-2) echo "$loops2_pid" ;; *) echo "$loop1_pid" ;; esac; }
+
+# The server's CPU time so far (user + system, all threads), in ms: per
+# request, it is the cost of each design with less of the shared machine's
+# noise than req/s.
+cpu_ms() { awk -v hz="$(getconf CLK_TCK)" '{print ($14 + $15) * 1000 / hz}' "/proc/$1/stat"; }
+add_cpu() { # CPU_BEFORE CPU_AFTER: into the last row
+  python3 - "$results" "$1" "$2" <<'PY'
+import json, sys
+lines = open(sys.argv[1]).read().splitlines()
+r = json.loads(lines[-1])
+r["server_cpu_ms_per_request"] = round((float(sys.argv[3]) - float(sys.argv[2])) / max(r["requests"], 1), 3)
+lines[-1] = json.dumps(r)
+open(sys.argv[1], "w").write("\n".join(lines) + "\n")
+PY
+}
+
+echo "### loop per core vs compute pool ($(nproc) cores, $secs s per row; load generator on the same cores)"
+# reply | Accept for wrk | sketchface-load --format | query for wrk
+replies=("draco|application/x-draco|draco|" "stream|application/x-draco|stream|?mesh=stream"
+         "none|application/json|none|")
+for line in "${replies[@]}"; do
+  IFS='|' read -r reply accept format query <<<"$line"
+  for c in 1 16 64; do
+    for tool in $tools; do
+      for d in "${designs[@]}"; do
+        port=$(port_of "$d")
+        cpu0=$(cpu_ms "$(pid_of "$d")") n0=$(wc -l <"$results")
+        if [ "$tool" = wrk ]; then
+          wrk_row loops "$d $reply" "$c" "http://127.0.0.1:$port/v1/characters/ict-generic/pose$query" \
+            "$requests" "$accept" >/dev/null
+        else
+          load_row loops "$d $reply" http "$port" "$c" "$format" "$requests" >/dev/null || true
+        fi
+        [ "$(wc -l <"$results")" -gt "$n0" ] && add_cpu "$cpu0" "$(cpu_ms "$(pid_of "$d")")"
+        echo "$reply $c connections $tool $d: $(tail -1 "$results" | python3 -c 'import json, sys
+r = json.loads(sys.stdin.read()); l = r["latency_ms"]
+print("%.0f req/s, p50 %.2f ms, p99 %.2f ms, server CPU %.2f ms/request" % (r["req_per_s"],
+      l["p50"], l["p99"], r["server_cpu_ms_per_request"]))' 2>/dev/null || echo failed)"
+      done
+    done
+  done
+done
+for d in "${designs[@]}"; do
+  pid=$(pid_of "$d")
+  emit "$(awk -v d="$d" '/^VmRSS/ {r = $2} /^VmHWM/ {h = $2} /^Threads/ {t = $2}
+    END {printf "{\"section\":\"loops\",\"label\":\"%s memory\",\"rss_kb\":%d,\"hwm_kb\":%d,\"threads\":%d}", d, r, h, t}' \
+    "/proc/$pid/status")"
+done
+cat "$results" >>"$out"
+echo
+python3 bench/loops_table.py "$results"
