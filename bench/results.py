@@ -238,4 +238,8 @@ if dr:
         P(f"| {r['connectivity']} | {r['bits']} | {r['speed']} | {r['mean_bytes']:.0f} | "
           f"{r['ratio_to_raw']:.3f} | {r['encode_ms']:.2f} | {r['decode_ms']:.2f} | {r['max_error_cm']:.4f} |")
     P()
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from loops_table import table  # noqa: E402 (bench/loops_vs_pool.sh's rows)
+for line in table(rows):
+    P(line)
 print(f"(results: {sys.argv[2]})")

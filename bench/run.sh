@@ -96,6 +96,7 @@ echo
 echo "## Against the ceilings (bench/ceilings.sh; it also runs bench/fanout.sh, the shared-session fan-out)"
 echo
 bash bench/ceilings.sh "$build" "$jsonl"
+echo; echo "## Loop per core vs compute pool"; echo; bash bench/loops_vs_pool.sh "$build" "$jsonl"
 echo
 echo "## Results"
 echo
