@@ -42,7 +42,10 @@ def table(rows):
                 " | ".join(f"{m['rss_kb'] / 1024:.1f}" if m else "–" for m in mem) + " |",
                 "| peak RSS (MB) | " +
                 " | ".join(f"{m['hwm_kb'] / 1024:.1f}" if m else "–" for m in mem) + " |",
-                "| threads | " + " | ".join(str(m["threads"]) if m else "–" for m in mem) + " |"]
+                "| threads | " + " | ".join(str(m["threads"]) if m else "–" for m in mem) + " |",
+                "| pose replies per loop, all rows | " +
+                " | ".join(" / ".join(str(x) for x in m["pose_replies_per_loop"])
+                           if m and m.get("pose_replies_per_loop") else "–" for m in mem) + " |"]
     return out + [""]
 
 

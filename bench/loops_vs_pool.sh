@@ -90,10 +90,32 @@ print("%.0f req/s, p50 %.2f ms, p99 %.2f ms, server CPU %.2f ms/request" % (r["r
     done
   done
 done
+# How the kernel spread the work: each loop's pose replies over all the rows
+# (its own /metrics, asked on a connection its /healthz names).
+spread=$(python3 - "$loops2_http" <<'PY'
+import http.client, json, re, sys
+seen = {}
+for _ in range(200):
+    c = http.client.HTTPConnection("127.0.0.1", int(sys.argv[1]), timeout=10)
+    c.request("GET", "/healthz")
+    loop = json.loads(c.getresponse().read())["loop"]
+    if loop not in seen:
+        c.request("GET", "/metrics")
+        text = c.getresponse().read().decode()
+        seen[loop] = sum(int(n) for n in re.findall(r'requests_total\{route="pose",status="200"\} (\d+)', text))
+    c.close()
+    if len(seen) == 2:
+        break
+print(json.dumps([seen.get(i) for i in range(2)]))
+PY
+)
+echo "loops-2: pose replies per loop $spread"
 for d in "${designs[@]}"; do
   pid=$(pid_of "$d")
-  emit "$(awk -v d="$d" '/^VmRSS/ {r = $2} /^VmHWM/ {h = $2} /^Threads/ {t = $2}
-    END {printf "{\"section\":\"loops\",\"label\":\"%s memory\",\"rss_kb\":%d,\"hwm_kb\":%d,\"threads\":%d}", d, r, h, t}' \
+  extra=
+  [ "$d" = loops-2 ] && extra=",\"pose_replies_per_loop\":$spread"
+  emit "$(awk -v d="$d" -v extra="$extra" '/^VmRSS/ {r = $2} /^VmHWM/ {h = $2} /^Threads/ {t = $2}
+    END {printf "{\"section\":\"loops\",\"label\":\"%s memory\",\"rss_kb\":%d,\"hwm_kb\":%d,\"threads\":%d%s}", d, r, h, t, extra}' \
     "/proc/$pid/status")"
 done
 cat "$results" >>"$out"
