@@ -5,7 +5,7 @@
 import json
 import sys
 
-DESIGNS = ("pool-2", "loops-2", "loop-1")
+DESIGNS = ("pool-2", "loops-2", "loops-2-rr", "loop-1")
 
 
 def table(rows):

@@ -5,6 +5,8 @@
 # turn per row so that drift on a shared machine hits them alike:
 #   pool-2  one event loop + 2 compute threads (--threads 2, the default here)
 #   loops-2 two event loops on two threads, SO_REUSEPORT (--loops 2)
+#   loops-2-rr  the same, loop 0 dealing connections round-robin
+#           (--loops 2 --loops-handoff) instead of the kernel's hash
 #   loop-1  one event loop posing itself (--threads 0): the one-core reference
 # Replies draco, stream (?mesh=stream / --format stream) and none, at 1, 16
 # and 64 connections, with wrk (JSON POSTs of the 108 stroke sets,
@@ -42,12 +44,19 @@ done
 requests=$tmp/requests.jsonl
 "$build/bench/sketchface-bench-requests" "$tmp/models/ict-generic.skfm" 50 >"$requests"
 
-designs=(pool-2 loops-2 loop-1)
+designs=(pool-2 loops-2 loops-2-rr loop-1)
 start_server pool2 --threads 2 --data "$tmp"
 start_server loops2 --loops 2 --data "$tmp"
+start_server loops2rr --loops 2 --loops-handoff --data "$tmp"
 start_server loop1 --threads 0 --data "$tmp"
-port_of() { case $1 in pool-2) echo "$pool2_http" ;; loops-2) echo "$loops2_http" ;; *) echo "$loop1_http" ;; esac; }
-pid_of() { case $1 in pool-2) echo "$pool2_pid" ;; loops-2) echo "$loops2_pid" ;; *) echo "$loop1_pid" ;; esac; }
+port_of() {
+  case $1 in pool-2) echo "$pool2_http" ;; loops-2) echo "$loops2_http" ;;
+             loops-2-rr) echo "$loops2rr_http" ;; *) echo "$loop1_http" ;; esac
+}
+pid_of() {
+  case $1 in pool-2) echo "$pool2_pid" ;; loops-2) echo "$loops2_pid" ;;
+             loops-2-rr) echo "$loops2rr_pid" ;; *) echo "$loop1_pid" ;; esac
+}
 
 # The server's CPU time so far (user + system, all threads), in ms: per
 # request, it is the cost of each design with less of the shared machine's
@@ -92,7 +101,8 @@ print("%.0f req/s, p50 %.2f ms, p99 %.2f ms, server CPU %.2f ms/request" % (r["r
 done
 # How the kernel spread the work: each loop's pose replies over all the rows
 # (its own /metrics, asked on a connection its /healthz names).
-spread=$(python3 - "$loops2_http" <<'PY'
+spread_of() { # PORT
+  python3 - "$1" <<'PY'
 import http.client, json, re, sys
 seen = {}
 for _ in range(200):
@@ -108,12 +118,14 @@ for _ in range(200):
         break
 print(json.dumps([seen.get(i) for i in range(2)]))
 PY
-)
-echo "loops-2: pose replies per loop $spread"
+}
+spread=$(spread_of "$loops2_http") spread_rr=$(spread_of "$loops2rr_http")
+echo "pose replies per loop: loops-2 $spread, loops-2-rr $spread_rr"
 for d in "${designs[@]}"; do
   pid=$(pid_of "$d")
   extra=
   [ "$d" = loops-2 ] && extra=",\"pose_replies_per_loop\":$spread"
+  [ "$d" = loops-2-rr ] && extra=",\"pose_replies_per_loop\":$spread_rr"
   emit "$(awk -v d="$d" -v extra="$extra" '/^VmRSS/ {r = $2} /^VmHWM/ {h = $2} /^Threads/ {t = $2}
     END {printf "{\"section\":\"loops\",\"label\":\"%s memory\",\"rss_kb\":%d,\"hwm_kb\":%d,\"threads\":%d%s}", d, r, h, t, extra}' \
     "/proc/$pid/status")"

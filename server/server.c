@@ -124,6 +124,58 @@ static void refusal(const sf_conn_proto *proto, int status, sfp_buf *out)
     sfp_put_bytes(out, body, (size_t)bl);
 }
 
+/* A connection accepted by s's loop or handed over to it: held against s's
+ * limits, or sent a refusal in its protocol. */
+static void admit(sf_server *s, int cfd, const struct sockaddr_storage *sa,
+                  const sf_conn_proto *proto)
+{
+    int status = 0;
+    s->metrics.connections_accepted++;
+    if (s->n_counted >= s->cfg.max_connections)
+        status = 503;
+    else if (s->ip_counts[slot_of(sa)] >= (unsigned)s->cfg.max_connections_per_ip)
+        status = 429;
+    if (status) {
+        s->metrics.connections_rejected++;
+        sfp_buf b = {0};
+        refusal(proto, status, &b);
+        sf_conn_new(s, cfd, sa, proto, b.data, b.len);
+        sfp_buf_free(&b);
+    } else {
+        sf_conn_new(s, cfd, sa, proto, NULL, 0);
+    }
+}
+
+/* --loops-handoff: an accepted connection on its way to another loop. One
+ * write of it is atomic (smaller than PIPE_BUF). */
+typedef struct handoff {
+    int fd;
+    const sf_conn_proto *proto;
+    struct sockaddr_storage sa;
+} handoff;
+
+/* 0: p's loop has it; -1 (its pipe is full): keep it here. */
+static int hand_over(sf_server *p, int cfd, const struct sockaddr_storage *sa,
+                     const sf_conn_proto *proto)
+{
+    handoff h = {.fd = cfd, .proto = proto, .sa = *sa};
+    return write(p->handoff_pipe[1], &h, sizeof h) == (ssize_t)sizeof h ? 0 : -1;
+}
+
+static void on_handoff(sf_loop *loop, int fd, void *ctx, unsigned events)
+{
+    (void)loop;
+    (void)events;
+    sf_server *s = ctx;
+    handoff h;
+    while (read(fd, &h, sizeof h) == (ssize_t)sizeof h) {
+        if (s->draining)
+            close(h.fd);
+        else
+            admit(s, h.fd, &h.sa, h.proto);
+    }
+}
+
 static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
 {
     (void)events;
@@ -135,7 +187,6 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
         struct sockaddr_storage sa;
         socklen_t len = sizeof sa;
         int cfd = accept4(fd, (struct sockaddr *)&sa, &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
-        int status = 0;
         if (cfd < 0 && (errno == EMFILE || errno == ENFILE) && s->spare_fd >= 0) {
             /* Out of descriptors: use the spare one to tell a client so. */
             close(s->spare_fd);
@@ -154,20 +205,12 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
         }
         if (cfd < 0)
             break;
-        s->metrics.connections_accepted++;
-        if (s->n_counted >= s->cfg.max_connections)
-            status = 503;
-        else if (s->ip_counts[slot_of(&sa)] >= (unsigned)s->cfg.max_connections_per_ip)
-            status = 429;
-        if (status) {
-            s->metrics.connections_rejected++;
-            sfp_buf b = {0};
-            refusal(proto, status, &b);
-            sf_conn_new(s, cfd, &sa, proto, b.data, b.len);
-            sfp_buf_free(&b);
-        } else {
-            sf_conn_new(s, cfd, &sa, proto, NULL, 0);
+        if (s->cfg.loops_handoff && s->n_peers > 0) {
+            unsigned k = s->next_loop++ % (unsigned)(s->n_peers + 1);
+            if (k > 0 && hand_over(&s->peers[k - 1], cfd, &sa, proto) == 0)
+                continue;
         }
+        admit(s, cfd, &sa, proto);
     }
 }
 
@@ -306,7 +349,7 @@ static int raise_fd_limit(void)
 static sf_code start_listeners(sf_server *s, const sf_server *port_of, sf_error *err)
 {
     const sf_server_config *cfg = &s->cfg;
-    int reuse = cfg->loops > 1;
+    int reuse = cfg->loops > 1 && !cfg->loops_handoff;
     if ((s->http.fd = listen_on(cfg->listen, port_of ? bound_port(port_of->http.fd) : -1, reuse,
                                 err)) < 0 ||
         (cfg->listen_binary &&
@@ -333,14 +376,21 @@ static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf
     p->http = (sf_listener){.srv = p, .proto = &sf_http_proto, .fd = -1};
     p->binary = (sf_listener){.srv = p, .proto = &sf_binary_proto, .fd = -1};
     p->spare_fd = p->wake_pipe[0] = p->wake_pipe[1] = -1;
+    p->handoff_pipe[0] = p->handoff_pipe[1] = -1;
     p->web_fd = open(m->cfg.web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     sf_code rc;
     if (!(p->loop = sf_loop_new(max_fds)))
         return sf_fail(err, SF_ERR_NOMEM, "cannot create event loop %d", index);
     if (!(p->pool = sf_pool_new(p->loop, 0, err)))
         return err && err->code ? err->code : SF_ERR_NOMEM;
-    if ((rc = start_listeners(p, m, err)) != SF_OK)
+    if (m->cfg.loops_handoff) {
+        if (pipe2(p->handoff_pipe, O_NONBLOCK | O_CLOEXEC) != 0)
+            return sf_fail(err, SF_ERR_IO, "event loop %d: cannot create its pipe: %s", index,
+                           strerror(errno));
+        sf_loop_watch(p->loop, p->handoff_pipe[0], SF_READABLE, on_handoff, p);
+    } else if ((rc = start_listeners(p, m, err)) != SF_OK) {
         return rc;
+    }
     if (pipe2(p->wake_pipe, O_NONBLOCK | O_CLOEXEC) != 0)
         return sf_fail(err, SF_ERR_IO, "event loop %d: cannot create its pipe: %s", index,
                        strerror(errno));
@@ -357,6 +407,7 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
     s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
     s->binary = (sf_listener){.srv = s, .proto = &sf_binary_proto, .fd = -1};
     s->spare_fd = s->web_fd = s->wake_pipe[0] = s->wake_pipe[1] = -1;
+    s->handoff_pipe[0] = s->handoff_pipe[1] = -1;
     signal(SIGPIPE, SIG_IGN);
     int max_fds = raise_fd_limit();
     int loops = cfg->loops > 1 ? cfg->loops : 1;
@@ -393,8 +444,10 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
         goto fail;
     }
     if (loops > 1)
-        fprintf(stderr, "sketchfaced: %d event loops sharing the ports (SO_REUSEPORT), each "
-                        "posing on its own thread; sessions off\n", loops);
+        fprintf(stderr, "sketchfaced: %d event loops %s, each posing on its own thread; "
+                        "sessions off\n", loops,
+                cfg->loops_handoff ? "(loop 0 accepts and deals the connections round-robin)"
+                                   : "sharing the ports (SO_REUSEPORT)");
     else
         fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
     s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -468,7 +521,11 @@ void sf_server_free(sf_server *s)
         sf_conn_free(s->conns);
     if (s->loop)
         close_listeners(s);
-    int fds[] = {s->spare_fd, s->web_fd, s->wake_pipe[0], s->wake_pipe[1]};
+    handoff h; /* connections handed over too late to be served */
+    while (s->handoff_pipe[0] >= 0 && read(s->handoff_pipe[0], &h, sizeof h) == (ssize_t)sizeof h)
+        close(h.fd);
+    int fds[] = {s->spare_fd, s->web_fd, s->wake_pipe[0], s->wake_pipe[1], s->handoff_pipe[0],
+                 s->handoff_pipe[1]};
     for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
         if (fds[i] >= 0)
             close(fds[i]);

@@ -44,6 +44,8 @@ struct sf_server {
     int loop_index;              /* 0 for loop 0 */
     struct sf_server *main;      /* peers: loop 0; NULL on loop 0 */
     int wake_pipe[2];            /* peers: loop 0 forwards SIGTERM here */
+    int handoff_pipe[2];         /* peers, --loops-handoff: connections loop 0 accepted */
+    unsigned next_loop;          /* loop 0, --loops-handoff: the next one's loop */
     pthread_t thread;            /* peers: the thread running its loop */
 };
 

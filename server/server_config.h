@@ -33,6 +33,8 @@ typedef struct sf_server_config {
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
     int loops;                   /* event loops sharing the ports (SO_REUSEPORT), each posing on
                                     its own thread; 1: one loop and the compute pool */
+    int loops_handoff;           /* --loops: loop 0 accepts and deals the connections round-robin
+                                    to the loops (instead of SO_REUSEPORT's hash) */
 } sf_server_config;
 
 void sf_server_config_default(sf_server_config *c);

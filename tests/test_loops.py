@@ -131,5 +131,49 @@ class LoopsTest(unittest.TestCase):
         self.assertTrue(any("stopped" in line for line in self.srv.log), self.srv.log)
 
 
+
+class HandoffTest(unittest.TestCase):
+    """--loops-handoff: loop 0 accepts and deals connections round-robin."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="sketchface-loops-")
+        cls.srv = ts.Server("--loops", "2", "--loops-handoff", "--data", cls.data)
+
+    @classmethod
+    def tearDownClass(cls):
+        if cls.srv.proc.poll() is None:
+            cls.srv.proc.kill()
+            cls.srv.proc.wait()
+
+    def test_a_connections_alternate_and_both_pose(self):
+        port = self.srv.http_port
+        socks = [ts.connect(port) for _ in range(8)]
+        loops = [healthz_loop(port, s) for s in socks]
+        self.assertEqual(sorted(loops), [0, 0, 0, 0, 1, 1, 1, 1], loops)  # dealt in turn
+        for s, loop in zip(socks[:2], loops[:2]):
+            status, _, data = pose_draco(port, s)
+            self.assertEqual(status, 200, data[:200])
+            self.assertEqual(healthz_loop(port, s), loop)
+        for s in socks:
+            s.close()
+        s = ts.connect(self.srv.binary_port)  # the binary port is dealt out too
+        s.sendall(ts.frame(2, 7, ts.pose_payload(ts.CHAR, strokes=ts.SMILE["strokes"],
+                                                 mesh_format=0)))
+        self.assertEqual(ts.read_frame(s)[:2], (130, 7))
+        s.close()
+
+    def test_z_sigterm_stops_every_loop(self):
+        port = self.srv.http_port
+        idle = [ts.connect(port) for _ in range(2)]  # one on each loop
+        self.assertEqual(sorted(healthz_loop(port, s) for s in idle), [0, 1])
+        self.srv.proc.send_signal(signal.SIGTERM)
+        self.assertEqual(self.srv.proc.wait(timeout=30), 0)
+        for s in idle:
+            s.settimeout(5)
+            self.assertEqual(s.recv(1), b"")
+            s.close()
+
+
 if __name__ == "__main__":
     unittest.main(verbosity=2)

@@ -43,6 +43,8 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --loops N                   N event loops on N threads sharing the ports\n"
             "                              (SO_REUSEPORT), each posing itself; no compute threads,\n"
             "                              no shared sessions; limits count per loop (default 1)\n"
+            "  --loops-handoff             with --loops: loop 0 accepts and deals the connections\n"
+            "                              round-robin to the loops instead of SO_REUSEPORT\n"
             "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
             "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n"
             "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
@@ -81,7 +83,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, THREADS, LOOPS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, THREADS, LOOPS, LOOPS_HANDOFF, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -106,6 +108,7 @@ int main(int argc, char **argv)
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"threads", required_argument, NULL, THREADS},
         {"loops", required_argument, NULL, LOOPS},
+        {"loops-handoff", no_argument, NULL, LOOPS_HANDOFF},
         {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
@@ -141,6 +144,7 @@ int main(int argc, char **argv)
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
+        case LOOPS_HANDOFF: cfg.loops_handoff = 1; break;
         case INSTANCE_NAME:
             /* It goes into a response header as is: only a token's bytes. */
             if (!optarg[0] || strlen(optarg) > 64 ||
