@@ -76,3 +76,12 @@ print(json.dumps(r))' "$section" "$label" "$out")
   emit "$row"
   echo "$row"
 }
+
+# bench_tmp: a temporary folder $tmp and the list bench_pids, both cleaned
+# up at exit (the servers killed, the folder removed).
+bench_tmp() {
+  tmp=$(mktemp -d)
+  bench_pids=()
+  trap 'for pid in "${bench_pids[@]}"; do kill "$pid" 2>/dev/null || true; done
+        wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
+}

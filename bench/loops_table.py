@@ -16,7 +16,8 @@ def table(rows):
     out = ["Loop per core vs compute pool (bench/loops_vs_pool.sh): req/s, p50 / p99 ms. "
            "pool-2: one loop + 2 compute threads; loops-2: --loops 2 (SO_REUSEPORT); "
            "loop-1: --threads 0.", "",
-           "Each cell: req/s, p50 / p99 ms, server CPU ms per request.", "",
+           "Each cell: req/s, p50 / p99 ms, server CPU ms per request; for the loop "
+           "designs also the less busy loop's share of the row's replies (50 %: even).", "",
            "| reply | tool | connections | " + " | ".join(DESIGNS) + " |",
            "|---|---|---|" + "---|" * len(DESIGNS)]
     for reply in ("draco", "stream", "none"):
@@ -32,10 +33,14 @@ def table(rows):
                     err = f", {r['errors']} errors" if r.get("errors") else ""
                     cpu = r.get("server_cpu_ms_per_request")
                     cpu = f", {cpu:.2f}" if cpu is not None else ""
-                    cells.append(f"{r['req_per_s']:.0f}, {l['p50']:.2f} / {l['p99']:.2f}{cpu}{err}")
+                    split = r.get("pose_replies_per_loop")
+                    split = (f", {min(split) / max(sum(split), 1):.0%}"
+                             if split and None not in split else "")
+                    cells.append(f"{r['req_per_s']:.0f}, {l['p50']:.2f} / {l['p99']:.2f}{cpu}"
+                                 f"{split}{err}")
                 if any(x != "–" for x in cells):
                     out.append(f"| {reply} | {tool} | {c} | " + " | ".join(cells) + " |")
-    mem = [by.get((f"{d} memory", None, None)) for d in DESIGNS]
+    mem = [by.get((f"{d} memory", None, None)) for d in DESIGNS]  # and each loop's replies
     if any(mem):
         out += ["", "| | " + " | ".join(DESIGNS) + " |", "|---|" + "---|" * len(DESIGNS),
                 "| RSS after the runs (MB) | " +

@@ -21,18 +21,11 @@ build=${1:-build-bench}
 out=${2:-/dev/null}
 secs=${BENCH_SECONDS:-3}
 tools=${LOOPS_TOOLS:-wrk load}
-tmp=$(mktemp -d)
-bench_pids=()
-cleanup() {
-  for pid in "${bench_pids[@]}"; do kill "$pid" 2>/dev/null || true; done
-  wait 2>/dev/null || true
-  rm -rf "$tmp"
-}
-trap cleanup EXIT
-results=$tmp/loops.jsonl # lib.sh's emit writes here; copied to OUT at the end
-: >"$results"
 # shellcheck source=/dev/null
 . bench/lib.sh
+bench_tmp
+results=$tmp/loops.jsonl # lib.sh's emit writes here; copied to OUT at the end
+: >"$results"
 [ -d "$build" ] || meson setup "$build" --buildtype=release >/dev/null
 meson compile -C "$build" >/dev/null
 command -v wrk >/dev/null || { echo "bench: wrk not installed: its rows are skipped" >&2; tools=${tools//wrk/}; }
@@ -62,45 +55,21 @@ pid_of() {
 # request, it is the cost of each design with less of the shared machine's
 # noise than req/s.
 cpu_ms() { awk -v hz="$(getconf CLK_TCK)" '{print ($14 + $15) * 1000 / hz}' "/proc/$1/stat"; }
-add_cpu() { # CPU_BEFORE CPU_AFTER: into the last row
-  python3 - "$results" "$1" "$2" <<'PY'
+add_cpu() { # CPU_BEFORE CPU_AFTER [SPLIT_BEFORE SPLIT_AFTER]: into the last row
+  python3 - "$results" "$@" <<'PY'
 import json, sys
 lines = open(sys.argv[1]).read().splitlines()
 r = json.loads(lines[-1])
 r["server_cpu_ms_per_request"] = round((float(sys.argv[3]) - float(sys.argv[2])) / max(r["requests"], 1), 3)
+if len(sys.argv) > 5 and sys.argv[4] and sys.argv[5]:
+    r["pose_replies_per_loop"] = [b - a for a, b in zip(json.loads(sys.argv[4]), json.loads(sys.argv[5]))]
 lines[-1] = json.dumps(r)
 open(sys.argv[1], "w").write("\n".join(lines) + "\n")
 PY
 }
 
-echo "### loop per core vs compute pool ($(nproc) cores, $secs s per row; load generator on the same cores)"
-# reply | Accept for wrk | sketchface-load --format | query for wrk
-replies=("draco|application/x-draco|draco|" "stream|application/x-draco|stream|?mesh=stream"
-         "none|application/json|none|")
-for line in "${replies[@]}"; do
-  IFS='|' read -r reply accept format query <<<"$line"
-  for c in 1 16 64; do
-    for tool in $tools; do
-      for d in "${designs[@]}"; do
-        port=$(port_of "$d")
-        cpu0=$(cpu_ms "$(pid_of "$d")") n0=$(wc -l <"$results")
-        if [ "$tool" = wrk ]; then
-          wrk_row loops "$d $reply" "$c" "http://127.0.0.1:$port/v1/characters/ict-generic/pose$query" \
-            "$requests" "$accept" >/dev/null
-        else
-          load_row loops "$d $reply" http "$port" "$c" "$format" "$requests" >/dev/null || true
-        fi
-        [ "$(wc -l <"$results")" -gt "$n0" ] && add_cpu "$cpu0" "$(cpu_ms "$(pid_of "$d")")"
-        echo "$reply $c connections $tool $d: $(tail -1 "$results" | python3 -c 'import json, sys
-r = json.loads(sys.stdin.read()); l = r["latency_ms"]
-print("%.0f req/s, p50 %.2f ms, p99 %.2f ms, server CPU %.2f ms/request" % (r["req_per_s"],
-      l["p50"], l["p99"], r["server_cpu_ms_per_request"]))' 2>/dev/null || echo failed)"
-      done
-    done
-  done
-done
-# How the kernel spread the work: each loop's pose replies over all the rows
-# (its own /metrics, asked on a connection its /healthz names).
+# Each loop's pose replies so far, "[n0, n1]" (its own /metrics, asked on a
+# connection its /healthz names): how the work was spread.
 spread_of() { # PORT
   python3 - "$1" <<'PY'
 import http.client, json, re, sys
@@ -119,6 +88,38 @@ for _ in range(200):
 print(json.dumps([seen.get(i) for i in range(2)]))
 PY
 }
+echo "### loop per core vs compute pool ($(nproc) cores, $secs s per row; load generator on the same cores)"
+# reply | Accept for wrk | sketchface-load --format | query for wrk
+replies=("draco|application/x-draco|draco|" "stream|application/x-draco|stream|?mesh=stream"
+         "none|application/json|none|")
+for line in "${replies[@]}"; do
+  IFS='|' read -r reply accept format query <<<"$line"
+  for c in 1 16 64; do
+    for tool in $tools; do
+      for d in "${designs[@]}"; do
+        port=$(port_of "$d")
+        split0=
+        [ "${d#loops}" != "$d" ] && split0=$(spread_of "$port")
+        cpu0=$(cpu_ms "$(pid_of "$d")") n0=$(wc -l <"$results")
+        if [ "$tool" = wrk ]; then
+          wrk_row loops "$d $reply" "$c" "http://127.0.0.1:$port/v1/characters/ict-generic/pose$query" \
+            "$requests" "$accept" >/dev/null
+        else
+          load_row loops "$d $reply" http "$port" "$c" "$format" "$requests" >/dev/null || true
+        fi
+        if [ "$(wc -l <"$results")" -gt "$n0" ]; then
+          add_cpu "$cpu0" "$(cpu_ms "$(pid_of "$d")")" "$split0" "$([ -n "$split0" ] && spread_of "$port")"
+        fi
+        echo "$reply $c connections $tool $d: $(tail -1 "$results" | python3 -c 'import json, sys
+r = json.loads(sys.stdin.read()); l = r["latency_ms"]
+print("%.0f req/s, p50 %.2f ms, p99 %.2f ms, server CPU %.2f ms/request%s" % (r["req_per_s"],
+      l["p50"], l["p99"], r["server_cpu_ms_per_request"],
+      ", replies per loop %s" % r["pose_replies_per_loop"] if "pose_replies_per_loop" in r else ""))' \
+          2>/dev/null || echo failed)"
+      done
+    done
+  done
+done
 spread=$(spread_of "$loops2_http") spread_rr=$(spread_of "$loops2rr_http")
 echo "pose replies per loop: loops-2 $spread, loops-2-rr $spread_rr"
 for d in "${designs[@]}"; do

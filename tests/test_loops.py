@@ -40,17 +40,24 @@ def pose_draco(port, sock):
     return status, headers, data
 
 
-class LoopsTest(unittest.TestCase):
+class LoopsServer(unittest.TestCase):
+    """A sketchfaced with ARGS for the class's tests (run in name order)."""
+    ARGS = ()
+
     @classmethod
     def setUpClass(cls):
         cls.data = tempfile.mkdtemp(prefix="sketchface-loops-")
-        cls.srv = ts.Server("--loops", "2", "--data", cls.data)
+        cls.srv = ts.Server(*cls.ARGS, "--data", cls.data)
 
     @classmethod
     def tearDownClass(cls):
         if cls.srv.proc.poll() is None:
             cls.srv.proc.kill()
             cls.srv.proc.wait()
+
+
+class LoopsTest(LoopsServer):
+    ARGS = ("--loops", "2")
 
     def test_a_start_up_names_the_loops(self):
         self.assertTrue(any("2 event loops" in line for line in self.srv.log), self.srv.log)
@@ -132,19 +139,9 @@ class LoopsTest(unittest.TestCase):
 
 
 
-class HandoffTest(unittest.TestCase):
+class HandoffTest(LoopsServer):
     """--loops-handoff: loop 0 accepts and deals connections round-robin."""
-
-    @classmethod
-    def setUpClass(cls):
-        cls.data = tempfile.mkdtemp(prefix="sketchface-loops-")
-        cls.srv = ts.Server("--loops", "2", "--loops-handoff", "--data", cls.data)
-
-    @classmethod
-    def tearDownClass(cls):
-        if cls.srv.proc.poll() is None:
-            cls.srv.proc.kill()
-            cls.srv.proc.wait()
+    ARGS = ("--loops", "2", "--loops-handoff")
 
     def test_a_connections_alternate_and_both_pose(self):
         port = self.srv.http_port
@@ -174,6 +171,8 @@ class HandoffTest(unittest.TestCase):
             self.assertEqual(s.recv(1), b"")
             s.close()
 
+
+del LoopsServer  # a base, not tests of its own
 
 if __name__ == "__main__":
     unittest.main(verbosity=2)
