@@ -521,14 +521,22 @@ void sf_server_free(sf_server *s)
         sf_conn_free(s->conns);
     if (s->loop)
         close_listeners(s);
-    handoff h; /* connections handed over too late to be served */
-    while (s->handoff_pipe[0] >= 0 && read(s->handoff_pipe[0], &h, sizeof h) == (ssize_t)sizeof h)
-        close(h.fd);
-    int fds[] = {s->spare_fd, s->web_fd, s->wake_pipe[0], s->wake_pipe[1], s->handoff_pipe[0],
-                 s->handoff_pipe[1]};
+    int fds[] = {s->spare_fd, s->web_fd};
     for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
         if (fds[i] >= 0)
             close(fds[i]);
+    /* Only peers have the pipes (a zeroed sf_server, as the fuzz targets
+     * make, has none). */
+    handoff h; /* connections handed over too late to be served */
+    while (s->main && s->handoff_pipe[0] >= 0 &&
+           read(s->handoff_pipe[0], &h, sizeof h) == (ssize_t)sizeof h)
+        close(h.fd);
+    for (int i = 0; s->main && i < 2; i++) {
+        if (s->wake_pipe[i] >= 0)
+            close(s->wake_pipe[i]);
+        if (s->handoff_pipe[i] >= 0)
+            close(s->handoff_pipe[i]);
+    }
     if (s->access_log && s->access_log != stderr && !s->main)
         fclose(s->access_log);
     sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
