@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Benchmarks: every figure in README.md comes from this script.
 #   bench/run.sh [BUILD_DIR]    (default: build-bench, a release build)
-# Bounded (12-19 minutes on the shared 2-core machine; less when quiet): a
+# Bounded (18-25 minutes on the shared 2-core machine, bench/loops_vs_pool.sh ~6 of them; less when quiet): a
 # few training runs per character, the leave-one-out study, then the performance suite (bench/ceilings.sh:
 # our figures against Draco's own encoder, nginx and each other), whose rows
 # go to bench/results.json. BENCH_NOTE="..." marks results.json provisional
