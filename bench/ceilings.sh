@@ -29,12 +29,7 @@ for tool in wrk nginx curl; do
 done
 
 echo "### models and requests"
-mkdir -p "$tmp/models"
-for dir in characters/*/; do
-  "$build/server/sketchface-train" -q "$dir" -o "$tmp/models/$(basename "$dir").skfm"
-done
-requests=$tmp/requests.jsonl
-"$build/bench/sketchface-bench-requests" "$tmp/models/ict-generic.skfm" 50 >"$requests"
+models_and_requests
 
 start_server s --characters characters
 bench_pids+=("$s_pid")

@@ -85,3 +85,14 @@ bench_tmp() {
   trap 'for pid in "${bench_pids[@]}"; do kill "$pid" 2>/dev/null || true; done
         wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
 }
+
+# models_and_requests: every character trained into $tmp/models, and
+# $requests, the 108 stroke sets (4 strokes x 50 points) as JSON lines.
+models_and_requests() {
+  mkdir -p "$tmp/models"
+  for dir in characters/*/; do
+    "$build/server/sketchface-train" -q "$dir" -o "$tmp/models/$(basename "$dir").skfm"
+  done
+  requests=$tmp/requests.jsonl
+  "$build/bench/sketchface-bench-requests" "$tmp/models/ict-generic.skfm" 50 >"$requests"
+}

@@ -30,12 +30,7 @@ results=$tmp/loops.jsonl # lib.sh's emit writes here; copied to OUT at the end
 meson compile -C "$build" >/dev/null
 command -v wrk >/dev/null || { echo "bench: wrk not installed: its rows are skipped" >&2; tools=${tools//wrk/}; }
 
-mkdir -p "$tmp/models"
-for dir in characters/*/; do
-  "$build/server/sketchface-train" -q "$dir" -o "$tmp/models/$(basename "$dir").skfm"
-done
-requests=$tmp/requests.jsonl
-"$build/bench/sketchface-bench-requests" "$tmp/models/ict-generic.skfm" 50 >"$requests"
+models_and_requests
 
 designs=(pool-2 loops-2 loops-2-rr loop-1)
 start_server pool2 --threads 2 --data "$tmp"

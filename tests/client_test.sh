@@ -4,23 +4,11 @@
 #   client_test.sh BUILD_DIR CHARACTERS_DIR DATA_DIR
 set -uo pipefail
 build=$1 characters=$2 data=$3
-tmp=$(mktemp -d)
-passed=0 failed=0
-check() { # name, command...
-  local name=$1; shift
-  if "$@" >"$tmp/out" 2>&1; then passed=$((passed + 1)); echo "ok   $name"
-  else failed=$((failed + 1)); echo "FAIL $name"; sed 's/^/     /' "$tmp/out" | tail -20; fi
-}
-cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"; }
-trap cleanup EXIT
+# shellcheck source=tests/shell_test_lib.sh
+. "$(dirname "$0")/shell_test_lib.sh"
 
-"$build/server/sketchfaced" --listen 127.0.0.1:0 --listen-binary 127.0.0.1:0 \
-  --characters "$characters" --models "$tmp" --access-log off 2>"$tmp/server.log" &
-pid=$!
-for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
-http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
-bin=$(sed -n 's/.*binary protocol on port \([0-9]*\).*/\1/p' "$tmp/server.log")
-[ -n "$http" ] && [ -n "$bin" ] || { cat "$tmp/server.log"; echo "0 passed, 1 failed"; exit 1; }
+start_server --listen-binary 127.0.0.1:0 --characters "$characters" --models "$tmp"
+[ -n "$bin" ] || { cat "$tmp/server.log"; echo "0 passed, 1 failed"; exit 1; }
 client="$build/client_c/sketchface-client"
 both() { # name, args...: the same command over HTTP and binary
   local name=$1; shift

@@ -7,24 +7,12 @@
 #   session_client_test.sh BUILD_DIR CHARACTERS_DIR DATA_DIR
 set -uo pipefail
 build=$1 characters=$2 data=$3
-tmp=$(mktemp -d)
-passed=0 failed=0
-check() { # name, command...
-  local name=$1; shift
-  if "$@" >"$tmp/out" 2>&1; then passed=$((passed + 1)); echo "ok   $name"
-  else failed=$((failed + 1)); echo "FAIL $name"; sed 's/^/     /' "$tmp/out" | tail -20; fi
-}
-cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; [ -n "${KEEP_TMP:-}" ] || rm -rf "$tmp"; }
-trap cleanup EXIT
+# shellcheck source=tests/shell_test_lib.sh
+. "$(dirname "$0")/shell_test_lib.sh"
 
 # One character is enough here (and halves the training at start).
 mkdir "$tmp/characters" && ln -s "$(realpath "$characters/ict-generic")" "$tmp/characters/"
-"$build/server/sketchfaced" --listen 127.0.0.1:0 --characters "$tmp/characters" --models "$tmp" \
-  --data "$tmp/data" --max-participants 8 --access-log off 2>"$tmp/server.log" &
-pid=$!
-for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
-http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
-[ -n "$http" ] || { cat "$tmp/server.log"; echo "0 passed, 1 failed"; exit 1; }
+start_server --characters "$tmp/characters" --models "$tmp" --data "$tmp/data" --max-participants 8
 C() { "$build/client_c/sketchface-client" --port "$http" --timeout 60000 "$@"; }
 smile="$data/smile_lips.json" corners="$data/lip_corners.json"
 states() { grep -E '^(state|pose) ' "$1"; } # without the participant notices
