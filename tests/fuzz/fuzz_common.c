@@ -151,3 +151,12 @@ void fuzz_delete_sessions(void)
     json_decref(doc);
     sfp_buf_free(&reply);
 }
+
+void fuzz_end_input(sf_conn *c, sfp_buf *out)
+{
+    if (getenv("FUZZ_SHOW"))
+        fwrite(out->data ? (const void *)out->data : "", 1, out->len, stderr);
+    sfp_buf_free(out);
+    sf_conn_free(c);
+    fuzz_delete_sessions();
+}

@@ -35,4 +35,21 @@ sfp_buf fuzz_http_exchange(const void *request, size_t len);
 /* Delete every session (through the API), so each input starts alike. */
 void fuzz_delete_sessions(void);
 
+/* The end of an input on connection c: print what the server said when
+ * FUZZ_SHOW is set (for looking at seeds), free out and c (a WebSocket
+ * participant leaves as a closing client would), and delete the sessions. */
+void fuzz_end_input(sf_conn *c, sfp_buf *out);
+
+/* The LLVMFuzzerInitialize of the targets that need only fuzz_init and the
+ * server. */
+#define FUZZ_INITIALIZE_WITH_SERVER                                              \
+    int LLVMFuzzerInitialize(int *argc, char ***argv)                            \
+    {                                                                            \
+        (void)argc;                                                              \
+        (void)argv;                                                              \
+        fuzz_init();                                                             \
+        fuzz_server();                                                           \
+        return 0;                                                                \
+    }
+
 #endif

@@ -11,14 +11,7 @@
 #include "fuzz_common.h"
 #include "http_session.h"
 
-int LLVMFuzzerInitialize(int *argc, char ***argv)
-{
-    (void)argc;
-    (void)argv;
-    fuzz_init();
-    fuzz_server();
-    return 0;
-}
+FUZZ_INITIALIZE_WITH_SERVER
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
@@ -36,12 +29,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         fprintf(stderr, "fuzz_http: a reply without a status line\n");
         abort();
     }
-    if (getenv("FUZZ_SHOW")) /* what the server said, for looking at seeds */
-        fwrite(out.data ? (const void *)out.data : "", 1, out.len, stderr);
-    sfp_buf_free(&out);
-    /* A WebSocket upgrade leaves a participant: freeing the connection
-     * removes it, as a closing client would. */
-    sf_conn_free(c);
-    fuzz_delete_sessions();
+    fuzz_end_input(c, &out);
     return 0;
 }

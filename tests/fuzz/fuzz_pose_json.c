@@ -9,14 +9,7 @@
 #include "pose_json.h"
 #include "posing.h"
 
-int LLVMFuzzerInitialize(int *argc, char ***argv)
-{
-    (void)argc;
-    (void)argv;
-    fuzz_init();
-    fuzz_server();
-    return 0;
-}
+FUZZ_INITIALIZE_WITH_SERVER
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {

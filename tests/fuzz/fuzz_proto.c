@@ -18,14 +18,7 @@
         }                                                                        \
     } while (0)
 
-int LLVMFuzzerInitialize(int *argc, char ***argv)
-{
-    (void)argc;
-    (void)argv;
-    fuzz_init();
-    fuzz_server();
-    return 0;
-}
+FUZZ_INITIALIZE_WITH_SERVER
 
 /* The payload of the one frame in b. */
 static const unsigned char *payload_of(const sfp_buf *b, size_t *n)

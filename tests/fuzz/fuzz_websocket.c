@@ -13,14 +13,7 @@
 #include "fuzz_common.h"
 #include "http_session.h"
 
-int LLVMFuzzerInitialize(int *argc, char ***argv)
-{
-    (void)argc;
-    (void)argv;
-    fuzz_init();
-    fuzz_server();
-    return 0;
-}
+FUZZ_INITIALIZE_WITH_SERVER
 
 /* POST /v1/sessions for the tiny character: its id into id. */
 static int create_session(char *id, size_t cap)
@@ -63,10 +56,6 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         abort();
     }
     sf_conn_pump(c, data, size, &out);
-    if (getenv("FUZZ_SHOW")) /* what the server said, for looking at seeds */
-        fwrite(out.data ? (const void *)out.data : "", 1, out.len, stderr);
-    sfp_buf_free(&out);
-    sf_conn_free(c);
-    fuzz_delete_sessions();
+    fuzz_end_input(c, &out);
     return 0;
 }
