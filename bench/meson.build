@@ -11,6 +11,8 @@ sketchface_strokes = executable('sketchface-strokes', 'stroke_eval.c',
 sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
   link_with : bench_lib, dependencies : model_dep)
 sketchface_draco = executable('sketchface-draco', 'draco_tradeoff.c', dependencies : core_dep)
+sketchface_stream_encode = executable('sketchface-stream-encode', 'stream_encode.c',
+  dependencies : core_dep)
 # The issue-7 suite (bench/run.sh): the benchmark's pose requests as JSON
 # lines, Draco's own encode time (the ceiling), a subdivided character.
 sketchface_bench_requests = executable('sketchface-bench-requests', 'bench_requests.c',

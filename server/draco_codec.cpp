@@ -202,6 +202,13 @@ struct sf_draco_stream {
     float box_range = 0;
     int n_vertices = 0;
     sf_draco_opts opts = {};
+    // The fixed grid's frame without Draco's entropy coder: everything but
+    // the values is the same for every pose, so the frame is written here as
+    // prefix, value width, the quantised values, suffix (see stream_template).
+    bool templated = false;
+    float inverse_step = 0;  // Draco's Quantizer: max_quantized_value / range
+    std::vector<unsigned char> prefix, suffix, frame;
+    std::vector<uint32_t> symbols;
 };
 
 // Decoded point j → our vertex: the vertex indices themselves, encoded as
@@ -283,6 +290,120 @@ static bool order_holds(const sf_character *c, const double *neutral, const sf_d
     return ok;
 }
 
+// The fixed grid's values as Draco's sequential integer encoder stores them
+// without prediction (PREDICTION_NONE): quantised like draco::Quantizer
+// (x - min, times max/range, floor(+0.5), here a truncation as the value is
+// >= 0 inside the box), then zig-zag symbols (2q for q >= 0). False if a
+// point is outside the box (or not finite). *or_all: every symbol OR'd.
+static bool stream_symbols(sf_draco_stream *s, const double *vertices, uint32_t *or_all)
+{
+    const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
+    const float hi[3] = {lo[0] + s->box_range, lo[1] + s->box_range, lo[2] + s->box_range};
+    const float inv = s->inverse_step;
+    const int *order = s->order.data();
+    const size_t n = s->order.size();
+    uint32_t *out = s->symbols.data(), any = 0;
+    int outside = 0;
+    for (size_t j = 0; j < n; j++) {
+        const double *v = vertices + 3 * static_cast<size_t>(order[j]);
+        for (int k = 0; k < 3; k++) {
+            float p = static_cast<float>(v[k]);
+            outside |= !(p >= lo[k]) | !(p <= hi[k]);
+            float x = (p - lo[k]) * inv;
+            uint32_t q = static_cast<uint32_t>(static_cast<int32_t>(x + 0.5f));
+            out[3 * j + k] = q << 1;
+            any |= q << 1;
+        }
+    }
+    *or_all = any;
+    return !outside;
+}
+
+// A frame from the template: Draco stores each value in the fewest bytes
+// that hold the largest (1 + msb / 8), little-endian.
+static void stream_write(sf_draco_stream *s, uint32_t or_all)
+{
+    int width = 1;
+    while (width < 4 && (or_all >> (8 * width)))
+        width++;
+    const size_t n = s->symbols.size();
+    s->frame.resize(s->prefix.size() + 1 + n * width + s->suffix.size());
+    unsigned char *w = std::copy(s->prefix.begin(), s->prefix.end(), s->frame.begin()) - s->frame.begin() +
+                       s->frame.data();
+    *w++ = static_cast<unsigned char>(width);
+    const uint32_t *sym = s->symbols.data();
+    if (width == 2)
+        for (size_t i = 0; i < n; i++, w += 2)
+            w[0] = static_cast<unsigned char>(sym[i]), w[1] = static_cast<unsigned char>(sym[i] >> 8);
+    else
+        for (size_t i = 0; i < n; i++)
+            for (int b = 0; b < width; b++)
+                *w++ = static_cast<unsigned char>(sym[i] >> (8 * b));
+    std::copy(s->suffix.begin(), s->suffix.end(), w);
+}
+
+// Draco's own frame for points (our vertex order), through the fixed or own
+// encoder; s->buffer holds it.
+static draco::Status draco_frame(sf_draco_stream *s, const double *vertices, bool fixed)
+{
+    float *out = reinterpret_cast<float *>(s->positions->GetAddress(draco::AttributeValueIndex(0)));
+    for (size_t j = 0; j < s->order.size(); j++)
+        for (int k = 0; k < 3; k++)
+            out[3 * j + k] = static_cast<float>(vertices[3 * static_cast<size_t>(s->order[j]) + k]);
+    s->buffer.Clear();
+    return (fixed ? s->fixed : s->own).EncodePointCloudToBuffer(s->cloud, &s->buffer);
+}
+
+// Learn the template from Draco's own frame of a probe inside the box, then
+// hold it to Draco byte for byte on a second probe spread over the whole
+// box. If Draco's layout ever differs (another libdraco), frames keep
+// coming from Draco's encoder, just slower.
+static void stream_template(sf_draco_stream *s)
+{
+    s->templated = false;
+    const size_t n = s->order.size();
+    if (n == 0)
+        return;
+    s->inverse_step = static_cast<float>((1u << s->opts.position_bits) - 1) / s->box_range;
+    s->symbols.resize(3 * n);
+    std::vector<double> probe(3 * static_cast<size_t>(s->n_vertices));
+    for (int pass = 0; pass < 2; pass++) {
+        for (size_t i = 0; i < probe.size(); i++) { // pass 0: a band; 1: corner to corner
+            double t = pass == 0 ? 0.25 + 0.5 * ((i * 7919) % 1000) / 1000.0
+                                 : static_cast<double>((i * 104729) % 100003) / 100002.0;
+            probe[i] = s->box_min[i % 3] + t * s->box_range;
+        }
+        uint32_t or_all;
+        if (!stream_symbols(s, probe.data(), &or_all) || !draco_frame(s, probe.data(), true).ok())
+            return;
+        const unsigned char *d = reinterpret_cast<const unsigned char *>(s->buffer.data());
+        const size_t size = s->buffer.size();
+        if (pass == 0) {
+            int width = 1;
+            while (width < 4 && (or_all >> (8 * width)))
+                width++;
+            size_t body = n * 3 * width; // the values: the frame's only varying part
+            s->prefix.clear();
+            s->suffix.clear();
+            s->frame.clear();
+            for (size_t at = 1; at + body <= size; at++) // at: the first value byte
+                if (d[at - 1] == width) {
+                    s->prefix.assign(d, d + at - 1);
+                    s->suffix.assign(d + at + body, d + size);
+                    stream_write(s, or_all);
+                    if (s->frame.size() == size && std::equal(s->frame.begin(), s->frame.end(), d))
+                        break;
+                    s->frame.clear();
+                }
+            if (s->frame.empty())
+                return;
+        } else {
+            stream_write(s, or_all);
+            s->templated = s->frame.size() == size && std::equal(s->frame.begin(), s->frame.end(), d);
+        }
+    }
+}
+
 // The point cloud and its two encoders, once s->order is known.
 static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min[3], float range,
                          const sf_draco_opts *o, sf_error *err)
@@ -309,6 +430,14 @@ static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min
     s->fixed.SetAttributeExplicitQuantization(draco::GeometryAttribute::POSITION, o->position_bits,
                                               3, s->box_min, s->box_range);
     s->own.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+    if (!o->stream_entropy) {
+        // Quantised values stored as they are: no prediction, no entropy
+        // coder (75 % more bytes, a twentieth of the time; still a stock
+        // Draco point cloud), written from a template (stream_template).
+        s->fixed.SetAttributePredictionScheme(draco::GeometryAttribute::POSITION, draco::PREDICTION_NONE);
+        s->fixed.options().SetGlobalBool("use_built_in_attribute_compression", false);
+        stream_template(s);
+    }
     return true;
 }
 
@@ -358,17 +487,26 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
                                           const unsigned char **data, size_t *size, sf_error *err)
 {
     try {
-        bool inside = true;
-        for (size_t j = 0; j < s->order.size(); j++) {
-            const double *v = vertices + 3 * static_cast<size_t>(s->order[j]);
-            float p[3] = {static_cast<float>(v[0]), static_cast<float>(v[1]),
-                          static_cast<float>(v[2])};
-            for (int k = 0; k < 3; k++)
-                inside = inside && p[k] >= s->box_min[k] && p[k] <= s->box_min[k] + s->box_range;
-            s->positions->SetAttributeValue(draco::AttributeValueIndex(static_cast<uint32_t>(j)), p);
+        uint32_t or_all = 0;
+        bool inside;
+        if (s->templated) {
+            inside = stream_symbols(s, vertices, &or_all);
+            if (inside) {
+                stream_write(s, or_all);
+                *data = s->frame.data();
+                *size = s->frame.size();
+                return SF_OK;
+            }
+        } else {
+            const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
+            int outside = 0;
+            for (size_t i = 0; i < 3 * static_cast<size_t>(s->n_vertices); i++) {
+                float p = static_cast<float>(vertices[i]);
+                outside |= !(p >= lo[i % 3]) | !(p <= lo[i % 3] + s->box_range);
+            }
+            inside = !outside;
         }
-        s->buffer.Clear();
-        draco::Status st = (inside ? s->fixed : s->own).EncodePointCloudToBuffer(s->cloud, &s->buffer);
+        draco::Status st = draco_frame(s, vertices, inside);
         if (!st.ok())
             return sf_fail(err, SF_ERR_INVALID, "Draco: %s", st.error_msg());
         *data = reinterpret_cast<const unsigned char *>(s->buffer.data());
@@ -396,6 +534,11 @@ extern "C" sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, s
 extern "C" int sf_draco_stream_points(const sf_draco_stream *s)
 {
     return static_cast<int>(s->order.size());
+}
+
+extern "C" int sf_draco_stream_templated(const sf_draco_stream *s)
+{
+    return s->templated;
 }
 
 extern "C" const int *sf_draco_stream_order(const sf_draco_stream *s)

@@ -18,6 +18,9 @@ typedef struct sf_draco_opts {
     int position_bits; /* quantisation of positions, 1-30 (14 is a good default) */
     int speed;         /* Draco encoding speed 0 (smallest) - 10 (fastest) */
     int sequential;    /* 1: sequential connectivity (keeps vertex order, larger) */
+    int stream_entropy; /* pose stream frames: 1 Draco's delta prediction and entropy
+                           coder (32 KB, ~0.9 ms for 9409 points); 0 (default) the
+                           quantised values stored as they are (56 KB, ~0.05 ms) */
 } sf_draco_opts;
 
 typedef struct sf_draco_encoder sf_draco_encoder;
@@ -91,6 +94,11 @@ sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vertices,
  * vertex of ours that decoded point j is (for tests and tools). */
 int sf_draco_stream_points(const sf_draco_stream *s);
 const int *sf_draco_stream_order(const sf_draco_stream *s);
+
+/* 1 if s writes its fixed-grid frames itself (stream_entropy 0, and Draco's
+ * layout held byte for byte at set-up), 0 if every frame goes through
+ * Draco's encoder. */
+int sf_draco_stream_templated(const sf_draco_stream *s);
 
 void sf_draco_stream_free(sf_draco_stream *s);
 

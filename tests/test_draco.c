@@ -105,13 +105,16 @@ static void test_stream_order(void **state)
 {
     (void)state;
     for (int speed = 0; speed <= 5; speed += 5) {
-        sf_draco_opts o = {.position_bits = 14, .speed = speed};
+        /* Speed 0 with Draco's entropy-coded frames, speed 5 (the default)
+         * with the templated raw frames. */
+        sf_draco_opts o = {.position_bits = 14, .speed = speed, .stream_entropy = speed == 0};
         sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
         double blo[3] = {INFINITY, INFINITY, INFINITY}, bhi[3] = {-INFINITY, -INFINITY, -INFINITY};
         sf_draco_box_grow(ch.poses, (size_t)ch.n_poses * ch.n_vertices, blo, bhi);
         sf_draco_stream *s = sf_draco_stream_new(&ch, ch.poses, blo, bhi, &o, NULL);
         assert_non_null(e);
         assert_non_null(s);
+        assert_int_equal(sf_draco_stream_templated(s), !o.stream_entropy);
         int n = sf_draco_stream_points(s);
         const int *order = sf_draco_stream_order(s);
         assert_int_equal(n, ch.n_vertices);
@@ -154,8 +157,8 @@ static void test_stream_order(void **state)
                 for (int k = 0; k < 3; k++)
                     worst = fmax(worst, fabs(pos[3 * j + k] - v[3 * order[j] + k]));
             if (p == 0)
-                print_message("  speed %d: stream frame %zu bytes, worst error %.5f cm (step %.5f)\n",
-                              speed, size, worst, step);
+                print_message("  speed %d, entropy %d: stream frame %zu bytes, worst error %.5f cm "
+                              "(step %.5f)\n", speed, o.stream_entropy, size, worst, step);
             assert_true(worst <= 0.5 * step + 1e-5);
             free(pos);
         }
