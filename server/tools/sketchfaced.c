@@ -38,6 +38,8 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
+            "  --draco-stream-entropy      pose stream frames through Draco's entropy coder\n"
+            "                              (43 %% smaller, ~0.9 ms more per frame; default: off)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
             "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
             "  --instance-name NAME        sent as X-Sketchface-Instance and in /healthz\n"
@@ -78,7 +80,7 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, THREADS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, DRACO_STREAM_ENTROPY, THREADS, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -101,6 +103,7 @@ int main(int argc, char **argv)
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"draco-stream-entropy", no_argument, NULL, DRACO_STREAM_ENTROPY},
         {"threads", required_argument, NULL, THREADS},
         {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
@@ -135,6 +138,7 @@ int main(int argc, char **argv)
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case DRACO_STREAM_ENTROPY: cfg.draco.stream_entropy = 1; break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case INSTANCE_NAME:
             /* It goes into a response header as is: only a token's bytes. */
