@@ -123,8 +123,12 @@ int main(int argc, char **argv)
     for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
         if (bits[b] != 12 && bits[b] != 14)
             continue;
-        for (size_t s = 0; s < sizeof speeds / sizeof *speeds; s++) {
-            sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s]};
+        for (size_t s = 0; s < 2 * (sizeof speeds / sizeof *speeds); s++) {
+            /* The server's frames (quantised values as they are), then
+             * Draco's entropy-coded ones (--draco-stream-entropy). */
+            int entropy = s >= sizeof speeds / sizeof *speeds;
+            sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s % (sizeof speeds / sizeof *speeds)],
+                               .stream_entropy = entropy};
             sf_draco_stream *e = sf_draco_stream_new(&c, c.poses, lo, hi, &o, &err);
             if (!e) {
                 fprintf(stderr, "sketchface-draco: %s\n", err.message);
@@ -160,7 +164,8 @@ int main(int argc, char **argv)
                 free(pos);
             }
             sf_draco_stream_free(e);
-            print_row(json, "stream (points)", bits[b], speeds[s], bytes / c.n_poses, (double)raw,
+            print_row(json, entropy ? "stream (points, entropy)" : "stream (points)", bits[b], o.speed,
+                      bytes / c.n_poses, (double)raw,
                       t_enc / c.n_poses, t_dec / c.n_poses, error);
         }
     }

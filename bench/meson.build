@@ -13,6 +13,8 @@ sketchface_pose_bench = executable('sketchface-pose-bench', 'pose_bench.c',
 sketchface_draco = executable('sketchface-draco', 'draco_tradeoff.c', dependencies : core_dep)
 sketchface_stream_encode = executable('sketchface-stream-encode', 'stream_encode.c',
   dependencies : core_dep)
+sketchface_serial_bound = executable('sketchface-serial-bound', 'serial_bound.c',
+  link_with : bench_lib, dependencies : core_dep)
 # The issue-7 suite (bench/run.sh): the benchmark's pose requests as JSON
 # lines, Draco's own encode time (the ceiling), a subdivided character.
 sketchface_bench_requests = executable('sketchface-bench-requests', 'bench_requests.c',

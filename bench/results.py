@@ -84,7 +84,14 @@ row("pose stream (positions as a Draco point cloud), HTTP, 64 connections (req/s
     get(s, "req_per_s") if s and s.get("available", True) else None,
     1000 / (pose_total + ceil_cloud) if pose_total and ceil_cloud else None,
     "the stream branch's format: not in this tree" if not s or not s.get("available", True)
-    else "sequential point-cloud encode", "req/s")
+    else "posing on the cores the load generator leaves (the frame itself is written from a "
+    "template in ~0.05 ms)", "req/s")
+bound = find("stages", source="serial-bound")
+s1 = pose("stream", "sketchface-load", "binary", 1)
+row("pose stream, binary, 1 connection, p50 (ms; ceiling: the serial bound in process, posing + "
+    "frame, sketchface-serial-bound)", get(s1, "latency_ms", "p50"),
+    get(bound, "pose_stream", "p50_ms"),
+    "posing (labelling first), then two thread hand-offs and 57 KB over loopback", "ms")
 for c in (1, 64):
     ours = find("peers", label="sketchfaced-healthz", connections=c)
     ng = find("peers", label="nginx-return-200", connections=c)

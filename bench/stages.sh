@@ -1,7 +1,8 @@
 # Sourced by bench/ceilings.sh. Item 3: the cost of one request by stage, from
 # the server's /metrics around a one-connection run (labelling, completion,
 # mesh, Draco encoding; the rest of the server's time per request is HTTP and
-# frame parsing and building the reply), and in process (sketchface-pose-bench).
+# frame parsing and building the reply), and in process (sketchface-pose-bench;
+# sketchface-serial-bound: posing + stream frame or full mesh, the serial bound).
 metrics_snapshot() { curl -s "http://127.0.0.1:$s_http/metrics"; }
 
 stages() {
@@ -31,5 +32,11 @@ print(json.dumps(out))
 PY
   OPENBLAS_NUM_THREADS=1 "$build/bench/sketchface-pose-bench" "$tmp/models/ict-generic.skfm" 5 50 --json |
     python3 -c 'import json, sys; r = json.load(sys.stdin); r.update(section="stages", source="in-process"); print(json.dumps(r))' |
+    tee -a "$results"
+  # The serial lower bound of a request with a mesh: posing, then the
+  # stream frame or the full Draco mesh, in process on one core.
+  OPENBLAS_NUM_THREADS=1 "$build/bench/sketchface-serial-bound" "$tmp/models/ict-generic.skfm" \
+    characters/ict-generic 3 --json |
+    python3 -c 'import json, sys; r = json.load(sys.stdin); r.update(section="stages", source="serial-bound"); print(json.dumps(r))' |
     tee -a "$results"
 }

@@ -79,11 +79,10 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
                                    const unsigned char **data, size_t *size, sf_error *err)
 {
     try {
-        for (int v = 0; v < e->n_vertices; v++) {
-            float p[3] = {static_cast<float>(vertices[3 * v]), static_cast<float>(vertices[3 * v + 1]),
-                          static_cast<float>(vertices[3 * v + 2])};
-            e->positions->SetAttributeValue(draco::AttributeValueIndex(v), p);
-        }
+        // Straight into the attribute's buffer (floats, 3 per vertex).
+        float *out = reinterpret_cast<float *>(e->positions->GetAddress(draco::AttributeValueIndex(0)));
+        for (size_t i = 0; i < 3 * static_cast<size_t>(e->n_vertices); i++)
+            out[i] = static_cast<float>(vertices[i]);
         e->buffer.Clear();
         draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
         if (!s.ok())
