@@ -141,7 +141,8 @@ int main(int argc, char **argv)
                 const unsigned char *data;
                 size_t size;
                 double t0 = now();
-                if (sf_draco_stream_encode(e, v, &data, &size, &err) != SF_OK) {
+                if ((entropy ? sf_draco_stream_encode : sf_draco_stream_encode_raw)(e, v, &data, &size,
+                                                                                    &err) != SF_OK) {
                     fprintf(stderr, "sketchface-draco: %s\n", err.message);
                     return 1;
                 }

@@ -77,7 +77,7 @@ int main(int argc, char **argv)
             return 1;
         }
         double t1 = now();
-        sf_code rc = sf_draco_stream_encode(stream, r.vertices, &data, &size, &err);
+        sf_code rc = sf_draco_stream_encode_raw(stream, r.vertices, &data, &size, &err);
         double t2 = now();
         rc |= sf_draco_encode(full, r.vertices, &data, &size, &err);
         double t3 = now();

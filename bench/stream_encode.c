@@ -1,9 +1,11 @@
 /* sketchface-stream-encode: the cost of one pose stream frame in process
- * (sf_draco_stream_encode over every training pose of a character, many
+ * (sf_draco_stream_encode_raw, as stateless requests get it, or with
+ * ENTROPY 1 sf_draco_stream_encode, as sessions do, over every training
+ * pose of a character, many
  * rounds): mean and p50 microseconds and bytes, the figure the server's
  * /metrics "encoding" stage should match at one connection.
  *   sketchface-stream-encode CHARACTER_DIR [ROUNDS] [BITS] [ENTROPY]
- * (ENTROPY 1: Draco's delta prediction and entropy coder, the old frames). */
+ */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -58,7 +60,8 @@ int main(int argc, char **argv)
         const unsigned char *data;
         size_t size;
         double t0 = now();
-        if (sf_draco_stream_encode(s, v, &data, &size, &err) != SF_OK) {
+        if ((entropy ? sf_draco_stream_encode : sf_draco_stream_encode_raw)(s, v, &data, &size, &err) !=
+            SF_OK) {
             fprintf(stderr, "sketchface-stream-encode: %s\n", err.message);
             return 1;
         }

@@ -65,7 +65,7 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     j->offer = offer;
     j->stream = stream;
     j->with_mesh = offer != OFFER_JSON;
-    j->format = stream ? SF_MESH_FORMAT_DRACO_STREAM : offer_format[offer];
+    j->format = stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : offer_format[offer];
     sf_pose_job_submit(j, c);
 }
 

@@ -195,15 +195,16 @@ struct sf_draco_stream {
     draco::PointAttribute *positions = nullptr;
     draco::Encoder fixed;    // quantised on the character's padded bounding box
     draco::Encoder own;      // a pose outside it: its own bounding box
+    draco::Encoder raw;      // the fixed grid without prediction or entropy coder
     draco::EncoderBuffer buffer;
     std::vector<int> order;  // order[j]: our vertex that decoded point j is
     float box_min[3] = {0, 0, 0};
     float box_range = 0;
     int n_vertices = 0;
     sf_draco_opts opts = {};
-    // The fixed grid's frame without Draco's entropy coder: everything but
-    // the values is the same for every pose, so the frame is written here as
-    // prefix, value width, the quantised values, suffix (see stream_template).
+    // The raw encoder's frame: everything but the values is the same for
+    // every pose, so sf_draco_stream_encode_raw writes it here as prefix,
+    // value width, the quantised values, suffix (see stream_template).
     bool templated = false;
     float inverse_step = 0;  // Draco's Quantizer: max_quantized_value / range
     std::vector<unsigned char> prefix, suffix, frame;
@@ -341,22 +342,22 @@ static void stream_write(sf_draco_stream *s, uint32_t or_all)
     std::copy(s->suffix.begin(), s->suffix.end(), w);
 }
 
-// Draco's own frame for points (our vertex order), through the fixed or own
-// encoder; s->buffer holds it.
-static draco::Status draco_frame(sf_draco_stream *s, const double *vertices, bool fixed)
+// Draco's own frame for points (our vertex order), through one of s's
+// encoders; s->buffer holds it.
+static draco::Status draco_frame(sf_draco_stream *s, const double *vertices, draco::Encoder *enc)
 {
     float *out = reinterpret_cast<float *>(s->positions->GetAddress(draco::AttributeValueIndex(0)));
     for (size_t j = 0; j < s->order.size(); j++)
         for (int k = 0; k < 3; k++)
             out[3 * j + k] = static_cast<float>(vertices[3 * static_cast<size_t>(s->order[j]) + k]);
     s->buffer.Clear();
-    return (fixed ? s->fixed : s->own).EncodePointCloudToBuffer(s->cloud, &s->buffer);
+    return enc->EncodePointCloudToBuffer(s->cloud, &s->buffer);
 }
 
-// Learn the template from Draco's own frame of a probe inside the box, then
-// hold it to Draco byte for byte on a second probe spread over the whole
-// box. If Draco's layout ever differs (another libdraco), frames keep
-// coming from Draco's encoder, just slower.
+// Learn the template from Draco's own frame (the raw encoder) of a probe
+// inside the box, then hold it to Draco byte for byte on a second probe
+// spread over the whole box. If Draco's layout ever differs (another
+// libdraco), sf_draco_stream_encode_raw gives Draco's entropy-coded frames.
 static void stream_template(sf_draco_stream *s)
 {
     s->templated = false;
@@ -373,7 +374,7 @@ static void stream_template(sf_draco_stream *s)
             probe[i] = s->box_min[i % 3] + t * s->box_range;
         }
         uint32_t or_all;
-        if (!stream_symbols(s, probe.data(), &or_all) || !draco_frame(s, probe.data(), true).ok())
+        if (!stream_symbols(s, probe.data(), &or_all) || !draco_frame(s, probe.data(), &s->raw).ok())
             return;
         const unsigned char *d = reinterpret_cast<const unsigned char *>(s->buffer.data());
         const size_t size = s->buffer.size();
@@ -433,8 +434,11 @@ static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min
         // Quantised values stored as they are: no prediction, no entropy
         // coder (75 % more bytes, a twentieth of the time; still a stock
         // Draco point cloud), written from a template (stream_template).
-        s->fixed.SetAttributePredictionScheme(draco::GeometryAttribute::POSITION, draco::PREDICTION_NONE);
-        s->fixed.options().SetGlobalBool("use_built_in_attribute_compression", false);
+        s->raw.SetEncodingMethod(draco::POINT_CLOUD_SEQUENTIAL_ENCODING);
+        s->raw.SetAttributeExplicitQuantization(draco::GeometryAttribute::POSITION, o->position_bits,
+                                                3, s->box_min, s->box_range);
+        s->raw.SetAttributePredictionScheme(draco::GeometryAttribute::POSITION, draco::PREDICTION_NONE);
+        s->raw.options().SetGlobalBool("use_built_in_attribute_compression", false);
         stream_template(s);
     }
     return true;
@@ -486,26 +490,13 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
                                           const unsigned char **data, size_t *size, sf_error *err)
 {
     try {
-        uint32_t or_all = 0;
-        bool inside;
-        if (s->templated) {
-            inside = stream_symbols(s, vertices, &or_all);
-            if (inside) {
-                stream_write(s, or_all);
-                *data = s->frame.data();
-                *size = s->frame.size();
-                return SF_OK;
-            }
-        } else {
-            const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
-            int outside = 0;
-            for (size_t i = 0; i < 3 * static_cast<size_t>(s->n_vertices); i++) {
-                float p = static_cast<float>(vertices[i]);
-                outside |= !(p >= lo[i % 3]) | !(p <= lo[i % 3] + s->box_range);
-            }
-            inside = !outside;
+        const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
+        int outside = 0;
+        for (size_t i = 0; i < 3 * static_cast<size_t>(s->n_vertices); i++) {
+            float p = static_cast<float>(vertices[i]);
+            outside |= !(p >= lo[i % 3]) | !(p <= lo[i % 3] + s->box_range);
         }
-        draco::Status st = draco_frame(s, vertices, inside);
+        draco::Status st = draco_frame(s, vertices, outside ? &s->own : &s->fixed);
         if (!st.ok())
             return sf_fail(err, SF_ERR_INVALID, "Draco: %s", st.error_msg());
         *data = reinterpret_cast<const unsigned char *>(s->buffer.data());
@@ -514,6 +505,23 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
     } catch (const std::exception &ex) {
         return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
     }
+}
+
+extern "C" sf_code sf_draco_stream_encode_raw(sf_draco_stream *s, const double *vertices,
+                                              const unsigned char **data, size_t *size,
+                                              sf_error *err)
+{
+    uint32_t or_all = 0;
+    if (!s->templated || !stream_symbols(s, vertices, &or_all))
+        return sf_draco_stream_encode(s, vertices, data, size, err);
+    try {
+        stream_write(s, or_all);
+    } catch (const std::exception &ex) {
+        return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+    *data = s->frame.data();
+    *size = s->frame.size();
+    return SF_OK;
 }
 
 extern "C" sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, sf_error *err)

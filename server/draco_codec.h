@@ -18,9 +18,8 @@ typedef struct sf_draco_opts {
     int position_bits; /* quantisation of positions, 1-30 (14 is a good default) */
     int speed;         /* Draco encoding speed 0 (smallest) - 10 (fastest) */
     int sequential;    /* 1: sequential connectivity (keeps vertex order, larger) */
-    int stream_entropy; /* pose stream frames: 1 Draco's delta prediction and entropy
-                           coder (32 KB, ~0.9 ms for 9409 points); 0 (default) the
-                           quantised values stored as they are (56 KB, ~0.05 ms) */
+    int stream_entropy; /* 1: sf_draco_stream_encode_raw gives entropy-coded frames
+                           too (no template is built) */
 } sf_draco_opts;
 
 typedef struct sf_draco_encoder sf_draco_encoder;
@@ -85,19 +84,31 @@ sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, sf_error *er
 void sf_draco_box_grow(const double *points, size_t n, double lo[3], double hi[3]);
 
 /* Encode one pose's positions (n_vertices×3, our vertex order) as a point
- * cloud in the base's decoded order. *data stays valid until the next call
- * or sf_draco_stream_free. */
+ * cloud in the base's decoded order, with Draco's delta prediction and
+ * entropy coder: the compact frame (about 32 KB, 0.9 ms for 9409 points),
+ * for a frame sent to many (a session's participants). *data stays valid
+ * until the next call or sf_draco_stream_free. */
 sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vertices,
                                const unsigned char **data, size_t *size, sf_error *err);
+
+/* The same positions as a frame of quantised values stored as they are
+ * (Draco's sequential encoding, prediction NONE, no entropy coder; about
+ * 56 KB, 0.05 ms): for a frame sent to one client, where the encode costs
+ * more than the bytes. Written from a template held to Draco byte for byte
+ * at set-up; without one (stream_entropy, or another Draco layout) and for
+ * a pose beyond the grid, the frame of sf_draco_stream_encode. Both decode
+ * alike with any Draco decoder. */
+sf_code sf_draco_stream_encode_raw(sf_draco_stream *s, const double *vertices,
+                                   const unsigned char **data, size_t *size, sf_error *err);
 
 /* Points per stream frame (= vertices of the decoded base mesh), and the
  * vertex of ours that decoded point j is (for tests and tools). */
 int sf_draco_stream_points(const sf_draco_stream *s);
 const int *sf_draco_stream_order(const sf_draco_stream *s);
 
-/* 1 if s writes its fixed-grid frames itself (stream_entropy 0, and Draco's
- * layout held byte for byte at set-up), 0 if every frame goes through
- * Draco's encoder. */
+/* 1 if sf_draco_stream_encode_raw writes its fixed-grid frames itself
+ * (stream_entropy 0, and Draco's layout held byte for byte at set-up), 0 if
+ * it gives sf_draco_stream_encode's frames. */
 int sf_draco_stream_templated(const sf_draco_stream *s);
 
 void sf_draco_stream_free(sf_draco_stream *s);

@@ -131,7 +131,7 @@ static void get_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
         return;
     sf_error err = {0};
     sfp_buf mesh = {0};
-    if (sf_training_pose_encode(e, pose, stream ? SF_MESH_FORMAT_DRACO_STREAM : (sf_mesh_format)f,
+    if (sf_training_pose_encode(e, pose, stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : (sf_mesh_format)f,
                                 &mesh, &err) != SF_OK)
         sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
     else

@@ -9,7 +9,7 @@ const char *sf_mesh_media_type(sf_mesh_format f)
 {
     static const char *const types[SF_MESH_FORMAT_COUNT] = {
         "application/x-draco", "application/octet-stream", "model/obj", "model/gltf-binary",
-        "application/x-draco"};
+        "application/x-draco", "application/x-draco"};
     return (unsigned)f < SF_MESH_FORMAT_COUNT ? types[f] : "application/octet-stream";
 }
 
@@ -50,6 +50,10 @@ sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format
         break;
     case SF_MESH_FORMAT_DRACO_STREAM:
         if ((rc = sf_draco_stream_encode(k->stream, vertices, &data, &size, err)) == SF_OK)
+            sfp_put_bytes(out, data, size);
+        break;
+    case SF_MESH_FORMAT_DRACO_STREAM_RAW:
+        if ((rc = sf_draco_stream_encode_raw(k->stream, vertices, &data, &size, err)) == SF_OK)
             sfp_put_bytes(out, data, size);
         break;
     case SF_MESH_FORMAT_RAW:

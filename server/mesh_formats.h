@@ -13,6 +13,9 @@ typedef enum sf_mesh_format {
     SF_MESH_FORMAT_GLB,    /* model/gltf-binary with KHR_draco_mesh_compression */
     SF_MESH_FORMAT_DRACO_STREAM, /* application/x-draco: a pose stream frame (positions
                                   * only, a point cloud in the Draco mesh's decoded order) */
+    SF_MESH_FORMAT_DRACO_STREAM_RAW, /* the same positions, values stored as they are: for
+                                      * one recipient (a stateless pose or mesh request),
+                                      * where the encode costs more than the bytes */
     SF_MESH_FORMAT_COUNT
 } sf_mesh_format;
 

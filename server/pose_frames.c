@@ -96,7 +96,7 @@ void sf_frame_request_free(sf_frame_request *r)
 sf_mesh_format sf_frame_format_of(uint8_t sfp_format)
 {
     return sfp_format == SFP_MESH_RAW            ? SF_MESH_FORMAT_RAW
-           : sfp_format == SFP_MESH_DRACO_POINTS ? SF_MESH_FORMAT_DRACO_STREAM
+           : sfp_format == SFP_MESH_DRACO_POINTS ? SF_MESH_FORMAT_DRACO_STREAM_RAW
                                                  : SF_MESH_FORMAT_DRACO;
 }
 

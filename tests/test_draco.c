@@ -105,8 +105,8 @@ static void test_stream_order(void **state)
 {
     (void)state;
     for (int speed = 0; speed <= 5; speed += 5) {
-        /* Speed 0 with Draco's entropy-coded frames, speed 5 (the default)
-         * with the templated raw frames. */
+        /* Speed 0 without a template (stream_entropy: the raw frames are
+         * Draco's entropy-coded ones), speed 5 (the default) with it. */
         sf_draco_opts o = {.position_bits = 14, .speed = speed, .stream_entropy = speed == 0};
         sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL);
         double blo[3] = {INFINITY, INFINITY, INFINITY}, bhi[3] = {-INFINITY, -INFINITY, -INFINITY};
@@ -149,16 +149,30 @@ static void test_stream_order(void **state)
                     worst = fmax(worst, fabs(pos[3 * j + k] - v[3 * order[j] + k]));
             assert_true(worst <= mesh_step);
             free(pos);
+            /* The compact frame (sessions) and the raw one (stateless
+             * requests): the same grid, so the same decoded floats. */
+            float *compact;
+            int nc;
             assert_int_equal(sf_draco_stream_encode(s, v, &data, &size, NULL), SF_OK);
+            assert_int_equal(sf_draco_decode_points(data, size, &nc, &compact, NULL), SF_OK);
+            size_t compact_size = size;
+            assert_int_equal(sf_draco_stream_encode_raw(s, v, &data, &size, NULL), SF_OK);
             assert_int_equal(sf_draco_decode_points(data, size, &nv, &pos, NULL), SF_OK);
             assert_int_equal(nv, n);
+            assert_int_equal(nc, n);
+            assert_memory_equal(pos, compact, sizeof *pos * 3 * (size_t)n);
+            if (o.stream_entropy)
+                assert_int_equal(size, compact_size);
+            else
+                assert_true(size > compact_size && size < 3 * sizeof(float) * (size_t)n);
+            free(compact);
             worst = 0;
             for (int j = 0; j < nv; j++)
                 for (int k = 0; k < 3; k++)
                     worst = fmax(worst, fabs(pos[3 * j + k] - v[3 * order[j] + k]));
             if (p == 0)
-                print_message("  speed %d, entropy %d: stream frame %zu bytes, worst error %.5f cm "
-                              "(step %.5f)\n", speed, o.stream_entropy, size, worst, step);
+                print_message("  speed %d: stream frame %zu bytes (compact %zu), worst error %.5f cm "
+                              "(step %.5f)\n", speed, size, compact_size, worst, step);
             assert_true(worst <= 0.5 * step + 1e-5);
             free(pos);
         }
@@ -171,7 +185,7 @@ static void test_stream_order(void **state)
         size_t size;
         int nv;
         float *pos;
-        assert_int_equal(sf_draco_stream_encode(s, big, &data, &size, NULL), SF_OK);
+        assert_int_equal(sf_draco_stream_encode_raw(s, big, &data, &size, NULL), SF_OK);
         assert_int_equal(sf_draco_decode_points(data, size, &nv, &pos, NULL), SF_OK);
         double worst = 0, own = extent(big, ch.n_vertices) / ((1 << 14) - 1);
         for (int j = 0; j < nv; j++)
@@ -184,8 +198,8 @@ static void test_stream_order(void **state)
         assert_non_null(twin);
         const unsigned char *a, *b;
         size_t na, nb;
-        assert_int_equal(sf_draco_stream_encode(s, ch.poses, &a, &na, NULL), SF_OK);
-        assert_int_equal(sf_draco_stream_encode(twin, ch.poses, &b, &nb, NULL), SF_OK);
+        assert_int_equal(sf_draco_stream_encode_raw(s, ch.poses, &a, &na, NULL), SF_OK);
+        assert_int_equal(sf_draco_stream_encode_raw(twin, ch.poses, &b, &nb, NULL), SF_OK);
         assert_int_equal(na, nb);
         assert_memory_equal(a, b, na);
         sf_draco_stream_free(twin);
