@@ -490,12 +490,12 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
                                           const unsigned char **data, size_t *size, sf_error *err)
 {
     try {
-        const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
         int outside = 0;
-        for (size_t i = 0; i < 3 * static_cast<size_t>(s->n_vertices); i++) {
-            float p = static_cast<float>(vertices[i]);
-            outside |= !(p >= lo[i % 3]) | !(p <= lo[i % 3] + s->box_range);
-        }
+        for (int v : s->order)
+            for (int k = 0; k < 3; k++) {
+                float p = static_cast<float>(vertices[3 * static_cast<size_t>(v) + k]);
+                outside |= !(p >= s->box_min[k]) | !(p <= s->box_min[k] + s->box_range);
+            }
         draco::Status st = draco_frame(s, vertices, outside ? &s->own : &s->fixed);
         if (!st.ok())
             return sf_fail(err, SF_ERR_INVALID, "Draco: %s", st.error_msg());
