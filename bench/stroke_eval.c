@@ -12,7 +12,9 @@
  * directions: 0 (the default) gives the figures in README.md; tune on
  * others (1, 2, ...) and check on 0, so that no figure is fitted to its own
  * noise.
- * SF_DEBUG=1 in the environment prints every mislabelled stroke. */
+ * SF_DEBUG=1 in the environment prints every mislabelled stroke (and how
+ * far apart the drawn and the labelled FPs truly are); SF_FOLD=N runs fold N
+ * only, SF_ONLY=S scenario S (default method) only. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -51,6 +53,10 @@ int main(int argc, char **argv)
     sf_train_opts o;
     sf_train_opts_default(&o);
     for (int p = 0; p < folds; p++) {
+        if (getenv("SF_FOLD") && p != atoi(getenv("SF_FOLD")))
+            continue;
+        if (debug)
+            fprintf(debug, "fold %d\n", p);
         sf_character sub;
         sf_model m;
         sf_poser poser;
@@ -87,6 +93,7 @@ int main(int argc, char **argv)
 
         for (int s = 0; s < n_stroke_scenarios; s++)
             for (int meth = 0; meth < 2; meth++)
+                if (!getenv("SF_ONLY") || (meth == 0 && s == atoi(getenv("SF_ONLY"))))
                 if (stroke_study_run(&poser, tfps, truth, normals, &stroke_scenarios[s], meth,
                                      1000u * p + s + 100000u * seed_set, &t[s][meth], meth == 0 ? debug : NULL,
                                      &err) != SF_OK)

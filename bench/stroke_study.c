@@ -23,7 +23,8 @@ double mean_vertex_error(const double *a, const double *b, int nv)
 }
 
 static void report_mislabel(FILE *debug, const sf_character *c, const stroke_scenario *sc,
-                            const synth_stroke *st, const sf_stroke_labels *l)
+                            const synth_stroke *st, const sf_stroke_labels *l,
+                            const sf_view *view, const double *tfps)
 {
     int same = l->n_placed == st->n_fps;
     for (int j = 0; same && j < st->n_fps; j++)
@@ -36,7 +37,16 @@ static void report_mislabel(FILE *debug, const sf_character *c, const stroke_sce
     fprintf(debug, "\n   labelled");
     for (int j = 0; j < l->n_placed; j++)
         fprintf(debug, " %s", c->features[l->placed[j].feature].name);
-    fprintf(debug, "\n");
+    /* How far apart the drawn and the labelled FPs truly are in the view:
+     * under 0.3 cm the stroke alone cannot tell them apart. */
+    double far = 0.0;
+    for (int j = 0; j < st->n_fps && j < l->n_placed; j++) {
+        double a[2], b[2];
+        sf_view_project(view, tfps + 3 * st->fps[j], a);
+        sf_view_project(view, tfps + 3 * l->placed[j].feature, b);
+        far = fmax(far, hypot(a[0] - b[0], a[1] - b[1]));
+    }
+    fprintf(debug, "\n   truly apart by up to %.3f cm\n", far);
 }
 
 sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *truth,
@@ -64,7 +74,7 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
     if ((rc = sf_pose(ps, &req, &r, err)) == SF_OK) {
         for (int k = 0; k < ns; k++) {
             if (debug)
-                report_mislabel(debug, &m->character, sc, &st[k], &r.labels[k]);
+                report_mislabel(debug, &m->character, sc, &st[k], &r.labels[k], &view, tfps);
             for (int j = 0; j < st[k].n_fps; j++) {
                 int f = st[k].fps[j];
                 double tuv[2], auv[2];
