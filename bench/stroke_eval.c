@@ -49,6 +49,9 @@ int main(int argc, char **argv)
     sf_fp_obs *fo = calloc(c.n_features, sizeof *fo);
     stroke_tally t[8][2] = {{{0}}};
     double exact = 0, exact2d = 0;
+    enum { N_DEPTH = 11 };
+    double depth_err[N_DEPTH] = {0};
+    int depth_study = getenv("SF_DEPTH_STUDY") != NULL;
     FILE *debug = getenv("SF_DEBUG") ? stderr : NULL;
     sf_train_opts o;
     sf_train_opts_default(&o);
@@ -90,6 +93,55 @@ int main(int argc, char **argv)
         sf_complete_pose(&m.fp_model, fo, &front, &co, fp, NULL, NULL);
         sf_model_fps_to_mesh(&m, fp, mesh, NULL);
         exact2d += mean_vertex_error(mesh, truth, nv);
+        if (depth_study) {
+            /* Variants of the depth inference from the exact (u, v). */
+            sf_mppca none = m.fp_model;
+            none.k = 0;
+            for (int v = 0; v < N_DEPTH; v++) {
+                sf_completion_opts cv = co;
+                const sf_mppca *fm = &m.fp_model;
+                double noise = 0.0, jitter = 0.0;
+                switch (v) {
+                case 0: cv.alternative = NULL; break;          /* MPPCA only */
+                case 1: fm = &none; break;                     /* interpolating PPCA only */
+                case 2: cv.keep_observed = 0; break;
+                case 3: noise = 0.001; break;
+                case 4: noise = 0.005; break;
+                case 5: noise = 0.02; break;
+                case 6: jitter = 0.05; break;                  /* σ = 0.05 cm on (u, v) */
+                case 7: jitter = 0.05; noise = 0.0025; break;  /* and told so */
+                case 8: case 9: case 10: cv.alternative = NULL; break;
+                }
+                if (v == 9 || v == 10)
+                    jitter = 0.05, noise = 0.0025;
+                unsigned js = 777u + (unsigned)p;
+                for (int f = 0; f < c.n_features; f++)
+                    if (c.features[f].sketchable) {
+                        sf_view_project(&front, tfps + 3 * f, fo[f].value);
+                        fo[f].noise = noise;
+                        for (int j = 0; jitter > 0 && j < 2; j++) {
+                            js = js * 1664525u + 1013904223u;
+                            double u1 = ((js >> 8) + 0.5) / 16777216.0;
+                            js = js * 1664525u + 1013904223u;
+                            double u2 = ((js >> 8) + 0.5) / 16777216.0;
+                            fo[f].value[j] += jitter * sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2);
+                        }
+                    }
+                sf_complete_pose(fm, fo, &front, &cv, fp, NULL, NULL);
+                if (v >= 8) {
+                    /* The average of the two models' completions (v 10: 1/4 MPPCA). */
+                    double *fp2 = malloc(sizeof *fp2 * F3), a = v == 10 ? 0.25 : 0.5;
+                    sf_complete_pose(&none, fo, &front, &co, fp2, NULL, NULL);
+                    for (int i = 0; i < F3; i++)
+                        fp[i] = a * fp[i] + (1 - a) * fp2[i];
+                    free(fp2);
+                }
+                sf_model_fps_to_mesh(&m, fp, mesh, NULL);
+                depth_err[v] += mean_vertex_error(mesh, truth, nv);
+            }
+            for (int f = 0; f < c.n_features; f++)
+                fo[f].noise = 0.0;
+        }
 
         for (int s = 0; s < n_stroke_scenarios; s++)
             for (int meth = 0; meth < 2; meth++)
@@ -119,6 +171,13 @@ int main(int argc, char **argv)
     printf("| exact 32 sketchable FPs (reference) | default | - | - | - | %.4f |\n", exact / folds);
     printf("| exact front-view (u, v) of the 32, depth inferred (reference) | - | - | - | - | %.4f |\n",
            exact2d / folds);
+    static const char *depth_names[N_DEPTH] = {
+        "MPPCA only", "interpolating PPCA only", "observed not kept", "noise 0.001 cm²",
+        "noise 0.005 cm²", "noise 0.02 cm²", "(u, v) jittered σ 0.05 cm", "jittered, noise 0.0025 cm²",
+        "mean of the two models", "jittered, told, mean of the two", "jittered, told, 1/4 MPPCA + 3/4 PPCA"};
+    for (int v = 0; depth_study && v < N_DEPTH; v++)
+        printf("| exact front-view (u, v), %s | - | - | - | - | %.4f |\n", depth_names[v],
+               depth_err[v] / folds);
     free(all_fps), free(normals), free(fp), free(mesh), free(fo);
     sf_character_free(&c);
     return 0;
