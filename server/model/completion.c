@@ -8,16 +8,32 @@
 
 #define LOG_2PI 1.8378770664093453
 
-sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err)
+sf_code sf_obs_info_alloc(sf_obs_info *info, int q, sf_error *err)
 {
     memset(info, 0, sizeof *info);
     info->q = q;
-    info->P = calloc((size_t)q * q + 2 * (size_t)q, sizeof *info->P);
+    info->P = malloc(sizeof *info->P * ((size_t)q * q + 2 * (size_t)q));
     if (!info->P)
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
     info->b = info->P + (size_t)q * q;
     info->scratch = info->b + q;
     return SF_OK;
+}
+
+sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err)
+{
+    sf_code rc = sf_obs_info_alloc(info, q, err);
+    if (rc == SF_OK)
+        sf_obs_info_clear(info);
+    return rc;
+}
+
+void sf_obs_info_set_precision(sf_obs_info *dst, const sf_obs_info *src)
+{
+    memcpy(dst->P, src->P, sizeof *dst->P * (size_t)dst->q * dst->q);
+    memset(dst->b, 0, sizeof *dst->b * dst->q);
+    dst->rr = dst->logdet = 0.0;
+    dst->rows = 0;
 }
 
 void sf_obs_info_clear(sf_obs_info *info)

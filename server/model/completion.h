@@ -60,6 +60,12 @@ typedef struct sf_obs_info {
 } sf_obs_info;
 
 sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err);
+/* Like sf_obs_info_init without clearing: for buffers that are overwritten
+ * before use (the labelling's search entries), zeroing 4 KB each costs. */
+sf_code sf_obs_info_alloc(sf_obs_info *info, int q, sf_error *err);
+/* dst = src's precision with no rows (b, rr, logdet, rows zero): a
+ * hypothesis' first FP, copied instead of cleared and added. */
+void sf_obs_info_set_precision(sf_obs_info *dst, const sf_obs_info *src);
 void sf_obs_info_clear(sf_obs_info *info);
 void sf_obs_info_free(sf_obs_info *info);
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,

@@ -447,7 +447,7 @@ static int alloc_entry(beam_entry *e, int n_strokes, int k, int q, int n_states)
     if (!e->choice || !e->info || !e->claim || !e->pos)
         return 0;
     for (int c = 0; c < k; c++)
-        if (sf_obs_info_init(&e->info[c], q, NULL) != SF_OK)
+        if (sf_obs_info_alloc(&e->info[c], q, NULL) != SF_OK) /* copy_entry or clear fills it */
             return 0;
     return 1;
 }
@@ -509,7 +509,7 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
     const sf_run *r = &l->runs[c->run];
     if (!c->info_ready) {
         for (int comp = 0; comp < m->fp_model.k; comp++) {
-            if (sf_obs_info_init(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
+            if (sf_obs_info_alloc(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
                 return NULL;
             for (int j = 0; j < r->length; j++) {
                 int st = l->run_states[r->first + j];
@@ -518,7 +518,10 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
                 const sf_obs_info *prec = fp_precision(l, view, fpp, comp, st);
                 if (!prec)
                     return NULL;
-                sf_obs_info_add_precision(&c->info[comp], prec);
+                if (j == 0)
+                    sf_obs_info_set_precision(&c->info[comp], prec);
+                else
+                    sf_obs_info_add_precision(&c->info[comp], prec);
                 sf_obs_info_add_fp_rhs(&c->info[comp], &m->fp_model.comp[comp],
                                        m->sketchable[st], &o, view);
             }
