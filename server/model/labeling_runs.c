@@ -204,12 +204,23 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
         if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, hidden)))
             continue;
-        double d2 = 0.0;
-        for (int j = 0; j < r->length; j++) {
+        /* Once the list is full its worst total bounds what can enter, and
+         * both terms only grow as FPs are added: stop as soon as the run
+         * cannot (exact, and most runs stop at the length or the first FP). */
+        double len = length_term(p->len, run_len), worst = INFINITY, d2 = 0.0;
+        if (n_top == CANDIDATES) {
+            worst = (top[CANDIDATES - 1].indep + top[CANDIDATES - 1].length - len) * r->length;
+            if (worst <= 0.0)
+                continue;
+        }
+        int j = 0;
+        for (; j < r->length && d2 < worst; j++) {
             polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
             d2 += lab_maha2(&g[l->run_states[r->first + j]], pt);
         }
-        double indep = d2 / r->length, len = length_term(p->len, run_len);
+        if (j < r->length)
+            continue;
+        double indep = d2 / r->length;
         int pos;
         if (n_top < CANDIDATES)
             pos = n_top++;
