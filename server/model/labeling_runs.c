@@ -341,15 +341,6 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
 }
 
 #define BEAM 8
-/* Two runs may share an end, but sharing one that is not a boundary FP
- * (two strokes meeting mid-lip) costs this much: with a closed mouth or
- * eye the upper and the lower half coincide in the view, and the model's
- * Mahalanobis² per row favours the labelling that constrains fewer
- * distinct FPs (both halves on the lower lip, its middle FP twice) over
- * the one that was drawn (upper-left and lower-right). Tuned on seed sets
- * 1 and 2 (0.5-4 all help; 1 places the most). */
-#define SHARED_INNER 1.0
-
 /* Whether candidate c can join claims: an FP may be shared only by the
  * ends of two runs (a lip corner closes the upper and the lower lip). */
 static int compatible(const sf_labeler *l, const candidate *c, const unsigned char *claim)
@@ -361,18 +352,6 @@ static int compatible(const sf_labeler *l, const candidate *c, const unsigned ch
             return 0;
     }
     return 1;
-}
-
-/* How many of c's end FPs are already claimed and are not boundary FPs. */
-static int shared_inner_ends(const sf_labeler *l, const candidate *c, const unsigned char *claim)
-{
-    const sf_run *r = &l->runs[c->run];
-    int n = 0;
-    for (int j = 0; j < r->length; j += r->length - 1 > 0 ? r->length - 1 : 1) {
-        int st = l->run_states[r->first + j];
-        n += claim[st] && !l->model->character.features[l->model->sketchable[st]].boundary;
-    }
-    return n;
 }
 
 static void claim_run(const sf_labeler *l, const candidate *c, unsigned char *claim)
@@ -599,8 +578,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     if (pass == 0 && !fits)
                         continue;
                     double own = cur[e].own + c->length + W_INDEP * c->indep +
-                                 run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT) +
-                                 SHARED_INNER * shared_inner_ends(l, c, cur[e].claim);
+                                 run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
                     /* Adding rows never lowers the Mahalanobis², so this bounds
                      * the score from below: skip the solve if it cannot enter. */
                     int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
