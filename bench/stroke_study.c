@@ -94,6 +94,25 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
                 t->fp_n++;
             }
         }
+        /* Each FP the strokes pass, once: placed within 0.3 cm by any stroke. */
+        unsigned char drawn[256] = {0};
+        for (int k = 0; k < ns; k++)
+            for (int j = 0; j < st[k].n_fps; j++)
+                drawn[st[k].fps[j]] = 1;
+        for (int f = 0; f < m->character.n_features && f < 256; f++) {
+            if (!drawn[f])
+                continue;
+            t->expected_any++;
+            double tuv[2];
+            sf_view_project(&view, tfps + 3 * f, tuv);
+            int hit = 0;
+            for (int k = 0; k < ns && !hit; k++)
+                for (int q = 0; q < r.labels[k].n_placed && !hit; q++) {
+                    const sf_placed_fp *pf = &r.labels[k].placed[q];
+                    hit = pf->feature == f && hypot(pf->uv[0] - tuv[0], pf->uv[1] - tuv[1]) < 0.3;
+                }
+            t->hit_any += hit;
+        }
         t->mesh_sum += mean_vertex_error(r.vertices, truth, m->character.n_vertices);
         t->mesh_n++;
         sf_pose_result_free(&r);

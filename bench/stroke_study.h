@@ -20,7 +20,11 @@ extern const stroke_scenario stroke_scenarios[];
 extern const int n_stroke_scenarios;
 
 typedef struct stroke_tally {
-    long hit, expected;       /* FPs placed within 0.3 cm (in the view) */
+    long hit, expected;       /* FPs placed within 0.3 cm (in the view) by the
+                                 stroke that drew them, counted per stroke */
+    long hit_any, expected_any; /* FPs placed within 0.3 cm by any stroke, counted
+                                   once: the issue's measure (closed-mouth halves
+                                   that coincide in the view may swap strokes) */
     double uv_sum, fp3d_sum;  /* final FP errors: in the view, in 3-D */
     long fp_n;
     double mesh_sum;          /* mean vertex error, summed over poses */
