@@ -204,12 +204,23 @@ static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
         if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, hidden)))
             continue;
-        double d2 = 0.0;
-        for (int j = 0; j < r->length; j++) {
+        /* Once the list is full its worst total bounds what can enter, and
+         * both terms only grow as FPs are added: stop as soon as the run
+         * cannot (exact, and most runs stop at the length or the first FP). */
+        double len = length_term(p->len, run_len), worst = INFINITY, d2 = 0.0;
+        if (n_top == CANDIDATES) {
+            worst = (top[CANDIDATES - 1].indep + top[CANDIDATES - 1].length - len) * r->length;
+            if (worst <= 0.0)
+                continue;
+        }
+        int j = 0;
+        for (; j < r->length && d2 < worst; j++) {
             polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
             d2 += lab_maha2(&g[l->run_states[r->first + j]], pt);
         }
-        double indep = d2 / r->length, len = length_term(p->len, run_len);
+        if (j < r->length)
+            continue;
+        double indep = d2 / r->length;
         int pos;
         if (n_top < CANDIDATES)
             pos = n_top++;
@@ -330,7 +341,6 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
 }
 
 #define BEAM 8
-
 /* Whether candidate c can join claims: an FP may be shared only by the
  * ends of two runs (a lip corner closes the upper and the lower lip). */
 static int compatible(const sf_labeler *l, const candidate *c, const unsigned char *claim)
@@ -427,7 +437,7 @@ static int alloc_entry(beam_entry *e, int n_strokes, int k, int q, int n_states)
     if (!e->choice || !e->info || !e->claim || !e->pos)
         return 0;
     for (int c = 0; c < k; c++)
-        if (sf_obs_info_init(&e->info[c], q, NULL) != SF_OK)
+        if (sf_obs_info_alloc(&e->info[c], q, NULL) != SF_OK) /* copy_entry or clear fills it */
             return 0;
     return 1;
 }
@@ -489,7 +499,7 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
     const sf_run *r = &l->runs[c->run];
     if (!c->info_ready) {
         for (int comp = 0; comp < m->fp_model.k; comp++) {
-            if (sf_obs_info_init(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
+            if (sf_obs_info_alloc(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
                 return NULL;
             for (int j = 0; j < r->length; j++) {
                 int st = l->run_states[r->first + j];
@@ -498,7 +508,10 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
                 const sf_obs_info *prec = fp_precision(l, view, fpp, comp, st);
                 if (!prec)
                     return NULL;
-                sf_obs_info_add_precision(&c->info[comp], prec);
+                if (j == 0)
+                    sf_obs_info_set_precision(&c->info[comp], prec);
+                else
+                    sf_obs_info_add_precision(&c->info[comp], prec);
                 sf_obs_info_add_fp_rhs(&c->info[comp], &m->fp_model.comp[comp],
                                        m->sketchable[st], &o, view);
             }

@@ -38,6 +38,9 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --max-participants N        WebSocket clients per session (default %d)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
+            "  --draco-stream-entropy      pose stream replies through Draco's entropy coder, as\n"
+            "                              sessions' frames always are (43 %% smaller, ~0.9 ms\n"
+            "                              more per frame; default: off)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
             "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
             "  --loops N                   N event loops on N threads sharing the ports\n"
@@ -83,7 +86,8 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, THREADS, LOOPS, LOOPS_HANDOFF, INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, DRACO_STREAM_ENTROPY, THREADS, LOOPS, LOOPS_HANDOFF, INSTANCE_NAME,
+           CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -106,6 +110,7 @@ int main(int argc, char **argv)
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
+        {"draco-stream-entropy", no_argument, NULL, DRACO_STREAM_ENTROPY},
         {"threads", required_argument, NULL, THREADS},
         {"loops", required_argument, NULL, LOOPS},
         {"loops-handoff", no_argument, NULL, LOOPS_HANDOFF},
@@ -142,6 +147,7 @@ int main(int argc, char **argv)
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
+        case DRACO_STREAM_ENTROPY: cfg.draco.stream_entropy = 1; break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
         case LOOPS_HANDOFF: cfg.loops_handoff = 1; break;
