@@ -139,7 +139,7 @@ sf_pool *sf_pool_new(sf_loop *loop, int n_threads, sf_error *err)
 void sf_pool_submit(sf_pool *p, sf_job *j)
 {
     p->in_flight++;
-    if (p->n_threads == 0) {
+    if (p->n_threads == 0 || p->stopping) { /* stopping: a done() submitting the next step */
         j->run(j);
         finish(p, j);
         return;
@@ -169,7 +169,8 @@ void sf_pool_free(sf_pool *p)
     pthread_mutex_unlock(&p->lock);
     for (int i = 0; i < p->n_threads; i++)
         pthread_join(p->workers[i].thread, NULL);
-    deliver(p); /* the threads emptied the queue before they stopped */
+    while (p->in_flight > 0)
+        deliver(p); /* the threads emptied the queue; done()s may have queued more */
     if (p->efd >= 0) {
         sf_loop_unwatch(p->loop, p->efd);
         close(p->efd);

@@ -39,7 +39,8 @@ void sf_pool_deliver(sf_pool *p);
 int sf_pool_in_flight(const sf_pool *p);
 
 /* Finish every queued job, join the threads, call the outstanding done()s
- * on this (the loop) thread, and free. NULL is fine. */
+ * on this (the loop) thread (a job they submit now runs at once), and
+ * free. NULL is fine. */
 void sf_pool_free(sf_pool *p);
 
 #endif

@@ -215,7 +215,8 @@ static int conn_write(sf_conn *c)
 static void update_events(sf_conn *c)
 {
     unsigned mask = 0;
-    if (c->lingering || (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job))
+    if (c->lingering ||
+        (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job && !c->input_held))
         mask |= SF_READABLE;
     if (sf_conn_pending(c) > 0)
         mask |= SF_WRITABLE;
@@ -251,7 +252,7 @@ static int conn_progress(sf_conn *c)
             }
             continue;
         }
-        if (c->peer_eof && !c->close_after_write && !c->job)
+        if (c->peer_eof && !c->close_after_write && !c->job && !c->input_held)
             c->close_after_write = 1; /* answer what was asked, then close */
         size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
@@ -293,7 +294,8 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
                 sf_conn_free(c);
                 return;
             }
-        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job) {
+        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job &&
+                   !c->input_held) {
             if (conn_read(c) != 0) {
                 sf_conn_free(c);
                 return;

@@ -50,6 +50,7 @@ struct sf_conn {
     int lingering;               /* closing: draining unread input first */
     int counted;                 /* holds a slot in the connection limits */
     sf_job *job;                 /* a request computing off the loop: read nothing more */
+    int input_held;              /* the protocol parses no more input for now: read nothing */
     sf_conn *prev, *next;        /* the server's list of connections */
 };
 

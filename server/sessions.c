@@ -5,10 +5,13 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/eventfd.h>
 #include <sys/random.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "animation.h"
+#include "compute_pool.h"
 #include "http_routes.h"
 #include "pose_frames.h"
 #include "pose_json.h"
@@ -22,6 +25,10 @@
  * by its socket) is sent only the latest state once it catches up. */
 #define STALE_QUEUE 8
 #define STALE_BYTES (512u << 10)
+/* Edits waiting behind the one being posed, per session. Each participant
+ * has at most one waiting (its further input is held), so this only bites
+ * with very many editors at once. */
+#define MAX_WAITING_EDITS 128
 
 typedef struct sf_session sf_session;
 
@@ -32,23 +39,62 @@ typedef struct participant {
     char name[64];
     int stale;             /* skipped states: send the latest when it drains */
     int stream;            /* ?mesh=stream: pose frames after the first carry positions only */
+    int edits_pending;     /* its edits waiting or being posed: its input is held */
+    int ack_owed;          /* an answer queued: input held until it left the queue */
+    unsigned seen_list;    /* the participants list version it was last sent */
     struct participant *next;
 } participant;
 
+/* A message from a participant, waiting for its turn. */
+typedef struct edit_msg {
+    struct edit_msg *next;
+    participant *from;     /* NULL once it left: the edit is still applied */
+    int by;
+    int binary;
+    size_t len;
+    unsigned char data[];
+} edit_msg;
+
+/* An accepted edit, checked against the current state, about to be
+ * committed (after posing, when it changes the pose). */
+typedef struct edit_plan {
+    participant *from;     /* NULL once it left */
+    int by;
+    char type[24];
+    json_t *ref;           /* echoed in the ack (a reference held) */
+    sf_session_state *next; /* the new state, or NULL for a cursor move */
+    int cursor;
+    int repose;
+    char *logged;          /* the edit as the log keeps it */
+    int64_t key;           /* keyframe_add: its id */
+} edit_plan;
+
+typedef struct session_job session_job;
+
 struct sf_session {
     char id[33];
+    sf_sessions *all;
     const sf_entry *entry;
     double created;
     int64_t seq;
     sf_session_state *history[HISTORY];
     int n_history, cursor;
     int64_t base_idx;      /* store index of history[0] */
-    sf_pose_outcome current; /* the pose of history[cursor] */
-    participant *participants;
-    int n_participants, next_pid;
-    sfp_buf text, frame;   /* the latest state message and pose frame */
-    sfp_buf stream_frame;  /* the same as a pose stream frame, once a participant needs it */
+    sf_pose_outcome current; /* the pose of history[cursor]; .mesh: its full Draco mesh once encoded */
+    int mesh_ready;        /* current.mesh holds the full mesh */
+    sfp_buf stream_mesh;   /* the same pose as a pose stream frame's point cloud */
     int stream_ready;
+    participant *participants;
+    int n_participants, n_full, next_pid;
+    unsigned list_version; /* bumped by every join and leave */
+    sfp_buf text;          /* the latest state message */
+    sfp_buf frame, stream_frame; /* its pose frames (empty until needed) */
+    /* Edits apply strictly in order: one posed at a time (in the compute
+     * pool), the rest wait here. */
+    session_job *job;
+    edit_msg *waiting, *waiting_tail;
+    int n_waiting;
+    int busy;              /* applying edits: new messages only queue */
 };
 
 struct sf_sessions {
@@ -56,6 +102,24 @@ struct sf_sessions {
     sf_store *store;
     sf_session **list;
     int n, cap;
+    sf_conn *feeding;      /* the connection whose input is being handled */
+    int list_fd;           /* eventfd: some session's participants list changed */
+    int list_poked;
+};
+
+/* Posing a state off the loop: the job owns a copy of what it poses. */
+struct session_job {
+    sf_job job;            /* job.owner: the session, NULL once it is deleted */
+    const sf_entry *entry;
+    edit_plan plan;
+    sf_session_state *target; /* plan.next, or a copy of the state a cursor move lands on */
+    int want_mesh, want_stream;
+    /* the result */
+    int status;
+    sf_error err;
+    sf_pose_outcome o;     /* o.mesh: the full mesh, when wanted */
+    sfp_buf stream_mesh;
+    int mesh_ok, stream_ok;
 };
 
 static double wall_seconds(void)
@@ -69,36 +133,35 @@ static sf_session_state *current_state(const sf_session *s) { return s->history[
 
 /* ---- posing a state ---- */
 
-/* The pose and mesh of st (neutral without input). */
-static int pose_state(sf_session *s, sf_session_state *st, sf_metrics *m, sf_pose_outcome *o,
-                      sf_error *err)
+/* The pose of st (neutral without input), vertices included, no encoding;
+ * st's result FPs are updated. Thread-safe: only st, o and the model. */
+static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *o, sf_error *err)
 {
-    const sf_model *model = &s->entry->model;
+    const sf_model *model = &e->model;
     int nf = model->character.n_features;
     sf_stroke strokes[SF_MAX_STROKES];
     sf_fixed_fp fixed[256];
     sf_pose_request req;
+    memset(o, 0, sizeof *o);
     sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
     if (req.n_strokes || req.n_fixed) {
-        int status = sf_pose_serve(s->entry, &req, 1, SF_MESH_FORMAT_DRACO, m, o, err);
-        if (status == 200) {
-            memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
-            st->component = o->result.component;
-        }
-        return status;
+        req.want_mesh = 1;
+        sf_code rc = sf_pose(&e->poser, &req, &o->result, err);
+        if (rc != SF_OK)
+            return sf_status_of(rc);
+        for (int i = 0; i < 3; i++)
+            o->stage_seconds[i] = o->result.stage_seconds[i];
+    } else {
+        if (!(o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf)))
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
+        if (!(o->result.vertices = sf_training_pose_mesh(e, 0, err)))
+            return 503;
+        memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
+        o->result.component = -1;
     }
-    memset(o, 0, sizeof *o);
-    o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf);
-    if (!o->result.fps)
-        return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
-    if (!(o->result.vertices = sf_training_pose_mesh(s->entry, 0, err)))
-        return 503;
-    memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
-    o->result.component = -1;
     memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
-    st->component = -1;
-    return sf_mesh_encode(s->entry, o->result.vertices, SF_MESH_FORMAT_DRACO, &o->mesh, err) == SF_OK
-               ? 200 : 500;
+    st->component = o->result.component;
+    return 200;
 }
 
 /* ---- messages ---- */
@@ -165,7 +228,19 @@ static int send_json(participant *p, json_t *doc)
     return rc;
 }
 
-/* Rebuild the latest state message and pose frame (encoded once, sent to all). */
+/* The pose frame of the current state around mesh (full or stream). */
+static void build_frame(sf_session *s, sfp_buf *frame, const sfp_buf *mesh, uint8_t format)
+{
+    sf_pose_outcome o = s->current;
+    o.mesh = *mesh;
+    sfp_pose_request m = {.mesh_format = format};
+    frame->len = 0;
+    frame->failed = 0;
+    sf_frame_pose_reply(frame, (uint32_t)s->seq, s->entry, &m, &o);
+}
+
+/* Rebuild the latest state message, and the pose frames of what is
+ * encoded already (copies: the encoding is done once per state). */
 static void render_latest(sf_session *s, int by, const char *edit)
 {
     json_t *doc = state_json(s);
@@ -178,49 +253,82 @@ static void render_latest(sf_session *s, int by, const char *edit)
     if (text)
         sfp_put_bytes(&s->text, text, strlen(text));
     free(text);
-    s->frame.len = 0;
-    sfp_pose_request m = {.mesh_format = SFP_MESH_DRACO};
-    sf_frame_pose_reply(&s->frame, (uint32_t)s->seq, s->entry, &m, &s->current);
-    s->stream_ready = 0;
+    s->frame.len = s->stream_frame.len = 0;
+    if (s->mesh_ready)
+        build_frame(s, &s->frame, &s->current.mesh, SFP_MESH_DRACO);
+    if (s->stream_ready)
+        build_frame(s, &s->stream_frame, &s->stream_mesh, SFP_MESH_DRACO_POINTS);
+}
+
+/* The full pose frame, encoding the mesh now (on the loop) if no one
+ * needed it so far: a joiner of a session of stream participants. */
+static const sfp_buf *full_frame(sf_session *s)
+{
+    if (!s->mesh_ready) {
+        sf_error err = {0};
+        double t0 = sf_monotonic_seconds();
+        s->current.mesh.len = 0;
+        s->current.mesh.failed = 0;
+        if (sf_mesh_encode(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO,
+                           &s->current.mesh, &err) != SF_OK || s->current.mesh.failed)
+            return NULL;
+        s->current.stage_seconds[3] = sf_monotonic_seconds() - t0;
+        s->mesh_ready = 1;
+        s->frame.len = 0;
+    }
+    if (s->frame.len == 0)
+        build_frame(s, &s->frame, &s->current.mesh, SFP_MESH_DRACO);
+    return s->frame.failed ? NULL : &s->frame;
 }
 
 /* The latest pose frame for p: the full mesh, or for a stream participant
- * (who got a full one on joining) positions only, encoded once per state
- * for all of them. Falls back to the full frame if encoding fails. */
+ * (who got a full one on joining) positions only; each encoded once per
+ * state for all who need it. A stream frame that can't be made falls back
+ * to the full one. */
 static const sfp_buf *frame_for(participant *p)
 {
     sf_session *s = p->session;
-    if (!p->stream || !s->current.result.vertices)
-        return &s->frame;
-    if (!s->stream_ready) {
-        sf_pose_outcome o = s->current;
-        o.mesh = (sfp_buf){0};
+    if (p->stream && !s->stream_ready) {
         sf_error err = {0};
+        s->stream_mesh.len = 0;
+        s->stream_mesh.failed = 0;
+        s->stream_ready = sf_mesh_encode(s->entry, s->current.result.vertices,
+                                         SF_MESH_FORMAT_DRACO_STREAM, &s->stream_mesh,
+                                         &err) == SF_OK && !s->stream_mesh.failed;
         s->stream_frame.len = 0;
-        if (sf_mesh_encode(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO_STREAM,
-                           &o.mesh, &err) == SF_OK) {
-            sfp_pose_request m = {.mesh_format = SFP_MESH_DRACO_POINTS};
-            sf_frame_pose_reply(&s->stream_frame, (uint32_t)s->seq, s->entry, &m, &o);
-            s->stream_ready = !s->stream_frame.failed;
-        }
-        sfp_buf_free(&o.mesh);
     }
-    return s->stream_ready ? &s->stream_frame : &s->frame;
+    if (p->stream && s->stream_ready) {
+        if (s->stream_frame.len == 0)
+            build_frame(s, &s->stream_frame, &s->stream_mesh, SFP_MESH_DRACO_POINTS);
+        if (!s->stream_frame.failed)
+            return &s->stream_frame;
+    }
+    return full_frame(s);
 }
 
 static void send_latest(participant *p)
 {
     sf_session *s = p->session;
     const sfp_buf *frame = frame_for(p);
-    if (sf_ws_send(p->conn, 0, s->text.data, s->text.len) != 0 ||
-        sf_ws_send(p->conn, 1, frame->data, frame->len) != 0)
+    if (!frame)
+        sf_ws_close(p->conn, 1011, "cannot encode the mesh");
+    else if (sf_ws_send(p->conn, 0, s->text.data, s->text.len) != 0 ||
+             sf_ws_send(p->conn, 1, frame->data, frame->len) != 0)
         sf_ws_close(p->conn, 1008, "too far behind");
     p->stale = 0;
 }
 
-/* Send what is queued on each connection of the list from p on but skip.
- * Sending may close (and free) that connection and its participant, and
- * only that one, so the next is taken first. */
+/* Write what is queued on p's connection, unless we are inside that
+ * connection's own input handling (it writes when that returns). This may
+ * close (and free) that connection and its participant, and only that one. */
+static void flush_one(participant *p)
+{
+    if (p->conn != p->session->all->feeding)
+        sf_conn_progress(p->conn);
+}
+
+/* The same for each participant of the list from p on (the next is taken
+ * first). */
 static void flush_participants(participant *p, const sf_conn *skip)
 {
     for (participant *next; p; p = next) {
@@ -230,31 +338,86 @@ static void flush_participants(participant *p, const sf_conn *skip)
     }
 }
 
-/* Queue the latest state to everyone; a participant far behind gets it
- * when its queue drains (older states are skipped). Then send on the
- * others' connections, never the one whose event we are in. */
-static void broadcast(sf_session *s, sf_conn *current)
+/* Queue the latest state to everyone but except; a participant far behind
+ * gets it when its queue drains (older states are skipped). */
+static void queue_latest(sf_session *s, const participant *except)
 {
     for (participant *p = s->participants; p; p = p->next) {
+        if (p == except)
+            continue;
         if (sf_ws_queued(p->conn) > STALE_QUEUE || sf_conn_pending(p->conn) > STALE_BYTES)
             p->stale = 1;
         else
             send_latest(p);
     }
-    flush_participants(s->participants, current);
 }
 
-static void broadcast_participants(sf_session *s, participant *except)
+/* ---- the participants list: one message per loop iteration ---- */
+
+/* Joins and leaves only mark the list changed; once the loop is through
+ * its current events, everyone who has not seen the latest list gets it,
+ * as one message encoded once (200 joins are 200 messages, not 200²). */
+static void send_lists(sf_sessions *all)
 {
-    for (participant *p = s->participants; p; p = p->next)
-        if (p != except)
-            send_json(p, json_pack("{s:s, s:o}", "type", "participants", "participants",
-                                   participants_json(s)));
+    for (int i = 0; i < all->n; i++) {
+        sf_session *s = all->list[i];
+        char *text = NULL;
+        for (participant *p = s->participants; p; p = p->next) {
+            if (p->seen_list == s->list_version)
+                continue;
+            if (!text) {
+                json_t *doc = json_pack("{s:s, s:o}", "type", "participants", "participants",
+                                        participants_json(s));
+                text = doc ? json_dumps(doc, JSON_COMPACT) : NULL;
+                json_decref(doc);
+                if (!text)
+                    break; /* out of memory: the next change retries */
+            }
+            p->seen_list = s->list_version;
+            if (sf_ws_send(p->conn, 0, text, strlen(text)) != 0)
+                sf_ws_close(p->conn, 1008, "too far behind");
+        }
+        if (text)
+            flush_participants(s->participants, NULL);
+        free(text);
+    }
+}
+
+static void on_list_changed(sf_loop *loop, int fd, void *ctx, unsigned events)
+{
+    (void)loop;
+    (void)events;
+    sf_sessions *all = ctx;
+    uint64_t n;
+    (void)!read(fd, &n, sizeof n);
+    all->list_poked = 0;
+    send_lists(all);
+}
+
+static void list_changed(sf_session *s)
+{
+    sf_sessions *all = s->all;
+    s->list_version++;
+    if (all->list_poked)
+        return;
+    if (all->list_fd < 0 && all->srv->loop) {
+        all->list_fd = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
+        if (all->list_fd >= 0 &&
+            sf_loop_watch(all->srv->loop, all->list_fd, SF_READABLE, on_list_changed, all) != 0) {
+            close(all->list_fd);
+            all->list_fd = -1;
+        }
+    }
+    uint64_t one = 1;
+    if (all->list_fd >= 0 && write(all->list_fd, &one, sizeof one) == (ssize_t)sizeof one)
+        all->list_poked = 1;
 }
 
 static void reply_error(participant *p, json_t *ref, int status, const char *error,
                         const char *detail)
 {
+    if (!p)
+        return; /* it left */
     send_json(p, json_pack("{s:s, s:O, s:i, s:s, s:s}", "type", "error", "ref",
                            ref ? ref : json_null(), "status", status, "error", error, "detail",
                            detail ? detail : ""));
@@ -304,19 +467,42 @@ static int commit(sf_sessions *all, sf_session *s, const char *kind, const char 
     return 0;
 }
 
-/* Apply one edit from p: JSON text or a binary SFP_POSE frame. */
-static void apply_edit(sf_sessions *all, participant *p, int binary, const unsigned char *data,
-                       size_t len)
+static void plan_free(edit_plan *pl)
 {
-    sf_session *s = p->session;
+    sf_session_state_free(pl->next);
+    json_decref(pl->ref);
+    free(pl->logged);
+    memset(pl, 0, sizeof *pl);
+}
+
+/* Its sender's edit is answered (ack or error): that sender may be read on. */
+static void answered(edit_plan *pl, int acked)
+{
+    if (pl->from) {
+        pl->from->edits_pending--;
+        pl->from->ack_owed |= acked;
+    }
+}
+
+/* Check message m against the current state into pl. 0: accepted; -1:
+ * refused, the error already queued to its sender. */
+static int plan_edit(sf_sessions *all, sf_session *s, const edit_msg *msg, edit_plan *pl)
+{
+    participant *p = msg->from;
+    const unsigned char *data = msg->data;
+    size_t len = msg->len;
+    int binary = msg->binary;
     sf_error err = {0};
     json_t *doc = NULL, *ref = NULL;
     const char *type = NULL;
     sf_pose_json pj = {0};
     sf_frame_request fr = {0};
     sfp_pose_request m = {0};
-    int have_pj = 0, have_fr = 0, have_m = 0;
+    int have_pj = 0, have_fr = 0, have_m = 0, rc = -1;
     const sf_pose_request *input = NULL;
+    memset(pl, 0, sizeof *pl);
+    pl->from = p;
+    pl->by = msg->by;
     if (binary) {
         sfp_header h;
         sfp_status st = sfp_header_decode(data, len, all->srv->cfg.max_frame_bytes, &h);
@@ -326,7 +512,7 @@ static void apply_edit(sf_sessions *all, participant *p, int binary, const unsig
             st = sfp_decode_pose_request(data + SFP_HEADER_SIZE, h.length, &m);
         if (st != SFP_OK) {
             reply_error(p, NULL, 400, "malformed frame", sfp_status_message(st));
-            return;
+            return -1;
         }
         have_m = 1;
         if (sf_frame_request_from(s->entry, &m, &fr, &err) != SF_OK) {
@@ -353,10 +539,10 @@ static void apply_edit(sf_sessions *all, participant *p, int binary, const unsig
             json_object_del(copy, "ref");
             char *text = json_dumps(copy, JSON_COMPACT);
             json_decref(copy);
-            sf_code rc = text ? sf_pose_json_parse(text, strlen(text), &s->entry->model, &pj, &err)
-                              : sf_fail(&err, SF_ERR_NOMEM, "out of memory");
+            sf_code prc = text ? sf_pose_json_parse(text, strlen(text), &s->entry->model, &pj, &err)
+                               : sf_fail(&err, SF_ERR_NOMEM, "out of memory");
             free(text);
-            if (rc != SF_OK) {
+            if (prc != SF_OK) {
                 reply_error(p, ref, 400, "bad edit", err.message);
                 goto done;
             }
@@ -422,46 +608,28 @@ static void apply_edit(sf_sessions *all, participant *p, int binary, const unsig
         reply_error(p, ref, status, "edit refused", problem);
         goto done;
     }
-    /* Pose first: an edit that can't be posed is refused, not committed. */
-    sf_pose_outcome o = {0};
-    sf_session_state *target = next ? next : s->history[cursor];
-    if (repose && (status = pose_state(s, target, &all->srv->metrics, &o, &err)) != 200) {
-        sf_pose_outcome_free(&o);
-        sf_session_state_free(next);
-        reply_error(p, ref, status, "edit refused", err.message);
-        goto done;
-    }
-    char payload[512];
-    if (binary)
+    snprintf(pl->type, sizeof pl->type, "%s", type); /* a known edit type */
+    pl->ref = json_incref(ref);
+    pl->next = next;
+    pl->cursor = cursor;
+    pl->repose = repose;
+    pl->key = key;
+    /* The log keeps the edit as sent; a WebSocket message has no NUL. */
+    if (binary) {
+        char payload[128];
         snprintf(payload, sizeof payload, "{\"frame\": \"POSE\", \"strokes\": %d, \"fixed\": %d}",
                  input->n_strokes, input->n_fixed);
-    /* The log keeps the edit as sent; a WebSocket message has no NUL. */
-    char *logged = binary ? NULL : malloc(len + 1);
-    if (logged) {
-        memcpy(logged, data, len);
-        logged[len] = 0;
+        pl->logged = strdup(payload);
+    } else if ((pl->logged = malloc(len + 1))) {
+        memcpy(pl->logged, data, len);
+        pl->logged[len] = 0;
     }
-    int failed = !binary && !logged
-                     ? (sf_fail(&err, SF_ERR_NOMEM, "out of memory"), 1)
-                     : commit(all, s, type, binary ? payload : logged, next, cursor, &err) != 0;
-    free(logged);
-    if (failed) {
-        sf_pose_outcome_free(&o);
-        sf_session_state_free(next);
-        reply_error(p, ref, 500, "edit not saved", err.message);
+    if (!pl->logged) {
+        reply_error(p, ref, 503, "edit refused", "out of memory");
+        plan_free(pl);
         goto done;
     }
-    if (repose) {
-        sf_pose_outcome_free(&s->current);
-        s->current = o;
-    }
-    render_latest(s, p->id, type);
-    json_t *ack = json_pack("{s:s, s:O, s:I}", "type", "ack", "ref", ref ? ref : json_null(), "seq",
-                            (json_int_t)s->seq);
-    if (!strcmp(type, "keyframe_add"))
-        json_object_set_new(ack, "keyframe", json_integer(key));
-    send_json(p, ack);
-    broadcast(s, p->conn);
+    rc = 0;
 done:
     if (have_pj)
         sf_pose_json_free(&pj);
@@ -470,6 +638,181 @@ done:
     if (have_m)
         sfp_pose_request_free(&m);
     json_decref(doc);
+    return rc;
+}
+
+/* Commit an accepted edit (posed by j, or NULL when the pose stays) and
+ * push the new state: the sender's ack first, then the state to everyone,
+ * the sender's connection written first. */
+static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
+{
+    sf_sessions *all = s->all;
+    sf_error err = {0};
+    if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, &err) != 0) {
+        reply_error(pl->from, pl->ref, 500, "edit not saved", err.message);
+        answered(pl, 0);
+        if (pl->from)
+            flush_one(pl->from);
+        return;
+    }
+    pl->next = NULL; /* the history's now */
+    if (j) {
+        sf_session_state *st = current_state(s);
+        if (st != j->target) { /* a cursor move: the state posed was a copy */
+            memcpy(st->fps, j->target->fps, sizeof(double) * (size_t)st->n_fp3);
+            st->component = j->target->component;
+        } else {
+            j->target = NULL;
+        }
+        sf_pose_outcome_free(&s->current);
+        s->current = j->o;
+        memset(&j->o, 0, sizeof j->o);
+        s->mesh_ready = j->mesh_ok;
+        sfp_buf t = s->stream_mesh;
+        s->stream_mesh = j->stream_mesh;
+        j->stream_mesh = t;
+        s->stream_ready = j->stream_ok;
+    }
+    render_latest(s, pl->by, pl->type);
+    participant *from = pl->from;
+    if (from) {
+        json_t *ack = json_pack("{s:s, s:O, s:I}", "type", "ack", "ref",
+                                pl->ref ? pl->ref : json_null(), "seq", (json_int_t)s->seq);
+        if (!strcmp(pl->type, "keyframe_add"))
+            json_object_set_new(ack, "keyframe", json_integer(pl->key));
+        if (send_json(from, ack) == 0) {
+            if (sf_ws_queued(from->conn) > STALE_QUEUE + 1 ||
+                sf_conn_pending(from->conn) > STALE_BYTES)
+                from->stale = 1;
+            else
+                send_latest(from);
+        }
+    }
+    answered(pl, 1);
+    queue_latest(s, from);
+    if (from)
+        flush_one(from); /* may free it: not used after */
+    flush_participants(s->participants, all->feeding);
+}
+
+/* On a compute thread: pose and encode the job's own copy. */
+static void job_run(sf_job *job)
+{
+    session_job *j = (session_job *)job;
+    j->status = pose_state(j->entry, j->target, &j->o, &j->err);
+    if (j->status != 200)
+        return;
+    if (j->want_mesh) {
+        double t0 = sf_monotonic_seconds();
+        j->mesh_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
+                                    &j->o.mesh, &j->err) == SF_OK && !j->o.mesh.failed;
+        j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
+    }
+    if (j->want_stream) {
+        sf_error err = {0};
+        double t0 = sf_monotonic_seconds();
+        j->stream_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO_STREAM,
+                                      &j->stream_mesh, &err) == SF_OK && !j->stream_mesh.failed;
+        if (!j->want_mesh)
+            j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
+    }
+}
+
+static void job_free(session_job *j)
+{
+    if (j->target == j->plan.next)
+        j->target = NULL; /* the plan's */
+    plan_free(&j->plan);
+    sf_session_state_free(j->target);
+    sf_pose_outcome_free(&j->o);
+    sfp_buf_free(&j->stream_mesh);
+    free(j);
+}
+
+static void run_edits(sf_session *s);
+
+/* Back on the loop: commit and push, then the next waiting edit. */
+static void job_done(sf_job *job)
+{
+    session_job *j = (session_job *)job;
+    sf_session *s = job->owner;
+    if (!s) { /* the session was deleted meanwhile */
+        job_free(j);
+        return;
+    }
+    s->job = NULL;
+    s->busy = 1; /* what the pushes make readable waits for run_edits */
+    if (j->status == 200) {
+        sf_metrics_stages(&s->all->srv->metrics, j->o.stage_seconds);
+        finish_edit(s, &j->plan, j);
+    } else {
+        reply_error(j->plan.from, j->plan.ref, j->status, "edit refused", j->err.message);
+        answered(&j->plan, 0);
+        if (j->plan.from)
+            flush_one(j->plan.from);
+    }
+    job_free(j);
+    s->busy = 0;
+    run_edits(s);
+}
+
+/* Apply one message: refuse it, commit it now (no new pose), or hand its
+ * pose to the compute pool (then s->job is set). */
+static void apply_edit(sf_session *s, const edit_msg *msg)
+{
+    edit_plan pl;
+    if (plan_edit(s->all, s, msg, &pl) != 0) {
+        if (msg->from) {
+            msg->from->edits_pending--;
+            flush_one(msg->from);
+        }
+        return;
+    }
+    if (!pl.repose) {
+        finish_edit(s, &pl, NULL);
+        plan_free(&pl);
+        return;
+    }
+    session_job *j = calloc(1, sizeof *j);
+    sf_session_state *target = !j ? NULL : pl.next ? pl.next : sf_session_state_copy(s->history[pl.cursor]);
+    if (!target) {
+        free(j);
+        reply_error(pl.from, pl.ref, 503, "edit refused", "out of memory");
+        answered(&pl, 0);
+        if (pl.from)
+            flush_one(pl.from);
+        plan_free(&pl);
+        return;
+    }
+    j->job.run = job_run;
+    j->job.done = job_done;
+    j->job.owner = s;
+    j->entry = s->entry;
+    j->plan = pl;
+    j->target = target;
+    /* Encode what the participants here need; a joiner, or one that needs
+     * the other kind later, has it encoded then (lazily, on the loop). */
+    j->want_mesh = s->n_full > 0;
+    j->want_stream = s->n_participants > s->n_full;
+    s->job = j;
+    sf_pool_submit(s->all->srv->pool, &j->job);
+}
+
+/* Apply the waiting messages in order until one is being posed. */
+static void run_edits(sf_session *s)
+{
+    if (s->busy)
+        return;
+    s->busy = 1;
+    edit_msg *m;
+    while (!s->job && (m = s->waiting)) {
+        if (!(s->waiting = m->next))
+            s->waiting_tail = NULL;
+        s->n_waiting--;
+        apply_edit(s, m);
+        free(m);
+    }
+    s->busy = 0;
 }
 
 /* ---- WebSocket handler ---- */
@@ -484,19 +827,57 @@ static void on_open(sf_conn *c, void *ctx)
     p->next = s->participants;
     s->participants = p;
     s->n_participants++;
+    s->n_full += !p->stream;
+    list_changed(s);
+    p->seen_list = s->list_version; /* the welcome has the list */
     json_t *hello = state_json(s);
     json_object_set_new(hello, "type", json_string("welcome"));
     json_object_set_new(hello, "you", json_pack("{s:i, s:s}", "id", p->id, "name", p->name));
-    if (send_json(p, hello) == 0 && sf_ws_send(c, 1, s->frame.data, s->frame.len) != 0)
+    const sfp_buf *frame = full_frame(s); /* a stream participant's base too */
+    if (!frame)
+        sf_ws_close(c, 1011, "cannot encode the mesh");
+    else if (send_json(p, hello) == 0 && sf_ws_send(c, 1, frame->data, frame->len) != 0)
         sf_ws_close(c, 1008, "too far behind");
-    broadcast_participants(s, p);
 }
 
 static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *data, size_t len)
 {
     participant *p = ctx;
-    if (p->session) /* NULL once the session was deleted: the close is on its way */
-        apply_edit(sessions_of(c), p, binary, data, len);
+    sf_session *s = p->session;
+    if (!s) /* NULL once the session was deleted: the close is on its way */
+        return;
+    if (s->n_waiting >= MAX_WAITING_EDITS) {
+        reply_error(p, NULL, 503, "too many edits waiting",
+                    "the session is applying other edits; send this one again later");
+        return;
+    }
+    edit_msg *m = malloc(sizeof *m + len);
+    if (!m) {
+        reply_error(p, NULL, 503, "edit refused", "out of memory");
+        return;
+    }
+    *m = (edit_msg){.from = p, .by = p->id, .binary = binary, .len = len};
+    memcpy(m->data, data, len);
+    if (s->waiting_tail)
+        s->waiting_tail->next = m;
+    else
+        s->waiting = m;
+    s->waiting_tail = m;
+    s->n_waiting++;
+    p->edits_pending++; /* no more of its input is parsed until this one is answered */
+    sf_sessions *all = sessions_of(c);
+    sf_conn *outer = all->feeding;
+    all->feeding = c;
+    run_edits(s);
+    all->feeding = outer;
+}
+
+static int on_hold(sf_conn *c, void *ctx)
+{
+    participant *p = ctx;
+    if (p->ack_owed && sf_ws_queued(c) == 0)
+        p->ack_owed = 0; /* its answer is in the connection's buffer, ahead of anything read now */
+    return p->edits_pending > 0 || p->ack_owed;
 }
 
 static void on_drained(sf_conn *c, void *ctx)
@@ -517,14 +898,27 @@ static void on_close(sf_conn *c, void *ctx)
             if (*pp == p) {
                 *pp = p->next;
                 s->n_participants--;
+                s->n_full -= !p->stream;
                 break;
             }
-        broadcast_participants(s, NULL);
+        /* Its edits still apply; there is just no one to answer. */
+        for (edit_msg *m = s->waiting; m; m = m->next)
+            if (m->from == p)
+                m->from = NULL;
+        if (s->job && s->job->plan.from == p)
+            s->job->plan.from = NULL;
+        list_changed(s);
     }
     free(p);
 }
 
-static const sf_ws_handler ws_handler = {on_open, on_message, on_drained, on_close};
+static const sf_ws_handler ws_handler = {
+    .on_open = on_open,
+    .on_message = on_message,
+    .on_drained = on_drained,
+    .on_close = on_close,
+    .hold = on_hold,
+};
 
 /* ---- the session table ---- */
 
@@ -538,14 +932,23 @@ static sf_session *find(const sf_sessions *all, const char *id, size_t len)
 
 static void session_free(sf_session *s)
 {
-    for (participant *p = s->participants; p; p = p->next)
+    for (participant *p = s->participants; p; p = p->next) {
         p->session = NULL; /* their connections close on their own */
+        p->edits_pending = p->ack_owed = 0;
+    }
+    if (s->job)
+        s->job->job.owner = NULL; /* dropped when it comes back */
+    for (edit_msg *m; (m = s->waiting);) {
+        s->waiting = m->next;
+        free(m);
+    }
     for (int i = 0; i < s->n_history; i++)
         sf_session_state_free(s->history[i]);
     sf_pose_outcome_free(&s->current);
     sfp_buf_free(&s->text);
     sfp_buf_free(&s->frame);
     sfp_buf_free(&s->stream_frame);
+    sfp_buf_free(&s->stream_mesh);
     free(s);
 }
 
@@ -600,7 +1003,8 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
         session_free(s);
         return sf_fail(err, SF_ERR_CORRUPT, "session %s: its cursor is outside its history", ss->id);
     }
-    if (pose_state(s, current_state(s), &all->srv->metrics, &s->current, err) != 200 ||
+    s->all = all;
+    if (pose_state(e, current_state(s), &s->current, err) != 200 ||
         add(all, s) != 0) {
         session_free(s);
         return err && err->code ? err->code : SF_ERR_NOMEM;
@@ -615,6 +1019,7 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
     if (!all)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     all->srv = srv;
+    all->list_fd = -1;
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
@@ -633,6 +1038,8 @@ void sf_sessions_free(sf_sessions *all)
     for (int i = 0; i < all->n; i++)
         session_free(all->list[i]);
     free(all->list);
+    if (all->list_fd >= 0)
+        close(all->list_fd); /* the loop, and its watch of it, are gone by now */
     sf_store_close(all->store);
     free(all);
 }
@@ -689,6 +1096,7 @@ static void create_session(sf_conn *c, sf_http_request *r)
             for (int i = 0; i < 16; i++)
                 snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
         s->entry = e;
+        s->all = all;
         s->created = wall_seconds();
         s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);
         s->n_history = s->history[0] ? 1 : 0;
@@ -697,7 +1105,7 @@ static void create_session(sf_conn *c, sf_http_request *r)
         int status = !s->history[0] || blob.failed ? 503
                      : sf_store_create_session(all->store, s->id, e->id, s->created, blob.data,
                                                blob.len, &err) != SF_OK ? 500
-                     : pose_state(s, s->history[0], &c->srv->metrics, &s->current, &err);
+                     : pose_state(e, s->history[0], &s->current, &err);
         sfp_buf_free(&blob);
         if (status == 200 && add(all, s) != 0)
             status = 503;

@@ -19,6 +19,7 @@ typedef struct ws_session {
     void *hctx;
     uint64_t last_ping_ms;
     int opened;
+    size_t frame_left;     /* bytes of the frame being handed to wslay still to come */
 } ws_session;
 
 /* Handed from sf_ws_accept to ws_init through the connection. */
@@ -29,19 +30,53 @@ typedef struct ws_pending {
 
 static ws_session *ws_of(const sf_conn *c) { return c->session; }
 
+static int holding(sf_conn *c)
+{
+    ws_session *w = ws_of(c);
+    return w->h->hold && w->h->hold(c, w->hctx);
+}
+
+/* Bytes of the frame starting at b (header and payload), 0 while its header
+ * is incomplete. A length wslay will refuse only has to be large. */
+static size_t frame_bytes(const unsigned char *b, size_t avail)
+{
+    if (avail < 2)
+        return 0;
+    unsigned len7 = b[1] & 0x7fu;
+    size_t ext = len7 == 126 ? 2 : len7 == 127 ? 8 : 0, head = 2 + ext + (b[1] & 0x80u ? 4 : 0);
+    if (avail < head)
+        return 0;
+    uint64_t n = len7;
+    if (ext) {
+        n = 0;
+        for (size_t i = 0; i < ext; i++)
+            n = n << 8 | b[2 + i];
+    }
+    return n > SIZE_MAX - head ? SIZE_MAX : (size_t)n + head;
+}
+
+/* wslay reads ahead into its own buffer; it is handed one frame at a time,
+ * so between frames the application can hold the rest (ws_handler.hold)
+ * and nothing of it has been parsed yet. */
 static ssize_t on_recv(wslay_event_context_ptr ctx, uint8_t *buf, size_t len, int flags,
                        void *user)
 {
     (void)flags;
     sf_conn *c = user;
+    ws_session *w = ws_of(c);
     size_t avail = c->in.len - c->in_off;
-    if (avail == 0) {
+    if (w->frame_left == 0 && avail > 0 && !holding(c))
+        w->frame_left = frame_bytes(c->in.data + c->in_off, avail);
+    if (avail == 0 || w->frame_left == 0) {
         wslay_event_set_error(ctx, WSLAY_ERR_WOULDBLOCK);
         return -1;
     }
     size_t n = avail < len ? avail : len;
+    if (n > w->frame_left)
+        n = w->frame_left;
     memcpy(buf, c->in.data + c->in_off, n);
     c->in_off += n;
+    w->frame_left -= n;
     return (ssize_t)n;
 }
 
@@ -110,23 +145,39 @@ static void ws_feed(sf_conn *c)
         w->opened = 1;
         w->h->on_open(c, w->hctx);
     }
-    if (c->in_off < c->in.len && wslay_event_want_read(w->ctx) && wslay_event_recv(w->ctx) != 0) {
-        /* wslay gave up on the stream: a malformed frame header (a length
-         * with the top bit set, a control frame fragmented or over 125
-         * bytes) it refuses without a close frame. Say 1002 ourselves. */
-        if (!wslay_event_get_close_sent(w->ctx)) {
-            static const unsigned char close_1002[] = {0x88, 0x02, 0x03, 0xea};
-            sfp_put_bytes(&c->out, close_1002, sizeof close_1002);
+    /* What is queued goes out before more input is parsed: a close frame
+     * read now would be answered ahead of it (and end the sending). Rounds
+     * until the input is parsed, held, or waits for the rest of a frame. */
+    for (;;) {
+        if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
+            sf_conn_close_after_write(c);
+            return;
         }
-        sf_conn_close_after_write(c);
-        return;
-    }
-    c->in_off = c->in.len; /* after a close frame, input is ignored */
-    if (wslay_event_get_queued_msg_count(w->ctx) == 0 && sf_conn_pending(c) == 0)
-        w->h->on_drained(c, w->hctx);
-    if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
-        sf_conn_close_after_write(c);
-        return;
+        size_t before = c->in_off;
+        if (c->in_off < c->in.len && wslay_event_want_read(w->ctx) &&
+            wslay_event_recv(w->ctx) != 0) {
+            /* wslay gave up on the stream: a malformed frame header (a length
+             * with the top bit set, a control frame fragmented or over 125
+             * bytes) it refuses without a close frame. Say 1002 ourselves. */
+            if (!wslay_event_get_close_sent(w->ctx)) {
+                static const unsigned char close_1002[] = {0x88, 0x02, 0x03, 0xea};
+                sfp_put_bytes(&c->out, close_1002, sizeof close_1002);
+            }
+            sf_conn_close_after_write(c);
+            return;
+        }
+        if (!wslay_event_want_read(w->ctx))
+            c->in_off = c->in.len; /* after a close frame, input is ignored */
+        if (wslay_event_get_queued_msg_count(w->ctx) == 0 && sf_conn_pending(c) == 0)
+            w->h->on_drained(c, w->hctx);
+        if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
+            sf_conn_close_after_write(c);
+            return;
+        }
+        c->input_held = wslay_event_want_read(w->ctx) && holding(c);
+        if (c->input_held || c->in_off == before || c->in_off >= c->in.len ||
+            !wslay_event_want_read(w->ctx) || sf_conn_output_full(c))
+            break;
     }
     if (!wslay_event_want_read(w->ctx) && !wslay_event_want_write(w->ctx))
         sf_conn_close_after_write(c); /* the closing handshake is over */

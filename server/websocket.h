@@ -21,6 +21,12 @@ typedef struct sf_ws_handler {
     void (*on_drained)(sf_conn *c, void *ctx);
     /* The connection is going away (called once, from its free). */
     void (*on_close)(sf_conn *c, void *ctx);
+    /* Optional: 1 while the application wants no further frame parsed yet
+     * (an edit of this client still being applied): its input waits, so a
+     * close frame behind it can't overtake the answer (wslay sends control
+     * frames before queued messages). Asked again whenever the connection
+     * progresses. */
+    int (*hold)(sf_conn *c, void *ctx);
 } sf_ws_handler;
 
 /* Answer the upgrade request r: 0 once the 101 reply is queued (the
