@@ -100,4 +100,9 @@ void sf_metrics_render(const sf_metrics *m, sfp_buf *out)
         (unsigned long long)m->connections_rejected);
     put(out, "# TYPE sketchface_sent_bytes_total counter\nsketchface_sent_bytes_total %llu\n",
         (unsigned long long)m->bytes_sent);
+    put(out, "# HELP sketchface_session_mesh_encodes_total Session states' meshes encoded.\n"
+             "# TYPE sketchface_session_mesh_encodes_total counter\n"
+             "sketchface_session_mesh_encodes_total{mesh=\"full\"} %llu\n"
+             "sketchface_session_mesh_encodes_total{mesh=\"stream\"} %llu\n",
+        (unsigned long long)m->session_encodes[0], (unsigned long long)m->session_encodes[1]);
 }

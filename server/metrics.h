@@ -36,6 +36,9 @@ typedef struct sf_metrics {
     uint64_t bytes_sent;
     uint64_t poses;
     double stage_seconds[SF_STAGE_COUNT];
+    /* Session states' pose frames encoded: [0] the full mesh, [1] a pose
+     * stream point cloud (each once per state at most, for everyone). */
+    uint64_t session_encodes[2];
 } sf_metrics;
 
 const char *sf_route_name(sf_route r);

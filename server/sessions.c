@@ -274,6 +274,7 @@ static const sfp_buf *full_frame(sf_session *s)
             return NULL;
         s->current.stage_seconds[3] = sf_monotonic_seconds() - t0;
         s->mesh_ready = 1;
+        s->all->srv->metrics.session_encodes[0]++;
         s->frame.len = 0;
     }
     if (s->frame.len == 0)
@@ -296,6 +297,7 @@ static const sfp_buf *frame_for(participant *p)
                                          SF_MESH_FORMAT_DRACO_STREAM, &s->stream_mesh,
                                          &err) == SF_OK && !s->stream_mesh.failed;
         s->stream_frame.len = 0;
+        s->all->srv->metrics.session_encodes[1]++;
     }
     if (p->stream && s->stream_ready) {
         if (s->stream_frame.len == 0)
@@ -743,7 +745,10 @@ static void job_done(sf_job *job)
     s->job = NULL;
     s->busy = 1; /* what the pushes make readable waits for run_edits */
     if (j->status == 200) {
-        sf_metrics_stages(&s->all->srv->metrics, j->o.stage_seconds);
+        sf_metrics *m = &s->all->srv->metrics;
+        sf_metrics_stages(m, j->o.stage_seconds);
+        m->session_encodes[0] += (uint64_t)j->want_mesh;
+        m->session_encodes[1] += (uint64_t)j->want_stream;
         finish_edit(s, &j->plan, j);
     } else {
         reply_error(j->plan.from, j->plan.ref, j->status, "edit refused", j->err.message);

@@ -456,6 +456,223 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
 
 
+def metric(srv, name):
+    """The value of one /metrics sample (name with its labels)."""
+    _, _, body = ts.request(srv.http_port, "GET", "/metrics")
+    for line in body.decode().splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[-1])
+    raise KeyError(name)
+
+
+class SessionOrderTest(unittest.TestCase):
+    """Session states are posed in the compute pool (--threads 2) or inline
+    (--threads 0): edits still apply strictly in order, an edit followed by
+    a close is answered and committed, participants may vanish (or the
+    session be deleted) while an edit is being posed."""
+    threads = "2"
+
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="sketchface-data-")
+        cls.srv = ts.Server("--data", cls.data, "--threads", cls.threads)
+
+    @classmethod
+    def tearDownClass(cls):
+        assert cls.srv.stop() == 0
+
+    def new_session(self):
+        status, doc = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})
+        self.assertEqual(status, 201)
+        return doc["id"]
+
+    def join(self, sid, query=""):
+        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws%s" % (sid, query))
+        self.assertEqual(ws.status, 101)
+        return ws
+
+    def seq(self, sid):
+        return http(self.srv, "GET", "/v1/sessions/" + sid)[1]["seq"]
+
+    def test_pipelined_edits_in_order(self):
+        sid = self.new_session()
+        editor, watcher = self.join(sid), self.join(sid)
+        editor.recv_state()
+        watcher.recv_state()
+        stroke = lambda i: {"type": "stroke", "view": "front",  # noqa: E731
+                            "strokes": SMILE["strokes"][i % len(SMILE["strokes"]):][:1]}
+        edits = [stroke(0), stroke(1), {"type": "undo"}, {"type": "keyframe_add", "time": 0.5},
+                 stroke(2), {"type": "redo"}, {"type": "clear"}, stroke(3), {"type": "undo"},
+                 {"type": "redo"}, {"type": "keyframe_add", "time": 1.0}, stroke(1)]
+        # All sent at once, without waiting: the session applies them in order.
+        payload = b""
+        for i, e in enumerate(edits):
+            e = dict(e, ref=i)
+            body = json.dumps(e).encode()
+            key = os.urandom(4)
+            payload += struct.pack("!BBH", 0x81, 0x80 | 126, len(body)) if len(body) > 125 else \
+                struct.pack("!BB", 0x81, 0x80 | len(body))
+            payload += key + bytes(b ^ key[j % 4] for j, b in enumerate(body))
+        editor.sock.sendall(payload)
+        answers = []
+        while len(answers) < len(edits):
+            doc = editor.recv_json(("ack", "error"))
+            answers.append((doc["type"], doc["ref"], doc.get("seq")))
+        # "redo" after "stroke" has nothing to redo: refused, no seq taken.
+        expect, seq = [], 0
+        for i, e in enumerate(edits):
+            if i == 5:
+                expect.append(("error", i, None))
+            else:
+                seq += 1
+                expect.append(("ack", i, seq))
+        self.assertEqual(answers, expect)
+        states = [watcher.recv_state()[0] for _ in range(seq)]
+        self.assertEqual([st["seq"] for st in states], list(range(1, seq + 1)))
+        self.assertEqual([st["edit"] for st in states],
+                         [e["type"] for i, e in enumerate(edits) if i != 5])
+        final = http(self.srv, "GET", "/v1/sessions/" + sid)[1]
+        self.assertEqual((final["seq"], fps_of(final)), (seq, fps_of(states[-1])))
+        editor.close()
+        watcher.close()
+
+    def test_edit_then_close_in_one_write(self):
+        """The close frame right behind an edit: the edit is committed, the
+        ack and the new state come before the server's close."""
+        sid = self.new_session()
+        a, w = self.join(sid), self.join(sid)
+        a.recv_state()
+        w.recv_state()
+        body = json.dumps({"type": "stroke", "ref": "last", "view": "front",
+                           "strokes": SMILE["strokes"]}).encode()
+        key, ckey = os.urandom(4), os.urandom(4)
+        close = struct.pack("!H", 1000)
+        a.sock.sendall(struct.pack("!BBH", 0x81, 0x80 | 126, len(body)) + key +
+                       bytes(b ^ key[j % 4] for j, b in enumerate(body)) +
+                       struct.pack("!BB", 0x88, 0x80 | len(close)) + ckey +
+                       bytes(b ^ ckey[j % 4] for j, b in enumerate(close)))
+        got = []
+        while True:
+            op, payload = a.recv()
+            if op == 8:
+                got.append(("close", a.close_code))
+                break
+            got.append(json.loads(payload)["type"] if op == 1 else "frame")
+        got = [g for g in got if g != "participants"]
+        self.assertEqual(got, ["ack", "state", "frame", ("close", 1000)])
+        st, _ = w.recv_state()
+        self.assertEqual((st["seq"], st["edit"]), (1, "stroke"))
+        self.assertEqual(self.seq(sid), 1)
+        # The same, and the client is gone at once: still committed and pushed.
+        b = self.join(sid)
+        b.recv_state()
+        b.sock.sendall(struct.pack("!BBH", 0x81, 0x80 | 126, len(body)) + key +
+                       bytes(b_ ^ key[j % 4] for j, b_ in enumerate(body)) +
+                       struct.pack("!BB", 0x88, 0x80 | len(close)) + ckey +
+                       bytes(b_ ^ ckey[j % 4] for j, b_ in enumerate(close)))
+        b.sock.close()
+        st, _ = w.recv_state()
+        self.assertEqual(st["seq"], 2)
+        self.assertEqual(self.seq(sid), 2)
+        w.close()
+
+    def test_vanishing_during_posing(self):
+        sid = self.new_session()
+        w = self.join(sid)
+        w.recv_state()
+        # The editor drops its connection right after a stroke edit.
+        for n in range(3):
+            a = self.join(sid)
+            a.recv_state()
+            a.send_json({"type": "stroke", "view": "front", "strokes": SMILE["strokes"][n % 2:][:1]})
+            a.sock.close()
+            st, _ = w.recv_state()
+            self.assertEqual(st["seq"], n + 1)
+        # The session deleted while edits are being posed and wait.
+        a = self.join(sid)
+        a.recv_state()
+        for n in range(4):
+            a.send_json({"type": "stroke", "view": "front", "strokes": SMILE["strokes"][n % 2:][:1]})
+        self.assertEqual(http(self.srv, "DELETE", "/v1/sessions/" + sid)[0], 204)
+        for ws in (a, w):
+            while ws.recv()[0] != 8:
+                pass
+            self.assertEqual(ws.close_code, 4000)
+            ws.close()
+        self.assertEqual(http(self.srv, "GET", "/v1/sessions/" + sid)[0], 404)
+        self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
+        # The server carries on.
+        sid = self.new_session()
+        b = self.join(sid)
+        b.recv_state()
+        b.send_json({"type": "stroke", "view": "front", "strokes": SMILE["strokes"]})
+        self.assertEqual(b.recv_json(("ack",))["seq"], 1)
+        b.close()
+
+    def test_stream_only_session_encodes_no_full_mesh(self):
+        """A session of stream participants encodes one point cloud per state;
+        the full mesh only for a joiner (once per state, however many join)."""
+        full = 'sketchface_session_mesh_encodes_total{mesh="full"}'
+        stream = 'sketchface_session_mesh_encodes_total{mesh="stream"}'
+        sid = self.new_session()
+        f0, s0 = metric(self.srv, full), metric(self.srv, stream)
+        clients = [self.join(sid, "?mesh=stream") for _ in range(3)]
+        for c in clients:
+            self.assertEqual(c.recv_state()[1]["mesh_format"], 1)
+        self.assertEqual(metric(self.srv, full) - f0, 1)  # the joiners' base, once
+        for n in range(4):
+            clients[0].send_json({"type": "stroke", "view": "front",
+                                  "strokes": SMILE["strokes"][n % 2:][:1]})
+            reps = [c.recv_state()[1] for c in clients]
+            self.assertEqual({r["mesh_format"] for r in reps}, {3})
+        self.assertEqual((metric(self.srv, full) - f0, metric(self.srv, stream) - s0), (1, 4))
+        late = self.join(sid, "?mesh=stream")
+        self.assertEqual(late.recv_state()[1]["mesh_format"], 1)
+        self.assertEqual(metric(self.srv, full) - f0, 2)
+        for c in clients + [late]:
+            c.close()
+
+    def test_participants_coalesced(self):
+        """Joins handled in one loop iteration give the others one
+        participants message, not one per join."""
+        sid = self.new_session()
+        first = self.join(sid, "?name=first")
+        first.recv_state()
+        # Stopped, the server takes the ten upgrades in one go when it resumes.
+        self.srv.proc.send_signal(signal.SIGSTOP)
+        try:
+            socks = []
+            for i in range(10):
+                sk = ts.connect(self.srv.http_port)
+                sk.sendall(("GET /v1/sessions/%s/ws?name=j%d HTTP/1.1\r\nHost: x\r\n"
+                            "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: "
+                            "%s\r\nSec-WebSocket-Version: 13\r\n\r\n"
+                            % (sid, i, base64.b64encode(os.urandom(16)).decode())).encode())
+                socks.append(sk)
+            time.sleep(0.2)
+        finally:
+            self.srv.proc.send_signal(signal.SIGCONT)
+        lists = []
+        while True:
+            doc = first.recv_json(("participants",))
+            lists.append(sorted(p["name"] for p in doc["participants"]))
+            if len(lists[-1]) == 11:
+                break
+        self.assertLessEqual(len(lists), 2, lists)  # not 10
+        self.assertEqual(lists[-1], sorted(["first"] + ["j%d" % i for i in range(10)]))
+        for sk in socks:
+            sk.close()
+        while True:  # leaves coalesce the same way
+            doc = first.recv_json(("participants",))
+            if len(doc["participants"]) == 1:
+                break
+        first.close()
+
+
+class SessionOrderInlineTest(SessionOrderTest):
+    threads = "0"
+
+
 class PersistenceTest(unittest.TestCase):
     def test_kill_9_keeps_acked_edits(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
