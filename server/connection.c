@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include "compute_pool.h"
@@ -35,6 +36,29 @@ int sf_conn_output_full(const sf_conn *c)
 }
 
 void sf_conn_close_after_write(sf_conn *c) { c->close_after_write = 1; }
+
+void sf_conn_write_iov(sf_conn *c, const struct iovec *iov, int n)
+{
+    size_t sent = 0;
+    if (c->fd >= 0 && sf_conn_pending(c) == 0 && !c->lingering && !c->close_after_write) {
+        struct msghdr mh = {.msg_iov = (struct iovec *)iov, .msg_iovlen = (size_t)n};
+        ssize_t k;
+        do
+            k = sendmsg(c->fd, &mh, MSG_NOSIGNAL | MSG_DONTWAIT);
+        while (k < 0 && errno == EINTR);
+        if (k > 0) {
+            sent = (size_t)k;
+            c->srv->metrics.bytes_sent += sent;
+            c->last_activity_ms = sf_loop_now_ms(c->srv->loop);
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        size_t len = iov[i].iov_len, skip = sent < len ? sent : len;
+        sent -= skip;
+        if (len > skip)
+            sfp_put_bytes(&c->out, (const unsigned char *)iov[i].iov_base + skip, len - skip);
+    }
+}
 
 static void record_peer(sf_conn *c, const struct sockaddr_storage *sa)
 {

@@ -90,4 +90,11 @@ int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written);
 /* Bytes queued and not yet written. */
 size_t sf_conn_pending(const sf_conn *c);
 
+/* Append the iovecs' bytes to the output; when nothing is queued ahead,
+ * they go straight to the socket from the caller's buffers (one sendmsg,
+ * no copy) and only what it did not take is queued. Errors surface at the
+ * next write. For a message pushed to many connections. */
+struct iovec;
+void sf_conn_write_iov(sf_conn *c, const struct iovec *iov, int n);
+
 #endif

@@ -221,7 +221,8 @@ static int send_json(participant *p, json_t *doc)
 {
     char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
     json_decref(doc);
-    int rc = text ? sf_ws_send(p->conn, 0, text, strlen(text)) : -1;
+    sf_ws_msg m = {.binary = 0, .data = text, .len = text ? strlen(text) : 0};
+    int rc = text ? sf_ws_send_msgs(p->conn, &m, 1) : -1;
     free(text);
     if (rc != 0)
         sf_ws_close(p->conn, 1008, "too far behind"); /* its queue is full: a slow consumer */
@@ -312,10 +313,11 @@ static void send_latest(participant *p)
 {
     sf_session *s = p->session;
     const sfp_buf *frame = frame_for(p);
+    sf_ws_msg m[2] = {{0, s->text.data, s->text.len}, {1, frame ? frame->data : NULL,
+                                                        frame ? frame->len : 0}};
     if (!frame)
         sf_ws_close(p->conn, 1011, "cannot encode the mesh");
-    else if (sf_ws_send(p->conn, 0, s->text.data, s->text.len) != 0 ||
-             sf_ws_send(p->conn, 1, frame->data, frame->len) != 0)
+    else if (sf_ws_send_msgs(p->conn, m, 2) != 0)
         sf_ws_close(p->conn, 1008, "too far behind");
     p->stale = 0;
 }
@@ -376,7 +378,8 @@ static void send_lists(sf_sessions *all)
                     break; /* out of memory: the next change retries */
             }
             p->seen_list = s->list_version;
-            if (sf_ws_send(p->conn, 0, text, strlen(text)) != 0)
+            sf_ws_msg m = {.binary = 0, .data = text, .len = strlen(text)};
+            if (sf_ws_send_msgs(p->conn, &m, 1) != 0)
                 sf_ws_close(p->conn, 1008, "too far behind");
         }
         if (text)
@@ -841,7 +844,8 @@ static void on_open(sf_conn *c, void *ctx)
     const sfp_buf *frame = full_frame(s); /* a stream participant's base too */
     if (!frame)
         sf_ws_close(c, 1011, "cannot encode the mesh");
-    else if (send_json(p, hello) == 0 && sf_ws_send(c, 1, frame->data, frame->len) != 0)
+    else if (send_json(p, hello) == 0 &&
+             sf_ws_send_msgs(c, &(sf_ws_msg){1, frame->data, frame->len}, 1) != 0)
         sf_ws_close(c, 1008, "too far behind");
 }
 

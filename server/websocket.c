@@ -6,6 +6,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <wslay/wslay.h>
 
 #include "event_loop.h"
@@ -292,6 +293,47 @@ int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len)
     struct wslay_event_msg m = {.opcode = binary ? WSLAY_BINARY_FRAME : WSLAY_TEXT_FRAME,
                                 .msg = data, .msg_length = len};
     return wslay_event_queue_msg(w->ctx, &m) == 0 ? 0 : -1;
+}
+
+int sf_ws_send_msgs(sf_conn *c, const sf_ws_msg *m, int n)
+{
+    if (c->proto != &sf_ws_proto || !c->session)
+        return -1;
+    ws_session *w = ws_of(c);
+    enum { MAX = 4 };
+    if (n > MAX || wslay_event_get_queued_msg_count(w->ctx) > 0 ||
+        !wslay_event_get_write_enabled(w->ctx) || wslay_event_get_close_sent(w->ctx) ||
+        wslay_event_get_close_received(w->ctx) || sf_conn_output_full(c)) {
+        /* Behind other frames (or closing): through wslay's queue, in order. */
+        for (int i = 0; i < n; i++)
+            if (sf_ws_send(c, m[i].binary, m[i].data, m[i].len) != 0)
+                return -1;
+        return 0;
+    }
+    /* A server's frames are unmasked: FIN + opcode, then the length. */
+    unsigned char head[MAX][10];
+    struct iovec iov[2 * MAX];
+    for (int i = 0; i < n; i++) {
+        size_t len = m[i].len, h = 2;
+        head[i][0] = 0x80u | (m[i].binary ? WSLAY_BINARY_FRAME : WSLAY_TEXT_FRAME);
+        if (len < 126) {
+            head[i][1] = (unsigned char)len;
+        } else if (len < 65536) {
+            head[i][1] = 126;
+            head[i][2] = (unsigned char)(len >> 8);
+            head[i][3] = (unsigned char)len;
+            h = 4;
+        } else {
+            head[i][1] = 127;
+            for (int b = 0; b < 8; b++)
+                head[i][2 + b] = (unsigned char)((uint64_t)len >> (56 - 8 * b));
+            h = 10;
+        }
+        iov[2 * i] = (struct iovec){.iov_base = head[i], .iov_len = h};
+        iov[2 * i + 1] = (struct iovec){.iov_base = (void *)m[i].data, .iov_len = len};
+    }
+    sf_conn_write_iov(c, iov, 2 * n);
+    return c->out.failed ? -1 : 0;
 }
 
 size_t sf_ws_queued(const sf_conn *c)

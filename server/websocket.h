@@ -38,6 +38,19 @@ int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, v
  * decides: drop, coalesce or close). */
 int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len);
 
+/* A message for sf_ws_send_msgs. */
+typedef struct sf_ws_msg {
+    int binary;
+    const void *data;
+    size_t len;
+} sf_ws_msg;
+
+/* Send n messages, like sf_ws_send each, but when nothing is queued ahead
+ * they are framed and written to the socket straight from the callers'
+ * buffers (sf_conn_write_iov: no copy into wslay's queue, none into the
+ * connection's, unless the socket takes only part). -1 as sf_ws_send. */
+int sf_ws_send_msgs(sf_conn *c, const sf_ws_msg *m, int n);
+
 /* Messages queued and not yet handed to the socket. */
 size_t sf_ws_queued(const sf_conn *c);
 
