@@ -475,7 +475,8 @@ class SessionOrderTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.data = tempfile.mkdtemp(prefix="sketchface-data-")
-        cls.srv = ts.Server("--data", cls.data, "--threads", cls.threads)
+        cls.srv = ts.Server("--data", cls.data, "--threads", cls.threads,
+                            "--max-participants", "160")
 
     @classmethod
     def tearDownClass(cls):
@@ -535,6 +536,47 @@ class SessionOrderTest(unittest.TestCase):
         self.assertEqual((final["seq"], fps_of(final)), (seq, fps_of(states[-1])))
         editor.close()
         watcher.close()
+
+    def test_ack_before_broadcast(self):
+        """The editor's ack is written before the new state goes to the
+        others: when it arrives, some of 120 others have nothing yet (when
+        the editor was written last, all of them had the state by then)."""
+        sid = self.new_session()
+        editor = self.join(sid)
+        editor.recv_state()
+        others = [self.join(sid) for _ in range(120)]
+        for ws in others:
+            ws.recv_state()
+
+        def drain(ws):  # what is there (participants lists), without waiting
+            ws.sock.setblocking(False)
+            try:
+                while ws.sock.recv(65536):
+                    pass
+            except BlockingIOError:
+                pass
+            ws.sock.setblocking(True)
+            ws.buf = b""
+        time.sleep(0.3)
+        empty = []
+        for n in range(3):
+            for ws in others + [editor]:
+                drain(ws)
+            editor.send_json({"type": "stroke", "view": "front",
+                              "strokes": SMILE["strokes"][n % 2:][:1]})
+            editor.recv_json(("ack",))
+            waiting = 0
+            for ws in others:
+                try:
+                    ws.sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+                except BlockingIOError:
+                    waiting += 1
+            empty.append(waiting)
+            for ws in others:  # everyone gets the state all the same
+                self.assertEqual(ws.recv_state()[0]["seq"], n + 1)
+        self.assertGreater(max(empty), 0, empty)
+        for ws in others + [editor]:
+            ws.close()
 
     def test_edit_then_close_in_one_write(self):
         """The close frame right behind an edit: the edit is committed, the
