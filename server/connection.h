@@ -50,6 +50,7 @@ struct sf_conn {
     int lingering;               /* closing: draining unread input first */
     int counted;                 /* holds a slot in the connection limits */
     sf_job *job;                 /* a request computing off the loop: read nothing more */
+    int input_held;              /* the protocol parses no more input for now: read nothing */
     sf_conn *prev, *next;        /* the server's list of connections */
 };
 
@@ -88,5 +89,12 @@ int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written);
 
 /* Bytes queued and not yet written. */
 size_t sf_conn_pending(const sf_conn *c);
+
+/* Append the iovecs' bytes to the output; when nothing is queued ahead,
+ * they go straight to the socket from the caller's buffers (one sendmsg,
+ * no copy) and only what it did not take is queued. Errors surface at the
+ * next write. For a message pushed to many connections. */
+struct iovec;
+void sf_conn_write_iov(sf_conn *c, const struct iovec *iov, int n);
 
 #endif

@@ -6,6 +6,7 @@
 #include <string.h>
 #include <strings.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <wslay/wslay.h>
 
 #include "event_loop.h"
@@ -19,6 +20,7 @@ typedef struct ws_session {
     void *hctx;
     uint64_t last_ping_ms;
     int opened;
+    size_t frame_left;     /* bytes of the frame being handed to wslay still to come */
 } ws_session;
 
 /* Handed from sf_ws_accept to ws_init through the connection. */
@@ -29,19 +31,53 @@ typedef struct ws_pending {
 
 static ws_session *ws_of(const sf_conn *c) { return c->session; }
 
+static int holding(sf_conn *c)
+{
+    ws_session *w = ws_of(c);
+    return w->h->hold && w->h->hold(c, w->hctx);
+}
+
+/* Bytes of the frame starting at b (header and payload), 0 while its header
+ * is incomplete. A length wslay will refuse only has to be large. */
+static size_t frame_bytes(const unsigned char *b, size_t avail)
+{
+    if (avail < 2)
+        return 0;
+    unsigned len7 = b[1] & 0x7fu;
+    size_t ext = len7 == 126 ? 2 : len7 == 127 ? 8 : 0, head = 2 + ext + (b[1] & 0x80u ? 4 : 0);
+    if (avail < head)
+        return 0;
+    uint64_t n = len7;
+    if (ext) {
+        n = 0;
+        for (size_t i = 0; i < ext; i++)
+            n = n << 8 | b[2 + i];
+    }
+    return n > SIZE_MAX - head ? SIZE_MAX : (size_t)n + head;
+}
+
+/* wslay reads ahead into its own buffer; it is handed one frame at a time,
+ * so between frames the application can hold the rest (ws_handler.hold)
+ * and nothing of it has been parsed yet. */
 static ssize_t on_recv(wslay_event_context_ptr ctx, uint8_t *buf, size_t len, int flags,
                        void *user)
 {
     (void)flags;
     sf_conn *c = user;
+    ws_session *w = ws_of(c);
     size_t avail = c->in.len - c->in_off;
-    if (avail == 0) {
+    if (w->frame_left == 0 && avail > 0 && !holding(c))
+        w->frame_left = frame_bytes(c->in.data + c->in_off, avail);
+    if (avail == 0 || w->frame_left == 0) {
         wslay_event_set_error(ctx, WSLAY_ERR_WOULDBLOCK);
         return -1;
     }
     size_t n = avail < len ? avail : len;
+    if (n > w->frame_left)
+        n = w->frame_left;
     memcpy(buf, c->in.data + c->in_off, n);
     c->in_off += n;
+    w->frame_left -= n;
     return (ssize_t)n;
 }
 
@@ -110,23 +146,39 @@ static void ws_feed(sf_conn *c)
         w->opened = 1;
         w->h->on_open(c, w->hctx);
     }
-    if (c->in_off < c->in.len && wslay_event_want_read(w->ctx) && wslay_event_recv(w->ctx) != 0) {
-        /* wslay gave up on the stream: a malformed frame header (a length
-         * with the top bit set, a control frame fragmented or over 125
-         * bytes) it refuses without a close frame. Say 1002 ourselves. */
-        if (!wslay_event_get_close_sent(w->ctx)) {
-            static const unsigned char close_1002[] = {0x88, 0x02, 0x03, 0xea};
-            sfp_put_bytes(&c->out, close_1002, sizeof close_1002);
+    /* What is queued goes out before more input is parsed: a close frame
+     * read now would be answered ahead of it (and end the sending). Rounds
+     * until the input is parsed, held, or waits for the rest of a frame. */
+    for (;;) {
+        if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
+            sf_conn_close_after_write(c);
+            return;
         }
-        sf_conn_close_after_write(c);
-        return;
-    }
-    c->in_off = c->in.len; /* after a close frame, input is ignored */
-    if (wslay_event_get_queued_msg_count(w->ctx) == 0 && sf_conn_pending(c) == 0)
-        w->h->on_drained(c, w->hctx);
-    if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
-        sf_conn_close_after_write(c);
-        return;
+        size_t before = c->in_off;
+        if (c->in_off < c->in.len && wslay_event_want_read(w->ctx) &&
+            wslay_event_recv(w->ctx) != 0) {
+            /* wslay gave up on the stream: a malformed frame header (a length
+             * with the top bit set, a control frame fragmented or over 125
+             * bytes) it refuses without a close frame. Say 1002 ourselves. */
+            if (!wslay_event_get_close_sent(w->ctx)) {
+                static const unsigned char close_1002[] = {0x88, 0x02, 0x03, 0xea};
+                sfp_put_bytes(&c->out, close_1002, sizeof close_1002);
+            }
+            sf_conn_close_after_write(c);
+            return;
+        }
+        if (!wslay_event_want_read(w->ctx))
+            c->in_off = c->in.len; /* after a close frame, input is ignored */
+        if (wslay_event_get_queued_msg_count(w->ctx) == 0 && sf_conn_pending(c) == 0)
+            w->h->on_drained(c, w->hctx);
+        if (wslay_event_want_write(w->ctx) && wslay_event_send(w->ctx) != 0) {
+            sf_conn_close_after_write(c);
+            return;
+        }
+        c->input_held = wslay_event_want_read(w->ctx) && holding(c);
+        if (c->input_held || c->in_off == before || c->in_off >= c->in.len ||
+            !wslay_event_want_read(w->ctx) || sf_conn_output_full(c))
+            break;
     }
     if (!wslay_event_want_read(w->ctx) && !wslay_event_want_write(w->ctx))
         sf_conn_close_after_write(c); /* the closing handshake is over */
@@ -241,6 +293,47 @@ int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len)
     struct wslay_event_msg m = {.opcode = binary ? WSLAY_BINARY_FRAME : WSLAY_TEXT_FRAME,
                                 .msg = data, .msg_length = len};
     return wslay_event_queue_msg(w->ctx, &m) == 0 ? 0 : -1;
+}
+
+int sf_ws_send_msgs(sf_conn *c, const sf_ws_msg *m, int n)
+{
+    if (c->proto != &sf_ws_proto || !c->session)
+        return -1;
+    ws_session *w = ws_of(c);
+    enum { MAX = 4 };
+    if (n > MAX || wslay_event_get_queued_msg_count(w->ctx) > 0 ||
+        !wslay_event_get_write_enabled(w->ctx) || wslay_event_get_close_sent(w->ctx) ||
+        wslay_event_get_close_received(w->ctx) || sf_conn_output_full(c)) {
+        /* Behind other frames (or closing): through wslay's queue, in order. */
+        for (int i = 0; i < n; i++)
+            if (sf_ws_send(c, m[i].binary, m[i].data, m[i].len) != 0)
+                return -1;
+        return 0;
+    }
+    /* A server's frames are unmasked: FIN + opcode, then the length. */
+    unsigned char head[MAX][10];
+    struct iovec iov[2 * MAX];
+    for (int i = 0; i < n; i++) {
+        size_t len = m[i].len, h = 2;
+        head[i][0] = 0x80u | (m[i].binary ? WSLAY_BINARY_FRAME : WSLAY_TEXT_FRAME);
+        if (len < 126) {
+            head[i][1] = (unsigned char)len;
+        } else if (len < 65536) {
+            head[i][1] = 126;
+            head[i][2] = (unsigned char)(len >> 8);
+            head[i][3] = (unsigned char)len;
+            h = 4;
+        } else {
+            head[i][1] = 127;
+            for (int b = 0; b < 8; b++)
+                head[i][2 + b] = (unsigned char)((uint64_t)len >> (56 - 8 * b));
+            h = 10;
+        }
+        iov[2 * i] = (struct iovec){.iov_base = head[i], .iov_len = h};
+        iov[2 * i + 1] = (struct iovec){.iov_base = (void *)m[i].data, .iov_len = len};
+    }
+    sf_conn_write_iov(c, iov, 2 * n);
+    return c->out.failed ? -1 : 0;
 }
 
 size_t sf_ws_queued(const sf_conn *c)
