@@ -22,6 +22,12 @@ add_project_link_arguments('-Wl,-z,relro,-z,now', language : ['c', 'cpp'])
 if get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none' and not fuzz
   add_project_arguments('-U_FORTIFY_SOURCE', '-D_FORTIFY_SOURCE=2', language : ['c', 'cpp'])
 endif
+if get_option('b_sanitize').contains('undefined')
+  # GCC leaves this check out of -fsanitize=undefined (clang has it): a
+  # float converted to an integer it does not fit (a fuzzer found one).
+  add_project_arguments('-fsanitize=float-cast-overflow', language : ['c', 'cpp'])
+  add_project_link_arguments('-fsanitize=float-cast-overflow', language : ['c', 'cpp'])
+endif
 if fuzz
   # Coverage for libFuzzer in every library; the targets link -fsanitize=fuzzer.
   add_project_arguments('-fsanitize=fuzzer-no-link', language : ['c', 'cpp'])

@@ -300,6 +300,7 @@ static bool stream_symbols(sf_draco_stream *s, const double *vertices, uint32_t 
     const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
     const float hi[3] = {lo[0] + s->box_range, lo[1] + s->box_range, lo[2] + s->box_range};
     const float inv = s->inverse_step;
+    const float top = static_cast<float>((1u << s->opts.position_bits) - 1);
     const int *order = s->order.data();
     const size_t n = s->order.size();
     uint32_t *out = s->symbols.data(), any = 0;
@@ -309,7 +310,9 @@ static bool stream_symbols(sf_draco_stream *s, const double *vertices, uint32_t 
         for (int k = 0; k < 3; k++) {
             float p = static_cast<float>(v[k]);
             outside |= !(p >= lo[k]) | !(p <= hi[k]);
-            float x = (p - lo[k]) * inv;
+            // Clamped so that a point outside the box (or NaN) converts
+            // defined; the frame is not written from it then anyway.
+            float x = std::fmin(std::fmax((p - lo[k]) * inv, 0.0f), top);
             uint32_t q = static_cast<uint32_t>(static_cast<int32_t>(x + 0.5f));
             out[3 * j + k] = q << 1;
             any |= q << 1;
