@@ -142,6 +142,23 @@ static void test_connectivity_mismatch(void **state)
     tu_remove_dir(dir);
 }
 
+/* Faces OpenMesh's OBJ reader would assert on (a corner without a vertex
+ * index) or skip with a warning: rejected, naming the file and line. */
+static void test_bad_face_corners(void **state)
+{
+    (void)state;
+    static const struct { const char *face, *why; } bad[] = {
+        {"f /1 /2 /8 /7", "bad face corner"}, {"f 1 2 0 7", "bad face corner"},
+        {"f 1 2 99 7", "bad face corner"},    {"f 1 2 x 7", "bad face corner"},
+        {"f 1 2", "3 corners"}};
+    for (size_t i = 0; i < sizeof bad / sizeof *bad; i++) {
+        char *dir = tu_make_character(4, 3);
+        tu_replace_in_file(dir, "poses/02.obj", "f 1 2 8 7", bad[i].face);
+        expect_rejection(dir, SF_ERR_FORMAT, "02.obj:", bad[i].why);
+        tu_remove_dir(dir);
+    }
+}
+
 static void test_non_finite_coordinates(void **state)
 {
     (void)state;
@@ -242,6 +259,7 @@ int main(void)
         cmocka_unit_test(test_missing_files),
         cmocka_unit_test(test_vertex_count_mismatch),
         cmocka_unit_test(test_connectivity_mismatch),
+        cmocka_unit_test(test_bad_face_corners),
         cmocka_unit_test(test_non_finite_coordinates),
         cmocka_unit_test(test_feature_table_rejections),
         cmocka_unit_test(test_pose_table_rejections),

@@ -540,7 +540,9 @@ class SessionOrderTest(unittest.TestCase):
     def test_ack_before_broadcast(self):
         """The editor's ack is written before the new state goes to the
         others: when it arrives, some of 120 others have nothing yet (when
-        the editor was written last, all of them had the state by then)."""
+        the editor was written last, all of them had the state by then).
+        A timing observation (the test's reader shares the cores with the
+        server and with other suites), so over ten edits, not one."""
         sid = self.new_session()
         editor = self.join(sid)
         editor.recv_state()
@@ -559,7 +561,7 @@ class SessionOrderTest(unittest.TestCase):
             ws.buf = b""
         time.sleep(0.3)
         empty = []
-        for n in range(3):
+        for n in range(10):
             for ws in others + [editor]:
                 drain(ws)
             editor.send_json({"type": "stroke", "view": "front",

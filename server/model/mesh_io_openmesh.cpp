@@ -15,6 +15,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <exception>
+#include <strings.h>
+#include <fstream>
+#include <sstream>
+#include <string>
 
 namespace {
 
@@ -50,12 +54,69 @@ sf_code copy_out(const Mesh &m, sf_mesh *out, sf_error *err)
     return SF_OK;
 }
 
+// One face corner "v", "v/t", "v//n" or "v/t/n": v a non-zero integer
+// naming a vertex defined above (negative: counted back from the last).
+bool corner_valid(const std::string &tok, long n_vertices)
+{
+    const char *s = tok.c_str();
+    char *end;
+    long v = std::strtol(s, &end, 10);
+    if (end == s || (*end != '\0' && *end != '/'))
+        return false;
+    return v > 0 ? v <= n_vertices : v < 0 && -v <= n_vertices;
+}
+
+// OpenMesh's OBJ reader asserts (Debian builds it with assertions) on a
+// face corner without a vertex index, e.g. "f /1 /2 /3", and warns and
+// skips on an out-of-range one. A character's files are checked here
+// first, so a bad face is an error naming its line, never an abort.
+sf_code obj_faces_check(const char *path, sf_error *err)
+{
+    std::ifstream in(path);
+    if (!in)
+        return SF_OK; // read_mesh reports it
+    std::string line;
+    long n_vertices = 0, line_no = 0;
+    while (std::getline(in, line)) {
+        line_no++;
+        std::istringstream words(line);
+        std::string key, tok;
+        if (!(words >> key))
+            continue;
+        if (key == "v") {
+            n_vertices++;
+        } else if (key == "f") {
+            int corners = 0;
+            while (words >> tok) {
+                if (!corner_valid(tok, n_vertices))
+                    return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: bad face corner \"%.32s\"", path,
+                                   line_no, tok.c_str());
+                corners++;
+            }
+            if (corners < 3)
+                return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: a face needs 3 corners", path, line_no);
+        }
+    }
+    return SF_OK;
+}
+
+bool has_obj_suffix(const char *path)
+{
+    size_t n = std::strlen(path);
+    return n >= 4 && strcasecmp(path + n - 4, ".obj") == 0;
+}
+
 } // namespace
 
 extern "C" sf_code sf_mesh_read(const char *path, sf_mesh *out, sf_error *err)
 {
     std::memset(out, 0, sizeof *out);
     try {
+        if (has_obj_suffix(path)) {
+            sf_code rc = obj_faces_check(path, err);
+            if (rc != SF_OK)
+                return rc;
+        }
         Mesh m;
         OpenMesh::IO::Options opt;
         if (!OpenMesh::IO::read_mesh(m, path, opt))
