@@ -676,6 +676,18 @@ static void report(const load *L, double elapsed_s, const char *character, int j
            (unsigned long long)L->reconnects);
 }
 
+/* The encoded requests and the parsed stroke sets they came from. */
+static void free_requests(load *L, sfc_pose_json *pj, size_t n_pj)
+{
+    for (size_t k = 0; k < L->n_reqs; k++)
+        free(L->reqs[k]);
+    free(L->reqs);
+    free(L->req_lens);
+    for (size_t k = 0; k < n_pj; k++)
+        sfc_pose_json_free(&pj[k]);
+    free(pj);
+}
+
 int main(int argc, char **argv)
 {
     enum { O_CONN = 256, O_DUR, O_RATE, O_REQS, O_HTTP, O_BINARY, O_ADDR, O_PORT, O_CHAR,
@@ -951,26 +963,14 @@ int main(int argc, char **argv)
     close(L->ep);
     close(L->tfd);
     free(L->conns);
-    for (size_t k = 0; k < L->n_reqs; k++)
-        free(L->reqs[k]);
-    free(L->reqs);
-    free(L->req_lens);
-    for (size_t k = 0; k < n_pj; k++)
-        sfc_pose_json_free(&pj[k]);
-    free(pj);
+    free_requests(L, pj, n_pj);
     sfc_characters_free(&list);
     int failed = L->completed == 0;
     free(L);
     return failed ? 1 : 0;
 
 bad_requests: /* a request that can't be read, parsed, encoded or tried */
-    for (size_t k = 0; k < L->n_reqs; k++)
-        free(L->reqs[k]);
-    free(L->reqs);
-    free(L->req_lens);
-    for (size_t k = 0; k < n_pj; k++)
-        sfc_pose_json_free(&pj[k]);
-    free(pj);
+    free_requests(L, pj, n_pj);
     sfc_close(cl);
     sfc_characters_free(&list);
     free(L);
