@@ -290,6 +290,12 @@ static bool order_holds(const sf_character *c, const double *neutral, const sf_d
     return ok;
 }
 
+// Coordinate k of a point is off the fixed grid (or not finite).
+static inline int off_grid(const sf_draco_stream *s, int k, float p)
+{
+    return !(p >= s->box_min[k]) | !(p <= s->box_min[k] + s->box_range);
+}
+
 // The fixed grid's values as Draco's sequential integer encoder stores them
 // without prediction (PREDICTION_NONE): quantised like draco::Quantizer
 // (x - min, times max/range, floor(+0.5), here a truncation as the value is
@@ -297,8 +303,7 @@ static bool order_holds(const sf_character *c, const double *neutral, const sf_d
 // point is outside the box (or not finite). *or_all: every symbol OR'd.
 static bool stream_symbols(sf_draco_stream *s, const double *vertices, uint32_t *or_all)
 {
-    const float lo[3] = {s->box_min[0], s->box_min[1], s->box_min[2]};
-    const float hi[3] = {lo[0] + s->box_range, lo[1] + s->box_range, lo[2] + s->box_range};
+    const float *lo = s->box_min;
     const float inv = s->inverse_step;
     const float top = static_cast<float>((1u << s->opts.position_bits) - 1);
     const int *order = s->order.data();
@@ -309,7 +314,7 @@ static bool stream_symbols(sf_draco_stream *s, const double *vertices, uint32_t 
         const double *v = vertices + 3 * static_cast<size_t>(order[j]);
         for (int k = 0; k < 3; k++) {
             float p = static_cast<float>(v[k]);
-            outside |= !(p >= lo[k]) | !(p <= hi[k]);
+            outside |= off_grid(s, k, p);
             // Clamped so that a point outside the box (or NaN) converts
             // defined; the frame is not written from it then anyway.
             float x = std::fmin(std::fmax((p - lo[k]) * inv, 0.0f), top);
@@ -495,10 +500,8 @@ extern "C" sf_code sf_draco_stream_encode(sf_draco_stream *s, const double *vert
     try {
         int outside = 0;
         for (int v : s->order)
-            for (int k = 0; k < 3; k++) {
-                float p = static_cast<float>(vertices[3 * static_cast<size_t>(v) + k]);
-                outside |= !(p >= s->box_min[k]) | !(p <= s->box_min[k] + s->box_range);
-            }
+            for (int k = 0; k < 3; k++)
+                outside |= off_grid(s, k, static_cast<float>(vertices[3 * static_cast<size_t>(v) + k]));
         draco::Status st = draco_frame(s, vertices, outside ? &s->own : &s->fixed);
         if (!st.ok())
             return sf_fail(err, SF_ERR_INVALID, "Draco: %s", st.error_msg());
