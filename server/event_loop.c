@@ -29,6 +29,8 @@ struct sf_loop {
     timer timers[MAX_TIMERS];
     int n_timers;
     uint64_t now_ms;
+    sf_timer_fn *before_sleep;
+    void *before_sleep_ctx;
 };
 
 double sf_monotonic_seconds(void)
@@ -137,11 +139,22 @@ static int next_timeout_ms(const sf_loop *l)
     return wait;
 }
 
+int sf_loop_before_sleep(sf_loop *l, sf_timer_fn *fn, void *ctx)
+{
+    if (l->before_sleep && (l->before_sleep != fn || l->before_sleep_ctx != ctx))
+        return -1;
+    l->before_sleep = fn;
+    l->before_sleep_ctx = ctx;
+    return 0;
+}
+
 void sf_loop_run(sf_loop *l)
 {
     struct epoll_event events[MAX_EVENTS];
     l->stop = 0;
     while (!l->stop) {
+        if (l->before_sleep)
+            l->before_sleep(l, l->before_sleep_ctx);
         int n = epoll_wait(l->epfd, events, MAX_EVENTS, next_timeout_ms(l));
         l->now_ms = monotonic_ms();
         if (n < 0 && errno != EINTR)

@@ -30,6 +30,12 @@ void sf_loop_unwatch(sf_loop *loop, int fd);
 /* Call fn every period_ms (at most 8 timers). -1 when full. */
 int sf_loop_every(sf_loop *loop, unsigned period_ms, sf_timer_fn *fn, void *ctx);
 
+/* Call fn once per loop iteration, after the events and timers of the
+ * iteration and before the loop waits again (redis' beforeSleep): work
+ * that should happen once for a whole batch of events. One hook per loop:
+ * -1 if another is set. */
+int sf_loop_before_sleep(sf_loop *loop, sf_timer_fn *fn, void *ctx);
+
 /* Run until sf_loop_stop. */
 void sf_loop_run(sf_loop *loop);
 void sf_loop_stop(sf_loop *loop);

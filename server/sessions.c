@@ -5,10 +5,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/eventfd.h>
 #include <sys/random.h>
 #include <time.h>
-#include <unistd.h>
 
 #include "animation.h"
 #include "compute_pool.h"
@@ -103,8 +101,8 @@ struct sf_sessions {
     sf_session **list;
     int n, cap;
     sf_conn *feeding;      /* the connection whose input is being handled */
-    int list_fd;           /* eventfd: some session's participants list changed */
-    int list_poked;
+    int lists_changed;     /* some session's participants list changed */
+    int lists_hooked;      /* send_lists runs before the loop sleeps */
 };
 
 /* Posing a state off the loop: the job owns a copy of what it poses. */
@@ -388,34 +386,23 @@ static void send_lists(sf_sessions *all)
     }
 }
 
-static void on_list_changed(sf_loop *loop, int fd, void *ctx, unsigned events)
+static void before_sleep(sf_loop *loop, void *ctx)
 {
     (void)loop;
-    (void)events;
     sf_sessions *all = ctx;
-    uint64_t n;
-    (void)!read(fd, &n, sizeof n);
-    all->list_poked = 0;
-    send_lists(all);
+    if (all->lists_changed) {
+        all->lists_changed = 0;
+        send_lists(all);
+    }
 }
 
 static void list_changed(sf_session *s)
 {
     sf_sessions *all = s->all;
     s->list_version++;
-    if (all->list_poked)
-        return;
-    if (all->list_fd < 0 && all->srv->loop) {
-        all->list_fd = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
-        if (all->list_fd >= 0 &&
-            sf_loop_watch(all->srv->loop, all->list_fd, SF_READABLE, on_list_changed, all) != 0) {
-            close(all->list_fd);
-            all->list_fd = -1;
-        }
-    }
-    uint64_t one = 1;
-    if (all->list_fd >= 0 && write(all->list_fd, &one, sizeof one) == (ssize_t)sizeof one)
-        all->list_poked = 1;
+    all->lists_changed = 1;
+    if (!all->lists_hooked && all->srv->loop)
+        all->lists_hooked = sf_loop_before_sleep(all->srv->loop, before_sleep, all) == 0;
 }
 
 static void reply_error(participant *p, json_t *ref, int status, const char *error,
@@ -1028,7 +1015,6 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
     if (!all)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     all->srv = srv;
-    all->list_fd = -1;
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
@@ -1047,8 +1033,6 @@ void sf_sessions_free(sf_sessions *all)
     for (int i = 0; i < all->n; i++)
         session_free(all->list[i]);
     free(all->list);
-    if (all->list_fd >= 0)
-        close(all->list_fd); /* the loop, and its watch of it, are gone by now */
     sf_store_close(all->store);
     free(all);
 }
