@@ -16,9 +16,10 @@
 #include <cstring>
 #include <exception>
 #include <strings.h>
-#include <fstream>
-#include <sstream>
-#include <string>
+#include <algorithm>
+#include <cctype>
+#include <cstddef>
+#include <cstdio>
 
 namespace {
 
@@ -54,50 +55,68 @@ sf_code copy_out(const Mesh &m, sf_mesh *out, sf_error *err)
     return SF_OK;
 }
 
-// One face corner "v", "v/t", "v//n" or "v/t/n": v a non-zero integer
-// naming a vertex defined above (negative: counted back from the last).
-bool corner_valid(const std::string &tok, long n_vertices)
+// One face corner "v", "v/t", "v//n" or "v/t/n" at s: v a non-zero
+// integer naming a vertex defined above (negative: counted back from the
+// last). *end: just past the corner.
+bool corner_valid(const char *s, long n_vertices, const char **end)
 {
-    const char *s = tok.c_str();
-    char *end;
-    long v = std::strtol(s, &end, 10);
-    if (end == s || (*end != '\0' && *end != '/'))
-        return false;
-    return v > 0 ? v <= n_vertices : v < 0 && -v <= n_vertices;
+    char *e;
+    long v = std::strtol(s, &e, 10);
+    bool ok = e != s && (*e == '/' || *e == '\0' || std::isspace(static_cast<unsigned char>(*e)));
+    while (*e && !std::isspace(static_cast<unsigned char>(*e)))
+        e++;
+    *end = e;
+    return ok && (v > 0 ? v <= n_vertices : v < 0 && -v <= n_vertices);
+}
+
+bool is_key(const char *s, char key)
+{
+    return s[0] == key && (s[1] == '\0' || std::isspace(static_cast<unsigned char>(s[1])));
 }
 
 // OpenMesh's OBJ reader asserts (Debian builds it with assertions) on a
 // face corner without a vertex index, e.g. "f /1 /2 /3", and warns and
 // skips on an out-of-range one. A character's files are checked here
-// first, so a bad face is an error naming its line, never an abort.
+// first, so a bad face is an error naming its line, never an abort. One
+// pass of plain C scanning: the files are loaded at start-up.
 sf_code obj_faces_check(const char *path, sf_error *err)
 {
-    std::ifstream in(path);
-    if (!in)
+    std::FILE *f = std::fopen(path, "r");
+    if (!f)
         return SF_OK; // read_mesh reports it
-    std::string line;
+    char *line = nullptr;
+    size_t cap = 0;
     long n_vertices = 0, line_no = 0;
-    while (std::getline(in, line)) {
+    sf_code rc = SF_OK;
+    while (rc == SF_OK && getline(&line, &cap, f) >= 0) {
         line_no++;
-        std::istringstream words(line);
-        std::string key, tok;
-        if (!(words >> key))
-            continue;
-        if (key == "v") {
+        const char *s = line;
+        while (std::isspace(static_cast<unsigned char>(*s)))
+            s++;
+        if (is_key(s, 'v')) {
             n_vertices++;
-        } else if (key == "f") {
+        } else if (is_key(s, 'f')) {
             int corners = 0;
-            while (words >> tok) {
-                if (!corner_valid(tok, n_vertices))
-                    return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: bad face corner \"%.32s\"", path,
-                                   line_no, tok.c_str());
-                corners++;
+            for (s++;; corners++) {
+                while (std::isspace(static_cast<unsigned char>(*s)))
+                    s++;
+                if (!*s)
+                    break;
+                const char *start = s;
+                if (!corner_valid(start, n_vertices, &s)) {
+                    rc = sf_fail(err, SF_ERR_FORMAT, "%s:%ld: bad face corner \"%.*s\"", path,
+                                 line_no, static_cast<int>(std::min<ptrdiff_t>(s - start, 32)),
+                                 start);
+                    break;
+                }
             }
-            if (corners < 3)
-                return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: a face needs 3 corners", path, line_no);
+            if (rc == SF_OK && corners < 3)
+                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%ld: a face needs 3 corners", path, line_no);
         }
     }
-    return SF_OK;
+    std::free(line);
+    std::fclose(f);
+    return rc;
 }
 
 bool has_obj_suffix(const char *path)
