@@ -13,6 +13,7 @@ client_lib = static_library('sketchface-client',
   'sfc_request_json.c',
   'sfc_client.c',
   'sfc_session.c',
+  'sfc_utf8.c',
   dependencies : [proto_dep, http_parser_dep, jansson_dep, wslay_dep, crypto_dep])
 client_dep = declare_dependency(link_with : client_lib,
   include_directories : include_directories('.'),

@@ -32,6 +32,10 @@ sfc_code sfc_fail(sfc_error *err, sfc_code code, const char *fmt, ...)
 sfc_code sfc_server_error(sfc_error *err, int status, const char *error, size_t error_len,
                           const char *detail, size_t detail_len);
 
+/* ---- sfc_utf8.c ---- */
+/* Whether p[0..n) is well-formed UTF-8. */
+int sfc_utf8_valid(const unsigned char *p, size_t n);
+
 /* ---- sfc_socket.c ---- */
 /* Parse a numeric address and port; host receives the Host header value. */
 sfc_code sfc_parse_address(const char *addr, int port, struct sockaddr_storage *sa,

@@ -1,7 +1,9 @@
 /* The WebSocket transport and the shared-session calls: the RFC 6455
  * handshake (a random Sec-WebSocket-Key, the server's Accept checked with
- * SHA-1 + base64), framing by libwslay (client side: every frame masked with
- * a fresh key from getrandom), and the session's messages as events.
+ * SHA-1 + base64), sending by libwslay (client side: every frame masked with
+ * a fresh key from getrandom), the server's frames read here (below: one
+ * copy from the receive buffer into the message, text checked as UTF-8 a
+ * word at a time), and the session's messages as events.
  * All socket I/O goes through sfc_socket.c, bounded by the same deadlines. */
 #include <ctype.h>
 #include <errno.h>
@@ -35,31 +37,22 @@ struct sfc_session {
     unsigned char *in;             /* received bytes wslay has not taken yet */
     size_t in_len, in_off;
     queued_msg *head, *tail;
-    int failed;                    /* out of memory in a callback */
+    int failed;                    /* out of memory for a message */
     int eof;                       /* the server closed the TCP connection */
     int close_seen;                /* the server's close frame arrived */
+    int close_code;                /* its code (1005: it gave none) */
+    int broken;                    /* the server broke the protocol: closed with an error */
+    /* the frame reader */
+    queued_msg *msg;               /* a data message being assembled */
+    size_t msg_cap;
+    uint64_t frame_left;           /* payload bytes of the current data frame still to come */
+    int frame_fin, in_payload;
     int64_t deadline;              /* of the call in progress (for sends) */
     sfc_error *err;                /* of the call in progress */
     sfc_code send_rc;
 };
 
 /* ---- wslay callbacks ---- */
-
-static ssize_t on_recv(wslay_event_context_ptr ctx, uint8_t *buf, size_t len, int flags,
-                       void *user)
-{
-    (void)flags;
-    sfc_session *s = user;
-    size_t avail = s->in_len - s->in_off;
-    if (avail == 0) {
-        wslay_event_set_error(ctx, WSLAY_ERR_WOULDBLOCK);
-        return -1;
-    }
-    size_t n = avail < len ? avail : len;
-    memcpy(buf, s->in + s->in_off, n);
-    s->in_off += n;
-    return (ssize_t)n;
-}
 
 static ssize_t on_send(wslay_event_context_ptr ctx, const uint8_t *data, size_t len, int flags,
                        void *user)
@@ -89,37 +82,9 @@ static int on_genmask(wslay_event_context_ptr ctx, uint8_t *buf, size_t len, voi
     return 0;
 }
 
-static void on_msg(wslay_event_context_ptr ctx, const struct wslay_event_on_msg_recv_arg *arg,
-                   void *user)
-{
-    (void)ctx;
-    sfc_session *s = user;
-    if (arg->opcode == WSLAY_CONNECTION_CLOSE)
-        s->close_seen = 1;
-    if (arg->opcode != WSLAY_TEXT_FRAME && arg->opcode != WSLAY_BINARY_FRAME)
-        return; /* pings are answered by wslay itself */
-    queued_msg *m = malloc(sizeof *m + arg->msg_length + 1);
-    if (!m) {
-        s->failed = 1;
-        return;
-    }
-    m->next = NULL;
-    m->binary = arg->opcode == WSLAY_BINARY_FRAME;
-    m->len = arg->msg_length;
-    memcpy(m->data, arg->msg, arg->msg_length);
-    m->data[arg->msg_length] = 0; /* text events are NUL-terminated */
-    if (s->tail)
-        s->tail->next = m;
-    else
-        s->head = m;
-    s->tail = m;
-}
-
 static const struct wslay_event_callbacks callbacks = {
-    .recv_callback = on_recv,
     .send_callback = on_send,
     .genmask_callback = on_genmask,
-    .on_msg_recv_callback = on_msg,
 };
 
 /* ---- the handshake ---- */
@@ -313,7 +278,6 @@ sfc_session *sfc_session_join(const char *addr, int port, const char *session_id
         free(s);
         return NULL;
     }
-    wslay_event_config_set_max_recv_msg_length(s->ctx, SFC_MAX_REPLY);
     return s;
 }
 
@@ -362,6 +326,183 @@ sfc_code sfc_session_send_pose(sfc_session *s, const sfp_pose_request *req, uint
 sfc_code sfc_session_send_raw(sfc_session *s, const void *bytes, size_t n, sfc_error *err)
 {
     return sfc_sock_send(&s->sock, bytes, n, sfc_now_ms() + s->sock.timeout_ms, err);
+}
+
+/* ---- reading the server's frames ----
+ * wslay_event_recv would copy each frame twice more and check text with a
+ * byte-at-a-time automaton; a participant of a busy session receives
+ * kilobytes of JSON state per edit, so the frames are parsed here: a data
+ * frame's payload goes straight from the receive buffer into its message,
+ * control frames are answered through wslay's send queue. */
+
+/* A close code (1000-4999) that may travel in a close frame. */
+static int close_code_sendable(unsigned code)
+{
+    return code >= 1000 && code < 5000 && code != 1004 && code != 1005 && code != 1006 &&
+           code != 1015;
+}
+
+/* The server broke the protocol: close with code (best effort) and fail;
+ * every later call fails the same way. */
+static sfc_code broken(sfc_session *s, uint16_t code, const char *why, sfc_error *err)
+{
+    if (wslay_event_get_write_enabled(s->ctx) && !wslay_event_get_close_sent(s->ctx))
+        wslay_event_queue_close(s->ctx, code, NULL, 0);
+    s->broken = 1;
+    sfc_error ignored;
+    flush(s, sfc_now_ms() + 1000, &ignored);
+    return sfc_fail(err, SFC_ERR_PROTOCOL, "the server's WebSocket stream is broken: %s", why);
+}
+
+/* The message being assembled is complete: check it and queue it. */
+static int finish_msg(sfc_session *s, uint16_t *code, const char **why)
+{
+    queued_msg *m = s->msg;
+    if (!m->binary && !sfc_utf8_valid(m->data, m->len)) {
+        *code = 1007;
+        *why = "a text message that is not UTF-8";
+        return -1;
+    }
+    m->data[m->len] = 0; /* text events are NUL-terminated */
+    s->msg = NULL;
+    s->msg_cap = 0;
+    if (s->tail)
+        s->tail->next = m;
+    else
+        s->head = m;
+    s->tail = m;
+    return 0;
+}
+
+/* A ping, pong or close frame with its payload. */
+static int control_frame(sfc_session *s, unsigned op, const unsigned char *p, size_t len,
+                         uint16_t *code, const char **why)
+{
+    if (op == WSLAY_PING) {
+        struct wslay_event_msg pong = {.opcode = WSLAY_PONG, .msg = p, .msg_length = len};
+        if (wslay_event_get_write_enabled(s->ctx) && !wslay_event_get_close_sent(s->ctx) &&
+            wslay_event_queue_msg(s->ctx, &pong) == WSLAY_ERR_NOMEM)
+            s->failed = 1;
+        return 0;
+    }
+    if (op != WSLAY_CONNECTION_CLOSE)
+        return 0; /* an unsolicited pong */
+    unsigned c = len >= 2 ? (unsigned)p[0] << 8 | p[1] : 1005;
+    if (len == 1 || (len >= 2 && !close_code_sendable(c))) {
+        *code = 1002;
+        *why = "a malformed close frame";
+        return -1;
+    }
+    if (len > 2 && !sfc_utf8_valid(p + 2, len - 2)) {
+        *code = 1007;
+        *why = "a close reason that is not UTF-8";
+        return -1;
+    }
+    s->close_seen = 1;
+    s->close_code = (int)c;
+    /* Echo it (RFC 6455 §5.5.1), unless our own close went first. */
+    if (wslay_event_get_write_enabled(s->ctx) && !wslay_event_get_close_sent(s->ctx))
+        wslay_event_queue_close(s->ctx, c == 1005 ? 0 : (uint16_t)c, NULL, 0);
+    return 0;
+}
+
+/* Turn the bytes in s->in into queued messages and control replies, up to
+ * the first incomplete frame header (or control frame), which is moved to
+ * the buffer's start. 0, or -1 with *code and *why for a protocol error. */
+static int read_frames(sfc_session *s, uint16_t *code, const char **why)
+{
+    *code = 1002;
+    while (s->in_off < s->in_len && !s->close_seen && !s->failed) {
+        unsigned char *p = s->in + s->in_off;
+        size_t avail = s->in_len - s->in_off;
+        if (s->in_payload) {
+            size_t n = s->frame_left < avail ? (size_t)s->frame_left : avail;
+            memcpy(s->msg->data + s->msg->len, p, n);
+            s->msg->len += n;
+            s->in_off += n;
+            if ((s->frame_left -= n) == 0) {
+                s->in_payload = 0;
+                if (s->frame_fin && finish_msg(s, code, why) != 0)
+                    return -1;
+            }
+            continue;
+        }
+        if (avail < 2)
+            break;
+        size_t head = 2;
+        uint64_t len = p[1] & 0x7fu;
+        if (len == 126)
+            head = 4;
+        else if (len == 127)
+            head = 10;
+        if (avail < head)
+            break;
+        if (len == 126) {
+            len = (uint64_t)p[2] << 8 | p[3];
+        } else if (len == 127) {
+            len = 0;
+            for (int i = 0; i < 8; i++)
+                len = len << 8 | p[2 + i];
+        }
+        unsigned op = p[0] & 0x0fu;
+        int fin = (p[0] & 0x80u) != 0;
+        if (p[0] & 0x70u)
+            return *why = "a frame with reserved bits set", -1;
+        if (p[1] & 0x80u)
+            return *why = "a masked frame from the server", -1;
+        if (op >= 8) {
+            if (op > WSLAY_PONG)
+                return *why = "an unknown control opcode", -1;
+            if (!fin || len > 125)
+                return *why = "a fragmented or long control frame", -1;
+            if (avail < head + len)
+                break;
+            if (control_frame(s, op, p + head, (size_t)len, code, why) != 0)
+                return -1;
+            s->in_off += head + (size_t)len;
+            continue;
+        }
+        if (op > WSLAY_BINARY_FRAME)
+            return *why = "an unknown data opcode", -1;
+        if (op == WSLAY_CONTINUATION_FRAME && !s->msg)
+            return *why = "a continuation frame outside a message", -1;
+        if (op != WSLAY_CONTINUATION_FRAME && s->msg)
+            return *why = "a new message inside a fragmented one", -1;
+        size_t have = s->msg ? s->msg->len : 0;
+        if (len > SFC_MAX_REPLY - have) {
+            *code = 1009;
+            return *why = "a message over the client's limit", -1;
+        }
+        size_t need = have + (size_t)len + 1;
+        if (need > s->msg_cap) {
+            queued_msg *m = realloc(s->msg, sizeof *m + need);
+            if (!m) {
+                s->failed = 1;
+                break;
+            }
+            if (!s->msg) {
+                m->next = NULL;
+                m->binary = op == WSLAY_BINARY_FRAME;
+                m->len = 0;
+            }
+            s->msg = m;
+            s->msg_cap = need;
+        }
+        s->in_off += head;
+        s->frame_left = len;
+        s->frame_fin = fin;
+        s->in_payload = len > 0;
+        if (len == 0 && fin && finish_msg(s, code, why) != 0)
+            return -1;
+    }
+    if (s->in_off == s->in_len) {
+        s->in_off = s->in_len = 0;
+    } else if (s->in_off > 0) {
+        memmove(s->in, s->in + s->in_off, s->in_len - s->in_off);
+        s->in_len -= s->in_off;
+        s->in_off = 0;
+    }
+    return 0;
 }
 
 /* ---- the top level of a JSON message ----
@@ -511,7 +652,7 @@ static sfc_code make_event(queued_msg *m, sfc_event *ev, sfc_error *err)
 static void closed_event(sfc_session *s, sfc_event *ev)
 {
     ev->kind = SFC_EVENT_CLOSED;
-    ev->close_code = s->close_seen ? wslay_event_get_status_code_received(s->ctx) : 0;
+    ev->close_code = s->close_seen ? s->close_code : 0;
     snprintf(ev->type, sizeof ev->type, "closed");
 }
 
@@ -532,33 +673,34 @@ sfc_code sfc_session_next_event(sfc_session *s, int timeout_ms, sfc_event *ev, s
         }
         if (s->failed)
             return sfc_fail(err, SFC_ERR_NOMEM, "out of memory for a message");
+        if (s->broken)
+            return sfc_fail(err, SFC_ERR_PROTOCOL, "the server's WebSocket stream is broken");
         if (s->eof || (s->close_seen && !wslay_event_want_write(s->ctx))) {
             closed_event(s, ev);
             return SFC_OK;
         }
         /* Frames from bytes already here, then wait for more. */
-        if (s->in_off < s->in_len) {
-            if (wslay_event_recv(s->ctx) != 0)
-                return sfc_fail(err, SFC_ERR_PROTOCOL, "the server's WebSocket stream is broken");
-            if (s->in_off == s->in_len)
-                s->in_off = s->in_len = 0;
+        if (s->in_off < s->in_len && !s->close_seen) {
+            uint16_t code = 0;
+            const char *why = NULL;
+            if (read_frames(s, &code, &why) != 0)
+                return broken(s, code, why, err);
             sfc_code rc = flush(s, deadline, err); /* pongs, the close reply */
             if (rc != SFC_OK && !s->close_seen)
                 return rc;
-            if (s->close_seen && !wslay_event_want_write(s->ctx) && !s->head) {
-                closed_event(s, ev);
-                return SFC_OK;
-            }
-            continue;
+            if (s->head || s->failed || s->close_seen)
+                continue;
         }
+        if (s->in_off == s->in_len)
+            s->in_off = s->in_len = 0;
         size_t got;
-        sfc_code rc = sfc_sock_recv(&s->sock, s->in, RECV_CHUNK, &got, deadline, err);
+        sfc_code rc = sfc_sock_recv(&s->sock, s->in + s->in_len, RECV_CHUNK - s->in_len, &got,
+                                    deadline, err);
         if (rc != SFC_OK)
             return rc;
         if (got == 0)
             s->eof = 1;
-        s->in_off = 0;
-        s->in_len = got;
+        s->in_len += got;
     }
 }
 
@@ -584,6 +726,7 @@ void sfc_session_close(sfc_session *s)
         next = m->next;
         free(m);
     }
+    free(s->msg);
     if (s->ctx)
         wslay_event_context_free(s->ctx);
     sfc_sock_close(&s->sock);

@@ -78,6 +78,11 @@ test('client', find_program('bash'),
   depends : [sketchfaced, sketchface_client_cli, sketchface_load, sfc_selfcheck],
   timeout : 300, is_parallel : false)
 
+# The C client's WebSocket frame reader against a scripted loopback server.
+test_client_ws = executable('test_client_ws', 'test_client_ws.c',
+  dependencies : [client_dep, crypto_dep, threads_dep, cmocka_dep])
+test('client-ws', test_client_ws, env : test_env, timeout : 60)
+
 # Shared sessions through the C client's WebSocket mode.
 test('session-client', find_program('bash'),
   args : [files('session_client_test.sh'), meson.project_build_root(), characters_dir,
