@@ -3,18 +3,23 @@
  * to one session, plus an editor that alternates a stroke edit and an undo
  * (each re-posed and Draco-encoded once by the server). Per edit: the time
  * from sending it to the last client holding the new pose frame (also to the
- * first, and to the editor's ack). The clients are read by one poll loop.
+ * first, and to the editor's ack). The clients are read by one epoll loop
+ * (poll's scan of all N sockets per wakeup was a tenth of the reader's CPU)
+ * in the same process, which shares the machine with the server: what the
+ * reader spends is part of the figure.
  *   sketchface-fanout --port HTTP_PORT [--addr A] [--clients 200] [--edits 200]
  *                     [--warmup 10] [--character ID] [--strokes FILE] [--json]
  * The server needs --max-participants above --clients. */
 #include <errno.h>
 #include <getopt.h>
 #include <jansson.h>
-#include <poll.h>
+#include <malloc.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/epoll.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "sketchface_client.h"
 
@@ -22,6 +27,14 @@ static double now_ms(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+/* This process's CPU time (the reader: one thread), ms. */
+static double cpu_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
     return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
@@ -130,6 +143,11 @@ int main(int argc, char **argv)
     char *stroke_edit = json_dumps(doc, JSON_COMPACT);
     json_decref(doc);
 
+    /* Messages of ~30 KB are allocated and freed by the hundred per edit:
+     * without this glibc gives the heap's top back (brk) and takes it again
+     * each time, and the unmaps' TLB shootdowns cost more than the reading. */
+    mallopt(M_TRIM_THRESHOLD, 64 << 20);
+
     sfc_error err;
     sfc_client *http = sfc_connect(addr, port, SFC_HTTP, 30000, &err);
     char id[SFC_SESSION_ID_SIZE];
@@ -138,11 +156,14 @@ int main(int argc, char **argv)
     sfc_close(http);
 
     client *cl = calloc((size_t)n_clients + 1, sizeof *cl);
-    struct pollfd *pf = calloc((size_t)n_clients + 1, sizeof *pf);
+    int ep = epoll_create1(EPOLL_CLOEXEC);
+    struct epoll_event *ready = calloc((size_t)n_clients + 1, sizeof *ready);
     double *lat_last = calloc((size_t)n_edits, sizeof(double));
     double *lat_first = calloc((size_t)n_edits, sizeof(double));
     double *lat_ack = calloc((size_t)n_edits, sizeof(double));
-    if (!cl || !pf || !lat_last || !lat_first || !lat_ack)
+    if (ep < 0)
+        return die("epoll_create1", strerror(errno));
+    if (!cl || !ready || !lat_last || !lat_first || !lat_ack)
         return die("memory", "out of memory");
     /* Client n_clients is the editor. Each join notifies the others, so
      * everyone is drained as the session fills. */
@@ -152,7 +173,9 @@ int main(int argc, char **argv)
         if (!(cl[i].s = sfc_session_join(addr, port, id, &o, &err)))
             return die("join", err.message);
         cl[i].seen = -1;
-        pf[i] = (struct pollfd){.fd = sfc_session_fd(cl[i].s), .events = POLLIN};
+        struct epoll_event ee = {.events = EPOLLIN, .data.u32 = (uint32_t)i};
+        if (epoll_ctl(ep, EPOLL_CTL_ADD, sfc_session_fd(cl[i].s), &ee) != 0)
+            return die("epoll_ctl", strerror(errno));
         for (int j = 0; j <= i; j++)
             if (drain(&cl[j], NULL) != 0)
                 return 1;
@@ -160,26 +183,28 @@ int main(int argc, char **argv)
 
     fprintf(stderr, "sketchface-fanout: %d clients joined session %s\n", n_clients, id);
     size_t bytes0 = 0;
+    double cpu0 = 0;
     int total = warmup + n_edits;
     for (int e = 0; e < total; e++) {
         int64_t target = e + 1, ack = -1; /* a fresh session: edit e gets seq e + 1 */
-        if (e == warmup)
+        if (e == warmup) {
             for (int i = 0; i < n_clients; i++)
                 bytes0 += cl[i].bytes;
+            cpu0 = cpu_ms();
+        }
         double t0 = now_ms(), t_first = 0, t_last = 0, t_ack = 0;
         const char *edit = e % 2 == 0 ? stroke_edit : "{\"type\":\"undo\"}";
         if (sfc_session_send_json(cl[n_clients].s, edit, &err) != SFC_OK)
             return die("send", err.message);
         int waiting = n_clients;
         while (waiting > 0 || ack < target) {
-            int r = poll(pf, (nfds_t)n_clients + 1, 30000);
+            int r = epoll_wait(ep, ready, n_clients + 1, 30000);
             if (r == 0)
                 return die("edit", "no progress for 30 s");
             if (r < 0 && errno != EINTR)
-                return die("poll", strerror(errno));
-            for (int i = 0; i <= n_clients && r > 0; i++) {
-                if (!pf[i].revents)
-                    continue;
+                return die("epoll_wait", strerror(errno));
+            for (int k = 0; k < r; k++) {
+                int i = (int)ready[k].data.u32;
                 int before = cl[i].seen >= target;
                 if (drain(&cl[i], i == n_clients ? &ack : NULL) != 0)
                     return 1;
@@ -200,6 +225,7 @@ int main(int argc, char **argv)
             lat_ack[e - warmup] = t_ack;
         }
     }
+    double reader_cpu = (cpu_ms() - cpu0) / n_edits;
     size_t bytes = 0;
     for (int i = 0; i < n_clients; i++)
         bytes += cl[i].bytes;
@@ -211,22 +237,24 @@ int main(int argc, char **argv)
         printf("{\"bench\": \"fanout\", \"clients\": %d, \"edits\": %d, "
                "\"last_ms\": {\"p50\": %.2f, \"p90\": %.2f, \"p99\": %.2f, \"max\": %.2f}, "
                "\"first_ms\": {\"p50\": %.2f, \"p99\": %.2f}, "
-               "\"ack_ms\": {\"p50\": %.2f, \"p99\": %.2f}, \"frame_bytes\": %.0f}\n",
+               "\"ack_ms\": {\"p50\": %.2f, \"p99\": %.2f}, \"frame_bytes\": %.0f, "
+               "\"reader_cpu_ms_per_edit\": %.2f}\n",
                n_clients, n_edits, pct(lat_last, n_edits, 50), pct(lat_last, n_edits, 90),
                pct(lat_last, n_edits, 99), lat_last[n_edits - 1], pct(lat_first, n_edits, 50),
                pct(lat_first, n_edits, 99), pct(lat_ack, n_edits, 50), pct(lat_ack, n_edits, 99),
-               per_client_edit);
+               per_client_edit, reader_cpu);
     else
         printf("%d clients, %d edits (stroke/undo): edit -> last client p50 %.2f ms, p90 %.2f, "
                "p99 %.2f, max %.2f; -> first client p50 %.2f; -> ack p50 %.2f; "
-               "%.0f pose-frame bytes per client per edit\n",
+               "%.0f pose-frame bytes per client per edit; reader CPU %.2f ms per edit\n",
                n_clients, n_edits, pct(lat_last, n_edits, 50), pct(lat_last, n_edits, 90),
                pct(lat_last, n_edits, 99), lat_last[n_edits - 1], pct(lat_first, n_edits, 50),
-               pct(lat_ack, n_edits, 50), per_client_edit);
+               pct(lat_ack, n_edits, 50), per_client_edit, reader_cpu);
     for (int i = 0; i <= n_clients; i++)
         sfc_session_close(cl[i].s);
     free(cl);
-    free(pf);
+    free(ready);
+    close(ep);
     free(lat_last);
     free(lat_first);
     free(lat_ack);

@@ -517,17 +517,31 @@ static const char *skip_ws(const char *p, const char *end)
     return p;
 }
 
-/* Past the string starting at p (a '"'); NULL if unterminated. */
+/* Past the string starting at p (a '"'); NULL if unterminated. A quote
+ * ends it unless an odd run of backslashes precedes it (memchr: the scan
+ * runs over every state message of every participant). */
 static const char *skip_string(const char *p, const char *end)
 {
-    for (p++; p < end; p++) {
-        if (*p == '\\')
-            p++;
-        else if (*p == '"')
-            return p + 1;
+    const char *start = ++p;
+    while (p < end) {
+        const char *q = memchr(p, '"', (size_t)(end - p));
+        if (!q)
+            return NULL;
+        size_t bs = 0;
+        while (q - bs > start && q[-1 - (ptrdiff_t)bs] == '\\')
+            bs++;
+        if (bs % 2 == 0)
+            return q + 1;
+        p = q + 1;
     }
     return NULL;
 }
+
+/* The bytes that end a number or a literal. */
+static const unsigned char ends_bare[256] = {
+    [','] = 1, ['}'] = 1, [']'] = 1, [' '] = 1, ['\n'] = 1, ['\r'] = 1,
+    ['\t'] = 1, [':'] = 1, ['"'] = 1, ['{'] = 1, ['['] = 1,
+};
 
 /* Past one value (object, array, string, number or literal); NULL if broken. */
 static const char *skip_value(const char *p, const char *end)
@@ -553,8 +567,7 @@ static const char *skip_value(const char *p, const char *end)
             p++;
         } else {
             const char *q = p;
-            while (p < end && *p != ',' && *p != '}' && *p != ']' && *p != ' ' && *p != '\n' &&
-                   *p != '\r' && *p != '\t' && *p != ':' && *p != '"' && *p != '{' && *p != '[')
+            while (p < end && !ends_bare[(unsigned char)*p])
                 p++;
             if (p == q)
                 return NULL;

@@ -195,6 +195,9 @@ static void test_messages_fragments_and_ping(void **state)
     memcpy(p + 10, big, sizeof big);
     p += 10 + sizeof big;
     p += frame(p, 0x81, "{\"type\":\"ack\",\"seq\":7,\"x\":\"h\xc3\xa9\"}", 32);
+    /* Escaped quotes and backslashes before the keys that route it. */
+    static const char escaped[] = "{\"s\":\"q\\\\\\\"}\",\"t\":[1,{\"u\":\"\\\\\"}],\"type\":\"error\",\"status\":409}";
+    p += frame(p, 0x81, escaped, sizeof escaped - 1);
     p += frame(p, 0x88, "\x03\xe9" "bye", 5); /* 1001 */
     script sc = {0};
     pthread_t t;
@@ -211,6 +214,10 @@ static void test_messages_fragments_and_ping(void **state)
     next(s, &ev, SFC_OK);
     assert_string_equal(ev.type, "ack");
     assert_int_equal(ev.seq, 7);
+    sfc_event_free(&ev);
+    next(s, &ev, SFC_OK);
+    assert_string_equal(ev.type, "error");
+    assert_int_equal(ev.status, 409);
     sfc_event_free(&ev);
     next(s, &ev, SFC_OK);
     assert_int_equal(ev.kind, SFC_EVENT_CLOSED);
