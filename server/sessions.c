@@ -2,6 +2,7 @@
 
 #include <http_parser.h>
 #include <jansson.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -98,6 +99,12 @@ struct sf_session {
 struct sf_sessions {
     sf_server *srv;
     sf_store *store;
+    /* A second connection to the same file for the compute pool's jobs,
+     * which commit their edits there (WAL: the fsync off the loop); its
+     * threads take turns on it. */
+    sf_store *job_store;
+    pthread_mutex_t job_store_lock;
+    int job_lock_ready;
     sf_session **list;
     int n, cap;
     sf_conn *feeding;      /* the connection whose input is being handled */
@@ -109,6 +116,7 @@ struct sf_sessions {
 struct session_job {
     sf_job job;            /* job.owner: the session, NULL once it is deleted */
     const sf_entry *entry;
+    sf_sessions *all;      /* its job_store */
     edit_plan plan;
     sf_session_state *target; /* plan.next, or a copy of the state a cursor move lands on */
     int want_mesh, want_stream;
@@ -118,6 +126,12 @@ struct session_job {
     sf_pose_outcome o;     /* o.mesh: the full mesh, when wanted */
     sfp_buf stream_mesh;
     int mesh_ok, stream_ok;
+    /* the edit's commit, made by the job once its pose is known good */
+    char session_id[33];
+    sf_store_edit record;
+    sfp_buf record_state;
+    int stored;            /* committed: the loop only makes it current */
+    int store_failed;
 };
 
 static double wall_seconds(void)
@@ -417,30 +431,49 @@ static void reply_error(participant *p, json_t *ref, int status, const char *err
 
 /* ---- edits ---- */
 
+/* The store's record of the edit that makes next (or, with next NULL, a
+ * cursor move to new_cursor) current; blob receives next's bytes, which
+ * e points to. 0, or -1 with err set. */
+static int edit_record(const sf_session *s, const char *kind, const char *payload,
+                       const sf_session_state *next, int new_cursor, sf_store_edit *e,
+                       sfp_buf *blob, sf_error *err)
+{
+    int cursor = next ? s->cursor + 1 : new_cursor;
+    int drop = next && cursor == HISTORY; /* the oldest history entry goes */
+    if (next)
+        sf_session_state_encode(next, blob);
+    if (blob->failed)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory"), -1;
+    *e = (sf_store_edit){.session = s->id, .seq = s->seq + 1, .kind = kind, .payload = payload,
+                         .at = wall_seconds(), .state_idx = s->base_idx + cursor,
+                         .state = blob->data, .state_len = blob->len,
+                         .cursor = s->base_idx + cursor, .keep_from = s->base_idx + drop};
+    return 0;
+}
+
+static void make_current(sf_session *s, sf_session_state *next, int new_cursor);
+
 /* Commit a new state (or, with next NULL, a cursor move to new_cursor) and
  * make it current. Returns 0, or -1 with err set (nothing changed). */
 static int commit(sf_sessions *all, sf_session *s, const char *kind, const char *payload,
                   sf_session_state *next, int new_cursor, sf_error *err)
 {
     sfp_buf blob = {0};
-    int cursor = next ? s->cursor + 1 : new_cursor;
-    int drop = 0; /* oldest history entries to forget */
-    if (next && cursor == HISTORY)
-        drop = 1;
-    if (next)
-        sf_session_state_encode(next, &blob);
-    if (blob.failed) {
-        sfp_buf_free(&blob);
-        return sf_fail(err, SF_ERR_NOMEM, "out of memory"), -1;
-    }
-    sf_store_edit e = {.session = s->id, .seq = s->seq + 1, .kind = kind, .payload = payload,
-                       .at = wall_seconds(), .state_idx = s->base_idx + cursor, .state = blob.data,
-                       .state_len = blob.len, .cursor = s->base_idx + cursor,
-                       .keep_from = s->base_idx + drop};
-    sf_code rc = sf_store_commit_edit(all->store, &e, err);
+    sf_store_edit e;
+    int rc = edit_record(s, kind, payload, next, new_cursor, &e, &blob, err) == 0 &&
+                     sf_store_commit_edit(all->store, &e, err) == SF_OK
+                 ? 0 : -1;
     sfp_buf_free(&blob);
-    if (rc != SF_OK)
-        return -1;
+    if (rc == 0)
+        make_current(s, next, new_cursor);
+    return rc;
+}
+
+/* The in-memory side of a committed edit (what edit_record described). */
+static void make_current(sf_session *s, sf_session_state *next, int new_cursor)
+{
+    int cursor = next ? s->cursor + 1 : new_cursor;
+    int drop = next && cursor == HISTORY;
     s->seq++;
     if (next) {
         for (int i = cursor; i < s->n_history; i++) /* the redo branch is gone */
@@ -456,7 +489,6 @@ static int commit(sf_sessions *all, sf_session *s, const char *kind, const char 
         s->history[s->n_history++] = next;
     }
     s->cursor = cursor;
-    return 0;
 }
 
 static void plan_free(edit_plan *pl)
@@ -640,7 +672,9 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
 {
     sf_sessions *all = s->all;
     sf_error err = {0};
-    if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, &err) != 0) {
+    if (j && j->stored)
+        make_current(s, pl->next, pl->cursor);
+    else if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, &err) != 0) {
         reply_error(pl->from, pl->ref, 500, "edit not saved", err.message);
         answered(pl, 0);
         if (pl->from)
@@ -687,13 +721,24 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     flush_participants(s->participants, all->feeding);
 }
 
-/* On a compute thread: pose and encode the job's own copy. */
+/* On a compute thread: pose the job's own copy, commit the edit (the loop
+ * acknowledges it once back, so only after this), and encode. */
 static void job_run(sf_job *job)
 {
     session_job *j = (session_job *)job;
     j->status = pose_state(j->entry, j->target, &j->o, &j->err);
     if (j->status != 200)
         return;
+    sf_sessions *all = j->all;
+    pthread_mutex_lock(&all->job_store_lock);
+    j->record.at = wall_seconds();
+    j->stored = sf_store_commit_edit(all->job_store, &j->record, &j->err) == SF_OK;
+    pthread_mutex_unlock(&all->job_store_lock);
+    if (!j->stored) {
+        j->status = 500;
+        j->store_failed = 1;
+        return;
+    }
     if (j->want_mesh) {
         double t0 = sf_monotonic_seconds();
         j->mesh_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
@@ -718,6 +763,7 @@ static void job_free(session_job *j)
     sf_session_state_free(j->target);
     sf_pose_outcome_free(&j->o);
     sfp_buf_free(&j->stream_mesh);
+    sfp_buf_free(&j->record_state);
     free(j);
 }
 
@@ -741,7 +787,8 @@ static void job_done(sf_job *job)
         m->session_encodes[1] += (uint64_t)j->want_stream;
         finish_edit(s, &j->plan, j);
     } else {
-        reply_error(j->plan.from, j->plan.ref, j->status, "edit refused", j->err.message);
+        reply_error(j->plan.from, j->plan.ref, j->status,
+                    j->store_failed ? "edit not saved" : "edit refused", j->err.message);
         answered(&j->plan, 0);
         if (j->plan.from)
             flush_one(j->plan.from);
@@ -783,8 +830,24 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     j->job.done = job_done;
     j->job.owner = s;
     j->entry = s->entry;
+    j->all = s->all;
     j->plan = pl;
     j->target = target;
+    /* What the job will commit, described now: the session's seq, cursor
+     * and history stay as they are until the job is back. The id is
+     * copied, the session may be deleted meanwhile. */
+    sf_error err = {0};
+    if (edit_record(s, j->plan.type, j->plan.logged, j->plan.next, j->plan.cursor, &j->record,
+                    &j->record_state, &err) != 0) {
+        reply_error(pl.from, pl.ref, 503, "edit refused", err.message);
+        answered(&j->plan, 0);
+        if (pl.from)
+            flush_one(pl.from);
+        job_free(j);
+        return;
+    }
+    snprintf(j->session_id, sizeof j->session_id, "%s", s->id);
+    j->record.session = j->session_id;
     /* Encode what the participants here need; a joiner, or one that needs
      * the other kind later, has it encoded then (lazily, on the loop). */
     j->want_mesh = s->n_full > 0;
@@ -1015,9 +1078,16 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
     if (!all)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     all->srv = srv;
+    if (pthread_mutex_init(&all->job_store_lock, NULL) != 0) {
+        free(all);
+        return sf_fail(err, SF_ERR_NOMEM, "cannot create a mutex");
+    }
+    all->job_lock_ready = 1;
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
+    if (rc == SF_OK)
+        rc = sf_store_open(data_dir, &all->job_store, err);
     if (rc != SF_OK) {
         sf_sessions_free(all);
         return rc;
@@ -1034,6 +1104,9 @@ void sf_sessions_free(sf_sessions *all)
         session_free(all->list[i]);
     free(all->list);
     sf_store_close(all->store);
+    sf_store_close(all->job_store);
+    if (all->job_lock_ready)
+        pthread_mutex_destroy(&all->job_store_lock);
     free(all);
 }
 
