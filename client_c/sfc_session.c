@@ -517,22 +517,14 @@ static const char *skip_ws(const char *p, const char *end)
     return p;
 }
 
-/* Past the string starting at p (a '"'); NULL if unterminated. A quote
- * ends it unless an odd run of backslashes precedes it (memchr: the scan
- * runs over every state message of every participant). */
+/* Past the string starting at p (a '"'); NULL if unterminated. */
 static const char *skip_string(const char *p, const char *end)
 {
-    const char *start = ++p;
-    while (p < end) {
-        const char *q = memchr(p, '"', (size_t)(end - p));
-        if (!q)
-            return NULL;
-        size_t bs = 0;
-        while (q - bs > start && q[-1 - (ptrdiff_t)bs] == '\\')
-            bs++;
-        if (bs % 2 == 0)
-            return q + 1;
-        p = q + 1;
+    for (p++; p < end; p++) {
+        if (*p == '\\')
+            p++;
+        else if (*p == '"')
+            return p + 1;
     }
     return NULL;
 }
@@ -543,37 +535,46 @@ static const unsigned char ends_bare[256] = {
     ['\t'] = 1, [':'] = 1, ['"'] = 1, ['{'] = 1, ['['] = 1,
 };
 
-/* Past one value (object, array, string, number or literal); NULL if broken. */
+/* Inside an object or array only strings and brackets matter. */
+enum { J_STRING = 1, J_OPEN, J_CLOSE };
+static const unsigned char nested[256] = {
+    ['"'] = J_STRING, ['{'] = J_OPEN, ['['] = J_OPEN, ['}'] = J_CLOSE, [']'] = J_CLOSE,
+};
+
+/* Past one value (object, array, string, number or literal); NULL if broken.
+ * An object or array is skipped by its brackets (one table look-up a byte:
+ * the scan runs over every state message of every participant). */
 static const char *skip_value(const char *p, const char *end)
 {
+    p = skip_ws(p, end);
+    if (p >= end)
+        return NULL;
+    if (*p == '"')
+        return skip_string(p, end);
+    if (*p != '{' && *p != '[') {
+        const char *q = p;
+        while (p < end && !ends_bare[(unsigned char)*p])
+            p++;
+        return p == q ? NULL : p;
+    }
     int depth = 0;
-    do {
-        p = skip_ws(p, end);
-        if (p >= end)
-            return NULL;
-        if (*p == '"') {
+    while (p < end) {
+        switch (nested[(unsigned char)*p]) {
+        case J_STRING:
             if (!(p = skip_string(p, end)))
                 return NULL;
-        } else if (*p == '{' || *p == '[') {
+            continue;
+        case J_OPEN:
             depth++;
-            p++;
-        } else if (*p == '}' || *p == ']') {
-            if (--depth < 0)
-                return NULL;
-            p++;
-        } else if (*p == ',' || *p == ':') {
-            if (depth == 0)
-                return NULL;
-            p++;
-        } else {
-            const char *q = p;
-            while (p < end && !ends_bare[(unsigned char)*p])
-                p++;
-            if (p == q)
-                return NULL;
+            break;
+        case J_CLOSE:
+            if (--depth == 0)
+                return p + 1;
+            break;
         }
-    } while (depth > 0);
-    return p;
+        p++;
+    }
+    return NULL;
 }
 
 static int scan_top_level(const char *p, size_t n, sfc_event *ev)
