@@ -72,6 +72,21 @@ static int fail(const char *what, const char *msg)
     return 1;
 }
 
+/* Both commands read a model and one JSON input; 0, or 1 with the error
+ * printed and nothing left to free. */
+static int load_inputs(const char *model_path, const char *input, sf_model *model,
+                       char **text, size_t *len)
+{
+    sf_error err = {0};
+    if (sf_model_load(model_path, model, &err) != SF_OK)
+        return fail("model", err.message);
+    if (!(*text = read_all(input, len))) {
+        sf_model_free(model);
+        return fail(input, "cannot read");
+    }
+    return 0;
+}
+
 static int pose_main(int argc, char **argv)
 {
     static const struct option longopts[] = {
@@ -108,14 +123,10 @@ static int pose_main(int argc, char **argv)
         return fail("--format must be obj, raw or drc", "");
     sf_error err = {0};
     sf_model model;
-    if (sf_model_load(model_path, &model, &err) != SF_OK)
-        return fail("model", err.message);
     size_t len;
-    char *text = read_all(input, &len);
-    if (!text) {
-        sf_model_free(&model);
-        return fail(input, "cannot read");
-    }
+    char *text;
+    if (load_inputs(model_path, input, &model, &text, &len) != 0)
+        return 1;
     sf_pose_json pj;
     sf_poser poser;
     sf_pose_result res = {0};
@@ -258,14 +269,10 @@ static int animate_main(int argc, char **argv)
     }
     sf_error err = {0};
     sf_model model;
-    if (sf_model_load(model_path, &model, &err) != SF_OK)
-        return fail("model", err.message);
     size_t len;
-    char *text = read_all(input, &len);
-    if (!text) {
-        sf_model_free(&model);
-        return fail(input, "cannot read");
-    }
+    char *text;
+    if (load_inputs(model_path, input, &model, &text, &len) != 0)
+        return 1;
     int rc = 1;
     sf_keyframes keys;
     sf_anim_frames frames = {0};
