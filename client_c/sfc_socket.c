@@ -165,15 +165,19 @@ sfc_code sfc_sock_send(sfc_client *c, const void *data, size_t n, int64_t deadli
 sfc_code sfc_sock_recv(sfc_client *c, void *buf, size_t cap, size_t *got, int64_t deadline,
                        sfc_error *err)
 {
+    /* Bytes already here are taken without a poll first: a reader of many
+     * sessions calls this once per socket per wakeup. */
     for (;;) {
-        sfc_code rc = wait_fd(c, POLLIN, deadline, "receive", err);
-        if (rc != SFC_OK)
-            return rc;
         ssize_t r = recv(c->fd, buf, cap, MSG_DONTWAIT);
         if (r < 0) {
-            if (errno == EINTR || errno == EAGAIN || errno == EWOULDBLOCK)
+            if (errno == EINTR)
                 continue;
-            return sfc_fail(err, SFC_ERR_IO, "receive from %s: %s", c->host, strerror(errno));
+            if (errno != EAGAIN && errno != EWOULDBLOCK)
+                return sfc_fail(err, SFC_ERR_IO, "receive from %s: %s", c->host, strerror(errno));
+            sfc_code rc = wait_fd(c, POLLIN, deadline, "receive", err);
+            if (rc != SFC_OK)
+                return rc;
+            continue;
         }
         if (r > 0)
             c->got_reply_bytes = 1;
