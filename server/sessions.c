@@ -132,6 +132,7 @@ struct session_job {
     sfp_buf record_state;
     int stored;            /* committed: the loop only makes it current */
     int store_failed;
+    int dropped;           /* the session was deleted: no commit (under job_store_lock) */
 };
 
 static double wall_seconds(void)
@@ -732,7 +733,8 @@ static void job_run(sf_job *job)
     sf_sessions *all = j->all;
     pthread_mutex_lock(&all->job_store_lock);
     j->record.at = wall_seconds();
-    j->stored = sf_store_commit_edit(all->job_store, &j->record, &j->err) == SF_OK;
+    j->stored = !j->dropped &&
+                sf_store_commit_edit(all->job_store, &j->record, &j->err) == SF_OK;
     pthread_mutex_unlock(&all->job_store_lock);
     if (!j->stored) {
         j->status = 500;
@@ -995,8 +997,14 @@ static void session_free(sf_session *s)
         p->session = NULL; /* their connections close on their own */
         p->edits_pending = p->ack_owed = 0;
     }
-    if (s->job)
+    if (s->job) {
         s->job->job.owner = NULL; /* dropped when it comes back */
+        /* Nor committed, if it has not been yet: a session created again
+         * with this id must not receive it. */
+        pthread_mutex_lock(&s->all->job_store_lock);
+        s->job->dropped = 1;
+        pthread_mutex_unlock(&s->all->job_store_lock);
+    }
     for (edit_msg *m; (m = s->waiting);) {
         s->waiting = m->next;
         free(m);
