@@ -120,6 +120,60 @@ void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
     add_fp(info, p, fp, o, view, ROW_RHS);
 }
 
+sf_code sf_view_rows_init(sf_view_rows *r, const sf_ppca *p, int fp, double noise,
+                          const sf_view *view, sf_error *err)
+{
+    int q = p->q;
+    r->q = q;
+    if (!(r->b = malloc(sizeof *r->b * 2 * (size_t)q)))
+        return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
+    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
+    const double *axes[2] = {view->right, view->up};
+    for (int k = 0; k < 2; k++) {
+        const double *a = axes[k];
+        for (int c = 0; c < q; c++)
+            r->b[k * q + c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
+        r->a_mu[k] = a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2];
+    }
+    double v = p->sigma2 + noise;
+    r->inv = 1.0 / v;
+    r->log_v = log(v);
+    return SF_OK;
+}
+
+void sf_view_rows_free(sf_view_rows *r)
+{
+    free(r->b);
+    r->b = NULL;
+}
+
+void sf_obs_info_add_view_rhs(sf_obs_info *info, const sf_view_rows *r, const double uv[2])
+{
+    int q = r->q;
+    double *restrict bsum = info->b;
+    for (int k = 0; k < 2; k++) {
+        const double *restrict b = r->b + (size_t)k * q;
+        double res = uv[k] - r->a_mu[k], ri = res * r->inv;
+        for (int i = 0; i < q; i++)
+            bsum[i] += b[i] * ri;
+        info->rr += res * ri;
+        info->logdet += r->log_v;
+        info->rows++;
+    }
+}
+
+LA_HOT void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs_info *b)
+{
+    size_t n = (size_t)dst->q * dst->q + dst->q;
+    double *restrict d = dst->P;
+    const double *restrict x = a->P, *restrict y = b->P;
+    for (size_t i = 0; i < n; i++)
+        d[i] = x[i] + y[i];
+    dst->rr = a->rr + b->rr;
+    dst->logdet = a->logdet + b->logdet;
+    dst->rows = a->rows + b->rows;
+}
+
 LA_HOT void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src)
 {
     size_t n = (size_t)dst->q * dst->q;

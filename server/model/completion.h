@@ -81,6 +81,23 @@ void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
                             const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src);
 
+/* The two rows of a sketched FP (SF_OBS_VIEW, isotropic noise) under one
+ * component, prepared once: Wᵀa, aᵀµ, 1/v and log v, so that adding an
+ * observed (u, v) to a hypothesis (sf_obs_info_add_view_rhs) costs 2q
+ * multiply-adds, with the same arithmetic as sf_obs_info_add_fp_rhs. */
+typedef struct sf_view_rows {
+    int q;
+    double *b;    /* 2×q: Wᵀright, Wᵀup */
+    double a_mu[2], inv, log_v;
+} sf_view_rows;
+
+sf_code sf_view_rows_init(sf_view_rows *r, const sf_ppca *p, int fp, double noise,
+                          const sf_view *view, sf_error *err);
+void sf_view_rows_free(sf_view_rows *r);
+void sf_obs_info_add_view_rhs(sf_obs_info *info, const sf_view_rows *r, const double uv[2]);
+/* dst = a + b (every part); dst may be neither. */
+void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs_info *b);
+
 /* Latent posterior mean x (q, may be NULL), Mahalanobis² of the rows under
  * the component's marginal and its log-likelihood (either may be NULL).
  * work: q² + q doubles. Returns 0, or -1 if the precision is singular. */

@@ -38,6 +38,7 @@ void sf_labeler_free(sf_labeler *l)
     free(l->fp_radius);
     free(l->fp_normal);
     free(l->order_up_y);
+    lab_front_obs_free(l);
     free(l->runs);
     free(l->run_states);
     memset(l, 0, sizeof *l);
@@ -183,7 +184,10 @@ sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
         return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
     }
     lab_order_margins(l, up_y, l->order_up_y);
-    return SF_OK;
+    sf_code rc = lab_front_obs_build(l, err);
+    if (rc != SF_OK)
+        sf_labeler_free(l);
+    return rc;
 }
 
 void sf_stroke_labels_free(sf_stroke_labels *s)

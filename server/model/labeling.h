@@ -45,6 +45,10 @@ typedef struct sf_labeler {
     double *fp_radius;   /* n_states: farthest training position from the mean */
     double *fp_normal;   /* n_states×3: the neutral surface's normal at the FP */
     double *order_up_y;  /* n_states²: vertical-order margins for up = +y */
+    /* k × n_states: what a sketched FP adds to a hypothesis in the front
+     * view, per FP-model component (labeling_runs.c); other views build
+     * theirs per request. */
+    struct lab_fp_obs *front_obs;
     int n_runs;
     sf_run *runs;
     int *run_states;

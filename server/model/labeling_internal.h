@@ -5,6 +5,7 @@
 
 #include <math.h>
 
+#include "completion.h"
 #include "labeling.h"
 
 #define LOG_2PI 1.8378770664093453
@@ -42,6 +43,21 @@ sf_code lab_alloc_labels(sf_stroke_labels *out, int n_points, int n_placed, sf_e
 /* up[a·n + b]: the smallest height of FP a over FP b along up_axis over
  * the training poses (n = l->n_states; the default mode's order prior). */
 void lab_order_margins(const sf_labeler *l, const double up_axis[3], double *up);
+
+/* What one sketched FP adds to a hypothesis under one FP-model component
+ * in one view (noise STROKE_NOISE): the precision, the same wherever it is
+ * placed, and its rows prepared for the placed (u, v). */
+typedef struct lab_fp_obs {
+    sf_obs_info prec;
+    sf_view_rows rows;
+} lab_fp_obs;
+
+sf_code lab_fp_obs_init(const sf_labeler *l, const sf_view *view, int comp, int state,
+                        lab_fp_obs *o, sf_error *err);
+void lab_fp_obs_free(lab_fp_obs *o);
+/* l->front_obs (sf_labeler_init), and its release. */
+sf_code lab_front_obs_build(sf_labeler *l, sf_error *err);
+void lab_front_obs_free(sf_labeler *l);
 
 /* The two methods, on strokes already checked (labeling.c). g: the per-FP
  * Gaussians of the training poses in this view, one per state. */

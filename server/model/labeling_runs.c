@@ -437,7 +437,7 @@ static int alloc_entry(beam_entry *e, int n_strokes, int k, int q, int n_states)
     if (!e->choice || !e->info || !e->claim || !e->pos)
         return 0;
     for (int c = 0; c < k; c++)
-        if (sf_obs_info_alloc(&e->info[c], q, NULL) != SF_OK) /* copy_entry or clear fills it */
+        if (sf_obs_info_alloc(&e->info[c], q, NULL) != SF_OK) /* sf_obs_info_sum or clear fills it */
             return 0;
     return 1;
 }
@@ -449,45 +449,106 @@ static void free_entry(beam_entry *e, int k)
     free(e->info), free(e->choice), free(e->claim), free(e->pos);
 }
 
-static void copy_entry(beam_entry *dst, const beam_entry *src, int n_strokes, int k, int n_states)
-{
-    memcpy(dst->choice, src->choice, sizeof *dst->choice * n_strokes);
-    memcpy(dst->claim, src->claim, n_states);
-    memcpy(dst->pos, src->pos, sizeof *dst->pos * 2 * n_states);
-    for (int c = 0; c < k; c++) {
-        int q = src->info[c].q;
-        memcpy(dst->info[c].P, src->info[c].P, sizeof(double) * ((size_t)q * q + q));
-        dst->info[c].rr = src->info[c].rr;
-        dst->info[c].logdet = src->info[c].logdet;
-        dst->info[c].rows = src->info[c].rows;
-    }
-    dst->own = src->own;
-    dst->score = src->score;
-    dst->maha = src->maha;
-}
-
-/* The precision one sketched FP adds under each component, in this view:
- * the same for every hypothesis placing it, so built once per request
- * (the first time a candidate needs it). k × n_states entries. */
-typedef struct fp_precisions {
-    sf_obs_info *info;
-    unsigned char *ready;
-} fp_precisions;
-
-static const sf_obs_info *fp_precision(const sf_labeler *l, const sf_view *view,
-                                       fp_precisions *fpp, int comp, int st)
+sf_code lab_fp_obs_init(const sf_labeler *l, const sf_view *view, int comp, int state,
+                        lab_fp_obs *o, sf_error *err)
 {
     const sf_model *m = l->model;
+    const sf_ppca *p = &m->fp_model.comp[comp];
+    sf_code rc = sf_obs_info_init(&o->prec, m->fp_model.q, err);
+    if (rc != SF_OK)
+        return rc;
+    if ((rc = sf_view_rows_init(&o->rows, p, m->sketchable[state], STROKE_NOISE, view, err)) != SF_OK) {
+        sf_obs_info_free(&o->prec);
+        return rc;
+    }
+    sf_fp_obs obs = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE};
+    sf_obs_info_add_fp_precision(&o->prec, p, m->sketchable[state], &obs, view);
+    return SF_OK;
+}
+
+void lab_fp_obs_free(lab_fp_obs *o)
+{
+    sf_obs_info_free(&o->prec);
+    sf_view_rows_free(&o->rows);
+}
+
+static int is_front(const sf_view *v)
+{
+    return v->right[0] == 1.0 && v->right[1] == 0.0 && v->right[2] == 0.0 &&
+           v->up[0] == 0.0 && v->up[1] == 1.0 && v->up[2] == 0.0;
+}
+
+sf_code lab_front_obs_build(sf_labeler *l, sf_error *err)
+{
+    int k = l->model->fp_model.k, S = l->n_states;
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    if (!(l->front_obs = calloc((size_t)k * S + 1, sizeof *l->front_obs)))
+        return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
+    for (int c = 0; c < k; c++)
+        for (int st = 0; st < S; st++) {
+            sf_code rc = lab_fp_obs_init(l, &front, c, st, &l->front_obs[(size_t)c * S + st], err);
+            if (rc != SF_OK)
+                return rc;
+        }
+    return SF_OK;
+}
+
+void lab_front_obs_free(sf_labeler *l)
+{
+    if (!l->front_obs)
+        return;
+    size_t n = (size_t)l->model->fp_model.k * l->n_states;
+    for (size_t i = 0; i < n; i++)
+        lab_fp_obs_free(&l->front_obs[i]);
+    free(l->front_obs);
+    l->front_obs = NULL;
+}
+
+/* What each sketched FP adds under each component in this view, the same
+ * for every hypothesis placing it: the labeler's for the front view, else
+ * built here the first time a candidate needs it. k × n_states entries. */
+typedef struct fp_precisions {
+    lab_fp_obs *obs;
+    unsigned char *ready; /* NULL: all ready (the labeler's) */
+    int own;
+} fp_precisions;
+
+static int fp_precisions_init(const sf_labeler *l, const sf_view *view, fp_precisions *fpp)
+{
+    size_t n = (size_t)l->model->fp_model.k * l->n_states;
+    if (is_front(view) && l->front_obs) {
+        fpp->obs = l->front_obs;
+        fpp->ready = NULL;
+        return 1;
+    }
+    fpp->own = 1;
+    fpp->obs = calloc(n + 1, sizeof *fpp->obs);
+    fpp->ready = calloc(n + 1, 1);
+    return fpp->obs && fpp->ready;
+}
+
+static void fp_precisions_free(const sf_labeler *l, fp_precisions *fpp)
+{
+    if (!fpp->own)
+        return;
+    size_t n = (size_t)l->model->fp_model.k * l->n_states;
+    for (size_t i = 0; fpp->obs && i < n; i++)
+        if (fpp->ready[i])
+            lab_fp_obs_free(&fpp->obs[i]);
+    free(fpp->obs), free(fpp->ready);
+}
+
+static const lab_fp_obs *fp_precision(const sf_labeler *l, const sf_view *view,
+                                      fp_precisions *fpp, int comp, int st)
+{
     size_t i = (size_t)comp * l->n_states + st;
-    if (!fpp->ready[i]) {
-        if (sf_obs_info_init(&fpp->info[i], m->fp_model.q, NULL) != SF_OK)
+    if (fpp->ready && !fpp->ready[i]) {
+        if (lab_fp_obs_init(l, view, comp, st, &fpp->obs[i], NULL) != SF_OK)
             return NULL;
-        sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE};
-        sf_obs_info_add_fp_precision(&fpp->info[i], &m->fp_model.comp[comp], m->sketchable[st],
-                                     &o, view);
         fpp->ready[i] = 1;
     }
-    return &fpp->info[i];
+    return &fpp->obs[i];
 }
 
 /* The candidate's observations in information form, built the first time
@@ -502,18 +563,14 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
             if (sf_obs_info_alloc(&c->info[comp], m->fp_model.q, NULL) != SF_OK)
                 return NULL;
             for (int j = 0; j < r->length; j++) {
-                int st = l->run_states[r->first + j];
-                sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = STROKE_NOISE,
-                               .value = {c->uv[2 * j], c->uv[2 * j + 1]}};
-                const sf_obs_info *prec = fp_precision(l, view, fpp, comp, st);
-                if (!prec)
+                const lab_fp_obs *fo = fp_precision(l, view, fpp, comp, l->run_states[r->first + j]);
+                if (!fo)
                     return NULL;
                 if (j == 0)
-                    sf_obs_info_set_precision(&c->info[comp], prec);
+                    sf_obs_info_set_precision(&c->info[comp], &fo->prec);
                 else
-                    sf_obs_info_add_precision(&c->info[comp], prec);
-                sf_obs_info_add_fp_rhs(&c->info[comp], &m->fp_model.comp[comp],
-                                       m->sketchable[st], &o, view);
+                    sf_obs_info_add_precision(&c->info[comp], &fo->prec);
+                sf_obs_info_add_view_rhs(&c->info[comp], &fo->rows, c->uv + 2 * j);
             }
         }
         c->info_ready = 1;
@@ -521,10 +578,46 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
     return c->info;
 }
 
+/* One extension of the beam (entry e by candidate i of the next stroke)
+ * and a lower bound of its score without the order cost. */
+typedef struct extension {
+    double bound;
+    short e, i;
+} extension;
+
+static int ext_before(const extension *a, const extension *b)
+{
+    return a->bound < b->bound || (a->bound == b->bound && (a->e < b->e || (a->e == b->e && a->i < b->i)));
+}
+
+/* A binary min-heap of extensions by bound. */
+static void ext_sift_down(extension *h, int n, int at)
+{
+    for (;;) {
+        int c = 2 * at + 1;
+        if (c >= n)
+            return;
+        if (c + 1 < n && ext_before(&h[c + 1], &h[c]))
+            c++;
+        if (!ext_before(&h[c], &h[at]))
+            return;
+        extension t = h[c];
+        h[c] = h[at];
+        h[at] = t;
+        at = c;
+    }
+}
+
 /* Beam search over the strokes, most confident first: extend every entry
  * by every compatible candidate of the next stroke and keep the BEAM best.
  * If no compatible extension exists the conflict is allowed (and costed),
- * so a labelling always results. choice gets one candidate per stroke. */
+ * so a labelling always results. choice gets one candidate per stroke.
+ * Extensions are tried in the order of a lower bound of their score (the
+ * entry's Mahalanobis², which adding rows never lowers, and the strokes'
+ * own terms without the order cost, which is never negative): once the
+ * beam is full and the next bound cannot enter it, no later one can. The
+ * beam holds the BEAM best extensions whatever the order, so this only
+ * saves the order costs and solves of extensions that cannot enter. */
 static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                             stroke_cands *sc, int n_strokes, int *choice,
                             double *score, sf_error *err)
@@ -535,11 +628,12 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
     beam_entry *cur = calloc(BEAM, sizeof *cur), *next = calloc(BEAM, sizeof *next);
     beam_entry trial = {0};
     double *work = malloc(sizeof *work * ((size_t)q * q + q));
+    extension *heap = malloc(sizeof *heap * BEAM * CANDIDATES);
     order_margins om = {0};
-    fp_precisions fpp = {calloc((size_t)k * S, sizeof *fpp.info), calloc((size_t)k * S, 1)};
+    fp_precisions fpp = {0};
     sf_code rc = SF_OK;
-    int ok = order && cur && next && work && fpp.info && fpp.ready && build_margins(l, view, &om) &&
-             alloc_entry(&trial, n_strokes, k, q, S);
+    int ok = order && cur && next && work && heap && fp_precisions_init(l, view, &fpp) &&
+             build_margins(l, view, &om) && alloc_entry(&trial, n_strokes, k, q, S);
     for (int i = 0; ok && i < BEAM; i++)
         ok = alloc_entry(&cur[i], n_strokes, k, q, S) && alloc_entry(&next[i], n_strokes, k, q, S);
     if (!ok) {
@@ -570,56 +664,78 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
         /* After the last stroke only the best entry is used: keeping one
          * prunes far more candidates, with the same result. */
         int s = order[depth], n_next = 0, width = depth + 1 == n_strokes ? 1 : BEAM;
-        for (int pass = 0; pass < 2 && n_next == 0; pass++) /* pass 1 allows conflicts */
+        for (int pass = 0; pass < 2 && n_next == 0; pass++) { /* pass 1 allows conflicts */
+            int n_heap = 0;
             for (int e = 0; e < n_cur; e++)
                 for (int i = 0; i < sc[s].n; i++) {
-                    candidate *c = &sc[s].c[i];
+                    const candidate *c = &sc[s].c[i];
                     int fits = compatible(l, c, cur[e].claim);
                     if (pass == 0 && !fits)
                         continue;
-                    double own = cur[e].own + c->length + W_INDEP * c->indep +
-                                 run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
-                    /* Adding rows never lowers the Mahalanobis², so this bounds
-                     * the score from below: skip the solve if it cannot enter. */
+                    double base = cur[e].own + c->length + W_INDEP * c->indep;
                     int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
-                    if (n_next == width &&
-                        cur[e].maha / rows + own / (depth + 1) >= next[width - 1].score)
-                        continue;
-                    copy_entry(&trial, &cur[e], n_strokes, k, S);
-                    trial.choice[s] = i;
-                    const sf_obs_info *ci = candidate_info(l, view, &fpp, c);
-                    if (!ci) {
-                        rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-                        goto done;
-                    }
-                    for (int comp = 0; comp < k; comp++)
-                        sf_obs_info_accumulate(&trial.info[comp], &ci[comp]);
-                    const sf_run *r = &l->runs[c->run];
-                    for (int j = 0; j < r->length; j++) {
-                        int st = l->run_states[r->first + j];
-                        trial.pos[2 * st] = c->uv[2 * j];
-                        trial.pos[2 * st + 1] = c->uv[2 * j + 1];
-                    }
-                    claim_run(l, c, trial.claim);
-                    trial.own = own;
-                    trial.score = joint_score(fm, &trial, depth + 1, work);
-                    int pos;
-                    if (n_next < width)
-                        pos = n_next++;
-                    else if (trial.score < next[width - 1].score)
-                        pos = width - 1;
-                    else
-                        continue;
-                    /* Insert keeping next sorted: rotate the displaced entry's
-                     * buffers into the slot that falls off. */
-                    beam_entry spare = next[pos];
-                    while (pos > 0 && next[pos - 1].score > trial.score) {
-                        next[pos] = next[pos - 1];
-                        pos--;
-                    }
-                    next[pos] = trial;
-                    trial = spare;
+                    extension *x = &heap[n_heap++];
+                    x->bound = cur[e].maha / rows + (base + (fits ? 0.0 : CONFLICT)) / (depth + 1);
+                    x->e = (short)e;
+                    x->i = (short)i;
                 }
+            for (int at = n_heap / 2 - 1; at >= 0; at--)
+                ext_sift_down(heap, n_heap, at);
+            while (n_heap > 0) {
+                extension x = heap[0];
+                heap[0] = heap[--n_heap];
+                ext_sift_down(heap, n_heap, 0);
+                if (n_next == width && x.bound >= next[width - 1].score)
+                    break;
+                int e = x.e, i = x.i;
+                candidate *c = &sc[s].c[i];
+                int fits = pass == 0 || compatible(l, c, cur[e].claim);
+                double own = cur[e].own + c->length + W_INDEP * c->indep +
+                             run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
+                /* Adding rows never lowers the Mahalanobis², so this bounds
+                 * the score from below: skip the solve if it cannot enter. */
+                int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
+                if (n_next == width &&
+                    cur[e].maha / rows + own / (depth + 1) >= next[width - 1].score)
+                    continue;
+                const sf_obs_info *ci = candidate_info(l, view, &fpp, c);
+                if (!ci) {
+                    rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+                    goto done;
+                }
+                memcpy(trial.choice, cur[e].choice, sizeof *trial.choice * n_strokes);
+                memcpy(trial.claim, cur[e].claim, S);
+                memcpy(trial.pos, cur[e].pos, sizeof *trial.pos * 2 * S);
+                trial.choice[s] = i;
+                for (int comp = 0; comp < k; comp++)
+                    sf_obs_info_sum(&trial.info[comp], &cur[e].info[comp], &ci[comp]);
+                const sf_run *r = &l->runs[c->run];
+                for (int j = 0; j < r->length; j++) {
+                    int st = l->run_states[r->first + j];
+                    trial.pos[2 * st] = c->uv[2 * j];
+                    trial.pos[2 * st + 1] = c->uv[2 * j + 1];
+                }
+                claim_run(l, c, trial.claim);
+                trial.own = own;
+                trial.score = joint_score(fm, &trial, depth + 1, work);
+                int pos;
+                if (n_next < width)
+                    pos = n_next++;
+                else if (trial.score < next[width - 1].score)
+                    pos = width - 1;
+                else
+                    continue;
+                /* Insert keeping next sorted: rotate the displaced entry's
+                 * buffers into the slot that falls off. */
+                beam_entry spare = next[pos];
+                while (pos > 0 && next[pos - 1].score > trial.score) {
+                    next[pos] = next[pos - 1];
+                    pos--;
+                }
+                next[pos] = trial;
+                trial = spare;
+            }
+        }
         beam_entry *t = cur;
         cur = next;
         next = t;
@@ -633,10 +749,9 @@ done:
     for (int i = 0; next && i < BEAM; i++)
         free_entry(&next[i], k);
     free_entry(&trial, k);
-    for (size_t i = 0; fpp.info && i < (size_t)k * S; i++)
-        sf_obs_info_free(&fpp.info[i]);
-    free(fpp.info), free(fpp.ready);
-    free(cur), free(next), free(order), free(work), free(om.own), free(om.partner), free(om.above);
+    fp_precisions_free(l, &fpp);
+    free(cur), free(next), free(order), free(work), free(heap), free(om.own), free(om.partner),
+        free(om.above);
     return rc;
 }
 
