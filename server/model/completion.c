@@ -195,19 +195,28 @@ LA_HOT void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
     dst->rows += src->rows;
 }
 
+size_t sf_obs_info_work(int q)
+{
+    return (size_t)LA_SMALL_LD(q) * q + q;
+}
+
 int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
                       double *log_lik, double *work)
 {
-    int q = info->q;
-    double *L = work, *v = work + (size_t)q * q;
+    int q = info->q, ld = LA_SMALL_LD(q);
+    double *L = work, *v = work + (size_t)ld * q;
     /* Precision of the latent given the rows: I + Σ b bᵀ / v (upper). */
-    memcpy(L, info->P, sizeof *L * (size_t)q * q);
-    for (int i = 0; i < q; i++)
-        L[i * q + i] += 1.0;
-    if (la_small_cholesky(q, L) != 0)
+    for (int i = 0; i < q; i++) {
+        double *row = L + (size_t)i * ld;
+        memcpy(row, info->P + (size_t)i * q, sizeof *row * q);
+        for (int j = q; j < ld; j++)
+            row[j] = 0.0;
+        row[i] += 1.0;
+    }
+    if (la_small_cholesky(q, ld, L) != 0)
         return -1;
     memcpy(v, info->b, sizeof *v * q);
-    la_small_forward(q, L, v);
+    la_small_forward(q, ld, L, v);
     double explained = 0.0;
     for (int i = 0; i < q; i++)
         explained += v[i] * v[i];
@@ -216,10 +225,10 @@ int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
         *maha = m;
     if (log_lik)
         *log_lik = -0.5 * (info->rows * LOG_2PI + info->logdet +
-                           la_cholesky_logdet(q, L) + m);
+                           la_small_logdet(q, ld, L) + m);
     if (x) {
         memcpy(x, info->b, sizeof *x * q);
-        la_small_solve(q, L, x);
+        la_small_solve(q, ld, L, x);
     }
     return 0;
 }
@@ -250,7 +259,7 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
     sf_obs_info info;
     if ((rc = sf_obs_info_init(&info, q, err)) != SF_OK)
         return rc;
-    double *work = malloc(sizeof *work * ((size_t)q * q + 3 * (size_t)q));
+    double *work = malloc(sizeof *work * (sf_obs_info_work(q) + q));
     if (!work) {
         sf_obs_info_free(&info);
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
@@ -265,14 +274,14 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
             continue;
         if (p->q != info.q) {
             sf_obs_info_free(&info);
-            double *nw = realloc(work, sizeof *work * ((size_t)p->q * p->q + 3 * (size_t)p->q));
+            double *nw = realloc(work, sizeof *work * (sf_obs_info_work(p->q) + p->q));
             if (!nw || (rc = sf_obs_info_init(&info, p->q, err)) != SF_OK) {
                 free(nw ? nw : work);
                 return nw ? rc : sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
             }
             work = nw;
         }
-        double *x = work + (size_t)p->q * p->q + p->q;
+        double *x = work + sf_obs_info_work(p->q);
         sf_obs_info_clear(&info);
         for (int i = 0; i < n_fp; i++)
             sf_obs_info_add_fp(&info, p, i, &obs[i], view);

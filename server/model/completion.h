@@ -5,6 +5,8 @@
 #ifndef SF_COMPLETION_H
 #define SF_COMPLETION_H
 
+#include <stddef.h>
+
 #include "mppca.h"
 #include "sf_error.h"
 #include "view.h"
@@ -100,7 +102,9 @@ void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs_info *
 
 /* Latent posterior mean x (q, may be NULL), Mahalanobis² of the rows under
  * the component's marginal and its log-likelihood (either may be NULL).
- * work: q² + q doubles. Returns 0, or -1 if the precision is singular. */
+ * work: sf_obs_info_work(q) doubles. Returns 0, or -1 if the precision is
+ * singular. */
+size_t sf_obs_info_work(int q);
 int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
                       double *log_lik, double *work);
 

@@ -627,7 +627,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
     int *order = malloc(sizeof *order * n_strokes);
     beam_entry *cur = calloc(BEAM, sizeof *cur), *next = calloc(BEAM, sizeof *next);
     beam_entry trial = {0};
-    double *work = malloc(sizeof *work * ((size_t)q * q + q));
+    double *work = malloc(sizeof *work * sf_obs_info_work(q));
     extension *heap = malloc(sizeof *heap * BEAM * CANDIDATES);
     order_margins om = {0};
     fp_precisions fpp = {0};

@@ -92,68 +92,86 @@ void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
  * panel of 4 rows, then update the rows below it with all 4 at once. Every
  * inner loop runs along a row - a contiguous axpy that the compiler
  * vectorises (a dot-product reduction it may not reorder) - and each row of
- * the trailing matrix is read and written once per panel. Trailing rows are
- * updated from the panel's end rather than from the diagonal: more
- * arithmetic, but uniform vector loops; the lower triangle is zeroed at the
- * end. */
+ * the trailing matrix is read and written once per panel. Rows are padded
+ * to ld, a multiple of 4, and every loop runs from a multiple of 4 to ld:
+ * whole vectors, no remainder loops. That also updates entries left of the
+ * diagonal, which only ever hold scratch (the lower triangle is undefined
+ * on return); each entry on or right of it gets exactly the arithmetic of
+ * the plain algorithm. */
 #define PANEL 4
-LA_HOT int la_small_cholesky(int n, double *A)
+/* 4 doubles: one AVX2 register (two SSE2 ones in the default build);
+ * may_alias and aligned(8) make it a plain unaligned load or store of the
+ * doubles it covers. Element-wise, so each entry gets the same arithmetic
+ * as in scalar code. */
+typedef double la_v4 __attribute__((vector_size(32), aligned(8), may_alias));
+#define LA_V4(p) (*(la_v4 *)(p))
+#define LA_BC4(x) ((la_v4){(x), (x), (x), (x)})
+
+LA_HOT int la_small_cholesky(int n, int ld, double *A)
 {
     for (int jb = 0; jb < n; jb += PANEL) {
         int nb = n - jb < PANEL ? n - jb : PANEL, end = jb + nb;
         for (int t = 0; t < nb; t++) {
             int j = jb + t;
-            double *restrict rj = A + (size_t)j * n, d = rj[j];
+            double *rj = A + (size_t)j * ld, d = rj[j];
             if (!(d > 0.0))
                 return j + 1; /* like dpotrf: the order of the failing minor */
             d = sqrt(d);
-            double inv = 1.0 / d;
+            la_v4 inv = LA_BC4(1.0 / d);
+            for (int k = jb; k < ld; k += 4)
+                LA_V4(rj + k) *= inv;
             rj[j] = d;
-            for (int k = j + 1; k < n; k++)
-                rj[k] *= inv;
             for (int u = j + 1; u < end; u++) { /* the rest of the panel */
-                double *restrict ru = A + (size_t)u * n, f = rj[u];
-                for (int k = u; k < n; k++)
-                    ru[k] -= f * rj[k];
+                double *ru = A + (size_t)u * ld;
+                la_v4 f = LA_BC4(rj[u]);
+                for (int k = jb; k < ld; k += 4)
+                    LA_V4(ru + k) -= f * LA_V4(rj + k);
             }
         }
         if (nb == PANEL) {
-            const double *r0 = A + (size_t)jb * n, *r1 = r0 + n, *r2 = r1 + n, *r3 = r2 + n;
+            const double *r0 = A + (size_t)jb * ld, *r1 = r0 + ld, *r2 = r1 + ld, *r3 = r2 + ld;
             for (int i = end; i < n; i++) {
-                double *restrict ri = A + (size_t)i * n;
-                double l0 = r0[i], l1 = r1[i], l2 = r2[i], l3 = r3[i];
-                for (int k = end; k < n; k++)
-                    ri[k] -= l0 * r0[k] + l1 * r1[k] + l2 * r2[k] + l3 * r3[k];
+                double *ri = A + (size_t)i * ld;
+                la_v4 l0 = LA_BC4(r0[i]), l1 = LA_BC4(r1[i]), l2 = LA_BC4(r2[i]), l3 = LA_BC4(r3[i]);
+                for (int k = end; k < ld; k += 4)
+                    LA_V4(ri + k) -= l0 * LA_V4(r0 + k) + l1 * LA_V4(r1 + k) +
+                                     l2 * LA_V4(r2 + k) + l3 * LA_V4(r3 + k);
             }
         }
         /* (a last, narrower panel ends the matrix: nothing below it) */
     }
-    for (int i = 1; i < n; i++)
-        memset(A + (size_t)i * n, 0, sizeof *A * i);
     return 0;
 }
 
 /* Uᵀ y = x: along the rows of U, an axpy per row. */
-LA_HOT void la_small_forward(int n, const double *U, double *x)
+LA_HOT void la_small_forward(int n, int ld, const double *U, double *x)
 {
     for (int k = 0; k < n; k++) {
-        const double *restrict rk = U + (size_t)k * n;
+        const double *restrict rk = U + (size_t)k * ld;
         double xk = x[k] /= rk[k];
         for (int i = k + 1; i < n; i++)
             x[i] -= rk[i] * xk;
     }
 }
 
-void la_small_solve(int n, const double *U, double *x)
+void la_small_solve(int n, int ld, const double *U, double *x)
 {
-    la_small_forward(n, U, x);
+    la_small_forward(n, ld, U, x);
     for (int i = n - 1; i >= 0; i--) {
-        const double *ri = U + (size_t)i * n;
+        const double *ri = U + (size_t)i * ld;
         double s = x[i];
         for (int k = i + 1; k < n; k++)
             s -= ri[k] * x[k];
         x[i] = s / ri[i];
     }
+}
+
+double la_small_logdet(int n, int ld, const double *U)
+{
+    double s = 0.0;
+    for (int i = 0; i < n; i++)
+        s += log(U[(size_t)i * ld + i]);
+    return 2.0 * s;
 }
 
 void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y)

@@ -18,12 +18,16 @@ int la_cholesky(int n, double *A);
 /* Cholesky for the small (q ≤ ~64) systems solved hundreds of times per
  * posing request, as plain loops: there LAPACK's per-column BLAS calls cost
  * more than the arithmetic. Unlike la_cholesky it factors A = UᵀU into the
- * upper triangle (only the upper triangle of A is read; the lower is
- * zeroed), so that every loop runs along a row. la_small_forward solves
- * Uᵀ y = x, la_small_solve A y = x, in place; la_cholesky_logdet takes U. */
-int la_small_cholesky(int n, double *A);
-void la_small_forward(int n, const double *U, double *x);
-void la_small_solve(int n, const double *U, double *x);
+ * upper triangle, so that every loop runs along a row. A is n×n with rows
+ * ld = LA_SMALL_LD(n) apart (a multiple of 4) and zero in columns n..ld-1;
+ * only its upper triangle is read, and its lower triangle is undefined on
+ * return. la_small_forward solves Uᵀ y = x, la_small_solve A y = x, in
+ * place; la_small_logdet gives log|A| from U. */
+#define LA_SMALL_LD(n) (((n) + 3) & ~3)
+int la_small_cholesky(int n, int ld, double *A);
+void la_small_forward(int n, int ld, const double *U, double *x);
+void la_small_solve(int n, int ld, const double *U, double *x);
+double la_small_logdet(int n, int ld, const double *U);
 
 /* log|A| from its Cholesky factor L. */
 double la_cholesky_logdet(int n, const double *L);
