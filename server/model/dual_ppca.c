@@ -151,14 +151,15 @@ sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err)
         if (nonzero)
             m->back_cols[m->back_rank++] = j;
     }
-    m->mesh_back = malloc(sizeof *m->mesh_back * (size_t)dm * (m->back_rank + 1));
+    m->mesh_back = calloc(la_panels_size(dm, m->back_rank) + 1, sizeof *m->mesh_back);
     if (!m->mesh_back) {
         rc = sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
         goto done;
     }
     for (int a = 0; a < dm; a++)
         for (int j = 0; j < m->back_rank; j++)
-            m->mesh_back[(size_t)a * m->back_rank + j] = (float)back[(size_t)a * qm + m->back_cols[j]];
+            m->mesh_back[la_panels_index(m->back_rank, a, j)] =
+                (float)back[(size_t)a * qm + m->back_cols[j]];
 
     /* Per component: marginal of x_fp, and the regression Σ_mf Σ_ff⁻¹. */
     if ((rc = sf_gmm_alloc(&m->marginal, k, qf, err)) != SF_OK)
@@ -221,18 +222,17 @@ sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
     memcpy(xm, mu + qf, sizeof *xm * qm);
     la_gemv(0, qm, qf, 1.0, m->regress + (size_t)best * qm * qf, qf, dxf, 1.0, xm);
     int r = m->back_rank;
-    float *out = calloc((size_t)dm + r, sizeof *out), *xr = out + dm;
-    if (!out) {
+    float xr_buf[256], *xr = r <= 256 ? xr_buf : malloc(sizeof *xr * r);
+    if (!xr) {
         if (work != buf)
             free(work);
         return sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
     }
     for (int j = 0; j < r; j++)
         xr[j] = (float)xm[m->back_cols[j]];
-    la_sgemv_add(dm, r, m->mesh_back, xr, out);
-    for (int j = 0; j < dm; j++)
-        v[j] = m->mesh.mean[j] + out[j];
-    free(out);
+    la_panels_gemv(dm, r, m->mesh_back, xr, m->mesh.mean, v);
+    if (xr != xr_buf)
+        free(xr);
     if (work != buf)
         free(work);
     if (component)

@@ -18,7 +18,7 @@ typedef struct sf_dual_ppca {
     /* eq. 9, W(WᵀW)⁻¹M, keeping only its non-zero columns (the rank) and in
      * single precision: the product with it is the cost of every pose, and
      * it is memory-bound. */
-    float *mesh_back;  /* d_mesh × back_rank */
+    float *mesh_back;  /* d_mesh × back_rank, packed in panels (linalg.h) */
     int *back_cols;    /* back_rank mesh-latent indices */
     int back_rank;
     double *regress;   /* k × q_mesh × q_fp: Σ_mf Σ_ff⁻¹ per component */

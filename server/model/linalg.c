@@ -174,7 +174,60 @@ double la_small_logdet(int n, int ld, const double *U)
     return 2.0 * s;
 }
 
-void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y)
+size_t la_panels_size(int rows, int cols)
 {
-    cblas_sgemv(CblasRowMajor, CblasNoTrans, rows, cols, 1.0f, A, cols, x, 1, 1.0f, y, 1);
+    return (size_t)(rows + LA_PANEL_ROWS - 1) / LA_PANEL_ROWS * LA_PANEL_ROWS * cols;
+}
+
+size_t la_panels_index(int cols, int i, int j)
+{
+    return ((size_t)(i / LA_PANEL_ROWS) * cols + j) * LA_PANEL_ROWS + i % LA_PANEL_ROWS;
+}
+
+/* 8 floats: one AVX2 register (two SSE2 ones in the default build). */
+typedef float la_v8f __attribute__((vector_size(32), aligned(4), may_alias));
+#define LA_V8F(p) (*(la_v8f *)(p))
+typedef float la_v4f __attribute__((vector_size(16), aligned(4), may_alias));
+#define LA_V4F(p) (*(la_v4f *)(p))
+#define LA_BC8F(x) ((la_v8f){(x), (x), (x), (x), (x), (x), (x), (x)})
+
+/* Eight panels at a time: eight independent sums in flight, each a
+ * broadcast-multiply-add per column straight from the packed matrix. */
+#define LA_GROUP 8
+LA_HOT void la_panels_gemv(int rows, int cols, const float *P, const float *x,
+                           const double *add, double *y)
+{
+    enum { R = LA_PANEL_ROWS, G = LA_GROUP };
+    int n_panels = (rows + R - 1) / R;
+    float out[G * R];
+    size_t stride = (size_t)cols * R;
+    for (int p = 0; p < n_panels; p += G) {
+        int group = n_panels - p < G ? n_panels - p : G;
+        const float *a = P + (size_t)p * stride;
+        if (group == G) {
+            la_v8f s[G];
+            for (int g = 0; g < G; g++)
+                s[g] = LA_BC8F(0.0f);
+            for (int j = 0; j < cols; j++) {
+                la_v8f xj = LA_BC8F(x[j]);
+                const float *aj = a + (size_t)j * R;
+                for (int g = 0; g < G; g++)
+                    s[g] += xj * LA_V8F(aj + g * stride);
+            }
+            for (int g = 0; g < G; g++)
+                LA_V8F(out + g * R) = s[g];
+        } else {
+            for (int g = 0; g < group; g++) {
+                la_v8f t = LA_BC8F(0.0f);
+                for (int j = 0; j < cols; j++)
+                    t += LA_BC8F(x[j]) * LA_V8F(a + g * stride + (size_t)j * R);
+                LA_V8F(out + g * R) = t;
+            }
+        }
+        int first = p * R, n = rows - first < group * R ? rows - first : group * R, i = 0;
+        for (; i + 4 <= n; i += 4)
+            LA_V4(y + first + i) = LA_V4(add + first + i) + __builtin_convertvector(LA_V4F(out + i), la_v4);
+        for (; i < n; i++)
+            y[first + i] = add[first + i] + out[i];
+    }
 }

@@ -4,6 +4,8 @@
 #ifndef SF_LINALG_H
 #define SF_LINALG_H
 
+#include <stddef.h>
+
 /* Small kernels run hundreds of times per posing request get a second
  * build for AVX2/FMA CPUs, chosen at load time (GCC function clones). */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
@@ -56,7 +58,16 @@ void la_gemm(int trans_a, int trans_b, int m, int n, int k, double alpha,
 void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
              int lda, const double *x, double beta, double *y);
 
-/* Single-precision y = A x + y for row-major A (rows×cols). */
-void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y);
+/* A tall single-precision matrix packed in panels of LA_PANEL_ROWS rows,
+ * each panel column by column (LA_PANEL_ROWS consecutive floats per
+ * column), rows padded with zeros: the layout in which y = A x reads the
+ * matrix once, in order, one vector per column. la_panels_size gives its
+ * floats, la_panels_index where entry (i, j) goes; la_panels_gemv computes
+ * y[i] = add[i] + (float)(Σ_j A_ij x_j), the sum in float in column order. */
+#define LA_PANEL_ROWS 8
+size_t la_panels_size(int rows, int cols);
+size_t la_panels_index(int cols, int i, int j);
+void la_panels_gemv(int rows, int cols, const float *P, const float *x,
+                    const double *add, double *y);
 
 #endif
