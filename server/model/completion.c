@@ -8,15 +8,20 @@
 
 #define LOG_2PI 1.8378770664093453
 
+/* P is q rows of ld = LA_SMALL_LD(q) doubles, zero in columns q..ld-1,
+ * followed by b (ld) and three scratch rows (ld each, zero past q). */
 sf_code sf_obs_info_alloc(sf_obs_info *info, int q, sf_error *err)
 {
     memset(info, 0, sizeof *info);
+    int ld = LA_SMALL_LD(q);
     info->q = q;
-    info->P = malloc(sizeof *info->P * ((size_t)q * q + 2 * (size_t)q));
+    info->ld = ld;
+    info->P = malloc(sizeof *info->P * ((size_t)q * ld + 4 * (size_t)ld));
     if (!info->P)
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
-    info->b = info->P + (size_t)q * q;
-    info->scratch = info->b + q;
+    info->b = info->P + (size_t)q * ld;
+    info->scratch = info->b + ld;
+    memset(info->scratch, 0, sizeof *info->scratch * 3 * ld);
     return SF_OK;
 }
 
@@ -30,15 +35,15 @@ sf_code sf_obs_info_init(sf_obs_info *info, int q, sf_error *err)
 
 void sf_obs_info_set_precision(sf_obs_info *dst, const sf_obs_info *src)
 {
-    memcpy(dst->P, src->P, sizeof *dst->P * (size_t)dst->q * dst->q);
-    memset(dst->b, 0, sizeof *dst->b * dst->q);
+    memcpy(dst->P, src->P, sizeof *dst->P * (size_t)dst->q * dst->ld);
+    memset(dst->b, 0, sizeof *dst->b * dst->ld);
     dst->rr = dst->logdet = 0.0;
     dst->rows = 0;
 }
 
 void sf_obs_info_clear(sf_obs_info *info)
 {
-    memset(info->P, 0, sizeof *info->P * ((size_t)info->q * info->q + info->q));
+    memset(info->P, 0, sizeof *info->P * ((size_t)info->q * info->ld + info->ld));
     info->rr = info->logdet = 0.0;
     info->rows = 0;
 }
@@ -49,56 +54,81 @@ void sf_obs_info_free(sf_obs_info *info)
     memset(info, 0, sizeof *info);
 }
 
-/* One observed row: y = aᵀ t_fp + noise, a a unit vector; `parts` says
- * whether it adds to the precision P, to the rest (b, rr, logdet, rows),
- * or both. The rank-1 update is an axpy per row of P (restrict: P, b and
- * the scratch row are disjoint parts of one block), vectorised. */
+/* An FP's observed rows: y_k = a_kᵀ t_fp + noise_k, each a_k a unit vector;
+ * `parts` says whether they add to the precision P, to the rest (b, rr,
+ * logdet, rows), or both. The rank-1 updates of all rows go in one pass
+ * over P, row by row of P as whole 4-double vectors from a multiple of 4
+ * (entries left of the diagonal are scratch); each entry on or right of it
+ * gets the rows' terms one after the other, as separate rank-1 updates
+ * would give them. */
 enum { ROW_PRECISION = 1, ROW_RHS = 2 };
 
-static LA_HOT void add_row(sf_obs_info *info, const sf_ppca *p, int fp, const double *a,
-                           double y, double noise, int parts)
+static LA_HOT void add_rows(sf_obs_info *info, const sf_ppca *p, int fp, int n_rows,
+                            const double (*a)[3], const double *y, const double *noise, int parts)
 {
-    int q = p->q;
-    const double *restrict w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
-    double *restrict b = info->scratch, *restrict P = info->P, *restrict bsum = info->b;
-    for (int c = 0; c < q; c++)
-        b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
-    double v = p->sigma2 + noise, inv = 1.0 / v;
+    int q = p->q, ld = info->ld;
+    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
+    double inv[3];
+    for (int k = 0; k < n_rows; k++) {
+        double *b = info->scratch + (size_t)k * ld;
+        for (int c = 0; c < q; c++)
+            b[c] = a[k][0] * w[c] + a[k][1] * w[q + c] + a[k][2] * w[2 * q + c];
+        inv[k] = 1.0 / (p->sigma2 + noise[k]);
+    }
     if (parts & ROW_PRECISION)
         for (int i = 0; i < q; i++) {
-            double bi = b[i] * inv, *restrict row = P + (size_t)i * q;
-            for (int j = i; j < q; j++)
-                row[j] += bi * b[j];
+            double *row = info->P + (size_t)i * ld;
+            for (int k = 0; k < n_rows; k++) {
+                const double *b = info->scratch + (size_t)k * ld;
+                la_v4 bi = LA_BC4(b[i] * inv[k]);
+                for (int j = i & ~3; j < ld; j += 4)
+                    LA_V4(row + j) += bi * LA_V4(b + j);
+            }
         }
-    if (parts & ROW_RHS) {
-        double r = y - (a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2]), ri = r * inv;
-        for (int i = 0; i < q; i++)
-            bsum[i] += b[i] * ri;
-        info->rr += r * ri;
-        info->logdet += log(v);
-        info->rows++;
-    }
+    if (parts & ROW_RHS)
+        for (int k = 0; k < n_rows; k++) {
+            const double *b = info->scratch + (size_t)k * ld;
+            double v = p->sigma2 + noise[k];
+            double r = y[k] - (a[k][0] * mu[0] + a[k][1] * mu[1] + a[k][2] * mu[2]), ri = r * inv[k];
+            for (int i = 0; i < q; i++)
+                info->b[i] += b[i] * ri;
+            info->rr += r * ri;
+            info->logdet += log(v);
+            info->rows++;
+        }
 }
 
 static void add_fp(sf_obs_info *info, const sf_ppca *p, int fp, const sf_fp_obs *o,
                    const sf_view *view, int parts)
 {
-    static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
-    if (o->kind == SF_OBS_FULL)
-        for (int j = 0; j < 3; j++)
-            add_row(info, p, fp, axes[j], o->value[j], o->noise, parts);
-    else if (o->kind == SF_OBS_VIEW && o->noise_tangent > 0.0) {
-        /* Rows across and along the stroke, in model coordinates. */
-        double t[2] = {o->tangent[0], o->tangent[1]}, n[2] = {-t[1], t[0]}, at[3], an[3];
+    double a[3][3], y[3], noise[3];
+    if (o->kind == SF_OBS_FULL) {
         for (int j = 0; j < 3; j++) {
-            at[j] = t[0] * view->right[j] + t[1] * view->up[j];
-            an[j] = n[0] * view->right[j] + n[1] * view->up[j];
+            for (int c = 0; c < 3; c++)
+                a[j][c] = j == c;
+            y[j] = o->value[j];
+            noise[j] = o->noise;
         }
-        add_row(info, p, fp, an, n[0] * o->value[0] + n[1] * o->value[1], o->noise, parts);
-        add_row(info, p, fp, at, t[0] * o->value[0] + t[1] * o->value[1], o->noise_tangent, parts);
+        add_rows(info, p, fp, 3, a, y, noise, parts);
+    } else if (o->kind == SF_OBS_VIEW && o->noise_tangent > 0.0) {
+        /* Rows across and along the stroke, in model coordinates. */
+        double t[2] = {o->tangent[0], o->tangent[1]}, n[2] = {-t[1], t[0]};
+        for (int j = 0; j < 3; j++) {
+            a[1][j] = t[0] * view->right[j] + t[1] * view->up[j];
+            a[0][j] = n[0] * view->right[j] + n[1] * view->up[j];
+        }
+        y[0] = n[0] * o->value[0] + n[1] * o->value[1];
+        y[1] = t[0] * o->value[0] + t[1] * o->value[1];
+        noise[0] = o->noise;
+        noise[1] = o->noise_tangent;
+        add_rows(info, p, fp, 2, a, y, noise, parts);
     } else if (o->kind == SF_OBS_VIEW) {
-        add_row(info, p, fp, view->right, o->value[0], o->noise, parts);
-        add_row(info, p, fp, view->up, o->value[1], o->noise, parts);
+        memcpy(a[0], view->right, sizeof a[0]);
+        memcpy(a[1], view->up, sizeof a[1]);
+        y[0] = o->value[0];
+        y[1] = o->value[1];
+        noise[0] = noise[1] = o->noise;
+        add_rows(info, p, fp, 2, a, y, noise, parts);
     }
 }
 
@@ -164,7 +194,7 @@ void sf_obs_info_add_view_rhs(sf_obs_info *info, const sf_view_rows *r, const do
 
 LA_HOT void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs_info *b)
 {
-    size_t n = (size_t)dst->q * dst->q + dst->q;
+    size_t n = (size_t)dst->q * dst->ld + dst->ld;
     double *restrict d = dst->P;
     const double *restrict x = a->P, *restrict y = b->P;
     for (size_t i = 0; i < n; i++)
@@ -176,7 +206,7 @@ LA_HOT void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs
 
 LA_HOT void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src)
 {
-    size_t n = (size_t)dst->q * dst->q;
+    size_t n = (size_t)dst->q * dst->ld;
     double *restrict d = dst->P;
     const double *restrict s = src->P;
     for (size_t i = 0; i < n; i++)
@@ -185,7 +215,7 @@ LA_HOT void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src)
 
 LA_HOT void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
 {
-    size_t n = (size_t)dst->q * dst->q + dst->q;
+    size_t n = (size_t)dst->q * dst->ld + dst->ld;
     double *restrict d = dst->P;
     const double *restrict s = src->P;
     for (size_t i = 0; i < n; i++)
@@ -203,16 +233,12 @@ size_t sf_obs_info_work(int q)
 int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
                       double *log_lik, double *work)
 {
-    int q = info->q, ld = LA_SMALL_LD(q);
+    int q = info->q, ld = info->ld;
     double *L = work, *v = work + (size_t)ld * q;
     /* Precision of the latent given the rows: I + Σ b bᵀ / v (upper). */
-    for (int i = 0; i < q; i++) {
-        double *row = L + (size_t)i * ld;
-        memcpy(row, info->P + (size_t)i * q, sizeof *row * q);
-        for (int j = q; j < ld; j++)
-            row[j] = 0.0;
-        row[i] += 1.0;
-    }
+    memcpy(L, info->P, sizeof *L * (size_t)q * ld);
+    for (int i = 0; i < q; i++)
+        L[(size_t)i * ld + i] += 1.0;
     if (la_small_cholesky(q, ld, L) != 0)
         return -1;
     memcpy(v, info->b, sizeof *v * q);

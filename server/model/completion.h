@@ -53,10 +53,11 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
  * P = Σ b bᵀ/v, b = Σ b r/v, rr = Σ r²/v. Sums over disjoint sets of rows
  * add, so candidate labellings of several strokes are scored cheaply. */
 typedef struct sf_obs_info {
-    int q;
-    double *P;    /* q×q (upper triangle accumulated) */
-    double *b;    /* q */
-    double *scratch; /* q: a row's Wᵀa while it is added */
+    int q, ld;    /* ld = LA_SMALL_LD(q) */
+    double *P;    /* q×ld, zero past column q (upper triangle accumulated,
+                   * entries left of the diagonal are scratch) */
+    double *b;    /* q (ld, zero past q) */
+    double *scratch; /* 3×ld: the rows' Wᵀa while an FP is added */
     double rr, logdet;
     int rows;
 } sf_obs_info;

@@ -99,14 +99,6 @@ void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
  * on return); each entry on or right of it gets exactly the arithmetic of
  * the plain algorithm. */
 #define PANEL 4
-/* 4 doubles: one AVX2 register (two SSE2 ones in the default build);
- * may_alias and aligned(8) make it a plain unaligned load or store of the
- * doubles it covers. Element-wise, so each entry gets the same arithmetic
- * as in scalar code. */
-typedef double la_v4 __attribute__((vector_size(32), aligned(8), may_alias));
-#define LA_V4(p) (*(la_v4 *)(p))
-#define LA_BC4(x) ((la_v4){(x), (x), (x), (x)})
-
 LA_HOT int la_small_cholesky(int n, int ld, double *A)
 {
     for (int jb = 0; jb < n; jb += PANEL) {

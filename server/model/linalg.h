@@ -26,6 +26,13 @@ int la_cholesky(int n, double *A);
  * return. la_small_forward solves Uᵀ y = x, la_small_solve A y = x, in
  * place; la_small_logdet gives log|A| from U. */
 #define LA_SMALL_LD(n) (((n) + 3) & ~3)
+/* 4 doubles: one AVX2 register (two SSE2 ones in the default build);
+ * may_alias and aligned(8) make LA_V4(p) a plain unaligned load or store
+ * of the doubles at p. Element-wise, so each entry gets the arithmetic
+ * scalar code would give it. */
+typedef double la_v4 __attribute__((vector_size(32), aligned(8), may_alias));
+#define LA_V4(p) (*(la_v4 *)(p))
+#define LA_BC4(x) ((la_v4){(x), (x), (x), (x)})
 int la_small_cholesky(int n, int ld, double *A);
 void la_small_forward(int n, int ld, const double *U, double *x);
 void la_small_solve(int n, int ld, const double *U, double *x);
