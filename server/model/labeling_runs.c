@@ -29,8 +29,8 @@ typedef struct prepared {
 /* Point at arc length s along a polyline (cum: cumulative lengths). The
  * search starts where s would fall if the points were evenly spaced, which
  * a prepared stroke nearly is, so it takes a step or two. */
-static void polyline_at(const double *uv, const double *cum, int n, double s,
-                        double *out)
+static inline void polyline_at(const double *uv, const double *cum, int n, double s,
+                               double *out)
 {
     if (s <= 0.0) {
         out[0] = uv[0], out[1] = uv[1];
@@ -122,19 +122,31 @@ static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *
  * they are computed once per request, not once per stroke. */
 typedef struct run_shapes {
     double *frac, *len;
+    unsigned char *hidden; /* per run: run_hidden() in this view */
 } run_shapes;
 
-static int build_run_shapes(const sf_labeler *l, const gauss2 *g, run_shapes *rs)
+static int run_hidden(const sf_labeler *l, const sf_run *r, const unsigned char *hidden);
+
+static int build_run_shapes(const sf_labeler *l, const sf_view *view, const gauss2 *g,
+                            run_shapes *rs)
 {
     size_t total = 0;
     for (int i = 0; i < l->n_runs; i++)
         total += (size_t)l->runs[i].length;
     rs->frac = malloc(sizeof *rs->frac * (total + 1));
     rs->len = malloc(sizeof *rs->len * (l->n_runs + 1));
-    if (!rs->frac || !rs->len)
+    rs->hidden = malloc((size_t)l->n_runs + l->n_states + 1);
+    if (!rs->frac || !rs->len || !rs->hidden)
         return 0;
-    for (int i = 0; i < l->n_runs; i++)
+    unsigned char *state_hidden = rs->hidden + l->n_runs;
+    for (int st = 0; st < l->n_states; st++) {
+        const double *n = l->fp_normal + 3 * st;
+        state_hidden[st] = n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS;
+    }
+    for (int i = 0; i < l->n_runs; i++) {
         rs->len[i] = run_fractions(l, &l->runs[i], g, rs->frac + l->runs[i].first);
+        rs->hidden[i] = (unsigned char)run_hidden(l, &l->runs[i], state_hidden);
+    }
     return 1;
 }
 
@@ -185,24 +197,18 @@ static int run_hidden(const sf_labeler *l, const sf_run *r, const unsigned char 
 /* Score every run on its own (per-FP plausibility + length) and keep the
  * best CANDIDATES for the joint search; runs facing away only if nothing
  * else fits. */
-static sf_code find_candidates(const sf_labeler *l, const sf_view *view,
-                               const prepared *p, const gauss2 *g, const run_shapes *rs,
-                               stroke_cands *out, sf_error *err)
+static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gauss2 *g,
+                               const run_shapes *rs, stroke_cands *out, sf_error *err)
 {
     const sf_model *m = l->model;
     struct { int run; double indep, length; } top[CANDIDATES];
     int n_top = 0;
     double pt[2];
-    unsigned char hidden[l->n_states + 1];
-    for (int st = 0; st < l->n_states; st++) {
-        const double *n = l->fp_normal + 3 * st;
-        hidden[st] = n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS;
-    }
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
-        if (run_len <= 0.0 || (pass == 0 && run_hidden(l, r, hidden)))
+        if (run_len <= 0.0 || (pass == 0 && rs->hidden[i]))
             continue;
         /* Once the list is full its worst total bounds what can enter, and
          * both terms only grow as FPs are added: stop as soon as the run
@@ -765,7 +771,7 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
     int *choice = calloc(n_strokes, sizeof *choice);
     run_shapes rs = {0};
     sf_code rc = SF_OK;
-    if (!prep || !sc || !choice || !build_run_shapes(l, g, &rs)) {
+    if (!prep || !sc || !choice || !build_run_shapes(l, view, g, &rs)) {
         rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
         goto done;
     }
@@ -774,7 +780,7 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
             rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
             goto done;
         }
-        if ((rc = find_candidates(l, view, &prep[s], g, &rs, &sc[s], err)) != SF_OK) {
+        if ((rc = find_candidates(l, &prep[s], g, &rs, &sc[s], err)) != SF_OK) {
             char why[sizeof err->message];
             memcpy(why, err->message, sizeof why);
             rc = sf_fail(err, rc, "stroke %d: %s", s, why);
@@ -821,6 +827,6 @@ done:
         release(&prep[s]);
     if (sc)
         free_cands(sc, n_strokes, m->fp_model.k);
-    free(prep), free(choice), free(rs.frac), free(rs.len);
+    free(prep), free(choice), free(rs.frac), free(rs.len), free(rs.hidden);
     return rc;
 }
