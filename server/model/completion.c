@@ -75,7 +75,15 @@ static LA_HOT void add_rows(sf_obs_info *info, const sf_ppca *p, int fp, int n_r
             b[c] = a[k][0] * w[c] + a[k][1] * w[q + c] + a[k][2] * w[2 * q + c];
         inv[k] = 1.0 / (p->sigma2 + noise[k]);
     }
-    if (parts & ROW_PRECISION)
+    if ((parts & ROW_PRECISION) && n_rows == 2) { /* a sketched FP: both rows in one sweep */
+        const double *b0 = info->scratch, *b1 = b0 + ld;
+        for (int i = 0; i < q; i++) {
+            double *row = info->P + (size_t)i * ld;
+            la_v4 f0 = LA_BC4(b0[i] * inv[0]), f1 = LA_BC4(b1[i] * inv[1]);
+            for (int j = i & ~3; j < ld; j += 4)
+                LA_V4(row + j) = (LA_V4(row + j) + f0 * LA_V4(b0 + j)) + f1 * LA_V4(b1 + j);
+        }
+    } else if (parts & ROW_PRECISION)
         for (int i = 0; i < q; i++) {
             double *row = info->P + (size_t)i * ld;
             for (int k = 0; k < n_rows; k++) {
