@@ -371,6 +371,154 @@ static void test_mppca_em_monotone_and_complete(void **state)
     sf_mppca_free(&m);
 }
 
+/* The small padded Cholesky (posing's solves) against LAPACK's: the same
+ * factor, log-determinant and solution for every size from 1 to 40, the
+ * padding columns left zero, and a matrix that is not positive definite
+ * refused with the order of its failing minor. */
+static void test_small_cholesky_matches_lapack(void **state)
+{
+    (void)state;
+    unsigned seed = 11u;
+    for (int n = 1; n <= 40; n++) {
+        int ld = LA_SMALL_LD(n);
+        assert_int_equal(ld % 4, 0);
+        assert_true(ld >= n && ld < n + 4);
+        double *B = malloc(sizeof *B * n * n), *A = malloc(sizeof *A * n * n);
+        double *U = malloc(sizeof *U * n * ld), *x = malloc(sizeof *x * n), *y = malloc(sizeof *y * n);
+        for (int i = 0; i < n * n; i++)
+            B[i] = tu_gauss(&seed);
+        for (int i = 0; i < n; i++) /* A = B Bᵀ + I: positive definite */
+            for (int j = 0; j < n; j++) {
+                double s = i == j;
+                for (int k = 0; k < n; k++)
+                    s += B[i * n + k] * B[j * n + k];
+                A[i * n + j] = s;
+            }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < ld; j++) /* only the upper triangle is read */
+                U[i * ld + j] = j >= n ? 0.0 : j >= i ? A[i * n + j] : NAN;
+        assert_int_equal(la_small_cholesky(n, ld, U), 0);
+        double *L = malloc(sizeof *L * n * n);
+        memcpy(L, A, sizeof *L * n * n);
+        assert_int_equal(la_cholesky(n, L), 0); /* lower: L = Uᵀ */
+        for (int i = 0; i < n; i++) {
+            for (int j = i; j < n; j++)
+                assert_float_equal(U[i * ld + j], L[j * n + i], 1e-9 * (1.0 + fabs(L[j * n + i])));
+            for (int j = n; j < ld; j++)
+                assert_true(U[i * ld + j] == 0.0);
+        }
+        assert_float_equal(la_small_logdet(n, ld, U), la_cholesky_logdet(n, L), 1e-9 * n);
+        for (int i = 0; i < n; i++)
+            x[i] = y[i] = tu_gauss(&seed);
+        la_small_solve(n, ld, U, x);
+        for (int i = 0; i < n; i++) { /* A x = y */
+            double s = 0.0;
+            for (int j = 0; j < n; j++)
+                s += A[i * n + j] * x[j];
+            assert_float_equal(s, y[i], 1e-8 * (1.0 + fabs(y[i])));
+        }
+        /* Not positive definite: minor n fails (the last pivot negative). */
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < ld; j++)
+                U[i * ld + j] = j >= n ? 0.0 : i == j ? (i + 1 < n ? 1.0 : -1.0) : 0.0;
+        assert_int_equal(la_small_cholesky(n, ld, U), n);
+        free(A), free(B), free(U), free(L), free(x), free(y);
+    }
+}
+
+/* The packed panels' product: every entry of A lands where la_panels_index
+ * says, and y = add + (float)(Σ A x) equals the column-order float sum bit
+ * for bit, for row counts around the panel and group sizes. */
+static void test_panels_gemv(void **state)
+{
+    (void)state;
+    static const int rows_list[] = {1, 7, 8, 9, 31, 63, 64, 65, 100, 257, 1001};
+    static const int cols_list[] = {1, 3, 29};
+    unsigned seed = 5u;
+    for (size_t a = 0; a < sizeof rows_list / sizeof *rows_list; a++)
+        for (size_t b = 0; b < sizeof cols_list / sizeof *cols_list; b++) {
+            int rows = rows_list[a], cols = cols_list[b];
+            size_t size = la_panels_size(rows, cols);
+            assert_true(size >= (size_t)rows * cols && size % LA_PANEL_ROWS == 0);
+            float *A = malloc(sizeof *A * rows * cols), *P = calloc(size, sizeof *P), x[29];
+            double *add = malloc(sizeof *add * rows), *y = malloc(sizeof *y * rows);
+            char *seen = calloc(size, 1);
+            for (int i = 0; i < rows; i++)
+                for (int j = 0; j < cols; j++) {
+                    size_t at = la_panels_index(cols, i, j);
+                    assert_true(at < size);
+                    assert_int_equal(seen[at], 0);
+                    seen[at] = 1;
+                    P[at] = A[i * cols + j] = (float)tu_gauss(&seed);
+                }
+            for (int j = 0; j < cols; j++)
+                x[j] = (float)tu_gauss(&seed);
+            for (int i = 0; i < rows; i++)
+                add[i] = 10.0 * tu_gauss(&seed);
+            la_panels_gemv(rows, cols, P, x, add, y);
+            for (int i = 0; i < rows; i++) {
+                float s = 0.0f;
+                for (int j = 0; j < cols; j++)
+                    s += x[j] * A[i * cols + j];
+                assert_true(y[i] == add[i] + s);
+            }
+            free(A), free(P), free(add), free(y), free(seen);
+        }
+}
+
+/* What the labelling adds per hypothesis (a precision built once, rows
+ * prepared once, sums of two) equals what the completion adds directly:
+ * the right-hand side bit for bit, the precision to rounding. */
+static void test_obs_info_parts_add_up(void **state)
+{
+    (void)state;
+    unsigned seed = 3u;
+    int d = 3 * 7, q = 5, n = 40;
+    double *X = malloc(sizeof *X * n * d);
+    for (int i = 0; i < n * d; i++)
+        X[i] = tu_gauss(&seed) * (1.0 + i % d);
+    sf_ppca p;
+    assert_int_equal(sf_ppca_alloc(&p, d, q, NULL), SF_OK);
+    assert_int_equal(sf_ppca_fit(&p, X, n, NULL, (sf_var_floor){0}, NULL), SF_OK);
+    sf_view v;
+    const double right[3] = {0.6, 0.0, 0.8}, up[3] = {0.0, 1.0, 0.0};
+    assert_int_equal(sf_view_from_axes(right, up, &v, NULL), SF_OK);
+    sf_obs_info direct, parts, prec, sum;
+    assert_int_equal(sf_obs_info_init(&direct, q, NULL), SF_OK);
+    assert_int_equal(sf_obs_info_init(&parts, q, NULL), SF_OK);
+    assert_int_equal(sf_obs_info_init(&sum, q, NULL), SF_OK);
+    for (int fp = 0; fp < 7; fp += 2) {
+        sf_fp_obs o = {.kind = SF_OBS_VIEW, .noise = 0.01, .value = {tu_gauss(&seed), tu_gauss(&seed)}};
+        sf_obs_info_add_fp(&direct, &p, fp, &o, &v);
+        sf_view_rows rows;
+        assert_int_equal(sf_obs_info_init(&prec, q, NULL), SF_OK);
+        assert_int_equal(sf_view_rows_init(&rows, &p, fp, 0.01, &v, NULL), SF_OK);
+        sf_obs_info_add_fp_precision(&prec, &p, fp, &o, &v);
+        sf_obs_info_add_precision(&parts, &prec);
+        sf_obs_info_add_view_rhs(&parts, &rows, o.value);
+        sf_obs_info_free(&prec);
+        sf_view_rows_free(&rows);
+    }
+    for (int i = 0; i < q; i++) {
+        for (int j = i; j < q; j++) /* summed in another order */
+            assert_float_equal(direct.P[i * direct.ld + j], parts.P[i * parts.ld + j],
+                               1e-12 * (1.0 + fabs(direct.P[i * direct.ld + j])));
+        assert_true(direct.b[i] == parts.b[i]); /* the same arithmetic */
+    }
+    assert_true(direct.rr == parts.rr && direct.logdet == parts.logdet);
+    assert_int_equal(direct.rows, parts.rows);
+    sf_obs_info_sum(&sum, &direct, &parts);
+    sf_obs_info_accumulate(&direct, &parts);
+    assert_memory_equal(sum.P, direct.P, sizeof *sum.P * ((size_t)q * sum.ld + q));
+    assert_true(sum.rr == direct.rr && sum.logdet == direct.logdet && sum.rows == direct.rows);
+    double *work = malloc(sizeof *work * sf_obs_info_work(q)), maha, ll;
+    assert_int_equal(sf_obs_info_solve(&sum, NULL, &maha, &ll, work), 0);
+    assert_true(isfinite(maha) && maha >= 0.0 && isfinite(ll));
+    free(work), free(X);
+    sf_obs_info_free(&direct), sf_obs_info_free(&parts), sf_obs_info_free(&sum);
+    sf_ppca_free(&p);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -381,6 +529,9 @@ int main(void)
         cmocka_unit_test(test_ppca_recovers_subspace),
         cmocka_unit_test(test_ppca_floor_sets_rank),
         cmocka_unit_test(test_mppca_em_monotone_and_complete),
+        cmocka_unit_test(test_small_cholesky_matches_lapack),
+        cmocka_unit_test(test_panels_gemv),
+        cmocka_unit_test(test_obs_info_parts_add_up),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

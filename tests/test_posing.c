@@ -382,6 +382,44 @@ static void test_order_prior_any_view(void **state)
     }
 }
 
+/* The front view's per-FP precisions, built at load, label exactly as the
+ * ones a request builds for itself (a labeler without them), bit for bit:
+ * the same runs, positions and scores. */
+static void test_front_precomputed_as_per_request(void **state)
+{
+    (void)state;
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    double normals[3 * 64];
+    sf_model_feature_normals(&full, normals);
+    sf_labeler own = poser.labeler; /* shares everything but front_obs; not freed */
+    assert_non_null(own.front_obs);
+    own.front_obs = NULL;
+    for (int p = 0; p < 6; p++) {
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 300u + p, .mid_feature = p % 2};
+        synth_stroke st[32];
+        int ns = synth_strokes(&full, full.fp_poses + (size_t)(5 * p) * 3 * ch.n_features, normals,
+                               &front, &so, st, 32);
+        sf_stroke in[32];
+        for (int k = 0; k < ns; k++)
+            in[k] = (sf_stroke){st[k].n, st[k].uv};
+        sf_stroke_labels a[32], b[32];
+        assert_int_equal(sf_label_strokes(&poser.labeler, &front, in, ns, SF_METHOD_DEFAULT, a, NULL), SF_OK);
+        assert_int_equal(sf_label_strokes(&own, &front, in, ns, SF_METHOD_DEFAULT, b, NULL), SF_OK);
+        for (int k = 0; k < ns; k++) {
+            assert_int_equal(a[k].n_placed, b[k].n_placed);
+            assert_true(a[k].score == b[k].score);
+            for (int j = 0; j < a[k].n_placed; j++) {
+                assert_int_equal(a[k].placed[j].feature, b[k].placed[j].feature);
+                assert_memory_equal(a[k].placed[j].uv, b[k].placed[j].uv, sizeof a[k].placed[j].uv);
+            }
+            sf_stroke_labels_free(&a[k]);
+            sf_stroke_labels_free(&b[k]);
+        }
+        synth_strokes_free(st, ns);
+    }
+}
+
 /* A clean stroke along a training pose's upper lip, in stroke order, is
  * labelled as exactly those FPs, with point labels in path order. */
 static void test_labels_follow_the_stroke(void **state)
@@ -439,6 +477,7 @@ int main(void)
         cmocka_unit_test(test_training_poses_exact),
         cmocka_unit_test(test_labels_follow_the_stroke),
         cmocka_unit_test(test_order_prior_any_view),
+        cmocka_unit_test(test_front_precomputed_as_per_request),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_json_requests),
         cmocka_unit_test(test_leave_one_out_exact_fps),
