@@ -272,6 +272,7 @@ typedef struct beam_entry {
     double *pos;         /* n_states×2: where claimed FPs were placed */
     double own, score;
     double maha;         /* the joint Mahalanobis² part of score, unnormalised */
+    int repeat_rows;     /* rows observing a non-boundary FP a second time */
 } beam_entry;
 
 /* Order the training poses never break: margin[a][b] = smallest
@@ -418,16 +419,23 @@ static double run_order_cost(const sf_labeler *l, const order_margins *om,
 
 /* Joint score of an entry: the FP pose model's per-coordinate
  * Mahalanobis² of all placed FPs (best component) plus the strokes' own
- * terms, averaged over the strokes placed so far. */
+ * terms, averaged over the strokes placed so far. A non-boundary FP where
+ * two strokes meet (a lip drawn in two halves from its middle, or two
+ * halves of a closed mouth labelled as one lip) is observed twice at one
+ * place: its second observation adds rows but hardly any Mahalanobis², so
+ * its rows are not counted in the average - otherwise they would dilute
+ * it and favour labellings that constrain fewer FPs. (A shared boundary
+ * FP, a lip corner, is counted twice as before.) */
 static double joint_score(const sf_mppca *fm, beam_entry *e, int depth, double *work)
 {
     double best = INFINITY;
     e->maha = INFINITY;
     for (int comp = 0; comp < fm->k; comp++) {
         double maha;
+        int rows = e->info[comp].rows - e->repeat_rows;
         if (fm->weights[comp] > 0.0 && sf_obs_info_solve(&e->info[comp], NULL, &maha, NULL, work) == 0 &&
-            maha / e->info[comp].rows < best) {
-            best = maha / e->info[comp].rows;
+            maha / rows < best) {
+            best = maha / rows;
             e->maha = maha;
         }
     }
@@ -666,6 +674,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
     memset(cur[0].claim, 0, S);
     cur[0].own = 0.0;
     cur[0].maha = 0.0;
+    cur[0].repeat_rows = 0;
     for (int depth = 0; depth < n_strokes; depth++) {
         /* After the last stroke only the best entry is used: keeping one
          * prunes far more candidates, with the same result. */
@@ -698,8 +707,9 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                 int fits = pass == 0 || compatible(l, c, cur[e].claim);
                 double own = cur[e].own + c->length + W_INDEP * c->indep +
                              run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
-                /* Adding rows never lowers the Mahalanobis², so this bounds
-                 * the score from below: skip the solve if it cannot enter. */
+                /* Adding rows never lowers the Mahalanobis² and the average
+                 * counts at most all rows, so this bounds the score from
+                 * below: skip the solve if it cannot enter. */
                 int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
                 if (n_next == width &&
                     cur[e].maha / rows + own / (depth + 1) >= next[width - 1].score)
@@ -720,6 +730,12 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     int st = l->run_states[r->first + j];
                     trial.pos[2 * st] = c->uv[2 * j];
                     trial.pos[2 * st + 1] = c->uv[2 * j + 1];
+                }
+                trial.repeat_rows = cur[e].repeat_rows;
+                for (int j = 0; j < r->length; j++) {
+                    int st = l->run_states[r->first + j];
+                    if (cur[e].claim[st] && !l->model->character.features[l->model->sketchable[st]].boundary)
+                        trial.repeat_rows += 2;
                 }
                 claim_run(l, c, trial.claim);
                 trial.own = own;
