@@ -152,12 +152,6 @@ void sf_obs_info_add_fp_precision(sf_obs_info *info, const sf_ppca *p, int fp,
     add_fp(info, p, fp, o, view, ROW_PRECISION);
 }
 
-void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
-                            const sf_fp_obs *o, const sf_view *view)
-{
-    add_fp(info, p, fp, o, view, ROW_RHS);
-}
-
 sf_code sf_view_rows_init(sf_view_rows *r, const sf_ppca *p, int fp, double noise,
                           const sf_view *view, sf_error *err)
 {

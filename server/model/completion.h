@@ -74,20 +74,19 @@ void sf_obs_info_free(sf_obs_info *info);
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
                         const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src);
-/* The two halves of sf_obs_info_add_fp: the precision P depends on which
- * FP is observed and how (the view, the noise), not on the observed value,
- * so the labelling computes it once per FP and adds it with
+/* The precision half of sf_obs_info_add_fp: P depends on which FP is
+ * observed and how (the view, the noise), not on the observed value, so
+ * the labelling computes it once per FP and adds it with
  * sf_obs_info_add_precision (P only) to each hypothesis placing that FP. */
 void sf_obs_info_add_fp_precision(sf_obs_info *info, const sf_ppca *p, int fp,
                                   const sf_fp_obs *o, const sf_view *view);
-void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
-                            const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src);
 
 /* The two rows of a sketched FP (SF_OBS_VIEW, isotropic noise) under one
  * component, prepared once: Wᵀa, aᵀµ, 1/v and log v, so that adding an
- * observed (u, v) to a hypothesis (sf_obs_info_add_view_rhs) costs 2q
- * multiply-adds, with the same arithmetic as sf_obs_info_add_fp_rhs. */
+ * observed (u, v) to a hypothesis (sf_obs_info_add_view_rhs: the other
+ * half) costs 2q multiply-adds, with the arithmetic sf_obs_info_add_fp
+ * gives b, rr and logdet. */
 typedef struct sf_view_rows {
     int q;
     double *b;    /* 2×q: Wᵀright, Wᵀup */
