@@ -92,63 +92,65 @@ void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
  * panel of 4 rows, then update the rows below it with all 4 at once. Every
  * inner loop runs along a row - a contiguous axpy that the compiler
  * vectorises (a dot-product reduction it may not reorder) - and each row of
- * the trailing matrix is read and written once per panel. Trailing rows are
- * updated from the panel's end rather than from the diagonal: more
- * arithmetic, but uniform vector loops; the lower triangle is zeroed at the
- * end. */
+ * the trailing matrix is read and written once per panel. Rows are padded
+ * to ld, a multiple of 4, and every loop runs from a multiple of 4 to ld:
+ * whole vectors, no remainder loops. That also updates entries left of the
+ * diagonal, which only ever hold scratch (the lower triangle is undefined
+ * on return); each entry on or right of it gets exactly the arithmetic of
+ * the plain algorithm. */
 #define PANEL 4
-LA_HOT int la_small_cholesky(int n, double *A)
+LA_HOT int la_small_cholesky(int n, int ld, double *A)
 {
     for (int jb = 0; jb < n; jb += PANEL) {
         int nb = n - jb < PANEL ? n - jb : PANEL, end = jb + nb;
         for (int t = 0; t < nb; t++) {
             int j = jb + t;
-            double *restrict rj = A + (size_t)j * n, d = rj[j];
+            double *rj = A + (size_t)j * ld, d = rj[j];
             if (!(d > 0.0))
                 return j + 1; /* like dpotrf: the order of the failing minor */
             d = sqrt(d);
-            double inv = 1.0 / d;
+            la_v4 inv = LA_BC4(1.0 / d);
+            for (int k = jb; k < ld; k += 4)
+                LA_V4(rj + k) *= inv;
             rj[j] = d;
-            for (int k = j + 1; k < n; k++)
-                rj[k] *= inv;
             for (int u = j + 1; u < end; u++) { /* the rest of the panel */
-                double *restrict ru = A + (size_t)u * n, f = rj[u];
-                for (int k = u; k < n; k++)
-                    ru[k] -= f * rj[k];
+                double *ru = A + (size_t)u * ld;
+                la_v4 f = LA_BC4(rj[u]);
+                for (int k = jb; k < ld; k += 4)
+                    LA_V4(ru + k) -= f * LA_V4(rj + k);
             }
         }
         if (nb == PANEL) {
-            const double *r0 = A + (size_t)jb * n, *r1 = r0 + n, *r2 = r1 + n, *r3 = r2 + n;
+            const double *r0 = A + (size_t)jb * ld, *r1 = r0 + ld, *r2 = r1 + ld, *r3 = r2 + ld;
             for (int i = end; i < n; i++) {
-                double *restrict ri = A + (size_t)i * n;
-                double l0 = r0[i], l1 = r1[i], l2 = r2[i], l3 = r3[i];
-                for (int k = end; k < n; k++)
-                    ri[k] -= l0 * r0[k] + l1 * r1[k] + l2 * r2[k] + l3 * r3[k];
+                double *ri = A + (size_t)i * ld;
+                la_v4 l0 = LA_BC4(r0[i]), l1 = LA_BC4(r1[i]), l2 = LA_BC4(r2[i]), l3 = LA_BC4(r3[i]);
+                for (int k = end; k < ld; k += 4)
+                    LA_V4(ri + k) -= l0 * LA_V4(r0 + k) + l1 * LA_V4(r1 + k) +
+                                     l2 * LA_V4(r2 + k) + l3 * LA_V4(r3 + k);
             }
         }
         /* (a last, narrower panel ends the matrix: nothing below it) */
     }
-    for (int i = 1; i < n; i++)
-        memset(A + (size_t)i * n, 0, sizeof *A * i);
     return 0;
 }
 
 /* Uᵀ y = x: along the rows of U, an axpy per row. */
-LA_HOT void la_small_forward(int n, const double *U, double *x)
+LA_HOT void la_small_forward(int n, int ld, const double *U, double *x)
 {
     for (int k = 0; k < n; k++) {
-        const double *restrict rk = U + (size_t)k * n;
+        const double *restrict rk = U + (size_t)k * ld;
         double xk = x[k] /= rk[k];
         for (int i = k + 1; i < n; i++)
             x[i] -= rk[i] * xk;
     }
 }
 
-void la_small_solve(int n, const double *U, double *x)
+void la_small_solve(int n, int ld, const double *U, double *x)
 {
-    la_small_forward(n, U, x);
+    la_small_forward(n, ld, U, x);
     for (int i = n - 1; i >= 0; i--) {
-        const double *ri = U + (size_t)i * n;
+        const double *ri = U + (size_t)i * ld;
         double s = x[i];
         for (int k = i + 1; k < n; k++)
             s -= ri[k] * x[k];
@@ -156,7 +158,68 @@ void la_small_solve(int n, const double *U, double *x)
     }
 }
 
-void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y)
+double la_small_logdet(int n, int ld, const double *U)
 {
-    cblas_sgemv(CblasRowMajor, CblasNoTrans, rows, cols, 1.0f, A, cols, x, 1, 1.0f, y, 1);
+    double s = 0.0;
+    for (int i = 0; i < n; i++)
+        s += log(U[(size_t)i * ld + i]);
+    return 2.0 * s;
+}
+
+size_t la_panels_size(int rows, int cols)
+{
+    return (size_t)(rows + LA_PANEL_ROWS - 1) / LA_PANEL_ROWS * LA_PANEL_ROWS * cols;
+}
+
+size_t la_panels_index(int cols, int i, int j)
+{
+    return ((size_t)(i / LA_PANEL_ROWS) * cols + j) * LA_PANEL_ROWS + i % LA_PANEL_ROWS;
+}
+
+/* 8 floats: one AVX2 register (two SSE2 ones in the default build). */
+typedef float la_v8f __attribute__((vector_size(32), aligned(4), may_alias));
+#define LA_V8F(p) (*(la_v8f *)(p))
+typedef float la_v4f __attribute__((vector_size(16), aligned(4), may_alias));
+#define LA_V4F(p) (*(la_v4f *)(p))
+#define LA_BC8F(x) ((la_v8f){(x), (x), (x), (x), (x), (x), (x), (x)})
+
+/* Eight panels at a time: eight independent sums in flight, each a
+ * broadcast-multiply-add per column straight from the packed matrix. */
+#define LA_GROUP 8
+LA_HOT void la_panels_gemv(int rows, int cols, const float *P, const float *x,
+                           const double *add, double *y)
+{
+    enum { R = LA_PANEL_ROWS, G = LA_GROUP };
+    int n_panels = (rows + R - 1) / R;
+    float out[G * R];
+    size_t stride = (size_t)cols * R;
+    for (int p = 0; p < n_panels; p += G) {
+        int group = n_panels - p < G ? n_panels - p : G;
+        const float *a = P + (size_t)p * stride;
+        if (group == G) {
+            la_v8f s[G];
+            for (int g = 0; g < G; g++)
+                s[g] = LA_BC8F(0.0f);
+            for (int j = 0; j < cols; j++) {
+                la_v8f xj = LA_BC8F(x[j]);
+                const float *aj = a + (size_t)j * R;
+                for (int g = 0; g < G; g++)
+                    s[g] += xj * LA_V8F(aj + g * stride);
+            }
+            for (int g = 0; g < G; g++)
+                LA_V8F(out + g * R) = s[g];
+        } else {
+            for (int g = 0; g < group; g++) {
+                la_v8f t = LA_BC8F(0.0f);
+                for (int j = 0; j < cols; j++)
+                    t += LA_BC8F(x[j]) * LA_V8F(a + g * stride + (size_t)j * R);
+                LA_V8F(out + g * R) = t;
+            }
+        }
+        int first = p * R, n = rows - first < group * R ? rows - first : group * R, i = 0;
+        for (; i + 4 <= n; i += 4)
+            LA_V4(y + first + i) = LA_V4(add + first + i) + __builtin_convertvector(LA_V4F(out + i), la_v4);
+        for (; i < n; i++)
+            y[first + i] = add[first + i] + out[i];
+    }
 }
