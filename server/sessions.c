@@ -434,20 +434,21 @@ static void reply_error(participant *p, json_t *ref, int status, const char *err
 
 /* The store's record of the edit that makes next (or, with next NULL, a
  * cursor move to new_cursor) current; blob receives next's bytes, which
- * e points to. 0, or -1 with err set. */
+ * e points to (blob NULL: the caller stores them later, once next is
+ * posed: its resulting FPs are part of them). 0, or -1 with err set. */
 static int edit_record(const sf_session *s, const char *kind, const char *payload,
                        const sf_session_state *next, int new_cursor, sf_store_edit *e,
                        sfp_buf *blob, sf_error *err)
 {
     int cursor = next ? s->cursor + 1 : new_cursor;
     int drop = next && cursor == HISTORY; /* the oldest history entry goes */
-    if (next)
+    if (next && blob)
         sf_session_state_encode(next, blob);
-    if (blob->failed)
+    if (blob && blob->failed)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory"), -1;
     *e = (sf_store_edit){.session = s->id, .seq = s->seq + 1, .kind = kind, .payload = payload,
                          .at = wall_seconds(), .state_idx = s->base_idx + cursor,
-                         .state = blob->data, .state_len = blob->len,
+                         .state = blob ? blob->data : NULL, .state_len = blob ? blob->len : 0,
                          .cursor = s->base_idx + cursor, .keep_from = s->base_idx + drop};
     return 0;
 }
@@ -730,6 +731,16 @@ static void job_run(sf_job *job)
     j->status = pose_state(j->entry, j->target, &j->o, &j->err);
     if (j->status != 200)
         return;
+    if (j->plan.next) { /* a new state: stored as posed */
+        sf_session_state_encode(j->plan.next, &j->record_state);
+        if (j->record_state.failed) {
+            j->status = 503;
+            sf_fail(&j->err, SF_ERR_NOMEM, "out of memory");
+            return;
+        }
+        j->record.state = j->record_state.data;
+        j->record.state_len = j->record_state.len;
+    }
     sf_sessions *all = j->all;
     pthread_mutex_lock(&all->job_store_lock);
     j->record.at = wall_seconds();
@@ -840,7 +851,7 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
      * copied, the session may be deleted meanwhile. */
     sf_error err = {0};
     if (edit_record(s, j->plan.type, j->plan.logged, j->plan.next, j->plan.cursor, &j->record,
-                    &j->record_state, &err) != 0) {
+                    NULL, &err) != 0) {
         reply_error(pl.from, pl.ref, 503, "edit refused", err.message);
         answered(&j->plan, 0);
         if (pl.from)

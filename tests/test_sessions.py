@@ -141,6 +141,25 @@ def fps_of(state):
     return [f["xyz"] for f in state["pose"]["feature_points"]]
 
 
+def stored_fps(blob):
+    """The resulting FPs of a state as the store keeps it
+    (sf_session_state_encode in server/session_state.c, little-endian)."""
+    off = 0
+
+    def u32():
+        nonlocal off
+        off += 4
+        return struct.unpack_from("<I", blob, off - 4)[0]
+
+    u32()  # version
+    n3 = u32()
+    off += 6 * 8  # the view
+    n_points = sum(u32() for _ in range(u32()))
+    off += 2 * n_points * 8 + n3 // 3 + n3 * 8  # points, fixed mask, fixed FPs
+    v = struct.unpack_from("<%dd" % n3, blob, off)
+    return [list(v[i:i + 3]) for i in range(0, n3, 3)]
+
+
 class SessionTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -734,7 +753,16 @@ class PersistenceTest(unittest.TestCase):
         a.close()
         db = sqlite3.connect(os.path.join(data, "sketchface.db"))
         self.assertEqual(db.execute("PRAGMA integrity_check").fetchone()[0], "ok")
+        # The pool job committed the stroke's state: as posed, with its
+        # resulting FPs.
+        blob = db.execute("SELECT blob FROM states WHERE session = ? AND idx = 1",
+                          (sid,)).fetchone()[0]
         db.close()
+        stored = stored_fps(blob)
+        self.assertEqual(len(stored), len(fps_of(posed)))
+        for got, want in zip(stored, fps_of(posed)):
+            for g, w in zip(got, want):
+                self.assertAlmostEqual(g, w, delta=1e-4 * max(1.0, abs(w)))
         srv = ts.Server("--data", data)
         try:
             status, doc = http(srv, "GET", "/v1/sessions/" + sid)
