@@ -1,6 +1,7 @@
 // Draco shim: mesh encoding and decoding for the C code. Nothing of Draco (or
 // C++ exceptions) crosses this file's boundary.
 #include "draco_codec.h"
+#include "draco_mesh_template.h"
 
 #include <draco/attributes/attribute_quantization_transform.h>
 #include <draco/compression/decode.h>
@@ -28,6 +29,7 @@ struct sf_draco_encoder {
     int position_bits = 0;
     bool encoded = false;   // positions hold a pose
     std::vector<int> used;  // the vertices some face references: those a decoder sees
+    sf_mesh_writer writer;  // Draco's bytes without Draco's per-pose work, if learnt
 };
 
 extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
@@ -68,6 +70,8 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
         e->encoder.SetSpeedOptions(o->speed, o->speed);
         e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
                                                    : draco::MESH_EDGEBREAKER_ENCODING);
+        if (!o->draco_writer)
+            e->writer.t = sf_mesh_template_learn(c, *o, e->mesh, e->positions, e->encoder);
         return e.release();
     } catch (const std::exception &ex) {
         sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
@@ -83,10 +87,12 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
         float *out = reinterpret_cast<float *>(e->positions->GetAddress(draco::AttributeValueIndex(0)));
         for (size_t i = 0; i < 3 * static_cast<size_t>(e->n_vertices); i++)
             out[i] = static_cast<float>(vertices[i]);
-        e->buffer.Clear();
-        draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
-        if (!s.ok())
-            return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
+        if (!sf_mesh_template_write(e->writer, out, &e->buffer)) {
+            e->buffer.Clear();
+            draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
+            if (!s.ok())
+                return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
+        }
         *data = reinterpret_cast<const unsigned char *>(e->buffer.data());
         *size = e->buffer.size();
         e->encoded = true;
@@ -94,6 +100,11 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
     } catch (const std::exception &ex) {
         return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
     }
+}
+
+extern "C" int sf_draco_templated(const sf_draco_encoder *e)
+{
+    return e->writer.t != nullptr;
 }
 
 extern "C" void sf_draco_encoder_free(sf_draco_encoder *e)
@@ -220,6 +231,7 @@ static bool decoded_order(const sf_character *c, const sf_draco_opts *o, std::ve
 {
     sf_draco_opts probe = *o;
     probe.position_bits = 20;
+    probe.draco_writer = 1; // one encode: not worth a template
     std::unique_ptr<sf_draco_encoder, void (*)(sf_draco_encoder *)> e(
         sf_draco_encoder_new(c, &probe, err), sf_draco_encoder_free);
     if (!e)

@@ -20,6 +20,8 @@ typedef struct sf_draco_opts {
     int sequential;    /* 1: sequential connectivity (keeps vertex order, larger) */
     int stream_entropy; /* 1: sf_draco_stream_encode_raw gives entropy-coded frames
                            too (no template is built) */
+    int draco_writer;   /* 1: every mesh from Draco's encoder, no templated writer
+                           (the same bytes, slower; for A/B measurements) */
 } sf_draco_opts;
 
 typedef struct sf_draco_encoder sf_draco_encoder;
@@ -30,9 +32,18 @@ sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opt
                                        sf_error *err);
 
 /* Encode one pose (n_vertices×3 positions). *data stays valid until the next
- * call or sf_draco_encoder_free. */
+ * call or sf_draco_encoder_free. The bytes are Draco's encoder's: written
+ * from a template learnt from it at sf_draco_encoder_new and held to it
+ * byte for byte there (draco_mesh_template.cpp), or, without one, by
+ * Draco's encoder itself. */
 sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
                         const unsigned char **data, size_t *size, sf_error *err);
+
+/* 1 if sf_draco_encode writes e's bitstreams from a template (learnt and
+ * verified against Draco for e's connectivity and options), 0 if Draco's
+ * encoder does (draco_writer, or options the template does not cover,
+ * e.g. speeds 0-1's multi-parallelogram prediction). */
+int sf_draco_templated(const sf_draco_encoder *e);
 
 void sf_draco_encoder_free(sf_draco_encoder *e);
 

@@ -33,7 +33,7 @@ sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
 
 # Request/response formats shared by the CLI and the server.
 # The Draco shim (C++17) sits here too: the server's mesh replies use it.
-core_lib = static_library('sketchface_core', 'pose_json.c', 'mesh_export.c', 'draco_codec.cpp', 'gltf_export.c', 'glb_container.c',
+core_lib = static_library('sketchface_core', 'pose_json.c', 'mesh_export.c', 'draco_codec.cpp', 'draco_mesh_template.cpp', 'gltf_export.c', 'glb_container.c',
   'gltf_animation.c', 'keyframes_json.c',
   dependencies : [model_dep, jansson_dep, draco_dep])
 core_dep = declare_dependency(link_with : core_lib, include_directories : include_directories('.'),

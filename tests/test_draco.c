@@ -208,6 +208,116 @@ static void test_stream_order(void **state)
     }
 }
 
+/* A deterministic uniform number in [0, 1). */
+static double uniform(uint64_t *s)
+{
+    uint64_t z = (*s += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    return (double)((z ^ (z >> 31)) >> 11) / 9007199254740992.0;
+}
+
+/* The templated mesh writer against Draco's own encoder, byte for byte:
+ * `e` writes from the template, `d` (draco_writer) is Draco's encoder. */
+static void same_bytes(sf_draco_encoder *e, sf_draco_encoder *d, const double *v, int check_decode)
+{
+    const unsigned char *a, *b;
+    size_t na, nb;
+    sf_code ra = sf_draco_encode(e, v, &a, &na, NULL), rb = sf_draco_encode(d, v, &b, &nb, NULL);
+    assert_int_equal(ra, rb);
+    if (ra != SF_OK)
+        return;
+    assert_int_equal(na, nb);
+    assert_memory_equal(a, b, na);
+    if (!check_decode)
+        return;
+    /* The stock decoder gives the mesh back within the pose's step. */
+    int nv, nt, *tri;
+    float *pos;
+    assert_int_equal(sf_draco_decode(a, na, &nv, &pos, &nt, &tri, NULL), SF_OK);
+    assert_int_equal(nv, ch.n_vertices);
+    double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int j = 0; j < nv; j++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fmin(lo[k], pos[3 * j + k]);
+            hi[k] = fmax(hi[k], pos[3 * j + k]);
+        }
+    double mesh_lo[3] = {INFINITY, INFINITY, INFINITY}, mesh_hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    sf_draco_box_grow(v, (size_t)ch.n_vertices, mesh_lo, mesh_hi);
+    double step = extent(v, ch.n_vertices) / ((1 << 14) - 1);
+    for (int k = 0; k < 3; k++)
+        assert_true(fabs(lo[k] - mesh_lo[k]) <= step && fabs(hi[k] - mesh_hi[k]) <= step);
+    free(pos);
+    free(tri);
+}
+
+static void test_mesh_template(void **state)
+{
+    (void)state;
+    sf_draco_opts o = {.position_bits = 14, .speed = 5};
+    sf_draco_opts own = o;
+    own.draco_writer = 1;
+    sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL), *d = sf_draco_encoder_new(&ch, &own, NULL);
+    assert_non_null(e);
+    assert_non_null(d);
+    assert_int_equal(sf_draco_templated(e), 1);
+    assert_int_equal(sf_draco_templated(d), 0);
+    const size_t nv3 = 3 * (size_t)ch.n_vertices;
+    /* Every training pose. */
+    for (int p = 0; p < ch.n_poses; p++)
+        same_bytes(e, d, ch.poses + (size_t)p * nv3, p % 8 == 0);
+    /* Poses a model could give: random blends of training poses (weights
+     * outside [0, 1] too), with per-vertex noise; and beyond the training
+     * box: scaled up and moved. */
+    double *v = malloc(sizeof *v * nv3);
+    uint64_t seed = 42;
+    for (int r = 0; r < 24; r++) {
+        int p = (int)(uniform(&seed) * ch.n_poses), q = (int)(uniform(&seed) * ch.n_poses);
+        double w = 2.4 * uniform(&seed) - 0.7, noise = r % 3 == 0 ? 0.05 : 0;
+        for (size_t i = 0; i < nv3; i++)
+            v[i] = (1 - w) * ch.poses[(size_t)p * nv3 + i] + w * ch.poses[(size_t)q * nv3 + i] +
+                   noise * (uniform(&seed) - 0.5);
+        same_bytes(e, d, v, r % 6 == 0);
+    }
+    for (size_t i = 0; i < nv3; i++)
+        v[i] = 3 * ch.poses[i] + (i % 3 == 1 ? 40 : -7);
+    same_bytes(e, d, v, 1);
+    /* Every vertex at one point (Draco's range of 1) and a NaN (Draco's
+     * encoder does those: the template covers finite poses only). */
+    for (size_t i = 0; i < nv3; i++)
+        v[i] = 1.5;
+    same_bytes(e, d, v, 0);
+    memcpy(v, ch.poses, sizeof *v * nv3);
+    v[100] = NAN;
+    same_bytes(e, d, v, 0);
+    sf_draco_encoder_free(e);
+    sf_draco_encoder_free(d);
+    /* Other options: a template where it holds to Draco, Draco's encoder
+     * where not (speed 0's multi-parallelogram prediction); the same bytes
+     * either way. */
+    const sf_draco_opts odd[] = {{.position_bits = 10, .speed = 5},  {.position_bits = 16, .speed = 7},
+                                 {.position_bits = 14, .speed = 0},  {.position_bits = 14, .speed = 10},
+                                 {.position_bits = 14, .speed = 5, .sequential = 1}};
+    for (size_t k = 0; k < sizeof odd / sizeof *odd; k++) {
+        own = odd[k];
+        own.draco_writer = 1;
+        e = sf_draco_encoder_new(&ch, &odd[k], NULL);
+        d = sf_draco_encoder_new(&ch, &own, NULL);
+        assert_non_null(e);
+        assert_non_null(d);
+        print_message("  bits %d speed %d%s: %s\n", odd[k].position_bits, odd[k].speed,
+                      odd[k].sequential ? " sequential" : "",
+                      sf_draco_templated(e) ? "templated" : "Draco's encoder");
+        if (odd[k].speed == 0)
+            assert_int_equal(sf_draco_templated(e), 0);
+        for (int p = 0; p < ch.n_poses; p += 9)
+            same_bytes(e, d, ch.poses + (size_t)p * nv3, 0);
+        sf_draco_encoder_free(e);
+        sf_draco_encoder_free(d);
+    }
+    free(v);
+}
+
 static void test_bad_input(void **state)
 {
     (void)state;
@@ -246,6 +356,7 @@ int main(void)
         cmocka_unit_test(test_sequential_round_trip),
         cmocka_unit_test(test_edgebreaker_is_smaller),
         cmocka_unit_test(test_stream_order),
+        cmocka_unit_test(test_mesh_template),
         cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
