@@ -2,7 +2,9 @@
 // its C++ API with one draco::Encoder reused (the physical ceiling for a Draco
 // reply), as a triangle mesh (edgebreaker) and as a sequential point cloud.
 // Not our shim: a second, minimal use of Draco, so the server's encode time can
-// be compared with what the codec itself costs.
+// be compared with what the codec itself costs. Beside it, our templated
+// writer (sf_draco_encode, draco_mesh_template.cpp) on the same pose: its
+// time, and whether its bytes are Draco's (they must be).
 //   sketchface-draco-ceiling CHARACTER_DIR [POSED.raw] [REPEATS] [BITS] [SPEED]
 // POSED.raw: little-endian float32 x, y, z per vertex in OBJ order (the
 // server's application/octet-stream reply); default: the neutral. Prints one
@@ -17,9 +19,12 @@
 #include <cstdlib>
 #include <vector>
 
+#include <cstring>
+
 extern "C" {
 #include "character.h"
 }
+#include "draco_codec.h"
 
 static double median_ms(std::vector<double> t)
 {
@@ -117,15 +122,36 @@ int main(int argc, char **argv)
         ok &= cloud_encoder.EncodePointCloudToBuffer(cloud, &buffer).ok();
         cloud_bytes = buffer.size();
     });
-    if (!ok) {
+    // Draco's bytes of the mesh, to hold ours to.
+    buffer.Clear();
+    ok &= mesh_encoder.EncodeMeshToBuffer(mesh, &buffer).ok();
+    std::vector<unsigned char> draco_bytes(buffer.data(), buffer.data() + buffer.size());
+    std::vector<double> posed(xyz.begin(), xyz.end());
+    sf_draco_opts o = {};
+    o.position_bits = bits;
+    o.speed = speed;
+    sf_draco_encoder *ours = sf_draco_encoder_new(&c, &o, &err);
+    size_t ours_bytes = 0;
+    bool identical = false;
+    double ours_ms = ours ? time_encodes(repeats, [&] {
+        const unsigned char *data;
+        ok &= sf_draco_encode(ours, posed.data(), &data, &ours_bytes, &err) == SF_OK;
+        identical = ours_bytes == draco_bytes.size() &&
+                    std::memcmp(data, draco_bytes.data(), ours_bytes) == 0;
+    }) : 0;
+    if (!ok || !ours) {
         std::fprintf(stderr, "sketchface-draco-ceiling: Draco refused to encode\n");
         return 1;
     }
     std::printf("{\"character\":\"%s\",\"vertices\":%d,\"triangles\":%d,\"bits\":%d,\"speed\":%d,"
                 "\"repeats\":%d,\"mesh_edgebreaker\":{\"bytes\":%zu,\"encode_ms\":%.3f},"
-                "\"point_cloud_sequential\":{\"bytes\":%zu,\"encode_ms\":%.3f}}\n",
+                "\"point_cloud_sequential\":{\"bytes\":%zu,\"encode_ms\":%.3f},"
+                "\"mesh_templated\":{\"templated\":%d,\"identical\":%s,\"bytes\":%zu,"
+                "\"encode_ms\":%.3f}}\n",
                 c.name, n, (int)mesh.num_faces(), bits, speed, repeats, mesh_bytes, mesh_ms,
-                cloud_bytes, cloud_ms);
+                cloud_bytes, cloud_ms, sf_draco_templated(ours), identical ? "true" : "false",
+                ours_bytes, ours_ms);
+    sf_draco_encoder_free(ours);
     sf_character_free(&c);
     return 0;
 }

@@ -20,7 +20,7 @@ sketchface_serial_bound = executable('sketchface-serial-bound', 'serial_bound.c'
 sketchface_bench_requests = executable('sketchface-bench-requests', 'bench_requests.c',
   link_with : bench_lib, dependencies : model_dep)
 sketchface_draco_ceiling = executable('sketchface-draco-ceiling', 'draco_ceiling.cpp',
-  dependencies : [model_dep, draco_dep])
+  dependencies : [core_dep, draco_dep])
 sketchface_subdivide = executable('sketchface-subdivide', 'subdivide.c', dependencies : model_dep)
 # Shared-session fan-out over WebSocket (bench/fanout.sh runs it).
 sketchface_fanout = executable('sketchface-fanout', 'fanout.c',

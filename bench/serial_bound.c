@@ -1,8 +1,9 @@
 /* sketchface-serial-bound: the serial lower bound of one pose request with a
  * mesh, in process on one core, for the benchmark's requests (4 strokes x 50
  * points over each training pose with noise, 108 sets, cycled): posing, then
- * the pose stream frame, then the full Draco mesh, each request's times
- * summed stage by stage. No server, no sockets: what a server's p50 at one
+ * the pose stream frame, then the full Draco mesh (our templated writer,
+ * then Draco's own encoder: the same bytes), each request's times summed
+ * stage by stage. No server, no sockets: what a server's p50 at one
  * connection can at best approach.
  *   sketchface-serial-bound MODEL_FILE CHARACTER_DIR [REPEATS] [--json] */
 #include <math.h>
@@ -49,8 +50,11 @@ int main(int argc, char **argv)
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     sf_draco_box_grow(c.poses, (size_t)c.n_poses * c.n_vertices, lo, hi);
     sf_draco_opts o = {.position_bits = 14, .speed = 5}; /* sketchfaced's defaults */
+    sf_draco_opts own = o;
+    own.draco_writer = 1;
     sf_draco_encoder *full = sf_draco_encoder_new(&c, &o, &err);
-    sf_draco_stream *stream = full ? sf_draco_stream_new(&c, c.poses, lo, hi, &o, &err) : NULL;
+    sf_draco_encoder *draco = full ? sf_draco_encoder_new(&c, &own, &err) : NULL;
+    sf_draco_stream *stream = draco ? sf_draco_stream_new(&c, c.poses, lo, hi, &o, &err) : NULL;
     stroke_sets ss;
     if (!stream || stroke_sets_make(&m, 50, &ss) != 0 || ss.n_sets == 0) {
         fprintf(stderr, "sketchface-serial-bound: %s\n", stream ? "no stroke sets" : err.message);
@@ -59,8 +63,9 @@ int main(int argc, char **argv)
     sf_view front;
     sf_view_named("front", &front, NULL);
     int total = ss.n_sets * repeats;
-    double *t[3]; /* posing; posing + stream frame; posing + full mesh */
-    for (int k = 0; k < 3; k++)
+    /* posing; posing + stream frame; posing + full mesh (template; Draco) */
+    double *t[4];
+    for (int k = 0; k < 4; k++)
         t[k] = malloc(sizeof *t[k] * (size_t)total);
     for (int i = 0; i < total; i++) {
         sf_stroke in[STROKE_SET_STROKES];
@@ -81,6 +86,8 @@ int main(int argc, char **argv)
         double t2 = now();
         rc |= sf_draco_encode(full, r.vertices, &data, &size, &err);
         double t3 = now();
+        rc |= sf_draco_encode(draco, r.vertices, &data, &size, &err);
+        double t4 = now();
         if (rc != SF_OK) {
             fprintf(stderr, "sketchface-serial-bound: %s\n", err.message);
             return 1;
@@ -88,15 +95,19 @@ int main(int argc, char **argv)
         t[0][i] = (t1 - t0) * 1e3;
         t[1][i] = (t2 - t0) * 1e3;
         t[2][i] = (t1 - t0 + t3 - t2) * 1e3;
+        t[3][i] = (t1 - t0 + t4 - t3) * 1e3;
         sf_pose_result_free(&r);
     }
-    static const char *keys[3] = {"pose", "pose_stream", "pose_draco"};
+    static const char *keys[4] = {"pose", "pose_stream", "pose_draco", "pose_draco_encoder"};
     if (json)
-        printf("{\"requests\":%d,\"templated\":%d", total, sf_draco_stream_templated(stream));
+        printf("{\"requests\":%d,\"templated\":%d,\"mesh_templated\":%d", total,
+               sf_draco_stream_templated(stream), sf_draco_templated(full));
     else
         printf("in process, one core, %d requests (4 strokes x 50 points), 14 bits, speed 5\n\n"
-               "| work | p50 ms | mean ms |\n|---|---|---|\n", total);
-    for (int k = 0; k < 3; k++) {
+               "(pose_draco: our templated writer, %s; pose_draco_encoder: Draco's encoder)\n\n"
+               "| work | p50 ms | mean ms |\n|---|---|---|\n", total,
+               sf_draco_templated(full) ? "in use" : "NOT in use (Draco's encoder)");
+    for (int k = 0; k < 4; k++) {
         double mean = 0;
         for (int i = 0; i < total; i++)
             mean += t[k][i] / total;
@@ -112,6 +123,7 @@ int main(int argc, char **argv)
     stroke_sets_free(&ss);
     sf_draco_stream_free(stream);
     sf_draco_encoder_free(full);
+    sf_draco_encoder_free(draco);
     sf_character_free(&c);
     sf_poser_free(&poser);
     sf_model_free(&m);
