@@ -424,9 +424,10 @@ static void stream_template(sf_draco_stream *s)
     }
 }
 
-// The point cloud and its two encoders, once s->order is known.
+// The point cloud and its two encoders, once s->order is known; the
+// template learnt, or copied from like (a clone for another thread).
 static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min[3], float range,
-                         const sf_draco_opts *o, sf_error *err)
+                         const sf_draco_opts *o, const sf_draco_stream *like, sf_error *err)
 {
     s->n_vertices = n_vertices;
     s->opts = *o;
@@ -459,7 +460,15 @@ static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min
                                                 3, s->box_min, s->box_range);
         s->raw.SetAttributePredictionScheme(draco::GeometryAttribute::POSITION, draco::PREDICTION_NONE);
         s->raw.options().SetGlobalBool("use_built_in_attribute_compression", false);
-        stream_template(s);
+        if (!like) {
+            stream_template(s);
+        } else {
+            s->templated = like->templated;
+            s->inverse_step = like->inverse_step;
+            s->prefix = like->prefix;
+            s->suffix = like->suffix;
+            s->symbols.resize(like->symbols.size());
+        }
     }
     return true;
 }
@@ -497,7 +506,8 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const dou
         float box_min[3];
         for (int k = 0; k < 3; k++)
             box_min[k] = static_cast<float>(lo[k] - 0.1 * range);
-        if (!stream_setup(s.get(), c->n_vertices, box_min, static_cast<float>(1.2 * range), o, err))
+        if (!stream_setup(s.get(), c->n_vertices, box_min, static_cast<float>(1.2 * range), o, nullptr,
+                          err))
             return nullptr;
         return s.release();
     } catch (const std::exception &ex) {
@@ -547,7 +557,8 @@ extern "C" sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, s
     try {
         std::unique_ptr<sf_draco_stream> s(new sf_draco_stream);
         s->order = from->order;
-        if (!stream_setup(s.get(), from->n_vertices, from->box_min, from->box_range, &from->opts, err))
+        if (!stream_setup(s.get(), from->n_vertices, from->box_min, from->box_range, &from->opts, from,
+                          err))
             return nullptr;
         return s.release();
     } catch (const std::exception &ex) {

@@ -88,7 +88,8 @@ sf_draco_stream *sf_draco_stream_new(const sf_character *c, const double *neutra
                                      const sf_draco_opts *o, sf_error *err);
 
 /* Another encoder like from (for another thread), without finding the
- * order again. NULL on failure. */
+ * order or learning the raw frames' template again (it copies both). NULL
+ * on failure. */
 sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, sf_error *err);
 
 /* Grow [lo, hi] (start at +inf/-inf) to hold n points (xyz). */

@@ -196,6 +196,7 @@ static void test_stream_order(void **state)
         /* A clone (another thread's encoder) writes the same bytes. */
         sf_draco_stream *twin = sf_draco_stream_clone(s, NULL);
         assert_non_null(twin);
+        assert_int_equal(sf_draco_stream_templated(twin), sf_draco_stream_templated(s));
         const unsigned char *a, *b;
         size_t na, nb;
         assert_int_equal(sf_draco_stream_encode_raw(s, ch.poses, &a, &na, NULL), SF_OK);

@@ -41,6 +41,8 @@ static void usage(FILE *f, const sf_server_config *d)
             "  --draco-stream-entropy      pose stream replies through Draco's entropy coder, as\n"
             "                              sessions' frames always are (43 %% smaller, ~0.9 ms\n"
             "                              more per frame; default: off)\n"
+            "  --draco-encoder-only        every full mesh through Draco's own encoder, not the\n"
+            "                              templated writer (the same bytes, ~3 ms slower; for A/B)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
             "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
             "  --loops N                   N event loops on N threads sharing the ports\n"
@@ -86,8 +88,8 @@ int main(int argc, char **argv)
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
-           DRACO_SPEED, DRACO_STREAM_ENTROPY, THREADS, LOOPS, LOOPS_HANDOFF, INSTANCE_NAME,
-           CORS_ORIGIN, ALLOW_ROOT };
+           DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
+           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -111,6 +113,7 @@ int main(int argc, char **argv)
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"draco-stream-entropy", no_argument, NULL, DRACO_STREAM_ENTROPY},
+        {"draco-encoder-only", no_argument, NULL, DRACO_ENCODER_ONLY},
         {"threads", required_argument, NULL, THREADS},
         {"loops", required_argument, NULL, LOOPS},
         {"loops-handoff", no_argument, NULL, LOOPS_HANDOFF},
@@ -148,6 +151,7 @@ int main(int argc, char **argv)
         case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
         case DRACO_STREAM_ENTROPY: cfg.draco.stream_entropy = 1; break;
+        case DRACO_ENCODER_ONLY: cfg.draco.draco_writer = 1; break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
         case LOOPS_HANDOFF: cfg.loops_handoff = 1; break;
