@@ -34,7 +34,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <map>
 #include <mutex>
 #include <utility>
 
@@ -283,13 +282,19 @@ std::vector<int> entry_triangles(const sf_character *c, const std::vector<int> &
 // a + b - o if all three come before p; and p - 1.
 std::vector<std::vector<Predictor>> candidates(size_t n, const std::vector<int> &tri)
 {
-    std::map<std::pair<int, int>, std::vector<int>> edge_faces;
+    // (edge, face) for every triangle edge, sorted: the faces across an edge
+    // are then one equal range (a std::map of them cost ~60 ms here).
     const size_t nt = tri.size() / 3;
+    std::vector<std::pair<uint64_t, int>> edges;
+    edges.reserve(3 * nt);
+    auto key = [](int a, int b) {
+        return static_cast<uint64_t>(std::min(a, b)) << 32 | static_cast<uint32_t>(std::max(a, b));
+    };
     for (size_t f = 0; f < nt; f++)
-        for (int k = 0; k < 3; k++) {
-            int a = tri[3 * f + (k + 1) % 3], b = tri[3 * f + (k + 2) % 3];
-            edge_faces[{std::min(a, b), std::max(a, b)}].push_back(static_cast<int>(f));
-        }
+        for (int k = 0; k < 3; k++)
+            edges.emplace_back(key(tri[3 * f + (k + 1) % 3], tri[3 * f + (k + 2) % 3]),
+                               static_cast<int>(f));
+    std::sort(edges.begin(), edges.end());
     std::vector<std::vector<Predictor>> out(n);
     for (size_t p = 1; p < n; p++)
         out[p].push_back({static_cast<int32_t>(p - 1), static_cast<int32_t>(p - 1),
@@ -299,8 +304,10 @@ std::vector<std::vector<Predictor>> candidates(size_t n, const std::vector<int> 
             int p = tri[3 * f + k], a = tri[3 * f + (k + 1) % 3], b = tri[3 * f + (k + 2) % 3];
             if (a > b)
                 std::swap(a, b);
-            for (int g : edge_faces[{a, b}]) {
-                if (static_cast<size_t>(g) == f)
+            auto at = std::lower_bound(edges.begin(), edges.end(), std::make_pair(key(a, b), 0));
+            for (; at != edges.end() && at->first == key(a, b); ++at) {
+                const size_t g = static_cast<size_t>(at->second);
+                if (g == f)
                     continue;
                 int o = tri[3 * g] + tri[3 * g + 1] + tri[3 * g + 2] - a - b;
                 if (a >= p || b >= p || o >= p)
@@ -438,14 +445,14 @@ std::shared_ptr<sf_mesh_template> learn(const sf_character *c, const sf_draco_op
     return t;
 }
 
-// Held to Draco byte for byte: the probes it was learnt from, one spread over
-// the whole box, one far from the origin at a tiny scale, and the character's
-// neutral (when it has its poses).
+// Held to Draco byte for byte: the first probe it was learnt from (the
+// others' corrections matched entry by entry), one spread over the whole box,
+// one far from the origin at a tiny scale, and the character's neutral (when
+// it has its poses).
 bool holds(const sf_character *c, const sf_mesh_template &t, Learner &l)
 {
     std::vector<std::vector<float>> poses;
-    for (uint64_t k = 1; k <= 3; k++)
-        poses.push_back(probe(c->n_vertices, k));
+    poses.push_back(probe(c->n_vertices, 1));
     std::vector<float> spread = probe(c->n_vertices, 99);
     for (size_t i = 0; i < spread.size(); i++)
         spread[i] = static_cast<float>((i * 104729) % 100003) / 100002.0f * 20.0f - 10.0f;
