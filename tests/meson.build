@@ -32,6 +32,8 @@ endif
 
 test_draco = executable('test_draco', 'test_draco.c',
   c_args : test_args,
+  include_directories : bench_inc,
+  link_with : bench_lib,
   dependencies : [core_dep, cmocka_dep])
 test('draco', test_draco, env : test_env, timeout : 300)
 

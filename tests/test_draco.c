@@ -1,6 +1,7 @@
 /* The Draco shim: a posed face survives encode → decode within the
- * quantisation step, connectivity included; the encoder is reusable; bad
- * bitstreams and options are refused. */
+ * quantisation step, connectivity included; the encoder is reusable; the
+ * templated mesh writer gives Draco's encoder's bytes; bad bitstreams and
+ * options are refused. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -13,6 +14,9 @@
 
 #include "character.h"
 #include "draco_codec.h"
+#include "model.h"
+#include "posing.h"
+#include "stroke_sets.h"
 
 static sf_character ch;
 
@@ -319,6 +323,57 @@ static void test_mesh_template(void **state)
     free(v);
 }
 
+/* Poses from strokes, as the server makes them: the benchmark's stroke
+ * sets, and the same strokes bent at random (each point moved up to 0.3 cm),
+ * through the trained model; templated bytes == Draco's bytes. */
+static void test_mesh_template_strokes(void **state)
+{
+    (void)state;
+    sf_error err = {0};
+    sf_train_opts to;
+    sf_train_opts_default(&to);
+    sf_model m;
+    sf_poser poser;
+    stroke_sets ss;
+    assert_int_equal(sf_model_train(&ch, &to, &m, &err), SF_OK);
+    assert_int_equal(sf_poser_init(&poser, &m, &err), SF_OK);
+    assert_int_equal(stroke_sets_make(&m, 50, &ss), 0);
+    sf_draco_opts o = {.position_bits = 14, .speed = 5}, own = o;
+    own.draco_writer = 1;
+    sf_draco_encoder *e = sf_draco_encoder_new(&ch, &o, NULL), *d = sf_draco_encoder_new(&ch, &own, NULL);
+    assert_int_equal(sf_draco_templated(e), 1);
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    uint64_t seed = 7;
+    double uv[STROKE_SET_STROKES][50 * 2];
+    int posed = 0;
+    for (int i = 0; i < 2 * ss.n_sets; i += 3) {
+        sf_stroke in[STROKE_SET_STROKES];
+        for (int k = 0; k < STROKE_SET_STROKES; k++) {
+            memcpy(uv[k], stroke_sets_stroke(&ss, i % ss.n_sets, k), sizeof uv[k]);
+            if (i >= ss.n_sets)
+                for (int j = 0; j < 100; j++)
+                    uv[k][j] += 0.6 * (uniform(&seed) - 0.5);
+            in[k] = (sf_stroke){50, uv[k]};
+        }
+        sf_pose_request req = {.view = front, .n_strokes = STROKE_SET_STROKES, .strokes = in,
+                               .want_mesh = 1};
+        sf_pose_result r;
+        if (sf_pose(&poser, &req, &r, &err) != SF_OK) /* a bent stroke may be refused */
+            continue;
+        same_bytes(e, d, r.vertices, i % 15 == 0);
+        sf_pose_result_free(&r);
+        posed++;
+    }
+    print_message("  %d poses from strokes: the templated bytes are Draco's\n", posed);
+    assert_true(posed >= ss.n_sets / 3);
+    sf_draco_encoder_free(e);
+    sf_draco_encoder_free(d);
+    stroke_sets_free(&ss);
+    sf_poser_free(&poser);
+    sf_model_free(&m);
+}
+
 static void test_bad_input(void **state)
 {
     (void)state;
@@ -358,6 +413,7 @@ int main(void)
         cmocka_unit_test(test_edgebreaker_is_smaller),
         cmocka_unit_test(test_stream_order),
         cmocka_unit_test(test_mesh_template),
+        cmocka_unit_test(test_mesh_template_strokes),
         cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
