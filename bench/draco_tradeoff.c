@@ -1,6 +1,8 @@
 /* sketchface-draco: the size/error/time trade-off of Draco position
  * quantisation and encoder speed, over every training pose of a character.
- * Chooses sketchfaced's default (--draco-bits, --draco-speed).
+ * Chooses sketchfaced's default (--draco-bits, --draco-speed). Mesh rows
+ * time sf_draco_encode as the server runs it (the templated writer where it
+ * holds for the setting) and Draco's own encoder (the same bytes).
  *   sketchface-draco CHARACTER_DIR [--json]   (--json: one JSON line per row) */
 #include <float.h>
 #include <math.h>
@@ -40,16 +42,24 @@ static double max_error(const sf_character *c, const double *v, const float *pos
 }
 
 /* One row of the table, as Markdown or as a JSON line (bench/run.sh). */
+/* draco_s < 0: no Draco-encoder column (stream frames); templated: the
+ * mesh writer in use (-1: not a mesh row). */
 static void print_row(int json, const char *connectivity, int bits, int speed, double bytes, double raw,
-                      double enc_s, double dec_s, double error)
+                      double enc_s, double draco_s, int templated, double dec_s, double error)
 {
+    char draco[32] = "–";
+    if (draco_s >= 0)
+        snprintf(draco, sizeof draco, "%.2f", draco_s * 1e3);
+    const char *writer = templated < 0 ? "–" : templated ? "template" : "Draco";
     if (json)
         printf("{\"connectivity\":\"%s\",\"bits\":%d,\"speed\":%d,\"mean_bytes\":%.0f,"
-               "\"ratio_to_raw\":%.3f,\"encode_ms\":%.3f,\"decode_ms\":%.3f,\"max_error_cm\":%.5f}\n",
-               connectivity, bits, speed, bytes, bytes / raw, enc_s * 1e3, dec_s * 1e3, error);
+               "\"ratio_to_raw\":%.3f,\"encode_ms\":%.3f,\"draco_encode_ms\":%.3f,\"templated\":%d,"
+               "\"decode_ms\":%.3f,\"max_error_cm\":%.5f}\n",
+               connectivity, bits, speed, bytes, bytes / raw, enc_s * 1e3,
+               draco_s >= 0 ? draco_s * 1e3 : enc_s * 1e3, templated, dec_s * 1e3, error);
     else
-        printf("| %s | %d | %d | %.0f | %.3f | %.2f | %.2f | %.4f |\n", connectivity, bits, speed, bytes,
-               bytes / raw, enc_s * 1e3, dec_s * 1e3, error);
+        printf("| %s | %d | %d | %.0f | %.3f | %.2f | %s | %s | %.2f | %.4f |\n", connectivity, bits, speed,
+               bytes, bytes / raw, enc_s * 1e3, draco, writer, dec_s * 1e3, error);
 }
 
 int main(int argc, char **argv)
@@ -72,9 +82,9 @@ int main(int argc, char **argv)
         printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
                "point from its vertex (neutral pose); time: one encode, mean over the poses.\n\n",
                c.name, c.n_poses, raw);
-        printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | "
-               "max error (cm) |\n");
-        printf("|---|---|---|---|---|---|---|---|\n");
+        printf("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | Draco's encoder ms "
+               "| writer | decode ms | max error (cm) |\n");
+        printf("|---|---|---|---|---|---|---|---|---|---|\n");
     }
     for (int seq = 0; seq < 2; seq++)
     for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
@@ -82,17 +92,26 @@ int main(int argc, char **argv)
             continue; /* sequential: a few rows suffice to compare */
         for (size_t s = 0; s < sizeof speeds / sizeof *speeds; s++) {
             sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s], .sequential = seq};
+            sf_draco_opts own = o;
+            own.draco_writer = 1;
             sf_draco_encoder *e = sf_draco_encoder_new(&c, &o, &err);
-            if (!e) {
+            sf_draco_encoder *d = e ? sf_draco_encoder_new(&c, &own, &err) : NULL;
+            if (!d) {
                 fprintf(stderr, "sketchface-draco: %s\n", err.message);
                 return 1;
             }
-            double bytes = 0, t_enc = 0, t_dec = 0, error = 0;
+            double bytes = 0, t_enc = 0, t_draco = 0, t_dec = 0, error = 0;
             for (int p = 0; p < c.n_poses; p++) {
                 const double *v = c.poses + (size_t)p * 3 * c.n_vertices;
                 const unsigned char *data;
                 size_t size;
+                double t_d = now();
+                if (sf_draco_encode(d, v, &data, &size, &err) != SF_OK) {
+                    fprintf(stderr, "sketchface-draco: %s\n", err.message);
+                    return 1;
+                }
                 double t0 = now();
+                t_draco += t0 - t_d;
                 if (sf_draco_encode(e, v, &data, &size, &err) != SF_OK) {
                     fprintf(stderr, "sketchface-draco: %s\n", err.message);
                     return 1;
@@ -112,9 +131,12 @@ int main(int argc, char **argv)
                 free(pos);
                 free(tri);
             }
+            int templated = sf_draco_templated(e);
             sf_draco_encoder_free(e);
+            sf_draco_encoder_free(d);
             print_row(json, seq ? "sequential" : "edgebreaker", bits[b], speeds[s], bytes / c.n_poses,
-                      (double)raw, t_enc / c.n_poses, t_dec / c.n_poses, error);
+                      (double)raw, t_enc / c.n_poses, t_draco / c.n_poses, templated, t_dec / c.n_poses,
+                      error);
         }
     }
     /* Pose stream frames: positions only, in the decoded mesh's point order. */
@@ -167,7 +189,7 @@ int main(int argc, char **argv)
             sf_draco_stream_free(e);
             print_row(json, entropy ? "stream (points, entropy)" : "stream (points)", bits[b], o.speed,
                       bytes / c.n_poses, (double)raw,
-                      t_enc / c.n_poses, t_dec / c.n_poses, error);
+                      t_enc / c.n_poses, -1, -1, t_dec / c.n_poses, error);
         }
     }
     sf_character_free(&c);

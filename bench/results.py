@@ -239,11 +239,16 @@ dr = [r for r in rows if r.get("section") == "draco_settings"]
 if dr:
     P("Draco settings (36 training poses of ict-generic, sketchface-draco):")
     P()
-    P("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | decode ms | max error (cm) |")
-    P("|---|---|---|---|---|---|---|---|")
+    P("| connectivity | bits | speed | mean bytes | ratio to raw | encode ms | Draco's encoder ms | writer "
+      "| decode ms | max error (cm) |")
+    P("|---|---|---|---|---|---|---|---|---|---|")
     for r in dr:
+        mesh_row = r.get("templated", -1) >= 0
+        draco_ms = f"{r['draco_encode_ms']:.2f}" if mesh_row and "draco_encode_ms" in r else "–"
+        writer = ("template" if r["templated"] else "Draco") if mesh_row else "–"
         P(f"| {r['connectivity']} | {r['bits']} | {r['speed']} | {r['mean_bytes']:.0f} | "
-          f"{r['ratio_to_raw']:.3f} | {r['encode_ms']:.2f} | {r['decode_ms']:.2f} | {r['max_error_cm']:.4f} |")
+          f"{r['ratio_to_raw']:.3f} | {r['encode_ms']:.2f} | {draco_ms} | {writer} | {r['decode_ms']:.2f} | "
+          f"{r['max_error_cm']:.4f} |")
     P()
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from loops_table import table  # noqa: E402 (bench/loops_vs_pool.sh's rows)
