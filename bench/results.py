@@ -59,21 +59,24 @@ def pose(label, tool, transport, conns):
     return find("pose", label=label, tool=tool, transport=transport, connections=conns)
 
 
-row("Draco encode of the posed 9409-vertex face, 14 bits, speed 5 (ms, server /metrics vs "
-    "Draco's C++ API, reused encoder)", get(met, "encoding_ms"), ceil_mesh,
-    "the codec: edgebreaker rebuilds its corner table and traversal on every encode", "ms")
+row("Draco mesh encode of the posed 9409-vertex face, 14 bits, speed 5 (ms, server /metrics: our "
+    "templated writer, Draco's bytes; vs Draco's own encoder through its C++ API, reused)",
+    get(met, "encoding_ms"), ceil_mesh,
+    "ours: Draco's entropy coder (EncodeSymbols) on the corrections, the rest learnt once; Draco's "
+    "encoder rebuilds its corner table and traversal on every encode", "ms")
 r1 = pose("draco", "wrk", "http", 1)
 row("pose + Draco reply, HTTP JSON, 1 connection, p50 (ms; ceiling: in-process posing p50 + "
     "Draco's encode)", get(r1, "latency_ms", "p50"),
     (pose_total + ceil_mesh) if pose_total and ceil_mesh else None,
-    "Draco encode (~85 % of the request), then labelling", "ms")
+    "posing (labelling first), then the templated writer (~0.6 ms, most of it Draco's entropy coder)",
+    "ms")
 for tool, transport in (("wrk", "http"), ("sketchface-load", "binary")):
     r = pose("draco", tool, transport, 64)
     row(f"pose + Draco reply, {transport}{' JSON' if tool == 'wrk' else ''}, 64 connections "
         f"({tool}, req/s; ceiling: one core doing only posing + Draco encode)",
         get(r, "req_per_s"), 1000 / (pose_total + ceil_mesh) if pose_total and ceil_mesh else None,
-        "posing + encoding per request, on the cores the load generator leaves to the "
-        "server's compute threads (--threads)", "req/s")
+        "posing + the templated writer per request, on the cores the load generator leaves to the "
+        "server's compute threads (--threads); the ceiling is Draco's encoder's", "req/s")
 r = pose("none", "sketchface-load", "http", 64)
 row("pose without mesh, HTTP binary frame, 64 connections (req/s; ceiling: one core doing "
     "only posing)", get(r, "req_per_s"), 1000 / pose_total if pose_total else None,
@@ -103,7 +106,7 @@ ours = pose("draco", "wrk", "http", 64)
 ng = find("peers", label="nginx-static-reply", connections=64)
 row(f"pose + Draco reply vs nginx serving a static file of its size ({size} bytes), 64 "
     "connections (wrk, req/s)", get(ours, "req_per_s"), get(ng, "req_per_s"),
-    "posing + encoding (~5 ms) against a cached file: the gap is compute, not I/O", "req/s")
+    "posing + encoding (~1.3 ms) against a cached file: the gap is compute, not I/O", "req/s")
 mem = find("memory")
 if mem:
     row("resident memory per loaded character (MB; peer: its model file)",
