@@ -76,7 +76,10 @@ int main(int argc, char **argv)
         return 1;
     }
     static const int bits[] = {10, 11, 12, 13, 14, 16};
-    static const int speeds[] = {0, 5, 10};
+    /* Speed 4: the fastest with edgebreaker's valence connectivity coder
+     * (smaller, and as cheap as speed 5 for the templated writer). */
+    static const int mesh_speeds[] = {0, 4, 5, 10};
+    static const int speeds[] = {0, 5, 10}; /* stream frames */
     const size_t raw = 12u * (size_t)c.n_vertices;
     if (!json) {
         printf("%s, %d poses; raw float32 mesh: %zu bytes. Error: the largest distance of a decoded\n"
@@ -90,8 +93,8 @@ int main(int argc, char **argv)
     for (size_t b = 0; b < sizeof bits / sizeof *bits; b++) {
         if (seq && bits[b] != 12 && bits[b] != 14)
             continue; /* sequential: a few rows suffice to compare */
-        for (size_t s = 0; s < sizeof speeds / sizeof *speeds; s++) {
-            sf_draco_opts o = {.position_bits = bits[b], .speed = speeds[s], .sequential = seq};
+        for (size_t s = 0; s < sizeof mesh_speeds / sizeof *mesh_speeds; s++) {
+            sf_draco_opts o = {.position_bits = bits[b], .speed = mesh_speeds[s], .sequential = seq};
             sf_draco_opts own = o;
             own.draco_writer = 1;
             sf_draco_encoder *e = sf_draco_encoder_new(&c, &o, &err);
@@ -134,7 +137,7 @@ int main(int argc, char **argv)
             int templated = sf_draco_templated(e);
             sf_draco_encoder_free(e);
             sf_draco_encoder_free(d);
-            print_row(json, seq ? "sequential" : "edgebreaker", bits[b], speeds[s], bytes / c.n_poses,
+            print_row(json, seq ? "sequential" : "edgebreaker", bits[b], mesh_speeds[s], bytes / c.n_poses,
                       (double)raw, t_enc / c.n_poses, t_draco / c.n_poses, templated, t_dec / c.n_poses,
                       error);
         }
