@@ -44,6 +44,22 @@ static double time_encodes(int repeats, Encode encode)
     return median_ms(t);
 }
 
+// One encode each, by name, so that callgrind can count them alone:
+//   valgrind --tool=callgrind --toggle-collect='draco_mesh_encode*' (or
+//   'templated_mesh_encode*') sketchface-draco-ceiling CHARACTER_DIR "" 5
+__attribute__((noinline)) static bool draco_mesh_encode(draco::Encoder &e, const draco::Mesh &m,
+                                                        draco::EncoderBuffer *out)
+{
+    out->Clear();
+    return e.EncodeMeshToBuffer(m, out).ok();
+}
+
+__attribute__((noinline)) static bool templated_mesh_encode(sf_draco_encoder *e, const double *v,
+                                                            const unsigned char **data, size_t *size)
+{
+    return sf_draco_encode(e, v, data, size, nullptr) == SF_OK;
+}
+
 static int add_positions(draco::PointCloud &pc, const std::vector<float> &xyz, int n)
 {
     pc.set_num_points(n);
@@ -113,8 +129,7 @@ int main(int argc, char **argv)
     bool ok = true;
     size_t mesh_bytes = 0, cloud_bytes = 0;
     double mesh_ms = time_encodes(repeats, [&] {
-        buffer.Clear();
-        ok &= mesh_encoder.EncodeMeshToBuffer(mesh, &buffer).ok();
+        ok &= draco_mesh_encode(mesh_encoder, mesh, &buffer);
         mesh_bytes = buffer.size();
     });
     double cloud_ms = time_encodes(repeats, [&] {
@@ -135,7 +150,7 @@ int main(int argc, char **argv)
     bool identical = false;
     double ours_ms = ours ? time_encodes(repeats, [&] {
         const unsigned char *data;
-        ok &= sf_draco_encode(ours, posed.data(), &data, &ours_bytes, &err) == SF_OK;
+        ok &= templated_mesh_encode(ours, posed.data(), &data, &ours_bytes);
         identical = ours_bytes == draco_bytes.size() &&
                     std::memcmp(data, draco_bytes.data(), ours_bytes) == 0;
     }) : 0;
