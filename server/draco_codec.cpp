@@ -88,6 +88,9 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
         for (size_t i = 0; i < 3 * static_cast<size_t>(e->n_vertices); i++)
             out[i] = static_cast<float>(vertices[i]);
         if (!sf_mesh_template_write(e->writer, out, &e->buffer)) {
+            if (!sf_draco_positions_encodable(out, e->n_vertices))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "Draco: a position is not finite, or they span more than a float holds");
             e->buffer.Clear();
             draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
             if (!s.ok())

@@ -94,7 +94,9 @@ bool grid_of(const float *pos, int n, Grid *g)
     }
     if (g->range == 0.f)
         g->range = 1.f;
-    return true;
+    // An extent beyond float (e.g. -3e38 to 3e38) would quantise through
+    // inf * 0: Draco's encoder takes such a pose.
+    return std::isfinite(g->range);
 }
 
 // The wrap transform's bounds over every quantised value (InitCorrectionBounds).
@@ -133,16 +135,22 @@ inline uint32_t symbol(const Wrap &w, int32_t value, int64_t prediction)
     return draco::ConvertSignedIntToSymbol(corr);
 }
 
-// Entries' quantised values (Draco's Quantizer, x - min in float first).
+// Entries' quantised values as draco::Quantizer gives them: x - min and
+// times max_quantized_value / range in float, floor(+ 0.5f). x >= min, so
+// the sum is >= 0.5 and a truncation is that floor (without a libm call per
+// value; the set-up check compares the bytes anyway).
 void quantise(const sf_mesh_template &t, const float *pos, const Grid &g, int32_t *q)
 {
-    draco::Quantizer quantizer;
-    quantizer.Init(g.range, static_cast<int32_t>((1u << t.opts.position_bits) - 1));
+    const float inverse_delta =
+        static_cast<float>(static_cast<int32_t>((1u << t.opts.position_bits) - 1)) / g.range;
     const size_t n = t.order.size();
+    const int *order = t.order.data();
     for (size_t p = 0; p < n; p++) {
-        const float *v = pos + 3 * static_cast<size_t>(t.order[p]);
-        for (int c = 0; c < 3; c++)
-            q[3 * p + c] = quantizer.QuantizeFloat(v[c] - g.min[c]);
+        const float *v = pos + 3 * static_cast<size_t>(order[p]);
+        for (int c = 0; c < 3; c++) {
+            float x = (v[c] - g.min[c]) * inverse_delta;
+            q[3 * p + c] = static_cast<int32_t>(x + 0.5f);
+        }
     }
 }
 
@@ -535,4 +543,10 @@ std::shared_ptr<const sf_mesh_template> sf_mesh_template_learn(const sf_characte
 bool sf_mesh_template_write(sf_mesh_writer &w, const float *positions, draco::EncoderBuffer *out)
 {
     return w.t && write(*w.t, positions, &w.quantised, &w.symbols, out);
+}
+
+bool sf_draco_positions_encodable(const float *positions, int n_vertices)
+{
+    Grid g;
+    return n_vertices <= 0 || grid_of(positions, n_vertices, &g);
 }

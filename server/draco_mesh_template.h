@@ -45,4 +45,8 @@ std::shared_ptr<const sf_mesh_template> sf_mesh_template_learn(const sf_characte
 // template does not cover (a coordinate not finite): Draco's encoder then.
 bool sf_mesh_template_write(sf_mesh_writer &w, const float *positions, draco::EncoderBuffer *out);
 
+// False if a coordinate is not finite or an axis spans more than a float
+// holds (Draco's encoder crashes on the latter: its grid becomes inf).
+bool sf_draco_positions_encodable(const float *positions, int n_vertices);
+
 #endif

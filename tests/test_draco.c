@@ -287,14 +287,24 @@ static void test_mesh_template(void **state)
     for (size_t i = 0; i < nv3; i++)
         v[i] = 3 * ch.poses[i] + (i % 3 == 1 ? 40 : -7);
     same_bytes(e, d, v, 1);
-    /* Every vertex at one point (Draco's range of 1) and a NaN (Draco's
-     * encoder does those: the template covers finite poses only). */
+    /* Every vertex at one point (Draco's range of 1). */
     for (size_t i = 0; i < nv3; i++)
         v[i] = 1.5;
     same_bytes(e, d, v, 0);
-    memcpy(v, ch.poses, sizeof *v * nv3);
-    v[100] = NAN;
-    same_bytes(e, d, v, 0);
+    /* A NaN, and an extent beyond float's range (Draco's encoder crashed
+     * on it): refused by both, before Draco. */
+    for (int k = 0; k < 2; k++) {
+        memcpy(v, ch.poses, sizeof *v * nv3);
+        if (k == 0)
+            v[100] = NAN;
+        else
+            v[0] = -3e38, v[3] = 3e38;
+        const unsigned char *data;
+        size_t size;
+        sf_error err;
+        assert_int_equal(sf_draco_encode(e, v, &data, &size, &err), SF_ERR_INVALID);
+        assert_int_equal(sf_draco_encode(d, v, &data, &size, &err), SF_ERR_INVALID);
+    }
     sf_draco_encoder_free(e);
     sf_draco_encoder_free(d);
     /* Other options: a template where it holds to Draco, Draco's encoder
