@@ -662,6 +662,47 @@ class ComputeThreadsTest(unittest.TestCase):
                 self.assertEqual(srv.stop(), 0)
 
 
+class DracoWriterTest(unittest.TestCase):
+    """The templated mesh writer (the default) against Draco's own encoder
+    (--draco-encoder-only): the same bytes in every full-mesh reply - strokes
+    over HTTP (Draco and glTF), training poses' FPs on the binary port, and
+    ?pose= meshes - from the compute threads of both."""
+
+    def test_same_bytes_as_dracos_encoder(self):
+        ours, draco = Server("--threads", "2"), Server("--threads", "2", "--draco-encoder-only")
+        try:
+            path = "/v1/characters/%s/pose" % CHAR
+            for accept in (None, "model/gltf-binary"):
+                a, b = (post_json(s.http_port, path, SMILE, accept) for s in (ours, draco))
+                self.assertEqual((a[0], b[0]), (200, 200))
+                self.assertEqual(a[2], b[2])
+            for name in ("neutral", "smile"):
+                mesh = "/v1/characters/%s/mesh?pose=%s" % (CHAR, name)
+                a, b = (request(s.http_port, "GET", mesh) for s in (ours, draco))
+                self.assertEqual((a[0], a[1]["content-type"]), (200, "application/x-draco"))
+                self.assertEqual(a[2], b[2])
+            index = {fid: i for i, (fid, _, _) in enumerate(features())}
+            payloads = [pose_payload(CHAR, fixed=[(index[f], x) for f, x in training_fps(i)[1]],
+                                     mesh_format=1) for i in (2, 9, 20, 33)]
+            meshes = []
+            for s in (ours, draco):
+                sock = connect(s.binary_port)
+                sock.sendall(b"".join(frame(2, j, p) for j, p in enumerate(payloads)))
+                buf, got = b"", []
+                for _ in payloads:
+                    ftype, _, payload, buf = read_frame(sock, buf)
+                    self.assertEqual(ftype, 0x82)
+                    reply = parse_pose_reply(payload)
+                    self.assertEqual(reply["mesh_format"], 1)
+                    got.append(reply["mesh"])
+                sock.close()
+                meshes.append(got)
+            self.assertEqual(meshes[0], meshes[1])
+        finally:
+            self.assertEqual(ours.stop(), 0)
+            self.assertEqual(draco.stop(), 0)
+
+
 class LimitsTest(unittest.TestCase):
     """A server with tight limits: connection caps and the request timeout."""
 
