@@ -11,12 +11,13 @@
 //   [int32 min, max of the quantised values]            wrap transform
 //   [float min[3], float range, uint8 bits]             quantisation
 // (sequential_integer_attribute_encoder.cc, prediction_scheme_wrap_encoding_
-// transform.h, attribute_quantization_transform.cc). Data entry p is decoded
-// point p; its correction is against one fixed predictor: next + prev - opp
-// of one triangle pair, or entry p - 1 (delta), entry 0 against 0
+// transform.h, attribute_quantization_transform.cc). Data entry p (the
+// encoder's attribute traversal order: not the decoded points' order) is
+// corrected against one fixed predictor: next + prev - opp of one triangle
+// pair, or entry p - 1 (delta), entry 0 against 0
 // (mesh_prediction_scheme_parallelogram_encoder.h) - which one depends on
 // the traversal, never on the positions. So the template learns, once: the
-// decoded point order, the prefix and each entry's predictor, the last by
+// entry order, the prefix and each entry's predictor, the last by
 // decoding Draco's corrections of probe poses (draco::DecodeSymbols) and
 // keeping, per entry, the one candidate among the triangles around it (and
 // p - 1) that reproduces them all. It is then held to Draco byte for byte on
@@ -54,7 +55,7 @@ struct Predictor {
 struct sf_mesh_template {
     sf_draco_opts opts{};
     int n_vertices = 0;
-    std::vector<int> order;          // entry p = decoded point p = our vertex order[p]
+    std::vector<int> order;          // data entry p is our vertex order[p]
     std::vector<Predictor> predict;  // per entry; predict[0] unused
     std::vector<unsigned char> prefix;
     draco::Options symbol_options;   // what Draco passes to EncodeSymbols
@@ -217,7 +218,8 @@ struct Learner {
 // bits by an encoder of the same connectivity method and speed (the
 // traversal depends on nothing else) with prediction NONE and the values
 // stored as they are, sit as 3-byte values just before the quantisation's
-// 17 bytes, in entry order. Each vertex of a face must come once.
+// 17 bytes, in entry order; Draco's grid of them (grid_of) turns them back
+// into indices. Each vertex of a face must come once.
 bool learn_order(Learner &l, const sf_draco_opts &o, sf_mesh_template *t)
 {
     const int nv = l.c->n_vertices;
@@ -251,6 +253,9 @@ bool learn_order(Learner &l, const sf_draco_opts &o, sf_mesh_template *t)
     const unsigned char *values = d + buf.size() - quant - 9 * n;
     if (values[-1] != 3 || values[-2] != 0) // 3 bytes a value, "not compressed"
         return false;
+    Grid g;
+    if (!grid_of(ids.data(), nv, &g))
+        return false;
     std::vector<char> seen(nv);
     t->order.resize(n);
     for (size_t p = 0; p < n; p++) {
@@ -258,8 +263,8 @@ bool learn_order(Learner &l, const sf_draco_opts &o, sf_mesh_template *t)
         for (int c = 0; c < 3; c++) {
             const unsigned char *x = values + 3 * (3 * p + c);
             uint32_t sym = x[0] | (x[1] << 8) | (static_cast<uint32_t>(x[2]) << 16);
-            // zig-zag of q >= 0 is 2q; q = round(id * (2^20 - 1) / 1023)
-            id[c] = std::lround((sym >> 1) * 1023.0 / 1048575.0);
+            // zig-zag of q >= 0 is 2q; q = round((id - min) * (2^20 - 1) / range)
+            id[c] = std::lround((sym >> 1) * static_cast<double>(g.range) / 1048575.0 + g.min[c]);
         }
         long v = id[0] + 1024 * id[1] + 1048576 * id[2];
         if ((id[0] | id[1] | id[2]) < 0 || v >= nv || seen[v])

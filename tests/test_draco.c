@@ -384,6 +384,47 @@ static void test_mesh_template_strokes(void **state)
     sf_model_free(&m);
 }
 
+/* A small character of another shape: a 6 × 6 grid of quads with a hole
+ * (one quad left out), so boundaries and few vertices (the entry order's
+ * grid is not the 1023 of a big mesh). */
+static void test_mesh_template_small(void **state)
+{
+    (void)state;
+    enum { N = 6 };
+    int face_start[N * N], face_vertices[4 * N * N], nf = 0;
+    face_start[0] = 0;
+    for (int i = 0; i + 1 < N; i++)
+        for (int j = 0; j + 1 < N; j++) {
+            if (i == 2 && j == 2)
+                continue;
+            int *f = face_vertices + 4 * nf;
+            f[0] = i * N + j, f[1] = i * N + j + 1, f[2] = (i + 1) * N + j + 1, f[3] = (i + 1) * N + j;
+            nf++;
+            face_start[nf] = 4 * nf;
+        }
+    sf_character small = {.n_vertices = N * N, .n_faces = nf, .face_start = face_start,
+                          .face_vertices = face_vertices};
+    strcpy(small.name, "grid");
+    sf_draco_opts o = {.position_bits = 14, .speed = 5}, own = o;
+    own.draco_writer = 1;
+    sf_draco_encoder *e = sf_draco_encoder_new(&small, &o, NULL), *d = sf_draco_encoder_new(&small, &own, NULL);
+    assert_non_null(e);
+    assert_non_null(d);
+    assert_int_equal(sf_draco_templated(e), 1);
+    double v[3 * N * N];
+    uint64_t seed = 3;
+    for (int r = 0; r < 20; r++) {
+        for (int i = 0; i < N * N; i++) {
+            v[3 * i] = i % N + 0.3 * (uniform(&seed) - 0.5);
+            v[3 * i + 1] = i / N + 0.3 * (uniform(&seed) - 0.5);
+            v[3 * i + 2] = r * (uniform(&seed) - 0.5);
+        }
+        same_bytes(e, d, v, 0);
+    }
+    sf_draco_encoder_free(e);
+    sf_draco_encoder_free(d);
+}
+
 static void test_bad_input(void **state)
 {
     (void)state;
@@ -424,6 +465,7 @@ int main(void)
         cmocka_unit_test(test_stream_order),
         cmocka_unit_test(test_mesh_template),
         cmocka_unit_test(test_mesh_template_strokes),
+        cmocka_unit_test(test_mesh_template_small),
         cmocka_unit_test(test_bad_input),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
