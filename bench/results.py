@@ -64,6 +64,11 @@ row("Draco mesh encode of the posed 9409-vertex face, 14 bits, speed 5 (ms, serv
     get(met, "encoding_ms"), ceil_mesh,
     "ours: Draco's entropy coder (EncodeSymbols) on the corrections, the rest learnt once; Draco's "
     "encoder rebuilds its corner table and traversal on every encode", "ms")
+same = get(ceil, "mesh_templated", "identical")
+row("templated mesh writer vs Draco's own encoder on the same posed mesh, in process (ms, "
+    "sketchface-draco-ceiling; bytes identical: %s)" % ("yes" if same else "NO" if same is not None else "?"),
+    get(ceil, "mesh_templated", "encode_ms"), ceil_mesh,
+    "Draco's entropy coder (EncodeSymbols), three quarters of the writer's instructions", "ms")
 r1 = pose("draco", "wrk", "http", 1)
 row("pose + Draco reply, HTTP JSON, 1 connection, p50 (ms; ceiling: in-process posing p50 + "
     "Draco's encode)", get(r1, "latency_ms", "p50"),
