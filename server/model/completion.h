@@ -5,6 +5,8 @@
 #ifndef SF_COMPLETION_H
 #define SF_COMPLETION_H
 
+#include <stddef.h>
+
 #include "mppca.h"
 #include "sf_error.h"
 #include "view.h"
@@ -51,10 +53,11 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
  * P = Σ b bᵀ/v, b = Σ b r/v, rr = Σ r²/v. Sums over disjoint sets of rows
  * add, so candidate labellings of several strokes are scored cheaply. */
 typedef struct sf_obs_info {
-    int q;
-    double *P;    /* q×q (upper triangle accumulated) */
-    double *b;    /* q */
-    double *scratch; /* q: a row's Wᵀa while it is added */
+    int q, ld;    /* ld = LA_SMALL_LD(q) */
+    double *P;    /* q×ld, zero past column q (upper triangle accumulated,
+                   * entries left of the diagonal are scratch) */
+    double *b;    /* q (ld, zero past q) */
+    double *scratch; /* 3×ld: the rows' Wᵀa while an FP is added */
     double rr, logdet;
     int rows;
 } sf_obs_info;
@@ -71,19 +74,37 @@ void sf_obs_info_free(sf_obs_info *info);
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
                         const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src);
-/* The two halves of sf_obs_info_add_fp: the precision P depends on which
- * FP is observed and how (the view, the noise), not on the observed value,
- * so the labelling computes it once per FP and adds it with
+/* The precision half of sf_obs_info_add_fp: P depends on which FP is
+ * observed and how (the view, the noise), not on the observed value, so
+ * the labelling computes it once per FP and adds it with
  * sf_obs_info_add_precision (P only) to each hypothesis placing that FP. */
 void sf_obs_info_add_fp_precision(sf_obs_info *info, const sf_ppca *p, int fp,
                                   const sf_fp_obs *o, const sf_view *view);
-void sf_obs_info_add_fp_rhs(sf_obs_info *info, const sf_ppca *p, int fp,
-                            const sf_fp_obs *o, const sf_view *view);
 void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src);
+
+/* The two rows of a sketched FP (SF_OBS_VIEW, isotropic noise) under one
+ * component, prepared once: Wᵀa, aᵀµ, 1/v and log v, so that adding an
+ * observed (u, v) to a hypothesis (sf_obs_info_add_view_rhs: the other
+ * half) costs 2q multiply-adds, with the arithmetic sf_obs_info_add_fp
+ * gives b, rr and logdet. */
+typedef struct sf_view_rows {
+    int q;
+    double *b;    /* 2×q: Wᵀright, Wᵀup */
+    double a_mu[2], inv, log_v;
+} sf_view_rows;
+
+sf_code sf_view_rows_init(sf_view_rows *r, const sf_ppca *p, int fp, double noise,
+                          const sf_view *view, sf_error *err);
+void sf_view_rows_free(sf_view_rows *r);
+void sf_obs_info_add_view_rhs(sf_obs_info *info, const sf_view_rows *r, const double uv[2]);
+/* dst = a + b (every part); dst may be neither. */
+void sf_obs_info_sum(sf_obs_info *dst, const sf_obs_info *a, const sf_obs_info *b);
 
 /* Latent posterior mean x (q, may be NULL), Mahalanobis² of the rows under
  * the component's marginal and its log-likelihood (either may be NULL).
- * work: q² + q doubles. Returns 0, or -1 if the precision is singular. */
+ * work: sf_obs_info_work(q) doubles. Returns 0, or -1 if the precision is
+ * singular. */
+size_t sf_obs_info_work(int q);
 int sf_obs_info_solve(const sf_obs_info *info, double *x, double *maha,
                       double *log_lik, double *work);
 

@@ -4,6 +4,8 @@
 #ifndef SF_LINALG_H
 #define SF_LINALG_H
 
+#include <stddef.h>
+
 /* Small kernels run hundreds of times per posing request get a second
  * build for AVX2/FMA CPUs, chosen at load time (GCC function clones). */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__SANITIZE_ADDRESS__)
@@ -18,12 +20,23 @@ int la_cholesky(int n, double *A);
 /* Cholesky for the small (q ≤ ~64) systems solved hundreds of times per
  * posing request, as plain loops: there LAPACK's per-column BLAS calls cost
  * more than the arithmetic. Unlike la_cholesky it factors A = UᵀU into the
- * upper triangle (only the upper triangle of A is read; the lower is
- * zeroed), so that every loop runs along a row. la_small_forward solves
- * Uᵀ y = x, la_small_solve A y = x, in place; la_cholesky_logdet takes U. */
-int la_small_cholesky(int n, double *A);
-void la_small_forward(int n, const double *U, double *x);
-void la_small_solve(int n, const double *U, double *x);
+ * upper triangle, so that every loop runs along a row. A is n×n with rows
+ * ld = LA_SMALL_LD(n) apart (a multiple of 4) and zero in columns n..ld-1;
+ * only its upper triangle is read, and its lower triangle is undefined on
+ * return. la_small_forward solves Uᵀ y = x, la_small_solve A y = x, in
+ * place; la_small_logdet gives log|A| from U. */
+#define LA_SMALL_LD(n) (((n) + 3) & ~3)
+/* 4 doubles: one AVX2 register (two SSE2 ones in the default build);
+ * may_alias and aligned(8) make LA_V4(p) a plain unaligned load or store
+ * of the doubles at p. Element-wise, so each entry gets the arithmetic
+ * scalar code would give it. */
+typedef double la_v4 __attribute__((vector_size(32), aligned(8), may_alias));
+#define LA_V4(p) (*(la_v4 *)(p))
+#define LA_BC4(x) ((la_v4){(x), (x), (x), (x)})
+int la_small_cholesky(int n, int ld, double *A);
+void la_small_forward(int n, int ld, const double *U, double *x);
+void la_small_solve(int n, int ld, const double *U, double *x);
+double la_small_logdet(int n, int ld, const double *U);
 
 /* log|A| from its Cholesky factor L. */
 double la_cholesky_logdet(int n, const double *L);
@@ -52,7 +65,16 @@ void la_gemm(int trans_a, int trans_b, int m, int n, int k, double alpha,
 void la_gemv(int trans, int rows, int cols, double alpha, const double *A,
              int lda, const double *x, double beta, double *y);
 
-/* Single-precision y = A x + y for row-major A (rows×cols). */
-void la_sgemv_add(int rows, int cols, const float *A, const float *x, float *y);
+/* A tall single-precision matrix packed in panels of LA_PANEL_ROWS rows,
+ * each panel column by column (LA_PANEL_ROWS consecutive floats per
+ * column), rows padded with zeros: the layout in which y = A x reads the
+ * matrix once, in order, one vector per column. la_panels_size gives its
+ * floats, la_panels_index where entry (i, j) goes; la_panels_gemv computes
+ * y[i] = add[i] + (float)(Σ_j A_ij x_j), the sum in float in column order. */
+#define LA_PANEL_ROWS 8
+size_t la_panels_size(int rows, int cols);
+size_t la_panels_index(int cols, int i, int j);
+void la_panels_gemv(int rows, int cols, const float *P, const float *x,
+                    const double *add, double *y);
 
 #endif
