@@ -1,6 +1,7 @@
 // Draco shim: mesh encoding and decoding for the C code. Nothing of Draco (or
 // C++ exceptions) crosses this file's boundary.
 #include "draco_codec.h"
+#include "draco_mesh_template.h"
 
 #include <draco/attributes/attribute_quantization_transform.h>
 #include <draco/compression/decode.h>
@@ -28,6 +29,7 @@ struct sf_draco_encoder {
     int position_bits = 0;
     bool encoded = false;   // positions hold a pose
     std::vector<int> used;  // the vertices some face references: those a decoder sees
+    sf_mesh_writer writer;  // Draco's bytes without Draco's per-pose work, if learnt
 };
 
 extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
@@ -68,6 +70,8 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
         e->encoder.SetSpeedOptions(o->speed, o->speed);
         e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
                                                    : draco::MESH_EDGEBREAKER_ENCODING);
+        if (!o->draco_writer)
+            e->writer.t = sf_mesh_template_learn(c, *o, e->mesh, e->positions, e->encoder);
         return e.release();
     } catch (const std::exception &ex) {
         sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
@@ -83,10 +87,15 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
         float *out = reinterpret_cast<float *>(e->positions->GetAddress(draco::AttributeValueIndex(0)));
         for (size_t i = 0; i < 3 * static_cast<size_t>(e->n_vertices); i++)
             out[i] = static_cast<float>(vertices[i]);
-        e->buffer.Clear();
-        draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
-        if (!s.ok())
-            return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
+        if (!sf_mesh_template_write(e->writer, out, &e->buffer)) {
+            if (!sf_draco_positions_encodable(out, e->n_vertices))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "Draco: a position is not finite, or they span more than a float holds");
+            e->buffer.Clear();
+            draco::Status s = e->encoder.EncodeMeshToBuffer(e->mesh, &e->buffer);
+            if (!s.ok())
+                return sf_fail(err, SF_ERR_INVALID, "Draco: %s", s.error_msg());
+        }
         *data = reinterpret_cast<const unsigned char *>(e->buffer.data());
         *size = e->buffer.size();
         e->encoded = true;
@@ -94,6 +103,11 @@ extern "C" sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
     } catch (const std::exception &ex) {
         return sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
     }
+}
+
+extern "C" int sf_draco_templated(const sf_draco_encoder *e)
+{
+    return e->writer.t != nullptr;
 }
 
 extern "C" void sf_draco_encoder_free(sf_draco_encoder *e)
@@ -220,6 +234,7 @@ static bool decoded_order(const sf_character *c, const sf_draco_opts *o, std::ve
 {
     sf_draco_opts probe = *o;
     probe.position_bits = 20;
+    probe.draco_writer = 1; // one encode: not worth a template
     std::unique_ptr<sf_draco_encoder, void (*)(sf_draco_encoder *)> e(
         sf_draco_encoder_new(c, &probe, err), sf_draco_encoder_free);
     if (!e)
@@ -412,9 +427,10 @@ static void stream_template(sf_draco_stream *s)
     }
 }
 
-// The point cloud and its two encoders, once s->order is known.
+// The point cloud and its two encoders, once s->order is known; the
+// template learnt, or copied from like (a clone for another thread).
 static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min[3], float range,
-                         const sf_draco_opts *o, sf_error *err)
+                         const sf_draco_opts *o, const sf_draco_stream *like, sf_error *err)
 {
     s->n_vertices = n_vertices;
     s->opts = *o;
@@ -447,7 +463,15 @@ static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min
                                                 3, s->box_min, s->box_range);
         s->raw.SetAttributePredictionScheme(draco::GeometryAttribute::POSITION, draco::PREDICTION_NONE);
         s->raw.options().SetGlobalBool("use_built_in_attribute_compression", false);
-        stream_template(s);
+        if (!like) {
+            stream_template(s);
+        } else {
+            s->templated = like->templated;
+            s->inverse_step = like->inverse_step;
+            s->prefix = like->prefix;
+            s->suffix = like->suffix;
+            s->symbols.resize(like->symbols.size());
+        }
     }
     return true;
 }
@@ -485,7 +509,8 @@ extern "C" sf_draco_stream *sf_draco_stream_new(const sf_character *c, const dou
         float box_min[3];
         for (int k = 0; k < 3; k++)
             box_min[k] = static_cast<float>(lo[k] - 0.1 * range);
-        if (!stream_setup(s.get(), c->n_vertices, box_min, static_cast<float>(1.2 * range), o, err))
+        if (!stream_setup(s.get(), c->n_vertices, box_min, static_cast<float>(1.2 * range), o, nullptr,
+                          err))
             return nullptr;
         return s.release();
     } catch (const std::exception &ex) {
@@ -535,7 +560,8 @@ extern "C" sf_draco_stream *sf_draco_stream_clone(const sf_draco_stream *from, s
     try {
         std::unique_ptr<sf_draco_stream> s(new sf_draco_stream);
         s->order = from->order;
-        if (!stream_setup(s.get(), from->n_vertices, from->box_min, from->box_range, &from->opts, err))
+        if (!stream_setup(s.get(), from->n_vertices, from->box_min, from->box_range, &from->opts, from,
+                          err))
             return nullptr;
         return s.release();
     } catch (const std::exception &ex) {
