@@ -547,7 +547,7 @@ static void fp_precisions_free(const sf_labeler *l, fp_precisions *fpp)
     if (!fpp->own)
         return;
     size_t n = (size_t)l->model->fp_model.k * l->n_states;
-    for (size_t i = 0; fpp->obs && i < n; i++)
+    for (size_t i = 0; fpp->obs && fpp->ready && i < n; i++)
         if (fpp->ready[i])
             lab_fp_obs_free(&fpp->obs[i]);
     free(fpp->obs), free(fpp->ready);
