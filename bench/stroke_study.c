@@ -95,11 +95,13 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
             }
         }
         /* Each FP the strokes pass, once: placed within 0.3 cm by any stroke. */
-        unsigned char drawn[256] = {0};
-        for (int k = 0; k < ns; k++)
+        unsigned char *drawn = calloc((size_t)m->character.n_features, 1);
+        if (!drawn)
+            rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        for (int k = 0; drawn && k < ns; k++)
             for (int j = 0; j < st[k].n_fps; j++)
                 drawn[st[k].fps[j]] = 1;
-        for (int f = 0; f < m->character.n_features && f < 256; f++) {
+        for (int f = 0; drawn && f < m->character.n_features; f++) {
             if (!drawn[f])
                 continue;
             t->expected_any++;
@@ -113,6 +115,7 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
                 }
             t->hit_any += hit;
         }
+        free(drawn);
         t->mesh_sum += mean_vertex_error(r.vertices, truth, m->character.n_vertices);
         t->mesh_n++;
         sf_pose_result_free(&r);
