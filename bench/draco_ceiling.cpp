@@ -147,13 +147,13 @@ int main(int argc, char **argv)
     o.speed = speed;
     sf_draco_encoder *ours = sf_draco_encoder_new(&c, &o, &err);
     size_t ours_bytes = 0;
-    bool identical = false;
+    const unsigned char *data = nullptr;
     double ours_ms = ours ? time_encodes(repeats, [&] {
-        const unsigned char *data;
         ok &= templated_mesh_encode(ours, posed.data(), &data, &ours_bytes);
-        identical = ours_bytes == draco_bytes.size() &&
-                    std::memcmp(data, draco_bytes.data(), ours_bytes) == 0;
     }) : 0;
+    // Held to Draco's bytes once, outside the timed encodes.
+    bool identical = data && ours_bytes == draco_bytes.size() &&
+                     std::memcmp(data, draco_bytes.data(), ours_bytes) == 0;
     if (!ok || !ours) {
         std::fprintf(stderr, "sketchface-draco-ceiling: Draco refused to encode\n");
         return 1;
