@@ -22,10 +22,7 @@ int la_cholesky(int n, double *A)
 
 double la_cholesky_logdet(int n, const double *L)
 {
-    double s = 0.0;
-    for (int i = 0; i < n; i++)
-        s += log(L[i * n + i]);
-    return 2.0 * s;
+    return la_small_logdet(n, n, L); /* the diagonal: the same in both triangles */
 }
 
 int la_cholesky_solve(int n, const double *L, int nrhs, double *B)
