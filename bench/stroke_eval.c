@@ -24,6 +24,7 @@
 #include "completion.h"
 #include "baselines.h"
 #include "stroke_study.h"
+#include "synthetic_strokes.h"
 
 int main(int argc, char **argv)
 {
@@ -119,13 +120,8 @@ int main(int argc, char **argv)
                     if (c.features[f].sketchable) {
                         sf_view_project(&front, tfps + 3 * f, fo[f].value);
                         fo[f].noise = noise;
-                        for (int j = 0; jitter > 0 && j < 2; j++) {
-                            js = js * 1664525u + 1013904223u;
-                            double u1 = ((js >> 8) + 0.5) / 16777216.0;
-                            js = js * 1664525u + 1013904223u;
-                            double u2 = ((js >> 8) + 0.5) / 16777216.0;
-                            fo[f].value[j] += jitter * sqrt(-2 * log(u1)) * cos(6.283185307179586 * u2);
-                        }
+                        for (int j = 0; jitter > 0 && j < 2; j++)
+                            fo[f].value[j] += jitter * synth_gauss(&js);
                     }
                 sf_complete_pose(fm, fo, &front, &cv, fp, NULL, NULL);
                 if (v >= 8) {

@@ -10,7 +10,7 @@ static double uniform(unsigned *s)
     return ((*s >> 8) + 0.5) / 16777216.0;
 }
 
-static double gauss(unsigned *s)
+double synth_gauss(unsigned *s)
 {
     double u = uniform(s), v = uniform(s);
     return sqrt(-2.0 * log(u)) * cos(6.283185307179586 * v);
@@ -114,7 +114,7 @@ int synth_strokes(const sf_model *m, const double *fps, const double *normals,
                 double seg = cum[k + 1] - cum[k], t = seg > 0 ? (target - cum[k]) / seg : 0;
                 for (int j = 0; j < 2; j++)
                     s->uv[2 * i + j] = dense[2 * k + j] + t * (dense[2 * k + 2 + j] - dense[2 * k + j]) +
-                                       o->noise * gauss(&seed);
+                                       o->noise * synth_gauss(&seed);
             }
             free(dense), free(cum);
             n_out++;

@@ -36,4 +36,8 @@ int synth_strokes(const sf_model *m, const double *fps, const double *normals,
 
 void synth_strokes_free(synth_stroke *s, int n);
 
+/* A standard normal draw from the strokes' generator (an LCG and
+ * Box-Muller), advancing *s; the same stream the stroke noise uses. */
+double synth_gauss(unsigned *s);
+
 #endif
