@@ -510,6 +510,16 @@ static void answered(edit_plan *pl, int acked)
     }
 }
 
+/* Refuse pl's edit: the error to its sender (if still there), answered,
+ * and the sender's connection written. */
+static void refuse_edit(edit_plan *pl, int status, const char *error, const char *detail)
+{
+    reply_error(pl->from, pl->ref, status, error, detail);
+    answered(pl, 0);
+    if (pl->from)
+        flush_one(pl->from);
+}
+
 /* Check message m against the current state into pl. 0: accepted; -1:
  * refused, the error already queued to its sender. */
 static int plan_edit(sf_sessions *all, sf_session *s, const edit_msg *msg, edit_plan *pl)
@@ -677,10 +687,7 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     if (j && j->stored)
         make_current(s, pl->next, pl->cursor);
     else if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, &err) != 0) {
-        reply_error(pl->from, pl->ref, 500, "edit not saved", err.message);
-        answered(pl, 0);
-        if (pl->from)
-            flush_one(pl->from);
+        refuse_edit(pl, 500, "edit not saved", err.message);
         return;
     }
     pl->next = NULL; /* the history's now */
@@ -800,11 +807,8 @@ static void job_done(sf_job *job)
         m->session_encodes[1] += (uint64_t)j->want_stream;
         finish_edit(s, &j->plan, j);
     } else {
-        reply_error(j->plan.from, j->plan.ref, j->status,
-                    j->store_failed ? "edit not saved" : "edit refused", j->err.message);
-        answered(&j->plan, 0);
-        if (j->plan.from)
-            flush_one(j->plan.from);
+        refuse_edit(&j->plan, j->status, j->store_failed ? "edit not saved" : "edit refused",
+                    j->err.message);
     }
     job_free(j);
     s->busy = 0;
@@ -832,10 +836,7 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     sf_session_state *target = !j ? NULL : pl.next ? pl.next : sf_session_state_copy(s->history[pl.cursor]);
     if (!target) {
         free(j);
-        reply_error(pl.from, pl.ref, 503, "edit refused", "out of memory");
-        answered(&pl, 0);
-        if (pl.from)
-            flush_one(pl.from);
+        refuse_edit(&pl, 503, "edit refused", "out of memory");
         plan_free(&pl);
         return;
     }
@@ -852,10 +853,7 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     sf_error err = {0};
     if (edit_record(s, j->plan.type, j->plan.logged, j->plan.next, j->plan.cursor, &j->record,
                     NULL, &err) != 0) {
-        reply_error(pl.from, pl.ref, 503, "edit refused", err.message);
-        answered(&j->plan, 0);
-        if (pl.from)
-            flush_one(pl.from);
+        refuse_edit(&j->plan, 503, "edit refused", err.message);
         job_free(j);
         return;
     }
