@@ -283,7 +283,8 @@ int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, v
     return 0;
 }
 
-int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len)
+/* Queue one message through wslay; -1 past the queue's cap. */
+static int ws_queue(sf_conn *c, int binary, const void *data, size_t len)
 {
     if (c->proto != &sf_ws_proto || !c->session)
         return -1;
@@ -306,7 +307,7 @@ int sf_ws_send_msgs(sf_conn *c, const sf_ws_msg *m, int n)
         wslay_event_get_close_received(w->ctx) || sf_conn_output_full(c)) {
         /* Behind other frames (or closing): through wslay's queue, in order. */
         for (int i = 0; i < n; i++)
-            if (sf_ws_send(c, m[i].binary, m[i].data, m[i].len) != 0)
+            if (ws_queue(c, m[i].binary, m[i].data, m[i].len) != 0)
                 return -1;
         return 0;
     }

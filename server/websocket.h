@@ -34,10 +34,6 @@ typedef struct sf_ws_handler {
  * to refuse it with (400 bad handshake, 426 wrong version). */
 int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, void *ctx);
 
-/* Queue a message. -1 if the connection's queue is over its cap (the caller
- * decides: drop, coalesce or close). */
-int sf_ws_send(sf_conn *c, int binary, const void *data, size_t len);
-
 /* A message for sf_ws_send_msgs. */
 typedef struct sf_ws_msg {
     int binary;
@@ -45,10 +41,11 @@ typedef struct sf_ws_msg {
     size_t len;
 } sf_ws_msg;
 
-/* Send n messages, like sf_ws_send each, but when nothing is queued ahead
- * they are framed and written to the socket straight from the callers'
+/* Send n messages: queued through wslay each, but when nothing is queued
+ * ahead they are framed and written to the socket straight from the callers'
  * buffers (sf_conn_write_iov: no copy into wslay's queue, none into the
- * connection's, unless the socket takes only part). -1 as sf_ws_send. */
+ * connection's, unless the socket takes only part). -1 if the connection's
+ * queue is over its cap (the caller decides: drop, coalesce or close). */
 int sf_ws_send_msgs(sf_conn *c, const sf_ws_msg *m, int n);
 
 /* Messages queued and not yet handed to the socket. */
@@ -57,6 +54,6 @@ size_t sf_ws_queued(const sf_conn *c);
 /* Start the closing handshake with code and reason (RFC 6455 §7.4). */
 void sf_ws_close(sf_conn *c, uint16_t code, const char *reason);
 
-#define SF_WS_MAX_QUEUED 256 /* messages; past it sf_ws_send refuses */
+#define SF_WS_MAX_QUEUED 256 /* messages; past it sf_ws_send_msgs refuses */
 
 #endif
