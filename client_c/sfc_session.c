@@ -46,7 +46,7 @@ struct sfc_session {
     queued_msg *msg;               /* a data message being assembled */
     size_t msg_cap;
     uint64_t frame_left;           /* payload bytes of the current data frame still to come */
-    int frame_fin, in_payload;
+    int frame_fin;
     int64_t deadline;              /* of the call in progress (for sends) */
     sfc_error *err;                /* of the call in progress */
     sfc_code send_rc;
@@ -415,13 +415,12 @@ static int read_frames(sfc_session *s, uint16_t *code, const char **why)
     while (s->in_off < s->in_len && !s->close_seen && !s->failed) {
         unsigned char *p = s->in + s->in_off;
         size_t avail = s->in_len - s->in_off;
-        if (s->in_payload) {
+        if (s->frame_left) { /* inside a data frame's payload */
             size_t n = s->frame_left < avail ? (size_t)s->frame_left : avail;
             memcpy(s->msg->data + s->msg->len, p, n);
             s->msg->len += n;
             s->in_off += n;
             if ((s->frame_left -= n) == 0) {
-                s->in_payload = 0;
                 if (s->frame_fin && finish_msg(s, code, why) != 0)
                     return -1;
             }
@@ -491,7 +490,6 @@ static int read_frames(sfc_session *s, uint16_t *code, const char **why)
         s->in_off += head;
         s->frame_left = len;
         s->frame_fin = fin;
-        s->in_payload = len > 0;
         if (len == 0 && fin && finish_msg(s, code, why) != 0)
             return -1;
     }
