@@ -253,8 +253,8 @@ static void build_frame(sf_session *s, sfp_buf *frame, const sfp_buf *mesh, uint
     sf_frame_pose_reply(frame, (uint32_t)s->seq, s->entry, &m, &o);
 }
 
-/* Rebuild the latest state message, and the pose frames of what is
- * encoded already (copies: the encoding is done once per state). */
+/* Rebuild the latest state message; its pose frames are built when first
+ * sent (frame_for, full_frame), around the state's encodings. */
 static void render_latest(sf_session *s, int by, const char *edit)
 {
     json_t *doc = state_json(s);
@@ -268,10 +268,6 @@ static void render_latest(sf_session *s, int by, const char *edit)
         sfp_put_bytes(&s->text, text, strlen(text));
     free(text);
     s->frame.len = s->stream_frame.len = 0;
-    if (s->mesh_ready)
-        build_frame(s, &s->frame, &s->current.mesh, SFP_MESH_DRACO);
-    if (s->stream_ready)
-        build_frame(s, &s->stream_frame, &s->stream_mesh, SFP_MESH_DRACO_POINTS);
 }
 
 /* The full pose frame, encoding the mesh now (on the loop) if no one
