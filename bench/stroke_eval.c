@@ -154,19 +154,20 @@ int main(int argc, char **argv)
     printf("posing from synthetic strokes on %s, leave-one-out over %d poses\n"
            "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = 0.05 cm; seed set %u)\n\n",
            c.name, folds, seed_set);
-    printf("| strokes | method | FPs within 0.3 cm | by their own stroke | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
-    printf("|---|---|---|---|---|---|---|\n");
+    printf("| strokes | method | FPs within 0.3 cm | by their own stroke | posed FP within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
+    printf("|---|---|---|---|---|---|---|---|\n");
     for (int s = 0; s < n_stroke_scenarios; s++)
         for (int meth = 0; meth < 2; meth++) {
             const stroke_tally *ty = &t[s][meth];
-            printf("| %s | %s | %.1f %% | %.1f %% | %.3f | %.3f | %.4f |\n", stroke_scenarios[s].name,
+            printf("| %s | %s | %.1f %% | %.1f %% | %.1f %% | %.3f | %.3f | %.4f |\n", stroke_scenarios[s].name,
                    sf_method_name(meth), 100.0 * ty->hit_any / (ty->expected_any ? ty->expected_any : 1),
                    100.0 * ty->hit / (ty->expected ? ty->expected : 1),
+                   100.0 * ty->posed_hit / (ty->expected_any ? ty->expected_any : 1),
                    ty->fp_n ? ty->uv_sum / ty->fp_n : NAN, ty->fp_n ? ty->fp3d_sum / ty->fp_n : NAN,
                    ty->mesh_n ? ty->mesh_sum / ty->mesh_n : NAN);
         }
-    printf("| exact 32 sketchable FPs (reference) | default | - | - | - | - | %.4f |\n", exact / folds);
-    printf("| exact front-view (u, v) of the 32, depth inferred (reference) | - | - | - | - | - | %.4f |\n",
+    printf("| exact 32 sketchable FPs (reference) | default | - | - | - | - | - | %.4f |\n", exact / folds);
+    printf("| exact front-view (u, v) of the 32, depth inferred (reference) | - | - | - | - | - | - | %.4f |\n",
            exact2d / folds);
     static const char *depth_names[N_DEPTH] = {
         "MPPCA only", "interpolating PPCA only", "observed not kept", "noise 0.001 cm²",

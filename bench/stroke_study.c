@@ -114,6 +114,9 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
                     hit = pf->feature == f && hypot(pf->uv[0] - tuv[0], pf->uv[1] - tuv[1]) < 0.3;
                 }
             t->hit_any += hit;
+            double puv[2];
+            sf_view_project(&view, r.fps + 3 * f, puv);
+            t->posed_hit += hypot(puv[0] - tuv[0], puv[1] - tuv[1]) < 0.3;
         }
         free(drawn);
         t->mesh_sum += mean_vertex_error(r.vertices, truth, m->character.n_vertices);

@@ -25,6 +25,8 @@ typedef struct stroke_tally {
     long hit_any, expected_any; /* FPs placed within 0.3 cm by any stroke, counted
                                    once: the issue's measure (closed-mouth halves
                                    that coincide in the view may swap strokes) */
+    long posed_hit;           /* FPs the strokes pass whose posed position (the
+                                 returned FP, in the view) is within 0.3 cm */
     double uv_sum, fp3d_sum;  /* final FP errors: in the view, in 3-D */
     long fp_n;
     double mesh_sum;          /* mean vertex error, summed over poses */
