@@ -508,9 +508,10 @@ static void test_obs_info_parts_add_up(void **state)
     assert_true(direct.rr == parts.rr && direct.logdet == parts.logdet);
     assert_int_equal(direct.rows, parts.rows);
     sf_obs_info_sum(&sum, &direct, &parts);
-    sf_obs_info_accumulate(&direct, &parts);
-    assert_memory_equal(sum.P, direct.P, sizeof *sum.P * ((size_t)q * sum.ld + q));
-    assert_true(sum.rr == direct.rr && sum.logdet == direct.logdet && sum.rows == direct.rows);
+    for (size_t i = 0; i < (size_t)q * sum.ld + q; i++) /* P, then b */
+        assert_true(sum.P[i] == direct.P[i] + parts.P[i]);
+    assert_true(sum.rr == direct.rr + parts.rr && sum.logdet == direct.logdet + parts.logdet &&
+                sum.rows == direct.rows + parts.rows);
     double *work = malloc(sizeof *work * sf_obs_info_work(q)), maha, ll;
     assert_int_equal(sf_obs_info_solve(&sum, NULL, &maha, &ll, work), 0);
     assert_true(isfinite(maha) && maha >= 0.0 && isfinite(ll));

@@ -56,48 +56,64 @@ void sf_obs_info_free(sf_obs_info *info)
 
 /* An FP's observed rows: y_k = a_kᵀ t_fp + noise_k, each a_k a unit vector;
  * `parts` says whether they add to the precision P, to the rest (b, rr,
- * logdet, rows), or both. The rank-1 updates of all rows go in one pass
- * over P, row by row of P as whole 4-double vectors from a multiple of 4
- * (entries left of the diagonal are scratch); each entry on or right of it
- * gets the rows' terms one after the other, as separate rank-1 updates
- * would give them. */
+ * logdet, rows), or both. */
 enum { ROW_PRECISION = 1, ROW_RHS = 2 };
+
+/* Row a (a unit vector in model space) of FP fp under the component:
+ * Wᵀa (q) into b, and aᵀµ. */
+static inline __attribute__((always_inline)) double
+project_row(const sf_ppca *p, int fp, const double a[3], double *b)
+{
+    int q = p->q;
+    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
+    for (int c = 0; c < q; c++)
+        b[c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
+    return a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2];
+}
+
+/* P += Σ_k b_k b_kᵀ inv_k over the rows' Wᵀa in scratch, in one pass over
+ * P, row by row as whole 4-double vectors from a multiple of 4 (entries
+ * left of the diagonal are scratch); each entry on or right of it gets the
+ * rows' terms one after the other, as separate rank-1 updates would. */
+static inline __attribute__((always_inline)) void
+add_precision_rows(sf_obs_info *info, int q, const double *inv, int n_rows)
+{
+    int ld = info->ld;
+    const double *b = info->scratch;
+    for (int i = 0; i < q; i++) {
+        double *row = info->P + (size_t)i * ld;
+        double f[3];
+        for (int k = 0; k < n_rows; k++)
+            f[k] = b[(size_t)k * ld + i] * inv[k];
+        for (int j = i & ~3; j < ld; j += 4) {
+            la_v4 acc = LA_V4(row + j);
+            for (int k = 0; k < n_rows; k++)
+                acc = acc + LA_BC4(f[k]) * LA_V4(b + (size_t)k * ld + j);
+            LA_V4(row + j) = acc;
+        }
+    }
+}
 
 static LA_HOT void add_rows(sf_obs_info *info, const sf_ppca *p, int fp, int n_rows,
                             const double (*a)[3], const double *y, const double *noise, int parts)
 {
     int q = p->q, ld = info->ld;
-    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
-    double inv[3];
+    double inv[3], a_mu[3];
     for (int k = 0; k < n_rows; k++) {
-        double *b = info->scratch + (size_t)k * ld;
-        for (int c = 0; c < q; c++)
-            b[c] = a[k][0] * w[c] + a[k][1] * w[q + c] + a[k][2] * w[2 * q + c];
+        a_mu[k] = project_row(p, fp, a[k], info->scratch + (size_t)k * ld);
         inv[k] = 1.0 / (p->sigma2 + noise[k]);
     }
-    if ((parts & ROW_PRECISION) && n_rows == 2) { /* a sketched FP: both rows in one sweep */
-        const double *b0 = info->scratch, *b1 = b0 + ld;
-        for (int i = 0; i < q; i++) {
-            double *row = info->P + (size_t)i * ld;
-            la_v4 f0 = LA_BC4(b0[i] * inv[0]), f1 = LA_BC4(b1[i] * inv[1]);
-            for (int j = i & ~3; j < ld; j += 4)
-                LA_V4(row + j) = (LA_V4(row + j) + f0 * LA_V4(b0 + j)) + f1 * LA_V4(b1 + j);
-        }
-    } else if (parts & ROW_PRECISION)
-        for (int i = 0; i < q; i++) {
-            double *row = info->P + (size_t)i * ld;
-            for (int k = 0; k < n_rows; k++) {
-                const double *b = info->scratch + (size_t)k * ld;
-                la_v4 bi = LA_BC4(b[i] * inv[k]);
-                for (int j = i & ~3; j < ld; j += 4)
-                    LA_V4(row + j) += bi * LA_V4(b + j);
-            }
+    if (parts & ROW_PRECISION)
+        switch (n_rows) { /* constant row counts, so the loop over rows unrolls */
+        case 1: add_precision_rows(info, q, inv, 1); break;
+        case 2: add_precision_rows(info, q, inv, 2); break;
+        default: add_precision_rows(info, q, inv, 3); break;
         }
     if (parts & ROW_RHS)
         for (int k = 0; k < n_rows; k++) {
             const double *b = info->scratch + (size_t)k * ld;
             double v = p->sigma2 + noise[k];
-            double r = y[k] - (a[k][0] * mu[0] + a[k][1] * mu[1] + a[k][2] * mu[2]), ri = r * inv[k];
+            double r = y[k] - a_mu[k], ri = r * inv[k];
             for (int i = 0; i < q; i++)
                 info->b[i] += b[i] * ri;
             info->rr += r * ri;
@@ -159,14 +175,8 @@ sf_code sf_view_rows_init(sf_view_rows *r, const sf_ppca *p, int fp, double nois
     r->q = q;
     if (!(r->b = malloc(sizeof *r->b * 2 * (size_t)q)))
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
-    const double *w = p->W + (size_t)3 * fp * q, *mu = p->mean + 3 * fp;
-    const double *axes[2] = {view->right, view->up};
-    for (int k = 0; k < 2; k++) {
-        const double *a = axes[k];
-        for (int c = 0; c < q; c++)
-            r->b[k * q + c] = a[0] * w[c] + a[1] * w[q + c] + a[2] * w[2 * q + c];
-        r->a_mu[k] = a[0] * mu[0] + a[1] * mu[1] + a[2] * mu[2];
-    }
+    r->a_mu[0] = project_row(p, fp, view->right, r->b);
+    r->a_mu[1] = project_row(p, fp, view->up, r->b + q);
     double v = p->sigma2 + noise;
     r->inv = 1.0 / v;
     r->log_v = log(v);
@@ -213,18 +223,6 @@ LA_HOT void sf_obs_info_add_precision(sf_obs_info *dst, const sf_obs_info *src)
     const double *restrict s = src->P;
     for (size_t i = 0; i < n; i++)
         d[i] += s[i];
-}
-
-LA_HOT void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src)
-{
-    size_t n = (size_t)dst->q * dst->ld + dst->ld;
-    double *restrict d = dst->P;
-    const double *restrict s = src->P;
-    for (size_t i = 0; i < n; i++)
-        d[i] += s[i];
-    dst->rr += src->rr;
-    dst->logdet += src->logdet;
-    dst->rows += src->rows;
 }
 
 size_t sf_obs_info_work(int q)

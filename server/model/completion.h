@@ -73,7 +73,6 @@ void sf_obs_info_clear(sf_obs_info *info);
 void sf_obs_info_free(sf_obs_info *info);
 void sf_obs_info_add_fp(sf_obs_info *info, const sf_ppca *p, int fp,
                         const sf_fp_obs *o, const sf_view *view);
-void sf_obs_info_accumulate(sf_obs_info *dst, const sf_obs_info *src);
 /* The precision half of sf_obs_info_add_fp: P depends on which FP is
  * observed and how (the view, the noise), not on the observed value, so
  * the labelling computes it once per FP and adds it with
