@@ -1,11 +1,13 @@
 #include "character.h"
 
+#include <ctype.h>
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #include "mesh_io.h"
 #include "tsv.h"
@@ -163,43 +165,115 @@ fail:
     return rc;
 }
 
-/* Check every "v" record of an OBJ file: three finite numbers. OpenMesh
- * silently drops a record it cannot parse, so this pass is what lets a bad
- * coordinate be reported with its line. *count gets the number of records. */
-static sf_code check_obj_vertices(const char *path, int *count, sf_error *err)
+/* One face corner "v", "v/t", "v//n" or "v/t/n" at s: v a non-zero
+ * integer naming a vertex defined above (negative: counted back from the
+ * last). *end: just past the corner. */
+static int corner_valid(const char *s, long n_vertices, const char **end)
+{
+    char *e;
+    long v = strtol(s, &e, 10);
+    int ok = e != s && (*e == '/' || *e == '\0' || isspace((unsigned char)*e));
+    while (*e && !isspace((unsigned char)*e))
+        e++;
+    *end = e;
+    return ok && (v > 0 ? v <= n_vertices : v < 0 && -v <= n_vertices);
+}
+
+/* Whether s (leading blanks skipped) starts with the keyword `key`. */
+static int is_key(const char *s, char key)
+{
+    return s[0] == key && (s[1] == '\0' || isspace((unsigned char)s[1]));
+}
+
+static int has_obj_suffix(const char *path)
+{
+    size_t n = strlen(path);
+    return n >= 4 && strcasecmp(path + n - 4, ".obj") == 0;
+}
+
+/* A face line (after its "f"): each corner a vertex among the `defined`
+ * above, at least three corners. */
+static sf_code check_face(const char *path, long lineno, const char *s, long defined,
+                          sf_error *err)
+{
+    int corners = 0;
+    for (;; corners++) {
+        while (isspace((unsigned char)*s))
+            s++;
+        if (!*s)
+            break;
+        const char *start = s;
+        if (!corner_valid(start, defined, &s)) {
+            int len = s - start < 32 ? (int)(s - start) : 32;
+            return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: bad face corner \"%.*s\"", path,
+                           lineno, len, start);
+        }
+    }
+    if (corners < 3)
+        return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: a face needs 3 corners", path, lineno);
+    return SF_OK;
+}
+
+/* A "v" record (after its "v "), vertex number n: three finite numbers. */
+static sf_code check_vertex(const char *path, long lineno, const char *p, int n,
+                            sf_error *err)
+{
+    for (int j = 0; j < 3; j++) {
+        char *end;
+        double x = strtod(p, &end);
+        if (end == p)
+            return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: vertex %d needs 3 coordinates",
+                           path, lineno, n);
+        if (!isfinite(x))
+            return sf_fail(err, SF_ERR_FORMAT, "%s:%ld: vertex %d has a non-finite coordinate",
+                           path, lineno, n);
+        p = end;
+    }
+    return SF_OK;
+}
+
+/* One pass over a pose's mesh file before OpenMesh reads it, so that a bad
+ * line is an error naming its line:
+ *  - every "v" record: three finite numbers (OpenMesh silently drops a
+ *    record it cannot parse); *count gets the number of records;
+ *  - in an .obj, every face line: each corner a vertex defined above, at
+ *    least three. OpenMesh's OBJ reader (Debian builds it with assertions)
+ *    aborts on a corner without a vertex index, e.g. "f /1 /2 /3", and
+ *    warns and skips an out-of-range one: sf_mesh_read relies on this.
+ * Faces may name any "v" keyword line, indented or not, as OpenMesh counts
+ * them; a record is checked where "v" starts the line (an indented one is
+ * still caught by load_pose_mesh's record count). A bad record is reported
+ * before a bad face line wherever each is, as when these were two passes:
+ * the first bad face line is kept while the records are checked on. */
+static sf_code check_obj_lines(const char *path, int *count, sf_error *err)
 {
     FILE *f = fopen(path, "r");
     if (!f)
         return sf_fail(err, SF_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    int faces = has_obj_suffix(path), n = 0;
     char *line = NULL;
     size_t cap = 0;
-    int n = 0, lineno = 0;
-    sf_code rc = SF_OK;
-    while (getline(&line, &cap, f) >= 0) {
+    long lineno = 0, defined = 0; /* defined: "v" keyword lines so far */
+    sf_code rc = SF_OK, face_rc = SF_OK;
+    while (rc == SF_OK && getline(&line, &cap, f) >= 0) {
         lineno++;
-        if (line[0] != 'v' || (line[1] != ' ' && line[1] != '\t'))
+        const char *s = line;
+        while (isspace((unsigned char)*s))
+            s++;
+        if (faces && is_key(s, 'f')) {
+            if (face_rc == SF_OK)
+                face_rc = check_face(path, lineno, s + 1, defined, err);
             continue;
-        char *p = line + 2;
-        for (int j = 0; j < 3 && rc == SF_OK; j++) {
-            char *end;
-            double x = strtod(p, &end);
-            if (end == p)
-                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: vertex %d needs 3 coordinates",
-                             path, lineno, n);
-            else if (!isfinite(x))
-                rc = sf_fail(err, SF_ERR_FORMAT,
-                             "%s:%d: vertex %d has a non-finite coordinate", path,
-                             lineno, n);
-            p = end;
         }
-        if (rc != SF_OK)
-            break;
-        n++;
+        defined += is_key(s, 'v');
+        if (line[0] == 'v' && (line[1] == ' ' || line[1] == '\t') &&
+            (rc = check_vertex(path, lineno, line + 2, n, err)) == SF_OK)
+            n++;
     }
     free(line);
     fclose(f);
     *count = n;
-    return rc;
+    return rc != SF_OK ? rc : face_rc;
 }
 
 static int same_connectivity(const sf_mesh *a, const sf_character *c)
@@ -217,7 +291,7 @@ static sf_code load_pose_mesh(sf_character *c, int p, const char *path,
 {
     sf_mesh m;
     int records = 0;
-    sf_code rc = check_obj_vertices(path, &records, err);
+    sf_code rc = check_obj_lines(path, &records, err);
     if (rc == SF_OK)
         rc = sf_mesh_read(path, &m, err);
     if (rc != SF_OK) {

@@ -16,7 +16,9 @@ typedef struct sf_mesh {
     int *face_vertices; /* vertex indices of each face, in file order */
 } sf_mesh;
 
-/* Read a mesh file (OBJ, or any format OpenMesh knows by its extension). */
+/* Read a mesh file (OBJ, or any format OpenMesh knows by its extension).
+ * An OBJ's lines must have been checked first (character.c does): OpenMesh's
+ * reader aborts on some bad face lines, e.g. "f /1 /2 /3". */
 sf_code sf_mesh_read(const char *path, sf_mesh *mesh, sf_error *err);
 
 void sf_mesh_free(sf_mesh *mesh);

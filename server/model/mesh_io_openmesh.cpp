@@ -15,11 +15,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <exception>
-#include <strings.h>
-#include <algorithm>
-#include <cctype>
-#include <cstddef>
-#include <cstdio>
 
 namespace {
 
@@ -55,87 +50,12 @@ sf_code copy_out(const Mesh &m, sf_mesh *out, sf_error *err)
     return SF_OK;
 }
 
-// One face corner "v", "v/t", "v//n" or "v/t/n" at s: v a non-zero
-// integer naming a vertex defined above (negative: counted back from the
-// last). *end: just past the corner.
-bool corner_valid(const char *s, long n_vertices, const char **end)
-{
-    char *e;
-    long v = std::strtol(s, &e, 10);
-    bool ok = e != s && (*e == '/' || *e == '\0' || std::isspace(static_cast<unsigned char>(*e)));
-    while (*e && !std::isspace(static_cast<unsigned char>(*e)))
-        e++;
-    *end = e;
-    return ok && (v > 0 ? v <= n_vertices : v < 0 && -v <= n_vertices);
-}
-
-bool is_key(const char *s, char key)
-{
-    return s[0] == key && (s[1] == '\0' || std::isspace(static_cast<unsigned char>(s[1])));
-}
-
-// OpenMesh's OBJ reader asserts (Debian builds it with assertions) on a
-// face corner without a vertex index, e.g. "f /1 /2 /3", and warns and
-// skips on an out-of-range one. A character's files are checked here
-// first, so a bad face is an error naming its line, never an abort. One
-// pass of plain C scanning: the files are loaded at start-up.
-sf_code obj_faces_check(const char *path, sf_error *err)
-{
-    std::FILE *f = std::fopen(path, "r");
-    if (!f)
-        return SF_OK; // read_mesh reports it
-    char *line = nullptr;
-    size_t cap = 0;
-    long n_vertices = 0, line_no = 0;
-    sf_code rc = SF_OK;
-    while (rc == SF_OK && getline(&line, &cap, f) >= 0) {
-        line_no++;
-        const char *s = line;
-        while (std::isspace(static_cast<unsigned char>(*s)))
-            s++;
-        if (is_key(s, 'v')) {
-            n_vertices++;
-        } else if (is_key(s, 'f')) {
-            int corners = 0;
-            for (s++;; corners++) {
-                while (std::isspace(static_cast<unsigned char>(*s)))
-                    s++;
-                if (!*s)
-                    break;
-                const char *start = s;
-                if (!corner_valid(start, n_vertices, &s)) {
-                    rc = sf_fail(err, SF_ERR_FORMAT, "%s:%ld: bad face corner \"%.*s\"", path,
-                                 line_no, static_cast<int>(std::min<ptrdiff_t>(s - start, 32)),
-                                 start);
-                    break;
-                }
-            }
-            if (rc == SF_OK && corners < 3)
-                rc = sf_fail(err, SF_ERR_FORMAT, "%s:%ld: a face needs 3 corners", path, line_no);
-        }
-    }
-    std::free(line);
-    std::fclose(f);
-    return rc;
-}
-
-bool has_obj_suffix(const char *path)
-{
-    size_t n = std::strlen(path);
-    return n >= 4 && strcasecmp(path + n - 4, ".obj") == 0;
-}
-
 } // namespace
 
 extern "C" sf_code sf_mesh_read(const char *path, sf_mesh *out, sf_error *err)
 {
     std::memset(out, 0, sizeof *out);
     try {
-        if (has_obj_suffix(path)) {
-            sf_code rc = obj_faces_check(path, err);
-            if (rc != SF_OK)
-                return rc;
-        }
         Mesh m;
         OpenMesh::IO::Options opt;
         if (!OpenMesh::IO::read_mesh(m, path, opt))
