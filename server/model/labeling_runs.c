@@ -486,17 +486,26 @@ void lab_fp_obs_free(lab_fp_obs *o)
     sf_view_rows_free(&o->rows);
 }
 
+/* The view l->front_obs is built for: view.c's front. */
+static sf_view front_view(void)
+{
+    sf_view v;
+    sf_view_named("front", &v, NULL);
+    return v;
+}
+
+/* Whether a request's view is that one, however it was given (by name or
+ * by the same axes). */
 static int is_front(const sf_view *v)
 {
-    return v->right[0] == 1.0 && v->right[1] == 0.0 && v->right[2] == 0.0 &&
-           v->up[0] == 0.0 && v->up[1] == 1.0 && v->up[2] == 0.0;
+    sf_view front = front_view();
+    return sf_view_same(v, &front);
 }
 
 sf_code lab_front_obs_build(sf_labeler *l, sf_error *err)
 {
     int k = l->model->fp_model.k, S = l->n_states;
-    sf_view front;
-    sf_view_named("front", &front, NULL);
+    sf_view front = front_view();
     if (!(l->front_obs = calloc((size_t)k * S + 1, sizeof *l->front_obs)))
         return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
     for (int c = 0; c < k; c++)

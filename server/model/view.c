@@ -49,6 +49,14 @@ sf_code sf_view_named(const char *name, sf_view *view, sf_error *err)
                    name);
 }
 
+int sf_view_same(const sf_view *a, const sf_view *b)
+{
+    for (int j = 0; j < 3; j++)
+        if (a->right[j] != b->right[j] || a->up[j] != b->up[j])
+            return 0;
+    return 1;
+}
+
 void sf_view_project(const sf_view *view, const double p[3], double uv[2])
 {
     uv[0] = dot3(view->right, p);

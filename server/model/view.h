@@ -20,6 +20,10 @@ sf_code sf_view_named(const char *name, sf_view *view, sf_error *err);
 sf_code sf_view_from_axes(const double right[3], const double up[3],
                           sf_view *view, sf_error *err);
 
+/* Whether two views have the same axes (toward follows from them),
+ * compared as numbers: -0 and 0 are the same. */
+int sf_view_same(const sf_view *a, const sf_view *b);
+
 /* (u, v) of a model point, and the model point of (u, v) at a depth. */
 void sf_view_project(const sf_view *view, const double p[3], double uv[2]);
 void sf_view_unproject(const sf_view *view, const double uv[2], double depth,
