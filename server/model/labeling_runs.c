@@ -601,11 +601,13 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
     return c->info;
 }
 
-/* One extension of the beam (entry e by candidate i of the next stroke)
- * and a lower bound of its score without the order cost. */
+/* One extension of the beam (entry e by candidate i of the next stroke),
+ * a lower bound of its score without the order cost, and whether the
+ * candidate fits the entry's claims (else a costed conflict). */
 typedef struct extension {
     double bound;
     short e, i;
+    unsigned char fits;
 } extension;
 
 static int ext_before(const extension *a, const extension *b)
@@ -702,6 +704,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     x->bound = cur[e].maha / rows + (base + (fits ? 0.0 : CONFLICT)) / (depth + 1);
                     x->e = (short)e;
                     x->i = (short)i;
+                    x->fits = (unsigned char)fits;
                 }
             for (int at = n_heap / 2 - 1; at >= 0; at--)
                 ext_sift_down(heap, n_heap, at);
@@ -711,9 +714,10 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                 ext_sift_down(heap, n_heap, 0);
                 if (n_next == width && x.bound >= next[width - 1].score)
                     break;
-                int e = x.e, i = x.i;
+                /* x.fits still holds: cur's claims do not change while
+                 * next is filled (trial and next trade buffers, never cur). */
+                int e = x.e, i = x.i, fits = x.fits;
                 candidate *c = &sc[s].c[i];
-                int fits = pass == 0 || compatible(l, c, cur[e].claim);
                 double own = cur[e].own + c->length + W_INDEP * c->indep +
                              run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
                 /* Adding rows never lowers the Mahalanobis² and the average
