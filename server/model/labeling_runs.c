@@ -486,17 +486,26 @@ void lab_fp_obs_free(lab_fp_obs *o)
     sf_view_rows_free(&o->rows);
 }
 
+/* The view l->front_obs is built for: view.c's front. */
+static sf_view front_view(void)
+{
+    sf_view v;
+    sf_view_named("front", &v, NULL);
+    return v;
+}
+
+/* Whether a request's view is that one, however it was given (by name or
+ * by the same axes). */
 static int is_front(const sf_view *v)
 {
-    return v->right[0] == 1.0 && v->right[1] == 0.0 && v->right[2] == 0.0 &&
-           v->up[0] == 0.0 && v->up[1] == 1.0 && v->up[2] == 0.0;
+    sf_view front = front_view();
+    return sf_view_same(v, &front);
 }
 
 sf_code lab_front_obs_build(sf_labeler *l, sf_error *err)
 {
     int k = l->model->fp_model.k, S = l->n_states;
-    sf_view front;
-    sf_view_named("front", &front, NULL);
+    sf_view front = front_view();
     if (!(l->front_obs = calloc((size_t)k * S + 1, sizeof *l->front_obs)))
         return sf_fail(err, SF_ERR_NOMEM, "labeler: out of memory");
     for (int c = 0; c < k; c++)
@@ -592,11 +601,13 @@ static const sf_obs_info *candidate_info(const sf_labeler *l, const sf_view *vie
     return c->info;
 }
 
-/* One extension of the beam (entry e by candidate i of the next stroke)
- * and a lower bound of its score without the order cost. */
+/* One extension of the beam (entry e by candidate i of the next stroke),
+ * a lower bound of its score without the order cost, and whether the
+ * candidate fits the entry's claims (else a costed conflict). */
 typedef struct extension {
     double bound;
     short e, i;
+    unsigned char fits;
 } extension;
 
 static int ext_before(const extension *a, const extension *b)
@@ -693,6 +704,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                     x->bound = cur[e].maha / rows + (base + (fits ? 0.0 : CONFLICT)) / (depth + 1);
                     x->e = (short)e;
                     x->i = (short)i;
+                    x->fits = (unsigned char)fits;
                 }
             for (int at = n_heap / 2 - 1; at >= 0; at--)
                 ext_sift_down(heap, n_heap, at);
@@ -702,9 +714,10 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                 ext_sift_down(heap, n_heap, 0);
                 if (n_next == width && x.bound >= next[width - 1].score)
                     break;
-                int e = x.e, i = x.i;
+                /* x.fits still holds: cur's claims do not change while
+                 * next is filled (trial and next trade buffers, never cur). */
+                int e = x.e, i = x.i, fits = x.fits;
                 candidate *c = &sc[s].c[i];
-                int fits = pass == 0 || compatible(l, c, cur[e].claim);
                 double own = cur[e].own + c->length + W_INDEP * c->indep +
                              run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
                 /* Adding rows never lowers the Mahalanobis² and the average
