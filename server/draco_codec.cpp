@@ -27,10 +27,35 @@ struct sf_draco_encoder {
     draco::EncoderBuffer buffer;
     int n_vertices = 0;
     int position_bits = 0;
+    sf_draco_opts opts = {};
     bool encoded = false;   // positions hold a pose
     std::vector<int> used;  // the vertices some face references: those a decoder sees
     sf_mesh_writer writer;  // Draco's bytes without Draco's per-pose work, if learnt
 };
+
+// The point set, its position attribute and Draco's encoder for o; the
+// faces are the caller's to add.
+static bool encoder_setup(sf_draco_encoder *e, int n_vertices, const sf_draco_opts *o, sf_error *err)
+{
+    e->n_vertices = n_vertices;
+    e->position_bits = o->position_bits;
+    e->opts = *o;
+    e->mesh.set_num_points(n_vertices);
+    draco::GeometryAttribute ga;
+    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+            sizeof(float) * 3, 0);
+    int id = e->mesh.AddAttribute(ga, true, n_vertices);
+    if (id < 0) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+        return false;
+    }
+    e->positions = e->mesh.attribute(id);
+    e->encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
+    e->encoder.SetSpeedOptions(o->speed, o->speed);
+    e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
+                                               : draco::MESH_EDGEBREAKER_ENCODING);
+    return true;
+}
 
 extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
                                                   sf_error *err)
@@ -41,18 +66,8 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
     }
     try {
         std::unique_ptr<sf_draco_encoder> e(new sf_draco_encoder);
-        e->n_vertices = c->n_vertices;
-        e->position_bits = o->position_bits;
-        e->mesh.set_num_points(c->n_vertices);
-        draco::GeometryAttribute ga;
-        ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
-                sizeof(float) * 3, 0);
-        int id = e->mesh.AddAttribute(ga, true, c->n_vertices);
-        if (id < 0) {
-            sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+        if (!encoder_setup(e.get(), c->n_vertices, o, err))
             return nullptr;
-        }
-        e->positions = e->mesh.attribute(id);
         std::vector<bool> seen(c->n_vertices);
         for (int f = 0; f < c->n_faces; f++) {
             const int *v = c->face_vertices + c->face_start[f];
@@ -66,12 +81,25 @@ extern "C" sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const s
                 e->mesh.AddFace({draco::PointIndex(v[0]), draco::PointIndex(v[k]),
                                  draco::PointIndex(v[k + 1])});
         }
-        e->encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
-        e->encoder.SetSpeedOptions(o->speed, o->speed);
-        e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
-                                                   : draco::MESH_EDGEBREAKER_ENCODING);
         if (!o->draco_writer)
             e->writer.t = sf_mesh_template_learn(c, *o, e->mesh, e->positions, e->encoder);
+        return e.release();
+    } catch (const std::exception &ex) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
+    }
+    return nullptr;
+}
+
+extern "C" sf_draco_encoder *sf_draco_encoder_clone(const sf_draco_encoder *from, sf_error *err)
+{
+    try {
+        std::unique_ptr<sf_draco_encoder> e(new sf_draco_encoder);
+        if (!encoder_setup(e.get(), from->n_vertices, &from->opts, err))
+            return nullptr;
+        for (draco::FaceIndex f(0); f < from->mesh.num_faces(); ++f)
+            e->mesh.AddFace(from->mesh.face(f));
+        e->used = from->used;
+        e->writer.t = from->writer.t; // immutable: shared, not copied
         return e.release();
     } catch (const std::exception &ex) {
         sf_fail(err, SF_ERR_NOMEM, "Draco: %s", ex.what());
@@ -276,8 +304,10 @@ static bool order_holds(const sf_character *c, const double *neutral, const sf_d
                         const std::vector<int> &order, const std::vector<int> &triangles,
                         sf_error *err)
 {
+    sf_draco_opts plain = *o;
+    plain.draco_writer = 1; // one encode, and a template's bytes are Draco's anyway
     std::unique_ptr<sf_draco_encoder, void (*)(sf_draco_encoder *)> e(
-        sf_draco_encoder_new(c, o, err), sf_draco_encoder_free);
+        sf_draco_encoder_new(c, &plain, err), sf_draco_encoder_free);
     if (!e)
         return false;
     const unsigned char *data;

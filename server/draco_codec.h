@@ -31,6 +31,11 @@ typedef struct sf_draco_encoder sf_draco_encoder;
 sf_draco_encoder *sf_draco_encoder_new(const sf_character *c, const sf_draco_opts *o,
                                        sf_error *err);
 
+/* Another encoder like from (for another thread): the same connectivity
+ * and options, and from's template (immutable, so shared) without learning
+ * and verifying it again. NULL on failure. */
+sf_draco_encoder *sf_draco_encoder_clone(const sf_draco_encoder *from, sf_error *err);
+
 /* Encode one pose (n_vertices×3 positions). *data stays valid until the next
  * call or sf_draco_encoder_free. The bytes are Draco's encoder's: written
  * from a template learnt from it at sf_draco_encoder_new and held to it

@@ -35,7 +35,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <mutex>
 #include <utility>
 
 namespace {
@@ -191,6 +190,15 @@ bool write(const sf_mesh_template &t, const float *pos, std::vector<int32_t> *q,
     out->Encode(g.range);
     out->Encode(static_cast<uint8_t>(t.opts.position_bits));
     return true;
+}
+
+// write() gives exactly draco, Draco's bitstream of pos.
+bool same_as(const sf_mesh_template &t, const std::vector<float> &pos,
+             const draco::EncoderBuffer &draco, std::vector<int32_t> *q,
+             std::vector<uint32_t> *sym, draco::EncoderBuffer *ours)
+{
+    return write(t, pos.data(), q, sym, ours) && ours->size() == draco.size() &&
+           std::memcmp(ours->data(), draco.data(), ours->size()) == 0;
 }
 
 // ---- learning ----
@@ -455,17 +463,22 @@ std::shared_ptr<sf_mesh_template> learn(const sf_character *c, const sf_draco_op
         t->predict[p] = cand[p][0];
     }
     t->prefix.assign(streams[0].data(), streams[0].data() + at);
+    // Held to Draco's bytes of the first probe here, where they are at hand
+    // (holds() takes the other poses).
+    std::vector<uint32_t> sym;
+    draco::EncoderBuffer ours;
+    if (!same_as(*t, probes[0], streams[0], &q, &sym, &ours))
+        return nullptr;
     return t;
 }
 
-// Held to Draco byte for byte: the first probe it was learnt from (the
-// others' corrections matched entry by entry), one spread over the whole box,
-// one far from the origin at a tiny scale, and the character's neutral (when
-// it has its poses).
+// Held to Draco byte for byte (besides the first probe, which learn
+// checked on the bytes it had): one pose spread over the whole box, one far
+// from the origin at a tiny scale, and the character's neutral (when it
+// has its poses).
 bool holds(const sf_character *c, const sf_mesh_template &t, Learner &l)
 {
     std::vector<std::vector<float>> poses;
-    poses.push_back(probe(c->n_vertices, 1));
     std::vector<float> spread = probe(c->n_vertices, 99);
     for (size_t i = 0; i < spread.size(); i++)
         spread[i] = static_cast<float>((i * 104729) % 100003) / 100002.0f * 20.0f - 10.0f;
@@ -481,41 +494,11 @@ bool holds(const sf_character *c, const sf_mesh_template &t, Learner &l)
     std::vector<int32_t> q;
     std::vector<uint32_t> sym;
     draco::EncoderBuffer ours;
-    for (const auto &pos : poses) {
-        if (!l.draco_encode(pos) || !write(t, pos.data(), &q, &sym, &ours) ||
-            ours.size() != l.buffer.size() ||
-            std::memcmp(ours.data(), l.buffer.data(), ours.size()) != 0)
+    for (const auto &pos : poses)
+        if (!l.draco_encode(pos) || !same_as(t, pos, l.buffer, &q, &sym, &ours))
             return false;
-    }
     return true;
 }
-
-// What a template was learnt for: the connectivity and the options that
-// change Draco's bitstream.
-struct Key {
-    sf_draco_opts opts;
-    int n_vertices;
-    std::vector<int> face_start, face_vertices;
-
-    Key(const sf_character *c, const sf_draco_opts &o)
-        : opts(o), n_vertices(c->n_vertices), face_start(c->face_start, c->face_start + c->n_faces + 1),
-          face_vertices(c->face_vertices, c->face_vertices + c->face_start[c->n_faces])
-    {
-    }
-    bool operator==(const Key &k) const
-    {
-        return opts.position_bits == k.opts.position_bits && opts.speed == k.opts.speed &&
-               opts.sequential == k.opts.sequential && n_vertices == k.n_vertices &&
-               face_start == k.face_start && face_vertices == k.face_vertices;
-    }
-};
-
-// Templates learnt so far (a few: every compute thread's encoder of a
-// character asks for the same one). A failed learning is remembered too, as
-// a null template.
-std::mutex cache_lock;
-std::vector<std::pair<Key, std::shared_ptr<const sf_mesh_template>>> cache;
-constexpr size_t kCacheSize = 8;
 
 } // namespace
 
@@ -527,21 +510,10 @@ std::shared_ptr<const sf_mesh_template> sf_mesh_template_learn(const sf_characte
 {
     if (c->n_vertices <= 0 || c->n_faces <= 0)
         return nullptr;
-    Key key(c, o);
-    {
-        std::lock_guard<std::mutex> hold(cache_lock);
-        for (const auto &k : cache)
-            if (k.first == key)
-                return k.second;
-    }
     Learner l{c, mesh, positions, encoder, {}};
     std::shared_ptr<const sf_mesh_template> t = learn(c, o, l);
     if (t && !holds(c, *t, l))
         t = nullptr;
-    std::lock_guard<std::mutex> hold(cache_lock);
-    if (cache.size() >= kCacheSize)
-        cache.erase(cache.begin());
-    cache.emplace_back(std::move(key), t);
     return t;
 }
 

@@ -20,7 +20,7 @@
 #include "character.h"
 #include "draco_codec.h"
 
-struct sf_mesh_template; // immutable once learnt; shared by encoders alike
+struct sf_mesh_template; // immutable once learnt; shared by an encoder's clones
 
 // What one encoder needs besides the shared template: scratch for a pose.
 struct sf_mesh_writer {
@@ -31,9 +31,10 @@ struct sf_mesh_writer {
 
 // The template for c's connectivity and o, learnt through encoder (set up
 // for mesh with o; its positions attribute is overwritten by the probes and
-// the quantisation left as o says), or one learnt before for the same
-// connectivity and options. nullptr if it cannot be learnt or Draco's output
-// differs from it on any check pose: then Draco's encoder does every pose.
+// the quantisation left as o says). nullptr if it cannot be learnt or
+// Draco's output differs from it on any check pose: then Draco's encoder
+// does every pose. Learnt once per encoder of a character; the others are
+// clones sharing it (sf_draco_encoder_clone).
 std::shared_ptr<const sf_mesh_template> sf_mesh_template_learn(const sf_character *c,
                                                                const sf_draco_opts &o,
                                                                draco::Mesh &mesh,

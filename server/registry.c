@@ -110,8 +110,8 @@ static sf_code training_box(const sf_entry *e, double lo[3], double hi[3], sf_er
     return SF_OK;
 }
 
-/* A slot's encoders: the first finds the stream's point order, the others
- * copy it from like (slot 0). */
+/* A slot's encoders: the first learns the mesh template and finds the
+ * stream's point order, the others copy both from like (slot 0). */
 static sf_code codecs_init(sf_entry_codecs *k, const sf_entry *e, const sf_entry_codecs *like,
                            const sf_draco_opts *o, sf_error *err)
 {
@@ -121,7 +121,8 @@ static sf_code codecs_init(sf_entry_codecs *k, const sf_entry *e, const sf_entry
     sf_code rc = like ? SF_OK : training_box(e, lo, hi, err);
     if (rc != SF_OK)
         return rc;
-    if (!(k->draco = sf_draco_encoder_new(c, o, err)) ||
+    if (!(k->draco = like ? sf_draco_encoder_clone(like->draco, err)
+                          : sf_draco_encoder_new(c, o, err)) ||
         !(k->stream = like ? sf_draco_stream_clone(like->stream, err)
                            : sf_draco_stream_new(c, e->model.neutral, lo, hi, o, err))) {
         codecs_free(k);

@@ -305,6 +305,20 @@ static void test_mesh_template(void **state)
         assert_int_equal(sf_draco_encode(e, v, &data, &size, &err), SF_ERR_INVALID);
         assert_int_equal(sf_draco_encode(d, v, &data, &size, &err), SF_ERR_INVALID);
     }
+    /* A clone (another thread's encoder) shares the template: the same
+     * bytes; a clone of Draco's encoder stays Draco's. */
+    sf_draco_encoder *twin = sf_draco_encoder_clone(e, NULL), *dtwin = sf_draco_encoder_clone(d, NULL);
+    assert_non_null(twin);
+    assert_non_null(dtwin);
+    assert_int_equal(sf_draco_templated(twin), 1);
+    assert_int_equal(sf_draco_templated(dtwin), 0);
+    assert_int_equal(sf_draco_position_id(twin), sf_draco_position_id(e));
+    for (int p = 0; p < ch.n_poses; p += 5) {
+        same_bytes(twin, d, ch.poses + (size_t)p * nv3, p == 0);
+        same_bytes(dtwin, e, ch.poses + (size_t)p * nv3, 0);
+    }
+    sf_draco_encoder_free(twin);
+    sf_draco_encoder_free(dtwin);
     sf_draco_encoder_free(e);
     sf_draco_encoder_free(d);
     /* Other options: a template where it holds to Draco, Draco's encoder
@@ -325,8 +339,14 @@ static void test_mesh_template(void **state)
                       sf_draco_templated(e) ? "templated" : "Draco's encoder");
         if (odd[k].speed == 0)
             assert_int_equal(sf_draco_templated(e), 0);
-        for (int p = 0; p < ch.n_poses; p += 9)
+        sf_draco_encoder *twin = sf_draco_encoder_clone(e, NULL);
+        assert_non_null(twin);
+        assert_int_equal(sf_draco_templated(twin), sf_draco_templated(e));
+        for (int p = 0; p < ch.n_poses; p += 9) {
             same_bytes(e, d, ch.poses + (size_t)p * nv3, 0);
+            same_bytes(twin, d, ch.poses + (size_t)p * nv3, 0);
+        }
+        sf_draco_encoder_free(twin);
         sf_draco_encoder_free(e);
         sf_draco_encoder_free(d);
     }
