@@ -84,14 +84,13 @@ static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
             status = 500;
             break;
         }
-        double t1 = sf_monotonic_seconds();
+        o.stage_seconds[2] = sf_monotonic_seconds() - t0;
         o.mesh.len = 0;
-        if (sf_mesh_encode(e, o.result.vertices, SF_MESH_FORMAT_DRACO, &o.mesh, &err) != SF_OK) {
+        if (sf_pose_encode_mesh(e, o.result.vertices, SF_MESH_FORMAT_DRACO, &o.mesh,
+                                &o.stage_seconds[3], &err) != SF_OK) {
             status = 500;
             break;
         }
-        o.stage_seconds[2] = t1 - t0;
-        o.stage_seconds[3] = sf_monotonic_seconds() - t1;
         sf_frame_pose_reply(&body, (uint32_t)j, e, &want, &o);
     }
     if (body.failed && status == 200)

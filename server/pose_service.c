@@ -26,15 +26,24 @@ int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mes
     for (int s = 0; s < 3; s++)
         out->stage_seconds[s] = out->result.stage_seconds[s];
     if (with_mesh) {
-        double t0 = sf_monotonic_seconds();
-        rc = sf_mesh_encode(e, out->result.vertices, format, &out->mesh, err);
-        out->stage_seconds[3] = sf_monotonic_seconds() - t0;
+        rc = sf_pose_encode_mesh(e, out->result.vertices, format, &out->mesh,
+                                 &out->stage_seconds[3], err);
         if (rc != SF_OK)
             return sf_status_of(rc);
     }
     if (metrics)
         sf_metrics_stages(metrics, out->stage_seconds);
     return 200;
+}
+
+sf_code sf_pose_encode_mesh(const sf_entry *e, const double *vertices, sf_mesh_format f,
+                            sfp_buf *out, double *seconds, sf_error *err)
+{
+    double t0 = sf_monotonic_seconds();
+    sf_code rc = sf_mesh_encode(e, vertices, f, out, err);
+    if (seconds)
+        *seconds = sf_monotonic_seconds() - t0;
+    return rc;
 }
 
 void sf_pose_outcome_free(sf_pose_outcome *o)

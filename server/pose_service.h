@@ -21,6 +21,13 @@ int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mes
                   sf_metrics *metrics, sf_pose_outcome *out, sf_error *err);
 void sf_pose_outcome_free(sf_pose_outcome *o);
 
+/* A pose's encoding stage, timed alike wherever it runs: the mesh
+ * (vertices of e's topology) in format f appended to out, with this
+ * thread's encoders (sf_mesh_encode); the seconds it took into *seconds
+ * (NULL: not kept), whether it succeeded or not. */
+sf_code sf_pose_encode_mesh(const sf_entry *e, const double *vertices, sf_mesh_format f,
+                            sfp_buf *out, double *seconds, sf_error *err);
+
 /* The outcome as a JSON object {"character", "method", "component",
  * "feature_points": [{"id", "name", "xyz", "source"}], "strokes": [...],
  * "timing_ms": {...}} (pose_reply_json.c). NULL on OOM. */

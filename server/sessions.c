@@ -276,13 +276,13 @@ static const sfp_buf *full_frame(sf_session *s)
 {
     if (!s->mesh_ready) {
         sf_error err = {0};
-        double t0 = sf_monotonic_seconds();
+        double seconds;
         s->current.mesh.len = 0;
         s->current.mesh.failed = 0;
-        if (sf_mesh_encode(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO,
-                           &s->current.mesh, &err) != SF_OK || s->current.mesh.failed)
-            return NULL;
-        s->current.stage_seconds[3] = sf_monotonic_seconds() - t0;
+        if (sf_pose_encode_mesh(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO,
+                                &s->current.mesh, &seconds, &err) != SF_OK)
+            return NULL; /* (a buffer out of memory is an error too) */
+        s->current.stage_seconds[3] = seconds;
         s->mesh_ready = 1;
         s->all->srv->metrics.session_encodes[0]++;
         s->frame.len = 0;
@@ -755,19 +755,15 @@ static void job_run(sf_job *job)
         j->store_failed = 1;
         return;
     }
-    if (j->want_mesh) {
-        double t0 = sf_monotonic_seconds();
-        j->mesh_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
-                                    &j->o.mesh, &j->err) == SF_OK && !j->o.mesh.failed;
-        j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
-    }
+    if (j->want_mesh)
+        j->mesh_ok = sf_pose_encode_mesh(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
+                                         &j->o.mesh, &j->o.stage_seconds[3], &j->err) == SF_OK;
     if (j->want_stream) {
         sf_error err = {0};
-        double t0 = sf_monotonic_seconds();
-        j->stream_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO_STREAM,
-                                      &j->stream_mesh, &err) == SF_OK && !j->stream_mesh.failed;
-        if (!j->want_mesh)
-            j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
+        j->stream_ok = sf_pose_encode_mesh(j->entry, j->o.result.vertices,
+                                           SF_MESH_FORMAT_DRACO_STREAM, &j->stream_mesh,
+                                           j->want_mesh ? NULL : &j->o.stage_seconds[3],
+                                           &err) == SF_OK;
     }
 }
 
