@@ -341,12 +341,15 @@ static void flush_one(participant *p)
 }
 
 /* The same for each participant of the list from p on (the next is taken
- * first). */
+ * first) with something to write. One with nothing queued is left alone:
+ * progressing it would change nothing, as only a sender's hold on its
+ * input changes (flush_one) and a drained queue is seen by the
+ * connection's own write. */
 static void flush_participants(participant *p, const sf_conn *skip)
 {
     for (participant *next; p; p = next) {
         next = p->next;
-        if (p->conn != skip)
+        if (p->conn != skip && (sf_conn_pending(p->conn) || sf_ws_queued(p->conn)))
             sf_conn_progress(p->conn);
     }
 }
@@ -1215,7 +1218,12 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
         }
     participant *closing = s->participants;
     session_free(s); /* the participants outlive it until their connections close */
-    flush_participants(closing, NULL);
+    /* Every one: their holds are lifted, so input held behind an edit (a
+     * close frame, say) is read now, queued output or not. */
+    for (participant *next; closing; closing = next) {
+        next = closing->next;
+        sf_conn_progress(closing->conn);
+    }
     sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
 }
 
