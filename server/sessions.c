@@ -86,6 +86,8 @@ struct sf_session {
     participant *participants;
     int n_participants, n_full, next_pid;
     unsigned list_version; /* bumped by every join and leave */
+    int list_dirty;        /* in all->dirty: some participant may not have the latest list */
+    sf_session *next_dirty;
     sfp_buf text;          /* the latest state message */
     sfp_buf frame, stream_frame; /* its pose frames (empty until needed) */
     /* Edits apply strictly in order: one posed at a time (in the compute
@@ -108,7 +110,8 @@ struct sf_sessions {
     sf_session **list;
     int n, cap;
     sf_conn *feeding;      /* the connection whose input is being handled */
-    int lists_changed;     /* some session's participants list changed */
+    int lists_changed;     /* a list changed since send_lists last ran */
+    sf_session *dirty;     /* the sessions send_lists is to walk (list_dirty) */
     int lists_hooked;      /* send_lists runs before the loop sleeps */
 };
 
@@ -370,13 +373,30 @@ static void queue_latest(sf_session *s, const participant *except)
 
 /* ---- the participants list: one message per loop iteration ---- */
 
+/* s's list is to be sent: s into all->dirty, once however often it changes. */
+static void mark_dirty(sf_session *s)
+{
+    if (!s->list_dirty) {
+        s->list_dirty = 1;
+        s->next_dirty = s->all->dirty;
+        s->all->dirty = s;
+    }
+}
+
 /* Joins and leaves only mark the list changed; once the loop is through
  * its current events, everyone who has not seen the latest list gets it,
- * as one message encoded once (200 joins are 200 messages, not 200²). */
+ * as one message encoded once (200 joins are 200 messages, not 200²).
+ * Only the sessions marked are walked; a change while they are (a leave
+ * during a flush) marks its session again, for the next time. Nothing
+ * frees a session meanwhile (only an HTTP request deletes one). */
 static void send_lists(sf_sessions *all)
 {
-    for (int i = 0; i < all->n; i++) {
-        sf_session *s = all->list[i];
+    sf_session *s = all->dirty, *next;
+    all->dirty = NULL;
+    for (; s; s = next) {
+        next = s->next_dirty;
+        s->list_dirty = 0;
+        s->next_dirty = NULL;
         char *text = NULL;
         for (participant *p = s->participants; p; p = p->next) {
             if (p->seen_list == s->list_version)
@@ -386,8 +406,10 @@ static void send_lists(sf_sessions *all)
                                         participants_json(s));
                 text = doc ? json_dumps(doc, JSON_COMPACT) : NULL;
                 json_decref(doc);
-                if (!text)
-                    break; /* out of memory: the next change retries */
+                if (!text) {
+                    mark_dirty(s); /* out of memory: the next change retries */
+                    break;
+                }
             }
             p->seen_list = s->list_version;
             sf_ws_msg m = {.binary = 0, .data = text, .len = strlen(text)};
@@ -414,6 +436,7 @@ static void list_changed(sf_session *s)
 {
     sf_sessions *all = s->all;
     s->list_version++;
+    mark_dirty(s);
     all->lists_changed = 1;
     if (!all->lists_hooked && all->srv->loop)
         all->lists_hooked = sf_loop_before_sleep(all->srv->loop, before_sleep, all) == 0;
@@ -1013,6 +1036,12 @@ static void session_free(sf_session *s)
         s->waiting = m->next;
         free(m);
     }
+    if (s->list_dirty)
+        for (sf_session **d = &s->all->dirty; *d; d = &(*d)->next_dirty)
+            if (*d == s) {
+                *d = s->next_dirty;
+                break;
+            }
     for (int i = 0; i < s->n_history; i++)
         sf_session_state_free(s->history[i]);
     sf_pose_outcome_free(&s->current);
