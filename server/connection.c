@@ -11,7 +11,6 @@
 #include <unistd.h>
 
 #include "compute_pool.h"
-#include "compute_pool.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -236,11 +235,17 @@ static int conn_write(sf_conn *c)
     return 1;
 }
 
+/* The socket is read for the protocol: no output backlog, not closing, more
+ * may come, nothing computing, nothing held (lingering reads apart). */
+static int reads_input(const sf_conn *c)
+{
+    return !c->read_paused && !c->close_after_write && !c->peer_eof && !c->job && !c->input_held;
+}
+
 static void update_events(sf_conn *c)
 {
     unsigned mask = 0;
-    if (c->lingering ||
-        (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job && !c->input_held))
+    if (c->lingering || reads_input(c))
         mask |= SF_READABLE;
     if (sf_conn_pending(c) > 0)
         mask |= SF_WRITABLE;
@@ -318,8 +323,7 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
                 sf_conn_free(c);
                 return;
             }
-        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job &&
-                   !c->input_held) {
+        } else if (reads_input(c)) {
             if (conn_read(c) != 0) {
                 sf_conn_free(c);
                 return;
