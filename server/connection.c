@@ -267,13 +267,23 @@ static int switch_proto(sf_conn *c)
     return 0;
 }
 
+/* The protocol consumes input. A progress of c asked for meanwhile (the
+ * protocol pushing to many connections, c among them) does nothing: what
+ * it queued is written when the feed returns (conn_progress goes on). */
+static void feed(sf_conn *c)
+{
+    c->feeding = 1;
+    c->proto->feed(c);
+    c->feeding = 0;
+}
+
 /* Let the protocol consume input, write, and resume a paused reader once
  * its replies have drained. Returns 0 if the connection was freed. */
 static int conn_progress(sf_conn *c)
 {
     for (;;) {
         if (!c->close_after_write && c->counted && !c->job)
-            c->proto->feed(c);
+            feed(c);
         if (c->next_proto) {
             if (switch_proto(c) != 0) {
                 sf_conn_free(c);
@@ -288,7 +298,7 @@ static int conn_progress(sf_conn *c)
             return 0;
         if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused && !c->job) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
-            c->proto->feed(c);
+            feed(c);
             if (sf_conn_pending(c) && !conn_write(c))
                 return 0;
         }
@@ -338,6 +348,8 @@ int sf_conn_progress(sf_conn *c)
 {
     if (c->fd < 0)
         return 1; /* detached: sf_conn_pump does the feeding and writing */
+    if (c->feeding)
+        return 1; /* inside its own feed: written when that returns */
     return conn_progress(c);
 }
 

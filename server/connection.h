@@ -51,6 +51,7 @@ struct sf_conn {
     int counted;                 /* holds a slot in the connection limits */
     sf_job *job;                 /* a request computing off the loop: read nothing more */
     int input_held;              /* the protocol parses no more input for now: read nothing */
+    int feeding;                 /* inside proto->feed: sf_conn_progress waits for it */
     sf_conn *prev, *next;        /* the server's list of connections */
 };
 
@@ -70,7 +71,9 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
 void sf_conn_free(sf_conn *c);
 
 /* Feed, write and update the events waited for (after replies were queued
- * outside an I/O event, e.g. by a timeout). 0 if the connection was freed. */
+ * outside an I/O event, e.g. by a timeout, or pushed by another
+ * connection's input). 0 if the connection was freed. Inside c's own feed
+ * it does nothing (1): c is written when the feed returns. */
 int sf_conn_progress(sf_conn *c);
 
 /* Peer addresses are counted in SF_ADDR_SLOTS hashed slots (for the

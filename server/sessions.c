@@ -109,7 +109,6 @@ struct sf_sessions {
     int job_lock_ready;
     sf_session **list;
     int n, cap;
-    sf_conn *feeding;      /* the connection whose input is being handled */
     int lists_changed;     /* a list changed since send_lists last ran */
     sf_session *dirty;     /* the sessions send_lists is to walk (list_dirty) */
     int lists_hooked;      /* send_lists runs before the loop sleeps */
@@ -334,13 +333,12 @@ static void send_latest(participant *p)
     p->stale = 0;
 }
 
-/* Write what is queued on p's connection, unless we are inside that
- * connection's own input handling (it writes when that returns). This may
- * close (and free) that connection and its participant, and only that one. */
+/* Write what is queued on p's connection (inside that connection's own
+ * input handling, when that returns: sf_conn_progress). This may close
+ * (and free) that connection and its participant, and only that one. */
 static void flush_one(participant *p)
 {
-    if (p->conn != p->session->all->feeding)
-        sf_conn_progress(p->conn);
+    sf_conn_progress(p->conn);
 }
 
 /* The same for each participant of the list from p on (the next is taken
@@ -348,11 +346,11 @@ static void flush_one(participant *p)
  * progressing it would change nothing, as only a sender's hold on its
  * input changes (flush_one) and a drained queue is seen by the
  * connection's own write. */
-static void flush_participants(participant *p, const sf_conn *skip)
+static void flush_participants(participant *p)
 {
     for (participant *next; p; p = next) {
         next = p->next;
-        if (p->conn != skip && (sf_conn_pending(p->conn) || sf_ws_queued(p->conn)))
+        if (sf_conn_pending(p->conn) || sf_ws_queued(p->conn))
             sf_conn_progress(p->conn);
     }
 }
@@ -417,7 +415,7 @@ static void send_lists(sf_sessions *all)
                 sf_ws_close(p->conn, 1008, "too far behind");
         }
         if (text)
-            flush_participants(s->participants, NULL);
+            flush_participants(s->participants);
         free(text);
     }
 }
@@ -749,7 +747,7 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     queue_latest(s, from);
     if (from)
         flush_one(from); /* may free it: not used after */
-    flush_participants(s->participants, all->feeding);
+    flush_participants(s->participants);
 }
 
 /* On a compute thread: pose the job's own copy, commit the edit (the loop
@@ -930,6 +928,7 @@ static void on_open(sf_conn *c, void *ctx)
 
 static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *data, size_t len)
 {
+    (void)c;
     participant *p = ctx;
     sf_session *s = p->session;
     if (!s) /* NULL once the session was deleted: the close is on its way */
@@ -953,11 +952,7 @@ static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *d
     s->waiting_tail = m;
     s->n_waiting++;
     p->edits_pending++; /* no more of its input is parsed until this one is answered */
-    sf_sessions *all = sessions_of(c);
-    sf_conn *outer = all->feeding;
-    all->feeding = c;
     run_edits(s);
-    all->feeding = outer;
 }
 
 static int on_hold(sf_conn *c, void *ctx)
