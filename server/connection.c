@@ -11,7 +11,6 @@
 #include <unistd.h>
 
 #include "compute_pool.h"
-#include "compute_pool.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -236,11 +235,17 @@ static int conn_write(sf_conn *c)
     return 1;
 }
 
+/* The socket is read for the protocol: no output backlog, not closing, more
+ * may come, nothing computing, nothing held (lingering reads apart). */
+static int reads_input(const sf_conn *c)
+{
+    return !c->read_paused && !c->close_after_write && !c->peer_eof && !c->job && !c->input_held;
+}
+
 static void update_events(sf_conn *c)
 {
     unsigned mask = 0;
-    if (c->lingering ||
-        (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job && !c->input_held))
+    if (c->lingering || reads_input(c))
         mask |= SF_READABLE;
     if (sf_conn_pending(c) > 0)
         mask |= SF_WRITABLE;
@@ -262,13 +267,23 @@ static int switch_proto(sf_conn *c)
     return 0;
 }
 
+/* The protocol consumes input. A progress of c asked for meanwhile (the
+ * protocol pushing to many connections, c among them) does nothing: what
+ * it queued is written when the feed returns (conn_progress goes on). */
+static void feed(sf_conn *c)
+{
+    c->feeding = 1;
+    c->proto->feed(c);
+    c->feeding = 0;
+}
+
 /* Let the protocol consume input, write, and resume a paused reader once
  * its replies have drained. Returns 0 if the connection was freed. */
 static int conn_progress(sf_conn *c)
 {
     for (;;) {
         if (!c->close_after_write && c->counted && !c->job)
-            c->proto->feed(c);
+            feed(c);
         if (c->next_proto) {
             if (switch_proto(c) != 0) {
                 sf_conn_free(c);
@@ -283,7 +298,7 @@ static int conn_progress(sf_conn *c)
             return 0;
         if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused && !c->job) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
-            c->proto->feed(c);
+            feed(c);
             if (sf_conn_pending(c) && !conn_write(c))
                 return 0;
         }
@@ -318,8 +333,7 @@ static void on_event(sf_loop *loop, int fd, void *ctx, unsigned events)
                 sf_conn_free(c);
                 return;
             }
-        } else if (!c->read_paused && !c->close_after_write && !c->peer_eof && !c->job &&
-                   !c->input_held) {
+        } else if (reads_input(c)) {
             if (conn_read(c) != 0) {
                 sf_conn_free(c);
                 return;
@@ -334,6 +348,8 @@ int sf_conn_progress(sf_conn *c)
 {
     if (c->fd < 0)
         return 1; /* detached: sf_conn_pump does the feeding and writing */
+    if (c->feeding)
+        return 1; /* inside its own feed: written when that returns */
     return conn_progress(c);
 }
 

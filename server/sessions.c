@@ -86,6 +86,8 @@ struct sf_session {
     participant *participants;
     int n_participants, n_full, next_pid;
     unsigned list_version; /* bumped by every join and leave */
+    int list_dirty;        /* in all->dirty: some participant may not have the latest list */
+    sf_session *next_dirty;
     sfp_buf text;          /* the latest state message */
     sfp_buf frame, stream_frame; /* its pose frames (empty until needed) */
     /* Edits apply strictly in order: one posed at a time (in the compute
@@ -107,8 +109,8 @@ struct sf_sessions {
     int job_lock_ready;
     sf_session **list;
     int n, cap;
-    sf_conn *feeding;      /* the connection whose input is being handled */
-    int lists_changed;     /* some session's participants list changed */
+    int lists_changed;     /* a list changed since send_lists last ran */
+    sf_session *dirty;     /* the sessions send_lists is to walk (list_dirty) */
     int lists_hooked;      /* send_lists runs before the loop sleeps */
 };
 
@@ -276,13 +278,13 @@ static const sfp_buf *full_frame(sf_session *s)
 {
     if (!s->mesh_ready) {
         sf_error err = {0};
-        double t0 = sf_monotonic_seconds();
+        double seconds;
         s->current.mesh.len = 0;
         s->current.mesh.failed = 0;
-        if (sf_mesh_encode(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO,
-                           &s->current.mesh, &err) != SF_OK || s->current.mesh.failed)
-            return NULL;
-        s->current.stage_seconds[3] = sf_monotonic_seconds() - t0;
+        if (sf_pose_encode_mesh(s->entry, s->current.result.vertices, SF_MESH_FORMAT_DRACO,
+                                &s->current.mesh, &seconds, &err) != SF_OK)
+            return NULL; /* (a buffer out of memory is an error too) */
+        s->current.stage_seconds[3] = seconds;
         s->mesh_ready = 1;
         s->all->srv->metrics.session_encodes[0]++;
         s->frame.len = 0;
@@ -331,22 +333,24 @@ static void send_latest(participant *p)
     p->stale = 0;
 }
 
-/* Write what is queued on p's connection, unless we are inside that
- * connection's own input handling (it writes when that returns). This may
- * close (and free) that connection and its participant, and only that one. */
+/* Write what is queued on p's connection (inside that connection's own
+ * input handling, when that returns: sf_conn_progress). This may close
+ * (and free) that connection and its participant, and only that one. */
 static void flush_one(participant *p)
 {
-    if (p->conn != p->session->all->feeding)
-        sf_conn_progress(p->conn);
+    sf_conn_progress(p->conn);
 }
 
 /* The same for each participant of the list from p on (the next is taken
- * first). */
-static void flush_participants(participant *p, const sf_conn *skip)
+ * first) with something to write. One with nothing queued is left alone:
+ * progressing it would change nothing, as only a sender's hold on its
+ * input changes (flush_one) and a drained queue is seen by the
+ * connection's own write. */
+static void flush_participants(participant *p)
 {
     for (participant *next; p; p = next) {
         next = p->next;
-        if (p->conn != skip)
+        if (sf_conn_pending(p->conn) || sf_ws_queued(p->conn))
             sf_conn_progress(p->conn);
     }
 }
@@ -367,13 +371,30 @@ static void queue_latest(sf_session *s, const participant *except)
 
 /* ---- the participants list: one message per loop iteration ---- */
 
+/* s's list is to be sent: s into all->dirty, once however often it changes. */
+static void mark_dirty(sf_session *s)
+{
+    if (!s->list_dirty) {
+        s->list_dirty = 1;
+        s->next_dirty = s->all->dirty;
+        s->all->dirty = s;
+    }
+}
+
 /* Joins and leaves only mark the list changed; once the loop is through
  * its current events, everyone who has not seen the latest list gets it,
- * as one message encoded once (200 joins are 200 messages, not 200²). */
+ * as one message encoded once (200 joins are 200 messages, not 200²).
+ * Only the sessions marked are walked; a change while they are (a leave
+ * during a flush) marks its session again, for the next time. Nothing
+ * frees a session meanwhile (only an HTTP request deletes one). */
 static void send_lists(sf_sessions *all)
 {
-    for (int i = 0; i < all->n; i++) {
-        sf_session *s = all->list[i];
+    sf_session *s = all->dirty, *next;
+    all->dirty = NULL;
+    for (; s; s = next) {
+        next = s->next_dirty;
+        s->list_dirty = 0;
+        s->next_dirty = NULL;
         char *text = NULL;
         for (participant *p = s->participants; p; p = p->next) {
             if (p->seen_list == s->list_version)
@@ -383,8 +404,10 @@ static void send_lists(sf_sessions *all)
                                         participants_json(s));
                 text = doc ? json_dumps(doc, JSON_COMPACT) : NULL;
                 json_decref(doc);
-                if (!text)
-                    break; /* out of memory: the next change retries */
+                if (!text) {
+                    mark_dirty(s); /* out of memory: the next change retries */
+                    break;
+                }
             }
             p->seen_list = s->list_version;
             sf_ws_msg m = {.binary = 0, .data = text, .len = strlen(text)};
@@ -392,7 +415,7 @@ static void send_lists(sf_sessions *all)
                 sf_ws_close(p->conn, 1008, "too far behind");
         }
         if (text)
-            flush_participants(s->participants, NULL);
+            flush_participants(s->participants);
         free(text);
     }
 }
@@ -411,6 +434,7 @@ static void list_changed(sf_session *s)
 {
     sf_sessions *all = s->all;
     s->list_version++;
+    mark_dirty(s);
     all->lists_changed = 1;
     if (!all->lists_hooked && all->srv->loop)
         all->lists_hooked = sf_loop_before_sleep(all->srv->loop, before_sleep, all) == 0;
@@ -723,7 +747,7 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     queue_latest(s, from);
     if (from)
         flush_one(from); /* may free it: not used after */
-    flush_participants(s->participants, all->feeding);
+    flush_participants(s->participants);
 }
 
 /* On a compute thread: pose the job's own copy, commit the edit (the loop
@@ -755,19 +779,15 @@ static void job_run(sf_job *job)
         j->store_failed = 1;
         return;
     }
-    if (j->want_mesh) {
-        double t0 = sf_monotonic_seconds();
-        j->mesh_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
-                                    &j->o.mesh, &j->err) == SF_OK && !j->o.mesh.failed;
-        j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
-    }
+    if (j->want_mesh)
+        j->mesh_ok = sf_pose_encode_mesh(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO,
+                                         &j->o.mesh, &j->o.stage_seconds[3], &j->err) == SF_OK;
     if (j->want_stream) {
         sf_error err = {0};
-        double t0 = sf_monotonic_seconds();
-        j->stream_ok = sf_mesh_encode(j->entry, j->o.result.vertices, SF_MESH_FORMAT_DRACO_STREAM,
-                                      &j->stream_mesh, &err) == SF_OK && !j->stream_mesh.failed;
-        if (!j->want_mesh)
-            j->o.stage_seconds[3] = sf_monotonic_seconds() - t0;
+        j->stream_ok = sf_pose_encode_mesh(j->entry, j->o.result.vertices,
+                                           SF_MESH_FORMAT_DRACO_STREAM, &j->stream_mesh,
+                                           j->want_mesh ? NULL : &j->o.stage_seconds[3],
+                                           &err) == SF_OK;
     }
 }
 
@@ -908,6 +928,7 @@ static void on_open(sf_conn *c, void *ctx)
 
 static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *data, size_t len)
 {
+    (void)c;
     participant *p = ctx;
     sf_session *s = p->session;
     if (!s) /* NULL once the session was deleted: the close is on its way */
@@ -931,11 +952,7 @@ static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *d
     s->waiting_tail = m;
     s->n_waiting++;
     p->edits_pending++; /* no more of its input is parsed until this one is answered */
-    sf_sessions *all = sessions_of(c);
-    sf_conn *outer = all->feeding;
-    all->feeding = c;
     run_edits(s);
-    all->feeding = outer;
 }
 
 static int on_hold(sf_conn *c, void *ctx)
@@ -1014,6 +1031,12 @@ static void session_free(sf_session *s)
         s->waiting = m->next;
         free(m);
     }
+    if (s->list_dirty)
+        for (sf_session **d = &s->all->dirty; *d; d = &(*d)->next_dirty)
+            if (*d == s) {
+                *d = s->next_dirty;
+                break;
+            }
     for (int i = 0; i < s->n_history; i++)
         sf_session_state_free(s->history[i]);
     sf_pose_outcome_free(&s->current);
@@ -1219,7 +1242,12 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
         }
     participant *closing = s->participants;
     session_free(s); /* the participants outlive it until their connections close */
-    flush_participants(closing, NULL);
+    /* Every one: their holds are lifted, so input held behind an edit (a
+     * close frame, say) is read now, queued output or not. */
+    for (participant *next; closing; closing = next) {
+        next = closing->next;
+        sf_conn_progress(closing->conn);
+    }
     sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
 }
 
