@@ -152,8 +152,8 @@ int main(int argc, char **argv)
         free(sub.poses);
     }
     printf("posing from synthetic strokes on %s, leave-one-out over %d poses\n"
-           "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = 0.05 cm; seed set %u)\n\n",
-           c.name, folds, seed_set);
+           "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = %g cm; seed set %u)\n\n",
+           c.name, folds, stroke_study_noise(), seed_set);
     printf("| strokes | method | FPs within 0.3 cm | by their own stroke | posed FP within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
     for (int s = 0; s < n_stroke_scenarios; s++)

@@ -42,6 +42,10 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
                          sf_method method, unsigned seed, stroke_tally *t,
                          FILE *debug, sf_error *err);
 
+/* σ (cm) of the synthetic strokes' point noise: 0.05 as the issue sets it;
+ * SF_STROKE_NOISE overrides it for the study of what noise costs (README). */
+double stroke_study_noise(void);
+
 /* Mean distance between corresponding vertices of two meshes (nv×3). */
 double mean_vertex_error(const double *a, const double *b, int nv);
 
