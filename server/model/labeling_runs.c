@@ -347,7 +347,10 @@ static int build_margins(const sf_labeler *l, const sf_view *view, order_margins
     return 1;
 }
 
-#define BEAM 8
+/* Joint hypotheses kept per stroke step. 8 left search error: 16 finds
+ * better optima of the same score (oblique meshes 7-9 % closer, README),
+ * 32 finds the same ones as 16 on every seed set. */
+#define BEAM 16
 /* Whether candidate c can join claims: an FP may be shared only by the
  * ends of two runs (a lip corner closes the upper and the lower lip). */
 static int compatible(const sf_labeler *l, const candidate *c, const unsigned char *claim)
