@@ -12,6 +12,7 @@
  * directions: 0 (the default) gives the figures in README.md; tune on
  * others (1, 2, ...) and check on 0, so that no figure is fitted to its own
  * noise.
+ * SF_STROKE_NOISE=σ sets the strokes' point noise (cm; 0.05 unless given).
  * SF_DEBUG=1 in the environment prints every mislabelled stroke (and how
  * far apart the drawn and the labelled FPs truly are); SF_FOLD=N runs fold N
  * only, SF_ONLY=S scenario S (default method) only. */
@@ -42,6 +43,16 @@ int main(int argc, char **argv)
     if (folds < 1 || folds > c.n_poses)
         folds = c.n_poses;
     unsigned seed_set = argc > 3 ? (unsigned)strtoul(argv[3], NULL, 10) : 0u;
+    double noise = STROKE_STUDY_NOISE;
+    const char *noise_env = getenv("SF_STROKE_NOISE");
+    if (noise_env) {
+        char *end;
+        noise = strtod(noise_env, &end);
+        if (end == noise_env || *end || !(noise >= 0.0 && noise <= 1.0)) {
+            fprintf(stderr, "sketchface-strokes: SF_STROKE_NOISE must be a σ in cm, 0 to 1\n");
+            return 2;
+        }
+    }
     int F3 = 3 * c.n_features, nv = c.n_vertices;
     size_t V3 = 3 * (size_t)nv;
     double *all_fps = sf_character_feature_matrix(&c);
@@ -143,7 +154,8 @@ int main(int argc, char **argv)
             for (int meth = 0; meth < 2; meth++)
                 if (!getenv("SF_ONLY") || (meth == 0 && s == atoi(getenv("SF_ONLY"))))
                 if (stroke_study_run(&poser, tfps, truth, normals, &stroke_scenarios[s], meth,
-                                     1000u * p + s + 100000u * seed_set, &t[s][meth], meth == 0 ? debug : NULL,
+                                     1000u * p + s + 100000u * seed_set, noise, &t[s][meth],
+                                     meth == 0 ? debug : NULL,
                                      &err) != SF_OK)
                     fprintf(stderr, "  fold %d %s %s: %s\n", p, stroke_scenarios[s].name,
                             sf_method_name(meth), err.message);
@@ -153,7 +165,7 @@ int main(int argc, char **argv)
     }
     printf("posing from synthetic strokes on %s, leave-one-out over %d poses\n"
            "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = %g cm; seed set %u)\n\n",
-           c.name, folds, stroke_study_noise(), seed_set);
+           c.name, folds, noise, seed_set);
     printf("| strokes | method | FPs within 0.3 cm | by their own stroke | posed FP within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
     for (int s = 0; s < n_stroke_scenarios; s++)

@@ -49,15 +49,9 @@ static void report_mislabel(FILE *debug, const sf_character *c, const stroke_sce
     fprintf(debug, "\n   truly apart by up to %.3f cm\n", far);
 }
 
-double stroke_study_noise(void)
-{
-    const char *e = getenv("SF_STROKE_NOISE");
-    return e ? atof(e) : 0.05;
-}
-
 sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *truth,
                          const double *normals, const stroke_scenario *sc,
-                         sf_method method, unsigned seed, stroke_tally *t,
+                         sf_method method, unsigned seed, double noise, stroke_tally *t,
                          FILE *debug, sf_error *err)
 {
     const sf_model *m = ps->model;
@@ -65,7 +59,7 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
     sf_code rc = sf_view_from_axes(sc->right, sc->up, &view, err);
     if (rc != SF_OK)
         return rc;
-    synth_opts so = {.spacing = 0.15, .noise = stroke_study_noise(), .mid_feature = sc->mid_feature,
+    synth_opts so = {.spacing = 0.15, .noise = noise, .mid_feature = sc->mid_feature,
                      .visible_only = sc->visible_only, .seed = seed};
     synth_stroke st[32];
     int ns = synth_strokes(m, tfps, normals, &view, &so, st, 32);

@@ -33,18 +33,18 @@ typedef struct stroke_tally {
     long mesh_n;
 } stroke_tally;
 
+/* σ (cm) of the synthetic strokes' point noise, as the issue sets it. */
+#define STROKE_STUDY_NOISE 0.05
+
 /* Pose from the scenario's strokes over the pose with FPs tfps and mesh
- * truth, with `method`, adding to t. normals: the model's FP normals.
- * debug (may be NULL) gets a line for every stroke labelled otherwise than
- * it was drawn. */
+ * truth, with `method`, adding to t. normals: the model's FP normals;
+ * noise: σ (cm) of the strokes' point noise (STROKE_STUDY_NOISE but in
+ * the study of what the noise costs). debug (may be NULL) gets a line for
+ * every stroke labelled otherwise than it was drawn. */
 sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *truth,
                          const double *normals, const stroke_scenario *sc,
-                         sf_method method, unsigned seed, stroke_tally *t,
+                         sf_method method, unsigned seed, double noise, stroke_tally *t,
                          FILE *debug, sf_error *err);
-
-/* σ (cm) of the synthetic strokes' point noise: 0.05 as the issue sets it;
- * SF_STROKE_NOISE overrides it for the study of what noise costs (README). */
-double stroke_study_noise(void);
 
 /* Mean distance between corresponding vertices of two meshes (nv×3). */
 double mean_vertex_error(const double *a, const double *b, int nv);

@@ -1,7 +1,7 @@
 /* Draco mesh compression behind a C interface; the implementation is a thin
- * C++ shim over libdraco (draco_codec.cpp). The encoder is built once per
- * character: connectivity never changes between poses, so each encode only
- * rewrites the positions. */
+ * C++ shim over libdraco (draco_codec.cpp). An encoder is built once per
+ * character and thread (the others cloned from the first): connectivity
+ * never changes between poses, so each encode only rewrites the positions. */
 #ifndef SF_DRACO_CODEC_H
 #define SF_DRACO_CODEC_H
 
@@ -38,9 +38,9 @@ sf_draco_encoder *sf_draco_encoder_clone(const sf_draco_encoder *from, sf_error 
 
 /* Encode one pose (n_vertices×3 positions). *data stays valid until the next
  * call or sf_draco_encoder_free. The bytes are Draco's encoder's: written
- * from a template learnt from it at sf_draco_encoder_new and held to it
- * byte for byte there (draco_mesh_template.cpp), or, without one, by
- * Draco's encoder itself. */
+ * from a template learnt from it by sf_draco_encoder_new (for a clone, by
+ * the encoder it was cloned from) and held to it byte for byte there
+ * (draco_mesh_template.cpp), or, without one, by Draco's encoder itself. */
 sf_code sf_draco_encode(sf_draco_encoder *e, const double *vertices,
                         const unsigned char **data, size_t *size, sf_error *err);
 

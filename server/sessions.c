@@ -371,6 +371,8 @@ static void queue_latest(sf_session *s, const participant *except)
 
 /* ---- the participants list: one message per loop iteration ---- */
 
+static void run_edits(sf_session *s);
+
 /* s's list is to be sent: s into all->dirty, once however often it changes. */
 static void mark_dirty(sf_session *s)
 {
@@ -414,8 +416,16 @@ static void send_lists(sf_sessions *all)
             if (sf_ws_send_msgs(p->conn, &m, 1) != 0)
                 sf_ws_close(p->conn, 1008, "too far behind");
         }
-        if (text)
+        if (text) {
+            /* Flushing may read a participant's waiting edit; as in
+             * job_done, it waits for run_edits, so that no nested flush
+             * frees a participant (a close) this walk is about to visit. */
+            int was_busy = s->busy;
+            s->busy = 1;
             flush_participants(s->participants);
+            s->busy = was_busy;
+            run_edits(s);
+        }
         free(text);
     }
 }
@@ -802,8 +812,6 @@ static void job_free(session_job *j)
     sfp_buf_free(&j->record_state);
     free(j);
 }
-
-static void run_edits(sf_session *s);
 
 /* Back on the loop: commit and push, then the next waiting edit. */
 static void job_done(sf_job *job)

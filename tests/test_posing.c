@@ -191,7 +191,8 @@ static void test_leave_one_out_synthetic_strokes(void **state)
         for (int s = 0; s < n_stroke_scenarios; s++)
             for (int method = 0; method < 2; method++)
                 assert_int_equal(stroke_study_run(&ps, tfps, truth, normals, &stroke_scenarios[s],
-                                                  method, 1000u * p + s, &t[s][method], NULL, NULL),
+                                                  method, 1000u * p + s, STROKE_STUDY_NOISE, &t[s][method],
+                                                  NULL, NULL),
                                  SF_OK);
         sf_poser_free(&ps);
         sf_model_free(&m);

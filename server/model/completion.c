@@ -105,9 +105,9 @@ static LA_HOT void add_rows(sf_obs_info *info, const sf_ppca *p, int fp, int n_r
     }
     if (parts & ROW_PRECISION)
         switch (n_rows) { /* constant row counts, so the loop over rows unrolls */
-        case 1: add_precision_rows(info, q, inv, 1); break;
-        case 2: add_precision_rows(info, q, inv, 2); break;
-        default: add_precision_rows(info, q, inv, 3); break;
+        case 2: add_precision_rows(info, q, inv, 2); break; /* a sketched FP */
+        case 3: add_precision_rows(info, q, inv, 3); break; /* a full 3-D FP */
+        default: break; /* add_fp gives 2 or 3 rows */
         }
     if (parts & ROW_RHS)
         for (int k = 0; k < n_rows; k++) {

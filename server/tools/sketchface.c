@@ -169,7 +169,8 @@ static int pose_main(int argc, char **argv)
     }
     int werr;
     if (strcmp(format, "drc") == 0) {
-        sf_draco_opts dopts = {.position_bits = 14, .speed = 5};
+        /* One encode: not worth learning a template (the same bytes). */
+        sf_draco_opts dopts = {.position_bits = 14, .speed = 5, .draco_writer = 1};
         sf_draco_encoder *enc = sf_draco_encoder_new(c, &dopts, &err);
         const unsigned char *data;
         size_t size;
