@@ -952,7 +952,8 @@ static void on_message(sf_conn *c, void *ctx, int binary, const unsigned char *d
         return;
     }
     *m = (edit_msg){.from = p, .by = p->id, .binary = binary, .len = len};
-    memcpy(m->data, data, len);
+    if (len) /* an empty message may come with data == NULL */
+        memcpy(m->data, data, len);
     if (s->waiting_tail)
         s->waiting_tail->next = m;
     else
