@@ -101,7 +101,7 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
     c->srv = s;
     c->fd = fd;
     c->proto = proto;
-    c->last_activity_ms = sf_loop_now_ms(s->loop);
+    c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     record_peer(c, sockaddr);
     int one = 1;
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
@@ -132,6 +132,8 @@ void sf_conn_free(sf_conn *c)
         sf_loop_unwatch(s->loop, c->fd);
         close(c->fd);
     }
+    if (s->sweep_next == c)
+        s->sweep_next = c->next;
     if (c->prev)
         c->prev->next = c->next;
     else
@@ -186,7 +188,7 @@ static int conn_read(sf_conn *c)
     ssize_t n = read(c->fd, c->in.data + c->in.len, c->in.cap - c->in.len);
     if (n > 0) {
         c->in.len += (size_t)n;
-        c->last_activity_ms = sf_loop_now_ms(c->srv->loop);
+        c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(c->srv->loop);
         return 0;
     }
     if (n == 0) {
@@ -361,7 +363,7 @@ sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
     c->srv = s;
     c->fd = -1;
     c->proto = proto;
-    c->last_activity_ms = sf_loop_now_ms(s->loop);
+    c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     static const unsigned char loopback[4] = {127, 0, 0, 1};
     memcpy(c->addr, loopback, 4);
     c->addr_len = 4;

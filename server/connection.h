@@ -44,6 +44,7 @@ struct sf_conn {
     size_t out_off;              /* bytes of out already written */
     uint64_t request_started_ms; /* 0 unless a request is partly received */
     uint64_t last_activity_ms;   /* last byte read or written */
+    uint64_t last_read_ms;       /* last byte read: what the peer did, not us */
     int read_paused;             /* too much output queued: not reading */
     int peer_eof;                /* the client shut down its sending side */
     int close_after_write;       /* finish writing out, then close */

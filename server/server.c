@@ -235,8 +235,11 @@ static void sweep(sf_loop *loop, void *ctx)
     sf_server *s = ctx;
     uint64_t now = sf_loop_now_ms(loop);
     int budget = SWEEP_CLOSE_BUDGET;
-    for (sf_conn *c = s->conns, *next; c; c = next) {
-        next = c->next;
+    /* Progressing one connection can free others (a session's flush
+     * writes to its participants), so the next one is kept where
+     * sf_conn_free can move it on. */
+    for (sf_conn *c = s->conns; c; c = s->sweep_next) {
+        s->sweep_next = c->next;
         uint64_t quiet = now - c->last_activity_ms;
         if (c->counted && !c->lingering && c->proto->tick) {
             c->proto->tick(c, now);

@@ -32,6 +32,7 @@ struct sf_server {
     int spare_fd;                /* released to refuse a client politely at EMFILE */
     int web_fd;                  /* the static files' folder, -1 if absent */
     sf_conn *conns;              /* every open connection */
+    sf_conn *sweep_next;         /* the sweep's next connection (sf_conn_free moves it on) */
     int n_counted;               /* of them, those held against the limits (not refusals) */
     int draining;                /* SIGTERM seen: no new connections or requests */
     uint64_t drain_deadline_ms;

@@ -1283,6 +1283,10 @@ static void join(sf_conn *c, sf_http_request *r, sf_session *s)
     for (char *ch = name; *ch; ch++)
         if ((unsigned char)*ch < 0x20)
             *ch = '?';
+    json_t *valid = name[0] ? json_string(name) : NULL; /* NULL: not UTF-8 */
+    if (!valid)
+        name[0] = 0; /* it could not go into the participants list: a guest */
+    json_decref(valid);
     if (name[0])
         snprintf(p->name, sizeof p->name, "%s", name);
     else

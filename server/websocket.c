@@ -13,12 +13,14 @@
 #include "server.h"
 
 #define PING_MS 20000
+#define CLOSE_WAIT_MS 5000 /* for the client's answer to our close frame */
 
 typedef struct ws_session {
     wslay_event_context_ptr ctx;
     const sf_ws_handler *h;
     void *hctx;
     uint64_t last_ping_ms;
+    uint64_t close_sent_ms; /* when our close frame was first seen sent (0: not yet) */
     int opened;
     size_t frame_left;     /* bytes of the frame being handed to wslay still to come */
 } ws_session;
@@ -101,10 +103,11 @@ static ssize_t on_send(wslay_event_context_ptr ctx, const uint8_t *data, size_t 
 static void on_msg(wslay_event_context_ptr ctx, const struct wslay_event_on_msg_recv_arg *arg,
                    void *user)
 {
-    (void)ctx;
     sf_conn *c = user;
     ws_session *w = ws_of(c);
-    if (arg->opcode == WSLAY_TEXT_FRAME || arg->opcode == WSLAY_BINARY_FRAME)
+    /* After our close frame, what the client still sends is not acted on. */
+    if ((arg->opcode == WSLAY_TEXT_FRAME || arg->opcode == WSLAY_BINARY_FRAME) &&
+        !wslay_event_get_close_sent(ctx))
         w->h->on_message(c, w->hctx, arg->opcode == WSLAY_BINARY_FRAME, arg->msg, arg->msg_length);
 }
 
@@ -182,6 +185,10 @@ static void ws_feed(sf_conn *c)
     }
     if (!wslay_event_want_read(w->ctx) && !wslay_event_want_write(w->ctx))
         sf_conn_close_after_write(c); /* the closing handshake is over */
+    else if (sf_conn_output_full(c))
+        c->read_paused = 1; /* a client that does not read: nothing more is read
+                             * from it (no pongs pile up in wslay) until it
+                             * does, or the write timeout ends it */
 }
 
 /* Never closed as idle by the generic sweep: pings keep it alive. */
@@ -193,15 +200,31 @@ static int ws_idle(const sf_conn *c)
 
 static void ws_timeout(sf_conn *c) { sf_ws_close(c, 1008, "timeout"); }
 
+/* Pings at least three times per idle timeout, so that a live client's
+ * pongs always come back in time. */
+static uint64_t ping_interval(const sf_conn *c)
+{
+    uint64_t third = (uint64_t)c->srv->cfg.idle_timeout_ms / 3;
+    return third < PING_MS ? third : PING_MS;
+}
+
 static void ws_tick(sf_conn *c, uint64_t now)
 {
     ws_session *w = ws_of(c);
     if (c->srv->draining) {
         if (wslay_event_get_write_enabled(w->ctx) && !wslay_event_get_close_sent(w->ctx))
             sf_ws_close(c, 1001, "server shutting down");
-    } else if (now - c->last_activity_ms > (uint64_t)c->srv->cfg.idle_timeout_ms) {
+    } else if (wslay_event_get_close_sent(w->ctx)) {
+        /* A client that ignores our close frame gets CLOSE_WAIT_MS to answer. */
+        if (!w->close_sent_ms)
+            w->close_sent_ms = now;
+        else if (now - w->close_sent_ms > CLOSE_WAIT_MS)
+            sf_conn_close_after_write(c);
+    } else if (now - c->last_read_ms > (uint64_t)c->srv->cfg.idle_timeout_ms) {
+        /* Our own pings are written, not read: only the client's input
+         * (its pongs included) counts. */
         sf_ws_close(c, 1001, "idle timeout");
-    } else if (now - w->last_ping_ms > PING_MS) {
+    } else if (now - w->last_ping_ms > ping_interval(c)) {
         /* The client's pong counts as activity. */
         struct wslay_event_msg ping = {.opcode = WSLAY_PING, .msg = NULL, .msg_length = 0};
         wslay_event_queue_msg(w->ctx, &ping);

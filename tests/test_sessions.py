@@ -780,6 +780,128 @@ class PersistenceTest(unittest.TestCase):
             self.assertEqual(srv.stop(), 0)
 
 
+class SessionTimeoutsTest(unittest.TestCase):
+    """What ends a WebSocket whose client stops taking part: short limits,
+    so that each case takes seconds."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="sketchface-data-")
+        cls.srv = ts.Server("--data", cls.data, "--idle-timeout-ms", "1500",
+                            "--write-timeout-ms", "1500", "--max-output-bytes", "65536")
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    def join(self, name="t", rcvbuf=None):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws?name=%s" % (sid, name), rcvbuf=rcvbuf)
+        self.assertEqual(ws.status, 101)
+        return sid, ws
+
+    def closed_within(self, ws, seconds):
+        """The close code the server sends (or 'eof') within seconds,
+        reading without answering pings."""
+        ws.sock.settimeout(seconds)
+        deadline = time.time() + seconds
+        while time.time() < deadline:
+            try:
+                b0, b1 = ws._read(2)
+                n = b1 & 0x7f
+                if n == 126:
+                    n, = struct.unpack("!H", ws._read(2))
+                elif n == 127:
+                    n, = struct.unpack("!Q", ws._read(8))
+                payload = ws._read(n)
+            except (EOFError, ConnectionError):
+                return "eof"
+            except socket.timeout:
+                break
+            if b0 & 0x0f == 8:
+                return struct.unpack("!H", payload[:2])[0]
+        return None
+
+    def test_silent_client_times_out_despite_our_pings(self):
+        # The server pings a third of the idle timeout apart; its own pings
+        # must not count as the client's activity.
+        _, ws = self.join()
+        ws.recv_state()
+        t0 = time.time()
+        self.assertEqual(self.closed_within(ws, 6), 1001)
+        self.assertLess(time.time() - t0, 4)
+        ws.close()
+
+    def test_pong_keeps_a_client(self):
+        _, ws = self.join()
+        ws.recv_state()
+        ws.sock.settimeout(0.5)
+        end = time.time() + 3.5  # more than twice the idle timeout
+        pings = 0
+        while time.time() < end:
+            try:
+                b0, b1 = ws._read(2)
+            except socket.timeout:
+                continue
+            payload = ws._read(b1 & 0x7f)
+            self.assertNotEqual(b0 & 0x0f, 8, "closed although it answered every ping")
+            if b0 & 0x0f == 9:
+                ws.send_frame(10, payload)
+                pings += 1
+        self.assertGreaterEqual(pings, 3)
+        ws.close()
+
+    def test_ignored_close_frame_ends_the_connection(self):
+        sid, ws = self.join()
+        ws.recv_state()
+        self.assertEqual(http(self.srv, "DELETE", "/v1/sessions/" + sid)[0], 204)
+        # The client never answers the close frame: the server stops
+        # waiting for it after a few seconds.
+        code = self.closed_within(ws, 3)
+        self.assertEqual(code, 4000)
+        self.assertEqual(self.closed_within(ws, 9), "eof")
+        ws.close()
+
+    def test_ping_flood_without_reading_is_bounded(self):
+        # A client that sends pings and never reads: the pongs must not pile
+        # up in the server; it stops reading the client and the write
+        # timeout ends it, and the server goes on serving others.
+        _, ws = self.join(rcvbuf=4096)
+        before = rss_kb(self.srv)
+        ping = b"\x89\xfd" + b"\x00" * 4 + b"p" * 125  # masked (key 0), 125 bytes
+        ws.sock.settimeout(0.2)
+        sent, t0, ended = 0, time.time(), False
+        while time.time() - t0 < 8:
+            try:
+                ws.sock.sendall(ping * 64)
+                sent += 64 * len(ping)
+            except socket.timeout:
+                continue
+            except (ConnectionError, BrokenPipeError):
+                ended = True
+                break
+        self.assertTrue(ended, "still accepted after %d bytes of pings" % sent)
+        self.assertLess(rss_kb(self.srv) - before, 64 << 10)  # under 64 MiB more
+        status, _, _ = ts.request(self.srv.http_port, "GET", "/healthz")
+        self.assertEqual(status, 200)
+        ws.close()
+
+    def test_name_not_utf8_becomes_a_guest(self):
+        _, ws = self.join(name="%FF%FE")
+        welcome, _ = ws.recv_state()
+        self.assertTrue(welcome["you"]["name"].startswith("guest"), welcome["you"])
+        self.assertIn(welcome["you"]["id"], [p["id"] for p in welcome["participants"]])
+        ws.close()
+
+
+def rss_kb(srv):
+    with open("/proc/%d/status" % srv.proc.pid) as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return 0
+
+
 if __name__ == "__main__":
     result = unittest.main(argv=[sys.argv[0], "-v"], exit=False).result
     failed = len(result.failures) + len(result.errors)
