@@ -87,17 +87,20 @@ class WS:
         out, self.buf = self.buf[:n], self.buf[n:]
         return out
 
+    def read_frame(self):
+        """(opcode, payload) of the next frame, whatever it is."""
+        b0, b1 = self._read(2)
+        n = b1 & 0x7f
+        if n == 126:
+            n, = struct.unpack("!H", self._read(2))
+        elif n == 127:
+            n, = struct.unpack("!Q", self._read(8))
+        return b0 & 0x0f, self._read(n)
+
     def recv(self):
         """(opcode, payload) of the next data message; answers pings."""
         while True:
-            b0, b1 = self._read(2)
-            n = b1 & 0x7f
-            if n == 126:
-                n, = struct.unpack("!H", self._read(2))
-            elif n == 127:
-                n, = struct.unpack("!Q", self._read(8))
-            payload = self._read(n)
-            opcode = b0 & 0x0f
+            opcode, payload = self.read_frame()
             if opcode == 9:
                 self.send_frame(10, payload)
                 continue
@@ -807,18 +810,12 @@ class SessionTimeoutsTest(unittest.TestCase):
         deadline = time.time() + seconds
         while time.time() < deadline:
             try:
-                b0, b1 = ws._read(2)
-                n = b1 & 0x7f
-                if n == 126:
-                    n, = struct.unpack("!H", ws._read(2))
-                elif n == 127:
-                    n, = struct.unpack("!Q", ws._read(8))
-                payload = ws._read(n)
+                opcode, payload = ws.read_frame()
             except (EOFError, ConnectionError):
                 return "eof"
             except socket.timeout:
                 break
-            if b0 & 0x0f == 8:
+            if opcode == 8:
                 return struct.unpack("!H", payload[:2])[0]
         return None
 
@@ -840,12 +837,11 @@ class SessionTimeoutsTest(unittest.TestCase):
         pings = 0
         while time.time() < end:
             try:
-                b0, b1 = ws._read(2)
+                opcode, payload = ws.read_frame()
             except socket.timeout:
                 continue
-            payload = ws._read(b1 & 0x7f)
-            self.assertNotEqual(b0 & 0x0f, 8, "closed although it answered every ping")
-            if b0 & 0x0f == 9:
+            self.assertNotEqual(opcode, 8, "closed although it answered every ping")
+            if opcode == 9:
                 ws.send_frame(10, payload)
                 pings += 1
         self.assertGreaterEqual(pings, 3)
