@@ -33,6 +33,22 @@ struct sf_draco_encoder {
     sf_mesh_writer writer;  // Draco's bytes without Draco's per-pose work, if learnt
 };
 
+// n points with a float32 xyz position attribute each (a mesh's vertices or
+// the stream's point cloud); NULL, with err set, if Draco cannot add it.
+static draco::PointAttribute *add_positions(draco::PointCloud *pc, int n, sf_error *err)
+{
+    pc->set_num_points(n);
+    draco::GeometryAttribute ga;
+    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+            sizeof(float) * 3, 0);
+    int id = pc->AddAttribute(ga, true, n);
+    if (id < 0) {
+        sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+        return nullptr;
+    }
+    return pc->attribute(id);
+}
+
 // The point set, its position attribute and Draco's encoder for o; the
 // faces are the caller's to add.
 static bool encoder_setup(sf_draco_encoder *e, int n_vertices, const sf_draco_opts *o, sf_error *err)
@@ -40,16 +56,8 @@ static bool encoder_setup(sf_draco_encoder *e, int n_vertices, const sf_draco_op
     e->n_vertices = n_vertices;
     e->position_bits = o->position_bits;
     e->opts = *o;
-    e->mesh.set_num_points(n_vertices);
-    draco::GeometryAttribute ga;
-    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
-            sizeof(float) * 3, 0);
-    int id = e->mesh.AddAttribute(ga, true, n_vertices);
-    if (id < 0) {
-        sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+    if (!(e->positions = add_positions(&e->mesh, n_vertices, err)))
         return false;
-    }
-    e->positions = e->mesh.attribute(id);
     e->encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION, o->position_bits);
     e->encoder.SetSpeedOptions(o->speed, o->speed);
     e->encoder.SetEncodingMethod(o->sequential ? draco::MESH_SEQUENTIAL_ENCODING
@@ -465,16 +473,8 @@ static bool stream_setup(sf_draco_stream *s, int n_vertices, const float box_min
     s->n_vertices = n_vertices;
     s->opts = *o;
     int n = static_cast<int>(s->order.size());
-    s->cloud.set_num_points(n);
-    draco::GeometryAttribute ga;
-    ga.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
-            sizeof(float) * 3, 0);
-    int id = s->cloud.AddAttribute(ga, true, n);
-    if (id < 0) {
-        sf_fail(err, SF_ERR_NOMEM, "Draco: cannot add the position attribute");
+    if (!(s->positions = add_positions(&s->cloud, n, err)))
         return false;
-    }
-    s->positions = s->cloud.attribute(id);
     std::copy(box_min, box_min + 3, s->box_min);
     s->box_range = range;
     for (draco::Encoder *enc : {&s->fixed, &s->own}) {
