@@ -13,7 +13,7 @@ start_server() {
   local log="$tmp/$name.log"
   mkdir -p "$tmp/models"
   "$build/server/sketchfaced" --listen 127.0.0.1:0 --listen-binary 127.0.0.1:0 \
-    --models "$tmp/models" --access-log off "$@" 2>"$log" &
+    --models "$tmp/models" --data "$tmp/data-$name" --access-log off "$@" 2>"$log" &
   local pid=$!
   for _ in $(seq 1200); do grep -q ready "$log" && break; kill -0 $pid 2>/dev/null || break; sleep 0.1; done
   if ! grep -q ready "$log"; then

@@ -9,7 +9,7 @@ build=${1:-build-bench}
 secs=${2:-5}
 tmp=$(mktemp -d)
 "$build/server/sketchfaced" --listen 127.0.0.1:0 --listen-binary 127.0.0.1:0 \
-  --models "$tmp" --access-log off 2>"$tmp/log" &
+  --models "$tmp" --data "$tmp/data" --access-log off 2>"$tmp/log" &
 pid=$!
 trap 'kill $pid 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"' EXIT
 for _ in $(seq 600); do grep -q ready "$tmp/log" && break; sleep 0.1; done

@@ -5,6 +5,11 @@ endif
 
 test_util = static_library('test_util', 'test_util.c', dependencies : m_dep)
 test_env = ['CMOCKA_MESSAGE_OUTPUT=stdout']
+# No test may touch the user's data folder (~/.local/share/sketchface): a
+# server some test starts without --data fails at once on this path (a folder
+# under a file cannot be made) instead of opening the user's database.
+add_test_setup('isolated', is_default : true,
+  env : {'SKETCHFACE_DATA' : '/dev/null/tests-give-every-server---data'})
 test_args = ['-DCHARACTERS_DIR="' + characters_dir + '"']
 
 foreach t : ['character', 'mixtures', 'model']

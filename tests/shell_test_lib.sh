@@ -14,7 +14,9 @@ cleanup() { [ -n "${pid:-}" ] && kill "$pid" 2>/dev/null; wait 2>/dev/null; [ -n
 trap cleanup EXIT
 
 start_server() { # sketchfaced options...
-  "$build/server/sketchfaced" --listen 127.0.0.1:0 --access-log off "$@" 2>"$tmp/server.log" &
+  # Its own data folder (a later --data in the options wins), never the user's.
+  "$build/server/sketchfaced" --listen 127.0.0.1:0 --access-log off --data "$tmp/server-data" \
+    "$@" 2>"$tmp/server.log" &
   pid=$!
   for _ in $(seq 600); do grep -q ready "$tmp/server.log" && break; sleep 0.1; done
   http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")

@@ -8,10 +8,12 @@ HTTP bodies, pipelining, concurrency, every error status, slow clients and
 SIGTERM draining. Standard library only; Draco replies are decoded with
 Draco's own decoder through tests/draco_check.
 """
+import atexit
 import json
 import math
 import os
 import re
+import shutil
 import signal
 import socket
 import struct
@@ -26,7 +28,11 @@ BUILD, CHARACTERS = sys.argv[1], sys.argv[2]
 SERVER = os.path.join(BUILD, "server", "sketchfaced")
 DRACO_CHECK = os.path.join(BUILD, "tests", "draco_check")
 CHAR = "ict-generic"
-MODELS = tempfile.mkdtemp(prefix="sketchface-models-")
+# Trained models and the servers' data folders live in one temporary folder,
+# removed at exit (only the tests' own: never $HOME/.local/share/sketchface).
+SCRATCH = tempfile.mkdtemp(prefix="sketchface-test-")
+atexit.register(shutil.rmtree, SCRATCH, True)
+MODELS = tempfile.mkdtemp(prefix="models-", dir=SCRATCH)
 
 
 class Server:
@@ -38,6 +44,11 @@ class Server:
                "--characters", CHARACTERS, "--models", MODELS, "--access-log", "off"]
         if web:
             cmd += ["--web", web]
+        # Never the user's data folder: a server the caller gives no --data
+        # gets a temporary one of its own.
+        if "--data" not in args:
+            self.data = tempfile.mkdtemp(prefix="data-", dir=SCRATCH)
+            cmd += ["--data", self.data]
         self.proc = subprocess.Popen(cmd + list(args), stderr=subprocess.PIPE, text=True)
         self.log = []
         self.http_port = self.binary_port = None
