@@ -176,23 +176,53 @@ test('two keyframes play as an animation whose frames change over time', async (
   assert.equal(await page.locator('#time').textContent(), '1.00');
   await page.keyboard.press('k');
   await page.waitForFunction(() => window.sketchface.state.keyframes.length === 2, null, { timeout: 10000 });
+  const shownCount = async () => (await page.evaluate(() => window.sketchface.shownFrames()))
+    .reduce((m, x) => Math.max(m, x.n + 1), 0);
+  const before = await shownCount();
   await page.keyboard.press(' ');
-  await page.waitForFunction(() => window.sketchface.animation().weights !== null, null, { timeout: 15000 });
-  const samples = [];
-  for (let i = 0; i < 8; i++) {
-    samples.push(await page.evaluate(() => window.sketchface.animation()));
-    await page.waitForTimeout(120);
+  // Decide from the frames the page reports it showed while playing, not from
+  // samples taken on the wall clock (a slow frame can put every sample in one
+  // frame): wait until playback has wrapped from the last keyframe back to the
+  // first and shown three frames since, then check every frame it showed.
+  const frames = await (await page.waitForFunction((from) => {
+    const f = window.sketchface.shownFrames().filter((x) => x.n >= from && x.playing);
+    const wrap = f.findIndex((x, i) => i > 0 && x.time < f[i - 1].time);
+    return wrap > 0 && new Set(f.slice(wrap).map((x) => x.time)).size >= 3 ? f : null;
+  }, before, { timeout: 60000 })).jsonValue();
+  assert.ok((await page.evaluate(() => window.sketchface.animation())).playing, 'playing (loop is on)');
+  const key = (f) => f.weights.map((w) => w.toFixed(3)).join();
+  const wrap = frames.findIndex((x, i) => i > 0 && x.time < frames[i - 1].time);
+  const distinct = (fs) => new Set(fs.map(key)).size;
+  assert.ok(new Set(frames.map((f) => f.time)).size >= 3, 'the playhead moves');
+  assert.ok(distinct(frames) >= 3, `the morph weights change (${distinct(frames)} distinct of ${frames.length})`);
+  assert.ok(distinct(frames.slice(wrap)) >= 2, 'and still change after the loop wraps round');
+  const atTime = new Map();
+  for (const f of frames) {
+    assert.ok(Math.abs(f.time * 24 - Math.round(f.time * 24)) < 1e-6, 'whole frames at 24 fps');
+    if (!atTime.has(f.time)) atTime.set(f.time, key(f));
+    assert.equal(key(f), atTime.get(f.time), `one time, one pose (t = ${f.time})`);
   }
-  assert.ok(samples.every((s) => s.playing), 'playing (loop is on)');
-  const weights = new Set(samples.map((s) => s.weights.map((w) => w.toFixed(3)).join()));
-  const times = new Set(samples.map((s) => s.time));
-  assert.ok(weights.size >= 3, `the morph weights change (${weights.size} distinct of 8)`);
-  assert.ok(times.size >= 3, 'the playhead moves');
-  for (const s of samples) assert.ok(Math.abs(s.time * 24 - Math.round(s.time * 24)) < 1e-6, 'whole frames at 24 fps');
   assert.ok(await page.evaluate(() => window.sketchface.previewing));
   await page.keyboard.press(' ');
   assert.equal((await page.evaluate(() => window.sketchface.animation())).playing, false);
   await page.screenshot({ path: join(ARTIFACTS(), 'animation-frame.png') });
+  // Scrubbed to the last keyframe and back, the preview follows: three.js
+  // pauses a LoopOnce action at its end, which froze it on the first keyframe.
+  // (A drag that starts between the keyframes: a click on one would select it.)
+  const xAt = (t) => track.x + (track.width * t) / duration, y = track.y + track.height / 2;
+  const mark = await shownCount();
+  const shownAt = async (t) => (await page.waitForFunction(([at, from]) => window.sketchface.shownFrames()
+    .findLast((x) => x.n >= from && Math.abs(x.time - at) < 1e-9), [t, mark], { timeout: 15000 })).jsonValue();
+  await page.mouse.move(xAt(0.75), y);
+  await page.mouse.down();
+  await page.mouse.move(xAt(1), y, { steps: 3 });
+  const atEnd = await shownAt(1);
+  await page.mouse.move(xAt(0.5), y, { steps: 3 });
+  await page.mouse.up();
+  const midway = await shownAt(0.5);
+  const atStart = frames.find((f) => f.time === 0);
+  assert.notEqual(key(midway), key(atEnd), 'the preview at 0.5 s after showing 1 s is not the last keyframe');
+  if (atStart) assert.notEqual(key(midway), key(atStart), 'nor the first keyframe');
   await page.keyboard.press('Escape');
   // Drag the second keyframe from 1 s to 2 s; select and delete the first.
   const n = await seq(page);

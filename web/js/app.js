@@ -94,8 +94,9 @@ class App {
     this.state = null;
     this.meshSeq = -1;
     this.tool = 'sketch';
-    this.animation = null; // {key, scene, mixer} of the loaded animation glTF
+    this.animation = null; // {key, scene, mixer, action, mesh} of the loaded animation glTF
     this.previewing = false;
+    this.onFrameShown = null; // (time, morph weights) for each preview frame set (the test hook's log)
 
     // FP id -> group colour.
     const groups = [...new Set(character.feature_points.map((f) => f.group))];
@@ -305,7 +306,7 @@ class App {
       action.play();
       let mesh = null;
       gltf.scene.traverse((o) => { if (o.isMesh) mesh = o; });
-      this.animation = { key, scene: gltf.scene, mixer, mesh };
+      this.animation = { key, scene: gltf.scene, mixer, action, mesh };
       return this.animation;
     })();
     this.loading = { key, promise };
@@ -335,7 +336,12 @@ class App {
       $('preview-badge').hidden = false;
       this.applyLayers();
     }
+    // A LoopOnce action that reaches its end pauses itself (clampWhenFinished),
+    // and a paused action ignores setTime: it would show the first keyframe
+    // for ever after the first loop or a scrub to the end. Unpause it first.
+    anim.action.paused = false;
     anim.mixer.setTime(this.timeline.time);
+    if (this.onFrameShown && anim.mesh) this.onFrameShown(this.timeline.time, anim.mesh.morphTargetInfluences);
     this.viewer.requestRender();
   }
 
@@ -422,6 +428,12 @@ class App {
   // window.sketchface: read-only probes for the browser tests (tests/browser/).
   exposeTestHook() {
     const app = this;
+    const shown = []; // the last 1000, each numbered (n) from the page's first
+    let count = 0;
+    this.onFrameShown = (time, weights) => {
+      shown.push({ n: count++, time, playing: app.timeline.playing, weights: Array.from(weights) });
+      if (shown.length > 1000) shown.shift();
+    };
     window.sketchface = {
       get seq() { return app.meshSeq; },
       get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream
@@ -451,6 +463,9 @@ class App {
       get lastStrokeTiming() { return app.lastStrokeTiming; },
       labelledPointsShown: () => (app.viewer.labelLayer.visible
         ? app.viewer.labelLayer.children.reduce((n, p) => n + p.userData.labelled, 0) : 0),
+      // The preview frames the page has shown (time, weights), oldest first,
+      // so a test decides from what was played, not from when it looked.
+      shownFrames: () => shown.slice(),
       animation: () => ({
         playing: app.timeline.playing, time: app.timeline.time, frame: app.timeline.frame,
         weights: app.animation && app.animation.mesh ? Array.from(app.animation.mesh.morphTargetInfluences) : null,
