@@ -65,7 +65,7 @@ load_row() {
               --format "$format" --json)
   [ -n "$reqs" ] && args+=(--requests-file "$reqs")
   local out
-  if ! out=$("$build/client_c/sketchface-load" "${args[@]}" 2>"$tmp/load.err"); then
+  if ! out=$("$build/bench/sketchface-load" "${args[@]}" 2>"$tmp/load.err"); then
     echo "bench: sketchface-load failed for $label: $(tail -1 "$tmp/load.err")" >&2; return 1
   fi
   local row

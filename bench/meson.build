@@ -25,3 +25,6 @@ sketchface_subdivide = executable('sketchface-subdivide', 'subdivide.c', depende
 # Shared-session fan-out over WebSocket (bench/fanout.sh runs it).
 sketchface_fanout = executable('sketchface-fanout', 'fanout.c',
   dependencies : [client_dep, jansson_dep])
+# The load generator (closed and open loop, HTTP and binary) on the C client.
+sketchface_load = executable('sketchface-load', 'sketchface_load.c',
+  dependencies : [client_dep, http_parser_dep, m_dep], install : true)

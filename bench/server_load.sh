@@ -15,7 +15,7 @@ trap 'kill $pid 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"' EXIT
 for _ in $(seq 600); do grep -q ready "$tmp/log" && break; sleep 0.1; done
 http=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/log")
 bin=$(sed -n 's/.*binary protocol on port \([0-9]*\).*/\1/p' "$tmp/log")
-load="$build/client_c/sketchface-load"
+load="$build/bench/sketchface-load"
 row() { # transport port format connections [rate]
   local args=(--"$1" --port "$2" --format "$3" --connections "$4" --duration "$secs" --json)
   [ -n "${5:-}" ] && args+=(--rate "$5")

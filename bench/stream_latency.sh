@@ -36,7 +36,7 @@ for v in "${variants[@]}"; do
         [ "$fmt" = draco ] && [ "$t" = http ] && continue
         port=$s_bin; [ "$t" = http ] && port=$s_http
         before=$(curl -s "http://127.0.0.1:$s_http/metrics")
-        row=$("$build/client_c/sketchface-load" --"$t" --port "$port" --connections "$c" --duration "$secs" \
+        row=$("$build/bench/sketchface-load" --"$t" --port "$port" --connections "$c" --duration "$secs" \
               --format "$fmt" --requests-file "$requests" --json)
         after=$(curl -s "http://127.0.0.1:$s_http/metrics")
         python3 -c 'import json, sys

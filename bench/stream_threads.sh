@@ -11,7 +11,7 @@ secs=${2:-5}
 shift $(( $# > 2 ? 2 : $# ))
 threads=("$@")
 [ ${#threads[@]} -gt 0 ] || threads=("$(nproc)" 0)
-load="$build/client_c/sketchface-load"
+load="$build/bench/sketchface-load"
 tmp=$(mktemp -d)
 pid=
 trap '[ -n "$pid" ] && kill $pid 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"' EXIT

@@ -33,38 +33,45 @@ sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
 
 # Request/response formats shared by the CLI and the server.
 # The Draco shim (C++17) sits here too: the server's mesh replies use it.
-core_lib = static_library('sketchface_core', 'pose_json.c', 'mesh_export.c', 'draco_codec.cpp', 'draco_mesh_template.cpp', 'gltf_export.c', 'glb_container.c',
-  'gltf_animation.c', 'keyframes_json.c',
+core_lib = static_library('sketchface_core',
+  'formats/pose_json.c', 'formats/mesh_export.c', 'formats/draco_codec.cpp',
+  'formats/draco_mesh_template.cpp', 'formats/gltf_export.c', 'formats/glb_container.c',
+  'formats/gltf_animation.c', 'formats/keyframes_json.c',
   dependencies : [model_dep, jansson_dep, draco_dep])
-core_dep = declare_dependency(link_with : core_lib, include_directories : include_directories('.'),
+core_dep = declare_dependency(link_with : core_lib, include_directories : include_directories('formats'),
   dependencies : [model_dep, jansson_dep, draco_dep])
 
 sketchface_cli = executable('sketchface', 'tools/sketchface.c',
   dependencies : core_dep, install : true)
 
 # Durable shared posing sessions over SQLite.
-session_store_lib = static_library('sketchface_store', 'session_store.c',
+session_store_lib = static_library('sketchface_store', 'sessions/session_store.c',
   dependencies : [model_dep, sqlite_dep])
 session_store_dep = declare_dependency(link_with : session_store_lib,
-  include_directories : include_directories('.'),
+  include_directories : include_directories('sessions'),
   dependencies : [model_dep, sqlite_dep])
 
 # sketchfaced: the epoll server (HTTP/1.1 + the binary protocol).
-server_sources = [
-  'event_loop.c', 'connection.c', 'server.c', 'server_config.c', 'registry.c', 'metrics.c',
-  'http_session.c', 'http_cors.c', 'http_negotiate.c', 'http_routes.c', 'api_pose.c', 'static_files.c',
-  'binary_session.c', 'pose_service.c', 'pose_frames.c', 'pose_reply_json.c', 'mesh_formats.c',
-  'websocket.c', 'session_state.c', 'sessions.c', 'api_animate.c', 'compute_pool.c',
-  'pose_job.c',
-]
+server_sources = files(
+  'net/event_loop.c', 'net/connection.c', 'net/server.c', 'net/server_config.c',
+  'net/metrics.c', 'net/compute_pool.c',
+  'http/http_session.c', 'http/http_cors.c', 'http/http_negotiate.c', 'http/static_files.c',
+  'http/websocket.c',
+  'api/routes.c', 'api/api_pose.c', 'api/api_animate.c', 'api/binary_session.c',
+  'posing/registry.c', 'posing/pose_service.c', 'posing/pose_frames.c', 'posing/pose_reply_json.c',
+  'posing/mesh_formats.c', 'posing/pose_job.c',
+  'sessions/session_state.c', 'sessions/sessions.c',
+)
+server_inc = include_directories('net', 'http', 'api', 'posing', 'sessions')
 threads_dep = dependency('threads')
 server_lib = static_library('sketchface_server', server_sources,
+  include_directories : server_inc,
   c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"',
             '-DSKETCHFACE_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
   dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
                   threads_dep])
-sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c',
-  link_with : server_lib,
+server_dep = declare_dependency(link_with : server_lib, include_directories : server_inc,
   dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
-                  threads_dep],
+                  threads_dep])
+sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c', dependencies : server_dep,
   install : true)

@@ -37,9 +37,9 @@ both "pose: draco to stdout" pose ict-generic --strokes "$data/smile_lips.json" 
 check "unknown character refused" bash -c "! '$client' --port $http pose nobody --strokes '$data/smile_lips.json' -o '$tmp/x'"
 check "unknown character: a clear message" bash -c "'$client' --port $bin --binary pose nobody --strokes '$data/smile_lips.json' -o '$tmp/x' 2>&1 | grep -q 'no such character'"
 check "unknown pose: the server's message" bash -c "'$client' --port $bin --binary mesh ict-generic --pose nope -o '$tmp/x' 2>&1 | grep -qi 'unknown pose'"
-check "selfcheck (scripted server)" "$build/client_c/sfc-selfcheck"
-check "selfcheck --live" "$build/client_c/sfc-selfcheck" --live "$http" "$bin"
-load="$build/client_c/sketchface-load"
+check "selfcheck (scripted server)" "$build/tests/sfc-selfcheck"
+check "selfcheck --live" "$build/tests/sfc-selfcheck" --live "$http" "$bin"
+load="$build/bench/sketchface-load"
 for t in http binary; do
   port=$http; [ $t = binary ] && port=$bin
   check "load: 2 s, 4 connections ($t)" bash -c "'$load' --$t --port $port --connections 4 --duration 2 --json > '$tmp/load_$t.json' && python3 -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r[\"requests\"] > 0 and r[\"errors\"] == 0 else 1)' '$tmp/load_$t.json' || { cat '$tmp/load_$t.json'; false; }"

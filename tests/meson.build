@@ -63,9 +63,7 @@ test('proto', test_proto, env : test_env, timeout : 120)
 
 # The compute pool (threads beside the event loop).
 test_compute_pool = executable('test_compute_pool', 'test_compute_pool.c',
-  link_with : server_lib,
-  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
-                  threads_dep, cmocka_dep])
+  dependencies : [server_dep, cmocka_dep])
 test('compute-pool', test_compute_pool, env : test_env, timeout : 120)
 
 # The real server on loopback ports (Python standard library client).
@@ -77,6 +75,10 @@ test('server', python3,
 test('loops', python3,
   args : [files('test_loops.py'), meson.project_build_root(), characters_dir],
   depends : [sketchfaced, draco_check], timeout : 120, is_parallel : false)
+
+# A check of the C client library against a scripted fake server (and, with
+# --live HTTP_PORT BINARY_PORT, a running sketchfaced); the client suite runs it.
+sfc_selfcheck = executable('sfc-selfcheck', 'sfc_selfcheck.c', dependencies : client_dep)
 
 # The C client library, CLI and load generator against the real server.
 test('client', find_program('bash'),

@@ -1,4 +1,4 @@
-/* The C client's WebSocket frame reader (client_c/sfc_session.c) against a
+/* The C client's WebSocket frame reader (client_c/lib/sfc_session.c) against a
  * scripted server on a loopback ephemeral port: fragmented and split
  * messages, pings answered with pongs, the close handshake and its code,
  * and the protocol errors a client must close for (RFC 6455: 1002 for a

@@ -46,7 +46,7 @@ RATE = int(os.environ.get("HOSTILE_RATE", "50"))
 # ("0") checks behaviour only.
 LATENCY = os.environ.get("HOSTILE_LATENCY", "loose")
 RANDOM_RATE = int(os.environ.get("HOSTILE_RANDOM_RATE", "200"))  # connections/s of random bytes
-LOAD = os.path.join(ts.BUILD, "client_c", "sketchface-load")
+LOAD = os.path.join(ts.BUILD, "bench", "sketchface-load")
 REQUEST_TIMEOUT_S = 2
 IDLE_TIMEOUT_S = 4
 PER_IP = 256

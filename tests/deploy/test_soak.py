@@ -31,7 +31,7 @@ from one_character import one_character, shared_models  # noqa: E402
 SECONDS = int(os.environ.get("SOAK_SECONDS", "10"))
 CONNECTIONS = int(os.environ.get("SOAK_CONNECTIONS", "4"))
 RSS_SLACK_MIB = float(os.environ.get("SOAK_RSS_SLACK_MIB", "8"))
-LOAD = os.path.join(ts.BUILD, "client_c", "sketchface-load")
+LOAD = os.path.join(ts.BUILD, "bench", "sketchface-load")
 
 
 def rss_mib(pid):

@@ -4,16 +4,16 @@
 # the `replay-*` tests run the seed corpus and the regression inputs once.
 fs = import('fs')
 fuzz_targets = ['proto', 'pose_json', 'http', 'websocket', 'character', 'model_file']
-fuzz_deps = [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep]
+fuzz_deps = [server_dep]
 fuzz_common = static_library('fuzz_common', 'fuzz_common.c', '../test_util.c',
   c_args : ['-DFUZZ_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
-  include_directories : include_directories('..', '../../server'),
+  include_directories : include_directories('..'),
   dependencies : fuzz_deps)
 fuzz_seconds = '8'
 foreach t : fuzz_targets
   exe = executable('fuzz_' + t, 'fuzz_' + t + '.c', fuzz ? [] : 'replay_main.c',
-    include_directories : include_directories('..', '../../server'),
-    link_with : [fuzz_common, server_lib],
+    include_directories : include_directories('..'),
+    link_with : fuzz_common,
     link_args : fuzz ? ['-fsanitize=fuzzer'] : [],
     dependencies : fuzz_deps)
   inputs = []
@@ -34,7 +34,7 @@ endforeach
 # The seed corpus writer (not a test): fuzz_seeds tests/fuzz/corpus
 if not fuzz
   executable('fuzz_seeds', 'fuzz_seeds.c',
-    include_directories : include_directories('..', '../../server'),
-    link_with : [fuzz_common, server_lib],
+    include_directories : include_directories('..'),
+    link_with : fuzz_common,
     dependencies : fuzz_deps)
 endif

@@ -11,7 +11,7 @@
 
 #include "animation.h"
 #include "compute_pool.h"
-#include "http_routes.h"
+#include "routes.h"
 #include "pose_frames.h"
 #include "pose_json.h"
 #include "server.h"

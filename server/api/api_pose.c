@@ -5,7 +5,7 @@
 #include <string.h>
 
 #include "http_negotiate.h"
-#include "http_routes.h"
+#include "routes.h"
 #include "pose_frames.h"
 #include "pose_job.h"
 #include "pose_json.h"

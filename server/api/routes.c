@@ -1,4 +1,4 @@
-#include "http_routes.h"
+#include "routes.h"
 
 #include <http_parser.h>
 #include <jansson.h>

@@ -8,7 +8,7 @@
 #include <string.h>
 #include <strings.h>
 
-#include "http_routes.h"
+#include "routes.h"
 #include "server.h"
 
 /* Per-connection parsing state. The request line and headers are copied

@@ -10,7 +10,7 @@
 
 #include "gltf_animation.h"
 #include "http_negotiate.h"
-#include "http_routes.h"
+#include "routes.h"
 #include "keyframes_json.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"

@@ -8,7 +8,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "http_routes.h"
+#include "routes.h"
 #include "server.h"
 
 #define MAX_STATIC_BYTES (64u << 20)
