@@ -11,6 +11,9 @@ project('sketchface', ['c', 'cpp'],
   ])
 
 add_project_arguments('-D_POSIX_C_SOURCE=200809L', language : 'c')
+# Every tool's --version (docs/cli.md).
+add_project_arguments('-DSKETCHFACE_VERSION="' + meson.project_version() + '"',
+                      language : ['c', 'cpp'])
 
 # Hardening (SECURITY.md): stack protector, full RELRO, PIE (b_pie above), no
 # format string from a variable. FORTIFY needs optimisation, and is left out
