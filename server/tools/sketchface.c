@@ -6,11 +6,15 @@
  *   sketchface animate --model FILE --keyframes K.json [--fps 24] [--tension C]
  *                      [--obj-dir DIR] [--glb OUT.glb]
  * Samples the keyframes' cardinal spline (animation.h) into an OBJ per frame
- * and/or one glTF binary with a morph target per keyframe. */
+ * and/or one glTF binary with a morph target per keyframe.
+ * Conventions (docs/cli.md): --version, -h; exit 0 ok, 1 failure, 2 usage
+ * error (one line on stderr); with -o - / --glb - stdout holds only the
+ * mesh, the report goes to stderr. */
 #include <errno.h>
 #include <getopt.h>
 #include <jansson.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -24,6 +28,10 @@
 #include "model_file.h"
 #include "pose_json.h"
 #include "posing.h"
+
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
 
 static void usage(FILE *f)
 {
@@ -39,7 +47,35 @@ static void usage(FILE *f)
             "  K.json: {\"tension\": 0, \"keyframes\": [{\"time\": 0.0, \"pose\": \"smile\"},\n"
             "           {\"time\": 0.5, \"feature_points\": {\"8.3\": [x,y,z], ...every FP...}}]}\n"
             "  (a keyframe may carry a \"name\"; --tension overrides the file's; at least one\n"
-            "   of --obj-dir, which gets DIR/frame_0000.obj ..., and --glb)\n");
+            "   of --obj-dir, which gets DIR/frame_0000.obj ..., and --glb)\n"
+            "       sketchface --version | --help\n"
+            "  -o - / --glb - write the mesh or GLB alone to stdout (the report goes to stderr)\n"
+            "  exit status: 0 done, 1 failed, 2 usage error\n");
+}
+
+/* A usage error: one line naming it, a pointer to --help, status 2. */
+__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("sketchface: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputs("\ntry 'sketchface --help'\n", stderr);
+    return 2;
+}
+
+/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
+static int bad_option(int ch, char **argv)
+{
+    const char *arg = argv[optind - 1];
+    if (ch == ':')
+        return usage_error("option '%s' needs a value", arg);
+    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
+        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
+    if (optopt)
+        return usage_error("unknown option '-%c'", optopt);
+    return usage_error("unknown option '%s'", arg);
 }
 
 static char *read_all(const char *path, size_t *len)
@@ -99,12 +135,13 @@ static int pose_main(int argc, char **argv)
                *format = "obj", *output = NULL;
     int ch;
     optind = 2;
-    while ((ch = getopt_long(argc, argv, "o:h", longopts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(argc, argv, ":o:h", longopts, NULL)) != -1) {
         switch (ch) {
         case 'm': model_path = optarg; break;
         case 's': case 'f':
             if (input)
-                return fail("give one of --strokes and --fps (a file may hold both)", "");
+                return usage_error("give one of --strokes and --fps (a file may hold both)");
             input = optarg;
             break;
         case 'v': view = optarg; break;
@@ -112,16 +149,27 @@ static int pose_main(int argc, char **argv)
         case 'F': format = optarg; break;
         case 'o': output = optarg; break;
         case 'h': usage(stdout); return 0;
-        default: usage(stderr); return 2;
+        default: return bad_option(ch, argv);
         }
     }
-    if (!model_path || !input || !output || optind != argc) {
-        usage(stderr);
-        return 2;
-    }
+    if (optind != argc)
+        return usage_error("unexpected argument '%s'", argv[optind]);
+    if (!model_path)
+        return usage_error("missing --model FILE");
+    if (!input)
+        return usage_error("missing --strokes S.json or --fps F.json");
+    if (!output)
+        return usage_error("missing -o OUT");
     if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0 && strcmp(format, "drc") != 0)
-        return fail("--format must be obj, raw or drc", "");
+        return usage_error("--format must be obj, raw or drc, not '%s'", format);
+    /* Every option checked before the model is read. */
     sf_error err = {0};
+    sf_view view_v;
+    sf_method method_v;
+    if (view && sf_view_named(view, &view_v, &err) != SF_OK)
+        return usage_error("--view: %s", err.message);
+    if (method && sf_method_parse(method, &method_v, &err) != SF_OK)
+        return usage_error("--method: %s", err.message);
     sf_model model;
     size_t len;
     char *text;
@@ -135,11 +183,10 @@ static int pose_main(int argc, char **argv)
         fail(input, err.message);
         goto out_model;
     }
-    if ((view && sf_view_named(view, &pj.req.view, &err) != SF_OK) ||
-        (method && sf_method_parse(method, &pj.req.method, &err) != SF_OK)) {
-        fail("option", err.message);
-        goto out_json;
-    }
+    if (view)
+        pj.req.view = view_v;
+    if (method)
+        pj.req.method = method_v;
     pj.req.want_mesh = 1;
     if (sf_poser_init(&poser, &model, &err) != SF_OK) {
         fail("model", err.message);
@@ -150,17 +197,21 @@ static int pose_main(int argc, char **argv)
         goto out_poser;
     }
     const sf_character *c = &model.character;
-    printf("method %s, FP model component %d\n", sf_method_name(pj.req.method), res.component);
+    /* The report: on stdout beside a mesh file, on stderr when the mesh is stdout. */
+    FILE *info = strcmp(output, "-") == 0 ? stderr : stdout;
+    fprintf(info, "method %s, FP model component %d\n", sf_method_name(pj.req.method),
+            res.component);
     for (int s = 0; s < res.n_strokes; s++) {
         const sf_stroke_labels *l = &res.labels[s];
-        printf("stroke %d (%d points):", s, l->n_points);
+        fprintf(info, "stroke %d (%d points):", s, l->n_points);
         for (int j = 0; j < l->n_placed; j++)
-            printf(" %s(%s)@%.2f,%.2f", c->features[l->placed[j].feature].id,
-                   c->features[l->placed[j].feature].name, l->placed[j].uv[0], l->placed[j].uv[1]);
-        printf("\n  point labels:");
+            fprintf(info, " %s(%s)@%.2f,%.2f", c->features[l->placed[j].feature].id,
+                    c->features[l->placed[j].feature].name, l->placed[j].uv[0],
+                    l->placed[j].uv[1]);
+        fprintf(info, "\n  point labels:");
         for (int t = 0; t < l->n_points; t++)
-            printf(" %s", c->features[l->point_feature[t]].id);
-        printf("\n");
+            fprintf(info, " %s", c->features[l->point_feature[t]].id);
+        fprintf(info, "\n");
     }
     FILE *f = strcmp(output, "-") == 0 ? stdout : fopen(output, "wb");
     if (!f) {
@@ -181,7 +232,7 @@ static int pose_main(int argc, char **argv)
         werr = strcmp(format, "raw") == 0 ? sf_write_raw(f, c->n_vertices, res.vertices)
                                           : sf_write_obj(f, c, res.vertices);
     }
-    if ((f != stdout && fclose(f) != 0) || werr != 0)
+    if ((f == stdout ? fflush(f) : fclose(f)) != 0 || werr != 0)
         fail(output, "write failed");
     else
         rc = 0;
@@ -244,30 +295,37 @@ static int animate_main(int argc, char **argv)
     int ch;
     char *end;
     optind = 2;
-    while ((ch = getopt_long(argc, argv, "h", longopts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(argc, argv, ":h", longopts, NULL)) != -1) {
         switch (ch) {
         case 'm': model_path = optarg; break;
         case 'k': input = optarg; break;
         case 'f':
             fps = strtod(optarg, &end);
             if (end == optarg || *end || !(fps > 0 && fps <= SF_ANIM_MAX_FPS))
-                return fail("--fps must be a number in (0, 240]", "");
+                return usage_error("--fps must be a number in (0, 240], not '%s'", optarg);
             break;
         case 't':
             tension = strtod(optarg, &end);
             if (end == optarg || *end || !(tension >= 0 && tension < 1))
-                return fail("--tension must be a number in [0, 1)", "");
+                return usage_error("--tension must be a number in [0, 1), not '%s'", optarg);
             break;
         case 'd': obj_dir = optarg; break;
         case 'g': glb = optarg; break;
         case 'h': usage(stdout); return 0;
-        default: usage(stderr); return 2;
+        default: return bad_option(ch, argv);
         }
     }
-    if (!model_path || !input || (!obj_dir && !glb) || optind != argc) {
-        usage(stderr);
-        return 2;
-    }
+    if (optind != argc)
+        return usage_error("unexpected argument '%s'", argv[optind]);
+    if (!model_path)
+        return usage_error("missing --model FILE");
+    if (!input)
+        return usage_error("missing --keyframes K.json");
+    if (!obj_dir && !glb)
+        return usage_error("missing --obj-dir DIR or --glb OUT.glb");
+    /* The report: on stdout, unless the GLB is. */
+    FILE *info = glb && strcmp(glb, "-") == 0 ? stderr : stdout;
     sf_error err = {0};
     sf_model model;
     size_t len;
@@ -286,8 +344,8 @@ static int animate_main(int argc, char **argv)
         fail("animate", err.message);
         goto out_keys;
     }
-    printf("%d keyframes from %g to %g s, tension %g: %d frames at %g fps\n", keys.n,
-           keys.times[0], keys.times[keys.n - 1], keys.tension, frames.n_frames, fps);
+    fprintf(info, "%d keyframes from %g to %g s, tension %g: %d frames at %g fps\n", keys.n,
+            keys.times[0], keys.times[keys.n - 1], keys.tension, frames.n_frames, fps);
     /* The GLB is built first: a file glTF cannot hold leaves no OBJs behind. */
     if (glb) {
         if (model.dual.map.k > 1)
@@ -302,7 +360,8 @@ static int animate_main(int argc, char **argv)
     if (obj_dir) {
         if (write_obj_frames(obj_dir, &model, &keys, &frames) != 0)
             goto out_keys;
-        printf("wrote %s/frame_0000.obj .. frame_%04d.obj\n", obj_dir, frames.n_frames - 1);
+        fprintf(info, "wrote %s/frame_0000.obj .. frame_%04d.obj\n", obj_dir,
+                frames.n_frames - 1);
     }
     if (glb) {
         FILE *f = strcmp(glb, "-") == 0 ? stdout : fopen(glb, "wb");
@@ -311,7 +370,7 @@ static int animate_main(int argc, char **argv)
             goto out_keys;
         }
         int werr = fwrite(out.data, 1, out.len, f) != out.len;
-        if ((f != stdout && fclose(f) != 0) || werr) {
+        if ((f == stdout ? fflush(f) : fclose(f)) != 0 || werr) {
             fail(glb, "write failed");
             goto out_keys;
         }
@@ -331,11 +390,22 @@ out_model:
 
 int main(int argc, char **argv)
 {
-    if (argc >= 2 && strcmp(argv[1], "pose") == 0)
+    if (argc < 2)
+        return usage_error("missing command (pose or animate)");
+    const char *cmd = argv[1];
+    if (strcmp(cmd, "pose") == 0)
         return pose_main(argc, argv);
-    if (argc >= 2 && strcmp(argv[1], "animate") == 0)
+    if (strcmp(cmd, "animate") == 0)
         return animate_main(argc, argv);
-    int help = argc >= 2 && strcmp(argv[1], "--help") == 0;
-    usage(help ? stdout : stderr);
-    return help ? 0 : 2;
+    if (strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0 || strcmp(cmd, "help") == 0) {
+        usage(stdout);
+        return 0;
+    }
+    if (strcmp(cmd, "--version") == 0) {
+        printf("sketchface %s\n", SKETCHFACE_VERSION);
+        return 0;
+    }
+    if (cmd[0] == '-')
+        return usage_error("unknown option '%s'", cmd);
+    return usage_error("unknown command '%s'", cmd);
 }
