@@ -1,6 +1,9 @@
 /* sketchface-train: fit all models of one character and write its model
- * file; or, with --summary, describe an existing model file. */
+ * file; or, with --summary, describe an existing model file.
+ * Conventions (docs/cli.md): --version, -h; exit 0 ok, 1 failure, 2 usage
+ * error (one line on stderr, before any training). */
 #include <getopt.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -10,6 +13,10 @@
 #include "model.h"
 #include "model_file.h"
 #include "model_summary.h"
+
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
 
 static void usage(FILE *f)
 {
@@ -24,7 +31,35 @@ static void usage(FILE *f)
             "                      the variance floor keeps the numerical rank)\n"
             "      --map-k N       dual PPCA mapping components (default 1)\n"
             "      --seed N        K-means seed (default 1)\n"
-            "      --summary FILE  print what a model file holds and exit\n");
+            "      --summary FILE  print what a model file holds and exit\n"
+            "      --version       print the version and exit\n"
+            "  progress goes to stderr, the model summary to stdout\n"
+            "  exit status: 0 done, 1 failed, 2 usage error\n");
+}
+
+/* A usage error: one line naming it, a pointer to --help, status 2. */
+__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("sketchface-train: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputs("\ntry 'sketchface-train --help'\n", stderr);
+    return 2;
+}
+
+/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
+static int bad_option(int ch, char **argv)
+{
+    const char *arg = argv[optind - 1];
+    if (ch == ':')
+        return usage_error("option '%s' needs a value", arg);
+    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
+        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
+    if (optopt)
+        return usage_error("unknown option '-%c'", optopt);
+    return usage_error("unknown option '%s'", arg);
 }
 
 typedef struct progress_state {
@@ -53,8 +88,7 @@ static int parse_count(const char *s, const char *flag, int *out)
     char *end;
     long v = strtol(s, &end, 10);
     if (*s == '\0' || *end || v < 1 || v > 100000) {
-        fprintf(stderr, "sketchface-train: %s needs a positive integer, got '%s'\n",
-                flag, s);
+        usage_error("%s needs a positive integer, got '%s'", flag, s);
         return 0;
     }
     *out = (int)v;
@@ -63,7 +97,7 @@ static int parse_count(const char *s, const char *flag, int *out)
 
 int main(int argc, char **argv)
 {
-    enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY };
+    enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY, OPT_VERSION };
     static const struct option longopts[] = {
         {"output", required_argument, NULL, 'o'},
         {"quiet", no_argument, NULL, 'q'},
@@ -74,12 +108,14 @@ int main(int argc, char **argv)
         {"map-k", required_argument, NULL, OPT_MAP_K},
         {"seed", required_argument, NULL, OPT_SEED},
         {"summary", required_argument, NULL, OPT_SUMMARY},
+        {"version", no_argument, NULL, OPT_VERSION},
         {NULL, 0, NULL, 0}};
     sf_train_opts opts;
     sf_train_opts_default(&opts);
     const char *output = NULL, *summary = NULL;
     int quiet = 0, ch, v;
-    while ((ch = getopt_long(argc, argv, "o:qh", longopts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(argc, argv, ":o:qh", longopts, NULL)) != -1) {
         switch (ch) {
         case 'o': output = optarg; break;
         case 'q': quiet = 1; break;
@@ -96,8 +132,19 @@ int main(int argc, char **argv)
             opts.seed = opts.dual.seed = (uint64_t)v;
             break;
         case OPT_SUMMARY: summary = optarg; break;
-        default: usage(stderr); return 2;
+        case OPT_VERSION: printf("sketchface-train %s\n", SKETCHFACE_VERSION); return 0;
+        default: return bad_option(ch, argv);
         }
+    }
+    if (summary && (optind != argc || output))
+        return usage_error("--summary FILE takes no CHARACTER_DIR or -o");
+    if (!summary) {
+        if (optind == argc)
+            return usage_error("missing CHARACTER_DIR");
+        if (optind < argc - 1)
+            return usage_error("unexpected argument '%s'", argv[optind + 1]);
+        if (!output)
+            return usage_error("missing -o FILE");
     }
     sf_error err = {0};
     sf_model model;
@@ -109,10 +156,6 @@ int main(int argc, char **argv)
         sf_model_print_summary(&model, summary, stdout);
         sf_model_free(&model);
         return 0;
-    }
-    if (optind != argc - 1 || !output) {
-        usage(stderr);
-        return 2;
     }
     const char *dir = argv[optind];
     progress_state ps = {NULL, isatty(STDERR_FILENO)};
