@@ -40,6 +40,13 @@ int sfc_utf8_valid(const unsigned char *p, size_t n);
 /* Parse a numeric address and port; host receives the Host header value. */
 sfc_code sfc_parse_address(const char *addr, int port, struct sockaddr_storage *sa,
                            socklen_t *sa_len, char host[72], sfc_error *err);
+/* A host name or numeric address → up to max numeric addresses, in the
+ * resolver's order (a numeric one: itself, no lookup). The tools call it
+ * before connecting, sfc_connect and sfc_session_join taking numeric
+ * addresses only; the lookup itself has no deadline. Returns how many, or -1
+ * with err set (SFC_ERR_CONNECT: the name does not resolve). */
+#define SFC_ADDR_MAX 64 /* INET6_ADDRSTRLEN and a NUL, rounded up */
+int sfc_resolve(const char *name, char addrs[][SFC_ADDR_MAX], int max, sfc_error *err);
 /* Whether sa is a loopback address (127/8 or ::1). */
 int sfc_is_loopback(const struct sockaddr_storage *sa);
 int64_t sfc_now_ms(void);

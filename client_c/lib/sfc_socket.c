@@ -1,9 +1,12 @@
 /* Sockets: numeric addresses, connect with a deadline, and send/receive
  * bounded by poll. The descriptor stays blocking; every wait goes through
- * poll with the time left, so no call outlives the client's timeout. */
+ * poll with the time left, so no call outlives the client's timeout. Host
+ * names are looked up only by sfc_resolve, which tools call before they
+ * connect (a lookup has no deadline). */
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <netdb.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
@@ -57,6 +60,54 @@ sfc_code sfc_parse_address(const char *addr, int port, struct sockaddr_storage *
                         "'%.80s' is not a numeric IPv4 or IPv6 address (no DNS lookups)", buf);
     }
     return SFC_OK;
+}
+
+int sfc_resolve(const char *name, char addrs[][SFC_ADDR_MAX], int max, sfc_error *err)
+{
+    if (!name || !*name)
+        return sfc_fail(err, SFC_ERR_INVALID, "no address given"), -1;
+    if (max < 1)
+        return sfc_fail(err, SFC_ERR_INVALID, "no room for an address"), -1;
+    /* A numeric address (IPv6 perhaps in brackets) is itself: no lookup. */
+    size_t n = strlen(name);
+    const char *bare = name;
+    if (n >= 2 && name[0] == '[' && name[n - 1] == ']')
+        bare = name + 1, n -= 2;
+    unsigned char scratch[sizeof(struct in6_addr)];
+    if (n < SFC_ADDR_MAX) {
+        char buf[SFC_ADDR_MAX];
+        memcpy(buf, bare, n);
+        buf[n] = '\0';
+        if (inet_pton(AF_INET, buf, scratch) == 1 || inet_pton(AF_INET6, buf, scratch) == 1) {
+            memcpy(addrs[0], buf, n + 1);
+            return 1;
+        }
+    }
+    struct addrinfo hints = {.ai_family = AF_UNSPEC, .ai_socktype = SOCK_STREAM,
+                             .ai_flags = AI_ADDRCONFIG};
+    struct addrinfo *res;
+    int rc = getaddrinfo(name, NULL, &hints, &res);
+    if (rc != 0)
+        return sfc_fail(err, SFC_ERR_CONNECT, "cannot resolve '%.80s': %s", name,
+                        rc == EAI_SYSTEM ? strerror(errno) : gai_strerror(rc)), -1;
+    int count = 0;
+    for (const struct addrinfo *ai = res; ai && count < max; ai = ai->ai_next) {
+        const void *a = ai->ai_family == AF_INET
+                            ? (const void *)&((const struct sockaddr_in *)ai->ai_addr)->sin_addr
+                        : ai->ai_family == AF_INET6
+                            ? (const void *)&((const struct sockaddr_in6 *)ai->ai_addr)->sin6_addr
+                            : NULL;
+        if (!a || !inet_ntop(ai->ai_family, a, addrs[count], SFC_ADDR_MAX))
+            continue;
+        int seen = 0;
+        for (int i = 0; i < count && !seen; i++)
+            seen = strcmp(addrs[i], addrs[count]) == 0;
+        count += !seen;
+    }
+    freeaddrinfo(res);
+    if (!count)
+        return sfc_fail(err, SFC_ERR_CONNECT, "'%.80s' has no IPv4 or IPv6 address", name), -1;
+    return count;
 }
 
 int sfc_is_loopback(const struct sockaddr_storage *sa)
