@@ -5,9 +5,13 @@
  *                     [--view V] [--method M] [--format drc|raw|obj] -o OUT
  *   sketchface-client [options] session create|watch|edit|bad ...  (sketchface_client_session.c)
  * Request files are those of `sketchface pose`; FP ids are mapped to indices
- * with the character list fetched from the server. */
+ * with the character list fetched from the server.
+ * Conventions (docs/cli.md): --version, -h; exit 0 ok, 1 failure, 2 usage
+ * error (one line on stderr, nothing sent), 3 an edit the server refused;
+ * with -o - stdout holds only the mesh, the report goes to stderr. */
 #include <errno.h>
 #include <getopt.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -16,10 +20,16 @@
 #include "sketchface_client.h"
 #include "sketchface_client_session.h"
 
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
+
 static void usage(FILE *f)
 {
     fprintf(f,
         "usage: sketchface-client [--addr A] [--port P] [--http|--binary] [--timeout MS] COMMAND\n"
+        "       sketchface-client --version | --help\n"
+        "commands:\n"
         "  characters\n"
         "      list the server's characters, their feature points and training poses\n"
         "  mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT\n"
@@ -32,7 +42,8 @@ static void usage(FILE *f)
         "        F.json: {\"feature_points\": {\"8.3\": [x,y,z], ...}}\n"
         "        (one file may hold both; --view/--method override the file's)\n"
         "options:\n"
-        "  --addr A       numeric IPv4/IPv6 address of the server (default 127.0.0.1)\n"
+        "  --addr A       the server's host name or IPv4/IPv6 address (default 127.0.0.1);\n"
+        "                 every address a name has is tried in turn\n"
         "  --port P       port (default 8080 with --http, 8081 with --binary)\n"
         "  --http         HTTP/1.1 transport (default)\n"
         "  --binary       binary protocol transport (the server's --listen-binary port)\n"
@@ -45,21 +56,54 @@ static void usage(FILE *f)
         "       use raw for exact OBJ-order vertices\n"
         "shared sessions (WebSocket, on the HTTP port):\n"
         "  session create CHARACTER                   prints the new session's id\n"
-        "  session watch ID [--until-seq S] [--count N] [--name N] [--rcvbuf BYTES]\n"
-        "                [--ready FILE] [--stall-until FILE]\n"
+        "  session watch ID [--until-seq S] [--count N] [--name N]\n"
         "      print every event, one a line (welcome, state, pose, ack, error,\n"
-        "      participants, closed); --stall-until: read nothing until FILE exists\n"
+        "      participants, closed)\n"
         "  session edit ID [--name N] [--repeat N] EDIT...\n"
         "      send each edit after the previous one's ack: undo, redo, clear,\n"
         "      @S.json (a stroke / set_fps edit), bin:S.json (strokes as a POSE frame),\n"
         "      or a JSON message; exit 3 if the server refused one\n"
-        "  session bad ID unmasked|utf8|oversize      a broken frame; prints the close code\n");
+        "exit status: 0 done, 1 failed, 2 usage error, 3 an edit refused\n");
 }
 
 static int fail(const char *what, const char *msg)
 {
     fprintf(stderr, "sketchface-client: %s%s%s\n", what, *msg ? ": " : "", msg);
     return 1;
+}
+
+int sfc_cli_usage_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("sketchface-client: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputs("\ntry 'sketchface-client --help'\n", stderr);
+    return 2;
+}
+
+int sfc_cli_bad_option(int ch, char **argv)
+{
+    const char *arg = argv[optind - 1];
+    if (ch == ':')
+        return sfc_cli_usage_error("option '%s' needs a value", arg);
+    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
+        return sfc_cli_usage_error("option '%.*s' takes no value",
+                                   (int)(strchr(arg, '=') - arg), arg);
+    if (optopt)
+        return sfc_cli_usage_error("unknown option '-%c'", optopt);
+    return sfc_cli_usage_error("unknown option '%s'", arg);
+}
+
+sfc_client *sfc_cli_connect(const sfc_cli_target *t, sfc_transport transport, sfc_error *err)
+{
+    sfc_client *c = NULL;
+    for (int i = 0; i < t->n_addrs && !c; i++)
+        if (!(c = sfc_connect(t->addrs[i], t->port, transport, t->timeout_ms, err)) &&
+            err->code != SFC_ERR_CONNECT)
+            break;
+    return c;
 }
 
 typedef enum { FMT_DRC, FMT_RAW, FMT_OBJ } out_format;
@@ -237,7 +281,7 @@ out:
 int main(int argc, char **argv)
 {
     enum { O_ADDR = 256, O_PORT, O_HTTP, O_BINARY, O_TIMEOUT, O_POSE, O_FORMAT, O_STROKES,
-           O_FPS, O_VIEW, O_METHOD, O_TIMINGS };
+           O_FPS, O_VIEW, O_METHOD, O_TIMINGS, O_VERSION };
     static const struct option longopts[] = {
         {"addr", required_argument, NULL, O_ADDR},     {"port", required_argument, NULL, O_PORT},
         {"http", no_argument, NULL, O_HTTP},           {"binary", no_argument, NULL, O_BINARY},
@@ -247,6 +291,7 @@ int main(int argc, char **argv)
         {"view", required_argument, NULL, O_VIEW},     {"method", required_argument, NULL, O_METHOD},
         {"timings", no_argument, NULL, O_TIMINGS},
         {"output", required_argument, NULL, 'o'},      {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, O_VERSION},
         {NULL, 0, NULL, 0}};
     const char *addr = "127.0.0.1", *pose = NULL, *format = "drc", *input = NULL, *view = NULL,
                *method = NULL, *output = NULL;
@@ -270,7 +315,8 @@ int main(int argc, char **argv)
             }
     }
     int ch;
-    while ((ch = getopt_long(session_at ? session_at : argc, argv, "o:h", longopts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(session_at ? session_at : argc, argv, ":o:h", longopts, NULL)) != -1) {
         char *end;
         switch (ch) {
         case O_ADDR: addr = optarg; break;
@@ -279,7 +325,9 @@ int main(int argc, char **argv)
             errno = 0;
             long v = strtol(optarg, &end, 10);
             if (errno || *end || end == optarg || v < 1 || v > (ch == O_PORT ? 65535 : 3600000))
-                return fail(ch == O_PORT ? "--port" : "--timeout", "out of range"), 2;
+                return sfc_cli_usage_error("%s must be a whole number in 1-%d, not '%s'",
+                                           ch == O_PORT ? "--port" : "--timeout",
+                                           ch == O_PORT ? 65535 : 3600000, optarg);
             if (ch == O_PORT)
                 port = (int)v;
             else
@@ -292,7 +340,7 @@ int main(int argc, char **argv)
         case O_FORMAT: format = optarg; break;
         case O_STROKES: case O_FPS:
             if (input)
-                return fail("give one of --strokes and --fps (a file may hold both)", ""), 2;
+                return sfc_cli_usage_error("give one of --strokes and --fps (a file may hold both)");
             input = optarg;
             break;
         case O_VIEW: view = optarg; break;
@@ -300,21 +348,30 @@ int main(int argc, char **argv)
         case O_TIMINGS: timings = 1; break;
         case 'o': output = optarg; break;
         case 'h': usage(stdout); return 0;
-        default: usage(stderr); return 2;
+        case O_VERSION: printf("sketchface-client %s\n", SKETCHFACE_VERSION); return 0;
+        default: return sfc_cli_bad_option(ch, argv);
         }
     }
+    /* Every argument is checked before anything is resolved or sent. */
     if (session_at) {
-        if (optind != session_at || transport != SFC_HTTP) {
-            usage(stderr);
-            return 2;
+        if (transport != SFC_HTTP)
+            return sfc_cli_usage_error("session runs on the HTTP port: leave out --binary");
+        if (pose || input || view || method || timings || output || strcmp(format, "drc") != 0)
+            return sfc_cli_usage_error("--pose, --format, --strokes, --fps, --view, --method, "
+                                       "--timings and -o are not for session");
+        if (session_at + 1 < argc &&
+            (!strcmp(argv[session_at + 1], "-h") || !strcmp(argv[session_at + 1], "--help"))) {
+            usage(stdout);
+            return 0;
         }
-        return sfc_cli_session(addr, port ? port : 8080, timeout_ms, argc - session_at - 1,
-                               argv + session_at + 1);
+        sfc_cli_target t = {.port = port ? port : 8080, .timeout_ms = timeout_ms};
+        sfc_error err;
+        if ((t.n_addrs = sfc_resolve(addr, t.addrs, SFC_CLI_MAX_ADDRS, &err)) < 0)
+            return fail("--addr", err.message);
+        return sfc_cli_session(&t, argc - session_at - 1, argv + session_at + 1);
     }
-    if (optind >= argc) {
-        usage(stderr);
-        return 2;
-    }
+    if (optind >= argc)
+        return sfc_cli_usage_error("missing command (characters, mesh, pose or session)");
     const char *cmd = argv[optind];
     int nargs = argc - optind - 1;
     out_format fmt;
@@ -325,23 +382,33 @@ int main(int argc, char **argv)
     else if (strcmp(format, "obj") == 0)
         fmt = FMT_OBJ;
     else
-        return fail("--format must be drc, raw or obj", ""), 2;
+        return sfc_cli_usage_error("--format must be drc, raw or obj, not '%s'", format);
     int is_chars = strcmp(cmd, "characters") == 0, is_mesh = strcmp(cmd, "mesh") == 0,
         is_pose = strcmp(cmd, "pose") == 0;
     if (!is_chars && !is_mesh && !is_pose)
-        return fail(cmd, "unknown command (characters, mesh, pose)"), 2;
-    if ((is_chars && nargs != 0) || (!is_chars && (nargs != 1 || !output)) ||
-        (is_pose && !input) || (!is_pose && (input || view || method || timings)) ||
-        (!is_mesh && pose)) {
-        usage(stderr);
-        return 2;
-    }
+        return sfc_cli_usage_error("unknown command '%s'", cmd);
+    if (!is_chars && nargs == 0)
+        return sfc_cli_usage_error("%s needs CHARACTER", cmd);
+    if (nargs > (is_chars ? 0 : 1))
+        return sfc_cli_usage_error("unexpected argument '%s'", argv[optind + 1 + !is_chars]);
+    if (!is_chars && !output)
+        return sfc_cli_usage_error("missing -o OUT");
+    if (is_chars && output)
+        return sfc_cli_usage_error("characters prints to stdout: leave out -o");
+    if (is_pose && !input)
+        return sfc_cli_usage_error("missing --strokes S.json or --fps F.json");
+    if (!is_pose && (input || view || method || timings))
+        return sfc_cli_usage_error("--strokes, --fps, --view, --method and --timings are for pose");
+    if (!is_mesh && pose)
+        return sfc_cli_usage_error("--pose is for mesh");
     if (method && sfc_method_parse(method) < 0)
-        return fail("--method must be default or paper", ""), 2;
-    if (!port)
-        port = transport == SFC_BINARY ? 8081 : 8080;
+        return sfc_cli_usage_error("--method must be default or paper, not '%s'", method);
+    sfc_cli_target t = {.port = port ? port : transport == SFC_BINARY ? 8081 : 8080,
+                        .timeout_ms = timeout_ms};
     sfc_error err;
-    sfc_client *c = sfc_connect(addr, port, transport, timeout_ms, &err);
+    if ((t.n_addrs = sfc_resolve(addr, t.addrs, SFC_CLI_MAX_ADDRS, &err)) < 0)
+        return fail("--addr", err.message);
+    sfc_client *c = sfc_cli_connect(&t, transport, &err);
     if (!c)
         return fail("connect", err.message);
     int rc;

@@ -7,6 +7,8 @@
  *   session edit ID [--name N] [--repeat N] EDIT...
  *                                            sends edits, each after the last's ack
  *   session bad ID unmasked|utf8|oversize    a broken frame; prints the close code
+ *                                            (for the tests: not in --help, nor are
+ *                                            watch's --rcvbuf, --ready, --stall-until)
  * Event lines: `welcome seq=S`, `state seq=S by=P edit=E`, `pose seq=S
  * component=C fps=DIGEST mesh=BYTES`, `ack seq=S`, `error status=N ...`,
  * `participants n=N`, `closed code=C`. DIGEST is a hash of the pose's FPs
@@ -97,15 +99,24 @@ static int parse_opts(int argc, char **argv, opts *o)
     o->count = -1;
     o->repeat = 1;
     optind = 1;
+    opterr = 0;
     int ch;
-    while ((ch = getopt_long(argc, argv, "", longopts, NULL)) != -1) {
+    while ((ch = getopt_long(argc, argv, ":", longopts, NULL)) != -1) {
         char *end = NULL;
         long long v = 0;
-        if (ch != O_NAME && ch != O_READY && ch != O_STALL && ch != '?') {
+        if (ch == '?' || ch == ':')
+            return sfc_cli_bad_option(ch, argv), -1;
+        if (ch != O_NAME && ch != O_READY && ch != O_STALL) {
             errno = 0;
             v = strtoll(optarg, &end, 10);
-            if (errno || *end || end == optarg || v < 0 || v > 1000000000)
-                return fail(argv[optind - 1], "not a number in range"), -1;
+            if (errno || *end || end == optarg || v < 0 || v > 1000000000) {
+                const char *name = "";
+                for (const struct option *lo = longopts; lo->name; lo++)
+                    if (lo->val == ch)
+                        name = lo->name;
+                return sfc_cli_usage_error("--%s must be a whole number in 0-1000000000, not '%s'",
+                                           name, optarg), -1;
+            }
         }
         switch (ch) {
         case O_NAME: o->s.name = optarg; break;
@@ -128,10 +139,21 @@ static void touch(const char *path)
         fclose(f);
 }
 
-static int cmd_watch(const char *addr, int port, const char *id, const opts *o)
+sfc_session *sfc_cli_join(const sfc_cli_target *t, const char *session_id,
+                          const sfc_session_options *opt, sfc_error *err)
+{
+    sfc_session *s = NULL;
+    for (int i = 0; i < t->n_addrs && !s; i++)
+        if (!(s = sfc_session_join(t->addrs[i], t->port, session_id, opt, err)) &&
+            err->code != SFC_ERR_CONNECT)
+            break;
+    return s;
+}
+
+static int cmd_watch(const sfc_cli_target *t, const char *id, const opts *o)
 {
     sfc_error err;
-    sfc_session *s = sfc_session_join(addr, port, id, &o->s, &err);
+    sfc_session *s = sfc_cli_join(t, id, &o->s, &err);
     if (!s)
         return fail("join", err.message);
     if (o->ready)
@@ -215,11 +237,11 @@ static char *edit_message(const char *arg, long ref, int *binary, size_t *len)
     return text;
 }
 
-static int cmd_edit(const char *addr, int port, const char *id, const opts *o, int n_edits,
+static int cmd_edit(const sfc_cli_target *t, const char *id, const opts *o, int n_edits,
                     char **edits)
 {
     sfc_error err;
-    sfc_session *s = sfc_session_join(addr, port, id, &o->s, &err);
+    sfc_session *s = sfc_cli_join(t, id, &o->s, &err);
     if (!s)
         return fail("join", err.message);
     int rc = 0;
@@ -261,10 +283,10 @@ static int cmd_edit(const char *addr, int port, const char *id, const opts *o, i
 }
 
 /* Frames the server must refuse, each with its close code. */
-static int cmd_bad(const char *addr, int port, const char *id, const opts *o, const char *kind)
+static int cmd_bad(const sfc_cli_target *t, const char *id, const opts *o, const char *kind)
 {
     sfc_error err;
-    sfc_session *s = sfc_session_join(addr, port, id, &o->s, &err);
+    sfc_session *s = sfc_cli_join(t, id, &o->s, &err);
     if (!s)
         return fail("join", err.message);
     sfc_code rc;
@@ -308,23 +330,38 @@ static int cmd_bad(const char *addr, int port, const char *id, const opts *o, co
     return 0;
 }
 
-int sfc_cli_session(const char *addr, int port, int timeout_ms, int argc, char **argv)
+int sfc_cli_session(const sfc_cli_target *t, int argc, char **argv)
 {
     /* argv[0] is the subcommand. */
     if (argc < 1)
-        return fail("a subcommand is needed", "create, watch, edit or bad"), 2;
+        return sfc_cli_usage_error("session needs a command (create, watch or edit)");
     const char *sub = argv[0];
+    int is_create = !strcmp(sub, "create"), is_watch = !strcmp(sub, "watch"),
+        is_edit = !strcmp(sub, "edit"), is_bad = !strcmp(sub, "bad");
+    if (!is_create && !is_watch && !is_edit && !is_bad)
+        return sfc_cli_usage_error("unknown session command '%s' (create, watch or edit)", sub);
     opts o = {0};
     if (parse_opts(argc, argv, &o) != 0)
         return 2;
-    o.s.timeout_ms = timeout_ms;
+    o.s.timeout_ms = t->timeout_ms;
     int nargs = argc - optind;
     char **args = argv + optind;
-    if (!strcmp(sub, "create")) {
-        if (nargs != 1)
-            return fail("usage", "session create CHARACTER"), 2;
+    int want = is_create || is_watch ? 1 : 2;
+    if (nargs < want)
+        return sfc_cli_usage_error("session %s needs %s", sub,
+                                   is_create ? "CHARACTER"
+                                   : is_watch ? "a session ID"
+                                   : is_edit  ? "a session ID and at least one EDIT"
+                                              : "a session ID and a kind");
+    if (nargs > want && !is_edit)
+        return sfc_cli_usage_error("unexpected argument '%s'", args[want]);
+    if (is_bad && strcmp(args[1], "unmasked") && strcmp(args[1], "utf8") &&
+        strcmp(args[1], "oversize"))
+        return sfc_cli_usage_error("session bad: unknown kind '%s' (unmasked, utf8, oversize)",
+                                   args[1]);
+    if (is_create) {
         sfc_error err;
-        sfc_client *c = sfc_connect(addr, port, SFC_HTTP, timeout_ms, &err);
+        sfc_client *c = sfc_cli_connect(t, SFC_HTTP, &err);
         if (!c)
             return fail("connect", err.message);
         char id[SFC_SESSION_ID_SIZE];
@@ -335,12 +372,9 @@ int sfc_cli_session(const char *addr, int port, int timeout_ms, int argc, char *
         printf("%s\n", id);
         return 0;
     }
-    if (!strcmp(sub, "watch") && nargs == 1)
-        return cmd_watch(addr, port, args[0], &o);
-    if (!strcmp(sub, "edit") && nargs >= 2)
-        return cmd_edit(addr, port, args[0], &o, nargs - 1, args + 1);
-    if (!strcmp(sub, "bad") && nargs == 2)
-        return cmd_bad(addr, port, args[0], &o, args[1]);
-    return fail(sub, "usage: session create CHARACTER | watch ID | edit ID EDIT... | "
-                     "bad ID unmasked|utf8|oversize"), 2;
+    if (is_watch)
+        return cmd_watch(t, args[0], &o);
+    if (is_edit)
+        return cmd_edit(t, args[0], &o, nargs - 1, args + 1);
+    return cmd_bad(t, args[0], &o, args[1]);
 }
