@@ -35,7 +35,7 @@ sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
 # The Draco shim (C++17) sits here too: the server's mesh replies use it.
 core_lib = static_library('sketchface_core',
   'formats/pose_json.c', 'formats/mesh_export.c', 'formats/draco_codec.cpp',
-  'formats/draco_mesh_template.cpp', 'formats/gltf_export.c', 'formats/glb_container.c',
+  'formats/draco_pose_stream.cpp', 'formats/draco_mesh_template.cpp', 'formats/gltf_export.c', 'formats/glb_container.c',
   'formats/gltf_animation.c', 'formats/keyframes_json.c',
   dependencies : [model_dep, jansson_dep, draco_dep])
 core_dep = declare_dependency(link_with : core_lib, include_directories : include_directories('formats'),
@@ -55,12 +55,14 @@ session_store_dep = declare_dependency(link_with : session_store_lib,
 server_sources = files(
   'net/event_loop.c', 'net/connection.c', 'net/server.c', 'net/server_config.c',
   'net/metrics.c', 'net/compute_pool.c',
-  'http/http_session.c', 'http/http_cors.c', 'http/http_negotiate.c', 'http/static_files.c',
-  'http/websocket.c',
-  'api/routes.c', 'api/api_pose.c', 'api/api_animate.c', 'api/binary_session.c',
+  'net/access_log.c',
+  'http/http_session.c', 'http/http_request.c', 'http/http_cors.c', 'http/http_negotiate.c',
+  'http/static_files.c', 'http/websocket.c',
+  'api/routes.c', 'api/api_characters.c', 'api/api_pose.c', 'api/api_animate.c',
+  'api/binary_session.c', 'api/api_sessions.c',
   'posing/registry.c', 'posing/pose_service.c', 'posing/pose_frames.c', 'posing/pose_reply_json.c',
   'posing/mesh_formats.c', 'posing/pose_job.c',
-  'sessions/session_state.c', 'sessions/sessions.c',
+  'sessions/session_state.c', 'sessions/session_edit.c', 'sessions/sessions.c',
 )
 server_inc = include_directories('net', 'http', 'api', 'posing', 'sessions')
 threads_dep = dependency('threads')
@@ -73,5 +75,5 @@ server_lib = static_library('sketchface_server', server_sources,
 server_dep = declare_dependency(link_with : server_lib, include_directories : server_inc,
   dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
                   threads_dep])
-sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c', dependencies : server_dep,
+sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c', 'app.c', dependencies : server_dep,
   install : true)

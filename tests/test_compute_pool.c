@@ -14,7 +14,6 @@
 #include <time.h>
 
 #include "compute_pool.h"
-#include "registry.h"
 
 typedef struct test_job {
     sf_job job;
@@ -26,6 +25,10 @@ static atomic_int running, most_running;
 static int n_done, n_expected, done_in_submit, submitting;
 static pthread_t loop_thread;
 static sf_loop *loop;
+
+/* The pool's thread-start callback records each thread's slot here. */
+static _Thread_local int thread_slot;
+static void set_slot(int slot) { thread_slot = slot; }
 
 static void nap_us(long us)
 {
@@ -40,7 +43,7 @@ static void run(sf_job *j)
     for (int m = atomic_load(&most_running); now > m && !atomic_compare_exchange_weak(&most_running, &m, now);)
         ;
     t->runs++;
-    t->slot = sf_codec_slot;
+    t->slot = thread_slot;
     t->ran_on = pthread_self();
     nap_us(300);
     atomic_fetch_sub(&running, 1);
@@ -87,7 +90,7 @@ static void test_threads_run_concurrently(void **state)
     loop_thread = pthread_self();
     loop = sf_loop_new(1024);
     sf_loop_every(loop, 20000, give_up, NULL);
-    sf_pool *p = sf_pool_new(loop, 3, NULL);
+    sf_pool *p = sf_pool_new(loop, 3, set_slot, NULL);
     assert_non_null(p);
     enum { N = 300 };
     test_job *t = jobs_new(N);
@@ -119,7 +122,7 @@ static void test_no_threads_runs_inline(void **state)
     loop_thread = pthread_self();
     loop = sf_loop_new(1024);
     sf_loop_every(loop, 20000, give_up, NULL);
-    sf_pool *p = sf_pool_new(loop, 0, NULL);
+    sf_pool *p = sf_pool_new(loop, 0, set_slot, NULL);
     assert_non_null(p);
     test_job *t = jobs_new(5);
     submit_all(p, t, 5);
@@ -142,7 +145,7 @@ static void test_free_drains_queued_jobs(void **state)
     (void)state;
     loop_thread = pthread_self();
     sf_loop *l = sf_loop_new(1024);
-    sf_pool *p = sf_pool_new(l, 2, NULL);
+    sf_pool *p = sf_pool_new(l, 2, set_slot, NULL);
     enum { N = 60 };
     test_job *t = jobs_new(N);
     submit_all(p, t, N);

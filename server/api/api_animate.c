@@ -10,7 +10,8 @@
 
 #include "gltf_animation.h"
 #include "http_negotiate.h"
-#include "routes.h"
+#include "api.h"
+#include "http_request.h"
 #include "keyframes_json.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"

@@ -5,7 +5,8 @@
 #include <string.h>
 
 #include "http_negotiate.h"
-#include "routes.h"
+#include "api.h"
+#include "http_request.h"
 #include "pose_frames.h"
 #include "pose_job.h"
 #include "pose_json.h"
@@ -47,7 +48,7 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
                               "application/octet-stream, model/obj or model/gltf-binary");
         return;
     }
-    int stream = sf_http_mesh_stream(c, r, offer == OFFER_DRACO);
+    int stream = sf_api_mesh_stream(c, r, offer == OFFER_DRACO);
     if (stream < 0)
         return;
     sf_pose_job *j = sf_pose_job_new(e, json_reply);
@@ -100,7 +101,7 @@ static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size
                                        "this route takes SFP_POSE frames");
     } else {
         sf_pose_job *j;
-        status = sf_frame_pose_job(&reply, h.request_id, &c->srv->registry, id, id_len,
+        status = sf_frame_pose_job(&reply, h.request_id, c->srv->registry, id, id_len,
                                    r->body + SFP_HEADER_SIZE, h.length, &j);
         if (j) {
             j->reply = frame_reply;
@@ -117,7 +118,7 @@ void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len)
     if (sf_http_media_is(type, "application/x-sketchface")) {
         pose_from_frame(c, r, id, id_len);
     } else if (!type || sf_http_media_is(type, "application/json")) {
-        pose_from_json(c, r, sf_registry_find(&c->srv->registry, id, id_len));
+        pose_from_json(c, r, sf_registry_find(c->srv->registry, id, id_len));
     } else {
         sf_http_respond_error(c, r, 415, "unsupported media type",
                               "send application/json or application/x-sketchface");

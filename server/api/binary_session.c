@@ -6,6 +6,7 @@
 #include "event_loop.h"
 #include "pose_frames.h"
 #include "pose_job.h"
+#include "access_log.h"
 #include "server.h"
 
 typedef struct binary_session {
@@ -28,7 +29,7 @@ static void account(sf_conn *c, unsigned type, int status, size_t bytes)
     double seconds = sf_monotonic_seconds() - b->frame_started;
     sf_metrics_request(&c->srv->metrics, SF_ROUTE_BINARY, status, seconds);
     const char *name = type_name(type);
-    sf_server_log(c->srv, c, "FRAME", name, strlen(name), status, bytes, seconds);
+    sf_access_log(c, "FRAME", name, strlen(name), status, bytes, seconds);
     b->frame_started = 0;
     c->request_started_ms = 0;
 }
@@ -72,7 +73,7 @@ static void pose_reply(sf_pose_job *j, sf_conn *c)
 
 static int answer(sf_conn *c, const sfp_header *h, const unsigned char *payload)
 {
-    const sf_registry *reg = &c->srv->registry;
+    const sf_registry *reg = c->srv->registry;
     switch (h->type) {
     case SFP_LIST_CHARACTERS:
         if (h->length != 0) {
@@ -152,6 +153,11 @@ static void binary_timeout(sf_conn *c)
 
 static void binary_free(sf_conn *c) { free(c->session); }
 
+static void binary_refuse(int status, const char *error, sfp_buf *out)
+{
+    sfp_encode_error(out, 0, (uint16_t)status, error, "retry later");
+}
+
 const sf_conn_proto sf_binary_proto = {
     .name = "binary",
     .init = binary_init,
@@ -159,4 +165,5 @@ const sf_conn_proto sf_binary_proto = {
     .idle = binary_idle,
     .timeout = binary_timeout,
     .free = binary_free,
+    .refuse = binary_refuse,
 };

@@ -24,6 +24,9 @@ typedef struct sf_draco_opts {
                            (the same bytes, slower; for A/B measurements) */
 } sf_draco_opts;
 
+/* sketchfaced's defaults: 14 bits, speed 5, edgebreaker. */
+#define SF_DRACO_DEFAULTS ((sf_draco_opts){.position_bits = 14, .speed = 5})
+
 typedef struct sf_draco_encoder sf_draco_encoder;
 
 /* An encoder for meshes with c's topology (polygons are fanned into

@@ -108,15 +108,32 @@ static sf_code parse_fixed(const json_t *o, const sf_model *m, sf_pose_json *out
     return SF_OK;
 }
 
+static int is_extra(const char *key, const char *const *extra)
+{
+    for (; extra && *extra; extra++)
+        if (!strcmp(key, *extra))
+            return 1;
+    return 0;
+}
+
 sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
                            sf_pose_json *out, sf_error *err)
 {
     memset(out, 0, sizeof *out);
     json_error_t je;
-    json_t *root = json_loadb(text, len, JSON_REJECT_DUPLICATES, &je);
+    json_t *root = json_loadb(text, len, SF_JSON_DECODE_FLAGS, &je);
     if (!root)
         return sf_fail(err, SF_ERR_INVALID, "bad JSON at line %d column %d: %s", je.line,
                        je.column, je.text);
+    sf_code rc = sf_pose_json_parse_object(root, m, NULL, out, err);
+    json_decref(root);
+    return rc;
+}
+
+sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
+                                  const char *const *extra_keys, sf_pose_json *out, sf_error *err)
+{
+    memset(out, 0, sizeof *out);
     sf_code rc = SF_OK;
     if (!json_is_object(root)) {
         rc = sf_fail(err, SF_ERR_INVALID, "the request must be a JSON object");
@@ -124,7 +141,9 @@ sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
     }
     const char *key;
     json_t *v;
-    json_object_foreach(root, key, v) {
+    json_object_foreach((json_t *)root, key, v) {
+        if (is_extra(key, extra_keys))
+            continue;
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
             strcmp(key, "feature_points")) {
             rc = sf_fail(err, SF_ERR_INVALID,
@@ -145,7 +164,6 @@ sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
     if (out->req.n_strokes == 0 && out->req.n_fixed == 0)
         rc = sf_fail(err, SF_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
 done:
-    json_decref(root);
     if (rc != SF_OK)
         sf_pose_json_free(out);
     return rc;

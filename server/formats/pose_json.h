@@ -24,6 +24,16 @@ typedef struct sf_pose_json {
 sf_code sf_pose_json_parse(const char *text, size_t len, const sf_model *m,
                            sf_pose_json *out, sf_error *err);
 
+/* The same from an object already parsed (a message whose other keys,
+ * extra_keys, NULL-terminated, belong to someone else). */
+struct json_t;
+sf_code sf_pose_json_parse_object(const struct json_t *root, const sf_model *m,
+                                  const char *const *extra_keys, sf_pose_json *out, sf_error *err);
+
 void sf_pose_json_free(sf_pose_json *p);
+
+/* The one rule for every JSON document the server and the CLI read: a key
+ * given twice is refused (jansson would keep the last silently). */
+#define SF_JSON_DECODE_FLAGS JSON_REJECT_DUPLICATES
 
 #endif

@@ -8,7 +8,7 @@
 #include <string.h>
 #include <strings.h>
 
-#include "routes.h"
+#include "access_log.h"
 #include "server.h"
 
 /* Per-connection parsing state. The request line and headers are copied
@@ -187,7 +187,8 @@ static int on_message_complete(http_parser *p)
     r->body = h->body.data;
     r->body_len = h->body.len;
     r->keep_alive = http_should_keep_alive(p) && !c->srv->draining;
-    sf_http_route(c, r);
+    const sf_http_handler *handler = c->proto_ctx;
+    handler->on_req(c, r);
     h->in_message = 0;
     c->request_started_ms = 0;
     if (!r->keep_alive && !c->next_proto && !c->job) /* a job's reply closes it */
@@ -301,6 +302,18 @@ static void http_timeout(sf_conn *c)
     abort_request(c, c->session, 408, "request timeout", "the request was not received in time");
 }
 
+static void http_refuse(int status, const char *error, sfp_buf *out)
+{
+    char body[160], head[256];
+    int bl = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"retry later\"}\n", error);
+    int hl = snprintf(head, sizeof head,
+                      "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n"
+                      "Retry-After: 1\r\nConnection: close\r\n\r\n",
+                      status, sf_http_reason(status), bl);
+    sfp_put_bytes(out, head, (size_t)hl);
+    sfp_put_bytes(out, body, (size_t)bl);
+}
+
 const sf_conn_proto sf_http_proto = {
     .name = "http",
     .init = http_init,
@@ -308,6 +321,7 @@ const sf_conn_proto sf_http_proto = {
     .idle = http_idle,
     .timeout = http_timeout,
     .free = http_free,
+    .refuse = http_refuse,
 };
 
 const char *sf_http_reason(int status)
@@ -361,7 +375,7 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
         sf_conn_close_after_write(c);
     double seconds = sf_monotonic_seconds() - r->started;
     sf_metrics_request(&c->srv->metrics, r->route, status, seconds);
-    sf_server_log(c->srv, c, r->method_name ? r->method_name : "-", r->target ? r->target : "-",
+    sf_access_log(c, r->method_name ? r->method_name : "-", r->target ? r->target : "-",
                   r->target ? r->target_len : 1, status, body_len, seconds);
 }
 

@@ -1,6 +1,7 @@
 /* HTTP/1.1 on a connection: libhttp-parser turns bytes into requests
  * (keep-alive and pipelining included), limits are enforced while parsing,
- * and each complete request is answered in order by http_routes.c. */
+ * and each complete request is answered in order by the connection's
+ * handler (the listener's sf_http_handler: api/routes.c in sketchfaced). */
 #ifndef SF_HTTP_SESSION_H
 #define SF_HTTP_SESSION_H
 
@@ -35,6 +36,13 @@ typedef struct sf_http_request {
     sf_route route;             /* set by the router, for metrics */
     char cors[320];             /* CORS headers every reply carries (http_cors.h) */
 } sf_http_request;
+
+/* What answers each complete request, like h2o's on_req: an HTTP
+ * listener's context (sf_service.ctx). It queues exactly one response
+ * (or hands the request to a job, pose_job.h, that will). */
+typedef struct sf_http_handler {
+    void (*on_req)(sf_conn *c, sf_http_request *r);
+} sf_http_handler;
 
 /* The request last received on c: the one a job (pose_job.h) answers; it
  * stays intact until the next request is parsed, which waits for the job. */

@@ -1,6 +1,8 @@
 /* GET of the browser client's files (web/) at /. A path is decoded once and
  * must stay inside the folder: no "." or ".." segments, no hidden files, no
  * symbolic link as the last component, regular files only. */
+#include "static_files.h"
+
 #include <errno.h>
 #include <fcntl.h>
 #include <stdlib.h>
@@ -8,7 +10,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#include "routes.h"
+#include "http_request.h"
 #include "server.h"
 
 #define MAX_STATIC_BYTES (64u << 20)
@@ -53,7 +55,7 @@ static int safe_relative(const char *decoded, char *rel, size_t cap)
     return 1;
 }
 
-void sf_static_file(sf_conn *c, sf_http_request *r)
+void sf_http_static_file(sf_conn *c, sf_http_request *r)
 {
     char decoded[1024], rel[1024];
     if (c->srv->web_fd < 0 ||

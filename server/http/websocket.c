@@ -10,6 +10,7 @@
 #include <wslay/wslay.h>
 
 #include "event_loop.h"
+#include "access_log.h"
 #include "server.h"
 
 #define PING_MS 20000
@@ -302,7 +303,7 @@ int sf_ws_accept(sf_conn *c, const sf_http_request *r, const sf_ws_handler *h, v
     c->next_ctx = p;
     double seconds = sf_monotonic_seconds() - r->started;
     sf_metrics_request(&c->srv->metrics, r->route, 101, seconds);
-    sf_server_log(c->srv, c, r->method_name, r->target, r->target_len, 101, 0, seconds);
+    sf_access_log(c, r->method_name, r->target, r->target_len, 101, 0, seconds);
     return 0;
 }
 

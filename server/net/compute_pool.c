@@ -8,8 +8,6 @@
 #include <sys/eventfd.h>
 #include <unistd.h>
 
-#include "registry.h"
-
 /* A FIFO of jobs linked through next. */
 typedef struct job_list {
     sf_job *head, *tail;
@@ -36,6 +34,7 @@ static sf_job *pop(job_list *l)
 typedef struct worker {
     sf_pool *pool;
     int slot;
+    void (*start)(int slot);
     pthread_t thread;
 } worker;
 
@@ -64,7 +63,8 @@ static void *work(void *arg)
 {
     worker *w = arg;
     sf_pool *p = w->pool;
-    sf_codec_slot = w->slot;
+    if (w->start)
+        w->start(w->slot);
     pthread_mutex_lock(&p->lock);
     for (;;) {
         sf_job *j = pop(&p->queued);
@@ -105,7 +105,7 @@ static void on_finished(sf_loop *loop, int fd, void *ctx, unsigned events)
     deliver(ctx);
 }
 
-sf_pool *sf_pool_new(sf_loop *loop, int n_threads, sf_error *err)
+sf_pool *sf_pool_new(sf_loop *loop, int n_threads, void (*thread_start)(int slot), sf_error *err)
 {
     sf_pool *p = calloc(1, sizeof *p);
     if (!p || (n_threads > 0 && !(p->workers = calloc((size_t)n_threads, sizeof *p->workers)))) {
@@ -123,7 +123,7 @@ sf_pool *sf_pool_new(sf_loop *loop, int n_threads, sf_error *err)
         return NULL;
     }
     for (int i = 0; i < n_threads; i++) {
-        p->workers[i] = (worker){.pool = p, .slot = i + 1};
+        p->workers[i] = (worker){.pool = p, .slot = i + 1, .start = thread_start};
         int rc = pthread_create(&p->workers[i].thread, NULL, work, &p->workers[i]);
         if (rc != 0) {
             sf_fail(err, SF_ERR_NOMEM, "compute pool: cannot start thread %d: %s", i + 1,

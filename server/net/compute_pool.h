@@ -22,11 +22,11 @@ struct sf_job {
 
 typedef struct sf_pool sf_pool;
 
-/* n_threads compute threads; thread i (from 1) sets sf_codec_slot = i
- * before its first job. 0 threads: run() happens inside sf_pool_submit, on
- * the loop thread, and done() still comes later from the loop. NULL on
- * failure. */
-sf_pool *sf_pool_new(sf_loop *loop, int n_threads, sf_error *err);
+/* n_threads compute threads; thread i (from 1) calls thread_start(i) (if
+ * given) before its first job, e.g. to pick its own encoders. 0 threads:
+ * run() happens inside sf_pool_submit, on the loop thread, and done() still
+ * comes later from the loop. NULL on failure. */
+sf_pool *sf_pool_new(sf_loop *loop, int n_threads, void (*thread_start)(int slot), sf_error *err);
 
 /* Queue j (loop thread only). */
 void sf_pool_submit(sf_pool *p, sf_job *j);

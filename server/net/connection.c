@@ -90,9 +90,10 @@ static void link_conn(sf_server *s, sf_conn *c, int counted)
     }
 }
 
-sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_proto *proto,
+sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_service *service,
                      const void *refusal, size_t refusal_len)
 {
+    const sf_conn_proto *proto = service->proto;
     sf_conn *c = calloc(1, sizeof *c);
     if (!c) {
         close(fd);
@@ -101,6 +102,7 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_p
     c->srv = s;
     c->fd = fd;
     c->proto = proto;
+    c->proto_ctx = service->ctx;
     c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     record_peer(c, sockaddr);
     int one = 1;
@@ -355,14 +357,16 @@ int sf_conn_progress(sf_conn *c)
     return conn_progress(c);
 }
 
-sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto)
+sf_conn *sf_conn_new_detached(sf_server *s, const sf_service *service)
 {
+    const sf_conn_proto *proto = service->proto;
     sf_conn *c = calloc(1, sizeof *c);
     if (!c)
         return NULL;
     c->srv = s;
     c->fd = -1;
     c->proto = proto;
+    c->proto_ctx = service->ctx;
     c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     static const unsigned char loopback[4] = {127, 0, 0, 1};
     memcpy(c->addr, loopback, 4);

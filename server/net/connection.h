@@ -26,11 +26,22 @@ typedef struct sf_conn_proto {
     /* Optional: called by the sweep (keep-alive pings, own timeouts). */
     void (*tick)(sf_conn *c, uint64_t now_ms);
     void (*free)(sf_conn *c);
+    /* The whole reply that refuses a connection the limits leave no room
+     * for (status 429 or 503, error the reason), before it says anything. */
+    void (*refuse)(int status, const char *error, sfp_buf *out);
 } sf_conn_proto;
+
+/* What a listener's connections speak: a protocol and its context, handed
+ * to each connection as c->proto_ctx (e.g. the HTTP layer's handler). */
+typedef struct sf_service {
+    const sf_conn_proto *proto;
+    const void *ctx;
+} sf_service;
 
 struct sf_conn {
     sf_server *srv;
     const sf_conn_proto *proto;
+    const void *proto_ctx;       /* the listener's context for proto (sf_service) */
     void *session;               /* the protocol's state */
     const sf_conn_proto *next_proto; /* set by an upgrade: spoken after this request */
     void *next_ctx;              /* handed to next_proto->init */
@@ -63,10 +74,10 @@ int sf_conn_output_full(const sf_conn *c);
  * client still sending a body it was refused receives the reply). */
 void sf_conn_close_after_write(sf_conn *c);
 
-/* A new connection on fd speaking proto; refusal (a reply already
- * encoded, e.g. 503) makes it answer with those bytes and close. NULL (and
- * fd closed) on failure. */
-sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_conn_proto *proto,
+/* A new connection on fd speaking service's protocol; refusal (a reply
+ * already encoded, e.g. 503) makes it answer with those bytes and close.
+ * NULL (and fd closed) on failure. */
+sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_service *service,
                      const void *refusal, size_t refusal_len);
 /* Close and free now. */
 void sf_conn_free(sf_conn *c);
@@ -84,7 +95,7 @@ unsigned sf_addr_slot(const unsigned char *addr, int len);
 
 /* A connection without a socket (fd -1, not watched), for the fuzz targets:
  * sf_conn_pump hands it input and collects what it would write. */
-sf_conn *sf_conn_new_detached(sf_server *s, const sf_conn_proto *proto);
+sf_conn *sf_conn_new_detached(sf_server *s, const sf_service *service);
 /* Feed len bytes through the protocol exactly as the event loop would (upgrades
  * and pushed messages included) and append every byte it would send to
  * written (may be NULL). Returns 1 while the connection would stay open,

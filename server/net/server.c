@@ -16,11 +16,8 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "binary_session.h"
+#include "access_log.h"
 #include "compute_pool.h"
-#include "http_session.h"
-#include "session_store.h"
-#include "sessions.h"
 
 #define SWEEP_MS 100
 #define LINGER_MS 2000
@@ -105,30 +102,22 @@ static unsigned slot_of(const struct sockaddr_storage *sa)
     return sf_addr_slot((const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr, 4);
 }
 
-/* A canned refusal in the listener's protocol. */
+/* A canned refusal in the listener's protocol: 429 (this address has too
+ * many connections) or 503 (the server has). */
 static void refusal(const sf_conn_proto *proto, int status, sfp_buf *out)
 {
-    const char *error = status == 429 ? "too many connections from this address"
-                                      : "the server is at its connection limit";
-    if (proto == &sf_binary_proto) {
-        sfp_encode_error(out, 0, (uint16_t)status, error, "retry later");
-        return;
-    }
-    char body[160], head[256];
-    int bl = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"retry later\"}\n", error);
-    int hl = snprintf(head, sizeof head,
-                      "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n"
-                      "Retry-After: 1\r\nConnection: close\r\n\r\n",
-                      status, status == 429 ? "Too Many Requests" : "Service Unavailable", bl);
-    sfp_put_bytes(out, head, (size_t)hl);
-    sfp_put_bytes(out, body, (size_t)bl);
+    proto->refuse(status,
+                  status == 429 ? "too many connections from this address"
+                                : "the server is at its connection limit",
+                  out);
 }
 
 /* A connection accepted by s's loop or handed over to it: held against s's
  * limits, or sent a refusal in its protocol. */
 static void admit(sf_server *s, int cfd, const struct sockaddr_storage *sa,
-                  const sf_conn_proto *proto)
+                  const sf_service *service)
 {
+    const sf_conn_proto *proto = service->proto;
     int status = 0;
     s->metrics.connections_accepted++;
     if (s->n_counted >= s->cfg.max_connections)
@@ -139,10 +128,10 @@ static void admit(sf_server *s, int cfd, const struct sockaddr_storage *sa,
         s->metrics.connections_rejected++;
         sfp_buf b = {0};
         refusal(proto, status, &b);
-        sf_conn_new(s, cfd, sa, proto, b.data, b.len);
+        sf_conn_new(s, cfd, sa, service, b.data, b.len);
         sfp_buf_free(&b);
     } else {
-        sf_conn_new(s, cfd, sa, proto, NULL, 0);
+        sf_conn_new(s, cfd, sa, service, NULL, 0);
     }
 }
 
@@ -150,15 +139,15 @@ static void admit(sf_server *s, int cfd, const struct sockaddr_storage *sa,
  * write of it is atomic (smaller than PIPE_BUF). */
 typedef struct handoff {
     int fd;
-    const sf_conn_proto *proto;
+    const sf_service *service;
     struct sockaddr_storage sa;
 } handoff;
 
 /* 0: p's loop has it; -1 (its pipe is full): keep it here. */
 static int hand_over(sf_server *p, int cfd, const struct sockaddr_storage *sa,
-                     const sf_conn_proto *proto)
+                     const sf_service *service)
 {
-    handoff h = {.fd = cfd, .proto = proto, .sa = *sa};
+    handoff h = {.fd = cfd, .service = service, .sa = *sa};
     return write(p->handoff_pipe[1], &h, sizeof h) == (ssize_t)sizeof h ? 0 : -1;
 }
 
@@ -172,7 +161,7 @@ static void on_handoff(sf_loop *loop, int fd, void *ctx, unsigned events)
         if (s->draining)
             close(h.fd);
         else
-            admit(s, h.fd, &h.sa, h.proto);
+            admit(s, h.fd, &h.sa, h.service);
     }
 }
 
@@ -182,7 +171,7 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
     (void)loop;
     sf_listener *l = ctx;
     sf_server *s = l->srv;
-    const sf_conn_proto *proto = l->proto;
+    const sf_service *service = &l->service;
     for (int i = 0; i < 64; i++) {
         struct sockaddr_storage sa;
         socklen_t len = sizeof sa;
@@ -193,7 +182,7 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
             cfd = accept4(fd, (struct sockaddr *)&sa, &len, SOCK_NONBLOCK | SOCK_CLOEXEC);
             if (cfd >= 0) {
                 sfp_buf b = {0};
-                refusal(proto, 503, &b);
+                refusal(service->proto, 503, &b);
                 if (b.data)
                     (void)!send(cfd, b.data, b.len, MSG_NOSIGNAL | MSG_DONTWAIT);
                 sfp_buf_free(&b);
@@ -207,10 +196,10 @@ static void on_accept(sf_loop *loop, int fd, void *ctx, unsigned events)
             break;
         if (s->cfg.loops_handoff && s->n_peers > 0) {
             unsigned k = s->next_loop++ % (unsigned)(s->n_peers + 1);
-            if (k > 0 && hand_over(&s->peers[k - 1], cfd, &sa, proto) == 0)
+            if (k > 0 && hand_over(&s->peers[k - 1], cfd, &sa, service) == 0)
                 continue;
         }
-        admit(s, cfd, &sa, proto);
+        admit(s, cfd, &sa, service);
     }
 }
 
@@ -321,20 +310,6 @@ static int install_signals(void)
     return sigaction(SIGTERM, &sa, NULL) | sigaction(SIGINT, &sa, NULL);
 }
 
-static FILE *open_access_log(const char *spec, sf_error *err)
-{
-    if (!spec || strcmp(spec, "off") == 0)
-        return NULL;
-    if (strcmp(spec, "-") == 0)
-        return stderr;
-    FILE *f = fopen(spec, "a");
-    if (!f)
-        sf_fail(err, SF_ERR_IO, "%s: cannot open the access log: %s", spec, strerror(errno));
-    else
-        setvbuf(f, NULL, _IOLBF, 0);
-    return f;
-}
-
 /* Every fd the hard limit allows: each connection holds one. */
 static int raise_fd_limit(void)
 {
@@ -365,8 +340,8 @@ static sf_code start_listeners(sf_server *s, const sf_server *port_of, sf_error 
     return SF_OK;
 }
 
-/* Loop index of --loops: a server of its own that shares m's characters,
- * access log and ports, poses on its own loop (no pool threads) and has no
+/* Loop index of --loops: a server of its own that shares m's parts, access
+ * log and ports, poses on its own loop (no pool threads) and has no
  * sessions. It runs once sf_server_run starts its thread. */
 static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf_error *err)
 {
@@ -374,17 +349,18 @@ static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf
     p->cfg = m->cfg;
     p->main = m;
     p->loop_index = index;
-    p->registry = m->registry; /* read-only from here on; loop 0 frees it */
+    p->registry = m->registry;
+    p->thread_start = m->thread_start;
+    p->web_fd = m->web_fd;
     p->access_log = m->access_log;
-    p->http = (sf_listener){.srv = p, .proto = &sf_http_proto, .fd = -1};
-    p->binary = (sf_listener){.srv = p, .proto = &sf_binary_proto, .fd = -1};
+    p->http = (sf_listener){.srv = p, .service = m->http.service, .fd = -1};
+    p->binary = (sf_listener){.srv = p, .service = m->binary.service, .fd = -1};
     p->spare_fd = p->wake_pipe[0] = p->wake_pipe[1] = -1;
     p->handoff_pipe[0] = p->handoff_pipe[1] = -1;
-    p->web_fd = open(m->cfg.web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
     sf_code rc;
     if (!(p->loop = sf_loop_new(max_fds)))
         return sf_fail(err, SF_ERR_NOMEM, "cannot create event loop %d", index);
-    if (!(p->pool = sf_pool_new(p->loop, 0, err)))
+    if (!(p->pool = sf_pool_new(p->loop, 0, NULL, err)))
         return err && err->code ? err->code : SF_ERR_NOMEM;
     if (m->cfg.loops_handoff) {
         if (pipe2(p->handoff_pipe, O_NONBLOCK | O_CLOEXEC) != 0)
@@ -403,47 +379,30 @@ static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf
     return SF_OK;
 }
 
-sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err)
+sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_server_parts *parts,
+                        sf_error *err)
 {
     memset(s, 0, sizeof *s);
     s->cfg = *cfg;
-    s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
-    s->binary = (sf_listener){.srv = s, .proto = &sf_binary_proto, .fd = -1};
-    s->spare_fd = s->web_fd = s->wake_pipe[0] = s->wake_pipe[1] = -1;
+    s->registry = parts->registry;
+    s->thread_start = parts->thread_start;
+    s->web_fd = parts->web_fd;
+    s->http = (sf_listener){.srv = s, .service = parts->http, .fd = -1};
+    s->binary = (sf_listener){.srv = s, .service = parts->binary, .fd = -1};
+    s->spare_fd = s->wake_pipe[0] = s->wake_pipe[1] = -1;
     s->handoff_pipe[0] = s->handoff_pipe[1] = -1;
     signal(SIGPIPE, SIG_IGN);
     int max_fds = raise_fd_limit();
     int loops = cfg->loops > 1 ? cfg->loops : 1;
     s->cfg.loops = loops;
     sf_code rc;
-    if ((rc = sf_registry_load(&s->registry, cfg->characters_dir, cfg->models_dir, &cfg->draco,
-                               stderr, err)) != SF_OK)
-        return rc;
-    char data_dir[4096];
-    if (cfg->data_dir)
-        snprintf(data_dir, sizeof data_dir, "%s", cfg->data_dir);
-    else if (sf_store_default_dir(data_dir, sizeof data_dir) != 0) {
-        rc = sf_fail(err, SF_ERR_INVALID, "no folder for the sessions database: give --data DIR");
-        goto fail;
-    }
-    /* --loops: a session's participants must share one loop, and the kernel
-     * picks the loop per connection, so sessions are off (503, README). */
-    if (loops == 1) {
-        if ((rc = sf_sessions_open(s, data_dir, &s->sessions, err)) != SF_OK)
-            goto fail;
-        fprintf(stderr, "sketchfaced: sessions in %s/sketchface.db\n", data_dir);
-    }
     if (!(s->loop = sf_loop_new(max_fds))) {
         rc = sf_fail(err, SF_ERR_NOMEM, "cannot create the event loop");
         goto fail;
     }
-    long cpus = sysconf(_SC_NPROCESSORS_ONLN);
-    int threads = loops > 1 ? 0
-                  : cfg->threads >= 0 ? cfg->threads : cpus > 0 ? (int)(cpus < 64 ? cpus : 64) : 1;
-    int slots = threads + 1 > loops ? threads + 1 : loops;
-    if ((rc = sf_registry_set_slots(&s->registry, slots, err)) != SF_OK ||
-        !(s->pool = sf_pool_new(s->loop, threads, err))) {
-        rc = rc != SF_OK ? rc : err && err->code ? err->code : SF_ERR_NOMEM;
+    int threads = loops > 1 ? 0 : cfg->threads;
+    if (!(s->pool = sf_pool_new(s->loop, threads, s->thread_start, err))) {
+        rc = err && err->code ? err->code : SF_ERR_NOMEM;
         goto fail;
     }
     if (loops > 1)
@@ -453,10 +412,7 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err
                                    : "sharing the ports (SO_REUSEPORT)");
     else
         fprintf(stderr, "sketchfaced: %d compute thread%s\n", threads, threads == 1 ? "" : "s");
-    s->web_fd = open(cfg->web_dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-    if (s->web_fd < 0)
-        fprintf(stderr, "sketchfaced: %s: no static files will be served\n", cfg->web_dir);
-    if (!(s->access_log = open_access_log(cfg->access_log, err)) && err && err->code) {
+    if (!(s->access_log = sf_access_log_open(cfg->access_log, err)) && err && err->code) {
         rc = err->code;
         goto fail;
     }
@@ -492,7 +448,8 @@ fail:
 static void *run_peer(void *arg)
 {
     sf_server *p = arg;
-    sf_codec_slot = p->loop_index; /* its own encoders */
+    if (p->thread_start)
+        p->thread_start(p->loop_index); /* e.g. its own encoders */
     sf_loop_run(p->loop);
     return NULL;
 }
@@ -524,10 +481,8 @@ void sf_server_free(sf_server *s)
         sf_conn_free(s->conns);
     if (s->loop)
         close_listeners(s);
-    int fds[] = {s->spare_fd, s->web_fd};
-    for (size_t i = 0; i < sizeof fds / sizeof *fds; i++)
-        if (fds[i] >= 0)
-            close(fds[i]);
+    if (s->spare_fd >= 0)
+        close(s->spare_fd);
     /* Only peers have the pipes (a zeroed sf_server, as the fuzz targets
      * make, has none). */
     handoff h; /* connections handed over too late to be served */
@@ -540,33 +495,9 @@ void sf_server_free(sf_server *s)
         if (s->handoff_pipe[i] >= 0)
             close(s->handoff_pipe[i]);
     }
-    if (s->access_log && s->access_log != stderr && !s->main)
-        fclose(s->access_log);
+    if (!s->main)
+        sf_access_log_close(s->access_log);
     sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
     sf_loop_free(s->loop);
-    sf_sessions_free(s->sessions);
-    if (!s->main)
-        sf_registry_free(&s->registry);
     memset(s, 0, sizeof *s);
-}
-
-void sf_server_log(sf_server *s, const sf_conn *c, const char *method, const char *target,
-                   size_t target_len, int status, size_t bytes, double seconds)
-{
-    if (!s->access_log)
-        return;
-    char when[32];
-    time_t t = time(NULL);
-    struct tm tm;
-    strftime(when, sizeof when, "%Y-%m-%dT%H:%M:%SZ", gmtime_r(&t, &tm));
-    /* Targets are logged as received but clipped and with control bytes
-     * replaced, so a hostile URL can't forge log lines. */
-    char safe[256];
-    size_t n = target_len < sizeof safe - 1 ? target_len : sizeof safe - 1;
-    for (size_t i = 0; i < n; i++)
-        safe[i] = (unsigned char)target[i] < 0x20 || target[i] == 0x7f || target[i] == '"'
-                      ? '?' : target[i];
-    safe[n] = 0;
-    fprintf(s->access_log, "%s %s \"%s %s\" %d %zu %.3fms\n", when, c->peer, method, safe, status,
-            bytes, seconds * 1e3);
 }

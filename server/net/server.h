@@ -1,6 +1,8 @@
-/* sketchfaced's state: listeners, connections, the characters held in
- * memory, metrics and the access log; and its lifecycle (start, run until
- * SIGTERM/SIGINT, drain, stop). */
+/* One event loop's server: its listeners, connections, limits, timeouts,
+ * metrics and access log, and its lifecycle (start, run until SIGTERM/SIGINT,
+ * drain, stop). It knows no protocol: each listener is handed one (a table
+ * of callbacks, connection.h) and the layers above hand it the shared state
+ * their handlers reach through c->srv (sf_server_parts; app.c wires them). */
 #ifndef SF_SERVER_H
 #define SF_SERVER_H
 
@@ -10,27 +12,38 @@
 #include "connection.h"
 #include "event_loop.h"
 #include "metrics.h"
-#include "registry.h"
 #include "server_config.h"
+#include "sf_error.h"
 
-/* A listening socket and the protocol its connections speak. */
+/* What the layers above give the server. The registry is theirs: the
+ * server only carries it to the handlers (c->srv). */
+typedef struct sf_server_parts {
+    sf_service http, binary;
+    const struct sf_registry *registry;  /* the characters, read-only once serving */
+    int web_fd;                          /* the static files' folder, -1 if absent */
+    void (*thread_start)(int slot);      /* on each compute thread and peer loop, first */
+} sf_server_parts;
+
+/* A listening socket and what its connections speak. */
 typedef struct sf_listener {
     sf_server *srv;
-    const sf_conn_proto *proto;
+    sf_service service;
     int fd;                      /* -1 when closed */
 } sf_listener;
 
 struct sf_server {
     sf_server_config cfg;
     sf_loop *loop;
-    sf_registry registry;
-    struct sf_sessions *sessions; /* shared posing sessions (sessions.h) */
+    const struct sf_registry *registry; /* the characters (posing/registry.h) */
+    struct sf_sessions *sessions; /* shared posing sessions (sessions/sessions.h), NULL: off;
+                                     the app's, set once they are open */
     struct sf_pool *pool;        /* compute threads for posing (compute_pool.h) */
+    void (*thread_start)(int slot);
     sf_metrics metrics;
     FILE *access_log;            /* NULL: off */
     sf_listener http, binary;
     int spare_fd;                /* released to refuse a client politely at EMFILE */
-    int web_fd;                  /* the static files' folder, -1 if absent */
+    int web_fd;                  /* the static files' folder (the app's), -1 if absent */
     sf_conn *conns;              /* every open connection */
     sf_conn *sweep_next;         /* the sweep's next connection (sf_conn_free moves it on) */
     int n_counted;               /* of them, those held against the limits (not refusals) */
@@ -50,14 +63,12 @@ struct sf_server {
     pthread_t thread;            /* peers: the thread running its loop */
 };
 
-/* Load the characters and bind the listeners. Messages go to stderr. */
-sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, sf_error *err);
+/* Bind the listeners, start the compute pool (cfg->threads threads; with
+ * --loops, cfg->loops - 1 peer loops instead). Messages go to stderr. */
+sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_server_parts *parts,
+                        sf_error *err);
 /* Serve until a signal asks to stop and the connections have drained. */
 void sf_server_run(sf_server *s);
 void sf_server_free(sf_server *s);
-
-/* The access log line of one request (when the log is on). */
-void sf_server_log(sf_server *s, const sf_conn *c, const char *method, const char *target,
-                   size_t target_len, int status, size_t bytes, double seconds);
 
 #endif

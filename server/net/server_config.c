@@ -26,7 +26,6 @@ void sf_server_config_default(sf_server_config *c)
         .drain_timeout_ms = 10000,
         .max_sessions = 1000,
         .max_participants = 64,
-        .draco = {.position_bits = 14, .speed = 5, .sequential = 0},
         .threads = -1,
         .loops = 1,
     };

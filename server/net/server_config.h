@@ -5,7 +5,6 @@
 
 #include <stddef.h>
 
-#include "draco_codec.h"
 
 typedef struct sf_server_config {
     const char *listen;          /* HTTP, "127.0.0.1:8080" */
@@ -29,7 +28,6 @@ typedef struct sf_server_config {
     int max_participants;        /* WebSocket clients per session: 503 beyond */
     const char *instance_name;   /* X-Sketchface-Instance and /healthz, NULL: none */
     const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
-    sf_draco_opts draco;
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
     int loops;                   /* event loops sharing the ports (SO_REUSEPORT), each posing on
                                     its own thread; 1: one loop and the compute pool */

@@ -87,6 +87,8 @@ static sf_code train(const char *dir, sf_model *m, sf_error *err)
 
 _Thread_local int sf_codec_slot;
 
+void sf_codec_slot_set(int slot) { sf_codec_slot = slot; }
+
 static void codecs_free(sf_entry_codecs *k)
 {
     sf_draco_encoder_free(k->draco);

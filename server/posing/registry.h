@@ -39,6 +39,9 @@ typedef struct sf_registry {
 /* This thread's codec slot: 0 (the default) for the event loop; a compute
  * thread sets its own before it encodes. */
 extern _Thread_local int sf_codec_slot;
+/* The compute pool's and the peer loops' thread-start callback: this
+ * thread encodes with slot's codecs. */
+void sf_codec_slot_set(int slot);
 
 /* This thread's encoders for e. */
 sf_entry_codecs *sf_entry_codecs_here(const sf_entry *e);

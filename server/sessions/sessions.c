@@ -1,6 +1,5 @@
 #include "sessions.h"
 
-#include <http_parser.h>
 #include <jansson.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -11,10 +10,10 @@
 
 #include "animation.h"
 #include "compute_pool.h"
-#include "routes.h"
 #include "pose_frames.h"
 #include "pose_json.h"
 #include "server.h"
+#include "session_edit.h"
 #include "session_state.h"
 #include "session_store.h"
 #include "websocket.h"
@@ -550,84 +549,29 @@ static void refuse_edit(edit_plan *pl, int status, const char *error, const char
         flush_one(pl->from);
 }
 
-/* Check message m against the current state into pl. 0: accepted; -1:
- * refused, the error already queued to its sender. */
-static int plan_edit(sf_sessions *all, sf_session *s, const edit_msg *msg, edit_plan *pl)
+/* Check the decoded edit ed against the current state into pl (which takes
+ * ed's ref and log text). 0: accepted; -1: refused, why says so. */
+static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan *pl,
+                     sf_edit_error *why)
 {
-    participant *p = msg->from;
-    const unsigned char *data = msg->data;
-    size_t len = msg->len;
-    int binary = msg->binary;
-    sf_error err = {0};
-    json_t *doc = NULL, *ref = NULL;
-    const char *type = NULL;
-    sf_pose_json pj = {0};
-    sf_frame_request fr = {0};
-    sfp_pose_request m = {0};
-    int have_pj = 0, have_fr = 0, have_m = 0, rc = -1;
-    const sf_pose_request *input = NULL;
     memset(pl, 0, sizeof *pl);
-    pl->from = p;
+    pl->from = msg->from;
     pl->by = msg->by;
-    if (binary) {
-        sfp_header h;
-        sfp_status st = sfp_header_decode(data, len, all->srv->cfg.max_frame_bytes, &h);
-        if (st == SFP_OK && (h.type != SFP_POSE || h.length != len - SFP_HEADER_SIZE))
-            st = h.type != SFP_POSE ? SFP_UNKNOWN_TYPE : SFP_TRUNCATED;
-        if (st == SFP_OK)
-            st = sfp_decode_pose_request(data + SFP_HEADER_SIZE, h.length, &m);
-        if (st != SFP_OK) {
-            reply_error(p, NULL, 400, "malformed frame", sfp_status_message(st));
-            return -1;
-        }
-        have_m = 1;
-        if (sf_frame_request_from(s->entry, &m, &fr, &err) != SF_OK) {
-            reply_error(p, NULL, 400, "bad pose request", err.message);
-            goto done;
-        }
-        have_fr = 1;
-        input = &fr.req;
-        type = fr.req.n_strokes ? "stroke" : "set_fps";
-    } else {
-        json_error_t je;
-        doc = json_loadb((const char *)data, len, 0, &je);
-        type = doc ? json_string_value(json_object_get(doc, "type")) : NULL;
-        ref = doc ? json_object_get(doc, "ref") : NULL;
-        if (!type) {
-            reply_error(p, ref, 400, "bad message",
-                        doc ? "a message needs a \"type\"" : "not valid JSON");
-            goto done;
-        }
-        if (!strcmp(type, "stroke") || !strcmp(type, "set_fps")) {
-            /* The pose request's own keys, as in POST .../pose. */
-            json_t *copy = json_deep_copy(doc);
-            json_object_del(copy, "type");
-            json_object_del(copy, "ref");
-            char *text = json_dumps(copy, JSON_COMPACT);
-            json_decref(copy);
-            sf_code prc = text ? sf_pose_json_parse(text, strlen(text), &s->entry->model, &pj, &err)
-                               : sf_fail(&err, SF_ERR_NOMEM, "out of memory");
-            free(text);
-            if (prc != SF_OK) {
-                reply_error(p, ref, 400, "bad edit", err.message);
-                goto done;
-            }
-            have_pj = 1;
-            input = &pj.req;
-        }
-    }
     const sf_session_state *cur = current_state(s);
+    const sf_pose_request *input = ed->input;
     sf_session_state *next = NULL;
     int cursor = s->cursor, repose = 0, status = 400;
     const char *problem = NULL;
-    double t = 0;
-    int64_t key = 0;
-    if (!strcmp(type, "undo") || !strcmp(type, "redo")) {
-        cursor += !strcmp(type, "undo") ? -1 : 1;
+    int64_t key = ed->key;
+    switch (ed->kind) {
+    case SF_EDIT_UNDO:
+    case SF_EDIT_REDO:
+        cursor += ed->kind == SF_EDIT_UNDO ? -1 : 1;
         if (cursor < 0 || cursor >= s->n_history)
-            problem = !strcmp(type, "undo") ? "nothing to undo" : "nothing to redo";
+            problem = ed->kind == SF_EDIT_UNDO ? "nothing to undo" : "nothing to redo";
         repose = 1;
-    } else if (input) {
+        break;
+    case SF_EDIT_INPUT:
         if (!(next = sf_session_state_copy(cur))) {
             problem = "out of memory", status = 503;
         } else if (input->n_strokes &&
@@ -642,7 +586,8 @@ static int plan_edit(sf_sessions *all, sf_session *s, const edit_msg *msg, edit_
             }
             repose = 1;
         }
-    } else if (!strcmp(type, "clear")) {
+        break;
+    case SF_EDIT_CLEAR:
         if ((next = sf_session_state_copy(cur))) {
             next->n_strokes = next->n_points = 0;
             memset(next->fixed_mask, 0, (size_t)next->n_fp3 / 3);
@@ -650,61 +595,37 @@ static int plan_edit(sf_sessions *all, sf_session *s, const edit_msg *msg, edit_
         } else {
             problem = "out of memory", status = 503;
         }
-    } else if (!strncmp(type, "keyframe_", 9)) {
-        json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
-        t = json_is_number(jt) ? json_number_value(jt) : -1;
-        key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
-        int needs_time = strcmp(type, "keyframe_delete") != 0;
-        if (needs_time && !(t >= 0 && t <= 3600))
-            problem = "\"time\" must be a number of seconds in 0-3600";
-        else if (!(next = sf_session_state_copy(cur)))
+        break;
+    case SF_EDIT_KEYFRAME_ADD:
+    case SF_EDIT_KEYFRAME_MOVE:
+    case SF_EDIT_KEYFRAME_DELETE:
+        if (!(next = sf_session_state_copy(cur)))
             problem = "out of memory", status = 503;
-        else if (!strcmp(type, "keyframe_add") ? sf_session_state_add_keyframe(next, t, &key)
-                 : !strcmp(type, "keyframe_move") ? sf_session_state_move_keyframe(next, key, t)
-                 : !strcmp(type, "keyframe_delete") ? sf_session_state_delete_keyframe(next, key)
-                                                    : (problem = "unknown keyframe edit", -1))
-            problem = problem ? problem
-                              : "no such keyframe, a keyframe already at that time, or too many";
-    } else {
-        problem = "unknown edit type (stroke, set_fps, clear, undo, redo, keyframe_add, "
-                  "keyframe_move, keyframe_delete)";
+        else if (ed->kind == SF_EDIT_KEYFRAME_ADD ? sf_session_state_add_keyframe(next, ed->time, &key)
+                 : ed->kind == SF_EDIT_KEYFRAME_MOVE
+                     ? sf_session_state_move_keyframe(next, key, ed->time)
+                     : sf_session_state_delete_keyframe(next, key))
+            problem = "no such keyframe, a keyframe already at that time, or too many";
+        break;
     }
     if (problem) {
         sf_session_state_free(next);
-        reply_error(p, ref, status, "edit refused", problem);
-        goto done;
+        why->status = status;
+        why->error = "edit refused";
+        snprintf(why->detail, sizeof why->detail, "%s", problem);
+        why->ref = json_incref(ed->ref);
+        return -1;
     }
-    snprintf(pl->type, sizeof pl->type, "%s", type); /* a known edit type */
-    pl->ref = json_incref(ref);
+    snprintf(pl->type, sizeof pl->type, "%s", ed->type);
+    pl->ref = ed->ref;
+    ed->ref = NULL;
+    pl->logged = ed->logged;
+    ed->logged = NULL;
     pl->next = next;
     pl->cursor = cursor;
     pl->repose = repose;
     pl->key = key;
-    /* The log keeps the edit as sent; a WebSocket message has no NUL. */
-    if (binary) {
-        char payload[128];
-        snprintf(payload, sizeof payload, "{\"frame\": \"POSE\", \"strokes\": %d, \"fixed\": %d}",
-                 input->n_strokes, input->n_fixed);
-        pl->logged = strdup(payload);
-    } else if ((pl->logged = malloc(len + 1))) {
-        memcpy(pl->logged, data, len);
-        pl->logged[len] = 0;
-    }
-    if (!pl->logged) {
-        reply_error(p, ref, 503, "edit refused", "out of memory");
-        plan_free(pl);
-        goto done;
-    }
-    rc = 0;
-done:
-    if (have_pj)
-        sf_pose_json_free(&pj);
-    if (have_fr)
-        sf_frame_request_free(&fr);
-    if (have_m)
-        sfp_pose_request_free(&m);
-    json_decref(doc);
-    return rc;
+    return 0;
 }
 
 /* Commit an accepted edit (posed by j, or NULL when the pose stays) and
@@ -844,7 +765,17 @@ static void job_done(sf_job *job)
 static void apply_edit(sf_session *s, const edit_msg *msg)
 {
     edit_plan pl;
-    if (plan_edit(s->all, s, msg, &pl) != 0) {
+    sf_edit ed;
+    sf_edit_error why;
+    int ok = sf_edit_decode(msg->data, msg->len, msg->binary, s->entry,
+                            s->all->srv->cfg.max_frame_bytes, &ed, &why) == 0;
+    if (ok) {
+        ok = plan_edit(s, &ed, msg, &pl, &why) == 0;
+        sf_edit_free(&ed);
+    }
+    if (!ok) {
+        reply_error(msg->from, why.ref, why.status, why.error, why.detail);
+        sf_edit_error_free(&why);
         if (msg->from) {
             msg->from->edits_pending--;
             flush_one(msg->from);
@@ -909,8 +840,6 @@ static void run_edits(sf_session *s)
 }
 
 /* ---- WebSocket handler ---- */
-
-static sf_sessions *sessions_of(const sf_conn *c) { return c->srv->sessions; }
 
 static void on_open(sf_conn *c, void *ctx)
 {
@@ -1014,7 +943,7 @@ static const sf_ws_handler ws_handler = {
 
 /* ---- the session table ---- */
 
-static sf_session *find(const sf_sessions *all, const char *id, size_t len)
+sf_session *sf_sessions_find(const sf_sessions *all, const char *id, size_t len)
 {
     for (int i = 0; i < all->n; i++)
         if (strlen(all->list[i]->id) == len && memcmp(all->list[i]->id, id, len) == 0)
@@ -1073,7 +1002,7 @@ static int add(sf_sessions *all, sf_session *s)
 static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err)
 {
     sf_sessions *all = ctx;
-    const sf_entry *e = sf_registry_find(&all->srv->registry, ss->character, strlen(ss->character));
+    const sf_entry *e = sf_registry_find(all->srv->registry, ss->character, strlen(ss->character));
     if (!e) {
         fprintf(stderr, "sketchfaced: session %s: character %s is not loaded; skipped\n", ss->id,
                 ss->character);
@@ -1155,93 +1084,60 @@ void sf_sessions_free(sf_sessions *all)
     free(all);
 }
 
-/* ---- HTTP ---- */
+/* ---- the table's API (api/api_sessions.c) ---- */
 
-/* A client-proposed id: it goes into URLs and the database as is. */
-static int session_id_valid(const char *id)
+int sf_sessions_count(const sf_sessions *all) { return all->n; }
+sf_session *sf_sessions_at(const sf_sessions *all, int i) { return all->list[i]; }
+const char *sf_session_id(const sf_session *s) { return s->id; }
+const sf_entry *sf_session_entry(const sf_session *s) { return s->entry; }
+int64_t sf_session_seq(const sf_session *s) { return s->seq; }
+int sf_session_n_participants(const sf_session *s) { return s->n_participants; }
+json_t *sf_session_json(const sf_session *s) { return state_json(s); }
+
+sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *proposed,
+                           sf_session **out, sf_error *err)
 {
-    size_t n = strlen(id);
-    return n >= 1 && n <= 32 &&
-           strspn(id, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") == n;
+    unsigned char raw[16];
+    sf_session *s = calloc(1, sizeof *s);
+    if (!s || (!proposed && getrandom(raw, sizeof raw, 0) != (ssize_t)sizeof raw)) {
+        free(s);
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory or entropy");
+    }
+    if (proposed)
+        snprintf(s->id, sizeof s->id, "%s", proposed);
+    else
+        for (int i = 0; i < 16; i++)
+            snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
+    s->entry = e;
+    s->all = all;
+    s->created = wall_seconds();
+    s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);
+    s->n_history = s->history[0] ? 1 : 0;
+    sfp_buf blob = {0};
+    if (s->history[0])
+        sf_session_state_encode(s->history[0], &blob);
+    sf_code rc = !s->history[0] || blob.failed ? sf_fail(err, SF_ERR_NOMEM, "out of memory")
+                 : sf_store_create_session(all->store, s->id, e->id, s->created, blob.data,
+                                           blob.len, err);
+    sfp_buf_free(&blob);
+    if (rc == SF_OK && pose_state(e, s->history[0], &s->current, err) != 200)
+        rc = err->code ? err->code : SF_ERR_NOMEM;
+    if (rc == SF_OK && add(all, s) != 0)
+        rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    if (rc != SF_OK) {
+        session_free(s);
+        return rc;
+    }
+    render_latest(s, 0, "create");
+    *out = s;
+    return SF_OK;
 }
 
-/* POST /v1/sessions. The id is random unless the request proposes one in
- * X-Sketchface-Session-Id: a proxy that routes sessions by a hash of their
- * id (deploy/nginx.conf) proposes the key it hashed this request by, so the
- * backend that creates the session is the one its id will be routed to. */
-static void create_session(sf_conn *c, sf_http_request *r)
+sf_code sf_sessions_delete(sf_sessions *all, sf_session *s, sf_error *err)
 {
-    sf_sessions *all = sessions_of(c);
-    const char *proposed = sf_http_header_value(r, "x-sketchface-session-id");
-    json_error_t je;
-    json_t *doc = json_loadb((const char *)r->body, r->body_len, 0, &je);
-    const char *character = doc ? json_string_value(json_object_get(doc, "character")) : NULL;
-    const sf_entry *e = character ? sf_registry_find(&c->srv->registry, character, strlen(character))
-                                  : NULL;
-    if (!character) {
-        sf_http_respond_error(c, r, 400, "bad request", "the body must be {\"character\": ID}");
-    } else if (!e) {
-        sf_http_respond_error(c, r, 404, "unknown character",
-                              "GET /v1/characters lists the characters");
-    } else if (proposed && !session_id_valid(proposed)) {
-        sf_http_respond_error(c, r, 400, "bad session id",
-                              "X-Sketchface-Session-Id must be 1-32 of A-Z a-z 0-9 _ -");
-    } else if (proposed && find(all, proposed, strlen(proposed))) {
-        sf_http_respond_error(c, r, 409, "session exists", "propose another X-Sketchface-Session-Id");
-    } else if (all->n >= c->srv->cfg.max_sessions) {
-        sf_http_respond_error(c, r, 503, "too many sessions", "delete one, or raise --max-sessions");
-    } else {
-        unsigned char raw[16];
-        sf_session *s = calloc(1, sizeof *s);
-        sf_error err = {0};
-        sfp_buf blob = {0};
-        if (!s || (!proposed && getrandom(raw, sizeof raw, 0) != (ssize_t)sizeof raw)) {
-            free(s);
-            sf_http_respond_error(c, r, 503, "cannot create a session", "out of memory or entropy");
-            json_decref(doc);
-            return;
-        }
-        if (proposed)
-            snprintf(s->id, sizeof s->id, "%s", proposed);
-        else
-            for (int i = 0; i < 16; i++)
-                snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
-        s->entry = e;
-        s->all = all;
-        s->created = wall_seconds();
-        s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);
-        s->n_history = s->history[0] ? 1 : 0;
-        if (s->history[0])
-            sf_session_state_encode(s->history[0], &blob);
-        int status = !s->history[0] || blob.failed ? 503
-                     : sf_store_create_session(all->store, s->id, e->id, s->created, blob.data,
-                                               blob.len, &err) != SF_OK ? 500
-                     : pose_state(e, s->history[0], &s->current, &err);
-        sfp_buf_free(&blob);
-        if (status == 200 && add(all, s) != 0)
-            status = 503;
-        if (status != 200) {
-            session_free(s);
-            sf_http_respond_error(c, r, status, "cannot create a session", err.message);
-        } else {
-            render_latest(s, 0, "create");
-            char ws[96];
-            snprintf(ws, sizeof ws, "/v1/sessions/%s/ws", s->id);
-            sf_http_respond_json(c, r, 201, json_pack("{s:s, s:s, s:s}", "id", s->id, "character", e->id,
-                                              "ws", ws));
-        }
-    }
-    json_decref(doc);
-}
-
-static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
-{
-    sf_sessions *all = sessions_of(c);
-    sf_error err = {0};
-    if (sf_store_delete_session(all->store, s->id, &err) != SF_OK) {
-        sf_http_respond_error(c, r, 500, "cannot delete the session", err.message);
-        return;
-    }
+    sf_code rc = sf_store_delete_session(all->store, s->id, err);
+    if (rc != SF_OK)
+        return rc;
     for (participant *p = s->participants; p; p = p->next)
         sf_ws_close(p->conn, 4000, "session deleted");
     for (int i = 0; i < all->n; i++)
@@ -1257,118 +1153,50 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
         next = closing->next;
         sf_conn_progress(closing->conn);
     }
-    sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
+    return SF_OK;
 }
 
-static void join(sf_conn *c, sf_http_request *r, sf_session *s)
+int sf_session_join(sf_conn *c, const sf_http_request *r, sf_session *s, int stream,
+                    const char *name)
 {
-    if (s->n_participants >= c->srv->cfg.max_participants) {
-        sf_http_respond_error(c, r, 503, "session full", "raise --max-participants");
-        return;
-    }
-    int stream = sf_http_mesh_stream(c, r, 1);
-    if (stream < 0)
-        return;
     participant *p = calloc(1, sizeof *p);
-    if (!p) {
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-        return;
-    }
+    if (!p)
+        return 503;
     p->session = s;
     p->stream = stream;
     p->id = ++s->next_pid;
-    char name[64] = "";
-    if (sf_http_query_param(r, "name", name, sizeof name) < 0)
-        name[0] = 0; /* a malformed name: a guest */
-    for (char *ch = name; *ch; ch++)
+    char clean[64];
+    snprintf(clean, sizeof clean, "%s", name ? name : "");
+    for (char *ch = clean; *ch; ch++)
         if ((unsigned char)*ch < 0x20)
             *ch = '?';
-    json_t *valid = name[0] ? json_string(name) : NULL; /* NULL: not UTF-8 */
+    json_t *valid = clean[0] ? json_string(clean) : NULL; /* NULL: not UTF-8 */
     if (!valid)
-        name[0] = 0; /* it could not go into the participants list: a guest */
+        clean[0] = 0; /* it could not go into the participants list: a guest */
     json_decref(valid);
-    if (name[0])
-        snprintf(p->name, sizeof p->name, "%s", name);
+    if (clean[0])
+        snprintf(p->name, sizeof p->name, "%s", clean);
     else
         snprintf(p->name, sizeof p->name, "guest %d", p->id);
     int status = sf_ws_accept(c, r, &ws_handler, p);
-    if (status) {
+    if (status)
         free(p);
-        sf_http_respond_error(c, r, status, status == 426 ? "upgrade required" : "bad handshake",
-                              "a WebSocket upgrade (version 13) is expected here");
-    }
+    return status;
 }
 
-/* The session's keyframes as an animation (api_animate.c). */
-static void session_animation(sf_conn *c, sf_http_request *r, sf_session *s)
+int sf_session_n_keyframes(const sf_session *s) { return current_state(s)->n_keys; }
+
+sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err)
 {
     const sf_session_state *st = current_state(s);
-    sf_keyframes k;
-    sf_error err = {0};
-    if (st->n_keys == 0) {
-        sf_http_respond_error(c, r, 404, "no keyframes", "add keyframes to the session first");
-        return;
-    }
-    if (sf_keyframes_alloc(&k, st->n_keys, st->n_fp3, &err) != SF_OK) {
-        sf_http_respond_error(c, r, 503, "out of memory", err.message);
-        return;
-    }
+    sf_code rc = sf_keyframes_alloc(k, st->n_keys, st->n_fp3, err);
+    if (rc != SF_OK)
+        return rc;
     for (int i = 0; i < st->n_keys; i++) {
-        k.times[i] = st->keys[i].time;
-        memcpy(k.values + (size_t)i * st->n_fp3, st->keys[i].fps, sizeof(double) * (size_t)st->n_fp3);
-        snprintf(k.labels[i], sizeof k.labels[i], "keyframe %lld", (long long)st->keys[i].id);
+        k->times[i] = st->keys[i].time;
+        memcpy(k->values + (size_t)i * st->n_fp3, st->keys[i].fps,
+               sizeof(double) * (size_t)st->n_fp3);
+        snprintf(k->labels[i], sizeof k->labels[i], "keyframe %lld", (long long)st->keys[i].id);
     }
-    sf_api_animate(c, r, s->entry, &k);
-    sf_keyframes_free(&k);
-}
-
-void sf_http_sessions(sf_conn *c, sf_http_request *r)
-{
-    sf_sessions *all = sessions_of(c);
-    static const char prefix[] = "/v1/sessions";
-    const char *rest = r->path + sizeof prefix - 1, *end = r->path + r->path_len;
-    r->route = SF_ROUTE_SESSIONS;
-    if (rest == end) {
-        if (r->method == HTTP_POST) {
-            create_session(c, r);
-        } else if (r->method == HTTP_GET || r->method == HTTP_HEAD) {
-            json_t *list = json_array();
-            for (int i = 0; i < all->n; i++)
-                json_array_append_new(
-                    list, json_pack("{s:s, s:s, s:I, s:i}", "id", all->list[i]->id, "character",
-                                    all->list[i]->entry->id, "seq", (json_int_t)all->list[i]->seq,
-                                    "participants", all->list[i]->n_participants));
-            sf_http_respond_json(c, r, 200, json_pack("{s:o}", "sessions", list));
-        } else {
-            sf_http_method_not_allowed(c, r, "GET, HEAD, POST");
-        }
-        return;
-    }
-    if (*rest != '/') {
-        sf_http_respond_error(c, r, 404, "not found", "no such route");
-        return;
-    }
-    const char *id = rest + 1, *slash = memchr(id, '/', (size_t)(end - id));
-    sf_session *s = find(all, id, (size_t)((slash ? slash : end) - id));
-    const char *action = slash ? slash + 1 : NULL;
-    size_t action_len = action ? (size_t)(end - action) : 0;
-    if (!s) {
-        sf_http_respond_error(c, r, 404, "unknown session", "POST /v1/sessions creates one");
-    } else if (!action) {
-        if (r->method == HTTP_DELETE)
-            delete_session(c, r, s);
-        else if (r->method == HTTP_GET || r->method == HTTP_HEAD)
-            sf_http_respond_json(c, r, 200, state_json(s));
-        else
-            sf_http_method_not_allowed(c, r, "GET, HEAD, DELETE");
-    } else if (action_len == 2 && !memcmp(action, "ws", 2) && r->method == HTTP_GET) {
-        join(c, r, s);
-    } else if (((action_len == 9 && !memcmp(action, "animation", 9)) ||
-                (action_len == 13 && !memcmp(action, "animation.glb", 13))) &&
-               (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
-        session_animation(c, r, s);
-    } else {
-        sf_http_respond_error(c, r, 404, "not found",
-                              "routes of a session: /ws (WebSocket), /animation, /animation.glb");
-    }
+    return SF_OK;
 }

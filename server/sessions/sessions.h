@@ -2,20 +2,55 @@
  * WebSocket. The server is the single ordering point: an accepted edit gets
  * the next sequence number, is committed to SQLite, applied, and the new
  * state (JSON + a binary pose frame with the Draco mesh, encoded once) is
- * pushed to every participant. */
+ * pushed to every participant. This is the sessions' core: the table, the
+ * participants and their edits; api/api_sessions.c is its HTTP side. */
 #ifndef SF_SESSIONS_H
 #define SF_SESSIONS_H
 
+#include <stddef.h>
+#include <stdint.h>
+
+#include "animation.h"
 #include "http_session.h"
+#include "registry.h"
 #include "sf_error.h"
 
 typedef struct sf_sessions sf_sessions;
+typedef struct sf_session sf_session;
 
-/* Open the store in data_dir and restore every session in it. */
+/* Open the store in data_dir and restore every session in it (their
+ * characters from srv's registry; edits are posed on srv's pool). */
 sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out, sf_error *err);
-void sf_sessions_free(sf_sessions *s);
+void sf_sessions_free(sf_sessions *all);
 
-/* /v1/sessions[/{id}[/ws|/animation|/animation.glb]] */
-void sf_http_sessions(sf_conn *c, sf_http_request *r);
+int sf_sessions_count(const sf_sessions *all);
+sf_session *sf_sessions_at(const sf_sessions *all, int i);
+sf_session *sf_sessions_find(const sf_sessions *all, const char *id, size_t len);
+
+/* A new session of e, stored, with the id proposed (a valid one: the
+ * caller checks) or a random one. */
+sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *proposed,
+                           sf_session **out, sf_error *err);
+/* Delete s from the store and the table; its participants are closed
+ * (4000 "session deleted"). s is gone unless this fails. */
+sf_code sf_sessions_delete(sf_sessions *all, sf_session *s, sf_error *err);
+
+const char *sf_session_id(const sf_session *s);
+const sf_entry *sf_session_entry(const sf_session *s);
+int64_t sf_session_seq(const sf_session *s);
+int sf_session_n_participants(const sf_session *s);
+/* The current state: {"session", "character", "seq", "pose", "input",
+ * "keyframes", "can_undo", "can_redo", "participants"}. */
+struct json_t *sf_session_json(const sf_session *s);
+
+/* Answer the upgrade request r on c: c becomes a participant of s named
+ * name (NULL or unusable: "guest N"), sent stream frames if stream. 0, or
+ * the status to refuse with (sf_ws_accept's, or 503). */
+int sf_session_join(sf_conn *c, const sf_http_request *r, sf_session *s, int stream,
+                    const char *name);
+
+/* The current state's keyframes as an animation's input. */
+int sf_session_n_keyframes(const sf_session *s);
+sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err);
 
 #endif

@@ -10,9 +10,9 @@
 
 #include <cblas.h>
 
-#include "server.h"
+#include "app.h"
 
-static void usage(FILE *f, const sf_server_config *d)
+static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco)
 {
     fprintf(f,
             "usage: sketchfaced [options]\n"
@@ -59,7 +59,7 @@ static void usage(FILE *f, const sf_server_config *d)
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
             d->write_timeout_ms, d->drain_timeout_ms, d->max_sessions, d->max_participants,
-            d->draco.position_bits, d->draco.speed);
+            draco->position_bits, draco->speed);
 }
 
 /* A whole decimal number in [lo, hi], or exit with a message. */
@@ -85,6 +85,7 @@ int main(int argc, char **argv)
 {
     sf_server_config cfg;
     sf_server_config_default(&cfg);
+    sf_draco_opts draco = SF_DRACO_DEFAULTS;
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
@@ -148,10 +149,10 @@ int main(int argc, char **argv)
         case DATA: cfg.data_dir = optarg; break;
         case MAX_SESSIONS: cfg.max_sessions = (int)number(name, optarg, 1, 1 << 20); break;
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
-        case DRACO_BITS: cfg.draco.position_bits = (int)number(name, optarg, 8, 20); break;
-        case DRACO_SPEED: cfg.draco.speed = (int)number(name, optarg, 0, 10); break;
-        case DRACO_STREAM_ENTROPY: cfg.draco.stream_entropy = 1; break;
-        case DRACO_ENCODER_ONLY: cfg.draco.draco_writer = 1; break;
+        case DRACO_BITS: draco.position_bits = (int)number(name, optarg, 8, 20); break;
+        case DRACO_SPEED: draco.speed = (int)number(name, optarg, 0, 10); break;
+        case DRACO_STREAM_ENTROPY: draco.stream_entropy = 1; break;
+        case DRACO_ENCODER_ONLY: draco.draco_writer = 1; break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
         case LOOPS_HANDOFF: cfg.loops_handoff = 1; break;
@@ -167,12 +168,12 @@ int main(int argc, char **argv)
             break;
         case CORS_ORIGIN: cfg.cors_origins = optarg; break;
         case ALLOW_ROOT: allow_root = 1; break;
-        case 'h': usage(stdout, &cfg); return 0;
-        default: usage(stderr, &cfg); return 2;
+        case 'h': usage(stdout, &cfg, &draco); return 0;
+        default: usage(stderr, &cfg, &draco); return 2;
         }
     }
     if (optind != argc) {
-        usage(stderr, &cfg);
+        usage(stderr, &cfg, &draco);
         return 2;
     }
     if (cfg.loops > 1 && cfg.threads > 0) {
@@ -193,16 +194,16 @@ int main(int argc, char **argv)
     /* One process, one core: requests are small and many, so BLAS threads
      * would only contend with the event loop. Scale out with processes. */
     openblas_set_num_threads(1);
-    sf_server s;
+    sf_app app;
     sf_error err = {0};
-    if (sf_server_start(&s, &cfg, &err) != SF_OK) {
+    if (sf_app_start(&app, &cfg, &draco, &err) != SF_OK) {
         fprintf(stderr, "sketchfaced: %s\n", err.message);
         return 1;
     }
-    fprintf(stderr, "sketchfaced: ready, %d character%s\n", s.registry.n,
-            s.registry.n == 1 ? "" : "s");
-    sf_server_run(&s);
-    sf_server_free(&s);
+    fprintf(stderr, "sketchfaced: ready, %d character%s\n", app.registry.n,
+            app.registry.n == 1 ? "" : "s");
+    sf_app_run(&app);
+    sf_app_free(&app);
     fprintf(stderr, "sketchfaced: stopped\n");
     return 0;
 }

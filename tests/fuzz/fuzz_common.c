@@ -9,8 +9,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "binary_session.h"
 #include "compute_pool.h"
 #include "http_session.h"
+#include "routes.h"
 #include "sessions.h"
 #include "test_util.h"
 
@@ -64,10 +66,20 @@ static const char *characters_dir(void)
 static sf_server server;
 static int server_up;
 
+static sf_registry registry;
+
+/* What sketchfaced's listeners speak (app.c). */
+const sf_service fuzz_http_service = {.proto = &sf_http_proto, .ctx = &sf_api_handler};
+const sf_service fuzz_binary_service = {.proto = &sf_binary_proto};
+
 static void stop_server(void)
 {
-    if (server_up)
+    if (server_up) {
+        sf_sessions *sessions = server.sessions;
         sf_server_free(&server);
+        sf_sessions_free(sessions);
+        sf_registry_free(&registry);
+    }
     server_up = 0;
 }
 
@@ -89,19 +101,20 @@ sf_server *fuzz_server(void)
     s->cfg.max_participants = 4;
     s->cfg.threads = 0;
     s->cfg.cors_origins = "http://studio.example, https://tools.example";
-    s->http = (sf_listener){.srv = s, .proto = &sf_http_proto, .fd = -1};
-    s->binary = (sf_listener){.srv = s, .proto = NULL, .fd = -1};
+    s->http = (sf_listener){.srv = s, .service = fuzz_http_service, .fd = -1};
+    s->binary = (sf_listener){.srv = s, .service = fuzz_binary_service, .fd = -1};
     s->spare_fd = s->web_fd = -1;
+    s->registry = &registry;
     char data[160];
     snprintf(data, sizeof data, "%s/data", fuzz_temp_dir());
     sf_error err = {0};
-    if (sf_registry_load(&s->registry, s->cfg.characters_dir, NULL, &s->cfg.draco, NULL, &err) !=
-            SF_OK ||
+    sf_draco_opts draco = SF_DRACO_DEFAULTS;
+    if (sf_registry_load(&registry, s->cfg.characters_dir, NULL, &draco, NULL, &err) != SF_OK ||
         sf_sessions_open(s, data, &s->sessions, &err) != SF_OK || !(s->loop = sf_loop_new(64)) ||
         /* No compute threads: each job runs inside the request, so an
          * input's replies are all there when sf_conn_pump returns. */
-        sf_registry_set_slots(&s->registry, 1, &err) != SF_OK ||
-        !(s->pool = sf_pool_new(s->loop, 0, &err))) {
+        sf_registry_set_slots(&registry, 1, &err) != SF_OK ||
+        !(s->pool = sf_pool_new(s->loop, 0, NULL, &err))) {
         fprintf(stderr, "fuzz: cannot start the server: %s\n", err.message);
         abort();
     }
@@ -111,12 +124,12 @@ sf_server *fuzz_server(void)
     return s;
 }
 
-const sf_model *fuzz_model(void) { return &fuzz_server()->registry.entries[0].model; }
+const sf_model *fuzz_model(void) { return &fuzz_server()->registry->entries[0].model; }
 
 sfp_buf fuzz_http_exchange(const void *request, size_t len)
 {
     sfp_buf out = {0};
-    sf_conn *c = sf_conn_new_detached(fuzz_server(), &sf_http_proto);
+    sf_conn *c = sf_conn_new_detached(fuzz_server(), &fuzz_http_service);
     if (!c)
         abort();
     sf_conn_pump(c, request, len, &out);

@@ -27,6 +27,8 @@ const sf_model *fuzz_model(void);
 /* A server holding only the tiny character, its sessions database in the
  * temporary folder, no listener and no access log. */
 sf_server *fuzz_server(void);
+/* The protocols sketchfaced's listeners speak, for sf_conn_new_detached. */
+extern const sf_service fuzz_http_service, fuzz_binary_service;
 
 /* One request-reply exchange on a fresh HTTP connection; the connection is
  * freed. Returns what the server wrote (caller frees with sfp_buf_free). */

@@ -16,7 +16,7 @@ FUZZ_INITIALIZE_WITH_SERVER
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     sf_server *s = fuzz_server();
-    sf_conn *c = sf_conn_new_detached(s, &sf_http_proto);
+    sf_conn *c = sf_conn_new_detached(s, &fuzz_http_service);
     if (!c)
         abort();
     sfp_buf out = {0};

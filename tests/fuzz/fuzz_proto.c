@@ -108,7 +108,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     else
         decoders(data, size);
     /* The same bytes as a client's stream on the binary port. */
-    sf_conn *c = sf_conn_new_detached(fuzz_server(), &sf_binary_proto);
+    sf_conn *c = sf_conn_new_detached(fuzz_server(), &fuzz_binary_service);
     CHECK(c);
     sfp_buf out = {0};
     sf_conn_pump(c, data, size, &out);

@@ -86,7 +86,7 @@ static void proto_seeds(void)
     sfp_put_bytes(&all, mesh.data, mesh.len);
     put("proto", "pipelined", all.data, all.len);
     /* The server's replies, for the reply decoders. */
-    sf_conn *c = sf_conn_new_detached(fuzz_server(), &sf_binary_proto);
+    sf_conn *c = sf_conn_new_detached(fuzz_server(), &fuzz_binary_service);
     sfp_buf replies = {0};
     sf_conn_pump(c, all.data, all.len, &replies);
     sf_conn_free(c);

@@ -41,7 +41,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         fprintf(stderr, "fuzz_websocket: cannot create a session\n");
         abort();
     }
-    sf_conn *c = sf_conn_new_detached(fuzz_server(), &sf_http_proto);
+    sf_conn *c = sf_conn_new_detached(fuzz_server(), &fuzz_http_service);
     if (!c)
         abort();
     char upgrade[256];

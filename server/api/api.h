@@ -1,0 +1,36 @@
+/* The HTTP API's handlers (routes.c dispatches to them) and what they
+ * share. Each answers r on c with exactly one response, now or from a job. */
+#ifndef SF_API_H
+#define SF_API_H
+
+#include "http_session.h"
+
+struct json_t;
+struct sf_entry;
+struct sf_keyframes;
+
+/* GET /v1/characters */
+void sf_api_characters(sf_conn *c, sf_http_request *r);
+/* GET /v1/characters/{id}: the JSON of one character (also in the list). */
+struct json_t *sf_api_character_json(const struct sf_entry *e);
+/* GET /v1/characters/{id}/mesh[?pose=NAME] */
+void sf_api_mesh(sf_conn *c, sf_http_request *r, const struct sf_entry *e);
+/* POST /v1/characters/{id}/pose */
+void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len);
+/* An animation of e's keyframes k (NULL: parsed from r's JSON body) at
+ * ?fps=N (default 24): glTF (default) or JSON frames, as Accept asks.
+ * POST /v1/characters/{id}/animate, and a session's animation. */
+void sf_api_animate(sf_conn *c, sf_http_request *r, const struct sf_entry *e,
+                    const struct sf_keyframes *k);
+/* /v1/sessions[/{id}[/ws|/animation|/animation.glb]] */
+void sf_api_sessions(sf_conn *c, sf_http_request *r);
+/* GET /metrics */
+void sf_api_metrics(sf_conn *c, sf_http_request *r);
+
+/* The mesh= query switch of mesh and pose routes: 1 for mesh=stream (a pose
+ * stream frame, which needs a Draco reply: is_draco), 0 for none or
+ * mesh=full; -1 after answering 400 (an unknown value) or 406 (stream but
+ * Accept chose another type). */
+int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco);
+
+#endif

@@ -1,0 +1,105 @@
+/* GET /v1/characters[/{id}[/mesh]] and /metrics. */
+#include "api.h"
+
+#include <jansson.h>
+#include <string.h>
+
+#include "http_negotiate.h"
+#include "http_request.h"
+#include "mesh_formats.h"
+#include "pose_frames.h"
+#include "server.h"
+
+int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco)
+{
+    char v[16];
+    int found = sf_http_query_param(r, "mesh", v, sizeof v);
+    if (found == 0 || (found > 0 && strcmp(v, "full") == 0))
+        return 0;
+    if (found < 0 || strcmp(v, "stream") != 0) {
+        sf_http_respond_error(c, r, 400, "bad query", "mesh= takes full or stream");
+        return -1;
+    }
+    if (!is_draco) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "mesh=stream replies are application/x-draco (a point cloud)");
+        return -1;
+    }
+    return 1;
+}
+
+json_t *sf_api_character_json(const sf_entry *e)
+{
+    const sf_character *c = &e->model.character;
+    json_t *fps = json_array(), *poses = json_array();
+    for (int f = 0; f < c->n_features; f++) {
+        const sf_feature *ft = &c->features[f];
+        json_array_append_new(fps, json_pack("{s:s, s:s, s:s, s:b, s:b}", "id", ft->id, "name",
+                                             ft->name, "group", c->groups[ft->group].name,
+                                             "sketchable", ft->sketchable, "boundary",
+                                             ft->boundary));
+    }
+    for (int p = 0; p < c->n_poses; p++)
+        json_array_append_new(poses, json_string(c->pose_names[p]));
+    return json_pack("{s:s, s:i, s:i, s:o, s:o}", "id", e->id, "vertices", c->n_vertices, "faces",
+                     c->n_faces, "feature_points", fps, "poses", poses);
+}
+
+void sf_api_characters(sf_conn *c, sf_http_request *r)
+{
+    const sf_registry *reg = c->srv->registry;
+    json_t *list = json_array();
+    for (int i = 0; i < reg->n; i++)
+        json_array_append_new(list, sf_api_character_json(&reg->entries[i]));
+    sf_http_respond_json(c, r, 200, json_pack("{s:o}", "characters", list));
+}
+
+static const char *const mesh_offers[] = {"application/x-draco", "application/octet-stream",
+                                          "model/obj", "model/gltf-binary"};
+
+void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
+{
+    char pose_name[128];
+    int found = sf_http_query_param(r, "pose", pose_name, sizeof pose_name);
+    if (found < 0) {
+        sf_http_respond_error(c, r, 400, "bad query", "pose=NAME must be URL-encoded");
+        return;
+    }
+    int pose = found ? sf_entry_pose_index(e, pose_name, strlen(pose_name)) : 0;
+    if (pose < 0) {
+        sf_http_respond_error(c, r, 404, "unknown pose",
+                              "GET /v1/characters lists each character's poses");
+        return;
+    }
+    int f = sf_http_negotiate(sf_http_header_value(r, "accept"), mesh_offers, 4);
+    if (f < 0) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "meshes come as application/x-draco, application/octet-stream, "
+                              "model/obj or model/gltf-binary");
+        return;
+    }
+    int stream = sf_api_mesh_stream(c, r, f == SF_MESH_FORMAT_DRACO);
+    if (stream < 0)
+        return;
+    sf_error err = {0};
+    sfp_buf mesh = {0};
+    if (sf_training_pose_encode(e, pose, stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : (sf_mesh_format)f,
+                                &mesh, &err) != SF_OK)
+        sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
+    else
+        sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len,
+                        stream ? "Vary: Accept\r\nX-Sketchface-Mesh: stream\r\n"
+                               : "Vary: Accept\r\n");
+    sfp_buf_free(&mesh);
+}
+
+void sf_api_metrics(sf_conn *c, sf_http_request *r)
+{
+    sfp_buf text = {0};
+    sf_metrics_render(&c->srv->metrics, &text);
+    if (text.failed)
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+    else
+        sf_http_respond(c, r, 200, "text/plain; version=0.0.4", text.data, text.len, NULL);
+    sfp_buf_free(&text);
+}
