@@ -11,6 +11,7 @@
 #include <math.h>
 #include <netinet/in.h>
 #include <netinet/tcp.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -22,6 +23,10 @@
 #include <unistd.h>
 
 #include "sfc_internal.h"
+
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
 
 #define MAX_CONNECTIONS 10000
 #define MAX_DURATION_S 3600
@@ -581,6 +586,7 @@ static void usage(FILE *f)
         "usage: sketchface-load [--connections N] [--duration S] [--rate R] [--requests N]\n"
         "                       [--http|--binary] [--addr A] [--port P] [--character ID]\n"
         "                       [--strokes FILE] [--format draco|stream|raw|none] [--timeout MS] [--json]\n"
+        "       sketchface-load --version | --help\n"
         "Sends pose requests to a sketchface server and reports throughput and latency.\n"
         "  --connections N  connections, each with one request in flight (default 8, max %d)\n"
         "  --duration S     seconds of load (default 10, max %d)\n"
@@ -595,7 +601,8 @@ static void usage(FILE *f)
         "  --http           HTTP/1.1 keep-alive, POST /v1/characters/ID/pose with a binary\n"
         "                   frame body (default)\n"
         "  --binary         the binary protocol port\n"
-        "  --addr A         numeric IPv4/IPv6 address (default 127.0.0.1; no DNS). Only a\n"
+        "  --addr A         host name or IPv4/IPv6 address (default 127.0.0.1; a name is\n"
+        "                   looked up once, its addresses tried in turn). Only a\n"
         "                   loopback address is used unless --addr names another\n"
         "  --port P         default 8080 (--http) or 8081 (--binary)\n"
         "  --character ID   default: the first character the server lists\n"
@@ -608,21 +615,9 @@ static void usage(FILE *f)
         "  --json           print the results as one JSON line\n"
         "Prints requests, errors by status (or io/closed/timeout/connect/protocol),\n"
         "req/s, latency p50/p90/p99/max in ms (all completed requests, any status) and\n"
-        "bytes received.\n",
+        "bytes received (--json: one JSON line) on stdout; progress notes on stderr.\n"
+        "Exit status: 0 done, 1 failed (no request completed, or set-up), 2 usage error.\n",
         MAX_CONNECTIONS, MAX_DURATION_S);
-}
-
-static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
-{
-    char *end;
-    errno = 0;
-    double v = strtod(s, &end);
-    if (errno || end == s || *end || !(v >= lo && v <= hi)) {
-        fprintf(stderr, "sketchface-load: %s must be a number in [%g, %g]\n", opt, lo, hi);
-        return 0;
-    }
-    *out = v;
-    return 1;
 }
 
 static void report(const load *L, double elapsed_s, const char *character, int json,
@@ -688,10 +683,63 @@ static void free_requests(load *L, sfc_pose_json *pj, size_t n_pj)
     free(pj);
 }
 
-int main(int argc, char **argv)
+/* ---- the command line ---- */
+
+/* What the options asked for. */
+typedef struct config {
+    double conns, duration, rate, requests, port, timeout_ms;
+    const char *addr, *character, *strokes, *format, *requests_file;
+    int addr_given, json;
+    sfc_transport transport;
+    uint8_t mesh_format;
+} config;
+
+#define MAX_ADDRS 8 /* of a host name, tried in turn */
+
+/* A usage error: one line naming it, a pointer to --help, status 2. */
+__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("sketchface-load: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputs("\ntry 'sketchface-load --help'\n", stderr);
+    return 2;
+}
+
+/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
+static int bad_option(int ch, char **argv)
+{
+    const char *arg = argv[optind - 1];
+    if (ch == ':')
+        return usage_error("option '%s' needs a value", arg);
+    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
+        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
+    if (optopt)
+        return usage_error("unknown option '-%c'", optopt);
+    return usage_error("unknown option '%s'", arg);
+}
+
+static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !(v >= lo && v <= hi)) {
+        usage_error("%s must be a number in [%g, %g], not '%s'", opt, lo, hi, s);
+        return 0;
+    }
+    *out = v;
+    return 1;
+}
+
+/* The options into cfg: -1 to go on, else the exit status (0 after --help
+ * or --version, 2 for a usage error). */
+static int parse_options(int argc, char **argv, config *cfg)
 {
     enum { O_CONN = 256, O_DUR, O_RATE, O_REQS, O_HTTP, O_BINARY, O_ADDR, O_PORT, O_CHAR,
-           O_STROKES, O_REQFILE, O_FORMAT, O_TIMEOUT, O_JSON };
+           O_STROKES, O_REQFILE, O_FORMAT, O_TIMEOUT, O_JSON, O_VERSION };
     static const struct option longopts[] = {
         {"connections", required_argument, NULL, O_CONN},
         {"duration", required_argument, NULL, O_DUR},
@@ -708,75 +756,59 @@ int main(int argc, char **argv)
         {"timeout", required_argument, NULL, O_TIMEOUT},
         {"json", no_argument, NULL, O_JSON},
         {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, O_VERSION},
         {NULL, 0, NULL, 0}};
-    double conns = 8, duration = 10, rate = 0, requests = 0, port = 0, timeout_ms = 10000;
-    const char *addr = "127.0.0.1", *character = NULL, *strokes = NULL, *format = "draco",
-               *requests_file = NULL;
-    int addr_given = 0, json = 0;
-    sfc_transport transport = SFC_HTTP;
+    *cfg = (config){.conns = 8, .duration = 10, .timeout_ms = 10000, .addr = "127.0.0.1",
+                    .format = "draco", .transport = SFC_HTTP};
     int ch;
-    while ((ch = getopt_long(argc, argv, "h", longopts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(argc, argv, ":h", longopts, NULL)) != -1) {
         int ok = 1;
         switch (ch) {
-        case O_CONN: ok = parse_num("--connections", optarg, 1, MAX_CONNECTIONS, &conns); break;
-        case O_DUR: ok = parse_num("--duration", optarg, 0.001, MAX_DURATION_S, &duration); break;
-        case O_RATE: ok = parse_num("--rate", optarg, 0.001, 10e6, &rate); break;
-        case O_REQS: ok = parse_num("--requests", optarg, 1, 1e12, &requests); break;
-        case O_PORT: ok = parse_num("--port", optarg, 1, 65535, &port); break;
-        case O_TIMEOUT: ok = parse_num("--timeout", optarg, 1, 3600000, &timeout_ms); break;
-        case O_HTTP: transport = SFC_HTTP; break;
-        case O_BINARY: transport = SFC_BINARY; break;
-        case O_ADDR: addr = optarg; addr_given = 1; break;
-        case O_CHAR: character = optarg; break;
-        case O_STROKES: strokes = optarg; break;
-        case O_REQFILE: requests_file = optarg; break;
-        case O_FORMAT: format = optarg; break;
-        case O_JSON: json = 1; break;
+        case O_CONN: ok = parse_num("--connections", optarg, 1, MAX_CONNECTIONS, &cfg->conns); break;
+        case O_DUR: ok = parse_num("--duration", optarg, 0.001, MAX_DURATION_S, &cfg->duration); break;
+        case O_RATE: ok = parse_num("--rate", optarg, 0.001, 10e6, &cfg->rate); break;
+        case O_REQS: ok = parse_num("--requests", optarg, 1, 1e12, &cfg->requests); break;
+        case O_PORT: ok = parse_num("--port", optarg, 1, 65535, &cfg->port); break;
+        case O_TIMEOUT: ok = parse_num("--timeout", optarg, 1, 3600000, &cfg->timeout_ms); break;
+        case O_HTTP: cfg->transport = SFC_HTTP; break;
+        case O_BINARY: cfg->transport = SFC_BINARY; break;
+        case O_ADDR: cfg->addr = optarg; cfg->addr_given = 1; break;
+        case O_CHAR: cfg->character = optarg; break;
+        case O_STROKES: cfg->strokes = optarg; break;
+        case O_REQFILE: cfg->requests_file = optarg; break;
+        case O_FORMAT: cfg->format = optarg; break;
+        case O_JSON: cfg->json = 1; break;
         case 'h': usage(stdout); return 0;
-        default: usage(stderr); return 2;
+        case O_VERSION: printf("sketchface-load %s\n", SKETCHFACE_VERSION); return 0;
+        default: return bad_option(ch, argv);
         }
         if (!ok)
             return 2;
     }
-    if (optind != argc) {
-        usage(stderr);
-        return 2;
-    }
-    uint8_t mesh_format;
-    if (strcmp(format, "draco") == 0 || strcmp(format, "drc") == 0)
-        mesh_format = SFP_MESH_DRACO;
-    else if (strcmp(format, "stream") == 0)
-        mesh_format = SFP_MESH_DRACO_POINTS; /* pose stream frames: positions only */
-    else if (strcmp(format, "raw") == 0)
-        mesh_format = SFP_MESH_RAW;
-    else if (strcmp(format, "none") == 0)
-        mesh_format = SFP_MESH_NONE;
-    else {
-        fprintf(stderr, "sketchface-load: --format must be draco, stream, raw or none\n");
-        return 2;
-    }
-    if (port == 0)
-        port = transport == SFC_BINARY ? 8081 : 8080;
-    if (floor(conns) != conns || floor(port) != port || floor(requests) != requests) {
-        fprintf(stderr, "sketchface-load: --connections, --port and --requests are integers\n");
-        return 2;
-    }
-    load *L = calloc(1, sizeof *L);
-    if (!L)
-        return 1;
-    sfc_error err;
-    char host[72];
-    if (sfc_parse_address(addr, (int)port, &L->addr, &L->addr_len, host, &err) != SFC_OK) {
-        fprintf(stderr, "sketchface-load: %s\n", err.message);
-        return 2;
-    }
-    if (!sfc_is_loopback(&L->addr)) {
-        if (!addr_given) {
-            fprintf(stderr, "sketchface-load: refusing a non-loopback address not given by --addr\n");
-            return 2;
-        }
-        fprintf(stderr, "sketchface-load: note: load against %s, off this machine\n", host);
-    }
+    if (optind != argc)
+        return usage_error("unexpected argument '%s'", argv[optind]);
+    if (strcmp(cfg->format, "draco") == 0 || strcmp(cfg->format, "drc") == 0)
+        cfg->mesh_format = SFP_MESH_DRACO;
+    else if (strcmp(cfg->format, "stream") == 0)
+        cfg->mesh_format = SFP_MESH_DRACO_POINTS; /* pose stream frames: positions only */
+    else if (strcmp(cfg->format, "raw") == 0)
+        cfg->mesh_format = SFP_MESH_RAW;
+    else if (strcmp(cfg->format, "none") == 0)
+        cfg->mesh_format = SFP_MESH_NONE;
+    else
+        return usage_error("--format must be draco, stream, raw or none, not '%s'", cfg->format);
+    if (cfg->port == 0)
+        cfg->port = cfg->transport == SFC_BINARY ? 8081 : 8080;
+    if (floor(cfg->conns) != cfg->conns || floor(cfg->port) != cfg->port ||
+        floor(cfg->requests) != cfg->requests)
+        return usage_error("--connections, --port and --requests are integers");
+    return -1;
+}
+
+/* Descriptors for every connection: 0, or 2 (the limit is too low). */
+static int raise_file_limit(double conns)
+{
     struct rlimit rl;
     if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < (rlim_t)conns + 32) {
         rl.rlim_cur = rl.rlim_max < (rlim_t)conns + 32 ? rl.rlim_max : (rlim_t)conns + 32;
@@ -787,73 +819,117 @@ int main(int argc, char **argv)
             return 2;
         }
     }
+    return 0;
+}
 
-    /* The request, checked once with the blocking client. */
-    sfc_client *cl = sfc_connect(addr, (int)port, transport, (int)timeout_ms, &err);
-    sfc_characters list;
-    if (!cl || sfc_list_characters(cl, &list, &err) != SFC_OK) {
+/* --addr's addresses into addrs (a host name's: all of them), held to the
+ * loopback rule: -1 to go on, else the exit status. */
+static int resolve_addr(const config *cfg, char addrs[][SFC_ADDR_MAX], int *n)
+{
+    sfc_error err;
+    if ((*n = sfc_resolve(cfg->addr, addrs, MAX_ADDRS, &err)) < 0) {
         fprintf(stderr, "sketchface-load: %s\n", err.message);
-        sfc_close(cl);
+        return err.code == SFC_ERR_INVALID ? 2 : 1;
+    }
+    for (int i = 0; i < *n; i++) {
+        struct sockaddr_storage sa;
+        socklen_t len;
+        char host[72];
+        if (sfc_parse_address(addrs[i], (int)cfg->port, &sa, &len, host, &err) != SFC_OK) {
+            fprintf(stderr, "sketchface-load: %s\n", err.message);
+            return 2;
+        }
+        if (!sfc_is_loopback(&sa) && !cfg->addr_given) {
+            fprintf(stderr, "sketchface-load: refusing a non-loopback address not given by --addr\n");
+            return 2;
+        }
+    }
+    return -1;
+}
+
+/* ---- set-up: the trial connection, the requests, the sockets ---- */
+
+/* The blocking client on the first of addrs that accepts the connection;
+ * L->addr and host (the Host header) are that address. */
+static sfc_client *connect_first(load *L, const config *cfg, char addrs[][SFC_ADDR_MAX], int n,
+                                 char host[72], sfc_error *err)
+{
+    for (int i = 0; i < n; i++) {
+        sfc_client *cl = sfc_connect(addrs[i], (int)cfg->port, cfg->transport,
+                                     (int)cfg->timeout_ms, err);
+        if (cl) {
+            sfc_parse_address(addrs[i], (int)cfg->port, &L->addr, &L->addr_len, host, err);
+            return cl;
+        }
+        if (err->code != SFC_ERR_CONNECT)
+            break;
+    }
+    return NULL;
+}
+
+/* The stroke sets of --strokes, or of every line of --requests-file (so no
+ * cache can answer them all), into *pj: 0, or 1 with a message (what was
+ * parsed is in *pj and *n_pj either way). */
+static int read_requests(const config *cfg, const sfc_character *chr, sfc_pose_json **pj,
+                         size_t *n_pj)
+{
+    sfc_error err;
+    size_t len;
+    const char *path = cfg->requests_file ? cfg->requests_file : cfg->strokes;
+    char *text = sfc_read_file(path, &len);
+    if (!text) {
+        fprintf(stderr, "sketchface-load: %s: cannot read\n", path);
         return 1;
     }
-    const sfc_character *chr = character ? sfc_find_character(&list, character)
-                                         : (list.n ? &list.characters[0] : NULL);
-    if (!chr) {
-        fprintf(stderr, "sketchface-load: %s\n",
-                character ? "no such character on the server" : "the server has no characters");
+    size_t lines = 1;
+    for (size_t i = 0; i < len; i++)
+        lines += text[i] == '\n';
+    *pj = calloc(lines, sizeof **pj);
+    if (!*pj) {
+        fprintf(stderr, "sketchface-load: out of memory\n");
+        free(text);
         return 1;
     }
-    /* The requests: the built-in smile, the --strokes file, or every line of
-     * --requests-file (so no cache can answer them all). */
-    size_t n_pj = 0;
-    sfc_pose_json *pj = NULL;
+    for (size_t at = 0, line = 1; at < len; line++) {
+        size_t end = at;
+        if (cfg->requests_file)
+            while (end < len && text[end] != '\n')
+                end++;
+        else
+            end = len;
+        size_t skip = at;
+        while (skip < end && (text[skip] == ' ' || text[skip] == '\t' || text[skip] == '\r'))
+            skip++;
+        if (skip < end) {
+            if (sfc_pose_json_parse(text + at, end - at, chr, &(*pj)[*n_pj], &err) != SFC_OK) {
+                fprintf(stderr, "sketchface-load: %s:%zu: %s\n", path, line, err.message);
+                free(text);
+                return 1;
+            }
+            (*n_pj)++;
+        }
+        at = end + 1;
+    }
+    free(text);
+    if (!*n_pj) {
+        fprintf(stderr, "sketchface-load: %s: no request in it\n", path);
+        return 1;
+    }
+    return 0;
+}
+
+/* The requests encoded for the wire into L->reqs: pj's, or (none) the
+ * built-in smile; the first one tried on cl. 0, or 1 with a message. */
+static int encode_requests(load *L, const config *cfg, sfc_client *cl, const sfc_character *chr,
+                           const char *host, const sfc_pose_json *pj, size_t n_pj,
+                           uint32_t *n_strokes, uint32_t *n_fixed)
+{
+    sfc_error err;
     sfp_stroke smile[2];
     float smile_uv[2 * (6 * STEPS + 1 + 4 * STEPS + 1)]; /* both strokes */
     sfp_pose_request smile_req = {.character = {chr->id, (uint16_t)strlen(chr->id)},
                                   .view_kind = SFP_VIEW_NAMED};
-    if (strokes || requests_file) {
-        size_t len;
-        const char *path = requests_file ? requests_file : strokes;
-        char *text = sfc_read_file(path, &len);
-        if (!text) {
-            fprintf(stderr, "sketchface-load: %s: cannot read\n", path);
-            goto bad_requests;
-        }
-        size_t lines = 1;
-        for (size_t i = 0; i < len; i++)
-            lines += text[i] == '\n';
-        pj = calloc(lines, sizeof *pj);
-        if (!pj) {
-            fprintf(stderr, "sketchface-load: out of memory\n");
-            free(text);
-            goto bad_requests;
-        }
-        for (size_t at = 0, line = 1; at < len; line++) {
-            size_t end = at;
-            if (requests_file)
-                while (end < len && text[end] != '\n')
-                    end++;
-            else
-                end = len;
-            size_t skip = at;
-            while (skip < end && (text[skip] == ' ' || text[skip] == '\t' || text[skip] == '\r'))
-                skip++;
-            if (skip < end) {
-                if (sfc_pose_json_parse(text + at, end - at, chr, &pj[n_pj], &err) != SFC_OK) {
-                    fprintf(stderr, "sketchface-load: %s:%zu: %s\n", path, line, err.message);
-                    free(text);
-                    goto bad_requests;
-                }
-                n_pj++;
-            }
-            at = end + 1;
-        }
-        free(text);
-        if (!n_pj) {
-            fprintf(stderr, "sketchface-load: %s: no request in it\n", path);
-            goto bad_requests;
-        }
-    } else {
+    if (!n_pj) {
         smile[0].n = polyline(upper_ctrl, 7, smile_uv);
         smile[0].uv = smile_uv;
         smile[1].uv = smile_uv + 2 * smile[0].n;
@@ -867,24 +943,23 @@ int main(int argc, char **argv)
     L->req_lens = calloc(n_reqs, sizeof *L->req_lens);
     if (!L->reqs || !L->req_lens) {
         fprintf(stderr, "sketchface-load: out of memory\n");
-        goto bad_requests;
+        return 1;
     }
-    uint32_t n_strokes = 0, n_fixed = 0;
     for (size_t k = 0; k < n_reqs; k++) {
         sfp_pose_request req = n_pj ? pj[k].req : smile_req;
-        req.mesh_format = mesh_format;
-        n_strokes = req.n_strokes, n_fixed = req.n_fixed;
+        req.mesh_format = cfg->mesh_format;
+        *n_strokes = req.n_strokes, *n_fixed = req.n_fixed;
         /* The first request checked with the blocking client (the others'
          * failures count as errors). */
         sfc_pose_result trial;
         if (k == 0 && sfc_pose(cl, chr->id, &req, &trial, &err) != SFC_OK) {
             fprintf(stderr, "sketchface-load: the trial request failed: %s\n", err.message);
-            goto bad_requests;
+            return 1;
         }
         if (k == 0)
             sfc_pose_result_free(&trial);
         sfp_buf b = {0};
-        if (transport == SFC_BINARY) {
+        if (cfg->transport == SFC_BINARY) {
             sfp_encode_pose_request(&b, 0, &req);
         } else {
             sfp_buf frame = {0}, path = {0};
@@ -904,7 +979,7 @@ int main(int argc, char **argv)
         }
         if (b.failed) {
             fprintf(stderr, "sketchface-load: out of memory\n");
-            goto bad_requests;
+            return 1;
         }
         L->reqs[k] = b.data;
         L->req_lens[k] = b.len;
@@ -912,16 +987,20 @@ int main(int argc, char **argv)
         if (b.len > L->max_req_len)
             L->max_req_len = b.len;
     }
-    sfc_close(cl);
-    cl = NULL;
-    L->transport = transport;
-    L->n_conns = (int)conns;
-    L->rate = rate;
-    L->max_requests = (uint64_t)requests;
-    L->timeout_ns = (int64_t)(timeout_ms * 1e6);
+    return 0;
+}
+
+/* The connections' table, epoll and the timer: 0, or 1 with a message. */
+static int setup_connections(load *L, const config *cfg)
+{
+    L->transport = cfg->transport;
+    L->n_conns = (int)cfg->conns;
+    L->rate = cfg->rate;
+    L->max_requests = (uint64_t)cfg->requests;
+    L->timeout_ns = (int64_t)(cfg->timeout_ms * 1e6);
     L->next_id = 1;
     L->conns = calloc((size_t)L->n_conns, sizeof *L->conns);
-    for (int i = 0; L->conns && transport == SFC_BINARY && i < L->n_conns; i++)
+    for (int i = 0; L->conns && cfg->transport == SFC_BINARY && i < L->n_conns; i++)
         if (!(L->conns[i].wbuf = malloc(L->max_req_len))) {
             fprintf(stderr, "sketchface-load: out of memory\n");
             return 1;
@@ -933,27 +1012,25 @@ int main(int argc, char **argv)
         perror("sketchface-load: setup");
         return 1;
     }
-    if (!json)
-        fprintf(stderr, "sketchface-load: %s %s, %d connections, %s, %.3g s%s, %s, %u strokes "
-                        "+ %u FPs, mesh %s\n",
-                transport == SFC_BINARY ? "binary" : "http", host, L->n_conns,
-                rate > 0 ? "open loop" : "closed loop", duration,
-                L->max_requests ? " (or the request cap)" : "", chr->id, n_strokes,
-                n_fixed, format);
-    if (!json && L->n_reqs > 1)
-        fprintf(stderr, "sketchface-load: %zu different requests, sent in turn\n", L->n_reqs);
-    L->duration_ns = (int64_t)(duration * 1e9);
-    run(L);
-    double elapsed = (double)(now_ns() - L->t0) / 1e9;
-    uint64_t backlog = 0;
-    if (L->rate > 0) {
-        int64_t span = (L->t_end - L->t0);
-        uint64_t scheduled = span > 0 ? (uint64_t)ceil((double)span * L->rate / 1e9) : 0;
-        if (L->max_requests && scheduled > L->max_requests)
-            scheduled = L->max_requests;
-        backlog = scheduled > L->started ? scheduled - L->started : 0;
-    }
-    report(L, elapsed, chr->id, json, backlog);
+    return 0;
+}
+
+/* ---- after the run ---- */
+
+/* Open loop: the scheduled requests that were never sent. */
+static uint64_t backlog_of(const load *L)
+{
+    if (L->rate <= 0)
+        return 0;
+    int64_t span = (L->t_end - L->t0);
+    uint64_t scheduled = span > 0 ? (uint64_t)ceil((double)span * L->rate / 1e9) : 0;
+    if (L->max_requests && scheduled > L->max_requests)
+        scheduled = L->max_requests;
+    return scheduled > L->started ? scheduled - L->started : 0;
+}
+
+static void close_connections(load *L)
+{
     for (int i = 0; i < L->n_conns; i++) {
         if (L->conns[i].fd >= 0)
             close(L->conns[i].fd);
@@ -963,16 +1040,77 @@ int main(int argc, char **argv)
     close(L->ep);
     close(L->tfd);
     free(L->conns);
+}
+
+int main(int argc, char **argv)
+{
+    config cfg;
+    int rc = parse_options(argc, argv, &cfg);
+    if (rc >= 0)
+        return rc;
+    if (raise_file_limit(cfg.conns) != 0)
+        return 2;
+    char addrs[MAX_ADDRS][SFC_ADDR_MAX];
+    int n_addrs;
+    if ((rc = resolve_addr(&cfg, addrs, &n_addrs)) >= 0)
+        return rc;
+    load *L = calloc(1, sizeof *L);
+    if (!L)
+        return 1;
+
+    /* The character and the requests, checked once with the blocking client. */
+    sfc_error err;
+    char host[72];
+    sfc_client *cl = connect_first(L, &cfg, addrs, n_addrs, host, &err);
+    sfc_characters list = {0};
+    if (!cl || sfc_list_characters(cl, &list, &err) != SFC_OK) {
+        fprintf(stderr, "sketchface-load: %s\n", err.message);
+        sfc_close(cl);
+        free(L);
+        return 1;
+    }
+    if (!sfc_is_loopback(&L->addr))
+        fprintf(stderr, "sketchface-load: note: load against %s, off this machine\n", host);
+    const sfc_character *chr = cfg.character ? sfc_find_character(&list, cfg.character)
+                                             : (list.n ? &list.characters[0] : NULL);
+    size_t n_pj = 0;
+    sfc_pose_json *pj = NULL;
+    uint32_t n_strokes = 0, n_fixed = 0;
+    if (!chr) {
+        fprintf(stderr, "sketchface-load: %s\n",
+                cfg.character ? "no such character on the server" : "the server has no characters");
+        rc = 1;
+    } else if (((cfg.strokes || cfg.requests_file) && read_requests(&cfg, chr, &pj, &n_pj) != 0) ||
+               encode_requests(L, &cfg, cl, chr, host, pj, n_pj, &n_strokes, &n_fixed) != 0) {
+        rc = 1; /* a request that can't be read, parsed, encoded or tried */
+    }
+    sfc_close(cl);
+    if (rc < 0 && setup_connections(L, &cfg) != 0)
+        return 1;
+    if (rc >= 0) {
+        free_requests(L, pj, n_pj);
+        sfc_characters_free(&list);
+        free(L);
+        return rc;
+    }
+
+    if (!cfg.json)
+        fprintf(stderr, "sketchface-load: %s %s, %d connections, %s, %.3g s%s, %s, %u strokes "
+                        "+ %u FPs, mesh %s\n",
+                cfg.transport == SFC_BINARY ? "binary" : "http", host, L->n_conns,
+                cfg.rate > 0 ? "open loop" : "closed loop", cfg.duration,
+                L->max_requests ? " (or the request cap)" : "", chr->id, n_strokes,
+                n_fixed, cfg.format);
+    if (!cfg.json && L->n_reqs > 1)
+        fprintf(stderr, "sketchface-load: %zu different requests, sent in turn\n", L->n_reqs);
+    L->duration_ns = (int64_t)(cfg.duration * 1e9);
+    run(L);
+    double elapsed = (double)(now_ns() - L->t0) / 1e9;
+    report(L, elapsed, chr->id, cfg.json, backlog_of(L));
+    close_connections(L);
     free_requests(L, pj, n_pj);
     sfc_characters_free(&list);
     int failed = L->completed == 0;
     free(L);
     return failed ? 1 : 0;
-
-bad_requests: /* a request that can't be read, parsed, encoded or tried */
-    free_requests(L, pj, n_pj);
-    sfc_close(cl);
-    sfc_characters_free(&list);
-    free(L);
-    return 1;
 }
