@@ -83,8 +83,9 @@ int sfc_resolve(const char *name, char addrs[][SFC_ADDR_MAX], int max, sfc_error
             return 1;
         }
     }
-    struct addrinfo hints = {.ai_family = AF_UNSPEC, .ai_socktype = SOCK_STREAM,
-                             .ai_flags = AI_ADDRCONFIG};
+    /* No AI_ADDRCONFIG: it drops "localhost" on a host with only loopback
+     * interfaces; an address family the host lacks fails its connect at once. */
+    struct addrinfo hints = {.ai_family = AF_UNSPEC, .ai_socktype = SOCK_STREAM};
     struct addrinfo *res;
     int rc = getaddrinfo(name, NULL, &hints, &res);
     if (rc != 0)
