@@ -1,5 +1,6 @@
 /* What the labelling methods share (labeling.c, labeling_hmm.c,
- * labeling_runs.c); not part of the library's interface. */
+ * labeling_runs.c, labeling_precision.c); not part of the library's
+ * interface. */
 #ifndef SF_LABELING_INTERNAL_H
 #define SF_LABELING_INTERNAL_H
 
@@ -58,6 +59,23 @@ void lab_fp_obs_free(lab_fp_obs *o);
 /* l->front_obs (sf_labeler_init), and its release. */
 sf_code lab_front_obs_build(sf_labeler *l, sf_error *err);
 void lab_front_obs_free(sf_labeler *l);
+
+/* What each sketched FP adds under each component in a request's view, the
+ * same for every hypothesis placing it: the labeler's for the front view,
+ * else built the first time a candidate needs it (labeling_precision.c).
+ * k × n_states entries, [comp·n_states + state]. */
+typedef struct lab_fp_precisions {
+    lab_fp_obs *obs;
+    unsigned char *ready; /* NULL: all ready (the labeler's) */
+    int own;
+} lab_fp_precisions;
+
+/* fpp zeroed first; 0 out of memory (free it all the same). */
+int lab_fp_precisions_init(const sf_labeler *l, const sf_view *view, lab_fp_precisions *fpp);
+void lab_fp_precisions_free(const sf_labeler *l, lab_fp_precisions *fpp);
+/* Entry (comp, state), built now if not yet; NULL out of memory. */
+const lab_fp_obs *lab_fp_precision(const sf_labeler *l, const sf_view *view,
+                                   lab_fp_precisions *fpp, int comp, int state);
 
 /* The two methods, on strokes already checked (labeling.c). g: the per-FP
  * Gaussians of the training poses in this view, one per state. */
