@@ -45,36 +45,16 @@ core_dep = declare_dependency(link_with : core_lib, include_directories : includ
 sketchface_cli = executable('sketchface', 'tools/sketchface.c',
   dependencies : core_dep, install : true)
 
-# Durable shared posing sessions over SQLite.
-session_store_lib = static_library('sketchface_store', 'sessions/session_store.c',
-  dependencies : [model_dep, sqlite_dep])
-session_store_dep = declare_dependency(link_with : session_store_lib,
-  include_directories : include_directories('sessions'),
-  dependencies : [model_dep, sqlite_dep])
-
-# sketchfaced: the epoll server (HTTP/1.1 + the binary protocol).
-server_sources = files(
-  'net/event_loop.c', 'net/connection.c', 'net/server.c', 'net/server_config.c',
-  'net/metrics.c', 'net/compute_pool.c',
-  'net/access_log.c',
-  'http/http_session.c', 'http/http_request.c', 'http/http_cors.c', 'http/http_negotiate.c',
-  'http/static_files.c', 'http/websocket.c',
-  'api/routes.c', 'api/api_characters.c', 'api/api_pose.c', 'api/api_animate.c',
-  'api/binary_session.c', 'api/api_sessions.c',
-  'posing/registry.c', 'posing/pose_service.c', 'posing/pose_frames.c', 'posing/pose_reply_json.c',
-  'posing/mesh_formats.c', 'posing/pose_job.c',
-  'sessions/session_state.c', 'sessions/session_edit.c', 'sessions/sessions.c',
-)
-server_inc = include_directories('net', 'http', 'api', 'posing', 'sessions')
+# The server's layers, each a library that sees only the headers of the
+# layers below it (an include of a layer above does not compile):
+#   app.c -> api -> sessions -> http -> net
+#                -> posing -> net, formats -> model
 threads_dep = dependency('threads')
-server_lib = static_library('sketchface_server', server_sources,
-  include_directories : server_inc,
-  c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"',
-            '-DSKETCHFACE_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
-  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
-                  threads_dep])
-server_dep = declare_dependency(link_with : server_lib, include_directories : server_inc,
-  dependencies : [core_dep, proto_dep, http_parser_dep, session_store_dep, wslay_dep, crypto_dep,
-                  threads_dep])
+subdir('net')
+subdir('http')
+subdir('posing')
+subdir('sessions')
+subdir('api')
+server_dep = api_dep
 sketchfaced = executable('sketchfaced', 'tools/sketchfaced.c', 'app.c', dependencies : server_dep,
   install : true)

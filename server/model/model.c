@@ -213,3 +213,23 @@ void sf_model_free(sf_model *m)
     sf_dual_ppca_free(&m->dual);
     memset(m, 0, sizeof *m);
 }
+
+double *sf_model_training_mesh(const sf_model *m, int pose, sf_error *err)
+{
+    size_t n = 3 * (size_t)m->character.n_vertices;
+    double *v = malloc(sizeof *v * n);
+    if (!v) {
+        sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        return NULL;
+    }
+    if (pose <= 0) {
+        memcpy(v, m->neutral, sizeof *v * n);
+        return v;
+    }
+    const double *fps = m->fp_poses + (size_t)pose * 3 * m->character.n_features;
+    if (sf_model_fps_to_mesh(m, fps, v, err) != SF_OK) {
+        free(v);
+        return NULL;
+    }
+    return v;
+}

@@ -56,6 +56,11 @@ sf_code sf_model_train(const sf_character *c, const sf_train_opts *opts,
 sf_code sf_model_prepare(sf_model *m, sf_error *err);
 
 /* All 3·n_features FP coordinates → n_vertices×3 mesh positions. */
+/* A training pose's mesh (pose <= 0: the neutral, as trained): from its
+ * FPs, which gives the training OBJ back to within 1e-5 cm. Caller frees;
+ * NULL with err set on failure. */
+double *sf_model_training_mesh(const sf_model *m, int pose, sf_error *err);
+
 sf_code sf_model_fps_to_mesh(const sf_model *m, const double *fps,
                              double *vertices, sf_error *err);
 

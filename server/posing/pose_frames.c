@@ -4,9 +4,8 @@
 #include <string.h>
 
 #include "labeling.h"
-#include "pose_job.h"
 
-static int frame_error(sfp_buf *b, uint32_t id, int status, const char *error, const char *detail)
+int sf_frame_error(sfp_buf *b, uint32_t id, int status, const char *error, const char *detail)
 {
     sfp_encode_error(b, id, (uint16_t)status, error, detail);
     return status;
@@ -163,75 +162,10 @@ void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
     sfp_frame_end(b, frame);
 }
 
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
-                      const char *default_id, size_t default_len, const void *payload, size_t n,
-                      sf_pose_job **job)
-{
-    *job = NULL;
-    sfp_pose_request m;
-    sfp_status st = sfp_decode_pose_request(payload, n, &m);
-    if (st != SFP_OK)
-        return frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
-    const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)
-                                        : sf_registry_find(r, default_id, default_len);
-    int status = 0;
-    sf_error err = {0};
-    sf_pose_job *j = NULL;
-    if (!e)
-        status = frame_error(b, request_id, 404, "unknown character",
-                             "GET /v1/characters lists the characters");
-    else if (!(j = sf_pose_job_new(e, NULL)))
-        status = frame_error(b, request_id, 503, "out of memory", "");
-    else if (sf_frame_request_from(e, &m, &j->frame, &err) != SF_OK)
-        status = frame_error(b, request_id, sf_status_of(err.code), "bad pose request", err.message);
-    if (status) {
-        sf_pose_job_free(j);
-    } else {
-        j->req = &j->frame.req;
-        j->with_mesh = sf_frame_mesh_format(&m, &j->format);
-        j->request_id = request_id;
-        j->sfp_mesh_format = m.mesh_format;
-        *job = j;
-    }
-    sfp_pose_request_free(&m);
-    return status;
-}
-
-int sf_frame_pose_job_reply(sfp_buf *b, const sf_pose_job *j)
-{
-    if (j->status != 200)
-        return frame_error(b, j->request_id, j->status,
-                           j->status == 400 ? "bad pose request" : "posing failed", j->err.message);
-    sfp_pose_request m = {.mesh_format = j->sfp_mesh_format};
-    sf_frame_pose_reply(b, j->request_id, j->entry, &m, &j->outcome);
-    return 200;
-}
-
-double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err)
-{
-    const sf_model *m = &e->model;
-    size_t n = 3 * (size_t)m->character.n_vertices;
-    double *v = malloc(sizeof *v * n);
-    if (!v) {
-        sf_fail(err, SF_ERR_NOMEM, "out of memory");
-        return NULL;
-    }
-    if (pose <= 0) {
-        memcpy(v, m->neutral, sizeof *v * n);
-        return v;
-    }
-    const double *fps = m->fp_poses + (size_t)pose * 3 * m->character.n_features;
-    if (sf_model_fps_to_mesh(m, fps, v, err) != SF_OK) {
-        free(v);
-        return NULL;
-    }
-    return v;
-}
-
 sf_code sf_training_pose_encode(const sf_entry *e, int pose, sf_mesh_format f, sfp_buf *out,
                                 sf_error *err)
 {
-    double *v = sf_training_pose_mesh(e, pose, err);
+    double *v = sf_model_training_mesh(&e->model, pose, err);
     sf_code rc = v ? sf_mesh_encode(e, v, f, out, err) : err ? err->code : SF_ERR_NOMEM;
     free(v);
     return rc;
@@ -243,21 +177,21 @@ int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, c
     sfp_mesh_request m;
     sfp_status st = sfp_decode_mesh_request(payload, n, &m);
     if (st != SFP_OK)
-        return frame_error(b, request_id, 400, "malformed mesh request", sfp_status_message(st));
+        return sf_frame_error(b, request_id, 400, "malformed mesh request", sfp_status_message(st));
     const sf_entry *e = sf_registry_find(r, m.character.s, m.character.len);
     if (!e)
-        return frame_error(b, request_id, 404, "unknown character",
+        return sf_frame_error(b, request_id, 404, "unknown character",
                            "GET /v1/characters lists the characters");
     int pose = m.pose.len ? sf_entry_pose_index(e, m.pose.s, m.pose.len) : 0;
     if (pose < 0)
-        return frame_error(b, request_id, 404, "unknown pose",
+        return sf_frame_error(b, request_id, 404, "unknown pose",
                            "the character list names each character's poses");
     sf_error err = {0};
     sfp_buf mesh = {0};
     sf_mesh_format f = sf_frame_format_of(m.mesh_format);
     int status = 200;
     if (sf_training_pose_encode(e, pose, f, &mesh, &err) != SF_OK) {
-        status = frame_error(b, request_id, 500, "mesh encoding failed", err.message);
+        status = sf_frame_error(b, request_id, 500, "mesh encoding failed", err.message);
     } else {
         sfp_mesh_reply rep = {.mesh_format = m.mesh_format,
                               .n_vertices = (uint32_t)e->model.character.n_vertices,

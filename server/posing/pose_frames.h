@@ -31,27 +31,16 @@ void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
 /* Append the SFP_CHARACTERS frame listing every character. */
 void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r);
 
-/* One SFP_POSE payload for the character named in it (or, when that is
- * empty, default_id) as a job to compute (pose_job.h; its reply function
- * still to set): 0 and *job, or an SFP_ERROR frame appended to b and its
- * HTTP-style status. */
-struct sf_pose_job;
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
-                      const char *default_id, size_t default_len, const void *payload, size_t n,
-                      struct sf_pose_job **job);
-
-/* Append a computed job's SFP_POSE_REPLY (or SFP_ERROR) frame; its status. */
-int sf_frame_pose_job_reply(sfp_buf *b, const struct sf_pose_job *j);
+/* Append an SFP_ERROR frame; returns status. */
+int sf_frame_error(sfp_buf *b, uint32_t request_id, int status, const char *error,
+                   const char *detail);
 
 /* Serve one SFP_MESH payload likewise. */
 int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r,
                         const void *payload, size_t n);
 
-/* A training pose's mesh (pose -1: neutral): reconstructed from its FPs,
- * which gives the training OBJ back to within 1e-5 cm. Caller frees. */
-double *sf_training_pose_mesh(const sf_entry *e, int pose, sf_error *err);
-
-/* That mesh encoded as f, appended to out. */
+/* A training pose's mesh (sf_model_training_mesh) encoded as f, appended
+ * to out. */
 sf_code sf_training_pose_encode(const sf_entry *e, int pose, sf_mesh_format f, sfp_buf *out,
                                 sf_error *err);
 

@@ -1,6 +1,7 @@
 #include "pose_job.h"
 
 #include <stdlib.h>
+#include <string.h>
 
 #include "server.h"
 
@@ -55,4 +56,48 @@ void sf_pose_job_submit(sf_pose_job *j, sf_conn *c)
     c->job = &j->job;
     c->request_started_ms = 0; /* received whole: no request timeout while it computes */
     sf_pool_submit(c->srv->pool, &j->job);
+}
+
+int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+                      const char *default_id, size_t default_len, const void *payload, size_t n,
+                      sf_pose_job **job)
+{
+    *job = NULL;
+    sfp_pose_request m;
+    sfp_status st = sfp_decode_pose_request(payload, n, &m);
+    if (st != SFP_OK)
+        return sf_frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
+    const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)
+                                        : sf_registry_find(r, default_id, default_len);
+    int status = 0;
+    sf_error err = {0};
+    sf_pose_job *j = NULL;
+    if (!e)
+        status = sf_frame_error(b, request_id, 404, "unknown character",
+                             "GET /v1/characters lists the characters");
+    else if (!(j = sf_pose_job_new(e, NULL)))
+        status = sf_frame_error(b, request_id, 503, "out of memory", "");
+    else if (sf_frame_request_from(e, &m, &j->frame, &err) != SF_OK)
+        status = sf_frame_error(b, request_id, sf_status_of(err.code), "bad pose request", err.message);
+    if (status) {
+        sf_pose_job_free(j);
+    } else {
+        j->req = &j->frame.req;
+        j->with_mesh = sf_frame_mesh_format(&m, &j->format);
+        j->request_id = request_id;
+        j->sfp_mesh_format = m.mesh_format;
+        *job = j;
+    }
+    sfp_pose_request_free(&m);
+    return status;
+}
+
+int sf_frame_pose_job_reply(sfp_buf *b, const sf_pose_job *j)
+{
+    if (j->status != 200)
+        return sf_frame_error(b, j->request_id, j->status,
+                           j->status == 400 ? "bad pose request" : "posing failed", j->err.message);
+    sfp_pose_request m = {.mesh_format = j->sfp_mesh_format};
+    sf_frame_pose_reply(b, j->request_id, j->entry, &m, &j->outcome);
+    return 200;
 }

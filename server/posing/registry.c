@@ -9,7 +9,6 @@
 
 #include "character.h"
 #include "model_file.h"
-#include "pose_frames.h"
 
 static int by_name(const void *a, const void *b)
 {
@@ -103,7 +102,7 @@ static sf_code training_box(const sf_entry *e, double lo[3], double hi[3], sf_er
     for (int k = 0; k < 3; k++)
         lo[k] = HUGE_VAL, hi[k] = -HUGE_VAL;
     for (int p = 0; p < e->model.character.n_poses; p++) {
-        double *v = sf_training_pose_mesh(e, p, err);
+        double *v = sf_model_training_mesh(&e->model, p, err);
         if (!v)
             return err && err->code ? err->code : SF_ERR_NOMEM;
         sf_draco_box_grow(v, (size_t)e->model.character.n_vertices, lo, hi);

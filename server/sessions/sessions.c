@@ -168,7 +168,7 @@ static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *
     } else {
         if (!(o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf)))
             return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
-        if (!(o->result.vertices = sf_training_pose_mesh(e, 0, err)))
+        if (!(o->result.vertices = sf_model_training_mesh(&e->model, 0, err)))
             return 503;
         memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
         o->result.component = -1;

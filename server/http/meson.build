@@ -1,0 +1,10 @@
+# HTTP/1.1 (libhttp-parser) and WebSocket (wslay) on net's connections,
+# negotiation, CORS, static files.
+http_inc = include_directories('.')
+http_lib = static_library('sketchface_http',
+  'http_session.c', 'http_request.c', 'http_cors.c', 'http_negotiate.c', 'static_files.c',
+  'websocket.c',
+  include_directories : http_inc,
+  dependencies : [net_dep, http_parser_dep, jansson_dep, wslay_dep, crypto_dep])
+http_dep = declare_dependency(link_with : http_lib, include_directories : http_inc,
+  dependencies : [net_dep, http_parser_dep, jansson_dep, wslay_dep, crypto_dep])
