@@ -6,6 +6,7 @@
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <netdb.h>
 #include <netinet/in.h>
 #include <pthread.h>
 #include <signal.h>
@@ -27,12 +28,13 @@
 #define SWEEP_CLOSE_BUDGET 128
 
 /* "host:port" or "[v6]:port" → a bound, listening, non-blocking socket;
- * port ≥ 0 replaces the spec's (--loops: the port loop 0 was given), and
- * reuseport lets the other loops' sockets share it, the kernel spreading
- * new connections over them. */
+ * the host is an address or a name (getaddrinfo; a name binds the first of
+ * its addresses), port ≥ 0 replaces the spec's (--loops: the port loop 0
+ * was given), and reuseport lets the other loops' sockets share it, the
+ * kernel spreading new connections over them. */
 static int listen_on(const char *spec, int port_override, int reuseport, sf_error *err)
 {
-    char host[128];
+    char host[256];
     const char *colon = strrchr(spec, ':');
     size_t hl = colon ? (size_t)(colon - spec) : 0;
     if (!colon || hl == 0 || hl >= sizeof host) {
@@ -43,45 +45,45 @@ static int listen_on(const char *spec, int port_override, int reuseport, sf_erro
     host[hl] = 0;
     char *end;
     long port = strtol(colon + 1, &end, 10);
-    if (*end || port < 0 || port > 65535) {
+    if (end == colon + 1 || *end || port < 0 || port > 65535) {
         sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": bad port", spec);
         return -1;
     }
     if (port_override >= 0)
         port = port_override;
-    struct sockaddr_storage ss = {0};
-    socklen_t len;
-    if (host[0] == '[' && host[hl - 1] == ']') {
-        struct sockaddr_in6 *a = (void *)&ss;
-        host[hl - 1] = 0;
-        a->sin6_family = AF_INET6;
-        a->sin6_port = htons((uint16_t)port);
-        if (inet_pton(AF_INET6, host + 1, &a->sin6_addr) != 1)
-            goto bad_host;
-        len = sizeof *a;
-    } else {
-        struct sockaddr_in *a = (void *)&ss;
-        a->sin_family = AF_INET;
-        a->sin_port = htons((uint16_t)port);
-        if (inet_pton(AF_INET, host, &a->sin_addr) != 1)
-            goto bad_host;
-        len = sizeof *a;
+    /* "[...]" holds a numeric IPv6 address. */
+    int v6 = host[0] == '[';
+    if (v6 && (hl < 3 || host[hl - 1] != ']')) {
+        sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": [ without ]", spec);
+        return -1;
     }
-    int fd = socket(ss.ss_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+    if (v6)
+        host[hl - 1] = 0;
+    char service[16];
+    snprintf(service, sizeof service, "%d", (int)port);
+    struct addrinfo hints = {.ai_family = v6 ? AF_INET6 : AF_UNSPEC, .ai_socktype = SOCK_STREAM,
+                             .ai_flags = AI_PASSIVE | AI_NUMERICSERV | (v6 ? AI_NUMERICHOST : 0)};
+    struct addrinfo *res;
+    int gai = getaddrinfo(v6 ? host + 1 : host, service, &hints, &res);
+    if (gai != 0) {
+        sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": %s", spec,
+                gai == EAI_SYSTEM ? strerror(errno)
+                : v6              ? "not an IPv6 address"
+                                  : gai_strerror(gai));
+        return -1;
+    }
+    int fd = socket(res->ai_family, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
     int one = 1;
     if (fd < 0 || setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one) != 0 ||
         (reuseport && setsockopt(fd, SOL_SOCKET, SO_REUSEPORT, &one, sizeof one) != 0) ||
-        bind(fd, (struct sockaddr *)&ss, len) != 0 || listen(fd, 511) != 0) {
+        bind(fd, res->ai_addr, res->ai_addrlen) != 0 || listen(fd, 511) != 0) {
         sf_fail(err, SF_ERR_IO, "cannot listen on %s: %s", spec, strerror(errno));
         if (fd >= 0)
             close(fd);
-        return -1;
+        fd = -1;
     }
+    freeaddrinfo(res);
     return fd;
-bad_host:
-    sf_fail(err, SF_ERR_INVALID, "listen address \"%s\": the host must be a numeric IP address",
-            spec);
-    return -1;
 }
 
 /* The port actually bound (for :0 listeners), printed at start-up. */
