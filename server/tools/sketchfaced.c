@@ -1,8 +1,13 @@
 /* sketchfaced: the posing server. One process, one epoll loop; see README.md
- * ("The server") for the API and every limit. */
+ * ("The server") for the API and every limit.
+ * Conventions (docs/cli.md): --version, -h; exit 0 stopped cleanly, 1 could
+ * not start, 2 usage error (one line on stderr, before any character loads). */
 #include <errno.h>
 #include <getopt.h>
 #include <limits.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -12,11 +17,17 @@
 
 #include "app.h"
 
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
+
 static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco)
 {
     fprintf(f,
             "usage: sketchfaced [options]\n"
-            "  --listen HOST:PORT          HTTP (default %s; port 0 picks one)\n"
+            "       sketchfaced --version | --help\n"
+            "  --listen HOST:PORT          HTTP (default %s; port 0 picks one; HOST a name,\n"
+            "                              an IPv4 address or [IPv6]; a name binds its first address)\n"
             "  --listen-binary HOST:PORT   binary protocol port (default: none)\n"
             "  --characters DIR            character folders (default %s)\n"
             "  --models DIR                model file cache: load DIR/<id>.skfm, train and write if absent\n"
@@ -54,12 +65,38 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n"
             "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
             "                              (e.g. https://tools.studio.lan; default: same origin only)\n"
-            "  --allow-root                run as root on a non-loopback address (not advised)\n",
+            "  --allow-root                run as root on a non-loopback address (not advised)\n"
+            "exit status: 0 stopped (SIGTERM), 1 could not start, 2 usage error\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
             d->write_timeout_ms, d->drain_timeout_ms, d->max_sessions, d->max_participants,
             draco->position_bits, draco->speed);
+}
+
+/* A usage error: one line naming it, a pointer to --help, status 2. */
+__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fputs("sketchfaced: ", stderr);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fputs("\ntry 'sketchfaced --help'\n", stderr);
+    return 2;
+}
+
+/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
+static int bad_option(int ch, char **argv)
+{
+    const char *arg = argv[optind - 1];
+    if (ch == ':')
+        return usage_error("option '%s' needs a value", arg);
+    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
+        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
+    if (optopt)
+        return usage_error("unknown option '-%c'", optopt);
+    return usage_error("unknown option '%s'", arg);
 }
 
 /* A whole decimal number in [lo, hi], or exit with a message. */
@@ -68,17 +105,57 @@ static long long number(const char *opt, const char *s, long long lo, long long 
     char *end;
     errno = 0;
     long long v = strtoll(s, &end, 10);
-    if (errno || end == s || *end || v < lo || v > hi) {
-        fprintf(stderr, "sketchfaced: --%s must be a whole number in %lld-%lld\n", opt, lo, hi);
-        exit(2);
-    }
+    if (errno || end == s || *end || v < lo || v > hi)
+        exit(usage_error("--%s must be a whole number in %lld-%lld, not '%s'", opt, lo, hi, s));
     return v;
 }
 
-/* A listen address on the loopback interface ("127.x.y.z:P" or "[::1]:P"). */
-static int is_loopback(const char *spec)
+/* A listen address as server.c's listen_on will take it: HOST:PORT, HOST a
+ * name, an IPv4 address or [IPv6], PORT 0-65535; checked here so a bad one
+ * is refused before the characters load. *loopback: every address HOST has
+ * is a loopback one. 0, or 2 with the message printed. */
+static int check_listen(const char *opt, const char *spec, int *loopback)
 {
-    return strncmp(spec, "127.", 4) == 0 || strncmp(spec, "[::1]:", 6) == 0;
+    char host[256];
+    const char *colon = strrchr(spec, ':');
+    size_t hl = colon ? (size_t)(colon - spec) : 0;
+    if (!colon || hl == 0 || hl >= sizeof host)
+        return usage_error("%s '%s': must be HOST:PORT", opt, spec);
+    memcpy(host, spec, hl);
+    host[hl] = 0;
+    char *end;
+    long port = strtol(colon + 1, &end, 10);
+    if (end == colon + 1 || *end || port < 0 || port > 65535)
+        return usage_error("%s '%s': the port must be 0-65535", opt, spec);
+    int v6 = host[0] == '[';
+    if (v6 && (hl < 3 || host[hl - 1] != ']'))
+        return usage_error("%s '%s': [ without ]", opt, spec);
+    if (v6)
+        host[hl - 1] = 0;
+    struct addrinfo hints = {.ai_family = v6 ? AF_INET6 : AF_UNSPEC, .ai_socktype = SOCK_STREAM,
+                             .ai_flags = AI_PASSIVE | AI_NUMERICSERV | (v6 ? AI_NUMERICHOST : 0)};
+    struct addrinfo *res;
+    int gai = getaddrinfo(v6 ? host + 1 : host, colon + 1, &hints, &res);
+    if (gai != 0)
+        return usage_error("%s '%s': %s", opt, spec,
+                           gai == EAI_SYSTEM ? strerror(errno)
+                           : v6              ? "not an IPv6 address"
+                                             : gai_strerror(gai));
+    *loopback = 1;
+    for (const struct addrinfo *ai = res; ai; ai = ai->ai_next) {
+        static const unsigned char loop6[16] = {[15] = 1};
+        if (ai->ai_family == AF_INET) {
+            const struct sockaddr_in *a = (const struct sockaddr_in *)ai->ai_addr;
+            *loopback &= (ntohl(a->sin_addr.s_addr) >> 24) == 127;
+        } else if (ai->ai_family == AF_INET6) {
+            const struct sockaddr_in6 *a = (const struct sockaddr_in6 *)ai->ai_addr;
+            *loopback &= memcmp(a->sin6_addr.s6_addr, loop6, 16) == 0;
+        } else {
+            *loopback = 0;
+        }
+    }
+    freeaddrinfo(res);
+    return 0;
 }
 
 int main(int argc, char **argv)
@@ -122,9 +199,11 @@ int main(int argc, char **argv)
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
         {"help", no_argument, NULL, 'h'},
+        {"version", no_argument, NULL, 'V'},
         {NULL, 0, NULL, 0}};
     int ch, allow_root = 0;
-    while ((ch = getopt_long(argc, argv, "h", opts, NULL)) != -1) {
+    opterr = 0;
+    while ((ch = getopt_long(argc, argv, ":h", opts, NULL)) != -1) {
         const char *name = NULL;
         for (const struct option *o = opts; o->name; o++)
             if (o->val == ch)
@@ -161,29 +240,29 @@ int main(int argc, char **argv)
             if (!optarg[0] || strlen(optarg) > 64 ||
                 strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
                     strlen(optarg)) {
-                fprintf(stderr, "sketchfaced: --instance-name must be 1-64 of A-Z a-z 0-9 . _ -\n");
-                return 2;
+                return usage_error("--instance-name must be 1-64 of A-Z a-z 0-9 . _ -");
             }
             cfg.instance_name = optarg;
             break;
         case CORS_ORIGIN: cfg.cors_origins = optarg; break;
         case ALLOW_ROOT: allow_root = 1; break;
         case 'h': usage(stdout, &cfg, &draco); return 0;
-        default: usage(stderr, &cfg, &draco); return 2;
+        case 'V': printf("sketchfaced %s\n", SKETCHFACE_VERSION); return 0;
+        default: return bad_option(ch, argv);
         }
     }
-    if (optind != argc) {
-        usage(stderr, &cfg, &draco);
+    if (optind != argc)
+        return usage_error("unexpected argument '%s'", argv[optind]);
+    if (cfg.loops > 1 && cfg.threads > 0)
+        return usage_error("--loops poses on each loop: give --threads 0 or leave it out");
+    int http_loopback = 1, binary_loopback = 1;
+    if (check_listen("--listen", cfg.listen, &http_loopback) != 0 ||
+        (cfg.listen_binary && check_listen("--listen-binary", cfg.listen_binary,
+                                           &binary_loopback) != 0))
         return 2;
-    }
-    if (cfg.loops > 1 && cfg.threads > 0) {
-        fprintf(stderr, "sketchfaced: --loops poses on each loop: give --threads 0 or leave it out\n");
-        return 2;
-    }
     if (geteuid() == 0) {
         /* A bug exploited in a server running as root owns the machine. */
-        int exposed = !is_loopback(cfg.listen) ||
-                      (cfg.listen_binary && !is_loopback(cfg.listen_binary));
+        int exposed = !http_loopback || !binary_loopback;
         if (exposed && !allow_root) {
             fprintf(stderr, "sketchfaced: refusing to serve a network as root: run it as an "
                             "unprivileged user (SECURITY.md), or pass --allow-root\n");
