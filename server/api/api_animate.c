@@ -13,13 +13,13 @@
 #include "api.h"
 #include "http_request.h"
 #include "keyframes_json.h"
+#include "media_types.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"
 #include "registry.h"
 #include "server.h"
 
-static const char *const offers[] = {"model/gltf-binary", "application/json",
-                                     "application/x-sketchface"};
+static const char *const offers[] = {SF_MEDIA_GLB, SF_MEDIA_JSON, SF_MEDIA_FRAMES};
 
 /* Draco frames are encoded on the event loop (~5 ms each) until encoding
  * moves to a compute pool: a bound keeps one reply under a few seconds. */
@@ -130,7 +130,7 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, const sf_
     sf_error err = {0};
     if (!given) {
         const char *type = sf_http_header_value(r, "content-type");
-        if (type && !sf_http_media_is(type, "application/json")) {
+        if (type && !sf_http_media_is(type, SF_MEDIA_JSON)) {
             sf_http_respond_error(c, r, 415, "unsupported media type", "send application/json");
             return;
         }

@@ -6,6 +6,7 @@
 
 #include "http_negotiate.h"
 #include "http_request.h"
+#include "media_types.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"
 #include "server.h"
@@ -54,8 +55,8 @@ void sf_api_characters(sf_conn *c, sf_http_request *r)
     sf_http_respond_json(c, r, 200, json_pack("{s:o}", "characters", list));
 }
 
-static const char *const mesh_offers[] = {"application/x-draco", "application/octet-stream",
-                                          "model/obj", "model/gltf-binary"};
+/* In sf_mesh_format's order (the index negotiated is the format). */
+static const char *const mesh_offers[] = {SF_MEDIA_DRACO, SF_MEDIA_RAW, SF_MEDIA_OBJ, SF_MEDIA_GLB};
 
 void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
 {

@@ -5,6 +5,7 @@
 #include <string.h>
 
 #include "http_negotiate.h"
+#include "media_types.h"
 #include "api.h"
 #include "http_request.h"
 #include "pose_frames.h"
@@ -12,9 +13,8 @@
 #include "pose_json.h"
 #include "server.h"
 
-static const char *const pose_offers[] = {"application/x-draco", "application/json",
-                                          "application/octet-stream", "model/obj",
-                                          "model/gltf-binary"};
+static const char *const pose_offers[] = {SF_MEDIA_DRACO, SF_MEDIA_JSON, SF_MEDIA_RAW,
+                                          SF_MEDIA_OBJ, SF_MEDIA_GLB};
 enum { OFFER_DRACO, OFFER_JSON, OFFER_RAW, OFFER_OBJ, OFFER_GLB, N_OFFERS };
 
 static const sf_mesh_format offer_format[N_OFFERS] = {
@@ -75,7 +75,7 @@ static void respond_frame(sf_conn *c, sf_http_request *r, int status, sfp_buf *r
     if (reply->failed)
         sf_http_respond_error(c, r, 503, "out of memory", "");
     else
-        sf_http_respond(c, r, status, "application/x-sketchface", reply->data, reply->len, NULL);
+        sf_http_respond(c, r, status, SF_MEDIA_FRAMES, reply->data, reply->len, NULL);
     sfp_buf_free(reply);
 }
 
@@ -115,9 +115,9 @@ static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size
 void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len)
 {
     const char *type = sf_http_header_value(r, "content-type");
-    if (sf_http_media_is(type, "application/x-sketchface")) {
+    if (sf_http_media_is(type, SF_MEDIA_FRAMES)) {
         pose_from_frame(c, r, id, id_len);
-    } else if (!type || sf_http_media_is(type, "application/json")) {
+    } else if (!type || sf_http_media_is(type, SF_MEDIA_JSON)) {
         pose_from_json(c, r, sf_registry_find(c->srv->registry, id, id_len));
     } else {
         sf_http_respond_error(c, r, 415, "unsupported media type",

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "http_request.h"
+#include "media_types.h"
 #include "pose_json.h"
 #include "server.h"
 #include "sessions.h"
@@ -79,7 +80,7 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
     if (sf_sessions_delete(c->srv->sessions, s, &err) != SF_OK)
         sf_http_respond_error(c, r, 500, "cannot delete the session", err.message);
     else
-        sf_http_respond(c, r, 204, "application/json", NULL, 0, NULL);
+        sf_http_respond(c, r, 204, SF_MEDIA_JSON, NULL, 0, NULL);
 }
 
 /* GET /v1/sessions/{id}/ws[?name=NAME&mesh=stream] */

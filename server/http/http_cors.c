@@ -5,6 +5,7 @@
 #include <string.h>
 #include <strings.h>
 
+#include "media_types.h"
 #include "server.h"
 
 #define CORS_METHODS "GET, HEAD, POST, DELETE"
@@ -69,7 +70,7 @@ int sf_http_cors(sf_conn *c, sf_http_request *r)
     if (!preflight)
         return 0;
     r->route = SF_ROUTE_OTHER;
-    sf_http_respond(c, r, 204, "application/json", NULL, 0,
+    sf_http_respond(c, r, 204, SF_MEDIA_JSON, NULL, 0,
                     "Access-Control-Allow-Methods: " CORS_METHODS "\r\n"
                     "Access-Control-Allow-Headers: " CORS_HEADERS "\r\n"
                     "Access-Control-Max-Age: 600\r\n");

@@ -9,6 +9,7 @@
 #include <strings.h>
 
 #include "access_log.h"
+#include "media_types.h"
 #include "server.h"
 
 /* Per-connection parsing state. The request line and headers are copied
@@ -405,7 +406,7 @@ static void respond_error(sf_conn *c, const sf_http_request *r, int status, cons
     json_escape(e, sizeof e, error);
     json_escape(d, sizeof d, detail ? detail : "");
     int n = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"%s\"}\n", e, d);
-    sf_http_respond(c, r, status, "application/json", body, (size_t)n, extra_headers);
+    sf_http_respond(c, r, status, SF_MEDIA_JSON, body, (size_t)n, extra_headers);
 }
 
 void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,
@@ -433,6 +434,6 @@ void sf_http_respond_json(sf_conn *c, const sf_http_request *r, int status, json
     }
     size_t n = strlen(text);
     text[n] = '\n'; /* over the NUL: the body doesn't need one */
-    sf_http_respond(c, r, status, "application/json", text, n + 1, NULL);
+    sf_http_respond(c, r, status, SF_MEDIA_JSON, text, n + 1, NULL);
     free(text);
 }

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "http_request.h"
+#include "media_types.h"
 #include "server.h"
 
 #define MAX_STATIC_BYTES (64u << 20)
@@ -20,15 +21,15 @@ static const char *media_type(const char *path)
     static const struct { const char *ext, *type; } types[] = {
         {".html", "text/html; charset=utf-8"}, {".js", "text/javascript; charset=utf-8"},
         {".mjs", "text/javascript; charset=utf-8"}, {".css", "text/css; charset=utf-8"},
-        {".json", "application/json"}, {".wasm", "application/wasm"}, {".png", "image/png"},
+        {".json", SF_MEDIA_JSON}, {".wasm", "application/wasm"}, {".png", "image/png"},
         {".svg", "image/svg+xml"}, {".ico", "image/x-icon"}, {".txt", "text/plain; charset=utf-8"},
-        {".md", "text/markdown; charset=utf-8"}, {".map", "application/json"},
-        {".drc", "application/x-draco"}, {".glb", "model/gltf-binary"}};
+        {".md", "text/markdown; charset=utf-8"}, {".map", SF_MEDIA_JSON},
+        {".drc", SF_MEDIA_DRACO}, {".glb", SF_MEDIA_GLB}};
     const char *dot = strrchr(path, '.');
     for (size_t i = 0; dot && i < sizeof types / sizeof *types; i++)
         if (strcmp(dot, types[i].ext) == 0)
             return types[i].type;
-    return "application/octet-stream";
+    return SF_MEDIA_RAW;
 }
 
 /* A safe relative path for openat, or 0. */
