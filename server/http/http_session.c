@@ -303,29 +303,7 @@ static void http_timeout(sf_conn *c)
     abort_request(c, c->session, 408, "request timeout", "the request was not received in time");
 }
 
-static void http_refuse(int status, const char *error, sfp_buf *out)
-{
-    char body[160], head[256];
-    int bl = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"retry later\"}\n", error);
-    int hl = snprintf(head, sizeof head,
-                      "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n"
-                      "Retry-After: 1\r\nConnection: close\r\n\r\n",
-                      status, sf_http_reason(status), bl);
-    sfp_put_bytes(out, head, (size_t)hl);
-    sfp_put_bytes(out, body, (size_t)bl);
-}
-
-const sf_conn_proto sf_http_proto = {
-    .name = "http",
-    .init = http_init,
-    .feed = http_feed,
-    .idle = http_idle,
-    .timeout = http_timeout,
-    .free = http_free,
-    .refuse = http_refuse,
-};
-
-const char *sf_http_reason(int status)
+static const char *http_reason(int status)
 {
     switch (status) {
     case 101: return "Switching Protocols";
@@ -354,6 +332,28 @@ const char *sf_http_reason(int status)
     }
 }
 
+static void http_refuse(int status, const char *error, sfp_buf *out)
+{
+    char body[160], head[256];
+    int bl = snprintf(body, sizeof body, "{\"error\":\"%s\",\"detail\":\"retry later\"}\n", error);
+    int hl = snprintf(head, sizeof head,
+                      "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nContent-Length: %d\r\n"
+                      "Retry-After: 1\r\nConnection: close\r\n\r\n",
+                      status, http_reason(status), bl);
+    sfp_put_bytes(out, head, (size_t)hl);
+    sfp_put_bytes(out, body, (size_t)bl);
+}
+
+const sf_conn_proto sf_http_proto = {
+    .name = "http",
+    .init = http_init,
+    .feed = http_feed,
+    .idle = http_idle,
+    .timeout = http_timeout,
+    .free = http_free,
+    .refuse = http_refuse,
+};
+
 void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
                      const void *body, size_t body_len, const char *extra_headers)
 {
@@ -363,7 +363,7 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
     int n = snprintf(head, sizeof head,
                      "HTTP/1.1 %d %s\r\nServer: sketchface\r\n%s%s%sContent-Type: %s\r\n"
                      "Content-Length: %zu\r\nConnection: %s\r\n%s%s\r\n",
-                     status, sf_http_reason(status), instance ? "X-Sketchface-Instance: " : "",
+                     status, http_reason(status), instance ? "X-Sketchface-Instance: " : "",
                      instance ? instance : "", instance ? "\r\n" : "", content_type, body_len,
                      keep ? "keep-alive" : "close", extra_headers ? extra_headers : "", r->cors);
     if (n < 0 || (size_t)n >= sizeof head)

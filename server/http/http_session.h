@@ -67,7 +67,4 @@ void sf_http_respond_json(sf_conn *c, const sf_http_request *r, int status, stru
 /* 405 with the Allow header, e.g. allow "GET, HEAD". */
 void sf_http_method_not_allowed(sf_conn *c, const sf_http_request *r, const char *allow);
 
-/* The reason phrase of a status code. */
-const char *sf_http_reason(int status);
-
 #endif

@@ -4,7 +4,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-uint64_t sf_rand_next(uint64_t *state)
+static uint64_t rand_next(uint64_t *state)
 {
     uint64_t z = (*state += 0x9e3779b97f4a7c15ULL);
     z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
@@ -12,9 +12,9 @@ uint64_t sf_rand_next(uint64_t *state)
     return z ^ (z >> 31);
 }
 
-double sf_rand_uniform(uint64_t *state)
+static double rand_uniform(uint64_t *state)
 {
-    return (double)(sf_rand_next(state) >> 11) * 0x1.0p-53;
+    return (double)(rand_next(state) >> 11) * 0x1.0p-53;
 }
 
 static double sqdist(const double *a, const double *b, int d)
@@ -31,7 +31,7 @@ static double sqdist(const double *a, const double *b, int d)
 static void seed_plus_plus(const double *X, int n, int d, int k,
                            uint64_t *rng, double *centres, double *dist)
 {
-    int first = (int)(sf_rand_uniform(rng) * n);
+    int first = (int)(rand_uniform(rng) * n);
     memcpy(centres, X + (size_t)first * d, sizeof *centres * d);
     for (int i = 0; i < n; i++)
         dist[i] = sqdist(X + (size_t)i * d, centres, d);
@@ -41,7 +41,7 @@ static void seed_plus_plus(const double *X, int n, int d, int k,
             total += dist[i];
         int pick = n - 1;
         if (total > 0.0) {
-            double r = sf_rand_uniform(rng) * total;
+            double r = rand_uniform(rng) * total;
             for (int i = 0; i < n; i++) {
                 r -= dist[i];
                 if (r < 0.0) {
@@ -50,7 +50,7 @@ static void seed_plus_plus(const double *X, int n, int d, int k,
                 }
             }
         } else {
-            pick = (int)(sf_rand_uniform(rng) * n); /* all points coincide */
+            pick = (int)(rand_uniform(rng) * n); /* all points coincide */
         }
         memcpy(centres + (size_t)c * d, X + (size_t)pick * d,
                sizeof *centres * d);

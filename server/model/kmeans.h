@@ -20,8 +20,4 @@ typedef struct sf_kmeans_opts {
 sf_code sf_kmeans(const double *X, int n, int d, const sf_kmeans_opts *opts,
                   double *centres, int *labels, double *inertia, sf_error *err);
 
-/* Deterministic PRNG shared by the training code (splitmix64). */
-uint64_t sf_rand_next(uint64_t *state);
-double sf_rand_uniform(uint64_t *state); /* in [0, 1) */
-
 #endif

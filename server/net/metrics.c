@@ -7,7 +7,7 @@
 static const double bucket_le[SF_LATENCY_BUCKETS] = {0.0005, 0.001, 0.0025, 0.005, 0.01, 0.025,
                                                      0.05,   0.1,   0.25,   0.5,   1.0,  2.5};
 
-const char *sf_route_name(sf_route r)
+static const char *route_name(sf_route r)
 {
     static const char *const names[SF_ROUTE_COUNT] = {
         "characters", "mesh", "pose", "healthz", "metrics", "static", "binary", "sessions", "other"};
@@ -60,7 +60,7 @@ void sf_metrics_render(const sf_metrics *m, sfp_buf *out)
     for (int r = 0; r < SF_ROUTE_COUNT; r++)
         for (int i = 0; i < SF_STATUS_SLOTS && m->route[r].status[i]; i++)
             put(out, "sketchface_requests_total{route=\"%s\",status=\"%d\"} %llu\n",
-                sf_route_name(r), m->route[r].status[i], (unsigned long long)m->route[r].count[i]);
+                route_name(r), m->route[r].status[i], (unsigned long long)m->route[r].count[i]);
     put(out, "# HELP sketchface_request_duration_seconds Time from a request's first byte to its "
              "reply being queued.\n# TYPE sketchface_request_duration_seconds histogram\n");
     for (int r = 0; r < SF_ROUTE_COUNT; r++) {
@@ -71,14 +71,14 @@ void sf_metrics_render(const sf_metrics *m, sfp_buf *out)
             cum += m->route[r].latency[b];
             if (b < SF_LATENCY_BUCKETS)
                 put(out, "sketchface_request_duration_seconds_bucket{route=\"%s\",le=\"%g\"} %llu\n",
-                    sf_route_name(r), bucket_le[b], (unsigned long long)cum);
+                    route_name(r), bucket_le[b], (unsigned long long)cum);
             else
                 put(out, "sketchface_request_duration_seconds_bucket{route=\"%s\",le=\"+Inf\"} %llu\n",
-                    sf_route_name(r), (unsigned long long)cum);
+                    route_name(r), (unsigned long long)cum);
         }
-        put(out, "sketchface_request_duration_seconds_sum{route=\"%s\"} %.6f\n", sf_route_name(r),
+        put(out, "sketchface_request_duration_seconds_sum{route=\"%s\"} %.6f\n", route_name(r),
             m->route[r].latency_sum);
-        put(out, "sketchface_request_duration_seconds_count{route=\"%s\"} %llu\n", sf_route_name(r),
+        put(out, "sketchface_request_duration_seconds_count{route=\"%s\"} %llu\n", route_name(r),
             (unsigned long long)m->route[r].latency_count);
     }
     static const char *const stages[SF_STAGE_COUNT] = {"labelling", "completion", "mesh", "encoding"};

@@ -41,8 +41,6 @@ typedef struct sf_metrics {
     uint64_t session_encodes[2];
 } sf_metrics;
 
-const char *sf_route_name(sf_route r);
-
 void sf_metrics_request(sf_metrics *m, sf_route r, int status, double seconds);
 void sf_metrics_stages(sf_metrics *m, const double seconds[SF_STAGE_COUNT]);
 

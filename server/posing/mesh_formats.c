@@ -3,15 +3,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "media_types.h"
 #include "mesh_export.h"
-
-const char *sf_mesh_media_type(sf_mesh_format f)
-{
-    static const char *const types[SF_MESH_FORMAT_COUNT] = {
-        SF_MEDIA_DRACO, SF_MEDIA_RAW, SF_MEDIA_OBJ, SF_MEDIA_GLB, SF_MEDIA_DRACO, SF_MEDIA_DRACO};
-    return (unsigned)f < SF_MESH_FORMAT_COUNT ? types[f] : SF_MEDIA_RAW;
-}
 
 static void put_raw(sfp_buf *out, int n_vertices, const double *v)
 {

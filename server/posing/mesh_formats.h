@@ -19,8 +19,6 @@ typedef enum sf_mesh_format {
     SF_MESH_FORMAT_COUNT
 } sf_mesh_format;
 
-const char *sf_mesh_media_type(sf_mesh_format f);
-
 /* Append the mesh (n_vertices×3 positions of e's topology) to out, with
  * this thread's encoders (sf_codec_slot). */
 sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format f,

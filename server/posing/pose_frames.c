@@ -92,7 +92,7 @@ void sf_frame_request_free(sf_frame_request *r)
     memset(r, 0, sizeof *r);
 }
 
-sf_mesh_format sf_frame_format_of(uint8_t sfp_format)
+static sf_mesh_format format_of(uint8_t sfp_format)
 {
     return sfp_format == SFP_MESH_RAW            ? SF_MESH_FORMAT_RAW
            : sfp_format == SFP_MESH_DRACO_POINTS ? SF_MESH_FORMAT_DRACO_STREAM_RAW
@@ -101,7 +101,7 @@ sf_mesh_format sf_frame_format_of(uint8_t sfp_format)
 
 int sf_frame_mesh_format(const sfp_pose_request *m, sf_mesh_format *f)
 {
-    *f = sf_frame_format_of(m->mesh_format);
+    *f = format_of(m->mesh_format);
     return m->mesh_format != SFP_MESH_NONE;
 }
 
@@ -188,7 +188,7 @@ int sf_frame_serve_mesh(sfp_buf *b, uint32_t request_id, const sf_registry *r, c
                            "the character list names each character's poses");
     sf_error err = {0};
     sfp_buf mesh = {0};
-    sf_mesh_format f = sf_frame_format_of(m.mesh_format);
+    sf_mesh_format f = format_of(m.mesh_format);
     int status = 200;
     if (sf_training_pose_encode(e, pose, f, &mesh, &err) != SF_OK) {
         status = sf_frame_error(b, request_id, 500, "mesh encoding failed", err.message);

@@ -19,8 +19,6 @@ sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_f
                               sf_error *err);
 void sf_frame_request_free(sf_frame_request *r);
 
-/* The server format of a protocol mesh_format (none and unknown: Draco). */
-sf_mesh_format sf_frame_format_of(uint8_t sfp_format);
 /* mesh format of the frame → ours; 0 when the frame asks for no mesh. */
 int sf_frame_mesh_format(const sfp_pose_request *m, sf_mesh_format *f);
 
