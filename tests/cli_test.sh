@@ -52,5 +52,76 @@ check "animate: unknown pose, bad fps, no output refused" sh -c "echo '{\"keyfra
   ! '$bin/sketchface' animate --model '$tmp/g.skm' --keyframes '$tmp/yawn.json' --glb '$tmp/x.glb' 2>'$tmp/err' && grep -q 'no training pose named \"yawn\"' '$tmp/err' &&
   ! '$bin/sketchface' animate --model '$tmp/g.skm' --keyframes '$data/keyframes.json' --fps 500 --glb '$tmp/x.glb' 2>/dev/null &&
   ! '$bin/sketchface' animate --model '$tmp/g.skm' --keyframes '$data/keyframes.json' 2>/dev/null"
+
+# The command-line conventions (docs/cli.md): --version, -h, usage errors
+# (exit 2, one line naming the problem), stdout only for the requested output.
+version=$(sed -n "s/^ *version *: *'\([^']*\)'.*/\1/p" "$data/../../meson.build" | head -1)
+prints_version() { # tool, command...: "tool VERSION" on stdout, exit 0
+  local tool=$1; shift
+  "$@" >"$tmp/v.out" 2>"$tmp/v.err" && cat "$tmp/v.out" "$tmp/v.err" &&
+    [ "$(cat "$tmp/v.out")" = "$tool $version" ] && [ -n "$version" ] && [ ! -s "$tmp/v.err" ]
+}
+prints_help() { # command...: a usage on stdout, nothing on stderr, exit 0
+  "$@" >"$tmp/h.out" 2>"$tmp/h.err" && cat "$tmp/h.err" && grep -q '^usage: ' "$tmp/h.out" && [ ! -s "$tmp/h.err" ]
+}
+usage_error() { # pattern, command...: exit 2, stdout empty, one stderr line naming pattern (+ a "try --help")
+  local pat=$1; shift
+  "$@" >"$tmp/u.out" 2>"$tmp/u.err"; local rc=$?
+  echo "exit $rc"; cat "$tmp/u.err"
+  [ "$rc" -eq 2 ] && [ ! -s "$tmp/u.out" ] && head -1 "$tmp/u.err" | grep -qF -- "$pat" &&
+    { [ "$(wc -l <"$tmp/u.err")" -eq 1 ] ||
+      { [ "$(wc -l <"$tmp/u.err")" -eq 2 ] && sed -n 2p "$tmp/u.err" | grep -q -- '--help'; }; }
+}
+for t in sketchface sketchface-train sketchfaced; do
+  check "$t --version" prints_version "$t" "$bin/$t" --version
+  check "$t -h" prints_help "$bin/$t" -h
+  check "$t --help" prints_help "$bin/$t" --help
+done
+check "sketchface: unknown command" usage_error "unknown command 'frobnicate'" "$bin/sketchface" frobnicate
+check "sketchface: no command" usage_error "missing command" "$bin/sketchface"
+check "sketchface pose: unknown option" usage_error "'--frobnicate'" "$bin/sketchface" pose --frobnicate
+check "sketchface pose: a value missing" usage_error "'--model' needs a value" "$bin/sketchface" pose --fps "$data/lip_corners.json" --model
+check "sketchface pose: no -o" usage_error "missing -o OUT" "$bin/sketchface" pose --model "$tmp/g.skm" --fps "$data/lip_corners.json"
+check "sketchface pose: unknown format, before the model loads" usage_error "--format" "$bin/sketchface" pose --model /nonexistent.skm --fps "$data/lip_corners.json" --format png -o "$tmp/x"
+check "sketchface pose: unknown view, before the model loads" usage_error "unknown view 'under'" "$bin/sketchface" pose --model /nonexistent.skm --fps "$data/lip_corners.json" --view under -o "$tmp/x"
+check "sketchface animate: bad --fps" usage_error "--fps" "$bin/sketchface" animate --model "$tmp/g.skm" --keyframes "$data/keyframes.json" --fps 0 --glb "$tmp/x.glb"
+check "sketchface animate: no output" usage_error "--obj-dir" "$bin/sketchface" animate --model "$tmp/g.skm" --keyframes "$data/keyframes.json"
+check "sketchface-train: unknown option" usage_error "'--frobnicate'" "$bin/sketchface-train" --frobnicate
+check "sketchface-train: a value missing" usage_error "'-o' needs a value" "$bin/sketchface-train" "$chars/ict-generic" -o
+check "sketchface-train: no -o" usage_error "missing -o" "$bin/sketchface-train" "$chars/ict-generic"
+check "sketchface-train: a bad count, before training" usage_error "--fp-k" "$bin/sketchface-train" "$chars/ict-generic" -o "$tmp/x.skm" --fp-k zero
+check "sketchfaced: unknown option" usage_error "'--frobnicate'" "$bin/sketchfaced" --frobnicate
+check "sketchfaced: a value missing" usage_error "'--listen' needs a value" "$bin/sketchfaced" --listen
+check "sketchfaced: a stray argument" usage_error "unexpected argument 'serve'" "$bin/sketchfaced" serve
+# A bad listen address is refused at once: no character is loaded or trained.
+for spec in 127.0.0.1 127.0.0.1:99999 127.0.0.1: '[::1:80' '[127.0.0.1]:80' no-such-host.invalid:80; do
+  check "sketchfaced: --listen '$spec' refused before training" bash -c "
+    $(declare -f usage_error); tmp='$tmp'
+    usage_error \"--listen '\$1'\" timeout 10 '$bin/sketchfaced' --listen \"\$1\" --characters '$chars' --data '$tmp/data' &&
+    ! grep -q 'trained\|loaded' '$tmp/u.err'" _ "$spec"
+done
+check "sketchfaced: --listen-binary checked too" usage_error "--listen-binary" "$bin/sketchfaced" --listen-binary 127.0.0.1:x --characters "$chars" --data "$tmp/data"
+
+# -o -: the mesh alone on stdout (112 908 bytes for the bundled character,
+# as the file -o writes), the report on stderr.
+"$bin/sketchface" pose --model "$tmp/g.skm" --strokes "$data/smile_lips.json" --format raw -o "$tmp/s.raw" >/dev/null
+"$bin/sketchface" pose --model "$tmp/g.skm" --strokes "$data/smile_lips.json" --format raw -o - >"$tmp/s.stdout" 2>"$tmp/s.stderr"
+check "pose -o -: stdout is exactly the mesh" bash -c "stat -c %s '$tmp/s.raw' '$tmp/s.stdout'; cmp '$tmp/s.raw' '$tmp/s.stdout' && test \$(stat -c %s '$tmp/s.stdout') -eq $((9409 * 12))"
+check "pose -o -: the report on stderr" grep -q '8.4(lip_corner_r)' "$tmp/s.stderr"
+check "animate --glb -: stdout is exactly the GLB" bash -c "'$bin/sketchface' animate --model '$tmp/g.skm' --keyframes '$data/keyframes.json' --glb - >'$tmp/a.stdout' 2>'$tmp/a.stderr' &&
+  cmp '$tmp/a.glb' '$tmp/a.stdout' && grep -q '25 frames at 24 fps' '$tmp/a.stderr'"
+
+# A host name where an address goes: --listen localhost:0 serves.
+"$bin/sketchfaced" --listen localhost:0 --access-log off --characters "$chars" --models "$tmp/models" \
+  --data "$tmp/data" 2>"$tmp/server.log" &
+server=$!
+for _ in $(seq 600); do grep -q 'ready\|stopped' "$tmp/server.log" && break; sleep 0.1; done
+port=$(sed -n 's/.*HTTP on port \([0-9]*\).*/\1/p' "$tmp/server.log")
+check "sketchfaced --listen localhost:0 serves" python3 -c '
+import sys, urllib.request
+with urllib.request.urlopen("http://localhost:%s/healthz" % sys.argv[1], timeout=10) as r:
+    sys.exit(0 if r.status == 200 else 1)' "${port:-0}"
+kill -TERM "$server" 2>/dev/null; wait "$server"; rc=$?
+check "sketchfaced (localhost) exits 0 on SIGTERM" bash -c "[ $rc -eq 0 ] || { cat '$tmp/server.log'; false; }"
 echo "$passed passed, $failed failed"
 [ "$failed" -eq 0 ]
