@@ -20,12 +20,12 @@ foreach t : ['character', 'mixtures', 'model']
   test(t, exe, env : test_env, timeout : 300)
 endforeach
 
+# Synthetic strokes (tests/support) come from test_support_dep, declared in
+# bench/meson.build, which meson reads first.
 test_posing = executable('test_posing', 'test_posing.c',
   c_args : test_args,
-  include_directories : bench_inc,
-  link_with : bench_lib,
-  dependencies : [core_dep, cmocka_dep])
-test('posing', test_posing, env : test_env, timeout : 900)
+  dependencies : [test_support_dep, core_dep, cmocka_dep])
+test('posing', test_posing, env : test_env, timeout : 300)
 
 em_tool = executable('em_tool', 'em_tool.c', dependencies : model_dep)
 python_sklearn = find_program('/usr/bin/python3', required : false)
@@ -37,9 +37,7 @@ endif
 
 test_draco = executable('test_draco', 'test_draco.c',
   c_args : test_args,
-  include_directories : bench_inc,
-  link_with : bench_lib,
-  dependencies : [core_dep, cmocka_dep])
+  dependencies : [test_support_dep, core_dep, cmocka_dep])
 test('draco', test_draco, env : test_env, timeout : 300)
 
 test('cli', find_program('bash'),

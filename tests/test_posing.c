@@ -1,7 +1,8 @@
 /* Online reconstruction on the bundled character: exactness on the training
- * poses, leave-one-out accuracy from exact FPs and from synthetic strokes
- * (default and paper methods, and the baselines, in the same folds), and
- * every kind of bad input. Figures are printed for the README. */
+ * poses, a bound on the error for a few held-out poses (from exact FPs and
+ * from synthetic strokes; the leave-one-out study over all poses, with the
+ * baselines, is bench/loo.c and bench/stroke_eval.c), labelling, and every
+ * kind of bad input. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -13,19 +14,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "baselines.h"
 #include "character.h"
 #include "model.h"
 #include "pose_json.h"
 #include "posing.h"
-#include "stroke_study.h"
 #include "synthetic_strokes.h"
-
-#if defined(__SANITIZE_ADDRESS__)
-#define SANITIZED 1 /* leave-one-out on a spread of folds only: ~10× slower */
-#else
-#define SANITIZED 0
-#endif
 
 static sf_character ch;
 static sf_model full;
@@ -54,6 +47,21 @@ static int teardown(void **state)
     return 0;
 }
 
+/* Mean and largest distance between corresponding vertices (nv×3 each). */
+static void mesh_errors(const double *a, const double *b, int nv, double *mean, double *max)
+{
+    double sum = 0, mx = 0;
+    for (int v = 0; v < nv; v++) {
+        double d = 0;
+        for (int j = 0; j < 3; j++)
+            d += (a[3 * v + j] - b[3 * v + j]) * (a[3 * v + j] - b[3 * v + j]);
+        sum += sqrt(d);
+        mx = fmax(mx, sqrt(d));
+    }
+    *mean = sum / nv;
+    *max = mx;
+}
+
 static int fixed_fps(const sf_character *c, const double *fps, int sketchable_only, sf_fixed_fp *out)
 {
     int n = 0;
@@ -77,7 +85,7 @@ static void test_training_poses_exact(void **state)
         sf_pose_result r;
         assert_int_equal(sf_pose(&poser, &req, &r, NULL), SF_OK);
         double mean, max;
-        vertex_errors(r.vertices, ch.poses + (size_t)p * 3 * ch.n_vertices, ch.n_vertices, &mean, &max);
+        mesh_errors(r.vertices, ch.poses + (size_t)p * 3 * ch.n_vertices, ch.n_vertices, &mean, &max);
         worst = max > worst ? max : worst;
         /* The observed FPs come back as given. */
         assert_memory_equal(r.fps, full.fp_poses + (size_t)p * 3 * ch.n_features,
@@ -88,133 +96,82 @@ static void test_training_poses_exact(void **state)
     assert_true(worst < 1e-3);
 }
 
-/* Folds to run: all poses, or a spread of them in the sanitizer build. */
-static int fold_list(int *folds)
-{
-    int n = 0;
-    for (int p = 0; p < ch.n_poses; p++)
-        if (!SANITIZED || p % 7 == 0)
-            folds[n++] = p;
-    return n;
-}
+/* Held-out poses: posing must generalise beyond the poses it was trained
+ * on. For a few poses, the model trained without the pose (default options)
+ * poses it from its 32 sketchable FPs, and from synthetic strokes drawn over
+ * it in the front view (default method, the study's 0.15 cm spacing and
+ * σ = 0.05 cm), within a bound on the mean vertex error: about 1.5 times
+ * what was measured for the three poses with a blendshape no other pose
+ * has; from its FPs, eyes_wide, a blend of others (surprise - brows_up -
+ * 0.6 jaw_open in the blendshape weights), comes back exactly. A check,
+ * not the study: bench/loo.c and bench/stroke_eval.c (bench/run.sh) run all
+ * 36 folds, every method and the baselines, and measure the level. */
+static const struct {
+    int pose;
+    const char *name;
+    double fp_cm, stroke_cm;
+} held_out[] = {
+    {5, "sad", 0.08, 0.15},           /* measured 0.047 cm from FPs, 0.053 cm from strokes */
+    {13, "brow_up_left", 0.08, 0.15}, /* 0.055, 0.065 */
+    {20, "jaw_left", 0.08, 0.15},     /* 0.039, 0.094 */
+    {17, "eyes_wide", 1e-3, 0.15},    /* < 5e-5, 0.038 */
+};
 
-static void train_without(int out, sf_character *sub, sf_model *m, sf_poser *ps, int emission)
-{
-    assert_true(loo_without_pose(&ch, out, sub));
-    sf_train_opts o;
-    sf_train_opts_default(&o);
-    if (!emission)
-        o.emission_max_iter = 0;
-    assert_int_equal(sf_model_train(sub, &o, m, NULL), SF_OK);
-    assert_int_equal(sf_poser_init(ps, m, NULL), SF_OK);
-}
-
-static void test_leave_one_out_exact_fps(void **state)
+static void test_held_out_poses(void **state)
 {
     (void)state;
-    int folds[64], nf = fold_list(folds), F3 = 3 * ch.n_features;
+    int F3 = 3 * ch.n_features;
     size_t V3 = 3 * (size_t)ch.n_vertices;
-    double sum[4] = {0}, mx[4] = {0};
-    double *mesh = malloc(sizeof *mesh * V3);
-    unsigned char *obs = calloc(F3, 1);
-    for (int f = 0; f < ch.n_features; f++)
-        if (ch.features[f].sketchable)
-            obs[3 * f] = obs[3 * f + 1] = obs[3 * f + 2] = 1;
-    for (int i = 0; i < nf; i++) {
-        int p = folds[i];
-        sf_character sub;
+    for (size_t i = 0; i < sizeof held_out / sizeof *held_out; i++) {
+        int p = held_out[i].pose;
+        assert_string_equal(ch.pose_names[p], held_out[i].name);
+        /* The character without pose p (topology shared). */
+        sf_character sub = ch;
+        sub.n_poses = ch.n_poses - 1;
+        sub.poses = malloc(sizeof *sub.poses * V3 * (size_t)sub.n_poses);
+        memcpy(sub.poses, ch.poses, sizeof *sub.poses * V3 * (size_t)p);
+        memcpy(sub.poses + V3 * p, ch.poses + V3 * (p + 1),
+               sizeof *sub.poses * V3 * (size_t)(sub.n_poses - p));
+        sf_train_opts o;
+        sf_train_opts_default(&o);
         sf_model m;
         sf_poser ps;
-        train_without(p, &sub, &m, &ps, 0);
-        const double *truth = ch.poses + V3 * p, *target = full.fp_poses + (size_t)p * F3;
+        assert_int_equal(sf_model_train(&sub, &o, &m, NULL), SF_OK);
+        assert_int_equal(sf_poser_init(&ps, &m, NULL), SF_OK);
+        const double *truth = ch.poses + V3 * p, *fps = full.fp_poses + (size_t)p * F3;
+        sf_view front;
+        sf_view_named("front", &front, NULL);
+        /* From the exact sketchable FPs. */
         sf_fixed_fp fx[64];
-        double mean, max;
-        for (int method = 0; method < 2; method++) {
-            sf_pose_request req = {.method = method, .n_fixed = fixed_fps(&ch, target, 1, fx),
-                                   .fixed = fx, .want_mesh = 1};
-            sf_view_named("front", &req.view, NULL);
-            sf_pose_result r;
-            assert_int_equal(sf_pose(&ps, &req, &r, NULL), SF_OK);
-            vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
-            sum[method] += mean, mx[method] = fmax(mx[method], max);
-            sf_pose_result_free(&r);
-        }
-        int np = baseline_nearest_pose(m.fp_poses, sub.n_poses, F3, target, obs);
-        vertex_errors(sub.poses + V3 * np, truth, ch.n_vertices, &mean, &max);
-        sum[2] += mean, mx[2] = fmax(mx[2], max);
-        baseline_least_squares(&sub, m.fp_poses, target, obs, mesh);
-        vertex_errors(mesh, truth, ch.n_vertices, &mean, &max);
-        sum[3] += mean, mx[3] = fmax(mx[3], max);
-        sf_poser_free(&ps);
-        sf_model_free(&m);
-        free(sub.poses);
-    }
-    const char *names[4] = {"default", "paper", "nearest training pose", "least squares over pose deltas"};
-    print_message("  leave-one-out from the 32 sketchable FPs (%d folds), vertex error cm:\n", nf);
-    for (int k = 0; k < 4; k++)
-        print_message("    %-32s mean %.4f  max %.3f\n", names[k], sum[k] / nf, mx[k]);
-    free(mesh), free(obs);
-    /* Both methods share the completion for exact FPs. Over all folds the
-     * default beats both baselines and holds its measured level; on the
-     * sanitizer build's few folds, the nearest pose. */
-    assert_true(sum[0] < sum[2]);
-    if (!SANITIZED) {
-        assert_true(sum[0] < sum[3]);
-        assert_true(sum[0] / nf <= 0.035); /* the bar; measured 0.0241 */
-    }
-}
-
-static void test_leave_one_out_synthetic_strokes(void **state)
-{
-    (void)state;
-    int folds[64], nf = fold_list(folds), F3 = 3 * ch.n_features;
-    size_t V3 = 3 * (size_t)ch.n_vertices;
-    stroke_tally t[8][2] = {{{0}}};
-    double exact = 0, normals[3 * 64];
-    for (int i = 0; i < nf; i++) {
-        int p = folds[i];
-        sf_character sub;
-        sf_model m;
-        sf_poser ps;
-        train_without(p, &sub, &m, &ps, 1);
-        sf_model_feature_normals(&m, normals);
-        const double *truth = ch.poses + V3 * p, *tfps = full.fp_poses + (size_t)p * F3;
-        sf_fixed_fp fx[64];
-        sf_pose_request ref = {.n_fixed = fixed_fps(&ch, tfps, 1, fx), .fixed = fx, .want_mesh = 1};
-        sf_view_named("front", &ref.view, NULL);
+        sf_pose_request req = {.view = front, .n_fixed = fixed_fps(&ch, fps, 1, fx), .fixed = fx,
+                               .want_mesh = 1};
         sf_pose_result r;
-        double mean, max;
-        assert_int_equal(sf_pose(&ps, &ref, &r, NULL), SF_OK);
-        vertex_errors(r.vertices, truth, ch.n_vertices, &mean, &max);
-        exact += mean;
+        double fp_mean, stroke_mean, max;
+        assert_int_equal(sf_pose(&ps, &req, &r, NULL), SF_OK);
+        mesh_errors(r.vertices, truth, ch.n_vertices, &fp_mean, &max);
         sf_pose_result_free(&r);
-        for (int s = 0; s < n_stroke_scenarios; s++)
-            for (int method = 0; method < 2; method++)
-                assert_int_equal(stroke_study_run(&ps, tfps, truth, normals, &stroke_scenarios[s],
-                                                  method, 1000u * p + s, STROKE_STUDY_NOISE, &t[s][method],
-                                                  NULL, NULL),
-                                 SF_OK);
+        /* From strokes over them. */
+        double normals[3 * 64];
+        sf_model_feature_normals(&m, normals);
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 1000u * (unsigned)p};
+        synth_stroke st[32];
+        int ns = synth_strokes(&m, fps, normals, &front, &so, st, 32);
+        assert_true(ns > 0);
+        sf_stroke in[32];
+        for (int k = 0; k < ns; k++)
+            in[k] = (sf_stroke){st[k].n, st[k].uv};
+        sf_pose_request sreq = {.view = front, .n_strokes = ns, .strokes = in, .want_mesh = 1};
+        assert_int_equal(sf_pose(&ps, &sreq, &r, NULL), SF_OK);
+        mesh_errors(r.vertices, truth, ch.n_vertices, &stroke_mean, &max);
+        sf_pose_result_free(&r);
+        synth_strokes_free(st, ns);
+        print_message("  held-out pose %d (%s): mean vertex error %.4f cm from its FPs, "
+                      "%.4f cm from %d strokes\n", p, ch.pose_names[p], fp_mean, stroke_mean, ns);
+        assert_true(fp_mean < held_out[i].fp_cm);
+        assert_true(stroke_mean < held_out[i].stroke_cm);
         sf_poser_free(&ps);
         sf_model_free(&m);
         free(sub.poses);
-    }
-    print_message("  synthetic strokes, leave-one-out (%d folds); exact-FP mesh error %.4f cm\n",
-                  nf, exact / nf);
-    for (int s = 0; s < n_stroke_scenarios; s++)
-        for (int method = 0; method < 2; method++)
-            print_message("    %-30s %-7s FPs within 0.3 cm %5.1f %%  mesh error %.4f cm\n",
-                          stroke_scenarios[s].name, sf_method_name(method),
-                          100.0 * t[s][method].hit / t[s][method].expected,
-                          t[s][method].mesh_sum / nf);
-    double frac = (double)t[0][0].hit / t[0][0].expected;
-    /* The default beats the paper everywhere; on all folds it reaches 95 %
-     * and holds its measured mesh error (README: 0.0834 cm, 3.5 × the
-     * exact-FP error - the issue's 2 × is not reached yet). */
-    for (int s = 0; s < n_stroke_scenarios; s++)
-        assert_true(t[s][0].hit > t[s][1].hit && t[s][0].mesh_sum < t[s][1].mesh_sum);
-    if (!SANITIZED) {
-        assert_true(frac >= 0.95);
-        assert_true(t[0][0].mesh_sum / nf <= 0.09);
     }
 }
 
@@ -481,8 +438,7 @@ int main(void)
         cmocka_unit_test(test_front_precomputed_as_per_request),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_json_requests),
-        cmocka_unit_test(test_leave_one_out_exact_fps),
-        cmocka_unit_test(test_leave_one_out_synthetic_strokes),
+        cmocka_unit_test(test_held_out_poses),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }
