@@ -59,10 +59,26 @@ test_proto = executable('test_proto', 'test_proto.c',
   dependencies : [proto_dep, cmocka_dep])
 test('proto', test_proto, env : test_env, timeout : 120)
 
+# The sessions' edit decoder (bytes in, an edit or an error out).
+test_session_edit = executable('test_session_edit', 'test_session_edit.c',
+  c_args : test_args,
+  dependencies : [server_dep, cmocka_dep])
+test('session-edit', test_session_edit, env : test_env, timeout : 120)
+
 # The compute pool (threads beside the event loop).
 test_compute_pool = executable('test_compute_pool', 'test_compute_pool.c',
   dependencies : [server_dep, cmocka_dep])
 test('compute-pool', test_compute_pool, env : test_env, timeout : 120)
+
+# The server's pure parts: Accept negotiation, the CORS policy, URL decoding,
+# a session's state and its blob, the character registry.
+foreach t : ['negotiate', 'cors', 'url', 'session_state', 'registry']
+  exe = executable('test_' + t, 'test_' + t + '.c',
+    c_args : test_args,
+    link_with : test_util,
+    dependencies : [server_dep, cmocka_dep])
+  test(t.replace('_', '-'), exe, env : test_env, timeout : t == 'registry' ? 300 : 60)
+endforeach
 
 # The real server on loopback ports (Python standard library client).
 draco_check = executable('draco_check', 'draco_check.c', dependencies : core_dep)
@@ -125,30 +141,28 @@ if node.found() and get_option('b_sanitize') == 'none'
     depends : sketchfaced, timeout : 300, is_parallel : false)
 endif
 
-# Deployment, hostile load, crash safety and soak (tests/deploy/).
-nginx = find_program('nginx', '/usr/sbin/nginx', required : false)
-if nginx.found()
-  test('deploy', python3,
-    args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
-    depends : [sketchfaced], timeout : 120, is_parallel : false)
+# Deployment, hostile load, crash safety and soak (tests/deploy/): load and
+# timing suites, run once, in the normal build (a sanitizer build would only
+# rerun them with their checks loosened: 5x slower restarts, ASan's
+# quarantine keeping up to 256 MiB of freed memory resident).
+if get_option('b_sanitize') == 'none'
+  nginx = find_program('nginx', '/usr/sbin/nginx', required : false)
+  if nginx.found()
+    test('deploy', python3,
+      args : [files('deploy/test_deploy.py'), meson.project_build_root(), characters_dir],
+      depends : [sketchfaced], timeout : 120, is_parallel : false)
+  endif
+  # 50 rounds of kill -9 (the script's default).
+  test('crash', python3,
+    args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced], timeout : 300, is_parallel : false)
+  test('hostile', python3,
+    args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
+  test('soak', python3,
+    args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
+    depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
 endif
-# 50 rounds prove durability in the plain build; the sanitizer build, 5x
-# slower to restart, runs 10 for memory errors on the restore path.
-sanitized = get_option('b_sanitize') != 'none'
-test('crash', python3,
-  args : [files('deploy/test_crash.py'), meson.project_build_root(), characters_dir,
-          sanitized ? '10' : '50'],
-  depends : [sketchfaced], timeout : 300, is_parallel : false)
-test('hostile', python3,
-  args : [files('deploy/test_hostile.py'), meson.project_build_root(), characters_dir],
-  env : sanitized ? ['HOSTILE_LATENCY=0', 'HOSTILE_RATE=10'] : [],
-  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
-# ASan's quarantine keeps up to 256 MiB of freed memory resident, so RSS
-# flatness is the plain build's check.
-test('soak', python3,
-  args : [files('deploy/test_soak.py'), meson.project_build_root(), characters_dir],
-  env : sanitized ? ['SOAK_RSS_SLACK_MIB=300'] : [],
-  depends : [sketchfaced, sketchface_load], timeout : 180, is_parallel : false)
 
 # PIE, RELRO/BIND_NOW, stack protector and (optimised, unsanitised) FORTIFY.
 hardening_fortify = get_option('optimization') not in ['0', 'g'] and get_option('b_sanitize') == 'none'

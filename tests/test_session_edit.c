@@ -1,0 +1,202 @@
+/* The sessions' edit decoder (server/sessions/session_edit.c): every edit
+ * type decoded from its message, and every refusal with the status, error
+ * and detail a participant is sent. Pure: no server, no session. */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <jansson.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "registry.h"
+#include "session_edit.h"
+#include "sketchface_proto.h"
+
+static sf_registry registry;
+static const sf_entry *entry;
+
+static int load(void **state)
+{
+    (void)state;
+    sf_error err = {0};
+    sf_draco_opts draco = SF_DRACO_DEFAULTS;
+    if (sf_registry_load(&registry, CHARACTERS_DIR, NULL, &draco, NULL, &err) != SF_OK)
+        return -1;
+    entry = sf_registry_find(&registry, "ict-generic", strlen("ict-generic"));
+    return entry ? 0 : -1;
+}
+
+static int unload(void **state)
+{
+    (void)state;
+    sf_registry_free(&registry);
+    return 0;
+}
+
+/* Decode text as a text message; returns the decoder's result. */
+static int decode(const char *text, sf_edit *ed, sf_edit_error *why)
+{
+    return sf_edit_decode((const unsigned char *)text, strlen(text), 0, entry, 1 << 20, ed, why);
+}
+
+static void expect_refused(const char *text, int status, const char *error, const char *detail)
+{
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(decode(text, &ed, &why), -1);
+    assert_int_equal(why.status, status);
+    assert_string_equal(why.error, error);
+    if (detail)
+        assert_non_null(strstr(why.detail, detail));
+    assert_null(ed.logged); /* nothing left to free on a refusal */
+    assert_null(ed.ref);
+    sf_edit_error_free(&why);
+}
+
+static void test_kinds(void **state)
+{
+    (void)state;
+    static const struct {
+        const char *text;
+        sf_edit_kind kind;
+    } cases[] = {
+        {"{\"type\": \"undo\"}", SF_EDIT_UNDO},
+        {"{\"type\": \"redo\", \"ref\": 7}", SF_EDIT_REDO},
+        {"{\"type\": \"clear\"}", SF_EDIT_CLEAR},
+        {"{\"type\": \"keyframe_add\", \"time\": 1.5}", SF_EDIT_KEYFRAME_ADD},
+        {"{\"type\": \"keyframe_move\", \"id\": 3, \"time\": 0}", SF_EDIT_KEYFRAME_MOVE},
+        {"{\"type\": \"keyframe_delete\", \"id\": 3}", SF_EDIT_KEYFRAME_DELETE},
+        {"{\"type\": \"set_fps\", \"feature_points\": {\"8.4\": [1, 2, 3]}}", SF_EDIT_INPUT},
+        {"{\"type\": \"stroke\", \"ref\": \"a\", \"strokes\": [[[-2.4, -3.5], [-1, -3.2], [0, -3.1]]]}",
+         SF_EDIT_INPUT},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
+        sf_edit ed;
+        sf_edit_error why;
+        assert_int_equal(decode(cases[i].text, &ed, &why), 0);
+        assert_int_equal(ed.kind, cases[i].kind);
+        /* The log keeps the message exactly as sent. */
+        assert_string_equal(ed.logged, cases[i].text);
+        sf_edit_free(&ed);
+    }
+}
+
+static void test_fields(void **state)
+{
+    (void)state;
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(decode("{\"type\": \"keyframe_move\", \"id\": 12, \"time\": 2.25, \"ref\": [1]}",
+                            &ed, &why), 0);
+    assert_int_equal(ed.key, 12);
+    assert_true(ed.time == 2.25);
+    assert_string_equal(ed.type, "keyframe_move");
+    assert_true(json_is_array(ed.ref)); /* echoed as sent */
+    sf_edit_free(&ed);
+
+    assert_int_equal(decode("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [-1, -3.2]]], "
+                            "\"feature_points\": {\"8.4\": [1, 2, 3]}}", &ed, &why), 0);
+    assert_int_equal(ed.input->n_strokes, 1);
+    assert_int_equal(ed.input->strokes[0].n, 2);
+    assert_int_equal(ed.input->n_fixed, 1);
+    assert_true(ed.input->fixed[0].xyz[2] == 3);
+    sf_edit_free(&ed);
+}
+
+static void test_refusals(void **state)
+{
+    (void)state;
+    expect_refused("not json", 400, "bad message", "not valid JSON");
+    expect_refused("{\"ref\": 1}", 400, "bad message", "needs a \"type\"");
+    expect_refused("{\"type\": 5}", 400, "bad message", "needs a \"type\"");
+    expect_refused("{\"type\": \"frobnicate\"}", 400, "edit refused", "unknown edit type");
+    expect_refused("{\"type\": \"keyframe_spin\", \"time\": 1}", 400, "edit refused",
+                   "unknown keyframe edit");
+    expect_refused("{\"type\": \"keyframe_spin\"}", 400, "edit refused", "\"time\" must be");
+    expect_refused("{\"type\": \"keyframe_add\"}", 400, "edit refused", "\"time\" must be");
+    expect_refused("{\"type\": \"keyframe_add\", \"time\": 3601}", 400, "edit refused",
+                   "\"time\" must be");
+    expect_refused("{\"type\": \"keyframe_move\", \"id\": 1, \"time\": -1}", 400, "edit refused",
+                   "\"time\" must be");
+    /* The pose request's own rules, with its messages. */
+    expect_refused("{\"type\": \"stroke\"}", 400, "bad edit", "needs \"strokes\" or");
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[0, 0]]], \"extra\": 1}", 400, "bad edit",
+                   "unknown key \"extra\"");
+    expect_refused("{\"type\": \"set_fps\", \"feature_points\": {\"99.9\": [0, 0, 0]}}", 400,
+                   "bad edit", NULL);
+}
+
+/* One rule for every JSON document: a key given twice is refused, as in
+ * POST .../pose. */
+static void test_duplicate_keys(void **state)
+{
+    (void)state;
+    expect_refused("{\"type\": \"undo\", \"type\": \"redo\"}", 400, "bad message", "not valid JSON");
+    expect_refused("{\"type\": \"keyframe_add\", \"time\": 1, \"time\": 2}", 400, "bad message",
+                   "not valid JSON");
+}
+
+/* The ref of a refused message comes back with the refusal. */
+static void test_ref_echoed(void **state)
+{
+    (void)state;
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(decode("{\"type\": \"nope\", \"ref\": \"r1\"}", &ed, &why), -1);
+    assert_string_equal(json_string_value(why.ref), "r1");
+    sf_edit_error_free(&why);
+    assert_null(why.ref);
+}
+
+static void test_frames(void **state)
+{
+    (void)state;
+    sfp_buf b = {0};
+    sfp_fixed_fp fp = {.feature = 10, .xyz = {1, 2, 3}};
+    sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .view_name = {"front", 5}, .n_fixed = 1,
+                          .fixed = &fp};
+    sfp_encode_pose_request(&b, 9, &m);
+    assert_false(b.failed);
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 1 << 20, &ed, &why), 0);
+    assert_int_equal(ed.kind, SF_EDIT_INPUT);
+    assert_string_equal(ed.type, "set_fps");
+    assert_int_equal(ed.input->n_fixed, 1);
+    assert_string_equal(ed.logged, "{\"frame\": \"POSE\", \"strokes\": 0, \"fixed\": 1}");
+    sf_edit_free(&ed);
+
+    /* Every strict prefix is a malformed frame; so is a frame over the limit. */
+    for (size_t n = 0; n < b.len; n++) {
+        assert_int_equal(sf_edit_decode(b.data, n, 1, entry, 1 << 20, &ed, &why), -1);
+        assert_int_equal(why.status, 400);
+        assert_string_equal(why.error, "malformed frame");
+        sf_edit_error_free(&why);
+    }
+    assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 8, &ed, &why), -1);
+    assert_string_equal(why.error, "malformed frame");
+    sf_edit_error_free(&why);
+
+    /* A frame whose FP the character lacks. */
+    b.len = 0;
+    sfp_fixed_fp bad = {.feature = 999, .xyz = {0, 0, 0}};
+    m.fixed = &bad;
+    sfp_encode_pose_request(&b, 9, &m);
+    assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 1 << 20, &ed, &why), -1);
+    assert_string_equal(why.error, "bad pose request");
+    sf_edit_error_free(&why);
+    sfp_buf_free(&b);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_kinds),         cmocka_unit_test(test_fields),
+        cmocka_unit_test(test_refusals),      cmocka_unit_test(test_duplicate_keys),
+        cmocka_unit_test(test_ref_echoed),    cmocka_unit_test(test_frames),
+    };
+    return cmocka_run_group_tests(tests, load, unload);
+}
