@@ -45,7 +45,57 @@ for t in http binary; do
   check "load: 2 s, 4 connections ($t)" bash -c "'$load' --$t --port $port --connections 4 --duration 2 --json > '$tmp/load_$t.json' && python3 -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r[\"requests\"] > 0 and r[\"errors\"] == 0 else 1)' '$tmp/load_$t.json' || { cat '$tmp/load_$t.json'; false; }"
 done
 check "load: open loop at 100 req/s" "$load" --port "$http" --connections 2 --duration 1 --rate 100
-check "load: refuses a host name" bash -c "! '$load' --addr localhost --port $http --duration 1"
+check "load: --addr localhost" bash -c "'$load' --addr localhost --port $http --connections 2 --duration 1 --json > '$tmp/load_host.json' && python3 -c 'import json,sys; r=json.load(open(sys.argv[1])); sys.exit(0 if r[\"requests\"] > 0 and r[\"errors\"] == 0 else 1)' '$tmp/load_host.json' || { cat '$tmp/load_host.json'; false; }"
+check "load: a name that does not resolve fails (1)" bash -c "'$load' --addr no-such-host.invalid --port $http --duration 1; [ \$? -eq 1 ]"
+
+# The command-line conventions (docs/cli.md): --version, -h, usage errors
+# (exit 2, one line naming the problem), stdout only for the requested output.
+version=$(sed -n "s/^ *version *: *'\([^']*\)'.*/\1/p" "$data/../../meson.build" | head -1)
+prints_version() { # tool, command...: "tool VERSION" on stdout, exit 0
+  local tool=$1; shift
+  "$@" >"$tmp/v.out" 2>"$tmp/v.err" && cat "$tmp/v.out" "$tmp/v.err" &&
+    [ "$(cat "$tmp/v.out")" = "$tool $version" ] && [ -n "$version" ] && [ ! -s "$tmp/v.err" ]
+}
+prints_help() { # command...: a usage on stdout, nothing on stderr, exit 0
+  "$@" >"$tmp/h.out" 2>"$tmp/h.err" && cat "$tmp/h.err" && grep -q '^usage: ' "$tmp/h.out" && [ ! -s "$tmp/h.err" ]
+}
+usage_error() { # pattern, command...: exit 2, stdout empty, one stderr line naming pattern (+ a "try --help")
+  local pat=$1; shift
+  "$@" >"$tmp/u.out" 2>"$tmp/u.err"; local rc=$?
+  echo "exit $rc"; cat "$tmp/u.err"
+  [ "$rc" -eq 2 ] && [ ! -s "$tmp/u.out" ] && head -1 "$tmp/u.err" | grep -qF -- "$pat" &&
+    { [ "$(wc -l <"$tmp/u.err")" -eq 1 ] ||
+      { [ "$(wc -l <"$tmp/u.err")" -eq 2 ] && sed -n 2p "$tmp/u.err" | grep -q -- '--help'; }; }
+}
+check "sketchface-client --version" prints_version sketchface-client "$client" --version
+check "sketchface-client -h" prints_help "$client" -h
+check "sketchface-load --version" prints_version sketchface-load "$load" --version
+check "sketchface-load -h" prints_help "$load" -h
+check "client: help lists every command" bash -c "'$client' --help > '$tmp/help' && for c in characters 'mesh CHARACTER' 'pose CHARACTER' 'session create' 'session watch' 'session edit'; do grep -qF \"  \$c\" '$tmp/help' || { echo \"no \$c\"; exit 1; }; done"
+check "client: help hides the test hooks" bash -c "'$client' --help > '$tmp/help' && ! grep -E 'session bad|--stall-until|--ready|--rcvbuf' '$tmp/help'"
+check "client: unknown command" usage_error "unknown command 'frobnicate'" "$client" --port "$http" frobnicate
+check "client: no command" usage_error "missing command" "$client" --port "$http"
+check "client: unknown option" usage_error "'--frobnicate'" "$client" --frobnicate characters
+check "client: a value missing" usage_error "'--port' needs a value" "$client" characters --port
+check "client: a bad port" usage_error "--port" "$client" --port 70000 characters
+check "client: mesh without -o" usage_error "missing -o OUT" "$client" --port "$http" mesh ict-generic
+check "client: unknown format" usage_error "--format" "$client" --port "$http" mesh ict-generic --format png -o "$tmp/x"
+check "client: unknown session command" usage_error "unknown session command 'frob'" "$client" --port "$http" session frob
+check "client: session watch, bad --count" usage_error "--count" "$client" --port "$http" session watch someid --count many
+check "load: unknown option" usage_error "'--frobnicate'" "$load" --frobnicate
+check "load: a value missing" usage_error "'--rate' needs a value" "$load" --port "$http" --rate
+check "load: unknown format" usage_error "--format" "$load" --port "$http" --format png
+# Host names where addresses go, on both transports.
+check "client: --addr localhost (http)" bash -c "'$client' --addr localhost --port $http characters | cmp - '$tmp/c_http'"
+check "client: --addr localhost (binary)" bash -c "'$client' --addr localhost --port $bin --binary characters | cmp - '$tmp/c_http'"
+check "client: session create at --addr localhost" bash -c "'$client' --addr localhost --port $http session create ict-generic | grep -qE '^[0-9a-f]+\$'"
+check "client: a name that does not resolve fails (1)" bash -c "'$client' --addr no-such-host.invalid --port $http characters; [ \$? -eq 1 ]"
+# -o -: the mesh alone on stdout, the labels on stderr.
+for t in http binary; do
+  port=$http; [ $t = binary ] && port=$bin
+  check "pose -o -: stdout is exactly the mesh ($t)" bash -c "'$client' --port $port --$t pose ict-generic --strokes '$data/smile_lips.json' --format raw -o - >'$tmp/out_$t.raw' 2>'$tmp/err_$t' &&
+    cmp '$tmp/pose_$t.raw' '$tmp/out_$t.raw' && test \$(stat -c %s '$tmp/out_$t.raw') -eq $((9409 * 12)) && cmp '$tmp/labels_$t' '$tmp/err_$t'"
+done
 kill -TERM "$pid"; wait "$pid"; rc=$?; pid=
 check "server exits 0 on SIGTERM" test "$rc" -eq 0
 echo "$passed passed, $failed failed"
