@@ -14,6 +14,10 @@
 #include "character.h"
 #include "draco_codec.h"
 
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
+
 static double now(void)
 {
     struct timespec ts;
@@ -64,9 +68,14 @@ static void print_row(int json, const char *connectivity, int bits, int speed, d
 
 int main(int argc, char **argv)
 {
+    static const char usage[] = "usage: sketchface-draco CHARACTER_DIR [--json]\n";
+    if (argc == 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+        return fputs(usage, stdout), 0;
+    if (argc == 2 && strcmp(argv[1], "--version") == 0)
+        return printf("sketchface-draco %s\n", SKETCHFACE_VERSION), 0;
     int json = argc == 3 && strcmp(argv[2], "--json") == 0;
     if (argc != 2 && !json) {
-        fprintf(stderr, "usage: sketchface-draco CHARACTER_DIR [--json]\n");
+        fputs(usage, stderr);
         return 2;
     }
     sf_character c;

@@ -14,6 +14,10 @@
 #include "posing.h"
 #include "stroke_sets.h"
 
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
+
 static long rss_kb(void)
 {
     FILE *f = fopen("/proc/self/statm", "r");
@@ -34,8 +38,13 @@ static int cmp(const void *a, const void *b)
 
 int main(int argc, char **argv)
 {
+    static const char usage[] = "usage: sketchface-pose-bench MODEL_FILE [REPEATS [POINTS [--json]]]\n";
+    if (argc == 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+        return fputs(usage, stdout), 0;
+    if (argc == 2 && strcmp(argv[1], "--version") == 0)
+        return printf("sketchface-pose-bench %s\n", SKETCHFACE_VERSION), 0;
     if (argc < 2) {
-        fprintf(stderr, "usage: sketchface-pose-bench MODEL_FILE [REPEATS [POINTS [--json]]]\n");
+        fputs(usage, stderr);
         return 2;
     }
     int repeats = argc > 2 ? atoi(argv[2]) : 20;

@@ -27,10 +27,19 @@
 #include "stroke_study.h"
 #include "synthetic_strokes.h"
 
+#ifndef SKETCHFACE_VERSION
+#define SKETCHFACE_VERSION "unknown"
+#endif
+
 int main(int argc, char **argv)
 {
+    static const char usage[] = "usage: sketchface-strokes CHARACTER_DIR [FOLDS [SEED_SET]]\n";
+    if (argc == 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+        return fputs(usage, stdout), 0;
+    if (argc == 2 && strcmp(argv[1], "--version") == 0)
+        return printf("sketchface-strokes %s\n", SKETCHFACE_VERSION), 0;
     if (argc < 2) {
-        fprintf(stderr, "usage: sketchface-strokes CHARACTER_DIR [FOLDS [SEED_SET]]\n");
+        fputs(usage, stderr);
         return 2;
     }
     sf_error err = {0};
