@@ -525,6 +525,236 @@ static void ext_sift_down(extension *h, int n, int at)
     }
 }
 
+/* The heap's least extension, taken out of it (n: its size). */
+static extension ext_pop(extension *h, int *n)
+{
+    extension x = h[0];
+    h[0] = h[--*n];
+    ext_sift_down(h, *n, 0);
+    return x;
+}
+
+/* The joint search's state: what every step reads, the two beams (cur is
+ * extended into next, then they swap) and the entry being built. */
+typedef struct joint {
+    const sf_labeler *l;
+    const sf_view *view;
+    stroke_cands *sc;
+    int n_strokes;
+    int *order;         /* the strokes in search order */
+    beam_entry *cur, *next;
+    int n_cur, n_next;
+    beam_entry trial;   /* trades buffers with the entry of next it displaces */
+    double *work;       /* sf_obs_info_solve's scratch */
+    extension *heap;    /* one step's extensions, at most BEAM × CANDIDATES */
+    order_margins om;
+    lab_fp_precisions fpp;
+} joint;
+
+/* All the buffers of the search, allocated once: a step then allocates
+ * nothing but a candidate's observations. 0 out of memory (joint_free
+ * frees what was allocated). */
+static int joint_alloc(joint *js)
+{
+    const sf_mppca *fm = &js->l->model->fp_model;
+    int k = fm->k, q = fm->q, S = js->l->n_states, n = js->n_strokes;
+    js->order = malloc(sizeof *js->order * n);
+    js->cur = calloc(BEAM, sizeof *js->cur);
+    js->next = calloc(BEAM, sizeof *js->next);
+    js->work = malloc(sizeof *js->work * sf_obs_info_work(q));
+    js->heap = malloc(sizeof *js->heap * BEAM * CANDIDATES);
+    int ok = js->order && js->cur && js->next && js->work && js->heap &&
+             lab_fp_precisions_init(js->l, js->view, &js->fpp) && build_margins(js->l, js->view, &js->om) &&
+             alloc_entry(&js->trial, n, k, q, S);
+    for (int i = 0; ok && i < BEAM; i++)
+        ok = alloc_entry(&js->cur[i], n, k, q, S) && alloc_entry(&js->next[i], n, k, q, S);
+    return ok;
+}
+
+static void joint_free(joint *js)
+{
+    int k = js->l->model->fp_model.k;
+    for (int i = 0; js->cur && i < BEAM; i++)
+        free_entry(&js->cur[i], k);
+    for (int i = 0; js->next && i < BEAM; i++)
+        free_entry(&js->next[i], k);
+    free_entry(&js->trial, k);
+    lab_fp_precisions_free(js->l, &js->fpp);
+    free(js->cur), free(js->next), free(js->order), free(js->work), free(js->heap), free(js->om.own),
+        free(js->om.partner), free(js->om.above);
+}
+
+/* How sure a stroke's best hypothesis is: the gap to its second best (1e9
+ * when it has one only). */
+static double confidence(const stroke_cands *x)
+{
+    return x->n > 1 ? x->c[1].indep + x->c[1].length - x->c[0].indep - x->c[0].length : 1e9;
+}
+
+/* The search order, most confident first: a stroke that is sure of its
+ * run claims its FPs before the doubtful ones compete for them, and the
+ * beam is spent where the doubt is. An insertion sort, stable: ties keep
+ * the request's order. */
+static void confidence_order(const stroke_cands *sc, int n_strokes, int *order)
+{
+    for (int s = 0; s < n_strokes; s++)
+        order[s] = s;
+    for (int a = 1; a < n_strokes; a++)
+        for (int b = a; b > 0; b--) {
+            if (confidence(&sc[order[b]]) <= confidence(&sc[order[b - 1]]))
+                break;
+            int t = order[b];
+            order[b] = order[b - 1];
+            order[b - 1] = t;
+        }
+}
+
+/* The beam before the first stroke: one empty labelling. */
+static void beam_start(joint *js)
+{
+    beam_entry *e = &js->cur[0];
+    for (int c = 0; c < js->l->model->fp_model.k; c++)
+        sf_obs_info_clear(&e->info[c]);
+    memset(e->claim, 0, js->l->n_states);
+    e->own = 0.0;
+    e->maha = 0.0;
+    e->repeat_rows = 0;
+    js->n_cur = 1;
+}
+
+/* Every extension of the beam by stroke s's candidates into the heap, with
+ * the lower bound of its score that orders the step: pass 0 only those that
+ * fit their entry's claims, pass 1 all (a conflict costed, so that a
+ * labelling always results). Returns how many. */
+static int push_extensions(joint *js, int s, int depth, int pass)
+{
+    const sf_labeler *l = js->l;
+    int n_heap = 0;
+    for (int e = 0; e < js->n_cur; e++)
+        for (int i = 0; i < js->sc[s].n; i++) {
+            const beam_entry *b = &js->cur[e];
+            const candidate *c = &js->sc[s].c[i];
+            int fits = compatible(l, c, b->claim);
+            if (pass == 0 && !fits)
+                continue;
+            double base = b->own + c->length + W_INDEP * c->indep;
+            int rows = b->info[0].rows + 2 * l->runs[c->run].length;
+            extension *x = &js->heap[n_heap++];
+            x->bound = b->maha / rows + (base + (fits ? 0.0 : CONFLICT)) / (depth + 1);
+            x->e = (short)e;
+            x->i = (short)i;
+            x->fits = (unsigned char)fits;
+        }
+    for (int at = n_heap / 2 - 1; at >= 0; at--)
+        ext_sift_down(js->heap, n_heap, at);
+    return n_heap;
+}
+
+/* js->trial := entry b extended by candidate i (c) of stroke s, whose
+ * observations are ci: its choices, claims, placed FPs, summed
+ * observations and repeated rows (own and score are the caller's). */
+static void build_trial(joint *js, const beam_entry *b, const candidate *c, int s, int i,
+                        const sf_obs_info *ci)
+{
+    const sf_labeler *l = js->l;
+    beam_entry *t = &js->trial;
+    int k = l->model->fp_model.k, S = l->n_states;
+    memcpy(t->choice, b->choice, sizeof *t->choice * js->n_strokes);
+    memcpy(t->claim, b->claim, S);
+    memcpy(t->pos, b->pos, sizeof *t->pos * 2 * S);
+    t->choice[s] = i;
+    for (int comp = 0; comp < k; comp++)
+        sf_obs_info_sum(&t->info[comp], &b->info[comp], &ci[comp]);
+    const sf_run *r = &l->runs[c->run];
+    for (int j = 0; j < r->length; j++) {
+        int st = l->run_states[r->first + j];
+        t->pos[2 * st] = c->uv[2 * j];
+        t->pos[2 * st + 1] = c->uv[2 * j + 1];
+    }
+    t->repeat_rows = b->repeat_rows;
+    for (int j = 0; j < r->length; j++) {
+        int st = l->run_states[r->first + j];
+        if (b->claim[st] && !l->model->character.features[l->model->sketchable[st]].boundary)
+            t->repeat_rows += 2;
+    }
+    claim_run(l, c, t->claim);
+}
+
+/* js->trial into next, kept sorted by score with width entries at most, if
+ * it is among the best: the entry it displaces lends trial its buffers, so
+ * nothing is copied or allocated. */
+static void beam_insert(joint *js, int width)
+{
+    int pos;
+    if (js->n_next < width)
+        pos = js->n_next++;
+    else if (js->trial.score < js->next[width - 1].score)
+        pos = width - 1;
+    else
+        return;
+    beam_entry spare = js->next[pos];
+    while (pos > 0 && js->next[pos - 1].score > js->trial.score) {
+        js->next[pos] = js->next[pos - 1];
+        pos--;
+    }
+    js->next[pos] = js->trial;
+    js->trial = spare;
+}
+
+/* Extension x of the beam by stroke s, scored in full (the order cost and
+ * the joint solve) and put into next if it can enter; 0 out of memory. */
+static int try_extension(joint *js, const extension *x, int s, int depth, int width)
+{
+    const sf_labeler *l = js->l;
+    /* x->fits still holds: cur's claims do not change while next is filled
+     * (trial and next trade buffers, never cur). */
+    const beam_entry *b = &js->cur[x->e];
+    candidate *c = &js->sc[s].c[x->i];
+    double own = b->own + c->length + W_INDEP * c->indep + run_order_cost(l, &js->om, b, c) +
+                 (x->fits ? 0.0 : CONFLICT);
+    /* Adding rows never lowers the Mahalanobis² and the average counts at
+     * most all rows, so this bounds the score from below: skip the solve if
+     * it cannot enter. */
+    int rows = b->info[0].rows + 2 * l->runs[c->run].length;
+    if (js->n_next == width && b->maha / rows + own / (depth + 1) >= js->next[width - 1].score)
+        return 1;
+    const sf_obs_info *ci = candidate_info(l, js->view, &js->fpp, c);
+    if (!ci)
+        return 0;
+    build_trial(js, b, c, s, x->i, ci);
+    js->trial.own = own;
+    js->trial.score = joint_score(&l->model->fp_model, &js->trial, depth + 1, js->work);
+    beam_insert(js, width);
+    return 1;
+}
+
+/* One step: the beam extended by stroke order[depth], best bound first,
+ * into next, which then becomes cur. */
+static sf_code search_step(joint *js, int depth, sf_error *err)
+{
+    /* After the last stroke only the best entry is used: keeping one
+     * prunes far more candidates, with the same result. */
+    int s = js->order[depth], width = depth + 1 == js->n_strokes ? 1 : BEAM;
+    js->n_next = 0;
+    for (int pass = 0; pass < 2 && js->n_next == 0; pass++) { /* pass 1 allows conflicts */
+        int n_heap = push_extensions(js, s, depth, pass);
+        while (n_heap > 0) {
+            extension x = ext_pop(js->heap, &n_heap);
+            /* Bounds come in order: once next is full and this one cannot
+             * enter it, no later one can. */
+            if (js->n_next == width && x.bound >= js->next[width - 1].score)
+                break;
+            if (!try_extension(js, &x, s, depth, width))
+                return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+        }
+    }
+    beam_entry *t = js->cur;
+    js->cur = js->next;
+    js->next = t;
+    js->n_cur = js->n_next;
+    return SF_OK;
+}
+
 /* Beam search over the strokes, most confident first: extend every entry
  * by every compatible candidate of the next stroke and keep the BEAM best.
  * If no compatible extension exists the conflict is allowed (and costed),
@@ -539,146 +769,21 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
                             stroke_cands *sc, int n_strokes, int *choice,
                             double *score, sf_error *err)
 {
-    const sf_mppca *fm = &l->model->fp_model;
-    int k = fm->k, q = fm->q, S = l->n_states;
-    int *order = malloc(sizeof *order * n_strokes);
-    beam_entry *cur = calloc(BEAM, sizeof *cur), *next = calloc(BEAM, sizeof *next);
-    beam_entry trial = {0};
-    double *work = malloc(sizeof *work * sf_obs_info_work(q));
-    extension *heap = malloc(sizeof *heap * BEAM * CANDIDATES);
-    order_margins om = {0};
-    lab_fp_precisions fpp = {0};
+    joint js = {.l = l, .view = view, .sc = sc, .n_strokes = n_strokes};
     sf_code rc = SF_OK;
-    int ok = order && cur && next && work && heap && lab_fp_precisions_init(l, view, &fpp) &&
-             build_margins(l, view, &om) && alloc_entry(&trial, n_strokes, k, q, S);
-    for (int i = 0; ok && i < BEAM; i++)
-        ok = alloc_entry(&cur[i], n_strokes, k, q, S) && alloc_entry(&next[i], n_strokes, k, q, S);
-    if (!ok) {
+    if (!joint_alloc(&js)) {
         rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-        goto done;
-    }
-    /* Most confident first: the widest gap between a stroke's best two. */
-    for (int s = 0; s < n_strokes; s++)
-        order[s] = s;
-    for (int a = 1; a < n_strokes; a++)
-        for (int b = a; b > 0; b--) {
-            const stroke_cands *x = &sc[order[b]], *y = &sc[order[b - 1]];
-            double gx = x->n > 1 ? x->c[1].indep + x->c[1].length - x->c[0].indep - x->c[0].length : 1e9;
-            double gy = y->n > 1 ? y->c[1].indep + y->c[1].length - y->c[0].indep - y->c[0].length : 1e9;
-            if (gx <= gy)
-                break;
-            int t = order[b];
-            order[b] = order[b - 1];
-            order[b - 1] = t;
+    } else {
+        confidence_order(sc, n_strokes, js.order);
+        beam_start(&js);
+        for (int depth = 0; rc == SF_OK && depth < n_strokes; depth++)
+            rc = search_step(&js, depth, err);
+        if (rc == SF_OK) {
+            memcpy(choice, js.cur[0].choice, sizeof *choice * n_strokes);
+            *score = js.cur[0].score;
         }
-    int n_cur = 1;
-    for (int c = 0; c < k; c++)
-        sf_obs_info_clear(&cur[0].info[c]);
-    memset(cur[0].claim, 0, S);
-    cur[0].own = 0.0;
-    cur[0].maha = 0.0;
-    cur[0].repeat_rows = 0;
-    for (int depth = 0; depth < n_strokes; depth++) {
-        /* After the last stroke only the best entry is used: keeping one
-         * prunes far more candidates, with the same result. */
-        int s = order[depth], n_next = 0, width = depth + 1 == n_strokes ? 1 : BEAM;
-        for (int pass = 0; pass < 2 && n_next == 0; pass++) { /* pass 1 allows conflicts */
-            int n_heap = 0;
-            for (int e = 0; e < n_cur; e++)
-                for (int i = 0; i < sc[s].n; i++) {
-                    const candidate *c = &sc[s].c[i];
-                    int fits = compatible(l, c, cur[e].claim);
-                    if (pass == 0 && !fits)
-                        continue;
-                    double base = cur[e].own + c->length + W_INDEP * c->indep;
-                    int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
-                    extension *x = &heap[n_heap++];
-                    x->bound = cur[e].maha / rows + (base + (fits ? 0.0 : CONFLICT)) / (depth + 1);
-                    x->e = (short)e;
-                    x->i = (short)i;
-                    x->fits = (unsigned char)fits;
-                }
-            for (int at = n_heap / 2 - 1; at >= 0; at--)
-                ext_sift_down(heap, n_heap, at);
-            while (n_heap > 0) {
-                extension x = heap[0];
-                heap[0] = heap[--n_heap];
-                ext_sift_down(heap, n_heap, 0);
-                if (n_next == width && x.bound >= next[width - 1].score)
-                    break;
-                /* x.fits still holds: cur's claims do not change while
-                 * next is filled (trial and next trade buffers, never cur). */
-                int e = x.e, i = x.i, fits = x.fits;
-                candidate *c = &sc[s].c[i];
-                double own = cur[e].own + c->length + W_INDEP * c->indep +
-                             run_order_cost(l, &om, &cur[e], c) + (fits ? 0.0 : CONFLICT);
-                /* Adding rows never lowers the Mahalanobis² and the average
-                 * counts at most all rows, so this bounds the score from
-                 * below: skip the solve if it cannot enter. */
-                int rows = cur[e].info[0].rows + 2 * l->runs[c->run].length;
-                if (n_next == width &&
-                    cur[e].maha / rows + own / (depth + 1) >= next[width - 1].score)
-                    continue;
-                const sf_obs_info *ci = candidate_info(l, view, &fpp, c);
-                if (!ci) {
-                    rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-                    goto done;
-                }
-                memcpy(trial.choice, cur[e].choice, sizeof *trial.choice * n_strokes);
-                memcpy(trial.claim, cur[e].claim, S);
-                memcpy(trial.pos, cur[e].pos, sizeof *trial.pos * 2 * S);
-                trial.choice[s] = i;
-                for (int comp = 0; comp < k; comp++)
-                    sf_obs_info_sum(&trial.info[comp], &cur[e].info[comp], &ci[comp]);
-                const sf_run *r = &l->runs[c->run];
-                for (int j = 0; j < r->length; j++) {
-                    int st = l->run_states[r->first + j];
-                    trial.pos[2 * st] = c->uv[2 * j];
-                    trial.pos[2 * st + 1] = c->uv[2 * j + 1];
-                }
-                trial.repeat_rows = cur[e].repeat_rows;
-                for (int j = 0; j < r->length; j++) {
-                    int st = l->run_states[r->first + j];
-                    if (cur[e].claim[st] && !l->model->character.features[l->model->sketchable[st]].boundary)
-                        trial.repeat_rows += 2;
-                }
-                claim_run(l, c, trial.claim);
-                trial.own = own;
-                trial.score = joint_score(fm, &trial, depth + 1, work);
-                int pos;
-                if (n_next < width)
-                    pos = n_next++;
-                else if (trial.score < next[width - 1].score)
-                    pos = width - 1;
-                else
-                    continue;
-                /* Insert keeping next sorted: rotate the displaced entry's
-                 * buffers into the slot that falls off. */
-                beam_entry spare = next[pos];
-                while (pos > 0 && next[pos - 1].score > trial.score) {
-                    next[pos] = next[pos - 1];
-                    pos--;
-                }
-                next[pos] = trial;
-                trial = spare;
-            }
-        }
-        beam_entry *t = cur;
-        cur = next;
-        next = t;
-        n_cur = n_next;
     }
-    memcpy(choice, cur[0].choice, sizeof *choice * n_strokes);
-    *score = cur[0].score;
-done:
-    for (int i = 0; cur && i < BEAM; i++)
-        free_entry(&cur[i], k);
-    for (int i = 0; next && i < BEAM; i++)
-        free_entry(&next[i], k);
-    free_entry(&trial, k);
-    lab_fp_precisions_free(l, &fpp);
-    free(cur), free(next), free(order), free(work), free(heap), free(om.own), free(om.partner),
-        free(om.above);
+    joint_free(&js);
     return rc;
 }
 
