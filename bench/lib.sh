@@ -66,7 +66,7 @@ load_row() {
   [ -n "$reqs" ] && args+=(--requests-file "$reqs")
   local out
   if ! out=$("$build/bench/sketchface-load" "${args[@]}" 2>"$tmp/load.err"); then
-    echo "bench: sketchface-load failed for $label: $(tail -1 "$tmp/load.err")" >&2; return 1
+    echo "bench: sketchface-load failed for $label: $(grep -v "^try " "$tmp/load.err" | tail -1)" >&2; return 1
   fi
   local row
   row=$(python3 -c 'import json, sys

@@ -43,7 +43,7 @@ test('draco', test_draco, env : test_env, timeout : 300)
 test('cli', find_program('bash'),
   args : [files('cli_test.sh'), meson.project_build_root() / 'server', characters_dir,
           meson.current_source_dir() / 'data'],
-  depends : [sketchface_train, sketchface_cli], timeout : 300)
+  depends : [sketchface_train, sketchface_cli, sketchfaced], timeout : 300)
 
 test_gltf = executable('test_gltf', 'test_gltf.c',
   c_args : test_args,
