@@ -1,5 +1,6 @@
 /* Draco mesh compression behind a C interface; the implementation is a thin
- * C++ shim over libdraco (draco_codec.cpp). An encoder is built once per
+ * C++ shim over libdraco (draco_codec.cpp: meshes; draco_pose_stream.cpp:
+ * the pose stream's frames). An encoder is built once per
  * character and thread (the others cloned from the first): connectivity
  * never changes between poses, so each encode only rewrites the positions. */
 #ifndef SF_DRACO_CODEC_H
