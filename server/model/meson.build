@@ -1,0 +1,30 @@
+# The model library: character loading, training and reconstruction. C11, with
+# a thin C++ shim over OpenMesh behind mesh_io.h.
+model_inc = include_directories('.')
+model_lib = static_library('sketchface_model',
+  'sf_error.c',
+  'linalg.c',
+  'tsv.c',
+  'mesh_io_openmesh.cpp',
+  'character.c',
+  'kmeans.c',
+  'gmm.c',
+  'ppca.c',
+  'mppca.c',
+  'dual_ppca.c',
+  'view.c',
+  'completion.c',
+  'labeling.c',
+  'labeling_hmm.c',
+  'labeling_runs.c',
+  'labeling_precision.c',
+  'posing.c',
+  'model.c',
+  'model_file.c',
+  'model_summary.c',
+  'animation.c',
+  include_directories : model_inc,
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
+model_dep = declare_dependency(link_with : model_lib,
+  include_directories : model_inc,
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
