@@ -42,8 +42,9 @@ RATE = int(os.environ.get("HOSTILE_RATE", "50"))
 # Timing is a benchmark's business (bench/hostile.sh sets "strict": p99
 # under 10x the idle p99). On a shared CI machine a stall of the whole
 # machine can exceed that, so the suite ("loose") only checks the probe was
-# never starved (p99 under 2 s) and prints the figures; the sanitizer build
-# ("0") checks behaviour only.
+# never starved (p99 under 2 s) and prints the figures; "0" checks behaviour
+# only (for a run by hand against a sanitizer build: the suite runs in the
+# normal build only).
 LATENCY = os.environ.get("HOSTILE_LATENCY", "loose")
 RANDOM_RATE = int(os.environ.get("HOSTILE_RANDOM_RATE", "200"))  # connections/s of random bytes
 LOAD = os.path.join(ts.BUILD, "bench", "sketchface-load")
