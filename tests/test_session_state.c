@@ -552,14 +552,11 @@ static void test_bad_blobs_refused(void **state)
 }
 
 /* Keyframe ids (and the next id) are stored as doubles: one that is not a
- * finite integer in int64_t's range must be refused. Skipped: decode
- * converts them to int64_t before any check, which for NaN or 2^65 is
- * undefined behaviour (UBSan stops the test) - to be fixed in
- * session_state.c, then this skip() removed. */
+ * finite integer in int64_t's range must be refused (before any
+ * conversion, which for NaN or 2^65 would be undefined). */
 static void test_out_of_range_ids_refused(void **state)
 {
     (void)state;
-    skip();
     expect_refused_after(nan_key_id, "a NaN keyframe id");
     expect_refused_after(huge_key_id, "a keyframe id of 2^65");
     expect_refused_after(nan_next_id, "a NaN next keyframe id");
@@ -604,18 +601,6 @@ static void test_oversized_character_refused(void **state)
     free(zero);
 }
 
-/* The bytes of the keyframes' ids and of the next id, left out of the flips
- * for now: one flip makes 2.0 into 2^65 (see test_out_of_range_ids_refused). */
-static int is_id_byte(const sf_session_state *s, const sfp_buf *b, size_t i)
-{
-    for (int k = 0; k < s->n_keys; k++) {
-        size_t id = at_key_time(s, k) - 8;
-        if (i >= id && i < id + 8)
-            return 1;
-    }
-    return i >= b->len - 8;
-}
-
 static uint32_t lcg(uint32_t *x) { return *x = *x * 1664525u + 1013904223u; }
 
 /* Random bytes (of every length to 600), and random bytes behind a valid
@@ -654,8 +639,6 @@ static void test_flipped_bits(void **state)
     sf_session_state_encode(s, &b);
     int decoded = 0;
     for (size_t i = 0; i < b.len; i++) {
-        if (is_id_byte(s, &b, i))
-            continue;
         for (int bit = 0; bit < 8; bit++) {
             b.data[i] ^= (unsigned char)(1u << bit);
             sf_session_state *d = decode_copy(b.data, b.len, F3);

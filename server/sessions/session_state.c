@@ -284,6 +284,17 @@ static int get_f64s(reader *r, double *out, size_t n)
     return r->bad ? -1 : 0;
 }
 
+/* An id stored as a double: a whole number int64_t holds, or refused (a
+ * conversion of anything else is undefined). */
+static int get_id(reader *r, int64_t *id)
+{
+    double v = get_f64(r);
+    if (r->bad || !(v == floor(v) && fabs(v) < 0x1p63))
+        return -1;
+    *id = (int64_t)v;
+    return 0;
+}
+
 sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp3)
 {
     reader r = {.p = data, .left = len};
@@ -335,7 +346,8 @@ sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp
     if (!(s->keys = calloc(nk + 1, sizeof *s->keys)))
         goto bad;
     for (uint32_t k = 0; k < nk; k++) {
-        s->keys[k].id = (int64_t)get_f64(&r);
+        if (get_id(&r, &s->keys[k].id))
+            goto bad;
         s->keys[k].time = get_f64(&r);
         if (!(s->keys[k].fps = malloc(sizeof(double) * (size_t)n_fp3)))
             goto bad;
@@ -343,8 +355,7 @@ sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp
         if (get_f64s(&r, s->keys[k].fps, (size_t)n_fp3))
             goto bad;
     }
-    s->next_key_id = (int64_t)get_f64(&r);
-    if (r.bad || r.left)
+    if (get_id(&r, &s->next_key_id) || r.bad || r.left)
         goto bad;
     return s;
 bad:
