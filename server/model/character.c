@@ -4,10 +4,12 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/stat.h>
 
 #include "mesh_io.h"
 #include "tsv.h"
@@ -413,6 +415,224 @@ done:
     return rc;
 }
 
+/* ---- contours.tsv: the feature curves ---- */
+
+__attribute__((format(printf, 3, 4)))
+static int refuse(char *why, size_t cap, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, cap, fmt, ap);
+    va_end(ap);
+    return 0;
+}
+
+/* Where group g's FPs first lie along chain, each after the one before
+ * (pos[0] = 0, the chain's start). Returns -1 if all are found, else the
+ * order of the first FP that is not. */
+static int fp_positions(const sf_character *c, int g, const int *chain, int n, int *pos)
+{
+    const sf_feature_group *gr = &c->groups[g];
+    if (n < 1 || chain[0] != c->features[gr->first].vertex)
+        return 0;
+    if (pos)
+        pos[0] = 0;
+    for (int j = 1, k = 0; j < gr->count; j++) {
+        int v = c->features[gr->first + j].vertex;
+        for (k++; k < n && chain[k] != v; k++)
+            ;
+        if (k >= n)
+            return j;
+        if (pos)
+            pos[j] = k;
+    }
+    return -1;
+}
+
+int sf_contour_valid(const sf_character *c, int g, const int *chain, int n, char *why,
+                     size_t cap)
+{
+    if (!why)
+        cap = 0;
+    if (g < 0 || g >= c->n_groups)
+        return refuse(why, cap, "no group %d", g);
+    const sf_feature_group *gr = &c->groups[g];
+    if (!gr->sketchable)
+        return refuse(why, cap, "group '%s' is not sketchable: only sketchable groups have contours",
+                      gr->name);
+    if (n < 2)
+        return refuse(why, cap, "the contour of group '%s' has %d vertices; it needs at least 2",
+                      gr->name, n);
+    for (int i = 0; i < n; i++)
+        if (chain[i] < 0 || chain[i] >= c->n_vertices)
+            return refuse(why, cap,
+                          "contour vertex %d of group '%s' is out of range (mesh has %d vertices)",
+                          chain[i], gr->name, c->n_vertices);
+    for (int i = 1; i < n; i++)
+        if (chain[i] == chain[i - 1])
+            return refuse(why, cap,
+                          "the contour of group '%s' repeats vertex %d (at %d and %d in the chain)",
+                          gr->name, chain[i], i - 1, i);
+    if (gr->closed && chain[n - 1] == chain[0])
+        return refuse(why, cap,
+                      "the contour of closed group '%s' ends at its first vertex %d "
+                      "(the last vertex joins the first; do not repeat it)",
+                      gr->name, chain[0]);
+    const sf_feature *first = &c->features[gr->first];
+    if (chain[0] != first->vertex)
+        return refuse(why, cap,
+                      "the contour of group '%s' starts at vertex %d, not at its first FP's "
+                      "(%s, vertex %d)",
+                      gr->name, chain[0], first->id, first->vertex);
+    int missing = fp_positions(c, g, chain, n, NULL);
+    if (missing >= 0) {
+        const sf_feature *f = &c->features[gr->first + missing], *prev = f - 1;
+        return refuse(why, cap,
+                      "the contour of group '%s' does not pass FP %s (vertex %d) after FP %s "
+                      "(vertex %d): it must run through the group's FPs in row order",
+                      gr->name, f->id, f->vertex, prev->id, prev->vertex);
+    }
+    return 1;
+}
+
+int sf_contour_fp_positions(const sf_character *c, int g, int *pos)
+{
+    const sf_feature_group *gr = &c->groups[g];
+    return gr->contour && gr->contour_n >= 2 &&
+           fp_positions(c, g, gr->contour, gr->contour_n, pos) < 0;
+}
+
+/* The vertices field: space-separated non-negative integers. *chain (caller
+ * frees) gets them; on a bad token, *bad points at it. */
+static sf_code parse_chain(char *s, int **chain, int *n, const char **bad)
+{
+    int count = 0;
+    for (const char *p = s; *p;) {
+        while (*p == ' ')
+            p++;
+        if (!*p)
+            break;
+        count++;
+        while (*p && *p != ' ')
+            p++;
+    }
+    *chain = malloc(sizeof **chain * (size_t)(count ? count : 1));
+    *n = 0;
+    *bad = NULL;
+    if (!*chain)
+        return SF_ERR_NOMEM;
+    for (char *p = s; *p;) {
+        while (*p == ' ')
+            p++;
+        if (!*p)
+            break;
+        char *tok = p;
+        while (*p && *p != ' ')
+            p++;
+        char keep = *p;
+        *p = '\0';
+        int ok = parse_int(tok, 0, INT_MAX, &(*chain)[*n]);
+        if (!ok) {
+            *bad = tok;
+            return SF_ERR_FORMAT; /* tok stays terminated, for the message */
+        }
+        *p = keep;
+        ++*n;
+    }
+    return SF_OK;
+}
+
+/* Parse the optional contours.tsv into the groups' contours; run after the
+ * features and the meshes are loaded (chains are checked against both). */
+static sf_code load_contours(sf_character *c, const char *dir, sf_error *err)
+{
+    static const char *const header[] = {"group", "closed", "vertices"};
+    char path[1024];
+    path_join(path, sizeof path, dir, "contours.tsv");
+    struct stat st;
+    if (stat(path, &st) != 0 && errno == ENOENT)
+        return SF_OK; /* no contours: strokes follow the FP polylines */
+    sf_tsv t;
+    sf_code rc = sf_tsv_open(&t, path, err);
+    if (rc != SF_OK)
+        return rc;
+    int *listed = calloc((size_t)c->n_groups, sizeof *listed); /* line of each group's row */
+    int *chain = NULL;
+    if (!listed) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "%s: out of memory", path);
+        goto done;
+    }
+    int r = sf_tsv_next(&t, err);
+    if (r <= 0) {
+        rc = r < 0 ? err->code : sf_fail(err, SF_ERR_FORMAT, "%s: empty file", path);
+        goto done;
+    }
+    if ((rc = sf_tsv_expect_header(&t, header, 3, err)) != SF_OK)
+        goto done;
+    while ((r = sf_tsv_next(&t, err)) > 0) {
+        if (t.n_fields != 3) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: expected 3 fields, found %d", path,
+                         t.line, t.n_fields);
+            goto done;
+        }
+        int g = 0, closed, n;
+        while (g < c->n_groups && strcmp(c->groups[g].name, t.fields[0]) != 0)
+            g++;
+        if (g == c->n_groups) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: unknown group '%.64s' (not in features.tsv)",
+                         path, t.line, t.fields[0]);
+            goto done;
+        }
+        sf_feature_group *gr = &c->groups[g];
+        if (!gr->sketchable) {
+            rc = sf_fail(err, SF_ERR_FORMAT,
+                         "%s:%d: group '%s' is not sketchable: only sketchable groups have contours",
+                         path, t.line, gr->name);
+            goto done;
+        }
+        if (listed[g]) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: group '%s' listed twice (first on line %d)",
+                         path, t.line, gr->name, listed[g]);
+            goto done;
+        }
+        listed[g] = t.line;
+        if (!parse_int(t.fields[1], 0, 1, &closed)) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: closed must be 0 or 1", path, t.line);
+            goto done;
+        }
+        if (closed != gr->closed) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: closed is %d but group '%s' is %s", path,
+                         t.line, closed, gr->name,
+                         gr->closed ? "a closed loop (eyes, lips)" : "an open chain");
+            goto done;
+        }
+        const char *bad;
+        if ((rc = parse_chain(t.fields[2], &chain, &n, &bad)) != SF_OK) {
+            if (rc == SF_ERR_NOMEM)
+                rc = sf_fail(err, rc, "%s: out of memory", path);
+            else
+                rc = sf_fail(err, rc, "%s:%d: contour vertex '%.32s' is not a non-negative integer",
+                             path, t.line, bad);
+            goto done;
+        }
+        char why[256];
+        if (!sf_contour_valid(c, g, chain, n, why, sizeof why)) {
+            rc = sf_fail(err, SF_ERR_FORMAT, "%s:%d: %s", path, t.line, why);
+            goto done;
+        }
+        gr->contour = chain;
+        gr->contour_n = n;
+        chain = NULL;
+    }
+    if (r < 0)
+        rc = err->code;
+done:
+    free(chain);
+    free(listed);
+    sf_tsv_close(&t);
+    return rc;
+}
+
 sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err)
 {
     sf_error local;
@@ -443,6 +663,8 @@ sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err)
                          path, lines[i], c->features[i].id, c->features[i].vertex,
                          c->n_vertices);
     free(lines);
+    if (rc == SF_OK)
+        rc = load_contours(c, dir, err);
     if (rc != SF_OK)
         sf_character_free(c);
     return rc;
@@ -455,6 +677,8 @@ void sf_character_free(sf_character *c)
     free(c->face_start);
     free(c->face_vertices);
     free(c->features);
+    for (int g = 0; c->groups && g < c->n_groups; g++)
+        free(c->groups[g].contour);
     free(c->groups);
     memset(c, 0, sizeof *c);
 }
@@ -500,8 +724,18 @@ sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
                                    sizeof(int) * src->face_start[src->n_faces]);
     dst->features = dup_bytes(src->features, sizeof *src->features * src->n_features);
     dst->groups = dup_bytes(src->groups, sizeof *src->groups * src->n_groups);
-    if (!dst->pose_names || !dst->face_start || !dst->face_vertices ||
-        !dst->features || !dst->groups) {
+    int ok = dst->pose_names && dst->face_start && dst->face_vertices && dst->features &&
+             dst->groups;
+    /* The contours are the source's until copied: none is freed with dst. */
+    for (int g = 0; dst->groups && g < dst->n_groups; g++)
+        dst->groups[g].contour = NULL;
+    for (int g = 0; ok && g < dst->n_groups; g++)
+        if (src->groups[g].contour) {
+            sf_feature_group *gr = &dst->groups[g];
+            ok = (gr->contour = dup_bytes(src->groups[g].contour,
+                                          sizeof(int) * (size_t)src->groups[g].contour_n)) != NULL;
+        }
+    if (!ok) {
         sf_character_free(dst);
         return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");
     }

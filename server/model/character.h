@@ -1,8 +1,11 @@
 /* A character: the artist's example poses (identical topology) and the
  * feature points (FPs) used for sketching, loaded from a folder holding
- * poses.tsv, features.tsv and the pose meshes. See characters/README.md. */
+ * poses.tsv, features.tsv, the pose meshes and, optionally, contours.tsv
+ * (the feature curves an artist traces). See characters/README.md. */
 #ifndef SF_CHARACTER_H
 #define SF_CHARACTER_H
+
+#include <stddef.h>
 
 #include "sf_error.h"
 
@@ -23,6 +26,13 @@ typedef struct sf_feature_group {
     int first, count;       /* rows first..first+count-1 of the FP table */
     int closed;             /* 1: closed loop (eyes, lips); 0: open chain */
     int sketchable;
+    /* The feature curve an artist traces (contours.tsv): contour_n mesh
+     * vertices running through the group's FP vertices in row order, from
+     * the first FP's; a closed group's last vertex joins the first. NULL and
+     * 0 where there is none (no contours.tsv, no row for the group, or not
+     * sketchable): strokes then follow the FP polyline. */
+    int *contour;
+    int contour_n;
 } sf_feature_group;
 
 typedef struct sf_character {
@@ -48,8 +58,23 @@ double *sf_character_feature_matrix(const sf_character *c);
 
 int sf_character_sketchable_count(const sf_character *c);
 
-#endif
-
 /* Deep copy of everything but the pose coordinates (dst->poses = NULL). */
 sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
                                    sf_error *err);
+
+/* Whether chain (n vertices) can be group g's contour: g sketchable, at
+ * least 2 vertices, each a vertex of the mesh, none the same as the one
+ * before it (nor, in a closed group, the last the same as the first), and
+ * running through the group's FP vertices in row order, the first vertex
+ * the first FP's. Returns 1, or 0 with a sentence saying why in why (cap
+ * bytes; why may be NULL). The model file checks a stored contour with it
+ * too. */
+int sf_contour_valid(const sf_character *c, int g, const int *chain, int n, char *why,
+                     size_t cap);
+
+/* Where group g's FPs lie on its contour: pos[j] is the index in the chain
+ * of FP first+j's vertex (each the first occurrence after the previous FP's,
+ * pos[0] = 0). Returns 1, or 0 if the group has no valid contour. */
+int sf_contour_fp_positions(const sf_character *c, int g, int *pos);
+
+#endif
