@@ -1,5 +1,6 @@
 /* Character loading: the bundled characters, a synthetic one, and every
- * rejection the loader promises (with the file and line it names). */
+ * rejection the loader promises (with the file and line it names),
+ * contours.tsv's included. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -53,6 +54,36 @@ static void test_bundled_characters_load(void **state)
         assert_int_equal(c.face_start[1] - c.face_start[0], 4);
         assert_int_equal(c.face_vertices[0], 873);
         assert_int_equal(c.face_vertices[1], 11);
+        /* The 6 sketchable groups' contours (contours.tsv), none for the others;
+         * each starts at its first FP and passes the rest in row order. */
+        static const int contour_n[9] = {21, 21, 50, 50, 80, 76, 0, 0, 0};
+        for (int g = 0; g < c.n_groups; g++) {
+            const sf_feature_group *gr = &c.groups[g];
+            assert_int_equal(gr->contour_n, contour_n[g]);
+            assert_true((gr->contour != NULL) == (contour_n[g] > 0));
+            int pos[16];
+            assert_int_equal(sf_contour_fp_positions(&c, g, pos), contour_n[g] > 0);
+            for (int j = 0; contour_n[g] && j < gr->count; j++) {
+                assert_int_equal(gr->contour[pos[j]], c.features[gr->first + j].vertex);
+                assert_true(j == 0 ? pos[j] == 0 : pos[j] > pos[j - 1]);
+            }
+        }
+        assert_int_equal(c.groups[4].contour[0], 5708); /* lip_corner_r */
+        assert_int_equal(c.groups[4].contour[79], 5680);
+        /* The topology copy owns copies of them. */
+        sf_character copy;
+        assert_int_equal(sf_character_copy_topology(&c, &copy, &err), SF_OK);
+        for (int g = 0; g < c.n_groups; g++) {
+            assert_int_equal(copy.groups[g].contour_n, c.groups[g].contour_n);
+            if (c.groups[g].contour) {
+                assert_ptr_not_equal(copy.groups[g].contour, c.groups[g].contour);
+                assert_memory_equal(copy.groups[g].contour, c.groups[g].contour,
+                                    sizeof(int) * (size_t)c.groups[g].contour_n);
+            } else {
+                assert_null(copy.groups[g].contour);
+            }
+        }
+        sf_character_free(&copy);
         sf_character_free(&c);
     }
 }
@@ -251,6 +282,97 @@ static void test_pose_table_rejections(void **state)
     tu_remove_dir(dir);
 }
 
+/* Contours for the synthetic character (brow_r FPs on vertices 30, 31, 32;
+ * eye_r, closed, on 13, 19, 20, 14): line 2 brow_r, line 3 eye_r. */
+static const char contours_tsv[] = "group\tclosed\tvertices\n"
+                                   "brow_r\t0\t30 31 25 32\n"
+                                   "eye_r\t1\t13 19 20 21 15 14\n";
+
+/* A folder without contours.tsv still loads (the file is optional: strokes
+ * then follow the FP polylines); with one, its chains are the groups'. */
+static void test_contours_optional(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(3, 8);
+    sf_character c;
+    sf_error err = {0};
+    assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+    for (int g = 0; g < c.n_groups; g++) {
+        assert_null(c.groups[g].contour);
+        assert_int_equal(c.groups[g].contour_n, 0);
+        assert_false(sf_contour_fp_positions(&c, g, (int[8]){0}));
+    }
+    sf_character copy;
+    assert_int_equal(sf_character_copy_topology(&c, &copy, &err), SF_OK);
+    assert_null(copy.groups[0].contour);
+    sf_character_free(&copy);
+    sf_character_free(&c);
+
+    tu_write_file(dir, "contours.tsv", contours_tsv);
+    assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_int_equal(c.groups[0].contour_n, 4);
+    assert_memory_equal(c.groups[0].contour, ((int[]){30, 31, 25, 32}), sizeof(int) * 4);
+    assert_int_equal(c.groups[1].contour_n, 6);
+    assert_memory_equal(c.groups[1].contour, ((int[]){13, 19, 20, 21, 15, 14}), sizeof(int) * 6);
+    assert_null(c.groups[2].contour); /* nose */
+    int pos[4];
+    assert_true(sf_contour_fp_positions(&c, 1, pos));
+    assert_memory_equal(pos, ((int[]){0, 1, 2, 5}), sizeof pos);
+    sf_character_free(&c);
+
+    /* A sketchable group may go without a row: it keeps no contour. Blank
+     * lines and runs of spaces are fine. */
+    tu_write_file(dir, "contours.tsv", "group\tclosed\tvertices\n\neye_r\t1\t13  19 20 14 \n");
+    assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_null(c.groups[0].contour);
+    assert_int_equal(c.groups[1].contour_n, 4);
+    sf_character_free(&c);
+    /* A header alone: no contours. */
+    tu_write_file(dir, "contours.tsv", "group\tclosed\tvertices\n");
+    assert_int_equal(sf_character_load(dir, &c, &err), SF_OK);
+    assert_null(c.groups[1].contour);
+    sf_character_free(&c);
+    tu_remove_dir(dir);
+}
+
+static void test_contour_rejections(void **state)
+{
+    (void)state;
+    static const edit_case cases[] = {
+        {"brow_r\t0", "brow_x\t0", "contours.tsv:2", "unknown group 'brow_x'"},
+        {"eye_r\t1", "nose\t0\t2 3\neye_r\t1", "contours.tsv:3", "group 'nose' is not sketchable"},
+        {"14\n", "14\nbrow_r\t0\t30 31 32\n", "contours.tsv:4", "group 'brow_r' listed twice (first on line 2)"},
+        {"brow_r\t0", "brow_r\t2", "contours.tsv:2", "closed must be 0 or 1"},
+        {"brow_r\t0", "brow_r\tyes", "contours.tsv:2", "closed must be 0 or 1"},
+        {"eye_r\t1", "eye_r\t0", "contours.tsv:3", "closed is 0 but group 'eye_r' is a closed loop"},
+        {"brow_r\t0", "brow_r\t1", "contours.tsv:2", "closed is 1 but group 'brow_r' is an open chain"},
+        {"30 31 25 32", "30 31 36 32", "contours.tsv:2", "contour vertex 36 of group 'brow_r' is out of range (mesh has 36 vertices)"},
+        {"30 31 25 32", "30 31 -1 32", "contours.tsv:2", "contour vertex '-1' is not a non-negative integer"},
+        {"30 31 25 32", "30 31 2x5 32", "contours.tsv:2", "contour vertex '2x5' is not a non-negative integer"},
+        {"30 31 25 32", "30", "contours.tsv:2", "group 'brow_r' has 1 vertices; it needs at least 2"},
+        {"\t30 31 25 32", "\t", "contours.tsv:2", "group 'brow_r' has 0 vertices"},
+        {"30 31 25 32", "24 30 31 32", "contours.tsv:2", "starts at vertex 24, not at its first FP's (4.6, vertex 30)"},
+        {"30 31 25 32", "30 32 31", "contours.tsv:2", "does not pass FP 4.2 (vertex 32) after FP 4.4 (vertex 31)"},
+        {"13 19 20 21 15 14", "13 20 19 14", "contours.tsv:3", "does not pass FP 3.12 (vertex 20) after FP 3.2 (vertex 19)"},
+        {"13 19 20 21 15 14", "19 20 14 13", "contours.tsv:3", "starts at vertex 19, not at its first FP's (3.8, vertex 13)"},
+        {"30 31 25 32", "30 31 31 25 32", "contours.tsv:2", "repeats vertex 31 (at 1 and 2 in the chain)"},
+        {"15 14", "15 14 13", "contours.tsv:3", "ends at its first vertex 13"},
+        {"25 32", "25 32\textra", "contours.tsv:2", "expected 3 fields, found 4"},
+        {"\tvertices", "\tchain", "contours.tsv:1", "header must be the columns: group closed vertices"},
+    };
+    for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {
+        char *dir = tu_make_character(3, 8);
+        tu_write_file(dir, "contours.tsv", contours_tsv);
+        tu_replace_in_file(dir, "contours.tsv", cases[i].from, cases[i].to);
+        expect_rejection(dir, SF_ERR_FORMAT, cases[i].needle1, cases[i].needle2);
+        tu_remove_dir(dir);
+    }
+    char *dir = tu_make_character(3, 8);
+    tu_write_file(dir, "contours.tsv", "");
+    expect_rejection(dir, SF_ERR_FORMAT, "contours.tsv", "empty file");
+    tu_remove_dir(dir);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -263,6 +385,8 @@ int main(void)
         cmocka_unit_test(test_non_finite_coordinates),
         cmocka_unit_test(test_feature_table_rejections),
         cmocka_unit_test(test_pose_table_rejections),
+        cmocka_unit_test(test_contours_optional),
+        cmocka_unit_test(test_contour_rejections),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
