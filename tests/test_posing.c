@@ -428,6 +428,145 @@ static void test_labels_follow_the_stroke(void **state)
     sf_stroke_labels_free(&out);
 }
 
+/* ---- local control: "rest", "base", "pins" (issue 17) ---- */
+
+static int pose_index(const char *name)
+{
+    for (int p = 0; p < ch.n_poses; p++)
+        if (!strcmp(ch.pose_names[p], name))
+            return p;
+    fail_msg("no pose %s", name);
+    return -1;
+}
+
+/* The FPs of one group of pose `from` as exact points. */
+static int group_fps(const char *group, int from, sf_fixed_fp *out)
+{
+    int n = 0, nf = ch.n_features;
+    for (int f = 0; f < nf; f++)
+        if (!strcmp(ch.groups[ch.features[f].group].name, group)) {
+            out[n].feature = f;
+            memcpy(out[n++].xyz, full.fp_poses + (size_t)from * 3 * nf + 3 * f, sizeof out->xyz);
+        }
+    return n;
+}
+
+/* Keep: the right brow raised as in brows_up; every FP of every other
+ * region, and their vertices, exactly as in the neutral; infer moves them. */
+static void test_keep_moves_only_its_region(void **state)
+{
+    (void)state;
+    int nf = ch.n_features, nv = ch.n_vertices;
+    sf_fixed_fp fx[8];
+    int n = group_fps("brow_r", pose_index("brows_up"), fx);
+    const sf_regions *rs = &full.regions;
+    int brow = rs->fp_region[fx[0].feature];
+    assert_string_equal(rs->r[brow].name, "brow_r");
+    for (int mode = 0; mode < 2; mode++) {
+        sf_pose_request req = {.n_fixed = n, .fixed = fx, .want_mesh = 1,
+                               .rest = mode ? SF_REST_INFER : SF_REST_KEEP};
+        sf_view_named("front", &req.view, NULL);
+        sf_pose_result r;
+        sf_error err = {0};
+        assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+        double moved = 0.0, raised = 0.0;
+        for (int f = 0; f < nf; f++) {
+            double d = 0.0;
+            for (int c = 0; c < 3; c++)
+                d += fabs(r.fps[3 * f + c] - full.fp_poses[3 * f + c]);
+            if (rs->fp_region[f] == brow)
+                raised = d > raised ? d : raised;
+            else
+                moved = d > moved ? d : moved;
+        }
+        assert_true(raised > 0.3); /* brows_up lifts it by about a centimetre */
+        if (mode == 0) {
+            assert_true(moved == 0.0); /* exactly: not one bit */
+            for (int f = 0; f < nf; f++) {
+                int v = ch.features[f].vertex;
+                if (rs->fp_region[f] != brow)
+                    assert_memory_equal(r.vertices + 3 * v, full.neutral + 3 * v, 3 * sizeof(double));
+            }
+            for (int i = 0; i < n; i++) /* the given FPs, within the prior's pull */
+                for (int c = 0; c < 3; c++)
+                    assert_true(fabs(r.fps[3 * fx[i].feature + c] - fx[i].xyz[c]) < 0.05);
+        } else {
+            assert_true(moved > 0.1); /* the whole expression: the other brow too */
+        }
+        (void)nv;
+        sf_pose_result_free(&r);
+    }
+}
+
+/* A base: the rest of the face stays as in it; pins hold FPs of the
+ * region edited where the base has them. */
+static void test_keep_base_and_pins(void **state)
+{
+    (void)state;
+    int nf = ch.n_features;
+    int smile = pose_index("smile");
+    const double *base = full.fp_poses + (size_t)smile * 3 * nf;
+    sf_fixed_fp fx[8];
+    int n = group_fps("brow_l", pose_index("brow_up_left"), fx);
+    unsigned char pinned[256] = {0};
+    int pin = fx[0].feature; /* the inner end stays */
+    pinned[pin] = 1;
+    sf_pose_request req = {.n_fixed = n - 1, .fixed = fx + 1, .want_mesh = 1, .base = base,
+                           .pinned = pinned};
+    sf_view_named("front", &req.view, NULL);
+    assert_int_equal(sf_pose_rest(&req), SF_REST_KEEP); /* the default with a base */
+    sf_pose_result r;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    const sf_regions *rs = &full.regions;
+    for (int f = 0; f < nf; f++)
+        if (rs->fp_region[f] != rs->fp_region[pin])
+            assert_memory_equal(r.fps + 3 * f, base + 3 * f, 3 * sizeof(double));
+    for (int c = 0; c < 3; c++)
+        assert_true(fabs(r.fps[3 * pin + c] - base[3 * pin + c]) < 0.01);
+    sf_pose_result_free(&r);
+    req.base = NULL;
+    req.pinned = NULL;
+    assert_int_equal(sf_pose_rest(&req), SF_REST_INFER); /* without a base */
+}
+
+static void test_local_control_json(void **state)
+{
+    (void)state;
+    sf_pose_json pj;
+    sf_error err = {0};
+    const char *ok = "{\"rest\": \"keep\", \"base\": \"smile\", \"pins\": [\"4.1\", \"mouth\"],"
+                     " \"feature_points\": {\"4.2\": [3, 4, 10]}}";
+    assert_int_equal(sf_pose_json_parse(ok, strlen(ok), &full, &pj, &err), SF_OK);
+    assert_int_equal(pj.req.rest, SF_REST_KEEP);
+    assert_memory_equal(pj.req.base, full.fp_poses + (size_t)pose_index("smile") * 3 * ch.n_features,
+                        3 * sizeof(double) * (size_t)ch.n_features);
+    int mouth = sf_regions_find(&full.regions, "mouth");
+    assert_true(mouth >= 0);
+    assert_true(pj.req.pinned[sf_model_feature_index(&full, "4.1")]);
+    assert_true(pj.req.pinned[full.regions.r[mouth].fps[0]]);
+    sf_pose_json_free(&pj);
+    expect_json_error("{\"rest\": \"freeze\", \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "\"rest\" must be \"keep\" or \"infer\"");
+    expect_json_error("{\"base\": \"grin\", \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "no pose named \"grin\"");
+    expect_json_error("{\"base\": 3, \"feature_points\": {\"4.2\": [0,0,0]}}", "\"base\" must be");
+    expect_json_error("{\"base\": {\"4.2\": [0,0,0]}, \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "\"base\" lacks feature point");
+    expect_json_error("{\"base\": {\"99.9\": [0,0,0]}, \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "\"base\": unknown feature point id");
+    expect_json_error("{\"rest\": \"keep\", \"pins\": [\"99.9\"], \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "neither an FP id nor a region");
+    expect_json_error("{\"rest\": \"keep\", \"pins\": [\"jaw\"], \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "brow_r, brow_l");
+    expect_json_error("{\"rest\": \"keep\", \"pins\": \"4.1\", \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "\"pins\" must be an array");
+    expect_json_error("{\"pins\": [\"4.1\"], \"feature_points\": {\"4.2\": [0,0,0]}}",
+                      "need \"rest\": \"keep\"");
+    expect_json_error("{\"rest\": \"infer\", \"base\": \"smile\", \"pins\": [\"4.1\"], "
+                      "\"feature_points\": {\"4.2\": [0,0,0]}}", "need \"rest\": \"keep\"");
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -438,6 +577,9 @@ int main(void)
         cmocka_unit_test(test_front_precomputed_as_per_request),
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_json_requests),
+        cmocka_unit_test(test_keep_moves_only_its_region),
+        cmocka_unit_test(test_keep_base_and_pins),
+        cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_held_out_poses),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -2,6 +2,7 @@
 
 #include <jansson.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -10,6 +11,8 @@ void sf_pose_json_free(sf_pose_json *p)
     free(p->strokes);
     free(p->points);
     free(p->fixed);
+    free(p->base);
+    free(p->pinned);
     memset(p, 0, sizeof *p);
 }
 
@@ -81,6 +84,106 @@ static sf_code parse_strokes(const json_t *a, sf_pose_json *out, sf_error *err)
     return SF_OK;
 }
 
+static sf_code parse_rest(const json_t *v, sf_rest *rest, sf_error *err)
+{
+    const char *s = json_string_value(v);
+    if (!v)
+        return SF_OK;
+    if (s && !strcmp(s, "keep"))
+        *rest = SF_REST_KEEP;
+    else if (s && !strcmp(s, "infer"))
+        *rest = SF_REST_INFER;
+    else
+        return sf_fail(err, SF_ERR_INVALID, "\"rest\" must be \"keep\" or \"infer\"");
+    return SF_OK;
+}
+
+/* A training pose by name, or every FP by id. */
+static sf_code parse_base(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
+{
+    if (!v)
+        return SF_OK;
+    const sf_character *c = &m->character;
+    size_t n3 = 3 * (size_t)c->n_features;
+    if (!(out->base = malloc(sizeof *out->base * n3)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    if (json_is_string(v)) {
+        const char *name = json_string_value(v);
+        for (int p = 0; p < c->n_poses; p++)
+            if (!strcmp(c->pose_names[p], name)) {
+                memcpy(out->base, m->fp_poses + (size_t)p * n3, sizeof *out->base * n3);
+                out->req.base = out->base;
+                return SF_OK;
+            }
+        return sf_fail(err, SF_ERR_INVALID,
+                       "\"base\": no pose named \"%.32s\" (GET /v1/characters lists them)", name);
+    }
+    if (!json_is_object(v))
+        return sf_fail(err, SF_ERR_INVALID,
+                       "\"base\" must be a pose name or {\"id\": [x,y,z], ...} with every FP");
+    unsigned char *seen = calloc((size_t)c->n_features, 1);
+    if (!seen)
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    const char *key;
+    const json_t *xyz;
+    sf_code rc = SF_OK;
+    json_object_foreach((json_t *)v, key, xyz) {
+        int f = sf_model_feature_index(m, key);
+        if (f < 0) {
+            rc = sf_fail(err, SF_ERR_INVALID, "\"base\": unknown feature point id \"%.32s\"", key);
+            break;
+        }
+        if (!numbers(xyz, 3, out->base + 3 * f)) {
+            rc = sf_fail(err, SF_ERR_INVALID,
+                         "\"base\": feature point \"%.32s\" must be [x, y, z] with finite numbers",
+                         key);
+            break;
+        }
+        seen[f] = 1;
+    }
+    for (int f = 0; rc == SF_OK && f < c->n_features; f++)
+        if (!seen[f])
+            rc = sf_fail(err, SF_ERR_INVALID, "\"base\" lacks feature point %s: a base gives every FP",
+                         c->features[f].id);
+    free(seen);
+    if (rc == SF_OK)
+        out->req.base = out->base;
+    return rc;
+}
+
+/* FP ids, or region names (regions.h) for all of a region's FPs. */
+static sf_code parse_pins(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
+{
+    if (!v)
+        return SF_OK;
+    if (!json_is_array(v))
+        return sf_fail(err, SF_ERR_INVALID, "\"pins\" must be an array of FP ids or region names");
+    if (!(out->pinned = calloc((size_t)m->character.n_features, 1)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    for (size_t i = 0; i < json_array_size(v); i++) {
+        const char *name = json_string_value(json_array_get(v, i));
+        int f = name ? sf_model_feature_index(m, name) : -1;
+        int r = name && f < 0 ? sf_regions_find(&m->regions, name) : -1;
+        if (f >= 0) {
+            out->pinned[f] = 1;
+        } else if (r >= 0) {
+            for (int k = 0; k < m->regions.r[r].n_fps; k++)
+                out->pinned[m->regions.r[r].fps[k]] = 1;
+        } else {
+            char names[256] = "";
+            for (int k = 0; k < m->regions.n; k++)
+                snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s",
+                         k ? ", " : "", m->regions.r[k].name);
+            return name ? sf_fail(err, SF_ERR_INVALID,
+                                  "\"pins\": \"%.32s\" is neither an FP id nor a region (%s)",
+                                  name, names)
+                        : sf_fail(err, SF_ERR_INVALID, "\"pins\" entry %zu must be a string", i);
+        }
+    }
+    out->req.pinned = out->pinned;
+    return SF_OK;
+}
+
 static sf_code parse_fixed(const json_t *o, const sf_model *m, sf_pose_json *out,
                            sf_error *err)
 {
@@ -145,9 +248,11 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
         if (is_extra(key, extra_keys))
             continue;
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
-            strcmp(key, "feature_points")) {
+            strcmp(key, "feature_points") && strcmp(key, "rest") && strcmp(key, "base") &&
+            strcmp(key, "pins")) {
             rc = sf_fail(err, SF_ERR_INVALID,
-                         "unknown key \"%.32s\" (view, method, strokes, feature_points)", key);
+                         "unknown key \"%.32s\" (view, method, strokes, feature_points, rest, "
+                         "base, pins)", key);
             goto done;
         }
     }
@@ -159,8 +264,16 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
     if ((method && (rc = sf_method_parse(json_string_value(method), &out->req.method, err)) != SF_OK) ||
         (rc = parse_view(json_object_get(root, "view"), &out->req.view, err)) != SF_OK ||
         (rc = parse_strokes(json_object_get(root, "strokes"), out, err)) != SF_OK ||
-        (rc = parse_fixed(json_object_get(root, "feature_points"), m, out, err)) != SF_OK)
+        (rc = parse_fixed(json_object_get(root, "feature_points"), m, out, err)) != SF_OK ||
+        (rc = parse_rest(json_object_get(root, "rest"), &out->req.rest, err)) != SF_OK ||
+        (rc = parse_base(json_object_get(root, "base"), m, out, err)) != SF_OK ||
+        (rc = parse_pins(json_object_get(root, "pins"), m, out, err)) != SF_OK)
         goto done;
+    if (out->req.pinned && sf_pose_rest(&out->req) != SF_REST_KEEP) {
+        rc = sf_fail(err, SF_ERR_INVALID, "\"pins\" hold FPs where the base has them: they need "
+                                          "\"rest\": \"keep\" (or a \"base\")");
+        goto done;
+    }
     if (out->req.n_strokes == 0 && out->req.n_fixed == 0)
         rc = sf_fail(err, SF_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
 done:

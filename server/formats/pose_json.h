@@ -2,8 +2,12 @@
  *   {"view": "front" | {"right": [x,y,z], "up": [x,y,z]},
  *    "method": "default" | "paper",
  *    "strokes": [[[u,v], ...], ...],
- *    "feature_points": {"8.3": [x,y,z], ...}}
- * All keys optional, but a request needs strokes or feature points. */
+ *    "feature_points": {"8.3": [x,y,z], ...},
+ *    "rest": "keep" | "infer",
+ *    "base": "pose name" | {"8.3": [x,y,z], ... every FP},
+ *    "pins": ["8.3", "brow_l", ...]}   (FP ids or region names)
+ * All keys optional, but a request needs strokes or feature points.
+ * "rest" defaults to keep with a base and infer without; pins need keep. */
 #ifndef SF_POSE_JSON_H
 #define SF_POSE_JSON_H
 
@@ -17,6 +21,8 @@ typedef struct sf_pose_json {
     sf_stroke *strokes;
     double *points;       /* all stroke points */
     sf_fixed_fp *fixed;
+    double *base;         /* 3·n_features, or NULL */
+    unsigned char *pinned; /* n_features, or NULL */
 } sf_pose_json;
 
 /* Parse text (len bytes) for model m. On error returns SF_ERR_INVALID with a

@@ -130,7 +130,8 @@ sf_code sf_model_train(const sf_character *c, const sf_train_opts *o,
     if (dual.q_mesh > n - 1) dual.q_mesh = n - 1;
     m->opts.dual = dual;
     if ((rc = sf_dual_ppca_fit(&m->dual, m->fp_poses, F3, c->poses, V3, n, &dual,
-                               err)) != SF_OK)
+                               err)) != SF_OK ||
+        (rc = sf_regions_build(&m->regions, m, err)) != SF_OK)
         goto fail;
     m->train_seconds = now_seconds() - t0;
     return SF_OK;
@@ -144,6 +145,10 @@ sf_code sf_model_prepare(sf_model *m, sf_error *err)
     sf_code rc = sf_gmm_prepare(&m->emission, err);
     if (rc == SF_OK)
         rc = sf_dual_ppca_prepare(&m->dual, err);
+    if (rc == SF_OK) {
+        sf_regions_free(&m->regions); /* prepared again */
+        rc = sf_regions_build(&m->regions, m, err);
+    }
     return rc;
 }
 
@@ -211,6 +216,7 @@ void sf_model_free(sf_model *m)
     sf_mppca_free(&m->fp_model);
     sf_gmm_free(&m->emission);
     sf_dual_ppca_free(&m->dual);
+    sf_regions_free(&m->regions);
     memset(m, 0, sizeof *m);
 }
 

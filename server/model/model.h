@@ -9,6 +9,7 @@
 #include "dual_ppca.h"
 #include "gmm.h"
 #include "mppca.h"
+#include "regions.h"
 #include "sf_error.h"
 
 /* Progress of training: stage ("fp-mppca", "emission-gmm"), EM iteration and
@@ -41,6 +42,7 @@ typedef struct sf_model {
     sf_mppca fp_model;      /* over the 3·n_features FP pose vectors */
     sf_gmm emission;        /* n_sketchable 3-D clusters, one per FP */
     sf_dual_ppca dual;      /* FP latent ↔ mesh latent */
+    sf_regions regions;     /* for local edits; derived (sf_model_prepare), not stored */
     /* Training record (stored in the model file, for summaries). */
     sf_train_opts opts;
     double fp_log_lik, emission_log_lik;

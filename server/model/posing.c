@@ -41,6 +41,11 @@ void sf_poser_free(sf_poser *p)
     sf_labeler_free(&p->labeler);
 }
 
+sf_rest sf_pose_rest(const sf_pose_request *req)
+{
+    return req->rest != SF_REST_DEFAULT ? req->rest : req->base ? SF_REST_KEEP : SF_REST_INFER;
+}
+
 int sf_model_feature_index(const sf_model *m, const char *id)
 {
     for (int f = 0; f < m->character.n_features; f++)
@@ -94,21 +99,11 @@ static void merge_placements(const sf_pose_request *req, const sf_pose_result *o
         }
 }
 
-/* Slide every FP that lies on one stroke along it to where the model puts
- * it: complete the pose from the current placements, move each FP to the
- * curve point nearest its prediction (between its neighbours on the
- * stroke), repeat. Fits the arc-length correspondence to the face. */
-static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
-                                 sf_pose_result *out, sf_fp_obs *obs,
-                                 const double *weight, sf_error *err)
+/* Move each FP that lies on one stroke to the curve point nearest where
+ * the pose fps puts it (between its neighbours on the stroke). */
+static void slide_placements(const sf_pose_request *req, sf_pose_result *out, sf_fp_obs *obs,
+                             const double *weight, const double *fps)
 {
-    const sf_model *m = p->model;
-    sf_completion_opts co = {.keep_observed = 0, .alternative = completion_alternative(m, req)};
-    for (int it = 0; it < REFINE_ROUNDS; it++) {
-        sf_code rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
-                                      &out->component, err);
-        if (rc != SF_OK)
-            return rc;
         for (int s = 0; s < out->n_strokes; s++) {
             sf_stroke_labels *l = &out->labels[s];
             double len = 0.0;
@@ -121,15 +116,87 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
                 double lo = j > 0 ? 0.5 * (l->placed[j - 1].arc + pf->arc) : 0.0;
                 double hi = j + 1 < l->n_placed ? 0.5 * (pf->arc + l->placed[j + 1].arc) : len;
                 double pred[2];
-                sf_view_project(&req->view, out->fps + 3 * pf->feature, pred);
+                sf_view_project(&req->view, fps + 3 * pf->feature, pred);
                 sf_fp_obs *o = &obs[pf->feature];
                 sf_stroke_curve_nearest(l, pred, lo, hi, pf->uv, o->tangent, &pf->arc);
                 o->value[0] = pf->uv[0];
                 o->value[1] = pf->uv[1];
             }
         }
+}
+
+/* Slide every FP that lies on one stroke along it to where the model puts
+ * it: complete the pose from the current placements, slide, repeat. Fits
+ * the arc-length correspondence to the face. */
+static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
+                                 sf_pose_result *out, sf_fp_obs *obs,
+                                 const double *weight, sf_error *err)
+{
+    const sf_model *m = p->model;
+    sf_completion_opts co = {.keep_observed = 0, .alternative = completion_alternative(m, req)};
+    for (int it = 0; it < REFINE_ROUNDS; it++) {
+        sf_code rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
+                                      &out->component, err);
+        if (rc != SF_OK)
+            return rc;
+        slide_placements(req, out, obs, weight, out->fps);
     }
     return SF_OK;
+}
+
+/* "rest": "keep": every region the observations touch is edited from the
+ * base (regions.h), the others stay exactly as the base has them. fps
+ * holds the base and receives the pose; vertices (may be NULL) likewise. */
+static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const sf_fp_obs *obs,
+                            double *fps, double *vertices, sf_error *err)
+{
+    const sf_regions *rs = &p->model->regions;
+    for (int r = 0; r < rs->n; r++) {
+        int touched = 0;
+        for (int i = 0; i < rs->r[r].n_fps && !touched; i++)
+            touched = obs[rs->r[r].fps[i]].kind != SF_OBS_NONE;
+        sf_code rc;
+        if (touched &&
+            (rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices, err)) != SF_OK)
+            return rc;
+    }
+    return SF_OK;
+}
+
+static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, sf_pose_result *out,
+                         sf_fp_obs *obs, const double *weight, sf_error *err)
+{
+    const sf_model *m = p->model;
+    size_t n3 = 3 * (size_t)m->character.n_features;
+    const double *base = req->base ? req->base : m->fp_poses;
+    sf_code rc;
+    /* Fit where each stroke's FPs sit along it, as the default completion
+     * does, with the edit as the model. */
+    for (int it = 0; req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 && it < REFINE_ROUNDS;
+         it++) {
+        memcpy(out->fps, base, sizeof *out->fps * n3);
+        if ((rc = edit_regions(p, req, obs, out->fps, NULL, err)) != SF_OK)
+            return rc;
+        slide_placements(req, out, obs, weight, out->fps);
+    }
+    for (int i = 0; i < req->n_fixed; i++) {
+        sf_fp_obs *o = &obs[req->fixed[i].feature];
+        o->kind = SF_OBS_FULL;
+        memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
+        o->noise = 0.0;
+    }
+    memcpy(out->fps, base, sizeof *out->fps * n3);
+    out->component = -1;
+    if (req->want_mesh) {
+        size_t nv3 = 3 * (size_t)m->character.n_vertices;
+        if (!(out->vertices = malloc(sizeof *out->vertices * nv3)))
+            return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+        if (!req->base)
+            memcpy(out->vertices, m->neutral, sizeof *out->vertices * nv3);
+        else if ((rc = sf_model_fps_to_mesh(m, base, out->vertices, err)) != SF_OK)
+            return rc;
+    }
+    return edit_regions(p, req, obs, out->fps, out->vertices, err);
 }
 
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
@@ -173,6 +240,12 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     double t1 = now();
     out->stage_seconds[0] = t1 - t0;
     merge_placements(req, out, obs, weight);
+    if (sf_pose_rest(req) == SF_REST_KEEP) {
+        rc = pose_keep(p, req, out, obs, weight, err);
+        double t2 = now();
+        out->stage_seconds[1] = t2 - t1; /* the mesh is part of the edit */
+        goto done;
+    }
     if (req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 &&
         (rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
         goto done;

@@ -15,6 +15,13 @@ typedef struct sf_fixed_fp {
     double xyz[3];
 } sf_fixed_fp;
 
+/* What becomes of the FPs a request says nothing about. */
+typedef enum sf_rest {
+    SF_REST_DEFAULT = 0, /* keep with a base, infer without */
+    SF_REST_INFER,       /* the whole expression the examples pair with the input (the paper) */
+    SF_REST_KEEP,        /* as in the base, but for the regions the input touches (regions.h) */
+} sf_rest;
+
 typedef struct sf_pose_request {
     sf_view view;
     sf_method method;
@@ -23,6 +30,9 @@ typedef struct sf_pose_request {
     int n_fixed;          /* explicit 3-D FPs; they win over strokes */
     const sf_fixed_fp *fixed;
     int want_mesh;        /* 0: FPs only */
+    sf_rest rest;
+    const double *base;   /* the pose edited: 3·n_features FPs; NULL: the neutral */
+    const unsigned char *pinned; /* per FP, 1: must not move (keep only); NULL: none */
 } sf_pose_request;
 
 typedef struct sf_pose_result {
@@ -48,6 +58,9 @@ void sf_poser_free(sf_poser *p);
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
                 sf_pose_result *out, sf_error *err);
 void sf_pose_result_free(sf_pose_result *r);
+
+/* The rest mode a request gets (SF_REST_DEFAULT resolved). */
+sf_rest sf_pose_rest(const sf_pose_request *req);
 
 /* FP index of an id such as "8.3", or -1. */
 int sf_model_feature_index(const sf_model *m, const char *id);

@@ -100,6 +100,14 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         }
         ed->have_pj = 1;
         ed->input = &ed->pj.req;
+        /* A session poses from its own state; edits relative to it are the
+         * next step (issue 17), not half-done here. */
+        if (ed->pj.req.rest || ed->pj.req.base || ed->pj.req.pinned) {
+            refuse(err, ref, 400, "bad edit", "%s",
+                   "\"rest\", \"base\" and \"pins\" are for POST .../pose; a session edits "
+                   "its own state");
+            goto done;
+        }
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {
         json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
         ed->time = json_is_number(jt) ? json_number_value(jt) : -1;

@@ -1,0 +1,55 @@
+/* The face in regions, for local edits ("rest": "keep"): each brow, each
+ * eye, the mouth with what the examples move with it (jaw, chin, cheeks,
+ * nose), and any FP the examples tie to no region of its own side. A
+ * region has smooth blend weights on the mesh and the examples'
+ * displacements from the neutral as its basis (after Tena, Sánchez &
+ * Matthews 2011): an edit of one region changes the mesh by
+ * w_r ⊙ (D Δz), D the examples' displacements, and leaves every other
+ * region's FPs exactly where they were. Δz is the least change that meets
+ * what the request says about the region's FPs (Lewis & Anjyo 2010), with
+ * a ridge prior and a small pull toward motions the rest of the face does
+ * not share. */
+#ifndef SF_REGIONS_H
+#define SF_REGIONS_H
+
+#include "character.h"
+#include "completion.h"
+#include "sf_error.h"
+#include "view.h"
+
+struct sf_model;
+
+typedef struct sf_region {
+    char name[SF_NAME_LEN];  /* "brow_r", "eye_l", "mouth", or an FP's name */
+    int n_fps, *fps;         /* its FPs, table order */
+    int n_support, *support; /* the vertices it moves (weight above a cut) */
+    float *weight;           /* per support vertex, 1 at its own FPs' vertices */
+    double *other_gram;      /* n_ex × n_ex: F_oᵀF_o over the other regions' FP rows */
+} sf_region;
+
+typedef struct sf_regions {
+    int n, n_ex;             /* regions; examples (the training poses but the neutral) */
+    sf_region *r;
+    int *fp_region;          /* per FP: its region */
+    float *D;                /* n_vertices × 3 × n_ex: example displacements, vertex-major */
+    double *F;               /* 3·n_features × n_ex: the same at the FPs */
+    double ridge;            /* λ of the prior on Δz (scaled to ‖F‖²) */
+} sf_regions;
+
+/* Regions, weights and bases from m (its training poses, topology and, when
+ * the character has them, its contours). Deterministic. */
+sf_code sf_regions_build(sf_regions *rs, const struct sf_model *m, sf_error *err);
+void sf_regions_free(sf_regions *rs);
+
+/* Index of a region by name, or -1. */
+int sf_regions_find(const sf_regions *rs, const char *name);
+
+/* Edit region r of a pose in place: fps (3·n_features) and, when not NULL,
+ * vertices (3·n_vertices) hold the base and receive the edit. obs says what
+ * the request gives for each FP (only region r's are read: SF_OBS_VIEW in
+ * view, SF_OBS_FULL); pinned (per FP, may be NULL) marks FPs that must not
+ * move. With nothing observed the pose is left as it is. */
+sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const sf_fp_obs *obs,
+                       const unsigned char *pinned, double *fps, double *vertices, sf_error *err);
+
+#endif
