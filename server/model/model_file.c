@@ -270,6 +270,11 @@ static void put_model(writer *w, const sf_model *m)
         put_i32(w, gr->closed);
         put_i32(w, gr->sketchable);
     }
+    /* Version 2: each group's contour (0 vertices where it has none). */
+    for (int g = 0; g < c->n_groups; g++) {
+        put_i32(w, c->groups[g].contour_n);
+        put_i32s(w, c->groups[g].contour, (size_t)c->groups[g].contour_n);
+    }
     put_f64s(w, m->neutral, 3 * (size_t)c->n_vertices);
     put_f64s(w, m->fp_poses, (size_t)c->n_poses * 3 * c->n_features);
     put_i32(w, m->n_sketchable);
@@ -338,6 +343,12 @@ static const char *check_model(const sf_model *m)
             return "feature table";
         n_sketchable += ft->sketchable;
     }
+    /* Each stored contour as the character loader checks it (the groups and
+     * the FP table it runs through are checked above). */
+    for (int g = 0; g < c->n_groups; g++)
+        if (c->groups[g].contour_n > 0 &&
+            !sf_contour_valid(c, g, c->groups[g].contour, c->groups[g].contour_n, NULL, 0))
+            return "contours";
     /* The sketchable list: every sketchable FP once, in table order. */
     if (m->n_sketchable != n_sketchable)
         return "sketchable count";
@@ -391,6 +402,14 @@ static const char *get_model(reader *r, sf_model *m)
         gr->count = get_i32(r, "feature groups");
         gr->closed = get_i32(r, "feature groups");
         gr->sketchable = get_i32(r, "feature groups");
+    }
+    for (int g = 0; c->groups && g < c->n_groups; g++) {
+        sf_feature_group *gr = &c->groups[g];
+        gr->contour_n = get_count(r, 0, MAX_COUNT, "contours");
+        if (gr->contour_n > 0)
+            gr->contour = get_i32s(r, (size_t)gr->contour_n, "contours");
+        if (!gr->contour)
+            gr->contour_n = 0; /* none, or the reader failed */
     }
     int F3 = 3 * c->n_features;
     m->neutral = get_f64s(r, 3 * (size_t)c->n_vertices, "neutral mesh");

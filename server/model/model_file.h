@@ -17,7 +17,11 @@
 #include "model.h"
 #include "sf_error.h"
 
-#define SF_MODEL_FILE_VERSION 1u
+/* 2: the groups' contours (contours.tsv) after the group table. A file of
+ * another version is refused (SF_ERR_CORRUPT, "format version N, this build
+ * reads version 2 (re-train)"); the server's model cache retrains and
+ * rewrites it. */
+#define SF_MODEL_FILE_VERSION 2u
 
 /* Write atomically (a temporary file renamed over path). *bytes may be NULL. */
 sf_code sf_model_save(const sf_model *m, const char *path, size_t *bytes,
