@@ -12,6 +12,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include "character.h"
 #include "model.h"
@@ -146,6 +147,17 @@ static void test_model_file_round_trip(void **state)
                         sizeof(double) * m->dual.mesh.d * m->dual.mesh.q);
     assert_memory_equal(back.emission.covs, m->emission.covs, sizeof(double) * 32 * 9);
     assert_int_equal(back.fp_model.q, m->fp_model.q);
+    /* The contours, bit for bit: the 6 sketchable groups', none elsewhere. */
+    assert_int_equal(back.character.n_groups, m->character.n_groups);
+    for (int g = 0; g < m->character.n_groups; g++) {
+        const sf_feature_group *a = &m->character.groups[g], *b = &back.character.groups[g];
+        assert_int_equal(b->contour_n, a->contour_n);
+        assert_true(g < 6 ? a->contour_n > 0 : a->contour_n == 0);
+        if (a->contour_n)
+            assert_memory_equal(b->contour, a->contour, sizeof(int) * (size_t)a->contour_n);
+        else
+            assert_null(b->contour);
+    }
     /* The reloaded model reconstructs bit-for-bit like the trained one. */
     int nv = 9409;
     double *a = malloc(sizeof *a * 3 * nv), *b = malloc(sizeof *b * 3 * nv);
@@ -155,6 +167,43 @@ static void test_model_file_round_trip(void **state)
     free(a), free(b);
     sf_model_free(&back);
     unlink(path);
+}
+
+/* A character without contours.tsv (the test sheet) round-trips without
+ * contours; given one, with them. */
+static void test_model_file_contours_optional(void **state)
+{
+    (void)state;
+    char *dir = tu_make_character(6, 21);
+    for (int with = 0; with < 2; with++) {
+        if (with)
+            tu_write_file(dir, "contours.tsv",
+                          "group\tclosed\tvertices\nbrow_r\t0\t30 31 25 32\n");
+        sf_character c;
+        sf_model m, back;
+        sf_train_opts o;
+        sf_train_opts_default(&o);
+        assert_int_equal(sf_character_load(dir, &c, NULL), SF_OK);
+        assert_int_equal(sf_model_train(&c, &o, &m, NULL), SF_OK);
+        assert_int_equal(m.character.groups[0].contour_n, with ? 4 : 0);
+        unsigned char *data;
+        size_t size;
+        assert_int_equal(sf_model_encode(&m, &data, &size, NULL), SF_OK);
+        assert_int_equal(sf_model_decode(data, size, &back, NULL), SF_OK);
+        for (int g = 0; g < c.n_groups; g++) {
+            assert_int_equal(back.character.groups[g].contour_n, c.groups[g].contour_n);
+            if (c.groups[g].contour_n)
+                assert_memory_equal(back.character.groups[g].contour, c.groups[g].contour,
+                                    sizeof(int) * (size_t)c.groups[g].contour_n);
+            else
+                assert_null(back.character.groups[g].contour);
+        }
+        free(data);
+        sf_model_free(&back);
+        sf_model_free(&m);
+        sf_character_free(&c);
+    }
+    tu_remove_dir(dir);
 }
 
 static void expect_corrupt(const unsigned char *data, size_t size, const char *needle)
@@ -196,6 +245,63 @@ static void edit_duplicate_sketchable(sf_model *m)
     m->sketchable[1] = m->sketchable[0];
 }
 
+static void edit_contour_vertex(sf_model *m)
+{
+    m->character.groups[4].contour[3] = m->character.n_vertices;
+}
+
+static void edit_contour_start(sf_model *m)
+{
+    m->character.groups[0].contour[0] = m->character.groups[1].contour[0];
+}
+
+static void edit_contour_repeat(sf_model *m)
+{
+    m->character.groups[2].contour[5] = m->character.groups[2].contour[4];
+}
+
+static void edit_contour_short(sf_model *m)
+{
+    m->character.groups[1].contour_n = 1;
+}
+
+static void edit_contour_order(sf_model *m)
+{
+    sf_feature_group *g = &m->character.groups[0]; /* brow_r: its middle FP dropped */
+    int mid = m->character.features[g->first + 1].vertex;
+    for (int i = 0; i < g->contour_n; i++)
+        if (g->contour[i] == mid)
+            g->contour[i] = g->contour[i - 1] == 0 ? 1 : 0;
+}
+
+static void edit_contour_on_nose(sf_model *m)
+{
+    sf_feature_group *g = &m->character.groups[6];
+    g->contour = malloc(sizeof(int) * 2);
+    g->contour[0] = m->character.features[g->first].vertex;
+    g->contour[1] = m->character.features[g->first + 1].vertex;
+    g->contour_n = 2;
+}
+
+/* Where the bytes of group g's stored contour (its count, then its
+ * vertices) start in an encoded model. */
+static size_t contour_offset(const unsigned char *data, size_t size, const sf_feature_group *g)
+{
+    size_t n = 4 * (1 + (size_t)g->contour_n);
+    unsigned char *want = malloc(n);
+    for (int i = -1; i < g->contour_n; i++) {
+        uint32_t v = (uint32_t)(i < 0 ? g->contour_n : g->contour[i]);
+        for (int b = 0; b < 4; b++)
+            want[4 * (i + 1) + b] = (unsigned char)(v >> (8 * b));
+    }
+    size_t at = 0;
+    while (at + n <= size && memcmp(data + at, want, n) != 0)
+        at++;
+    free(want);
+    assert_true(at + n <= size);
+    return at;
+}
+
 static void test_model_file_rejects_damage(void **state)
 {
     (void)state;
@@ -225,6 +331,21 @@ static void test_model_file_rejects_damage(void **state)
     memcpy(copy, data, size);
     put_u32(copy + 12, 0x04030201u);
     expect_corrupt(copy, size, "byte-order");
+    /* A file of the version before contours: refused, and says so (the
+     * server's model cache then retrains and rewrites it). */
+    memcpy(copy, data, size);
+    put_u32(copy + 8, 1);
+    expect_corrupt(copy, size, "format version 1, this build reads version 2 (re-train)");
+
+    /* Cut inside the contours, with the length and checksum made to match:
+     * the reader runs out there and says where. */
+    size_t at = contour_offset(data, size, &generic.m.character.groups[3]) + 4 * 7;
+    memcpy(copy, data, at);
+    uint64_t payload = at - 24;
+    for (int i = 0; i < 8; i++)
+        copy[16 + i] = (unsigned char)(payload >> (8 * i));
+    put_u32(copy + at, (uint32_t)crc32_z(0L, copy, at));
+    expect_corrupt(copy, at + 4, "bad or inconsistent contours");
 
     /* Structurally bad but correctly checksummed: a face index out of range,
      * with the CRC recomputed, is still refused. */
@@ -250,6 +371,12 @@ static void test_model_file_rejects_damage(void **state)
         {"feature table", edit_group_flag},
         {"face offsets", edit_face_offsets},
         {"sketchable index", edit_duplicate_sketchable},
+        {"contours", edit_contour_vertex},
+        {"contours", edit_contour_start},
+        {"contours", edit_contour_repeat},
+        {"contours", edit_contour_short},
+        {"contours", edit_contour_order},
+        {"contours", edit_contour_on_nose},
     };
     for (size_t i = 0; i < sizeof edits / sizeof *edits; i++) {
         sf_model e;
@@ -278,6 +405,7 @@ int main(void)
         cmocka_unit_test(test_train_identity_b),
         cmocka_unit_test(test_train_rejects_bad_options),
         cmocka_unit_test(test_model_file_round_trip),
+        cmocka_unit_test(test_model_file_contours_optional),
         cmocka_unit_test(test_model_file_rejects_damage),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
