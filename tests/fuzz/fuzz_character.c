@@ -7,6 +7,7 @@
  *     --- poses/00.obj
  *     v 0 0 0
  *     ...
+ * (contours.tsv, the optional feature curves, too: the "contours" seed).
  * Names are checked here (letters, digits, '_', '.', one "poses/" prefix),
  * so the input can't write outside its folder; a loaded character is
  * checked again by copying its topology. */

@@ -233,14 +233,25 @@ static void pose_json_seeds(void)
         put_s("pose_json", pose_jsons[i][0], pose_jsons[i][1]);
 }
 
-/* A character folder packed in fuzz_character's "--- name" format. */
-static void pack_character(const char *name, int n_poses, unsigned seed)
+/* Contours for the tiny character: brow_r along the sheet's top row, eye_r
+ * round its square. */
+static const char tiny_contours[] = "group\tclosed\tvertices\n"
+                                    "brow_r\t0\t30 31 25 32\n"
+                                    "eye_r\t1\t13 19 20 21 15 14\n";
+
+/* A character folder packed in fuzz_character's "--- name" format, with a
+ * contours.tsv when contours is not NULL. */
+static void pack_character(const char *name, int n_poses, unsigned seed, const char *contours)
 {
     char *dir = tu_make_character(n_poses, seed);
     sfp_buf b = {0};
-    const char *files[8] = {"poses.tsv", "features.tsv"};
+    const char *files[9] = {"poses.tsv", "features.tsv"};
     char obj_names[6][32];
     int n = 2;
+    if (contours) {
+        tu_write_file(dir, "contours.tsv", contours);
+        files[n++] = "contours.tsv";
+    }
     for (int p = 0; p < n_poses && p < 6; p++) {
         snprintf(obj_names[p], sizeof obj_names[p], "poses/%02d.obj", p);
         files[n++] = obj_names[p];
@@ -271,6 +282,26 @@ static void model_seeds(void)
     put("model_file", "tiny", data, size);
     put("model_file", "truncated", data, size / 2);
     free(data);
+    /* The same character with contours: a model that stores them. */
+    char *dir = tu_make_character(8, 11);
+    tu_write_file(dir, "contours.tsv", tiny_contours);
+    sf_character c;
+    sf_model m;
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    int loaded = sf_character_load(dir, &c, &err) == SF_OK;
+    if (loaded)
+        snprintf(c.name, sizeof c.name, "tiny"); /* not the temporary folder's name */
+    if (!loaded || sf_model_train(&c, &o, &m, &err) != SF_OK ||
+        sf_model_encode(&m, &data, &size, &err) != SF_OK) {
+        fprintf(stderr, "%s\n", err.message);
+        exit(1);
+    }
+    put("model_file", "contours", data, size);
+    free(data);
+    sf_model_free(&m);
+    sf_character_free(&c);
+    tu_remove_dir(dir);
 }
 
 int LLVMFuzzerInitialize(int *argc, char ***argv)
@@ -299,8 +330,9 @@ int main(int argc, char **argv)
     http_seeds();
     websocket_seeds();
     pose_json_seeds();
-    pack_character("three_poses", 3, 4);
-    pack_character("two_poses", 2, 9);
+    pack_character("three_poses", 3, 4, NULL);
+    pack_character("two_poses", 2, 9, NULL);
+    pack_character("contours", 3, 4, tiny_contours);
     model_seeds();
     return 0;
 }
