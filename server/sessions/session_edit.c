@@ -20,6 +20,7 @@ static const struct {
     {"keyframe_delete", SF_EDIT_KEYFRAME_DELETE},
 };
 
+__attribute__((format(printf, 5, 6)))
 static int refuse(sf_edit_error *err, json_t *ref, int status, const char *error,
                   const char *fmt, ...)
 {
