@@ -54,6 +54,119 @@ static int group_arcs(const sf_character *c, int g, int arcs[2][SYNTH_MAX_ARC], 
     return 2;
 }
 
+/* Resample the polyline pts (n points, cum: arc length at each) at equal
+ * steps of about o->spacing, with o->noise of point noise, into s. */
+static void resample(const double *pts, const double *cum, int n, const synth_opts *o,
+                     unsigned *seed, synth_stroke *s)
+{
+    int np = (int)(cum[n - 1] / o->spacing) + 2;
+    s->uv = malloc(sizeof *s->uv * 2 * np);
+    s->n = np;
+    for (int i = 0, k = 0; i < np; i++) {
+        double target = cum[n - 1] * i / (np - 1);
+        while (k + 1 < n - 1 && cum[k + 1] < target)
+            k++;
+        double seg = cum[k + 1] - cum[k], t = seg > 0 ? (target - cum[k]) / seg : 0;
+        for (int j = 0; j < 2; j++)
+            s->uv[2 * i + j] = pts[2 * k + j] + t * (pts[2 * k + 2 + j] - pts[2 * k + j]) +
+                               o->noise * synth_gauss(seed);
+    }
+}
+
+/* The old mode: a Catmull-Rom curve through the stroke's FPs in the view. */
+static void fp_polyline_stroke(const double *fps, const sf_view *view, const synth_opts *o,
+                               unsigned *seed, synth_stroke *s)
+{
+    double pts[SYNTH_MAX_ARC][2];
+    for (int j = 0; j < s->n_fps; j++)
+        sf_view_project(view, fps + 3 * s->fps[j], pts[j]);
+    /* Densely sample the spline, then resample by arc length. */
+    int dense_n = 200 * (s->n_fps - 1) + 1;
+    double *dense = malloc(sizeof *dense * 2 * dense_n), *cum = malloc(sizeof *cum * dense_n);
+    for (int k = 0; k < dense_n; k++) {
+        int seg = k / 200;
+        double t = (k % 200) / 200.0;
+        if (seg == s->n_fps - 1) {
+            seg--;
+            t = 1.0;
+        }
+        const double *p0 = pts[seg > 0 ? seg - 1 : 0], *p1 = pts[seg], *p2 = pts[seg + 1],
+                     *p3 = pts[seg + 2 < s->n_fps ? seg + 2 : s->n_fps - 1];
+        catmull_rom(p0, p1, p2, p3, t, dense + 2 * k);
+        cum[k] = k ? cum[k - 1] + hypot(dense[2 * k] - dense[2 * k - 2],
+                                        dense[2 * k + 1] - dense[2 * k - 1])
+                   : 0.0;
+    }
+    resample(dense, cum, dense_n, o, seed, s);
+    free(dense), free(cum);
+}
+
+/* A point of group g's contour, chain index k, in the pose: the pose's
+ * vertex where given; else the neutral's vertex moved as the FPs around it
+ * moved (the displacements of the FPs before and after it on the chain,
+ * blended by arc length along the neutral chain; cum: that length at each
+ * chain index, cum[contour_n] round a closed loop). pos: the FPs' chain
+ * indices. */
+static void contour_point(const sf_model *m, int g, const int *pos, const double *cum,
+                          const double *fps, const double *vertices, int k, double out[3])
+{
+    const sf_character *c = &m->character;
+    const sf_feature_group *gr = &c->groups[g];
+    int v = gr->contour[k];
+    if (vertices) {
+        memcpy(out, vertices + 3 * (size_t)v, sizeof(double) * 3);
+        return;
+    }
+    int j = 0;
+    while (j + 1 < gr->count && pos[j + 1] <= k)
+        j++;
+    int next = j + 1 < gr->count ? j + 1 : gr->closed ? 0 : j;
+    int end = j + 1 < gr->count ? pos[j + 1] : gr->closed ? gr->contour_n : pos[j];
+    double span = cum[end] - cum[pos[j]];
+    double t = span > 0 ? (cum[k] - cum[pos[j]]) / span : 0.0;
+    const sf_feature *fa = &c->features[gr->first + j], *fb = &c->features[gr->first + next];
+    for (int a = 0; a < 3; a++)
+        out[a] = m->neutral[3 * (size_t)v + a] +
+                 (1 - t) * (fps[3 * (gr->first + j) + a] - m->neutral[3 * (size_t)fa->vertex + a]) +
+                 t * (fps[3 * (gr->first + next) + a] - m->neutral[3 * (size_t)fb->vertex + a]);
+}
+
+/* The contour mode: the group's contour from the stroke's first FP to its
+ * last (on a loop, the way round that passes the FPs between), its points
+ * in the view, resampled as a polyline. pos: the group's FPs' chain
+ * indices. */
+static void contour_stroke(const sf_model *m, int g, const int *pos, const double *fps,
+                           const sf_view *view, const synth_opts *o, int reverse,
+                           unsigned *seed, synth_stroke *s)
+{
+    const sf_feature_group *gr = &m->character.groups[g];
+    int cn = gr->contour_n;
+    /* The stroke's FPs in path order: its ends, whichever way it is drawn. */
+    int first = s->fps[reverse ? s->n_fps - 1 : 0] - gr->first,
+        last = s->fps[reverse ? 0 : s->n_fps - 1] - gr->first;
+    int from = pos[first], to = pos[last];
+    int n = (to - from + cn) % cn + 1;
+    double *cum = malloc(sizeof *cum * (cn + 1)), *pts = malloc(sizeof *pts * 2 * n),
+           *len = malloc(sizeof *len * n);
+    cum[0] = 0.0;
+    for (int k = 1; k <= cn; k++) {
+        const double *a = m->neutral + 3 * (size_t)gr->contour[k - 1],
+                     *b = m->neutral + 3 * (size_t)gr->contour[k % cn];
+        cum[k] = cum[k - 1] + sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                                   (a[2] - b[2]) * (a[2] - b[2]));
+    }
+    for (int i = 0; i < n; i++) {
+        int k = (from + (reverse ? n - 1 - i : i)) % cn;
+        double xyz[3];
+        contour_point(m, g, pos, cum, fps, o->vertices, k, xyz);
+        sf_view_project(view, xyz, pts + 2 * i);
+        len[i] = i ? len[i - 1] + hypot(pts[2 * i] - pts[2 * i - 2], pts[2 * i + 1] - pts[2 * i - 1])
+                   : 0.0;
+    }
+    resample(pts, len, n, o, seed, s);
+    free(cum), free(pts), free(len);
+}
+
 int synth_strokes(const sf_model *m, const double *fps, const double *normals,
                   const sf_view *view, const synth_opts *o, synth_stroke *out,
                   int max)
@@ -62,8 +175,9 @@ int synth_strokes(const sf_model *m, const double *fps, const double *normals,
     unsigned seed = o->seed * 2654435761u + 1u;
     int n_out = 0;
     for (int g = 0; g < c->n_groups && n_out < max; g++) {
-        int arcs[2][SYNTH_MAX_ARC], len[2];
+        int arcs[2][SYNTH_MAX_ARC], len[2], pos[SYNTH_MAX_ARC];
         int n_arcs = group_arcs(c, g, arcs, len);
+        int traced = n_arcs && !o->fp_polyline && sf_contour_fp_positions(c, g, pos);
         for (int a = 0; a < n_arcs && n_out < max; a++) {
             int *arc = arcs[a], n = len[a];
             if (o->visible_only) {
@@ -84,39 +198,10 @@ int synth_strokes(const sf_model *m, const double *fps, const double *normals,
             s->n_fps = n - from;
             for (int j = 0; j < s->n_fps; j++)
                 s->fps[j] = arc[reverse ? n - 1 - j : from + j];
-            double pts[SYNTH_MAX_ARC][2];
-            for (int j = 0; j < s->n_fps; j++)
-                sf_view_project(view, fps + 3 * s->fps[j], pts[j]);
-            /* Densely sample the spline, then resample by arc length. */
-            int dense_n = 200 * (s->n_fps - 1) + 1;
-            double *dense = malloc(sizeof *dense * 2 * dense_n), *cum = malloc(sizeof *cum * dense_n);
-            for (int k = 0; k < dense_n; k++) {
-                int seg = k / 200;
-                double t = (k % 200) / 200.0;
-                if (seg == s->n_fps - 1) {
-                    seg--;
-                    t = 1.0;
-                }
-                const double *p0 = pts[seg > 0 ? seg - 1 : 0], *p1 = pts[seg], *p2 = pts[seg + 1],
-                             *p3 = pts[seg + 2 < s->n_fps ? seg + 2 : s->n_fps - 1];
-                catmull_rom(p0, p1, p2, p3, t, dense + 2 * k);
-                cum[k] = k ? cum[k - 1] + hypot(dense[2 * k] - dense[2 * k - 2],
-                                                dense[2 * k + 1] - dense[2 * k - 1])
-                           : 0.0;
-            }
-            int np = (int)(cum[dense_n - 1] / o->spacing) + 2;
-            s->uv = malloc(sizeof *s->uv * 2 * np);
-            s->n = np;
-            for (int i = 0, k = 0; i < np; i++) {
-                double target = cum[dense_n - 1] * i / (np - 1);
-                while (k + 1 < dense_n - 1 && cum[k + 1] < target)
-                    k++;
-                double seg = cum[k + 1] - cum[k], t = seg > 0 ? (target - cum[k]) / seg : 0;
-                for (int j = 0; j < 2; j++)
-                    s->uv[2 * i + j] = dense[2 * k + j] + t * (dense[2 * k + 2 + j] - dense[2 * k + j]) +
-                                       o->noise * synth_gauss(&seed);
-            }
-            free(dense), free(cum);
+            if (traced)
+                contour_stroke(m, g, pos, fps, view, o, reverse, &seed, s);
+            else
+                fp_polyline_stroke(fps, view, o, &seed, s);
             n_out++;
         }
     }
