@@ -111,10 +111,14 @@ static const struct {
     const char *name;
     double fp_cm, stroke_cm;
 } held_out[] = {
-    {5, "sad", 0.08, 0.15},           /* measured 0.047 cm from FPs, 0.053 cm from strokes */
-    {13, "brow_up_left", 0.08, 0.15}, /* 0.055, 0.065 */
-    {20, "jaw_left", 0.08, 0.15},     /* 0.039, 0.094 */
-    {17, "eyes_wide", 1e-3, 0.15},    /* < 5e-5, 0.038 */
+    /* Measured with strokes along the contours (the default since the
+     * characters have contours.tsv; the bounds did not move): from FPs, from
+     * strokes, then in brackets from the strokes through the FPs
+     * (fp_polyline) measured before. */
+    {5, "sad", 0.08, 0.15},           /* measured 0.047 cm from FPs, 0.050 cm from strokes (0.053) */
+    {13, "brow_up_left", 0.08, 0.15}, /* 0.055, 0.064 (0.065) */
+    {20, "jaw_left", 0.08, 0.15},     /* 0.039, 0.090 (0.094) */
+    {17, "eyes_wide", 1e-3, 0.15},    /* < 5e-5, 0.037 (0.038) */
 };
 
 static void test_held_out_poses(void **state)
@@ -153,7 +157,8 @@ static void test_held_out_poses(void **state)
         /* From strokes over them. */
         double normals[3 * 64];
         sf_model_feature_normals(&m, normals);
-        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 1000u * (unsigned)p};
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 1000u * (unsigned)p,
+                          .vertices = truth};
         synth_stroke st[32];
         int ns = synth_strokes(&m, fps, normals, &front, &so, st, 32);
         assert_true(ns > 0);
@@ -173,6 +178,85 @@ static void test_held_out_poses(void **state)
         sf_model_free(&m);
         free(sub.poses);
     }
+}
+
+/* Strokes along the contours (the default for a character with
+ * contours.tsv): without noise, each starts and ends on its end FPs as the
+ * view shows them and passes within half a spacing of every FP between;
+ * without the pose's mesh (the neutral's contour moved with the FPs) too;
+ * they differ from the strokes through the FPs (fp_polyline), which a
+ * character without contours draws bit for bit. */
+static void test_contour_strokes(void **state)
+{
+    (void)state;
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    double normals[3 * 64];
+    sf_model_feature_normals(&full, normals);
+    int p = 1; /* smile */
+    const double *fps = full.fp_poses + (size_t)p * 3 * ch.n_features;
+    for (int with_mesh = 0; with_mesh < 2; with_mesh++) {
+        synth_opts so = {.spacing = 0.15, .seed = 5u,
+                         .vertices = with_mesh ? ch.poses + (size_t)p * 3 * ch.n_vertices : NULL};
+        synth_opts old = so;
+        old.fp_polyline = 1;
+        synth_stroke st[32], po[32];
+        int ns = synth_strokes(&full, fps, normals, &front, &so, st, 32);
+        assert_int_equal(ns, 10);
+        assert_int_equal(synth_strokes(&full, fps, normals, &front, &old, po, 32), ns);
+        double apart = 0.0; /* the largest gap between the two modes' midpoints */
+        for (int k = 0; k < ns; k++) {
+            /* The same arcs (drawn either way: the draws follow the point counts). */
+            int n = st[k].n_fps, fwd = 1, back = 1;
+            assert_int_equal(n, po[k].n_fps);
+            for (int j = 0; j < n; j++)
+                fwd &= st[k].fps[j] == po[k].fps[j], back &= st[k].fps[j] == po[k].fps[n - 1 - j];
+            assert_true(fwd || back);
+            double a[2], b[2];
+            sf_view_project(&front, fps + 3 * st[k].fps[0], a);
+            sf_view_project(&front, fps + 3 * st[k].fps[st[k].n_fps - 1], b);
+            assert_float_equal(st[k].uv[0], a[0], 1e-9);
+            assert_float_equal(st[k].uv[1], a[1], 1e-9);
+            assert_float_equal(st[k].uv[2 * st[k].n - 2], b[0], 1e-9);
+            assert_float_equal(st[k].uv[2 * st[k].n - 1], b[1], 1e-9);
+            for (int j = 1; j + 1 < st[k].n_fps; j++) {
+                double f[2], best = INFINITY;
+                sf_view_project(&front, fps + 3 * st[k].fps[j], f);
+                for (int i = 0; i < st[k].n; i++)
+                    best = fmin(best, hypot(st[k].uv[2 * i] - f[0], st[k].uv[2 * i + 1] - f[1]));
+                assert_true(best < 0.5 * so.spacing + 1e-9);
+            }
+            /* Midway, the contour is not the spline through the FPs. */
+            int i = st[k].n / 2, q = po[k].n / 2;
+            apart = fmax(apart, hypot(st[k].uv[2 * i] - po[k].uv[2 * q],
+                                      st[k].uv[2 * i + 1] - po[k].uv[2 * q + 1]));
+        }
+        print_message("  contour strokes (%s): up to %.3f cm from the FP polylines' midpoints\n",
+                      with_mesh ? "the pose's mesh" : "the neutral's contour moved with the FPs",
+                      apart);
+        assert_true(apart > 0.01);
+        synth_strokes_free(st, ns);
+        synth_strokes_free(po, ns);
+    }
+    /* The same model without contours: the default is the FP mode. */
+    sf_model plain = full;
+    sf_feature_group groups[16];
+    assert_true(ch.n_groups <= 16);
+    memcpy(groups, full.character.groups, sizeof *groups * (size_t)ch.n_groups);
+    for (int g = 0; g < ch.n_groups; g++)
+        groups[g].contour = NULL, groups[g].contour_n = 0;
+    plain.character.groups = groups;
+    synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 9u}, old = so;
+    old.fp_polyline = 1;
+    synth_stroke a[32], b[32];
+    int na = synth_strokes(&plain, fps, normals, &front, &so, a, 32);
+    assert_int_equal(synth_strokes(&full, fps, normals, &front, &old, b, 32), na);
+    for (int k = 0; k < na; k++) {
+        assert_int_equal(a[k].n, b[k].n);
+        assert_memory_equal(a[k].uv, b[k].uv, sizeof(double) * 2 * (size_t)a[k].n);
+    }
+    synth_strokes_free(a, na);
+    synth_strokes_free(b, na);
 }
 
 /* Pose with one stroke and expect a clean SF_ERR_INVALID naming it. */
@@ -317,7 +401,8 @@ static void test_order_prior_any_view(void **state)
     double normals[3 * 64];
     sf_model_feature_normals(&full, normals);
     for (int p = 0; p < 4; p++) {
-        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 77u + p};
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 77u + p,
+                          .vertices = ch.poses + (size_t)p * 3 * ch.n_vertices};
         synth_stroke st[32];
         int ns = synth_strokes(&full, full.fp_poses + (size_t)p * 3 * ch.n_features, normals,
                                &front, &so, st, 32);
@@ -354,7 +439,8 @@ static void test_front_precomputed_as_per_request(void **state)
     assert_non_null(own.front_obs);
     own.front_obs = NULL;
     for (int p = 0; p < 6; p++) {
-        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 300u + p, .mid_feature = p % 2};
+        synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 300u + p, .mid_feature = p % 2,
+                          .vertices = ch.poses + (size_t)(5 * p) * 3 * ch.n_vertices};
         synth_stroke st[32];
         int ns = synth_strokes(&full, full.fp_poses + (size_t)(5 * p) * 3 * ch.n_features, normals,
                                &front, &so, st, 32);
@@ -580,6 +666,7 @@ int main(void)
         cmocka_unit_test(test_keep_moves_only_its_region),
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_local_control_json),
+        cmocka_unit_test(test_contour_strokes),
         cmocka_unit_test(test_held_out_poses),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
