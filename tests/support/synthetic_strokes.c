@@ -173,11 +173,13 @@ int synth_strokes(const sf_model *m, const double *fps, const double *normals,
 {
     const sf_character *c = &m->character;
     unsigned seed = o->seed * 2654435761u + 1u;
+    const char *env = getenv("SF_SYNTH_FP_POLYLINE");
+    int polyline = o->fp_polyline || (env && strcmp(env, "1") == 0);
     int n_out = 0;
     for (int g = 0; g < c->n_groups && n_out < max; g++) {
         int arcs[2][SYNTH_MAX_ARC], len[2], pos[SYNTH_MAX_ARC];
         int n_arcs = group_arcs(c, g, arcs, len);
-        int traced = n_arcs && !o->fp_polyline && sf_contour_fp_positions(c, g, pos);
+        int traced = n_arcs && !polyline && sf_contour_fp_positions(c, g, pos);
         for (int a = 0; a < n_arcs && n_out < max; a++) {
             int *arc = arcs[a], n = len[a];
             if (o->visible_only) {

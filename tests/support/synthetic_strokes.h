@@ -29,7 +29,10 @@ typedef struct synth_opts {
     int mid_feature;  /* start at the arc's middle FP instead of its end */
     int visible_only; /* skip arcs with an FP facing away from the view */
     unsigned seed;    /* also picks each stroke's direction */
-    int fp_polyline;  /* 1: through the FPs even where the group has a contour */
+    int fp_polyline;  /* 1: through the FPs even where the group has a contour;
+                         SF_SYNTH_FP_POLYLINE=1 in the environment does the same
+                         for every call (the bench tools, to re-measure figures
+                         taken with this mode) */
     /* The pose's mesh (n_vertices×3), whose vertices a traced contour
      * follows. NULL: the neutral's contour moved with the pose's FPs (each
      * contour vertex by the displacements of the FPs on either side of it,
