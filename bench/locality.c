@@ -206,6 +206,8 @@ int main(int argc, char **argv)
             fprintf(stderr, "sketchface-locality: fold %d: %s\n", p, err.message);
             return 1;
         }
+        if (getenv("SF_STROKE_REACH")) /* cm; 0: no limit */
+            ps.labeler.reach_cm = atof(getenv("SF_STROKE_REACH"));
         double *truth = sf_character_feature_matrix(&c) + 0; /* all poses' FPs */
         const double *fps = truth + (size_t)p * 3 * nf;
         if (getenv("SF_EXACT"))

@@ -23,7 +23,7 @@ static int compute_threads(const sf_server_config *cfg)
 }
 
 sf_code sf_app_start(sf_app *a, const sf_server_config *cfg, const sf_draco_opts *draco,
-                     sf_error *err)
+                     double stroke_reach_cm, sf_error *err)
 {
     memset(a, 0, sizeof *a);
     a->web_fd = -1;
@@ -39,6 +39,8 @@ sf_code sf_app_start(sf_app *a, const sf_server_config *cfg, const sf_draco_opts
                                   stderr, err);
     if (rc != SF_OK)
         return rc;
+    for (int i = 0; i < a->registry.n; i++)
+        a->registry.entries[i].poser.labeler.reach_cm = stroke_reach_cm;
     /* One set of encoders per thread that encodes: the loop (slot 0), each
      * compute thread, or each loop. */
     int slots = net.threads + 1 > loops ? net.threads + 1 : loops;

@@ -16,10 +16,11 @@ typedef struct sf_app {
     int web_fd;                  /* -1: no static files */
 } sf_app;
 
-/* Load (or train) the characters, bind the listeners and restore the
+/* Load (or train) the characters (their strokes matched within
+ * stroke_reach_cm, labeling.h), bind the listeners and restore the
  * sessions. Messages go to stderr. On failure everything is freed. */
 sf_code sf_app_start(sf_app *a, const sf_server_config *cfg, const sf_draco_opts *draco,
-                     sf_error *err);
+                     double stroke_reach_cm, sf_error *err);
 /* Serve until SIGTERM/SIGINT and the drain. */
 void sf_app_run(sf_app *a);
 void sf_app_free(sf_app *a);

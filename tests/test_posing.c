@@ -514,6 +514,33 @@ static void test_labels_follow_the_stroke(void **state)
     sf_stroke_labels_free(&out);
 }
 
+/* A stroke near no feature is refused, naming the nearest and how far it
+ * is (issue 17: one 2 cm below the right eye was taken for the inner lips);
+ * one on a feature is taken. */
+static void test_stroke_reach(void **state)
+{
+    (void)state;
+    int eye = sf_model_feature_index(&full, "3.4"); /* eye_lower_r */
+    const double *at = full.fp_poses + 3 * eye;
+    double below[8] = {at[0] - 1.0, at[1] - 2.0, at[0] - 0.3, at[1] - 2.05,
+                       at[0] + 0.3, at[1] - 2.05, at[0] + 1.0, at[1] - 2.0};
+    sf_stroke st = {.n = 4, .uv = below};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_ERR_INVALID);
+    if (!strstr(err.message, "stroke 0: near no feature: the nearest, eye_r, is 2.0 cm") ||
+        !strstr(err.message, "within 1.0 cm"))
+        fail_msg("unexpected message: %s", err.message);
+    /* The same stroke on the lower lid is taken. */
+    for (int i = 0; i < 4; i++)
+        below[2 * i + 1] += 2.0;
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    assert_string_equal(ch.groups[ch.features[r.labels[0].placed[0].feature].group].name, "eye_r");
+    sf_pose_result_free(&r);
+}
+
 /* ---- local control: "rest", "base", "pins" (issue 17) ---- */
 
 static int pose_index(const char *name)
@@ -666,6 +693,7 @@ int main(void)
         cmocka_unit_test(test_keep_moves_only_its_region),
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_local_control_json),
+        cmocka_unit_test(test_stroke_reach),
         cmocka_unit_test(test_contour_strokes),
         cmocka_unit_test(test_held_out_poses),
     };

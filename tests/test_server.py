@@ -542,6 +542,57 @@ class ServerTest(unittest.TestCase):
         self.assertLess(time.time() - t0, 5)
         stalled.close()
 
+    # ---- local control (issue 17) ----
+    def test_rest_keep_base_pins(self):
+        pose = "/v1/characters/%s/pose" % CHAR
+
+        def fps(doc):
+            got = post_json(self.port, pose, doc, "application/json")
+            self.assertEqual(got[0], 200, got[2][:300])
+            return {fp["id"]: fp["xyz"] for fp in json.loads(got[2])["feature_points"]}
+
+        brow = {"4.6": [-5.4, 4.9, 8.9]}  # the right brow's outer end, raised
+        keep = fps({"base": "smile", "feature_points": brow})  # keep: the default with a base
+        other = fps({"base": "smile", "feature_points": {"4.5": [5.4, 4.9, 8.9]}})
+        infer = fps({"rest": "infer", "feature_points": brow})
+        # The mouth (lip corners 8.3, 8.4) is the smile's in both keep edits,
+        # bit for bit; the whole-expression reading changes it.
+        for lip in ("8.3", "8.4"):
+            self.assertEqual(keep[lip], other[lip])
+            self.assertNotEqual(keep[lip], infer[lip])
+        self.assertEqual(keep["4.5"], fps({"base": "smile", "feature_points": {"8.4": keep["8.4"]}})["4.5"])
+        # A pin holds an FP of the region edited where the base has it.
+        pinned = fps({"base": "smile", "pins": ["4.4"], "feature_points": brow})
+        smile_brow = fps({"base": "smile", "feature_points": {"4.5": [5.4, 4.9, 8.9]}})["4.4"]
+        for a, b in zip(pinned["4.4"], smile_brow):
+            self.assertAlmostEqual(a, b, delta=0.01)
+        for doc, needle in (({"rest": "still", "feature_points": {"4.6": [0, 0, 0]}}, "\"rest\" must be"),
+                            ({"base": "grin", "feature_points": {"4.6": [0, 0, 0]}}, "no pose named"),
+                            ({"base": "smile", "pins": ["jaw"], "feature_points": {"4.6": [0, 0, 0]}},
+                             "neither an FP id nor a region"),
+                            ({"pins": ["4.4"], "feature_points": {"4.6": [0, 0, 0]}}, "need \"rest\": \"keep\""),
+                            ({"base": {"4.6": [0, 0, 0]}, "feature_points": {"4.6": [0, 0, 0]}},
+                             "\"base\" lacks feature point")):
+            got_err = post_json(self.port, pose, doc)
+            self.assertError(got_err, 400)
+            self.assertIn(needle, json.loads(got_err[2])["detail"])
+
+    def test_stroke_near_no_feature(self):
+        """2 cm below the right eye: refused, naming the nearest feature."""
+        pose = "/v1/characters/%s/pose" % CHAR
+        neutral = post_json(self.port, pose, {"feature_points": {"4.6": [-5.4, 4.6, 8.9]}},
+                            "application/json")
+        eye = {fp["id"]: fp["xyz"] for fp in json.loads(neutral[2])["feature_points"]}["3.4"]
+        stroke = [[eye[0] - 1 + 0.25 * i, eye[1] - 2] for i in range(9)]
+        got = post_json(self.port, pose, {"strokes": [stroke]})
+        self.assertError(got, 400)
+        self.assertIn("near no feature: the nearest, eye_r, is 2.0 cm", json.loads(got[2])["detail"])
+        loose = Server("--stroke-reach", "0")
+        try:
+            self.assertEqual(post_json(loose.http_port, pose, {"strokes": [stroke]})[0], 200)
+        finally:
+            loose.stop()
+
     # ---- errors ----
     def assertError(self, got, status):
         self.assertEqual(got[0], status, got[2][:200])

@@ -120,6 +120,7 @@ static int build_runs(sf_labeler *l)
 sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
 {
     memset(l, 0, sizeof *l);
+    l->reach_cm = SF_STROKE_REACH_CM;
     const sf_character *c = &m->character;
     int n = m->n_sketchable, np = c->n_poses, F3 = 3 * c->n_features;
     l->model = m;

@@ -28,6 +28,11 @@ typedef enum sf_method { SF_METHOD_DEFAULT = 0, SF_METHOD_PAPER = 1 } sf_method;
 
 #define SF_STROKE_MAX_POINTS 10000
 #define SF_STROKE_FAR_CM 3.0 /* a stroke this far from every FP is refused */
+/* The default method matches a stroke only to features it passes within
+ * this of (on average over the feature's FPs, beyond where the examples
+ * take each FP: labeling_runs.c): never snap to a far feature
+ * (sketchfaced --stroke-reach). */
+#define SF_STROKE_REACH_CM 1.0
 
 /* A run of FPs along one group, in stroke order (a default-mode hypothesis). */
 typedef struct sf_run {
@@ -52,6 +57,7 @@ typedef struct sf_labeler {
     int n_runs;
     sf_run *runs;
     int *run_states;
+    double reach_cm;     /* SF_STROKE_REACH_CM unless set; 0: no limit */
 } sf_labeler;
 
 sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err);

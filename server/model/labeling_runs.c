@@ -194,22 +194,52 @@ static int run_hidden(const sf_labeler *l, const sf_run *r, const unsigned char 
     return 0;
 }
 
+/* How far the stroke passes from run r's FPs: the mean over them of the
+ * distance (in the view) from where the stroke would place each to the
+ * ellipse of REACH_SIGMAS standard deviations of that FP's positions over
+ * the examples (its projected Gaussian): where the model can take it. A
+ * disc of its range would not do: the lower lip's 3.6 cm of jaw opening
+ * would reach up to the eyes. */
+#define REACH_SIGMAS 3.0
+static double run_distance(const sf_labeler *l, const prepared *p, const gauss2 *g,
+                           const run_shapes *rs, int i)
+{
+    const sf_run *r = &l->runs[i];
+    const double *frac = rs->frac + r->first;
+    double total = 0.0, pt[2];
+    for (int j = 0; j < r->length; j++) {
+        int s = l->run_states[r->first + j];
+        polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
+        double m2 = lab_maha2(&g[s], pt), far = hypot(pt[0] - g[s].mu[0], pt[1] - g[s].mu[1]);
+        if (m2 > REACH_SIGMAS * REACH_SIGMAS)
+            total += far * (1.0 - REACH_SIGMAS / sqrt(m2));
+    }
+    return total / r->length;
+}
+
 /* Score every run on its own (per-FP plausibility + length) and keep the
  * best CANDIDATES for the joint search; runs facing away only if nothing
- * else fits. */
+ * else fits, runs the stroke passes farther from than the reach never. */
 static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gauss2 *g,
                                const run_shapes *rs, stroke_cands *out, sf_error *err)
 {
     const sf_model *m = l->model;
     struct { int run; double indep, length; } top[CANDIDATES];
-    int n_top = 0;
-    double pt[2];
+    int n_top = 0, nearest_run = -1;
+    double pt[2], nearest = INFINITY;
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
         if (run_len <= 0.0 || (pass == 0 && rs->hidden[i]))
             continue;
+        if (l->reach_cm > 0.0) {
+            double d = run_distance(l, p, g, rs, i);
+            if (d < nearest)
+                nearest = d, nearest_run = i;
+            if (d > l->reach_cm)
+                continue;
+        }
         /* Once the list is full its worst total bounds what can enter, and
          * both terms only grow as FPs are added: stop as soon as the run
          * cannot (exact, and most runs stop at the length or the first FP). */
@@ -241,6 +271,14 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         top[pos].run = i;
         top[pos].indep = indep;
         top[pos].length = len;
+    }
+    if (n_top == 0 && nearest_run >= 0) {
+        const sf_run *r = &l->runs[nearest_run];
+        const sf_feature *first = &m->character.features[m->sketchable[l->run_states[r->first]]];
+        return sf_fail(err, SF_ERR_INVALID,
+                       "near no feature: the nearest, %s, is %.1f cm from it "
+                       "(strokes are matched within %.1f cm)",
+                       m->character.groups[first->group].name, nearest, l->reach_cm);
     }
     if (n_top == 0)
         return sf_fail(err, SF_ERR_INVALID, "stroke matches no feature in this view");

@@ -54,6 +54,9 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "                              more per frame; default: off)\n"
             "  --draco-encoder-only        every full mesh through Draco's own encoder, not the\n"
             "                              templated writer (the same bytes, ~3 ms slower; for A/B)\n"
+            "  --stroke-reach CM           a stroke is matched only to features it passes within\n"
+            "                              this of (beyond where the examples take them), 0-10;\n"
+            "                              0: any (default 1)\n"
             "  --threads N                 compute threads posing and encoding beside the event\n"
             "                              loop, 0-64; 0 poses on the loop (default: online CPUs)\n"
             "  --loops N                   N event loops on N threads sharing the ports\n"
@@ -110,6 +113,17 @@ static long long number(const char *opt, const char *s, long long lo, long long 
     return v;
 }
 
+/* A decimal number in [lo, hi], or exit with a message. */
+static double decimal(const char *opt, const char *s, double lo, double hi)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (errno || end == s || *end || !(v >= lo && v <= hi))
+        exit(usage_error("--%s must be a number in %g-%g, not '%s'", opt, lo, hi, s));
+    return v;
+}
+
 /* A listen address as server.c's listen_on will take it: HOST:PORT, HOST a
  * name, an IPv4 address or [IPv6], PORT 0-65535; checked here so a bad one
  * is refused before the characters load. *loopback: every address HOST has
@@ -163,11 +177,12 @@ int main(int argc, char **argv)
     sf_server_config cfg;
     sf_server_config_default(&cfg);
     sf_draco_opts draco = SF_DRACO_DEFAULTS;
+    double stroke_reach = SF_STROKE_REACH_CM;
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
            DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
-           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT };
+           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -192,6 +207,7 @@ int main(int argc, char **argv)
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"draco-stream-entropy", no_argument, NULL, DRACO_STREAM_ENTROPY},
         {"draco-encoder-only", no_argument, NULL, DRACO_ENCODER_ONLY},
+        {"stroke-reach", required_argument, NULL, STROKE_REACH},
         {"threads", required_argument, NULL, THREADS},
         {"loops", required_argument, NULL, LOOPS},
         {"loops-handoff", no_argument, NULL, LOOPS_HANDOFF},
@@ -232,6 +248,7 @@ int main(int argc, char **argv)
         case DRACO_SPEED: draco.speed = (int)number(name, optarg, 0, 10); break;
         case DRACO_STREAM_ENTROPY: draco.stream_entropy = 1; break;
         case DRACO_ENCODER_ONLY: draco.draco_writer = 1; break;
+        case STROKE_REACH: stroke_reach = decimal(name, optarg, 0, 10); break;
         case THREADS: cfg.threads = (int)number(name, optarg, 0, 64); break;
         case LOOPS: cfg.loops = (int)number(name, optarg, 1, 64); break;
         case LOOPS_HANDOFF: cfg.loops_handoff = 1; break;
@@ -275,7 +292,7 @@ int main(int argc, char **argv)
     openblas_set_num_threads(1);
     sf_app app;
     sf_error err = {0};
-    if (sf_app_start(&app, &cfg, &draco, &err) != SF_OK) {
+    if (sf_app_start(&app, &cfg, &draco, stroke_reach, &err) != SF_OK) {
         fprintf(stderr, "sketchfaced: %s\n", err.message);
         return 1;
     }
