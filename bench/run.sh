@@ -50,6 +50,14 @@ echo
 "$build/bench/sketchface-strokes" characters/ict-generic
 echo
 
+echo "## Local control: one stroke's reach, one-sided poses (leave-one-out; docs/local-control.md)"
+echo
+for dir in characters/*/; do
+  "$build/bench/sketchface-locality" "$dir"
+  SF_EXACT=1 "$build/bench/sketchface-locality" "$dir" | sed 's/^/exact FPs: /'
+done
+echo
+
 echo "## Posing cost per request (one core)"
 echo
 "$build/server/sketchface-train" -q characters/ict-generic -o "$tmp/ict-generic.skm"
