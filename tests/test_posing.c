@@ -541,6 +541,213 @@ static void test_stroke_reach(void **state)
     sf_pose_result_free(&r);
 }
 
+/* ---- a stroke's alternative readings, and forcing one (issue 17) ---- */
+
+/* A clean stroke along the smile's upper lip, corner 8.3 to corner 8.4
+ * (uv: room for 61 points); returns its point count. */
+static int upper_lip_stroke(double *uv)
+{
+    const char *ids[] = {"8.3", "8.5", "8.9", "8.1", "8.10", "8.6", "8.4"};
+    const double *fps = full.fp_poses + (size_t)1 * 3 * ch.n_features; /* smile */
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    int n = 0;
+    for (int k = 0; k + 1 < 7; k++) {
+        double a[2], b[2];
+        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k]), a);
+        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k + 1]), b);
+        for (int t = 0; t < 10; t++, n++)
+            for (int j = 0; j < 2; j++)
+                uv[2 * n + j] = a[j] + (b[j] - a[j]) * t / 10.0;
+    }
+    sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, "8.4"), uv + 2 * n);
+    return n + 1;
+}
+
+static int same_reading(const sf_reading *a, const sf_reading *b)
+{
+    return a->group == b->group && a->first == b->first && a->last == b->last;
+}
+
+/* The FPs a reading covers, in group order from first to last (around a
+ * closed group; an open group's from the lower). */
+static int reading_fps(const sf_reading *r, int *out)
+{
+    const sf_feature_group *g = &ch.groups[r->group];
+    int a = r->first - g->first, b = r->last - g->first, n = 0;
+    if (!g->closed && a > b) {
+        int t = a;
+        a = b, b = t;
+    }
+    for (int o = a;; o = (o + 1) % g->count) {
+        out[n++] = g->first + o;
+        if (o == b)
+            break;
+    }
+    return n;
+}
+
+/* Every stroke's readings, ranked: the chosen first with score 0, then
+ * distinct ones with scores rising; forcing the second gives that
+ * labelling (and lists the first among its own); forcing nothing, or
+ * null for every stroke, changes nothing. */
+static void test_alternatives(void **state)
+{
+    (void)state;
+    double uv[2 * 64];
+    sf_stroke st = {upper_lip_stroke(uv), uv};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r, again, forced;
+    assert_int_equal(sf_pose(&poser, &req, &r, NULL), SF_OK);
+    const sf_stroke_labels *l = &r.labels[0];
+    assert_true(l->n_alternatives >= 2 && l->n_alternatives <= SF_STROKE_ALTERNATIVES);
+    const sf_reading *chosen = &l->alternatives[0].reading;
+    assert_int_equal(chosen->group, l->group);
+    assert_string_equal(ch.groups[chosen->group].name, "lips_outer");
+    assert_string_equal(ch.features[chosen->first].id, "8.4"); /* the group's order: the upper lip */
+    assert_string_equal(ch.features[chosen->last].id, "8.3");
+    assert_true(l->alternatives[0].score == 0.0);
+    for (int a = 1; a < l->n_alternatives; a++) {
+        assert_true(l->alternatives[a].score >= l->alternatives[a - 1].score);
+        for (int b = 0; b < a; b++)
+            assert_false(same_reading(&l->alternatives[a].reading, &l->alternatives[b].reading));
+    }
+    /* All strokes free: bit for bit as without labels. */
+    sf_reading free_one = {.group = -1};
+    req.labels = &free_one;
+    assert_int_equal(sf_pose(&poser, &req, &again, NULL), SF_OK);
+    assert_memory_equal(again.fps, r.fps, sizeof *r.fps * 3 * (size_t)ch.n_features);
+    assert_true(again.labels[0].score == l->score);
+    assert_int_equal(again.labels[0].n_alternatives, l->n_alternatives);
+    sf_pose_result_free(&again);
+    /* The second reading forced: its FPs are the ones placed. */
+    sf_reading second = l->alternatives[1].reading;
+    req.labels = &second;
+    assert_int_equal(sf_pose(&poser, &req, &forced, NULL), SF_OK);
+    const sf_stroke_labels *fl = &forced.labels[0];
+    assert_true(same_reading(&fl->alternatives[0].reading, &second));
+    assert_int_equal(fl->group, second.group);
+    int want[64], nw = reading_fps(&second, want);
+    assert_int_equal(fl->n_placed, nw);
+    for (int j = 0; j < nw; j++) {
+        int found = 0;
+        for (int k = 0; k < fl->n_placed; k++)
+            found |= fl->placed[k].feature == want[j];
+        assert_true(found);
+    }
+    int lists_first = 0;
+    for (int a = 1; a < fl->n_alternatives; a++)
+        lists_first |= same_reading(&fl->alternatives[a].reading, chosen);
+    assert_true(lists_first);
+    sf_pose_result_free(&forced);
+    /* Forcing the chosen reading gives the same labelling. */
+    sf_reading first = *chosen;
+    req.labels = &first;
+    assert_int_equal(sf_pose(&poser, &req, &forced, NULL), SF_OK);
+    assert_int_equal(forced.labels[0].n_placed, l->n_placed);
+    for (int j = 0; j < l->n_placed; j++)
+        assert_int_equal(forced.labels[0].placed[j].feature, l->placed[j].feature);
+    sf_pose_result_free(&forced);
+    /* The paper's method lists none. */
+    req.labels = NULL;
+    req.method = SF_METHOD_PAPER;
+    assert_int_equal(sf_pose(&poser, &req, &again, NULL), SF_OK);
+    assert_int_equal(again.labels[0].n_alternatives, 0);
+    sf_pose_result_free(&again);
+    sf_pose_result_free(&r);
+}
+
+/* A forced reading the character lacks is refused, naming the stroke. */
+static void expect_forced_error(sf_reading second, sf_method method, const char *needle)
+{
+    double uv[2 * 64];
+    sf_stroke st[2] = {{upper_lip_stroke(uv), uv}, {upper_lip_stroke(uv), uv}};
+    sf_reading labels[2] = {{.group = -1}, second};
+    sf_pose_request req = {.n_strokes = 2, .strokes = st, .labels = labels, .method = method};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r;
+    sf_error err = {0};
+    sf_code rc = sf_pose(&poser, &req, &r, &err);
+    if (rc != SF_ERR_INVALID || !strstr(err.message, needle))
+        fail_msg("expected invalid '%s', got %s: %s", needle, sf_code_name(rc), err.message);
+}
+
+static int group_index(const char *name)
+{
+    for (int g = 0; g < ch.n_groups; g++)
+        if (!strcmp(ch.groups[g].name, name))
+            return g;
+    fail_msg("no group %s", name);
+    return -1;
+}
+
+static void test_forced_refused(void **state)
+{
+    (void)state;
+    int lips = group_index("lips_outer"), c3 = sf_model_feature_index(&full, "8.3"),
+        c4 = sf_model_feature_index(&full, "8.4"), brow = sf_model_feature_index(&full, "4.1");
+    expect_forced_error((sf_reading){lips, brow, c3}, SF_METHOD_DEFAULT,
+                        "stroke 1: forced reading: FP 4.1 is not of group lips_outer (its FPs: 8.4 to 8.8)");
+    expect_forced_error((sf_reading){lips, c4, brow}, SF_METHOD_DEFAULT, "stroke 1: forced reading: FP 4.1");
+    expect_forced_error((sf_reading){lips, c3, c3}, SF_METHOD_DEFAULT,
+                        "stroke 1: forced reading: a run of lips_outer needs two FPs");
+    expect_forced_error((sf_reading){group_index("nose"), c3, c4}, SF_METHOD_DEFAULT,
+                        "stroke 1: forced reading: group nose cannot be sketched");
+    expect_forced_error((sf_reading){ch.n_groups, c3, c4}, SF_METHOD_DEFAULT, "stroke 1: forced reading: no feature group");
+    expect_forced_error((sf_reading){lips, -3, c4}, SF_METHOD_DEFAULT, "stroke 1: forced reading: FP index -3");
+    expect_forced_error((sf_reading){lips, c4, c3}, SF_METHOD_PAPER, "stroke 1: a forced reading needs the default method");
+    /* An open group's run either way round is one reading. */
+    int b1 = sf_model_feature_index(&full, "4.1"), b5 = sf_model_feature_index(&full, "4.5");
+    double uv[2 * 64];
+    sf_stroke st = {upper_lip_stroke(uv), uv};
+    sf_reading fw = {group_index("brow_l"), b1, b5}, bw = {fw.group, b5, b1};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st, .labels = &fw};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result a, b;
+    assert_int_equal(sf_pose(&poser, &req, &a, NULL), SF_OK);
+    req.labels = &bw;
+    assert_int_equal(sf_pose(&poser, &req, &b, NULL), SF_OK);
+    assert_int_equal(a.labels[0].n_placed, 3);
+    assert_true(same_reading(&a.labels[0].alternatives[0].reading, &fw));
+    assert_memory_equal(a.fps, b.fps, sizeof *a.fps * 3 * (size_t)ch.n_features);
+    sf_pose_result_free(&a);
+    sf_pose_result_free(&b);
+}
+
+static void test_labels_json(void **state)
+{
+    (void)state;
+    sf_pose_json pj;
+    const char *ok = "{\"strokes\": [[[0, -2], [0.5, -2.1]], [[1, 1], [2, 1]]],"
+                     " \"labels\": [null, {\"group\": \"lips_outer\", \"first\": \"8.4\", \"last\": \"8.3\"}]}";
+    assert_int_equal(sf_pose_json_parse(ok, strlen(ok), &full, &pj, NULL), SF_OK);
+    assert_non_null(pj.req.labels);
+    assert_int_equal(pj.req.labels[0].group, -1);
+    assert_string_equal(ch.groups[pj.req.labels[1].group].name, "lips_outer");
+    assert_string_equal(ch.features[pj.req.labels[1].first].id, "8.4");
+    assert_string_equal(ch.features[pj.req.labels[1].last].id, "8.3");
+    sf_pose_json_free(&pj);
+    const char *two = "{\"strokes\": [[[0,0],[1,1]], [[0,0],[1,1]]], \"labels\": ";
+    char text[512];
+#define LABELS_ERROR(labels, needle)                                   \
+    do {                                                               \
+        snprintf(text, sizeof text, "%s%s}", two, labels);             \
+        expect_json_error(text, needle);                               \
+    } while (0)
+    LABELS_ERROR("[null]", "\"labels\" has 1 entries for 2 strokes");
+    LABELS_ERROR("{}", "\"labels\" must be an array");
+    LABELS_ERROR("[null, 3]", "\"labels\" entry 1 must be null or {");
+    LABELS_ERROR("[null, {\"group\": \"lips_outer\", \"first\": \"8.4\"}]", "\"labels\" entry 1 must be null or {");
+    LABELS_ERROR("[{\"group\": \"lips\", \"first\": \"8.4\", \"last\": \"8.3\"}, null]",
+                 "\"labels\" entry 0: unknown group \"lips\"");
+    LABELS_ERROR("[null, {\"group\": \"lips_outer\", \"first\": \"8.4\", \"last\": \"99.9\"}]",
+                 "\"labels\" entry 1: unknown feature point id \"99.9\"");
+    LABELS_ERROR("[null, {\"group\": \"lips_outer\", \"first\": \"8.4\", \"last\": \"8.3\", \"dir\": 1}]",
+                 "\"labels\" entry 1: unknown key \"dir\"");
+#undef LABELS_ERROR
+}
+
 /* ---- local control: "rest", "base", "pins" (issue 17) ---- */
 
 static int pose_index(const char *name)
@@ -694,6 +901,9 @@ int main(void)
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_stroke_reach),
+        cmocka_unit_test(test_alternatives),
+        cmocka_unit_test(test_forced_refused),
+        cmocka_unit_test(test_labels_json),
         cmocka_unit_test(test_contour_strokes),
         cmocka_unit_test(test_held_out_poses),
     };

@@ -13,6 +13,7 @@ void sf_pose_json_free(sf_pose_json *p)
     free(p->fixed);
     free(p->base);
     free(p->pinned);
+    free(p->labels);
     memset(p, 0, sizeof *p);
 }
 
@@ -184,6 +185,57 @@ static sf_code parse_pins(const json_t *v, const sf_model *m, sf_pose_json *out,
     return SF_OK;
 }
 
+/* One forced reading per stroke: {"group", "first", "last"} or null. */
+static sf_code parse_labels(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
+{
+    if (!v)
+        return SF_OK;
+    const sf_character *c = &m->character;
+    if (!json_is_array(v))
+        return sf_fail(err, SF_ERR_INVALID, "\"labels\" must be an array with an entry per stroke");
+    if ((int)json_array_size(v) != out->req.n_strokes)
+        return sf_fail(err, SF_ERR_INVALID, "\"labels\" has %zu entries for %d strokes: one per stroke",
+                       json_array_size(v), out->req.n_strokes);
+    if (!(out->labels = calloc(json_array_size(v) + 1, sizeof *out->labels)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    for (size_t i = 0; i < json_array_size(v); i++) {
+        const json_t *e = json_array_get(v, i);
+        sf_reading *r = &out->labels[i];
+        r->group = -1;
+        if (json_is_null(e))
+            continue;
+        const char *key;
+        const json_t *x;
+        if (json_is_object(e)) {
+            json_object_foreach((json_t *)e, key, x) {
+                if (strcmp(key, "group") && strcmp(key, "first") && strcmp(key, "last"))
+                    return sf_fail(err, SF_ERR_INVALID,
+                                   "\"labels\" entry %zu: unknown key \"%.32s\" (group, first, last)",
+                                   i, key);
+            }
+        }
+        const char *group = json_string_value(json_object_get(e, "group"));
+        const char *first = json_string_value(json_object_get(e, "first"));
+        const char *last = json_string_value(json_object_get(e, "last"));
+        if (!json_is_object(e) || !group || !first || !last)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "\"labels\" entry %zu must be null or {\"group\": name, \"first\": FP id, "
+                           "\"last\": FP id}", i);
+        for (int g = 0; g < c->n_groups && r->group < 0; g++)
+            if (!strcmp(c->groups[g].name, group))
+                r->group = g;
+        if (r->group < 0)
+            return sf_fail(err, SF_ERR_INVALID, "\"labels\" entry %zu: unknown group \"%.32s\"", i, group);
+        r->first = sf_model_feature_index(m, first);
+        r->last = sf_model_feature_index(m, last);
+        if (r->first < 0 || r->last < 0)
+            return sf_fail(err, SF_ERR_INVALID, "\"labels\" entry %zu: unknown feature point id \"%.32s\"",
+                           i, r->first < 0 ? first : last);
+    }
+    out->req.labels = out->labels;
+    return SF_OK;
+}
+
 static sf_code parse_fixed(const json_t *o, const sf_model *m, sf_pose_json *out,
                            sf_error *err)
 {
@@ -249,10 +301,10 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
             continue;
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
             strcmp(key, "feature_points") && strcmp(key, "rest") && strcmp(key, "base") &&
-            strcmp(key, "pins")) {
+            strcmp(key, "pins") && strcmp(key, "labels")) {
             rc = sf_fail(err, SF_ERR_INVALID,
                          "unknown key \"%.32s\" (view, method, strokes, feature_points, rest, "
-                         "base, pins)", key);
+                         "base, pins, labels)", key);
             goto done;
         }
     }
@@ -267,7 +319,8 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
         (rc = parse_fixed(json_object_get(root, "feature_points"), m, out, err)) != SF_OK ||
         (rc = parse_rest(json_object_get(root, "rest"), &out->req.rest, err)) != SF_OK ||
         (rc = parse_base(json_object_get(root, "base"), m, out, err)) != SF_OK ||
-        (rc = parse_pins(json_object_get(root, "pins"), m, out, err)) != SF_OK)
+        (rc = parse_pins(json_object_get(root, "pins"), m, out, err)) != SF_OK ||
+        (rc = parse_labels(json_object_get(root, "labels"), m, out, err)) != SF_OK)
         goto done;
     if (out->req.pinned && sf_pose_rest(&out->req) != SF_REST_KEEP) {
         rc = sf_fail(err, SF_ERR_INVALID, "\"pins\" hold FPs where the base has them: they need "

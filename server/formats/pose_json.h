@@ -5,7 +5,9 @@
  *    "feature_points": {"8.3": [x,y,z], ...},
  *    "rest": "keep" | "infer",
  *    "base": "pose name" | {"8.3": [x,y,z], ... every FP},
- *    "pins": ["8.3", "brow_l", ...]}   (FP ids or region names)
+ *    "pins": ["8.3", "brow_l", ...],   (FP ids or region names)
+ *    "labels": [{"group": "lips_outer", "first": "8.4", "last": "8.3"} | null, ...]}
+ *             (per stroke, a reading forced on it: labeling.h, sf_reading)
  * All keys optional, but a request needs strokes or feature points.
  * "rest" defaults to keep with a base and infer without; pins need keep. */
 #ifndef SF_POSE_JSON_H
@@ -23,6 +25,7 @@ typedef struct sf_pose_json {
     sf_fixed_fp *fixed;
     double *base;         /* 3·n_features, or NULL */
     unsigned char *pinned; /* n_features, or NULL */
+    sf_reading *labels;   /* n_strokes, or NULL */
 } sf_pose_json;
 
 /* Parse text (len bytes) for model m. On error returns SF_ERR_INVALID with a

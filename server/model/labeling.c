@@ -117,6 +117,18 @@ static int build_runs(sf_labeler *l)
     return 1;
 }
 
+sf_reading sf_run_reading(const sf_labeler *l, int r)
+{
+    const sf_run *run = &l->runs[r];
+    const sf_character *c = &l->model->character;
+    const int *st = l->run_states + run->first;
+    int a = l->model->sketchable[st[0]], b = l->model->sketchable[st[run->length - 1]];
+    const sf_feature_group *g = &c->groups[run->group];
+    int n = g->count, o0 = a - g->first, o1 = l->model->sketchable[st[1]] - g->first;
+    int forward = ((o1 - o0) % n + n) % n == 1;
+    return (sf_reading){.group = run->group, .first = forward ? a : b, .last = forward ? b : a};
+}
+
 sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
 {
     memset(l, 0, sizeof *l);
@@ -259,9 +271,43 @@ static sf_code check_stroke(const sf_stroke *st, sf_error *err)
     return SF_OK;
 }
 
+/* A forced reading the character has: a sketchable group of 2 FPs or
+ * more, first and last two of its FPs (any two: an open group's stretch
+ * between them, a closed group's from first round to last). */
+static sf_code check_reading(const sf_labeler *l, const sf_reading *r, sf_error *err)
+{
+    const sf_character *c = &l->model->character;
+    if (r->group >= c->n_groups)
+        return sf_fail(err, SF_ERR_INVALID, "forced reading: no feature group %d", r->group);
+    const sf_feature_group *g = &c->groups[r->group];
+    if (!g->sketchable || g->count < 2)
+        return sf_fail(err, SF_ERR_INVALID, "forced reading: group %s cannot be sketched", g->name);
+    const int ends[2] = {r->first, r->last};
+    for (int e = 0; e < 2; e++)
+        if (ends[e] < 0 || ends[e] >= c->n_features)
+            return sf_fail(err, SF_ERR_INVALID, "forced reading: FP index %d out of range", ends[e]);
+        else if (ends[e] < g->first || ends[e] >= g->first + g->count)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "forced reading: FP %s is not of group %s (its FPs: %s to %s)",
+                           c->features[ends[e]].id, g->name, c->features[g->first].id,
+                           c->features[g->first + g->count - 1].id);
+    if (r->first == r->last)
+        return sf_fail(err, SF_ERR_INVALID,
+                       "forced reading: a run of %s needs two FPs (first and last are both %s)",
+                       g->name, c->features[r->first].id);
+    return SF_OK;
+}
+
 sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
                          const sf_stroke *strokes, int n_strokes, sf_method method,
                          sf_stroke_labels *out, sf_error *err)
+{
+    return sf_label_strokes_forced(l, view, strokes, n_strokes, method, NULL, out, err);
+}
+
+sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
+                                const sf_stroke *strokes, int n_strokes, sf_method method,
+                                const sf_reading *forced, sf_stroke_labels *out, sf_error *err)
 {
     sf_error local;
     if (!err)
@@ -294,11 +340,27 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
                          "stroke %d: %.1f cm from every sketchable feature point's range",
                          k, nearest);
     }
+    int any_forced = 0;
+    for (int k = 0; forced && k < n_strokes && rc == SF_OK; k++) {
+        if (forced[k].group < 0)
+            continue;
+        any_forced = 1;
+        if (method == SF_METHOD_PAPER) {
+            rc = sf_fail(err, SF_ERR_INVALID,
+                         "stroke %d: a forced reading needs the default method", k);
+        } else if ((rc = check_reading(l, &forced[k], err)) != SF_OK) {
+            char why[sizeof err->message];
+            memcpy(why, err->message, sizeof why);
+            rc = sf_fail(err, rc, "stroke %d: %s", k, why);
+        }
+    }
+    if (!any_forced)
+        forced = NULL;
     if (rc == SF_OK && method == SF_METHOD_PAPER)
         for (int k = 0; k < n_strokes && rc == SF_OK; k++)
             rc = lab_label_paper(l, view, strokes[k].uv, strokes[k].n, &out[k], err);
     else if (rc == SF_OK)
-        rc = lab_label_runs(l, view, strokes, n_strokes, g, out, err);
+        rc = lab_label_runs(l, view, strokes, n_strokes, g, forced, out, err);
     if (rc != SF_OK)
         for (int k = 0; k < n_strokes; k++)
             sf_stroke_labels_free(&out[k]);

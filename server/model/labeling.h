@@ -71,6 +71,26 @@ typedef struct sf_placed_fp {
     double arc;    /* default: arc length of uv along the stroke's curve */
 } sf_placed_fp;
 
+/* A reading of a stroke: the run of a feature group's FPs from first to
+ * last (FP table indices) in the group's row order, around the loop for a
+ * closed group (lips_outer from 8.4 to 8.3 is the upper lip, from 8.3 to
+ * 8.4 the lower); an open group's run is the stretch between the two,
+ * either way round. Its direction along the stroke is not part of it. */
+typedef struct sf_reading {
+    int group, first, last;
+} sf_reading;
+
+/* One of a stroke's ranked readings (default method). score: the joint
+ * objective of the whole labelling with this stroke read so and every
+ * other stroke as chosen, minus the chosen labelling's (0 for the chosen
+ * one; higher is worse; the best of the reading's two directions). */
+typedef struct sf_alternative {
+    sf_reading reading;
+    double score;
+} sf_alternative;
+
+#define SF_STROKE_ALTERNATIVES 5
+
 typedef struct sf_stroke_labels {
     int n_points;
     int *point_feature; /* per stroke point: FP index it was labelled, or -1 */
@@ -80,6 +100,10 @@ typedef struct sf_stroke_labels {
     double score;       /* default mode: the chosen hypothesis' score (lower is better) */
     int curve_n;        /* default mode: the resampled, smoothed stroke */
     double *curve;      /* curve_n×2 */
+    /* Default mode: the chosen reading first, then the stroke's next best
+     * by score (each FP set once); 0 for the paper's method. */
+    int n_alternatives;
+    sf_alternative alternatives[SF_STROKE_ALTERNATIVES];
 } sf_stroke_labels;
 
 /* The point of a stroke's curve nearest to uv among arc lengths [lo, hi]:
@@ -104,6 +128,19 @@ typedef struct sf_stroke {
 sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
                          const sf_stroke *strokes, int n_strokes, sf_method method,
                          sf_stroke_labels *out, sf_error *err);
+
+/* The same, a reading forced on some strokes (default method only):
+ * forced NULL, or n_strokes entries, group < 0 for a free stroke; a forced
+ * stroke considers only that run (in either direction along it, beyond the
+ * reach and facing away or not). A reading the character lacks (no such
+ * sketchable group, an FP not of it, first = last) is refused naming the
+ * stroke. With forced NULL or all free, exactly sf_label_strokes. */
+sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
+                                const sf_stroke *strokes, int n_strokes, sf_method method,
+                                const sf_reading *forced, sf_stroke_labels *out, sf_error *err);
+
+/* The reading of run r (an index into l->runs). */
+sf_reading sf_run_reading(const sf_labeler *l, int r);
 
 void sf_stroke_labels_free(sf_stroke_labels *s);
 

@@ -78,11 +78,12 @@ const lab_fp_obs *lab_fp_precision(const sf_labeler *l, const sf_view *view,
                                    lab_fp_precisions *fpp, int comp, int state);
 
 /* The two methods, on strokes already checked (labeling.c). g: the per-FP
- * Gaussians of the training poses in this view, one per state. */
+ * Gaussians of the training poses in this view, one per state; forced:
+ * NULL, or per stroke a checked reading (group < 0: free). */
 sf_code lab_label_paper(const sf_labeler *l, const sf_view *view, const double *uv,
                         int n, sf_stroke_labels *out, sf_error *err);
 sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke *strokes,
-                       int n_strokes, const gauss2 *g, sf_stroke_labels *out,
-                       sf_error *err);
+                       int n_strokes, const gauss2 *g, const sf_reading *forced,
+                       sf_stroke_labels *out, sf_error *err);
 
 #endif

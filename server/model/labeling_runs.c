@@ -217,11 +217,25 @@ static double run_distance(const sf_labeler *l, const prepared *p, const gauss2 
     return total / r->length;
 }
 
+/* Whether run i reads as f (an open group's either way round). */
+static int run_matches(const sf_labeler *l, int i, const sf_reading *f)
+{
+    sf_reading r = sf_run_reading(l, i);
+    if (r.group != f->group)
+        return 0;
+    if (r.first == f->first && r.last == f->last)
+        return 1;
+    return !l->model->character.groups[f->group].closed && r.first == f->last && r.last == f->first;
+}
+
 /* Score every run on its own (per-FP plausibility + length) and keep the
  * best CANDIDATES for the joint search; runs facing away only if nothing
- * else fits, runs the stroke passes farther from than the reach never. */
+ * else fits, runs the stroke passes farther from than the reach never.
+ * forced (may be NULL): only the runs of that reading, facing away or
+ * beyond the reach all the same. */
 static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gauss2 *g,
-                               const run_shapes *rs, stroke_cands *out, sf_error *err)
+                               const run_shapes *rs, const sf_reading *forced,
+                               stroke_cands *out, sf_error *err)
 {
     const sf_model *m = l->model;
     struct { int run; double indep, length; } top[CANDIDATES];
@@ -231,9 +245,12 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         const double *frac = rs->frac + r->first, run_len = rs->len[i];
-        if (run_len <= 0.0 || (pass == 0 && rs->hidden[i]))
+        if (forced) {
+            if (run_len <= 0.0 || !run_matches(l, i, forced))
+                continue;
+        } else if (run_len <= 0.0 || (pass == 0 && rs->hidden[i])) {
             continue;
-        if (l->reach_cm > 0.0) {
+        } else if (l->reach_cm > 0.0) {
             double d = run_distance(l, p, g, rs, i);
             if (d < nearest)
                 nearest = d, nearest_run = i;
@@ -280,6 +297,10 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
                        "(strokes are matched within %.1f cm)",
                        m->character.groups[first->group].name, nearest, l->reach_cm);
     }
+    if (n_top == 0 && forced)
+        return sf_fail(err, SF_ERR_INVALID, "the forced reading of %s from %s to %s has no "
+                       "extent in this view", m->character.groups[forced->group].name,
+                       m->character.features[forced->first].id, m->character.features[forced->last].id);
     if (n_top == 0)
         return sf_fail(err, SF_ERR_INVALID, "stroke matches no feature in this view");
     int k = m->fp_model.k;
@@ -793,6 +814,100 @@ static sf_code search_step(joint *js, int depth, sf_error *err)
     return SF_OK;
 }
 
+/* The joint score of the labelling that reads each stroke s as pick[s],
+ * built in the search order exactly as the search builds an entry, so the
+ * search's own labelling gets its score bit for bit (in next[0] and
+ * trial, free once the search is done). 0 out of memory. */
+static int replay_score(joint *js, candidate *const *pick, double *score)
+{
+    const sf_labeler *l = js->l;
+    beam_entry *b = &js->next[0];
+    for (int c = 0; c < l->model->fp_model.k; c++)
+        sf_obs_info_clear(&b->info[c]);
+    memset(b->claim, 0, l->n_states);
+    b->own = 0.0;
+    b->maha = 0.0;
+    b->repeat_rows = 0;
+    for (int depth = 0; depth < js->n_strokes; depth++) {
+        int s = js->order[depth];
+        candidate *c = pick[s];
+        int fits = compatible(l, c, b->claim);
+        double own = b->own + c->length + W_INDEP * c->indep + run_order_cost(l, &js->om, b, c) +
+                     (fits ? 0.0 : CONFLICT);
+        const sf_obs_info *ci = candidate_info(l, js->view, &js->fpp, c);
+        if (!ci)
+            return 0;
+        build_trial(js, b, c, s, 0, ci);
+        js->trial.own = own;
+        beam_entry t = *b;
+        *b = js->trial;
+        js->trial = t;
+    }
+    *score = joint_score(&l->model->fp_model, b, js->n_strokes, js->work);
+    return 1;
+}
+
+/* Each stroke's readings ranked (sf_stroke_labels.alternatives): the
+ * chosen one, then the others among its candidates (alt[s] where given:
+ * a forced stroke's unforced ones) by the joint score of the labelling
+ * with only that stroke read so, relative to the chosen labelling's. */
+static int rank_alternatives(joint *js, const int *choice, stroke_cands *alt,
+                             sf_stroke_labels *out)
+{
+    const sf_labeler *l = js->l;
+    int n = js->n_strokes;
+    candidate **pick = calloc((size_t)n + 1, sizeof *pick);
+    if (!pick)
+        return 0;
+    for (int s = 0; s < n; s++)
+        pick[s] = &js->sc[s].c[choice[s]];
+    double chosen;
+    int ok = replay_score(js, pick, &chosen);
+    for (int s = 0; ok && s < n; s++) {
+        sf_stroke_labels *o = &out[s];
+        candidate *mine = pick[s];
+        o->alternatives[0] = (sf_alternative){.reading = sf_run_reading(l, mine->run), .score = 0.0};
+        o->n_alternatives = 1;
+        stroke_cands *from = alt && alt[s].n ? &alt[s] : &js->sc[s];
+        for (int i = 0; ok && i < from->n; i++) {
+            sf_reading r = sf_run_reading(l, from->c[i].run);
+            int seen = -1;
+            for (int a = 0; a < o->n_alternatives && seen < 0; a++)
+                if (!memcmp(&o->alternatives[a].reading, &r, sizeof r))
+                    seen = a;
+            if (seen == 0)
+                continue;
+            double sc;
+            pick[s] = &from->c[i];
+            ok = replay_score(js, pick, &sc);
+            pick[s] = mine;
+            sc -= chosen;
+            if (seen > 0) { /* its other direction: the better of the two */
+                if (sc >= o->alternatives[seen].score)
+                    continue;
+                for (int a = seen; a + 1 < o->n_alternatives; a++)
+                    o->alternatives[a] = o->alternatives[a + 1];
+                o->n_alternatives--;
+            }
+            int at = o->n_alternatives;
+            if (at == SF_STROKE_ALTERNATIVES) {
+                if (sc >= o->alternatives[at - 1].score)
+                    continue;
+                at--;
+            } else {
+                o->n_alternatives++;
+            }
+            while (at > 1 && o->alternatives[at - 1].score > sc) {
+                o->alternatives[at] = o->alternatives[at - 1];
+                at--;
+            }
+            o->alternatives[at] = (sf_alternative){.reading = r, .score = sc};
+        }
+    }
+    free(pick);
+    return ok;
+}
+
 /* Beam search over the strokes, most confident first: extend every entry
  * by every compatible candidate of the next stroke and keep the BEAM best.
  * If no compatible extension exists the conflict is allowed (and costed),
@@ -804,8 +919,8 @@ static sf_code search_step(joint *js, int depth, sf_error *err)
  * beam holds the BEAM best extensions whatever the order, so this only
  * saves the order costs and solves of extensions that cannot enter. */
 static sf_code joint_search(const sf_labeler *l, const sf_view *view,
-                            stroke_cands *sc, int n_strokes, int *choice,
-                            double *score, sf_error *err)
+                            stroke_cands *sc, stroke_cands *alt, int n_strokes, int *choice,
+                            double *score, sf_stroke_labels *out, sf_error *err)
 {
     joint js = {.l = l, .view = view, .sc = sc, .n_strokes = n_strokes};
     sf_code rc = SF_OK;
@@ -819,6 +934,8 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
         if (rc == SF_OK) {
             memcpy(choice, js.cur[0].choice, sizeof *choice * n_strokes);
             *score = js.cur[0].score;
+            if (!rank_alternatives(&js, choice, alt, out))
+                rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
         }
     }
     joint_free(&js);
@@ -826,16 +943,18 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
 }
 
 sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke *strokes,
-                       int n_strokes, const gauss2 *g, sf_stroke_labels *out,
-                       sf_error *err)
+                       int n_strokes, const gauss2 *g, const sf_reading *forced,
+                       sf_stroke_labels *out, sf_error *err)
 {
     const sf_model *m = l->model;
     prepared *prep = calloc(n_strokes, sizeof *prep);
     stroke_cands *sc = calloc(n_strokes, sizeof *sc);
+    /* A forced stroke's unforced candidates, for its alternatives. */
+    stroke_cands *alt = forced ? calloc(n_strokes, sizeof *alt) : NULL;
     int *choice = calloc(n_strokes, sizeof *choice);
     run_shapes rs = {0};
     sf_code rc = SF_OK;
-    if (!prep || !sc || !choice || !build_run_shapes(l, view, g, &rs)) {
+    if (!prep || !sc || !choice || (forced && !alt) || !build_run_shapes(l, view, g, &rs)) {
         rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
         goto done;
     }
@@ -844,15 +963,22 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
             rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
             goto done;
         }
-        if ((rc = find_candidates(l, &prep[s], g, &rs, &sc[s], err)) != SF_OK) {
+        const sf_reading *f = forced && forced[s].group >= 0 ? &forced[s] : NULL;
+        if ((rc = find_candidates(l, &prep[s], g, &rs, f, &sc[s], err)) != SF_OK) {
             char why[sizeof err->message];
             memcpy(why, err->message, sizeof why);
             rc = sf_fail(err, rc, "stroke %d: %s", s, why);
             goto done;
         }
+        /* Near no feature unforced: its alternatives are the forced one. */
+        sf_error ignored;
+        if (f && find_candidates(l, &prep[s], g, &rs, NULL, &alt[s], &ignored) == SF_ERR_NOMEM) {
+            rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
+            goto done;
+        }
     }
     double cur = 0.0;
-    if ((rc = joint_search(l, view, sc, n_strokes, choice, &cur, err)) != SF_OK)
+    if ((rc = joint_search(l, view, sc, alt, n_strokes, choice, &cur, out, err)) != SF_OK)
         goto done;
     for (int s = 0; s < n_strokes; s++) {
         const candidate *c = &sc[s].c[choice[s]];
@@ -891,6 +1017,8 @@ done:
         release(&prep[s]);
     if (sc)
         free_cands(sc, n_strokes, m->fp_model.k);
+    if (alt)
+        free_cands(alt, n_strokes, m->fp_model.k);
     free(prep), free(choice), free(rs.frac), free(rs.len), free(rs.hidden);
     return rc;
 }

@@ -33,6 +33,9 @@ typedef struct sf_pose_request {
     sf_rest rest;
     const double *base;   /* the pose edited: 3·n_features FPs; NULL: the neutral */
     const unsigned char *pinned; /* per FP, 1: must not move (keep only); NULL: none */
+    /* Per stroke, a reading forced on it (group < 0: free; labeling.h,
+     * sf_label_strokes_forced); NULL: none. Default method only. */
+    const sf_reading *labels;
 } sf_pose_request;
 
 typedef struct sf_pose_result {

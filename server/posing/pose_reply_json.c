@@ -40,8 +40,17 @@ json_t *sf_pose_outcome_json(const sf_entry *e, const sf_pose_request *req, cons
                                                     l->placed[j].uv[0], l->placed[j].uv[1]));
         json_t *group = l->group >= 0 && l->group < c->n_groups ? json_string(c->groups[l->group].name)
                                                                  : json_null();
-        json_array_append_new(strokes, json_pack("{s:o, s:o, s:o}", "group", group,
-                                                 "point_labels", labels, "placed", placed));
+        json_t *alts = json_array();
+        for (int a = 0; a < l->n_alternatives; a++) {
+            const sf_alternative *x = &l->alternatives[a];
+            json_array_append_new(alts, json_pack("{s:s, s:s, s:s, s:f}", "group",
+                                                  c->groups[x->reading.group].name, "first",
+                                                  c->features[x->reading.first].id, "last",
+                                                  c->features[x->reading.last].id, "score", x->score));
+        }
+        json_array_append_new(strokes, json_pack("{s:o, s:o, s:o, s:o}", "group", group,
+                                                 "point_labels", labels, "placed", placed,
+                                                 "alternatives", alts));
     }
     return json_pack("{s:s, s:s, s:i, s:o, s:o, s:{s:f, s:f, s:f, s:f}}", "character", e->id,
                      "method", sf_method_name(req->method), "component", res->component,
