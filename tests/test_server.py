@@ -593,6 +593,44 @@ class ServerTest(unittest.TestCase):
         finally:
             loose.stop()
 
+    def test_stroke_alternatives_and_forced_labels(self):
+        """Each stroke lists its ranked readings, the chosen first; forcing
+        another changes that stroke's labels; a reading the character lacks
+        is refused, naming the stroke (issue 17)."""
+        pose = "/v1/characters/%s/pose" % CHAR
+        status, _, body = post_json(self.port, pose, SMILE, "application/json")
+        self.assertEqual(status, 200)
+        strokes = json.loads(body)["strokes"]
+        for st in strokes:
+            alts = st["alternatives"]
+            self.assertTrue(1 <= len(alts) <= 5, alts)
+            self.assertEqual(alts[0]["group"], st["group"])
+            self.assertEqual(alts[0]["score"], 0)
+            self.assertEqual(set(alts[0]), {"group", "first", "last", "score"})
+            scores = [a["score"] for a in alts[1:]]
+            self.assertEqual(scores, sorted(scores))
+            self.assertEqual({st["point_labels"][0], st["point_labels"][-1]},
+                             {alts[0]["first"], alts[0]["last"]})
+        self.assertGreater(len(strokes[0]["alternatives"]), 1)
+        other = strokes[0]["alternatives"][1]
+        labels = [{k: other[k] for k in ("group", "first", "last")}] + [None] * (len(strokes) - 1)
+        status, _, body = post_json(self.port, pose, dict(SMILE, labels=labels), "application/json")
+        self.assertEqual(status, 200, body[:200])
+        forced = json.loads(body)["strokes"]
+        self.assertEqual(forced[0]["group"], other["group"])
+        self.assertEqual({k: forced[0]["alternatives"][0][k] for k in ("group", "first", "last")},
+                         labels[0])
+        self.assertNotEqual(forced[0]["point_labels"], strokes[0]["point_labels"])
+        bad = [{"group": "lips_outer", "first": "4.1", "last": "8.3"}] + [None] * (len(strokes) - 1)
+        got = post_json(self.port, pose, dict(SMILE, labels=bad))
+        self.assertError(got, 400)
+        self.assertIn("stroke 0: forced reading: FP 4.1 is not of group lips_outer",
+                      json.loads(got[2])["detail"])
+        got = post_json(self.port, pose, dict(SMILE, labels=[None]))
+        self.assertError(got, 400)
+        self.assertIn("\"labels\" has 1 entries for %d strokes" % len(strokes),
+                      json.loads(got[2])["detail"])
+
     # ---- errors ----
     def assertError(self, got, status):
         self.assertEqual(got[0], status, got[2][:200])
