@@ -274,6 +274,30 @@ static sf_code check_obs(const sf_fp_obs *obs, int n_fp, sf_error *err)
     return SF_OK;
 }
 
+/* The observations' variance is also chosen by evidence, per model: each
+ * row's σ² + noise times one of these. Observations the model explains
+ * keep the first (a training pose comes back exact); ones outside its span
+ * - one brow raised alone, which no example shows - are then fitted
+ * loosely instead of exactly by a latent far out in the tails, which threw
+ * the lip corners 7 cm (issue 17). */
+static const double NOISE_SCALES[] = {1.0, 4.0, 16.0, 64.0, 256.0};
+#define N_NOISE_SCALES (int)(sizeof NOISE_SCALES / sizeof *NOISE_SCALES)
+/* ... when the latent of the fit as given is this far out: |x|² over q (a
+ * plausible latent has about 1). */
+#define WILD_LATENT 4.0
+/* ... and only with fewer observed coordinates than this times q (with
+ * more, a wild latent is the pose's own: the leave-one-out's held-out
+ * expressions from 32 FPs keep their 0.0241 cm only without it). */
+#define FEW_ROWS 2.0
+
+/* o with every row's variance under p times s. */
+static void scale_obs(const sf_fp_obs *o, const sf_ppca *p, double s, sf_fp_obs *out)
+{
+    *out = *o;
+    out->noise = s * (p->sigma2 + o->noise) - p->sigma2;
+    out->noise_tangent = s * o->noise_tangent;
+}
+
 sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
                          const sf_view *view, const sf_completion_opts *opts,
                          double *fps, int *component, sf_error *err)
@@ -286,13 +310,18 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
     if ((rc = sf_obs_info_init(&info, q, err)) != SF_OK)
         return rc;
     double *work = malloc(sizeof *work * (sf_obs_info_work(q) + q));
-    if (!work) {
+    sf_fp_obs *scaled = malloc(sizeof *scaled * (size_t)n_fp);
+    if (!work || !scaled) {
+        free(work);
+        free(scaled);
         sf_obs_info_free(&info);
         return sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
     }
-    int best = -1;
+    int best = -1, rows = 0;
     double best_lp = -INFINITY;
     const sf_ppca *alt = opts->alternative;
+    for (int i = 0; i < n_fp; i++)
+        rows += obs[i].kind == SF_OBS_FULL ? 3 : obs[i].kind == SF_OBS_VIEW ? 2 : 0;
     for (int c = 0; c <= m->k; c++) {
         /* Components m->k is the alternative model, if any. */
         const sf_ppca *p = c < m->k ? &m->comp[c] : alt;
@@ -303,28 +332,44 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
             double *nw = realloc(work, sizeof *work * (sf_obs_info_work(p->q) + p->q));
             if (!nw || (rc = sf_obs_info_init(&info, p->q, err)) != SF_OK) {
                 free(nw ? nw : work);
+                free(scaled);
                 return nw ? rc : sf_fail(err, SF_ERR_NOMEM, "completion: out of memory");
             }
             work = nw;
         }
         double *x = work + sf_obs_info_work(p->q);
-        sf_obs_info_clear(&info);
-        for (int i = 0; i < n_fp; i++)
-            sf_obs_info_add_fp(&info, p, i, &obs[i], view);
-        double ll;
-        if (sf_obs_info_solve(&info, x, NULL, &ll, work) != 0)
-            continue;
-        double lp = (c < m->k ? log(m->weights[c]) : 0.0) + ll;
-        if (best < 0 || lp > best_lp) {
-            best_lp = lp;
-            best = c;
-            /* The winner's pose now: a later candidate may resize work. */
-            memcpy(fps, p->mean, sizeof *fps * d);
-            la_gemv(0, d, p->q, 1.0, p->W, p->q, x, 1.0, fps);
+        /* Many observations pin the latent down: a wild fit then is the
+         * pose's own (the held-out expressions). */
+        int n_scales = opts->fixed_noise || rows > FEW_ROWS * p->q ? 1 : N_NOISE_SCALES;
+        for (int si = 0; si < n_scales; si++) {
+            sf_obs_info_clear(&info);
+            for (int i = 0; i < n_fp; i++) {
+                scale_obs(&obs[i], p, NOISE_SCALES[si], &scaled[i]);
+                sf_obs_info_add_fp(&info, p, i, &scaled[i], view);
+            }
+            double ll;
+            if (sf_obs_info_solve(&info, x, NULL, &ll, work) != 0)
+                continue;
+            if (si == 0) { /* the fit as given: looser ones only if it is wild */
+                double x2 = 0.0;
+                for (int i = 0; i < p->q; i++)
+                    x2 += x[i] * x[i];
+                if (x2 <= WILD_LATENT * p->q)
+                    n_scales = 1;
+            }
+            double lp = (c < m->k ? log(m->weights[c]) : 0.0) + ll;
+            if (best < 0 || lp > best_lp) {
+                best_lp = lp;
+                best = c;
+                /* The winner's pose now: a later candidate may resize work. */
+                memcpy(fps, p->mean, sizeof *fps * d);
+                la_gemv(0, d, p->q, 1.0, p->W, p->q, x, 1.0, fps);
+            }
         }
     }
     sf_obs_info_free(&info);
     free(work);
+    free(scaled);
     if (best < 0)
         return sf_fail(err, SF_ERR_NUMERIC, "completion: no mixture component fits");
     if (opts->keep_observed)

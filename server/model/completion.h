@@ -38,6 +38,9 @@ typedef struct sf_completion_opts {
      * PPCA of the training poses, which wins when the observed FPs lie in
      * their span and loses to the regularised mixture when they do not. */
     const sf_ppca *alternative;
+    /* 1: the observations' variance as given (σ² + noise); 0: also chosen
+     * by evidence among a few multiples of it (completion.c). */
+    int fixed_noise;
 } sf_completion_opts;
 
 /* obs has one entry per FP (table order); view is used by SF_OBS_VIEW
