@@ -580,9 +580,9 @@ class ServerTest(unittest.TestCase):
     def test_stroke_near_no_feature(self):
         """2 cm below the right eye: refused, naming the nearest feature."""
         pose = "/v1/characters/%s/pose" % CHAR
-        neutral = post_json(self.port, pose, {"feature_points": {"4.6": [-5.4, 4.6, 8.9]}},
-                            "application/json")
-        eye = {fp["id"]: fp["xyz"] for fp in json.loads(neutral[2])["feature_points"]}["3.4"]
+        with open(os.path.join(CHARACTERS, CHAR, "features.tsv")) as f:
+            vertex = next(int(row.split("\t")[3]) for row in f if row.startswith("3.4\t"))
+        eye = read_obj_vertices(os.path.join(CHARACTERS, CHAR, "poses", "00_neutral.obj"))[vertex]
         stroke = [[eye[0] - 1 + 0.25 * i, eye[1] - 2] for i in range(9)]
         got = post_json(self.port, pose, {"strokes": [stroke]})
         self.assertError(got, 400)
