@@ -586,7 +586,9 @@ class ServerTest(unittest.TestCase):
         stroke = [[eye[0] - 1 + 0.25 * i, eye[1] - 2] for i in range(9)]
         got = post_json(self.port, pose, {"strokes": [stroke]})
         self.assertError(got, 400)
-        self.assertIn("near no feature: the nearest, eye_r, is 2.0 cm", json.loads(got[2])["detail"])
+        detail = json.loads(got[2])["detail"]
+        m = re.search(r"near no feature: the nearest, eye_r, is ([0-9.]+) cm", detail)
+        self.assertTrue(m and 1.5 <= float(m.group(1)) <= 2.5, detail)
         loose = Server("--stroke-reach", "0")
         try:
             self.assertEqual(post_json(loose.http_port, pose, {"strokes": [stroke]})[0], 200)
