@@ -596,7 +596,7 @@ static void test_alternatives(void **state)
     (void)state;
     double uv[2 * 64];
     sf_stroke st = {upper_lip_stroke(uv), uv};
-    sf_pose_request req = {.n_strokes = 1, .strokes = &st};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st, .want_alternatives = 1};
     sf_view_named("front", &req.view, NULL);
     sf_pose_result r, again, forced;
     assert_int_equal(sf_pose(&poser, &req, &r, NULL), SF_OK);
@@ -664,7 +664,8 @@ static void expect_forced_error(sf_reading second, sf_method method, const char 
     double uv[2 * 64];
     sf_stroke st[2] = {{upper_lip_stroke(uv), uv}, {upper_lip_stroke(uv), uv}};
     sf_reading labels[2] = {{.group = -1}, second};
-    sf_pose_request req = {.n_strokes = 2, .strokes = st, .labels = labels, .method = method};
+    sf_pose_request req = {.n_strokes = 2, .strokes = st, .labels = labels, .method = method,
+                           .want_alternatives = 1};
     sf_view_named("front", &req.view, NULL);
     sf_pose_result r;
     sf_error err = {0};
@@ -680,6 +681,31 @@ static int group_index(const char *name)
             return g;
     fail_msg("no group %s", name);
     return -1;
+}
+
+/* Only a request that asks ranks the readings: they cost labelling time,
+ * and only JSON replies list them. */
+static void test_alternatives_on_request(void **state)
+{
+    (void)state;
+    int up = sf_model_feature_index(&full, "8.1");
+    const double *at = full.fp_poses + 3 * up;
+    double uv[6] = {at[0] - 1.5, at[1] - 0.2, at[0], at[1], at[0] + 1.5, at[1] - 0.2};
+    sf_stroke st = {.n = 3, .uv = uv};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    assert_int_equal(r.labels[0].n_alternatives, 0);
+    double fps[3 * 64];
+    memcpy(fps, r.fps, sizeof(double) * 3 * (size_t)ch.n_features);
+    sf_pose_result_free(&r);
+    req.want_alternatives = 1;
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    assert_true(r.labels[0].n_alternatives >= 1);
+    assert_memory_equal(r.fps, fps, sizeof(double) * 3 * (size_t)ch.n_features); /* the same pose */
+    sf_pose_result_free(&r);
 }
 
 static void test_forced_refused(void **state)
@@ -702,7 +728,7 @@ static void test_forced_refused(void **state)
     double uv[2 * 64];
     sf_stroke st = {upper_lip_stroke(uv), uv};
     sf_reading fw = {group_index("brow_l"), b1, b5}, bw = {fw.group, b5, b1};
-    sf_pose_request req = {.n_strokes = 1, .strokes = &st, .labels = &fw};
+    sf_pose_request req = {.n_strokes = 1, .strokes = &st, .labels = &fw, .want_alternatives = 1};
     sf_view_named("front", &req.view, NULL);
     sf_pose_result a, b;
     assert_int_equal(sf_pose(&poser, &req, &a, NULL), SF_OK);
@@ -901,6 +927,7 @@ int main(void)
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_stroke_reach),
+        cmocka_unit_test(test_alternatives_on_request),
         cmocka_unit_test(test_alternatives),
         cmocka_unit_test(test_forced_refused),
         cmocka_unit_test(test_labels_json),

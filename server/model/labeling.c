@@ -302,12 +302,12 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
                          const sf_stroke *strokes, int n_strokes, sf_method method,
                          sf_stroke_labels *out, sf_error *err)
 {
-    return sf_label_strokes_forced(l, view, strokes, n_strokes, method, NULL, out, err);
+    return sf_label_strokes_forced(l, view, strokes, n_strokes, method, NULL, 1, out, err);
 }
 
 sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
                                 const sf_stroke *strokes, int n_strokes, sf_method method,
-                                const sf_reading *forced, sf_stroke_labels *out, sf_error *err)
+                                const sf_reading *forced, int alternatives, sf_stroke_labels *out, sf_error *err)
 {
     sf_error local;
     if (!err)
@@ -360,7 +360,7 @@ sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
         for (int k = 0; k < n_strokes && rc == SF_OK; k++)
             rc = lab_label_paper(l, view, strokes[k].uv, strokes[k].n, &out[k], err);
     else if (rc == SF_OK)
-        rc = lab_label_runs(l, view, strokes, n_strokes, g, forced, out, err);
+        rc = lab_label_runs(l, view, strokes, n_strokes, g, forced, alternatives, out, err);
     if (rc != SF_OK)
         for (int k = 0; k < n_strokes; k++)
             sf_stroke_labels_free(&out[k]);

@@ -134,10 +134,13 @@ sf_code sf_label_strokes(const sf_labeler *l, const sf_view *view,
  * stroke considers only that run (in either direction along it, beyond the
  * reach and facing away or not). A reading the character lacks (no such
  * sketchable group, an FP not of it, first = last) is refused naming the
- * stroke. With forced NULL or all free, exactly sf_label_strokes. */
+ * stroke. With forced NULL or all free, exactly sf_label_strokes.
+ * alternatives: 1 to rank each stroke's readings (each replays the joint
+ * search: about 40 % more labelling time), 0 to leave them out. */
 sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
                                 const sf_stroke *strokes, int n_strokes, sf_method method,
-                                const sf_reading *forced, sf_stroke_labels *out, sf_error *err);
+                                const sf_reading *forced, int alternatives,
+                                sf_stroke_labels *out, sf_error *err);
 
 /* The reading of run r (an index into l->runs). */
 sf_reading sf_run_reading(const sf_labeler *l, int r);

@@ -83,7 +83,7 @@ const lab_fp_obs *lab_fp_precision(const sf_labeler *l, const sf_view *view,
 sf_code lab_label_paper(const sf_labeler *l, const sf_view *view, const double *uv,
                         int n, sf_stroke_labels *out, sf_error *err);
 sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke *strokes,
-                       int n_strokes, const gauss2 *g, const sf_reading *forced,
+                       int n_strokes, const gauss2 *g, const sf_reading *forced, int alternatives,
                        sf_stroke_labels *out, sf_error *err);
 
 #endif

@@ -919,8 +919,8 @@ static int rank_alternatives(joint *js, const int *choice, stroke_cands *alt,
  * beam holds the BEAM best extensions whatever the order, so this only
  * saves the order costs and solves of extensions that cannot enter. */
 static sf_code joint_search(const sf_labeler *l, const sf_view *view,
-                            stroke_cands *sc, stroke_cands *alt, int n_strokes, int *choice,
-                            double *score, sf_stroke_labels *out, sf_error *err)
+                            stroke_cands *sc, stroke_cands *alt, int alternatives, int n_strokes,
+                            int *choice, double *score, sf_stroke_labels *out, sf_error *err)
 {
     joint js = {.l = l, .view = view, .sc = sc, .n_strokes = n_strokes};
     sf_code rc = SF_OK;
@@ -934,7 +934,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
         if (rc == SF_OK) {
             memcpy(choice, js.cur[0].choice, sizeof *choice * n_strokes);
             *score = js.cur[0].score;
-            if (!rank_alternatives(&js, choice, alt, out))
+            if (alternatives && !rank_alternatives(&js, choice, alt, out))
                 rc = sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
         }
     }
@@ -944,7 +944,7 @@ static sf_code joint_search(const sf_labeler *l, const sf_view *view,
 
 sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke *strokes,
                        int n_strokes, const gauss2 *g, const sf_reading *forced,
-                       sf_stroke_labels *out, sf_error *err)
+                       int alternatives, sf_stroke_labels *out, sf_error *err)
 {
     const sf_model *m = l->model;
     prepared *prep = calloc(n_strokes, sizeof *prep);
@@ -978,7 +978,8 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
         }
     }
     double cur = 0.0;
-    if ((rc = joint_search(l, view, sc, alt, n_strokes, choice, &cur, out, err)) != SF_OK)
+    if ((rc = joint_search(l, view, sc, alt, alternatives, n_strokes, choice, &cur, out, err)) !=
+        SF_OK)
         goto done;
     for (int s = 0; s < n_strokes; s++) {
         const candidate *c = &sc[s].c[choice[s]];

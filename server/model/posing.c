@@ -232,7 +232,8 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     double t0 = now();
     if (req->n_strokes > 0) {
         rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, req->n_strokes,
-                                     req->method, req->labels, out->labels, err);
+                                     req->method, req->labels, req->want_alternatives,
+                                     out->labels, err);
         if (rc != SF_OK)
             goto done;
         out->n_strokes = req->n_strokes;

@@ -30,6 +30,7 @@ typedef struct sf_pose_request {
     int n_fixed;          /* explicit 3-D FPs; they win over strokes */
     const sf_fixed_fp *fixed;
     int want_mesh;        /* 0: FPs only */
+    int want_alternatives; /* 1: rank each stroke's readings (labeling.h); costs labelling time */
     sf_rest rest;
     const double *base;   /* the pose edited: 3·n_features FPs; NULL: the neutral */
     const unsigned char *pinned; /* per FP, 1: must not move (keep only); NULL: none */

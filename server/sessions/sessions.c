@@ -160,6 +160,7 @@ static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *
     sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
     if (req.n_strokes || req.n_fixed) {
         req.want_mesh = 1;
+        req.want_alternatives = 1; /* the state's JSON lists them */
         sf_code rc = sf_pose(&e->poser, &req, &o->result, err);
         if (rc != SF_OK)
             return sf_status_of(rc);
