@@ -66,6 +66,7 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     j->offer = offer;
     j->stream = stream;
     j->with_mesh = offer != OFFER_JSON;
+    j->json.req.want_alternatives = offer == OFFER_JSON; /* only the JSON reply lists them */
     j->format = stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : offer_format[offer];
     sf_pose_job_submit(j, c);
 }
