@@ -31,6 +31,14 @@
 #define SKETCHFACE_VERSION "unknown"
 #endif
 
+static int has_contours(const sf_character *c)
+{
+    for (int g = 0; g < c->n_groups; g++)
+        if (c->groups[g].contour)
+            return 1;
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     static const char usage[] = "usage: sketchface-strokes CHARACTER_DIR [FOLDS [SEED_SET]]\n";
@@ -173,8 +181,11 @@ int main(int argc, char **argv)
         free(sub.poses);
     }
     printf("posing from synthetic strokes on %s, leave-one-out over %d poses\n"
-           "(strokes: Catmull-Rom through the true FPs, 0.15 cm spacing, noise σ = %g cm; seed set %u)\n\n",
-           c.name, folds, noise, seed_set);
+           "(strokes: %s, 0.15 cm spacing, noise σ = %g cm; seed set %u)\n\n",
+           c.name, folds,
+           getenv("SF_SYNTH_FP_POLYLINE") || !has_contours(&c) ? "Catmull-Rom through the true FPs"
+               : "along the features' contours on the true mesh",
+           noise, seed_set);
     printf("| strokes | method | FPs within 0.3 cm | by their own stroke | posed FP within 0.3 cm | mean in-view FP error (cm) | mean 3-D FP error (cm) | mean vertex error (cm) |\n");
     printf("|---|---|---|---|---|---|---|---|\n");
     for (int s = 0; s < n_stroke_scenarios; s++)

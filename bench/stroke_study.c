@@ -60,7 +60,8 @@ sf_code stroke_study_run(const sf_poser *ps, const double *tfps, const double *t
     if (rc != SF_OK)
         return rc;
     synth_opts so = {.spacing = 0.15, .noise = noise, .mid_feature = sc->mid_feature,
-                     .visible_only = sc->visible_only, .seed = seed};
+                     .visible_only = sc->visible_only, .seed = seed,
+                     .vertices = truth}; /* contours as the true mesh has them */
     synth_stroke st[32];
     int ns = synth_strokes(m, tfps, normals, &view, &so, st, 32);
     sf_stroke in[32];
