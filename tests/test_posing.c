@@ -774,6 +774,37 @@ static void test_labels_json(void **state)
 #undef LABELS_ERROR
 }
 
+/* One stroke drawn down onto the lower lid closes the eye: read as the
+ * lower lid it would change nothing, so it is read as the upper lid. */
+static void test_one_stroke_closes_the_eye(void **state)
+{
+    (void)state;
+    static const char *const lower[] = {"3.12", "3.4", "3.8"}; /* inner, lower, outer (right) */
+    double uv[6];
+    for (int k = 0; k < 3; k++) {
+        int f = sf_model_feature_index(&full, lower[k]);
+        uv[2 * k] = full.fp_poses[3 * f];
+        uv[2 * k + 1] = full.fp_poses[3 * f + 1];
+    }
+    int up = sf_model_feature_index(&full, "3.2"), lo = sf_model_feature_index(&full, "3.4");
+    for (int rest = SF_REST_INFER; rest <= SF_REST_KEEP; rest++) {
+        sf_stroke st = {.n = 3, .uv = uv};
+        sf_pose_request req = {.n_strokes = 1, .strokes = &st, .rest = (sf_rest)rest};
+        sf_view_named("front", &req.view, NULL);
+        sf_pose_result r;
+        sf_error err = {0};
+        assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+        int upper_placed = 0;
+        for (int j = 0; j < r.labels[0].n_placed; j++)
+            upper_placed |= r.labels[0].placed[j].feature == up;
+        assert_true(upper_placed);
+        /* The lids meet: the upper comes down within 0.3 cm of the lower. */
+        assert_true(fabs(r.fps[3 * up + 1] - r.fps[3 * lo + 1]) < 0.3);
+        assert_true(full.fp_poses[3 * up + 1] - r.fps[3 * up + 1] > 0.7);
+        sf_pose_result_free(&r);
+    }
+}
+
 /* ---- local control: "rest", "base", "pins" (issue 17) ---- */
 
 static int pose_index(const char *name)
@@ -927,6 +958,7 @@ int main(void)
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_stroke_reach),
+        cmocka_unit_test(test_one_stroke_closes_the_eye),
         cmocka_unit_test(test_alternatives_on_request),
         cmocka_unit_test(test_alternatives),
         cmocka_unit_test(test_forced_refused),

@@ -144,6 +144,129 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
     return SF_OK;
 }
 
+/* A stroke whose FPs its reading places where the pose already has them
+ * (within this, cm, on average in the view) would change nothing. */
+#define STILL_CM 0.1
+
+/* Mean distance in the view from the stroke's points nearest each FP of
+ * reading r to where the base has that FP. */
+static double reading_gap(const sf_model *m, const sf_view *view, const double *base,
+                          const sf_stroke *st, const sf_reading *r)
+{
+    const sf_feature_group *g = &m->character.groups[r->group];
+    int n = 0;
+    double total = 0.0;
+    for (int f = r->first;; f = f + 1 < g->first + g->count ? f + 1 : g->first) {
+        double at[2], best = INFINITY;
+        sf_view_project(view, base + 3 * f, at);
+        for (int i = 0; i < st->n; i++) {
+            double d = hypot(st->uv[2 * i] - at[0], st->uv[2 * i + 1] - at[1]);
+            best = d < best ? d : best;
+        }
+        total += best, n++;
+        if (f == r->last || n > g->count)
+            break;
+    }
+    return n ? total / n : 0.0;
+}
+
+/* Does reading r hold an FP that another stroke than s placed? */
+static int claimed_elsewhere(const sf_model *m, const sf_pose_result *out, int s,
+                             const sf_reading *r)
+{
+    const sf_feature_group *g = &m->character.groups[r->group];
+    for (int f = r->first, n = 0; n <= g->count; f = f + 1 < g->first + g->count ? f + 1 : g->first, n++) {
+        for (int o = 0; o < out->n_strokes; o++)
+            for (int j = 0; o != s && j < out->labels[o].n_placed; j++)
+                if (out->labels[o].placed[j].feature == f)
+                    return 1;
+        if (f == r->last)
+            break;
+    }
+    return 0;
+}
+
+/* The user drew because something should move: a stroke read as a feature
+ * already where it is drawn (the upper lid drawn down onto the lower one,
+ * to close the eye, read as the lower lid) is read instead as the first of
+ * its alternatives in the same region, at least as long and placed by no
+ * other stroke, that it moves. forced receives the readings (group -1: as
+ * labelled); 1 if any changed. */
+static int prefer_change(const sf_poser *p, const sf_pose_request *req, const double *base,
+                         const sf_pose_result *out, sf_reading *forced)
+{
+    const sf_model *m = p->model;
+    const sf_regions *rs = &m->regions;
+    int changed = 0;
+    for (int s = 0; s < out->n_strokes; s++) {
+        const sf_stroke_labels *l = &out->labels[s];
+        forced[s] = req->labels ? req->labels[s] : (sf_reading){.group = -1};
+        if (forced[s].group >= 0 || l->n_alternatives < 2 || l->n_placed == 0)
+            continue;
+        const sf_reading *mine = &l->alternatives[0].reading;
+        if (reading_gap(m, &req->view, base, &req->strokes[s], mine) > STILL_CM)
+            continue;
+        int region = rs->fp_region[l->placed[0].feature];
+        for (int a = 1; a < l->n_alternatives; a++) {
+            const sf_reading *r = &l->alternatives[a].reading;
+            const sf_feature_group *g = &m->character.groups[r->group];
+            int len = (r->last - r->first + g->count) % g->count + 1;
+            if (rs->fp_region[r->first] != region || len < l->n_placed ||
+                reading_gap(m, &req->view, base, &req->strokes[s], r) <= STILL_CM ||
+                claimed_elsewhere(m, out, s, r))
+                continue;
+            forced[s] = *r;
+            changed = 1;
+            break;
+        }
+    }
+    return changed;
+}
+
+/* Label again where prefer_change reads a stroke otherwise. Only a stroke
+ * that would change nothing costs the ranking of its alternatives. */
+static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
+                               sf_pose_result *out, sf_error *err)
+{
+    const sf_model *m = p->model;
+    const double *base = req->base ? req->base : m->fp_poses;
+    int still = 0;
+    for (int s = 0; s < out->n_strokes && !still; s++) {
+        const sf_stroke_labels *l = &out->labels[s];
+        if ((req->labels && req->labels[s].group >= 0) || l->n_placed == 0)
+            continue;
+        double total = 0.0;
+        for (int j = 0; j < l->n_placed; j++) {
+            double at[2];
+            sf_view_project(&req->view, base + 3 * l->placed[j].feature, at);
+            total += hypot(l->placed[j].uv[0] - at[0], l->placed[j].uv[1] - at[1]);
+        }
+        still = total / l->n_placed <= STILL_CM;
+    }
+    if (!still)
+        return SF_OK;
+    sf_stroke_labels *ranked = calloc((size_t)out->n_strokes, sizeof *ranked);
+    sf_reading *forced = calloc((size_t)out->n_strokes, sizeof *forced);
+    sf_code rc = ranked && forced ? SF_OK : sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    if (rc == SF_OK && !req->want_alternatives)
+        rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, out->n_strokes,
+                                     req->method, req->labels, 1, ranked, err);
+    const sf_pose_result with = {.n_strokes = out->n_strokes,
+                                 .labels = req->want_alternatives ? out->labels : ranked};
+    if (rc == SF_OK && prefer_change(p, req, base, &with, forced)) {
+        for (int s = 0; s < out->n_strokes; s++)
+            sf_stroke_labels_free(&out->labels[s]);
+        rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, out->n_strokes,
+                                     req->method, forced, req->want_alternatives, out->labels,
+                                     err);
+    }
+    for (int s = 0; ranked && s < out->n_strokes; s++)
+        sf_stroke_labels_free(&ranked[s]);
+    free(ranked);
+    free(forced);
+    return rc;
+}
+
 /* "rest": "keep": every region the observations touch is edited from the
  * base (regions.h), the others stay exactly as the base has them. fps
  * holds the base and receives the pose; vertices (may be NULL) likewise. */
@@ -237,6 +360,9 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         if (rc != SF_OK)
             goto done;
         out->n_strokes = req->n_strokes;
+        if (req->method == SF_METHOD_DEFAULT &&
+            (rc = read_for_change(p, req, out, err)) != SF_OK)
+            goto done;
     }
     double t1 = now();
     out->stage_seconds[0] = t1 - t0;
