@@ -73,7 +73,7 @@ sfp_status sfp_header_decode(const void *data, size_t n, size_t max_payload,
     h->length = load_u32(p + 12);
     if (load_u32(p) != SFP_MAGIC)
         return SFP_BAD_MAGIC;
-    if (h->version != SFP_VERSION)
+    if (h->version < SFP_VERSION || h->version > SFP_VERSION_MAX)
         return SFP_BAD_VERSION;
     if (h->length > max_payload)
         return SFP_TOO_LARGE;
@@ -367,9 +367,17 @@ sfp_status sfp_decode_error(const void *payload, size_t n, sfp_error_msg *m)
 
 /* ---- SFP_POSE ---- */
 
+uint8_t sfp_pose_request_version(const sfp_pose_request *r)
+{
+    return r->rest || r->base_kind || r->n_pins || r->n_pin_regions ? SFP_VERSION_2 : SFP_VERSION;
+}
+
 void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_request *r)
 {
+    uint8_t version = sfp_pose_request_version(r);
     size_t f = sfp_frame_begin(b, SFP_POSE, request_id);
+    if (!b->failed && b->len - f >= SFP_HEADER_SIZE)
+        b->data[f + 4] = version;
     put_sfp_str(b, r->character);
     sfp_put_u8(b, r->view_kind);
     if (r->view_kind == SFP_VIEW_NAMED) {
@@ -394,15 +402,81 @@ void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_req
         for (int k = 0; k < 3; k++)
             sfp_put_f32(b, r->fixed[i].xyz[k]);
     }
+    if (version >= SFP_VERSION_2) {
+        sfp_put_u8(b, r->rest);
+        sfp_put_u8(b, r->base_kind);
+        if (r->base_kind == SFP_BASE_POSE) {
+            put_sfp_str(b, r->base_pose);
+        } else if (r->base_kind == SFP_BASE_FPS) {
+            sfp_put_u16(b, r->n_base);
+            for (size_t i = 0; i < 3 * (size_t)r->n_base; i++)
+                sfp_put_f32(b, r->base_fps[i]);
+        } /* any other kind is written as given, for the decoder to refuse */
+        sfp_put_u16(b, r->n_pins);
+        for (uint16_t i = 0; i < r->n_pins; i++)
+            sfp_put_u16(b, r->pins[i]);
+        sfp_put_u16(b, r->n_pin_regions);
+        for (uint16_t i = 0; i < r->n_pin_regions; i++)
+            put_sfp_str(b, r->pin_regions[i]);
+    }
     sfp_frame_end(b, f);
 }
 
-/* Where the second walk puts the stroke points (NULL on the first). */
+/* Where the second walk puts the arrays (all NULL on the first). */
 typedef struct pose_request_fill {
-    float *uv;
+    float *uv, *base_fps;
+    uint16_t *pins;
+    sfp_str *pin_regions;
 } pose_request_fill;
 
-static sfp_status walk_pose_request(reader *r, sfp_pose_request *m,
+/* Version 2's local control, after the fixed FPs. */
+static sfp_status walk_local_control(reader *r, sfp_pose_request *m,
+                                     const pose_request_fill *fill)
+{
+    TRY(get_u8(r, &m->rest));
+    if (m->rest > SFP_REST_KEEP)
+        return SFP_BAD_VALUE;
+    TRY(get_u8(r, &m->base_kind));
+    if (m->base_kind == SFP_BASE_POSE) {
+        TRY(get_str(r, &m->base_pose));
+    } else if (m->base_kind == SFP_BASE_FPS) {
+        TRY(get_u16(r, &m->n_base));
+        TRY(check_count(r, m->n_base, 12));
+        for (uint16_t i = 0; i < m->n_base; i++) {
+            float xyz[3];
+            TRY(get_f32s(r, xyz, 3));
+            if (fill)
+                memcpy(fill->base_fps + 3 * (size_t)i, xyz, sizeof xyz);
+        }
+        if (fill)
+            m->base_fps = fill->base_fps;
+    } else if (m->base_kind != SFP_BASE_NONE) {
+        return SFP_BAD_VALUE;
+    }
+    TRY(get_u16(r, &m->n_pins));
+    TRY(check_count(r, m->n_pins, 2));
+    for (uint16_t i = 0; i < m->n_pins; i++) {
+        uint16_t pin;
+        TRY(get_u16(r, &pin));
+        if (fill)
+            fill->pins[i] = pin;
+    }
+    if (fill)
+        m->pins = fill->pins;
+    TRY(get_u16(r, &m->n_pin_regions));
+    TRY(check_count(r, m->n_pin_regions, 2)); /* empty names */
+    for (uint16_t i = 0; i < m->n_pin_regions; i++) {
+        sfp_str name;
+        TRY(get_str(r, &name));
+        if (fill)
+            fill->pin_regions[i] = name;
+    }
+    if (fill)
+        m->pin_regions = fill->pin_regions;
+    return SFP_OK;
+}
+
+static sfp_status walk_pose_request(reader *r, uint8_t version, sfp_pose_request *m,
                                     const pose_request_fill *fill, size_t *n_points)
 {
     TRY(get_str(r, &m->character));
@@ -449,15 +523,20 @@ static sfp_status walk_pose_request(reader *r, sfp_pose_request *m,
         if (fill)
             m->fixed[i] = fp;
     }
+    if (version >= SFP_VERSION_2)
+        TRY(walk_local_control(r, m, fill));
     return check_end(r);
 }
 
-sfp_status sfp_decode_pose_request(const void *payload, size_t n, sfp_pose_request *m)
+sfp_status sfp_decode_pose_request_version(const void *payload, size_t n, uint8_t version,
+                                           sfp_pose_request *m)
 {
     memset(m, 0, sizeof *m);
+    if (version < SFP_VERSION || version > SFP_VERSION_MAX)
+        return SFP_BAD_VERSION;
     reader r = reader_of(payload, n);
     size_t n_points;
-    sfp_status s = walk_pose_request(&r, m, NULL, &n_points);
+    sfp_status s = walk_pose_request(&r, version, m, NULL, &n_points);
     if (s != SFP_OK) {
         memset(m, 0, sizeof *m);
         return s;
@@ -467,6 +546,9 @@ sfp_status sfp_decode_pose_request(const void *payload, size_t n, sfp_pose_reque
     size_t strokes_at = block_add(&b, m->n_strokes, sizeof *m->strokes, &overflow);
     size_t fixed_at = block_add(&b, m->n_fixed, sizeof *m->fixed, &overflow);
     size_t uv_at = block_add(&b, n_points, 2 * sizeof(float), &overflow);
+    size_t base_at = block_add(&b, m->n_base, 3 * sizeof(float), &overflow);
+    size_t pins_at = block_add(&b, m->n_pins, sizeof(uint16_t), &overflow);
+    size_t regions_at = block_add(&b, m->n_pin_regions, sizeof(sfp_str), &overflow);
     if ((s = block_alloc(&b, overflow)) != SFP_OK) {
         memset(m, 0, sizeof *m);
         return s;
@@ -474,9 +556,16 @@ sfp_status sfp_decode_pose_request(const void *payload, size_t n, sfp_pose_reque
     m->strokes = block_at(&b, strokes_at, m->n_strokes);
     m->fixed = block_at(&b, fixed_at, m->n_fixed);
     m->storage_ = b.base;
-    pose_request_fill fill = {block_at(&b, uv_at, n_points)};
+    pose_request_fill fill = {block_at(&b, uv_at, n_points), block_at(&b, base_at, m->n_base),
+                              block_at(&b, pins_at, m->n_pins),
+                              block_at(&b, regions_at, m->n_pin_regions)};
     r = reader_of(payload, n);
-    return walk_pose_request(&r, m, &fill, &n_points); /* valid: cannot fail */
+    return walk_pose_request(&r, version, m, &fill, &n_points); /* valid: cannot fail */
+}
+
+sfp_status sfp_decode_pose_request(const void *payload, size_t n, sfp_pose_request *m)
+{
+    return sfp_decode_pose_request_version(payload, n, SFP_VERSION, m);
 }
 
 void sfp_pose_request_free(sfp_pose_request *m)

@@ -3,7 +3,7 @@
  * bounds-checks its input and never reads past the bytes it is given.
  *
  * A frame is a 16-byte header followed by a payload:
- *   u32 magic "SKFP" · u8 version (1) · u8 type · u16 flags (0)
+ *   u32 magic "SKFP" · u8 version (1 or 2) · u8 type · u16 flags (0)
  *   · u32 request id · u32 payload length        (all little-endian)
  * Replies carry the request id of the request they answer, so a client may
  * pipeline requests on one connection. */
@@ -18,7 +18,12 @@ extern "C" {
 #endif
 
 #define SFP_MAGIC 0x50464b53u /* "SKFP" read as a little-endian u32 */
+/* A frame is written in the lowest version that holds it: SFP_VERSION (1)
+ * for everything but a POSE request with local control (rest, base, pins),
+ * which is version 2. Receivers take versions 1 to SFP_VERSION_MAX. */
 #define SFP_VERSION 1
+#define SFP_VERSION_2 2
+#define SFP_VERSION_MAX 2
 #define SFP_HEADER_SIZE 16
 #define SFP_MAX_STRING 65535
 #define SFP_DEFAULT_MAX_PAYLOAD (16u << 20)
@@ -67,7 +72,8 @@ typedef struct sfp_header {
 } sfp_header;
 
 /* Parse a frame header from the first n bytes of data. SFP_NEED_MORE while
- * n < SFP_HEADER_SIZE; then SFP_BAD_MAGIC, SFP_BAD_VERSION, or SFP_TOO_LARGE
+ * n < SFP_HEADER_SIZE; then SFP_BAD_MAGIC, SFP_BAD_VERSION (not 1 to
+ * SFP_VERSION_MAX), or SFP_TOO_LARGE
  * when length > max_payload. Once n >= SFP_HEADER_SIZE, h is filled even on
  * error, so the caller can answer with the frame's request id. The type is
  * not checked: that is the caller's job. */
@@ -133,6 +139,15 @@ typedef struct sfp_fixed_fp {
     float xyz[3];
 } sfp_fixed_fp;
 
+/* Version 2: what becomes of the FPs a request says nothing about. */
+#define SFP_REST_DEFAULT 0 /* keep with a base, infer without */
+#define SFP_REST_INFER 1
+#define SFP_REST_KEEP 2
+/* Version 2: the pose a request edits. */
+#define SFP_BASE_NONE 0 /* the neutral */
+#define SFP_BASE_POSE 1 /* base_pose: a training pose's name */
+#define SFP_BASE_FPS 2  /* base_fps: every FP, table order */
+
 typedef struct sfp_pose_request {
     sfp_str character;
     uint8_t view_kind;
@@ -144,12 +159,32 @@ typedef struct sfp_pose_request {
     sfp_stroke *strokes;
     uint16_t n_fixed;
     sfp_fixed_fp *fixed;
+    /* Local control (version 2; all zero in a version-1 frame). */
+    uint8_t rest;           /* SFP_REST_* */
+    uint8_t base_kind;      /* SFP_BASE_* */
+    sfp_str base_pose;      /* SFP_BASE_POSE */
+    uint16_t n_base;        /* SFP_BASE_FPS: FPs in base_fps (the server wants them all) */
+    float *base_fps;        /* n_base×3 */
+    uint16_t n_pins;
+    uint16_t *pins;         /* FP indices that must not move */
+    uint16_t n_pin_regions;
+    sfp_str *pin_regions;   /* region names ("brow_r", "mouth", ...): all their FPs */
     void *storage_;      /* owned by the decoder: free with sfp_pose_request_free */
 } sfp_pose_request;
 
+/* The version r needs: SFP_VERSION_2 when it uses local control (rest,
+ * base_kind, pins or pin regions not zero), else SFP_VERSION. */
+uint8_t sfp_pose_request_version(const sfp_pose_request *r);
+/* Written in the version r needs: without local control, byte for byte the
+ * version-1 frame. */
 void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_request *r);
-/* Floats must be finite. The strokes and fixed arrays are allocated (one
- * block); strings point into payload, which must outlive m. */
+/* The payload of a frame of the given header version (1 or 2; any other is
+ * SFP_BAD_VERSION): version 1 ends after the fixed FPs, version 2 has the
+ * local-control fields after them. Floats must be finite. The arrays are
+ * allocated (one block); strings point into payload, which must outlive m. */
+sfp_status sfp_decode_pose_request_version(const void *payload, size_t n, uint8_t version,
+                                           sfp_pose_request *m);
+/* A version-1 payload (sfp_decode_pose_request_version with SFP_VERSION). */
 sfp_status sfp_decode_pose_request(const void *payload, size_t n, sfp_pose_request *m);
 void sfp_pose_request_free(sfp_pose_request *m);
 

@@ -37,6 +37,21 @@ both "pose: draco to stdout" pose ict-generic --strokes "$data/smile_lips.json" 
 check "unknown character refused" bash -c "! '$client' --port $http pose nobody --strokes '$data/smile_lips.json' -o '$tmp/x'"
 check "unknown character: a clear message" bash -c "'$client' --port $bin --binary pose nobody --strokes '$data/smile_lips.json' -o '$tmp/x' 2>&1 | grep -q 'no such character'"
 check "unknown pose: the server's message" bash -c "'$client' --port $bin --binary mesh ict-generic --pose nope -o '$tmp/x' 2>&1 | grep -qi 'unknown pose'"
+# Local control ("rest", "base", "pins": version-2 POSE frames) on both transports.
+brow='"feature_points": {"4.6": [-5.4, 4.9, 8.9]}'
+echo "{\"base\": \"smile\", \"pins\": [\"4.4\", \"mouth\"], $brow}" >"$tmp/keep.json"
+echo "{\"rest\": \"infer\", $brow}" >"$tmp/infer.json"
+echo "{\"base\": \"grin\", $brow}" >"$tmp/grin.json"
+echo "{\"pins\": [\"4.4\"], $brow}" >"$tmp/pins.json"
+for t in http binary; do
+  port=$http; [ $t = binary ] && port=$bin
+  "$client" --port "$port" --$t pose ict-generic --fps "$tmp/keep.json" --format raw -o "$tmp/keep_$t.raw" >/dev/null
+done
+"$client" --port "$http" pose ict-generic --fps "$tmp/infer.json" --format raw -o "$tmp/infer.raw" >/dev/null
+check "pose: keep with a base, the same on both transports" cmp "$tmp/keep_http.raw" "$tmp/keep_binary.raw"
+check "pose: keep with a base is not the inferred pose" bash -c "test -s '$tmp/keep_http.raw' && ! cmp -s '$tmp/keep_http.raw' '$tmp/infer.raw'"
+check "pose: an unknown base, the server's message" bash -c "'$client' --port $bin --binary pose ict-generic --fps '$tmp/grin.json' -o '$tmp/x' 2>&1 | grep -q 'no pose named \"grin\"'"
+check "pose: pins without keep refused" bash -c "'$client' --port $http pose ict-generic --fps '$tmp/pins.json' -o '$tmp/x' 2>&1 | grep -q 'they need \"rest\": \"keep\"'"
 check "selfcheck (scripted server)" "$build/tests/sfc-selfcheck"
 check "selfcheck --live" "$build/tests/sfc-selfcheck" --live "$http" "$bin"
 load="$build/bench/sketchface-load"

@@ -85,6 +85,31 @@ static sfp_pose_request sample_pose_request(uint8_t view_kind)
     return r;
 }
 
+/* The axes sample with every version-2 field in use: a base of every FP
+ * (three here), pins by index and by region. */
+static sfp_pose_request sample_pose_request_v2(uint8_t base_kind)
+{
+    static float base[3 * 3] = {0.5f, 1.5f, -2.5f, 3.0f, 4.0f, 5.0f, -0.0f, 1e-20f, 7.25f};
+    static uint16_t pins[2] = {2, 45};
+    static sfp_str regions[2];
+    regions[0] = str_of("brow_r");
+    regions[1] = str_of("mouth");
+    sfp_pose_request r = sample_pose_request(SFP_VIEW_AXES);
+    r.rest = SFP_REST_KEEP;
+    r.base_kind = base_kind;
+    if (base_kind == SFP_BASE_POSE) {
+        r.base_pose = str_of("smile");
+    } else {
+        r.n_base = 3;
+        r.base_fps = base;
+    }
+    r.n_pins = 2;
+    r.pins = pins;
+    r.n_pin_regions = 2;
+    r.pin_regions = regions;
+    return r;
+}
+
 static const unsigned char raw_mesh[24] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12,
                                            13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24};
 
@@ -146,20 +171,27 @@ static sfp_characters sample_characters(void)
 /* ---- Frames and payloads ---- */
 
 /* The payload of the one frame in b, after checking its header. */
-static const unsigned char *payload_of(const sfp_buf *b, sfp_type type,
-                                       uint32_t request_id, size_t *n)
+static const unsigned char *payload_of_version(const sfp_buf *b, uint8_t version, sfp_type type,
+                                               uint32_t request_id, size_t *n)
 {
     assert_false(b->failed);
     assert_true(b->len >= SFP_HEADER_SIZE);
     sfp_header h;
     assert_int_equal(sfp_header_decode(b->data, b->len, SFP_DEFAULT_MAX_PAYLOAD, &h), SFP_OK);
-    assert_int_equal(h.version, SFP_VERSION);
+    assert_int_equal(h.version, version);
     assert_int_equal(h.type, type);
     assert_int_equal(h.flags, 0);
     assert_int_equal(h.request_id, request_id);
     assert_int_equal(h.length, b->len - SFP_HEADER_SIZE);
     *n = h.length;
     return b->data + SFP_HEADER_SIZE;
+}
+
+/* Likewise, of a version-1 frame (every frame but a POSE with local control). */
+static const unsigned char *payload_of(const sfp_buf *b, sfp_type type, uint32_t request_id,
+                                       size_t *n)
+{
+    return payload_of_version(b, SFP_VERSION, type, request_id, n);
 }
 
 /* A copy in a block of exactly n bytes, so that ASan sees any over-read. */
@@ -202,13 +234,27 @@ static sfp_status run_error(const void *p, size_t n)
     return s;
 }
 
-static sfp_status run_pose_request(const void *p, size_t n)
+static sfp_status run_pose_request_of(const void *p, size_t n, uint8_t version)
 {
     sfp_pose_request m;
-    sfp_status s = sfp_decode_pose_request(p, n, &m);
+    sfp_status s = version == SFP_VERSION ? sfp_decode_pose_request(p, n, &m)
+                                          : sfp_decode_pose_request_version(p, n, version, &m);
     if (s == SFP_OK) {
         check_str(p, n, m.character);
         check_str(p, n, m.view_name);
+        check_str(p, n, m.base_pose);
+        if (version == SFP_VERSION)
+            assert_true(!m.rest && !m.base_kind && !m.n_base && !m.n_pins && !m.n_pin_regions &&
+                        !m.base_fps && !m.pins && !m.pin_regions && !m.base_pose.len);
+        for (uint16_t i = 0; i < m.n_pin_regions; i++)
+            check_str(p, n, m.pin_regions[i]);
+        double ext = 0;
+        for (size_t i = 0; i < 3 * (size_t)m.n_base; i++)
+            ext += m.base_fps[i];
+        for (uint16_t i = 0; i < m.n_pins; i++)
+            ext += m.pins[i];
+        assert_true(m.rest <= SFP_REST_KEEP && m.base_kind <= SFP_BASE_FPS);
+        assert_true(isfinite(ext));
         double sum = 0;
         for (uint16_t i = 0; i < m.n_strokes; i++)
             for (uint32_t k = 0; k < 2 * m.strokes[i].n; k++)
@@ -223,6 +269,16 @@ static sfp_status run_pose_request(const void *p, size_t n)
     }
     sfp_pose_request_free(&m);
     return s;
+}
+
+static sfp_status run_pose_request(const void *p, size_t n)
+{
+    return run_pose_request_of(p, n, SFP_VERSION);
+}
+
+static sfp_status run_pose_request_v2(const void *p, size_t n)
+{
+    return run_pose_request_of(p, n, SFP_VERSION_2);
 }
 
 static sfp_status run_pose_reply(const void *p, size_t n)
@@ -297,7 +353,8 @@ static sfp_status run_characters(const void *p, size_t n)
 typedef sfp_status (*decode_fn)(const void *p, size_t n);
 
 static const decode_fn decoders[] = {run_error,        run_pose_request, run_pose_reply,
-                                     run_mesh_request, run_mesh_reply,   run_characters};
+                                     run_mesh_request, run_mesh_reply,   run_characters,
+                                     run_pose_request_v2};
 #define N_DECODERS (sizeof decoders / sizeof *decoders)
 
 /* Decode an exact-size copy of p[0..n), counting the codec's allocations. */
@@ -321,7 +378,7 @@ typedef struct sample {
     size_t n;
 } sample;
 
-#define N_SAMPLES 7
+#define N_SAMPLES 9
 
 static void make_samples(sample s[N_SAMPLES])
 {
@@ -360,6 +417,14 @@ static void make_samples(sample s[N_SAMPLES])
     s[6].decode = run_characters;
     sfp_encode_characters(&s[6].frame, 7, &chars);
     s[6].payload = payload_of(&s[6].frame, SFP_CHARACTERS, 7, &s[6].n);
+    for (int k = 0; k < 2; k++) {
+        sfp_pose_request v2 = sample_pose_request_v2(k ? SFP_BASE_POSE : SFP_BASE_FPS);
+        sample *t = &s[7 + k];
+        t->name = k ? "pose v2 (base pose)" : "pose v2 (base FPs)";
+        t->decode = run_pose_request_v2;
+        sfp_encode_pose_request(&t->frame, 8 + (uint32_t)k, &v2);
+        t->payload = payload_of_version(&t->frame, SFP_VERSION_2, SFP_POSE, 8 + (uint32_t)k, &t->n);
+    }
 }
 
 static void free_samples(sample s[N_SAMPLES])
@@ -445,10 +510,16 @@ static void test_header_decode(void **state)
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_OK);
     assert_int_equal(h.type, 0x42);
 
+    /* Version 2 (local control in POSE) is read; 3 is not a version yet. */
     b.data[4] = 2;
-    assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
+    assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_OK);
     assert_int_equal(h.version, 2);
+    b.data[4] = 3;
+    assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
+    assert_int_equal(h.version, 3);
     assert_int_equal(h.request_id, 0xdeadbeef);
+    b.data[4] = 0xff;
+    assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
     b.data[4] = 0;
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
     b.data[4] = 1;
@@ -1194,6 +1265,263 @@ static void test_huge_counts(void **state)
     sfp_buf_free(&b);
 }
 
+/* ---- Version 2: local control in POSE ---- */
+
+/* The version-2 example in PROTOCOL.md, and the version-1 frame it extends. */
+static const unsigned char v2_example[] = {
+    0x53, 0x4b, 0x46, 0x50, 0x02, 0x02, 0x00, 0x00, 0x05, 0x00, 0x00, 0x00, 0x31, 0x00, 0x00, 0x00,
+    0x01, 0x00, 0x61, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x01, 0x00, 0x03, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x80, 0x3f, 0x00, 0x00,
+    0x00, 0x00,
+    0x02, 0x01, 0x05, 0x00, 0x73, 0x6d, 0x69, 0x6c, 0x65,
+    0x01, 0x00, 0x05, 0x00, 0x01, 0x00, 0x06, 0x00, 0x62, 0x72, 0x6f, 0x77, 0x5f, 0x72};
+#define V1_PAYLOAD_OF_EXAMPLE 26 /* the example's payload without its last 23 bytes */
+
+static void test_pose_request_v2_frame_bytes(void **state)
+{
+    (void)state;
+    static sfp_fixed_fp fixed = {3, {0.0f, 1.0f, 0.0f}};
+    static uint16_t pin = 5;
+    static sfp_str region;
+    region = str_of("brow_r");
+    sfp_pose_request r = {0};
+    r.character = str_of("a");
+    r.n_fixed = 1;
+    r.fixed = &fixed;
+    /* Without local control: the version-1 frame, byte for byte. */
+    assert_int_equal(sfp_pose_request_version(&r), SFP_VERSION);
+    sfp_buf b = {0};
+    sfp_encode_pose_request(&b, 5, &r);
+    assert_int_equal(b.len, SFP_HEADER_SIZE + V1_PAYLOAD_OF_EXAMPLE);
+    static const unsigned char v1_header[16] = {0x53, 0x4b, 0x46, 0x50, 0x01, 0x02, 0, 0,
+                                                5, 0, 0, 0, 0x1a, 0, 0, 0};
+    assert_memory_equal(b.data, v1_header, 16);
+    assert_memory_equal(b.data + 16, v2_example + 16, V1_PAYLOAD_OF_EXAMPLE);
+    sfp_buf_free(&b);
+
+    r.rest = SFP_REST_KEEP;
+    r.base_kind = SFP_BASE_POSE;
+    r.base_pose = str_of("smile");
+    r.n_pins = 1;
+    r.pins = &pin;
+    r.n_pin_regions = 1;
+    r.pin_regions = &region;
+    assert_int_equal(sfp_pose_request_version(&r), SFP_VERSION_2);
+    sfp_encode_pose_request(&b, 5, &r);
+    assert_int_equal(b.len, sizeof v2_example);
+    assert_memory_equal(b.data, v2_example, sizeof v2_example);
+    size_t n;
+    const unsigned char *p = payload_of_version(&b, SFP_VERSION_2, SFP_POSE, 5, &n);
+    assert_int_equal(n, 49);
+    sfp_pose_request m;
+    assert_int_equal(sfp_decode_pose_request_version(p, n, SFP_VERSION_2, &m), SFP_OK);
+    assert_true(str_is(m.character, "a"));
+    assert_int_equal(m.n_fixed, 1);
+    assert_int_equal(m.fixed[0].feature, 3);
+    assert_true(m.fixed[0].xyz[1] == 1.0f);
+    assert_int_equal(m.rest, SFP_REST_KEEP);
+    assert_int_equal(m.base_kind, SFP_BASE_POSE);
+    assert_true(str_is(m.base_pose, "smile"));
+    assert_int_equal(m.n_base, 0);
+    assert_null(m.base_fps);
+    assert_int_equal(m.n_pins, 1);
+    assert_int_equal(m.pins[0], 5);
+    assert_int_equal(m.n_pin_regions, 1);
+    assert_true(str_is(m.pin_regions[0], "brow_r"));
+    sfp_pose_request_free(&m);
+    sfp_buf_free(&b);
+}
+
+static void test_pose_request_v2_round_trip(void **state)
+{
+    (void)state;
+    for (uint8_t kind = SFP_BASE_POSE; kind <= SFP_BASE_FPS; kind++) {
+        sfp_pose_request a = sample_pose_request_v2(kind);
+        sfp_buf b = {0};
+        sfp_encode_pose_request(&b, 200 + kind, &a);
+        size_t n;
+        const unsigned char *p = payload_of_version(&b, SFP_VERSION_2, SFP_POSE, 200 + kind, &n);
+        unsigned char *odd = malloc(n + 1);
+        memcpy(odd + 1, p, n);
+        sfp_pose_request m;
+        size_t before = malloc_calls;
+        assert_int_equal(sfp_decode_pose_request_version(odd + 1, n, SFP_VERSION_2, &m), SFP_OK);
+        if (CAN_COUNT_ALLOCATIONS)
+            assert_int_equal(malloc_calls - before, 1); /* still one block */
+        check_pose_request_equal(&a, &m);
+        assert_int_equal(m.rest, SFP_REST_KEEP);
+        assert_int_equal(m.base_kind, kind);
+        if (kind == SFP_BASE_POSE) {
+            assert_true(str_is(m.base_pose, "smile"));
+            assert_int_equal(m.n_base, 0);
+        } else {
+            assert_int_equal(m.base_pose.len, 0);
+            assert_int_equal(m.n_base, 3);
+            assert_memory_equal(m.base_fps, a.base_fps, 9 * sizeof(float));
+            assert_int_equal((uintptr_t)m.base_fps % _Alignof(float), 0);
+        }
+        assert_int_equal(m.n_pins, 2);
+        assert_int_equal(m.pins[0], 2);
+        assert_int_equal(m.pins[1], 45);
+        assert_int_equal((uintptr_t)m.pins % _Alignof(uint16_t), 0);
+        assert_int_equal(m.n_pin_regions, 2);
+        assert_true(str_is(m.pin_regions[0], "brow_r"));
+        assert_true(str_is(m.pin_regions[1], "mouth"));
+        /* Encoded again: the same frame. */
+        sfp_buf again = {0};
+        sfp_encode_pose_request(&again, 200 + kind, &m);
+        assert_int_equal(again.len, b.len);
+        assert_memory_equal(again.data, b.data, b.len);
+        sfp_buf_free(&again);
+        sfp_pose_request_free(&m);
+        assert_null(m.storage_);
+        /* Read as the other version: a version-2 payload has bytes after a
+         * version-1 one; no version but 1 and 2 is a layout. */
+        size_t mallocs;
+        assert_int_equal(decode_copy(run_pose_request, odd + 1, n, &mallocs), SFP_TRAILING);
+        assert_int_equal(mallocs, 0);
+        const uint8_t versions[] = {0, 3, 255};
+        for (int i = 0; i < 3; i++) {
+            assert_int_equal(sfp_decode_pose_request_version(odd + 1, n, versions[i], &m),
+                             SFP_BAD_VERSION);
+            assert_null(m.storage_);
+        }
+        free(odd);
+        sfp_buf_free(&b);
+    }
+    /* Each field alone makes a version-2 frame. */
+    for (int field = 0; field < 4; field++) {
+        sfp_pose_request a = {0};
+        uint16_t pin = 1;
+        sfp_str region = str_of("mouth");
+        a.rest = field == 0 ? SFP_REST_INFER : 0;
+        a.base_kind = field == 1 ? SFP_BASE_POSE : 0;
+        if (field == 2)
+            a.n_pins = 1, a.pins = &pin;
+        if (field == 3)
+            a.n_pin_regions = 1, a.pin_regions = &region;
+        assert_int_equal(sfp_pose_request_version(&a), SFP_VERSION_2);
+        sfp_buf b = {0};
+        sfp_encode_pose_request(&b, 1, &a);
+        size_t n;
+        const unsigned char *p = payload_of_version(&b, SFP_VERSION_2, SFP_POSE, 1, &n);
+        assert_int_equal(run_pose_request_v2(p, n), SFP_OK);
+        sfp_buf_free(&b);
+    }
+}
+
+/* Old clients' frames: decoded as before, whichever way the server calls the
+ * decoder, and a version-2 frame with every local-control field at its
+ * default says the same. */
+static void test_pose_request_old_frames(void **state)
+{
+    (void)state;
+    for (uint8_t kind = 0; kind < 2; kind++) {
+        sfp_pose_request a = sample_pose_request(kind);
+        sfp_buf b = {0};
+        sfp_encode_pose_request(&b, 1, &a);
+        size_t n;
+        const unsigned char *p = payload_of(&b, SFP_POSE, 1, &n);
+        sfp_pose_request m1, mv, m2;
+        assert_int_equal(sfp_decode_pose_request(p, n, &m1), SFP_OK);
+        assert_int_equal(sfp_decode_pose_request_version(p, n, SFP_VERSION, &mv), SFP_OK);
+        check_pose_request_equal(&a, &m1);
+        check_pose_request_equal(&a, &mv);
+        /* The same payload with the defaults written out as version 2. */
+        unsigned char *ext = malloc(n + 6);
+        memcpy(ext, p, n);
+        memset(ext + n, 0, 6); /* rest 0, base none, no pins, no regions */
+        assert_int_equal(sfp_decode_pose_request_version(ext, n + 6, SFP_VERSION_2, &m2), SFP_OK);
+        check_pose_request_equal(&a, &m2);
+        const sfp_pose_request *all[3] = {&m1, &mv, &m2};
+        for (int i = 0; i < 3; i++) {
+            assert_int_equal(all[i]->rest, 0);
+            assert_int_equal(all[i]->base_kind, 0);
+            assert_int_equal(all[i]->n_base + all[i]->n_pins + all[i]->n_pin_regions, 0);
+            assert_null(all[i]->base_fps);
+            assert_null(all[i]->pins);
+            assert_null(all[i]->pin_regions);
+            assert_int_equal(sfp_pose_request_version(all[i]), SFP_VERSION);
+        }
+        /* A version-1 payload read as version 2 lacks the fields. */
+        assert_int_equal(run_pose_request_v2(p, n), SFP_TRUNCATED);
+        /* ... and a version-1 frame with them is refused as before. */
+        assert_int_equal(run_pose_request(ext, n + 6), SFP_TRAILING);
+        /* Re-encoded: the version-1 frame again. */
+        sfp_buf again = {0};
+        sfp_encode_pose_request(&again, 1, &m2);
+        assert_int_equal(again.len, b.len);
+        assert_memory_equal(again.data, b.data, b.len);
+        sfp_buf_free(&again);
+        free(ext);
+        sfp_pose_request_free(&m1);
+        sfp_pose_request_free(&mv);
+        sfp_pose_request_free(&m2);
+        sfp_buf_free(&b);
+    }
+}
+
+static void test_pose_request_v2_bad_values(void **state)
+{
+    (void)state;
+    sfp_buf b = {0};
+    sfp_pose_request r = sample_pose_request_v2(SFP_BASE_FPS);
+    const uint8_t bad_rest[] = {3, 255};
+    for (int i = 0; i < 2; i++) {
+        r.rest = bad_rest[i];
+        sfp_encode_pose_request(&b, 1, &r);
+        expect_bad_value(&b, run_pose_request_v2, "rest");
+        sfp_buf_free(&b);
+    }
+    r.rest = SFP_REST_INFER;
+    const uint8_t bad_base[] = {3, 255};
+    for (int i = 0; i < 2; i++) {
+        r.base_kind = bad_base[i];
+        sfp_encode_pose_request(&b, 1, &r);
+        expect_bad_value(&b, run_pose_request_v2, "base_kind");
+        sfp_buf_free(&b);
+    }
+    /* A non-finite base FP. */
+    const float marker = 12345.678f;
+    float base[6] = {0, 0, 0, 0, marker, 0};
+    r = sample_pose_request_v2(SFP_BASE_FPS);
+    r.n_base = 2;
+    r.base_fps = base;
+    sfp_encode_pose_request(&b, 1, &r);
+    expect_non_finite_refused(&b, run_pose_request_v2, marker, "base y");
+    sfp_buf_free(&b);
+}
+
+static void test_pose_request_v2_huge_counts(void **state)
+{
+    (void)state;
+    sfp_buf b = {0};
+    /* A version-2 payload up to its local control: no strokes, no FPs. */
+    for (int stage = 0; stage < 3; stage++) {
+        sfp_put_str(&b, "c", 1);
+        sfp_put_u8(&b, SFP_VIEW_NAMED);
+        sfp_put_str(&b, "", 0);
+        sfp_put_u8(&b, 0);
+        sfp_put_u8(&b, 0);
+        sfp_put_u16(&b, 0);
+        sfp_put_u16(&b, 0);
+        sfp_put_u8(&b, SFP_REST_KEEP);
+        sfp_put_u8(&b, stage == 0 ? SFP_BASE_FPS : SFP_BASE_NONE);
+        if (stage == 0) {
+            sfp_put_u16(&b, 65535); /* 65535 FPs, one there */
+            for (int k = 0; k < 3; k++)
+                sfp_put_f32(&b, 1.0f);
+        }
+        sfp_put_u16(&b, stage == 1 ? 65535 : 0); /* 65535 pins, two bytes there */
+        if (stage == 2)
+            sfp_put_u16(&b, 65535); /* 65535 regions, one empty name there */
+        sfp_put_u16(&b, 0);
+        expect_truncated_without_allocating(&b, run_pose_request_v2, "local control counts");
+        b.len = 0;
+    }
+    sfp_buf_free(&b);
+}
+
 /* ---- Fuzzing ---- */
 
 static uint32_t next_random(uint32_t *s)
@@ -1316,6 +1644,11 @@ int main(void)
         cmocka_unit_test(test_pose_request_bad_values),
         cmocka_unit_test(test_other_bad_values),
         cmocka_unit_test(test_huge_counts),
+        cmocka_unit_test(test_pose_request_v2_frame_bytes),
+        cmocka_unit_test(test_pose_request_v2_round_trip),
+        cmocka_unit_test(test_pose_request_old_frames),
+        cmocka_unit_test(test_pose_request_v2_bad_values),
+        cmocka_unit_test(test_pose_request_v2_huge_counts),
         cmocka_unit_test(test_fuzz_mutations),
         cmocka_unit_test(test_fuzz_random_bytes),
     };

@@ -577,6 +577,107 @@ class ServerTest(unittest.TestCase):
             self.assertError(got_err, 400)
             self.assertIn(needle, json.loads(got_err[2])["detail"])
 
+    def test_binary_rest_keep_base_pins(self):
+        # Version 2 of the binary protocol carries "rest", "base" and "pins"
+        # (PROTOCOL.md, POSE): the same poses as the JSON requests.
+        pose = "/v1/characters/%s/pose" % CHAR
+        ids = [f[0] for f in features()]
+        index = {fid: i for i, fid in enumerate(ids)}
+
+        def json_fps(doc):
+            got = post_json(self.port, pose, doc, "application/json")
+            self.assertEqual(got[0], 200, got[2][:300])
+            out = {fp["id"]: fp["xyz"] for fp in json.loads(got[2])["feature_points"]}
+            return [out[fid] for fid in ids]
+
+        def local(rest=0, base=None, pins=(), regions=()):
+            p = bytes([rest])
+            if base is None:
+                p += b"\x00"
+            elif isinstance(base, str):
+                p += b"\x01" + pstr(base)
+            else:
+                p += b"\x02" + struct.pack("<H", len(base))
+                p += b"".join(struct.pack("<fff", *xyz) for xyz in base)
+            p += struct.pack("<H", len(pins)) + b"".join(struct.pack("<H", i) for i in pins)
+            return p + struct.pack("<H", len(regions)) + b"".join(pstr(r) for r in regions)
+
+        def fixed(doc):
+            return [(index[fid], xyz) for fid, xyz in doc.items()]
+
+        def close_to(got, want):
+            self.assertEqual(len(got), 3 * len(want))
+            for i, xyz in enumerate(want):
+                for k in range(3):
+                    self.assertAlmostEqual(got[3 * i + k], xyz[k], delta=2e-4,
+                                           msg="FP %s" % ids[i])
+
+        brow = {"4.6": [-5.4, 4.9, 8.9]}
+        sock = connect(self.srv.binary_port)
+        buf = b""
+
+        def binary(rid, payload, version=2):
+            nonlocal buf
+            sock.sendall(frame(2, rid, payload, version=version))
+            ftype, got_rid, reply, buf = read_frame(sock, buf)
+            self.assertEqual(got_rid, rid)
+            return ftype, reply
+
+        # A keep edit of a training pose by name, with a pin: over the binary port.
+        want = json_fps({"rest": "keep", "base": "smile", "pins": ["4.4"], "feature_points": brow})
+        ftype, reply = binary(1, pose_payload(CHAR, fixed=fixed(brow), mesh_format=0) +
+                              local(2, "smile", [index["4.4"]]))
+        self.assertEqual(ftype, 0x82, reply[:80])
+        rep = parse_pose_reply(reply)
+        self.assertEqual((rep["mesh_format"], rep["trailing"]), (0, 0))
+        close_to(rep["fps"], want)
+        # The base as every FP, the default rest (keep with a base) and a region
+        # pin, in an HTTP body: as the same JSON request.
+        base = want
+        other = {"4.5": [5.4, 4.9, 8.9]}
+        want = json_fps({"base": {fid: xyz for fid, xyz in zip(ids, base)}, "pins": ["mouth"],
+                         "feature_points": other})
+        status, h, body = request(self.port, "POST", pose,
+                                  frame(2, 2, pose_payload(fixed=fixed(other), mesh_format=0) +
+                                        local(0, base, regions=["mouth"]), version=2),
+                                  {"Content-Type": "application/x-sketchface"})
+        self.assertEqual(status, 200, body[:200])
+        ftype, rid, reply, rest = read_frame(None, body)
+        self.assertEqual((ftype, rid, rest), (0x82, 2, b""))
+        close_to(parse_pose_reply(reply)["fps"], want)
+        # An old client's frame (version 1) still poses, inferring the rest, as
+        # JSON without a base does.
+        want = json_fps({"feature_points": brow})
+        ftype, reply = binary(3, pose_payload(CHAR, fixed=fixed(brow), mesh_format=0), version=1)
+        self.assertEqual(ftype, 0x82)
+        close_to(parse_pose_reply(reply)["fps"], want)
+        # Refusals: an error frame with 400 and what is wrong.
+        n = len(ids)
+        for rid, (ext, version, error, needle) in enumerate((
+                (local(2, "grin"), 2, "bad pose request", 'base: no pose named "grin"'),
+                (local(2, "smile", [n]), 2, "bad pose request",
+                 "pins: feature point index %d is out of range (0-%d)" % (n, n - 1)),
+                (local(1, "smile", [0]), 2, "bad pose request", "they need rest keep (2)"),
+                (local(0, None, [0]), 2, "bad pose request", "they need rest keep (2)"),
+                (local(2, None, regions=["jaw"]), 2, "bad pose request", 'pins: "jaw" is not a region'),
+                (local(2, base[:3]), 2, "bad pose request", "a base gives every FP"),
+                (local(3), 2, "malformed pose request", "out of range"),
+                (local(2, "smile"), 1, "malformed pose request", "bytes left after the last field"),
+                (b"", 2, "malformed pose request", "payload ends inside a field")), start=10):
+            ftype, reply = binary(rid, pose_payload(CHAR, fixed=fixed(brow), mesh_format=0) + ext,
+                                  version=version)
+            self.assertEqual(ftype, 0xff)
+            status, got_error = parse_error(reply)
+            at = 4 + len(got_error.encode())
+            dn, = struct.unpack_from("<H", reply, at)
+            detail = reply[at + 2:at + 2 + dn].decode()
+            self.assertEqual((status, got_error), (400, error), detail)
+            self.assertIn(needle, detail)
+        # The connection is still good.
+        sock.sendall(frame(1, 99))
+        self.assertEqual(read_frame(sock, buf)[:2], (0x81, 99))
+        sock.close()
+
     def test_stroke_near_no_feature(self):
         """2 cm below the right eye: refused, naming the nearest feature."""
         pose = "/v1/characters/%s/pose" % CHAR

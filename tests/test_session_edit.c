@@ -191,12 +191,69 @@ static void test_frames(void **state)
     sfp_buf_free(&b);
 }
 
+/* A POSE frame with local control (protocol version 2: rest, base, pins) is
+ * refused as a JSON edit with "rest", "base" or "pins" is, with the same
+ * message; without it the frame is version 1 and an edit as before. */
+static void test_frames_local_control(void **state)
+{
+    (void)state;
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(decode("{\"type\": \"set_fps\", \"base\": \"smile\", "
+                            "\"feature_points\": {\"8.4\": [1, 2, 3]}}", &ed, &why), -1);
+    char json_detail[sizeof why.detail];
+    snprintf(json_detail, sizeof json_detail, "%s", why.detail);
+    assert_string_equal(why.error, "bad edit");
+    sf_edit_error_free(&why);
+    sfp_fixed_fp fp = {.feature = 10, .xyz = {1, 2, 3}};
+    uint16_t pin = 3;
+    sfp_str region = {"mouth", 5};
+    for (int field = 0; field < 5; field++) {
+        sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp};
+        if (field == 0)
+            m.rest = SFP_REST_KEEP;
+        if (field == 1)
+            m.rest = SFP_REST_INFER;
+        if (field == 2)
+            m.base_kind = SFP_BASE_POSE, m.base_pose = (sfp_str){"smile", 5};
+        if (field == 3)
+            m.rest = SFP_REST_KEEP, m.n_pins = 1, m.pins = &pin;
+        if (field == 4)
+            m.n_pin_regions = 1, m.pin_regions = &region; /* even without keep */
+        sfp_buf b = {0};
+        sfp_encode_pose_request(&b, 9, &m);
+        assert_int_equal(b.data[4], SFP_VERSION_2);
+        assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 1 << 20, &ed, &why), -1);
+        assert_int_equal(why.status, 400);
+        assert_string_equal(why.error, "bad edit");
+        assert_string_equal(why.detail, json_detail);
+        sf_edit_error_free(&why);
+        sfp_buf_free(&b);
+    }
+    /* Version 2 with every field at its default: the same edit as version 1. */
+    sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp};
+    sfp_buf b = {0};
+    sfp_encode_pose_request(&b, 9, &m);
+    unsigned char v2[64];
+    assert_true(b.len + 6 <= sizeof v2);
+    memcpy(v2, b.data, b.len);
+    memset(v2 + b.len, 0, 6);
+    v2[4] = SFP_VERSION_2;
+    v2[12] = (unsigned char)(b.len + 6 - SFP_HEADER_SIZE);
+    assert_int_equal(sf_edit_decode(v2, b.len + 6, 1, entry, 1 << 20, &ed, &why), 0);
+    assert_string_equal(ed.type, "set_fps");
+    assert_int_equal(ed.input->n_fixed, 1);
+    sf_edit_free(&ed);
+    sfp_buf_free(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_kinds),         cmocka_unit_test(test_fields),
         cmocka_unit_test(test_refusals),      cmocka_unit_test(test_duplicate_keys),
         cmocka_unit_test(test_ref_echoed),    cmocka_unit_test(test_frames),
+        cmocka_unit_test(test_frames_local_control),
     };
     return cmocka_run_group_tests(tests, load, unload);
 }

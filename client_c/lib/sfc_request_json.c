@@ -140,6 +140,109 @@ static sfc_code parse_fixed(const json_t *o, const sfc_character *ch, sfp_pose_r
     return SFC_OK;
 }
 
+static sfc_code parse_rest(const json_t *v, sfp_pose_request *r, sfc_error *err)
+{
+    const char *s = json_string_value(v);
+    if (!v)
+        return SFC_OK;
+    if (s && !strcmp(s, "keep"))
+        r->rest = SFP_REST_KEEP;
+    else if (s && !strcmp(s, "infer"))
+        r->rest = SFP_REST_INFER;
+    else
+        return sfc_fail(err, SFC_ERR_INVALID, "\"rest\" must be \"keep\" or \"infer\"");
+    return SFC_OK;
+}
+
+/* A training pose by name (the server checks it), or every FP by id. */
+static sfc_code parse_base(const json_t *v, const sfc_character *ch, sfp_pose_request *r,
+                           sfc_arena **a, sfc_error *err)
+{
+    if (!v)
+        return SFC_OK;
+    if (json_is_string(v)) {
+        size_t n = json_string_length(v);
+        char *name = n <= SFP_MAX_STRING ? sfc_arena_strndup(a, json_string_value(v), n) : NULL;
+        if (!name)
+            return n > SFP_MAX_STRING ? sfc_fail(err, SFC_ERR_INVALID, "\"base\" name too long")
+                                      : sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+        r->base_kind = SFP_BASE_POSE;
+        r->base_pose.s = name;
+        r->base_pose.len = (uint16_t)n;
+        return SFC_OK;
+    }
+    if (!json_is_object(v))
+        return sfc_fail(err, SFC_ERR_INVALID,
+                        "\"base\" must be a pose name or {\"id\": [x,y,z], ...} with every FP");
+    if (!ch)
+        return sfc_fail(err, SFC_ERR_INVALID, "a base of FPs needs the character's FP table");
+    float *fps = sfc_arena_alloc(a, sizeof *fps * 3 * ((size_t)ch->n_features + 1));
+    unsigned char *seen = sfc_arena_alloc(a, (size_t)ch->n_features + 1);
+    if (!fps || !seen)
+        return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+    const char *key;
+    json_t *xyz;
+    json_object_foreach((json_t *)v, key, xyz) {
+        int f = sfc_feature_index(ch, key);
+        if (f < 0)
+            return sfc_fail(err, SFC_ERR_INVALID, "\"base\": unknown feature point id \"%.32s\"",
+                            key);
+        if (!numbers(xyz, 3, fps + 3 * f))
+            return sfc_fail(err, SFC_ERR_INVALID,
+                            "\"base\": feature point \"%.32s\" must be [x, y, z] with finite numbers",
+                            key);
+        seen[f] = 1;
+    }
+    for (int f = 0; f < ch->n_features; f++)
+        if (!seen[f])
+            return sfc_fail(err, SFC_ERR_INVALID,
+                            "\"base\" lacks feature point %s: a base gives every FP",
+                            ch->features[f].id);
+    r->base_kind = SFP_BASE_FPS;
+    r->n_base = (uint16_t)ch->n_features;
+    r->base_fps = fps;
+    return SFC_OK;
+}
+
+/* FP ids (mapped to indices) or region names (sent as names; the server
+ * knows the regions). */
+static sfc_code parse_pins(const json_t *v, const sfc_character *ch, sfp_pose_request *r,
+                           sfc_arena **a, sfc_error *err)
+{
+    if (!v)
+        return SFC_OK;
+    if (!json_is_array(v))
+        return sfc_fail(err, SFC_ERR_INVALID, "\"pins\" must be an array of FP ids or region names");
+    size_t n = json_array_size(v);
+    if (n > 65535)
+        return sfc_fail(err, SFC_ERR_INVALID, "too many pins (%zu)", n);
+    uint16_t *pins = sfc_arena_alloc(a, sizeof *pins * (n + 1));
+    sfp_str *regions = sfc_arena_alloc(a, sizeof *regions * (n + 1));
+    if (!pins || !regions)
+        return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+    for (size_t i = 0; i < n; i++) {
+        const json_t *e = json_array_get(v, i);
+        const char *name = json_string_value(e);
+        if (!name)
+            return sfc_fail(err, SFC_ERR_INVALID, "\"pins\" entry %zu must be a string", i);
+        int f = ch ? sfc_feature_index(ch, name) : -1;
+        if (f >= 0) {
+            pins[r->n_pins++] = (uint16_t)f;
+            continue;
+        }
+        size_t len = json_string_length(e);
+        char *s = len <= 255 ? sfc_arena_strndup(a, name, len) : NULL;
+        if (!s)
+            return len > 255 ? sfc_fail(err, SFC_ERR_INVALID, "\"pins\" entry %zu over 255 bytes", i)
+                             : sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+        regions[r->n_pin_regions].s = s;
+        regions[r->n_pin_regions++].len = (uint16_t)len;
+    }
+    r->pins = pins;
+    r->pin_regions = regions;
+    return SFC_OK;
+}
+
 sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *ch,
                              sfc_pose_json *out, sfc_error *err)
 {
@@ -160,9 +263,11 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
     json_t *v;
     json_object_foreach(root, key, v) {
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
-            strcmp(key, "feature_points")) {
+            strcmp(key, "feature_points") && strcmp(key, "rest") && strcmp(key, "base") &&
+            strcmp(key, "pins")) {
             rc = sfc_fail(err, SFC_ERR_INVALID,
-                          "unknown key \"%.32s\" (view, method, strokes, feature_points)", key);
+                          "unknown key \"%.32s\" (view, method, strokes, feature_points, rest, "
+                          "base, pins)", key);
             goto done;
         }
     }
@@ -182,8 +287,17 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
     r->character.len = (uint16_t)strlen(cid);
     if ((rc = parse_view(json_object_get(root, "view"), r, &a, err)) != SFC_OK ||
         (rc = parse_strokes(json_object_get(root, "strokes"), r, &a, err)) != SFC_OK ||
-        (rc = parse_fixed(json_object_get(root, "feature_points"), ch, r, &a, err)) != SFC_OK)
+        (rc = parse_fixed(json_object_get(root, "feature_points"), ch, r, &a, err)) != SFC_OK ||
+        (rc = parse_rest(json_object_get(root, "rest"), r, err)) != SFC_OK ||
+        (rc = parse_base(json_object_get(root, "base"), ch, r, &a, err)) != SFC_OK ||
+        (rc = parse_pins(json_object_get(root, "pins"), ch, r, &a, err)) != SFC_OK)
         goto done;
+    if ((r->n_pins || r->n_pin_regions) &&
+        !(r->rest == SFP_REST_KEEP || (r->rest == SFP_REST_DEFAULT && r->base_kind))) {
+        rc = sfc_fail(err, SFC_ERR_INVALID, "\"pins\" hold FPs where the base has them: they need "
+                                            "\"rest\": \"keep\" (or a \"base\")");
+        goto done;
+    }
     if (r->n_strokes == 0 && r->n_fixed == 0)
         rc = sfc_fail(err, SFC_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
 done:

@@ -239,10 +239,17 @@ void sfc_session_close(sfc_session *s);
  *   {"view": "front" | {"right": [x,y,z], "up": [x,y,z]},
  *    "method": "default" | "paper",
  *    "strokes": [[[u,v], ...], ...],
- *    "feature_points": {"8.3": [x,y,z], ...}}
+ *    "feature_points": {"8.3": [x,y,z], ...},
+ *    "rest": "keep" | "infer",
+ *    "base": "pose name" | {"8.3": [x,y,z], ... every FP},
+ *    "pins": ["8.3", "brow_l", ...]}   (FP ids or region names)
  * FP ids are mapped to indices with ch's FP table (ch may be NULL when the
- * request has no "feature_points"). req.character is ch->id (or empty) and
- * req.mesh_format SFP_MESH_DRACO; both may be changed before sending. */
+ * request has no "feature_points", FP base or FP pins; pins that are not FP
+ * ids go as region names, for the server to check). "rest", "base" and
+ * "pins" fill the request's local control (a version-2 POSE frame,
+ * proto/PROTOCOL.md); without them the frame is version 1, as before.
+ * req.character is ch->id (or empty) and req.mesh_format SFP_MESH_DRACO;
+ * both may be changed before sending. */
 typedef struct sfc_pose_json {
     sfp_pose_request req;
     void *storage_;

@@ -102,7 +102,7 @@ static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size
                                        "this route takes SFP_POSE frames");
     } else {
         sf_pose_job *j;
-        status = sf_frame_pose_job(&reply, h.request_id, c->srv->registry, id, id_len,
+        status = sf_frame_pose_job(&reply, h.request_id, h.version, c->srv->registry, id, id_len,
                                    r->body + SFP_HEADER_SIZE, h.length, &j);
         if (j) {
             j->reply = frame_reply;

@@ -1,5 +1,6 @@
 #include "pose_frames.h"
 
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -9,6 +10,78 @@ int sf_frame_error(sfp_buf *b, uint32_t id, int status, const char *error, const
 {
     sfp_encode_error(b, id, (uint16_t)status, error, detail);
     return status;
+}
+
+/* Version 2's rest, base and pins (all absent in a version-1 frame), with
+ * the JSON API's meaning and checks (pose_json.c). */
+static sf_code local_control(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
+                             sf_error *err)
+{
+    const sf_model *model = &e->model;
+    const sf_character *c = &model->character;
+    sf_pose_request *req = &out->req;
+    size_t n3 = 3 * (size_t)c->n_features;
+    req->rest = m->rest == SFP_REST_KEEP    ? SF_REST_KEEP
+                : m->rest == SFP_REST_INFER ? SF_REST_INFER
+                                            : SF_REST_DEFAULT;
+    if (m->base_kind == SFP_BASE_POSE) {
+        int p = sf_entry_pose_index(e, m->base_pose.s, m->base_pose.len);
+        if (p < 0)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "base: no pose named \"%.*s\" (CHARACTERS lists each character's poses)",
+                           m->base_pose.len > 32 ? 32 : (int)m->base_pose.len,
+                           m->base_pose.s ? m->base_pose.s : "");
+        if (!(out->base = malloc(sizeof *out->base * n3)))
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        memcpy(out->base, model->fp_poses + (size_t)p * n3, sizeof *out->base * n3);
+    } else if (m->base_kind == SFP_BASE_FPS) {
+        if (m->n_base != c->n_features)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "base has %u feature points; the character has %d (a base gives every FP)",
+                           m->n_base, c->n_features);
+        if (!(out->base = malloc(sizeof *out->base * n3)))
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        for (size_t i = 0; i < n3; i++)
+            out->base[i] = m->base_fps[i];
+    }
+    req->base = out->base;
+    if (m->n_pins || m->n_pin_regions) {
+        if (!(out->pinned = calloc((size_t)c->n_features, 1)))
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        for (int i = 0; i < m->n_pins; i++) {
+            if (m->pins[i] >= c->n_features)
+                return sf_fail(err, SF_ERR_INVALID,
+                               "pins: feature point index %u is out of range (0-%d)", m->pins[i],
+                               c->n_features - 1);
+            out->pinned[m->pins[i]] = 1;
+        }
+        for (int i = 0; i < m->n_pin_regions; i++) {
+            char name[SF_NAME_LEN];
+            const sfp_str *s = &m->pin_regions[i];
+            int r = -1;
+            if (s->len < sizeof name) {
+                if (s->len)
+                    memcpy(name, s->s, s->len);
+                name[s->len] = 0;
+                r = memchr(name, 0, s->len) ? -1 : sf_regions_find(&model->regions, name);
+            }
+            if (r < 0) {
+                char names[256] = "";
+                for (int k = 0; k < model->regions.n; k++)
+                    snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s",
+                             k ? ", " : "", model->regions.r[k].name);
+                return sf_fail(err, SF_ERR_INVALID, "pins: \"%.*s\" is not a region (%s)",
+                               s->len > 32 ? 32 : (int)s->len, s->s ? s->s : "", names);
+            }
+            for (int k = 0; k < model->regions.r[r].n_fps; k++)
+                out->pinned[model->regions.r[r].fps[k]] = 1;
+        }
+        req->pinned = out->pinned;
+        if (sf_pose_rest(req) != SF_REST_KEEP)
+            return sf_fail(err, SF_ERR_INVALID, "pins hold FPs where the base has them: they need "
+                                                "rest keep (2) (or a base)");
+    }
+    return SF_OK;
 }
 
 sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
@@ -77,6 +150,10 @@ sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_f
     req->strokes = out->strokes;
     req->n_fixed = m->n_fixed;
     req->fixed = out->fixed;
+    if ((rc = local_control(e, m, out, err)) != SF_OK) {
+        sf_frame_request_free(out);
+        return rc;
+    }
     if (req->n_strokes == 0 && req->n_fixed == 0) {
         sf_frame_request_free(out);
         return sf_fail(err, SF_ERR_INVALID, "a request needs strokes or feature points");
@@ -89,6 +166,8 @@ void sf_frame_request_free(sf_frame_request *r)
     free(r->strokes);
     free(r->points);
     free(r->fixed);
+    free(r->base);
+    free(r->pinned);
     memset(r, 0, sizeof *r);
 }
 

@@ -13,8 +13,13 @@ typedef struct sf_frame_request {
     sf_stroke *strokes;
     double *points;
     sf_fixed_fp *fixed;
+    double *base;          /* version 2: the base's FPs, or NULL */
+    unsigned char *pinned; /* version 2: per FP, or NULL */
 } sf_frame_request;
 
+/* Everything the frame says, version 2's local control included (rest,
+ * base by pose name or FPs, pins by FP index or region name), checked
+ * against e's character as the JSON API checks its "rest", "base", "pins". */
 sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
                               sf_error *err);
 void sf_frame_request_free(sf_frame_request *r);

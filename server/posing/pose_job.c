@@ -58,13 +58,13 @@ void sf_pose_job_submit(sf_pose_job *j, sf_conn *c)
     sf_pool_submit(c->srv->pool, &j->job);
 }
 
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf_registry *r,
                       const char *default_id, size_t default_len, const void *payload, size_t n,
                       sf_pose_job **job)
 {
     *job = NULL;
     sfp_pose_request m;
-    sfp_status st = sfp_decode_pose_request(payload, n, &m);
+    sfp_status st = sfp_decode_pose_request_version(payload, n, version, &m);
     if (st != SFP_OK)
         return sf_frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
     const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)

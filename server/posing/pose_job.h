@@ -42,10 +42,11 @@ void sf_pose_job_submit(sf_pose_job *j, sf_conn *c);
 /* Free a job that was never submitted. */
 void sf_pose_job_free(sf_pose_job *j);
 
-/* One SFP_POSE payload for the character named in it (or, when that is
- * empty, default_id) as a job to compute (its reply function still to
- * set): 0 and *job, or an SFP_ERROR frame appended to b and its status. */
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, const sf_registry *r,
+/* One SFP_POSE payload, of a frame of the given header version, for the
+ * character named in it (or, when that is empty, default_id) as a job to
+ * compute (its reply function still to set): 0 and *job, or an SFP_ERROR
+ * frame appended to b and its status. */
+int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf_registry *r,
                       const char *default_id, size_t default_len, const void *payload, size_t n,
                       sf_pose_job **job);
 

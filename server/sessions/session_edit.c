@@ -34,6 +34,11 @@ static int refuse(sf_edit_error *err, json_t *ref, int status, const char *error
     return -1;
 }
 
+/* A session poses from its own state; edits relative to it are the next
+ * step (issue 17), not half-done here. */
+static const char local_control_refused[] =
+    "\"rest\", \"base\" and \"pins\" are for POST .../pose; a session edits its own state";
+
 /* A binary message: one POSE frame, strokes and/or fixed FPs. */
 static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e,
                         size_t max_frame, sf_edit *ed, sf_edit_error *err)
@@ -43,10 +48,14 @@ static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e
     if (st == SFP_OK && (h.type != SFP_POSE || h.length != len - SFP_HEADER_SIZE))
         st = h.type != SFP_POSE ? SFP_UNKNOWN_TYPE : SFP_TRUNCATED;
     if (st == SFP_OK)
-        st = sfp_decode_pose_request(data + SFP_HEADER_SIZE, h.length, &ed->frame);
+        st = sfp_decode_pose_request_version(data + SFP_HEADER_SIZE, h.length, h.version,
+                                             &ed->frame);
     if (st != SFP_OK)
         return refuse(err, NULL, 400, "malformed frame", "%s", sfp_status_message(st));
     ed->have_frame = 1;
+    /* Version 2's rest, base and pins: refused as in JSON edits (decode_json). */
+    if (sfp_pose_request_version(&ed->frame) != SFP_VERSION)
+        return refuse(err, NULL, 400, "bad edit", "%s", local_control_refused);
     sf_error perr = {0};
     if (sf_frame_request_from(e, &ed->frame, &ed->fr, &perr) != SF_OK)
         return refuse(err, NULL, 400, "bad pose request", "%s", perr.message);
@@ -101,12 +110,8 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         }
         ed->have_pj = 1;
         ed->input = &ed->pj.req;
-        /* A session poses from its own state; edits relative to it are the
-         * next step (issue 17), not half-done here. */
         if (ed->pj.req.rest || ed->pj.req.base || ed->pj.req.pinned) {
-            refuse(err, ref, 400, "bad edit", "%s",
-                   "\"rest\", \"base\" and \"pins\" are for POST .../pose; a session edits "
-                   "its own state");
+            refuse(err, ref, 400, "bad edit", "%s", local_control_refused);
             goto done;
         }
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {
