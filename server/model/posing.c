@@ -223,28 +223,28 @@ static int prefer_change(const sf_poser *p, const sf_pose_request *req, const do
     return changed;
 }
 
-/* Label again where prefer_change reads a stroke otherwise. Only a stroke
- * that would change nothing costs the ranking of its alternatives. */
+/* Label again where prefer_change reads a stroke otherwise. Only a request
+ * whose strokes would change nothing costs the ranking of alternatives. */
 static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
                                sf_pose_result *out, sf_error *err)
 {
     const sf_model *m = p->model;
     const double *base = req->base ? req->base : m->fp_poses;
-    int still = 0;
-    for (int s = 0; s < out->n_strokes && !still; s++) {
+    /* Only when no stroke changes anything: in a sketch of many strokes,
+     * one drawn where the face already is says "this stays". */
+    for (int s = 0; s < out->n_strokes; s++) {
         const sf_stroke_labels *l = &out->labels[s];
         if ((req->labels && req->labels[s].group >= 0) || l->n_placed == 0)
-            continue;
+            return SF_OK;
         double total = 0.0;
         for (int j = 0; j < l->n_placed; j++) {
             double at[2];
             sf_view_project(&req->view, base + 3 * l->placed[j].feature, at);
             total += hypot(l->placed[j].uv[0] - at[0], l->placed[j].uv[1] - at[1]);
         }
-        still = total / l->n_placed <= STILL_CM;
+        if (total / l->n_placed > STILL_CM)
+            return SF_OK;
     }
-    if (!still)
-        return SF_OK;
     sf_stroke_labels *ranked = calloc((size_t)out->n_strokes, sizeof *ranked);
     sf_reading *forced = calloc((size_t)out->n_strokes, sizeof *forced);
     sf_code rc = ranked && forced ? SF_OK : sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
