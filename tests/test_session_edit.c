@@ -127,6 +127,8 @@ static void test_refusals(void **state)
                    "unknown key \"extra\"");
     expect_refused("{\"type\": \"set_fps\", \"feature_points\": {\"99.9\": [0, 0, 0]}}", 400,
                    "bad edit", NULL);
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], \"labels\": [null]}",
+                   400, "bad edit", "\"labels\" are for POST");
 }
 
 /* One rule for every JSON document: a key given twice is refused, as in

@@ -114,6 +114,12 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
             refuse(err, ref, 400, "bad edit", "%s", local_control_refused);
             goto done;
         }
+        /* A session stores its strokes, not their readings (yet). */
+        if (ed->pj.req.labels) {
+            refuse(err, ref, 400, "bad edit", "%s",
+                   "\"labels\" are for POST .../pose; a session reads its strokes itself");
+            goto done;
+        }
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {
         json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
         ed->time = json_is_number(jt) ? json_number_value(jt) : -1;
