@@ -145,8 +145,9 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
 }
 
 /* A stroke whose FPs its reading places where the pose already has them
- * (within this, cm, on average in the view) would change nothing. */
-#define STILL_CM 0.1
+ * (within this, cm, on average in the view: about a stroke's own noise)
+ * would change nothing. */
+#define STILL_CM 0.05
 
 /* Mean distance in the view from the stroke's points nearest each FP of
  * reading r to where the base has that FP. */

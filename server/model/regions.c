@@ -197,6 +197,47 @@ static sf_region *add_region(sf_regions *rs, const char *name, int cap)
     return r->fps ? r : NULL;
 }
 
+/* A region with SIDE_FPS or more FPs on each side of the midline (the
+ * mouth) is split into its left half (_l), its right half (_r) and its
+ * midline FPs (keeping the name): one corner of a smile, or a lip drawn on
+ * one side, moves that side only. */
+#define SIDE_FPS 3
+
+static sf_code split_sides(sf_regions *rs, const sf_model *m, sf_error *err)
+{
+    int n = rs->n;
+    for (int k = 0; k < n; k++) {
+        int left = 0, right = 0;
+        for (int i = 0; i < rs->r[k].n_fps; i++) {
+            int side = side_of(m->fp_poses[3 * rs->r[k].fps[i]]);
+            left += side > 0, right += side < 0;
+        }
+        if (left < SIDE_FPS || right < SIDE_FPS)
+            continue;
+        char name[SF_NAME_LEN];
+        snprintf(name, sizeof name, "%.*s_l", SF_NAME_LEN - 3, rs->r[k].name);
+        if (!add_region(rs, name, left))
+            return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+        snprintf(name, sizeof name, "%.*s_r", SF_NAME_LEN - 3, rs->r[k].name);
+        if (!add_region(rs, name, right))
+            return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+        sf_region *mid = &rs->r[k], *l = &rs->r[rs->n - 2], *r = &rs->r[rs->n - 1];
+        int kept = 0;
+        for (int i = 0; i < mid->n_fps; i++) {
+            int f = mid->fps[i], side = side_of(m->fp_poses[3 * f]);
+            sf_region *to = side > 0 ? l : side < 0 ? r : NULL;
+            if (to) {
+                to->fps[to->n_fps++] = f;
+                rs->fp_region[f] = (int)(to - rs->r);
+            } else {
+                mid->fps[kept++] = f;
+            }
+        }
+        mid->n_fps = kept;
+    }
+    return SF_OK;
+}
+
 /* Sketchable groups, merged where they touch, then each other FP where the
  * examples say it moves: with the region that explains it best, unless
  * that is a one-sided region and the FP is on the midline, or nothing
@@ -276,6 +317,11 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
         sf_region *r = &rs->r[best];
         r->fps[r->n_fps++] = f;
         rs->fp_region[f] = best;
+    }
+    if (split_sides(rs, m, err) != SF_OK) {
+        free(group_region);
+        free(work);
+        return err && err->code ? err->code : SF_ERR_NOMEM;
     }
     for (int k = 0; k < rs->n; k++) { /* table order */
         sf_region *r = &rs->r[k];
@@ -393,7 +439,8 @@ static sf_code build_examples(sf_regions *rs, const sf_model *m, sf_error *err)
     const sf_character *c = &m->character;
     int nf = c->n_features, nv = c->n_vertices, n = rs->n_ex;
     rs->F = malloc(sizeof *rs->F * 3 * (size_t)nf * n);
-    rs->D = malloc(sizeof *rs->D * 3 * (size_t)nv * n);
+    rs->ld = (n + 7) & ~7;
+    rs->D = calloc(3 * (size_t)nv * rs->ld, sizeof *rs->D);
     if (!rs->F || !rs->D)
         return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
     for (int i = 0; i < n; i++) {
@@ -404,7 +451,7 @@ static sf_code build_examples(sf_regions *rs, const sf_model *m, sf_error *err)
         if (!v)
             return err && err->code ? err->code : SF_ERR_NOMEM;
         for (int j = 0; j < 3 * nv; j++)
-            rs->D[(size_t)j * n + i] = (float)(v[j] - m->neutral[j]);
+            rs->D[(size_t)j * rs->ld + i] = (float)(v[j] - m->neutral[j]);
         free(v);
     }
     /* ‖F‖₂², the scale of the ridge. */
@@ -565,14 +612,21 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
             fps[3 * f + c] += d;
         }
     }
+    /* The mesh: w ⊙ (D Δz) over the region's support, in float (D is), 8
+     * examples at a time: a few hundred thousand multiply-adds per region. */
+    typedef float v8f __attribute__((vector_size(32), aligned(4), may_alias));
+    float bz[64] __attribute__((aligned(32))) = {0};
+    for (int j = 0; j < n; j++)
+        bz[j] = (float)b[j];
     for (int s = 0; vertices && s < g->n_support; s++) {
         int v = g->support[s];
         float w = g->weight[s];
         for (int c = 0; c < 3; c++) {
-            const float *row = rs->D + (size_t)(3 * v + c) * n;
-            double d = 0.0;
-            for (int j = 0; j < n; j++)
-                d += row[j] * b[j];
+            const float *row = rs->D + (size_t)(3 * v + c) * rs->ld;
+            v8f acc = {0};
+            for (int j = 0; j < rs->ld; j += 8)
+                acc += *(const v8f *)(row + j) * *(const v8f *)(bz + j);
+            float d = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
             vertices[3 * v + c] += w * d;
         }
     }

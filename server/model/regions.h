@@ -29,9 +29,11 @@ typedef struct sf_region {
 
 typedef struct sf_regions {
     int n, n_ex;             /* regions; examples (the training poses but the neutral) */
+    int ld;                  /* n_ex rounded up to 8: the stride of D's rows */
     sf_region *r;
     int *fp_region;          /* per FP: its region */
-    float *D;                /* n_vertices × 3 × n_ex: example displacements, vertex-major */
+    float *D;                /* n_vertices × 3 rows of ld (zero past n_ex): the examples'
+                                displacements, vertex-major, for 8-wide dot products */
     double *F;               /* 3·n_features × n_ex: the same at the FPs */
     double ridge;            /* λ of the prior on Δz (scaled to ‖F‖²) */
 } sf_regions;
