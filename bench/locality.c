@@ -106,6 +106,7 @@ typedef struct fold_stats {
     stat whole_keep, whole_infer;
     double *seconds;
     int n_seconds, cap_seconds;
+    double label_seconds, edit_seconds; /* keep requests' stages, summed */
 } fold_stats;
 
 /* SF_EXACT=1: the strokes' FPs as exact 3-D points instead (what the
@@ -226,8 +227,11 @@ int main(int argc, char **argv)
                 double t0 = now();
                 if (pose_one(&ps, &front, mode ? SF_REST_INFER : SF_REST_KEEP, &s[i], 1, 1, &r) != 0)
                     return 1;
-                if (!mode)
+                if (!mode) {
                     record_seconds(&st, now() - t0);
+                    st.label_seconds += r.stage_seconds[0];
+                    st.edit_seconds += r.stage_seconds[1];
+                }
                 double um, ux;
                 unrelated_motion(&m, &s[i], r.fps, &um, &ux);
                 add(mode ? &st.unrelated_infer : &st.unrelated_keep, um);
@@ -309,6 +313,9 @@ int main(int argc, char **argv)
         printf("one-stroke keep request: p50 %.3f ms, p99 %.3f ms (%d requests, one core)\n",
                1e3 * st.seconds[st.n_seconds / 2],
                1e3 * st.seconds[(int)(0.99 * (st.n_seconds - 1))], st.n_seconds);
+    if (st.n_seconds)
+        printf("  of which labelling %.3f ms, the edit and its mesh %.3f ms (means)\n",
+               1e3 * st.label_seconds / st.n_seconds, 1e3 * st.edit_seconds / st.n_seconds);
     free(st.seconds);
     sf_character_free(&c);
     return 0;

@@ -19,10 +19,11 @@
  * regions with 3 FPs and with 20). */
 #define PREDICTORS 6
 /* Blend weights: soft-min of edge distance (cm) to each region's seeds,
- * then smoothing steps over the mesh edges; weights below the cut are 0. */
+ * then smoothing steps over the mesh edges; weights below the cut are 0
+ * (a seam of at most 1 % of the region's motion, 0.1 mm per cm). */
 #define WEIGHT_TAU_CM 0.6
 #define SMOOTH_STEPS 10
-#define WEIGHT_CUT 1e-3
+#define WEIGHT_CUT 1e-2
 /* The keep solve: the ridge on Δz relative to ‖F‖², the pull toward
  * motions the other regions' FPs do not share, the weight of a pin and of
  * the along-stroke row of a sketched FP (its place along a stroke is
