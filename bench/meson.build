@@ -35,6 +35,6 @@ sketchface_fanout = executable('sketchface-fanout', 'fanout.c',
   dependencies : [client_dep, jansson_dep])
 # The load generator (closed and open loop, HTTP and binary) on the C client.
 sketchface_load = executable('sketchface-load', 'sketchface_load.c',
-  dependencies : [client_dep, http_parser_dep, m_dep], install : true)
+  dependencies : [client_dep, http_parser_dep, m_dep, cli_dep], install : true)
 # Local control (issue 17): one stroke's reach, one-sided poses, whole sketches.
 sketchface_locality = executable('sketchface-locality', 'locality.c', dependencies : bench_dep)

@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include "sfc_internal.h"
+#include "cli.h"
 
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
@@ -696,38 +697,13 @@ typedef struct config {
 
 #define MAX_ADDRS 8 /* of a host name, tried in turn */
 
-/* A usage error: one line naming it, a pointer to --help, status 2. */
-__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("sketchface-load: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputs("\ntry 'sketchface-load --help'\n", stderr);
-    return 2;
-}
-
-/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
-static int bad_option(int ch, char **argv)
-{
-    const char *arg = argv[optind - 1];
-    if (ch == ':')
-        return usage_error("option '%s' needs a value", arg);
-    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
-        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
-    if (optopt)
-        return usage_error("unknown option '-%c'", optopt);
-    return usage_error("unknown option '%s'", arg);
-}
-
 static int parse_num(const char *opt, const char *s, double lo, double hi, double *out)
 {
     char *end;
     errno = 0;
     double v = strtod(s, &end);
     if (errno || end == s || *end || !(v >= lo && v <= hi)) {
-        usage_error("%s must be a number in [%g, %g], not '%s'", opt, lo, hi, s);
+        sf_cli_usage_error("%s must be a number in [%g, %g], not '%s'", opt, lo, hi, s);
         return 0;
     }
     *out = v;
@@ -781,13 +757,13 @@ static int parse_options(int argc, char **argv, config *cfg)
         case O_JSON: cfg->json = 1; break;
         case 'h': usage(stdout); return 0;
         case O_VERSION: printf("sketchface-load %s\n", SKETCHFACE_VERSION); return 0;
-        default: return bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
         if (!ok)
             return 2;
     }
     if (optind != argc)
-        return usage_error("unexpected argument '%s'", argv[optind]);
+        return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
     if (strcmp(cfg->format, "draco") == 0 || strcmp(cfg->format, "drc") == 0)
         cfg->mesh_format = SFP_MESH_DRACO;
     else if (strcmp(cfg->format, "stream") == 0)
@@ -797,12 +773,12 @@ static int parse_options(int argc, char **argv, config *cfg)
     else if (strcmp(cfg->format, "none") == 0)
         cfg->mesh_format = SFP_MESH_NONE;
     else
-        return usage_error("--format must be draco, stream, raw or none, not '%s'", cfg->format);
+        return sf_cli_usage_error("--format must be draco, stream, raw or none, not '%s'", cfg->format);
     if (cfg->port == 0)
         cfg->port = cfg->transport == SFC_BINARY ? 8081 : 8080;
     if (floor(cfg->conns) != cfg->conns || floor(cfg->port) != cfg->port ||
         floor(cfg->requests) != cfg->requests)
-        return usage_error("--connections, --port and --requests are integers");
+        return sf_cli_usage_error("--connections, --port and --requests are integers");
     return -1;
 }
 
@@ -1044,6 +1020,7 @@ static void close_connections(load *L)
 
 int main(int argc, char **argv)
 {
+    sf_cli_name("sketchface-load");
     config cfg;
     int rc = parse_options(argc, argv, &cfg);
     if (rc >= 0)

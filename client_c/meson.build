@@ -22,4 +22,4 @@ client_dep = declare_dependency(link_with : client_lib,
 
 sketchface_client_cli = executable('sketchface-client', 'tools/sketchface_client_cli.c',
   'tools/sketchface_client_session.c',
-  dependencies : [client_dep, core_dep], install : true)
+  dependencies : [client_dep, core_dep, cli_dep], install : true)

@@ -72,30 +72,6 @@ static int fail(const char *what, const char *msg)
     return 1;
 }
 
-int sfc_cli_usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("sketchface-client: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputs("\ntry 'sketchface-client --help'\n", stderr);
-    return 2;
-}
-
-int sfc_cli_bad_option(int ch, char **argv)
-{
-    const char *arg = argv[optind - 1];
-    if (ch == ':')
-        return sfc_cli_usage_error("option '%s' needs a value", arg);
-    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
-        return sfc_cli_usage_error("option '%.*s' takes no value",
-                                   (int)(strchr(arg, '=') - arg), arg);
-    if (optopt)
-        return sfc_cli_usage_error("unknown option '-%c'", optopt);
-    return sfc_cli_usage_error("unknown option '%s'", arg);
-}
-
 sfc_client *sfc_cli_connect(const sfc_cli_target *t, sfc_transport transport, sfc_error *err)
 {
     sfc_client *c = NULL;
@@ -280,6 +256,7 @@ out:
 
 int main(int argc, char **argv)
 {
+    sf_cli_name("sketchface-client");
     enum { O_ADDR = 256, O_PORT, O_HTTP, O_BINARY, O_TIMEOUT, O_POSE, O_FORMAT, O_STROKES,
            O_FPS, O_VIEW, O_METHOD, O_TIMINGS, O_VERSION };
     static const struct option longopts[] = {
@@ -325,7 +302,7 @@ int main(int argc, char **argv)
             errno = 0;
             long v = strtol(optarg, &end, 10);
             if (errno || *end || end == optarg || v < 1 || v > (ch == O_PORT ? 65535 : 3600000))
-                return sfc_cli_usage_error("%s must be a whole number in 1-%d, not '%s'",
+                return sf_cli_usage_error("%s must be a whole number in 1-%d, not '%s'",
                                            ch == O_PORT ? "--port" : "--timeout",
                                            ch == O_PORT ? 65535 : 3600000, optarg);
             if (ch == O_PORT)
@@ -340,7 +317,7 @@ int main(int argc, char **argv)
         case O_FORMAT: format = optarg; break;
         case O_STROKES: case O_FPS:
             if (input)
-                return sfc_cli_usage_error("give one of --strokes and --fps (a file may hold both)");
+                return sf_cli_usage_error("give one of --strokes and --fps (a file may hold both)");
             input = optarg;
             break;
         case O_VIEW: view = optarg; break;
@@ -349,15 +326,15 @@ int main(int argc, char **argv)
         case 'o': output = optarg; break;
         case 'h': usage(stdout); return 0;
         case O_VERSION: printf("sketchface-client %s\n", SKETCHFACE_VERSION); return 0;
-        default: return sfc_cli_bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
     }
     /* Every argument is checked before anything is resolved or sent. */
     if (session_at) {
         if (transport != SFC_HTTP)
-            return sfc_cli_usage_error("session runs on the HTTP port: leave out --binary");
+            return sf_cli_usage_error("session runs on the HTTP port: leave out --binary");
         if (pose || input || view || method || timings || output || strcmp(format, "drc") != 0)
-            return sfc_cli_usage_error("--pose, --format, --strokes, --fps, --view, --method, "
+            return sf_cli_usage_error("--pose, --format, --strokes, --fps, --view, --method, "
                                        "--timings and -o are not for session");
         if (session_at + 1 < argc &&
             (!strcmp(argv[session_at + 1], "-h") || !strcmp(argv[session_at + 1], "--help"))) {
@@ -371,7 +348,7 @@ int main(int argc, char **argv)
         return sfc_cli_session(&t, argc - session_at - 1, argv + session_at + 1);
     }
     if (optind >= argc)
-        return sfc_cli_usage_error("missing command (characters, mesh, pose or session)");
+        return sf_cli_usage_error("missing command (characters, mesh, pose or session)");
     const char *cmd = argv[optind];
     int nargs = argc - optind - 1;
     out_format fmt;
@@ -382,27 +359,27 @@ int main(int argc, char **argv)
     else if (strcmp(format, "obj") == 0)
         fmt = FMT_OBJ;
     else
-        return sfc_cli_usage_error("--format must be drc, raw or obj, not '%s'", format);
+        return sf_cli_usage_error("--format must be drc, raw or obj, not '%s'", format);
     int is_chars = strcmp(cmd, "characters") == 0, is_mesh = strcmp(cmd, "mesh") == 0,
         is_pose = strcmp(cmd, "pose") == 0;
     if (!is_chars && !is_mesh && !is_pose)
-        return sfc_cli_usage_error("unknown command '%s'", cmd);
+        return sf_cli_usage_error("unknown command '%s'", cmd);
     if (!is_chars && nargs == 0)
-        return sfc_cli_usage_error("%s needs CHARACTER", cmd);
+        return sf_cli_usage_error("%s needs CHARACTER", cmd);
     if (nargs > (is_chars ? 0 : 1))
-        return sfc_cli_usage_error("unexpected argument '%s'", argv[optind + 1 + !is_chars]);
+        return sf_cli_usage_error("unexpected argument '%s'", argv[optind + 1 + !is_chars]);
     if (!is_chars && !output)
-        return sfc_cli_usage_error("missing -o OUT");
+        return sf_cli_usage_error("missing -o OUT");
     if (is_chars && output)
-        return sfc_cli_usage_error("characters prints to stdout: leave out -o");
+        return sf_cli_usage_error("characters prints to stdout: leave out -o");
     if (is_pose && !input)
-        return sfc_cli_usage_error("missing --strokes S.json or --fps F.json");
+        return sf_cli_usage_error("missing --strokes S.json or --fps F.json");
     if (!is_pose && (input || view || method || timings))
-        return sfc_cli_usage_error("--strokes, --fps, --view, --method and --timings are for pose");
+        return sf_cli_usage_error("--strokes, --fps, --view, --method and --timings are for pose");
     if (!is_mesh && pose)
-        return sfc_cli_usage_error("--pose is for mesh");
+        return sf_cli_usage_error("--pose is for mesh");
     if (method && sfc_method_parse(method) < 0)
-        return sfc_cli_usage_error("--method must be default or paper, not '%s'", method);
+        return sf_cli_usage_error("--method must be default or paper, not '%s'", method);
     sfc_cli_target t = {.port = port ? port : transport == SFC_BINARY ? 8081 : 8080,
                         .timeout_ms = timeout_ms};
     sfc_error err;

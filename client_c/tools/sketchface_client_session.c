@@ -105,7 +105,7 @@ static int parse_opts(int argc, char **argv, opts *o)
         char *end = NULL;
         long long v = 0;
         if (ch == '?' || ch == ':')
-            return sfc_cli_bad_option(ch, argv), -1;
+            return sf_cli_bad_option(ch, argv), -1;
         if (ch != O_NAME && ch != O_READY && ch != O_STALL) {
             errno = 0;
             v = strtoll(optarg, &end, 10);
@@ -114,7 +114,7 @@ static int parse_opts(int argc, char **argv, opts *o)
                 for (const struct option *lo = longopts; lo->name; lo++)
                     if (lo->val == ch)
                         name = lo->name;
-                return sfc_cli_usage_error("--%s must be a whole number in 0-1000000000, not '%s'",
+                return sf_cli_usage_error("--%s must be a whole number in 0-1000000000, not '%s'",
                                            name, optarg), -1;
             }
         }
@@ -334,12 +334,12 @@ int sfc_cli_session(const sfc_cli_target *t, int argc, char **argv)
 {
     /* argv[0] is the subcommand. */
     if (argc < 1)
-        return sfc_cli_usage_error("session needs a command (create, watch or edit)");
+        return sf_cli_usage_error("session needs a command (create, watch or edit)");
     const char *sub = argv[0];
     int is_create = !strcmp(sub, "create"), is_watch = !strcmp(sub, "watch"),
         is_edit = !strcmp(sub, "edit"), is_bad = !strcmp(sub, "bad");
     if (!is_create && !is_watch && !is_edit && !is_bad)
-        return sfc_cli_usage_error("unknown session command '%s' (create, watch or edit)", sub);
+        return sf_cli_usage_error("unknown session command '%s' (create, watch or edit)", sub);
     opts o = {0};
     if (parse_opts(argc, argv, &o) != 0)
         return 2;
@@ -348,16 +348,16 @@ int sfc_cli_session(const sfc_cli_target *t, int argc, char **argv)
     char **args = argv + optind;
     int want = is_create || is_watch ? 1 : 2;
     if (nargs < want)
-        return sfc_cli_usage_error("session %s needs %s", sub,
+        return sf_cli_usage_error("session %s needs %s", sub,
                                    is_create ? "CHARACTER"
                                    : is_watch ? "a session ID"
                                    : is_edit  ? "a session ID and at least one EDIT"
                                               : "a session ID and a kind");
     if (nargs > want && !is_edit)
-        return sfc_cli_usage_error("unexpected argument '%s'", args[want]);
+        return sf_cli_usage_error("unexpected argument '%s'", args[want]);
     if (is_bad && strcmp(args[1], "unmasked") && strcmp(args[1], "utf8") &&
         strcmp(args[1], "oversize"))
-        return sfc_cli_usage_error("session bad: unknown kind '%s' (unmasked, utf8, oversize)",
+        return sf_cli_usage_error("session bad: unknown kind '%s' (unmasked, utf8, oversize)",
                                    args[1]);
     if (is_create) {
         sfc_error err;

@@ -2,6 +2,7 @@
 #ifndef SKETCHFACE_CLIENT_SESSION_H
 #define SKETCHFACE_CLIENT_SESSION_H
 
+#include "cli.h"
 #include "sfc_internal.h"
 
 /* The server as --addr and --port named it: every address the name
@@ -18,10 +19,6 @@ sfc_client *sfc_cli_connect(const sfc_cli_target *t, sfc_transport transport, sf
 sfc_session *sfc_cli_join(const sfc_cli_target *t, const char *session_id,
                           const sfc_session_options *opt, sfc_error *err);
 
-/* A usage error: one line on stderr naming it, a pointer to --help; 2. */
-int sfc_cli_usage_error(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-/* getopt_long's '?' or ':' as a usage error (optstring starting with ':'). */
-int sfc_cli_bad_option(int ch, char **argv);
 
 /* argv[0] is the subcommand (create, watch, edit; bad for the tests); t's
  * port is the HTTP port. Returns the exit status. */

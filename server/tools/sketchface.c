@@ -28,6 +28,7 @@
 #include "model_file.h"
 #include "pose_json.h"
 #include "posing.h"
+#include "cli.h"
 
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
@@ -51,31 +52,6 @@ static void usage(FILE *f)
             "       sketchface --version | --help\n"
             "  -o - / --glb - write the mesh or GLB alone to stdout (the report goes to stderr)\n"
             "  exit status: 0 done, 1 failed, 2 usage error\n");
-}
-
-/* A usage error: one line naming it, a pointer to --help, status 2. */
-__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("sketchface: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputs("\ntry 'sketchface --help'\n", stderr);
-    return 2;
-}
-
-/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
-static int bad_option(int ch, char **argv)
-{
-    const char *arg = argv[optind - 1];
-    if (ch == ':')
-        return usage_error("option '%s' needs a value", arg);
-    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
-        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
-    if (optopt)
-        return usage_error("unknown option '-%c'", optopt);
-    return usage_error("unknown option '%s'", arg);
 }
 
 static char *read_all(const char *path, size_t *len)
@@ -141,7 +117,7 @@ static int pose_main(int argc, char **argv)
         case 'm': model_path = optarg; break;
         case 's': case 'f':
             if (input)
-                return usage_error("give one of --strokes and --fps (a file may hold both)");
+                return sf_cli_usage_error("give one of --strokes and --fps (a file may hold both)");
             input = optarg;
             break;
         case 'v': view = optarg; break;
@@ -149,27 +125,27 @@ static int pose_main(int argc, char **argv)
         case 'F': format = optarg; break;
         case 'o': output = optarg; break;
         case 'h': usage(stdout); return 0;
-        default: return bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
     }
     if (optind != argc)
-        return usage_error("unexpected argument '%s'", argv[optind]);
+        return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
     if (!model_path)
-        return usage_error("missing --model FILE");
+        return sf_cli_usage_error("missing --model FILE");
     if (!input)
-        return usage_error("missing --strokes S.json or --fps F.json");
+        return sf_cli_usage_error("missing --strokes S.json or --fps F.json");
     if (!output)
-        return usage_error("missing -o OUT");
+        return sf_cli_usage_error("missing -o OUT");
     if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0 && strcmp(format, "drc") != 0)
-        return usage_error("--format must be obj, raw or drc, not '%s'", format);
+        return sf_cli_usage_error("--format must be obj, raw or drc, not '%s'", format);
     /* Every option checked before the model is read. */
     sf_error err = {0};
     sf_view view_v;
     sf_method method_v;
     if (view && sf_view_named(view, &view_v, &err) != SF_OK)
-        return usage_error("--view: %s", err.message);
+        return sf_cli_usage_error("--view: %s", err.message);
     if (method && sf_method_parse(method, &method_v, &err) != SF_OK)
-        return usage_error("--method: %s", err.message);
+        return sf_cli_usage_error("--method: %s", err.message);
     sf_model model;
     size_t len;
     char *text;
@@ -303,27 +279,27 @@ static int animate_main(int argc, char **argv)
         case 'f':
             fps = strtod(optarg, &end);
             if (end == optarg || *end || !(fps > 0 && fps <= SF_ANIM_MAX_FPS))
-                return usage_error("--fps must be a number in (0, 240], not '%s'", optarg);
+                return sf_cli_usage_error("--fps must be a number in (0, 240], not '%s'", optarg);
             break;
         case 't':
             tension = strtod(optarg, &end);
             if (end == optarg || *end || !(tension >= 0 && tension < 1))
-                return usage_error("--tension must be a number in [0, 1), not '%s'", optarg);
+                return sf_cli_usage_error("--tension must be a number in [0, 1), not '%s'", optarg);
             break;
         case 'd': obj_dir = optarg; break;
         case 'g': glb = optarg; break;
         case 'h': usage(stdout); return 0;
-        default: return bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
     }
     if (optind != argc)
-        return usage_error("unexpected argument '%s'", argv[optind]);
+        return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
     if (!model_path)
-        return usage_error("missing --model FILE");
+        return sf_cli_usage_error("missing --model FILE");
     if (!input)
-        return usage_error("missing --keyframes K.json");
+        return sf_cli_usage_error("missing --keyframes K.json");
     if (!obj_dir && !glb)
-        return usage_error("missing --obj-dir DIR or --glb OUT.glb");
+        return sf_cli_usage_error("missing --obj-dir DIR or --glb OUT.glb");
     /* The report: on stdout, unless the GLB is. */
     FILE *info = glb && strcmp(glb, "-") == 0 ? stderr : stdout;
     sf_error err = {0};
@@ -390,8 +366,9 @@ out_model:
 
 int main(int argc, char **argv)
 {
+    sf_cli_name("sketchface");
     if (argc < 2)
-        return usage_error("missing command (pose or animate)");
+        return sf_cli_usage_error("missing command (pose or animate)");
     const char *cmd = argv[1];
     if (strcmp(cmd, "pose") == 0)
         return pose_main(argc, argv);
@@ -406,6 +383,6 @@ int main(int argc, char **argv)
         return 0;
     }
     if (cmd[0] == '-')
-        return usage_error("unknown option '%s'", cmd);
-    return usage_error("unknown command '%s'", cmd);
+        return sf_cli_usage_error("unknown option '%s'", cmd);
+    return sf_cli_usage_error("unknown command '%s'", cmd);
 }

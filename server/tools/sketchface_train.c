@@ -13,6 +13,7 @@
 #include "model.h"
 #include "model_file.h"
 #include "model_summary.h"
+#include "cli.h"
 
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
@@ -35,31 +36,6 @@ static void usage(FILE *f)
             "      --version       print the version and exit\n"
             "  progress goes to stderr, the model summary to stdout\n"
             "  exit status: 0 done, 1 failed, 2 usage error\n");
-}
-
-/* A usage error: one line naming it, a pointer to --help, status 2. */
-__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("sketchface-train: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputs("\ntry 'sketchface-train --help'\n", stderr);
-    return 2;
-}
-
-/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
-static int bad_option(int ch, char **argv)
-{
-    const char *arg = argv[optind - 1];
-    if (ch == ':')
-        return usage_error("option '%s' needs a value", arg);
-    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
-        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
-    if (optopt)
-        return usage_error("unknown option '-%c'", optopt);
-    return usage_error("unknown option '%s'", arg);
 }
 
 typedef struct progress_state {
@@ -88,7 +64,7 @@ static int parse_count(const char *s, const char *flag, int *out)
     char *end;
     long v = strtol(s, &end, 10);
     if (*s == '\0' || *end || v < 1 || v > 100000) {
-        usage_error("%s needs a positive integer, got '%s'", flag, s);
+        sf_cli_usage_error("%s needs a positive integer, got '%s'", flag, s);
         return 0;
     }
     *out = (int)v;
@@ -97,6 +73,7 @@ static int parse_count(const char *s, const char *flag, int *out)
 
 int main(int argc, char **argv)
 {
+    sf_cli_name("sketchface-train");
     enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY, OPT_VERSION };
     static const struct option longopts[] = {
         {"output", required_argument, NULL, 'o'},
@@ -133,18 +110,18 @@ int main(int argc, char **argv)
             break;
         case OPT_SUMMARY: summary = optarg; break;
         case OPT_VERSION: printf("sketchface-train %s\n", SKETCHFACE_VERSION); return 0;
-        default: return bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
     }
     if (summary && (optind != argc || output))
-        return usage_error("--summary FILE takes no CHARACTER_DIR or -o");
+        return sf_cli_usage_error("--summary FILE takes no CHARACTER_DIR or -o");
     if (!summary) {
         if (optind == argc)
-            return usage_error("missing CHARACTER_DIR");
+            return sf_cli_usage_error("missing CHARACTER_DIR");
         if (optind < argc - 1)
-            return usage_error("unexpected argument '%s'", argv[optind + 1]);
+            return sf_cli_usage_error("unexpected argument '%s'", argv[optind + 1]);
         if (!output)
-            return usage_error("missing -o FILE");
+            return sf_cli_usage_error("missing -o FILE");
     }
     sf_error err = {0};
     sf_model model;

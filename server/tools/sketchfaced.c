@@ -16,6 +16,7 @@
 #include <cblas.h>
 
 #include "app.h"
+#include "cli.h"
 
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
@@ -77,31 +78,6 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             draco->position_bits, draco->speed);
 }
 
-/* A usage error: one line naming it, a pointer to --help, status 2. */
-__attribute__((format(printf, 1, 2))) static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("sketchfaced: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    va_end(ap);
-    fputs("\ntry 'sketchfaced --help'\n", stderr);
-    return 2;
-}
-
-/* getopt_long's '?' or ':' (optstring starting with ':', opterr 0). */
-static int bad_option(int ch, char **argv)
-{
-    const char *arg = argv[optind - 1];
-    if (ch == ':')
-        return usage_error("option '%s' needs a value", arg);
-    if (optopt && strncmp(arg, "--", 2) == 0 && strchr(arg, '='))
-        return usage_error("option '%.*s' takes no value", (int)(strchr(arg, '=') - arg), arg);
-    if (optopt)
-        return usage_error("unknown option '-%c'", optopt);
-    return usage_error("unknown option '%s'", arg);
-}
-
 /* A whole decimal number in [lo, hi], or exit with a message. */
 static long long number(const char *opt, const char *s, long long lo, long long hi)
 {
@@ -109,7 +85,7 @@ static long long number(const char *opt, const char *s, long long lo, long long 
     errno = 0;
     long long v = strtoll(s, &end, 10);
     if (errno || end == s || *end || v < lo || v > hi)
-        exit(usage_error("--%s must be a whole number in %lld-%lld, not '%s'", opt, lo, hi, s));
+        exit(sf_cli_usage_error("--%s must be a whole number in %lld-%lld, not '%s'", opt, lo, hi, s));
     return v;
 }
 
@@ -120,7 +96,7 @@ static double decimal(const char *opt, const char *s, double lo, double hi)
     errno = 0;
     double v = strtod(s, &end);
     if (errno || end == s || *end || !(v >= lo && v <= hi))
-        exit(usage_error("--%s must be a number in %g-%g, not '%s'", opt, lo, hi, s));
+        exit(sf_cli_usage_error("--%s must be a number in %g-%g, not '%s'", opt, lo, hi, s));
     return v;
 }
 
@@ -134,16 +110,16 @@ static int check_listen(const char *opt, const char *spec, int *loopback)
     const char *colon = strrchr(spec, ':');
     size_t hl = colon ? (size_t)(colon - spec) : 0;
     if (!colon || hl == 0 || hl >= sizeof host)
-        return usage_error("%s '%s': must be HOST:PORT", opt, spec);
+        return sf_cli_usage_error("%s '%s': must be HOST:PORT", opt, spec);
     memcpy(host, spec, hl);
     host[hl] = 0;
     char *end;
     long port = strtol(colon + 1, &end, 10);
     if (end == colon + 1 || *end || port < 0 || port > 65535)
-        return usage_error("%s '%s': the port must be 0-65535", opt, spec);
+        return sf_cli_usage_error("%s '%s': the port must be 0-65535", opt, spec);
     int v6 = host[0] == '[';
     if (v6 && (hl < 3 || host[hl - 1] != ']'))
-        return usage_error("%s '%s': [ without ]", opt, spec);
+        return sf_cli_usage_error("%s '%s': [ without ]", opt, spec);
     if (v6)
         host[hl - 1] = 0;
     struct addrinfo hints = {.ai_family = v6 ? AF_INET6 : AF_UNSPEC, .ai_socktype = SOCK_STREAM,
@@ -151,7 +127,7 @@ static int check_listen(const char *opt, const char *spec, int *loopback)
     struct addrinfo *res;
     int gai = getaddrinfo(v6 ? host + 1 : host, colon + 1, &hints, &res);
     if (gai != 0)
-        return usage_error("%s '%s': %s", opt, spec,
+        return sf_cli_usage_error("%s '%s': %s", opt, spec,
                            gai == EAI_SYSTEM ? strerror(errno)
                            : v6              ? "not an IPv6 address"
                                              : gai_strerror(gai));
@@ -174,6 +150,7 @@ static int check_listen(const char *opt, const char *spec, int *loopback)
 
 int main(int argc, char **argv)
 {
+    sf_cli_name("sketchfaced");
     sf_server_config cfg;
     sf_server_config_default(&cfg);
     sf_draco_opts draco = SF_DRACO_DEFAULTS;
@@ -257,7 +234,7 @@ int main(int argc, char **argv)
             if (!optarg[0] || strlen(optarg) > 64 ||
                 strspn(optarg, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") !=
                     strlen(optarg)) {
-                return usage_error("--instance-name must be 1-64 of A-Z a-z 0-9 . _ -");
+                return sf_cli_usage_error("--instance-name must be 1-64 of A-Z a-z 0-9 . _ -");
             }
             cfg.instance_name = optarg;
             break;
@@ -265,13 +242,13 @@ int main(int argc, char **argv)
         case ALLOW_ROOT: allow_root = 1; break;
         case 'h': usage(stdout, &cfg, &draco); return 0;
         case 'V': printf("sketchfaced %s\n", SKETCHFACE_VERSION); return 0;
-        default: return bad_option(ch, argv);
+        default: return sf_cli_bad_option(ch, argv);
         }
     }
     if (optind != argc)
-        return usage_error("unexpected argument '%s'", argv[optind]);
+        return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
     if (cfg.loops > 1 && cfg.threads > 0)
-        return usage_error("--loops poses on each loop: give --threads 0 or leave it out");
+        return sf_cli_usage_error("--loops poses on each loop: give --threads 0 or leave it out");
     int http_loopback = 1, binary_loopback = 1;
     if (check_listen("--listen", cfg.listen, &http_loopback) != 0 ||
         (cfg.listen_binary && check_listen("--listen-binary", cfg.listen_binary,
