@@ -72,6 +72,21 @@ static void proto_seeds(void)
     pr.method = 1;
     sfp_encode_pose_request(&raw, 3, &pr);
     put("proto", "pose_raw_axes", raw.data, raw.len);
+    /* Version 2: local control (a base by name, pins by FP and region). */
+    sfp_buf keep = {0};
+    uint16_t pins[] = {3, 9};
+    sfp_str regions[] = {{"mouth", 5}};
+    pr.rest = SFP_REST_KEEP;
+    pr.base_kind = SFP_BASE_POSE;
+    pr.base_pose = (sfp_str){"pose_1", 6};
+    pr.n_pins = 2, pr.pins = pins;
+    pr.n_pin_regions = 1, pr.pin_regions = regions;
+    sfp_encode_pose_request(&keep, 4, &pr);
+    put("proto", "pose_keep_v2", keep.data, keep.len);
+    sfp_buf_free(&keep);
+    pr.rest = SFP_REST_DEFAULT;
+    pr.base_kind = SFP_BASE_NONE;
+    pr.n_pins = pr.n_pin_regions = 0;
     sfp_buf mesh = {0};
     sfp_mesh_request mr = {.character = {"tiny", 4}, .pose = {"pose_1", 6}, .mesh_format = SFP_MESH_RAW};
     sfp_encode_mesh_request(&mesh, 4, &mr);
