@@ -466,12 +466,12 @@ static void test_front_precomputed_as_per_request(void **state)
 
 /* A clean stroke along a training pose's upper lip, in stroke order, is
  * labelled as exactly those FPs, with point labels in path order. */
-static void test_labels_follow_the_stroke(void **state)
+/* A clean stroke along the smile's upper lip, corner 8.3 to corner 8.4
+ * (uv: room for 61 points); returns its point count. */
+static int upper_lip_stroke(double *uv)
 {
-    (void)state;
     const char *ids[] = {"8.3", "8.5", "8.9", "8.1", "8.10", "8.6", "8.4"};
     const double *fps = full.fp_poses + (size_t)1 * 3 * ch.n_features; /* smile */
-    double uv[2 * 61];
     sf_view front;
     sf_view_named("front", &front, NULL);
     int n = 0;
@@ -482,10 +482,20 @@ static void test_labels_follow_the_stroke(void **state)
         for (int t = 0; t < 10; t++, n++)
             for (int j = 0; j < 2; j++)
                 uv[2 * n + j] = a[j] + (b[j] - a[j]) * t / 10.0;
-        if (k == 5)
-            uv[2 * n] = b[0], uv[2 * n + 1] = b[1], n++;
     }
+    sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, "8.4"), uv + 2 * n);
+    return n + 1;
+}
+
+static void test_labels_follow_the_stroke(void **state)
+{
+    (void)state;
+    const char *ids[] = {"8.3", "8.5", "8.9", "8.1", "8.10", "8.6", "8.4"}; /* as drawn */
+    double uv[2 * 61];
+    int n = upper_lip_stroke(uv);
     sf_stroke st = {n, uv};
+    sf_view front;
+    sf_view_named("front", &front, NULL);
     /* Strokes and explicit FPs together: the explicit FP wins where both
      * give one, every stroke FP keeps its (u, v). */
     sf_fixed_fp corner = {.feature = sf_model_feature_index(&full, "8.4"), .xyz = {-3.5, -2.0, 9.0}};
@@ -543,26 +553,6 @@ static void test_stroke_reach(void **state)
 
 /* ---- a stroke's alternative readings, and forcing one (issue 17) ---- */
 
-/* A clean stroke along the smile's upper lip, corner 8.3 to corner 8.4
- * (uv: room for 61 points); returns its point count. */
-static int upper_lip_stroke(double *uv)
-{
-    const char *ids[] = {"8.3", "8.5", "8.9", "8.1", "8.10", "8.6", "8.4"};
-    const double *fps = full.fp_poses + (size_t)1 * 3 * ch.n_features; /* smile */
-    sf_view front;
-    sf_view_named("front", &front, NULL);
-    int n = 0;
-    for (int k = 0; k + 1 < 7; k++) {
-        double a[2], b[2];
-        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k]), a);
-        sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, ids[k + 1]), b);
-        for (int t = 0; t < 10; t++, n++)
-            for (int j = 0; j < 2; j++)
-                uv[2 * n + j] = a[j] + (b[j] - a[j]) * t / 10.0;
-    }
-    sf_view_project(&front, fps + 3 * sf_model_feature_index(&full, "8.4"), uv + 2 * n);
-    return n + 1;
-}
 
 static int same_reading(const sf_reading *a, const sf_reading *b)
 {

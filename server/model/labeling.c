@@ -129,6 +129,18 @@ sf_reading sf_run_reading(const sf_labeler *l, int r)
     return (sf_reading){.group = run->group, .first = forward ? a : b, .last = forward ? b : a};
 }
 
+int sf_reading_fps(const sf_character *c, const sf_reading *r, int *fps)
+{
+    const sf_feature_group *g = &c->groups[r->group];
+    int n = 0;
+    for (int f = r->first; n < g->count; f = f + 1 < g->first + g->count ? f + 1 : g->first) {
+        fps[n++] = f;
+        if (f == r->last)
+            break;
+    }
+    return n;
+}
+
 sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
 {
     memset(l, 0, sizeof *l);

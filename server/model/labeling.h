@@ -142,8 +142,13 @@ sf_code sf_label_strokes_forced(const sf_labeler *l, const sf_view *view,
                                 const sf_reading *forced, int alternatives,
                                 sf_stroke_labels *out, sf_error *err);
 
-/* The reading of run r (an index into l->runs). */
+/* The reading of run r (an index into l->runs): first to last runs
+ * forward in the group's table order (round the loop in a closed group). */
 sf_reading sf_run_reading(const sf_labeler *l, int r);
+
+/* The FPs of such a reading, first to last, into fps (room for the group's
+ * count); returns how many. */
+int sf_reading_fps(const sf_character *c, const sf_reading *r, int *fps);
 
 void sf_stroke_labels_free(sf_stroke_labels *s);
 

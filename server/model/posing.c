@@ -149,41 +149,32 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
  * would change nothing. */
 #define STILL_CM 0.05
 
-/* Mean distance in the view from the stroke's points nearest each FP of
- * reading r to where the base has that FP. */
-static double reading_gap(const sf_model *m, const sf_view *view, const double *base,
-                          const sf_stroke *st, const sf_reading *r)
+/* Mean distance in the view from the stroke's points nearest each of the
+ * n FPs fps to where the base has that FP. */
+static double reading_gap(const sf_view *view, const double *base, const sf_stroke *st,
+                          const int *fps, int n)
 {
-    const sf_feature_group *g = &m->character.groups[r->group];
-    int n = 0;
     double total = 0.0;
-    for (int f = r->first;; f = f + 1 < g->first + g->count ? f + 1 : g->first) {
+    for (int k = 0; k < n; k++) {
         double at[2], best = INFINITY;
-        sf_view_project(view, base + 3 * f, at);
+        sf_view_project(view, base + 3 * fps[k], at);
         for (int i = 0; i < st->n; i++) {
             double d = hypot(st->uv[2 * i] - at[0], st->uv[2 * i + 1] - at[1]);
             best = d < best ? d : best;
         }
-        total += best, n++;
-        if (f == r->last || n > g->count)
-            break;
+        total += best;
     }
     return n ? total / n : 0.0;
 }
 
-/* Does reading r hold an FP that another stroke than s placed? */
-static int claimed_elsewhere(const sf_model *m, const sf_pose_result *out, int s,
-                             const sf_reading *r)
+/* Does another stroke than s place one of the n FPs fps? */
+static int claimed_elsewhere(const sf_pose_result *out, int s, const int *fps, int n)
 {
-    const sf_feature_group *g = &m->character.groups[r->group];
-    for (int f = r->first, n = 0; n <= g->count; f = f + 1 < g->first + g->count ? f + 1 : g->first, n++) {
-        for (int o = 0; o < out->n_strokes; o++)
-            for (int j = 0; o != s && j < out->labels[o].n_placed; j++)
-                if (out->labels[o].placed[j].feature == f)
+    for (int o = 0; o < out->n_strokes; o++)
+        for (int j = 0; o != s && j < out->labels[o].n_placed; j++)
+            for (int k = 0; k < n; k++)
+                if (out->labels[o].placed[j].feature == fps[k])
                     return 1;
-        if (f == r->last)
-            break;
-    }
     return 0;
 }
 
@@ -192,9 +183,9 @@ static int claimed_elsewhere(const sf_model *m, const sf_pose_result *out, int s
  * to close the eye, read as the lower lid) is read instead as the first of
  * its alternatives in the same region, at least as long and placed by no
  * other stroke, that it moves. forced receives the readings (group -1: as
- * labelled); 1 if any changed. */
+ * labelled); 1 if any changed. fps: room for n_features FP indices. */
 static int prefer_change(const sf_poser *p, const sf_pose_request *req, const double *base,
-                         const sf_pose_result *out, sf_reading *forced)
+                         const sf_pose_result *out, sf_reading *forced, int *fps)
 {
     const sf_model *m = p->model;
     const sf_regions *rs = &m->regions;
@@ -204,17 +195,16 @@ static int prefer_change(const sf_poser *p, const sf_pose_request *req, const do
         forced[s] = req->labels ? req->labels[s] : (sf_reading){.group = -1};
         if (forced[s].group >= 0 || l->n_alternatives < 2 || l->n_placed == 0)
             continue;
-        const sf_reading *mine = &l->alternatives[0].reading;
-        if (reading_gap(m, &req->view, base, &req->strokes[s], mine) > STILL_CM)
+        int n = sf_reading_fps(&m->character, &l->alternatives[0].reading, fps);
+        if (reading_gap(&req->view, base, &req->strokes[s], fps, n) > STILL_CM)
             continue;
         int region = rs->fp_region[l->placed[0].feature];
         for (int a = 1; a < l->n_alternatives; a++) {
             const sf_reading *r = &l->alternatives[a].reading;
-            const sf_feature_group *g = &m->character.groups[r->group];
-            int len = (r->last - r->first + g->count) % g->count + 1;
-            if (rs->fp_region[r->first] != region || len < l->n_placed ||
-                reading_gap(m, &req->view, base, &req->strokes[s], r) <= STILL_CM ||
-                claimed_elsewhere(m, out, s, r))
+            n = sf_reading_fps(&m->character, r, fps);
+            if (rs->fp_region[r->first] != region || n < l->n_placed ||
+                reading_gap(&req->view, base, &req->strokes[s], fps, n) <= STILL_CM ||
+                claimed_elsewhere(out, s, fps, n))
                 continue;
             forced[s] = *r;
             changed = 1;
@@ -248,13 +238,15 @@ static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
     }
     sf_stroke_labels *ranked = calloc((size_t)out->n_strokes, sizeof *ranked);
     sf_reading *forced = calloc((size_t)out->n_strokes, sizeof *forced);
-    sf_code rc = ranked && forced ? SF_OK : sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    int *fps = malloc(sizeof *fps * (size_t)m->character.n_features);
+    sf_code rc = ranked && forced && fps ? SF_OK
+                                         : sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
     if (rc == SF_OK && !req->want_alternatives)
         rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, out->n_strokes,
                                      req->method, req->labels, 1, ranked, err);
     const sf_pose_result with = {.n_strokes = out->n_strokes,
                                  .labels = req->want_alternatives ? out->labels : ranked};
-    if (rc == SF_OK && prefer_change(p, req, base, &with, forced)) {
+    if (rc == SF_OK && prefer_change(p, req, base, &with, forced, fps)) {
         for (int s = 0; s < out->n_strokes; s++)
             sf_stroke_labels_free(&out->labels[s]);
         rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, out->n_strokes,
@@ -265,7 +257,19 @@ static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
         sf_stroke_labels_free(&ranked[s]);
     free(ranked);
     free(forced);
+    free(fps);
     return rc;
+}
+
+/* The request's explicit FPs as exact observations (they win over strokes). */
+static void add_fixed(const sf_pose_request *req, sf_fp_obs *obs)
+{
+    for (int i = 0; i < req->n_fixed; i++) {
+        sf_fp_obs *o = &obs[req->fixed[i].feature];
+        o->kind = SF_OBS_FULL;
+        memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
+        o->noise = 0.0;
+    }
 }
 
 /* "rest": "keep": every region the observations touch is edited from the
@@ -303,12 +307,7 @@ static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, sf_pose_
             return rc;
         slide_placements(req, out, obs, weight, out->fps);
     }
-    for (int i = 0; i < req->n_fixed; i++) {
-        sf_fp_obs *o = &obs[req->fixed[i].feature];
-        o->kind = SF_OBS_FULL;
-        memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
-        o->noise = 0.0;
-    }
+    add_fixed(req, obs);
     memcpy(out->fps, base, sizeof *out->fps * n3);
     out->component = -1;
     if (req->want_mesh) {
@@ -377,12 +376,7 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     if (req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 &&
         (rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
         goto done;
-    for (int i = 0; i < req->n_fixed; i++) {
-        sf_fp_obs *o = &obs[req->fixed[i].feature];
-        o->kind = SF_OBS_FULL;
-        memcpy(o->value, req->fixed[i].xyz, sizeof o->value);
-        o->noise = 0.0;
-    }
+    add_fixed(req, obs);
     sf_completion_opts co = {.keep_observed = 1, .alternative = completion_alternative(m, req)};
     if ((rc = sf_complete_pose(&m->fp_model, obs, &req->view, &co, out->fps,
                                &out->component, err)) != SF_OK)

@@ -198,6 +198,17 @@ static sf_region *add_region(sf_regions *rs, const char *name, int cap)
     return r->fps ? r : NULL;
 }
 
+/* +1 when all of r's FPs are on the subject's left, -1 on the right, 0
+ * for a region on or across the midline. */
+static int region_side(const sf_model *m, const sf_region *r)
+{
+    int side = side_of(m->fp_poses[3 * r->fps[0]]);
+    for (int i = 1; i < r->n_fps; i++)
+        if (side_of(m->fp_poses[3 * r->fps[i]]) != side)
+            return 0;
+    return side;
+}
+
 /* A region with SIDE_FPS or more FPs on each side of the midline (the
  * mouth) is split into its left half (_l), its right half (_r) and its
  * midline FPs (keeping the name): one corner of a smile, or a lip drawn on
@@ -248,13 +259,14 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
     const sf_character *c = &m->character;
     int nf = c->n_features;
     int *group_region = malloc(sizeof *group_region * (size_t)c->n_groups);
+    int *side = malloc(sizeof *side * (size_t)nf);
     double *work = malloc(sizeof *work * ((size_t)3 * nf * rs->n_ex + (size_t)rs->n_ex * (rs->n_ex + 2)));
     rs->r = calloc((size_t)nf, sizeof *rs->r);
     rs->fp_region = malloc(sizeof *rs->fp_region * (size_t)nf);
-    if (!group_region || !work || !rs->r || !rs->fp_region) {
-        free(group_region);
-        free(work);
-        return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+    sf_code rc = SF_OK;
+    if (!group_region || !side || !work || !rs->r || !rs->fp_region) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+        goto done;
     }
     for (int f = 0; f < nf; f++)
         rs->fp_region[f] = -1;
@@ -276,9 +288,8 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
         int is_lips = strncmp(gr->name, "lips", 4) == 0;
         if (group_region[g] < 0) {
             if (!add_region(rs, is_lips ? "mouth" : gr->name, nf)) {
-                free(group_region);
-                free(work);
-                return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+                rc = sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+                goto done;
             }
             group_region[g] = rs->n - 1;
         } else if (is_lips) { /* the lip lines and what touches them: the mouth */
@@ -289,29 +300,24 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
             r->fps[r->n_fps++] = f, rs->fp_region[f] = group_region[g];
     }
     int n_sketch_regions = rs->n;
+    for (int k = 0; k < n_sketch_regions; k++)
+        side[k] = region_side(m, &rs->r[k]);
     for (int f = 0; f < nf; f++) {
         if (rs->fp_region[f] >= 0)
             continue;
         int best = -1;
         double best_r2 = MIN_R2;
         for (int k = 0; k < n_sketch_regions; k++) {
-            const sf_region *r = &rs->r[k];
-            int side = side_of(m->fp_poses[3 * r->fps[0]]);
-            for (int i = 1; i < r->n_fps; i++)
-                if (side_of(m->fp_poses[3 * r->fps[i]]) != side)
-                    side = 0;
-            int one_sided = side != 0;
-            if (one_sided && side_of(m->fp_poses[3 * f]) == 0)
+            if (side[k] != 0 && side_of(m->fp_poses[3 * f]) == 0)
                 continue;
-            double r2 = explained(rs, r, f, work);
+            double r2 = explained(rs, &rs->r[k], f, work);
             if (r2 > best_r2)
                 best = k, best_r2 = r2;
         }
         if (best < 0) {
             if (!add_region(rs, c->features[f].name, 1)) {
-                free(group_region);
-                free(work);
-                return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+                rc = sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+                goto done;
             }
             best = rs->n - 1;
         }
@@ -319,11 +325,8 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
         r->fps[r->n_fps++] = f;
         rs->fp_region[f] = best;
     }
-    if (split_sides(rs, m, err) != SF_OK) {
-        free(group_region);
-        free(work);
-        return err && err->code ? err->code : SF_ERR_NOMEM;
-    }
+    if ((rc = split_sides(rs, m, err)) != SF_OK)
+        goto done;
     for (int k = 0; k < rs->n; k++) { /* table order */
         sf_region *r = &rs->r[k];
         for (int i = 1; i < r->n_fps; i++)
@@ -333,9 +336,11 @@ static sf_code assign_fps(sf_regions *rs, const sf_model *m, sf_error *err)
                 r->fps[j - 1] = t;
             }
     }
+done:
     free(group_region);
+    free(side);
     free(work);
-    return SF_OK;
+    return rc;
 }
 
 /* ---- blend weights ---- */
@@ -568,15 +573,14 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
     for (int i = 0; i < g->n_fps; i++) {
         int f = g->fps[i];
         const double *base = fps + 3 * f;
+        static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
         if (pinned && pinned[f]) {
-            static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
             for (int c = 0; c < 3; c++)
                 add_row(rs, f, axes[c], 0.0, PIN_WEIGHT, H, b);
             continue;
         }
         const sf_fp_obs *o = &obs[f];
         if (o->kind == SF_OBS_FULL) {
-            static const double axes[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
             for (int c = 0; c < 3; c++)
                 add_row(rs, f, axes[c], o->value[c] - base[c], 1.0, H, b);
             rows += 3;
