@@ -344,8 +344,12 @@ sf_code sf_complete_pose(const sf_mppca *m, const sf_fp_obs *obs,
         for (int si = 0; si < n_scales; si++) {
             sf_obs_info_clear(&info);
             for (int i = 0; i < n_fp; i++) {
-                scale_obs(&obs[i], p, NOISE_SCALES[si], &scaled[i]);
-                sf_obs_info_add_fp(&info, p, i, &scaled[i], view);
+                const sf_fp_obs *o = &obs[i]; /* the first scale is the observations as given */
+                if (si > 0) {
+                    scale_obs(&obs[i], p, NOISE_SCALES[si], &scaled[i]);
+                    o = &scaled[i];
+                }
+                sf_obs_info_add_fp(&info, p, i, o, view);
             }
             double ll;
             if (sf_obs_info_solve(&info, x, NULL, &ll, work) != 0)
