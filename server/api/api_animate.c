@@ -51,7 +51,9 @@ static void frames_json(sf_conn *c, sf_http_request *r, const sf_keyframes *k, d
 }
 
 /* Frame j's mesh is posed from its own FPs (as `sketchface animate
- * --obj-dir`) and Draco-encoded; the frames go back to back, request id j. */
+ * --obj-dir`), or blended from the keyframes' own meshes where they have
+ * them (a session's), and Draco-encoded; the frames go back to back,
+ * request id j. */
 static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
                               const sf_keyframes *k, double fps)
 {
@@ -81,7 +83,10 @@ static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
     for (int j = 0; j < f.n_frames && status == 200; j++) {
         double t0 = sf_monotonic_seconds();
         sf_spline_blend(f.weights + (size_t)j * k->n, k->n, k->values, k->dim, o.result.fps);
-        if (sf_model_fps_to_mesh(m, o.result.fps, o.result.vertices, &err) != SF_OK) {
+        if (k->meshes) /* the FP → mesh map is affine: a blend of the keyframes' meshes */
+            sf_spline_blend(f.weights + (size_t)j * k->n, k->n, k->meshes,
+                            3 * m->character.n_vertices, o.result.vertices);
+        else if (sf_model_fps_to_mesh(m, o.result.fps, o.result.vertices, &err) != SF_OK) {
             status = 500;
             break;
         }

@@ -330,7 +330,10 @@ sf_code sf_gltf_keyframe_animation(const sf_model *m, const sf_keyframes *k, dou
         return sf_fail(err, SF_ERR_NOMEM, "glTF animation: out of memory for %d meshes", k->n);
     }
     for (int i = 0; i < k->n && rc == SF_OK; i++)
-        rc = sf_model_fps_to_mesh(m, k->values + (size_t)i * k->dim, meshes + i * mesh, err);
+        if (k->meshes)
+            memcpy(meshes + i * mesh, k->meshes + i * mesh, sizeof *meshes * mesh);
+        else
+            rc = sf_model_fps_to_mesh(m, k->values + (size_t)i * k->dim, meshes + i * mesh, err);
     if (rc == SF_OK) {
         sf_gltf_morph_animation a = {
             .character = c, .base = m->neutral, .n_targets = k->n, .targets = meshes,

@@ -49,7 +49,7 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
                                       sf_error *err);
 
 /* The whole pipeline for sorted keyframes k of FP poses (k->dim =
- * 3·n_features): keyframe meshes by sf_model_fps_to_mesh, the neutral as
+ * 3·n_features): keyframe meshes by sf_model_fps_to_mesh (or k->meshes), the neutral as
  * base, frames at fps (sf_animation_frames), labels as target names.
  * Exact when the FP → mesh map is affine (m->dual.map.k == 1, the default);
  * with several mapping components the frames blend the keyframe meshes,

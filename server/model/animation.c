@@ -32,6 +32,7 @@ void sf_keyframes_free(sf_keyframes *k)
     free(k->times);
     free(k->values);
     free(k->labels);
+    free(k->meshes);
     memset(k, 0, sizeof *k);
 }
 
@@ -60,6 +61,8 @@ sf_code sf_keyframes_sort(sf_keyframes *k, sf_error *err)
     if (k->n < 1 || k->n > SF_ANIM_MAX_KEYFRAMES || k->dim < 1 || !k->times || !k->values)
         return sf_fail(err, SF_ERR_INVALID, "animation: %d keyframes (1 to %d allowed)", k->n,
                        SF_ANIM_MAX_KEYFRAMES);
+    if (k->meshes)
+        return sf_fail(err, SF_ERR_INVALID, "animation: keyframes with meshes come sorted");
     sf_code rc = check_tension(k->tension, err);
     if (rc != SF_OK)
         return rc;

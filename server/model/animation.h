@@ -38,6 +38,10 @@ typedef struct sf_keyframes {
     double *times;               /* n */
     double *values;              /* n × dim */
     char (*labels)[SF_NAME_LEN]; /* n names (may be empty), e.g. the pose */
+    /* NULL, or n × 3·n_vertices: each keyframe's own mesh, used instead of
+     * the model's mesh of its FPs (a session's keyframes, whose poses have
+     * region coefficients: posing.h, sf_pose_layered). Its maker sorts. */
+    double *meshes;
 } sf_keyframes;
 
 /* Allocate n zeroed keyframes of dim values, tension 0. n in

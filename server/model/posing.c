@@ -59,6 +59,7 @@ void sf_pose_result_free(sf_pose_result *r)
     for (int s = 0; r->labels && s < r->n_strokes; s++)
         sf_stroke_labels_free(&r->labels[s]);
     free(r->labels);
+    free(r->coeffs);
     free(r->fps);
     free(r->vertices);
     memset(r, 0, sizeof *r);
@@ -217,10 +218,9 @@ static int prefer_change(const sf_poser *p, const sf_pose_request *req, const do
 /* Label again where prefer_change reads a stroke otherwise. Only a request
  * whose strokes would change nothing costs the ranking of alternatives. */
 static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
-                               sf_pose_result *out, sf_error *err)
+                               const double *base, sf_pose_result *out, sf_error *err)
 {
     const sf_model *m = p->model;
-    const double *base = req->base ? req->base : m->fp_poses;
     /* Only when no stroke changes anything: in a sketch of many strokes,
      * one drawn where the face already is says "this stays". */
     for (int s = 0; s < out->n_strokes; s++) {
@@ -276,7 +276,7 @@ static void add_fixed(const sf_pose_request *req, sf_fp_obs *obs)
  * base (regions.h), the others stay exactly as the base has them. fps
  * holds the base and receives the pose; vertices (may be NULL) likewise. */
 static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const sf_fp_obs *obs,
-                            double *fps, double *vertices, sf_error *err)
+                            double *fps, double *vertices, double *coeffs, sf_error *err)
 {
     const sf_regions *rs = &p->model->regions;
     for (int r = 0; r < rs->n; r++) {
@@ -285,41 +285,72 @@ static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const
             touched = obs[rs->r[r].fps[i]].kind != SF_OBS_NONE;
         sf_code rc;
         if (touched &&
-            (rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices, err)) != SF_OK)
+            (rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices,
+                                 coeffs ? coeffs + (size_t)r * rs->n_ex : NULL, err)) != SF_OK)
             return rc;
     }
     return SF_OK;
 }
 
-static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, sf_pose_result *out,
-                         sf_fp_obs *obs, const double *weight, sf_error *err)
+/* base: the base's FPs (its origin's with its coefficients). */
+static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, const double *base,
+                         sf_pose_result *out, sf_fp_obs *obs, const double *weight, sf_error *err)
 {
     const sf_model *m = p->model;
-    size_t n3 = 3 * (size_t)m->character.n_features;
-    const double *base = req->base ? req->base : m->fp_poses;
+    size_t n3 = 3 * (size_t)m->character.n_features, nz = sf_regions_n_coeffs(&m->regions);
     sf_code rc;
     /* Fit where each stroke's FPs sit along it, as the default completion
      * does, with the edit as the model. */
     for (int it = 0; req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 && it < REFINE_ROUNDS;
          it++) {
         memcpy(out->fps, base, sizeof *out->fps * n3);
-        if ((rc = edit_regions(p, req, obs, out->fps, NULL, err)) != SF_OK)
+        if ((rc = edit_regions(p, req, obs, out->fps, NULL, NULL, err)) != SF_OK)
             return rc;
         slide_placements(req, out, obs, weight, out->fps);
     }
     add_fixed(req, obs);
     memcpy(out->fps, base, sizeof *out->fps * n3);
     out->component = -1;
+    if (!(out->coeffs = calloc(nz ? nz : 1, sizeof *out->coeffs)))
+        return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    if (req->base_coeffs)
+        memcpy(out->coeffs, req->base_coeffs, sizeof *out->coeffs * nz);
     if (req->want_mesh) {
         size_t nv3 = 3 * (size_t)m->character.n_vertices;
         if (!(out->vertices = malloc(sizeof *out->vertices * nv3)))
             return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
-        if (!req->base)
-            memcpy(out->vertices, m->neutral, sizeof *out->vertices * nv3);
-        else if ((rc = sf_model_fps_to_mesh(m, base, out->vertices, err)) != SF_OK)
+        if ((rc = sf_pose_layered(m, req->base, req->base_coeffs, NULL, out->vertices, err)) !=
+            SF_OK)
             return rc;
     }
-    return edit_regions(p, req, obs, out->fps, out->vertices, err);
+    return edit_regions(p, req, obs, out->fps, out->vertices, out->coeffs, err);
+}
+
+sf_code sf_pose_layered(const sf_model *m, const double *origin, const double *coeffs,
+                        double *fps, double *vertices, sf_error *err)
+{
+    const sf_regions *rs = &m->regions;
+    size_t n3 = 3 * (size_t)m->character.n_features, nv3 = 3 * (size_t)m->character.n_vertices;
+    if (origin && !memcmp(origin, m->fp_poses, sizeof *origin * n3))
+        origin = NULL;
+    if (fps)
+        memcpy(fps, origin ? origin : m->fp_poses, sizeof *fps * n3);
+    if (vertices) {
+        sf_code rc;
+        if (!origin)
+            memcpy(vertices, m->neutral, sizeof *vertices * nv3);
+        else if ((rc = sf_model_fps_to_mesh(m, origin, vertices, err)) != SF_OK)
+            return rc;
+    }
+    for (int r = 0; coeffs && r < rs->n; r++) {
+        const double *z = coeffs + (size_t)r * rs->n_ex;
+        int any = 0;
+        for (int i = 0; i < rs->n_ex && !any; i++)
+            any = z[i] != 0.0;
+        if (any)
+            sf_region_add(rs, r, z, fps, vertices);
+    }
+    return SF_OK;
 }
 
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
@@ -345,13 +376,19 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
     }
     sf_fp_obs *obs = calloc(nf, sizeof *obs);
     double *weight = calloc(nf, sizeof *weight);
+    /* The base's FPs: its origin's, with its region coefficients on top. */
+    double *layered = req->base_coeffs ? malloc(sizeof *layered * 3 * nf) : NULL;
+    const double *base = layered ? layered : req->base ? req->base : m->fp_poses;
     out->fps = malloc(sizeof *out->fps * 3 * nf);
     out->labels = calloc(req->n_strokes + 1, sizeof *out->labels);
     sf_code rc = SF_OK;
-    if (!obs || !weight || !out->fps || !out->labels) {
+    if (!obs || !weight || !out->fps || !out->labels || (req->base_coeffs && !layered)) {
         rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
         goto done;
     }
+    if (layered && (rc = sf_pose_layered(m, req->base, req->base_coeffs, layered, NULL, err)) !=
+                       SF_OK)
+        goto done;
     double t0 = now();
     if (req->n_strokes > 0) {
         rc = sf_label_strokes_forced(&p->labeler, &req->view, req->strokes, req->n_strokes,
@@ -361,14 +398,14 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
             goto done;
         out->n_strokes = req->n_strokes;
         if (req->method == SF_METHOD_DEFAULT &&
-            (rc = read_for_change(p, req, out, err)) != SF_OK)
+            (rc = read_for_change(p, req, base, out, err)) != SF_OK)
             goto done;
     }
     double t1 = now();
     out->stage_seconds[0] = t1 - t0;
     merge_placements(req, out, obs, weight);
     if (sf_pose_rest(req) == SF_REST_KEEP) {
-        rc = pose_keep(p, req, out, obs, weight, err);
+        rc = pose_keep(p, req, base, out, obs, weight, err);
         double t2 = now();
         out->stage_seconds[1] = t2 - t1; /* the mesh is part of the edit */
         goto done;
@@ -394,6 +431,7 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
 done:
     free(obs);
     free(weight);
+    free(layered);
     if (rc != SF_OK)
         sf_pose_result_free(out);
     return rc;

@@ -33,6 +33,9 @@ typedef struct sf_pose_request {
     int want_alternatives; /* 1: rank each stroke's readings (labeling.h); costs labelling time */
     sf_rest rest;
     const double *base;   /* the pose edited: 3·n_features FPs; NULL: the neutral */
+    /* With keep: the base's region coefficients on top of base (its
+     * origin; sf_pose_layered); NULL: none. */
+    const double *base_coeffs;
     const unsigned char *pinned; /* per FP, 1: must not move (keep only); NULL: none */
     /* Per stroke, a reading forced on it (group < 0: free; labeling.h,
      * sf_label_strokes_forced); NULL: none. Default method only. */
@@ -43,6 +46,8 @@ typedef struct sf_pose_result {
     double *fps;          /* 3·n_features, FP table order */
     double *vertices;     /* 3·n_vertices (NULL unless want_mesh) */
     int component;        /* FP pose model component used */
+    double *coeffs;       /* keep: the base's region coefficients plus the edit's
+                             (sf_regions_n_coeffs); NULL for infer */
     int n_strokes;
     sf_stroke_labels *labels; /* per stroke */
     /* Wall time of each stage (labelling, completion with refinement,
@@ -62,6 +67,14 @@ void sf_poser_free(sf_poser *p);
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
                 sf_pose_result *out, sf_error *err);
 void sf_pose_result_free(sf_pose_result *r);
+
+/* The pose of origin (3·n_features FPs; NULL: the neutral) with region
+ * coefficients coeffs on top (NULL: none): fps = origin + F_r z_r over each
+ * region's FPs, vertices = the mesh of origin + Σ_r w_r ⊙ (D z_r). The
+ * neutral's FPs give the neutral mesh itself (the global map only to
+ * rounding). fps or vertices may be NULL. */
+sf_code sf_pose_layered(const sf_model *m, const double *origin, const double *coeffs,
+                        double *fps, double *vertices, sf_error *err);
 
 /* The rest mode a request gets (SF_REST_DEFAULT resolved). */
 sf_rest sf_pose_rest(const sf_pose_request *req);

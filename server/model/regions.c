@@ -25,12 +25,16 @@
 #define SMOOTH_STEPS 10
 #define WEIGHT_CUT 1e-2
 /* The keep solve: the ridge on Δz relative to ‖F‖², the pull toward
- * motions the other regions' FPs do not share, the weight of a pin and of
- * the along-stroke row of a sketched FP (its place along a stroke is
- * loose), relative to an across-stroke row (prototype study, issue 17). */
+ * motions the other regions' FPs do not share, the weight of a pin, of a
+ * given FP (a dragged point lands where it is dropped: within 0.001 cm of
+ * a training pose's FPs, against 0.024 cm at weight 1; the whole-sketch
+ * figure from exact FPs moves 0.0441 -> 0.0449 cm) and of the along-stroke
+ * row of a sketched FP (its place along a stroke is loose), relative to an
+ * across-stroke row (prototype study, issue 17). */
 #define RIDGE 1e-5
 #define OTHER_PULL 1e-3
-#define PIN_WEIGHT 100.0
+#define PIN_WEIGHT 1e4
+#define GIVEN_WEIGHT 100.0
 #define ROW_VARIANCE 1e-4
 
 /* ---- the mesh graph ---- */
@@ -538,6 +542,45 @@ int sf_regions_find(const sf_regions *rs, const char *name)
 
 /* ---- the keep edit ---- */
 
+size_t sf_regions_n_coeffs(const sf_regions *rs)
+{
+    return (size_t)rs->n * (size_t)rs->n_ex;
+}
+
+void sf_region_add(const sf_regions *rs, int r, const double *z, double *fps, double *vertices)
+{
+    const sf_region *g = &rs->r[r];
+    int n = rs->n_ex;
+    for (int i = 0; fps && i < g->n_fps; i++) {
+        int f = g->fps[i];
+        for (int c = 0; c < 3; c++) {
+            const double *row = rs->F + (size_t)(3 * f + c) * n;
+            double d = 0.0;
+            for (int j = 0; j < n; j++)
+                d += row[j] * z[j];
+            fps[3 * f + c] += d;
+        }
+    }
+    /* The mesh: w ⊙ (D z) over the region's support, in float (D is), 8
+     * examples at a time: a few hundred thousand multiply-adds per region. */
+    typedef float v8f __attribute__((vector_size(32), aligned(4), may_alias));
+    float bz[64] __attribute__((aligned(32))) = {0};
+    for (int j = 0; j < n && j < 64; j++)
+        bz[j] = (float)z[j];
+    for (int s = 0; vertices && s < g->n_support; s++) {
+        int v = g->support[s];
+        float w = g->weight[s];
+        for (int c = 0; c < 3; c++) {
+            const float *row = rs->D + (size_t)(3 * v + c) * rs->ld;
+            v8f acc = {0};
+            for (int j = 0; j < rs->ld; j += 8)
+                acc += *(const v8f *)(row + j) * *(const v8f *)(bz + j);
+            float d = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
+            vertices[3 * v + c] += w * d;
+        }
+    }
+}
+
 /* One observed row: weight w on (dir · F_f) Δz = target. */
 static void add_row(const sf_regions *rs, int f, const double dir[3], double target, double w,
                     double *H, double *b)
@@ -555,7 +598,8 @@ static void add_row(const sf_regions *rs, int f, const double dir[3], double tar
 }
 
 sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const sf_fp_obs *obs,
-                       const unsigned char *pinned, double *fps, double *vertices, sf_error *err)
+                       const unsigned char *pinned, double *fps, double *vertices, double *dz,
+                       sf_error *err)
 {
     int n = rs->n_ex;
     if (r < 0 || r >= rs->n)
@@ -582,7 +626,7 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
         const sf_fp_obs *o = &obs[f];
         if (o->kind == SF_OBS_FULL) {
             for (int c = 0; c < 3; c++)
-                add_row(rs, f, axes[c], o->value[c] - base[c], 1.0, H, b);
+                add_row(rs, f, axes[c], o->value[c] - base[c], GIVEN_WEIGHT, H, b);
             rows += 3;
         } else if (o->kind == SF_OBS_VIEW) {
             /* Across the stroke it is sure; along it, loose (or both sure). */
@@ -607,33 +651,8 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
         return SF_OK;
     if (la_cholesky(n, H) != 0 || la_cholesky_solve(n, H, 1, b) != 0)
         return sf_fail(err, SF_ERR_NUMERIC, "region %s: the edit's system is singular", g->name);
-    for (int i = 0; i < g->n_fps; i++) {
-        int f = g->fps[i];
-        for (int c = 0; c < 3; c++) {
-            const double *row = rs->F + (size_t)(3 * f + c) * n;
-            double d = 0.0;
-            for (int j = 0; j < n; j++)
-                d += row[j] * b[j];
-            fps[3 * f + c] += d;
-        }
-    }
-    /* The mesh: w ⊙ (D Δz) over the region's support, in float (D is), 8
-     * examples at a time: a few hundred thousand multiply-adds per region. */
-    typedef float v8f __attribute__((vector_size(32), aligned(4), may_alias));
-    float bz[64] __attribute__((aligned(32))) = {0};
-    for (int j = 0; j < n; j++)
-        bz[j] = (float)b[j];
-    for (int s = 0; vertices && s < g->n_support; s++) {
-        int v = g->support[s];
-        float w = g->weight[s];
-        for (int c = 0; c < 3; c++) {
-            const float *row = rs->D + (size_t)(3 * v + c) * rs->ld;
-            v8f acc = {0};
-            for (int j = 0; j < rs->ld; j += 8)
-                acc += *(const v8f *)(row + j) * *(const v8f *)(bz + j);
-            float d = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
-            vertices[3 * v + c] += w * d;
-        }
-    }
+    sf_region_add(rs, r, b, fps, vertices);
+    for (int i = 0; dz && i < n; i++)
+        dz[i] += b[i];
     return SF_OK;
 }

@@ -50,8 +50,20 @@ int sf_regions_find(const sf_regions *rs, const char *name);
  * vertices (3·n_vertices) hold the base and receive the edit. obs says what
  * the request gives for each FP (only region r's are read: SF_OBS_VIEW in
  * view, SF_OBS_FULL); pinned (per FP, may be NULL) marks FPs that must not
- * move. With nothing observed the pose is left as it is. */
+ * move. With nothing observed the pose is left as it is. dz (n_ex, may be
+ * NULL) receives the edit's coefficients added to what it holds. */
 sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const sf_fp_obs *obs,
-                       const unsigned char *pinned, double *fps, double *vertices, sf_error *err);
+                       const unsigned char *pinned, double *fps, double *vertices, double *dz,
+                       sf_error *err);
+
+/* A pose's region coefficients: n_ex per region, region after region
+ * (sf_regions_n_coeffs of them). A pose edited with "rest": "keep" is its
+ * origin's plus, per region r, F_r z_r at r's FPs and w_r ⊙ (D z_r) on the
+ * mesh: the representation a session keeps (posing.h, sf_pose_layered). */
+size_t sf_regions_n_coeffs(const struct sf_regions *rs);
+
+/* Add region r's part of coefficients z (n_ex) to fps (3·n_features, r's
+ * FPs only) and vertices (3·n_vertices, r's support); either may be NULL. */
+void sf_region_add(const sf_regions *rs, int r, const double *z, double *fps, double *vertices);
 
 #endif
