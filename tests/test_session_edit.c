@@ -127,8 +127,38 @@ static void test_refusals(void **state)
                    "unknown key \"extra\"");
     expect_refused("{\"type\": \"set_fps\", \"feature_points\": {\"99.9\": [0, 0, 0]}}", 400,
                    "bad edit", NULL);
-    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], \"labels\": [null]}",
-                   400, "bad edit", "\"labels\" are for POST");
+    /* A session edits its own pose: no base; the local-control fields
+     * with their own rules. */
+    expect_refused("{\"type\": \"set_fps\", \"base\": \"smile\", "
+                   "\"feature_points\": {\"8.4\": [1, 2, 3]}}",
+                   400, "bad edit", "\"base\" is for POST .../pose");
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
+                   "\"rest\": \"infer\", \"pins\": [\"8.4\"]}", 400, "bad edit", "pins");
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
+                   "\"pins\": [\"nose\"]}", 400, "bad edit", "brow_r");
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
+                   "\"rest\": \"all\"}", 400, "bad edit", "rest");
+}
+
+/* "rest", "pins" and "labels" are taken as in POST .../pose. */
+static void test_local_control_fields(void **state)
+{
+    (void)state;
+    sf_edit ed;
+    sf_edit_error why;
+    assert_int_equal(decode("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
+                            "\"rest\": \"infer\", \"labels\": [null]}", &ed, &why), 0);
+    assert_int_equal(ed.input->rest, SF_REST_INFER);
+    assert_non_null(ed.input->labels);
+    assert_int_equal(ed.input->labels[0].group, -1);
+    sf_edit_free(&ed);
+    assert_int_equal(decode("{\"type\": \"set_fps\", \"feature_points\": {\"8.4\": [1, 2, 3]}, "
+                            "\"pins\": [\"brow_l\", \"8.3\"]}", &ed, &why), 0);
+    assert_int_equal(ed.input->rest, SF_REST_KEEP); /* the session's default */
+    assert_non_null(ed.input->pinned);
+    assert_int_equal(ed.input->pinned[sf_model_feature_index(&entry->model, "8.3")], 1);
+    assert_int_equal(ed.input->pinned[sf_model_feature_index(&entry->model, "8.4")], 0);
+    sf_edit_free(&ed);
 }
 
 /* One rule for every JSON document: a key given twice is refused, as in
@@ -193,9 +223,9 @@ static void test_frames(void **state)
     sfp_buf_free(&b);
 }
 
-/* A POSE frame with local control (protocol version 2: rest, base, pins) is
- * refused as a JSON edit with "rest", "base" or "pins" is, with the same
- * message; without it the frame is version 1 and an edit as before. */
+/* A POSE frame with local control (protocol version 2) is an edit with
+ * its rest and pins, as a JSON edit; a base is refused with the JSON
+ * edit's message. */
 static void test_frames_local_control(void **state)
 {
     (void)state;
@@ -210,30 +240,39 @@ static void test_frames_local_control(void **state)
     sfp_fixed_fp fp = {.feature = 10, .xyz = {1, 2, 3}};
     uint16_t pin = 3;
     sfp_str region = {"mouth", 5};
-    for (int field = 0; field < 5; field++) {
+    for (int field = 0; field < 4; field++) {
         sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp};
         if (field == 0)
             m.rest = SFP_REST_KEEP;
         if (field == 1)
             m.rest = SFP_REST_INFER;
         if (field == 2)
-            m.base_kind = SFP_BASE_POSE, m.base_pose = (sfp_str){"smile", 5};
-        if (field == 3)
             m.rest = SFP_REST_KEEP, m.n_pins = 1, m.pins = &pin;
-        if (field == 4)
-            m.n_pin_regions = 1, m.pin_regions = &region; /* even without keep */
+        if (field == 3)
+            m.n_pin_regions = 1, m.pin_regions = &region; /* keep by default */
         sfp_buf b = {0};
         sfp_encode_pose_request(&b, 9, &m);
         assert_int_equal(b.data[4], SFP_VERSION_2);
-        assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 1 << 20, &ed, &why), -1);
-        assert_int_equal(why.status, 400);
-        assert_string_equal(why.error, "bad edit");
-        assert_string_equal(why.detail, json_detail);
-        sf_edit_error_free(&why);
+        assert_int_equal(sf_edit_decode(b.data, b.len, 1, entry, 1 << 20, &ed, &why), 0);
+        assert_int_equal(ed.input->rest, field == 1 ? SF_REST_INFER : SF_REST_KEEP);
+        assert_true((ed.input->pinned != NULL) == (field >= 2));
+        if (field == 2)
+            assert_int_equal(ed.input->pinned[3], 1);
+        sf_edit_free(&ed);
         sfp_buf_free(&b);
     }
+    sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp,
+                          .base_kind = SFP_BASE_POSE, .base_pose = {"smile", 5}};
+    sfp_buf based = {0};
+    sfp_encode_pose_request(&based, 9, &m);
+    assert_int_equal(sf_edit_decode(based.data, based.len, 1, entry, 1 << 20, &ed, &why), -1);
+    assert_int_equal(why.status, 400);
+    assert_string_equal(why.error, "bad edit");
+    assert_string_equal(why.detail, json_detail);
+    sf_edit_error_free(&why);
+    sfp_buf_free(&based);
     /* Version 2 with every field at its default: the same edit as version 1. */
-    sfp_pose_request m = {.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp};
+    m = (sfp_pose_request){.view_kind = SFP_VIEW_NAMED, .n_fixed = 1, .fixed = &fp};
     sfp_buf b = {0};
     sfp_encode_pose_request(&b, 9, &m);
     unsigned char v2[64];
@@ -255,7 +294,7 @@ int main(void)
         cmocka_unit_test(test_kinds),         cmocka_unit_test(test_fields),
         cmocka_unit_test(test_refusals),      cmocka_unit_test(test_duplicate_keys),
         cmocka_unit_test(test_ref_echoed),    cmocka_unit_test(test_frames),
-        cmocka_unit_test(test_frames_local_control),
+        cmocka_unit_test(test_frames_local_control), cmocka_unit_test(test_local_control_fields),
     };
     return cmocka_run_group_tests(tests, load, unload);
 }

@@ -3,7 +3,9 @@
  * another, the request built from a state, keyframes (sorted, unique
  * times, stable ids), copies as undo steps, and the blob: round trips byte
  * for byte, each undo step's blob its own, and every truncated, extended,
- * mis-sized, non-finite or garbage blob refused. */
+ * mis-sized, non-finite or garbage blob refused; the next step of a keep or
+ * an infer edit, clear, and version-1 blobs and blobs of another region
+ * coefficient count read. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -18,6 +20,7 @@
 
 #define NF 4 /* features of the test states */
 #define F3 (3 * NF)
+#define NZ 6 /* region coefficients per pose */
 
 static const double neutral[F3] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11};
 
@@ -52,6 +55,22 @@ static void assert_states_equal(const sf_session_state *a, const sf_session_stat
         assert_memory_equal(a->keys[k].fps, b->keys[k].fps, sizeof(double) * (size_t)a->n_fp3);
     }
     assert_int_equal(a->next_key_id, b->next_key_id);
+    assert_int_equal(a->rest, b->rest);
+    assert_int_equal(a->n_coeffs, b->n_coeffs);
+    assert_memory_equal(a->pinned, b->pinned, (size_t)a->n_fp3 / 3);
+    for (int k = 0; k < a->n_strokes; k++) {
+        assert_int_equal(a->labels[k].group, b->labels[k].group);
+        assert_int_equal(a->labels[k].first, b->labels[k].first);
+        assert_int_equal(a->labels[k].last, b->labels[k].last);
+    }
+    size_t z = sizeof(double) * (size_t)a->n_coeffs, fp = sizeof(double) * (size_t)a->n_fp3;
+    assert_memory_equal(a->base_coeffs, b->base_coeffs, z);
+    assert_memory_equal(a->origin, b->origin, fp);
+    assert_memory_equal(a->coeffs, b->coeffs, z);
+    for (int k = 0; k < a->n_keys; k++) {
+        assert_memory_equal(a->keys[k].origin, b->keys[k].origin, fp);
+        assert_memory_equal(a->keys[k].coeffs, b->keys[k].coeffs, z);
+    }
 }
 
 /* Encode s, decode the blob (from an exactly sized copy), check the two
@@ -63,7 +82,7 @@ static sfp_buf round_trip(const sf_session_state *s)
     assert_false(b.failed);
     unsigned char *copy = malloc(b.len);
     memcpy(copy, b.data, b.len);
-    sf_session_state *d = sf_session_state_decode(copy, b.len, s->n_fp3);
+    sf_session_state *d = sf_session_state_decode(copy, b.len, s->n_fp3, s->n_coeffs);
     free(copy);
     assert_non_null(d);
     assert_states_equal(s, d);
@@ -94,13 +113,13 @@ static int make_strokes(int n_strokes, double base, sf_stroke *st, double *uv)
 /* A state with everything: strokes, fixed FPs, a result and keyframes. */
 static sf_session_state *full_state(void)
 {
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     assert_non_null(s);
     sf_view front = view_named("front"), left = view_named("left");
     sf_stroke st[3];
     double uv[2 * 16];
     make_strokes(2, 1.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL, NULL), 0);
     for (int j = 0; j < F3; j++)
         s->fps[j] = 0.5 * j - 1.0 / 3.0;
     /* Strokes in another view: what the front strokes placed is fixed. */
@@ -109,8 +128,16 @@ static sf_session_state *full_state(void)
                                   {.n_placed = 1, .placed = &placed[1]}};
     sf_pose_result res = {.n_strokes = 2, .labels = labels};
     make_strokes(3, -2.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &left, 3, st, &res), 0);
+    const sf_reading forced[3] = {{.group = -1}, {.group = 2, .first = 1, .last = 3}, {.group = -1}};
+    assert_int_equal(sf_session_state_add_strokes(s, &left, 3, st, forced, &res), 0);
     s->component = 2;
+    s->pinned[2] = 1;
+    for (int i = 0; i < NZ; i++) {
+        s->base_coeffs[i] = 0.125 * i;
+        s->coeffs[i] = -0.5 * i + 1.0 / 7.0;
+    }
+    for (int j = 0; j < F3; j++)
+        s->origin[j] = 0.25 * j + 1.0 / 9.0;
     int64_t id;
     assert_int_equal(sf_session_state_add_keyframe(s, 1.5, &id), 0);
     s->fps[0] = -7.25;
@@ -121,7 +148,7 @@ static sf_session_state *full_state(void)
 static void test_new_state(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     assert_non_null(s);
     assert_int_equal(s->n_fp3, F3);
     assert_memory_equal(s->fps, neutral, sizeof neutral);
@@ -148,16 +175,16 @@ static void test_new_state(void **state)
 static void test_strokes_accumulate_in_one_view(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     sf_view front = view_named("front");
     sf_stroke st[3];
     double uv[2 * 16];
     int n1 = make_strokes(2, 1.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL, NULL), 0);
     double first[2 * 16];
     memcpy(first, uv, sizeof first);
     int n2 = make_strokes(3, 4.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &front, 3, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, 3, st, NULL, NULL), 0);
     assert_int_equal(s->n_strokes, 5);
     assert_int_equal(s->n_points, n1 + n2);
     assert_memory_equal(s->points, first, sizeof(double) * 2 * (size_t)n1);
@@ -184,12 +211,12 @@ static void test_strokes_accumulate_in_one_view(void **state)
 static void test_another_view_fixes_what_was_placed(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     sf_view front = view_named("front"), left = view_named("left"), top = view_named("top");
     sf_stroke st[3];
     double uv[2 * 16];
     make_strokes(2, 1.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, 2, st, NULL, NULL), 0);
     for (int j = 0; j < F3; j++)
         s->fps[j] = 100.0 + j;
     sf_placed_fp placed[3] = {{.feature = 1}, {.feature = 3}, {.feature = 1}};
@@ -197,7 +224,7 @@ static void test_another_view_fixes_what_was_placed(void **state)
                                   {.n_placed = 1, .placed = placed + 2}};
     sf_pose_result res = {.n_strokes = 2, .labels = labels};
     int n = make_strokes(1, 3.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &left, 1, st, &res), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &left, 1, st, NULL, &res), 0);
     /* The old view's strokes are gone, the new one's kept. */
     assert_int_equal(s->n_strokes, 1);
     assert_int_equal(s->n_points, n);
@@ -217,7 +244,7 @@ static void test_another_view_fixes_what_was_placed(void **state)
     assert_float_equal(req.fixed[1].xyz[2], 111.0, 0);
     /* A view change without a result fixes nothing more. */
     make_strokes(1, 0.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(s, &top, 1, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &top, 1, st, NULL, NULL), 0);
     assert_int_equal(s->n_strokes, 1);
     assert_memory_equal(s->fixed_mask, want_mask, NF);
     sf_session_state_free(s);
@@ -226,7 +253,7 @@ static void test_another_view_fixes_what_was_placed(void **state)
 static void test_stroke_limit(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     sf_view front = view_named("front");
     double uv[4] = {0, 0, 1, 1};
     sf_stroke one = {2, uv};
@@ -234,10 +261,10 @@ static void test_stroke_limit(void **state)
     for (int k = 0; k <= SF_MAX_STROKES; k++)
         many[k] = one;
     /* Too many at once, then up to the limit one by one. */
-    assert_int_equal(sf_session_state_add_strokes(s, &front, SF_MAX_STROKES + 1, many, NULL), -1);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, SF_MAX_STROKES + 1, many, NULL, NULL), -1);
     for (int k = 0; k < SF_MAX_STROKES; k++)
-        assert_int_equal(sf_session_state_add_strokes(s, &front, 1, &one, NULL), 0);
-    assert_int_equal(sf_session_state_add_strokes(s, &front, 1, &one, NULL), -1);
+        assert_int_equal(sf_session_state_add_strokes(s, &front, 1, &one, NULL, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(s, &front, 1, &one, NULL, NULL), -1);
     assert_int_equal(s->n_strokes, SF_MAX_STROKES);
     sfp_buf b = round_trip(s);
     sfp_buf_free(&b);
@@ -247,7 +274,7 @@ static void test_stroke_limit(void **state)
 static void test_keyframes(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     int64_t a, b, c, d;
     assert_int_equal(sf_session_state_add_keyframe(s, 1.0, &a), 0);
     s->fps[0] = 42;
@@ -292,7 +319,7 @@ static void test_keyframes(void **state)
 static void test_keyframe_limit(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     int64_t id;
     for (int k = 0; k < SF_SESSION_MAX_KEYFRAMES; k++)
         assert_int_equal(sf_session_state_add_keyframe(s, 0.1 * k, &id), 0);
@@ -308,10 +335,13 @@ static void test_keyframe_limit(void **state)
 static void test_round_trips(void **state)
 {
     (void)state;
-    sf_session_state *s = sf_session_state_new(NF, neutral);
+    sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     sfp_buf b = round_trip(s);
-    /* The empty state's size: header, view, counts, mask and three FP arrays. */
-    assert_int_equal(b.len, 4 + 4 + 48 + 4 + NF + 8 * F3 * 2 + 4 + 4 + 8);
+    /* The empty state's size: header, view, counts, mask and two FP arrays;
+     * version 2's rest, coefficient count, pins, origin and two sets of
+     * coefficients. */
+    assert_int_equal(b.len, 4 + 4 + 48 + 4 + NF + 8 * F3 * 2 + 4 + 4 + 8 +
+                                4 + 4 + NF + 8 * F3 + 2 * 8 * NZ);
     sfp_buf_free(&b);
     sf_session_state_free(s);
     s = full_state();
@@ -333,20 +363,20 @@ static void test_undo_steps(void **state)
     (void)state;
     sf_session_state *steps[4];
     sfp_buf blobs[4];
-    steps[0] = sf_session_state_new(NF, neutral);
+    steps[0] = sf_session_state_new(NF, neutral, NZ);
     sf_view front = view_named("front");
     sf_stroke st[3];
     double uv[2 * 16];
     make_strokes(2, 1.0, st, uv);
     steps[1] = sf_session_state_copy(steps[0]);
-    assert_int_equal(sf_session_state_add_strokes(steps[1], &front, 2, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(steps[1], &front, 2, st, NULL, NULL), 0);
     steps[1]->fps[4] = 9.5;
     steps[2] = sf_session_state_copy(steps[1]);
     int64_t id;
     assert_int_equal(sf_session_state_add_keyframe(steps[2], 0.75, &id), 0);
     steps[3] = sf_session_state_copy(steps[2]);
     make_strokes(1, 7.0, st, uv);
-    assert_int_equal(sf_session_state_add_strokes(steps[3], &front, 1, st, NULL), 0);
+    assert_int_equal(sf_session_state_add_strokes(steps[3], &front, 1, st, NULL, NULL), 0);
     steps[3]->keys[0].fps[0] = -3;
     for (int i = 0; i < 4; i++)
         blobs[i] = round_trip(steps[i]);
@@ -365,7 +395,7 @@ static void test_undo_steps(void **state)
     sf_session_state_free(steps[2]);
     const int want_strokes[4] = {0, 2, 2, 3}, want_keys[4] = {0, 0, 1, 1};
     for (int i = 0; i < 4; i++) {
-        sf_session_state *d = sf_session_state_decode(blobs[i].data, blobs[i].len, F3);
+        sf_session_state *d = sf_session_state_decode(blobs[i].data, blobs[i].len, F3, NZ);
         assert_non_null(d);
         if (i == 0 || i == 3)
             assert_states_equal(d, steps[i]);
@@ -391,7 +421,7 @@ static sf_session_state *decode_copy(const void *data, size_t len, int n_fp3)
     unsigned char *copy = calloc(len ? len : 1, 1);
     if (len)
         memcpy(copy, data, len);
-    sf_session_state *s = sf_session_state_decode(copy, len, n_fp3);
+    sf_session_state *s = sf_session_state_decode(copy, len, n_fp3, NZ);
     free(copy);
     return s;
 }
@@ -438,7 +468,7 @@ static size_t at_key_time(const sf_session_state *s, int k)
     return at_nk(s) + 4 + (size_t)k * 8 * (F3 + 2) + 8;
 }
 
-static void bad_version(sfp_buf *b, const sf_session_state *s) { (void)s, put_u32_at(b, 0, 2); }
+static void bad_version(sfp_buf *b, const sf_session_state *s) { (void)s, put_u32_at(b, 0, 3); }
 static void zero_version(sfp_buf *b, const sf_session_state *s) { (void)s, put_u32_at(b, 0, 0); }
 static void other_size(sfp_buf *b, const sf_session_state *s) { (void)s, put_u32_at(b, 4, F3 + 3); }
 static void nan_view(sfp_buf *b, const sf_session_state *s) { (void)s, put_f64_at(b, AT_VIEW, NAN); }
@@ -507,15 +537,149 @@ static void huge_key_id(sfp_buf *b, const sf_session_state *s)
 {
     put_f64_at(b, at_key_time(s, 1) - 8, 0x1p65);
 }
+static size_t at_v2(const sf_session_state *s);
 static void nan_next_id(sfp_buf *b, const sf_session_state *s)
 {
-    (void)s, put_f64_at(b, b->len - 8, NAN);
+    put_f64_at(b, at_v2(s) - 8, NAN);
 }
 static void huge_next_id(sfp_buf *b, const sf_session_state *s)
 {
-    (void)s, put_f64_at(b, b->len - 8, -1e300);
+    put_f64_at(b, at_v2(s) - 8, -1e300);
 }
 static void trailing_byte(sfp_buf *b, const sf_session_state *s) { (void)s, sfp_put_u8(b, 0); }
+/* Version 2's section: after the keyframes and the next id. */
+static size_t at_v2(const sf_session_state *s)
+{
+    return at_nk(s) + 4 + (size_t)s->n_keys * 8 * (F3 + 2) + 8;
+}
+static size_t at_coeffs(const sf_session_state *s)
+{
+    return at_v2(s) + 8 + NF + 12 * (size_t)s->n_strokes;
+}
+static void bad_rest(sfp_buf *b, const sf_session_state *s) { put_u32_at(b, at_v2(s), 7); }
+static void bad_pin(sfp_buf *b, const sf_session_state *s) { b->data[at_v2(s) + 8 + 1] = 2; }
+static void nan_coeff(sfp_buf *b, const sf_session_state *s)
+{
+    put_f64_at(b, at_coeffs(s) + 8 * (NZ + F3 + 1), NAN);
+}
+static void nan_origin(sfp_buf *b, const sf_session_state *s)
+{
+    put_f64_at(b, at_coeffs(s) + 8 * (NZ + 2), NAN);
+}
+static void huge_coeff_count(sfp_buf *b, const sf_session_state *s)
+{
+    put_u32_at(b, at_v2(s) + 4, 0xffffffffu);
+}
+
+/* A version-1 blob (written before region coefficients: the same bytes up
+ * to the next keyframe id) is an infer state whose FPs are its origin. */
+static void test_version_1_blob(void **state)
+{
+    (void)state;
+    sf_session_state *s = full_state();
+    sfp_buf b = {0};
+    sf_session_state_encode(s, &b);
+    put_u32_at(&b, 0, 1);
+    sf_session_state *d = decode_copy(b.data, at_v2(s), F3);
+    assert_non_null(d);
+    assert_int_equal(d->rest, SF_REST_INFER);
+    assert_int_equal(d->n_strokes, s->n_strokes);
+    assert_memory_equal(d->points, s->points, sizeof(double) * 2 * (size_t)s->n_points);
+    assert_memory_equal(d->fps, s->fps, sizeof(double) * F3);
+    assert_memory_equal(d->origin, s->fps, sizeof(double) * F3);
+    for (int i = 0; i < NZ; i++)
+        assert_true(d->coeffs[i] == 0 && d->base_coeffs[i] == 0);
+    for (int k = 0; k < d->n_keys; k++)
+        assert_memory_equal(d->keys[k].origin, d->keys[k].fps, sizeof(double) * F3);
+    for (int k = 0; k < d->n_strokes; k++)
+        assert_int_equal(d->labels[k].group, -1);
+    sf_session_state_free(d);
+    /* Version 1 with version 2's section after it is refused. */
+    assert_null(decode_copy(b.data, b.len, F3));
+    sfp_buf_free(&b);
+    sf_session_state_free(s);
+}
+
+/* A blob of another coefficient count (the character's regions changed):
+ * its FPs become its origin; a keep edit that can't be replayed is dropped,
+ * an infer input kept. */
+static void test_other_coefficient_count(void **state)
+{
+    (void)state;
+    for (int rest = SF_REST_INFER; rest <= SF_REST_KEEP; rest++) {
+        sf_session_state *s = full_state();
+        s->rest = (sf_rest)rest;
+        sfp_buf b = {0};
+        sf_session_state_encode(s, &b);
+        unsigned char *copy = malloc(b.len);
+        memcpy(copy, b.data, b.len);
+        sf_session_state *d = sf_session_state_decode(copy, b.len, F3, NZ + 2);
+        free(copy);
+        assert_non_null(d);
+        assert_int_equal(d->n_coeffs, NZ + 2);
+        assert_memory_equal(d->origin, s->fps, sizeof(double) * F3);
+        for (int i = 0; i < NZ + 2; i++)
+            assert_true(d->coeffs[i] == 0 && d->base_coeffs[i] == 0);
+        for (int k = 0; k < d->n_keys; k++) {
+            assert_memory_equal(d->keys[k].origin, d->keys[k].fps, sizeof(double) * F3);
+            for (int i = 0; i < NZ + 2; i++)
+                assert_true(d->keys[k].coeffs[i] == 0);
+        }
+        assert_int_equal(d->n_strokes, rest == SF_REST_KEEP ? 0 : s->n_strokes);
+        assert_int_equal(d->pinned[2], 0);
+        sf_session_state_free(d);
+        sfp_buf_free(&b);
+        sf_session_state_free(s);
+    }
+}
+
+/* The next step: keep starts an edit of the result (its coefficients the
+ * base, no input, no pins); infer goes on from the input; clear is the
+ * neutral; the request carries the mode, the base and the pins. */
+static void test_begin_and_clear(void **state)
+{
+    (void)state;
+    sf_session_state *s = full_state();
+    int n = s->n_strokes;
+    sf_session_state_begin(s, SF_REST_INFER);
+    assert_int_equal(s->rest, SF_REST_INFER);
+    assert_int_equal(s->n_strokes, n);
+    assert_int_equal(s->pinned[2], 0);
+    sf_stroke st[SF_MAX_STROKES];
+    sf_fixed_fp fx[NF];
+    sf_pose_request req;
+    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, &req);
+    assert_int_equal(req.rest, SF_REST_INFER);
+    assert_null(req.base);
+    assert_null(req.base_coeffs);
+    assert_null(req.pinned);
+    assert_ptr_equal(req.labels, s->labels);
+    sf_session_state_begin(s, SF_REST_KEEP);
+    assert_int_equal(s->n_strokes, 0);
+    for (int f = 0; f < NF; f++)
+        assert_int_equal(s->fixed_mask[f], 0);
+    assert_memory_equal(s->base_coeffs, s->coeffs, sizeof(double) * NZ);
+    s->pinned[1] = 1;
+    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, &req);
+    assert_int_equal(req.rest, SF_REST_KEEP);
+    assert_int_equal(req.n_strokes + req.n_fixed, 0);
+    assert_ptr_equal(req.base, s->origin);
+    assert_ptr_equal(req.base_coeffs, s->base_coeffs);
+    assert_ptr_equal(req.pinned, s->pinned);
+    assert_null(req.labels);
+    int keys = s->n_keys;
+    sf_session_state_clear(s, neutral);
+    assert_memory_equal(s->origin, neutral, sizeof neutral);
+    assert_memory_equal(s->fps, neutral, sizeof neutral);
+    for (int i = 0; i < NZ; i++)
+        assert_true(s->coeffs[i] == 0 && s->base_coeffs[i] == 0);
+    assert_int_equal(s->pinned[1], 0);
+    assert_int_equal(s->component, -1);
+    assert_int_equal(s->n_keys, keys);
+    sfp_buf b = round_trip(s);
+    sfp_buf_free(&b);
+    sf_session_state_free(s);
+}
 
 static void test_bad_blobs_refused(void **state)
 {
@@ -524,11 +688,11 @@ static void test_bad_blobs_refused(void **state)
     sf_session_state *s = full_state();
     sfp_buf b = {0};
     sf_session_state_encode(s, &b);
-    assert_int_equal(b.len, at_nk(s) + 4 + 2 * 8 * (F3 + 2) + 8);
+    assert_int_equal(b.len, at_v2(s) + 8 + NF + 12 * 3 + 8 * (F3 + 2 * NZ) + 2 * 8 * (F3 + NZ));
     assert_true(s->keys[1].time == 1.5);
     sf_session_state_free(s);
     sfp_buf_free(&b);
-    expect_refused_after(bad_version, "version 2");
+    expect_refused_after(bad_version, "version 3");
     expect_refused_after(zero_version, "version 0");
     expect_refused_after(other_size, "another character's FP count");
     expect_refused_after(nan_view, "a NaN view axis");
@@ -549,6 +713,11 @@ static void test_bad_blobs_refused(void **state)
     expect_refused_after(nan_key_time, "a NaN keyframe time");
     expect_refused_after(nan_key_fp, "a NaN keyframe FP");
     expect_refused_after(trailing_byte, "a trailing byte");
+    expect_refused_after(bad_rest, "a rest mode of 7");
+    expect_refused_after(bad_pin, "a pin flag of 2");
+    expect_refused_after(nan_coeff, "a NaN region coefficient");
+    expect_refused_after(nan_origin, "a NaN origin FP");
+    expect_refused_after(huge_coeff_count, "2^32 - 1 coefficients");
 }
 
 /* Keyframe ids (and the next id) are stored as doubles: one that is not a
@@ -566,7 +735,7 @@ static void test_out_of_range_ids_refused(void **state)
 static void test_truncated_blobs_refused(void **state)
 {
     (void)state;
-    sf_session_state *states[2] = {sf_session_state_new(NF, neutral), full_state()};
+    sf_session_state *states[2] = {sf_session_state_new(NF, neutral, NZ), full_state()};
     for (int i = 0; i < 2; i++) {
         sfp_buf b = {0};
         sf_session_state_encode(states[i], &b);
@@ -591,7 +760,7 @@ static void test_oversized_character_refused(void **state)
     (void)state;
     enum { BIG = 257 };
     double *zero = calloc(3 * BIG, sizeof *zero);
-    sf_session_state *s = sf_session_state_new(BIG, zero);
+    sf_session_state *s = sf_session_state_new(BIG, zero, NZ);
     assert_non_null(s);
     sfp_buf b = {0};
     sf_session_state_encode(s, &b);
@@ -609,13 +778,13 @@ static void test_garbage_refused(void **state)
 {
     (void)state;
     uint32_t x = 12345;
-    unsigned char buf[600];
+    unsigned char buf[600] = {0};
     for (size_t len = 0; len <= sizeof buf; len++) {
         for (size_t i = 0; i < len; i++)
             buf[i] = (unsigned char)(lcg(&x) >> 24);
         assert_null(decode_copy(buf, len, F3));
-        if (len >= 8) {
-            buf[0] = 1, buf[1] = buf[2] = buf[3] = 0;
+        for (unsigned char version = 1; len >= 8 && version <= 2; version++) {
+            buf[0] = version, buf[1] = buf[2] = buf[3] = 0;
             buf[4] = F3, buf[5] = buf[6] = buf[7] = 0;
             assert_null(decode_copy(buf, len, F3));
         }
@@ -681,6 +850,9 @@ int main(void)
         cmocka_unit_test(test_oversized_character_refused),
         cmocka_unit_test(test_garbage_refused),
         cmocka_unit_test(test_flipped_bits),
+        cmocka_unit_test(test_version_1_blob),
+        cmocka_unit_test(test_other_coefficient_count),
+        cmocka_unit_test(test_begin_and_clear),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -307,7 +307,17 @@ class SessionTest(unittest.TestCase):
         a.recv_state()
         verts, fps = ts.training_fps(9)
         index = {fid: i for i, (fid, _, _) in enumerate(ts.features())}
-        a.send_frame(2, ts.frame(2, 1, ts.pose_payload(fixed=[(index[f], x) for f, x in fps])))
+        fixed = ts.pose_payload(fixed=[(index[f], x) for f, x in fps])
+        # Version 1: an edit of the session's pose (keep): every region moves
+        # to meet its given FPs, to within the edit's prior.
+        a.send_frame(2, ts.frame(2, 1, fixed))
+        a.recv_json(("ack",))
+        state, rep = a.recv_state()
+        got = [f["xyz"] for f in state["pose"]["feature_points"]]
+        self.assertLess(max(ts.math.dist(g, x) for g, (_, x) in zip(got, fps)), 5e-3)
+        # Version 2 with rest infer (1): the whole-expression completion,
+        # which reproduces a training pose exactly.
+        a.send_frame(2, ts.frame(2, 2, fixed + bytes([1, 0]) + struct.pack("<HH", 0, 0), version=2))
         a.recv_json(("ack",))
         state, rep = a.recv_state()
         got = [f["xyz"] for f in state["pose"]["feature_points"]]
@@ -737,6 +747,148 @@ class SessionOrderTest(unittest.TestCase):
 
 class SessionOrderInlineTest(SessionOrderTest):
     threads = "0"
+
+
+def fps_by_id(state):
+    return {f["id"]: f["xyz"] for f in state["pose"]["feature_points"]}
+
+
+def raised(state, ids, dy):
+    """A front-view stroke through the FPs ids of state, dy cm higher."""
+    at = fps_by_id(state)
+    pts = []
+    for a, b in zip(ids, ids[1:]):
+        for t in range(6):
+            pts.append([at[a][0] + (at[b][0] - at[a][0]) * t / 6,
+                        at[a][1] + (at[b][1] - at[a][1]) * t / 6 + dy])
+    pts.append([at[ids[-1]][0], at[ids[-1]][1] + dy])
+    return [pts]
+
+
+BROW_R, BROW_L = ["4.6", "4.4", "4.2"], ["4.1", "4.3", "4.5"]
+
+
+class LocalControlSessionTest(unittest.TestCase):
+    """Session edits keep the rest of the face by default (docs/local-control.md)."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="sketchface-data-")
+        cls.srv = ts.Server("--data", cls.data)
+        doc = http(cls.srv, "GET", "/v1/characters/" + CHAR)[1]
+        cls.region_of = {f: r["name"] for r in doc["regions"] for f in r["feature_points"]}
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    def join(self, sid):
+        ws = WS(self.srv.http_port, "/v1/sessions/%s/ws" % sid)
+        self.assertEqual(ws.status, 101)
+        return ws
+
+    def edit(self, ws, doc):
+        ws.send_json(doc)
+        ws.recv_json(("ack",))
+        return ws.recv_state()
+
+    def moved(self, a, b):
+        """The regions of the FPs that differ between states a and b."""
+        fa, fb = fps_by_id(a), fps_by_id(b)
+        return {self.region_of[f] for f in fa if fa[f] != fb[f]}
+
+    def test_regions_listed(self):
+        names = set(self.region_of.values())
+        self.assertTrue({"brow_r", "brow_l", "eye_r", "eye_l", "mouth"} <= names, names)
+
+    def test_strokes_edit_one_region_each_and_undo(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        brow, _ = self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        self.assertEqual(self.moved(neutral, brow), {"brow_r"})
+        self.assertEqual(brow["pose"]["strokes"][0]["group"], "brow_r")
+        self.assertGreater(fps_by_id(brow)["4.4"][1] - fps_by_id(neutral)["4.4"][1], 0.5)
+        # The smile moves the mouth's regions; the raised brow stays as it was.
+        smile, smile_frame = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        self.assertTrue(self.moved(brow, smile) <= {"mouth", "mouth_l", "mouth_r"},
+                        self.moved(brow, smile))
+        self.assertEqual([fps_by_id(smile)[f] for f in BROW_R], [fps_by_id(brow)[f] for f in BROW_R])
+        self.assertEqual(len(smile["input"]["strokes"]), len(SMILE["strokes"]),
+                         "the state shows the edit's strokes")
+        # The left brow, pinned at its inner end.
+        left, _ = self.edit(a, {"type": "stroke", "strokes": raised(smile, BROW_L, 0.6),
+                                "pins": ["4.1"]})
+        self.assertEqual(self.moved(smile, left), {"brow_l"})
+        self.assertLess(ts.math.dist(fps_by_id(left)["4.1"], fps_by_id(smile)["4.1"]), 0.01)
+        # Undo and redo walk the poses exactly.
+        undone, undone_frame = self.edit(a, {"type": "undo"})
+        self.assertEqual(fps_by_id(undone), fps_by_id(smile))
+        self.assertEqual(undone_frame["mesh"], smile_frame["mesh"])
+        redone, _ = self.edit(a, {"type": "redo"})
+        self.assertEqual(fps_by_id(redone), fps_by_id(left))
+        # "rest": "infer": the whole expression from the strokes shown.
+        whole, _ = self.edit(a, {"type": "stroke", "rest": "infer",
+                                 "strokes": raised(left, BROW_R, 0.3)})
+        self.assertGreater(len(self.moved(left, whole)), 2)
+        self.assertEqual(len(whole["input"]["strokes"]), 2, "the left brow's and this one")
+        # A base is the session's own pose: refused.
+        a.send_json({"type": "stroke", "base": "smile", "strokes": SMILE["strokes"]})
+        self.assertIn("base", a.recv_json(("error",))["detail"])
+        a.close()
+
+    def test_keep_state_survives_a_restart(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+        neutral, _ = a.recv_state()
+        self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        posed, frame = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        a.close()
+        self.assertEqual(srv.stop(), 0)
+        srv = ts.Server("--data", data)
+        try:
+            b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            welcome, again = b.recv_state()
+            self.assertEqual(fps_by_id(welcome), fps_by_id(posed))
+            self.assertEqual(again["mesh"], frame["mesh"], "the same mesh, byte for byte")
+            undone, _ = self.edit(b, {"type": "undo"})
+            self.assertEqual(self.moved(undone, posed) - {"mouth", "mouth_l", "mouth_r"}, set())
+            b.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+    def test_keyframes_animate_the_poses_shown(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        brow, _ = self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        self.edit(a, {"type": "keyframe_add", "time": 0})
+        smile, frame = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        self.edit(a, {"type": "keyframe_add", "time": 1})
+        a.close()
+        status, h, body = ts.request(self.srv.http_port, "GET",
+                                     "/v1/sessions/%s/animation?fps=4" % sid, None,
+                                     {"Accept": "application/json"})
+        self.assertEqual(status, 200)
+        frames = json.loads(body)["frames"]
+        self.assertEqual(len(frames), 5)
+        for got, want in ((frames[0], brow), (frames[-1], smile)):
+            for g, w in zip(got["feature_points"], fps_of(want)):
+                self.assertLess(ts.math.dist(g, w), 1e-5)
+        # The last Draco frame is the session's own mesh of that pose.
+        status, h, body = ts.request(self.srv.http_port, "GET",
+                                     "/v1/sessions/%s/animation?fps=4" % sid, None,
+                                     {"Accept": "application/x-sketchface"})
+        self.assertEqual(status, 200)
+        replies = []
+        while body:
+            n, = struct.unpack_from("<I", body, 12)
+            replies.append(ts.parse_pose_reply(body[16:16 + n]))
+            body = body[16 + n:]
+        self.assertEqual(len(replies), 5)
+        self.assertEqual(replies[-1]["mesh"], frame["mesh"])
 
 
 class PersistenceTest(unittest.TestCase):

@@ -34,10 +34,9 @@ static int refuse(sf_edit_error *err, json_t *ref, int status, const char *error
     return -1;
 }
 
-/* A session poses from its own state; edits relative to it are the next
- * step (issue 17), not half-done here. */
-static const char local_control_refused[] =
-    "\"rest\", \"base\" and \"pins\" are for POST .../pose; a session edits its own state";
+/* A session's edit always edits the session's own pose. */
+static const char base_refused[] =
+    "\"base\" is for POST .../pose; a session edits its own current pose";
 
 /* A binary message: one POSE frame, strokes and/or fixed FPs. */
 static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e,
@@ -53,13 +52,14 @@ static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e
     if (st != SFP_OK)
         return refuse(err, NULL, 400, "malformed frame", "%s", sfp_status_message(st));
     ed->have_frame = 1;
-    /* Version 2's rest, base and pins: refused as in JSON edits (decode_json). */
-    if (sfp_pose_request_version(&ed->frame) != SFP_VERSION)
-        return refuse(err, NULL, 400, "bad edit", "%s", local_control_refused);
+    if (ed->frame.rest == SFP_REST_DEFAULT) /* a session's default (its pose is the base) */
+        ed->frame.rest = SFP_REST_KEEP;
     sf_error perr = {0};
     if (sf_frame_request_from(e, &ed->frame, &ed->fr, &perr) != SF_OK)
         return refuse(err, NULL, 400, "bad pose request", "%s", perr.message);
     ed->have_fr = 1;
+    if (ed->fr.req.base)
+        return refuse(err, NULL, 400, "bad edit", "%s", base_refused);
     ed->input = &ed->fr.req;
     ed->kind = SF_EDIT_INPUT;
     snprintf(ed->type, sizeof ed->type, "%s", ed->fr.req.n_strokes ? "stroke" : "set_fps");
@@ -104,20 +104,18 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         /* The pose request's own keys, as in POST .../pose. */
         static const char *const message_keys[] = {"type", "ref", NULL};
         sf_error perr = {0};
+        /* A session's default (its pose is the base), before the request's
+         * own rules (pins need keep). */
+        if (!json_object_get(doc, "rest"))
+            json_object_set_new(doc, "rest", json_string("keep"));
         if (sf_pose_json_parse_object(doc, &e->model, message_keys, &ed->pj, &perr) != SF_OK) {
             refuse(err, ref, 400, "bad edit", "%s", perr.message);
             goto done;
         }
         ed->have_pj = 1;
         ed->input = &ed->pj.req;
-        if (ed->pj.req.rest || ed->pj.req.base || ed->pj.req.pinned) {
-            refuse(err, ref, 400, "bad edit", "%s", local_control_refused);
-            goto done;
-        }
-        /* A session stores its strokes, not their readings (yet). */
-        if (ed->pj.req.labels) {
-            refuse(err, ref, 400, "bad edit", "%s",
-                   "\"labels\" are for POST .../pose; a session reads its strokes itself");
+        if (ed->pj.req.base) {
+            refuse(err, ref, 400, "bad edit", "%s", base_refused);
             goto done;
         }
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {

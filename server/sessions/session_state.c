@@ -4,19 +4,29 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define STATE_VERSION 1u
+/* 2: with the rest mode, pins, forced readings, origin and region
+ * coefficients (a trailing section); 1 is still read. */
+#define STATE_VERSION 2u
 
 void sf_session_state_free(sf_session_state *s)
 {
     if (!s)
         return;
-    for (int k = 0; k < s->n_keys; k++)
+    for (int k = 0; k < s->n_keys; k++) {
         free(s->keys[k].fps);
+        free(s->keys[k].origin);
+        free(s->keys[k].coeffs);
+    }
     free(s->keys);
     free(s->stroke_n);
     free(s->points);
+    free(s->labels);
     free(s->fixed_mask);
     free(s->fixed);
+    free(s->pinned);
+    free(s->base_coeffs);
+    free(s->origin);
+    free(s->coeffs);
     free(s->fps);
     free(s);
 }
@@ -29,22 +39,30 @@ static void *dup(const void *p, size_t n)
     return q;
 }
 
-sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps)
+sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps, int n_coeffs)
 {
     sf_session_state *s = calloc(1, sizeof *s);
     if (!s)
         return NULL;
     s->n_fp3 = 3 * n_features;
+    s->n_coeffs = n_coeffs;
     sf_view_named("front", &s->view, NULL);
+    s->rest = SF_REST_KEEP;
     s->fixed_mask = calloc((size_t)n_features, 1);
+    s->pinned = calloc((size_t)n_features, 1);
     s->fixed = calloc((size_t)s->n_fp3, sizeof *s->fixed);
     s->fps = dup(neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
+    s->origin = dup(neutral_fps, sizeof *s->origin * (size_t)s->n_fp3);
+    s->base_coeffs = calloc((size_t)n_coeffs + 1, sizeof *s->base_coeffs);
+    s->coeffs = calloc((size_t)n_coeffs + 1, sizeof *s->coeffs);
     s->stroke_n = malloc(sizeof *s->stroke_n);
+    s->labels = malloc(sizeof *s->labels);
     s->points = malloc(sizeof *s->points);
     s->keys = malloc(sizeof *s->keys);
     s->component = -1;
     s->next_key_id = 1;
-    if (!s->fixed_mask || !s->fixed || !s->fps || !s->stroke_n || !s->points || !s->keys) {
+    if (!s->fixed_mask || !s->pinned || !s->fixed || !s->fps || !s->origin || !s->base_coeffs ||
+        !s->coeffs || !s->stroke_n || !s->labels || !s->points || !s->keys) {
         sf_session_state_free(s);
         return NULL;
     }
@@ -58,16 +76,26 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
         return NULL;
     *s = *o;
     int nf = o->n_fp3 / 3;
+    size_t fp = sizeof(double) * (size_t)o->n_fp3, z = sizeof(double) * (size_t)o->n_coeffs;
     s->stroke_n = dup(o->stroke_n, sizeof *s->stroke_n * (size_t)o->n_strokes);
+    s->labels = dup(o->labels, sizeof *s->labels * (size_t)o->n_strokes);
     s->points = dup(o->points, sizeof *s->points * 2 * (size_t)o->n_points);
     s->fixed_mask = dup(o->fixed_mask, (size_t)nf);
-    s->fixed = dup(o->fixed, sizeof *s->fixed * (size_t)o->n_fp3);
-    s->fps = dup(o->fps, sizeof *s->fps * (size_t)o->n_fp3);
+    s->pinned = dup(o->pinned, (size_t)nf);
+    s->fixed = dup(o->fixed, fp);
+    s->fps = dup(o->fps, fp);
+    s->origin = dup(o->origin, fp);
+    s->base_coeffs = dup(o->base_coeffs, z);
+    s->coeffs = dup(o->coeffs, z);
     s->keys = calloc((size_t)o->n_keys + 1, sizeof *s->keys);
-    int ok = s->stroke_n && s->points && s->fixed_mask && s->fixed && s->fps && s->keys;
+    int ok = s->stroke_n && s->labels && s->points && s->fixed_mask && s->pinned && s->fixed &&
+             s->fps && s->origin && s->base_coeffs && s->coeffs && s->keys;
     for (int k = 0; ok && k < o->n_keys; k++) {
         s->keys[k] = o->keys[k];
-        ok = (s->keys[k].fps = dup(o->keys[k].fps, sizeof(double) * (size_t)o->n_fp3)) != NULL;
+        s->keys[k].fps = dup(o->keys[k].fps, fp);
+        s->keys[k].origin = dup(o->keys[k].origin, fp);
+        s->keys[k].coeffs = dup(o->keys[k].coeffs, z);
+        ok = s->keys[k].fps && s->keys[k].origin && s->keys[k].coeffs;
     }
     if (!ok) {
         if (!s->keys)
@@ -87,7 +115,8 @@ static int same_view(const sf_view *a, const sf_view *b)
 }
 
 int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_strokes,
-                                 const sf_stroke *strokes, const sf_pose_result *placed)
+                                 const sf_stroke *strokes, const sf_reading *labels,
+                                 const sf_pose_result *placed)
 {
     if (s->n_strokes && !same_view(&s->view, v)) {
         /* A new view: what the old strokes placed stays where it is. */
@@ -109,16 +138,42 @@ int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_st
     if (!sn)
         return -1;
     s->stroke_n = sn;
+    sf_reading *lb = realloc(s->labels, sizeof *lb * (size_t)(s->n_strokes + n_strokes));
+    if (!lb)
+        return -1;
+    s->labels = lb;
     double *pts = realloc(s->points, sizeof *pts * 2 * (size_t)(s->n_points + add));
     if (!pts)
         return -1;
     s->points = pts;
     for (int k = 0; k < n_strokes; k++) {
+        s->labels[s->n_strokes] = labels ? labels[k] : (sf_reading){.group = -1};
         s->stroke_n[s->n_strokes++] = strokes[k].n;
         memcpy(s->points + 2 * s->n_points, strokes[k].uv, sizeof(double) * 2 * (size_t)strokes[k].n);
         s->n_points += strokes[k].n;
     }
     return 0;
+}
+
+void sf_session_state_begin(sf_session_state *s, sf_rest rest)
+{
+    if (rest == SF_REST_KEEP) {
+        s->n_strokes = s->n_points = 0;
+        memset(s->fixed_mask, 0, (size_t)s->n_fp3 / 3);
+        memcpy(s->base_coeffs, s->coeffs, sizeof *s->coeffs * (size_t)s->n_coeffs);
+    }
+    memset(s->pinned, 0, (size_t)s->n_fp3 / 3);
+    s->rest = rest;
+}
+
+void sf_session_state_clear(sf_session_state *s, const double *neutral_fps)
+{
+    sf_session_state_begin(s, SF_REST_KEEP);
+    memcpy(s->origin, neutral_fps, sizeof *s->origin * (size_t)s->n_fp3);
+    memcpy(s->fps, neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
+    memset(s->base_coeffs, 0, sizeof *s->base_coeffs * (size_t)s->n_coeffs);
+    memset(s->coeffs, 0, sizeof *s->coeffs * (size_t)s->n_coeffs);
+    s->component = -1;
 }
 
 void sf_session_state_request(const sf_session_state *s, sf_method method, sf_stroke *strokes,
@@ -142,6 +197,13 @@ void sf_session_state_request(const sf_session_state *s, sf_method method, sf_st
             req->n_fixed++;
         }
     req->fixed = fixed_buf;
+    req->rest = s->rest;
+    req->labels = s->n_strokes ? s->labels : NULL;
+    if (s->rest == SF_REST_KEEP) {
+        req->base = s->origin;
+        req->base_coeffs = s->base_coeffs;
+        req->pinned = s->pinned;
+    }
 }
 
 static int by_time(const void *a, const void *b)
@@ -174,11 +236,19 @@ int sf_session_state_add_keyframe(sf_session_state *s, double time, int64_t *id)
     if (!keys)
         return -1;
     s->keys = keys;
-    double *fps = dup(s->fps, sizeof *fps * (size_t)s->n_fp3);
-    if (!fps)
+    sf_session_keyframe key = {
+        .time = time,
+        .fps = dup(s->fps, sizeof(double) * (size_t)s->n_fp3),
+        .origin = dup(s->origin, sizeof(double) * (size_t)s->n_fp3),
+        .coeffs = dup(s->coeffs, sizeof(double) * (size_t)s->n_coeffs)};
+    if (!key.fps || !key.origin || !key.coeffs) {
+        free(key.fps);
+        free(key.origin);
+        free(key.coeffs);
         return -1;
-    *id = s->next_key_id++;
-    s->keys[s->n_keys++] = (sf_session_keyframe){.id = *id, .time = time, .fps = fps};
+    }
+    *id = key.id = s->next_key_id++;
+    s->keys[s->n_keys++] = key;
     qsort(s->keys, (size_t)s->n_keys, sizeof *s->keys, by_time);
     return 0;
 }
@@ -199,6 +269,8 @@ int sf_session_state_delete_keyframe(sf_session_state *s, int64_t id)
     if (k < 0)
         return -1;
     free(s->keys[k].fps);
+    free(s->keys[k].origin);
+    free(s->keys[k].coeffs);
     memmove(s->keys + k, s->keys + k + 1, sizeof *s->keys * (size_t)(s->n_keys - k - 1));
     s->n_keys--;
     return 0;
@@ -241,6 +313,22 @@ void sf_session_state_encode(const sf_session_state *s, sfp_buf *b)
         put_f64s(b, s->keys[k].fps, (size_t)s->n_fp3);
     }
     put_f64(b, (double)s->next_key_id);
+    /* Version 2's section. */
+    sfp_put_u32(b, (uint32_t)s->rest);
+    sfp_put_u32(b, (uint32_t)s->n_coeffs);
+    sfp_put_bytes(b, s->pinned, (size_t)s->n_fp3 / 3);
+    for (int k = 0; k < s->n_strokes; k++) {
+        sfp_put_u32(b, (uint32_t)(int32_t)s->labels[k].group);
+        sfp_put_u32(b, (uint32_t)(int32_t)s->labels[k].first);
+        sfp_put_u32(b, (uint32_t)(int32_t)s->labels[k].last);
+    }
+    put_f64s(b, s->base_coeffs, (size_t)s->n_coeffs);
+    put_f64s(b, s->origin, (size_t)s->n_fp3);
+    put_f64s(b, s->coeffs, (size_t)s->n_coeffs);
+    for (int k = 0; k < s->n_keys; k++) {
+        put_f64s(b, s->keys[k].origin, (size_t)s->n_fp3);
+        put_f64s(b, s->keys[k].coeffs, (size_t)s->n_coeffs);
+    }
 }
 
 typedef struct reader {
@@ -295,15 +383,71 @@ static int get_id(reader *r, int64_t *id)
     return 0;
 }
 
-sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp3)
+/* n doubles into out, or skipped (out NULL). */
+static int get_or_skip(reader *r, double *out, size_t n)
+{
+    if (out)
+        return get_f64s(r, out, n);
+    if (r->left / 8 < n)
+        return r->bad = 1, -1;
+    r->p += 8 * n;
+    r->left -= 8 * n;
+    return 0;
+}
+
+/* Version 2's section (after next_key_id). A state of another number of
+ * coefficients keeps its FPs as its origin and drops its keep edit. */
+static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
+{
+    size_t nf = (size_t)s->n_fp3 / 3;
+    uint32_t rest = get_u32(r), nz = get_u32(r);
+    if (r->bad || (rest != SF_REST_KEEP && rest != SF_REST_INFER) || nz > (1u << 16) ||
+        r->left < nf)
+        return -1;
+    s->rest = (sf_rest)rest;
+    for (size_t f = 0; f < nf; f++)
+        if ((s->pinned[f] = r->p[f]) > 1)
+            return -1;
+    r->p += nf;
+    r->left -= nf;
+    for (int k = 0; k < s->n_strokes; k++) {
+        s->labels[k].group = (int)(int32_t)get_u32(r);
+        s->labels[k].first = (int)(int32_t)get_u32(r);
+        s->labels[k].last = (int)(int32_t)get_u32(r);
+    }
+    int same = nz == (uint32_t)n_coeffs;
+    if (get_or_skip(r, same ? s->base_coeffs : NULL, nz) ||
+        get_f64s(r, s->origin, (size_t)s->n_fp3) ||
+        get_or_skip(r, same ? s->coeffs : NULL, nz))
+        return -1;
+    for (int k = 0; k < s->n_keys; k++)
+        if (get_f64s(r, s->keys[k].origin, (size_t)s->n_fp3) ||
+            get_or_skip(r, same ? s->keys[k].coeffs : NULL, nz))
+            return -1;
+    if (!same) {
+        memcpy(s->origin, s->fps, sizeof *s->origin * (size_t)s->n_fp3);
+        for (int k = 0; k < s->n_keys; k++)
+            memcpy(s->keys[k].origin, s->keys[k].fps, sizeof(double) * (size_t)s->n_fp3);
+        if (s->rest == SF_REST_KEEP) { /* its edit can't be replayed: the pose as it was */
+            s->n_strokes = s->n_points = 0;
+            memset(s->fixed_mask, 0, nf);
+        }
+        memset(s->pinned, 0, nf);
+    }
+    return r->bad ? -1 : 0;
+}
+
+sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp3, int n_coeffs)
 {
     reader r = {.p = data, .left = len};
-    if (get_u32(&r) != STATE_VERSION || get_u32(&r) != (uint32_t)n_fp3)
+    uint32_t version = get_u32(&r);
+    if ((version != 1 && version != STATE_VERSION) || get_u32(&r) != (uint32_t)n_fp3 ||
+        n_coeffs < 0)
         return NULL;
     double neutral[3 * 256] = {0};
     if (n_fp3 > (int)(sizeof neutral / sizeof *neutral))
         return NULL;
-    sf_session_state *s = sf_session_state_new(n_fp3 / 3, neutral);
+    sf_session_state *s = sf_session_state_new(n_fp3 / 3, neutral, n_coeffs);
     if (!s)
         return NULL;
     double right[3], up[3];
@@ -315,11 +459,14 @@ sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp
     if (r.bad || ns > SF_MAX_STROKES || r.left / 4 < ns)
         goto bad;
     free(s->stroke_n);
-    if (!(s->stroke_n = malloc(sizeof *s->stroke_n * (ns + 1))))
+    free(s->labels);
+    s->labels = malloc(sizeof *s->labels * (ns + 1));
+    if (!(s->stroke_n = malloc(sizeof *s->stroke_n * (ns + 1))) || !s->labels)
         goto bad;
     size_t total = 0;
     for (uint32_t k = 0; k < ns; k++) {
         s->stroke_n[k] = (int)get_u32(&r);
+        s->labels[k] = (sf_reading){.group = -1};
         if (s->stroke_n[k] < 0 || s->stroke_n[k] > SF_STROKE_MAX_POINTS)
             goto bad;
         total += (size_t)s->stroke_n[k];
@@ -349,13 +496,25 @@ sf_session_state *sf_session_state_decode(const void *data, size_t len, int n_fp
         if (get_id(&r, &s->keys[k].id))
             goto bad;
         s->keys[k].time = get_f64(&r);
-        if (!(s->keys[k].fps = malloc(sizeof(double) * (size_t)n_fp3)))
-            goto bad;
+        sf_session_keyframe *key = &s->keys[k];
+        key->fps = malloc(sizeof(double) * (size_t)n_fp3);
+        key->origin = malloc(sizeof(double) * (size_t)n_fp3);
+        key->coeffs = calloc((size_t)n_coeffs + 1, sizeof(double));
         s->n_keys = (int)k + 1;
-        if (get_f64s(&r, s->keys[k].fps, (size_t)n_fp3))
+        if (!key->fps || !key->origin || !key->coeffs ||
+            get_f64s(&r, key->fps, (size_t)n_fp3))
             goto bad;
+        memcpy(key->origin, key->fps, sizeof(double) * (size_t)n_fp3); /* version 1 */
     }
-    if (get_id(&r, &s->next_key_id) || r.bad || r.left)
+    if (get_id(&r, &s->next_key_id) || r.bad)
+        goto bad;
+    if (version == 1) { /* an infer state: its FPs are its origin */
+        s->rest = SF_REST_INFER;
+        memcpy(s->origin, s->fps, sizeof *s->origin * (size_t)n_fp3);
+    } else if (decode_v2(&r, s, n_coeffs) != 0) {
+        goto bad;
+    }
+    if (r.left)
         goto bad;
     return s;
 bad:

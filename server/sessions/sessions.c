@@ -147,12 +147,15 @@ static sf_session_state *current_state(const sf_session *s) { return s->history[
 
 /* ---- posing a state ---- */
 
-/* The pose of st (neutral without input), vertices included, no encoding;
- * st's result FPs are updated. Thread-safe: only st, o and the model. */
+static int n_coeffs(const sf_entry *e) { return (int)sf_regions_n_coeffs(&e->model.regions); }
+
+/* The pose of st (session_state.h: from its input, or without one its
+ * origin and coefficients as stored), vertices included, no encoding; st's
+ * result is updated. Thread-safe: only st, o and the model. */
 static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *o, sf_error *err)
 {
     const sf_model *model = &e->model;
-    int nf = model->character.n_features;
+    size_t nf3 = 3 * (size_t)model->character.n_features;
     sf_stroke strokes[SF_MAX_STROKES];
     sf_fixed_fp fixed[256];
     sf_pose_request req;
@@ -166,15 +169,24 @@ static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *
             return sf_status_of(rc);
         for (int i = 0; i < 3; i++)
             o->stage_seconds[i] = o->result.stage_seconds[i];
+        if (o->result.coeffs) {
+            memcpy(st->coeffs, o->result.coeffs, sizeof(double) * (size_t)st->n_coeffs);
+        } else { /* infer: the pose is its own origin */
+            memcpy(st->origin, o->result.fps, sizeof(double) * nf3);
+            memset(st->coeffs, 0, sizeof(double) * (size_t)st->n_coeffs);
+        }
     } else {
-        if (!(o->result.fps = malloc(sizeof(double) * 3 * (size_t)nf)))
+        o->result.fps = malloc(sizeof(double) * nf3);
+        o->result.vertices = malloc(sizeof(double) * 3 * (size_t)model->character.n_vertices);
+        if (!o->result.fps || !o->result.vertices)
             return sf_fail(err, SF_ERR_NOMEM, "out of memory"), 503;
-        if (!(o->result.vertices = sf_model_training_mesh(&e->model, 0, err)))
-            return 503;
-        memcpy(o->result.fps, model->fp_poses, sizeof(double) * 3 * (size_t)nf);
-        o->result.component = -1;
+        sf_code rc = sf_pose_layered(model, st->origin, st->coeffs, o->result.fps,
+                                     o->result.vertices, err);
+        if (rc != SF_OK)
+            return sf_status_of(rc);
+        o->result.component = st->component;
     }
-    memcpy(st->fps, o->result.fps, sizeof(double) * 3 * (size_t)nf);
+    memcpy(st->fps, o->result.fps, sizeof(double) * nf3);
     st->component = o->result.component;
     return 200;
 }
@@ -573,11 +585,15 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
         repose = 1;
         break;
     case SF_EDIT_INPUT:
+        /* An edit of the pose as it is, unless it asks for infer. */
         if (!(next = sf_session_state_copy(cur))) {
             problem = "out of memory", status = 503;
-        } else if (input->n_strokes &&
-                   sf_session_state_add_strokes(next, &input->view, input->n_strokes,
-                                                input->strokes, &s->current.result) != 0) {
+            break;
+        }
+        sf_session_state_begin(next, input->rest == SF_REST_INFER ? SF_REST_INFER : SF_REST_KEEP);
+        if (input->n_strokes &&
+            sf_session_state_add_strokes(next, &input->view, input->n_strokes, input->strokes,
+                                         input->labels, &s->current.result) != 0) {
             problem = "too many strokes in this pose (clear it, or keep it as a keyframe)";
         } else {
             for (int i = 0; i < input->n_fixed; i++) {
@@ -585,13 +601,14 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
                 next->fixed_mask[f] = 1;
                 memcpy(next->fixed + 3 * f, input->fixed[i].xyz, sizeof(double) * 3);
             }
+            if (input->pinned)
+                memcpy(next->pinned, input->pinned, (size_t)next->n_fp3 / 3);
             repose = 1;
         }
         break;
     case SF_EDIT_CLEAR:
         if ((next = sf_session_state_copy(cur))) {
-            next->n_strokes = next->n_points = 0;
-            memset(next->fixed_mask, 0, (size_t)next->n_fp3 / 3);
+            sf_session_state_clear(next, s->entry->model.fp_poses);
             repose = 1;
         } else {
             problem = "out of memory", status = 503;
@@ -647,6 +664,8 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
         sf_session_state *st = current_state(s);
         if (st != j->target) { /* a cursor move: the state posed was a copy */
             memcpy(st->fps, j->target->fps, sizeof(double) * (size_t)st->n_fp3);
+            memcpy(st->origin, j->target->origin, sizeof(double) * (size_t)st->n_fp3);
+            memcpy(st->coeffs, j->target->coeffs, sizeof(double) * (size_t)st->n_coeffs);
             st->component = j->target->component;
         } else {
             j->target = NULL;
@@ -1023,7 +1042,8 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
         const sf_stored_state *st = &ss->states[first + i];
         sf_session_state *x = st->idx == s->base_idx + i
                                   ? sf_session_state_decode(st->blob, st->len,
-                                                            3 * e->model.character.n_features)
+                                                            3 * e->model.character.n_features,
+                                                            n_coeffs(e))
                                   : NULL;
         if (!x) {
             session_free(s);
@@ -1112,7 +1132,8 @@ sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *prop
     s->entry = e;
     s->all = all;
     s->created = wall_seconds();
-    s->history[0] = sf_session_state_new(e->model.character.n_features, e->model.fp_poses);
+    s->history[0] =
+        sf_session_state_new(e->model.character.n_features, e->model.fp_poses, n_coeffs(e));
     s->n_history = s->history[0] ? 1 : 0;
     sfp_buf blob = {0};
     if (s->history[0])
@@ -1193,11 +1214,24 @@ sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err
     sf_code rc = sf_keyframes_alloc(k, st->n_keys, st->n_fp3, err);
     if (rc != SF_OK)
         return rc;
+    /* Each keyframe's mesh as the session showed it: its origin's with its
+     * region coefficients (not the global map of its FPs). */
+    const sf_model *m = &s->entry->model;
+    size_t nv3 = 3 * (size_t)m->character.n_vertices;
+    if (!(k->meshes = malloc(sizeof *k->meshes * nv3 * (size_t)st->n_keys))) {
+        sf_keyframes_free(k);
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory for %d keyframe meshes", st->n_keys);
+    }
     for (int i = 0; i < st->n_keys; i++) {
         k->times[i] = st->keys[i].time;
         memcpy(k->values + (size_t)i * st->n_fp3, st->keys[i].fps,
                sizeof(double) * (size_t)st->n_fp3);
         snprintf(k->labels[i], sizeof k->labels[i], "keyframe %lld", (long long)st->keys[i].id);
+        if ((rc = sf_pose_layered(m, st->keys[i].origin, st->keys[i].coeffs, NULL,
+                                  k->meshes + nv3 * (size_t)i, err)) != SF_OK) {
+            sf_keyframes_free(k);
+            return rc;
+        }
     }
     return SF_OK;
 }
