@@ -42,8 +42,19 @@ json_t *sf_api_character_json(const sf_entry *e)
     }
     for (int p = 0; p < c->n_poses; p++)
         json_array_append_new(poses, json_string(c->pose_names[p]));
-    return json_pack("{s:s, s:i, s:i, s:o, s:o}", "id", e->id, "vertices", c->n_vertices, "faces",
-                     c->n_faces, "feature_points", fps, "poses", poses);
+    /* The regions a keep edit moves one at a time, and "pins" names. */
+    const sf_regions *rs = &e->model.regions;
+    json_t *regions = json_array();
+    for (int k = 0; k < rs->n; k++) {
+        json_t *ids = json_array();
+        for (int i = 0; i < rs->r[k].n_fps; i++)
+            json_array_append_new(ids, json_string(c->features[rs->r[k].fps[i]].id));
+        json_array_append_new(regions, json_pack("{s:s, s:o}", "name", rs->r[k].name,
+                                                 "feature_points", ids));
+    }
+    return json_pack("{s:s, s:i, s:i, s:o, s:o, s:o}", "id", e->id, "vertices", c->n_vertices,
+                     "faces", c->n_faces, "feature_points", fps, "poses", poses, "regions",
+                     regions);
 }
 
 void sf_api_characters(sf_conn *c, sf_http_request *r)
