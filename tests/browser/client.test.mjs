@@ -107,7 +107,11 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   await drawStroke(page, densify(brow.map(([x, y, z]) => [x, y + 0.8, z])));
   await waitSeq(page2, n + 1);
   await waitSeq(page, n + 1);
-  assert.equal((await page2.evaluate(() => window.sketchface.state)).input.strokes.length, 2);
+  // A session edit keeps the rest (the lips the first test drew): the state
+  // shows the edit's own stroke, read as the brow.
+  const seen = await page2.evaluate(() => window.sketchface.state);
+  assert.equal(seen.input.strokes.length, 1);
+  assert.equal(seen.pose.strokes[0].group, 'brow_r');
   assert.equal(await page.evaluate(() => window.sketchface.inkShown()), false, 'the 2D ink gives way to the posed stroke');
   assert.equal(await page2.evaluate(() => window.sketchface.meshHash()),
     await page.evaluate(() => window.sketchface.meshHash()), 'the same mesh in both');
@@ -158,13 +162,36 @@ test('pen and touch strokes pose the face too', async () => {
   await drawStrokeAs(page, cdp, 'pen', densify(lower.map(([x, y, z]) => [x, y - 0.4, z])));
   await waitSeq(page, n + 1);
   assert.equal(await page.evaluate(() => window.sketchface.lastPointerType), 'pen');
+  const lipAfterPen = await page.evaluate(() => ['8.2', '8.4', '4.1'].map((id) => window.sketchface.featurePoint(id)));
   const brow = await page.evaluate(() => ['4.6', '4.4', '4.2'].map((id) => window.sketchface.featurePoint(id)));
   await drawStrokeAs(page, cdp, 'touch', densify(brow.map(([x, y, z]) => [x, y + 0.6, z])));
   await waitSeq(page, n + 2);
   assert.equal(await page.evaluate(() => window.sketchface.lastPointerType), 'touch');
   const groups = (await page.evaluate(() => window.sketchface.state)).pose.strokes.map((s) => s.group);
-  assert.deepEqual(groups, ['lips_outer', 'brow_r']);
+  assert.deepEqual(groups, ['brow_r']);
+  // The brow stroke moved nothing of the lips, nor the other brow.
+  assert.deepEqual(await page.evaluate(() => ['8.2', '8.4', '4.1'].map((id) => window.sketchface.featurePoint(id))),
+    lipAfterPen);
   await cdp.detach();
+});
+
+test('with "whole expression" on, a stroke re-poses the whole face', async () => {
+  let n = await seq(page);
+  await page.keyboard.press('r');
+  await waitSeq(page, n + 1);
+  const still = await page.evaluate(() => ['8.2', '4.1'].map((id) => window.sketchface.featurePoint(id)));
+  await page.keyboard.press('w');
+  assert.equal(await page.locator('#whole-face').isChecked(), true);
+  n = await seq(page);
+  const brow = await page.evaluate(() => ['4.6', '4.4', '4.2'].map((id) => window.sketchface.featurePoint(id)));
+  await drawStroke(page, densify(brow.map(([x, y, z]) => [x, y + 0.8, z])));
+  await waitSeq(page, n + 1);
+  const moved = await page.evaluate(() => ['8.2', '4.1'].map((id) => window.sketchface.featurePoint(id)));
+  const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+  // The examples raise both brows together: the left brow follows the right.
+  assert.ok(dist(moved[1], still[1]) > 0.1, `the other brow moved ${dist(moved[1], still[1])} cm`);
+  await page.keyboard.press('w');
+  assert.equal(await page.locator('#whole-face').isChecked(), false);
 });
 
 test('two keyframes play as an animation whose frames change over time', async () => {

@@ -233,7 +233,9 @@ class App {
     const points = uv.filter((p, i) => i === 0 || p[0] !== uv[i - 1][0] || p[1] !== uv[i - 1][1]);
     if (points.length < 2) return this.sketch.clear();
     this.strokeSent = performance.now();
-    this.edit({ type: 'stroke', view: name || basis, strokes: [points] });
+    // Keep (the session's default): the stroke edits its region, the rest stays.
+    const rest = $('whole-face').checked ? { rest: 'infer' } : {};
+    this.edit({ type: 'stroke', view: name || basis, strokes: [points], ...rest });
   }
 
   // ---- panels ----
@@ -418,6 +420,7 @@ class App {
       else if (k === 'o') this.setTool('orbit');
       else if (k === 'f') { $('show-fps').checked = !$('show-fps').checked; this.applyLayers(); }
       else if (k === 'l') { $('show-labels').checked = !$('show-labels').checked; this.applyLayers(); }
+      else if (k === 'w') $('whole-face').checked = !$('whole-face').checked;
       else if (k === 'Escape') { if (this.previewing) this.endPreview(); this.sketch.cancel(); }
       else if (views[k]) this.viewer.setView(views[k]);
       else return;
