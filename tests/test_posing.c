@@ -865,6 +865,46 @@ static void test_keep_moves_only_its_region(void **state)
     }
 }
 
+/* One-sided poses from strokes: the lip strokes of smile_left (each from
+ * corner to corner, noise 0.05 cm) drawn on the neutral with keep lift the
+ * left corner and leave the face's right half exactly as it was: its
+ * halves of the strokes pass where it already is. */
+static void test_one_sided_smile_from_strokes(void **state)
+{
+    (void)state;
+    sf_view front;
+    sf_view_named("front", &front, NULL);
+    int p = pose_index("smile_left"), nf = ch.n_features;
+    const double *fps = full.fp_poses + (size_t)p * 3 * nf;
+    synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = 11u};
+    synth_stroke st[32];
+    int ns = synth_strokes(&full, fps, NULL, &front, &so, st, 32);
+    sf_stroke lips[8];
+    int n = 0;
+    for (int k = 0; k < ns && n < 8; k++) {
+        const char *g = ch.groups[ch.features[st[k].fps[0]].group].name;
+        if (!strncmp(g, "lips_", 5))
+            lips[n++] = (sf_stroke){.n = st[k].n, .uv = st[k].uv};
+    }
+    assert_true(n >= 2);
+    sf_pose_request req = {.view = front, .n_strokes = n, .strokes = lips, .rest = SF_REST_KEEP};
+    sf_pose_result r;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    int corner = sf_model_feature_index(&full, "8.3"), other = sf_model_feature_index(&full, "8.4");
+    double lifted = r.fps[3 * corner + 1] - full.fp_poses[3 * corner + 1];
+    print_message("  smile_left's lips drawn: the left corner up %.2f cm\n", lifted);
+    assert_true(lifted > 0.2);
+    const sf_regions *rs = &full.regions;
+    int right = sf_regions_find(rs, "mouth_r");
+    assert_true(right >= 0 && rs->fp_region[other] == right);
+    for (int f = 0; f < nf; f++)
+        if (rs->fp_region[f] == right)
+            assert_memory_equal(r.fps + 3 * f, full.fp_poses + 3 * f, 3 * sizeof(double));
+    sf_pose_result_free(&r);
+    synth_strokes_free(st, ns);
+}
+
 /* A base: the rest of the face stays as in it; pins hold FPs of the
  * region edited where the base has them. */
 static void test_keep_base_and_pins(void **state)
@@ -946,6 +986,7 @@ int main(void)
         cmocka_unit_test(test_json_requests),
         cmocka_unit_test(test_keep_moves_only_its_region),
         cmocka_unit_test(test_keep_base_and_pins),
+        cmocka_unit_test(test_one_sided_smile_from_strokes),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_stroke_reach),
         cmocka_unit_test(test_one_stroke_closes_the_eye),

@@ -147,8 +147,17 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
 
 /* A stroke whose FPs its reading places where the pose already has them
  * (within this, cm, on average in the view: about a stroke's own noise)
- * would change nothing. */
+ * would change nothing: another reading that moves something is preferred.
+ * (0.08 here re-reads strokes that were right: stroke-to-curve 0.119 ->
+ * 0.137 cm.) */
 #define STILL_CM 0.05
+/* A keep edit leaves a region whose sketched FPs lie this close (cm, mean
+ * across their strokes) to where the base has them: 1.6 times the
+ * synthetic strokes' noise, a pixel or two of a hand's. 0.05 left a
+ * one-sided smile's far half 0.07 cm off the neutral, 0.065 the right brow
+ * of brow_up_left 0.02; 0.1 costs the stroke-to-curve figure 6 %
+ * (docs/local-control.md). */
+#define STILL_REGION_CM 0.08
 
 /* Mean distance in the view from the stroke's points nearest each of the
  * n FPs fps to where the base has that FP. */
@@ -275,6 +284,31 @@ static void add_fixed(const sf_pose_request *req, sf_fp_obs *obs)
 /* "rest": "keep": every region the observations touch is edited from the
  * base (regions.h), the others stay exactly as the base has them. fps
  * holds the base and receives the pose; vertices (may be NULL) likewise. */
+/* A region only sketched, whose strokes pass where it already is (its
+ * sketched FPs' mean distance across their strokes from the base below
+ * STILL_REGION_CM), is drawn where it is: it stays. One stroke along both lips
+ * that lifts one corner leaves the other side's half as it was. */
+static int drawn_where_it_is(const sf_regions *rs, int r, const sf_view *view,
+                             const sf_fp_obs *obs, const double *fps)
+{
+    double total = 0.0;
+    int n = 0;
+    for (int i = 0; i < rs->r[r].n_fps; i++) {
+        int f = rs->r[r].fps[i];
+        if (obs[f].kind == SF_OBS_FULL)
+            return 0;
+        if (obs[f].kind != SF_OBS_VIEW)
+            continue;
+        double at[2], t[2] = {1, 0};
+        sf_view_project(view, fps + 3 * f, at);
+        if (obs[f].noise_tangent > 0.0)
+            t[0] = obs[f].tangent[0], t[1] = obs[f].tangent[1];
+        total += fabs(-t[1] * (obs[f].value[0] - at[0]) + t[0] * (obs[f].value[1] - at[1]));
+        n++;
+    }
+    return n > 0 && total / n < STILL_REGION_CM;
+}
+
 static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const sf_fp_obs *obs,
                             double *fps, double *vertices, double *coeffs, sf_error *err)
 {
@@ -283,6 +317,8 @@ static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const
         int touched = 0;
         for (int i = 0; i < rs->r[r].n_fps && !touched; i++)
             touched = obs[rs->r[r].fps[i]].kind != SF_OBS_NONE;
+        if (touched && drawn_where_it_is(rs, r, &req->view, obs, fps))
+            touched = 0;
         sf_code rc;
         if (touched &&
             (rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices,
