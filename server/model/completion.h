@@ -26,6 +26,7 @@ typedef struct sf_fp_obs {
      * noise_tangent 0: isotropic. */
     double tangent[2];
     double noise_tangent;
+    int dragged;  /* SF_OBS_VIEW put there by hand: as sure as a given FP in a keep edit */
 } sf_fp_obs;
 
 typedef struct sf_completion_opts {

@@ -270,9 +270,16 @@ static sf_code read_for_change(const sf_poser *p, const sf_pose_request *req,
     return rc;
 }
 
-/* The request's explicit FPs as exact observations (they win over strokes). */
+/* The request's explicit FPs as exact observations (they win over strokes,
+ * FPs given in 3-D over those dragged in the view). */
 static void add_fixed(const sf_pose_request *req, sf_fp_obs *obs)
 {
+    for (int i = 0; i < req->n_dragged; i++) {
+        sf_fp_obs *o = &obs[req->dragged[i].feature];
+        *o = (sf_fp_obs){.kind = SF_OBS_VIEW, .dragged = 1};
+        o->value[0] = req->dragged[i].uv[0];
+        o->value[1] = req->dragged[i].uv[1];
+    }
     for (int i = 0; i < req->n_fixed; i++) {
         sf_fp_obs *o = &obs[req->fixed[i].feature];
         o->kind = SF_OBS_FULL;
@@ -295,7 +302,7 @@ static int drawn_where_it_is(const sf_regions *rs, int r, const sf_view *view,
     int n = 0;
     for (int i = 0; i < rs->r[r].n_fps; i++) {
         int f = rs->r[r].fps[i];
-        if (obs[f].kind == SF_OBS_FULL)
+        if (obs[f].kind == SF_OBS_FULL || obs[f].dragged)
             return 0;
         if (obs[f].kind != SF_OBS_VIEW)
             continue;
@@ -399,8 +406,18 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request", SF_MAX_STROKES);
     if (req->n_fixed < 0 || req->n_fixed > nf || (req->n_fixed > 0 && !req->fixed))
         return sf_fail(err, SF_ERR_INVALID, "at most %d feature points per request", nf);
-    if (req->n_strokes == 0 && req->n_fixed == 0)
+    if (req->n_dragged < 0 || req->n_dragged > nf || (req->n_dragged > 0 && !req->dragged))
+        return sf_fail(err, SF_ERR_INVALID, "at most %d dragged feature points per request", nf);
+    if (req->n_strokes == 0 && req->n_fixed == 0 && req->n_dragged == 0)
         return sf_fail(err, SF_ERR_INVALID, "request has neither strokes nor feature points");
+    for (int i = 0; i < req->n_dragged; i++) {
+        if (req->dragged[i].feature < 0 || req->dragged[i].feature >= nf)
+            return sf_fail(err, SF_ERR_INVALID, "dragged feature point index %d out of range",
+                           req->dragged[i].feature);
+        if (!isfinite(req->dragged[i].uv[0]) || !isfinite(req->dragged[i].uv[1]))
+            return sf_fail(err, SF_ERR_INVALID, "feature point %s: dragged to a point that is not finite",
+                           m->character.features[req->dragged[i].feature].id);
+    }
     for (int i = 0; i < req->n_fixed; i++) {
         if (req->fixed[i].feature < 0 || req->fixed[i].feature >= nf)
             return sf_fail(err, SF_ERR_INVALID, "feature point index %d out of range",

@@ -15,6 +15,12 @@ typedef struct sf_fixed_fp {
     double xyz[3];
 } sf_fixed_fp;
 
+/* An FP moved by hand to a point of the view; its depth follows the model. */
+typedef struct sf_dragged_fp {
+    int feature;
+    double uv[2];
+} sf_dragged_fp;
+
 /* What becomes of the FPs a request says nothing about. */
 typedef enum sf_rest {
     SF_REST_DEFAULT = 0, /* keep with a base, infer without */
@@ -29,6 +35,8 @@ typedef struct sf_pose_request {
     const sf_stroke *strokes;
     int n_fixed;          /* explicit 3-D FPs; they win over strokes */
     const sf_fixed_fp *fixed;
+    int n_dragged;        /* FPs put at points of the view; they win over strokes */
+    const sf_dragged_fp *dragged;
     int want_mesh;        /* 0: FPs only */
     int want_alternatives; /* 1: rank each stroke's readings (labeling.h); costs labelling time */
     sf_rest rest;

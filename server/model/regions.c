@@ -629,13 +629,17 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
                 add_row(rs, f, axes[c], o->value[c] - base[c], GIVEN_WEIGHT, H, b);
             rows += 3;
         } else if (o->kind == SF_OBS_VIEW) {
-            /* Across the stroke it is sure; along it, loose (or both sure). */
+            /* Across the stroke it is sure; along it, loose (or both sure);
+             * a dragged FP as sure as a given one, both ways. */
             double t[2] = {1, 0}, w_along = 1.0;
-            if (o->noise_tangent > 0.0) {
+            if (o->dragged) {
+                w_along = GIVEN_WEIGHT;
+            } else if (o->noise_tangent > 0.0) {
                 t[0] = o->tangent[0], t[1] = o->tangent[1];
                 w_along = ROW_VARIANCE / (ROW_VARIANCE + o->noise_tangent);
             }
-            double dirs[2][2] = {{-t[1], t[0]}, {t[0], t[1]}}, ws[2] = {1.0, w_along};
+            double dirs[2][2] = {{-t[1], t[0]}, {t[0], t[1]}};
+            double ws[2] = {o->dragged ? GIVEN_WEIGHT : 1.0, w_along};
             for (int k = 0; k < 2; k++) {
                 double d[3], target = 0.0;
                 for (int c = 0; c < 3; c++)

@@ -10,6 +10,9 @@ static const char *fp_source(const sf_pose_request *req, const sf_pose_result *r
     for (int i = 0; i < req->n_fixed; i++)
         if (req->fixed[i].feature == f)
             return "given";
+    for (int i = 0; i < req->n_dragged; i++)
+        if (req->dragged[i].feature == f)
+            return "dragged";
     for (int s = 0; s < res->n_strokes; s++)
         for (int j = 0; j < res->labels[s].n_placed; j++)
             if (res->labels[s].placed[j].feature == f)
