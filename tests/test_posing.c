@@ -356,7 +356,7 @@ static void test_json_requests(void **state)
     sf_pose_json_free(&pj);
     expect_json_error("{\"strokes\": [[[0,0],[1,1]]", "bad JSON");
     expect_json_error("[1, 2]", "must be a JSON object");
-    expect_json_error("{}", "needs \"strokes\" or \"feature_points\"");
+    expect_json_error("{}", "needs \"strokes\", \"feature_points\" or \"drag\"");
     expect_json_error("{\"feature_points\": {\"99.9\": [0,0,0]}}", "unknown feature point id \"99.9\"");
     expect_json_error("{\"feature_points\": {\"8.3\": [0,0]}}", "must be [x, y, z]");
     expect_json_error("{\"strokes\": [[[0,0],[1]]]}", "stroke 0 point 1");

@@ -14,6 +14,7 @@ void sf_pose_json_free(sf_pose_json *p)
     free(p->base);
     free(p->pinned);
     free(p->labels);
+    free(p->dragged);
     memset(p, 0, sizeof *p);
 }
 
@@ -153,35 +154,72 @@ static sf_code parse_base(const json_t *v, const sf_model *m, sf_pose_json *out,
 }
 
 /* FP ids, or region names (regions.h) for all of a region's FPs. */
-static sf_code parse_pins(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
+sf_code sf_pose_json_fp_set(const json_t *v, const sf_model *m, const char *key,
+                            unsigned char *mask, sf_error *err)
 {
-    if (!v)
-        return SF_OK;
     if (!json_is_array(v))
-        return sf_fail(err, SF_ERR_INVALID, "\"pins\" must be an array of FP ids or region names");
-    if (!(out->pinned = calloc((size_t)m->character.n_features, 1)))
-        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        return sf_fail(err, SF_ERR_INVALID, "\"%s\" must be an array of FP ids or region names",
+                       key);
     for (size_t i = 0; i < json_array_size(v); i++) {
         const char *name = json_string_value(json_array_get(v, i));
         int f = name ? sf_model_feature_index(m, name) : -1;
         int r = name && f < 0 ? sf_regions_find(&m->regions, name) : -1;
         if (f >= 0) {
-            out->pinned[f] = 1;
+            mask[f] = 1;
         } else if (r >= 0) {
             for (int k = 0; k < m->regions.r[r].n_fps; k++)
-                out->pinned[m->regions.r[r].fps[k]] = 1;
+                mask[m->regions.r[r].fps[k]] = 1;
         } else {
             char names[256] = "";
             for (int k = 0; k < m->regions.n; k++)
                 snprintf(names + strlen(names), sizeof names - strlen(names), "%s%s",
                          k ? ", " : "", m->regions.r[k].name);
             return name ? sf_fail(err, SF_ERR_INVALID,
-                                  "\"pins\": \"%.32s\" is neither an FP id nor a region (%s)",
-                                  name, names)
-                        : sf_fail(err, SF_ERR_INVALID, "\"pins\" entry %zu must be a string", i);
+                                  "\"%s\": \"%.32s\" is neither an FP id nor a region (%s)",
+                                  key, name, names)
+                        : sf_fail(err, SF_ERR_INVALID, "\"%s\" entry %zu must be a string", key,
+                                  i);
         }
     }
+    return SF_OK;
+}
+
+static sf_code parse_pins(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
+{
+    if (!v)
+        return SF_OK;
+    if (!(out->pinned = calloc((size_t)m->character.n_features, 1)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     out->req.pinned = out->pinned;
+    return sf_pose_json_fp_set(v, m, "pins", out->pinned, err);
+}
+
+/* A view coordinate a face could have (cm): beyond it, a mistake. */
+#define MAX_VIEW_CM 1000.0
+
+/* FPs moved by hand: {"8.3": [u, v], ...} in the request's view. */
+static sf_code parse_drag(const json_t *o, const sf_model *m, sf_pose_json *out, sf_error *err)
+{
+    if (!o)
+        return SF_OK;
+    if (!json_is_object(o) || json_object_size(o) == 0)
+        return sf_fail(err, SF_ERR_INVALID, "\"drag\" must be an object {\"id\": [u, v], ...}");
+    if (!(out->dragged = calloc(json_object_size(o), sizeof *out->dragged)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    const char *key;
+    const json_t *v;
+    json_object_foreach((json_t *)o, key, v) {
+        int f = sf_model_feature_index(m, key);
+        if (f < 0)
+            return sf_fail(err, SF_ERR_INVALID, "\"drag\": unknown feature point id \"%.32s\"", key);
+        sf_dragged_fp *d = &out->dragged[out->req.n_dragged++];
+        d->feature = f;
+        if (!numbers(v, 2, d->uv) || fabs(d->uv[0]) > MAX_VIEW_CM || fabs(d->uv[1]) > MAX_VIEW_CM)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "\"drag\": \"%.32s\" must be [u, v], finite and within %g cm", key,
+                           MAX_VIEW_CM);
+    }
+    out->req.dragged = out->dragged;
     return SF_OK;
 }
 
@@ -301,10 +339,10 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
             continue;
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
             strcmp(key, "feature_points") && strcmp(key, "rest") && strcmp(key, "base") &&
-            strcmp(key, "pins") && strcmp(key, "labels")) {
+            strcmp(key, "pins") && strcmp(key, "labels") && strcmp(key, "drag")) {
             rc = sf_fail(err, SF_ERR_INVALID,
-                         "unknown key \"%.32s\" (view, method, strokes, feature_points, rest, "
-                         "base, pins, labels)", key);
+                         "unknown key \"%.32s\" (view, method, strokes, feature_points, drag, "
+                         "rest, base, pins, labels)", key);
             goto done;
         }
     }
@@ -317,6 +355,7 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
         (rc = parse_view(json_object_get(root, "view"), &out->req.view, err)) != SF_OK ||
         (rc = parse_strokes(json_object_get(root, "strokes"), out, err)) != SF_OK ||
         (rc = parse_fixed(json_object_get(root, "feature_points"), m, out, err)) != SF_OK ||
+        (rc = parse_drag(json_object_get(root, "drag"), m, out, err)) != SF_OK ||
         (rc = parse_rest(json_object_get(root, "rest"), &out->req.rest, err)) != SF_OK ||
         (rc = parse_base(json_object_get(root, "base"), m, out, err)) != SF_OK ||
         (rc = parse_pins(json_object_get(root, "pins"), m, out, err)) != SF_OK ||
@@ -327,8 +366,9 @@ sf_code sf_pose_json_parse_object(const json_t *root, const sf_model *m,
                                           "\"rest\": \"keep\" (or a \"base\")");
         goto done;
     }
-    if (out->req.n_strokes == 0 && out->req.n_fixed == 0)
-        rc = sf_fail(err, SF_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
+    if (out->req.n_strokes == 0 && out->req.n_fixed == 0 && out->req.n_dragged == 0)
+        rc = sf_fail(err, SF_ERR_INVALID,
+                     "a request needs \"strokes\", \"feature_points\" or \"drag\"");
 done:
     if (rc != SF_OK)
         sf_pose_json_free(out);

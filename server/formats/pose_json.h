@@ -3,12 +3,13 @@
  *    "method": "default" | "paper",
  *    "strokes": [[[u,v], ...], ...],
  *    "feature_points": {"8.3": [x,y,z], ...},
+ *    "drag": {"8.3": [u,v], ...},      (FPs moved by hand in the view)
  *    "rest": "keep" | "infer",
  *    "base": "pose name" | {"8.3": [x,y,z], ... every FP},
  *    "pins": ["8.3", "brow_l", ...],   (FP ids or region names)
  *    "labels": [{"group": "lips_outer", "first": "8.4", "last": "8.3"} | null, ...]}
  *             (per stroke, a reading forced on it: labeling.h, sf_reading)
- * All keys optional, but a request needs strokes or feature points.
+ * All keys optional, but a request needs strokes, feature points or a drag.
  * "rest" defaults to keep with a base and infer without; pins need keep. */
 #ifndef SF_POSE_JSON_H
 #define SF_POSE_JSON_H
@@ -25,6 +26,7 @@ typedef struct sf_pose_json {
     sf_fixed_fp *fixed;
     double *base;         /* 3·n_features, or NULL */
     unsigned char *pinned; /* n_features, or NULL */
+    sf_dragged_fp *dragged;
     sf_reading *labels;   /* n_strokes, or NULL */
 } sf_pose_json;
 
@@ -40,6 +42,11 @@ sf_code sf_pose_json_parse_object(const struct json_t *root, const sf_model *m,
                                   const char *const *extra_keys, sf_pose_json *out, sf_error *err);
 
 void sf_pose_json_free(sf_pose_json *p);
+
+/* FP ids and region names (a JSON array, the value of key, named in
+ * messages) into mask (n_features, set where named). */
+sf_code sf_pose_json_fp_set(const struct json_t *v, const sf_model *m, const char *key,
+                            unsigned char *mask, sf_error *err);
 
 /* The one rule for every JSON document the server and the CLI read: a key
  * given twice is refused (jansson would keep the last silently). */
