@@ -122,7 +122,7 @@ static void test_refusals(void **state)
     expect_refused("{\"type\": \"keyframe_move\", \"id\": 1, \"time\": -1}", 400, "edit refused",
                    "\"time\" must be");
     /* The pose request's own rules, with its messages. */
-    expect_refused("{\"type\": \"stroke\"}", 400, "bad edit", "needs \"strokes\" or");
+    expect_refused("{\"type\": \"stroke\"}", 400, "bad edit", "needs \"strokes\", \"feature_points\" or");
     expect_refused("{\"type\": \"stroke\", \"strokes\": [[[0, 0]]], \"extra\": 1}", 400, "bad edit",
                    "unknown key \"extra\"");
     expect_refused("{\"type\": \"set_fps\", \"feature_points\": {\"99.9\": [0, 0, 0]}}", 400,

@@ -71,6 +71,20 @@ static void assert_states_equal(const sf_session_state *a, const sf_session_stat
         assert_memory_equal(a->keys[k].origin, b->keys[k].origin, fp);
         assert_memory_equal(a->keys[k].coeffs, b->keys[k].coeffs, z);
     }
+    assert_memory_equal(a->pins, b->pins, (size_t)a->n_fp3 / 3);
+    assert_memory_equal(a->dragged_mask, b->dragged_mask, (size_t)a->n_fp3 / 3);
+    for (int f = 0; f < a->n_fp3 / 3; f++)
+        if (a->dragged_mask[f])
+            assert_memory_equal(a->dragged_uv + 2 * f, b->dragged_uv + 2 * f, 2 * sizeof(double));
+    assert_int_equal(a->n_poses, b->n_poses);
+    for (int k = 0; k < a->n_poses; k++) {
+        assert_string_equal(a->poses[k].name, b->poses[k].name);
+        assert_string_equal(a->poses[k].saved_by, b->poses[k].saved_by);
+        assert_memory_equal(&a->poses[k].time, &b->poses[k].time, sizeof(double));
+        assert_memory_equal(a->poses[k].fps, b->poses[k].fps, fp);
+        assert_memory_equal(a->poses[k].origin, b->poses[k].origin, fp);
+        assert_memory_equal(a->poses[k].coeffs, b->poses[k].coeffs, z);
+    }
 }
 
 /* Encode s, decode the blob (from an exactly sized copy), check the two
@@ -139,9 +153,13 @@ static sf_session_state *full_state(void)
     for (int j = 0; j < F3; j++)
         s->origin[j] = 0.25 * j + 1.0 / 9.0;
     int64_t id;
-    assert_int_equal(sf_session_state_add_keyframe(s, 1.5, &id), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 1.5, -1, &id), 0);
     s->fps[0] = -7.25;
-    assert_int_equal(sf_session_state_add_keyframe(s, 0.25, &id), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 0.25, -1, &id), 0);
+    s->pins[3] = 1;
+    s->dragged_mask[0] = 1;
+    s->dragged_uv[0] = 0.5, s->dragged_uv[1] = -1.0 / 3.0;
+    assert_int_equal(sf_session_state_save_pose(s, "smile", "ann", 1234.5), 0);
     return s;
 }
 
@@ -165,8 +183,9 @@ static void test_new_state(void **state)
     /* Nothing to pose from: the request is neutral. */
     sf_stroke st[SF_MAX_STROKES];
     sf_fixed_fp fx[NF];
+    sf_dragged_fp dr[NF];
     sf_pose_request req;
-    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, &req);
+    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, dr, &req);
     assert_int_equal(req.n_strokes + req.n_fixed, 0);
     sf_session_state_free(s);
     sf_session_state_free(NULL);
@@ -192,8 +211,9 @@ static void test_strokes_accumulate_in_one_view(void **state)
     /* The request hands the strokes back as they came, pointing into s. */
     sf_stroke req_st[SF_MAX_STROKES];
     sf_fixed_fp fx[NF];
+    sf_dragged_fp dr[NF];
     sf_pose_request req;
-    sf_session_state_request(s, SF_METHOD_PAPER, req_st, fx, &req);
+    sf_session_state_request(s, SF_METHOD_PAPER, req_st, fx, dr, &req);
     assert_int_equal(req.method, SF_METHOD_PAPER);
     assert_int_equal(req.n_strokes, 5);
     assert_int_equal(req.n_fixed, 0);
@@ -235,8 +255,9 @@ static void test_another_view_fixes_what_was_placed(void **state)
     assert_memory_equal(s->fixed + 9, s->fps + 9, 3 * sizeof(double));
     sf_stroke req_st[SF_MAX_STROKES];
     sf_fixed_fp fx[NF];
+    sf_dragged_fp dr[NF];
     sf_pose_request req;
-    sf_session_state_request(s, SF_METHOD_DEFAULT, req_st, fx, &req);
+    sf_session_state_request(s, SF_METHOD_DEFAULT, req_st, fx, dr, &req);
     assert_int_equal(req.n_strokes, 1);
     assert_int_equal(req.n_fixed, 2);
     assert_int_equal(req.fixed[0].feature, 1);
@@ -276,10 +297,10 @@ static void test_keyframes(void **state)
     (void)state;
     sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     int64_t a, b, c, d;
-    assert_int_equal(sf_session_state_add_keyframe(s, 1.0, &a), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 1.0, -1, &a), 0);
     s->fps[0] = 42;
-    assert_int_equal(sf_session_state_add_keyframe(s, 0.5, &b), 0);
-    assert_int_equal(sf_session_state_add_keyframe(s, 2.0, &c), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 0.5, -1, &b), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 2.0, -1, &c), 0);
     assert_int_equal(a, 1);
     assert_int_equal(b, 2);
     assert_int_equal(c, 3);
@@ -293,8 +314,8 @@ static void test_keyframes(void **state)
     s->fps[0] = -1;
     assert_float_equal(s->keys[0].fps[0], 42, 0);
     /* One keyframe per moment (within a microsecond). */
-    assert_int_equal(sf_session_state_add_keyframe(s, 1.0, &d), -1);
-    assert_int_equal(sf_session_state_add_keyframe(s, 1.0 + 1e-7, &d), -1);
+    assert_int_equal(sf_session_state_add_keyframe(s, 1.0, -1, &d), -1);
+    assert_int_equal(sf_session_state_add_keyframe(s, 1.0 + 1e-7, -1, &d), -1);
     assert_int_equal(sf_session_state_move_keyframe(s, a, 0.5), -1);
     assert_int_equal(sf_session_state_move_keyframe(s, a, 2.0 - 1e-7), -1);
     /* A key may move onto its own time; moving re-sorts. */
@@ -308,7 +329,7 @@ static void test_keyframes(void **state)
     assert_int_equal(sf_session_state_delete_keyframe(s, c), -1);
     assert_int_equal(sf_session_state_delete_keyframe(s, 0), -1);
     assert_int_equal(s->n_keys, 2);
-    assert_int_equal(sf_session_state_add_keyframe(s, 2.0, &d), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 2.0, -1, &d), 0);
     assert_int_equal(d, 4);
     assert_int_equal(s->next_key_id, 5);
     sfp_buf blob = round_trip(s);
@@ -322,8 +343,8 @@ static void test_keyframe_limit(void **state)
     sf_session_state *s = sf_session_state_new(NF, neutral, NZ);
     int64_t id;
     for (int k = 0; k < SF_SESSION_MAX_KEYFRAMES; k++)
-        assert_int_equal(sf_session_state_add_keyframe(s, 0.1 * k, &id), 0);
-    assert_int_equal(sf_session_state_add_keyframe(s, 1000.0, &id), -1);
+        assert_int_equal(sf_session_state_add_keyframe(s, 0.1 * k, -1, &id), 0);
+    assert_int_equal(sf_session_state_add_keyframe(s, 1000.0, -1, &id), -1);
     assert_int_equal(s->n_keys, SF_SESSION_MAX_KEYFRAMES);
     for (int k = 1; k < s->n_keys; k++)
         assert_true(s->keys[k - 1].time < s->keys[k].time);
@@ -341,7 +362,7 @@ static void test_round_trips(void **state)
      * version 2's rest, coefficient count, pins, origin and two sets of
      * coefficients. */
     assert_int_equal(b.len, 4 + 4 + 48 + 4 + NF + 8 * F3 * 2 + 4 + 4 + 8 +
-                                4 + 4 + NF + 8 * F3 + 2 * 8 * NZ);
+                                4 + 4 + NF + 8 * F3 + 2 * 8 * NZ + 2 * NF + 4);
     sfp_buf_free(&b);
     sf_session_state_free(s);
     s = full_state();
@@ -373,7 +394,7 @@ static void test_undo_steps(void **state)
     steps[1]->fps[4] = 9.5;
     steps[2] = sf_session_state_copy(steps[1]);
     int64_t id;
-    assert_int_equal(sf_session_state_add_keyframe(steps[2], 0.75, &id), 0);
+    assert_int_equal(sf_session_state_add_keyframe(steps[2], 0.75, -1, &id), 0);
     steps[3] = sf_session_state_copy(steps[2]);
     make_strokes(1, 7.0, st, uv);
     assert_int_equal(sf_session_state_add_strokes(steps[3], &front, 1, st, NULL, NULL), 0);
@@ -633,6 +654,60 @@ static void test_other_coefficient_count(void **state)
     }
 }
 
+/* The pose library: names unique and sane, a saved pose applied as the base
+ * of an edit with no input, keyframed, deleted; a stroke deleted from the
+ * input with its reading. */
+static void test_pose_library_and_delete_stroke(void **state)
+{
+    (void)state;
+    sf_session_state *s = full_state();
+    assert_int_equal(sf_session_state_save_pose(s, "smile", "bob", 1), -1); /* taken */
+    assert_int_equal(sf_session_state_save_pose(s, "", "bob", 1), -1);
+    assert_int_equal(sf_session_state_save_pose(s, "a\nb", "bob", 1), -1);
+    char long_name[SF_SESSION_NAME_LEN + 1];
+    memset(long_name, 'x', sizeof long_name - 1);
+    long_name[sizeof long_name - 1] = 0;
+    assert_int_equal(sf_session_state_save_pose(s, long_name, "bob", 1), -1);
+    int k = sf_session_state_find_pose(s, "smile");
+    assert_int_equal(k, 0);
+    double saved[F3];
+    memcpy(saved, s->fps, sizeof saved);
+    s->fps[1] = 99;
+    sf_session_state_apply_pose(s, k);
+    assert_memory_equal(s->fps, saved, sizeof saved);
+    assert_memory_equal(s->origin, s->poses[k].origin, sizeof(double) * F3);
+    assert_memory_equal(s->base_coeffs, s->poses[k].coeffs, sizeof(double) * NZ);
+    assert_int_equal(s->n_strokes, 0);
+    assert_int_equal(s->rest, SF_REST_KEEP);
+    assert_int_equal(s->pinned[3], 1); /* the session's pins hold for the edit */
+    int64_t id;
+    s->fps[1] = -5;
+    assert_int_equal(sf_session_state_add_keyframe(s, 9.0, k, &id), 0);
+    assert_memory_equal(s->keys[s->n_keys - 1].fps, saved, sizeof saved);
+    assert_int_equal(sf_session_state_add_keyframe(s, 10.0, 7, &id), -1);
+    assert_int_equal(sf_session_state_delete_pose(s, "smile"), 0);
+    assert_int_equal(sf_session_state_delete_pose(s, "smile"), -1);
+    assert_int_equal(s->n_poses, 0);
+    sfp_buf b = round_trip(s);
+    sfp_buf_free(&b);
+    sf_session_state_free(s);
+    /* Deleting strokes: the others keep their points and readings. */
+    s = full_state();
+    int n = s->n_strokes, second = s->stroke_n[1];
+    double last[2];
+    memcpy(last, s->points + 2 * (s->n_points - 1), sizeof last);
+    assert_int_equal(sf_session_state_delete_stroke(s, n), -1);
+    assert_int_equal(sf_session_state_delete_stroke(s, -1), -1);
+    assert_int_equal(sf_session_state_delete_stroke(s, 0), 0);
+    assert_int_equal(s->n_strokes, n - 1);
+    assert_int_equal(s->stroke_n[0], second);
+    assert_int_equal(s->labels[0].group, 2);
+    assert_memory_equal(s->points + 2 * (s->n_points - 1), last, sizeof last);
+    b = round_trip(s);
+    sfp_buf_free(&b);
+    sf_session_state_free(s);
+}
+
 /* The next step: keep starts an edit of the result (its coefficients the
  * base, no input, no pins); infer goes on from the input; clear is the
  * neutral; the request carries the mode, the base and the pins. */
@@ -647,8 +722,9 @@ static void test_begin_and_clear(void **state)
     assert_int_equal(s->pinned[2], 0);
     sf_stroke st[SF_MAX_STROKES];
     sf_fixed_fp fx[NF];
+    sf_dragged_fp dr[NF];
     sf_pose_request req;
-    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, &req);
+    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, dr, &req);
     assert_int_equal(req.rest, SF_REST_INFER);
     assert_null(req.base);
     assert_null(req.base_coeffs);
@@ -660,7 +736,7 @@ static void test_begin_and_clear(void **state)
         assert_int_equal(s->fixed_mask[f], 0);
     assert_memory_equal(s->base_coeffs, s->coeffs, sizeof(double) * NZ);
     s->pinned[1] = 1;
-    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, &req);
+    sf_session_state_request(s, SF_METHOD_DEFAULT, st, fx, dr, &req);
     assert_int_equal(req.rest, SF_REST_KEEP);
     assert_int_equal(req.n_strokes + req.n_fixed, 0);
     assert_ptr_equal(req.base, s->origin);
@@ -688,7 +764,8 @@ static void test_bad_blobs_refused(void **state)
     sf_session_state *s = full_state();
     sfp_buf b = {0};
     sf_session_state_encode(s, &b);
-    assert_int_equal(b.len, at_v2(s) + 8 + NF + 12 * 3 + 8 * (F3 + 2 * NZ) + 2 * 8 * (F3 + NZ));
+    assert_int_equal(b.len, at_v2(s) + 8 + NF + 12 * 3 + 8 * (F3 + 2 * NZ) + 2 * 8 * (F3 + NZ) +
+                                2 * NF + 16 + 4 + (4 + 5 + 4 + 3 + 8 + 8 * (2 * F3 + NZ)));
     assert_true(s->keys[1].time == 1.5);
     sf_session_state_free(s);
     sfp_buf_free(&b);
@@ -853,6 +930,7 @@ int main(void)
         cmocka_unit_test(test_version_1_blob),
         cmocka_unit_test(test_other_coefficient_count),
         cmocka_unit_test(test_begin_and_clear),
+        cmocka_unit_test(test_pose_library_and_delete_stroke),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

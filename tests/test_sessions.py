@@ -837,6 +837,89 @@ class LocalControlSessionTest(unittest.TestCase):
         self.assertIn("base", a.recv_json(("error",))["detail"])
         a.close()
 
+    def refused(self, ws, doc, needle):
+        ws.send_json(doc)
+        err = ws.recv_json(("error",))
+        self.assertEqual(err["status"], 400, err)
+        self.assertIn(needle, err["detail"])
+
+    def test_editing_tools(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        n = fps_by_id(neutral)
+        # Drag the left lip corner up: it goes there, the other corner, the
+        # brows and the eyes stay exactly.
+        to = [n["8.3"][0] + 0.2, n["8.3"][1] + 0.5]
+        dragged, _ = self.edit(a, {"type": "drag_fp", "id": "8.3", "to": to})
+        d = fps_by_id(dragged)
+        self.assertLess(ts.math.dist(d["8.3"][:2], to), 0.01)
+        self.assertEqual(d["8.3"], [f["xyz"] for f in dragged["pose"]["feature_points"]
+                                    if f["source"] == "dragged"][0])
+        self.assertTrue(self.moved(neutral, dragged) <= {"mouth_l", "mouth"},
+                        self.moved(neutral, dragged))
+        for f in ("8.4", "4.2", "4.1", "3.2", "3.1"):
+            self.assertEqual(d[f], n[f])
+        self.assertEqual(dragged["input"]["dragged"], {"8.3": to})
+        # Mirror onto the right: the right corner rises as the left did.
+        mirrored, _ = self.edit(a, {"type": "mirror", "to": "right"})
+        m = fps_by_id(mirrored)
+        self.assertLess(abs((m["8.4"][1] - n["8.4"][1]) - (d["8.3"][1] - n["8.3"][1])), 0.02)
+        self.assertLess(abs((m["8.4"][0] - n["8.4"][0]) + (d["8.3"][0] - n["8.3"][0])), 0.02)
+        self.assertEqual(m["8.3"], d["8.3"])
+        # Pins are the session's: a stroke along the brow leaves its pinned inner end.
+        pinned, _ = self.edit(a, {"type": "pin", "ids": ["4.2"]})
+        self.assertEqual(pinned["pins"], ["4.2"])
+        self.assertEqual(fps_by_id(pinned), m)
+        brow, _ = self.edit(a, {"type": "stroke", "strokes": raised(pinned, BROW_R, 0.8)})
+        b = fps_by_id(brow)
+        self.assertLess(ts.math.dist(b["4.2"], m["4.2"]), 0.01)
+        self.assertGreater(b["4.6"][1] - m["4.6"][1], 0.2)
+        unpinned, _ = self.edit(a, {"type": "unpin", "ids": ["brow_r"]})
+        self.assertEqual(unpinned["pins"], [])
+        # The library: save, a name taken, apply, keyframe from it, delete.
+        self.edit(a, {"type": "save_pose", "name": "corners up"})
+        self.refused(a, {"type": "save_pose", "name": "corners up"}, "saved already")
+        cleared, _ = self.edit(a, {"type": "clear"})
+        self.assertEqual(fps_by_id(cleared), n)
+        self.assertEqual(cleared["poses"], ["corners up"])
+        applied, _ = self.edit(a, {"type": "apply_pose", "name": "corners up"})
+        self.assertEqual(fps_by_id(applied), b)
+        status, doc = http(self.srv, "GET", "/v1/sessions/%s/poses" % sid)
+        self.assertEqual(status, 200)
+        self.assertEqual([p["name"] for p in doc["poses"]], ["corners up"])
+        self.assertEqual(doc["poses"][0]["feature_points"]["4.6"], b["4.6"])
+        self.edit(a, {"type": "clear"})
+        a.send_json({"type": "keyframe_add", "time": 2, "pose": "corners up"})
+        a.recv_json(("ack",))
+        a.recv_state()
+        status, h, body = ts.request(self.srv.http_port, "GET",
+                                     "/v1/sessions/%s/animation?fps=1" % sid, None,
+                                     {"Accept": "application/json"})
+        self.assertEqual(json.loads(body)["frames"][0]["feature_points"][0], b["4.6"])
+        self.refused(a, {"type": "apply_pose", "name": "grin"}, "no saved pose")
+        self.refused(a, {"type": "keyframe_add", "time": 3, "pose": "grin"}, "no saved pose")
+        gone, _ = self.edit(a, {"type": "delete_pose", "name": "corners up"})
+        self.assertEqual(gone["poses"], [])
+        # Delete a stroke: the rest of the edit is posed again.
+        two, _ = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        one, _ = self.edit(a, {"type": "delete_stroke", "index": 0})
+        self.assertEqual(len(one["input"]["strokes"]), len(SMILE["strokes"]) - 1)
+        self.assertNotEqual(fps_by_id(one), fps_by_id(two))
+        self.refused(a, {"type": "delete_stroke", "index": 5}, "no stroke")
+        # Refusals, each naming its problem.
+        self.refused(a, {"type": "drag_fp", "id": "99.9", "to": [0, 0]}, "unknown feature point")
+        self.refused(a, {"type": "drag_fp", "id": "8.3", "to": [1e9, 0]}, "within")
+        self.refused(a, {"type": "drag_fp", "id": "8.3"}, "\"to\"")
+        self.refused(a, {"type": "drag_fp", "fps": {"8.3": [0, 0]}, "rest": "infer"}, "keeps")
+        self.refused(a, {"type": "pin", "ids": ["nose"]}, "neither an FP id nor a region")
+        self.refused(a, {"type": "pin"}, "needs \"ids\"")
+        self.refused(a, {"type": "mirror", "to": "up"}, "\"left\" or \"right\"")
+        self.refused(a, {"type": "save_pose", "name": ""}, "1 to 63 bytes")
+        self.refused(a, {"type": "delete_stroke", "index": -1}, "index")
+        self.refused(a, {"type": "pin", "ids": ["4.2"], "extra": 1}, "unknown key")
+        a.close()
+
     def test_keep_state_survives_a_restart(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)
@@ -844,6 +927,8 @@ class LocalControlSessionTest(unittest.TestCase):
         a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
         neutral, _ = a.recv_state()
         self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        self.edit(a, {"type": "pin", "ids": ["brow_l"]})
+        self.edit(a, {"type": "save_pose", "name": "brow"})
         posed, frame = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
         a.close()
         self.assertEqual(srv.stop(), 0)
@@ -852,6 +937,9 @@ class LocalControlSessionTest(unittest.TestCase):
             b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
             welcome, again = b.recv_state()
             self.assertEqual(fps_by_id(welcome), fps_by_id(posed))
+            self.assertEqual(welcome["pins"], posed["pins"])
+            self.assertEqual(sorted(welcome["pins"]), sorted(BROW_L))
+            self.assertEqual(welcome["poses"], ["brow"])
             self.assertEqual(again["mesh"], frame["mesh"], "the same mesh, byte for byte")
             undone, _ = self.edit(b, {"type": "undo"})
             self.assertEqual(self.moved(undone, posed) - {"mouth", "mouth_l", "mouth_r"}, set())

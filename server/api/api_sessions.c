@@ -155,6 +155,9 @@ void sf_api_sessions(sf_conn *c, sf_http_request *r)
             sf_http_method_not_allowed(c, r, "GET, HEAD, DELETE");
     } else if (action_len == 2 && !memcmp(action, "ws", 2) && r->method == HTTP_GET) {
         join(c, r, s);
+    } else if (action_len == 5 && !memcmp(action, "poses", 5) &&
+               (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
+        sf_http_respond_json(c, r, 200, sf_session_poses_json(s));
     } else if (((action_len == 9 && !memcmp(action, "animation", 9)) ||
                 (action_len == 13 && !memcmp(action, "animation.glb", 13))) &&
                (r->method == HTTP_GET || r->method == HTTP_HEAD)) {

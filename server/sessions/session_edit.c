@@ -6,20 +6,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-static const struct {
-    const char *type;
-    sf_edit_kind kind;
-} kinds[] = {
-    {"stroke", SF_EDIT_INPUT},
-    {"set_fps", SF_EDIT_INPUT},
-    {"clear", SF_EDIT_CLEAR},
-    {"undo", SF_EDIT_UNDO},
-    {"redo", SF_EDIT_REDO},
-    {"keyframe_add", SF_EDIT_KEYFRAME_ADD},
-    {"keyframe_move", SF_EDIT_KEYFRAME_MOVE},
-    {"keyframe_delete", SF_EDIT_KEYFRAME_DELETE},
-};
-
 __attribute__((format(printf, 5, 6)))
 static int refuse(sf_edit_error *err, json_t *ref, int status, const char *error,
                   const char *fmt, ...)
@@ -32,6 +18,131 @@ static int refuse(sf_edit_error *err, json_t *ref, int status, const char *error
     vsnprintf(err->detail, sizeof err->detail, fmt, ap);
     va_end(ap);
     return -1;
+}
+
+static const struct {
+    const char *type;
+    sf_edit_kind kind;
+} kinds[] = {
+    {"stroke", SF_EDIT_INPUT},
+    {"set_fps", SF_EDIT_INPUT},
+    {"clear", SF_EDIT_CLEAR},
+    {"undo", SF_EDIT_UNDO},
+    {"redo", SF_EDIT_REDO},
+    {"keyframe_add", SF_EDIT_KEYFRAME_ADD},
+    {"keyframe_move", SF_EDIT_KEYFRAME_MOVE},
+    {"keyframe_delete", SF_EDIT_KEYFRAME_DELETE},
+    {"drag_fp", SF_EDIT_INPUT},
+    {"pin", SF_EDIT_PIN},
+    {"unpin", SF_EDIT_UNPIN},
+    {"mirror", SF_EDIT_MIRROR},
+    {"delete_stroke", SF_EDIT_DELETE_STROKE},
+    {"save_pose", SF_EDIT_SAVE_POSE},
+    {"apply_pose", SF_EDIT_APPLY_POSE},
+    {"delete_pose", SF_EDIT_DELETE_POSE},
+};
+
+/* A drag_fp message as the pose request it is: {"id", "to"} (one FP) or
+ * {"fps": {id: [u, v]}} become "drag"; a drag keeps the rest of the face. */
+static const char *drag_request(json_t *doc)
+{
+    json_t *id = json_object_get(doc, "id"), *to = json_object_get(doc, "to");
+    json_t *fps = json_object_get(doc, "fps");
+    if (json_object_get(doc, "drag") || json_object_get(doc, "strokes") ||
+        json_object_get(doc, "feature_points"))
+        return "drag_fp takes \"id\" and \"to\", or \"fps\"";
+    if (fps && !id && !to) {
+        json_object_set(doc, "drag", fps);
+    } else if (json_is_string(id) && to && !fps) {
+        json_object_set_new(doc, "drag", json_pack("{s:O}", json_string_value(id), to));
+    } else {
+        return "drag_fp needs \"id\" and \"to\": [u, v], or \"fps\": {\"id\": [u, v], ...}";
+    }
+    json_object_del(doc, "id");
+    json_object_del(doc, "to");
+    json_object_del(doc, "fps");
+    json_t *rest = json_object_get(doc, "rest");
+    if (rest && !(json_is_string(rest) && !strcmp(json_string_value(rest), "keep")))
+        return "a drag keeps the rest of the face: \"rest\" may only be \"keep\"";
+    return NULL;
+}
+
+/* The keys of the edits that are not pose requests, each type's own. */
+static int check_keys(const json_t *doc, const char *const *allowed, const char *type,
+                      sf_edit_error *err, json_t *ref)
+{
+    const char *key;
+    json_t *v;
+    json_object_foreach((json_t *)doc, key, v) {
+        int ok = !strcmp(key, "type") || !strcmp(key, "ref");
+        for (int i = 0; allowed[i] && !ok; i++)
+            ok = !strcmp(key, allowed[i]);
+        if (!ok)
+            return refuse(err, ref, 400, "bad edit", "%s: unknown key \"%.32s\"", type, key);
+    }
+    return 0;
+}
+
+/* The fields of pin, unpin, mirror, delete_stroke and the pose library. */
+static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_error *err,
+                       json_t *ref)
+{
+    static const char *const ids[] = {"ids", NULL}, *const to[] = {"to", NULL},
+                             *const index[] = {"index", NULL}, *const name[] = {"name", NULL};
+    switch (ed->kind) {
+    case SF_EDIT_PIN:
+    case SF_EDIT_UNPIN: {
+        if (check_keys(doc, ids, ed->type, err, ref))
+            return -1;
+        json_t *v = json_object_get(doc, "ids");
+        if (!v || !json_array_size(v))
+            return refuse(err, ref, 400, "bad edit", "%s needs \"ids\": FP ids or region names",
+                          ed->type);
+        if (!(ed->mask = calloc((size_t)e->model.character.n_features, 1)))
+            return refuse(err, ref, 503, "edit refused", "out of memory");
+        sf_error perr = {0};
+        if (sf_pose_json_fp_set(v, &e->model, "ids", ed->mask, &perr) != SF_OK)
+            return refuse(err, ref, 400, "bad edit", "%s", perr.message);
+        return 0;
+    }
+    case SF_EDIT_MIRROR: {
+        if (check_keys(doc, to, ed->type, err, ref))
+            return -1;
+        const char *side = json_string_value(json_object_get(doc, "to"));
+        if (!side || (strcmp(side, "left") && strcmp(side, "right")))
+            return refuse(err, ref, 400, "bad edit",
+                          "mirror needs \"to\": \"left\" or \"right\" (the side that changes)");
+        ed->to_left = !strcmp(side, "left");
+        return 0;
+    }
+    case SF_EDIT_DELETE_STROKE: {
+        if (check_keys(doc, index, ed->type, err, ref))
+            return -1;
+        json_t *v = json_object_get(doc, "index");
+        if (!json_is_integer(v) || json_integer_value(v) < 0 ||
+            json_integer_value(v) >= SF_MAX_STROKES)
+            return refuse(err, ref, 400, "bad edit",
+                          "delete_stroke needs \"index\": a stroke of the current input (0-%d)",
+                          SF_MAX_STROKES - 1);
+        ed->index = (int)json_integer_value(v);
+        return 0;
+    }
+    default: { /* the pose library */
+        if (check_keys(doc, name, ed->type, err, ref))
+            return -1;
+        const char *n = json_string_value(json_object_get(doc, "name"));
+        size_t len = n ? strlen(n) : 0;
+        int control = 0;
+        for (size_t i = 0; i < len; i++)
+            control |= (unsigned char)n[i] < 0x20 || n[i] == 0x7f;
+        if (!n || len == 0 || len >= sizeof ed->name || control)
+            return refuse(err, ref, 400, "bad edit",
+                          "%s needs \"name\": 1 to %zu bytes, no control characters", ed->type,
+                          sizeof ed->name - 1);
+        memcpy(ed->name, n, len + 1);
+        return 0;
+    }
+    }
 }
 
 /* A session's edit always edits the session's own pose. */
@@ -92,7 +203,8 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         double t = json_is_number(jt) ? json_number_value(jt) : -1;
         refuse(err, ref, 400, "edit refused", "%s",
                strncmp(type, "keyframe_", 9)
-                   ? "unknown edit type (stroke, set_fps, clear, undo, redo, keyframe_add, "
+                   ? "unknown edit type (stroke, set_fps, drag_fp, clear, undo, redo, pin, unpin, "
+                     "mirror, delete_stroke, save_pose, apply_pose, delete_pose, keyframe_add, "
                      "keyframe_move, keyframe_delete)"
                : !(t >= 0 && t <= 3600) ? "\"time\" must be a number of seconds in 0-3600"
                                         : "unknown keyframe edit");
@@ -104,6 +216,11 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         /* The pose request's own keys, as in POST .../pose. */
         static const char *const message_keys[] = {"type", "ref", NULL};
         sf_error perr = {0};
+        const char *bad_drag = !strcmp(type, "drag_fp") ? drag_request(doc) : NULL;
+        if (bad_drag) {
+            refuse(err, ref, 400, "bad edit", "%s", bad_drag);
+            goto done;
+        }
         /* A session's default (its pose is the base), before the request's
          * own rules (pins need keep). */
         if (!json_object_get(doc, "rest"))
@@ -118,8 +235,20 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
             refuse(err, ref, 400, "bad edit", "%s", base_refused);
             goto done;
         }
+    } else if (ed->kind >= SF_EDIT_PIN) {
+        if (decode_tool(doc, e, ed, err, ref))
+            goto done;
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {
         json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
+        json_t *pose = json_object_get(doc, "pose");
+        if (ed->kind == SF_EDIT_KEYFRAME_ADD && pose) {
+            const char *n = json_string_value(pose);
+            if (!n || !n[0] || strlen(n) >= sizeof ed->name) {
+                refuse(err, ref, 400, "edit refused", "\"pose\" must name a saved pose");
+                goto done;
+            }
+            snprintf(ed->name, sizeof ed->name, "%s", n);
+        }
         ed->time = json_is_number(jt) ? json_number_value(jt) : -1;
         ed->key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
         if (ed->kind != SF_EDIT_KEYFRAME_DELETE && !(ed->time >= 0 && ed->time <= 3600)) {
@@ -165,6 +294,7 @@ void sf_edit_free(sf_edit *ed)
         sfp_pose_request_free(&ed->frame);
     json_decref(ed->ref);
     free(ed->logged);
+    free(ed->mask);
     memset(ed, 0, sizeof *ed);
 }
 

@@ -19,6 +19,13 @@ typedef enum sf_edit_kind {
     SF_EDIT_KEYFRAME_ADD,
     SF_EDIT_KEYFRAME_MOVE,
     SF_EDIT_KEYFRAME_DELETE,
+    SF_EDIT_PIN,            /* ids: FPs and regions; pins are the session's */
+    SF_EDIT_UNPIN,
+    SF_EDIT_MIRROR,         /* to_left: which side receives the other's offsets */
+    SF_EDIT_DELETE_STROKE,  /* index */
+    SF_EDIT_SAVE_POSE,      /* name */
+    SF_EDIT_APPLY_POSE,
+    SF_EDIT_DELETE_POSE,
 } sf_edit_kind;
 
 typedef struct sf_edit {
@@ -28,6 +35,10 @@ typedef struct sf_edit {
     const sf_pose_request *input; /* SF_EDIT_INPUT: points into one of the three below */
     double time;                  /* keyframe add and move: seconds, in 0-3600 */
     int64_t key;                  /* keyframe move and delete: its id (-1: none given) */
+    unsigned char *mask;          /* pin, unpin: per FP, the ones named */
+    int to_left;                  /* mirror */
+    int index;                    /* delete_stroke */
+    char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
     char *logged;                 /* the edit as the session log keeps it */
     sf_pose_json pj;
     sf_frame_request fr;

@@ -1,6 +1,7 @@
 #include "session_state.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -18,6 +19,15 @@ void sf_session_state_free(sf_session_state *s)
         free(s->keys[k].coeffs);
     }
     free(s->keys);
+    for (int k = 0; k < s->n_poses; k++) {
+        free(s->poses[k].fps);
+        free(s->poses[k].origin);
+        free(s->poses[k].coeffs);
+    }
+    free(s->poses);
+    free(s->dragged_mask);
+    free(s->dragged_uv);
+    free(s->pins);
     free(s->stroke_n);
     free(s->points);
     free(s->labels);
@@ -50,6 +60,10 @@ sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps
     s->rest = SF_REST_KEEP;
     s->fixed_mask = calloc((size_t)n_features, 1);
     s->pinned = calloc((size_t)n_features, 1);
+    s->pins = calloc((size_t)n_features, 1);
+    s->dragged_mask = calloc((size_t)n_features, 1);
+    s->dragged_uv = calloc(2 * (size_t)n_features, sizeof *s->dragged_uv);
+    s->poses = malloc(sizeof *s->poses);
     s->fixed = calloc((size_t)s->n_fp3, sizeof *s->fixed);
     s->fps = dup(neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
     s->origin = dup(neutral_fps, sizeof *s->origin * (size_t)s->n_fp3);
@@ -61,7 +75,8 @@ sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps
     s->keys = malloc(sizeof *s->keys);
     s->component = -1;
     s->next_key_id = 1;
-    if (!s->fixed_mask || !s->pinned || !s->fixed || !s->fps || !s->origin || !s->base_coeffs ||
+    if (!s->pins || !s->dragged_mask || !s->dragged_uv || !s->poses ||
+        !s->fixed_mask || !s->pinned || !s->fixed || !s->fps || !s->origin || !s->base_coeffs ||
         !s->coeffs || !s->stroke_n || !s->labels || !s->points || !s->keys) {
         sf_session_state_free(s);
         return NULL;
@@ -82,6 +97,10 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
     s->points = dup(o->points, sizeof *s->points * 2 * (size_t)o->n_points);
     s->fixed_mask = dup(o->fixed_mask, (size_t)nf);
     s->pinned = dup(o->pinned, (size_t)nf);
+    s->pins = dup(o->pins, (size_t)nf);
+    s->dragged_mask = dup(o->dragged_mask, (size_t)nf);
+    s->dragged_uv = dup(o->dragged_uv, sizeof(double) * 2 * (size_t)nf);
+    s->poses = calloc((size_t)o->n_poses + 1, sizeof *s->poses);
     s->fixed = dup(o->fixed, fp);
     s->fps = dup(o->fps, fp);
     s->origin = dup(o->origin, fp);
@@ -89,7 +108,17 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
     s->coeffs = dup(o->coeffs, z);
     s->keys = calloc((size_t)o->n_keys + 1, sizeof *s->keys);
     int ok = s->stroke_n && s->labels && s->points && s->fixed_mask && s->pinned && s->fixed &&
-             s->fps && s->origin && s->base_coeffs && s->coeffs && s->keys;
+             s->fps && s->origin && s->base_coeffs && s->coeffs && s->keys && s->pins &&
+             s->dragged_mask && s->dragged_uv && s->poses;
+    if (!s->poses)
+        s->n_poses = 0;
+    for (int k = 0; ok && k < o->n_poses; k++) {
+        s->poses[k] = o->poses[k];
+        s->poses[k].fps = dup(o->poses[k].fps, fp);
+        s->poses[k].origin = dup(o->poses[k].origin, fp);
+        s->poses[k].coeffs = dup(o->poses[k].coeffs, z);
+        ok = s->poses[k].fps && s->poses[k].origin && s->poses[k].coeffs;
+    }
     for (int k = 0; ok && k < o->n_keys; k++) {
         s->keys[k] = o->keys[k];
         s->keys[k].fps = dup(o->keys[k].fps, fp);
@@ -157,13 +186,94 @@ int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_st
 
 void sf_session_state_begin(sf_session_state *s, sf_rest rest)
 {
+    size_t nf = (size_t)s->n_fp3 / 3;
     if (rest == SF_REST_KEEP) {
         s->n_strokes = s->n_points = 0;
-        memset(s->fixed_mask, 0, (size_t)s->n_fp3 / 3);
+        memset(s->fixed_mask, 0, nf);
         memcpy(s->base_coeffs, s->coeffs, sizeof *s->coeffs * (size_t)s->n_coeffs);
     }
-    memset(s->pinned, 0, (size_t)s->n_fp3 / 3);
+    memset(s->dragged_mask, 0, nf);
+    memcpy(s->pinned, s->pins, nf);
     s->rest = rest;
+}
+
+int sf_session_state_delete_stroke(sf_session_state *s, int k)
+{
+    if (k < 0 || k >= s->n_strokes)
+        return -1;
+    int at = 0;
+    for (int i = 0; i < k; i++)
+        at += s->stroke_n[i];
+    int n = s->stroke_n[k];
+    memmove(s->points + 2 * at, s->points + 2 * (at + n),
+            sizeof *s->points * 2 * (size_t)(s->n_points - at - n));
+    memmove(s->stroke_n + k, s->stroke_n + k + 1, sizeof *s->stroke_n * (size_t)(s->n_strokes - k - 1));
+    memmove(s->labels + k, s->labels + k + 1, sizeof *s->labels * (size_t)(s->n_strokes - k - 1));
+    s->n_points -= n;
+    s->n_strokes--;
+    return 0;
+}
+
+static int good_name(const char *name)
+{
+    size_t n = strlen(name);
+    if (n == 0 || n >= SF_SESSION_NAME_LEN)
+        return 0;
+    for (size_t i = 0; i < n; i++)
+        if ((unsigned char)name[i] < 0x20 || name[i] == 0x7f)
+            return 0;
+    return 1;
+}
+
+int sf_session_state_find_pose(const sf_session_state *s, const char *name)
+{
+    for (int k = 0; k < s->n_poses; k++)
+        if (!strcmp(s->poses[k].name, name))
+            return k;
+    return -1;
+}
+
+int sf_session_state_save_pose(sf_session_state *s, const char *name, const char *by, double time)
+{
+    if (!good_name(name) || s->n_poses >= SF_SESSION_MAX_POSES ||
+        sf_session_state_find_pose(s, name) >= 0)
+        return -1;
+    sf_session_pose *poses = realloc(s->poses, sizeof *poses * (size_t)(s->n_poses + 1));
+    if (!poses)
+        return -1;
+    s->poses = poses;
+    sf_session_pose p = {.time = time,
+                         .fps = dup(s->fps, sizeof(double) * (size_t)s->n_fp3),
+                         .origin = dup(s->origin, sizeof(double) * (size_t)s->n_fp3),
+                         .coeffs = dup(s->coeffs, sizeof(double) * (size_t)s->n_coeffs)};
+    if (!p.fps || !p.origin || !p.coeffs) {
+        free(p.fps), free(p.origin), free(p.coeffs);
+        return -1;
+    }
+    snprintf(p.name, sizeof p.name, "%s", name);
+    snprintf(p.saved_by, sizeof p.saved_by, "%s", by ? by : "");
+    s->poses[s->n_poses++] = p;
+    return 0;
+}
+
+int sf_session_state_delete_pose(sf_session_state *s, const char *name)
+{
+    int k = sf_session_state_find_pose(s, name);
+    if (k < 0)
+        return -1;
+    free(s->poses[k].fps), free(s->poses[k].origin), free(s->poses[k].coeffs);
+    memmove(s->poses + k, s->poses + k + 1, sizeof *s->poses * (size_t)(s->n_poses - k - 1));
+    s->n_poses--;
+    return 0;
+}
+
+void sf_session_state_apply_pose(sf_session_state *s, int k)
+{
+    sf_session_state_begin(s, SF_REST_KEEP);
+    memcpy(s->origin, s->poses[k].origin, sizeof(double) * (size_t)s->n_fp3);
+    memcpy(s->base_coeffs, s->poses[k].coeffs, sizeof(double) * (size_t)s->n_coeffs);
+    memcpy(s->coeffs, s->poses[k].coeffs, sizeof(double) * (size_t)s->n_coeffs);
+    memcpy(s->fps, s->poses[k].fps, sizeof(double) * (size_t)s->n_fp3);
 }
 
 void sf_session_state_clear(sf_session_state *s, const double *neutral_fps)
@@ -177,7 +287,8 @@ void sf_session_state_clear(sf_session_state *s, const double *neutral_fps)
 }
 
 void sf_session_state_request(const sf_session_state *s, sf_method method, sf_stroke *strokes,
-                              sf_fixed_fp *fixed_buf, sf_pose_request *req)
+                              sf_fixed_fp *fixed_buf, sf_dragged_fp *dragged_buf,
+                              sf_pose_request *req)
 {
     memset(req, 0, sizeof *req);
     req->view = s->view;
@@ -197,6 +308,13 @@ void sf_session_state_request(const sf_session_state *s, sf_method method, sf_st
             req->n_fixed++;
         }
     req->fixed = fixed_buf;
+    for (int f = 0; f < s->n_fp3 / 3; f++)
+        if (s->dragged_mask[f]) {
+            dragged_buf[req->n_dragged].feature = f;
+            memcpy(dragged_buf[req->n_dragged].uv, s->dragged_uv + 2 * f, sizeof(double) * 2);
+            req->n_dragged++;
+        }
+    req->dragged = dragged_buf;
     req->rest = s->rest;
     req->labels = s->n_strokes ? s->labels : NULL;
     if (s->rest == SF_REST_KEEP) {
@@ -228,19 +346,22 @@ static int time_taken(const sf_session_state *s, double t, int64_t except)
     return 0;
 }
 
-int sf_session_state_add_keyframe(sf_session_state *s, double time, int64_t *id)
+int sf_session_state_add_keyframe(sf_session_state *s, double time, int pose, int64_t *id)
 {
-    if (s->n_keys >= SF_SESSION_MAX_KEYFRAMES || time_taken(s, time, -1))
+    if (s->n_keys >= SF_SESSION_MAX_KEYFRAMES || time_taken(s, time, -1) || pose >= s->n_poses)
         return -1;
+    const double *fps = pose < 0 ? s->fps : s->poses[pose].fps;
+    const double *origin = pose < 0 ? s->origin : s->poses[pose].origin;
+    const double *coeffs = pose < 0 ? s->coeffs : s->poses[pose].coeffs;
     sf_session_keyframe *keys = realloc(s->keys, sizeof *keys * (size_t)(s->n_keys + 1));
     if (!keys)
         return -1;
     s->keys = keys;
     sf_session_keyframe key = {
         .time = time,
-        .fps = dup(s->fps, sizeof(double) * (size_t)s->n_fp3),
-        .origin = dup(s->origin, sizeof(double) * (size_t)s->n_fp3),
-        .coeffs = dup(s->coeffs, sizeof(double) * (size_t)s->n_coeffs)};
+        .fps = dup(fps, sizeof(double) * (size_t)s->n_fp3),
+        .origin = dup(origin, sizeof(double) * (size_t)s->n_fp3),
+        .coeffs = dup(coeffs, sizeof(double) * (size_t)s->n_coeffs)};
     if (!key.fps || !key.origin || !key.coeffs) {
         free(key.fps);
         free(key.origin);
@@ -329,6 +450,25 @@ void sf_session_state_encode(const sf_session_state *s, sfp_buf *b)
         put_f64s(b, s->keys[k].origin, (size_t)s->n_fp3);
         put_f64s(b, s->keys[k].coeffs, (size_t)s->n_coeffs);
     }
+    size_t nf = (size_t)s->n_fp3 / 3;
+    sfp_put_bytes(b, s->pins, nf);
+    sfp_put_bytes(b, s->dragged_mask, nf);
+    for (size_t f = 0; f < nf; f++)
+        if (s->dragged_mask[f])
+            put_f64s(b, s->dragged_uv + 2 * f, 2);
+    sfp_put_u32(b, (uint32_t)s->n_poses);
+    for (int k = 0; k < s->n_poses; k++) {
+        const sf_session_pose *p = &s->poses[k];
+        for (int j = 0; j < 2; j++) {
+            const char *t = j ? p->saved_by : p->name;
+            sfp_put_u32(b, (uint32_t)strlen(t));
+            sfp_put_bytes(b, t, strlen(t));
+        }
+        put_f64(b, p->time);
+        put_f64s(b, p->fps, (size_t)s->n_fp3);
+        put_f64s(b, p->origin, (size_t)s->n_fp3);
+        put_f64s(b, p->coeffs, (size_t)s->n_coeffs);
+    }
 }
 
 typedef struct reader {
@@ -395,21 +535,30 @@ static int get_or_skip(reader *r, double *out, size_t n)
     return 0;
 }
 
+/* n bytes of 0 or 1. */
+static int get_flags(reader *r, unsigned char *out, size_t n)
+{
+    if (r->left < n)
+        return r->bad = 1, -1;
+    for (size_t i = 0; i < n; i++)
+        if ((out[i] = r->p[i]) > 1)
+            return r->bad = 1, -1;
+    r->p += n;
+    r->left -= n;
+    return 0;
+}
+
 /* Version 2's section (after next_key_id). A state of another number of
  * coefficients keeps its FPs as its origin and drops its keep edit. */
 static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
 {
     size_t nf = (size_t)s->n_fp3 / 3;
     uint32_t rest = get_u32(r), nz = get_u32(r);
-    if (r->bad || (rest != SF_REST_KEEP && rest != SF_REST_INFER) || nz > (1u << 16) ||
-        r->left < nf)
+    if (r->bad || (rest != SF_REST_KEEP && rest != SF_REST_INFER) || nz > (1u << 16))
         return -1;
     s->rest = (sf_rest)rest;
-    for (size_t f = 0; f < nf; f++)
-        if ((s->pinned[f] = r->p[f]) > 1)
-            return -1;
-    r->p += nf;
-    r->left -= nf;
+    if (get_flags(r, s->pinned, nf))
+        return -1;
     for (int k = 0; k < s->n_strokes; k++) {
         s->labels[k].group = (int)(int32_t)get_u32(r);
         s->labels[k].first = (int)(int32_t)get_u32(r);
@@ -424,6 +573,42 @@ static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
         if (get_f64s(r, s->keys[k].origin, (size_t)s->n_fp3) ||
             get_or_skip(r, same ? s->keys[k].coeffs : NULL, nz))
             return -1;
+    if (get_flags(r, s->pins, nf) || get_flags(r, s->dragged_mask, nf))
+        return -1;
+    for (size_t f = 0; f < nf; f++)
+        if (s->dragged_mask[f] && get_f64s(r, s->dragged_uv + 2 * f, 2))
+            return -1;
+    uint32_t np = get_u32(r);
+    if (r->bad || np > SF_SESSION_MAX_POSES || r->left / 8 / (2 * (size_t)s->n_fp3 + 1) < np)
+        return -1;
+    free(s->poses);
+    if (!(s->poses = calloc(np + 1, sizeof *s->poses)))
+        return -1;
+    for (uint32_t k = 0; k < np; k++) {
+        sf_session_pose *p = &s->poses[k];
+        s->n_poses = (int)k + 1;
+        for (int j = 0; j < 2; j++) {
+            char *t = j ? p->saved_by : p->name;
+            uint32_t n = get_u32(r);
+            if (r->bad || n >= SF_SESSION_NAME_LEN || r->left < n || memchr(r->p, 0, n))
+                return -1;
+            memcpy(t, r->p, n);
+            t[n] = 0;
+            r->p += n, r->left -= n;
+        }
+        if (!p->name[0] || sf_session_state_find_pose(s, p->name) != (int)k)
+            return -1;
+        p->time = get_f64(r);
+        p->fps = malloc(sizeof(double) * (size_t)s->n_fp3);
+        p->origin = malloc(sizeof(double) * (size_t)s->n_fp3);
+        p->coeffs = calloc((size_t)n_coeffs + 1, sizeof(double));
+        if (!p->fps || !p->origin || !p->coeffs || get_f64s(r, p->fps, (size_t)s->n_fp3) ||
+            get_f64s(r, p->origin, (size_t)s->n_fp3) ||
+            get_or_skip(r, same ? p->coeffs : NULL, nz))
+            return -1;
+        if (!same)
+            memcpy(p->origin, p->fps, sizeof(double) * (size_t)s->n_fp3);
+    }
     if (!same) {
         memcpy(s->origin, s->fps, sizeof *s->origin * (size_t)s->n_fp3);
         for (int k = 0; k < s->n_keys; k++)
@@ -431,6 +616,7 @@ static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
         if (s->rest == SF_REST_KEEP) { /* its edit can't be replayed: the pose as it was */
             s->n_strokes = s->n_points = 0;
             memset(s->fixed_mask, 0, nf);
+            memset(s->dragged_mask, 0, nf);
         }
         memset(s->pinned, 0, nf);
     }

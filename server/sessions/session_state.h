@@ -21,6 +21,8 @@
 #include "sketchface_proto.h"
 
 #define SF_SESSION_MAX_KEYFRAMES 256
+#define SF_SESSION_MAX_POSES 256
+#define SF_SESSION_NAME_LEN 64 /* a saved pose's name and its saver's, with the NUL */
 
 typedef struct sf_session_keyframe {
     int64_t id;
@@ -29,6 +31,16 @@ typedef struct sf_session_keyframe {
     double *origin;  /* 3·n_features, and */
     double *coeffs;  /* n_coeffs: the pose's mesh (sf_pose_layered) */
 } sf_session_keyframe;
+
+/* A pose of the session's library: saved by name, applied or keyframed later. */
+typedef struct sf_session_pose {
+    char name[SF_SESSION_NAME_LEN];
+    char saved_by[SF_SESSION_NAME_LEN];
+    double time;     /* wall seconds when saved */
+    double *fps;     /* 3·n_features */
+    double *origin;  /* 3·n_features, and */
+    double *coeffs;  /* n_coeffs, as a keyframe's */
+} sf_session_pose;
 
 typedef struct sf_session_state {
     int n_fp3;                  /* 3·n_features */
@@ -41,8 +53,11 @@ typedef struct sf_session_state {
     int n_points;
     unsigned char *fixed_mask;  /* n_features: 1 where fixed[] holds an FP */
     double *fixed;              /* 3·n_features */
+    unsigned char *dragged_mask; /* n_features: 1 where dragged_uv holds a point of the view */
+    double *dragged_uv;         /* 2·n_features */
     sf_rest rest;               /* SF_REST_KEEP or SF_REST_INFER */
-    unsigned char *pinned;      /* n_features: the keep edit's pins */
+    unsigned char *pinned;      /* n_features: the pins the input was posed with */
+    unsigned char *pins;        /* n_features: the session's pins, for edits to come */
     sf_reading *labels;         /* per stroke: the reading asked for (group -1: free) */
     int n_coeffs;               /* region coefficients per pose (sf_regions_n_coeffs) */
     double *base_coeffs;        /* keep: the pose the input edits, on origin */
@@ -55,6 +70,9 @@ typedef struct sf_session_state {
     int n_keys;
     sf_session_keyframe *keys;  /* sorted by time */
     int64_t next_key_id;
+    /* The pose library, in the order saved. */
+    int n_poses;
+    sf_session_pose *poses;
 } sf_session_state;
 
 /* The empty state (neutral FPs, no input, no keyframes; rest keep).
@@ -77,16 +95,32 @@ int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_st
  * last was one: its strokes are drawn and not yet part of any infer). */
 void sf_session_state_begin(sf_session_state *s, sf_rest rest);
 
-/* Back to the neutral (no input, no coefficients); keyframes stay. */
+/* Back to the neutral (no input, no coefficients); keyframes, pins and the
+ * library stay. */
 void sf_session_state_clear(sf_session_state *s, const double *neutral_fps);
 
-/* The request that recomputes s's result (arrays point into s and into
- * fixed_buf of n_features entries). n_strokes + n_fixed == 0: the result is
- * the origin with its coefficients, as stored. */
-void sf_session_state_request(const sf_session_state *s, sf_method method, sf_stroke *strokes,
-                              sf_fixed_fp *fixed_buf, sf_pose_request *req);
+/* The pose library. save: the current pose under name (1 to 63 bytes, no
+ * control characters); -1 if the name is taken or bad, the library full,
+ * or on OOM. find: its index or -1. apply: make pose k the base of a keep
+ * edit with no input yet (the result is the saved pose). */
+int sf_session_state_save_pose(sf_session_state *s, const char *name, const char *by, double time);
+int sf_session_state_find_pose(const sf_session_state *s, const char *name);
+int sf_session_state_delete_pose(sf_session_state *s, const char *name);
+void sf_session_state_apply_pose(sf_session_state *s, int k);
 
-int sf_session_state_add_keyframe(sf_session_state *s, double time, int64_t *id);
+/* Remove stroke k of the input (its points and reading); -1 if none. */
+int sf_session_state_delete_stroke(sf_session_state *s, int k);
+
+/* The request that recomputes s's result (arrays point into s and into
+ * fixed_buf and dragged_buf of n_features entries each). No strokes, fixed
+ * or dragged FPs: the result is the origin with the base's coefficients
+ * (keep) or the neutral (infer). */
+void sf_session_state_request(const sf_session_state *s, sf_method method, sf_stroke *strokes,
+                              sf_fixed_fp *fixed_buf, sf_dragged_fp *dragged_buf,
+                              sf_pose_request *req);
+
+/* A keyframe of the current pose (pose < 0) or of library pose `pose`. */
+int sf_session_state_add_keyframe(sf_session_state *s, double time, int pose, int64_t *id);
 int sf_session_state_move_keyframe(sf_session_state *s, int64_t id, double time);
 int sf_session_state_delete_keyframe(sf_session_state *s, int64_t id);
 

@@ -16,6 +16,7 @@
 #include "session_edit.h"
 #include "session_state.h"
 #include "session_store.h"
+#include "symmetry.h"
 #include "websocket.h"
 
 #define HISTORY 100        /* undo steps kept per session */
@@ -158,10 +159,11 @@ static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *
     size_t nf3 = 3 * (size_t)model->character.n_features;
     sf_stroke strokes[SF_MAX_STROKES];
     sf_fixed_fp fixed[256];
+    sf_dragged_fp dragged[256];
     sf_pose_request req;
     memset(o, 0, sizeof *o);
-    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
-    if (req.n_strokes || req.n_fixed) {
+    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, dragged, &req);
+    if (req.n_strokes || req.n_fixed || req.n_dragged) {
         req.want_mesh = 1;
         req.want_alternatives = 1; /* the state's JSON lists them */
         sf_code rc = sf_pose(&e->poser, &req, &o->result, err);
@@ -176,6 +178,15 @@ static int pose_state(const sf_entry *e, sf_session_state *st, sf_pose_outcome *
             memset(st->coeffs, 0, sizeof(double) * (size_t)st->n_coeffs);
         }
     } else {
+        /* Nothing to pose from: keep shows the pose edited (a saved pose
+         * applied, every stroke of an edit deleted), infer the neutral. */
+        if (st->rest == SF_REST_KEEP) {
+            memcpy(st->coeffs, st->base_coeffs, sizeof(double) * (size_t)st->n_coeffs);
+        } else {
+            memcpy(st->origin, model->fp_poses, sizeof(double) * nf3);
+            memset(st->coeffs, 0, sizeof(double) * (size_t)st->n_coeffs);
+            st->component = -1;
+        }
         o->result.fps = malloc(sizeof(double) * nf3);
         o->result.vertices = malloc(sizeof(double) * 3 * (size_t)model->character.n_vertices);
         if (!o->result.fps || !o->result.vertices)
@@ -210,9 +221,42 @@ static json_t *keyframes_json(const sf_session_state *st)
     return a;
 }
 
-/* The strokes the pose is computed from, so every participant can draw
- * them: {"view": {"right", "up"}, "strokes": [[[u, v], ...], ...]}. */
-static json_t *input_json(const sf_session_state *st)
+/* The FP ids set in mask (n_features). */
+static json_t *fp_ids_json(const sf_entry *e, const unsigned char *mask)
+{
+    json_t *a = json_array();
+    for (int f = 0; f < e->model.character.n_features; f++)
+        if (mask[f])
+            json_array_append_new(a, json_string(e->model.character.features[f].id));
+    return a;
+}
+
+/* The library's poses: names only, or whole (GET .../poses). */
+static json_t *poses_json(const sf_entry *e, const sf_session_state *st, int whole)
+{
+    json_t *a = json_array();
+    for (int k = 0; k < st->n_poses; k++) {
+        const sf_session_pose *p = &st->poses[k];
+        if (!whole) {
+            json_array_append_new(a, json_string(p->name));
+            continue;
+        }
+        json_t *fps = json_object();
+        for (int f = 0; f < e->model.character.n_features; f++)
+            json_object_set_new(fps, e->model.character.features[f].id,
+                                json_pack("[f,f,f]", p->fps[3 * f], p->fps[3 * f + 1],
+                                          p->fps[3 * f + 2]));
+        json_array_append_new(a, json_pack("{s:s, s:o, s:s, s:f}", "name", p->name,
+                                           "feature_points", fps, "saved_by", p->saved_by,
+                                           "time", p->time));
+    }
+    return a;
+}
+
+/* The input the pose is computed from, so every participant can draw it:
+ * {"view": {"right", "up"}, "strokes": [[[u, v], ...], ...], "dragged":
+ * {"8.3": [u, v]}, "rest"}. */
+static json_t *input_json(const sf_entry *e, const sf_session_state *st)
 {
     json_t *strokes = json_array();
     const double *uv = st->points;
@@ -222,25 +266,33 @@ static json_t *input_json(const sf_session_state *st)
             json_array_append_new(points, json_pack("[f,f]", uv[2 * t], uv[2 * t + 1]));
         json_array_append_new(strokes, points);
     }
+    json_t *dragged = json_object();
+    for (int f = 0; f < st->n_fp3 / 3; f++)
+        if (st->dragged_mask[f])
+            json_object_set_new(dragged, e->model.character.features[f].id,
+                                json_pack("[f,f]", st->dragged_uv[2 * f], st->dragged_uv[2 * f + 1]));
     const double *r = st->view.right, *u = st->view.up;
-    return json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o}", "view", "right", r[0], r[1], r[2], "up",
-                     u[0], u[1], u[2], "strokes", strokes);
+    return json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o, s:o, s:s}", "view", "right", r[0], r[1], r[2],
+                     "up", u[0], u[1], u[2], "strokes", strokes, "dragged", dragged, "rest",
+                     st->rest == SF_REST_KEEP ? "keep" : "infer");
 }
 
-/* {"session", "character", "seq", "pose", "input", "keyframes", "can_undo", "can_redo",
- * "participants"} */
+/* {"session", "character", "seq", "pose", "input", "keyframes", "pins", "poses",
+ * "can_undo", "can_redo", "participants"} */
 static json_t *state_json(const sf_session *s)
 {
     const sf_session_state *st = current_state(s);
     sf_stroke strokes[SF_MAX_STROKES];
     sf_fixed_fp fixed[256];
+    sf_dragged_fp dragged[256];
     sf_pose_request req;
-    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, &req);
+    sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, dragged, &req);
     json_t *pose = sf_pose_outcome_json(s->entry, &req, &s->current);
-    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:b, s:b, s:o}", "session", s->id,
+    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:o, s:o, s:b, s:b, s:o}", "session", s->id,
                      "character", s->entry->id, "seq", (json_int_t)s->seq, "pose",
-                     pose ? pose : json_null(), "input", input_json(st), "keyframes",
-                     keyframes_json(st), "can_undo", s->cursor > 0, "can_redo",
+                     pose ? pose : json_null(), "input", input_json(s->entry, st), "keyframes",
+                     keyframes_json(st), "pins", fp_ids_json(s->entry, st->pins), "poses",
+                     poses_json(s->entry, st, 0), "can_undo", s->cursor > 0, "can_redo",
                      s->cursor + 1 < s->n_history, "participants", participants_json(s));
 }
 
@@ -562,6 +614,68 @@ static void refuse_edit(edit_plan *pl, int status, const char *error, const char
         flush_one(pl->from);
 }
 
+/* The editing tools (docs/sessions.md) on next, a copy of the current
+ * state: NULL, or why the edit is refused. *repose: the pose changes. */
+static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *msg,
+                             sf_session_state *next, int *repose, sf_error *err)
+{
+    const sf_model *m = &s->entry->model;
+    int nf = m->character.n_features;
+    switch (ed->kind) {
+    case SF_EDIT_PIN:
+    case SF_EDIT_UNPIN:
+        for (int f = 0; f < nf; f++)
+            if (ed->mask[f])
+                next->pins[f] = ed->kind == SF_EDIT_PIN;
+        return NULL;
+    case SF_EDIT_MIRROR: {
+        int pair[256];
+        double plane;
+        if (nf > 256)
+            return "mirror: at most 256 FPs";
+        if (sf_symmetry_pairs(m, pair, &plane, err) != SF_OK)
+            return err->message;
+        /* The receiving side's FPs given, mirrored from the other side's;
+         * the regions there meet them, the rest keeps its pose. */
+        double mirrored[3 * 256];
+        int side = ed->to_left ? 1 : -1;
+        sf_symmetry_mirror(m, pair, plane, side, next->fps, mirrored);
+        sf_session_state_begin(next, SF_REST_KEEP);
+        for (int f = 0; f < nf; f++)
+            if (sf_symmetry_side(m, plane, f) == side && !next->pinned[f]) {
+                next->fixed_mask[f] = 1;
+                memcpy(next->fixed + 3 * f, mirrored + 3 * f, sizeof(double) * 3);
+            }
+        *repose = 1;
+        return NULL;
+    }
+    case SF_EDIT_DELETE_STROKE:
+        if (sf_session_state_delete_stroke(next, ed->index) != 0)
+            return "no stroke of that index in the current input";
+        *repose = 1;
+        return NULL;
+    case SF_EDIT_SAVE_POSE:
+        if (sf_session_state_find_pose(next, ed->name) >= 0)
+            return "a pose of that name is saved already (delete it first, or pick another name)";
+        if (sf_session_state_save_pose(next, ed->name, msg->from ? msg->from->name : "",
+                                       wall_seconds()) != 0)
+            return "the pose library is full (256 poses)";
+        return NULL;
+    case SF_EDIT_APPLY_POSE: {
+        int k = sf_session_state_find_pose(next, ed->name);
+        if (k < 0)
+            return "no saved pose of that name";
+        sf_session_state_apply_pose(next, k);
+        *repose = 1;
+        return NULL;
+    }
+    case SF_EDIT_DELETE_POSE:
+        return sf_session_state_delete_pose(next, ed->name) ? "no saved pose of that name" : NULL;
+    default:
+        return "not an editing tool";
+    }
+}
+
 /* Check the decoded edit ed against the current state into pl (which takes
  * ed's ref and log text). 0: accepted; -1: refused, why says so. */
 static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan *pl,
@@ -575,6 +689,7 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
     sf_session_state *next = NULL;
     int cursor = s->cursor, repose = 0, status = 400;
     const char *problem = NULL;
+    sf_error tool_err = {0};
     int64_t key = ed->key;
     switch (ed->kind) {
     case SF_EDIT_UNDO:
@@ -596,13 +711,28 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
                                          input->labels, &s->current.result) != 0) {
             problem = "too many strokes in this pose (clear it, or keep it as a keyframe)";
         } else {
+            int nf = next->n_fp3 / 3;
             for (int i = 0; i < input->n_fixed; i++) {
                 int f = input->fixed[i].feature;
                 next->fixed_mask[f] = 1;
                 memcpy(next->fixed + 3 * f, input->fixed[i].xyz, sizeof(double) * 3);
             }
-            if (input->pinned)
-                memcpy(next->pinned, input->pinned, (size_t)next->n_fp3 / 3);
+            if (input->n_dragged)
+                next->view = input->view;
+            for (int i = 0; i < input->n_dragged; i++) {
+                int f = input->dragged[i].feature;
+                next->dragged_mask[f] = 1;
+                memcpy(next->dragged_uv + 2 * f, input->dragged[i].uv, sizeof(double) * 2);
+            }
+            for (int f = 0; input->pinned && f < nf; f++)
+                next->pinned[f] |= input->pinned[f];
+            /* An infer edit holds the session's pins as given FPs, where
+             * the pose has them now. */
+            for (int f = 0; next->rest == SF_REST_INFER && f < nf; f++)
+                if (next->pins[f] && !next->fixed_mask[f]) {
+                    next->fixed_mask[f] = 1;
+                    memcpy(next->fixed + 3 * f, cur->fps + 3 * f, sizeof(double) * 3);
+                }
             repose = 1;
         }
         break;
@@ -614,12 +744,30 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
             problem = "out of memory", status = 503;
         }
         break;
+    case SF_EDIT_PIN:
+    case SF_EDIT_UNPIN:
+    case SF_EDIT_MIRROR:
+    case SF_EDIT_DELETE_STROKE:
+    case SF_EDIT_SAVE_POSE:
+    case SF_EDIT_APPLY_POSE:
+    case SF_EDIT_DELETE_POSE:
+        if (!(next = sf_session_state_copy(cur)))
+            problem = "out of memory", status = 503;
+        else
+            problem = plan_tool(s, ed, msg, next, &repose, &tool_err);
+        break;
     case SF_EDIT_KEYFRAME_ADD:
     case SF_EDIT_KEYFRAME_MOVE:
     case SF_EDIT_KEYFRAME_DELETE:
         if (!(next = sf_session_state_copy(cur)))
             problem = "out of memory", status = 503;
-        else if (ed->kind == SF_EDIT_KEYFRAME_ADD ? sf_session_state_add_keyframe(next, ed->time, &key)
+        else if (ed->kind == SF_EDIT_KEYFRAME_ADD && ed->name[0] &&
+                 sf_session_state_find_pose(next, ed->name) < 0)
+            problem = "no saved pose of that name";
+        else if (ed->kind == SF_EDIT_KEYFRAME_ADD
+                     ? sf_session_state_add_keyframe(next, ed->time,
+                                                     sf_session_state_find_pose(next, ed->name),
+                                                     &key)
                  : ed->kind == SF_EDIT_KEYFRAME_MOVE
                      ? sf_session_state_move_keyframe(next, key, ed->time)
                      : sf_session_state_delete_keyframe(next, key))
@@ -630,7 +778,7 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
         sf_session_state_free(next);
         why->status = status;
         why->error = "edit refused";
-        snprintf(why->detail, sizeof why->detail, "%s", problem);
+        snprintf(why->detail, sizeof why->detail, "%.*s", (int)sizeof why->detail - 1, problem);
         why->ref = json_incref(ed->ref);
         return -1;
     }
@@ -1114,6 +1262,11 @@ const sf_entry *sf_session_entry(const sf_session *s) { return s->entry; }
 int64_t sf_session_seq(const sf_session *s) { return s->seq; }
 int sf_session_n_participants(const sf_session *s) { return s->n_participants; }
 json_t *sf_session_json(const sf_session *s) { return state_json(s); }
+
+json_t *sf_session_poses_json(const sf_session *s)
+{
+    return json_pack("{s:o}", "poses", poses_json(s->entry, current_state(s), 1));
+}
 
 sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *proposed,
                            sf_session **out, sf_error *err)

@@ -42,6 +42,8 @@ int sf_session_n_participants(const sf_session *s);
 /* The current state: {"session", "character", "seq", "pose", "input",
  * "keyframes", "can_undo", "can_redo", "participants"}. */
 struct json_t *sf_session_json(const sf_session *s);
+/* {"poses": [{"name", "feature_points": {"8.3": [x, y, z]}, "saved_by", "time"}]} */
+struct json_t *sf_session_poses_json(const sf_session *s);
 
 /* Answer the upgrade request r on c: c becomes a participant of s named
  * name (NULL or unusable: "guest N"), sent stream frames if stream. 0, or
