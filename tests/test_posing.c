@@ -18,6 +18,7 @@
 #include "model.h"
 #include "pose_json.h"
 #include "posing.h"
+#include "symmetry.h"
 #include "synthetic_strokes.h"
 
 static sf_character ch;
@@ -905,6 +906,42 @@ static void test_one_sided_smile_from_strokes(void **state)
     synth_strokes_free(st, ns);
 }
 
+/* The face's symmetry: lip corners and brows pair up, the chin is its own
+ * partner; a mirror copies one side's offsets; a lopsided neutral is
+ * refused naming an FP. */
+static void test_symmetry(void **state)
+{
+    (void)state;
+    int nf = ch.n_features, pair[64];
+    double plane;
+    assert_int_equal(sf_symmetry_pairs(&full, pair, &plane, NULL), SF_OK);
+    int l = sf_model_feature_index(&full, "8.3"), r = sf_model_feature_index(&full, "8.4");
+    int chin = sf_model_feature_index(&full, "2.1");
+    assert_int_equal(pair[l], r);
+    assert_int_equal(pair[sf_model_feature_index(&full, "4.6")], sf_model_feature_index(&full, "4.5"));
+    assert_int_equal(pair[chin], chin);
+    assert_int_equal(sf_symmetry_side(&full, plane, l), 1);
+    assert_int_equal(sf_symmetry_side(&full, plane, chin), 0);
+    const double *smile_left = full.fp_poses + (size_t)pose_index("smile_left") * 3 * nf;
+    double out[3 * 64];
+    sf_symmetry_mirror(&full, pair, plane, -1, smile_left, out);
+    for (int c = 0; c < 3; c++) {
+        double moved = smile_left[3 * l + c] - full.fp_poses[3 * l + c];
+        double got = out[3 * r + c] - full.fp_poses[3 * r + c];
+        assert_float_equal(got, c == 0 ? -moved : moved, 1e-12);
+    }
+    assert_memory_equal(out + 3 * l, smile_left + 3 * l, 3 * sizeof(double));
+    double lopsided[3 * 64];
+    memcpy(lopsided, full.fp_poses, sizeof(double) * 3 * (size_t)nf);
+    lopsided[3 * l + 1] += 1.0;
+    sf_model copy = full;
+    copy.fp_poses = lopsided;
+    sf_error err = {0};
+    assert_int_equal(sf_symmetry_pairs(&copy, pair, &plane, &err), SF_ERR_INVALID);
+    assert_non_null(strstr(err.message, "not symmetric"));
+    assert_true(strstr(err.message, "8.3") || strstr(err.message, "8.4"));
+}
+
 /* A base: the rest of the face stays as in it; pins hold FPs of the
  * region edited where the base has them. */
 static void test_keep_base_and_pins(void **state)
@@ -987,6 +1024,7 @@ int main(void)
         cmocka_unit_test(test_keep_moves_only_its_region),
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_one_sided_smile_from_strokes),
+        cmocka_unit_test(test_symmetry),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_stroke_reach),
         cmocka_unit_test(test_one_stroke_closes_the_eye),
