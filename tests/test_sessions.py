@@ -907,6 +907,16 @@ class LocalControlSessionTest(unittest.TestCase):
         self.assertEqual(len(one["input"]["strokes"]), len(SMILE["strokes"]) - 1)
         self.assertNotEqual(fps_by_id(one), fps_by_id(two))
         self.refused(a, {"type": "delete_stroke", "index": 5}, "no stroke")
+        # Another reading of a stroke: the edit again, the stroke read so.
+        alts = one["pose"]["strokes"][0]["alternatives"]
+        self.assertGreater(len(alts), 1)
+        pick = {k: alts[1][k] for k in ("group", "first", "last")}
+        other, _ = self.edit(a, {"type": "relabel", "index": 0, "label": pick})
+        chosen = other["pose"]["strokes"][0]["alternatives"][0]
+        self.assertEqual({k: chosen[k] for k in ("group", "first", "last")}, pick)
+        self.refused(a, {"type": "relabel", "index": 3, "label": pick}, "no stroke")
+        self.refused(a, {"type": "relabel", "index": 0, "label": {"group": "ears", "first": "8.3",
+                                                                   "last": "8.4"}}, "unknown group")
         # Refusals, each naming its problem.
         self.refused(a, {"type": "drag_fp", "id": "99.9", "to": [0, 0]}, "unknown feature point")
         self.refused(a, {"type": "drag_fp", "id": "8.3", "to": [1e9, 0]}, "within")

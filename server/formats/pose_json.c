@@ -223,12 +223,47 @@ static sf_code parse_drag(const json_t *o, const sf_model *m, sf_pose_json *out,
     return SF_OK;
 }
 
+sf_code sf_pose_json_reading(const json_t *e, const sf_model *m, const char *what,
+                             sf_reading *r, sf_error *err)
+{
+    const sf_character *c = &m->character;
+    r->group = -1;
+    if (json_is_null(e))
+        return SF_OK;
+    const char *key;
+    const json_t *x;
+    if (json_is_object(e)) {
+        json_object_foreach((json_t *)e, key, x) {
+            if (strcmp(key, "group") && strcmp(key, "first") && strcmp(key, "last"))
+                return sf_fail(err, SF_ERR_INVALID, "%s: unknown key \"%.32s\" (group, first, last)",
+                               what, key);
+        }
+    }
+    const char *group = json_string_value(json_object_get(e, "group"));
+    const char *first = json_string_value(json_object_get(e, "first"));
+    const char *last = json_string_value(json_object_get(e, "last"));
+    if (!json_is_object(e) || !group || !first || !last)
+        return sf_fail(err, SF_ERR_INVALID,
+                       "%s must be null or {\"group\": name, \"first\": FP id, \"last\": FP id}",
+                       what);
+    for (int g = 0; g < c->n_groups && r->group < 0; g++)
+        if (!strcmp(c->groups[g].name, group))
+            r->group = g;
+    if (r->group < 0)
+        return sf_fail(err, SF_ERR_INVALID, "%s: unknown group \"%.32s\"", what, group);
+    r->first = sf_model_feature_index(m, first);
+    r->last = sf_model_feature_index(m, last);
+    if (r->first < 0 || r->last < 0)
+        return sf_fail(err, SF_ERR_INVALID, "%s: unknown feature point id \"%.32s\"", what,
+                       r->first < 0 ? first : last);
+    return SF_OK;
+}
+
 /* One forced reading per stroke: {"group", "first", "last"} or null. */
 static sf_code parse_labels(const json_t *v, const sf_model *m, sf_pose_json *out, sf_error *err)
 {
     if (!v)
         return SF_OK;
-    const sf_character *c = &m->character;
     if (!json_is_array(v))
         return sf_fail(err, SF_ERR_INVALID, "\"labels\" must be an array with an entry per stroke");
     if ((int)json_array_size(v) != out->req.n_strokes)
@@ -237,38 +272,11 @@ static sf_code parse_labels(const json_t *v, const sf_model *m, sf_pose_json *ou
     if (!(out->labels = calloc(json_array_size(v) + 1, sizeof *out->labels)))
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     for (size_t i = 0; i < json_array_size(v); i++) {
-        const json_t *e = json_array_get(v, i);
-        sf_reading *r = &out->labels[i];
-        r->group = -1;
-        if (json_is_null(e))
-            continue;
-        const char *key;
-        const json_t *x;
-        if (json_is_object(e)) {
-            json_object_foreach((json_t *)e, key, x) {
-                if (strcmp(key, "group") && strcmp(key, "first") && strcmp(key, "last"))
-                    return sf_fail(err, SF_ERR_INVALID,
-                                   "\"labels\" entry %zu: unknown key \"%.32s\" (group, first, last)",
-                                   i, key);
-            }
-        }
-        const char *group = json_string_value(json_object_get(e, "group"));
-        const char *first = json_string_value(json_object_get(e, "first"));
-        const char *last = json_string_value(json_object_get(e, "last"));
-        if (!json_is_object(e) || !group || !first || !last)
-            return sf_fail(err, SF_ERR_INVALID,
-                           "\"labels\" entry %zu must be null or {\"group\": name, \"first\": FP id, "
-                           "\"last\": FP id}", i);
-        for (int g = 0; g < c->n_groups && r->group < 0; g++)
-            if (!strcmp(c->groups[g].name, group))
-                r->group = g;
-        if (r->group < 0)
-            return sf_fail(err, SF_ERR_INVALID, "\"labels\" entry %zu: unknown group \"%.32s\"", i, group);
-        r->first = sf_model_feature_index(m, first);
-        r->last = sf_model_feature_index(m, last);
-        if (r->first < 0 || r->last < 0)
-            return sf_fail(err, SF_ERR_INVALID, "\"labels\" entry %zu: unknown feature point id \"%.32s\"",
-                           i, r->first < 0 ? first : last);
+        char what[48];
+        snprintf(what, sizeof what, "\"labels\" entry %zu", i);
+        sf_code rc = sf_pose_json_reading(json_array_get(v, i), m, what, &out->labels[i], err);
+        if (rc != SF_OK)
+            return rc;
     }
     out->req.labels = out->labels;
     return SF_OK;

@@ -43,6 +43,11 @@ sf_code sf_pose_json_parse_object(const struct json_t *root, const sf_model *m,
 
 void sf_pose_json_free(sf_pose_json *p);
 
+/* A reading {"group", "first", "last"} (names and FP ids) or null (group
+ * -1); what names it in messages. */
+sf_code sf_pose_json_reading(const struct json_t *v, const sf_model *m, const char *what,
+                             sf_reading *r, sf_error *err);
+
 /* FP ids and region names (a JSON array, the value of key, named in
  * messages) into mask (n_features, set where named). */
 sf_code sf_pose_json_fp_set(const struct json_t *v, const sf_model *m, const char *key,

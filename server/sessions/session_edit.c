@@ -37,6 +37,7 @@ static const struct {
     {"unpin", SF_EDIT_UNPIN},
     {"mirror", SF_EDIT_MIRROR},
     {"delete_stroke", SF_EDIT_DELETE_STROKE},
+    {"relabel", SF_EDIT_RELABEL},
     {"save_pose", SF_EDIT_SAVE_POSE},
     {"apply_pose", SF_EDIT_APPLY_POSE},
     {"delete_pose", SF_EDIT_DELETE_POSE},
@@ -88,7 +89,8 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
                        json_t *ref)
 {
     static const char *const ids[] = {"ids", NULL}, *const to[] = {"to", NULL},
-                             *const index[] = {"index", NULL}, *const name[] = {"name", NULL};
+                             *const index[] = {"index", NULL}, *const name[] = {"name", NULL},
+                             *const relabel[] = {"index", "label", NULL};
     switch (ed->kind) {
     case SF_EDIT_PIN:
     case SF_EDIT_UNPIN: {
@@ -115,14 +117,24 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
         ed->to_left = !strcmp(side, "left");
         return 0;
     }
-    case SF_EDIT_DELETE_STROKE: {
-        if (check_keys(doc, index, ed->type, err, ref))
+    case SF_EDIT_DELETE_STROKE:
+    case SF_EDIT_RELABEL: {
+        if (check_keys(doc, ed->kind == SF_EDIT_RELABEL ? relabel : index, ed->type, err, ref))
             return -1;
+        sf_error perr = {0};
+        if (ed->kind == SF_EDIT_RELABEL &&
+            (!json_object_get(doc, "label") ||
+             sf_pose_json_reading(json_object_get(doc, "label"), &e->model, "\"label\"",
+                                  &ed->reading, &perr) != SF_OK))
+            return refuse(err, ref, 400, "bad edit", "%s",
+                          perr.message[0] ? perr.message
+                                          : "relabel needs \"label\": {\"group\", \"first\", "
+                                            "\"last\"} or null");
         json_t *v = json_object_get(doc, "index");
         if (!json_is_integer(v) || json_integer_value(v) < 0 ||
             json_integer_value(v) >= SF_MAX_STROKES)
             return refuse(err, ref, 400, "bad edit",
-                          "delete_stroke needs \"index\": a stroke of the current input (0-%d)",
+                          "%s needs \"index\": a stroke of the current input (0-%d)", ed->type,
                           SF_MAX_STROKES - 1);
         ed->index = (int)json_integer_value(v);
         return 0;
@@ -204,7 +216,7 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         refuse(err, ref, 400, "edit refused", "%s",
                strncmp(type, "keyframe_", 9)
                    ? "unknown edit type (stroke, set_fps, drag_fp, clear, undo, redo, pin, unpin, "
-                     "mirror, delete_stroke, save_pose, apply_pose, delete_pose, keyframe_add, "
+                     "mirror, delete_stroke, relabel, save_pose, apply_pose, delete_pose, keyframe_add, "
                      "keyframe_move, keyframe_delete)"
                : !(t >= 0 && t <= 3600) ? "\"time\" must be a number of seconds in 0-3600"
                                         : "unknown keyframe edit");

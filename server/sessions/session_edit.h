@@ -23,6 +23,7 @@ typedef enum sf_edit_kind {
     SF_EDIT_UNPIN,
     SF_EDIT_MIRROR,         /* to_left: which side receives the other's offsets */
     SF_EDIT_DELETE_STROKE,  /* index */
+    SF_EDIT_RELABEL,        /* index, reading: another reading of a stroke of the input */
     SF_EDIT_SAVE_POSE,      /* name */
     SF_EDIT_APPLY_POSE,
     SF_EDIT_DELETE_POSE,
@@ -37,7 +38,8 @@ typedef struct sf_edit {
     int64_t key;                  /* keyframe move and delete: its id (-1: none given) */
     unsigned char *mask;          /* pin, unpin: per FP, the ones named */
     int to_left;                  /* mirror */
-    int index;                    /* delete_stroke */
+    int index;                    /* delete_stroke, relabel */
+    sf_reading reading;           /* relabel (group -1: the labelling's own) */
     char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
     char *logged;                 /* the edit as the session log keeps it */
     sf_pose_json pj;

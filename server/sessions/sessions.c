@@ -654,6 +654,12 @@ static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *m
             return "no stroke of that index in the current input";
         *repose = 1;
         return NULL;
+    case SF_EDIT_RELABEL: /* the same edit again with the stroke read so */
+        if (ed->index >= next->n_strokes)
+            return "no stroke of that index in the current input";
+        next->labels[ed->index] = ed->reading;
+        *repose = 1;
+        return NULL;
     case SF_EDIT_SAVE_POSE:
         if (sf_session_state_find_pose(next, ed->name) >= 0)
             return "a pose of that name is saved already (delete it first, or pick another name)";
@@ -748,6 +754,7 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
     case SF_EDIT_UNPIN:
     case SF_EDIT_MIRROR:
     case SF_EDIT_DELETE_STROKE:
+    case SF_EDIT_RELABEL:
     case SF_EDIT_SAVE_POSE:
     case SF_EDIT_APPLY_POSE:
     case SF_EDIT_DELETE_POSE:
