@@ -63,7 +63,9 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   const corner = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
   assert.ok(corner[1] > cornerBefore[1] + 0.3, 'the lip corner went up');
   assert.ok(await page.evaluate(() => window.sketchface.labelledPointsShown()) > 10, 'labelled stroke points drawn');
-  assert.match(await page.locator('#stroke-list').textContent(), /lips_outer: .*lip_corner/);
+  // The stroke's reading, first in its menu of readings.
+  assert.match(await page.locator('#stroke-list select.reading').first().locator('option').first().textContent(),
+    /^lips_outer lip_corner_. → lip_corner_.$/);
   mkdirSync(ARTIFACTS(), { recursive: true });
   await page.screenshot({ path: join(ARTIFACTS(), 'posed-face.png') });
   // The labels layer toggles off with L.
@@ -265,6 +267,107 @@ test('two keyframes play as an animation whose frames change over time', async (
   await page.keyboard.press('Delete');
   await waitSeq(page, n + 2);
   assert.equal((await page.evaluate(() => window.sketchface.state.keyframes)).length, 1);
+});
+
+const fpsOf = (p, ids) => p.evaluate((ids) => ids.map((id) => window.sketchface.featurePoint(id)), ids);
+const dist = (a, b) => Math.hypot(a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+
+test('the Points tool drags a lip corner, pins by click, mirrors; strokes can be read again or deleted', async () => {
+  let n = await seq(page);
+  await page.keyboard.press('r');
+  await waitSeq(page, n + 1);
+  await page.keyboard.press('d');
+  assert.equal(await page.locator('#tool-points').getAttribute('class'), 'on');
+  // Drag the left lip corner up 0.6 cm: it follows, nothing else of note moves.
+  const others = ['8.4', '4.2', '4.1', '3.2', '3.1'];
+  const before = await fpsOf(page, ['8.3', ...others]);
+  const [x, y, z] = before[0];
+  const path = await page.evaluate(([x, y, z]) => [0, 0.2, 0.4, 0.6].map((d) => window.sketchface.project(x, y + d, z)), [x, y, z]);
+  await page.mouse.move(path[0].x, path[0].y);
+  await page.mouse.down();
+  for (const q of path.slice(1)) await page.mouse.move(q.x, q.y, { steps: 3 });
+  await page.mouse.up();
+  await page.waitForFunction((y0) => window.sketchface.featurePoint('8.3')[1] > y0 + 0.45, y, { timeout: 20000 });
+  await page.waitForFunction(() => !window.sketchface.dragging, null, { timeout: 20000 });
+  const after = await fpsOf(page, ['8.3', ...others]);
+  assert.ok(Math.abs(after[0][1] - (y + 0.6)) < 0.1, `the corner at ${after[0][1] - y} cm up`);
+  others.forEach((id, i) => assert.ok(dist(after[i + 1], before[i + 1]) < 0.05, `${id} moved ${dist(after[i + 1], before[i + 1])}`));
+  // Mirror it onto the right: the right corner rises as much.
+  n = await seq(page);
+  await page.click('#mirror-right');
+  await waitSeq(page, n + 1);
+  const [l, r] = await fpsOf(page, ['8.3', '8.4']);
+  assert.ok(Math.abs((r[1] - before[1][1]) - (l[1] - y)) < 0.05, 'the right corner mirrors the left');
+  // A click pins an FP: shown to everyone, and a stroke leaves it.
+  const brow = await fpsOf(page, ['4.2']);
+  const at = await page.evaluate(([x, y, z]) => window.sketchface.project(x, y, z), brow[0]);
+  n = await seq(page);
+  await page.mouse.click(at.x, at.y);
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state)).pins, ['4.2']);
+  await page.keyboard.press('s');
+  const line = await fpsOf(page, ['4.6', '4.4', '4.2']);
+  n = await seq(page);
+  await drawStroke(page, densify(line.map(([x, y, z]) => [x, y + 0.8, z])));
+  await waitSeq(page, n + 1);
+  assert.ok(dist((await fpsOf(page, ['4.2']))[0], brow[0]) < 0.02, 'the pinned inner end stayed');
+  n = await seq(page);
+  await page.keyboard.press('p');
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state)).pins, []);
+  // The stroke's reading menu: pick another reading, then delete the stroke.
+  const menu = page.locator('#stroke-list select.reading').first();
+  assert.ok(await menu.count() > 0, 'a reading menu');
+  const options = await menu.locator('option').count();
+  assert.ok(options > 1);
+  n = await seq(page);
+  await menu.selectOption('1');
+  await waitSeq(page, n + 1);
+  const picked = (await page.evaluate(() => window.sketchface.state)).pose.strokes[0];
+  const was = await menu.locator('option').nth(0).textContent();
+  assert.ok(picked.alternatives.length > 0);
+  n = await seq(page);
+  await page.locator('#stroke-list button.delete-stroke').first().click();
+  await waitSeq(page, n + 1);
+  assert.equal((await page.evaluate(() => window.sketchface.state)).input.strokes.length, 0);
+  assert.ok(was.length > 0);
+  assert.deepEqual(page.errors, []);
+});
+
+test('the pose library: save, apply, keyframe, delete; a second browser sees it', async () => {
+  const other = await browser.newContext({ viewport: { width: 640, height: 480 } });
+  const page2 = await openClient(other, page.url());
+  const shown = await fpsOf(page, ['8.3', '8.4']);
+  let n = await seq(page);
+  await page.fill('#pose-name', 'both corners');
+  await page.click('#pose-save button');
+  await waitSeq(page, n + 1);
+  await page2.locator('#pose-list .pose-item', { hasText: 'both corners' }).waitFor({ timeout: 10000 });
+  n = await seq(page);
+  await page.keyboard.press('r');
+  await waitSeq(page, n + 1);
+  n = await seq(page);
+  await page.locator('#pose-list .pose-item', { hasText: 'both corners' }).locator('button', { hasText: 'Apply' }).click();
+  await waitSeq(page, n + 1);
+  assert.deepEqual(await fpsOf(page, ['8.3', '8.4']), shown);
+  await waitSeq(page2, n + 1);
+  assert.deepEqual(await fpsOf(page2, ['8.3', '8.4']), shown);
+  const keys = (await page.evaluate(() => window.sketchface.state.keyframes)).length;
+  n = await seq(page);
+  await page.locator('#pose-list .pose-item').first().locator('button', { hasText: 'Key' }).click();
+  await waitSeq(page, n + 1);
+  assert.equal((await page.evaluate(() => window.sketchface.state.keyframes)).length, keys + 1);
+  n = await seq(page);
+  await page.locator('#pose-list .pose-item').first().locator('button', { hasText: '×' }).click();
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state)).poses, []);
+  await page.keyboard.press('?');
+  assert.equal(await page.locator('#help').isVisible(), true);
+  await page.screenshot({ path: join(ARTIFACTS(), 'editing-tools.png') });
+  await page.keyboard.press('Escape');
+  assert.equal(await page.locator('#help').isVisible(), false);
+  assert.deepEqual(page2.errors, []);
+  await other.close();
 });
 
 test('the pose and the animation export as files', async () => {

@@ -15,6 +15,8 @@ const $ = (id) => document.getElementById(id);
 const GROUP_COLORS = ['#ff6b6b', '#ffa94d', '#ffd43b', '#69db7c', '#38d9a9', '#4dabf7', '#748ffc',
   '#da77f2', '#f783ac', '#a9e34b', '#66d9e8', '#e599f7'];
 const UNLABELLED = '#7a7f88';
+// In the Points tool, an FP within this many pixels of a press is dragged or clicked.
+const FP_HIT_PX = 12;
 
 async function api(path, options = {}) {
   let reply;
@@ -118,7 +120,15 @@ class App {
 
     this.viewer = new Viewer($('gl'), $('ink'));
     this.viewer.onViewChange = () => this.showViewName();
-    this.sketch = new SketchPad($('ink'), { enabled: () => this.tool === 'sketch', onStroke: (p) => this.stroke(p) });
+    this.sketch = new SketchPad($('ink'), {
+      enabled: () => this.tool !== 'orbit',
+      strokes: () => this.tool === 'sketch',
+      onStroke: (p) => this.stroke(p),
+      hitFP: (x, y) => (this.tool !== 'points' || this.previewing ? null
+        : this.viewer.featurePointAt(x, y, FP_HIT_PX)),
+      onDrag: (id, x, y) => this.dragTo(id, x, y),
+      onClickFP: (id) => this.togglePin(id),
+    });
     this.draco = new DRACOLoader().setDecoderPath('/vendor/three/examples/jsm/libs/draco/');
     this.gltf = new GLTFLoader().setDRACOLoader(this.draco);
     this.timeline = new Timeline({
@@ -175,9 +185,10 @@ class App {
     this.meshFormat = frame.format;
     const mine = this.session.you && state.by === this.session.you.id;
     if (mine) this.sketch.clear(); // my inked stroke is now drawn from the state
-    this.viewer.setFeaturePoints(pose.feature_points, this.colorOf);
+    this.viewer.setFeaturePoints(pose.feature_points, this.colorOf, new Set(state.pins || []));
     this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
     this.showStrokes(pose.strokes);
+    this.showPoses(state.poses || []);
     this.applyLayers();
     // My own pose edit ends the preview; others' edits don't stop my playback.
     if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived);
@@ -223,6 +234,29 @@ class App {
     });
   }
 
+  // A dragged FP: one drag_fp edit in flight at a time, the latest position
+  // waiting behind it (the face follows at the server's rate; the last wins).
+  dragTo(id, x, y) {
+    if (this.previewing) this.endPreview();
+    const name = this.viewer.viewName(), basis = this.viewer.basis();
+    const to = this.viewer.clientToUV(x, y, basis).map((c) => Math.round(c * 1e4) / 1e4);
+    this.dragNext = { type: 'drag_fp', id, to, view: name || basis };
+    if (this.dragging) return;
+    this.dragging = (async () => {
+      while (this.dragNext) {
+        const msg = this.dragNext;
+        this.dragNext = null;
+        await this.edit(msg);
+      }
+      this.dragging = null;
+    })();
+  }
+
+  togglePin(id) {
+    const pinned = this.state && (this.state.pins || []).includes(id);
+    this.edit({ type: pinned ? 'unpin' : 'pin', ids: [id] });
+  }
+
   // A finished pointer stroke: into the current view's plane, then a `stroke` edit.
   stroke(clientPoints) {
     if (this.previewing) this.endPreview();
@@ -248,18 +282,65 @@ class App {
     }));
   }
 
+  // The input's strokes, each with its reading, a menu of the others, and ×.
   showStrokes(strokes) {
     const list = $('stroke-list');
     if (!strokes.length) {
       list.innerHTML = '<li class="hint">none yet: draw on the face</li>';
       return;
     }
-    list.replaceChildren(...strokes.map((s) => {
+    const reading = (a) => `${a.group} ${this.fpName.get(a.first) || a.first} → ${this.fpName.get(a.last) || a.last}`;
+    list.replaceChildren(...strokes.map((s, i) => {
       const li = document.createElement('li');
       const col = s.group ? this.groupColor.get(s.group) : UNLABELLED;
       li.innerHTML = `<i style="background:${col}"></i> `;
-      li.append(`${s.group || 'unlabelled'}: ` + (s.placed.map((p) => this.fpName.get(p.id) || p.id).join(', ') || 'no FP placed'));
+      const alts = s.alternatives || [];
+      if (alts.length > 1) {
+        const menu = document.createElement('select');
+        menu.className = 'reading';
+        menu.title = 'Read this stroke as another feature';
+        alts.forEach((a, k) => menu.append(new Option(reading(a), String(k), k === 0, k === 0)));
+        menu.onchange = () => {
+          const a = alts[Number(menu.value)];
+          this.edit({ type: 'relabel', index: i, label: { group: a.group, first: a.first, last: a.last } });
+        };
+        li.append(menu);
+      } else {
+        li.append(`${s.group || 'unlabelled'}: ` + (s.placed.map((p) => this.fpName.get(p.id) || p.id).join(', ') || 'no FP placed'));
+      }
+      const del = document.createElement('button');
+      del.className = 'delete-stroke';
+      del.textContent = '×';
+      del.title = 'Delete this stroke';
+      del.onclick = () => this.edit({ type: 'delete_stroke', index: i });
+      li.append(del);
       li.className = 'stroke-item';
+      return li;
+    }));
+  }
+
+  showPoses(poses) {
+    const list = $('pose-list');
+    if (!poses.length) {
+      list.innerHTML = '<li class="hint">no saved poses</li>';
+      return;
+    }
+    list.replaceChildren(...poses.map((name) => {
+      const li = document.createElement('li');
+      li.className = 'pose-item';
+      const label = document.createElement('span');
+      label.textContent = name;
+      li.append(label);
+      for (const [text, title, msg] of [
+        ['Apply', 'Make this the current pose', { type: 'apply_pose', name }],
+        ['Key', 'Keyframe this pose at the playhead', null],
+        ['×', 'Delete this pose', { type: 'delete_pose', name }]]) {
+        const b = document.createElement('button');
+        b.textContent = text;
+        b.title = title;
+        b.onclick = () => (msg ? this.edit(msg) : this.addKeyframe(name));
+        li.append(b);
+      }
       return li;
     }));
   }
@@ -278,14 +359,16 @@ class App {
     this.tool = tool;
     this.viewer.setTool(tool);
     $('tool-sketch').classList.toggle('on', tool === 'sketch');
+    $('tool-points').classList.toggle('on', tool === 'points');
     $('tool-orbit').classList.toggle('on', tool === 'orbit');
     $('ink').classList.toggle('orbit', tool === 'orbit');
+    $('ink').classList.toggle('points', tool === 'points');
   }
 
   // ---- keyframes and animation ----
-  async addKeyframe() {
+  async addKeyframe(pose) {
     const t = this.timeline.time;
-    const ack = await this.edit({ type: 'keyframe_add', time: t });
+    const ack = await this.edit({ type: 'keyframe_add', time: t, ...(pose ? { pose } : {}) });
     if (ack) this.timeline.setTime(Math.round((t + 1) * FPS) / FPS); // ready for the next pose
   }
 
@@ -388,11 +471,20 @@ class App {
   // ---- input ----
   bindControls() {
     $('tool-sketch').onclick = () => this.setTool('sketch');
+    $('tool-points').onclick = () => this.setTool('points');
     $('tool-orbit').onclick = () => this.setTool('orbit');
     for (const b of document.querySelectorAll('[data-view]')) b.onclick = () => this.viewer.setView(b.dataset.view);
     $('undo').onclick = () => this.edit({ type: 'undo' });
     $('redo').onclick = () => this.edit({ type: 'redo' });
     $('reset').onclick = () => this.edit({ type: 'clear' });
+    $('mirror-left').onclick = () => this.edit({ type: 'mirror', to: 'left' });
+    $('mirror-right').onclick = () => this.edit({ type: 'mirror', to: 'right' });
+    $('pose-save').onsubmit = async (e) => {
+      e.preventDefault();
+      const name = $('pose-name').value.trim();
+      if (!name) return;
+      if (await this.edit({ type: 'save_pose', name })) $('pose-name').value = '';
+    };
     $('show-fps').onchange = $('show-labels').onchange = () => this.applyLayers();
     $('export-obj').onclick = () => this.exportPose('model/obj', `${this.character.id}-pose.obj`);
     $('export-glb').onclick = () => this.exportPose('model/gltf-binary', `${this.character.id}-pose.glb`);
@@ -418,10 +510,15 @@ class App {
       else if (k === 'Delete' || k === 'Backspace') this.deleteKeyframe();
       else if (k === 's') this.setTool('sketch');
       else if (k === 'o') this.setTool('orbit');
+      else if (k === 'd') this.setTool('points');
       else if (k === 'f') { $('show-fps').checked = !$('show-fps').checked; this.applyLayers(); }
       else if (k === 'l') { $('show-labels').checked = !$('show-labels').checked; this.applyLayers(); }
       else if (k === 'w') $('whole-face').checked = !$('whole-face').checked;
-      else if (k === 'Escape') { if (this.previewing) this.endPreview(); this.sketch.cancel(); }
+      else if (k === 'm') this.edit({ type: 'mirror', to: 'left' });
+      else if (k === 'M') this.edit({ type: 'mirror', to: 'right' });
+      else if (k === 'p') { if (this.state && this.state.pins.length) this.edit({ type: 'unpin', ids: this.state.pins }); }
+      else if (k === '?') $('help').hidden = !$('help').hidden;
+      else if (k === 'Escape') { if (this.previewing) this.endPreview(); this.sketch.cancel(); $('help').hidden = true; }
       else if (views[k]) this.viewer.setView(views[k]);
       else return;
       e.preventDefault();
@@ -441,6 +538,7 @@ class App {
       get seq() { return app.meshSeq; },
       get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream
       get state() { return app.state; },
+      get dragging() { return !!app.dragging; },
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,

@@ -4,11 +4,17 @@
 const MIN_LENGTH_PX = 6;
 
 export class SketchPad {
-  constructor(ink, { enabled, onStroke }) {
+  // hitFP(x, y): the FP under a press (it is then dragged, or clicked), or null.
+  constructor(ink, { enabled, strokes, onStroke, hitFP, onDrag, onClickFP }) {
     this.ink = ink;
     this.ctx = ink.getContext('2d');
     this.enabled = enabled;
     this.onStroke = onStroke;
+    this.strokes = strokes || (() => true);
+    this.hitFP = hitFP || (() => null);
+    this.onDrag = onDrag || (() => {});
+    this.onClickFP = onClickFP || (() => {});
+    this.dragging = null; // {id, fp, moved}
     this.active = null; // {id, points}
     this.touches = new Set();
     // Registered before OrbitControls' listeners: they see the same events
@@ -37,6 +43,13 @@ export class SketchPad {
       return this.redraw();
     }
     if (!this.enabled() || !e.isPrimary || e.button !== 0) return;
+    const fp = this.hitFP(e.clientX, e.clientY);
+    if (fp) {
+      this.dragging = { id: e.pointerId, fp, x: e.clientX, y: e.clientY, moved: false };
+      this.ink.setPointerCapture(e.pointerId);
+      return;
+    }
+    if (!this.strokes()) return;
     this.active = { id: e.pointerId, points: [[e.clientX, e.clientY]] };
     this.lastPointerType = e.pointerType;
     this.ink.setPointerCapture(e.pointerId);
@@ -44,6 +57,13 @@ export class SketchPad {
   }
 
   move(e) {
+    const d = this.dragging;
+    if (d && e.pointerId === d.id) {
+      if (!d.moved && Math.hypot(e.clientX - d.x, e.clientY - d.y) < MIN_LENGTH_PX) return;
+      d.moved = true;
+      this.onDrag(d.fp, e.clientX, e.clientY, false);
+      return;
+    }
     if (!this.active || e.pointerId !== this.active.id) return;
     const events = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
     for (const c of events.length ? events : [e]) this.active.points.push([c.clientX, c.clientY]);
@@ -52,6 +72,13 @@ export class SketchPad {
 
   up(e) {
     this.touches.delete(e.pointerId);
+    const d = this.dragging;
+    if (d && e.pointerId === d.id) {
+      this.dragging = null;
+      if (d.moved) this.onDrag(d.fp, e.clientX, e.clientY, true);
+      else this.onClickFP(d.fp);
+      return;
+    }
     if (!this.active || e.pointerId !== this.active.id) return;
     const points = this.active.points;
     points.push([e.clientX, e.clientY]);
@@ -68,6 +95,7 @@ export class SketchPad {
   cancel(e) {
     if (e) this.touches.delete(e.pointerId);
     this.active = null;
+    this.dragging = null;
     this.redraw();
   }
 

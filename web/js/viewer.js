@@ -55,9 +55,10 @@ export class Viewer {
   }
 
   // Sketch: the primary button/finger draws, right drag orbits, middle pans,
-  // two fingers orbit and zoom. Orbit: the primary button orbits.
+  // two fingers orbit and zoom. Points: the primary button drags and pins
+  // FPs, as Sketch otherwise. Orbit: the primary button orbits.
   setTool(tool) {
-    const sketch = tool === 'sketch';
+    const sketch = tool !== 'orbit';
     this.controls.mouseButtons = {
       LEFT: sketch ? null : THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.PAN, RIGHT: THREE.MOUSE.ROTATE,
     };
@@ -159,11 +160,34 @@ export class Viewer {
     return { x: rect.left + ((p.x + 1) / 2) * rect.width, y: rect.top + ((1 - p.y) / 2) * rect.height };
   }
 
-  // The FPs of the pose: larger where sketched or given, smaller where completed.
-  setFeaturePoints(fps, colorOf) {
+  // The FP nearest client point (x, y) within px pixels, or null.
+  featurePointAt(x, y, px) {
+    let best = null, bestD = px;
+    if (!this.fpLayer.visible) return null;
+    for (const m of this.fpLayer.children) {
+      if (!m.userData.fp) continue;
+      const p = this.project(m.position.x, m.position.y, m.position.z);
+      const d = Math.hypot(p.x - x, p.y - y);
+      if (d <= bestD) { best = m.userData.fp; bestD = d; }
+    }
+    return best;
+  }
+
+  // The FPs of the pose: larger where sketched or given, smaller where
+  // completed; a pinned one inside a white ring.
+  setFeaturePoints(fps, colorOf, pinned = new Set()) {
     this.fpLayer.clear();
     const sphere = new THREE.SphereGeometry(FP_RADIUS, 12, 8);
+    const ring = new THREE.RingGeometry(FP_RADIUS * 1.6, FP_RADIUS * 2.2, 20);
     for (const fp of fps) {
+      if (pinned.has(fp.id)) {
+        const r = new THREE.Mesh(ring, new THREE.MeshBasicMaterial({ color: 0xffffff, depthTest: false, side: THREE.DoubleSide }));
+        r.position.set(fp.xyz[0], fp.xyz[1], fp.xyz[2]);
+        r.quaternion.copy(this.camera.quaternion);
+        r.renderOrder = 2;
+        r.userData.pin = fp.id;
+        this.fpLayer.add(r);
+      }
       const m = new THREE.Mesh(sphere, new THREE.MeshBasicMaterial({ color: colorOf(fp.id), depthTest: false,
         transparent: true, opacity: fp.source === 'completed' ? 0.55 : 1 }));
       m.position.set(fp.xyz[0], fp.xyz[1], fp.xyz[2]);
