@@ -85,6 +85,18 @@ check "the session still serves after bad frames" bash -c "$(declare -f C); http
 C session watch nosuch --count 1 >"$tmp/nosuch" 2>&1; rc=$?
 check "unknown session: exit 1 with the server's 404" bash -c "[ $rc -eq 1 ] && grep -q '404 unknown session' '$tmp/nosuch'"
 
+# The editing tools through the C client's JSON messages: a pin, a drag, a
+# saved pose; a drag of an unknown FP refused (exit 3).
+id=$(C session create ict-generic)
+check "editing tools acknowledged" C session edit "$id" '{"type": "pin", "ids": ["brow_l"]}' \
+  '{"type": "drag_fp", "id": "8.3", "to": [2.6, -4.2]}' '{"type": "save_pose", "name": "corner"}'
+C session edit "$id" '{"type": "drag_fp", "id": "99.9", "to": [0, 0]}' >"$tmp/baddrag"; rc=$?
+check "a drag of an unknown FP: exit 3, status 400" bash -c "[ $rc -eq 3 ] && grep -q '^error status=400' '$tmp/baddrag'"
+check "the library holds the saved pose" python3 -c "
+import json, sys, urllib.request
+poses = json.load(urllib.request.urlopen('http://127.0.0.1:$http/v1/sessions/$id/poses'))['poses']
+sys.exit(0 if [p['name'] for p in poses] == ['corner'] else 1)"
+
 # A full session (--max-participants 8) refuses the next join with 503;
 # participants that vanish without a close free their places.
 id=$(C session create ict-generic)
