@@ -930,6 +930,38 @@ class LocalControlSessionTest(unittest.TestCase):
         self.refused(a, {"type": "pin", "ids": ["4.2"], "extra": 1}, "unknown key")
         a.close()
 
+    def test_a_drag_gesture_is_one_undo_step(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        n = fps_by_id(neutral)
+        self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        steps = []
+        for k in range(1, 4):  # one pointer drag: three positions on the way
+            to = [n["8.3"][0], n["8.3"][1] + 0.2 * k]
+            st, _ = self.edit(a, {"type": "drag_fp", "id": "8.3", "to": to, "gesture": "g1"})
+            steps.append(st)
+        direct, _ = self.edit(a, {"type": "undo"})
+        self.assertEqual(direct["seq"], 5)
+        self.assertTrue(direct["can_redo"])
+        # The undo went back past the whole gesture, to the raised brow.
+        self.assertEqual(fps_by_id(direct)["8.3"], n["8.3"])
+        self.assertNotEqual(fps_by_id(direct)["4.4"], n["4.4"])
+        redone, _ = self.edit(a, {"type": "redo"})
+        self.assertEqual(fps_by_id(redone), fps_by_id(steps[-1]))
+        # Each step was made from the pose before the gesture: the last is
+        # the same as one drag straight there.
+        self.edit(a, {"type": "undo"})
+        once, _ = self.edit(a, {"type": "drag_fp", "id": "8.3",
+                                "to": [n["8.3"][0], n["8.3"][1] + 0.6]})
+        self.assertEqual(fps_by_id(once), fps_by_id(steps[-1]))
+        # Without a gesture (or after another edit) each drag is its own step.
+        self.edit(a, {"type": "drag_fp", "id": "8.3", "to": [n["8.3"][0], n["8.3"][1] + 0.3]})
+        back, _ = self.edit(a, {"type": "undo"})
+        self.assertEqual(fps_by_id(back), fps_by_id(once))
+        self.refused(a, {"type": "drag_fp", "id": "8.3", "to": [0, 0], "gesture": [1]}, "gesture")
+        a.close()
+
     def test_keep_state_survives_a_restart(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)

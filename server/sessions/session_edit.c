@@ -44,9 +44,18 @@ static const struct {
 };
 
 /* A drag_fp message as the pose request it is: {"id", "to"} (one FP) or
- * {"fps": {id: [u, v]}} become "drag"; a drag keeps the rest of the face. */
-static const char *drag_request(json_t *doc)
+ * {"fps": {id: [u, v]}} become "drag"; a drag keeps the rest of the face.
+ * "gesture" (a string or integer: one pointer drag) goes to ed. */
+static const char *drag_request(json_t *doc, sf_edit *ed)
 {
+    json_t *g = json_object_get(doc, "gesture");
+    if (json_is_string(g) && strlen(json_string_value(g)) < sizeof ed->gesture)
+        snprintf(ed->gesture, sizeof ed->gesture, "%s", json_string_value(g));
+    else if (json_is_integer(g))
+        snprintf(ed->gesture, sizeof ed->gesture, "#%lld", (long long)json_integer_value(g));
+    else if (g)
+        return "\"gesture\" must be a string (under 40 bytes) or an integer";
+    json_object_del(doc, "gesture");
     json_t *id = json_object_get(doc, "id"), *to = json_object_get(doc, "to");
     json_t *fps = json_object_get(doc, "fps");
     if (json_object_get(doc, "drag") || json_object_get(doc, "strokes") ||
@@ -228,7 +237,7 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         /* The pose request's own keys, as in POST .../pose. */
         static const char *const message_keys[] = {"type", "ref", NULL};
         sf_error perr = {0};
-        const char *bad_drag = !strcmp(type, "drag_fp") ? drag_request(doc) : NULL;
+        const char *bad_drag = !strcmp(type, "drag_fp") ? drag_request(doc, ed) : NULL;
         if (bad_drag) {
             refuse(err, ref, 400, "bad edit", "%s", bad_drag);
             goto done;

@@ -41,6 +41,7 @@ typedef struct sf_edit {
     int index;                    /* delete_stroke, relabel */
     sf_reading reading;           /* relabel (group -1: the labelling's own) */
     char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
+    char gesture[40];             /* drag_fp: the pointer gesture it is a step of, or "" */
     char *logged;                 /* the edit as the session log keeps it */
     sf_pose_json pj;
     sf_frame_request fr;

@@ -66,6 +66,8 @@ typedef struct edit_plan {
     int repose;
     char *logged;          /* the edit as the log keeps it */
     int64_t key;           /* keyframe_add: its id */
+    int replace;           /* next takes the current state's place (a drag gesture's next step) */
+    char gesture[40];      /* drag_fp: its gesture, for the next step's coalescing */
 } edit_plan;
 
 typedef struct session_job session_job;
@@ -96,6 +98,11 @@ struct sf_session {
     edit_msg *waiting, *waiting_tail;
     int n_waiting;
     int busy;              /* applying edits: new messages only queue */
+    /* The drag gesture whose step is the current state (its sender and
+     * seq): a drag of the same gesture replaces it (one undo step). */
+    char gesture[40];
+    int gesture_by;
+    int64_t gesture_seq;
 };
 
 struct sf_sessions {
@@ -530,11 +537,13 @@ static void reply_error(participant *p, json_t *ref, int status, const char *err
  * cursor move to new_cursor) current; blob receives next's bytes, which
  * e points to (blob NULL: the caller stores them later, once next is
  * posed: its resulting FPs are part of them). 0, or -1 with err set. */
+/* A new state goes after the cursor, or with replace takes the cursor's
+ * place (the next step of one drag gesture: one undo step). */
 static int edit_record(const sf_session *s, const char *kind, const char *payload,
-                       const sf_session_state *next, int new_cursor, sf_store_edit *e,
-                       sfp_buf *blob, sf_error *err)
+                       const sf_session_state *next, int new_cursor, int replace,
+                       sf_store_edit *e, sfp_buf *blob, sf_error *err)
 {
-    int cursor = next ? s->cursor + 1 : new_cursor;
+    int cursor = next ? s->cursor + !replace : new_cursor;
     int drop = next && cursor == HISTORY; /* the oldest history entry goes */
     if (next && blob)
         sf_session_state_encode(next, blob);
@@ -547,28 +556,28 @@ static int edit_record(const sf_session *s, const char *kind, const char *payloa
     return 0;
 }
 
-static void make_current(sf_session *s, sf_session_state *next, int new_cursor);
+static void make_current(sf_session *s, sf_session_state *next, int new_cursor, int replace);
 
 /* Commit a new state (or, with next NULL, a cursor move to new_cursor) and
  * make it current. Returns 0, or -1 with err set (nothing changed). */
 static int commit(sf_sessions *all, sf_session *s, const char *kind, const char *payload,
-                  sf_session_state *next, int new_cursor, sf_error *err)
+                  sf_session_state *next, int new_cursor, int replace, sf_error *err)
 {
     sfp_buf blob = {0};
     sf_store_edit e;
-    int rc = edit_record(s, kind, payload, next, new_cursor, &e, &blob, err) == 0 &&
+    int rc = edit_record(s, kind, payload, next, new_cursor, replace, &e, &blob, err) == 0 &&
                      sf_store_commit_edit(all->store, &e, err) == SF_OK
                  ? 0 : -1;
     sfp_buf_free(&blob);
     if (rc == 0)
-        make_current(s, next, new_cursor);
+        make_current(s, next, new_cursor, replace);
     return rc;
 }
 
 /* The in-memory side of a committed edit (what edit_record described). */
-static void make_current(sf_session *s, sf_session_state *next, int new_cursor)
+static void make_current(sf_session *s, sf_session_state *next, int new_cursor, int replace)
 {
-    int cursor = next ? s->cursor + 1 : new_cursor;
+    int cursor = next ? s->cursor + !replace : new_cursor;
     int drop = next && cursor == HISTORY;
     s->seq++;
     if (next) {
@@ -706,6 +715,14 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
         repose = 1;
         break;
     case SF_EDIT_INPUT:
+        /* The next step of the drag gesture that made the current state
+         * replaces it, edited from the pose before the gesture. */
+        pl->replace = ed->gesture[0] && !strcmp(ed->gesture, s->gesture) &&
+                      s->gesture_by == msg->by && s->gesture_seq == s->seq && s->cursor > 0 &&
+                      s->cursor == s->n_history - 1;
+        if (pl->replace)
+            cur = s->history[s->cursor - 1];
+        snprintf(pl->gesture, sizeof pl->gesture, "%s", ed->gesture);
         /* An edit of the pose as it is, unless it asks for infer. */
         if (!(next = sf_session_state_copy(cur))) {
             problem = "out of memory", status = 503;
@@ -809,12 +826,15 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     sf_sessions *all = s->all;
     sf_error err = {0};
     if (j && j->stored)
-        make_current(s, pl->next, pl->cursor);
-    else if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, &err) != 0) {
+        make_current(s, pl->next, pl->cursor, pl->replace);
+    else if (commit(all, s, pl->type, pl->logged, pl->next, pl->cursor, pl->replace, &err) != 0) {
         refuse_edit(pl, 500, "edit not saved", err.message);
         return;
     }
     pl->next = NULL; /* the history's now */
+    snprintf(s->gesture, sizeof s->gesture, "%s", pl->gesture);
+    s->gesture_by = pl->by;
+    s->gesture_seq = s->seq;
     if (j) {
         sf_session_state *st = current_state(s);
         if (st != j->target) { /* a cursor move: the state posed was a copy */
@@ -981,7 +1001,8 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
      * and history stay as they are until the job is back. The id is
      * copied, the session may be deleted meanwhile. */
     sf_error err = {0};
-    if (edit_record(s, j->plan.type, j->plan.logged, j->plan.next, j->plan.cursor, &j->record,
+    if (edit_record(s, j->plan.type, j->plan.logged, j->plan.next, j->plan.cursor,
+                    j->plan.replace, &j->record,
                     NULL, &err) != 0) {
         refuse_edit(&j->plan, 503, "edit refused", err.message);
         job_free(j);

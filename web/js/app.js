@@ -126,7 +126,7 @@ class App {
       onStroke: (p) => this.stroke(p),
       hitFP: (x, y) => (this.tool !== 'points' || this.previewing ? null
         : this.viewer.featurePointAt(x, y, FP_HIT_PX)),
-      onDrag: (id, x, y) => this.dragTo(id, x, y),
+      onDrag: (id, x, y, last) => { this.dragTo(id, x, y); if (last) this.dragGesture.ended = true; },
       onClickFP: (id) => this.togglePin(id),
     });
     this.draco = new DRACOLoader().setDecoderPath('/vendor/three/examples/jsm/libs/draco/');
@@ -240,7 +240,10 @@ class App {
     if (this.previewing) this.endPreview();
     const name = this.viewer.viewName(), basis = this.viewer.basis();
     const to = this.viewer.clientToUV(x, y, basis).map((c) => Math.round(c * 1e4) / 1e4);
-    this.dragNext = { type: 'drag_fp', id, to, view: name || basis };
+    // One pointer drag is one gesture: the server keeps it as one undo step.
+    if (!this.dragGesture || this.dragGesture.id !== id || this.dragGesture.ended)
+      this.dragGesture = { id, n: (this.dragGesture ? this.dragGesture.n : 0) + 1 };
+    this.dragNext = { type: 'drag_fp', id, to, view: name || basis, gesture: `${this.session.you ? this.session.you.id : 0}-${this.dragGesture.n}` };
     if (this.dragging) return;
     this.dragging = (async () => {
       while (this.dragNext) {
