@@ -708,6 +708,39 @@ static void test_pose_library_and_delete_stroke(void **state)
     sf_session_state_free(s);
 }
 
+/* Undo by scope: the keyframes or the pose taken from an earlier state,
+ * the rest (and the pins and library) left as they are. */
+static void test_take_keys_and_pose(void **state)
+{
+    (void)state;
+    sf_session_state *old = full_state(), *cur = sf_session_state_copy(old);
+    int64_t id;
+    assert_int_equal(sf_session_state_add_keyframe(cur, 7.0, -1, &id), 0);
+    cur->fps[0] = 123;
+    cur->pins[0] = 1;
+    assert_false(sf_session_state_same_keys(cur, old));
+    assert_false(sf_session_state_same_pose(cur, old));
+    sf_session_state *k = sf_session_state_copy(cur);
+    assert_int_equal(sf_session_state_take_keys(k, old), 0);
+    assert_true(sf_session_state_same_keys(k, old));
+    assert_true(sf_session_state_same_pose(k, cur));
+    assert_int_equal(k->next_key_id, cur->next_key_id); /* ids are never reused */
+    sf_session_state *p = sf_session_state_copy(cur);
+    assert_int_equal(sf_session_state_take_pose(p, old), 0);
+    assert_true(sf_session_state_same_pose(p, old));
+    assert_true(sf_session_state_same_keys(p, cur));
+    assert_int_equal(p->pins[0], 1);
+    assert_int_equal(p->n_poses, cur->n_poses);
+    sfp_buf b = round_trip(k);
+    sfp_buf_free(&b);
+    b = round_trip(p);
+    sfp_buf_free(&b);
+    sf_session_state_free(k);
+    sf_session_state_free(p);
+    sf_session_state_free(cur);
+    sf_session_state_free(old);
+}
+
 /* The next step: keep starts an edit of the result (its coefficients the
  * base, no input, no pins); infer goes on from the input; clear is the
  * neutral; the request carries the mode, the base and the pins. */
@@ -931,6 +964,7 @@ int main(void)
         cmocka_unit_test(test_other_coefficient_count),
         cmocka_unit_test(test_begin_and_clear),
         cmocka_unit_test(test_pose_library_and_delete_stroke),
+        cmocka_unit_test(test_take_keys_and_pose),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

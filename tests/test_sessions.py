@@ -962,6 +962,33 @@ class LocalControlSessionTest(unittest.TestCase):
         self.refused(a, {"type": "drag_fp", "id": "8.3", "to": [0, 0], "gesture": [1]}, "gesture")
         a.close()
 
+    def test_undo_by_scope(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        brow, _ = self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        self.edit(a, {"type": "keyframe_add", "time": 0})
+        smile, _ = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        self.edit(a, {"type": "keyframe_add", "time": 1})
+        # The keyframes' last edit undone, the pose kept.
+        keys, _ = self.edit(a, {"type": "undo", "scope": "keyframes"})
+        self.assertEqual([k["time"] for k in keys["keyframes"]], [0])
+        self.assertEqual(fps_by_id(keys), fps_by_id(smile))
+        # The pose's last edit undone, the keyframes kept.
+        pose, _ = self.edit(a, {"type": "undo", "scope": "pose"})
+        self.assertEqual(fps_by_id(pose), fps_by_id(brow))
+        self.assertEqual([k["time"] for k in pose["keyframes"]], [0])
+        # A scoped undo is an edit: plain undo takes it back.
+        back, _ = self.edit(a, {"type": "undo"})
+        self.assertEqual(fps_by_id(back), fps_by_id(smile))
+        self.refused(a, {"type": "undo", "scope": "people"}, "scope")
+        fresh = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        b = self.join(fresh)
+        b.recv_state()
+        self.refused(b, {"type": "undo", "scope": "keyframes"}, "no keyframe edit")
+        b.close()
+        a.close()
+
     def test_keep_state_survives_a_restart(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)

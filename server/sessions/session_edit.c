@@ -256,6 +256,13 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
             refuse(err, ref, 400, "bad edit", "%s", base_refused);
             goto done;
         }
+    } else if (ed->kind == SF_EDIT_UNDO && json_object_get(doc, "scope")) {
+        const char *scope = json_string_value(json_object_get(doc, "scope"));
+        ed->scope = !scope ? -1 : !strcmp(scope, "pose") ? 1 : !strcmp(scope, "keyframes") ? 2 : -1;
+        if (ed->scope < 0) {
+            refuse(err, ref, 400, "bad edit", "\"scope\" must be \"pose\" or \"keyframes\"");
+            goto done;
+        }
     } else if (ed->kind >= SF_EDIT_PIN) {
         if (decode_tool(doc, e, ed, err, ref))
             goto done;

@@ -42,6 +42,7 @@ typedef struct sf_edit {
     sf_reading reading;           /* relabel (group -1: the labelling's own) */
     char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
     char gesture[40];             /* drag_fp: the pointer gesture it is a step of, or "" */
+    int scope;                    /* undo: 0 the last edit, 1 the pose's, 2 the keyframes' */
     char *logged;                 /* the edit as the session log keeps it */
     sf_pose_json pj;
     sf_frame_request fr;

@@ -197,6 +197,67 @@ void sf_session_state_begin(sf_session_state *s, sf_rest rest)
     s->rest = rest;
 }
 
+int sf_session_state_same_keys(const sf_session_state *a, const sf_session_state *b)
+{
+    if (a->n_keys != b->n_keys)
+        return 0;
+    for (int k = 0; k < a->n_keys; k++)
+        if (a->keys[k].id != b->keys[k].id || a->keys[k].time != b->keys[k].time ||
+            memcmp(a->keys[k].fps, b->keys[k].fps, sizeof(double) * (size_t)a->n_fp3))
+            return 0;
+    return 1;
+}
+
+int sf_session_state_same_pose(const sf_session_state *a, const sf_session_state *b)
+{
+    size_t fp = sizeof(double) * (size_t)a->n_fp3, z = sizeof(double) * (size_t)a->n_coeffs;
+    return a->n_strokes == b->n_strokes && a->n_points == b->n_points && a->rest == b->rest &&
+           !memcmp(a->points, b->points, sizeof(double) * 2 * (size_t)a->n_points) &&
+           !memcmp(a->fps, b->fps, fp) && !memcmp(a->origin, b->origin, fp) &&
+           !memcmp(a->coeffs, b->coeffs, z) && !memcmp(a->fixed_mask, b->fixed_mask, (size_t)a->n_fp3 / 3) &&
+           !memcmp(a->dragged_mask, b->dragged_mask, (size_t)a->n_fp3 / 3);
+}
+
+int sf_session_state_take_keys(sf_session_state *dst, const sf_session_state *src)
+{
+    sf_session_state *c = sf_session_state_copy(src);
+    if (!c)
+        return -1;
+    /* Swap the keyframes; ids stay unique: the next id is dst's, never lower. */
+    sf_session_keyframe *keys = dst->keys;
+    int n = dst->n_keys;
+    dst->keys = c->keys, dst->n_keys = c->n_keys;
+    c->keys = keys, c->n_keys = n;
+    if (c->next_key_id > dst->next_key_id)
+        dst->next_key_id = c->next_key_id;
+    sf_session_state_free(c);
+    return 0;
+}
+
+int sf_session_state_take_pose(sf_session_state *dst, const sf_session_state *src)
+{
+    sf_session_state *c = sf_session_state_copy(src);
+    if (!c)
+        return -1;
+    /* c becomes the result: src's pose with dst's keyframes, pins and library. */
+    sf_session_keyframe *keys = c->keys;
+    int n_keys = c->n_keys;
+    sf_session_pose *poses = c->poses;
+    int n_poses = c->n_poses;
+    unsigned char *pins = c->pins;
+    c->keys = dst->keys, c->n_keys = dst->n_keys, c->next_key_id = dst->next_key_id;
+    c->poses = dst->poses, c->n_poses = dst->n_poses;
+    c->pins = dst->pins;
+    dst->keys = keys, dst->n_keys = n_keys;
+    dst->poses = poses, dst->n_poses = n_poses;
+    dst->pins = pins;
+    sf_session_state tmp = *dst;
+    *dst = *c;
+    *c = tmp;
+    sf_session_state_free(c);
+    return 0;
+}
+
 int sf_session_state_delete_stroke(sf_session_state *s, int k)
 {
     if (k < 0 || k >= s->n_strokes)

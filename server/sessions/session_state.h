@@ -108,6 +108,14 @@ int sf_session_state_find_pose(const sf_session_state *s, const char *name);
 int sf_session_state_delete_pose(sf_session_state *s, const char *name);
 void sf_session_state_apply_pose(sf_session_state *s, int k);
 
+/* The two parts an undo may take back on their own: the keyframes, and the
+ * pose (input and result). same: a and b have the same part; take: dst
+ * gets src's (-1 on OOM, dst unchanged). Pins and the library are neither. */
+int sf_session_state_same_keys(const sf_session_state *a, const sf_session_state *b);
+int sf_session_state_same_pose(const sf_session_state *a, const sf_session_state *b);
+int sf_session_state_take_keys(sf_session_state *dst, const sf_session_state *src);
+int sf_session_state_take_pose(sf_session_state *dst, const sf_session_state *src);
+
 /* Remove stroke k of the input (its points and reading); -1 if none. */
 int sf_session_state_delete_stroke(sf_session_state *s, int k);
 

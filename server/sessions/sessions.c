@@ -691,6 +691,30 @@ static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *m
     }
 }
 
+/* Undo only the pose's or only the keyframes' last change: a new state, the
+ * current one with that part as it was before the latest history step that
+ * changed it (plain undo takes it back). NULL or why it is refused. */
+static const char *plan_scoped_undo(sf_session *s, int keys, sf_session_state **next,
+                                    int *repose)
+{
+    int k = s->cursor;
+    while (k > 0 && (keys ? sf_session_state_same_keys(s->history[k], s->history[k - 1])
+                          : sf_session_state_same_pose(s->history[k], s->history[k - 1])))
+        k--;
+    if (k == 0)
+        return keys ? "no keyframe edit to undo" : "no pose edit to undo";
+    if (!(*next = sf_session_state_copy(current_state(s))))
+        return "out of memory";
+    if ((keys ? sf_session_state_take_keys(*next, s->history[k - 1])
+              : sf_session_state_take_pose(*next, s->history[k - 1])) != 0) {
+        sf_session_state_free(*next);
+        *next = NULL;
+        return "out of memory";
+    }
+    *repose = !keys;
+    return NULL;
+}
+
 /* Check the decoded edit ed against the current state into pl (which takes
  * ed's ref and log text). 0: accepted; -1: refused, why says so. */
 static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan *pl,
@@ -708,6 +732,12 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
     int64_t key = ed->key;
     switch (ed->kind) {
     case SF_EDIT_UNDO:
+        if (ed->scope) {
+            problem = plan_scoped_undo(s, ed->scope == 2, &next, &repose);
+            status = problem && !strcmp(problem, "out of memory") ? 503 : 400;
+            break;
+        }
+        /* fall through */
     case SF_EDIT_REDO:
         cursor += ed->kind == SF_EDIT_UNDO ? -1 : 1;
         if (cursor < 0 || cursor >= s->n_history)
