@@ -370,6 +370,36 @@ test('the pose library: save, apply, keyframe, delete; a second browser sees it'
   await other.close();
 });
 
+test('at 1280×800 and 1024×640 every panel is reachable and the view stays; orbiting is gentle', async () => {
+  for (const [w, h] of [[1280, 800], [1024, 640]]) {
+    await page.setViewportSize({ width: w, height: h });
+    const fits = await page.evaluate(() => document.documentElement.scrollHeight <= window.innerHeight &&
+      document.documentElement.scrollWidth <= window.innerWidth);
+    assert.ok(fits, `the page itself does not scroll at ${w}×${h}`);
+    for (const heading of ['People', 'Export', 'Pose library', 'Strokes']) {
+      const section = page.locator('#tools section', { has: page.locator('h2', { hasText: heading }) });
+      await section.scrollIntoViewIfNeeded();
+      const box = await section.boundingBox(), view = await page.locator('#viewport').boundingBox();
+      assert.ok(box.y >= 0 && box.y + Math.min(box.height, 60) <= h, `${heading} shown at ${w}×${h}`);
+      assert.ok(view.y <= 50 && view.y + view.height >= h - 120, `the view stays in place at ${w}×${h}`);
+    }
+    await page.screenshot({ path: join(ARTIFACTS(), `layout-${w}x${h}.png`) });
+  }
+  // A 150 px right drag turns the view by tens of degrees, not most of a turn.
+  const box = await page.locator('#gl').boundingBox();
+  const before = await page.evaluate(() => window.sketchface.viewBasis());
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down({ button: 'right' });
+  await page.mouse.move(box.x + box.width / 2 + 150, box.y + box.height / 2, { steps: 10 });
+  await page.mouse.up({ button: 'right' });
+  const after = await page.evaluate(() => window.sketchface.viewBasis());
+  const dot = before.right.reduce((s, v, i) => s + v * after.right[i], 0);
+  const degrees = (Math.acos(Math.min(1, dot)) * 180) / Math.PI;
+  assert.ok(degrees > 10 && degrees < 45, `a 150 px drag turned ${degrees.toFixed(1)}°`);
+  await page.keyboard.press('1');
+  await page.setViewportSize({ width: 820, height: 560 });
+});
+
 test('the pose and the animation export as files', async () => {
   const [obj] = await Promise.all([page.waitForEvent('download'), page.click('#export-obj')]);
   const text = readFileSync(await obj.path(), 'utf8');

@@ -542,6 +542,7 @@ class App {
       get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream
       get state() { return app.state; },
       get dragging() { return !!app.dragging; },
+      viewBasis: () => app.viewer.basis(),
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,

@@ -18,6 +18,10 @@ const FP_RADIUS = 0.18;
 
 const v3 = (a) => new THREE.Vector3(a[0], a[1], a[2]);
 
+// Orbit speed relative to three's OrbitControls: 150 px of drag turn the
+// view about 33° in a 560 px viewport (22° at 800 px).
+const ORBIT_SPEED = 0.4;
+
 export class Viewer {
   constructor(canvas, inputElement) {
     this.canvas = canvas;
@@ -46,6 +50,9 @@ export class Viewer {
     this.halfHeight = 12;
     this.controls = new OrbitControls(this.camera, inputElement);
     this.controls.enableDamping = false;
+    // three's default turns a full circle per viewport height (a 150 px drag
+    // was 82° at 560 px); a face is turned through tens of degrees.
+    this.controls.rotateSpeed = ORBIT_SPEED;
     this.controls.addEventListener('change', () => { this.requestRender(); this.onViewChange?.(); });
     this.setTool('sketch');
 
