@@ -581,9 +581,53 @@ static void test_glb_refusals(void **state)
     sf_keyframes_free(&k);
 }
 
+/* Per-keyframe timing: linear and hold segments, easing; names both ways;
+ * a bad timing refused; NULL timing is the spline exactly. */
+static void test_timed_weights(void **state)
+{
+    (void)state;
+    const double times[3] = {0, 1, 3};
+    sf_key_timing timing[3] = {{SF_INTERP_LINEAR, SF_EASE_NONE}, {SF_INTERP_HOLD, SF_EASE_NONE}, {0, 0}};
+    double w[3], v[3];
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 0.25, w, NULL), SF_OK);
+    assert_float_equal(w[0], 0.75, 1e-12);
+    assert_float_equal(w[1], 0.25, 1e-12);
+    assert_float_equal(w[2], 0.0, 0);
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 2.9, w, NULL), SF_OK);
+    assert_float_equal(w[1], 1.0, 0); /* held until the next keyframe */
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 3.0, w, NULL), SF_OK);
+    assert_float_equal(w[2], 1.0, 0);
+    timing[0].ease = SF_EASE_IN_OUT;
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 0.25, w, NULL), SF_OK);
+    assert_float_equal(w[1], 0.25 * 0.25 * (3 - 0.5), 1e-12);
+    timing[0].ease = SF_EASE_IN;
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 0.5, w, NULL), SF_OK);
+    assert_float_equal(w[1], 0.25, 1e-12);
+    timing[0].ease = SF_EASE_OUT;
+    assert_int_equal(sf_timed_weights(times, timing, 3, 0.0, 0.5, w, NULL), SF_OK);
+    assert_float_equal(w[1], 0.75, 1e-12);
+    for (double t = 0; t <= 3; t += 0.125) {
+        assert_int_equal(sf_timed_weights(times, NULL, 3, 0.3, t, w, NULL), SF_OK);
+        assert_int_equal(sf_spline_weights(times, 3, 0.3, t, v, NULL), SF_OK);
+        assert_memory_equal(w, v, sizeof w);
+    }
+    sf_key_timing bad[3] = {{3, 0}, {0, 0}, {0, 0}};
+    sf_error err = {0};
+    assert_int_equal(sf_timed_weights(times, bad, 3, 0.0, 0.5, w, &err), SF_ERR_INVALID);
+    sf_anim_frames f;
+    assert_int_equal(sf_animation_frames_timed(times, bad, 3, 0.0, 24, &f, &err), SF_ERR_INVALID);
+    for (int i = 0; i < 3; i++)
+        assert_int_equal(sf_interp_parse(sf_interp_name(i)), i);
+    for (int e = 0; e < 4; e++)
+        assert_int_equal(sf_ease_parse(sf_ease_name(e)), e);
+    assert_int_equal(sf_interp_parse("bezier"), -1);
+    assert_int_equal(sf_ease_parse(NULL), -1);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_timed_weights),
         cmocka_unit_test(test_partition_of_unity),
         cmocka_unit_test(test_exact_at_keyframes),
         cmocka_unit_test(test_c1_nonuniform),

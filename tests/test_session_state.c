@@ -70,6 +70,8 @@ static void assert_states_equal(const sf_session_state *a, const sf_session_stat
     for (int k = 0; k < a->n_keys; k++) {
         assert_memory_equal(a->keys[k].origin, b->keys[k].origin, fp);
         assert_memory_equal(a->keys[k].coeffs, b->keys[k].coeffs, z);
+        assert_int_equal(a->keys[k].timing.interp, b->keys[k].timing.interp);
+        assert_int_equal(a->keys[k].timing.ease, b->keys[k].timing.ease);
     }
     assert_memory_equal(a->pins, b->pins, (size_t)a->n_fp3 / 3);
     assert_memory_equal(a->dragged_mask, b->dragged_mask, (size_t)a->n_fp3 / 3);
@@ -156,6 +158,9 @@ static sf_session_state *full_state(void)
     assert_int_equal(sf_session_state_add_keyframe(s, 1.5, -1, &id), 0);
     s->fps[0] = -7.25;
     assert_int_equal(sf_session_state_add_keyframe(s, 0.25, -1, &id), 0);
+    assert_int_equal(sf_session_state_time_keyframe(s, id, (sf_key_timing){SF_INTERP_HOLD, SF_EASE_OUT}), 0);
+    assert_int_equal(sf_session_state_time_keyframe(s, 99, (sf_key_timing){0}), -1);
+    assert_int_equal(sf_session_state_time_keyframe(s, id, (sf_key_timing){7, 0}), -1);
     s->pins[3] = 1;
     s->dragged_mask[0] = 1;
     s->dragged_uv[0] = 0.5, s->dragged_uv[1] = -1.0 / 3.0;
@@ -798,7 +803,7 @@ static void test_bad_blobs_refused(void **state)
     sfp_buf b = {0};
     sf_session_state_encode(s, &b);
     assert_int_equal(b.len, at_v2(s) + 8 + NF + 12 * 3 + 8 * (F3 + 2 * NZ) + 2 * 8 * (F3 + NZ) +
-                                2 * NF + 16 + 4 + (4 + 5 + 4 + 3 + 8 + 8 * (2 * F3 + NZ)));
+                                2 * NF + 16 + 4 + (4 + 5 + 4 + 3 + 8 + 8 * (2 * F3 + NZ)) + 2 * 2);
     assert_true(s->keys[1].time == 1.5);
     sf_session_state_free(s);
     sfp_buf_free(&b);

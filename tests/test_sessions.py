@@ -989,6 +989,37 @@ class LocalControlSessionTest(unittest.TestCase):
         b.close()
         a.close()
 
+    def test_keyframe_interpolation(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        a.send_json({"type": "keyframe_add", "time": 0, "interpolation": "hold"})
+        k0 = a.recv_json(("ack",))["keyframe"]
+        a.recv_state()
+        smile, _ = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        state, _ = self.edit(a, {"type": "keyframe_add", "time": 1})
+        self.assertEqual([(k["interpolation"], k["ease"]) for k in state["keyframes"]],
+                         [("hold", "none"), ("spline", "none")])
+
+        def frame_at(i):
+            status, h, body = ts.request(self.srv.http_port, "GET",
+                                         "/v1/sessions/%s/animation?fps=4" % sid, None,
+                                         {"Accept": "application/json"})
+            return json.loads(body)["frames"][i]["feature_points"]
+
+        self.assertEqual(frame_at(2), fps_of(neutral))  # held at 0.5 s
+        state, _ = self.edit(a, {"type": "keyframe_set", "id": k0, "interpolation": "linear",
+                                 "ease": "in_out"})
+        self.assertEqual(state["keyframes"][0]["interpolation"], "linear")
+        mid = frame_at(2)  # halfway, eased: halfway too
+        for m, n0, s1 in zip(mid, fps_of(neutral), fps_of(smile)):
+            for c in range(3):
+                self.assertAlmostEqual(m[c], (n0[c] + s1[c]) / 2, delta=1e-4)
+        self.refused(a, {"type": "keyframe_set", "id": k0, "interpolation": "bezier"}, "interpolation")
+        a.send_json({"type": "keyframe_set", "id": 999, "ease": "in"})
+        self.assertIn("no such keyframe", a.recv_json(("error",))["detail"])
+        a.close()
+
     def test_keep_state_survives_a_restart(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)

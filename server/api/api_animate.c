@@ -29,7 +29,7 @@ static void frames_json(sf_conn *c, sf_http_request *r, const sf_keyframes *k, d
 {
     sf_anim_frames f;
     sf_error err = {0};
-    if (sf_animation_frames(k->times, k->n, k->tension, fps, &f, &err) != SF_OK) {
+    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &f, &err) != SF_OK) {
         sf_http_respond_error(c, r, 400, "bad animation", err.message);
         return;
     }
@@ -59,7 +59,7 @@ static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
 {
     sf_anim_frames f;
     sf_error err = {0};
-    if (sf_animation_frames(k->times, k->n, k->tension, fps, &f, &err) != SF_OK) {
+    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &f, &err) != SF_OK) {
         sf_http_respond_error(c, r, 400, "bad animation", err.message);
         return;
     }

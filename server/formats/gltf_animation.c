@@ -320,7 +320,8 @@ sf_code sf_gltf_keyframe_animation(const sf_model *m, const sf_keyframes *k, dou
                        "glTF animation: keyframes of %d values, the model has %d FP coordinates",
                        k->dim, 3 * c->n_features);
     sf_anim_frames frames;
-    sf_code rc = sf_animation_frames(k->times, k->n, k->tension, fps, &frames, err);
+    sf_code rc =
+        sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &frames, err);
     if (rc != SF_OK)
         return rc;
     size_t mesh = (size_t)3 * c->n_vertices;

@@ -3,12 +3,14 @@
 
 #include <jansson.h>
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "posing.h"
 
 /* One keyframe of K.json into row i of k: {"time": t, "pose": name} or
- * {"time": t, "feature_points": {every id: [x,y,z]}}, optional "name". */
+ * {"time": t, "feature_points": {every id: [x,y,z]}}, optional "name",
+ * "interpolation" and "ease" (animation.h: how the curve leaves it). */
 static sf_code parse_keyframe(const json_t *o, int i, const sf_model *m, sf_keyframes *k,
                               sf_error *err)
 {
@@ -19,10 +21,22 @@ static sf_code parse_keyframe(const json_t *o, int i, const sf_model *m, sf_keyf
     const json_t *v;
     json_object_foreach((json_t *)o, key, v) {
         if (strcmp(key, "time") && strcmp(key, "pose") && strcmp(key, "feature_points") &&
-            strcmp(key, "name"))
+            strcmp(key, "name") && strcmp(key, "interpolation") && strcmp(key, "ease"))
             return sf_fail(err, SF_ERR_INVALID,
-                           "keyframe %d: unknown key \"%.32s\" (time, pose, feature_points, name)",
-                           i, key);
+                           "keyframe %d: unknown key \"%.32s\" (time, pose, feature_points, name, "
+                           "interpolation, ease)", i, key);
+    }
+    const json_t *interp = json_object_get(o, "interpolation"), *ease = json_object_get(o, "ease");
+    if (interp || ease) {
+        if (!k->timing && !(k->timing = calloc((size_t)k->n, sizeof *k->timing)))
+            return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        int in = interp ? sf_interp_parse(json_string_value(interp)) : SF_INTERP_SPLINE;
+        int ea = ease ? sf_ease_parse(json_string_value(ease)) : SF_EASE_NONE;
+        if (in < 0 || ea < 0)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "keyframe %d: \"interpolation\" is spline, linear or hold; \"ease\" "
+                           "none, in, out or in_out", i);
+        k->timing[i] = (sf_key_timing){.interp = (unsigned char)in, .ease = (unsigned char)ea};
     }
     const json_t *time = json_object_get(o, "time"), *pose = json_object_get(o, "pose"),
                  *fps = json_object_get(o, "feature_points"), *name = json_object_get(o, "name");

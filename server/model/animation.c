@@ -27,8 +27,31 @@ sf_code sf_keyframes_alloc(sf_keyframes *k, int n, int dim, sf_error *err)
     return SF_OK;
 }
 
+static const char *const interp_names[] = {"spline", "linear", "hold"};
+static const char *const ease_names[] = {"none", "in", "out", "in_out"};
+
+const char *sf_interp_name(int i) { return i >= 0 && i < 3 ? interp_names[i] : "spline"; }
+const char *sf_ease_name(int e) { return e >= 0 && e < 4 ? ease_names[e] : "none"; }
+
+int sf_interp_parse(const char *name)
+{
+    for (int i = 0; name && i < 3; i++)
+        if (!strcmp(name, interp_names[i]))
+            return i;
+    return -1;
+}
+
+int sf_ease_parse(const char *name)
+{
+    for (int i = 0; name && i < 4; i++)
+        if (!strcmp(name, ease_names[i]))
+            return i;
+    return -1;
+}
+
 void sf_keyframes_free(sf_keyframes *k)
 {
+    free(k->timing);
     free(k->times);
     free(k->values);
     free(k->labels);
@@ -78,8 +101,9 @@ sf_code sf_keyframes_sort(sf_keyframes *k, sf_error *err)
     key_order *order = malloc(sizeof *order * n);
     double *values = malloc(sizeof *values * (size_t)n * dim);
     char(*labels)[SF_NAME_LEN] = malloc(sizeof *labels * n);
-    if (!order || !values || !labels) {
-        free(order), free(values), free(labels);
+    sf_key_timing *timing = k->timing ? malloc(sizeof *timing * n) : NULL;
+    if (!order || !values || !labels || (k->timing && !timing)) {
+        free(order), free(values), free(labels), free(timing);
         return sf_fail(err, SF_ERR_NOMEM, "animation: out of memory");
     }
     for (int i = 0; i < n; i++)
@@ -96,6 +120,8 @@ sf_code sf_keyframes_sort(sf_keyframes *k, sf_error *err)
         int from = order[i].index;
         k->times[i] = order[i].t;
         memcpy(values + (size_t)i * dim, k->values + (size_t)from * dim, sizeof *values * dim);
+        if (timing)
+            timing[i] = k->timing[from];
         if (k->labels)
             memcpy(labels[i], k->labels[from], SF_NAME_LEN);
         else
@@ -107,6 +133,10 @@ sf_code sf_keyframes_sort(sf_keyframes *k, sf_error *err)
     free(k->labels);
     k->values = values;
     k->labels = labels;
+    if (timing) {
+        free(k->timing);
+        k->timing = timing;
+    }
     return SF_OK;
 }
 
@@ -140,8 +170,20 @@ static void add_tangent(const double *times, int n, double tension, int j, doubl
     w[lo] -= coef * a;
 }
 
-/* sf_spline_weights on checked times. */
-static void weights(const double *times, int n, double tension, double t, double *w)
+static double ease(int e, double s)
+{
+    switch (e) {
+    case SF_EASE_IN: return s * s;
+    case SF_EASE_OUT: return 1.0 - (1.0 - s) * (1.0 - s);
+    case SF_EASE_IN_OUT: return s * s * (3.0 - 2.0 * s);
+    default: return s;
+    }
+}
+
+/* sf_spline_weights on checked times, with each segment's timing (NULL: the
+ * spline, no easing). */
+static void weights(const double *times, const sf_key_timing *timing, int n, double tension,
+                    double t, double *w)
 {
     memset(w, 0, sizeof *w * n);
     if (n == 1 || t <= times[0]) {
@@ -162,6 +204,17 @@ static void weights(const double *times, int n, double tension, double t, double
     }
     int i = lo;
     double h = times[i + 1] - times[i], s = (t - times[i]) / h;
+    sf_key_timing how = timing ? timing[i] : (sf_key_timing){0};
+    s = ease(how.ease, s);
+    if (how.interp == SF_INTERP_HOLD) {
+        w[i] = 1.0;
+        return;
+    }
+    if (how.interp == SF_INTERP_LINEAR) {
+        w[i] = 1.0 - s;
+        w[i + 1] = s;
+        return;
+    }
     double s2 = s * s, s3 = s2 * s;
     w[i] += 2 * s3 - 3 * s2 + 1;
     w[i + 1] += -2 * s3 + 3 * s2;
@@ -177,7 +230,29 @@ sf_code sf_spline_weights(const double *times, int n, double tension, double t, 
         return rc;
     if (!isfinite(t))
         return sf_fail(err, SF_ERR_INVALID, "animation: sample time is not finite");
-    weights(times, n, tension, t, w);
+    weights(times, NULL, n, tension, t, w);
+    return SF_OK;
+}
+
+static sf_code check_timing(const sf_key_timing *timing, int n, sf_error *err)
+{
+    for (int i = 0; timing && i < n; i++)
+        if (timing[i].interp > SF_INTERP_HOLD || timing[i].ease > SF_EASE_IN_OUT)
+            return sf_fail(err, SF_ERR_INVALID, "animation: keyframe %d: unknown interpolation or easing", i);
+    return SF_OK;
+}
+
+sf_code sf_timed_weights(const double *times, const sf_key_timing *timing, int n, double tension,
+                         double t, double *w, sf_error *err)
+{
+    sf_code rc = sf_spline_check(times, n, tension, err);
+    if (rc == SF_OK)
+        rc = check_timing(timing, n, err);
+    if (rc != SF_OK)
+        return rc;
+    if (!isfinite(t))
+        return sf_fail(err, SF_ERR_INVALID, "animation: sample time is not finite");
+    weights(times, timing, n, tension, t, w);
     return SF_OK;
 }
 
@@ -240,8 +315,16 @@ void sf_anim_frames_free(sf_anim_frames *f)
 sf_code sf_animation_frames(const double *times, int n, double tension, double fps,
                             sf_anim_frames *out, sf_error *err)
 {
+    return sf_animation_frames_timed(times, NULL, n, tension, fps, out, err);
+}
+
+sf_code sf_animation_frames_timed(const double *times, const sf_key_timing *timing, int n,
+                                  double tension, double fps, sf_anim_frames *out, sf_error *err)
+{
     memset(out, 0, sizeof *out);
     sf_code rc = sf_spline_check(times, n, tension, err);
+    if (rc == SF_OK)
+        rc = check_timing(timing, n, err);
     int nf;
     if (rc == SF_OK)
         rc = sf_animation_frame_count(times[0], times[n - 1], fps, &nf, err);
@@ -258,7 +341,7 @@ sf_code sf_animation_frames(const double *times, int n, double tension, double f
     out->fps = fps;
     for (int j = 0; j < nf; j++) {
         out->times[j] = j == nf - 1 ? times[n - 1] : times[0] + j / fps;
-        weights(times, n, tension, out->times[j], out->weights + (size_t)j * n);
+        weights(times, timing, n, tension, out->times[j], out->weights + (size_t)j * n);
     }
     return SF_OK;
 }

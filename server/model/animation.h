@@ -31,6 +31,23 @@
 #define SF_ANIM_MAX_FPS 240.0
 #define SF_ANIM_DEFAULT_FPS 24.0
 
+/* How the curve leaves a keyframe for the next one: the cardinal spline
+ * (the paper's), a straight line, or held until the next keyframe; and an
+ * easing of the segment's time (in: s², out: 1 − (1 − s)², in_out:
+ * s²(3 − 2s)), applied before either curve. */
+typedef enum sf_interp { SF_INTERP_SPLINE = 0, SF_INTERP_LINEAR, SF_INTERP_HOLD } sf_interp;
+typedef enum sf_ease { SF_EASE_NONE = 0, SF_EASE_IN, SF_EASE_OUT, SF_EASE_IN_OUT } sf_ease;
+typedef struct sf_key_timing {
+    unsigned char interp, ease; /* sf_interp, sf_ease */
+} sf_key_timing;
+
+/* Names on the wire ("spline", "linear", "hold"; "none", "in", "out",
+ * "in_out") and back (-1: unknown). */
+const char *sf_interp_name(int interp);
+const char *sf_ease_name(int ease);
+int sf_interp_parse(const char *name);
+int sf_ease_parse(const char *name);
+
 /* Keyframes: n times (seconds) and n rows of dim values each. */
 typedef struct sf_keyframes {
     int n, dim;
@@ -42,6 +59,9 @@ typedef struct sf_keyframes {
      * the model's mesh of its FPs (a session's keyframes, whose poses have
      * region coefficients: posing.h, sf_pose_layered). Its maker sorts. */
     double *meshes;
+    /* NULL, or n: how the curve leaves each keyframe (NULL: spline, no
+     * easing, everywhere). sf_keyframes_sort moves it with its keyframe. */
+    sf_key_timing *timing;
 } sf_keyframes;
 
 /* Allocate n zeroed keyframes of dim values, tension 0. n in
@@ -92,6 +112,14 @@ sf_code sf_animation_frame_count(double t0, double t1, double fps, int *n_frames
  * (the caller frees with sf_anim_frames_free; zeroed on failure). */
 sf_code sf_animation_frames(const double *times, int n, double tension, double fps,
                             sf_anim_frames *out, sf_error *err);
+
+/* The same with each keyframe's timing (n entries, or NULL: the spline). */
+sf_code sf_animation_frames_timed(const double *times, const sf_key_timing *timing, int n,
+                                  double tension, double fps, sf_anim_frames *out, sf_error *err);
+
+/* The n weights at t with timing (as sf_spline_weights when NULL). */
+sf_code sf_timed_weights(const double *times, const sf_key_timing *timing, int n, double tension,
+                         double t, double *w, sf_error *err);
 
 void sf_anim_frames_free(sf_anim_frames *f);
 

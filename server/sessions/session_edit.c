@@ -32,6 +32,7 @@ static const struct {
     {"keyframe_add", SF_EDIT_KEYFRAME_ADD},
     {"keyframe_move", SF_EDIT_KEYFRAME_MOVE},
     {"keyframe_delete", SF_EDIT_KEYFRAME_DELETE},
+    {"keyframe_set", SF_EDIT_KEYFRAME_SET},
     {"drag_fp", SF_EDIT_INPUT},
     {"pin", SF_EDIT_PIN},
     {"unpin", SF_EDIT_UNPIN},
@@ -226,6 +227,7 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
                strncmp(type, "keyframe_", 9)
                    ? "unknown edit type (stroke, set_fps, drag_fp, clear, undo, redo, pin, unpin, "
                      "mirror, delete_stroke, relabel, save_pose, apply_pose, delete_pose, keyframe_add, "
+                     "keyframe_set, "
                      "keyframe_move, keyframe_delete)"
                : !(t >= 0 && t <= 3600) ? "\"time\" must be a number of seconds in 0-3600"
                                         : "unknown keyframe edit");
@@ -279,7 +281,22 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         }
         ed->time = json_is_number(jt) ? json_number_value(jt) : -1;
         ed->key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
-        if (ed->kind != SF_EDIT_KEYFRAME_DELETE && !(ed->time >= 0 && ed->time <= 3600)) {
+        json_t *in = json_object_get(doc, "interpolation"), *ea = json_object_get(doc, "ease");
+        int interp = in ? sf_interp_parse(json_string_value(in)) : SF_INTERP_SPLINE;
+        int ease = ea ? sf_ease_parse(json_string_value(ea)) : SF_EASE_NONE;
+        if (interp < 0 || ease < 0) {
+            refuse(err, ref, 400, "edit refused",
+                   "\"interpolation\" is spline, linear or hold; \"ease\" none, in, out or in_out");
+            goto done;
+        }
+        ed->has_timing = in || ea;
+        ed->timing = (sf_key_timing){.interp = (unsigned char)interp, .ease = (unsigned char)ease};
+        if (ed->kind == SF_EDIT_KEYFRAME_SET && !ed->has_timing) {
+            refuse(err, ref, 400, "edit refused", "keyframe_set needs \"interpolation\" or \"ease\"");
+            goto done;
+        }
+        if (ed->kind != SF_EDIT_KEYFRAME_DELETE && ed->kind != SF_EDIT_KEYFRAME_SET &&
+            !(ed->time >= 0 && ed->time <= 3600)) {
             refuse(err, ref, 400, "edit refused", "\"time\" must be a number of seconds in 0-3600");
             goto done;
         }

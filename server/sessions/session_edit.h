@@ -7,6 +7,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "animation.h"
 #include "pose_frames.h"
 #include "pose_json.h"
 #include "sketchface_proto.h"
@@ -19,6 +20,7 @@ typedef enum sf_edit_kind {
     SF_EDIT_KEYFRAME_ADD,
     SF_EDIT_KEYFRAME_MOVE,
     SF_EDIT_KEYFRAME_DELETE,
+    SF_EDIT_KEYFRAME_SET,   /* id, timing: how the curve leaves it */
     SF_EDIT_PIN,            /* ids: FPs and regions; pins are the session's */
     SF_EDIT_UNPIN,
     SF_EDIT_MIRROR,         /* to_left: which side receives the other's offsets */
@@ -43,6 +45,8 @@ typedef struct sf_edit {
     char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
     char gesture[40];             /* drag_fp: the pointer gesture it is a step of, or "" */
     int scope;                    /* undo: 0 the last edit, 1 the pose's, 2 the keyframes' */
+    sf_key_timing timing;         /* keyframe add, move, set: interpolation and easing */
+    int has_timing;
     char *logged;                 /* the edit as the session log keeps it */
     sf_pose_json pj;
     sf_frame_request fr;

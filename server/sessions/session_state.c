@@ -445,6 +445,15 @@ int sf_session_state_move_keyframe(sf_session_state *s, int64_t id, double time)
     return 0;
 }
 
+int sf_session_state_time_keyframe(sf_session_state *s, int64_t id, sf_key_timing timing)
+{
+    int k = find_key(s, id);
+    if (k < 0 || timing.interp > SF_INTERP_HOLD || timing.ease > SF_EASE_IN_OUT)
+        return -1;
+    s->keys[k].timing = timing;
+    return 0;
+}
+
 int sf_session_state_delete_keyframe(sf_session_state *s, int64_t id)
 {
     int k = find_key(s, id);
@@ -529,6 +538,10 @@ void sf_session_state_encode(const sf_session_state *s, sfp_buf *b)
         put_f64s(b, p->fps, (size_t)s->n_fp3);
         put_f64s(b, p->origin, (size_t)s->n_fp3);
         put_f64s(b, p->coeffs, (size_t)s->n_coeffs);
+    }
+    for (int k = 0; k < s->n_keys; k++) {
+        sfp_put_u8(b, s->keys[k].timing.interp);
+        sfp_put_u8(b, s->keys[k].timing.ease);
     }
 }
 
@@ -669,6 +682,15 @@ static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
             return -1;
         if (!same)
             memcpy(p->origin, p->fps, sizeof(double) * (size_t)s->n_fp3);
+    }
+    if (r->left / 2 < (size_t)s->n_keys)
+        return r->bad = 1, -1;
+    for (int k = 0; k < s->n_keys; k++) {
+        sf_key_timing *t = &s->keys[k].timing;
+        t->interp = r->p[0], t->ease = r->p[1];
+        r->p += 2, r->left -= 2;
+        if (t->interp > SF_INTERP_HOLD || t->ease > SF_EASE_IN_OUT)
+            return r->bad = 1, -1;
     }
     if (!same) {
         memcpy(s->origin, s->fps, sizeof *s->origin * (size_t)s->n_fp3);

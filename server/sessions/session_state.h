@@ -17,6 +17,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "animation.h"
 #include "posing.h"
 #include "sketchface_proto.h"
 
@@ -30,6 +31,7 @@ typedef struct sf_session_keyframe {
     double *fps;     /* 3·n_features */
     double *origin;  /* 3·n_features, and */
     double *coeffs;  /* n_coeffs: the pose's mesh (sf_pose_layered) */
+    sf_key_timing timing; /* how the curve leaves it (animation.h) */
 } sf_session_keyframe;
 
 /* A pose of the session's library: saved by name, applied or keyframed later. */
@@ -130,6 +132,8 @@ void sf_session_state_request(const sf_session_state *s, sf_method method, sf_st
 /* A keyframe of the current pose (pose < 0) or of library pose `pose`. */
 int sf_session_state_add_keyframe(sf_session_state *s, double time, int pose, int64_t *id);
 int sf_session_state_move_keyframe(sf_session_state *s, int64_t id, double time);
+/* How the curve leaves keyframe id; -1 if none. */
+int sf_session_state_time_keyframe(sf_session_state *s, int64_t id, sf_key_timing timing);
 int sf_session_state_delete_keyframe(sf_session_state *s, int64_t id);
 
 /* Serialise into b / parse (NULL when the bytes are not a state of n_fp3).

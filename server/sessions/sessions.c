@@ -223,8 +223,10 @@ static json_t *keyframes_json(const sf_session_state *st)
 {
     json_t *a = json_array();
     for (int k = 0; k < st->n_keys; k++)
-        json_array_append_new(a, json_pack("{s:I, s:f}", "id", (json_int_t)st->keys[k].id, "time",
-                                           st->keys[k].time));
+        json_array_append_new(a, json_pack("{s:I, s:f, s:s, s:s}", "id", (json_int_t)st->keys[k].id,
+                                           "time", st->keys[k].time, "interpolation",
+                                           sf_interp_name(st->keys[k].timing.interp), "ease",
+                                           sf_ease_name(st->keys[k].timing.ease)));
     return a;
 }
 
@@ -810,6 +812,12 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
         else
             problem = plan_tool(s, ed, msg, next, &repose, &tool_err);
         break;
+    case SF_EDIT_KEYFRAME_SET:
+        if (!(next = sf_session_state_copy(cur)))
+            problem = "out of memory", status = 503;
+        else if (sf_session_state_time_keyframe(next, key, ed->timing) != 0)
+            problem = "no such keyframe";
+        break;
     case SF_EDIT_KEYFRAME_ADD:
     case SF_EDIT_KEYFRAME_MOVE:
     case SF_EDIT_KEYFRAME_DELETE:
@@ -826,6 +834,8 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
                      ? sf_session_state_move_keyframe(next, key, ed->time)
                      : sf_session_state_delete_keyframe(next, key))
             problem = "no such keyframe, a keyframe already at that time, or too many";
+        else if (ed->has_timing && ed->kind != SF_EDIT_KEYFRAME_DELETE)
+            sf_session_state_time_keyframe(next, key, ed->timing);
         break;
     }
     if (problem) {
@@ -1429,7 +1439,8 @@ sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err
      * region coefficients (not the global map of its FPs). */
     const sf_model *m = &s->entry->model;
     size_t nv3 = 3 * (size_t)m->character.n_vertices;
-    if (!(k->meshes = malloc(sizeof *k->meshes * nv3 * (size_t)st->n_keys))) {
+    k->timing = malloc(sizeof *k->timing * (size_t)st->n_keys);
+    if (!(k->meshes = malloc(sizeof *k->meshes * nv3 * (size_t)st->n_keys)) || !k->timing) {
         sf_keyframes_free(k);
         return sf_fail(err, SF_ERR_NOMEM, "out of memory for %d keyframe meshes", st->n_keys);
     }
@@ -1438,6 +1449,7 @@ sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err
         memcpy(k->values + (size_t)i * st->n_fp3, st->keys[i].fps,
                sizeof(double) * (size_t)st->n_fp3);
         snprintf(k->labels[i], sizeof k->labels[i], "keyframe %lld", (long long)st->keys[i].id);
+        k->timing[i] = st->keys[i].timing;
         if ((rc = sf_pose_layered(m, st->keys[i].origin, st->keys[i].coeffs, NULL,
                                   k->meshes + nv3 * (size_t)i, err)) != SF_OK) {
             sf_keyframes_free(k);

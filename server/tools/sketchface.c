@@ -316,7 +316,8 @@ static int animate_main(int argc, char **argv)
         fail(input, err.message);
         goto out_model;
     }
-    if (sf_animation_frames(keys.times, keys.n, keys.tension, fps, &frames, &err) != SF_OK) {
+    if (sf_animation_frames_timed(keys.times, keys.timing, keys.n, keys.tension, fps, &frames,
+                                  &err) != SF_OK) {
         fail("animate", err.message);
         goto out_keys;
     }

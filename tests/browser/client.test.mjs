@@ -263,9 +263,17 @@ test('two keyframes play as an animation whose frames change over time', async (
   await page.mouse.up();
   await waitSeq(page, n + 1);
   assert.deepEqual((await page.evaluate(() => window.sketchface.state.keyframes)).map((k) => k.time), [0, 2]);
+  // The selected keyframe's interpolation and easing, kept in the session.
   await keys.nth(0).click();
-  await page.keyboard.press('Delete');
+  assert.equal(await page.locator('#key-interp').isEnabled(), true);
+  await page.selectOption('#key-interp', 'hold');
   await waitSeq(page, n + 2);
+  await page.selectOption('#key-ease', 'in_out');
+  await waitSeq(page, n + 3);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state.keyframes))
+    .map((k) => [k.interpolation, k.ease]), [['hold', 'in_out'], ['spline', 'none']]);
+  await page.keyboard.press('Delete');
+  await waitSeq(page, n + 4);
   assert.equal((await page.evaluate(() => window.sketchface.state.keyframes)).length, 1);
 });
 

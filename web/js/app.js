@@ -134,7 +134,7 @@ class App {
     this.timeline = new Timeline({
       onTime: (t, o) => this.onTime(t, o),
       onMoveKey: (id, t) => this.edit({ type: 'keyframe_move', id, time: t }),
-      onSelect: (id) => { $('key-delete').disabled = id === null; },
+      onSelect: (id) => this.showSelectedKey(id),
     });
     this.session = new SessionClient(sessionId, participantName());
     this.session.addEventListener('state', (e) => this.onState(e.detail.state, e.detail.frame));
@@ -168,7 +168,10 @@ class App {
     $('undo').disabled = !state.can_undo;
     $('redo').disabled = !state.can_redo;
     this.showParticipants({ participants: state.participants, you: this.session.you });
-    if (keysChanged) this.timeline.setKeys(state.keyframes);
+    if (keysChanged) {
+      this.timeline.setKeys(state.keyframes);
+      this.showSelectedKey(this.timeline.selected);
+    }
     const arrived = performance.now();
     let geometry;
     try {
@@ -375,6 +378,16 @@ class App {
     if (ack) this.timeline.setTime(Math.round((t + 1) * FPS) / FPS); // ready for the next pose
   }
 
+  // The selected keyframe's interpolation and easing, in the transport bar.
+  showSelectedKey(id) {
+    const key = id === null || !this.state ? null : this.state.keyframes.find((k) => k.id === id);
+    for (const el of ['key-delete', 'key-interp', 'key-ease']) $(el).disabled = !key;
+    if (key) {
+      $('key-interp').value = key.interpolation || 'spline';
+      $('key-ease').value = key.ease || 'none';
+    }
+  }
+
   deleteKeyframe() {
     if (this.timeline.selected !== null) this.edit({ type: 'keyframe_delete', id: this.timeline.selected });
   }
@@ -495,6 +508,10 @@ class App {
     $('play').onclick = () => this.togglePlay();
     $('key-add').onclick = () => this.addKeyframe();
     $('key-delete').onclick = () => this.deleteKeyframe();
+    $('key-interp').onchange = $('key-ease').onchange = () => {
+      const id = this.timeline.selected;
+      if (id !== null) this.edit({ type: 'keyframe_set', id, interpolation: $('key-interp').value, ease: $('key-ease').value });
+    };
     $('share').onclick = async () => {
       $('share-url').select();
       try { await navigator.clipboard.writeText(location.href); } catch { /* selected for copying by hand */ }
