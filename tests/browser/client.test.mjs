@@ -137,6 +137,12 @@ test('strokes in the side view and in an orbited view go with their axes', async
   const sideState = await page.evaluate(() => window.sketchface.state);
   assert.deepEqual(sideState.input.view, { right: [0, 0, -1], up: [0, 1, 0] });
   assert.equal(sideState.pose.strokes[0].group, 'brow_l');
+  // Drawn on the face, not in front of it: after turning to the front the
+  // stroke lies on the skin (x within the face's box), not in mid-air.
+  const drawn = await page.evaluate(() => window.sketchface.strokePoints(0));
+  const face = await page.evaluate(() => window.sketchface.faceBox());
+  const xs = drawn.filter((_, j) => j % 3 === 0);
+  assert.ok(xs.every((x) => x <= face.max[0] + 0.1), `the side stroke on the skin (x up to ${Math.max(...xs).toFixed(2)}, face to ${face.max[0].toFixed(2)})`);
   await page.keyboard.press('1');
   const box = await page.locator('#gl').boundingBox();
   const cx = box.x + box.width / 2, cy = box.y + box.height / 2;

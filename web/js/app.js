@@ -560,6 +560,9 @@ class App {
       get state() { return app.state; },
       get dragging() { return !!app.dragging; },
       viewBasis: () => app.viewer.basis(),
+      // Stroke i's points as drawn (model cm), and the face's bounding box.
+      strokePoints: (i) => Array.from(app.viewer.strokeLayer.children[i].geometry.getAttribute('position').array),
+      faceBox: () => { const b = app.viewer.face.geometry.boundingBox; return { min: b.min.toArray(), max: b.max.toArray() }; },
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,

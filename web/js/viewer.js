@@ -206,8 +206,11 @@ export class Viewer {
     this.requestRender();
   }
 
-  // The session's strokes, in their view plane in front of the face: a line
-  // per stroke and, on the label layer, each point in its FP's group colour.
+  // The session's strokes on the face: each point where the ray through it
+  // along its view meets the posed surface (so a stroke drawn from the side
+  // stays on the cheek after orbiting), or in the view plane in front of the
+  // face where it meets nothing. A line per stroke and, on the label layer,
+  // each point in its FP's group colour.
   setStrokes(input, poseStrokes, colorOf) {
     this.strokeLayer.clear();
     this.labelLayer.clear();
@@ -215,9 +218,18 @@ export class Viewer {
     const right = v3(input.view.right), up = v3(input.view.up);
     const toward = new THREE.Vector3().crossVectors(right, up);
     const depth = this.target.dot(toward) + (this.sceneDepth || 30) / 2;
+    const ray = new THREE.Raycaster();
+    const back = toward.clone().negate();
+    const onFace = this.face.geometry.getAttribute('position') ? this.face : null;
+    const place = ([u, v]) => {
+      const p = new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v).addScaledVector(toward, depth);
+      if (!onFace) return p;
+      ray.set(p, back);
+      const hit = ray.intersectObject(onFace, false)[0];
+      return hit ? hit.point.addScaledVector(toward, 0.05) : p; /* a hair in front: drawn over the skin */
+    };
     input.strokes.forEach((stroke, i) => {
-      const pts = stroke.map(([u, v]) => new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v)
-        .addScaledVector(toward, depth));
+      const pts = stroke.map(place);
       const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts),
         new THREE.LineBasicMaterial({ color: 0xffffff, depthTest: false, transparent: true, opacity: 0.45 }));
       line.renderOrder = 3;
