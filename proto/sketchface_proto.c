@@ -369,7 +369,9 @@ sfp_status sfp_decode_error(const void *payload, size_t n, sfp_error_msg *m)
 
 uint8_t sfp_pose_request_version(const sfp_pose_request *r)
 {
-    return r->rest || r->base_kind || r->n_pins || r->n_pin_regions ? SFP_VERSION_2 : SFP_VERSION;
+    return r->n_dragged                                               ? SFP_VERSION_3
+           : r->rest || r->base_kind || r->n_pins || r->n_pin_regions ? SFP_VERSION_2
+                                                                      : SFP_VERSION;
 }
 
 void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_request *r)
@@ -419,6 +421,14 @@ void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_req
         for (uint16_t i = 0; i < r->n_pin_regions; i++)
             put_sfp_str(b, r->pin_regions[i]);
     }
+    if (version >= SFP_VERSION_3) {
+        sfp_put_u16(b, r->n_dragged);
+        for (uint16_t i = 0; i < r->n_dragged; i++) {
+            sfp_put_u16(b, r->dragged[i].feature);
+            sfp_put_f32(b, r->dragged[i].uv[0]);
+            sfp_put_f32(b, r->dragged[i].uv[1]);
+        }
+    }
     sfp_frame_end(b, f);
 }
 
@@ -427,7 +437,25 @@ typedef struct pose_request_fill {
     float *uv, *base_fps;
     uint16_t *pins;
     sfp_str *pin_regions;
+    sfp_dragged_fp *dragged;
 } pose_request_fill;
+
+/* Version 3's dragged FPs, after the local control. */
+static sfp_status walk_dragged(reader *r, sfp_pose_request *m, const pose_request_fill *fill)
+{
+    TRY(get_u16(r, &m->n_dragged));
+    TRY(check_count(r, m->n_dragged, 10));
+    for (uint16_t i = 0; i < m->n_dragged; i++) {
+        sfp_dragged_fp d;
+        TRY(get_u16(r, &d.feature));
+        TRY(get_f32s(r, d.uv, 2));
+        if (fill)
+            fill->dragged[i] = d;
+    }
+    if (fill)
+        m->dragged = fill->dragged;
+    return SFP_OK;
+}
 
 /* Version 2's local control, after the fixed FPs. */
 static sfp_status walk_local_control(reader *r, sfp_pose_request *m,
@@ -525,6 +553,8 @@ static sfp_status walk_pose_request(reader *r, uint8_t version, sfp_pose_request
     }
     if (version >= SFP_VERSION_2)
         TRY(walk_local_control(r, m, fill));
+    if (version >= SFP_VERSION_3)
+        TRY(walk_dragged(r, m, fill));
     return check_end(r);
 }
 
@@ -549,6 +579,7 @@ sfp_status sfp_decode_pose_request_version(const void *payload, size_t n, uint8_
     size_t base_at = block_add(&b, m->n_base, 3 * sizeof(float), &overflow);
     size_t pins_at = block_add(&b, m->n_pins, sizeof(uint16_t), &overflow);
     size_t regions_at = block_add(&b, m->n_pin_regions, sizeof(sfp_str), &overflow);
+    size_t dragged_at = block_add(&b, m->n_dragged, sizeof(sfp_dragged_fp), &overflow);
     if ((s = block_alloc(&b, overflow)) != SFP_OK) {
         memset(m, 0, sizeof *m);
         return s;
@@ -558,7 +589,8 @@ sfp_status sfp_decode_pose_request_version(const void *payload, size_t n, uint8_
     m->storage_ = b.base;
     pose_request_fill fill = {block_at(&b, uv_at, n_points), block_at(&b, base_at, m->n_base),
                               block_at(&b, pins_at, m->n_pins),
-                              block_at(&b, regions_at, m->n_pin_regions)};
+                              block_at(&b, regions_at, m->n_pin_regions),
+                              block_at(&b, dragged_at, m->n_dragged)};
     r = reader_of(payload, n);
     return walk_pose_request(&r, version, m, &fill, &n_points); /* valid: cannot fail */
 }

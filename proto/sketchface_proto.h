@@ -23,7 +23,8 @@ extern "C" {
  * which is version 2. Receivers take versions 1 to SFP_VERSION_MAX. */
 #define SFP_VERSION 1
 #define SFP_VERSION_2 2
-#define SFP_VERSION_MAX 2
+#define SFP_VERSION_3 3
+#define SFP_VERSION_MAX 3
 #define SFP_HEADER_SIZE 16
 #define SFP_MAX_STRING 65535
 #define SFP_DEFAULT_MAX_PAYLOAD (16u << 20)
@@ -148,6 +149,12 @@ typedef struct sfp_fixed_fp {
 #define SFP_BASE_POSE 1 /* base_pose: a training pose's name */
 #define SFP_BASE_FPS 2  /* base_fps: every FP, table order */
 
+/* Version 3: an FP moved by hand to a point of the request's view. */
+typedef struct sfp_dragged_fp {
+    uint16_t feature;
+    float uv[2];
+} sfp_dragged_fp;
+
 typedef struct sfp_pose_request {
     sfp_str character;
     uint8_t view_kind;
@@ -169,18 +176,22 @@ typedef struct sfp_pose_request {
     uint16_t *pins;         /* FP indices that must not move */
     uint16_t n_pin_regions;
     sfp_str *pin_regions;   /* region names ("brow_r", "mouth", ...): all their FPs */
+    /* Version 3 (zero before). */
+    uint16_t n_dragged;
+    sfp_dragged_fp *dragged;
     void *storage_;      /* owned by the decoder: free with sfp_pose_request_free */
 } sfp_pose_request;
 
-/* The version r needs: SFP_VERSION_2 when it uses local control (rest,
- * base_kind, pins or pin regions not zero), else SFP_VERSION. */
+/* The version r needs: SFP_VERSION_3 with dragged FPs, SFP_VERSION_2 when it
+ * uses local control (rest, base_kind, pins or pin regions not zero), else
+ * SFP_VERSION. */
 uint8_t sfp_pose_request_version(const sfp_pose_request *r);
 /* Written in the version r needs: without local control, byte for byte the
  * version-1 frame. */
 void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_request *r);
-/* The payload of a frame of the given header version (1 or 2; any other is
+/* The payload of a frame of the given header version (1 to 3; any other is
  * SFP_BAD_VERSION): version 1 ends after the fixed FPs, version 2 has the
- * local-control fields after them. Floats must be finite. The arrays are
+ * local-control fields after them, version 3 the dragged FPs after those. Floats must be finite. The arrays are
  * allocated (one block); strings point into payload, which must outlive m. */
 sfp_status sfp_decode_pose_request_version(const void *payload, size_t n, uint8_t version,
                                            sfp_pose_request *m);

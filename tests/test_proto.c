@@ -510,13 +510,16 @@ static void test_header_decode(void **state)
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_OK);
     assert_int_equal(h.type, 0x42);
 
-    /* Version 2 (local control in POSE) is read; 3 is not a version yet. */
+    /* Versions 2 and 3 (local control, dragged FPs in POSE) are read; 4 is
+     * not a version yet. */
     b.data[4] = 2;
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_OK);
     assert_int_equal(h.version, 2);
     b.data[4] = 3;
+    assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_OK);
+    b.data[4] = 4;
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
-    assert_int_equal(h.version, 3);
+    assert_int_equal(h.version, 4);
     assert_int_equal(h.request_id, 0xdeadbeef);
     b.data[4] = 0xff;
     assert_int_equal(sfp_header_decode(b.data, 16, 10, &h), SFP_BAD_VERSION);
@@ -1332,6 +1335,46 @@ static void test_pose_request_v2_frame_bytes(void **state)
     sfp_buf_free(&b);
 }
 
+/* Version 3: dragged FPs after version 2's fields, written only when there
+ * are some; a version-2 reader refuses the extra bytes; every truncation of
+ * the version-3 payload is refused. */
+static void test_pose_request_v3_dragged(void **state)
+{
+    (void)state;
+    sfp_dragged_fp d[2] = {{.feature = 22, .uv = {2.5f, -4.25f}}, {.feature = 0, .uv = {-1, 1}}};
+    sfp_pose_request r = {.view_kind = SFP_VIEW_NAMED, .view_name = str_of("front"),
+                          .n_dragged = 2, .dragged = d, .rest = SFP_REST_KEEP};
+    assert_int_equal(sfp_pose_request_version(&r), SFP_VERSION_3);
+    sfp_buf b = {0};
+    sfp_encode_pose_request(&b, 9, &r);
+    assert_int_equal(b.data[4], SFP_VERSION_3);
+    size_t n;
+    const unsigned char *p = payload_of_version(&b, SFP_VERSION_3, SFP_POSE, 9, &n);
+    sfp_pose_request m;
+    assert_int_equal(sfp_decode_pose_request_version(p, n, SFP_VERSION_3, &m), SFP_OK);
+    assert_int_equal(m.n_dragged, 2);
+    assert_int_equal(m.dragged[0].feature, 22);
+    assert_true(m.dragged[0].uv[1] == -4.25f);
+    assert_int_equal(m.dragged[1].feature, 0);
+    assert_int_equal(m.rest, SFP_REST_KEEP);
+    sfp_pose_request_free(&m);
+    assert_int_equal(sfp_decode_pose_request_version(p, n, SFP_VERSION_2, &m), SFP_TRAILING);
+    for (size_t k = 0; k < n; k++) {
+        unsigned char *cut = malloc(k ? k : 1);
+        memcpy(cut, p, k);
+        assert_int_not_equal(sfp_decode_pose_request_version(cut, k, SFP_VERSION_3, &m), SFP_OK);
+        free(cut);
+    }
+    sfp_buf_free(&b);
+    /* Without drags, the lower version as before. */
+    r.n_dragged = 0;
+    assert_int_equal(sfp_pose_request_version(&r), SFP_VERSION_2);
+    r.rest = 0;
+    assert_int_equal(sfp_pose_request_version(&r), SFP_VERSION);
+    assert_int_equal(sfp_decode_pose_request_version(NULL, 0, SFP_VERSION_MAX + 1, &m),
+                     SFP_BAD_VERSION);
+}
+
 static void test_pose_request_v2_round_trip(void **state)
 {
     (void)state;
@@ -1376,11 +1419,14 @@ static void test_pose_request_v2_round_trip(void **state)
         sfp_pose_request_free(&m);
         assert_null(m.storage_);
         /* Read as the other version: a version-2 payload has bytes after a
-         * version-1 one; no version but 1 and 2 is a layout. */
+         * version-1 one and lacks a version-3 one's; no version but 1 to 3
+         * is a layout. */
         size_t mallocs;
         assert_int_equal(decode_copy(run_pose_request, odd + 1, n, &mallocs), SFP_TRAILING);
         assert_int_equal(mallocs, 0);
-        const uint8_t versions[] = {0, 3, 255};
+        assert_int_not_equal(sfp_decode_pose_request_version(odd + 1, n, SFP_VERSION_3, &m), SFP_OK);
+        assert_null(m.storage_);
+        const uint8_t versions[] = {0, 4, 255};
         for (int i = 0; i < 3; i++) {
             assert_int_equal(sfp_decode_pose_request_version(odd + 1, n, versions[i], &m),
                              SFP_BAD_VERSION);
@@ -1649,6 +1695,7 @@ int main(void)
         cmocka_unit_test(test_pose_request_old_frames),
         cmocka_unit_test(test_pose_request_v2_bad_values),
         cmocka_unit_test(test_pose_request_v2_huge_counts),
+        cmocka_unit_test(test_pose_request_v3_dragged),
         cmocka_unit_test(test_fuzz_mutations),
         cmocka_unit_test(test_fuzz_random_bytes),
     };

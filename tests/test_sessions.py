@@ -322,6 +322,20 @@ class SessionTest(unittest.TestCase):
         state, rep = a.recv_state()
         got = [f["xyz"] for f in state["pose"]["feature_points"]]
         self.assertLess(max(ts.math.dist(g, x) for g, (_, x) in zip(got, fps)), 1e-3)
+        # Version 3: an FP dragged to a point of the view.
+        corner = index["8.3"]
+        to = (got[corner][0] + 0.1, got[corner][1] + 0.3)
+        drag = (ts.pose_payload() + bytes([0, 0]) + struct.pack("<HH", 0, 0) +
+                struct.pack("<HHff", 1, corner, *to))
+        a.send_frame(2, ts.frame(2, 3, drag, version=3))
+        a.recv_json(("ack",))
+        state, rep = a.recv_state()
+        moved = state["pose"]["feature_points"][corner]
+        self.assertEqual(moved["source"], "dragged")
+        self.assertLess(ts.math.dist(moved["xyz"][:2], to), 0.01)
+        a.send_frame(2, ts.frame(2, 4, ts.pose_payload() + bytes([0, 0]) + struct.pack("<HH", 0, 0) +
+                                 struct.pack("<HHff", 1, 999, 0, 0), version=3))
+        self.assertIn("out of range", a.recv_json(("error",))["detail"])
         a.send_frame(2, b"SKFP\x01\x02")
         self.assertEqual(a.recv_json(("error",))["error"], "malformed frame")
         a.close()

@@ -1,5 +1,6 @@
 #include "pose_frames.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -84,6 +85,34 @@ static sf_code local_control(const sf_entry *e, const sfp_pose_request *m, sf_fr
     return SF_OK;
 }
 
+/* A view coordinate a face could have (cm), as the JSON API's "drag". */
+#define MAX_VIEW_CM 1000.0
+
+/* Version 3's dragged FPs. */
+static sf_code dragged(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
+                       sf_error *err)
+{
+    int nf = e->model.character.n_features;
+    if (!m->n_dragged)
+        return SF_OK;
+    if (!(out->dragged = calloc(m->n_dragged, sizeof *out->dragged)))
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    for (int i = 0; i < m->n_dragged; i++) {
+        const sfp_dragged_fp *d = &m->dragged[i];
+        if (d->feature >= nf)
+            return sf_fail(err, SF_ERR_INVALID,
+                           "dragged: feature point index %u is out of range (0-%d)", d->feature,
+                           nf - 1);
+        if (fabs(d->uv[0]) > MAX_VIEW_CM || fabs(d->uv[1]) > MAX_VIEW_CM)
+            return sf_fail(err, SF_ERR_INVALID, "dragged: FP %u beyond %g cm", d->feature,
+                           MAX_VIEW_CM);
+        out->dragged[i] = (sf_dragged_fp){.feature = d->feature, .uv = {d->uv[0], d->uv[1]}};
+    }
+    out->req.n_dragged = m->n_dragged;
+    out->req.dragged = out->dragged;
+    return SF_OK;
+}
+
 sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
                               sf_error *err)
 {
@@ -150,13 +179,15 @@ sf_code sf_frame_request_from(const sf_entry *e, const sfp_pose_request *m, sf_f
     req->strokes = out->strokes;
     req->n_fixed = m->n_fixed;
     req->fixed = out->fixed;
-    if ((rc = local_control(e, m, out, err)) != SF_OK) {
+    if ((rc = local_control(e, m, out, err)) != SF_OK ||
+        (rc = dragged(e, m, out, err)) != SF_OK) {
         sf_frame_request_free(out);
         return rc;
     }
-    if (req->n_strokes == 0 && req->n_fixed == 0) {
+    if (req->n_strokes == 0 && req->n_fixed == 0 && req->n_dragged == 0) {
         sf_frame_request_free(out);
-        return sf_fail(err, SF_ERR_INVALID, "a request needs strokes or feature points");
+        return sf_fail(err, SF_ERR_INVALID,
+                       "a request needs strokes, feature points or dragged FPs");
     }
     return SF_OK;
 }
@@ -168,6 +199,7 @@ void sf_frame_request_free(sf_frame_request *r)
     free(r->fixed);
     free(r->base);
     free(r->pinned);
+    free(r->dragged);
     memset(r, 0, sizeof *r);
 }
 

@@ -15,6 +15,7 @@ typedef struct sf_frame_request {
     sf_fixed_fp *fixed;
     double *base;          /* version 2: the base's FPs, or NULL */
     unsigned char *pinned; /* version 2: per FP, or NULL */
+    sf_dragged_fp *dragged; /* version 3 */
 } sf_frame_request;
 
 /* Everything the frame says, version 2's local control included (rest,

@@ -59,16 +59,18 @@ static void decoders(const unsigned char *p, size_t n)
         sfp_pose_request_free(&pr);
         sfp_buf_free(&b);
     }
-    /* Version 2 (local control): a payload that decodes re-encodes to one
-     * that decodes again in the version the encoder chose, and to the same
-     * bytes when that is version 2. */
-    if (sfp_decode_pose_request_version(p, n, 2, &pr) == SFP_OK) {
+    /* Versions 2 (local control) and 3 (dragged FPs): a payload that decodes
+     * re-encodes to one that decodes again in the version the encoder chose,
+     * and to the same bytes when that is the version read. */
+    for (uint8_t v = 2; v <= 3; v++) {
+        if (sfp_decode_pose_request_version(p, n, v, &pr) != SFP_OK)
+            continue;
         sfp_buf b = {0};
         sfp_encode_pose_request(&b, 7, &pr);
         sfp_header h;
         CHECK(!b.failed && sfp_header_decode(b.data, b.len, b.len, &h) == SFP_OK);
         rp = payload_of(&b, &rn);
-        CHECK(h.version != 2 || (rn == n && memcmp(rp, p, n) == 0));
+        CHECK(h.version != v || (rn == n && memcmp(rp, p, n) == 0));
         sfp_pose_request again;
         CHECK(sfp_decode_pose_request_version(rp, rn, h.version, &again) == SFP_OK);
         sfp_pose_request_free(&again);
