@@ -84,6 +84,14 @@ static void proto_seeds(void)
     sfp_encode_pose_request(&keep, 4, &pr);
     put("proto", "pose_keep_v2", keep.data, keep.len);
     sfp_buf_free(&keep);
+    /* Version 3: a dragged FP. */
+    sfp_buf drag = {0};
+    sfp_dragged_fp dragged = {.feature = 2, .uv = {0.5f, -1.25f}};
+    pr.n_dragged = 1, pr.dragged = &dragged;
+    sfp_encode_pose_request(&drag, 5, &pr);
+    put("proto", "pose_drag_v3", drag.data, drag.len);
+    sfp_buf_free(&drag);
+    pr.n_dragged = 0;
     pr.rest = SFP_REST_DEFAULT;
     pr.base_kind = SFP_BASE_NONE;
     pr.n_pins = pr.n_pin_regions = 0;
