@@ -52,6 +52,16 @@ check "pose: keep with a base, the same on both transports" cmp "$tmp/keep_http.
 check "pose: keep with a base is not the inferred pose" bash -c "test -s '$tmp/keep_http.raw' && ! cmp -s '$tmp/keep_http.raw' '$tmp/infer.raw'"
 check "pose: an unknown base, the server's message" bash -c "'$client' --port $bin --binary pose ict-generic --fps '$tmp/grin.json' -o '$tmp/x' 2>&1 | grep -q 'no pose named \"grin\"'"
 check "pose: pins without keep refused" bash -c "'$client' --port $http pose ict-generic --fps '$tmp/pins.json' -o '$tmp/x' 2>&1 | grep -q 'they need \"rest\": \"keep\"'"
+# A dragged FP (version-3 POSE frames) on both transports: the same mesh, not the neutral.
+echo '{"rest": "keep", "drag": {"8.3": [3.1, -3.6]}}' >"$tmp/drag.json"
+for t in http binary; do
+  port=$http; [ $t = binary ] && port=$bin
+  "$client" --port "$port" --$t pose ict-generic --fps "$tmp/drag.json" --format raw -o "$tmp/drag_$t.raw" >/dev/null
+done
+"$client" --port "$http" mesh ict-generic --format raw -o "$tmp/neutral.raw" >/dev/null
+check "pose: a drag, the same on both transports" cmp "$tmp/drag_http.raw" "$tmp/drag_binary.raw"
+check "pose: a drag moves the face" bash -c "test -s '$tmp/drag_http.raw' && ! cmp -s '$tmp/drag_http.raw' '$tmp/neutral.raw'"
+check "pose: a drag of an unknown FP refused by the client" bash -c "echo '{\"drag\": {\"99.9\": [0, 0]}}' > '$tmp/baddrag.json'; '$client' --port $bin --binary pose ict-generic --fps '$tmp/baddrag.json' -o '$tmp/x' 2>&1 | grep -q 'unknown feature point'"
 check "selfcheck (scripted server)" "$build/tests/sfc-selfcheck"
 check "selfcheck --live" "$build/tests/sfc-selfcheck" --live "$http" "$bin"
 load="$build/bench/sketchface-load"

@@ -108,6 +108,38 @@ static sfc_code parse_strokes(const json_t *arr, sfp_pose_request *r, sfc_arena 
     return SFC_OK;
 }
 
+/* "drag": {"8.3": [u, v], ...}: FPs put at points of the view (protocol
+ * version 3). */
+static sfc_code parse_drag(const json_t *o, const sfc_character *ch, sfp_pose_request *r,
+                           sfc_arena **a, sfc_error *err)
+{
+    if (!o)
+        return SFC_OK;
+    if (!json_is_object(o) || json_object_size(o) == 0 || json_object_size(o) > 65535)
+        return sfc_fail(err, SFC_ERR_INVALID, "\"drag\" must be an object {\"id\": [u, v], ...}");
+    if (!ch)
+        return sfc_fail(err, SFC_ERR_INVALID,
+                        "dragged feature points need the character's FP table");
+    sfp_dragged_fp *d = sfc_arena_alloc(a, sizeof *d * json_object_size(o));
+    if (!d)
+        return sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
+    const char *key;
+    json_t *v;
+    json_object_foreach((json_t *)o, key, v) {
+        int f = sfc_feature_index(ch, key);
+        if (f < 0)
+            return sfc_fail(err, SFC_ERR_INVALID,
+                            "\"drag\": unknown feature point id \"%.32s\" for %s", key, ch->id);
+        sfp_dragged_fp *x = &d[r->n_dragged++];
+        x->feature = (uint16_t)f;
+        if (!numbers(v, 2, x->uv))
+            return sfc_fail(err, SFC_ERR_INVALID, "\"drag\": \"%.32s\" must be [u, v], finite",
+                            key);
+    }
+    r->dragged = d;
+    return SFC_OK;
+}
+
 static sfc_code parse_fixed(const json_t *o, const sfc_character *ch, sfp_pose_request *r,
                             sfc_arena **a, sfc_error *err)
 {
@@ -264,10 +296,10 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
     json_object_foreach(root, key, v) {
         if (strcmp(key, "view") && strcmp(key, "method") && strcmp(key, "strokes") &&
             strcmp(key, "feature_points") && strcmp(key, "rest") && strcmp(key, "base") &&
-            strcmp(key, "pins")) {
+            strcmp(key, "pins") && strcmp(key, "drag")) {
             rc = sfc_fail(err, SFC_ERR_INVALID,
-                          "unknown key \"%.32s\" (view, method, strokes, feature_points, rest, "
-                          "base, pins)", key);
+                          "unknown key \"%.32s\" (view, method, strokes, feature_points, drag, "
+                          "rest, base, pins)", key);
             goto done;
         }
     }
@@ -288,6 +320,7 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
     if ((rc = parse_view(json_object_get(root, "view"), r, &a, err)) != SFC_OK ||
         (rc = parse_strokes(json_object_get(root, "strokes"), r, &a, err)) != SFC_OK ||
         (rc = parse_fixed(json_object_get(root, "feature_points"), ch, r, &a, err)) != SFC_OK ||
+        (rc = parse_drag(json_object_get(root, "drag"), ch, r, &a, err)) != SFC_OK ||
         (rc = parse_rest(json_object_get(root, "rest"), r, err)) != SFC_OK ||
         (rc = parse_base(json_object_get(root, "base"), ch, r, &a, err)) != SFC_OK ||
         (rc = parse_pins(json_object_get(root, "pins"), ch, r, &a, err)) != SFC_OK)
@@ -298,8 +331,9 @@ sfc_code sfc_pose_json_parse(const char *text, size_t len, const sfc_character *
                                             "\"rest\": \"keep\" (or a \"base\")");
         goto done;
     }
-    if (r->n_strokes == 0 && r->n_fixed == 0)
-        rc = sfc_fail(err, SFC_ERR_INVALID, "a request needs \"strokes\" or \"feature_points\"");
+    if (r->n_strokes == 0 && r->n_fixed == 0 && r->n_dragged == 0)
+        rc = sfc_fail(err, SFC_ERR_INVALID,
+                      "a request needs \"strokes\", \"feature_points\" or \"drag\"");
 done:
     json_decref(root);
     if (rc != SFC_OK) {
