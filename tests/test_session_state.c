@@ -78,6 +78,14 @@ static void assert_states_equal(const sf_session_state *a, const sf_session_stat
     for (int f = 0; f < a->n_fp3 / 3; f++)
         if (a->dragged_mask[f])
             assert_memory_equal(a->dragged_uv + 2 * f, b->dragged_uv + 2 * f, 2 * sizeof(double));
+    assert_int_equal(a->n_drawn, b->n_drawn);
+    for (int k = 0; k < a->n_drawn; k++) {
+        assert_memory_equal(a->drawn[k].right, b->drawn[k].right, sizeof a->drawn[k].right);
+        assert_memory_equal(a->drawn[k].up, b->drawn[k].up, sizeof a->drawn[k].up);
+        assert_int_equal(a->drawn[k].group, b->drawn[k].group);
+        assert_int_equal(a->drawn[k].n, b->drawn[k].n);
+        assert_memory_equal(a->drawn[k].uv, b->drawn[k].uv, sizeof(double) * 2 * (size_t)a->drawn[k].n);
+    }
     assert_int_equal(a->n_poses, b->n_poses);
     for (int k = 0; k < a->n_poses; k++) {
         assert_string_equal(a->poses[k].name, b->poses[k].name);
@@ -367,7 +375,7 @@ static void test_round_trips(void **state)
      * version 2's rest, coefficient count, pins, origin and two sets of
      * coefficients. */
     assert_int_equal(b.len, 4 + 4 + 48 + 4 + NF + 8 * F3 * 2 + 4 + 4 + 8 +
-                                4 + 4 + NF + 8 * F3 + 2 * 8 * NZ + 2 * NF + 4);
+                                4 + 4 + NF + 8 * F3 + 2 * 8 * NZ + 2 * NF + 4 + 4);
     sfp_buf_free(&b);
     sf_session_state_free(s);
     s = full_state();
@@ -713,6 +721,39 @@ static void test_pose_library_and_delete_stroke(void **state)
     sf_session_state_free(s);
 }
 
+/* The strokes of earlier keep edits, kept to be shown: with their view and
+ * group, the oldest dropped past SF_MAX_STROKES, copied, cleared; blobs with
+ * them round-trip and every truncation is refused. */
+static void test_drawn_strokes(void **state)
+{
+    (void)state;
+    sf_session_state *s = full_state();
+    int n = s->n_strokes;
+    int groups[8] = {3, -1, 5};
+    assert_int_equal(sf_session_state_keep_drawn(s, groups), 0);
+    assert_int_equal(s->n_drawn, n);
+    assert_int_equal(s->drawn[0].group, 3);
+    assert_int_equal(s->drawn[2].n, s->stroke_n[2]);
+    assert_memory_equal(s->drawn[0].right, s->view.right, sizeof s->view.right);
+    sfp_buf b = round_trip(s);
+    for (size_t len = 0; len < b.len; len++)
+        assert_null(decode_copy(b.data, len, F3));
+    sfp_buf_free(&b);
+    for (int k = 0; k < 30; k++) /* 3 strokes each time: the oldest go past 64 */
+        assert_int_equal(sf_session_state_keep_drawn(s, NULL), 0);
+    assert_int_equal(s->n_drawn, SF_MAX_STROKES);
+    assert_int_equal(s->drawn[SF_MAX_STROKES - 1].group, -1);
+    sf_session_state *c = sf_session_state_new(NF, neutral, NZ);
+    assert_int_equal(sf_session_state_copy_drawn(c, s), 0);
+    assert_int_equal(c->n_drawn, SF_MAX_STROKES);
+    sf_session_state_clear(c, neutral);
+    assert_int_equal(c->n_drawn, 0);
+    b = round_trip(s);
+    sfp_buf_free(&b);
+    sf_session_state_free(c);
+    sf_session_state_free(s);
+}
+
 /* Undo by scope: the keyframes or the pose taken from an earlier state,
  * the rest (and the pins and library) left as they are. */
 static void test_take_keys_and_pose(void **state)
@@ -803,7 +844,7 @@ static void test_bad_blobs_refused(void **state)
     sfp_buf b = {0};
     sf_session_state_encode(s, &b);
     assert_int_equal(b.len, at_v2(s) + 8 + NF + 12 * 3 + 8 * (F3 + 2 * NZ) + 2 * 8 * (F3 + NZ) +
-                                2 * NF + 16 + 4 + (4 + 5 + 4 + 3 + 8 + 8 * (2 * F3 + NZ)) + 2 * 2);
+                                2 * NF + 16 + 4 + (4 + 5 + 4 + 3 + 8 + 8 * (2 * F3 + NZ)) + 2 * 2 + 4);
     assert_true(s->keys[1].time == 1.5);
     sf_session_state_free(s);
     sfp_buf_free(&b);
@@ -970,6 +1011,7 @@ int main(void)
         cmocka_unit_test(test_begin_and_clear),
         cmocka_unit_test(test_pose_library_and_delete_stroke),
         cmocka_unit_test(test_take_keys_and_pose),
+        cmocka_unit_test(test_drawn_strokes),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

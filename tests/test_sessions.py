@@ -830,6 +830,10 @@ class LocalControlSessionTest(unittest.TestCase):
         self.assertEqual([fps_by_id(smile)[f] for f in BROW_R], [fps_by_id(brow)[f] for f in BROW_R])
         self.assertEqual(len(smile["input"]["strokes"]), len(SMILE["strokes"]),
                          "the state shows the edit's strokes")
+        # The brow's stroke is kept to be shown, with its view and reading.
+        self.assertEqual([(d["group"], len(d["points"])) for d in smile["input"]["drawn"]],
+                         [("brow_r", len(raised(neutral, BROW_R, 0.8)[0]))])
+        self.assertEqual(smile["input"]["drawn"][0]["view"], {"right": [1, 0, 0], "up": [0, 1, 0]})
         # The left brow, pinned at its inner end.
         left, _ = self.edit(a, {"type": "stroke", "strokes": raised(smile, BROW_L, 0.6),
                                 "pins": ["4.1"]})
@@ -846,6 +850,7 @@ class LocalControlSessionTest(unittest.TestCase):
                                  "strokes": raised(left, BROW_R, 0.3)})
         self.assertGreater(len(self.moved(left, whole)), 2)
         self.assertEqual(len(whole["input"]["strokes"]), 2, "the left brow's and this one")
+        self.assertEqual(whole["input"]["drawn"], [], "an infer edit shows its own input")
         # A base is the session's own pose: refused.
         a.send_json({"type": "stroke", "base": "smile", "strokes": SMILE["strokes"]})
         self.assertIn("base", a.recv_json(("error",))["detail"])

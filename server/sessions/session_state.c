@@ -25,6 +25,9 @@ void sf_session_state_free(sf_session_state *s)
         free(s->poses[k].coeffs);
     }
     free(s->poses);
+    for (int k = 0; k < s->n_drawn; k++)
+        free(s->drawn[k].uv);
+    free(s->drawn);
     free(s->dragged_mask);
     free(s->dragged_uv);
     free(s->pins);
@@ -64,6 +67,7 @@ sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps
     s->dragged_mask = calloc((size_t)n_features, 1);
     s->dragged_uv = calloc(2 * (size_t)n_features, sizeof *s->dragged_uv);
     s->poses = malloc(sizeof *s->poses);
+    s->drawn = malloc(sizeof *s->drawn);
     s->fixed = calloc((size_t)s->n_fp3, sizeof *s->fixed);
     s->fps = dup(neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
     s->origin = dup(neutral_fps, sizeof *s->origin * (size_t)s->n_fp3);
@@ -75,7 +79,7 @@ sf_session_state *sf_session_state_new(int n_features, const double *neutral_fps
     s->keys = malloc(sizeof *s->keys);
     s->component = -1;
     s->next_key_id = 1;
-    if (!s->pins || !s->dragged_mask || !s->dragged_uv || !s->poses ||
+    if (!s->pins || !s->dragged_mask || !s->dragged_uv || !s->poses || !s->drawn ||
         !s->fixed_mask || !s->pinned || !s->fixed || !s->fps || !s->origin || !s->base_coeffs ||
         !s->coeffs || !s->stroke_n || !s->labels || !s->points || !s->keys) {
         sf_session_state_free(s);
@@ -101,6 +105,7 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
     s->dragged_mask = dup(o->dragged_mask, (size_t)nf);
     s->dragged_uv = dup(o->dragged_uv, sizeof(double) * 2 * (size_t)nf);
     s->poses = calloc((size_t)o->n_poses + 1, sizeof *s->poses);
+    s->drawn = calloc((size_t)o->n_drawn + 1, sizeof *s->drawn);
     s->fixed = dup(o->fixed, fp);
     s->fps = dup(o->fps, fp);
     s->origin = dup(o->origin, fp);
@@ -109,9 +114,15 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
     s->keys = calloc((size_t)o->n_keys + 1, sizeof *s->keys);
     int ok = s->stroke_n && s->labels && s->points && s->fixed_mask && s->pinned && s->fixed &&
              s->fps && s->origin && s->base_coeffs && s->coeffs && s->keys && s->pins &&
-             s->dragged_mask && s->dragged_uv && s->poses;
+             s->dragged_mask && s->dragged_uv && s->poses && s->drawn;
     if (!s->poses)
         s->n_poses = 0;
+    if (!s->drawn)
+        s->n_drawn = 0;
+    for (int k = 0; ok && k < o->n_drawn; k++) {
+        s->drawn[k] = o->drawn[k];
+        ok = (s->drawn[k].uv = dup(o->drawn[k].uv, sizeof(double) * 2 * (size_t)o->drawn[k].n)) != NULL;
+    }
     for (int k = 0; ok && k < o->n_poses; k++) {
         s->poses[k] = o->poses[k];
         s->poses[k].fps = dup(o->poses[k].fps, fp);
@@ -330,6 +341,7 @@ int sf_session_state_delete_pose(sf_session_state *s, const char *name)
 
 void sf_session_state_apply_pose(sf_session_state *s, int k)
 {
+    sf_session_state_drop_drawn(s);
     sf_session_state_begin(s, SF_REST_KEEP);
     memcpy(s->origin, s->poses[k].origin, sizeof(double) * (size_t)s->n_fp3);
     memcpy(s->base_coeffs, s->poses[k].coeffs, sizeof(double) * (size_t)s->n_coeffs);
@@ -337,8 +349,68 @@ void sf_session_state_apply_pose(sf_session_state *s, int k)
     memcpy(s->fps, s->poses[k].fps, sizeof(double) * (size_t)s->n_fp3);
 }
 
+int sf_session_state_keep_drawn(sf_session_state *s, const int *groups)
+{
+    int add = s->n_strokes, keep = s->n_drawn + add > SF_MAX_STROKES ? SF_MAX_STROKES - add : s->n_drawn;
+    if (add == 0)
+        return 0;
+    sf_drawn_stroke *d = malloc(sizeof *d * (size_t)(keep + add));
+    if (!d)
+        return -1;
+    const double *uv = s->points;
+    for (int k = 0; k < add; uv += 2 * s->stroke_n[k], k++) {
+        sf_drawn_stroke *x = &d[keep + k];
+        memcpy(x->right, s->view.right, sizeof x->right);
+        memcpy(x->up, s->view.up, sizeof x->up);
+        x->n = s->stroke_n[k];
+        x->group = groups ? groups[k] : -1;
+        if (!(x->uv = dup(uv, sizeof(double) * 2 * (size_t)x->n))) {
+            while (k-- > 0)
+                free(d[keep + k].uv);
+            free(d);
+            return -1;
+        }
+    }
+    for (int k = 0; k < s->n_drawn - keep; k++) /* the oldest go */
+        free(s->drawn[k].uv);
+    memcpy(d, s->drawn + (s->n_drawn - keep), sizeof *d * (size_t)keep);
+    free(s->drawn);
+    s->drawn = d;
+    s->n_drawn = keep + add;
+    return 0;
+}
+
+void sf_session_state_drop_drawn(sf_session_state *s)
+{
+    for (int k = 0; k < s->n_drawn; k++)
+        free(s->drawn[k].uv);
+    s->n_drawn = 0;
+}
+
+int sf_session_state_copy_drawn(sf_session_state *dst, const sf_session_state *src)
+{
+    sf_drawn_stroke *d = calloc((size_t)src->n_drawn + 1, sizeof *d);
+    if (!d)
+        return -1;
+    for (int k = 0; k < src->n_drawn; k++) {
+        d[k] = src->drawn[k];
+        if (!(d[k].uv = dup(src->drawn[k].uv, sizeof(double) * 2 * (size_t)d[k].n))) {
+            while (k-- > 0)
+                free(d[k].uv);
+            free(d);
+            return -1;
+        }
+    }
+    sf_session_state_drop_drawn(dst);
+    free(dst->drawn);
+    dst->drawn = d;
+    dst->n_drawn = src->n_drawn;
+    return 0;
+}
+
 void sf_session_state_clear(sf_session_state *s, const double *neutral_fps)
 {
+    sf_session_state_drop_drawn(s);
     sf_session_state_begin(s, SF_REST_KEEP);
     memcpy(s->origin, neutral_fps, sizeof *s->origin * (size_t)s->n_fp3);
     memcpy(s->fps, neutral_fps, sizeof *s->fps * (size_t)s->n_fp3);
@@ -543,6 +615,15 @@ void sf_session_state_encode(const sf_session_state *s, sfp_buf *b)
         sfp_put_u8(b, s->keys[k].timing.interp);
         sfp_put_u8(b, s->keys[k].timing.ease);
     }
+    sfp_put_u32(b, (uint32_t)s->n_drawn);
+    for (int k = 0; k < s->n_drawn; k++) {
+        const sf_drawn_stroke *d = &s->drawn[k];
+        put_f64s(b, d->right, 3);
+        put_f64s(b, d->up, 3);
+        sfp_put_u32(b, (uint32_t)(int32_t)d->group);
+        sfp_put_u32(b, (uint32_t)d->n);
+        put_f64s(b, d->uv, 2 * (size_t)d->n);
+    }
 }
 
 typedef struct reader {
@@ -691,6 +772,25 @@ static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
         r->p += 2, r->left -= 2;
         if (t->interp > SF_INTERP_HOLD || t->ease > SF_EASE_IN_OUT)
             return r->bad = 1, -1;
+    }
+    uint32_t nd = get_u32(r);
+    if (r->bad || nd > SF_MAX_STROKES || r->left / 64 < nd)
+        return r->bad = 1, -1;
+    free(s->drawn);
+    if (!(s->drawn = calloc(nd + 1, sizeof *s->drawn)))
+        return -1;
+    for (uint32_t k = 0; k < nd; k++) {
+        sf_drawn_stroke *d = &s->drawn[k];
+        s->n_drawn = (int)k + 1;
+        if (get_f64s(r, d->right, 3) || get_f64s(r, d->up, 3))
+            return -1;
+        d->group = (int)(int32_t)get_u32(r);
+        uint32_t n = get_u32(r);
+        if (r->bad || n > SF_STROKE_MAX_POINTS || r->left / 16 < n || d->group < -1)
+            return r->bad = 1, -1;
+        d->n = (int)n;
+        if (!(d->uv = malloc(sizeof *d->uv * 2 * ((size_t)n + 1))) || get_f64s(r, d->uv, 2 * (size_t)n))
+            return -1;
     }
     if (!same) {
         memcpy(s->origin, s->fps, sizeof *s->origin * (size_t)s->n_fp3);

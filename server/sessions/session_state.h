@@ -34,6 +34,15 @@ typedef struct sf_session_keyframe {
     sf_key_timing timing; /* how the curve leaves it (animation.h) */
 } sf_session_keyframe;
 
+/* A stroke of an earlier keep edit, kept to be shown: the view it was drawn
+ * in, its points, the group it was read as (-1: none). */
+typedef struct sf_drawn_stroke {
+    double right[3], up[3];
+    int n;
+    double *uv;
+    int group;
+} sf_drawn_stroke;
+
 /* A pose of the session's library: saved by name, applied or keyframed later. */
 typedef struct sf_session_pose {
     char name[SF_SESSION_NAME_LEN];
@@ -75,6 +84,10 @@ typedef struct sf_session_state {
     /* The pose library, in the order saved. */
     int n_poses;
     sf_session_pose *poses;
+    /* The strokes of the keep edits before this one, oldest first (at most
+     * SF_MAX_STROKES): shown, not posed from. */
+    int n_drawn;
+    sf_drawn_stroke *drawn;
 } sf_session_state;
 
 /* The empty state (neutral FPs, no input, no keyframes; rest keep).
@@ -97,8 +110,16 @@ int sf_session_state_add_strokes(sf_session_state *s, const sf_view *v, int n_st
  * last was one: its strokes are drawn and not yet part of any infer). */
 void sf_session_state_begin(sf_session_state *s, sf_rest rest);
 
-/* Back to the neutral (no input, no coefficients); keyframes, pins and the
- * library stay. */
+/* Keep the input's strokes as drawn ones (read as groups[k], per stroke, or
+ * NULL), before a keep edit replaces the input; the oldest go past
+ * SF_MAX_STROKES. -1 on OOM (s unchanged). */
+int sf_session_state_keep_drawn(sf_session_state *s, const int *groups);
+/* dst's drawn strokes become a copy of src's (-1 on OOM); or none. */
+int sf_session_state_copy_drawn(sf_session_state *dst, const sf_session_state *src);
+void sf_session_state_drop_drawn(sf_session_state *s);
+
+/* Back to the neutral (no input, no coefficients, no drawn strokes);
+ * keyframes, pins and the library stay. */
 void sf_session_state_clear(sf_session_state *s, const double *neutral_fps);
 
 /* The pose library. save: the current pose under name (1 to 63 bytes, no

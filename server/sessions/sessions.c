@@ -280,10 +280,24 @@ static json_t *input_json(const sf_entry *e, const sf_session_state *st)
         if (st->dragged_mask[f])
             json_object_set_new(dragged, e->model.character.features[f].id,
                                 json_pack("[f,f]", st->dragged_uv[2 * f], st->dragged_uv[2 * f + 1]));
+    const sf_character *c = &e->model.character;
+    json_t *drawn = json_array();
+    for (int k = 0; k < st->n_drawn; k++) {
+        const sf_drawn_stroke *d = &st->drawn[k];
+        json_t *points = json_array();
+        for (int t = 0; t < d->n; t++)
+            json_array_append_new(points, json_pack("[f,f]", d->uv[2 * t], d->uv[2 * t + 1]));
+        json_t *group = d->group >= 0 && d->group < c->n_groups ? json_string(c->groups[d->group].name)
+                                                               : json_null();
+        json_array_append_new(drawn, json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o, s:o}", "view",
+                                               "right", d->right[0], d->right[1], d->right[2],
+                                               "up", d->up[0], d->up[1], d->up[2], "points",
+                                               points, "group", group));
+    }
     const double *r = st->view.right, *u = st->view.up;
-    return json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o, s:o, s:s}", "view", "right", r[0], r[1], r[2],
-                     "up", u[0], u[1], u[2], "strokes", strokes, "dragged", dragged, "rest",
-                     st->rest == SF_REST_KEEP ? "keep" : "infer");
+    return json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o, s:o, s:s, s:o}", "view", "right", r[0], r[1],
+                     r[2], "up", u[0], u[1], u[2], "strokes", strokes, "dragged", dragged, "rest",
+                     st->rest == SF_REST_KEEP ? "keep" : "infer", "drawn", drawn);
 }
 
 /* {"session", "character", "seq", "pose", "input", "keyframes", "pins", "poses",
@@ -625,6 +639,27 @@ static void refuse_edit(edit_plan *pl, int status, const char *error, const char
         flush_one(pl->from);
 }
 
+/* Before a keep edit replaces the input, its strokes join the drawn ones
+ * (read as the current pose read them); the next step of a drag gesture
+ * has the drawn strokes of the step it replaces; an infer edit shows its
+ * own input only. 0, or -1 on OOM. */
+static int keep_drawn(const sf_session *s, const sf_session_state *cur,
+                      const sf_pose_request *input, int replace, sf_session_state *next)
+{
+    if (input->rest == SF_REST_INFER) {
+        sf_session_state_drop_drawn(next);
+        return 0;
+    }
+    if (replace)
+        return sf_session_state_copy_drawn(next, current_state(s));
+    int groups[SF_MAX_STROKES];
+    const sf_pose_result *res = &s->current.result;
+    int known = res->n_strokes == cur->n_strokes && cur->n_strokes <= SF_MAX_STROKES;
+    for (int k = 0; known && k < cur->n_strokes; k++)
+        groups[k] = res->labels[k].group;
+    return sf_session_state_keep_drawn(next, known ? groups : NULL);
+}
+
 /* The editing tools (docs/sessions.md) on next, a copy of the current
  * state: NULL, or why the edit is refused. *repose: the pose changes. */
 static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *msg,
@@ -651,6 +686,9 @@ static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *m
         double mirrored[3 * 256];
         int side = ed->to_left ? 1 : -1;
         sf_symmetry_mirror(m, pair, plane, side, next->fps, mirrored);
+        const sf_pose_request keep = {.rest = SF_REST_KEEP};
+        if (keep_drawn(s, current_state(s), &keep, 0, next))
+            return "out of memory";
         sf_session_state_begin(next, SF_REST_KEEP);
         for (int f = 0; f < nf; f++)
             if (sf_symmetry_side(m, plane, f) == side && !next->pinned[f]) {
@@ -756,7 +794,7 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
             cur = s->history[s->cursor - 1];
         snprintf(pl->gesture, sizeof pl->gesture, "%s", ed->gesture);
         /* An edit of the pose as it is, unless it asks for infer. */
-        if (!(next = sf_session_state_copy(cur))) {
+        if (!(next = sf_session_state_copy(cur)) || keep_drawn(s, cur, input, pl->replace, next)) {
             problem = "out of memory", status = 503;
             break;
         }

@@ -177,6 +177,8 @@ test('pen and touch strokes pose the face too', async () => {
   assert.equal(await page.evaluate(() => window.sketchface.lastPointerType), 'touch');
   const groups = (await page.evaluate(() => window.sketchface.state)).pose.strokes.map((s) => s.group);
   assert.deepEqual(groups, ['brow_r']);
+  // The lip stroke is still shown, fainter, as an earlier one.
+  assert.match(await page.locator('#stroke-list li.earlier').first().textContent(), /lips_outer \(earlier\)/);
   // The brow stroke moved nothing of the lips, nor the other brow.
   assert.deepEqual(await page.evaluate(() => ['8.2', '8.4', '4.1'].map((id) => window.sketchface.featurePoint(id))),
     lipAfterPen);

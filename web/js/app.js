@@ -189,8 +189,8 @@ class App {
     const mine = this.session.you && state.by === this.session.you.id;
     if (mine) this.sketch.clear(); // my inked stroke is now drawn from the state
     this.viewer.setFeaturePoints(pose.feature_points, this.colorOf, new Set(state.pins || []));
-    this.viewer.setStrokes(state.input, pose.strokes, this.colorOf);
-    this.showStrokes(pose.strokes);
+    this.viewer.setStrokes(state.input, pose.strokes, this.colorOf, (g) => this.groupColor.get(g) || UNLABELLED);
+    this.showStrokes(pose.strokes, state.input.drawn || []);
     this.showPoses(state.poses || []);
     this.applyLayers();
     // My own pose edit ends the preview; others' edits don't stop my playback.
@@ -288,9 +288,18 @@ class App {
     }));
   }
 
-  // The input's strokes, each with its reading, a menu of the others, and ×.
-  showStrokes(strokes) {
+  // The input's strokes, each with its reading, a menu of the others, and ×;
+  // below them, fainter, the earlier edits' strokes (already part of the pose).
+  showStrokes(strokes, drawn = []) {
     const list = $('stroke-list');
+    const earlier = drawn.slice().reverse().map((d) => {
+      const li = document.createElement('li');
+      li.className = 'stroke-item earlier';
+      li.innerHTML = `<i style="background:${d.group ? this.groupColor.get(d.group) : UNLABELLED}"></i> `;
+      li.append(`${d.group || 'unlabelled'} (earlier)`);
+      return li;
+    });
+    if (!strokes.length && earlier.length) return list.replaceChildren(...earlier);
     if (!strokes.length) {
       list.innerHTML = '<li class="hint">none yet: draw on the face</li>';
       return;
@@ -322,7 +331,7 @@ class App {
       li.append(del);
       li.className = 'stroke-item';
       return li;
-    }));
+    }), ...earlier);
   }
 
   showPoses(poses) {
@@ -358,7 +367,7 @@ class App {
 
   applyLayers() {
     this.viewer.setLayers({ fps: $('show-fps').checked && !this.previewing, labels: $('show-labels').checked && !this.previewing });
-    this.viewer.strokeLayer.visible = !this.previewing;
+    this.viewer.strokeLayer.visible = this.viewer.drawnLayer.visible = !this.previewing;
   }
 
   setTool(tool) {

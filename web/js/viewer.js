@@ -43,7 +43,8 @@ export class Viewer {
     this.fpLayer = new THREE.Group();
     this.strokeLayer = new THREE.Group();
     this.labelLayer = new THREE.Group();
-    this.scene.add(this.fpLayer, this.strokeLayer, this.labelLayer);
+    this.drawnLayer = new THREE.Group(); // earlier edits' strokes
+    this.scene.add(this.fpLayer, this.strokeLayer, this.labelLayer, this.drawnLayer);
     this.preview = null; // the animation's scene while previewing
 
     this.target = new THREE.Vector3();
@@ -211,23 +212,36 @@ export class Viewer {
   // stays on the cheek after orbiting), or in the view plane in front of the
   // face where it meets nothing. A line per stroke and, on the label layer,
   // each point in its FP's group colour.
-  setStrokes(input, poseStrokes, colorOf) {
+  setStrokes(input, poseStrokes, colorOf, groupColorOf = () => 0xffffff) {
     this.strokeLayer.clear();
     this.labelLayer.clear();
-    if (!input || !input.strokes.length) { this.requestRender(); return; }
-    const right = v3(input.view.right), up = v3(input.view.up);
-    const toward = new THREE.Vector3().crossVectors(right, up);
-    const depth = this.target.dot(toward) + (this.sceneDepth || 30) / 2;
-    const ray = new THREE.Raycaster();
-    const back = toward.clone().negate();
+    this.drawnLayer.clear();
+    if (!input) { this.requestRender(); return; }
     const onFace = this.face.geometry.getAttribute('position') ? this.face : null;
-    const place = ([u, v]) => {
-      const p = new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v).addScaledVector(toward, depth);
-      if (!onFace) return p;
-      ray.set(p, back);
-      const hit = ray.intersectObject(onFace, false)[0];
-      return hit ? hit.point.addScaledVector(toward, 0.05) : p; /* a hair in front: drawn over the skin */
+    const ray = new THREE.Raycaster();
+    // The points of a stroke drawn in view (right, up), placed on the face.
+    const placer = (view) => {
+      const right = v3(view.right), up = v3(view.up);
+      const toward = new THREE.Vector3().crossVectors(right, up);
+      const depth = this.target.dot(toward) + (this.sceneDepth || 30) / 2;
+      const back = toward.clone().negate();
+      return ([u, v]) => {
+        const p = new THREE.Vector3().addScaledVector(right, u).addScaledVector(up, v).addScaledVector(toward, depth);
+        if (!onFace) return p;
+        ray.set(p, back);
+        const hit = ray.intersectObject(onFace, false)[0];
+        return hit ? hit.point.addScaledVector(toward, 0.05) : p; /* a hair in front: drawn over the skin */
+      };
     };
+    // Earlier edits' strokes, fainter, in their group's colour.
+    for (const d of input.drawn || []) {
+      const pts = d.points.map(placer(d.view));
+      const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts),
+        new THREE.LineBasicMaterial({ color: groupColorOf(d.group), depthTest: false, transparent: true, opacity: 0.35 }));
+      line.renderOrder = 3;
+      this.drawnLayer.add(line);
+    }
+    const place = placer(input.view);
     input.strokes.forEach((stroke, i) => {
       const pts = stroke.map(place);
       const line = new THREE.Line(new THREE.BufferGeometry().setFromPoints(pts),
