@@ -203,6 +203,38 @@ static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e
     return 0;
 }
 
+/* The fields of keyframe_add, _move, _set and _delete. */
+static int decode_keyframe(json_t *doc, sf_edit *ed, sf_edit_error *err, json_t *ref)
+{
+    json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
+    json_t *pose = json_object_get(doc, "pose");
+    if (ed->kind == SF_EDIT_KEYFRAME_ADD && pose) {
+        const char *n = json_string_value(pose);
+        if (!n || !n[0] || strlen(n) >= sizeof ed->name)
+            return refuse(err, ref, 400, "edit refused", "\"pose\" must name a saved pose");
+        snprintf(ed->name, sizeof ed->name, "%s", n);
+    }
+    ed->time = json_is_number(jt) ? json_number_value(jt) : -1;
+    ed->key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
+    json_t *in = json_object_get(doc, "interpolation"), *ea = json_object_get(doc, "ease");
+    int interp = in ? sf_interp_parse(json_string_value(in)) : SF_INTERP_SPLINE;
+    int ease = ea ? sf_ease_parse(json_string_value(ea)) : SF_EASE_NONE;
+    if (interp < 0 || ease < 0)
+        return refuse(err, ref, 400, "edit refused",
+                      "\"interpolation\" is spline, linear or hold; \"ease\" none, in, out or "
+                      "in_out");
+    ed->has_timing = in || ea;
+    ed->timing = (sf_key_timing){.interp = (unsigned char)interp, .ease = (unsigned char)ease};
+    if (ed->kind == SF_EDIT_KEYFRAME_SET && !ed->has_timing)
+        return refuse(err, ref, 400, "edit refused",
+                      "keyframe_set needs \"interpolation\" or \"ease\"");
+    if (ed->kind != SF_EDIT_KEYFRAME_DELETE && ed->kind != SF_EDIT_KEYFRAME_SET &&
+        !(ed->time >= 0 && ed->time <= 3600))
+        return refuse(err, ref, 400, "edit refused",
+                      "\"time\" must be a number of seconds in 0-3600");
+    return 0;
+}
+
 /* A text message: {"type": ..., "ref": ..., and the type's own keys}. */
 static int decode_json(const unsigned char *data, size_t len, const sf_entry *e, sf_edit *ed,
                        sf_edit_error *err)
@@ -226,9 +258,8 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         refuse(err, ref, 400, "edit refused", "%s",
                strncmp(type, "keyframe_", 9)
                    ? "unknown edit type (stroke, set_fps, drag_fp, clear, undo, redo, pin, unpin, "
-                     "mirror, delete_stroke, relabel, save_pose, apply_pose, delete_pose, keyframe_add, "
-                     "keyframe_set, "
-                     "keyframe_move, keyframe_delete)"
+                     "mirror, delete_stroke, relabel, save_pose, apply_pose, delete_pose, "
+                     "keyframe_add, keyframe_move, keyframe_set, keyframe_delete)"
                : !(t >= 0 && t <= 3600) ? "\"time\" must be a number of seconds in 0-3600"
                                         : "unknown keyframe edit");
         goto done;
@@ -268,38 +299,8 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
     } else if (ed->kind >= SF_EDIT_PIN) {
         if (decode_tool(doc, e, ed, err, ref))
             goto done;
-    } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD) {
-        json_t *jt = json_object_get(doc, "time"), *jid = json_object_get(doc, "id");
-        json_t *pose = json_object_get(doc, "pose");
-        if (ed->kind == SF_EDIT_KEYFRAME_ADD && pose) {
-            const char *n = json_string_value(pose);
-            if (!n || !n[0] || strlen(n) >= sizeof ed->name) {
-                refuse(err, ref, 400, "edit refused", "\"pose\" must name a saved pose");
-                goto done;
-            }
-            snprintf(ed->name, sizeof ed->name, "%s", n);
-        }
-        ed->time = json_is_number(jt) ? json_number_value(jt) : -1;
-        ed->key = json_is_integer(jid) ? (int64_t)json_integer_value(jid) : -1;
-        json_t *in = json_object_get(doc, "interpolation"), *ea = json_object_get(doc, "ease");
-        int interp = in ? sf_interp_parse(json_string_value(in)) : SF_INTERP_SPLINE;
-        int ease = ea ? sf_ease_parse(json_string_value(ea)) : SF_EASE_NONE;
-        if (interp < 0 || ease < 0) {
-            refuse(err, ref, 400, "edit refused",
-                   "\"interpolation\" is spline, linear or hold; \"ease\" none, in, out or in_out");
-            goto done;
-        }
-        ed->has_timing = in || ea;
-        ed->timing = (sf_key_timing){.interp = (unsigned char)interp, .ease = (unsigned char)ease};
-        if (ed->kind == SF_EDIT_KEYFRAME_SET && !ed->has_timing) {
-            refuse(err, ref, 400, "edit refused", "keyframe_set needs \"interpolation\" or \"ease\"");
-            goto done;
-        }
-        if (ed->kind != SF_EDIT_KEYFRAME_DELETE && ed->kind != SF_EDIT_KEYFRAME_SET &&
-            !(ed->time >= 0 && ed->time <= 3600)) {
-            refuse(err, ref, 400, "edit refused", "\"time\" must be a number of seconds in 0-3600");
-            goto done;
-        }
+    } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD && decode_keyframe(doc, ed, err, ref)) {
+        goto done;
     }
     /* The log keeps the edit as sent; a WebSocket message has no NUL. */
     if ((ed->logged = malloc(len + 1))) {

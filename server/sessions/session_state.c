@@ -121,7 +121,8 @@ sf_session_state *sf_session_state_copy(const sf_session_state *o)
         s->n_drawn = 0;
     for (int k = 0; ok && k < o->n_drawn; k++) {
         s->drawn[k] = o->drawn[k];
-        ok = (s->drawn[k].uv = dup(o->drawn[k].uv, sizeof(double) * 2 * (size_t)o->drawn[k].n)) != NULL;
+        size_t bytes = sizeof(double) * 2 * (size_t)o->drawn[k].n;
+        ok = (s->drawn[k].uv = dup(o->drawn[k].uv, bytes)) != NULL;
     }
     for (int k = 0; ok && k < o->n_poses; k++) {
         s->poses[k] = o->poses[k];
@@ -225,7 +226,8 @@ int sf_session_state_same_pose(const sf_session_state *a, const sf_session_state
     return a->n_strokes == b->n_strokes && a->n_points == b->n_points && a->rest == b->rest &&
            !memcmp(a->points, b->points, sizeof(double) * 2 * (size_t)a->n_points) &&
            !memcmp(a->fps, b->fps, fp) && !memcmp(a->origin, b->origin, fp) &&
-           !memcmp(a->coeffs, b->coeffs, z) && !memcmp(a->fixed_mask, b->fixed_mask, (size_t)a->n_fp3 / 3) &&
+           !memcmp(a->coeffs, b->coeffs, z) &&
+           !memcmp(a->fixed_mask, b->fixed_mask, (size_t)a->n_fp3 / 3) &&
            !memcmp(a->dragged_mask, b->dragged_mask, (size_t)a->n_fp3 / 3);
 }
 
@@ -279,8 +281,9 @@ int sf_session_state_delete_stroke(sf_session_state *s, int k)
     int n = s->stroke_n[k];
     memmove(s->points + 2 * at, s->points + 2 * (at + n),
             sizeof *s->points * 2 * (size_t)(s->n_points - at - n));
-    memmove(s->stroke_n + k, s->stroke_n + k + 1, sizeof *s->stroke_n * (size_t)(s->n_strokes - k - 1));
-    memmove(s->labels + k, s->labels + k + 1, sizeof *s->labels * (size_t)(s->n_strokes - k - 1));
+    size_t after = (size_t)(s->n_strokes - k - 1);
+    memmove(s->stroke_n + k, s->stroke_n + k + 1, sizeof *s->stroke_n * after);
+    memmove(s->labels + k, s->labels + k + 1, sizeof *s->labels * after);
     s->n_points -= n;
     s->n_strokes--;
     return 0;
@@ -351,7 +354,8 @@ void sf_session_state_apply_pose(sf_session_state *s, int k)
 
 int sf_session_state_keep_drawn(sf_session_state *s, const int *groups)
 {
-    int add = s->n_strokes, keep = s->n_drawn + add > SF_MAX_STROKES ? SF_MAX_STROKES - add : s->n_drawn;
+    int add = s->n_strokes;
+    int keep = s->n_drawn + add > SF_MAX_STROKES ? SF_MAX_STROKES - add : s->n_drawn;
     if (add == 0)
         return 0;
     sf_drawn_stroke *d = malloc(sizeof *d * (size_t)(keep + add));
@@ -789,7 +793,8 @@ static int decode_v2(reader *r, sf_session_state *s, int n_coeffs)
         if (r->bad || n > SF_STROKE_MAX_POINTS || r->left / 16 < n || d->group < -1)
             return r->bad = 1, -1;
         d->n = (int)n;
-        if (!(d->uv = malloc(sizeof *d->uv * 2 * ((size_t)n + 1))) || get_f64s(r, d->uv, 2 * (size_t)n))
+        if (!(d->uv = malloc(sizeof *d->uv * 2 * ((size_t)n + 1))) ||
+            get_f64s(r, d->uv, 2 * (size_t)n))
             return -1;
     }
     if (!same) {

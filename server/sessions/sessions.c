@@ -279,7 +279,8 @@ static json_t *input_json(const sf_entry *e, const sf_session_state *st)
     for (int f = 0; f < st->n_fp3 / 3; f++)
         if (st->dragged_mask[f])
             json_object_set_new(dragged, e->model.character.features[f].id,
-                                json_pack("[f,f]", st->dragged_uv[2 * f], st->dragged_uv[2 * f + 1]));
+                                json_pack("[f,f]", st->dragged_uv[2 * f],
+                                          st->dragged_uv[2 * f + 1]));
     const sf_character *c = &e->model.character;
     json_t *drawn = json_array();
     for (int k = 0; k < st->n_drawn; k++) {
@@ -287,8 +288,9 @@ static json_t *input_json(const sf_entry *e, const sf_session_state *st)
         json_t *points = json_array();
         for (int t = 0; t < d->n; t++)
             json_array_append_new(points, json_pack("[f,f]", d->uv[2 * t], d->uv[2 * t + 1]));
-        json_t *group = d->group >= 0 && d->group < c->n_groups ? json_string(c->groups[d->group].name)
-                                                               : json_null();
+        json_t *group = d->group >= 0 && d->group < c->n_groups
+                            ? json_string(c->groups[d->group].name)
+                            : json_null();
         json_array_append_new(drawn, json_pack("{s:{s:[f,f,f], s:[f,f,f]}, s:o, s:o}", "view",
                                                "right", d->right[0], d->right[1], d->right[2],
                                                "up", d->up[0], d->up[1], d->up[2], "points",
