@@ -194,9 +194,6 @@ static sf_code parse_pins(const json_t *v, const sf_model *m, sf_pose_json *out,
     return sf_pose_json_fp_set(v, m, "pins", out->pinned, err);
 }
 
-/* A view coordinate a face could have (cm): beyond it, a mistake. */
-#define MAX_VIEW_CM 1000.0
-
 /* FPs moved by hand: {"8.3": [u, v], ...} in the request's view. */
 static sf_code parse_drag(const json_t *o, const sf_model *m, sf_pose_json *out, sf_error *err)
 {
@@ -214,10 +211,11 @@ static sf_code parse_drag(const json_t *o, const sf_model *m, sf_pose_json *out,
             return sf_fail(err, SF_ERR_INVALID, "\"drag\": unknown feature point id \"%.32s\"", key);
         sf_dragged_fp *d = &out->dragged[out->req.n_dragged++];
         d->feature = f;
-        if (!numbers(v, 2, d->uv) || fabs(d->uv[0]) > MAX_VIEW_CM || fabs(d->uv[1]) > MAX_VIEW_CM)
+        if (!numbers(v, 2, d->uv) || fabs(d->uv[0]) > SF_MAX_VIEW_CM ||
+            fabs(d->uv[1]) > SF_MAX_VIEW_CM)
             return sf_fail(err, SF_ERR_INVALID,
                            "\"drag\": \"%.32s\" must be [u, v], finite and within %g cm", key,
-                           MAX_VIEW_CM);
+                           SF_MAX_VIEW_CM);
     }
     out->req.dragged = out->dragged;
     return SF_OK;

@@ -85,9 +85,6 @@ static sf_code local_control(const sf_entry *e, const sfp_pose_request *m, sf_fr
     return SF_OK;
 }
 
-/* A view coordinate a face could have (cm), as the JSON API's "drag". */
-#define MAX_VIEW_CM 1000.0
-
 /* Version 3's dragged FPs. */
 static sf_code dragged(const sf_entry *e, const sfp_pose_request *m, sf_frame_request *out,
                        sf_error *err)
@@ -103,9 +100,9 @@ static sf_code dragged(const sf_entry *e, const sfp_pose_request *m, sf_frame_re
             return sf_fail(err, SF_ERR_INVALID,
                            "dragged: feature point index %u is out of range (0-%d)", d->feature,
                            nf - 1);
-        if (fabs(d->uv[0]) > MAX_VIEW_CM || fabs(d->uv[1]) > MAX_VIEW_CM)
+        if (fabs(d->uv[0]) > SF_MAX_VIEW_CM || fabs(d->uv[1]) > SF_MAX_VIEW_CM)
             return sf_fail(err, SF_ERR_INVALID, "dragged: FP %u beyond %g cm", d->feature,
-                           MAX_VIEW_CM);
+                           SF_MAX_VIEW_CM);
         out->dragged[i] = (sf_dragged_fp){.feature = d->feature, .uv = {d->uv[0], d->uv[1]}};
     }
     out->req.n_dragged = m->n_dragged;
