@@ -897,7 +897,14 @@ class LocalControlSessionTest(unittest.TestCase):
         unpinned, _ = self.edit(a, {"type": "unpin", "ids": ["brow_r"]})
         self.assertEqual(unpinned["pins"], [])
         # The library: save, a name taken, apply, keyframe from it, delete.
-        self.edit(a, {"type": "save_pose", "name": "corners up"})
+        self.edit(a, {"type": "save_pose", "name": "corners"})
+        self.edit(a, {"type": "save_pose", "name": "other"})
+        renamed, _ = self.edit(a, {"type": "rename_pose", "name": "corners", "to": "corners up"})
+        self.assertEqual(renamed["poses"], ["corners up", "other"])
+        self.refused(a, {"type": "rename_pose", "name": "other", "to": "corners up"}, "saved already")
+        self.refused(a, {"type": "rename_pose", "name": "nope", "to": "x"}, "no saved pose")
+        self.refused(a, {"type": "rename_pose", "name": "other"}, "\"to\"")
+        self.edit(a, {"type": "delete_pose", "name": "other"})
         self.refused(a, {"type": "save_pose", "name": "corners up"}, "saved already")
         cleared, _ = self.edit(a, {"type": "clear"})
         self.assertEqual(fps_by_id(cleared), n)
@@ -1110,6 +1117,12 @@ class PersistenceTest(unittest.TestCase):
         posed, _ = a.recv_state()
         a.send_json({"type": "keyframe_add", "time": 0.5})
         self.assertEqual(a.recv_json(("ack",))["seq"], 2)
+        a.recv_state()
+        for seq, edit in ((3, {"type": "pin", "ids": ["brow_l"]}),
+                          (4, {"type": "save_pose", "name": "smiled"})):
+            a.send_json(edit)
+            self.assertEqual(a.recv_json(("ack",))["seq"], seq)
+            a.recv_state()
         srv.proc.send_signal(signal.SIGKILL)
         srv.proc.wait()
         a.close()
@@ -1129,14 +1142,17 @@ class PersistenceTest(unittest.TestCase):
         try:
             status, doc = http(srv, "GET", "/v1/sessions/" + sid)
             self.assertEqual(status, 200)
-            self.assertEqual(doc["seq"], 2)
+            self.assertEqual(doc["seq"], 4)
             self.assertEqual([k["time"] for k in doc["keyframes"]], [0.5])
             self.assertEqual(fps_of(doc), fps_of(posed))
+            # The pins and the library, acknowledged, survive kill -9.
+            self.assertEqual(sorted(doc["pins"]), ["4.1", "4.3", "4.5"])
+            self.assertEqual(doc["poses"], ["smiled"])
             b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
             welcome, _ = b.recv_state()
             self.assertTrue(welcome["can_undo"])
             b.send_json({"type": "undo"})
-            self.assertEqual(b.recv_json(("ack",))["seq"], 3)
+            self.assertEqual(b.recv_json(("ack",))["seq"], 5)
             b.close()
         finally:
             self.assertEqual(srv.stop(), 0)

@@ -42,6 +42,7 @@ static const struct {
     {"save_pose", SF_EDIT_SAVE_POSE},
     {"apply_pose", SF_EDIT_APPLY_POSE},
     {"delete_pose", SF_EDIT_DELETE_POSE},
+    {"rename_pose", SF_EDIT_RENAME_POSE},
 };
 
 /* A drag_fp message as the pose request it is: {"id", "to"} (one FP) or
@@ -100,7 +101,8 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
 {
     static const char *const ids[] = {"ids", NULL}, *const to[] = {"to", NULL},
                              *const index[] = {"index", NULL}, *const name[] = {"name", NULL},
-                             *const relabel[] = {"index", "label", NULL};
+                             *const relabel[] = {"index", "label", NULL},
+                             *const rename[] = {"name", "to", NULL};
     switch (ed->kind) {
     case SF_EDIT_PIN:
     case SF_EDIT_UNPIN: {
@@ -150,18 +152,21 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
         return 0;
     }
     default: { /* the pose library */
-        if (check_keys(doc, name, ed->type, err, ref))
+        if (check_keys(doc, ed->kind == SF_EDIT_RENAME_POSE ? rename : name, ed->type, err, ref))
             return -1;
-        const char *n = json_string_value(json_object_get(doc, "name"));
-        size_t len = n ? strlen(n) : 0;
-        int control = 0;
-        for (size_t i = 0; i < len; i++)
-            control |= (unsigned char)n[i] < 0x20 || n[i] == 0x7f;
-        if (!n || len == 0 || len >= sizeof ed->name || control)
-            return refuse(err, ref, 400, "bad edit",
-                          "%s needs \"name\": 1 to %zu bytes, no control characters", ed->type,
-                          sizeof ed->name - 1);
-        memcpy(ed->name, n, len + 1);
+        for (int j = 0; j < 1 + (ed->kind == SF_EDIT_RENAME_POSE); j++) {
+            const char *key = j ? "to" : "name";
+            const char *n = json_string_value(json_object_get(doc, key));
+            size_t len = n ? strlen(n) : 0;
+            int control = 0;
+            for (size_t i = 0; i < len; i++)
+                control |= (unsigned char)n[i] < 0x20 || n[i] == 0x7f;
+            if (!n || len == 0 || len >= sizeof ed->name || control)
+                return refuse(err, ref, 400, "bad edit",
+                              "%s needs \"%s\": 1 to %zu bytes, no control characters", ed->type,
+                              key, sizeof ed->name - 1);
+            memcpy(j ? ed->to : ed->name, n, len + 1);
+        }
         return 0;
     }
     }
@@ -258,8 +263,8 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         refuse(err, ref, 400, "edit refused", "%s",
                strncmp(type, "keyframe_", 9)
                    ? "unknown edit type (stroke, set_fps, drag_fp, clear, undo, redo, pin, unpin, "
-                     "mirror, delete_stroke, relabel, save_pose, apply_pose, delete_pose, "
-                     "keyframe_add, keyframe_move, keyframe_set, keyframe_delete)"
+                     "mirror, delete_stroke, relabel, save_pose, apply_pose, rename_pose, "
+                     "delete_pose, keyframe_add, keyframe_move, keyframe_set, keyframe_delete)"
                : !(t >= 0 && t <= 3600) ? "\"time\" must be a number of seconds in 0-3600"
                                         : "unknown keyframe edit");
         goto done;

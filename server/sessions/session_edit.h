@@ -29,6 +29,7 @@ typedef enum sf_edit_kind {
     SF_EDIT_SAVE_POSE,      /* name */
     SF_EDIT_APPLY_POSE,
     SF_EDIT_DELETE_POSE,
+    SF_EDIT_RENAME_POSE,    /* name, to */
 } sf_edit_kind;
 
 typedef struct sf_edit {
@@ -43,6 +44,7 @@ typedef struct sf_edit {
     int index;                    /* delete_stroke, relabel */
     sf_reading reading;           /* relabel (group -1: the labelling's own) */
     char name[64];                /* save_pose, apply_pose, delete_pose; keyframe_add: a pose, or "" */
+    char to[64];                  /* rename_pose: the new name */
     char gesture[40];             /* drag_fp: the pointer gesture it is a step of, or "" */
     int scope;                    /* undo: 0 the last edit, 1 the pose's, 2 the keyframes' */
     sf_key_timing timing;         /* keyframe add, move, set: interpolation and easing */

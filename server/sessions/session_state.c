@@ -342,6 +342,15 @@ int sf_session_state_delete_pose(sf_session_state *s, const char *name)
     return 0;
 }
 
+int sf_session_state_rename_pose(sf_session_state *s, const char *name, const char *to)
+{
+    int k = sf_session_state_find_pose(s, name);
+    if (k < 0 || !good_name(to) || sf_session_state_find_pose(s, to) >= 0)
+        return -1;
+    snprintf(s->poses[k].name, sizeof s->poses[k].name, "%s", to);
+    return 0;
+}
+
 void sf_session_state_apply_pose(sf_session_state *s, int k)
 {
     sf_session_state_drop_drawn(s);

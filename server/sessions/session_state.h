@@ -129,6 +129,8 @@ void sf_session_state_clear(sf_session_state *s, const double *neutral_fps);
 int sf_session_state_save_pose(sf_session_state *s, const char *name, const char *by, double time);
 int sf_session_state_find_pose(const sf_session_state *s, const char *name);
 int sf_session_state_delete_pose(sf_session_state *s, const char *name);
+/* -1 if there is no pose `name`, or `to` is taken or not a good name. */
+int sf_session_state_rename_pose(sf_session_state *s, const char *name, const char *to);
 void sf_session_state_apply_pose(sf_session_state *s, int k);
 
 /* The two parts an undo may take back on their own: the keyframes, and the

@@ -728,6 +728,12 @@ static const char *plan_tool(sf_session *s, const sf_edit *ed, const edit_msg *m
     }
     case SF_EDIT_DELETE_POSE:
         return sf_session_state_delete_pose(next, ed->name) ? "no saved pose of that name" : NULL;
+    case SF_EDIT_RENAME_POSE:
+        if (sf_session_state_find_pose(next, ed->name) < 0)
+            return "no saved pose of that name";
+        return sf_session_state_rename_pose(next, ed->name, ed->to)
+                   ? "a pose of that name is saved already"
+                   : NULL;
     default:
         return "not an editing tool";
     }
@@ -847,6 +853,7 @@ static int plan_edit(sf_session *s, sf_edit *ed, const edit_msg *msg, edit_plan 
     case SF_EDIT_SAVE_POSE:
     case SF_EDIT_APPLY_POSE:
     case SF_EDIT_DELETE_POSE:
+    case SF_EDIT_RENAME_POSE:
         if (!(next = sf_session_state_copy(cur)))
             problem = "out of memory", status = 503;
         else

@@ -350,6 +350,25 @@ test('the Points tool drags a lip corner, pins by click, mirrors; strokes can be
   assert.deepEqual(page.errors, []);
 });
 
+test('one stroke drawn down onto the lower lid closes the eye; another reading can be picked', async () => {
+  let n = await seq(page);
+  await page.keyboard.press('r');
+  await waitSeq(page, n + 1);
+  await page.keyboard.press('s');
+  const lower = await fpsOf(page, ['3.8', '3.4', '3.12']);
+  n = await seq(page);
+  await drawStroke(page, densify(lower.map(([x, y, z]) => [x, y + 0.02, z]), 0.1));
+  await waitSeq(page, n + 1);
+  const [upper, low] = await fpsOf(page, ['3.2', '3.4']);
+  assert.ok(Math.abs(upper[1] - low[1]) < 0.2, `the upper lid came down onto the lower (${(upper[1] - low[1]).toFixed(2)} cm apart)`);
+  // The reading menu offers the others; picking one poses the stroke so.
+  const menu = page.locator('#stroke-list select.reading').first();
+  n = await seq(page);
+  await menu.selectOption('1');
+  await waitSeq(page, n + 1);
+  assert.notDeepEqual(await fpsOf(page, ['3.2', '3.4']), [upper, low]);
+});
+
 test('the pose library: save, apply, keyframe, delete; a second browser sees it', async () => {
   const other = await browser.newContext({ viewport: { width: 640, height: 480 } });
   const page2 = await openClient(other, page.url());
@@ -368,6 +387,22 @@ test('the pose library: save, apply, keyframe, delete; a second browser sees it'
   assert.deepEqual(await fpsOf(page, ['8.3', '8.4']), shown);
   await waitSeq(page2, n + 1);
   assert.deepEqual(await fpsOf(page2, ['8.3', '8.4']), shown);
+  // Rename it (the page asks for the new name).
+  page.once('dialog', (d) => d.accept('both up'));
+  n = await seq(page);
+  await page.locator('#pose-list .pose-item').first().locator('button', { hasText: '✎' }).click();
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state)).poses, ['both up']);
+  // A legend entry pins its group: the other browser sees the pins.
+  n = await seq(page);
+  await page.locator('#legend li', { hasText: 'brow_l' }).click();
+  await waitSeq(page2, n + 1);
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page2.evaluate(() => window.sketchface.state)).pins.sort(), ['4.1', '4.3', '4.5']);
+  n = await seq(page);
+  await page.locator('#legend li', { hasText: 'brow_l' }).click();
+  await waitSeq(page, n + 1);
+  assert.deepEqual((await page.evaluate(() => window.sketchface.state)).pins, []);
   const keys = (await page.evaluate(() => window.sketchface.state.keyframes)).length;
   n = await seq(page);
   await page.locator('#pose-list .pose-item').first().locator('button', { hasText: 'Key' }).click();

@@ -115,6 +115,8 @@ class App {
       const li = document.createElement('li');
       li.innerHTML = `<i style="background:${col}"></i>`;
       li.append(g);
+      li.title = `Pin or unpin the ${g} feature points`;
+      li.onclick = () => this.togglePinGroup(g);
       return li;
     }));
 
@@ -258,6 +260,13 @@ class App {
     })();
   }
 
+  // A legend entry pins its group's FPs (or unpins them when all are pinned).
+  togglePinGroup(group) {
+    const ids = [...this.fpGroup].filter(([, g]) => g === group).map(([id]) => id);
+    const pins = new Set((this.state && this.state.pins) || []);
+    this.edit({ type: ids.every((id) => pins.has(id)) ? 'unpin' : 'pin', ids });
+  }
+
   togglePin(id) {
     const pinned = this.state && (this.state.pins || []).includes(id);
     this.edit({ type: pinned ? 'unpin' : 'pin', ids: [id] });
@@ -346,14 +355,19 @@ class App {
       const label = document.createElement('span');
       label.textContent = name;
       li.append(label);
-      for (const [text, title, msg] of [
-        ['Apply', 'Make this the current pose', { type: 'apply_pose', name }],
-        ['Key', 'Keyframe this pose at the playhead', null],
-        ['×', 'Delete this pose', { type: 'delete_pose', name }]]) {
+      const rename = () => {
+        const to = (prompt(`Rename "${name}" to`, name) || '').trim();
+        if (to && to !== name) this.edit({ type: 'rename_pose', name, to });
+      };
+      for (const [text, title, act] of [
+        ['Apply', 'Make this the current pose', () => this.edit({ type: 'apply_pose', name })],
+        ['Key', 'Keyframe this pose at the playhead', () => this.addKeyframe(name)],
+        ['✎', 'Rename this pose', rename],
+        ['×', 'Delete this pose', () => this.edit({ type: 'delete_pose', name })]]) {
         const b = document.createElement('button');
         b.textContent = text;
         b.title = title;
-        b.onclick = () => (msg ? this.edit(msg) : this.addKeyframe(name));
+        b.onclick = act;
         li.append(b);
       }
       return li;
