@@ -110,25 +110,38 @@ typedef struct fold_stats {
 } fold_stats;
 
 /* SF_EXACT=1: the strokes' FPs as exact 3-D points instead (what the
- * labelling and placement cost, by difference). */
+ * labelling and placement cost, by difference); SF_EXACT=view: as exact
+ * points of the view, their depth from the model (dragged FPs: what one
+ * view's missing depth costs). */
 static const double *exact_fps;
+static int exact_in_view;
 
 static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const synth_stroke *s,
                     int n, int want_mesh, sf_pose_result *r)
 {
     sf_stroke st[MAX_STROKES];
     sf_fixed_fp fx[64];
-    int n_fx = 0;
+    sf_dragged_fp dr[64];
+    int n_fx = 0, n_dr = 0;
+    unsigned char seen[256] = {0};
     for (int i = 0; i < n; i++) {
         st[i] = (sf_stroke){.n = s[i].n, .uv = s[i].uv};
         for (int j = 0; exact_fps && j < s[i].n_fps && n_fx < 64; j++) {
-            fx[n_fx].feature = s[i].fps[j];
-            memcpy(fx[n_fx++].xyz, exact_fps + 3 * s[i].fps[j], sizeof fx->xyz);
+            int f = s[i].fps[j];
+            if (seen[f]++)
+                continue; /* a corner ends two strokes */
+            if (exact_in_view) {
+                dr[n_dr].feature = f;
+                sf_view_project(view, exact_fps + 3 * f, dr[n_dr++].uv);
+                continue;
+            }
+            fx[n_fx].feature = f;
+            memcpy(fx[n_fx++].xyz, exact_fps + 3 * f, sizeof fx->xyz);
         }
     }
     sf_pose_request req = {.view = *view, .method = SF_METHOD_DEFAULT, .n_strokes = exact_fps ? 0 : n,
                            .strokes = st, .want_mesh = want_mesh, .rest = rest,
-                           .n_fixed = n_fx, .fixed = fx};
+                           .n_fixed = n_fx, .fixed = fx, .n_dragged = n_dr, .dragged = dr};
     sf_error err = {0};
     if (sf_pose(ps, &req, r, &err) != SF_OK) {
         fprintf(stderr, "sketchface-locality: %s\n", err.message);
@@ -212,7 +225,7 @@ int main(int argc, char **argv)
         double *truth = sf_character_feature_matrix(&c) + 0; /* all poses' FPs */
         const double *fps = truth + (size_t)p * 3 * nf;
         if (getenv("SF_EXACT"))
-            exact_fps = fps;
+            exact_fps = fps, exact_in_view = !strcmp(getenv("SF_EXACT"), "view");
         synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = seed * 1000u + (unsigned)p};
         synth_opts exact = {.spacing = 0.02, .noise = 0.0, .seed = so.seed};
         synth_stroke s[MAX_STROKES], drawn[MAX_STROKES];
