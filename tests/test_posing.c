@@ -292,6 +292,25 @@ static void test_bad_input(void **state)
     expect_stroke_error(huge, 4, "beyond");
     double far[4] = {40, 40, 41, 41};
     expect_stroke_error(far, 2, "from every sketchable feature");
+    /* Given, dragged and base FPs beyond SF_MAX_COORD_CM are refused: 1e39
+     * once made an infinite mesh a session could not leave. */
+    sf_fixed_fp huge_fp = {.feature = 0, .xyz = {1e39, 0, 0}};
+    sf_dragged_fp dr = {.feature = 0, .uv = {0, -2e3}};
+    double base[3 * 64];
+    memcpy(base, full.fp_poses, sizeof(double) * 3 * (size_t)ch.n_features);
+    base[5] = 3e38;
+    for (int k = 0; k < 3; k++) {
+        sf_pose_request req = {.n_fixed = k == 0, .fixed = &huge_fp, .n_dragged = k == 1,
+                               .dragged = &dr, .base = k == 2 ? base : NULL,
+                               .rest = SF_REST_KEEP};
+        if (k == 2)
+            req.n_fixed = 1, huge_fp.xyz[0] = 1;
+        sf_view_named("front", &req.view, NULL);
+        sf_pose_result r;
+        sf_error err = {0};
+        assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_ERR_INVALID);
+        assert_non_null(strstr(err.message, "1000 cm"));
+    }
     int big = 100000;
     double *many = malloc(sizeof *many * 2 * big);
     for (int i = 0; i < big; i++)

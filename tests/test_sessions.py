@@ -1158,6 +1158,62 @@ class PersistenceTest(unittest.TestCase):
             self.assertEqual(srv.stop(), 0)
 
 
+class PoisonTest(unittest.TestCase):
+    """No edit can poison a session (issue 20): coordinates are bounded, and
+    a stored session that can't be read is skipped at start, not fatal."""
+
+    def test_huge_coordinates_refused(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        try:
+            sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+            a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            neutral, _ = a.recv_state()
+            for big in (1e39, 1e308, 3e3):
+                a.send_json({"type": "set_fps", "feature_points": {"8.3": [big, big, big]}})
+                err = a.recv_json(("error",))
+                self.assertEqual(err["status"], 400, err)
+                self.assertIn("1000 cm", err["detail"])
+            a.send_json({"type": "stroke", "strokes": [[[0, 0], [5e38, 0]]]})
+            self.assertEqual(a.recv_json(("error",))["status"], 400)
+            # A binary frame with 3e38 (a finite float32) too.
+            payload = ts.pose_payload(fixed=[(0, (3e38, 0.0, 0.0))])
+            a.send_frame(2, ts.frame(2, 1, payload))
+            self.assertEqual(a.recv_json(("error",))["status"], 400)
+            # The session is as it was and still serves a new joiner.
+            b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            welcome, frame = b.recv_state()
+            self.assertEqual(fps_of(welcome), fps_of(neutral))
+            self.assertGreater(len(frame["mesh"]), 1000)
+            b.close()
+            a.close()
+            status, doc = http(srv, "POST", "/v1/characters/%s/pose" % CHAR,
+                               {"feature_points": {"8.3": [1e308, 0, 0]}})
+            self.assertEqual(status, 400)
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+    def test_an_unreadable_session_is_skipped_at_start(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        ids = [http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"] for _ in range(2)]
+        self.assertEqual(srv.stop(), 0)
+        db = sqlite3.connect(os.path.join(data, "sketchface.db"))
+        db.execute("UPDATE states SET blob = x'0200000001' WHERE session = ?", (ids[0],))
+        db.commit()
+        db.close()
+        srv = ts.Server("--data", data)
+        try:
+            self.assertEqual(http(srv, "GET", "/healthz")[0], 200)
+            status, doc = http(srv, "GET", "/v1/sessions/" + ids[0])
+            self.assertEqual((status, doc["error"]), (503, "session not restored"))
+            self.assertEqual(http(srv, "GET", "/v1/sessions/" + ids[1])[0], 200)
+            self.assertEqual(http(srv, "GET", "/v1/sessions/nosuch")[0], 404)
+        finally:
+            self.assertEqual(srv.stop(), 0)
+        self.assertTrue(any(ids[0] in l and "not restored" in l for l in srv.log), srv.log)
+
+
 class SessionTimeoutsTest(unittest.TestCase):
     """What ends a WebSocket whose client stops taking part: short limits,
     so that each case takes seconds."""

@@ -145,7 +145,12 @@ void sf_api_sessions(sf_conn *c, sf_http_request *r)
     const char *action = slash ? slash + 1 : NULL;
     size_t action_len = action ? (size_t)(end - action) : 0;
     if (!s) {
-        sf_http_respond_error(c, r, 404, "unknown session", "POST /v1/sessions creates one");
+        if (sf_sessions_unreadable(all, id, (size_t)((slash ? slash : end) - id)))
+            sf_http_respond_error(c, r, 503, "session not restored",
+                                  "its stored state could not be read at start (see the server "
+                                  "log); the other sessions serve");
+        else
+            sf_http_respond_error(c, r, 404, "unknown session", "POST /v1/sessions creates one");
     } else if (!action) {
         if (r->method == HTTP_DELETE)
             delete_session(c, r, s);

@@ -73,10 +73,11 @@ static sf_code parse_keyframe(const json_t *o, int i, const sf_model *m, sf_keyf
             for (int j = 0; j < 3; j++) {
                 const json_t *x = json_array_get(xyz, (size_t)j);
                 if (!json_is_array(xyz) || json_array_size(xyz) != 3 || !json_is_number(x) ||
-                    !isfinite(json_number_value(x)))
+                    !isfinite(json_number_value(x)) || fabs(json_number_value(x)) > SF_MAX_COORD_CM)
                     return sf_fail(err, SF_ERR_INVALID,
                                    "keyframe %d: feature point \"%s\" must be [x, y, z] with "
-                                   "finite numbers", i, c->features[f].id);
+                                   "finite numbers within %g cm", i, c->features[f].id,
+                                   SF_MAX_COORD_CM);
                 row[3 * f + j] = json_number_value(x);
             }
         }

@@ -211,11 +211,11 @@ static sf_code parse_drag(const json_t *o, const sf_model *m, sf_pose_json *out,
             return sf_fail(err, SF_ERR_INVALID, "\"drag\": unknown feature point id \"%.32s\"", key);
         sf_dragged_fp *d = &out->dragged[out->req.n_dragged++];
         d->feature = f;
-        if (!numbers(v, 2, d->uv) || fabs(d->uv[0]) > SF_MAX_VIEW_CM ||
-            fabs(d->uv[1]) > SF_MAX_VIEW_CM)
+        if (!numbers(v, 2, d->uv) || fabs(d->uv[0]) > SF_MAX_COORD_CM ||
+            fabs(d->uv[1]) > SF_MAX_COORD_CM)
             return sf_fail(err, SF_ERR_INVALID,
                            "\"drag\": \"%.32s\" must be [u, v], finite and within %g cm", key,
-                           SF_MAX_VIEW_CM);
+                           SF_MAX_COORD_CM);
     }
     out->req.dragged = out->dragged;
     return SF_OK;

@@ -11,7 +11,7 @@
 #define GAMMA_ACROSS 1000.0  /* paper: "large" path length across groups */
 #define SPREAD_FLOOR 0.01    /* cm²: per-FP Gaussians are at least this wide */
 #define MAX_RUN 64           /* FPs in one sketchable group (checked at init) */
-#define MAX_COORD 1e6        /* cm: stroke coordinates beyond this are refused */
+#define MAX_COORD SF_MAX_COORD_CM /* cm: stroke coordinates beyond this are refused */
 
 const char *sf_method_name(sf_method m)
 {

@@ -396,6 +396,43 @@ sf_code sf_pose_layered(const sf_model *m, const double *origin, const double *c
     return SF_OK;
 }
 
+static int in_range(double v) { return isfinite(v) && fabs(v) <= SF_MAX_COORD_CM; }
+
+/* Every finite coordinate within SF_MAX_COORD_CM (the non-finite ones are
+ * refused where they are read, with their own messages; the labelling
+ * checks the strokes). */
+static sf_code check_range(const sf_model *m, const sf_pose_request *req, sf_error *err)
+{
+    for (int i = 0; req->fixed && i < req->n_fixed && i <= m->character.n_features; i++)
+        for (int c = 0; c < 3; c++)
+            if (isfinite(req->fixed[i].xyz[c]) && !in_range(req->fixed[i].xyz[c]))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "a given feature point lies beyond %g cm", SF_MAX_COORD_CM);
+    for (int i = 0; req->dragged && i < req->n_dragged && i <= m->character.n_features; i++)
+        for (int c = 0; c < 2; c++)
+            if (isfinite(req->dragged[i].uv[c]) && !in_range(req->dragged[i].uv[c]))
+                return sf_fail(err, SF_ERR_INVALID,
+                               "a dragged feature point lies beyond %g cm", SF_MAX_COORD_CM);
+    for (int j = 0; req->base && j < 3 * m->character.n_features; j++)
+        if (!in_range(req->base[j]))
+            return sf_fail(err, SF_ERR_INVALID,
+                           "the base's feature points must be finite and within %g cm",
+                           SF_MAX_COORD_CM);
+    return SF_OK;
+}
+
+/* The pose is finite, or the request is refused before anyone sees it. */
+static sf_code check_finite(const sf_model *m, const sf_pose_result *out, sf_error *err)
+{
+    for (int j = 0; j < 3 * m->character.n_features; j++)
+        if (!isfinite(out->fps[j]))
+            return sf_fail(err, SF_ERR_NUMERIC, "the pose came out non-finite (an FP)");
+    for (size_t j = 0; out->vertices && j < 3 * (size_t)m->character.n_vertices; j++)
+        if (!isfinite(out->vertices[j]))
+            return sf_fail(err, SF_ERR_NUMERIC, "the pose came out non-finite (a vertex)");
+    return SF_OK;
+}
+
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
                 sf_pose_result *out, sf_error *err)
 {
@@ -406,6 +443,9 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         return sf_fail(err, SF_ERR_INVALID, "at most %d strokes per request", SF_MAX_STROKES);
     if (req->n_fixed < 0 || req->n_fixed > nf || (req->n_fixed > 0 && !req->fixed))
         return sf_fail(err, SF_ERR_INVALID, "at most %d feature points per request", nf);
+    sf_code bad = check_range(m, req, err);
+    if (bad != SF_OK)
+        return bad;
     if (req->n_dragged < 0 || req->n_dragged > nf || (req->n_dragged > 0 && !req->dragged))
         return sf_fail(err, SF_ERR_INVALID, "at most %d dragged feature points per request", nf);
     if (req->n_strokes == 0 && req->n_fixed == 0 && req->n_dragged == 0)
@@ -482,6 +522,8 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         out->stage_seconds[2] = now() - t2;
     }
 done:
+    if (rc == SF_OK)
+        rc = check_finite(m, out, err);
     free(obs);
     free(weight);
     free(layered);

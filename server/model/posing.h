@@ -15,10 +15,7 @@ typedef struct sf_fixed_fp {
     double xyz[3];
 } sf_fixed_fp;
 
-/* An FP moved by hand to a point of the view; its depth follows the model.
- * Requests refuse a point farther than SF_MAX_VIEW_CM from the view's
- * origin on either axis (a face is 20 cm: beyond it, a mistake). */
-#define SF_MAX_VIEW_CM 1000.0
+/* An FP moved by hand to a point of the view; its depth follows the model. */
 typedef struct sf_dragged_fp {
     int feature;
     double uv[2];

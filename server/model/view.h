@@ -7,6 +7,11 @@
 
 #include "sf_error.h"
 
+/* Every coordinate a request gives (stroke points, given, dragged and base
+ * FPs, keyframe FPs) lies within this of the origin on each axis, in cm: a
+ * face is 20 cm; beyond it is a mistake, and 1e39 made meshes infinite. */
+#define SF_MAX_COORD_CM 1000.0
+
 typedef struct sf_view {
     double right[3], up[3], toward[3];
 } sf_view;

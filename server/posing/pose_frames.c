@@ -100,9 +100,9 @@ static sf_code dragged(const sf_entry *e, const sfp_pose_request *m, sf_frame_re
             return sf_fail(err, SF_ERR_INVALID,
                            "dragged: feature point index %u is out of range (0-%d)", d->feature,
                            nf - 1);
-        if (fabs(d->uv[0]) > SF_MAX_VIEW_CM || fabs(d->uv[1]) > SF_MAX_VIEW_CM)
+        if (fabs(d->uv[0]) > SF_MAX_COORD_CM || fabs(d->uv[1]) > SF_MAX_COORD_CM)
             return sf_fail(err, SF_ERR_INVALID, "dragged: FP %u beyond %g cm", d->feature,
-                           SF_MAX_VIEW_CM);
+                           SF_MAX_COORD_CM);
         out->dragged[i] = (sf_dragged_fp){.feature = d->feature, .uv = {d->uv[0], d->uv[1]}};
     }
     out->req.n_dragged = m->n_dragged;

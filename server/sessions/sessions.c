@@ -2,6 +2,7 @@
 
 #include <jansson.h>
 #include <pthread.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -118,6 +119,8 @@ struct sf_sessions {
     int n, cap;
     int lists_changed;     /* a list changed since send_lists last ran */
     sf_session *dirty;     /* the sessions send_lists is to walk (list_dirty) */
+    char (*unreadable)[33]; /* stored sessions that could not be restored */
+    int n_unreadable;
     int lists_hooked;      /* send_lists runs before the loop sleeps */
 };
 
@@ -1282,6 +1285,26 @@ static int add(sf_sessions *all, sf_session *s)
     return 0;
 }
 
+/* A stored session that can't be restored is logged and marked, not fatal:
+ * the others serve, and its id answers 503 saying why (its rows stay in
+ * the store for a later build or a person to recover). */
+__attribute__((format(printf, 3, 4)))
+static sf_code unreadable(sf_sessions *all, const char *id, const char *fmt, ...)
+{
+    char why[256];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(why, sizeof why, fmt, ap);
+    va_end(ap);
+    fprintf(stderr, "sketchfaced: session %s: %s; not restored (the other sessions are)\n", id, why);
+    char (*more)[33] = realloc(all->unreadable, sizeof *more * (size_t)(all->n_unreadable + 1));
+    if (more) {
+        all->unreadable = more;
+        snprintf(all->unreadable[all->n_unreadable++], sizeof *more, "%s", id);
+    }
+    return SF_OK;
+}
+
 static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err)
 {
     sf_sessions *all = ctx;
@@ -1310,24 +1333,36 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
                                   : NULL;
         if (!x) {
             session_free(s);
-            return sf_fail(err, SF_ERR_CORRUPT, "session %s: state %lld can't be read", ss->id,
-                           (long long)st->idx);
+            return unreadable(all, ss->id, "state %lld can't be read", (long long)st->idx);
         }
         s->history[s->n_history++] = x;
     }
     s->cursor = (int)(ss->cursor - s->base_idx);
     if (s->n_history == 0 || s->cursor < 0 || s->cursor >= s->n_history) {
         session_free(s);
-        return sf_fail(err, SF_ERR_CORRUPT, "session %s: its cursor is outside its history", ss->id);
+        return unreadable(all, ss->id, "its cursor is outside its history");
     }
     s->all = all;
-    if (pose_state(e, current_state(s), &s->current, err) != 200 ||
-        add(all, s) != 0) {
+    sf_error why = {0};
+    if (pose_state(e, current_state(s), &s->current, &why) != 200) {
         session_free(s);
-        return err && err->code ? err->code : SF_ERR_NOMEM;
+        return why.code == SF_ERR_NOMEM ? sf_fail(err, SF_ERR_NOMEM, "out of memory")
+                                        : unreadable(all, ss->id, "%s", why.message);
+    }
+    if (add(all, s) != 0) {
+        session_free(s);
+        return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     }
     render_latest(s, 0, "restore");
     return SF_OK;
+}
+
+int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len)
+{
+    for (int k = 0; k < all->n_unreadable; k++)
+        if (strlen(all->unreadable[k]) == len && !memcmp(all->unreadable[k], id, len))
+            return 1;
+    return 0;
 }
 
 sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out, sf_error *err)
@@ -1361,6 +1396,7 @@ void sf_sessions_free(sf_sessions *all)
     for (int i = 0; i < all->n; i++)
         session_free(all->list[i]);
     free(all->list);
+    free(all->unreadable);
     sf_store_close(all->store);
     sf_store_close(all->job_store);
     if (all->job_lock_ready)

@@ -26,6 +26,8 @@ void sf_sessions_free(sf_sessions *all);
 int sf_sessions_count(const sf_sessions *all);
 sf_session *sf_sessions_at(const sf_sessions *all, int i);
 sf_session *sf_sessions_find(const sf_sessions *all, const char *id, size_t len);
+/* 1 if id names a stored session that could not be restored at start. */
+int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len);
 
 /* A new session of e, stored, with the id proposed (a valid one: the
  * caller checks) or a random one. */
