@@ -257,6 +257,12 @@ class ServerTest(unittest.TestCase):
             f.write("export {};\n")
         with open(os.path.join(cls.web, ".secret"), "w") as f:
             f.write("hidden")
+        # A folder linked out of the root, and one linked inside it.
+        cls.outside = tempfile.mkdtemp(prefix="sketchface-outside-")
+        with open(os.path.join(cls.outside, "secret.txt"), "w") as f:
+            f.write("outside")
+        os.symlink(cls.outside, os.path.join(cls.web, "escape"))
+        os.symlink("js", os.path.join(cls.web, "scripts"))
         cls.srv = Server(web=cls.web)
         cls.port = cls.srv.http_port
 
@@ -799,8 +805,10 @@ class ServerTest(unittest.TestCase):
         self.assertEqual((status, h["content-type"]), (200, "text/javascript; charset=utf-8"))
         for bad in ("/../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/js/..%2f..%2fetc%2fpasswd",
                     "/.secret", "/js/", "//etc/passwd", "/index.html%00.js", "/js/%2e/app.js",
-                    "/nope.html"):
+                    "/nope.html", "/escape/secret.txt"):
             self.assertEqual(request(self.port, "GET", bad)[0], 404, bad)
+        # A folder linked inside the root is followed; out of it, never.
+        self.assertEqual(request(self.port, "GET", "/scripts/app.js")[0], 200)
 
     def test_metrics_and_health(self):
         post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE)

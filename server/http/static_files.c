@@ -1,9 +1,13 @@
+/* syscall(2), for openat2 (glibc has no wrapper for it). */
+#define _DEFAULT_SOURCE
 /* GET of the browser client's files (web/) at /. A path is decoded once and
  * must stay inside the folder: no "." or ".." segments, no hidden files, no
  * symbolic link as the last component, regular files only. */
 #include "static_files.h"
 
 #include <errno.h>
+#include <linux/openat2.h>
+#include <sys/syscall.h>
 #include <fcntl.h>
 #include <stdlib.h>
 #include <string.h>
@@ -56,6 +60,42 @@ static int safe_relative(const char *decoded, char *rel, size_t cap)
     return 1;
 }
 
+/* rel (a safe relative path) under root, never outside it: with openat2's
+ * RESOLVE_BENEATH (a symlinked folder that leads out, "/etc" say, fails;
+ * one that stays inside is followed), or where the kernel lacks openat2
+ * (before 5.6) one component at a time without following any link. The
+ * last component is never a link (O_NOFOLLOW). -1 with errno. */
+static int open_beneath(int root, const char *rel)
+{
+    struct open_how how = {.flags = O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK,
+                           .resolve = RESOLVE_BENEATH | RESOLVE_NO_MAGICLINKS};
+    int fd = (int)syscall(SYS_openat2, root, rel, &how, sizeof how);
+    if (fd >= 0 || errno != ENOSYS)
+        return fd;
+    int dir = root;
+    char seg[1024];
+    for (const char *p = rel;;) {
+        const char *slash = strchr(p, '/');
+        if (!slash) {
+            fd = openat(dir, p, O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+            break;
+        }
+        size_t n = (size_t)(slash - p);
+        memcpy(seg, p, n);
+        seg[n] = 0;
+        int next = openat(dir, seg, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+        if (dir != root)
+            close(dir);
+        if (next < 0)
+            return -1;
+        dir = next;
+        p = slash + 1;
+    }
+    if (dir != root)
+        close(dir);
+    return fd;
+}
+
 void sf_http_static_file(sf_conn *c, sf_http_request *r)
 {
     char decoded[1024], rel[1024];
@@ -65,7 +105,7 @@ void sf_http_static_file(sf_conn *c, sf_http_request *r)
         sf_http_respond_error(c, r, 404, "not found", "no such file");
         return;
     }
-    int fd = openat(c->srv->web_fd, rel, O_RDONLY | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+    int fd = open_beneath(c->srv->web_fd, rel);
     struct stat st;
     if (fd < 0 || fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) ||
         (size_t)st.st_size > MAX_STATIC_BYTES) {
