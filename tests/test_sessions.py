@@ -1214,6 +1214,25 @@ class PoisonTest(unittest.TestCase):
         self.assertTrue(any(ids[0] in l and "not restored" in l for l in srv.log), srv.log)
 
 
+class StartupCheckTest(unittest.TestCase):
+    def test_a_damaged_database_is_refused_at_start(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        for _ in range(20):
+            http(srv, "POST", "/v1/sessions", {"character": CHAR})
+        self.assertEqual(srv.stop(), 0)
+        path = os.path.join(data, "sketchface.db")
+        size = os.path.getsize(path)
+        self.assertGreater(size, 3 * 4096)
+        with open(path, "r+b") as f:  # a page in the middle, not the header
+            f.seek(2 * 4096)
+            f.write(bytes(range(256)) * 16)
+        with self.assertRaises(RuntimeError) as cm:
+            ts.Server("--data", data)
+        self.assertIn("is damaged", str(cm.exception))
+        self.assertIn("move it aside", str(cm.exception))
+
+
 class SessionTimeoutsTest(unittest.TestCase):
     """What ends a WebSocket whose client stops taking part: short limits,
     so that each case takes seconds."""

@@ -217,6 +217,20 @@ static sf_code once_int(sf_store *s, const char *sql, long *v, sf_error *err)
     return c;
 }
 
+/* A damaged b-tree would start and serve, then fail every edit with 500:
+ * refused at start instead, saying what to do. */
+static sf_code quick_check(sf_store *s, sf_error *err)
+{
+    char result[160];
+    sf_code c = once(s, "PRAGMA quick_check", result, sizeof result, err);
+    if (c != SF_OK || !strcmp(result, "ok"))
+        return c;
+    return sf_fail(err, SF_ERR_CORRUPT,
+                   "%s is damaged (PRAGMA quick_check: %s); move it aside to start without its "
+                   "sessions, or put back a copy from a backup",
+                   s->path, result);
+}
+
 static sf_code refuse_newer(sf_store *s, long version, sf_error *err)
 {
     /* FORMAT, not CORRUPT: the file is sound, so nothing should move it aside. */
@@ -313,6 +327,10 @@ sf_code sf_store_open(const char *dir, sf_store **out, sf_error *err)
     sf_code c = make_dirs(dir, err);
     if (c != SF_OK)
         return c;
+    if (access(dir, W_OK | X_OK) != 0)
+        return sf_fail(err, SF_ERR_IO,
+                       "%s: the data folder can't be written (%s); give --data a folder this "
+                       "user can write", dir, strerror(errno));
     sf_store *s = calloc(1, sizeof *s);
     if (!s)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory opening the store");
@@ -341,7 +359,7 @@ sf_code sf_store_open(const char *dir, sf_store **out, sf_error *err)
         c = refuse_newer(s, version, err);
         goto fail;
     }
-    if ((c = configure(s, err)) != SF_OK)
+    if ((c = configure(s, err)) != SF_OK || (c = quick_check(s, err)) != SF_OK)
         goto fail;
     if (version < SF_STORE_SCHEMA_VERSION && (c = create_schema(s, err)) != SF_OK)
         goto fail;
