@@ -78,10 +78,28 @@ static void test_kinds(void **state)
         sf_edit_error why;
         assert_int_equal(decode(cases[i].text, &ed, &why), 0);
         assert_int_equal(ed.kind, cases[i].kind);
-        /* The log keeps the message exactly as sent. */
-        assert_string_equal(ed.logged, cases[i].text);
+        /* The log keeps the message as understood: compact, every key of
+         * the message with its value (an input edit adds its rest). */
+        assert_null(strchr(ed.logged, ' '));
+        json_t *sent = json_loads(cases[i].text, 0, NULL), *kept = json_loads(ed.logged, 0, NULL);
+        assert_non_null(kept);
+        const char *key;
+        json_t *v;
+        json_object_foreach(sent, key, v) assert_true(json_equal(v, json_object_get(kept, key)));
+        assert_int_equal(json_object_size(kept),
+                         json_object_size(sent) + (cases[i].kind == SF_EDIT_INPUT));
+        json_decref(sent);
+        json_decref(kept);
         sf_edit_free(&ed);
     }
+    /* Padding the sender adds is not kept: an unknown key is refused, a ref
+     * is a handle of at most 200 bytes. */
+    expect_refused("{\"type\": \"undo\", \"pad\": \"xxxxxxxx\"}", 400, "bad edit", "unknown key");
+    expect_refused("{\"type\": \"keyframe_add\", \"time\": 1, \"pad\": 1}", 400, "bad edit",
+                   "unknown key");
+    char big[400];
+    snprintf(big, sizeof big, "{\"type\": \"clear\", \"ref\": \"%0250d\"}", 0);
+    expect_refused(big, 400, "bad message", "at most 200");
 }
 
 static void test_fields(void **state)

@@ -1193,6 +1193,30 @@ class PoisonTest(unittest.TestCase):
         finally:
             self.assertEqual(srv.stop(), 0)
 
+    def test_the_store_keeps_edits_normalised(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        try:
+            sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+            a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            a.recv_state()
+            a.send_json({"type": "undo", "pad": "x" * 900000})
+            self.assertIn("unknown key", a.recv_json(("error",))["detail"])
+            # Whitespace padding is not kept either: the log is compact.
+            text = json.dumps({"type": "stroke", "strokes": SMILE["strokes"]}, indent=40)
+            a.send_frame(1, text.encode())
+            a.recv_json(("ack",))
+            a.close()
+            status, h, body = ts.request(srv.http_port, "GET", "/metrics")
+            self.assertRegex(body.decode(), r"sketchface_store_bytes [1-9][0-9]*")
+        finally:
+            self.assertEqual(srv.stop(), 0)
+        db = sqlite3.connect(os.path.join(data, "sketchface.db"))
+        (kept,), = db.execute("SELECT payload FROM edits WHERE session = ?", (sid,)).fetchall()
+        db.close()
+        self.assertLess(len(kept), len(text) / 4)
+        self.assertEqual(json.loads(kept)["strokes"], json.loads(text)["strokes"])
+
     def test_an_unreadable_session_is_skipped_at_start(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)

@@ -172,6 +172,9 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
     }
 }
 
+/* A ref, written out, is at most this long. */
+#define MAX_REF_BYTES 200
+
 /* A session's edit always edits the session's own pose. */
 static const char base_refused[] =
     "\"base\" is for POST .../pose; a session edits its own current pose";
@@ -271,6 +274,26 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
     }
     ed->kind = kinds[k].kind;
     snprintf(ed->type, sizeof ed->type, "%s", type);
+    /* The ref comes back in answers and goes into the log: a handle, not a payload. */
+    char *ref_text = ref ? json_dumps(ref, JSON_COMPACT | JSON_ENCODE_ANY) : NULL;
+    size_t ref_len = ref_text ? strlen(ref_text) : 0;
+    free(ref_text);
+    if (ref_len > MAX_REF_BYTES) {
+        refuse(err, NULL, 400, "bad message", "\"ref\" is %zu bytes written out; at most %d",
+               ref_len, MAX_REF_BYTES);
+        goto done;
+    }
+    static const char *const plain[] = {NULL}, *const undo[] = {"scope", NULL},
+                             *const keyframe[] = {"time", "id", "pose", "interpolation", "ease",
+                                                  NULL};
+    if ((ed->kind == SF_EDIT_CLEAR || ed->kind == SF_EDIT_REDO) &&
+        check_keys(doc, plain, ed->type, err, ref))
+        goto done;
+    if (ed->kind == SF_EDIT_UNDO && check_keys(doc, undo, ed->type, err, ref))
+        goto done;
+    if (ed->kind >= SF_EDIT_KEYFRAME_ADD && ed->kind <= SF_EDIT_KEYFRAME_SET &&
+        check_keys(doc, keyframe, ed->type, err, ref))
+        goto done;
     if (ed->kind == SF_EDIT_INPUT) {
         /* The pose request's own keys, as in POST .../pose. */
         static const char *const message_keys[] = {"type", "ref", NULL};
@@ -307,11 +330,9 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
     } else if (ed->kind >= SF_EDIT_KEYFRAME_ADD && decode_keyframe(doc, ed, err, ref)) {
         goto done;
     }
-    /* The log keeps the edit as sent; a WebSocket message has no NUL. */
-    if ((ed->logged = malloc(len + 1))) {
-        memcpy(ed->logged, data, len);
-        ed->logged[len] = 0;
-    }
+    /* The log keeps the edit as understood: every key known, written out
+     * compactly (no padding the sender added survives). */
+    ed->logged = json_dumps(doc, JSON_COMPACT | JSON_SORT_KEYS | JSON_REAL_PRECISION(17));
     ed->ref = json_incref(ref);
     rc = 0;
 done:

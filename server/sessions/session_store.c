@@ -217,6 +217,15 @@ static sf_code once_int(sf_store *s, const char *sql, long *v, sf_error *err)
     return c;
 }
 
+int64_t sf_store_bytes(sf_store *s)
+{
+    long pages, size;
+    if (once_int(s, "PRAGMA page_count", &pages, NULL) != SF_OK ||
+        once_int(s, "PRAGMA page_size", &size, NULL) != SF_OK)
+        return -1;
+    return (int64_t)pages * size;
+}
+
 /* A damaged b-tree would start and serve, then fail every edit with 500:
  * refused at start instead, saying what to do. */
 static sf_code quick_check(sf_store *s, sf_error *err)

@@ -96,6 +96,9 @@ typedef void (*sf_store_edit_fn)(void *ctx, int64_t seq, const char *kind,
 sf_code sf_store_edits(sf_store *s, const char *session, int64_t after_seq, int limit,
                        sf_store_edit_fn fn, void *ctx, sf_error *err);
 
+/* The database's size in bytes (page count x page size), or -1. */
+int64_t sf_store_bytes(sf_store *s);
+
 /* PRAGMA integrity_check says "ok" and PRAGMA foreign_key_check finds no
  * orphan: SF_OK; else SF_ERR_CORRUPT naming the first problem. */
 sf_code sf_store_check(sf_store *s, sf_error *err);

@@ -922,6 +922,7 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
         return;
     }
     pl->next = NULL; /* the history's now */
+    all->srv->metrics.store_bytes = sf_store_bytes(all->store);
     snprintf(s->gesture, sizeof s->gesture, "%s", pl->gesture);
     s->gesture_by = pl->by;
     s->gesture_seq = s->seq;
@@ -1379,6 +1380,8 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
+    if (rc == SF_OK)
+        srv->metrics.store_bytes = sf_store_bytes(all->store);
     if (rc == SF_OK)
         rc = sf_store_open(data_dir, &all->job_store, err);
     if (rc != SF_OK) {
