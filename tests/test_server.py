@@ -810,6 +810,21 @@ class ServerTest(unittest.TestCase):
         # A folder linked inside the root is followed; out of it, never.
         self.assertEqual(request(self.port, "GET", "/scripts/app.js")[0], 200)
 
+    def test_strict_request_heads(self):
+        # RFC 9112: exactly one Host in HTTP/1.1; field names are tokens.
+        for head in (b"GET /healthz HTTP/1.1\r\n\r\n",
+                     b"GET /healthz HTTP/1.1\r\nHost: a\r\nHost: b\r\n\r\n",
+                     b"GET /healthz HTTP/1.1\r\nHost: a\r\nBad Name: x\r\n\r\n"):
+            sock = connect(self.port)
+            sock.sendall(head)
+            status, _, body, _ = read_response(sock)
+            sock.close()
+            self.assertEqual(status, 400, head)
+        sock = connect(self.port)
+        sock.sendall(b"GET /healthz HTTP/1.0\r\n\r\n")  # HTTP/1.0 may leave it out
+        self.assertEqual(read_response(sock)[0], 200)
+        sock.close()
+
     def test_metrics_and_health(self):
         post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE)
         status, h, body = request(self.port, "GET", "/metrics")

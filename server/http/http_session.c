@@ -92,9 +92,18 @@ static int on_url(http_parser *p, const char *at, size_t len)
     return head_append(session_of(p), at, len, 0);
 }
 
+/* RFC 9110's token characters: what a field name may hold. */
+static int is_token_char(unsigned char ch)
+{
+    return ch > 0x20 && ch < 0x7f && !strchr("\"(),/:;<=>?@[\\]{}", ch);
+}
+
 static int on_header_field(http_parser *p, const char *at, size_t len)
 {
     http_session *h = session_of(p);
+    for (size_t i = 0; i < len; i++)
+        if (!is_token_char((unsigned char)at[i]))
+            return refuse(h, 400, "a header field name holds a character it may not (RFC 9110)");
     if (h->part != IN_NAME) {
         head_terminate(h); /* the target or the previous value */
         if (h->n_headers == SF_HTTP_MAX_HEADERS)
@@ -143,6 +152,13 @@ static int on_headers_complete(http_parser *p)
         /* A field without a value callback has an empty value. */
         r->headers[i].value = h->value_off[i] ? h->head + h->value_off[i] : "";
     }
+    /* Exactly one Host (RFC 9112 §3.2): none in HTTP/1.1, or two, is refused. */
+    int hosts = 0;
+    for (int i = 0; i < r->n_headers; i++)
+        hosts += strcmp(r->headers[i].name, "host") == 0;
+    if (hosts > 1 || (hosts == 0 && p->http_major == 1 && p->http_minor >= 1))
+        return refuse(h, 400, hosts ? "more than one Host header"
+                                    : "an HTTP/1.1 request needs a Host header");
     struct http_parser_url u;
     http_parser_url_init(&u);
     if (http_parser_parse_url(r->target, r->target_len, p->method == HTTP_CONNECT, &u) != 0 ||

@@ -155,24 +155,25 @@ static void http_seeds(void)
     static const char *const gets[][2] = {
         {"characters", "GET /v1/characters HTTP/1.1\r\nHost: f\r\n\r\n"},
         {"character", "GET /v1/characters/tiny HTTP/1.1\r\nHost: f\r\nConnection: close\r\n\r\n"},
-        {"mesh_obj", "GET /v1/characters/tiny/mesh?pose=pose_2 HTTP/1.1\r\nAccept: model/obj\r\n\r\n"},
-        {"mesh_glb", "GET /v1/characters/tiny/mesh HTTP/1.1\r\nAccept: model/gltf-binary;q=0.9, */*;q=0.1\r\n\r\n"},
-        {"mesh_head", "HEAD /v1/characters/tin%79/mesh HTTP/1.1\r\nAccept: application/octet-stream\r\n\r\n"},
+        {"mesh_obj", "GET /v1/characters/tiny/mesh?pose=pose_2 HTTP/1.1\r\nHost: f\r\nAccept: model/obj\r\n\r\n"},
+        {"mesh_glb", "GET /v1/characters/tiny/mesh HTTP/1.1\r\nHost: f\r\nAccept: model/gltf-binary;q=0.9, */*;q=0.1\r\n\r\n"},
+        {"mesh_head", "HEAD /v1/characters/tin%79/mesh HTTP/1.1\r\nHost: f\r\nAccept: application/octet-stream\r\n\r\n"},
         {"healthz", "GET /healthz HTTP/1.0\r\n\r\n"},
-        {"metrics", "GET /metrics HTTP/1.1\r\n\r\nGET /healthz HTTP/1.1\r\n\r\n"},
-        {"static", "GET /index.html HTTP/1.1\r\nHost: f\r\n\r\nGET /../etc/passwd HTTP/1.1\r\n\r\n"},
-        {"traversal", "GET /%2e%2e/%2e%2e/etc/passwd HTTP/1.1\r\n\r\n"},
-        {"sessions", "POST /v1/sessions HTTP/1.1\r\nContent-Type: application/json\r\nContent-Length: 20\r\n\r\n"
-                     "{\"character\":\"tiny\"}GET /v1/sessions HTTP/1.1\r\n\r\n"},
-        {"options", "OPTIONS /v1/characters/tiny/pose HTTP/1.1\r\nOrigin: http://studio.example\r\n"
+        {"metrics", "GET /metrics HTTP/1.1\r\nHost: f\r\n\r\nGET /healthz HTTP/1.1\r\nHost: f\r\n\r\n"},
+        {"no_host", "GET /healthz HTTP/1.1\r\n\r\n"},
+        {"static", "GET /index.html HTTP/1.1\r\nHost: f\r\n\r\nGET /../etc/passwd HTTP/1.1\r\nHost: f\r\n\r\n"},
+        {"traversal", "GET /%2e%2e/%2e%2e/etc/passwd HTTP/1.1\r\nHost: f\r\n\r\n"},
+        {"sessions", "POST /v1/sessions HTTP/1.1\r\nHost: f\r\nContent-Type: application/json\r\nContent-Length: 20\r\n\r\n"
+                     "{\"character\":\"tiny\"}GET /v1/sessions HTTP/1.1\r\nHost: f\r\n\r\n"},
+        {"options", "OPTIONS /v1/characters/tiny/pose HTTP/1.1\r\nHost: f\r\nOrigin: http://studio.example\r\n"
                     "Access-Control-Request-Method: POST\r\n\r\n"},
         {"origin_same", "GET /v1/characters HTTP/1.1\r\nHost: f:80\r\nOrigin: https://f:80\r\n\r\n"
                         "GET /healthz HTTP/1.1\r\nHost: f\r\nOrigin: http://evil.example\r\n\r\n"},
-        {"upgrade_unknown", "GET /v1/sessions/00/ws HTTP/1.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+        {"upgrade_unknown", "GET /v1/sessions/00/ws HTTP/1.1\r\nHost: f\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                             "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"},
-        {"expect", "POST /v1/characters/tiny/pose HTTP/1.1\r\nExpect: 100-continue\r\nContent-Type: application/json\r\n"
+        {"expect", "POST /v1/characters/tiny/pose HTTP/1.1\r\nHost: f\r\nExpect: 100-continue\r\nContent-Type: application/json\r\n"
                    "Transfer-Encoding: chunked\r\n\r\n10\r\n{\"feature_points\r\n1a\r\n\": {\"4.6\": [0, 5.2, 0.1]}}\r\n0\r\n\r\n"},
-        {"no_length", "POST /v1/characters/tiny/pose HTTP/1.1\r\nContent-Type: application/json\r\n\r\n"},
+        {"no_length", "POST /v1/characters/tiny/pose HTTP/1.1\r\nHost: f\r\nContent-Type: application/json\r\n\r\n"},
     };
     for (size_t i = 0; i < sizeof gets / sizeof *gets; i++)
         put_s("http", gets[i][0], gets[i][1]);
@@ -181,7 +182,7 @@ static void http_seeds(void)
         int animate = strncmp(pose_jsons[i][0], "keyframes", 9) == 0;
         char req[2048], name[64];
         snprintf(req, sizeof req,
-                 "POST /v1/characters/tiny/%s HTTP/1.1\r\nContent-Type: application/json\r\n"
+                 "POST /v1/characters/tiny/%s HTTP/1.1\r\nHost: f\r\nContent-Type: application/json\r\n"
                  "Accept: %s\r\nContent-Length: %zu\r\n\r\n%s",
                  animate ? "animate?fps=12" : "pose", i % 2 ? "application/json" : "*/*",
                  strlen(body), body);
@@ -200,7 +201,7 @@ static void http_seeds(void)
     sfp_buf req = {0};
     char head[256];
     int hl = snprintf(head, sizeof head,
-                      "POST /v1/characters/tiny/pose HTTP/1.1\r\nContent-Type: application/x-sketchface\r\n"
+                      "POST /v1/characters/tiny/pose HTTP/1.1\r\nHost: f\r\nContent-Type: application/x-sketchface\r\n"
                       "Content-Length: %zu\r\n\r\n", n);
     sfp_put_bytes(&req, head, (size_t)hl);
     sfp_put_bytes(&req, frame, n);
