@@ -837,6 +837,33 @@ class ServerTest(unittest.TestCase):
         self.assertRegex(text, r'sketchface_pose_stage_seconds_total\{stage="labelling"\} [0-9.]+')
 
 
+class BadCharacterTest(unittest.TestCase):
+    """One character folder that fails to load does not stop the others: it
+    is listed as failed with its message, and the rest serve."""
+
+    def test_a_bad_folder_is_skipped(self):
+        chars = tempfile.mkdtemp(prefix="sketchface-chars-", dir=SCRATCH)
+        os.symlink(os.path.join(CHARACTERS, CHAR), os.path.join(chars, CHAR))
+        os.mkdir(os.path.join(chars, "broken"))
+        with open(os.path.join(chars, "broken", "features.tsv"), "w") as f:
+            f.write("not a feature table\n")
+        srv = Server("--characters", chars)
+        try:
+            self.assertTrue(any("broken: not served" in l for l in srv.log), srv.log)
+            status, h, body = request(srv.http_port, "GET", "/v1/characters")
+            doc = json.loads(body)
+            self.assertEqual([c["id"] for c in doc["characters"]], [CHAR])
+            self.assertEqual([(f["id"], f["status"]) for f in doc["failed"]], [("broken", "failed")])
+            self.assertTrue(doc["failed"][0]["message"])
+            status, h, body = request(srv.http_port, "GET", "/v1/characters/broken")
+            self.assertEqual((status, json.loads(body)["error"]), (503, "character failed to load"))
+            health = json.loads(request(srv.http_port, "GET", "/healthz")[2])
+            self.assertEqual((health["characters"], health["failed"]), (1, ["broken"]))
+            self.assertEqual(post_json(srv.http_port, "/v1/characters/%s/pose" % CHAR, SMILE)[0], 200)
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
 class ComputeThreadsTest(unittest.TestCase):
     """Posing off the loop (--threads N), and on it (--threads 0): many
     connections pipelining pose frames (binary port) and HTTP requests at

@@ -63,7 +63,12 @@ void sf_api_characters(sf_conn *c, sf_http_request *r)
     json_t *list = json_array();
     for (int i = 0; i < reg->n; i++)
         json_array_append_new(list, sf_api_character_json(&reg->entries[i]));
-    sf_http_respond_json(c, r, 200, json_pack("{s:o}", "characters", list));
+    json_t *failed = json_array();
+    for (int i = 0; i < reg->n_failed; i++)
+        json_array_append_new(failed, json_pack("{s:s, s:s, s:s}", "id", reg->failed[i].id,
+                                                "status", "failed", "message",
+                                                reg->failed[i].message));
+    sf_http_respond_json(c, r, 200, json_pack("{s:o, s:o}", "characters", list, "failed", failed));
 }
 
 /* In sf_mesh_format's order (the index negotiated is the format). */

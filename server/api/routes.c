@@ -48,6 +48,12 @@ static void character_routes(sf_conn *c, sf_http_request *r)
         return;
     }
     const sf_entry *e = idl > 0 ? sf_registry_find(c->srv->registry, decoded, (size_t)idl) : NULL;
+    const sf_failed_character *broken =
+        e || idl <= 0 ? NULL : sf_registry_failed(c->srv->registry, decoded, (size_t)idl);
+    if (broken) {
+        sf_http_respond_error(c, r, 503, "character failed to load", broken->message);
+        return;
+    }
     if (!e) {
         sf_http_respond_error(c, r, 404, "unknown character",
                               "GET /v1/characters lists the characters");
@@ -75,8 +81,13 @@ static void route(sf_conn *c, sf_http_request *r)
         else if (c->srv->draining)
             sf_http_respond_error(c, r, 503, "draining", "the server is shutting down");
         else {
-            json_t *doc = json_pack("{s:s, s:i, s:s*}", "status", "ok", "characters",
-                                    c->srv->registry->n, "instance", c->srv->cfg.instance_name);
+            const sf_registry *reg = c->srv->registry;
+            json_t *failed = json_array();
+            for (int i = 0; i < reg->n_failed; i++)
+                json_array_append_new(failed, json_string(reg->failed[i].id));
+            json_t *doc = json_pack("{s:s, s:i, s:o, s:s*}", "status", "ok", "characters",
+                                    reg->n, "failed", failed, "instance",
+                                    c->srv->cfg.instance_name);
             if (doc && c->srv->cfg.loops > 1) /* which loop answered (--loops) */
                 json_object_set_new(doc, "loop", json_integer(c->srv->loop_index));
             sf_http_respond_json(c, r, 200, doc);

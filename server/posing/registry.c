@@ -193,11 +193,31 @@ sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char 
                      characters_dir);
     else if (!(r->entries = calloc((size_t)n, sizeof *r->entries)))
         rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+    /* One bad folder does not stop the others: it is logged, listed as
+     * failed with its message, and skipped; only running out of memory, or
+     * no character at all, stops the load. */
+    if (rc == SF_OK && !(r->failed = calloc((size_t)n, sizeof *r->failed)))
+        rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
     for (int i = 0; rc == SF_OK && i < n; i++) {
-        rc = load_entry(&r->entries[i], characters_dir, names[i], models_dir, draco, log, err);
-        if (rc == SF_OK)
+        sf_error one = {0};
+        sf_code c = load_entry(&r->entries[r->n], characters_dir, names[i], models_dir, draco,
+                               log, &one);
+        if (c == SF_OK) {
             r->n++;
+        } else if (c == SF_ERR_NOMEM) {
+            rc = sf_fail(err, c, "%s: %s", names[i], one.message);
+        } else {
+            if (log)
+                fprintf(log, "sketchfaced: %s: not served: %s\n", names[i], one.message);
+            sf_failed_character *f = &r->failed[r->n_failed++];
+            snprintf(f->id, sizeof f->id, "%.*s", (int)sizeof f->id - 1, names[i]);
+            snprintf(f->message, sizeof f->message, "%.*s", (int)sizeof f->message - 1, one.message);
+            memset(&r->entries[r->n], 0, sizeof r->entries[r->n]);
+        }
     }
+    if (rc == SF_OK && r->n == 0)
+        rc = sf_fail(err, SF_ERR_INVALID, "%s: no character could be loaded (%s: %s)",
+                     characters_dir, r->failed[0].id, r->failed[0].message);
     r->n_slots = 1;
     for (int i = 0; i < n; i++)
         free(names[i]);
@@ -217,7 +237,16 @@ void sf_registry_free(sf_registry *r)
         sf_model_free(&r->entries[i].model);
     }
     free(r->entries);
+    free(r->failed);
     memset(r, 0, sizeof *r);
+}
+
+const sf_failed_character *sf_registry_failed(const sf_registry *r, const char *id, size_t len)
+{
+    for (int i = 0; i < r->n_failed; i++)
+        if (strlen(r->failed[i].id) == len && memcmp(r->failed[i].id, id, len) == 0)
+            return &r->failed[i];
+    return NULL;
 }
 
 const sf_entry *sf_registry_find(const sf_registry *r, const char *id, size_t len)

@@ -29,9 +29,17 @@ typedef struct sf_entry {
     sf_gltf_draco_layout gltf; /* what a Draco decoder makes of this topology */
 } sf_entry;
 
+/* A character folder that could not be loaded: not served, and said why. */
+typedef struct sf_failed_character {
+    char id[64];
+    char message[256];
+} sf_failed_character;
+
 typedef struct sf_registry {
     int n;
     sf_entry *entries;         /* sorted by id */
+    int n_failed;
+    sf_failed_character *failed; /* the folders skipped, with why */
     sf_draco_opts draco;
     int n_slots;               /* codec slots per entry (1 after load) */
 } sf_registry;
@@ -61,6 +69,8 @@ void sf_registry_free(sf_registry *r);
 
 /* The entry of id (len bytes, not necessarily NUL-terminated), or NULL. */
 const sf_entry *sf_registry_find(const sf_registry *r, const char *id, size_t len);
+/* The failed folder of that id, or NULL. */
+const sf_failed_character *sf_registry_failed(const sf_registry *r, const char *id, size_t len);
 
 /* Index of a training pose's name in e, or -1. */
 int sf_entry_pose_index(const sf_entry *e, const char *name, size_t len);
