@@ -119,6 +119,10 @@ static void test_glb(void **state)
     assert_int_equal(integer(root, "scene"), 0);
     assert_int_equal(json_integer_value(path(path(root, "scenes", 0), "nodes", 0)), 0);
     assert_int_equal(integer(path(root, "nodes", 0), "mesh"), 0);
+    /* cm accessors, a node scaled to metres: life size in a glTF reader. */
+    json_t *scale = json_object_get(path(root, "nodes", 0), "scale");
+    for (int k = 0; k < 3; k++)
+        assert_true(json_number_value(json_array_get(scale, (size_t)k)) == 0.01);
 
     json_t *prim = path(path(root, "meshes", 0), "primitives", 0);
     assert_int_equal(integer(prim, "mode"), 4);

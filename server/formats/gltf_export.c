@@ -28,7 +28,7 @@ static int write_json(char *dst, size_t cap, const sf_gltf_draco_layout *l, size
         "{\"asset\":{\"version\":\"2.0\",\"generator\":\"sketchface\"},"
         "\"extensionsUsed\":[\"KHR_draco_mesh_compression\"],"
         "\"extensionsRequired\":[\"KHR_draco_mesh_compression\"],"
-        "\"scene\":0,\"scenes\":[{\"nodes\":[0]}],\"nodes\":[{\"mesh\":0}],"
+        "\"scene\":0,\"scenes\":[{\"nodes\":[0]}],\"nodes\":[{\"mesh\":0,\"scale\":[0.01,0.01,0.01]}],"
         "\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0},\"indices\":1,\"mode\":%d,"
         "\"extensions\":{\"KHR_draco_mesh_compression\":"
         "{\"bufferView\":0,\"attributes\":{\"POSITION\":%d}}}}]}],"

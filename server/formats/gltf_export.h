@@ -7,8 +7,9 @@
  * is the same for every pose of a character: sf_gltf_draco_layout_init
  * decodes one pose once per encoder, and each pose is then wrapped without
  * decoding (sf_gltf_encode_glb, or sf_gltf_write_glb for a bitstream at
- * hand). Coordinates stay in the character's units (cm; glTF readers assume
- * metres, so a viewer shows the face 100 times too large unless it scales). */
+ * hand). The accessors stay in the character's units (cm) and the node is
+ * scaled by 0.01, so a glTF reader (metres) shows the face life size, as the
+ * animation export does. */
 #ifndef SF_GLTF_EXPORT_H
 #define SF_GLTF_EXPORT_H
 
