@@ -810,6 +810,43 @@ class ServerTest(unittest.TestCase):
         # A folder linked inside the root is followed; out of it, never.
         self.assertEqual(request(self.port, "GET", "/scripts/app.js")[0], 200)
 
+    def test_plain_gltf_for_pipelines(self):
+        # ?gltf=plain: no extension, metres at the node, read by real tools.
+        status, h, body = request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile&gltf=plain" % CHAR,
+                                  headers={"Accept": "model/gltf-binary"})
+        self.assertEqual((status, h["content-type"]), (200, "model/gltf-binary"))
+        n, = struct.unpack_from("<I", body, 12)
+        doc = json.loads(body[20:20 + n])
+        self.assertNotIn("extensionsRequired", doc)
+        self.assertEqual(doc["nodes"][0]["scale"], [0.01, 0.01, 0.01])
+        self.assertEqual([a["count"] for a in doc["accessors"][:2]], [9409, 9409])
+        self.assertIn("NORMAL", doc["meshes"][0]["primitives"][0]["attributes"])
+        raw = request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile" % CHAR,
+                      headers={"Accept": "application/octet-stream"})[2]
+        bin_at = 20 + n + 8
+        self.assertEqual(body[bin_at:bin_at + len(raw)], raw, "the positions are the raw reply's")
+        status, _, posed = request(self.port, "POST", "/v1/characters/%s/pose?gltf=plain" % CHAR,
+                                   json.dumps(SMILE).encode(),
+                                   {"Content-Type": "application/json", "Accept": "model/gltf-binary"})
+        self.assertEqual(status, 200)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?gltf=zip" % CHAR,
+                                 headers={"Accept": "model/gltf-binary"})[0], 400)
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "pose.glb")
+            with open(path, "wb") as f:
+                f.write(posed)
+            self.assertTrue(shutil.which("assimp") and shutil.which("gltfpack"),
+                            "assimp-utils and gltfpack (deploy/install-deps.sh)")
+            info = subprocess.run(["assimp", "info", path], capture_output=True, text=True).stdout
+            self.assertRegex(info, r"Vertices:\s+9409")
+            self.assertRegex(info, r"Faces:\s+18460")
+            lo = [float(x) for x in re.search(r"Minimum point\s+\(([^)]*)\)", info).group(1).split()]
+            self.assertLess(max(abs(x) for x in lo), 0.5, "life size in metres")
+            packed = os.path.join(d, "packed.glb")
+            run = subprocess.run(["gltfpack", "-i", path, "-o", packed], capture_output=True, text=True)
+            self.assertEqual(run.returncode, 0, run.stderr)
+            self.assertGreater(os.path.getsize(packed), 1000)
+
     def test_strict_request_heads(self):
         # RFC 9112: exactly one Host in HTTP/1.1; field names are tokens.
         for head in (b"GET /healthz HTTP/1.1\r\n\r\n",

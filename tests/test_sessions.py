@@ -1073,6 +1073,29 @@ class LocalControlSessionTest(unittest.TestCase):
         finally:
             self.assertEqual(srv.stop(), 0)
 
+    def test_the_session_mesh_is_the_one_shown(self):
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        a = self.join(sid)
+        neutral, _ = a.recv_state()
+        self.edit(a, {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)})
+        shown, frame = self.edit(a, {"type": "stroke", "strokes": SMILE["strokes"]})
+        a.close()
+        status, h, raw = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/mesh" % sid, None,
+                                    {"Accept": "application/octet-stream"})
+        self.assertEqual((status, len(raw)), (200, 9409 * 12))
+        with tempfile.TemporaryDirectory() as d:
+            drc, ref = os.path.join(d, "m.drc"), os.path.join(d, "m.raw")
+            for path, data in ((drc, frame["mesh"]), (ref, raw)):
+                with open(path, "wb") as f:
+                    f.write(data)
+            out = subprocess.run([ts.DRACO_CHECK, drc, ref], capture_output=True, text=True,
+                                 check=True).stdout
+        self.assertLess(float(out.split()[-1]), 0.003, "the session's Draco frame is this mesh")
+        status, h, glb = ts.request(self.srv.http_port, "GET",
+                                    "/v1/sessions/%s/mesh?gltf=plain" % sid, None,
+                                    {"Accept": "model/gltf-binary"})
+        self.assertEqual((status, glb[:4]), (200, b"glTF"))
+
     def test_keyframes_animate_the_poses_shown(self):
         sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
         a = self.join(sid)

@@ -32,5 +32,8 @@ void sf_api_metrics(sf_conn *c, sf_http_request *r);
  * mesh=full; -1 after answering 400 (an unknown value) or 406 (stream but
  * Accept chose another type). */
 int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco);
+/* ?gltf=plain on a glTF reply (is_glb): 1, a plain GLB (no extension);
+ * absent or =draco: 0; anything else answered 400 here: -1. */
+int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb);
 
 #endif

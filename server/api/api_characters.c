@@ -29,6 +29,19 @@ int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco)
     return 1;
 }
 
+int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb)
+{
+    char v[16];
+    int found = sf_http_query_param(r, "gltf", v, sizeof v);
+    if (found == 0 || (found > 0 && strcmp(v, "draco") == 0))
+        return 0;
+    if (found < 0 || strcmp(v, "plain") != 0) {
+        sf_http_respond_error(c, r, 400, "bad query", "gltf= takes plain or draco");
+        return -1;
+    }
+    return is_glb;
+}
+
 json_t *sf_api_character_json(const sf_entry *e)
 {
     const sf_character *c = &e->model.character;
@@ -96,12 +109,15 @@ void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
         return;
     }
     int stream = sf_api_mesh_stream(c, r, f == SF_MESH_FORMAT_DRACO);
-    if (stream < 0)
+    int plain = stream < 0 ? 0 : sf_api_gltf_plain(c, r, f == SF_MESH_FORMAT_GLB);
+    if (stream < 0 || plain < 0)
         return;
     sf_error err = {0};
     sfp_buf mesh = {0};
-    if (sf_training_pose_encode(e, pose, stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : (sf_mesh_format)f,
-                                &mesh, &err) != SF_OK)
+    sf_mesh_format fmt = stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW
+                         : plain ? SF_MESH_FORMAT_GLB_PLAIN
+                                 : (sf_mesh_format)f;
+    if (sf_training_pose_encode(e, pose, fmt, &mesh, &err) != SF_OK)
         sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
     else
         sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len,

@@ -49,7 +49,8 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
         return;
     }
     int stream = sf_api_mesh_stream(c, r, offer == OFFER_DRACO);
-    if (stream < 0)
+    int plain = stream < 0 ? 0 : sf_api_gltf_plain(c, r, offer == OFFER_GLB);
+    if (stream < 0 || plain < 0)
         return;
     sf_pose_job *j = sf_pose_job_new(e, json_reply);
     if (!j) {
@@ -67,7 +68,9 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     j->stream = stream;
     j->with_mesh = offer != OFFER_JSON;
     j->json.req.want_alternatives = offer == OFFER_JSON; /* only the JSON reply lists them */
-    j->format = stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW : offer_format[offer];
+    j->format = stream  ? SF_MESH_FORMAT_DRACO_STREAM_RAW
+                : plain ? SF_MESH_FORMAT_GLB_PLAIN
+                        : offer_format[offer];
     sf_pose_job_submit(j, c);
 }
 

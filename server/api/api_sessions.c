@@ -7,8 +7,11 @@
 #include <jansson.h>
 #include <string.h>
 
+#include "http_negotiate.h"
 #include "http_request.h"
 #include "media_types.h"
+#include "mesh_formats.h"
+#include "pose_service.h"
 #include "pose_json.h"
 #include "server.h"
 #include "sessions.h"
@@ -104,6 +107,32 @@ static void join(sf_conn *c, sf_http_request *r, sf_session *s)
                               "a WebSocket upgrade (version 13) is expected here");
 }
 
+/* The session's current mesh, as its participants see it (a pose's region
+ * coefficients included: posing its FPs again would not give it), in the
+ * mesh route's types; ?gltf=plain as there. */
+static void session_mesh(sf_conn *c, sf_http_request *r, const sf_session *s)
+{
+    static const char *const offers[] = {SF_MEDIA_DRACO, SF_MEDIA_RAW, SF_MEDIA_OBJ, SF_MEDIA_GLB};
+    int f = sf_http_negotiate(sf_http_header_value(r, "accept"), offers, 4);
+    if (f < 0) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "meshes come as application/x-draco, application/octet-stream, "
+                              "model/obj or model/gltf-binary");
+        return;
+    }
+    int plain = sf_api_gltf_plain(c, r, f == SF_MESH_FORMAT_GLB);
+    if (plain < 0)
+        return;
+    sfp_buf mesh = {0};
+    sf_error err = {0};
+    if (sf_mesh_encode(sf_session_entry(s), sf_session_vertices(s),
+                       plain ? SF_MESH_FORMAT_GLB_PLAIN : (sf_mesh_format)f, &mesh, &err) != SF_OK)
+        sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
+    else
+        sf_http_respond(c, r, 200, offers[f], mesh.data, mesh.len, "Vary: Accept\r\n");
+    sfp_buf_free(&mesh);
+}
+
 /* The session's keyframes as an animation (api_animate.c). */
 static void session_animation(sf_conn *c, sf_http_request *r, const sf_session *s)
 {
@@ -163,12 +192,16 @@ void sf_api_sessions(sf_conn *c, sf_http_request *r)
     } else if (action_len == 5 && !memcmp(action, "poses", 5) &&
                (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
         sf_http_respond_json(c, r, 200, sf_session_poses_json(s));
+    } else if (action_len == 4 && !memcmp(action, "mesh", 4) &&
+               (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
+        session_mesh(c, r, s);
     } else if (((action_len == 9 && !memcmp(action, "animation", 9)) ||
                 (action_len == 13 && !memcmp(action, "animation.glb", 13))) &&
                (r->method == HTTP_GET || r->method == HTTP_HEAD)) {
         session_animation(c, r, s);
     } else {
         sf_http_respond_error(c, r, 404, "not found",
-                              "routes of a session: /ws (WebSocket), /animation, /animation.glb");
+                              "routes of a session: /ws (WebSocket), /mesh, /animation, "
+                              "/animation.glb");
     }
 }

@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
+#include "gltf_plain.h"
 #include "mesh_export.h"
 
 static void put_raw(sfp_buf *out, int n_vertices, const double *v)
@@ -57,6 +58,13 @@ sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format
     case SF_MESH_FORMAT_GLB: {
         sf_gltf_buf glb = {0};
         if ((rc = sf_gltf_encode_glb(k->draco, &e->gltf, vertices, &glb, err)) == SF_OK)
+            sfp_put_bytes(out, glb.data, glb.len);
+        free(glb.data);
+        break;
+    }
+    case SF_MESH_FORMAT_GLB_PLAIN: {
+        sf_gltf_buf glb = {0};
+        if ((rc = sf_gltf_write_plain(c, vertices, &glb, err)) == SF_OK)
             sfp_put_bytes(out, glb.data, glb.len);
         free(glb.data);
         break;

@@ -16,6 +16,7 @@ typedef enum sf_mesh_format {
     SF_MESH_FORMAT_DRACO_STREAM_RAW, /* the same positions, values stored as they are: for
                                       * one recipient (a stateless pose or mesh request),
                                       * where the encode costs more than the bytes */
+    SF_MESH_FORMAT_GLB_PLAIN, /* model/gltf-binary without extensions (gltf_plain.h) */
     SF_MESH_FORMAT_COUNT
 } sf_mesh_format;
 

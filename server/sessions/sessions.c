@@ -1417,6 +1417,8 @@ int64_t sf_session_seq(const sf_session *s) { return s->seq; }
 int sf_session_n_participants(const sf_session *s) { return s->n_participants; }
 json_t *sf_session_json(const sf_session *s) { return state_json(s); }
 
+const double *sf_session_vertices(const sf_session *s) { return s->current.result.vertices; }
+
 json_t *sf_session_poses_json(const sf_session *s)
 {
     return json_pack("{s:o}", "poses", poses_json(s->entry, current_state(s), 1));

@@ -39,6 +39,8 @@ sf_code sf_sessions_delete(sf_sessions *all, sf_session *s, sf_error *err);
 
 const char *sf_session_id(const sf_session *s);
 const sf_entry *sf_session_entry(const sf_session *s);
+/* The current pose's mesh (n_vertices×3), as the participants see it. */
+const double *sf_session_vertices(const sf_session *s);
 int64_t sf_session_seq(const sf_session *s);
 int sf_session_n_participants(const sf_session *s);
 /* The current state: {"session", "character", "seq", "pose", "input",

@@ -485,12 +485,12 @@ class App {
   // ---- export ----
   async exportPose(accept, name) {
     if (!this.state || !this.state.pose) return;
-    // The pose's 46 FPs given explicitly give back exactly this mesh.
-    const fps = Object.fromEntries(this.state.pose.feature_points.map((f) => [f.id, f.xyz]));
+    // The session's own mesh (a pose of region edits is not its FPs posed
+    // again); glTF plain, in metres, for pipelines without Draco.
+    const plain = accept === 'model/gltf-binary' ? '?gltf=plain' : '';
     try {
-      const reply = await api(`/v1/characters/${encodeURIComponent(this.character.id)}/pose`, {
-        method: 'POST', headers: { 'Content-Type': 'application/json', Accept: accept },
-        body: JSON.stringify({ feature_points: fps }) });
+      const reply = await api(`/v1/sessions/${encodeURIComponent(this.sessionId)}/mesh${plain}`,
+        { headers: { Accept: accept } });
       download(await reply.blob(), name);
     } catch (e) {
       showError('Export failed', e.message);

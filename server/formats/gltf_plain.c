@@ -1,0 +1,114 @@
+#include "gltf_plain.h"
+
+#include <jansson.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "glb_container.h"
+
+/* Area-weighted vertex normals of the polygons' fans (unit length; a vertex
+ * of no polygon gets +z). */
+static void vertex_normals(const sf_character *c, const double *v, float *n)
+{
+    double *acc = calloc(3 * (size_t)c->n_vertices, sizeof *acc);
+    for (int f = 0; acc && f < c->n_faces; f++) {
+        const int *fv = c->face_vertices + c->face_start[f];
+        int deg = c->face_start[f + 1] - c->face_start[f];
+        for (int k = 1; k + 1 < deg; k++) {
+            const double *a = v + 3 * fv[0], *b = v + 3 * fv[k], *d = v + 3 * fv[k + 1];
+            double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+            double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+            double x[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                           e1[0] * e2[1] - e1[1] * e2[0]};
+            for (int j = 0; j < 3; j++)
+                for (int i = 0; i < 3; i++)
+                    acc[3 * (size_t)(j == 0 ? fv[0] : j == 1 ? fv[k] : fv[k + 1]) + i] += x[i];
+        }
+    }
+    for (int i = 0; i < c->n_vertices; i++) {
+        double *a = acc ? acc + 3 * (size_t)i : NULL;
+        double len = a ? sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) : 0.0;
+        for (int j = 0; j < 3; j++)
+            n[3 * (size_t)i + j] = len > 0 ? (float)(a[j] / len) : j == 2;
+    }
+    free(acc);
+}
+
+sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gltf_buf *out,
+                            sf_error *err)
+{
+    out->len = 0;
+    int nv = c->n_vertices;
+    long long n_tri = 0;
+    for (int f = 0; f < c->n_faces; f++)
+        if (c->face_start[f + 1] - c->face_start[f] >= 3)
+            n_tri += c->face_start[f + 1] - c->face_start[f] - 2;
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int i = 0; i < nv; i++)
+        for (int j = 0; j < 3; j++) {
+            float x = (float)vertices[3 * (size_t)i + j];
+            if (!isfinite(x))
+                return sf_fail(err, SF_ERR_INVALID, "glTF: vertex %d is not finite", i);
+            lo[j] = x < lo[j] ? x : lo[j];
+            hi[j] = x > hi[j] ? x : hi[j];
+        }
+    if (nv < 1 || n_tri < 1)
+        return sf_fail(err, SF_ERR_INVALID, "glTF: the character has no triangles");
+    size_t pos_len = 12 * (size_t)nv, idx_len = 12 * (size_t)n_tri;
+    json_t *root = json_pack(
+        "{s:{s:s, s:s}, s:i, s:[{s:[i]}], s:[{s:i, s:[f,f,f], s:s}],"
+        " s:[{s:[{s:{s:i, s:i}, s:i, s:i, s:i}]}],"
+        " s:[{s:s, s:{s:[f,f,f,f], s:f, s:f}, s:b}],"
+        " s:[{s:i, s:i, s:i, s:s, s:[f,f,f], s:[f,f,f]}, {s:i, s:i, s:i, s:s},"
+        " {s:i, s:i, s:I, s:s}],"
+        " s:[{s:i, s:I, s:I, s:i}, {s:i, s:I, s:I, s:i}, {s:i, s:I, s:I, s:i}],"
+        " s:[{s:I}]}",
+        "asset", "version", "2.0", "generator", "sketchface", "scene", 0, "scenes", "nodes", 0,
+        "nodes", "mesh", 0, "scale", 0.01, 0.01, 0.01, "name", c->name,
+        "meshes", "primitives", "attributes", "POSITION", 0, "NORMAL", 1, "indices", 2,
+        "material", 0, "mode", SF_GL_TRIANGLES,
+        "materials", "name", "skin", "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62,
+        0.52, 1.0, "metallicFactor", 0.0, "roughnessFactor", 0.6, "doubleSided", 0,
+        "accessors", "bufferView", 0, "componentType", SF_GL_FLOAT, "count", nv, "type", "VEC3",
+        "min", (double)lo[0], (double)lo[1], (double)lo[2], "max", (double)hi[0], (double)hi[1],
+        (double)hi[2], "bufferView", 1, "componentType", SF_GL_FLOAT, "count", nv, "type", "VEC3",
+        "bufferView", 2, "componentType", SF_GL_UNSIGNED_INT, "count", (json_int_t)(3 * n_tri),
+        "type", "SCALAR",
+        "bufferViews", "buffer", 0, "byteOffset", (json_int_t)0, "byteLength", (json_int_t)pos_len,
+        "target", SF_GL_ARRAY_BUFFER, "buffer", 0, "byteOffset", (json_int_t)pos_len,
+        "byteLength", (json_int_t)pos_len, "target", SF_GL_ARRAY_BUFFER, "buffer", 0,
+        "byteOffset", (json_int_t)(2 * pos_len), "byteLength", (json_int_t)idx_len, "target",
+        SF_GL_ELEMENT_ARRAY_BUFFER,
+        "buffers", "byteLength", (json_int_t)(2 * pos_len + idx_len));
+    char *json = root ? json_dumps(root, JSON_COMPACT) : NULL;
+    json_decref(root);
+    float *normals = malloc(sizeof *normals * 3 * (size_t)nv);
+    if (!json || !normals) {
+        free(json);
+        free(normals);
+        return sf_fail(err, SF_ERR_NOMEM, "glTF: out of memory");
+    }
+    vertex_normals(c, vertices, normals);
+    unsigned char *p = sf_glb_layout(out, json, strlen(json), 2 * pos_len + idx_len, "glTF", err);
+    free(json);
+    if (!p) {
+        free(normals);
+        return err && err->code ? err->code : SF_ERR_NOMEM;
+    }
+    for (size_t i = 0; i < 3 * (size_t)nv; i++)
+        p = sf_glb_put_float(p, (float)vertices[i]);
+    for (size_t i = 0; i < 3 * (size_t)nv; i++)
+        p = sf_glb_put_float(p, normals[i]);
+    free(normals);
+    for (int f = 0; f < c->n_faces; f++) {
+        const int *fv = c->face_vertices + c->face_start[f];
+        int deg = c->face_start[f + 1] - c->face_start[f];
+        for (int k = 1; k + 1 < deg; k++) {
+            p = sf_glb_put32(p, (uint32_t)fv[0]);
+            p = sf_glb_put32(p, (uint32_t)fv[k]);
+            p = sf_glb_put32(p, (uint32_t)fv[k + 1]);
+        }
+    }
+    return SF_OK;
+}
