@@ -847,6 +847,29 @@ class ServerTest(unittest.TestCase):
             self.assertEqual(run.returncode, 0, run.stderr)
             self.assertGreater(os.path.getsize(packed), 1000)
 
+    def test_rig_weights(self):
+        # A training pose from its FPs: its own target at 1, the others near 0.
+        verts, fps = training_fps(1)
+        status, h, body = request(self.port, "POST", "/v1/characters/%s/pose?weights=rig" % CHAR,
+                                  json.dumps({"feature_points": dict(fps)}).encode(),
+                                  {"Content-Type": "application/json", "Accept": "application/json"})
+        self.assertEqual(status, 200)
+        doc = json.loads(body)
+        w = doc["rig_weights"]
+        self.assertEqual(len(w), 35)
+        top = max(w, key=w.get)
+        self.assertEqual(top, pose_obj(1)[1])
+        self.assertAlmostEqual(w[top], 1.0, delta=0.02)
+        self.assertTrue(all(0.0 <= x <= 1.0 for x in w.values()))
+        self.assertLess(sum(x for k, x in w.items() if k != top), 0.05)
+        self.assertLess(doc["rig_residual_cm"], 0.01)
+        # Only with a JSON reply, and only "rig".
+        for q, accept in (("weights=rig", "application/x-draco"), ("weights=all", "application/json")):
+            status = request(self.port, "POST", "/v1/characters/%s/pose?%s" % (CHAR, q),
+                             json.dumps(SMILE).encode(),
+                             {"Content-Type": "application/json", "Accept": accept})[0]
+            self.assertEqual(status, 400, q)
+
     def test_strict_request_heads(self):
         # RFC 9112: exactly one Host in HTTP/1.1; field names are tokens.
         for head in (b"GET /healthz HTTP/1.1\r\n\r\n",

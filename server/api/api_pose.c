@@ -21,6 +21,23 @@ static const sf_mesh_format offer_format[N_OFFERS] = {
     SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_DRACO, SF_MESH_FORMAT_RAW, SF_MESH_FORMAT_OBJ,
     SF_MESH_FORMAT_GLB};
 
+/* ?weights=rig: the rig's targets (for the bundled characters, the example
+ * poses) weighted in [0, 1] to reproduce the pose's mesh, by bounded least
+ * squares, and how far that mesh is from the pose (RMS, cm). */
+static void add_rig_weights(json_t *doc, const sf_entry *e, const double *vertices)
+{
+    const sf_model *m = &e->model;
+    double w[64], rms;
+    if (!vertices || sf_regions_rig_weights(&m->regions, m->neutral, vertices,
+                                            m->character.n_vertices, w, &rms, NULL) != SF_OK)
+        return;
+    json_t *weights = json_object();
+    for (int i = 0; i < m->regions.n_ex; i++)
+        json_object_set_new(weights, m->character.pose_names[i + 1], json_real(w[i]));
+    json_object_set_new(doc, "rig_weights", weights);
+    json_object_set_new(doc, "rig_residual_cm", json_real(rms));
+}
+
 static void json_reply(sf_pose_job *j, sf_conn *c)
 {
     sf_http_request *r = sf_http_current_request(c);
@@ -29,7 +46,10 @@ static void json_reply(sf_pose_job *j, sf_conn *c)
                               j->status == 400 ? "bad pose request" : "posing failed",
                               j->err.message);
     } else if (j->offer == OFFER_JSON) {
-        sf_http_respond_json(c, r, 200, sf_pose_outcome_json(j->entry, j->req, &j->outcome));
+        json_t *doc = sf_pose_outcome_json(j->entry, j->req, &j->outcome);
+        if (doc && j->rig)
+            add_rig_weights(doc, j->entry, j->outcome.result.vertices);
+        sf_http_respond_json(c, r, 200, doc);
     } else {
         char hdr[160];
         snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n%s",
@@ -50,8 +70,15 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     }
     int stream = sf_api_mesh_stream(c, r, offer == OFFER_DRACO);
     int plain = stream < 0 ? 0 : sf_api_gltf_plain(c, r, offer == OFFER_GLB);
+    char wq[8];
+    int rig = sf_http_query_param(r, "weights", wq, sizeof wq);
     if (stream < 0 || plain < 0)
         return;
+    if (rig < 0 || (rig > 0 && (strcmp(wq, "rig") || offer != OFFER_JSON))) {
+        sf_http_respond_error(c, r, 400, "bad query",
+                              "weights=rig, with Accept: application/json (the reply lists them)");
+        return;
+    }
     sf_pose_job *j = sf_pose_job_new(e, json_reply);
     if (!j) {
         sf_http_respond_error(c, r, 503, "out of memory", "");
@@ -66,11 +93,13 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     j->req = &j->json.req;
     j->offer = offer;
     j->stream = stream;
-    j->with_mesh = offer != OFFER_JSON;
+    j->rig = rig > 0;
+    j->with_mesh = offer != OFFER_JSON || j->rig;
     j->json.req.want_alternatives = offer == OFFER_JSON; /* only the JSON reply lists them */
     j->format = stream  ? SF_MESH_FORMAT_DRACO_STREAM_RAW
                 : plain ? SF_MESH_FORMAT_GLB_PLAIN
-                        : offer_format[offer];
+                : j->rig ? SF_MESH_FORMAT_RAW /* the vertices are what is wanted */
+                         : offer_format[offer];
     sf_pose_job_submit(j, c);
 }
 

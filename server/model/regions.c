@@ -464,6 +464,18 @@ static sf_code build_examples(sf_regions *rs, const sf_model *m, sf_error *err)
             rs->D[(size_t)j * rs->ld + i] = (float)(v[j] - m->neutral[j]);
         free(v);
     }
+    /* DᵀD, for the rig weights. */
+    if (!(rs->mesh_gram = calloc((size_t)n * n, sizeof *rs->mesh_gram)))
+        return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+    for (size_t j = 0; j < 3 * (size_t)nv; j++) {
+        const float *row = rs->D + j * rs->ld;
+        for (int a = 0; a < n; a++)
+            for (int b = a; b < n; b++)
+                rs->mesh_gram[(size_t)a * n + b] += (double)row[a] * row[b];
+    }
+    for (int a = 0; a < n; a++)
+        for (int b = 0; b < a; b++)
+            rs->mesh_gram[(size_t)a * n + b] = rs->mesh_gram[(size_t)b * n + a];
     /* ‖F‖₂², the scale of the ridge. */
     double *A = malloc(sizeof *A * 3 * (size_t)nf * n), *s = malloc(sizeof *s * (size_t)n);
     double *Vt = malloc(sizeof *Vt * (size_t)n * n);
@@ -529,7 +541,55 @@ void sf_regions_free(sf_regions *rs)
     free(rs->fp_region);
     free(rs->D);
     free(rs->F);
+    free(rs->mesh_gram);
     memset(rs, 0, sizeof *rs);
+}
+
+sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, const double *vertices,
+                               int n_vertices, double *w, double *rms_cm, sf_error *err)
+{
+    int n = rs->n_ex;
+    if (n > 64)
+        return sf_fail(err, SF_ERR_INVALID, "rig weights: at most 64 examples");
+    double b[64] = {0}, dd = 0.0;
+    for (size_t j = 0; j < 3 * (size_t)n_vertices; j++) {
+        double d = vertices[j] - neutral[j];
+        const float *row = rs->D + j * rs->ld;
+        for (int i = 0; i < n; i++)
+            b[i] += row[i] * d;
+        dd += d * d;
+    }
+    /* min ½ wᵀGw − bᵀw over the box, by projected coordinate descent: the
+     * problem is small (n × n) and convex; sweeps until nothing moves. */
+    const double *G = rs->mesh_gram;
+    for (int i = 0; i < n; i++)
+        w[i] = 0.0;
+    for (int sweep = 0; sweep < 500; sweep++) {
+        double moved = 0.0;
+        for (int i = 0; i < n; i++) {
+            if (G[(size_t)i * n + i] <= 0.0)
+                continue;
+            double g = -b[i];
+            for (int k = 0; k < n; k++)
+                g += G[(size_t)i * n + k] * w[k];
+            double x = w[i] - g / G[(size_t)i * n + i];
+            x = x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x;
+            moved = fmax(moved, fabs(x - w[i]));
+            w[i] = x;
+        }
+        if (moved < 1e-10)
+            break;
+    }
+    if (rms_cm) { /* ‖Dw − d‖² = wᵀGw − 2bᵀw + dᵀd */
+        double r = dd;
+        for (int i = 0; i < n; i++) {
+            r -= 2.0 * b[i] * w[i];
+            for (int k = 0; k < n; k++)
+                r += w[i] * G[(size_t)i * n + k] * w[k];
+        }
+        *rms_cm = sqrt(fmax(r, 0.0) / n_vertices);
+    }
+    return SF_OK;
 }
 
 int sf_regions_find(const sf_regions *rs, const char *name)

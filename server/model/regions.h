@@ -36,12 +36,20 @@ typedef struct sf_regions {
                                 displacements, vertex-major, for 8-wide dot products */
     double *F;               /* 3·n_features × n_ex: the same at the FPs */
     double ridge;            /* λ of the prior on Δz (scaled to ‖F‖²) */
+    double *mesh_gram;       /* n_ex × n_ex: DᵀD over the whole mesh (rig weights) */
 } sf_regions;
 
 /* Regions, weights and bases from m (its training poses, topology and, when
  * the character has them, its contours). Deterministic. */
 sf_code sf_regions_build(sf_regions *rs, const struct sf_model *m, sf_error *err);
 void sf_regions_free(sf_regions *rs);
+
+/* The weights in [0, 1] of the examples (the rig's targets: mesh = neutral
+ * + Σ w_i (example_i − neutral)) that best reproduce vertices (n_vertices×3),
+ * by bounded least squares; w gets n_ex values, *rms_cm (may be NULL) the
+ * vertices' RMS distance to the weights' mesh. */
+sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, const double *vertices,
+                               int n_vertices, double *w, double *rms_cm, sf_error *err);
 
 /* Index of a region by name, or -1. */
 int sf_regions_find(const sf_regions *rs, const char *name);

@@ -29,6 +29,7 @@ struct sf_pose_job {
     /* the transport's reply, on the loop thread, while the connection lives */
     void (*reply)(sf_pose_job *j, sf_conn *c);
     int offer, stream;           /* HTTP: the negotiated type, ?mesh=stream */
+    int rig;                     /* HTTP JSON: ?weights=rig (the mesh kept, raw) */
     uint32_t request_id;         /* frames: the request's id and mesh format */
     uint8_t sfp_mesh_format;
 };
