@@ -275,18 +275,26 @@ static void test_failures_leave_nothing(void **state)
     assert_int_equal(sf_registry_load(&r, path, NULL, &draco, NULL, &err), SF_ERR_INVALID);
     assert_non_null(strstr(err.message, "no character folders"));
     assert_registry_empty(&r);
-    /* A broken character after a good one, and before: the whole load
-     * fails, the good one freed (ASan checks for leaks). */
+    /* A broken character after a good one, and before: it is listed as
+     * failed with its message, the good one serves (ASan checks that the
+     * broken one's half-loaded parts are freed). */
     tu_write_file(dir, "b-tiny/features.tsv", "id\tname\n1\n");
-    err = (sf_error){0};
-    assert_int_not_equal(sf_registry_load(&r, dir, NULL, &draco, NULL, &err), SF_OK);
-    assert_non_null(strstr(err.message, "features.tsv"));
-    assert_registry_empty(&r);
-    run("mv '%s/b-tiny' '%s/0-broken'", dir, dir);
-    err = (sf_error){0};
-    assert_int_not_equal(sf_registry_load(&r, dir, NULL, &draco, NULL, &err), SF_OK);
-    assert_registry_empty(&r);
-    /* A character whose pose file is missing. */
+    for (int order = 0; order < 2; order++) {
+        if (order)
+            run("mv '%s/b-tiny' '%s/0-broken'", dir, dir);
+        err = (sf_error){0};
+        assert_int_equal(sf_registry_load(&r, dir, NULL, &draco, NULL, &err), SF_OK);
+        assert_int_equal(r.n, 1);
+        assert_string_equal(r.entries[0].id, "a-tiny");
+        assert_int_equal(r.n_failed, 1);
+        assert_string_equal(r.failed[0].id, order ? "0-broken" : "b-tiny");
+        assert_non_null(strstr(r.failed[0].message, "features.tsv"));
+        assert_non_null(sf_registry_failed(&r, r.failed[0].id, strlen(r.failed[0].id)));
+        assert_null(sf_registry_find(&r, r.failed[0].id, strlen(r.failed[0].id)));
+        sf_registry_free(&r);
+        assert_registry_empty(&r);
+    }
+    /* The only character broken (its pose file missing): nothing to serve. */
     run("rm -r '%s/0-broken' && rm '%s/a-tiny/poses/03.obj'", dir, dir);
     err = (sf_error){0};
     assert_int_not_equal(sf_registry_load(&r, dir, NULL, &draco, NULL, &err), SF_OK);
