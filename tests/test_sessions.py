@@ -1240,6 +1240,39 @@ class PoisonTest(unittest.TestCase):
         self.assertLess(len(kept), len(text) / 4)
         self.assertEqual(json.loads(kept)["strokes"], json.loads(text)["strokes"])
 
+    def test_a_session_log_is_bounded(self):
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data, "--max-session-bytes", "4096")
+        try:
+            sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+            a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            a.recv_state()
+            edit = {"type": "stroke", "strokes": SMILE["strokes"]}
+            refused = None
+            for k in range(20):
+                a.send_json(edit)
+                doc = a.recv_json(("ack", "error"))
+                if doc["type"] == "error":
+                    refused = doc
+                    break
+                a.recv_state()
+            self.assertIsNotNone(refused, "the log filled up")
+            self.assertEqual((refused["status"], refused["error"]), (507, "session storage full"))
+            a.send_json({"type": "undo"})  # small edits still fit...
+            a.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+        # ...and the bound holds after a restart (the log's size is read back).
+        srv = ts.Server("--data", data, "--max-session-bytes", "4096")
+        try:
+            b = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            b.recv_state()
+            b.send_json(edit)
+            self.assertEqual(b.recv_json(("ack", "error"))["status"], 507)
+            b.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
     def test_an_unreadable_session_is_skipped_at_start(self):
         data = tempfile.mkdtemp(prefix="sketchface-data-")
         srv = ts.Server("--data", data)

@@ -26,6 +26,7 @@ void sf_server_config_default(sf_server_config *c)
         .drain_timeout_ms = 10000,
         .max_sessions = 1000,
         .max_participants = 64,
+        .max_session_bytes = 64LL << 20,
         .threads = -1,
         .loops = 1,
     };

@@ -26,6 +26,7 @@ typedef struct sf_server_config {
     const char *data_dir;        /* sessions database folder, NULL: the per-user default */
     int max_sessions;            /* open sessions: 503 beyond */
     int max_participants;        /* WebSocket clients per session: 503 beyond */
+    long long max_session_bytes; /* edit log bytes a session may hold: 507 beyond */
     const char *instance_name;   /* X-Sketchface-Instance and /healthz, NULL: none */
     const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */

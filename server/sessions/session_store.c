@@ -217,6 +217,20 @@ static sf_code once_int(sf_store *s, const char *sql, long *v, sf_error *err)
     return c;
 }
 
+int64_t sf_store_log_bytes(sf_store *s, const char *id)
+{
+    sqlite3_stmt *st = NULL;
+    int64_t n = -1;
+    static const char sql[] =
+        "SELECT coalesce(sum(length(payload)), 0) FROM edits WHERE session = ?";
+    if (sqlite3_prepare_v2(s->db, sql, -1, &st, NULL) == SQLITE_OK &&
+        sqlite3_bind_text(st, 1, id, -1, SQLITE_STATIC) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW)
+        n = sqlite3_column_int64(st, 0);
+    sqlite3_finalize(st);
+    return n;
+}
+
 int64_t sf_store_bytes(sf_store *s)
 {
     long pages, size;

@@ -96,6 +96,9 @@ typedef void (*sf_store_edit_fn)(void *ctx, int64_t seq, const char *kind,
 sf_code sf_store_edits(sf_store *s, const char *session, int64_t after_seq, int limit,
                        sf_store_edit_fn fn, void *ctx, sf_error *err);
 
+/* The bytes of session id's edit log (its payloads), or -1. */
+int64_t sf_store_log_bytes(sf_store *s, const char *id);
+
 /* The database's size in bytes (page count x page size), or -1. */
 int64_t sf_store_bytes(sf_store *s);
 

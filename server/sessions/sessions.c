@@ -104,6 +104,7 @@ struct sf_session {
     char gesture[40];
     int gesture_by;
     int64_t gesture_seq;
+    int64_t log_bytes;     /* its edit log's payloads in the store (--max-session-bytes) */
 };
 
 struct sf_sessions {
@@ -922,6 +923,7 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
         return;
     }
     pl->next = NULL; /* the history's now */
+    s->log_bytes += pl->logged ? (int64_t)strlen(pl->logged) : 0;
     all->srv->metrics.store_bytes = sf_store_bytes(all->store);
     snprintf(s->gesture, sizeof s->gesture, "%s", pl->gesture);
     s->gesture_by = pl->by;
@@ -1055,7 +1057,17 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     sf_edit_error why;
     int ok = sf_edit_decode(msg->data, msg->len, msg->binary, s->entry,
                             s->all->srv->cfg.max_frame_bytes, &ed, &why) == 0;
-    if (ok) {
+    if (ok && s->log_bytes + (int64_t)strlen(ed.logged) > s->all->srv->cfg.max_session_bytes) {
+        /* Bounded storage: the session's log may not grow past the limit. */
+        why = (sf_edit_error){.status = 507, .error = "session storage full",
+                              .ref = json_incref(ed.ref)};
+        snprintf(why.detail, sizeof why.detail,
+                 "the session's edit log holds %lld of %lld bytes (--max-session-bytes): "
+                 "start a new session", (long long)s->log_bytes,
+                 (long long)s->all->srv->cfg.max_session_bytes);
+        sf_edit_free(&ed);
+        ok = 0;
+    } else if (ok) {
         ok = plan_edit(s, &ed, msg, &pl, &why) == 0;
         sf_edit_free(&ed);
     }
@@ -1354,6 +1366,7 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
         session_free(s);
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     }
+    s->log_bytes = sf_store_log_bytes(all->store, s->id);
     render_latest(s, 0, "restore");
     return SF_OK;
 }

@@ -48,6 +48,8 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "                              else $XDG_DATA_HOME/sketchface or ~/.local/share/sketchface)\n"
             "  --max-sessions N            open shared sessions (default %d)\n"
             "  --max-participants N        WebSocket clients per session (default %d)\n"
+            "  --max-session-bytes N       edit log a session may hold, else edits get 507\n"
+            "                              (default %lld)\n"
             "  --draco-bits N              position quantisation bits, 8-20 (default %d)\n"
             "  --draco-speed N             Draco speed 0 (smallest) - 10 (fastest) (default %d)\n"
             "  --draco-stream-entropy      pose stream replies through Draco's entropy coder, as\n"
@@ -75,7 +77,7 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
             d->write_timeout_ms, d->drain_timeout_ms, d->max_sessions, d->max_participants,
-            draco->position_bits, draco->speed);
+            d->max_session_bytes, draco->position_bits, draco->speed);
 }
 
 /* A whole decimal number in [lo, hi], or exit with a message. */
@@ -157,7 +159,7 @@ int main(int argc, char **argv)
     double stroke_reach = SF_STROKE_REACH_CM;
     enum { LISTEN = 256, LISTEN_BINARY, CHARACTERS, MODELS, WEB, ACCESS_LOG, MAX_CONN,
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
-           WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, DRACO_BITS,
+           WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, MAX_SESSION_BYTES, DRACO_BITS,
            DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
            INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH };
     static const struct option opts[] = {
@@ -180,6 +182,7 @@ int main(int argc, char **argv)
         {"data", required_argument, NULL, DATA},
         {"max-sessions", required_argument, NULL, MAX_SESSIONS},
         {"max-participants", required_argument, NULL, MAX_PARTICIPANTS},
+        {"max-session-bytes", required_argument, NULL, MAX_SESSION_BYTES},
         {"draco-bits", required_argument, NULL, DRACO_BITS},
         {"draco-speed", required_argument, NULL, DRACO_SPEED},
         {"draco-stream-entropy", no_argument, NULL, DRACO_STREAM_ENTROPY},
@@ -221,6 +224,7 @@ int main(int argc, char **argv)
         case DATA: cfg.data_dir = optarg; break;
         case MAX_SESSIONS: cfg.max_sessions = (int)number(name, optarg, 1, 1 << 20); break;
         case MAX_PARTICIPANTS: cfg.max_participants = (int)number(name, optarg, 1, 1 << 16); break;
+        case MAX_SESSION_BYTES: cfg.max_session_bytes = number(name, optarg, 4096, 1LL << 40); break;
         case DRACO_BITS: draco.position_bits = (int)number(name, optarg, 8, 20); break;
         case DRACO_SPEED: draco.speed = (int)number(name, optarg, 0, 10); break;
         case DRACO_STREAM_ENTROPY: draco.stream_entropy = 1; break;
