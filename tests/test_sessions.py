@@ -18,6 +18,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import unittest
 
@@ -397,6 +398,34 @@ class SessionTest(unittest.TestCase):
                                         {"Content-Type": "application/json"})[0], 400)
         self.assertEqual(ts.request(self.srv.http_port, "POST", path + "?fps=9999", body,
                                     {"Content-Type": "application/json"})[0], 400)
+
+    def test_animations_do_not_stall_the_loop(self):
+        """Animations are built in the compute pool: four 240-frame Draco
+        animations at once (each ~0.5-1 s of encoding) leave /healthz
+        answering (it used to wait for all of them)."""
+        path = "/v1/characters/%s/animate?fps=240" % CHAR
+        body = open(os.path.join(os.path.dirname(__file__), "data", "keyframes.json"), "rb").read()
+        results = []
+
+        def fetch():
+            results.append(ts.request(self.srv.http_port, "POST", path, body,
+                                      {"Content-Type": "application/json",
+                                       "Accept": "application/x-sketchface"})[0])
+
+        threads = [threading.Thread(target=fetch) for _ in range(4)]
+        for t in threads:
+            t.start()
+        time.sleep(0.05)
+        worst = 0.0
+        while any(t.is_alive() for t in threads):
+            t0 = time.time()
+            self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
+            worst = max(worst, time.time() - t0)
+            time.sleep(0.02)
+        for t in threads:
+            t.join()
+        self.assertEqual(results, [200] * 4)
+        self.assertLess(worst, 0.5, "/healthz waited %.2f s" % worst)
 
     def test_animation_draco_frames(self):
         """Accept: application/x-sketchface: one POSE_REPLY frame per animation

@@ -17,11 +17,12 @@ struct json_t *sf_api_character_json(const struct sf_entry *e);
 void sf_api_mesh(sf_conn *c, sf_http_request *r, const struct sf_entry *e);
 /* POST /v1/characters/{id}/pose */
 void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len);
-/* An animation of e's keyframes k (NULL: parsed from r's JSON body) at
- * ?fps=N (default 24): glTF (default) or JSON frames, as Accept asks.
- * POST /v1/characters/{id}/animate, and a session's animation. */
+/* An animation of e's keyframes k (NULL: parsed from r's JSON body; else
+ * taken: *k is left empty) at ?fps=N (default 24): glTF (default), JSON or
+ * Draco frames, as Accept asks, built in the compute pool (the loop only
+ * sends it). POST /v1/characters/{id}/animate, and a session's animation. */
 void sf_api_animate(sf_conn *c, sf_http_request *r, const struct sf_entry *e,
-                    const struct sf_keyframes *k);
+                    struct sf_keyframes *k);
 /* /v1/sessions[/{id}[/ws|/animation|/animation.glb]] */
 void sf_api_sessions(sf_conn *c, sf_http_request *r);
 /* GET /metrics */

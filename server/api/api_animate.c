@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "compute_pool.h"
 #include "gltf_animation.h"
 #include "http_negotiate.h"
 #include "api.h"
@@ -21,54 +22,85 @@
 
 static const char *const offers[] = {SF_MEDIA_GLB, SF_MEDIA_JSON, SF_MEDIA_FRAMES};
 
-/* Draco frames are encoded on the event loop (~5 ms each) until encoding
- * moves to a compute pool: a bound keeps one reply under a few seconds. */
+/* Draco frames cost ~1-5 ms each: a bound keeps one reply to seconds. */
 #define MAX_DRACO_FRAMES 600
 
-static void frames_json(sf_conn *c, sf_http_request *r, const sf_keyframes *k, double fps)
+/* An animation reply, built on a compute thread (a 600-frame Draco reply,
+ * or a 256-keyframe JSON one, used to stall the event loop for seconds):
+ * the job owns its keyframes; the loop only sends what it made. */
+typedef struct anim_job {
+    sf_job job;                 /* job.owner: the connection, NULL once it closed */
+    const sf_entry *entry;
+    sf_keyframes k;
+    double fps;
+    int offer;
+    /* the reply */
+    int status;
+    const char *error;
+    sf_error err;
+    sfp_buf body;
+    char headers[96];
+} anim_job;
+
+static int fail(anim_job *j, int status, const char *error)
 {
+    j->status = status;
+    j->error = error;
+    return status;
+}
+
+static void frames_json(anim_job *j)
+{
+    const sf_keyframes *k = &j->k;
     sf_anim_frames f;
-    sf_error err = {0};
-    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &f, &err) != SF_OK) {
-        sf_http_respond_error(c, r, 400, "bad animation", err.message);
+    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &f, &j->err) !=
+        SF_OK) {
+        fail(j, 400, "bad animation");
         return;
     }
     json_t *frames = json_array();
     double *fp = malloc(sizeof *fp * (size_t)k->dim);
-    for (int j = 0; fp && j < f.n_frames; j++) {
-        sf_spline_blend(f.weights + (size_t)j * k->n, k->n, k->values, k->dim, fp);
+    for (int i = 0; fp && i < f.n_frames; i++) {
+        sf_spline_blend(f.weights + (size_t)i * k->n, k->n, k->values, k->dim, fp);
         json_t *xyz = json_array();
-        for (int i = 0; i < k->dim; i += 3)
-            json_array_append_new(xyz, json_pack("[f,f,f]", fp[i], fp[i + 1], fp[i + 2]));
-        json_array_append_new(frames, json_pack("{s:f, s:o}", "time", f.times[j],
+        for (int d = 0; d < k->dim; d += 3)
+            json_array_append_new(xyz, json_pack("[f,f,f]", fp[d], fp[d + 1], fp[d + 2]));
+        json_array_append_new(frames, json_pack("{s:f, s:o}", "time", f.times[i],
                                                 "feature_points", xyz));
     }
     free(fp);
-    sf_http_respond_json(c, r, 200,
-                         json_pack("{s:f, s:f, s:i, s:o}", "fps", fps, "tension", k->tension,
-                                   "keyframes", k->n, "frames", frames));
+    json_t *doc = json_pack("{s:f, s:f, s:i, s:o}", "fps", j->fps, "tension", k->tension,
+                            "keyframes", k->n, "frames", frames);
+    /* As every JSON reply is written (sf_http_respond_json). */
+    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
+    json_decref(doc);
+    if (text)
+        sfp_put_bytes(&j->body, text, strlen(text));
+    free(text);
     sf_anim_frames_free(&f);
+    if (!text || j->body.failed)
+        fail(j, 503, "out of memory");
 }
 
-/* Frame j's mesh is posed from its own FPs (as `sketchface animate
+/* Frame i's mesh is posed from its own FPs (as `sketchface animate
  * --obj-dir`), or blended from the keyframes' own meshes where they have
  * them (a session's), and Draco-encoded; the frames go back to back,
- * request id j. */
-static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
-                              const sf_keyframes *k, double fps)
+ * request id i. */
+static void frames_sketchface(anim_job *j)
 {
+    const sf_keyframes *k = &j->k;
+    const sf_entry *e = j->entry;
     sf_anim_frames f;
-    sf_error err = {0};
-    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &f, &err) != SF_OK) {
-        sf_http_respond_error(c, r, 400, "bad animation", err.message);
+    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &f, &j->err) !=
+        SF_OK) {
+        fail(j, 400, "bad animation");
         return;
     }
     if (f.n_frames > MAX_DRACO_FRAMES) {
-        char detail[160];
-        snprintf(detail, sizeof detail,
-                 "%d frames; Draco frames are limited to %d: lower fps, or ask for glTF",
-                 f.n_frames, MAX_DRACO_FRAMES);
-        sf_http_respond_error(c, r, 400, "too many frames", detail);
+        sf_fail(&j->err, SF_ERR_INVALID,
+                "%d frames; Draco frames are limited to %d: lower fps, or ask for glTF",
+                f.n_frames, MAX_DRACO_FRAMES);
+        fail(j, 400, "too many frames");
         sf_anim_frames_free(&f);
         return;
     }
@@ -78,44 +110,85 @@ static void frames_sketchface(sf_conn *c, sf_http_request *r, const sf_entry *e,
     o.result.fps = malloc(sizeof(double) * (size_t)k->dim);
     o.result.vertices = malloc(sizeof(double) * 3 * (size_t)m->character.n_vertices);
     sfp_pose_request want = {.mesh_format = SFP_MESH_DRACO};
-    sfp_buf body = {0};
-    int status = o.result.fps && o.result.vertices ? 200 : 503;
-    for (int j = 0; j < f.n_frames && status == 200; j++) {
+    j->status = o.result.fps && o.result.vertices ? 200 : 503;
+    for (int i = 0; i < f.n_frames && j->status == 200; i++) {
         double t0 = sf_monotonic_seconds();
-        sf_spline_blend(f.weights + (size_t)j * k->n, k->n, k->values, k->dim, o.result.fps);
+        sf_spline_blend(f.weights + (size_t)i * k->n, k->n, k->values, k->dim, o.result.fps);
         if (k->meshes) /* the FP → mesh map is affine: a blend of the keyframes' meshes */
-            sf_spline_blend(f.weights + (size_t)j * k->n, k->n, k->meshes,
+            sf_spline_blend(f.weights + (size_t)i * k->n, k->n, k->meshes,
                             3 * m->character.n_vertices, o.result.vertices);
-        else if (sf_model_fps_to_mesh(m, o.result.fps, o.result.vertices, &err) != SF_OK) {
-            status = 500;
-            break;
-        }
+        else if (sf_model_fps_to_mesh(m, o.result.fps, o.result.vertices, &j->err) != SF_OK)
+            j->status = 500;
         o.stage_seconds[2] = sf_monotonic_seconds() - t0;
         o.mesh.len = 0;
-        if (sf_pose_encode_mesh(e, o.result.vertices, SF_MESH_FORMAT_DRACO, &o.mesh,
-                                &o.stage_seconds[3], &err) != SF_OK) {
-            status = 500;
-            break;
-        }
-        sf_frame_pose_reply(&body, (uint32_t)j, e, &want, &o);
+        if (j->status == 200 &&
+            sf_pose_encode_mesh(e, o.result.vertices, SF_MESH_FORMAT_DRACO, &o.mesh,
+                                &o.stage_seconds[3], &j->err) != SF_OK)
+            j->status = 500;
+        if (j->status == 200)
+            sf_frame_pose_reply(&j->body, (uint32_t)i, e, &want, &o);
     }
-    if (body.failed && status == 200)
-        status = 503;
-    if (status != 200) {
-        sf_http_respond_error(c, r, status, "animation frames failed",
-                              status == 503 ? "out of memory" : err.message);
-    } else {
-        char headers[96];
-        snprintf(headers, sizeof headers, "Vary: Accept\r\nX-Sketchface-Frames: %d\r\n",
-                 f.n_frames);
-        sf_http_respond(c, r, 200, offers[2], body.data, body.len, headers);
-    }
-    sfp_buf_free(&body);
+    if (j->body.failed && j->status == 200)
+        j->status = 503;
+    if (j->status != 200)
+        j->error = "animation frames failed";
+    snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\nX-Sketchface-Frames: %d\r\n",
+             f.n_frames);
     sf_pose_outcome_free(&o);
     sf_anim_frames_free(&f);
 }
 
-void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, const sf_keyframes *given)
+static void frames_glb(anim_job *j)
+{
+    sf_gltf_buf glb = {0};
+    int n_frames = 0;
+    if (sf_gltf_keyframe_animation(&j->entry->model, &j->k, j->fps, &glb, &n_frames, &j->err) !=
+        SF_OK) {
+        fail(j, j->err.code == SF_ERR_NOMEM ? 503 : 400, "bad animation");
+    } else {
+        sfp_put_bytes(&j->body, glb.data, glb.len);
+        if (j->body.failed)
+            fail(j, 503, "out of memory");
+    }
+    free(glb.data);
+    snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\n");
+}
+
+/* On a compute thread: only the job's own data and the read-only model. */
+static void anim_run(sf_job *job)
+{
+    anim_job *j = (anim_job *)job;
+    j->status = 200;
+    if (j->offer == 1)
+        frames_json(j);
+    else if (j->offer == 2)
+        frames_sketchface(j);
+    else
+        frames_glb(j);
+}
+
+static void anim_done(sf_job *job)
+{
+    anim_job *j = (anim_job *)job;
+    sf_conn *c = job->owner;
+    if (c) {
+        c->job = NULL;
+        sf_http_request *r = sf_http_current_request(c);
+        if (j->status != 200)
+            sf_http_respond_error(c, r, j->status, j->error,
+                                  j->status == 503 && !j->err.message[0] ? "out of memory"
+                                                                        : j->err.message);
+        else
+            sf_http_respond(c, r, 200, offers[j->offer], j->body.data, j->body.len, j->headers);
+    }
+    sf_keyframes_free(&j->k);
+    sfp_buf_free(&j->body);
+    free(j);
+    if (c)
+        sf_conn_progress(c); /* write the reply, then the pipelined requests */
+}
+
+void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyframes *given)
 {
     char text[32];
     double fps = 24;
@@ -131,35 +204,36 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, const sf_
                               "application/x-sketchface (Draco frames)");
         return;
     }
-    sf_keyframes parsed = {0};
-    sf_error err = {0};
-    if (!given) {
+    anim_job *j = calloc(1, sizeof *j);
+    if (!j) {
+        sf_http_respond_error(c, r, 503, "out of memory", "");
+        return;
+    }
+    if (given) { /* the session's: the job takes them */
+        j->k = *given;
+        memset(given, 0, sizeof *given);
+    } else {
         const char *type = sf_http_header_value(r, "content-type");
+        sf_error err = {0};
         if (type && !sf_http_media_is(type, SF_MEDIA_JSON)) {
             sf_http_respond_error(c, r, 415, "unsupported media type", "send application/json");
+            free(j);
             return;
         }
-        if (sf_keyframes_json_parse((const char *)r->body, r->body_len, &e->model, -1, &parsed,
+        if (sf_keyframes_json_parse((const char *)r->body, r->body_len, &e->model, -1, &j->k,
                                     &err) != SF_OK) {
             sf_http_respond_error(c, r, 400, "bad keyframes", err.message);
+            free(j);
             return;
         }
-        given = &parsed;
     }
-    if (offer == 1) {
-        frames_json(c, r, given, fps);
-    } else if (offer == 2) {
-        frames_sketchface(c, r, e, given, fps);
-    } else {
-        sf_gltf_buf glb = {0};
-        int n_frames = 0;
-        if (sf_gltf_keyframe_animation(&e->model, given, fps, &glb, &n_frames, &err) != SF_OK)
-            sf_http_respond_error(c, r, err.code == SF_ERR_NOMEM ? 503 : 400, "bad animation",
-                                  err.message);
-        else
-            sf_http_respond(c, r, 200, offers[0], glb.data, glb.len, "Vary: Accept\r\n");
-        free(glb.data);
-    }
-    if (given == &parsed)
-        sf_keyframes_free(&parsed);
+    j->entry = e;
+    j->fps = fps;
+    j->offer = offer;
+    j->job.run = anim_run;
+    j->job.done = anim_done;
+    j->job.owner = c;
+    c->job = &j->job;
+    c->request_started_ms = 0; /* received whole: no request timeout while it computes */
+    sf_pool_submit(c->srv->pool, &j->job);
 }
