@@ -29,6 +29,29 @@ unsigned char *sf_glb_put_float(unsigned char *p, float x)
     return sf_glb_put32(p, u);
 }
 
+long long sf_glb_fan_triangles(const sf_character *c)
+{
+    long long n = 0;
+    for (int f = 0; f < c->n_faces; f++)
+        if (c->face_start[f + 1] - c->face_start[f] >= 3)
+            n += c->face_start[f + 1] - c->face_start[f] - 2;
+    return n;
+}
+
+unsigned char *sf_glb_put_fan_indices(unsigned char *p, const sf_character *c)
+{
+    for (int f = 0; f < c->n_faces; f++) {
+        const int *fv = c->face_vertices + c->face_start[f];
+        int deg = c->face_start[f + 1] - c->face_start[f];
+        for (int k = 1; k + 1 < deg; k++) {
+            p = sf_glb_put32(p, (uint32_t)fv[0]);
+            p = sf_glb_put32(p, (uint32_t)fv[k]);
+            p = sf_glb_put32(p, (uint32_t)fv[k + 1]);
+        }
+    }
+    return p;
+}
+
 unsigned char *sf_glb_layout(sf_gltf_buf *out, const char *json, size_t json_len, size_t bin_len,
                              const char *what, sf_error *err)
 {

@@ -8,6 +8,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "character.h"
 #include "gltf_export.h"
 
 /* glTF enums the JSON of both writers uses. */
@@ -29,5 +30,11 @@ unsigned char *sf_glb_layout(sf_gltf_buf *out, const char *json, size_t json_len
 /* Little-endian u32 / float32 at p; returns p + 4. */
 unsigned char *sf_glb_put32(unsigned char *p, uint32_t v);
 unsigned char *sf_glb_put_float(unsigned char *p, float x);
+
+/* c's polygons as triangles, each fanned from its first vertex (OBJ vertex
+ * order): their count, and their u32 indices written at p (3 per
+ * triangle; returns the end). */
+long long sf_glb_fan_triangles(const sf_character *c);
+unsigned char *sf_glb_put_fan_indices(unsigned char *p, const sf_character *c);
 
 #endif

@@ -287,15 +287,7 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
         return err && err->code ? err->code : SF_ERR_NOMEM;
     for (int i = 0; i < 3 * nv; i++)
         p = sf_glb_put_float(p, (float)a->base[i]);
-    for (int f = 0; f < c->n_faces; f++) {
-        const int *fv = c->face_vertices + c->face_start[f];
-        int deg = c->face_start[f + 1] - c->face_start[f];
-        for (int k = 1; k + 1 < deg; k++) {
-            p = sf_glb_put32(p, (uint32_t)fv[0]);
-            p = sf_glb_put32(p, (uint32_t)fv[k]);
-            p = sf_glb_put32(p, (uint32_t)fv[k + 1]);
-        }
-    }
+    p = sf_glb_put_fan_indices(p, c);
     for (int i = 0; i < T; i++) {
         const double *t = a->targets + (size_t)i * 3 * nv;
         for (int j = 0; j < 3 * nv; j++)

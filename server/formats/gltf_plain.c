@@ -40,10 +40,7 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
 {
     out->len = 0;
     int nv = c->n_vertices;
-    long long n_tri = 0;
-    for (int f = 0; f < c->n_faces; f++)
-        if (c->face_start[f + 1] - c->face_start[f] >= 3)
-            n_tri += c->face_start[f + 1] - c->face_start[f] - 2;
+    long long n_tri = sf_glb_fan_triangles(c);
     float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int i = 0; i < nv; i++)
         for (int j = 0; j < 3; j++) {
@@ -101,14 +98,6 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
     for (size_t i = 0; i < 3 * (size_t)nv; i++)
         p = sf_glb_put_float(p, normals[i]);
     free(normals);
-    for (int f = 0; f < c->n_faces; f++) {
-        const int *fv = c->face_vertices + c->face_start[f];
-        int deg = c->face_start[f + 1] - c->face_start[f];
-        for (int k = 1; k + 1 < deg; k++) {
-            p = sf_glb_put32(p, (uint32_t)fv[0]);
-            p = sf_glb_put32(p, (uint32_t)fv[k]);
-            p = sf_glb_put32(p, (uint32_t)fv[k + 1]);
-        }
-    }
+    p = sf_glb_put_fan_indices(p, c);
     return SF_OK;
 }
