@@ -8,7 +8,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "compute_pool.h"
 #include "gltf_animation.h"
 #include "http_negotiate.h"
 #include "api.h"
@@ -17,6 +16,7 @@
 #include "media_types.h"
 #include "mesh_formats.h"
 #include "pose_frames.h"
+#include "pose_job.h"
 #include "registry.h"
 #include "server.h"
 
@@ -232,8 +232,5 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
     j->offer = offer;
     j->job.run = anim_run;
     j->job.done = anim_done;
-    j->job.owner = c;
-    c->job = &j->job;
-    c->request_started_ms = 0; /* received whole: no request timeout while it computes */
-    sf_pool_submit(c->srv->pool, &j->job);
+    sf_conn_job_submit(c, &j->job);
 }

@@ -48,14 +48,19 @@ static void done(sf_job *job)
         sf_conn_progress(c); /* write the reply, then the pipelined requests */
 }
 
+void sf_conn_job_submit(sf_conn *c, sf_job *job)
+{
+    job->owner = c;
+    c->job = job;
+    c->request_started_ms = 0; /* received whole: no request timeout while it computes */
+    sf_pool_submit(c->srv->pool, job);
+}
+
 void sf_pose_job_submit(sf_pose_job *j, sf_conn *c)
 {
     j->job.run = run;
     j->job.done = done;
-    j->job.owner = c;
-    c->job = &j->job;
-    c->request_started_ms = 0; /* received whole: no request timeout while it computes */
-    sf_pool_submit(c->srv->pool, &j->job);
+    sf_conn_job_submit(c, &j->job);
 }
 
 int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf_registry *r,

@@ -40,6 +40,10 @@ sf_pose_job *sf_pose_job_new(const sf_entry *e, void (*reply)(sf_pose_job *j, sf
 /* Hand j to c's server pool; c reads nothing more until the reply is queued. */
 void sf_pose_job_submit(sf_pose_job *j, sf_conn *c);
 
+/* The same for any request's job (run and done set): owned by c, which
+ * reads nothing more and has no request timeout until done clears c->job. */
+void sf_conn_job_submit(sf_conn *c, sf_job *job);
+
 /* Free a job that was never submitted. */
 void sf_pose_job_free(sf_pose_job *j);
 
