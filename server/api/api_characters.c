@@ -10,6 +10,7 @@
 #include "mesh_formats.h"
 #include "pose_frames.h"
 #include "server.h"
+#include "sessions.h"
 
 int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco)
 {
@@ -129,6 +130,8 @@ void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
 void sf_api_metrics(sf_conn *c, sf_http_request *r)
 {
     sfp_buf text = {0};
+    if (c->srv->sessions) /* read when scraped, not on every edit */
+        c->srv->metrics.store_bytes = sf_sessions_store_bytes(c->srv->sessions);
     sf_metrics_render(&c->srv->metrics, &text);
     if (text.failed)
         sf_http_respond_error(c, r, 503, "out of memory", "");

@@ -39,7 +39,7 @@ typedef struct sf_metrics {
     /* Session states' pose frames encoded: [0] the full mesh, [1] a pose
      * stream point cloud (each once per state at most, for everyone). */
     uint64_t session_encodes[2];
-    int64_t store_bytes; /* the sessions' database, as of the last commit (0: none) */
+    int64_t store_bytes; /* the sessions' database, read at each scrape (0: none) */
 } sf_metrics;
 
 void sf_metrics_request(sf_metrics *m, sf_route r, int status, double seconds);

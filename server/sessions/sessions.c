@@ -924,7 +924,6 @@ static void finish_edit(sf_session *s, edit_plan *pl, session_job *j)
     }
     pl->next = NULL; /* the history's now */
     s->log_bytes += pl->logged ? (int64_t)strlen(pl->logged) : 0;
-    all->srv->metrics.store_bytes = sf_store_bytes(all->store);
     snprintf(s->gesture, sizeof s->gesture, "%s", pl->gesture);
     s->gesture_by = pl->by;
     s->gesture_seq = s->seq;
@@ -1371,6 +1370,8 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
     return SF_OK;
 }
 
+int64_t sf_sessions_store_bytes(sf_sessions *all) { return sf_store_bytes(all->store); }
+
 int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len)
 {
     for (int k = 0; k < all->n_unreadable; k++)
@@ -1393,8 +1394,6 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
-    if (rc == SF_OK)
-        srv->metrics.store_bytes = sf_store_bytes(all->store);
     if (rc == SF_OK)
         rc = sf_store_open(data_dir, &all->job_store, err);
     if (rc != SF_OK) {

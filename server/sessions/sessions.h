@@ -26,6 +26,8 @@ void sf_sessions_free(sf_sessions *all);
 int sf_sessions_count(const sf_sessions *all);
 sf_session *sf_sessions_at(const sf_sessions *all, int i);
 sf_session *sf_sessions_find(const sf_sessions *all, const char *id, size_t len);
+/* The sessions' database size in bytes (-1 if unknown), for /metrics. */
+int64_t sf_sessions_store_bytes(sf_sessions *all);
 /* 1 if id names a stored session that could not be restored at start. */
 int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len);
 
