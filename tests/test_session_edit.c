@@ -156,6 +156,10 @@ static void test_refusals(void **state)
                    "\"pins\": [\"nose\"]}", 400, "bad edit", "brow_r");
     expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
                    "\"rest\": \"all\"}", 400, "bad edit", "rest");
+    /* A drag keeps the rest, whatever edit carries it. */
+    expect_refused("{\"type\": \"stroke\", \"strokes\": [[[-2.4, -3.5], [0, -3.1]]], "
+                   "\"drag\": {\"8.3\": [1, 2]}, \"rest\": \"infer\"}", 400, "bad edit",
+                   "a drag keeps the rest");
 }
 
 /* "rest", "pins" and "labels" are taken as in POST .../pose. */

@@ -46,7 +46,7 @@ static const struct {
 };
 
 /* A drag_fp message as the pose request it is: {"id", "to"} (one FP) or
- * {"fps": {id: [u, v]}} become "drag"; a drag keeps the rest of the face.
+ * {"fps": {id: [u, v]}} become "drag" (session_refusal keeps it keep).
  * "gesture" (a string or integer: one pointer drag) goes to ed. */
 static const char *drag_request(json_t *doc, sf_edit *ed)
 {
@@ -73,9 +73,6 @@ static const char *drag_request(json_t *doc, sf_edit *ed)
     json_object_del(doc, "id");
     json_object_del(doc, "to");
     json_object_del(doc, "fps");
-    json_t *rest = json_object_get(doc, "rest");
-    if (rest && !(json_is_string(rest) && !strcmp(json_string_value(rest), "keep")))
-        return "a drag keeps the rest of the face: \"rest\" may only be \"keep\"";
     return NULL;
 }
 
@@ -179,6 +176,18 @@ static int decode_tool(json_t *doc, const sf_entry *e, sf_edit *ed, sf_edit_erro
 static const char base_refused[] =
     "\"base\" is for POST .../pose; a session edits its own current pose";
 
+/* What a session refuses of a pose request, JSON or frame, or NULL: a base
+ * (it edits its own pose), and drags with infer (a drag keeps the rest of
+ * the face; an infer edit would pose its strokes in the drag's view). */
+static const char *session_refusal(const sf_pose_request *req)
+{
+    if (req->base)
+        return base_refused;
+    if (req->n_dragged && req->rest == SF_REST_INFER)
+        return "a drag keeps the rest of the face: \"rest\" may only be \"keep\"";
+    return NULL;
+}
+
 /* A binary message: one POSE frame, strokes and/or fixed FPs. */
 static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e,
                         size_t max_frame, sf_edit *ed, sf_edit_error *err)
@@ -199,8 +208,9 @@ static int decode_frame(const unsigned char *data, size_t len, const sf_entry *e
     if (sf_frame_request_from(e, &ed->frame, &ed->fr, &perr) != SF_OK)
         return refuse(err, NULL, 400, "bad pose request", "%s", perr.message);
     ed->have_fr = 1;
-    if (ed->fr.req.base)
-        return refuse(err, NULL, 400, "bad edit", "%s", base_refused);
+    const char *refused = session_refusal(&ed->fr.req);
+    if (refused)
+        return refuse(err, NULL, 400, "bad edit", "%s", refused);
     ed->input = &ed->fr.req;
     ed->kind = SF_EDIT_INPUT;
     snprintf(ed->type, sizeof ed->type, "%s", ed->fr.req.n_strokes ? "stroke" : "set_fps");
@@ -313,8 +323,9 @@ static int decode_json(const unsigned char *data, size_t len, const sf_entry *e,
         }
         ed->have_pj = 1;
         ed->input = &ed->pj.req;
-        if (ed->pj.req.base) {
-            refuse(err, ref, 400, "bad edit", "%s", base_refused);
+        const char *refused = session_refusal(&ed->pj.req);
+        if (refused) {
+            refuse(err, ref, 400, "bad edit", "%s", refused);
             goto done;
         }
     } else if (ed->kind == SF_EDIT_UNDO && json_object_get(doc, "scope")) {
