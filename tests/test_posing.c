@@ -993,6 +993,76 @@ static void test_keep_base_and_pins(void **state)
     assert_int_equal(sf_pose_rest(&req), SF_REST_INFER); /* without a base */
 }
 
+/* Weights replies (morph_basis.h): every kind of pose, rebuilt from the
+ * neutral and the basis's targets, is the mesh the pose gives, within
+ * 1e-3 cm at every vertex; a weights-only request gets the same weights. */
+static void check_weights(const sf_pose_request *base_req, double *worst)
+{
+    sf_pose_request req = *base_req;
+    req.want_mesh = 1;
+    req.want_weights = 1;
+    sf_pose_result r, w;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    assert_non_null(r.weights);
+    double *rebuilt = malloc(sizeof *rebuilt * 3 * ch.n_vertices), mean, max;
+    assert_int_equal(sf_morph_apply(&full, r.weights, rebuilt, &err), SF_OK);
+    mesh_errors(rebuilt, r.vertices, ch.n_vertices, &mean, &max);
+    assert_true(max < 1e-3);
+    *worst = fmax(*worst, max);
+    req.want_mesh = 0;
+    assert_int_equal(sf_pose(&poser, &req, &w, &err), SF_OK);
+    assert_null(w.vertices);
+    assert_memory_equal(w.weights, r.weights, sizeof(float) * full.morph.n_targets);
+    free(rebuilt);
+    sf_pose_result_free(&w);
+    sf_pose_result_free(&r);
+}
+
+static void test_morph_weights(void **state)
+{
+    (void)state;
+    int nf = ch.n_features;
+    const sf_morph_basis *b = &full.morph;
+    assert_int_equal(b->blocks[0].count, 1 + full.dual.back_rank);
+    assert_int_equal(b->n_blocks, 1 + full.regions.n);
+    assert_true(b->n_targets > b->blocks[0].count && b->n_targets < 1 + 36 * b->n_blocks);
+    double worst = 0.0;
+    sf_fixed_fp fx[16], all[256];
+    int n = group_fps("brow_r", pose_index("brows_up"), fx);
+    sf_pose_request req = {.n_fixed = n, .fixed = fx, .rest = SF_REST_INFER};
+    sf_view_named("front", &req.view, NULL);
+    check_weights(&req, &worst); /* the whole expression */
+    req.rest = SF_REST_KEEP;
+    check_weights(&req, &worst); /* one region of the neutral */
+    const double *smile = full.fp_poses + (size_t)pose_index("smile") * 3 * nf;
+    req.base = smile;
+    check_weights(&req, &worst); /* one region of another origin */
+    /* A layered base: the smile with the brow's coefficients, edited again. */
+    sf_pose_result first;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &first, &err), SF_OK);
+    n = group_fps("lips_outer", pose_index("jaw_open"), fx);
+    sf_pose_request again = {.n_fixed = n, .fixed = fx, .base = smile,
+                             .base_coeffs = first.coeffs, .rest = SF_REST_KEEP};
+    sf_view_named("front", &again.view, NULL);
+    check_weights(&again, &worst);
+    sf_pose_result_free(&first);
+    /* A training pose exactly, and the neutral as all zeros. */
+    int jaw = pose_index("jaw_open");
+    sf_pose_request whole = {.n_fixed = fixed_fps(&ch, full.fp_poses + (size_t)jaw * 3 * nf, 0, all),
+                             .fixed = all, .rest = SF_REST_INFER};
+    sf_view_named("front", &whole.view, NULL);
+    check_weights(&whole, &worst);
+    float *w = calloc(b->n_targets, sizeof *w);
+    assert_int_equal(sf_morph_weights(&full, full.fp_poses, NULL, w, &err), SF_OK);
+    for (int t = 0; t < b->n_targets; t++)
+        assert_true(w[t] == 0.0f);
+    free(w);
+    printf("morph basis: %d targets in %d blocks; rebuilt within %.2g cm\n", b->n_targets,
+           b->n_blocks, worst);
+}
+
 static void test_local_control_json(void **state)
 {
     (void)state;
@@ -1045,6 +1115,7 @@ int main(void)
         cmocka_unit_test(test_one_sided_smile_from_strokes),
         cmocka_unit_test(test_symmetry),
         cmocka_unit_test(test_local_control_json),
+        cmocka_unit_test(test_morph_weights),
         cmocka_unit_test(test_stroke_reach),
         cmocka_unit_test(test_one_stroke_closes_the_eye),
         cmocka_unit_test(test_alternatives_on_request),

@@ -194,10 +194,10 @@ done:
     return rc;
 }
 
-sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
-                         int *component, sf_error *err)
+sf_code sf_dual_ppca_latent(const sf_dual_ppca *m, const double *t, float *xr,
+                            int *component, sf_error *err)
 {
-    int qf = m->fp.q, qm = m->mesh.q, df = m->fp.d, dm = m->mesh.d, dz = m->map.d;
+    int qf = m->fp.q, qm = m->mesh.q, df = m->fp.d, dz = m->map.d;
     double buf[512];
     double *work = (size_t)df + 2 * qf + qm <= 512 ? buf
                    : malloc(sizeof *work * ((size_t)df + 2 * qf + qm));
@@ -221,21 +221,26 @@ sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
         dxf[a] = xf[a] - mu[a];
     memcpy(xm, mu + qf, sizeof *xm * qm);
     la_gemv(0, qm, qf, 1.0, m->regress + (size_t)best * qm * qf, qf, dxf, 1.0, xm);
-    int r = m->back_rank;
-    float xr_buf[256], *xr = r <= 256 ? xr_buf : malloc(sizeof *xr * r);
-    if (!xr) {
-        if (work != buf)
-            free(work);
-        return sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
-    }
-    for (int j = 0; j < r; j++)
+    for (int j = 0; j < m->back_rank; j++)
         xr[j] = (float)xm[m->back_cols[j]];
-    la_panels_gemv(dm, r, m->mesh_back, xr, m->mesh.mean, v);
-    if (xr != xr_buf)
-        free(xr);
     if (work != buf)
         free(work);
     if (component)
         *component = best;
     return SF_OK;
+}
+
+sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
+                         int *component, sf_error *err)
+{
+    int r = m->back_rank;
+    float xr_buf[256], *xr = r <= 256 ? xr_buf : malloc(sizeof *xr * r);
+    if (!xr)
+        return sf_fail(err, SF_ERR_NOMEM, "dual PPCA: out of memory");
+    sf_code rc = sf_dual_ppca_latent(m, t, xr, component, err);
+    if (rc == SF_OK)
+        la_panels_gemv(m->mesh.d, r, m->mesh_back, xr, m->mesh.mean, v);
+    if (xr != xr_buf)
+        free(xr);
+    return rc;
 }

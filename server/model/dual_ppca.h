@@ -45,6 +45,11 @@ sf_code sf_dual_ppca_prepare(sf_dual_ppca *m, sf_error *err);
 sf_code sf_dual_ppca_map(const sf_dual_ppca *m, const double *t, double *v,
                          int *component, sf_error *err);
 
+/* The mesh latent of map: v = mesh.mean + mesh_back · xr, xr the back_rank
+ * values (float, as the product uses them) of the conditional mean. */
+sf_code sf_dual_ppca_latent(const sf_dual_ppca *m, const double *t, float *xr,
+                            int *component, sf_error *err);
+
 void sf_dual_ppca_free(sf_dual_ppca *m);
 
 #endif

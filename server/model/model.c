@@ -131,7 +131,8 @@ sf_code sf_model_train(const sf_character *c, const sf_train_opts *o,
     m->opts.dual = dual;
     if ((rc = sf_dual_ppca_fit(&m->dual, m->fp_poses, F3, c->poses, V3, n, &dual,
                                err)) != SF_OK ||
-        (rc = sf_regions_build(&m->regions, m, err)) != SF_OK)
+        (rc = sf_regions_build(&m->regions, m, err)) != SF_OK ||
+        (rc = sf_morph_basis_build(&m->morph, m, err)) != SF_OK)
         goto fail;
     m->train_seconds = now_seconds() - t0;
     return SF_OK;
@@ -147,7 +148,10 @@ sf_code sf_model_prepare(sf_model *m, sf_error *err)
         rc = sf_dual_ppca_prepare(&m->dual, err);
     if (rc == SF_OK) {
         sf_regions_free(&m->regions); /* prepared again */
+        sf_morph_basis_free(&m->morph);
         rc = sf_regions_build(&m->regions, m, err);
+        if (rc == SF_OK)
+            rc = sf_morph_basis_build(&m->morph, m, err);
     }
     return rc;
 }
@@ -217,6 +221,7 @@ void sf_model_free(sf_model *m)
     sf_gmm_free(&m->emission);
     sf_dual_ppca_free(&m->dual);
     sf_regions_free(&m->regions);
+    sf_morph_basis_free(&m->morph);
     memset(m, 0, sizeof *m);
 }
 

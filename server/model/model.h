@@ -8,6 +8,7 @@
 #include "character.h"
 #include "dual_ppca.h"
 #include "gmm.h"
+#include "morph_basis.h"
 #include "mppca.h"
 #include "regions.h"
 #include "sf_error.h"
@@ -43,6 +44,7 @@ typedef struct sf_model {
     sf_gmm emission;        /* n_sketchable 3-D clusters, one per FP */
     sf_dual_ppca dual;      /* FP latent ↔ mesh latent */
     sf_regions regions;     /* for local edits; derived (sf_model_prepare), not stored */
+    sf_morph_basis morph;   /* every posed mesh as weights of fixed targets; derived */
     /* Training record (stored in the model file, for summaries). */
     sf_train_opts opts;
     double fp_log_lik, emission_log_lik;

@@ -62,6 +62,7 @@ void sf_pose_result_free(sf_pose_result *r)
     free(r->coeffs);
     free(r->fps);
     free(r->vertices);
+    free(r->weights);
     memset(r, 0, sizeof *r);
 }
 
@@ -430,7 +431,22 @@ static sf_code check_finite(const sf_model *m, const sf_pose_result *out, sf_err
     for (size_t j = 0; out->vertices && j < 3 * (size_t)m->character.n_vertices; j++)
         if (!isfinite(out->vertices[j]))
             return sf_fail(err, SF_ERR_NUMERIC, "the pose came out non-finite (a vertex)");
+    for (int t = 0; out->weights && t < m->morph.n_targets; t++)
+        if (!isfinite(out->weights[t]))
+            return sf_fail(err, SF_ERR_NUMERIC, "the pose came out non-finite (a weight)");
     return SF_OK;
+}
+
+/* The result's morph weights: an infer pose is its FPs through the global
+ * map, a kept one its base's origin with the coefficients. */
+static sf_code pose_weights(const sf_model *m, const sf_pose_request *req, sf_pose_result *out,
+                            sf_error *err)
+{
+    if (!(out->weights = malloc(sizeof *out->weights * (m->morph.n_targets + 1))))
+        return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    if (out->coeffs)
+        return sf_morph_weights(m, req->base, out->coeffs, out->weights, err);
+    return sf_morph_weights(m, out->fps, NULL, out->weights, err);
 }
 
 sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
@@ -522,6 +538,8 @@ sf_code sf_pose(const sf_poser *p, const sf_pose_request *req,
         out->stage_seconds[2] = now() - t2;
     }
 done:
+    if (rc == SF_OK && req->want_weights)
+        rc = pose_weights(m, req, out, err);
     if (rc == SF_OK)
         rc = check_finite(m, out, err);
     free(obs);

@@ -38,6 +38,7 @@ typedef struct sf_pose_request {
     int n_dragged;        /* FPs put at points of the view; they win over strokes */
     const sf_dragged_fp *dragged;
     int want_mesh;        /* 0: FPs only */
+    int want_weights;     /* 1: the mesh's morph weights too (morph_basis.h) */
     int want_alternatives; /* 1: rank each stroke's readings (labeling.h); costs labelling time */
     sf_rest rest;
     const double *base;   /* the pose edited: 3·n_features FPs; NULL: the neutral */
@@ -53,6 +54,8 @@ typedef struct sf_pose_request {
 typedef struct sf_pose_result {
     double *fps;          /* 3·n_features, FP table order */
     double *vertices;     /* 3·n_vertices (NULL unless want_mesh) */
+    float *weights;       /* morph.n_targets (NULL unless want_weights): the mesh is
+                             neutral + Σ weights·targets, with or without want_mesh */
     int component;        /* FP pose model component used */
     double *coeffs;       /* keep: the base's region coefficients plus the edit's
                              (sf_regions_n_coeffs); NULL for infer */
