@@ -15,6 +15,8 @@ void sf_api_characters(sf_conn *c, sf_http_request *r);
 struct json_t *sf_api_character_json(const struct sf_entry *e);
 /* GET /v1/characters/{id}/mesh[?pose=NAME] */
 void sf_api_mesh(sf_conn *c, sf_http_request *r, const struct sf_entry *e);
+/* GET /v1/characters/{id}/basis.glb[?basis=TAG] (api_basis.c) */
+void sf_api_basis(sf_conn *c, sf_http_request *r, const struct sf_entry *e);
 /* POST /v1/characters/{id}/pose */
 void sf_api_pose(sf_conn *c, sf_http_request *r, const char *id, size_t id_len);
 /* An animation of e's keyframes k (NULL: parsed from r's JSON body; else

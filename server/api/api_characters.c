@@ -2,6 +2,7 @@
 #include "api.h"
 
 #include <jansson.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "http_negotiate.h"
@@ -43,6 +44,21 @@ int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb)
     return is_glb;
 }
 
+/* s percent-encoded as one path segment (unreserved bytes as they are). */
+static void path_segment(const char *s, char *out, size_t cap)
+{
+    size_t n = 0;
+    for (; *s && n + 4 < cap; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if ((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') ||
+            strchr("-._~", ch))
+            out[n++] = (char)ch;
+        else
+            n += (size_t)snprintf(out + n, cap - n, "%%%02X", ch);
+    }
+    out[n] = 0;
+}
+
 json_t *sf_api_character_json(const sf_entry *e)
 {
     const sf_character *c = &e->model.character;
@@ -66,9 +82,17 @@ json_t *sf_api_character_json(const sf_entry *e)
         json_array_append_new(regions, json_pack("{s:s, s:o}", "name", rs->r[k].name,
                                                  "feature_points", ids));
     }
-    return json_pack("{s:s, s:i, s:i, s:o, s:o, s:o}", "id", e->id, "vertices", c->n_vertices,
-                     "faces", c->n_faces, "feature_points", fps, "poses", poses, "regions",
-                     regions);
+    /* The morph basis weights replies refer to (?mesh=weights). */
+    const sf_morph_basis *b = &e->model.morph;
+    char tag[16], url[160];
+    snprintf(tag, sizeof tag, "%08x", (unsigned)b->tag);
+    char id[96];
+    path_segment(e->id, id, sizeof id);
+    snprintf(url, sizeof url, "/v1/characters/%s/basis.glb?basis=%s", id, tag);
+    return json_pack("{s:s, s:i, s:i, s:o, s:o, s:o, s:{s:s, s:i, s:s}}", "id", e->id,
+                     "vertices", c->n_vertices, "faces", c->n_faces, "feature_points", fps,
+                     "poses", poses, "regions", regions, "basis", "tag", tag, "targets",
+                     b->n_targets, "url", url);
 }
 
 void sf_api_characters(sf_conn *c, sf_http_request *r)

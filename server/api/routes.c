@@ -33,13 +33,14 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     char decoded[128];
     int idl = sf_url_decode(id, (size_t)((slash ? slash : end) - id), decoded, sizeof decoded, 0);
     int animate = action && (size_t)(end - action) == 7 && memcmp(action, "animate", 7) == 0;
+    int basis = action && (size_t)(end - action) == 9 && memcmp(action, "basis.glb", 9) == 0;
     r->route = animate || (action && (size_t)(end - action) == 4 && memcmp(action, "pose", 4) == 0)
                    ? SF_ROUTE_POSE
-               : action && (size_t)(end - action) == 4 && memcmp(action, "mesh", 4) == 0
+               : basis || (action && (size_t)(end - action) == 4 && memcmp(action, "mesh", 4) == 0)
                    ? SF_ROUTE_MESH
                : action ? SF_ROUTE_OTHER : SF_ROUTE_CHARACTERS;
     if (r->route == SF_ROUTE_OTHER) {
-        sf_http_respond_error(c, r, 404, "not found", "routes under a character: /mesh, /pose, /animate");
+        sf_http_respond_error(c, r, 404, "not found", "routes under a character: /mesh, /pose, /animate, /basis.glb");
         return;
     }
     const char *allow = r->route == SF_ROUTE_POSE ? "POST" : "GET, HEAD";
@@ -63,6 +64,8 @@ static void character_routes(sf_conn *c, sf_http_request *r)
         sf_api_animate(c, r, e, NULL);
     else if (r->route == SF_ROUTE_POSE)
         sf_api_pose(c, r, e->id, strlen(e->id));
+    else if (basis)
+        sf_api_basis(c, r, e);
     else if (r->route == SF_ROUTE_MESH)
         sf_api_mesh(c, r, e);
     else

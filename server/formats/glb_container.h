@@ -37,4 +37,8 @@ unsigned char *sf_glb_put_float(unsigned char *p, float x);
 long long sf_glb_fan_triangles(const sf_character *c);
 unsigned char *sf_glb_put_fan_indices(unsigned char *p, const sf_character *c);
 
+/* Area-weighted vertex normals of c's polygon fans at positions v
+ * (n_vertices×3), unit length; a vertex of no polygon gets +z. */
+void sf_glb_vertex_normals(const sf_character *c, const double *v, float *n);
+
 #endif

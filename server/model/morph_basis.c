@@ -1,11 +1,14 @@
 #include "morph_basis.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <zlib.h>
 
 #include "linalg.h"
 #include "model.h"
+#include "model_file.h"
 
 void sf_morph_basis_free(sf_morph_basis *b)
 {
@@ -14,45 +17,93 @@ void sf_morph_basis_free(sf_morph_basis *b)
     memset(b, 0, sizeof *b);
 }
 
-/* Region r's directions: the right singular vectors of w_r ⊙ D (over its
- * support) above the cut, appended to *v as n_ex values each; their count. */
+/* Region r's directions: the eigenvectors of (w_r ⊙ D)ᵀ(w_r ⊙ D) (its right
+ * singular vectors) whose singular value is above the cut, appended to *v
+ * as n_ex values each; their count. The Gram matrix is summed in a fixed
+ * order and each vector's largest entry made positive, so that every
+ * server with this model derives the same basis, bit for bit, whatever its
+ * BLAS threads (a threaded SVD is not). */
 static int region_directions(const sf_regions *rs, int r, double **v, int have, sf_error *err)
 {
     const sf_region *g = &rs->r[r];
-    int n = rs->n_ex, rows = 3 * g->n_support;
-    if (rows < n)
-        rows = n; /* a tiny support: zero rows keep the SVD thin in n */
-    double *A = calloc((size_t)rows * n, sizeof *A), *s = malloc(sizeof *s * n);
-    double *Vt = malloc(sizeof *Vt * (size_t)n * n);
+    int n = rs->n_ex;
+    double *G = calloc((size_t)n * n, sizeof *G), *lambda = malloc(sizeof *lambda * n);
     int k = -1;
-    if (!A || !s || !Vt) {
+    if (!G || !lambda) {
         sf_fail(err, SF_ERR_NOMEM, "morph basis: out of memory");
         goto done;
     }
-    for (int i = 0; i < g->n_support; i++)
+    for (int i = 0; i < g->n_support; i++) {
+        double w2 = (double)g->weight[i] * g->weight[i];
         for (int c = 0; c < 3; c++) {
             const float *row = rs->D + (size_t)(3 * g->support[i] + c) * rs->ld;
-            for (int j = 0; j < n; j++)
-                A[(size_t)(3 * i + c) * n + j] = (double)g->weight[i] * row[j];
+            for (int a = 0; a < n; a++) {
+                double ra = w2 * row[a];
+                for (int b = a; b < n; b++)
+                    G[(size_t)a * n + b] += ra * row[b];
+            }
         }
-    if (la_svd_thin(rows, n, A, s, NULL, Vt) != 0) {
-        sf_fail(err, SF_ERR_NUMERIC, "morph basis: the SVD of region %s failed", g->name);
+    }
+    for (int a = 0; a < n; a++)
+        for (int b = 0; b < a; b++)
+            G[(size_t)a * n + b] = G[(size_t)b * n + a];
+    if (la_sym_eig_desc(n, G, lambda) != 0) {
+        sf_fail(err, SF_ERR_NUMERIC, "morph basis: the eigenvectors of region %s failed", g->name);
         goto done;
     }
-    for (k = 0; k < n && s[k] > SF_MORPH_CUT_CM; k++)
+    for (k = 0; k < n && lambda[k] > SF_MORPH_CUT_CM * SF_MORPH_CUT_CM; k++)
         ;
-    double *grown = realloc(*v, sizeof *grown * (size_t)(have + k) * n + 1);
+    double *grown = realloc(*v, sizeof *grown * ((size_t)(have + k) * n + 1));
     if (!grown) {
         k = -1;
         sf_fail(err, SF_ERR_NOMEM, "morph basis: out of memory");
         goto done;
     }
     *v = grown;
-    for (int t = 0; t < k; t++)
-        memcpy(grown + (size_t)(have + t) * n, Vt + (size_t)t * n, sizeof *grown * n);
+    for (int t = 0; t < k; t++) {
+        double *out = grown + (size_t)(have + t) * n, big = 0.0;
+        for (int j = 0; j < n; j++) {
+            out[j] = G[(size_t)j * n + t]; /* column t: the t-th eigenvector */
+            if (fabs(out[j]) > fabs(big))
+                big = out[j];
+        }
+        for (int j = 0; big < 0 && j < n; j++)
+            out[j] = -out[j];
+    }
 done:
-    free(A), free(s), free(Vt);
+    free(G), free(lambda);
     return k;
+}
+
+static uLong crc_of(uLong crc, const void *p, size_t n)
+{
+    const Bytef *b = p;
+    for (; n > (1u << 30); n -= 1u << 30, b += 1u << 30)
+        crc = crc32(crc, b, 1u << 30);
+    return crc32(crc, b, (uInt)n);
+}
+
+/* Bump when the targets' derivation changes: it is part of every tag. */
+#define BASIS_DERIVATION 1
+
+/* The model's stored content (its file's bytes, bar the training time) and
+ * the derivation's version: the same model names the same basis on every
+ * server, and a retrained one another. (Not the derived floats themselves:
+ * a threaded BLAS rounds them differently with another thread count.) */
+static uint32_t basis_tag(const sf_morph_basis *b, const sf_model *m)
+{
+    sf_model stored = *m;
+    stored.train_seconds = 0.0;
+    unsigned char *data = NULL;
+    size_t size = 0;
+    int version = BASIS_DERIVATION;
+    uLong crc = crc32(0L, Z_NULL, 0);
+    crc = crc_of(crc, &version, sizeof version);
+    crc = crc_of(crc, &b->n_targets, sizeof b->n_targets);
+    if (sf_model_encode(&stored, &data, &size, NULL) == SF_OK)
+        crc = crc_of(crc, data, size);
+    free(data);
+    return (uint32_t)crc;
 }
 
 sf_code sf_morph_basis_build(sf_morph_basis *b, const sf_model *m, sf_error *err)
@@ -80,6 +131,7 @@ sf_code sf_morph_basis_build(sf_morph_basis *b, const sf_model *m, sf_error *err
         have += k->count;
     }
     b->n_targets = at;
+    b->tag = basis_tag(b, m);
     return SF_OK;
 }
 

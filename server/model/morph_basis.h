@@ -19,6 +19,8 @@
 #ifndef SF_MORPH_BASIS_H
 #define SF_MORPH_BASIS_H
 
+#include <stdint.h>
+
 #include "character.h"
 #include "sf_error.h"
 
@@ -39,6 +41,8 @@ typedef struct sf_morph_basis {
     sf_morph_block *blocks;  /* the global block first, then the regions in order */
     double *v;               /* per region target (from blocks[1].first on): its
                                 n_ex coefficients on the examples */
+    uint32_t tag;            /* CRC-32 of all the targets derive from: names the basis
+                                (basis.glb's ETag; weights replies carry it) */
 } sf_morph_basis;
 
 /* From m's dual PPCA and regions (both prepared). Deterministic. */

@@ -166,6 +166,10 @@ static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *n
     e->draco = e->codecs[0].draco;
     if ((rc = sf_gltf_draco_layout_init(&e->gltf, e->draco, e->model.neutral, err)) != SF_OK)
         goto no_layout;
+    if (!(e->basis = sf_basis_cache_new())) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
+        goto no_layout;
+    }
     return SF_OK;
 no_layout:
     codecs_free(e->codecs);
@@ -233,6 +237,7 @@ void sf_registry_free(sf_registry *r)
         for (int k = 0; k < r->n_slots; k++)
             codecs_free(&r->entries[i].codecs[k]);
         free(r->entries[i].codecs);
+        sf_basis_cache_free(r->entries[i].basis);
         sf_poser_free(&r->entries[i].poser);
         sf_model_free(&r->entries[i].model);
     }

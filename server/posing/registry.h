@@ -9,6 +9,7 @@
 #include <stddef.h>
 #include <stdio.h>
 
+#include "basis_cache.h"
 #include "draco_codec.h"
 #include "gltf_export.h"
 #include "model.h"
@@ -27,6 +28,7 @@ typedef struct sf_entry {
     sf_draco_encoder *draco;   /* = codecs[0].draco, the event loop's */
     sf_entry_codecs *codecs;   /* [registry's n_slots] */
     sf_gltf_draco_layout gltf; /* what a Draco decoder makes of this topology */
+    sf_basis_cache *basis;     /* basis.glb, built on first use (any thread) */
 } sf_entry;
 
 /* A character folder that could not be loaded: not served, and said why. */
