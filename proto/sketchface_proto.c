@@ -293,7 +293,7 @@ static sfp_status check_end(const reader *r)
 
 static sfp_status check_mesh_format(uint8_t f)
 {
-    return f <= SFP_MESH_DRACO_POINTS ? SFP_OK : SFP_BAD_VALUE;
+    return f <= SFP_MESH_WEIGHTS ? SFP_OK : SFP_BAD_VALUE;
 }
 
 /* No mesh has no bytes; a raw mesh is whole xyz float32 triples. */
@@ -303,7 +303,61 @@ static sfp_status check_mesh_size(uint8_t format, uint32_t size)
         return SFP_BAD_VALUE;
     if (format == SFP_MESH_RAW && size % 12 != 0)
         return SFP_BAD_VALUE;
+    if (format == SFP_MESH_WEIGHTS && size < 8)
+        return SFP_BAD_VALUE;
     return SFP_OK;
+}
+
+void sfp_put_weights(sfp_buf *b, uint32_t basis, uint16_t n_targets, const float *w,
+                     uint16_t n_blocks, const uint16_t *block_first)
+{
+    uint16_t n_runs = 0;
+    for (int k = 0; k < n_blocks; k++) {
+        int end = k + 1 < n_blocks ? block_first[k + 1] : n_targets, any = 0;
+        for (int t = block_first[k]; t < end && !any; t++)
+            any = w[t] != 0.0f;
+        n_runs += any;
+    }
+    sfp_put_u32(b, basis);
+    sfp_put_u16(b, n_targets);
+    sfp_put_u16(b, n_runs);
+    for (int k = 0; k < n_blocks; k++) {
+        int end = k + 1 < n_blocks ? block_first[k + 1] : n_targets, any = 0;
+        for (int t = block_first[k]; t < end && !any; t++)
+            any = w[t] != 0.0f;
+        if (!any)
+            continue;
+        sfp_put_u16(b, block_first[k]);
+        sfp_put_u16(b, (uint16_t)(end - block_first[k]));
+        for (int t = block_first[k]; t < end; t++)
+            sfp_put_f32(b, w[t]);
+    }
+}
+
+sfp_status sfp_decode_weights(const void *mesh, size_t n, uint32_t *basis, uint16_t *n_targets,
+                              float *w, size_t cap)
+{
+    reader r = {mesh, n, 0};
+    uint16_t runs;
+    TRY(get_u32(&r, basis));
+    TRY(get_u16(&r, n_targets));
+    TRY(get_u16(&r, &runs));
+    if (*n_targets > cap)
+        return SFP_BAD_VALUE;
+    for (size_t t = 0; t < cap; t++)
+        w[t] = 0.0f;
+    size_t next = 0; /* runs ascend and do not overlap */
+    for (int k = 0; k < runs; k++) {
+        uint16_t first, count;
+        TRY(get_u16(&r, &first));
+        TRY(get_u16(&r, &count));
+        if (first < next || (size_t)first + count > *n_targets)
+            return SFP_BAD_VALUE;
+        TRY(check_count(&r, count, 4));
+        TRY(get_f32s(&r, w + first, count));
+        next = (size_t)first + count;
+    }
+    return check_end(&r);
 }
 
 /* ---- The one block a decoded message owns ---- */

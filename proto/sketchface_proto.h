@@ -45,8 +45,11 @@ typedef enum sfp_mesh_format {
     SFP_MESH_NONE = 0,
     SFP_MESH_DRACO = 1, /* Draco bitstream */
     SFP_MESH_RAW = 2,   /* little-endian float32 xyz per vertex, OBJ order */
-    SFP_MESH_DRACO_POINTS = 3 /* pose stream: a Draco point cloud, positions only, in
-                               * the decoded order of the character's Draco mesh */
+    SFP_MESH_DRACO_POINTS = 3, /* pose stream: a Draco point cloud, positions only, in
+                                * the decoded order of the character's Draco mesh */
+    SFP_MESH_WEIGHTS = 4 /* the mesh as weights of the character's morph basis (basis.glb):
+                          * u32 basis tag, u16 n_targets, u16 n_runs, then per run
+                          * u16 first, u16 count, count × f32 (sfp_put_weights) */
 } sfp_mesh_format;
 
 /* Result of a decode call. */
@@ -228,6 +231,18 @@ typedef struct sfp_pose_reply {
 void sfp_encode_pose_reply(sfp_buf *b, uint32_t request_id, const sfp_pose_reply *r);
 sfp_status sfp_decode_pose_reply(const void *payload, size_t n, sfp_pose_reply *m);
 void sfp_pose_reply_free(sfp_pose_reply *m);
+
+/* Mesh bytes of format SFP_MESH_WEIGHTS: weights w (n_targets) of basis
+ * tag, whose targets come in n_blocks blocks starting at block_first (the
+ * first 0, ascending): one run per block that has a non-zero weight, so a
+ * pose that moves one region costs that region's weights alone. */
+void sfp_put_weights(sfp_buf *b, uint32_t basis, uint16_t n_targets, const float *w,
+                     uint16_t n_blocks, const uint16_t *block_first);
+/* Decode such bytes (n of them) into w (cap floats: zero outside the runs);
+ * *basis and *n_targets get the header's. SFP_BAD_VALUE for runs out of
+ * order, past n_targets or cap, and non-finite weights. */
+sfp_status sfp_decode_weights(const void *mesh, size_t n, uint32_t *basis, uint16_t *n_targets,
+                              float *w, size_t cap);
 
 /* SFP_MESH request: a training pose's mesh (empty pose name: neutral). */
 typedef struct sfp_mesh_request {

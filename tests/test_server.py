@@ -28,6 +28,8 @@ BUILD, CHARACTERS = sys.argv[1], sys.argv[2]
 SERVER = os.path.join(BUILD, "server", "sketchfaced")
 DRACO_CHECK = os.path.join(BUILD, "tests", "draco_check")
 CHAR = "ict-generic"
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "support"))
+from morph_basis import Basis, decode_runs  # noqa: E402
 # Trained models and the servers' data folders live in one temporary folder,
 # removed at exit (only the tests' own: never $HOME/.local/share/sketchface).
 SCRATCH = tempfile.mkdtemp(prefix="sketchface-test-")
@@ -846,6 +848,68 @@ class ServerTest(unittest.TestCase):
             run = subprocess.run(["gltfpack", "-i", path, "-o", packed], capture_output=True, text=True)
             self.assertEqual(run.returncode, 0, run.stderr)
             self.assertGreater(os.path.getsize(packed), 1000)
+
+    def test_morph_weights_replies(self):
+        # basis.glb once; then each pose is its weights, and neutral + Σ w·target
+        # is the raw mesh reply within 1e-3 cm, by every transport.
+        status, h, doc = request(self.port, "GET", "/v1/characters/%s" % CHAR)
+        info = json.loads(doc)["basis"]
+        status, h, glb = request(self.port, "GET", info["url"])
+        self.assertEqual((status, h["content-type"]), (200, "model/gltf-binary"))
+        self.assertEqual(h["etag"], '"%s"' % info["tag"])
+        self.assertIn("immutable", h["cache-control"])
+        b = Basis(glb)
+        self.assertEqual((b.tag, len(b.targets)), (info["tag"], info["targets"]))
+        self.assertEqual(b.doc["nodes"][0]["scale"], [0.01, 0.01, 0.01])
+        self.assertEqual(b.blocks[0]["name"], "global")
+        self.assertEqual(len(b.extras["targetNames"]), len(b.targets))
+        self.assertEqual(request(self.port, "GET", "/v1/characters/%s/basis.glb" % CHAR,
+                                 headers={"If-None-Match": h["etag"]})[0], 304)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/%s/basis.glb?basis=0badf00d" % CHAR)[0], 404)
+        n = len(b.targets)
+        raw_h = {"Content-Type": "application/json", "Accept": "application/octet-stream"}
+        keep = {"view": SMILE["view"], "strokes": SMILE["strokes"][:1], "base": "jaw_open"}
+        for body in (SMILE, keep):
+            data = json.dumps(body).encode()
+            raw = raw_vertices(request(self.port, "POST", "/v1/characters/%s/pose" % CHAR, data, raw_h)[2])
+            status, h, w = request(self.port, "POST", "/v1/characters/%s/pose?mesh=weights" % CHAR, data,
+                                   {"Content-Type": "application/json"})
+            self.assertEqual((status, h["content-type"], len(w)), (200, "application/octet-stream", 4 * n))
+            self.assertEqual((h["x-sketchface-mesh"], h["x-sketchface-basis"]), ("weights", b.tag))
+            weights = struct.unpack("<%df" % n, w)
+            m = b.mesh(weights)
+            self.assertLess(max_error(raw, [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+            doc = json.loads(request(self.port, "POST", "/v1/characters/%s/pose?mesh=weights" % CHAR, data,
+                                     {"Content-Type": "application/json", "Accept": "application/json"})[2])
+            self.assertEqual(doc["morph_weights"]["basis"], b.tag)
+            values = doc["morph_weights"]["values"]  # JSON numbers at 7 digits
+            self.assertEqual(len(values), n)
+            self.assertLess(max(abs(x - y) for x, y in zip(values, weights)), 1e-5)
+        # The binary protocol: mesh format 4, one run per block that moves.
+        fixed = [(i, xyz) for i, (_, xyz) in enumerate(training_fps(19)[1])]
+        status, h, body = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR,
+                                  frame(0x02, 7, pose_payload(CHAR, fixed=fixed, mesh_format=4)),
+                                  {"Content-Type": "application/x-sketchface"})
+        self.assertEqual((status, body[5]), (200, 0x82))
+        rep = parse_pose_reply(body[16:])
+        self.assertEqual(rep["mesh_format"], 4)
+        tag, weights = decode_runs(rep["mesh"], n)
+        self.assertEqual(tag, b.tag)
+        self.assertLess(len(rep["mesh"]), 400, "a global-map pose is its global block alone")
+        verts = training_fps(19)[0]
+        m = b.mesh(weights)
+        self.assertLess(max_error(verts, [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+        # Training poses by the mesh route too; the neutral is all zeros.
+        status, h, w = request(self.port, "GET", "/v1/characters/%s/mesh?mesh=weights" % CHAR)
+        self.assertEqual((status, len(w)), (200, 4 * n))
+        self.assertEqual(set(struct.unpack("<%df" % n, w)), {0.0})
+        # Refusals: another type, rig weights with it.
+        self.assertEqual(request(self.port, "POST", "/v1/characters/%s/pose?mesh=weights" % CHAR,
+                                 json.dumps(SMILE).encode(),
+                                 {"Content-Type": "application/json", "Accept": "model/obj"})[0], 406)
+        self.assertEqual(request(self.port, "POST", "/v1/characters/%s/pose?mesh=weights&weights=rig" % CHAR,
+                                 json.dumps(SMILE).encode(),
+                                 {"Content-Type": "application/json", "Accept": "application/json"})[0], 400)
 
     def test_rig_weights(self):
         # A training pose from its FPs: its own target at 1, the others near 0.

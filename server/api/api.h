@@ -31,10 +31,11 @@ void sf_api_sessions(sf_conn *c, sf_http_request *r);
 void sf_api_metrics(sf_conn *c, sf_http_request *r);
 
 /* The mesh= query switch of mesh and pose routes: 1 for mesh=stream (a pose
- * stream frame, which needs a Draco reply: is_draco), 0 for none or
- * mesh=full; -1 after answering 400 (an unknown value) or 406 (stream but
- * Accept chose another type). */
-int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco);
+ * stream frame, which needs a Draco reply: is_draco), 2 for mesh=weights
+ * where weights_ok (the pose route), 0 for none or mesh=full; -1 after
+ * answering 400 (an unknown value) or 406 (stream but Accept chose another
+ * type). */
+int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco, int weights_ok);
 /* ?gltf=plain on a glTF reply (is_glb): 1, a plain GLB (no extension);
  * absent or =draco: 0; anything else answered 400 here: -1. */
 int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb);

@@ -13,14 +13,18 @@
 #include "server.h"
 #include "sessions.h"
 
-int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco)
+int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco, int weights_ok)
 {
     char v[16];
     int found = sf_http_query_param(r, "mesh", v, sizeof v);
     if (found == 0 || (found > 0 && strcmp(v, "full") == 0))
         return 0;
+    if (found > 0 && weights_ok && strcmp(v, "weights") == 0)
+        return 2;
     if (found < 0 || strcmp(v, "stream") != 0) {
-        sf_http_respond_error(c, r, 400, "bad query", "mesh= takes full or stream");
+        sf_http_respond_error(c, r, 400, "bad query",
+                              weights_ok ? "mesh= takes full, stream or weights"
+                                         : "mesh= takes full or stream");
         return -1;
     }
     if (!is_draco) {
@@ -133,21 +137,28 @@ void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
                               "model/obj or model/gltf-binary");
         return;
     }
-    int stream = sf_api_mesh_stream(c, r, f == SF_MESH_FORMAT_DRACO);
+    int stream = sf_api_mesh_stream(c, r, f == SF_MESH_FORMAT_DRACO, 1);
     int plain = stream < 0 ? 0 : sf_api_gltf_plain(c, r, f == SF_MESH_FORMAT_GLB);
     if (stream < 0 || plain < 0)
         return;
+    if (stream == 2) /* weights: float32, whatever mesh type Accept preferred */
+        f = SF_MESH_FORMAT_RAW;
     sf_error err = {0};
     sfp_buf mesh = {0};
-    sf_mesh_format fmt = stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW
-                         : plain ? SF_MESH_FORMAT_GLB_PLAIN
-                                 : (sf_mesh_format)f;
+    sf_mesh_format fmt = stream == 2 ? SF_MESH_FORMAT_WEIGHTS
+                         : stream    ? SF_MESH_FORMAT_DRACO_STREAM_RAW
+                         : plain     ? SF_MESH_FORMAT_GLB_PLAIN
+                                     : (sf_mesh_format)f;
+    char headers[160];
+    snprintf(headers, sizeof headers, "Vary: Accept\r\n%s", stream == 1 ? "X-Sketchface-Mesh: stream\r\n" : "");
+    if (stream == 2)
+        snprintf(headers, sizeof headers,
+                 "Vary: Accept\r\nX-Sketchface-Mesh: weights\r\nX-Sketchface-Basis: %08x\r\n",
+                 (unsigned)e->model.morph.tag);
     if (sf_training_pose_encode(e, pose, fmt, &mesh, &err) != SF_OK)
         sf_http_respond_error(c, r, sf_status_of(err.code), "mesh encoding failed", err.message);
     else
-        sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len,
-                        stream ? "Vary: Accept\r\nX-Sketchface-Mesh: stream\r\n"
-                               : "Vary: Accept\r\n");
+        sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len, headers);
     sfp_buf_free(&mesh);
 }
 

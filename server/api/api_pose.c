@@ -38,6 +38,18 @@ static void add_rig_weights(json_t *doc, const sf_entry *e, const double *vertic
     json_object_set_new(doc, "rig_residual_cm", json_real(rms));
 }
 
+/* ?mesh=weights with a JSON reply: the basis's tag and every weight. */
+static void add_morph_weights(json_t *doc, const sf_entry *e, const float *w)
+{
+    const sf_morph_basis *b = &e->model.morph;
+    json_t *values = json_array();
+    for (int t = 0; t < b->n_targets; t++)
+        json_array_append_new(values, json_real(w[t]));
+    char tag[16];
+    snprintf(tag, sizeof tag, "%08x", (unsigned)b->tag);
+    json_object_set_new(doc, "morph_weights", json_pack("{s:s, s:o}", "basis", tag, "values", values));
+}
+
 static void json_reply(sf_pose_job *j, sf_conn *c)
 {
     sf_http_request *r = sf_http_current_request(c);
@@ -49,34 +61,57 @@ static void json_reply(sf_pose_job *j, sf_conn *c)
         json_t *doc = sf_pose_outcome_json(j->entry, j->req, &j->outcome);
         if (doc && j->rig)
             add_rig_weights(doc, j->entry, j->outcome.result.vertices);
+        if (doc && j->outcome.result.weights)
+            add_morph_weights(doc, j->entry, j->outcome.result.weights);
         sf_http_respond_json(c, r, 200, doc);
     } else {
-        char hdr[160];
+        char hdr[200], extra[80] = "";
+        if (j->stream == 1)
+            snprintf(extra, sizeof extra, "X-Sketchface-Mesh: stream\r\n");
+        else if (j->stream == 2)
+            snprintf(extra, sizeof extra, "X-Sketchface-Mesh: weights\r\nX-Sketchface-Basis: %08x\r\n",
+                     (unsigned)j->entry->model.morph.tag);
         snprintf(hdr, sizeof hdr, "Vary: Accept\r\nX-Sketchface-Component: %d\r\n%s",
-                 j->outcome.result.component, j->stream ? "X-Sketchface-Mesh: stream\r\n" : "");
+                 j->outcome.result.component, extra);
         sf_http_respond(c, r, 200, pose_offers[j->offer], j->outcome.mesh.data,
                         j->outcome.mesh.len, hdr);
     }
 }
 
+/* ?mesh=weights: float32 weights (application/octet-stream, also for
+ * Accept absent or * / *) or JSON; OFFER_RAW, OFFER_JSON or -1. */
+static int weights_offer(const sf_http_request *r)
+{
+    static const char *const offers[] = {SF_MEDIA_RAW, SF_MEDIA_JSON};
+    int o = sf_http_negotiate(sf_http_header_value(r, "accept"), offers, 2);
+    return o == 0 ? OFFER_RAW : o == 1 ? OFFER_JSON : -1;
+}
+
 static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
 {
     int offer = sf_http_negotiate(sf_http_header_value(r, "accept"), pose_offers, N_OFFERS);
-    if (offer < 0) {
+    int stream = sf_api_mesh_stream(c, r, offer == OFFER_DRACO, 1);
+    if (stream == 2 && (offer = weights_offer(r)) < 0) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "mesh=weights replies come as application/octet-stream (float32 "
+                              "weights) or application/json");
+        return;
+    }
+    if (stream >= 0 && offer < 0) {
         sf_http_respond_error(c, r, 406, "not acceptable",
                               "pose replies come as application/x-draco, application/json, "
                               "application/octet-stream, model/obj or model/gltf-binary");
         return;
     }
-    int stream = sf_api_mesh_stream(c, r, offer == OFFER_DRACO);
     int plain = stream < 0 ? 0 : sf_api_gltf_plain(c, r, offer == OFFER_GLB);
     char wq[8];
     int rig = sf_http_query_param(r, "weights", wq, sizeof wq);
     if (stream < 0 || plain < 0)
         return;
-    if (rig < 0 || (rig > 0 && (strcmp(wq, "rig") || offer != OFFER_JSON))) {
+    if (rig < 0 || (rig > 0 && (strcmp(wq, "rig") || offer != OFFER_JSON || stream == 2))) {
         sf_http_respond_error(c, r, 400, "bad query",
-                              "weights=rig, with Accept: application/json (the reply lists them)");
+                              "weights=rig, with Accept: application/json (the reply lists them) "
+                              "and without mesh=weights");
         return;
     }
     sf_pose_job *j = sf_pose_job_new(e, json_reply);
@@ -94,9 +129,10 @@ static void pose_from_json(sf_conn *c, sf_http_request *r, const sf_entry *e)
     j->offer = offer;
     j->stream = stream;
     j->rig = rig > 0;
-    j->with_mesh = offer != OFFER_JSON || j->rig;
+    j->with_mesh = offer != OFFER_JSON || j->rig || stream == 2;
     j->json.req.want_alternatives = offer == OFFER_JSON; /* only the JSON reply lists them */
-    j->format = stream  ? SF_MESH_FORMAT_DRACO_STREAM_RAW
+    j->format = stream == 2 ? SF_MESH_FORMAT_WEIGHTS
+                : stream ? SF_MESH_FORMAT_DRACO_STREAM_RAW
                 : plain ? SF_MESH_FORMAT_GLB_PLAIN
                 : j->rig ? SF_MESH_FORMAT_RAW /* the vertices are what is wanted */
                          : offer_format[offer];

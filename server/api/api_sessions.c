@@ -86,14 +86,14 @@ static void delete_session(sf_conn *c, sf_http_request *r, sf_session *s)
         sf_http_respond(c, r, 204, SF_MEDIA_JSON, NULL, 0, NULL);
 }
 
-/* GET /v1/sessions/{id}/ws[?name=NAME&mesh=stream] */
+/* GET /v1/sessions/{id}/ws[?name=NAME&mesh=stream|weights] */
 static void join(sf_conn *c, sf_http_request *r, sf_session *s)
 {
     if (sf_session_n_participants(s) >= c->srv->cfg.max_participants) {
         sf_http_respond_error(c, r, 503, "session full", "raise --max-participants");
         return;
     }
-    int stream = sf_api_mesh_stream(c, r, 1);
+    int stream = sf_api_mesh_stream(c, r, 1, 1); /* SF_SESSION_MESH_* */
     if (stream < 0)
         return;
     char name[64] = "";

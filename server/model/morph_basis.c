@@ -131,6 +131,11 @@ sf_code sf_morph_basis_build(sf_morph_basis *b, const sf_model *m, sf_error *err
         have += k->count;
     }
     b->n_targets = at;
+    if (at > SF_MORPH_MAX_TARGETS || b->n_blocks > SF_MORPH_MAX_BLOCKS) {
+        sf_morph_basis_free(b);
+        return sf_fail(err, SF_ERR_INVALID, "morph basis: %d targets in %d blocks, over %d / %d",
+                       at, 1 + rs->n, SF_MORPH_MAX_TARGETS, SF_MORPH_MAX_BLOCKS);
+    }
     b->tag = basis_tag(b, m);
     return SF_OK;
 }

@@ -30,6 +30,11 @@ struct sf_model;
  * of coefficient (cm, 2-norm over all vertices): dropped. */
 #define SF_MORPH_CUT_CM 1e-5
 
+/* What a weights reply can address (u16 counts): a model past them fails
+ * to prepare, with a message. */
+#define SF_MORPH_MAX_TARGETS 65535
+#define SF_MORPH_MAX_BLOCKS 1024
+
 typedef struct sf_morph_block {
     char name[SF_NAME_LEN]; /* "global" or the region's name */
     int region;             /* -1: the global map */

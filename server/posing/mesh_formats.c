@@ -76,3 +76,22 @@ sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format
         rc = sf_fail(err, SF_ERR_NOMEM, "out of memory");
     return rc;
 }
+
+sf_code sf_weights_encode(const sf_entry *e, const float *w, sf_mesh_format f, sfp_buf *out,
+                          sf_error *err)
+{
+    const sf_morph_basis *b = &e->model.morph;
+    if (f == SF_MESH_FORMAT_WEIGHTS) {
+        for (int t = 0; t < b->n_targets; t++)
+            sfp_put_f32(out, w[t]);
+    } else if (f == SF_MESH_FORMAT_WEIGHTS_RUNS) {
+        uint16_t first[SF_MORPH_MAX_BLOCKS];
+        int n = b->n_blocks < SF_MORPH_MAX_BLOCKS ? b->n_blocks : SF_MORPH_MAX_BLOCKS;
+        for (int k = 0; k < n; k++)
+            first[k] = (uint16_t)b->blocks[k].first;
+        sfp_put_weights(out, b->tag, (uint16_t)b->n_targets, w, (uint16_t)n, first);
+    } else {
+        return sf_fail(err, SF_ERR_INVALID, "mesh format %d is not a weights format", (int)f);
+    }
+    return out->failed ? sf_fail(err, SF_ERR_NOMEM, "out of memory") : SF_OK;
+}

@@ -17,6 +17,10 @@ typedef enum sf_mesh_format {
                                       * one recipient (a stateless pose or mesh request),
                                       * where the encode costs more than the bytes */
     SF_MESH_FORMAT_GLB_PLAIN, /* model/gltf-binary without extensions (gltf_plain.h) */
+    /* The mesh as weights of the character's morph basis (morph_basis.h),
+     * no vertices computed: */
+    SF_MESH_FORMAT_WEIGHTS,      /* application/octet-stream: float32 LE, one per target */
+    SF_MESH_FORMAT_WEIGHTS_RUNS, /* the binary protocol's SFP_MESH_WEIGHTS (per block) */
     SF_MESH_FORMAT_COUNT
 } sf_mesh_format;
 
@@ -24,5 +28,14 @@ typedef enum sf_mesh_format {
  * this thread's encoders (sf_codec_slot). */
 sf_code sf_mesh_encode(const sf_entry *e, const double *vertices, sf_mesh_format f,
                        sfp_buf *out, sf_error *err);
+
+static inline int sf_mesh_format_is_weights(sf_mesh_format f)
+{
+    return f == SF_MESH_FORMAT_WEIGHTS || f == SF_MESH_FORMAT_WEIGHTS_RUNS;
+}
+
+/* Append weights w (e's morph.n_targets) in a weights format f. */
+sf_code sf_weights_encode(const sf_entry *e, const float *w, sf_mesh_format f, sfp_buf *out,
+                          sf_error *err);
 
 #endif

@@ -204,6 +204,7 @@ static sf_mesh_format format_of(uint8_t sfp_format)
 {
     return sfp_format == SFP_MESH_RAW            ? SF_MESH_FORMAT_RAW
            : sfp_format == SFP_MESH_DRACO_POINTS ? SF_MESH_FORMAT_DRACO_STREAM_RAW
+           : sfp_format == SFP_MESH_WEIGHTS      ? SF_MESH_FORMAT_WEIGHTS_RUNS
                                                  : SF_MESH_FORMAT_DRACO;
 }
 
@@ -273,7 +274,19 @@ void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
 sf_code sf_training_pose_encode(const sf_entry *e, int pose, sf_mesh_format f, sfp_buf *out,
                                 sf_error *err)
 {
-    double *v = sf_model_training_mesh(&e->model, pose, err);
+    const sf_model *m = &e->model;
+    if (sf_mesh_format_is_weights(f)) { /* the pose through the global map; the neutral: 0 */
+        float *w = malloc(sizeof *w * (m->morph.n_targets + 1));
+        const double *fps = pose > 0 ? m->fp_poses + (size_t)pose * 3 * m->character.n_features
+                                     : NULL;
+        sf_code rc = !w ? sf_fail(err, SF_ERR_NOMEM, "out of memory")
+                        : sf_morph_weights(m, fps, NULL, w, err);
+        if (rc == SF_OK)
+            rc = sf_weights_encode(e, w, f, out, err);
+        free(w);
+        return rc;
+    }
+    double *v = sf_model_training_mesh(m, pose, err);
     sf_code rc = v ? sf_mesh_encode(e, v, f, out, err) : err ? err->code : SF_ERR_NOMEM;
     free(v);
     return rc;

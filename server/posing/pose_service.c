@@ -19,13 +19,21 @@ int sf_pose_serve(const sf_entry *e, sf_pose_request *req, int with_mesh, sf_mes
                   sf_metrics *metrics, sf_pose_outcome *out, sf_error *err)
 {
     memset(out, 0, sizeof *out);
-    req->want_mesh = with_mesh;
+    int weights = with_mesh && sf_mesh_format_is_weights(format);
+    req->want_mesh = with_mesh && !weights;
+    req->want_weights = weights;
     sf_code rc = sf_pose(&e->poser, req, &out->result, err);
     if (rc != SF_OK)
         return sf_status_of(rc);
     for (int s = 0; s < 3; s++)
         out->stage_seconds[s] = out->result.stage_seconds[s];
-    if (with_mesh) {
+    if (weights) {
+        double t0 = sf_monotonic_seconds();
+        rc = sf_weights_encode(e, out->result.weights, format, &out->mesh, err);
+        out->stage_seconds[3] = sf_monotonic_seconds() - t0;
+        if (rc != SF_OK)
+            return sf_status_of(rc);
+    } else if (with_mesh) {
         rc = sf_pose_encode_mesh(e, out->result.vertices, format, &out->mesh,
                                  &out->stage_seconds[3], err);
         if (rc != SF_OK)

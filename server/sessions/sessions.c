@@ -38,7 +38,7 @@ typedef struct participant {
     int id;
     char name[64];
     int stale;             /* skipped states: send the latest when it drains */
-    int stream;            /* ?mesh=stream: pose frames after the first carry positions only */
+    int stream;            /* SF_SESSION_MESH_*: what its pose frames carry */
     int edits_pending;     /* its edits waiting or being posed: its input is held */
     int ack_owed;          /* an answer queued: input held until it left the queue */
     unsigned seen_list;    /* the participants list version it was last sent */
@@ -86,13 +86,15 @@ struct sf_session {
     int mesh_ready;        /* current.mesh holds the full mesh */
     sfp_buf stream_mesh;   /* the same pose as a pose stream frame's point cloud */
     int stream_ready;
+    sfp_buf weights_mesh;  /* the same pose as morph weights (SFP_MESH_WEIGHTS) */
+    int weights_ready;
     participant *participants;
-    int n_participants, n_full, next_pid;
+    int n_participants, n_full, n_stream, next_pid;
     unsigned list_version; /* bumped by every join and leave */
     int list_dirty;        /* in all->dirty: some participant may not have the latest list */
     sf_session *next_dirty;
     sfp_buf text;          /* the latest state message */
-    sfp_buf frame, stream_frame; /* its pose frames (empty until needed) */
+    sfp_buf frame, stream_frame, weights_frame; /* its pose frames (empty until needed) */
     /* Edits apply strictly in order: one posed at a time (in the compute
      * pool), the rest wait here. */
     session_job *job;
@@ -362,7 +364,8 @@ static void render_latest(sf_session *s, int by, const char *edit)
     if (text)
         sfp_put_bytes(&s->text, text, strlen(text));
     free(text);
-    s->frame.len = s->stream_frame.len = 0;
+    s->frame.len = s->stream_frame.len = s->weights_frame.len = 0;
+    s->weights_ready = 0;
 }
 
 /* The full pose frame, encoding the mesh now (on the loop) if no one
@@ -391,10 +394,40 @@ static const sfp_buf *full_frame(sf_session *s)
  * (who got a full one on joining) positions only; each encoded once per
  * state for all who need it. A stream frame that can't be made falls back
  * to the full one. */
+/* The weights frame of the current state: from its origin and region
+ * coefficients, microseconds on the loop, once per state. */
+static const sfp_buf *weights_frame(sf_session *s)
+{
+    if (!s->weights_ready) {
+        const sf_model *m = &s->entry->model;
+        const sf_session_state *st = current_state(s);
+        float *w = malloc(sizeof *w * (m->morph.n_targets + 1));
+        sf_error err = {0};
+        s->weights_mesh.len = 0;
+        s->weights_mesh.failed = 0;
+        int ok = w && sf_morph_weights(m, st->origin, st->coeffs, w, &err) == SF_OK &&
+                 sf_weights_encode(s->entry, w, SF_MESH_FORMAT_WEIGHTS_RUNS, &s->weights_mesh,
+                                   &err) == SF_OK;
+        free(w);
+        if (!ok)
+            return NULL;
+        s->weights_ready = 1;
+        s->weights_frame.len = 0;
+    }
+    if (s->weights_frame.len == 0)
+        build_frame(s, &s->weights_frame, &s->weights_mesh, SFP_MESH_WEIGHTS);
+    return s->weights_frame.failed ? NULL : &s->weights_frame;
+}
+
 static const sfp_buf *frame_for(participant *p)
 {
     sf_session *s = p->session;
-    if (p->stream && !s->stream_ready) {
+    if (p->stream == SF_SESSION_MESH_WEIGHTS) {
+        const sfp_buf *f = weights_frame(s);
+        if (f)
+            return f;
+    }
+    if (p->stream == SF_SESSION_MESH_STREAM && !s->stream_ready) {
         sf_error err = {0};
         s->stream_mesh.len = 0;
         s->stream_mesh.failed = 0;
@@ -404,7 +437,7 @@ static const sfp_buf *frame_for(participant *p)
         s->stream_frame.len = 0;
         s->all->srv->metrics.session_encodes[1]++;
     }
-    if (p->stream && s->stream_ready) {
+    if (p->stream == SF_SESSION_MESH_STREAM && s->stream_ready) {
         if (s->stream_frame.len == 0)
             build_frame(s, &s->stream_frame, &s->stream_mesh, SFP_MESH_DRACO_POINTS);
         if (!s->stream_frame.failed)
@@ -1115,7 +1148,7 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     /* Encode what the participants here need; a joiner, or one that needs
      * the other kind later, has it encoded then (lazily, on the loop). */
     j->want_mesh = s->n_full > 0;
-    j->want_stream = s->n_participants > s->n_full;
+    j->want_stream = s->n_stream > 0;
     s->job = j;
     sf_pool_submit(s->all->srv->pool, &j->job);
 }
@@ -1147,13 +1180,15 @@ static void on_open(sf_conn *c, void *ctx)
     p->next = s->participants;
     s->participants = p;
     s->n_participants++;
-    s->n_full += !p->stream;
+    s->n_full += p->stream == SF_SESSION_MESH_FULL;
+    s->n_stream += p->stream == SF_SESSION_MESH_STREAM;
     list_changed(s);
     p->seen_list = s->list_version; /* the welcome has the list */
     json_t *hello = state_json(s);
     json_object_set_new(hello, "type", json_string("welcome"));
     json_object_set_new(hello, "you", json_pack("{s:i, s:s}", "id", p->id, "name", p->name));
-    const sfp_buf *frame = full_frame(s); /* a stream participant's base too */
+    /* The full mesh is a stream participant's base too; weights need none. */
+    const sfp_buf *frame = p->stream == SF_SESSION_MESH_WEIGHTS ? frame_for(p) : full_frame(s);
     if (!frame)
         sf_ws_close(c, 1011, "cannot encode the mesh");
     else if (send_json(p, hello) == 0 &&
@@ -1217,7 +1252,8 @@ static void on_close(sf_conn *c, void *ctx)
             if (*pp == p) {
                 *pp = p->next;
                 s->n_participants--;
-                s->n_full -= !p->stream;
+                s->n_full -= p->stream == SF_SESSION_MESH_FULL;
+                s->n_stream -= p->stream == SF_SESSION_MESH_STREAM;
                 break;
             }
         /* Its edits still apply; there is just no one to answer. */
@@ -1280,6 +1316,8 @@ static void session_free(sf_session *s)
     sfp_buf_free(&s->frame);
     sfp_buf_free(&s->stream_frame);
     sfp_buf_free(&s->stream_mesh);
+    sfp_buf_free(&s->weights_frame);
+    sfp_buf_free(&s->weights_mesh);
     free(s);
 }
 

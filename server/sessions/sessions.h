@@ -51,9 +51,14 @@ struct json_t *sf_session_json(const sf_session *s);
 /* {"poses": [{"name", "feature_points": {"8.3": [x, y, z]}, "saved_by", "time"}]} */
 struct json_t *sf_session_poses_json(const sf_session *s);
 
+/* What a participant's pose frames carry (?mesh=): the full Draco mesh,
+ * positions only after a full first one, or the morph basis's weights. */
+enum { SF_SESSION_MESH_FULL = 0, SF_SESSION_MESH_STREAM = 1, SF_SESSION_MESH_WEIGHTS = 2 };
+
 /* Answer the upgrade request r on c: c becomes a participant of s named
- * name (NULL or unusable: "guest N"), sent stream frames if stream. 0, or
- * the status to refuse with (sf_ws_accept's, or 503). */
+ * name (NULL or unusable: "guest N"), sent frames of kind stream
+ * (SF_SESSION_MESH_*). 0, or the status to refuse with (sf_ws_accept's, or
+ * 503). */
 int sf_session_join(sf_conn *c, const sf_http_request *r, sf_session *s, int stream,
                     const char *name);
 
