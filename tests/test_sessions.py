@@ -24,6 +24,7 @@ import unittest
 
 sys.path.insert(0, os.path.dirname(__file__))
 import test_server as ts  # noqa: E402  (the Server helper and HTTP client)
+from morph_basis import Basis, decode_runs  # noqa: E402
 
 CHAR = ts.CHAR
 SMILE = ts.SMILE
@@ -1124,6 +1125,39 @@ class LocalControlSessionTest(unittest.TestCase):
                                     "/v1/sessions/%s/mesh?gltf=plain" % sid, None,
                                     {"Accept": "model/gltf-binary"})
         self.assertEqual((status, glb[:4]), (200, b"glTF"))
+
+    def test_weights_participants(self):
+        """?mesh=weights: every frame, the welcome's too, is the morph basis's
+        weights (mesh_format 4), which rebuild the session's mesh from
+        basis.glb within 1e-3 cm, through strokes, an undo and a layered pose."""
+        sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+        w = WS(self.srv.http_port, "/v1/sessions/%s/ws?mesh=weights" % sid)
+        self.assertEqual(w.status, 101)
+        info = http(self.srv, "GET", "/v1/characters/" + CHAR)[1]["basis"]
+        basis = Basis(ts.request(self.srv.http_port, "GET", info["url"])[2])
+        neutral, frame = w.recv_state()
+        self.assertEqual(frame["mesh_format"], 4)
+        tag, weights = decode_runs(frame["mesh"], len(basis.targets))
+        self.assertEqual((tag, set(weights)), (basis.tag, {0.0}))
+        self.assertEqual(len(frame["mesh"]), 8, "the neutral: no run at all")
+        edits = ({"type": "stroke", "strokes": raised(neutral, BROW_R, 0.8)},
+                 {"type": "stroke", "strokes": SMILE["strokes"]},
+                 {"type": "undo"},
+                 {"type": "stroke", "rest": "infer", "strokes": SMILE["strokes"]},
+                 {"type": "stroke", "strokes": raised(neutral, BROW_R, 0.5)})
+        sizes = []
+        for edit in edits:
+            state, frame = self.edit(w, edit)
+            self.assertEqual(frame["mesh_format"], 4)
+            tag, weights = decode_runs(frame["mesh"], len(basis.targets))
+            sizes.append(len(frame["mesh"]))
+            raw = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/mesh" % sid, None,
+                             {"Accept": "application/octet-stream"})[2]
+            m = basis.mesh(weights)
+            err = ts.max_error(ts.raw_vertices(raw), [m[i:i + 3] for i in range(0, len(m), 3)])
+            self.assertLess(err, 1e-3, edit)
+        self.assertLess(sizes[0], 400, "one region's weights")
+        w.close()
 
     def test_keyframes_animate_the_poses_shown(self):
         sid = http(self.srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
