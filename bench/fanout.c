@@ -8,7 +8,8 @@
  * in the same process, which shares the machine with the server: what the
  * reader spends is part of the figure.
  *   sketchface-fanout --port HTTP_PORT [--addr A] [--clients 200] [--edits 200]
- *                     [--warmup 10] [--character ID] [--strokes FILE] [--json]
+ *                     [--warmup 10] [--character ID] [--strokes FILE]
+ *                     [--stream | --weights] [--json]
  * The server needs --max-participants above --clients. */
 #include <errno.h>
 #include <getopt.h>
@@ -96,17 +97,17 @@ static int drain(client *cl, int64_t *ack_seq)
 
 int main(int argc, char **argv)
 {
-    enum { O_ADDR = 256, O_PORT, O_CLIENTS, O_EDITS, O_WARMUP, O_CHAR, O_STROKES, O_JSON, O_STREAM };
+    enum { O_ADDR = 256, O_PORT, O_CLIENTS, O_EDITS, O_WARMUP, O_CHAR, O_STROKES, O_JSON, O_STREAM, O_WEIGHTS };
     static const struct option longopts[] = {
         {"addr", required_argument, NULL, O_ADDR},       {"port", required_argument, NULL, O_PORT},
         {"clients", required_argument, NULL, O_CLIENTS}, {"edits", required_argument, NULL, O_EDITS},
         {"warmup", required_argument, NULL, O_WARMUP},   {"character", required_argument, NULL, O_CHAR},
         {"strokes", required_argument, NULL, O_STROKES}, {"json", no_argument, NULL, O_JSON},
-        {"stream", no_argument, NULL, O_STREAM},
+        {"stream", no_argument, NULL, O_STREAM}, {"weights", no_argument, NULL, O_WEIGHTS},
         {NULL, 0, NULL, 0}};
     const char *addr = "127.0.0.1", *character = "ict-generic",
                *strokes = "tests/data/smile_lips.json";
-    int port = 0, n_clients = 200, n_edits = 200, warmup = 10, as_json = 0, stream = 0, ch;
+    int port = 0, n_clients = 200, n_edits = 200, warmup = 10, as_json = 0, stream = 0, weights = 0, ch;
     while ((ch = getopt_long(argc, argv, "", longopts, NULL)) != -1) {
         long v = 0;
         if (ch == O_PORT || ch == O_CLIENTS || ch == O_EDITS || ch == O_WARMUP) {
@@ -126,11 +127,12 @@ int main(int argc, char **argv)
         case O_STROKES: strokes = optarg; break;
         case O_JSON: as_json = 1; break;
         case O_STREAM: stream = 1; break;
+        case O_WEIGHTS: weights = 1; break;
         default: return 2;
         }
     }
     if (!port || optind != argc)
-        return die("usage", "--port HTTP_PORT [--clients N] [--edits N] [--warmup N] [--stream] [--json]"), 2;
+        return die("usage", "--port HTTP_PORT [--clients N] [--edits N] [--warmup N] [--stream|--weights] [--json]"), 2;
 
     /* The stroke edit, from a pose request file. */
     size_t len;
@@ -169,7 +171,7 @@ int main(int argc, char **argv)
      * everyone is drained as the session fills. */
     for (int i = 0; i <= n_clients; i++) {
         sfc_session_options o = {.name = i == n_clients ? "editor" : NULL, .timeout_ms = 30000,
-                                 .pose_stream = stream};
+                                 .pose_stream = stream, .weights = weights};
         if (!(cl[i].s = sfc_session_join(addr, port, id, &o, &err)))
             return die("join", err.message);
         cl[i].seen = -1;

@@ -3,8 +3,8 @@
 # editor (sketchface-fanout); edit sent -> the last client holding the new
 # pose, p50/p99 over 200 edits. Prints one line of JSON (with the server's
 # CPU ms per edit, joins included).
-#   bench/fanout.sh [BUILD_DIR] [CLIENTS] [EDITS] [--stream]   (--stream: participants
-#   join with ?mesh=stream, as the browser client does)
+#   bench/fanout.sh [BUILD_DIR] [CLIENTS] [EDITS] [--stream|--weights]   (participants
+#   join with ?mesh=stream or ?mesh=weights, as the browser client does)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build-bench}

@@ -10,6 +10,7 @@ pose_configs=(
   "draco|application/x-draco|draco|"
   "none|application/json|none|"
   "stream|application/x-draco|stream|?mesh=stream"
+  "weights|application/octet-stream|weights|?mesh=weights"
 )
 pose_connections=(1 16 64)
 

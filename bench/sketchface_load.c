@@ -586,7 +586,7 @@ static void usage(FILE *f)
     fprintf(f,
         "usage: sketchface-load [--connections N] [--duration S] [--rate R] [--requests N]\n"
         "                       [--http|--binary] [--addr A] [--port P] [--character ID]\n"
-        "                       [--strokes FILE] [--format draco|stream|raw|none] [--timeout MS] [--json]\n"
+        "                       [--strokes FILE] [--format draco|stream|weights|raw|none] [--timeout MS] [--json]\n"
         "       sketchface-load --version | --help\n"
         "Sends pose requests to a sketchface server and reports throughput and latency.\n"
         "  --connections N  connections, each with one request in flight (default 8, max %d)\n"
@@ -770,10 +770,12 @@ static int parse_options(int argc, char **argv, config *cfg)
         cfg->mesh_format = SFP_MESH_DRACO_POINTS; /* pose stream frames: positions only */
     else if (strcmp(cfg->format, "raw") == 0)
         cfg->mesh_format = SFP_MESH_RAW;
+    else if (strcmp(cfg->format, "weights") == 0)
+        cfg->mesh_format = SFP_MESH_WEIGHTS; /* the morph basis's weights (basis.glb) */
     else if (strcmp(cfg->format, "none") == 0)
         cfg->mesh_format = SFP_MESH_NONE;
     else
-        return sf_cli_usage_error("--format must be draco, stream, raw or none, not '%s'", cfg->format);
+        return sf_cli_usage_error("--format must be draco, stream, weights, raw or none, not '%s'", cfg->format);
     if (cfg->port == 0)
         cfg->port = cfg->transport == SFC_BINARY ? 8081 : 8080;
     if (floor(cfg->conns) != cfg->conns || floor(cfg->port) != cfg->port ||

@@ -154,7 +154,7 @@ static sfc_code refused_upgrade(sfc_session *s, int status, const char *head, si
     return rc;
 }
 
-static sfc_code handshake(sfc_session *s, const char *session_id, const char *name, int pose_stream,
+static sfc_code handshake(sfc_session *s, const char *session_id, const char *name, const char *mesh,
                           int64_t deadline, sfc_error *err)
 {
     unsigned char nonce[16];
@@ -179,9 +179,10 @@ static sfc_code handshake(sfc_session *s, const char *session_id, const char *na
         sfc_http_put_escaped(&b, name);
         sep = "&";
     }
-    if (pose_stream) {
+    if (mesh) {
         sfp_put_bytes(&b, sep, 1);
-        sfp_put_bytes(&b, "mesh=stream", 11);
+        sfp_put_bytes(&b, "mesh=", 5);
+        sfp_put_bytes(&b, mesh, strlen(mesh));
     }
     char rest[512];
     int n = snprintf(rest, sizeof rest,
@@ -269,7 +270,8 @@ sfc_session *sfc_session_join(const char *addr, int port, const char *session_id
     if (rc == SFC_OK && opt->rcvbuf > 0)
         setsockopt(s->sock.fd, SOL_SOCKET, SO_RCVBUF, &opt->rcvbuf, sizeof opt->rcvbuf);
     if (rc == SFC_OK)
-        rc = handshake(s, session_id, opt->name, opt->pose_stream, deadline, err);
+        rc = handshake(s, session_id, opt->name,
+                       opt->weights ? "weights" : opt->pose_stream ? "stream" : NULL, deadline, err);
     if (rc == SFC_OK && wslay_event_context_client_init(&s->ctx, &callbacks, s) != 0)
         rc = sfc_fail(err, SFC_ERR_NOMEM, "out of memory");
     if (rc != SFC_OK) {

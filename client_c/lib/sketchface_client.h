@@ -177,6 +177,8 @@ typedef struct sfc_session_options {
     int timeout_ms;   /* bounds the join and every send (<= 0: SFC_DEFAULT_TIMEOUT_MS) */
     int rcvbuf;       /* > 0: the socket's SO_RCVBUF (tests of slow consumers) */
     int pose_stream;  /* 1: ?mesh=stream, pose stream frames after the joining full mesh */
+    int weights;      /* 1: ?mesh=weights, every pose frame the morph basis's weights
+                         (SFP_MESH_WEIGHTS; sfp_decode_weights reads them) */
 } sfc_session_options;
 
 /* Join session_id on the server's HTTP port at addr:port: the WebSocket

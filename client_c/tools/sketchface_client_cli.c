@@ -2,7 +2,7 @@
  *   sketchface-client [options] characters
  *   sketchface-client [options] mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT
  *   sketchface-client [options] pose CHARACTER (--strokes S.json | --fps F.json)
- *                     [--view V] [--method M] [--format drc|raw|obj] -o OUT
+ *                     [--view V] [--method M] [--format drc|raw|obj|weights] -o OUT
  *   sketchface-client [options] session create|watch|edit|bad ...  (sketchface_client_session.c)
  * Request files are those of `sketchface pose`; FP ids are mapped to indices
  * with the character list fetched from the server.
@@ -35,7 +35,7 @@ static void usage(FILE *f)
         "  mesh CHARACTER [--pose NAME] [--format drc|raw|obj] -o OUT\n"
         "      a training pose's mesh (default: neutral)\n"
         "  pose CHARACTER (--strokes S.json | --fps F.json) [--view front|left|right|top]\n"
-        "       [--method default|paper] [--format drc|raw|obj] [--timings] -o OUT\n"
+        "       [--method default|paper] [--format drc|raw|obj|weights] [--timings] -o OUT\n"
         "      pose from strokes and/or feature points; prints the chosen component and\n"
         "      each stroke's labels (FP ids)\n"
         "        S.json: {\"view\": \"front\", \"strokes\": [[[u,v], ...], ...]}\n"
@@ -54,6 +54,8 @@ static void usage(FILE *f)
         "  obj  OBJ text decoded from Draco: positions are quantised and Draco may\n"
         "       reorder vertices, so the vertex order can differ from the training OBJ;\n"
         "       use raw for exact OBJ-order vertices\n"
+        "  weights  (pose only) float32 weights of the character's morph basis, one per\n"
+        "       target of GET /v1/characters/{id}/basis.glb: neutral + sum w_t target_t\n"
         "shared sessions (WebSocket, on the HTTP port):\n"
         "  session create CHARACTER                   prints the new session's id\n"
         "  session watch ID [--until-seq S] [--count N] [--name N]\n"
@@ -82,7 +84,27 @@ sfc_client *sfc_cli_connect(const sfc_cli_target *t, sfc_transport transport, sf
     return c;
 }
 
-typedef enum { FMT_DRC, FMT_RAW, FMT_OBJ } out_format;
+typedef enum { FMT_DRC, FMT_RAW, FMT_OBJ, FMT_WEIGHTS } out_format;
+
+/* A weights reply (SFP_MESH_WEIGHTS) as float32, one per target of the
+ * basis it names (reported on info). */
+static int write_weights(const char *output, FILE *info, const unsigned char *data, size_t size)
+{
+    static float w[65536];
+    uint32_t basis;
+    uint16_t n;
+    sfp_status st = sfp_decode_weights(data, size, &basis, &n, w, sizeof w / sizeof *w);
+    if (st != SFP_OK)
+        return fail("weights", sfp_status_message(st));
+    fprintf(info, "basis %08x, %u weights (GET /v1/characters/{id}/basis.glb)\n", (unsigned)basis,
+            (unsigned)n);
+    FILE *f = strcmp(output, "-") == 0 ? stdout : fopen(output, "wb");
+    if (!f)
+        return fail(output, strerror(errno));
+    int werr = n && fwrite(w, sizeof *w, n, f) != n; /* little-endian hosts (x86-64, arm64) */
+    werr |= f == stdout ? fflush(f) != 0 : fclose(f) != 0;
+    return werr ? fail(output, "write failed") : 0;
+}
 
 /* Write a mesh as received (drc/raw), or decode Draco into OBJ text. */
 static int write_mesh(const char *output, out_format fmt, const char *character,
@@ -215,7 +237,9 @@ static int cmd_pose(sfc_client *c, const char *character, const char *input, con
         sfc_request_set_view(&pj.req, view);
     if (method)
         pj.req.method = (uint8_t)m;
-    pj.req.mesh_format = fmt == FMT_RAW ? SFP_MESH_RAW : SFP_MESH_DRACO;
+    pj.req.mesh_format = fmt == FMT_RAW       ? SFP_MESH_RAW
+                         : fmt == FMT_WEIGHTS ? SFP_MESH_WEIGHTS
+                                              : SFP_MESH_DRACO;
     if (sfc_pose(c, character, &pj.req, &res, &err) != SFC_OK) {
         server_fail("pose", &err);
         goto out;
@@ -245,7 +269,8 @@ static int cmd_pose(sfc_client *c, const char *character, const char *input, con
         fail("pose", "the reply holds no mesh in the format asked for");
         goto out;
     }
-    rc = write_mesh(output, fmt, character, r->mesh, r->mesh_size);
+    rc = fmt == FMT_WEIGHTS ? write_weights(output, info, r->mesh, r->mesh_size)
+                            : write_mesh(output, fmt, character, r->mesh, r->mesh_size);
 out:
     sfc_pose_result_free(&res);
     sfc_pose_json_free(&pj);
@@ -358,8 +383,10 @@ int main(int argc, char **argv)
         fmt = FMT_RAW;
     else if (strcmp(format, "obj") == 0)
         fmt = FMT_OBJ;
+    else if (strcmp(format, "weights") == 0)
+        fmt = FMT_WEIGHTS;
     else
-        return sf_cli_usage_error("--format must be drc, raw or obj, not '%s'", format);
+        return sf_cli_usage_error("--format must be drc, raw, obj or weights, not '%s'", format);
     int is_chars = strcmp(cmd, "characters") == 0, is_mesh = strcmp(cmd, "mesh") == 0,
         is_pose = strcmp(cmd, "pose") == 0;
     if (!is_chars && !is_mesh && !is_pose)
@@ -374,6 +401,8 @@ int main(int argc, char **argv)
         return sf_cli_usage_error("characters prints to stdout: leave out -o");
     if (is_pose && !input)
         return sf_cli_usage_error("missing --strokes S.json or --fps F.json");
+    if (fmt == FMT_WEIGHTS && !is_pose)
+        return sf_cli_usage_error("--format weights is for pose replies");
     if (!is_pose && (input || view || method || timings))
         return sf_cli_usage_error("--strokes, --fps, --view, --method and --timings are for pose");
     if (!is_mesh && pose)
