@@ -40,7 +40,8 @@ test('the page loads and draws the neutral face', async () => {
   const { opaque, total } = await page.evaluate(() => window.sketchface.opaquePixels());
   assert.ok(opaque > 0.05 * total, `the face covers ${opaque} of ${total} pixels`);
   assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the decoded mesh has the character\'s vertices');
-  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 1, 'a full Draco mesh on joining');
+  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 4,
+    'the morph basis loaded: the welcome frame is its weights (the GPU blends the face)');
   assert.equal(await page.locator('#connection').textContent(), 'live');
   assert.match(await page.locator('#participants').textContent(), /\(you\)/);
   assert.deepEqual(page.errors, []);
@@ -58,8 +59,11 @@ test('a mouse stroke along the upper lip poses the face and shows its labels', a
   assert.equal(state.pose.strokes[0].group, 'lips_outer', 'the stroke is read as the outer lips');
   const moved = await page.evaluate(() => window.sketchface.diffFrom('neutral'));
   assert.ok(moved > 0.2, `the mesh moved (max ${moved.toFixed(3)} cm)`);
-  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 3, 'then positions only (pose stream mode)');
-  assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the stream frame fits the mesh');
+  assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 4, 'each pose is its weights');
+  assert.equal(await page.evaluate(() => window.sketchface.vertexCount()), 9409, 'the basis has the character\'s vertices');
+  const sid = new URL(page.url()).searchParams.get('session');
+  const off = await page.evaluate((u) => window.sketchface.diffFromRaw(u), `/v1/sessions/${sid}/mesh`);
+  assert.ok(off < 1e-3, `the weights rebuild the session's mesh (max ${off.toExponential(2)} cm)`);
   const corner = await page.evaluate(() => window.sketchface.featurePoint('8.4'));
   assert.ok(corner[1] > cornerBefore[1] + 0.3, 'the lip corner went up');
   assert.ok(await page.evaluate(() => window.sketchface.labelledPointsShown()) > 10, 'labelled stroke points drawn');
@@ -124,6 +128,21 @@ test('a second browser on the share link sees the first one\'s edits live', asyn
   assert.deepEqual(page2.errors, []);
   await other.close();
   await page.waitForFunction(() => document.querySelectorAll('#participants li').length === 1);
+});
+
+test('with ?mesh=stream the page poses by Draco frames, as where WebGL cannot blend the basis', async () => {
+  const other = await browser.newContext({ viewport: { width: 640, height: 480 } });
+  const page2 = await openClient(other, server.url + '?mesh=stream');
+  assert.equal(await page2.evaluate(() => window.sketchface.meshFormat), 1, 'a full Draco mesh on joining');
+  await page2.evaluate(() => window.sketchface.snapshot('neutral'));
+  const n = await seq(page2);
+  await drawStroke(page2, await smileStroke(page2));
+  await waitSeq(page2, n + 1);
+  assert.equal(await page2.evaluate(() => window.sketchface.meshFormat), 3, 'then positions only (pose stream mode)');
+  assert.ok(await page2.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the stream frame fits the mesh');
+  assert.ok(await page2.evaluate(() => window.sketchface.diffFrom('neutral')) > 0.2, 'the face moved');
+  assert.deepEqual(page2.errors, []);
+  await other.close();
 });
 
 test('strokes in the side view and in an orbited view go with their axes', async () => {

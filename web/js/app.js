@@ -7,7 +7,8 @@ import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { Viewer } from './viewer.js';
 import { SketchPad } from './sketch.js';
 import { SessionClient } from './session.js';
-import { MESH_STREAM } from './pose_frame.js';
+import { MESH_STREAM, MESH_WEIGHTS } from './pose_frame.js';
+import { loadBasis } from './morph_basis.js';
 import { Timeline, FPS } from './timeline.js';
 import { showError, showNotice, hideNotice } from './errors.js';
 
@@ -147,7 +148,31 @@ class App {
     this.exposeTestHook();
   }
 
-  run() { this.session.connect(); }
+  // Weights frames where the page can blend the basis on the GPU (and the
+  // URL does not ask ?mesh=stream); Draco pose stream frames otherwise.
+  async run() {
+    if (new URLSearchParams(location.search).get('mesh') !== 'stream') {
+      try {
+        this.basis = await loadBasis(this.gltf, this.viewer.renderer, this.character);
+      } catch (e) {
+        showError('Posing by Draco meshes', `the morph basis did not load (${e.message})`);
+      }
+    }
+    if (this.basis) {
+      this.viewer.setMorphBasis(this.basis);
+      this.session.mesh = 'weights';
+    }
+    this.session.connect();
+  }
+
+  // A weights frame of another basis (the server's model changed): Draco
+  // frames from here on, the page keeps working.
+  dropBasis() {
+    this.basis = null;
+    this.session.mesh = 'stream';
+    showError('The character changed on the server', 'posing by Draco meshes; reload the page for the new morph basis');
+    this.session.ws?.close(4001, 'new basis');
+  }
 
   // ---- the session ----
   onStatus({ online, code, reason, gone }) {
@@ -175,6 +200,13 @@ class App {
       this.showSelectedKey(this.timeline.selected);
     }
     const arrived = performance.now();
+    const pose = state.pose || { feature_points: [], strokes: [] };
+    if (frame.format === MESH_WEIGHTS) {
+      if (!this.basis || frame.basis !== this.basis.tag) { this.dropBasis(); return; }
+      this.viewer.setWeights(frame.weights, pose.feature_points.map((f) => f.xyz));
+      this.showState(state, frame, pose, arrived, performance.now(), keysChanged);
+      return;
+    }
     let geometry;
     try {
       geometry = await new Promise((resolve, reject) => this.draco.parse(frame.draco, resolve, reject));
@@ -184,9 +216,16 @@ class App {
       return;
     }
     if (state !== this.state) return; // a newer state arrived while decoding
-    const pose = state.pose || { feature_points: [], strokes: [] };
     this.viewer.setGeometry(geometry, pose.feature_points.map((f) => f.xyz));
+    this.viewer.render();
+    this.showState(state, frame, pose, arrived, performance.now(), keysChanged);
+  }
+
+  // All but the face itself: the FPs, strokes, lists, the stroke's timing.
+  // faceShown: when the frame with the new face was drawn.
+  showState(state, frame, pose, arrived, faceShown, keysChanged) {
     this.meshSeq = state.seq;
+    this.lastFaceMs = faceShown - arrived; // a frame's arrival to the new face drawn
     this.meshFormat = frame.format;
     const mine = this.session.you && state.by === this.session.you.id;
     if (mine) this.sketch.clear(); // my inked stroke is now drawn from the state
@@ -196,7 +235,7 @@ class App {
     this.showPoses(state.poses || []);
     this.applyLayers();
     // My own pose edit ends the preview; others' edits don't stop my playback.
-    if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived);
+    if (mine && state.edit === 'stroke' && this.strokeSent) this.timeStroke(this.strokeSent, arrived, faceShown);
     if (this.previewing && mine && state.edit && !state.edit.startsWith('keyframe')) this.endPreview();
     else if (this.previewing && keysChanged) this.onTime(this.timeline.time);
   }
@@ -221,10 +260,10 @@ class App {
   }
 
   // Stroke latency for bench/browser_stroke.mjs: pointer up to the state's
-  // arrival (server + network), its Draco decode and geometry update (mesh),
-  // and the posed face on screen two frames later (total).
-  timeStroke(sent, arrived) {
-    const decoded = performance.now();
+  // arrival (server + network), from there to the frame with the new face
+  // drawn (mesh: Draco decode and geometry update, or the weights set for
+  // the GPU), and the posed face on screen two frames later (total).
+  timeStroke(sent, arrived, decoded) {
     this.strokeSent = null;
     requestAnimationFrame(() => requestAnimationFrame(() => {
       this.lastStrokeTiming = { server: arrived - sent, mesh: decoded - arrived, total: performance.now() - sent };
@@ -579,27 +618,40 @@ class App {
     };
     window.sketchface = {
       get seq() { return app.meshSeq; },
-      get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream
+      get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream, 4 weights
+      get lastFaceMs() { return app.lastFaceMs; }, // a pose frame's arrival to its face drawn
+      // The posed positions against a raw mesh (OBJ order, float32 xyz): the largest difference.
+      async diffFromRaw(url) {
+        const raw = new Float32Array(await (await fetch(url, { headers: { Accept: 'application/octet-stream' } })).arrayBuffer());
+        const a = app.viewer.positions();
+        if (a.length !== raw.length) return Infinity;
+        let m = 0;
+        for (let i = 0; i < a.length; i++) m = Math.max(m, Math.abs(a[i] - raw[i]));
+        return m;
+      },
       get state() { return app.state; },
       get dragging() { return !!app.dragging; },
       viewBasis: () => app.viewer.basis(),
       // Stroke i's points as drawn (model cm), and the face's bounding box.
       strokePoints: (i) => Array.from(app.viewer.strokeLayer.children[i].geometry.getAttribute('position').array),
-      faceBox: () => { const b = app.viewer.face.geometry.boundingBox; return { min: b.min.toArray(), max: b.max.toArray() }; },
+      faceBox: () => {
+        const b = new THREE.Box3().setFromArray(app.viewer.positions());
+        return { min: b.min.toArray(), max: b.max.toArray() };
+      },
       get previewing() { return app.previewing; },
       project: (x, y, z) => app.viewer.project(x, y, z),
       featurePoint: (id) => app.state.pose.feature_points.find((f) => f.id === id).xyz,
-      vertexCount: () => app.viewer.face.geometry.getAttribute('position').count,
+      vertexCount: () => app.viewer.positions().length / 3,
       // Mesh comparisons stay in the page (copying 28 000 floats out is slow).
-      snapshot(name) { (this.snapshots ||= {})[name] = app.viewer.face.geometry.getAttribute('position').array.slice(); },
+      snapshot(name) { (this.snapshots ||= {})[name] = app.viewer.positions().slice(); },
       diffFrom(name) {
-        const a = app.viewer.face.geometry.getAttribute('position').array, b = this.snapshots[name];
+        const a = app.viewer.positions(), b = this.snapshots[name];
         let m = 0;
         for (let i = 0; i < a.length; i++) m = Math.max(m, Math.abs(a[i] - b[i]));
         return m;
       },
       meshHash() { // FNV-1a over the position bytes
-        const a = app.viewer.face.geometry.getAttribute('position').array;
+        const a = app.viewer.positions();
         const u = new Uint32Array(a.buffer, a.byteOffset, a.length);
         let h = 0x811c9dc5;
         for (let i = 0; i < u.length; i++) h = Math.imul(h ^ u[i], 16777619) >>> 0;

@@ -5,8 +5,10 @@
 import { parsePoseReply } from './pose_frame.js';
 
 export class SessionClient extends EventTarget {
-  constructor(sessionId, name) {
+  // mesh: what pose frames carry, 'weights' (the morph basis's) or 'stream'.
+  constructor(sessionId, name, mesh = 'stream') {
     super();
+    this.mesh = mesh;
     this.id = sessionId;
     this.name = name;
     this.nextRef = 1;
@@ -19,7 +21,7 @@ export class SessionClient extends EventTarget {
 
   connect() {
     const scheme = location.protocol === 'https:' ? 'wss:' : 'ws:';
-    const url = `${scheme}//${location.host}/v1/sessions/${encodeURIComponent(this.id)}/ws?name=${encodeURIComponent(this.name)}&mesh=stream`;
+    const url = `${scheme}//${location.host}/v1/sessions/${encodeURIComponent(this.id)}/ws?name=${encodeURIComponent(this.name)}&mesh=${this.mesh}`;
     const ws = new WebSocket(url);
     ws.binaryType = 'arraybuffer';
     this.ws = ws;

@@ -4,6 +4,7 @@
 // preview. Renders on demand; model units are cm.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { pickMesh } from './morph_basis.js';
 
 // The server's named views (server/model/view.c): right and up in model coordinates.
 export const VIEWS = {
@@ -46,6 +47,9 @@ export class Viewer {
     this.drawnLayer = new THREE.Group(); // earlier edits' strokes
     this.scene.add(this.fpLayer, this.strokeLayer, this.labelLayer, this.drawnLayer);
     this.preview = null; // the animation's scene while previewing
+    this.morph = null; // the morph basis while the face is posed by weights (morph_basis.js)
+    this.weights = null;
+    this.posed = null; // the posed positions, blended on the CPU when first read
 
     this.target = new THREE.Vector3();
     this.halfHeight = 12;
@@ -98,11 +102,58 @@ export class Viewer {
     geometry.computeVertexNormals();
     geometry.computeBoundingBox();
     const first = !this.face.geometry.getAttribute('position');
-    this.face.geometry.dispose();
+    if (this.face.geometry !== (this.morph && this.morph.geometry)) this.face.geometry.dispose();
+    this.morph = this.weights = this.posed = null;
     this.face.geometry = geometry;
+    this.face.updateMorphTargets();
     this.face.visible = !this.preview;
     if (first) this.frameFace(focus);
     this.requestRender();
+  }
+
+  // Pose the face from now on by the weights of basis (morph_basis.js): its
+  // geometry, the neutral with the targets, becomes the face's.
+  setMorphBasis(basis) {
+    this.face.geometry.dispose();
+    this.morph = basis;
+    this.face.geometry = basis.geometry;
+    this.face.updateMorphTargets();
+    this.weights = new Float32Array(basis.count);
+    this.posed = null;
+    this.face.visible = !this.preview;
+    this.unframed = true; // framed on the first pose's FPs
+  }
+
+  // A weights frame: the GPU blends the targets; the frame is drawn now
+  // (the caller times it), the CPU copy of the pose only when read. The
+  // first one frames focus (the FPs), as the first mesh does.
+  setWeights(weights, focus) {
+    const influences = this.face.morphTargetInfluences;
+    for (let i = 0; i < influences.length; i++) influences[i] = weights[i] || 0;
+    this.weights = weights;
+    this.posed = null;
+    if (this.unframed) {
+      this.unframed = false;
+      this.frameFace(focus);
+    }
+    this.render();
+  }
+
+  // The posed face's positions (cm, xyz per vertex).
+  positions() {
+    if (!this.morph) return this.face.geometry.getAttribute('position').array;
+    if (!this.posed) this.posed = this.morph.positions(this.weights);
+    return this.posed;
+  }
+
+  // What raycasts meet: the face, or under weights a mesh of the CPU's pose.
+  pickable() {
+    if (!this.morph) return this.face;
+    if (!this.pick || this.pick.userData.posed !== this.positions()) {
+      this.pick = pickMesh(this.morph, this.positions());
+      this.pick.userData.posed = this.positions();
+    }
+    return this.pick;
   }
 
   frameFace(focus) {
@@ -217,7 +268,7 @@ export class Viewer {
     this.labelLayer.clear();
     this.drawnLayer.clear();
     if (!input) { this.requestRender(); return; }
-    const onFace = this.face.geometry.getAttribute('position') ? this.face : null;
+    const onFace = this.face.geometry.getAttribute('position') ? this.pickable() : null;
     const ray = new THREE.Raycaster();
     // The points of a stroke drawn in view (right, up), placed on the face.
     const placer = (view) => {

@@ -1,0 +1,72 @@
+// The character's morph basis (GET /v1/characters/{id}/basis.glb,
+// docs/morph-weights.md): the neutral face with one morph target per basis
+// column. A session's weights frame then poses the face on the GPU (three.js
+// blends the targets in the vertex shader from morphTargetInfluences); the
+// posed positions are blended on the CPU only when something reads them
+// (raycasts that put strokes on the skin, the test probes).
+import * as THREE from 'three';
+
+export class MorphBasis {
+  constructor(geometry, tag, blocks) {
+    this.geometry = geometry;
+    this.tag = tag;
+    this.blocks = blocks;
+    this.targets = geometry.morphAttributes.position.map((a) => a.array);
+    this.count = this.targets.length;
+    // Where each target is not zero (a region's targets touch part of the face).
+    this.spans = this.targets.map((t) => {
+      let lo = 0, hi = t.length;
+      while (lo < hi && t[lo] === 0) lo++;
+      while (hi > lo && t[hi - 1] === 0) hi--;
+      return [lo, hi];
+    });
+  }
+
+  // neutral + Σ w_t target_t as a new Float32Array.
+  positions(weights) {
+    const out = this.geometry.getAttribute('position').array.slice();
+    for (let t = 0; t < this.count; t++) {
+      const w = weights[t];
+      if (w === 0) continue;
+      const a = this.targets[t], [lo, hi] = this.spans[t];
+      for (let i = lo; i < hi; i++) out[i] += w * a[i];
+    }
+    return out;
+  }
+}
+
+// Whether this WebGL context can blend n targets in its vertex shader: one
+// uniform per influence and one texture layer per target.
+export function canBlend(renderer, n) {
+  const gl = renderer.getContext();
+  return typeof WebGL2RenderingContext !== 'undefined' && gl instanceof WebGL2RenderingContext &&
+    gl.getParameter(gl.MAX_VERTEX_UNIFORM_VECTORS) >= n + 256 &&
+    gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS) >= n;
+}
+
+// The basis of character (its JSON's "basis": {tag, targets, url}), or null
+// where the page cannot use it (no basis, a context that cannot blend it,
+// a file that does not load): the caller then asks for Draco frames.
+export async function loadBasis(gltfLoader, renderer, character) {
+  const info = character.basis;
+  if (!info || !canBlend(renderer, info.targets)) return null;
+  const gltf = await gltfLoader.loadAsync(info.url);
+  let mesh = null;
+  gltf.scene.traverse((o) => { if (o.isMesh && !mesh) mesh = o; });
+  const extras = mesh && mesh.userData.sketchface;
+  if (!extras || extras.basis !== info.tag || !mesh.geometry.morphAttributes.position ||
+      mesh.geometry.morphAttributes.position.length !== info.targets)
+    throw new Error('basis.glb does not match the character');
+  mesh.geometry.computeBoundingBox();
+  mesh.geometry.computeBoundingSphere();
+  return new MorphBasis(mesh.geometry, extras.basis, extras.blocks);
+}
+
+// A mesh to raycast against: positions as given, the basis's triangles.
+export function pickMesh(basis, positions) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.BufferAttribute(positions, 3));
+  g.setIndex(basis.geometry.getIndex());
+  g.computeBoundingSphere();
+  return new THREE.Mesh(g, new THREE.MeshBasicMaterial({ side: THREE.DoubleSide }));
+}
