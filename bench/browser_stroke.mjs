@@ -1,11 +1,13 @@
 // Stroke-to-pose latency in the browser client: headless Chromium
 // (SwiftShader WebGL, no GPU) against a real sketchfaced, N mouse strokes
 // along the upper lip, each undone (Z) before the next.
-//   node bench/browser_stroke.mjs BUILD_DIR [N]      (after bash web/build.sh)
+//   node bench/browser_stroke.mjs BUILD_DIR [N] [--stream | --blend=gpu|cpu] [--json]
+//   (after bash web/build.sh)
 // Prints the page's first-face time and, per stroke, p50/p90/max of: pointer
-// up to the state's arrival (server posing + Draco + WebSocket), the Draco
-// decode and geometry update in the page, and pointer up to the posed face
-// on screen. One JSON line with --json.
+// up to the state's arrival (server posing + encoding + WebSocket), the
+// frame's arrival to the frame with the new face drawn (weights set for the
+// GPU by default; with --stream, ?mesh=stream: the Draco decode and geometry
+// update), and pointer up to the posed face on screen. One JSON line with --json.
 import { resolve, join, dirname } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
@@ -13,6 +15,8 @@ const root = resolve(dirname(fileURLToPath(import.meta.url)), '..');
 const build = resolve(process.argv[2] || 'build');
 const n = Number(process.argv[3]) > 0 ? Number(process.argv[3]) : 20;
 const json = process.argv.includes('--json');
+const stream = process.argv.includes('--stream');
+const blend = (process.argv.find((a) => a.startsWith('--blend=')) || '').slice(8); // gpu | cpu
 Object.assign(process.env, {
   SKETCHFACED: join(build, 'server', 'sketchfaced'), SKETCHFACE_CHARACTERS: join(root, 'characters'),
   SKETCHFACE_WEB: join(root, 'web'), SKETCHFACE_ARTIFACTS: join(root, 'tests', 'artifacts'),
@@ -24,7 +28,7 @@ const browser = await launchBrowser();
 try {
   const context = await browser.newContext({ viewport: { width: 960, height: 640 } });
   const t0 = Date.now();
-  const page = await openClient(context, server.url);
+  const page = await openClient(context, server.url + (stream ? '?mesh=stream' : blend ? '?blend=' + blend : ''));
   const firstFace = Date.now() - t0;
   const ids = ['8.4', '8.6', '8.10', '8.1', '8.9', '8.5', '8.3'];
   const fps = await page.evaluate((ids) => ids.map((id) => window.sketchface.featurePoint(id)), ids);
@@ -46,13 +50,15 @@ try {
     const q = (p) => v[Math.min(v.length - 1, Math.floor(p * v.length))];
     return { p50: +q(0.5).toFixed(1), p90: +q(0.9).toFixed(1), max: +v[v.length - 1].toFixed(1) };
   };
-  const result = { strokes: n, first_face_ms: firstFace, server_ms: stat('server'), mesh_ms: stat('mesh'), total_ms: stat('total') };
+  const format = await page.evaluate(() => window.sketchface.meshFormat);
+  const blended = await page.evaluate(() => window.sketchface.blend);
+  const result = { strokes: n, mesh_format: format, blend: blended, first_face_ms: firstFace, server_ms: stat('server'), mesh_ms: stat('mesh'), total_ms: stat('total') };
   if (json) console.log(JSON.stringify(result));
   else {
-    console.log(`first face on screen (new page): ${firstFace} ms`);
+    console.log(`frames of mesh format ${format}${blended ? ', blended on the ' + blended : ''}; first face on screen (new page): ${firstFace} ms`);
     console.log('stroke (ms)            p50     p90     max');
-    for (const [label, key] of [['to state + frame', 'server_ms'], ['decode + geometry', 'mesh_ms'], ['to posed face shown', 'total_ms']])
-      console.log(label.padEnd(20), ...['p50', 'p90', 'max'].map((q) => String(result[key][q]).padStart(7)));
+    for (const [label, key] of [['to state + frame', 'server_ms'], ['arrival to face drawn', 'mesh_ms'], ['to posed face shown', 'total_ms']])
+      console.log(label.padEnd(22), ...['p50', 'p90', 'max'].map((q) => String(result[key][q]).padStart(7)));
   }
 } finally {
   await browser.close();

@@ -41,7 +41,8 @@ test('the page loads and draws the neutral face', async () => {
   assert.ok(opaque > 0.05 * total, `the face covers ${opaque} of ${total} pixels`);
   assert.ok(await page.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the decoded mesh has the character\'s vertices');
   assert.equal(await page.evaluate(() => window.sketchface.meshFormat), 4,
-    'the morph basis loaded: the welcome frame is its weights (the GPU blends the face)');
+    'the morph basis loaded: the welcome frame is its weights');
+  assert.equal(await page.evaluate(() => window.sketchface.blend), 'cpu', 'blended on the CPU under SwiftShader');
   assert.equal(await page.locator('#connection').textContent(), 'live');
   assert.match(await page.locator('#participants').textContent(), /\(you\)/);
   assert.deepEqual(page.errors, []);
@@ -141,6 +142,24 @@ test('with ?mesh=stream the page poses by Draco frames, as where WebGL cannot bl
   assert.equal(await page2.evaluate(() => window.sketchface.meshFormat), 3, 'then positions only (pose stream mode)');
   assert.ok(await page2.evaluate(() => window.sketchface.vertexCount()) >= 9409, 'the stream frame fits the mesh');
   assert.ok(await page2.evaluate(() => window.sketchface.diffFrom('neutral')) > 0.2, 'the face moved');
+  assert.deepEqual(page2.errors, []);
+  await other.close();
+});
+
+test('with ?blend=gpu the vertex shader blends the weights (the default on a GPU)', async () => {
+  const other = await browser.newContext({ viewport: { width: 480, height: 360 } });
+  const page2 = await openClient(other, server.url + '?blend=gpu');
+  assert.equal(await page2.evaluate(() => window.sketchface.blend), 'gpu');
+  const neutral = await page2.evaluate(() => window.sketchface.opaquePixels());
+  assert.ok(neutral.opaque > 0.05 * neutral.total, 'the face is drawn');
+  const n = await seq(page2);
+  await drawStroke(page2, await smileStroke(page2));
+  await waitSeq(page2, n + 1);
+  const posed = await page2.evaluate(() => window.sketchface.opaquePixels());
+  assert.notEqual(posed.hash, neutral.hash, 'the picture changed with the weights alone');
+  const sid = new URL(page2.url()).searchParams.get('session');
+  const off = await page2.evaluate((u) => window.sketchface.diffFromRaw(u), `/v1/sessions/${sid}/mesh`);
+  assert.ok(off < 1e-3, `the weights are the session's mesh (max ${off.toExponential(2)} cm)`);
   assert.deepEqual(page2.errors, []);
   await other.close();
 });

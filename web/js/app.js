@@ -8,7 +8,7 @@ import { Viewer } from './viewer.js';
 import { SketchPad } from './sketch.js';
 import { SessionClient } from './session.js';
 import { MESH_STREAM, MESH_WEIGHTS } from './pose_frame.js';
-import { loadBasis } from './morph_basis.js';
+import { loadBasis, canBlend, softwareRenderer } from './morph_basis.js';
 import { Timeline, FPS } from './timeline.js';
 import { showError, showNotice, hideNotice } from './errors.js';
 
@@ -159,7 +159,10 @@ class App {
       }
     }
     if (this.basis) {
-      this.viewer.setMorphBasis(this.basis);
+      // The GPU blends where it can and is a GPU (?blend=gpu|cpu overrides).
+      const r = this.viewer.renderer, asked = new URLSearchParams(location.search).get('blend');
+      const gpu = canBlend(r, this.basis.count) && (asked === 'gpu' || (asked !== 'cpu' && !softwareRenderer(r)));
+      this.viewer.setMorphBasis(this.basis, gpu);
       this.session.mesh = 'weights';
     }
     this.session.connect();
@@ -620,6 +623,7 @@ class App {
       get seq() { return app.meshSeq; },
       get meshFormat() { return app.meshFormat; }, // 1 full Draco mesh, 3 pose stream, 4 weights
       get lastFaceMs() { return app.lastFaceMs; }, // a pose frame's arrival to its face drawn
+      get blend() { return app.viewer.blend; }, // weights blended on the 'gpu' or the 'cpu' (null: Draco)
       // The posed positions against a raw mesh (OBJ order, float32 xyz): the largest difference.
       async diffFromRaw(url) {
         const raw = new Float32Array(await (await fetch(url, { headers: { Accept: 'application/octet-stream' } })).arrayBuffer());

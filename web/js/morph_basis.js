@@ -35,6 +35,17 @@ export class MorphBasis {
   }
 }
 
+// Whether the WebGL context renders in software (SwiftShader, llvmpipe):
+// there the vertex shader's loop over every target costs a frame's time
+// (about 150 ms a frame for 300 targets, measured), and the page blends the
+// weights on the CPU instead (a few ms), as it uploads a Draco frame's.
+export function softwareRenderer(renderer) {
+  const gl = renderer.getContext();
+  const info = gl.getExtension('WEBGL_debug_renderer_info');
+  const name = info ? String(gl.getParameter(info.UNMASKED_RENDERER_WEBGL)) : '';
+  return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+}
+
 // Whether this WebGL context can blend n targets in its vertex shader: one
 // uniform per influence and one texture layer per target.
 export function canBlend(renderer, n) {
@@ -49,7 +60,7 @@ export function canBlend(renderer, n) {
 // a file that does not load): the caller then asks for Draco frames.
 export async function loadBasis(gltfLoader, renderer, character) {
   const info = character.basis;
-  if (!info || !canBlend(renderer, info.targets)) return null;
+  if (!info) return null;
   const gltf = await gltfLoader.loadAsync(info.url);
   let mesh = null;
   gltf.scene.traverse((o) => { if (o.isMesh && !mesh) mesh = o; });

@@ -103,7 +103,7 @@ export class Viewer {
     geometry.computeBoundingBox();
     const first = !this.face.geometry.getAttribute('position');
     if (this.face.geometry !== (this.morph && this.morph.geometry)) this.face.geometry.dispose();
-    this.morph = this.weights = this.posed = null;
+    this.morph = this.weights = this.posed = this.blend = null;
     this.face.geometry = geometry;
     this.face.updateMorphTargets();
     this.face.visible = !this.preview;
@@ -111,12 +111,24 @@ export class Viewer {
     this.requestRender();
   }
 
-  // Pose the face from now on by the weights of basis (morph_basis.js): its
-  // geometry, the neutral with the targets, becomes the face's.
-  setMorphBasis(basis) {
+  // Pose the face from now on by the weights of basis (morph_basis.js). On
+  // the GPU (gpu): the basis's geometry, the neutral with the targets,
+  // becomes the face's and the vertex shader blends; otherwise the CPU
+  // blends each pose into a plain geometry of the same triangles.
+  setMorphBasis(basis, gpu) {
     this.face.geometry.dispose();
     this.morph = basis;
-    this.face.geometry = basis.geometry;
+    this.blend = gpu ? 'gpu' : 'cpu';
+    if (gpu) {
+      this.face.geometry = basis.geometry;
+    } else {
+      const g = new THREE.BufferGeometry();
+      g.setAttribute('position', new THREE.BufferAttribute(basis.geometry.getAttribute('position').array.slice(), 3));
+      g.setAttribute('normal', basis.geometry.getAttribute('normal').clone());
+      g.setIndex(basis.geometry.getIndex());
+      g.boundingBox = basis.geometry.boundingBox;
+      this.face.geometry = g;
+    }
     this.face.updateMorphTargets();
     this.weights = new Float32Array(basis.count);
     this.posed = null;
@@ -124,14 +136,22 @@ export class Viewer {
     this.unframed = true; // framed on the first pose's FPs
   }
 
-  // A weights frame: the GPU blends the targets; the frame is drawn now
-  // (the caller times it), the CPU copy of the pose only when read. The
-  // first one frames focus (the FPs), as the first mesh does.
+  // A weights frame, drawn now (the caller times it). On the GPU only the
+  // influences change (the CPU copy of the pose is made when read); on the
+  // CPU the pose is blended, its normals computed, and uploaded. The first
+  // frame frames focus (the FPs), as the first mesh does.
   setWeights(weights, focus) {
-    const influences = this.face.morphTargetInfluences;
-    for (let i = 0; i < influences.length; i++) influences[i] = weights[i] || 0;
     this.weights = weights;
     this.posed = null;
+    if (this.blend === 'gpu') {
+      const influences = this.face.morphTargetInfluences;
+      for (let i = 0; i < influences.length; i++) influences[i] = weights[i] || 0;
+    } else {
+      const g = this.face.geometry, pos = g.getAttribute('position');
+      pos.array.set(this.positions());
+      pos.needsUpdate = true;
+      g.computeVertexNormals();
+    }
     if (this.unframed) {
       this.unframed = false;
       this.frameFace(focus);
@@ -343,8 +363,9 @@ export class Viewer {
     const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
     const px = new Uint8Array(w * h * 4);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    let n = 0;
+    let n = 0, hash = 0x811c9dc5; // FNV-1a over the pixels: did the picture change?
     for (let i = 3; i < px.length; i += 4) if (px[i] > 0) n++;
-    return { opaque: n, total: w * h };
+    for (let i = 0; i < px.length; i++) hash = Math.imul(hash ^ px[i], 16777619) >>> 0;
+    return { opaque: n, total: w * h, hash };
   }
 }
