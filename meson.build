@@ -48,6 +48,8 @@ sqlite_dep = dependency('sqlite3')
 wslay_dep = cc.find_library('wslay') # Debian ships no .pc for it
 crypto_dep = dependency('libcrypto')
 http_parser_dep = cc.find_library('http_parser')
+# libmeshoptimizer-dev ships no .pc either; its header is C.
+meshopt_dep = cc.find_library('meshoptimizer', has_headers : ['meshoptimizer.h'])
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 
 characters_dir = meson.project_source_root() / 'characters'

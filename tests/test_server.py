@@ -866,6 +866,16 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(request(self.port, "GET", "/v1/characters/%s/basis.glb" % CHAR,
                                  headers={"If-None-Match": h["etag"]})[0], 304)
         self.assertEqual(request(self.port, "GET", "/v1/characters/%s/basis.glb?basis=0badf00d" % CHAR)[0], 404)
+        # The compressed variant: its own ETag, meshopt and quantisation required,
+        # under half the bytes (the browser decodes it: tests/browser).
+        status, hc, packed = request(self.port, "GET", info["url"] + "&compress=meshopt")
+        self.assertEqual((status, hc["etag"]), (200, '"%s-meshopt"' % info["tag"]))
+        n_json, = struct.unpack_from("<I", packed, 12)
+        doc_c = json.loads(packed[20:20 + n_json])
+        self.assertEqual(doc_c["extensionsRequired"], ["EXT_meshopt_compression", "KHR_mesh_quantization"])
+        self.assertEqual(len(doc_c["meshes"][0]["extras"]["sketchface"]["targetScales"]), info["targets"])
+        self.assertLess(len(packed), len(glb) / 2)
+        self.assertEqual(request(self.port, "GET", info["url"] + "&compress=zip")[0], 400)
         n = len(b.targets)
         raw_h = {"Content-Type": "application/json", "Accept": "application/octet-stream"}
         keep = {"view": SMILE["view"], "strokes": SMILE["strokes"][:1], "base": "jaw_open"}

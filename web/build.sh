@@ -23,6 +23,7 @@ files=(
   examples/jsm/utils/BufferGeometryUtils.js examples/jsm/utils/SkeletonUtils.js
   examples/jsm/libs/draco/draco_decoder.wasm examples/jsm/libs/draco/draco_wasm_wrapper.js
   examples/jsm/libs/draco/draco_decoder.js
+  examples/jsm/libs/meshopt_decoder.module.js
   LICENSE
 )
 rm -rf web/vendor.tmp

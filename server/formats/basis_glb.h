@@ -24,7 +24,12 @@
 #include "model.h"
 #include "sf_error.h"
 
-/* out as in gltf_export.h (zero it first; free(out->data) when done). */
-sf_code sf_basis_glb_write(const sf_model *m, sf_gltf_buf *out, sf_error *err);
+/* out as in gltf_export.h (zero it first; free(out->data) when done).
+ * compress: every buffer view through meshoptimizer's vertex codec
+ * (EXT_meshopt_compression, required), float views first through its
+ * exponential filter: 18 bits of mantissa per target position vector
+ * (within 4e-6 of its largest component), 12 per normal; about a tenth of
+ * the plain file. */
+sf_code sf_basis_glb_write(const sf_model *m, int compress, sf_gltf_buf *out, sf_error *err);
 
 #endif

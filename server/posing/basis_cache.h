@@ -14,12 +14,16 @@ typedef struct sf_basis_cache sf_basis_cache;
 sf_basis_cache *sf_basis_cache_new(void);
 void sf_basis_cache_free(sf_basis_cache *b);
 
-/* The GLB if built, else NULL: never waits (the loop thread asks this). */
-const sf_gltf_buf *sf_basis_cache_peek(sf_basis_cache *b);
+/* Its variants: plain float32, or meshopt-compressed (basis_glb.h). */
+enum { SF_BASIS_PLAIN, SF_BASIS_MESHOPT, SF_BASIS_VARIANTS };
 
-/* The GLB of m, building it now if no one has (a compute thread: it can
- * take a fraction of a second, and a concurrent caller waits for the same
- * build); NULL with err set when the build failed. */
-const sf_gltf_buf *sf_basis_cache_get(sf_basis_cache *b, const sf_model *m, sf_error *err);
+/* The GLB variant if built, else NULL: never waits (the loop thread asks). */
+const sf_gltf_buf *sf_basis_cache_peek(sf_basis_cache *b, int variant);
+
+/* The GLB variant of m, building it now if no one has (a compute thread: it
+ * can take a fraction of a second, and a concurrent caller waits for the
+ * same build); NULL with err set when the build failed. */
+const sf_gltf_buf *sf_basis_cache_get(sf_basis_cache *b, int variant, const sf_model *m,
+                                      sf_error *err);
 
 #endif

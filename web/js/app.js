@@ -4,6 +4,7 @@
 import * as THREE from 'three';
 import { DRACOLoader } from 'three/addons/loaders/DRACOLoader.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { MeshoptDecoder } from 'three/addons/libs/meshopt_decoder.module.js';
 import { Viewer } from './viewer.js';
 import { SketchPad } from './sketch.js';
 import { SessionClient } from './session.js';
@@ -133,7 +134,7 @@ class App {
       onClickFP: (id) => this.togglePin(id),
     });
     this.draco = new DRACOLoader().setDecoderPath('/vendor/three/examples/jsm/libs/draco/');
-    this.gltf = new GLTFLoader().setDRACOLoader(this.draco);
+    this.gltf = new GLTFLoader().setDRACOLoader(this.draco).setMeshoptDecoder(MeshoptDecoder);
     this.timeline = new Timeline({
       onTime: (t, o) => this.onTime(t, o),
       onMoveKey: (id, t) => this.edit({ type: 'keyframe_move', id, time: t }),

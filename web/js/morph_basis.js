@@ -7,11 +7,24 @@
 import * as THREE from 'three';
 
 export class MorphBasis {
-  constructor(geometry, tag, blocks) {
+  // scales: the compressed file's per-target scale (a weight w drives target
+  // t as w·scales[t]: its values are stored divided by it), or null.
+  constructor(geometry, tag, blocks, scales) {
     this.geometry = geometry;
     this.tag = tag;
     this.blocks = blocks;
-    this.targets = geometry.morphAttributes.position.map((a) => a.array);
+    this.scales = scales;
+    // The targets as float cm for the CPU's blend (normalized int16 expanded).
+    this.targets = geometry.morphAttributes.position.map((a, t) => {
+      if (!a.normalized && !scales) return a.array;
+      const out = new Float32Array(a.count * 3), s = scales ? scales[t] : 1;
+      for (let i = 0; i < a.count; i++) {
+        out[3 * i] = a.getX(i) * s;
+        out[3 * i + 1] = a.getY(i) * s;
+        out[3 * i + 2] = a.getZ(i) * s;
+      }
+      return out;
+    });
     this.count = this.targets.length;
     // Where each target is not zero (a region's targets touch part of the face).
     this.spans = this.targets.map((t) => {
@@ -21,6 +34,9 @@ export class MorphBasis {
       return [lo, hi];
     });
   }
+
+  // The GPU's influence of target t for weight w.
+  influence(t, w) { return this.scales ? w * this.scales[t] : w; }
 
   // neutral + Σ w_t target_t as a new Float32Array.
   positions(weights) {
@@ -61,7 +77,8 @@ export function canBlend(renderer, n) {
 export async function loadBasis(gltfLoader, renderer, character) {
   const info = character.basis;
   if (!info) return null;
-  const gltf = await gltfLoader.loadAsync(info.url);
+  // The compressed variant (EXT_meshopt_compression: about 40 % of the bytes).
+  const gltf = await gltfLoader.loadAsync(info.url + (info.url.includes('?') ? '&' : '?') + 'compress=meshopt');
   let mesh = null;
   gltf.scene.traverse((o) => { if (o.isMesh && !mesh) mesh = o; });
   const extras = mesh && mesh.userData.sketchface;
@@ -70,7 +87,7 @@ export async function loadBasis(gltfLoader, renderer, character) {
     throw new Error('basis.glb does not match the character');
   mesh.geometry.computeBoundingBox();
   mesh.geometry.computeBoundingSphere();
-  return new MorphBasis(mesh.geometry, extras.basis, extras.blocks);
+  return new MorphBasis(mesh.geometry, extras.basis, extras.blocks, extras.targetScales || null);
 }
 
 // A mesh to raycast against: positions as given, the basis's triangles.

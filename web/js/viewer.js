@@ -145,7 +145,7 @@ export class Viewer {
     this.posed = null;
     if (this.blend === 'gpu') {
       const influences = this.face.morphTargetInfluences;
-      for (let i = 0; i < influences.length; i++) influences[i] = weights[i] || 0;
+      for (let i = 0; i < influences.length; i++) influences[i] = this.morph.influence(i, weights[i] || 0);
     } else {
       const g = this.face.geometry, pos = g.getAttribute('position');
       pos.array.set(this.positions());
