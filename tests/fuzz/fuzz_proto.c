@@ -104,6 +104,25 @@ static void decoders(const unsigned char *p, size_t n)
         CHECK(sfp_decode_mesh_reply(rp, rn, &mr) == SFP_OK);
         sfp_buf_free(&b);
     }
+    /* Morph weights (mesh format 4): what decodes re-encodes, as one run per
+     * non-zero run of 8 targets, to the same weights. */
+    static float w[65536], again[65536];
+    uint32_t basis, basis2;
+    uint16_t nt, nt2;
+    if (sfp_decode_weights(p, n, &basis, &nt, w, 65536) == SFP_OK) {
+        uint16_t first[8192];
+        uint16_t nb = (uint16_t)((nt + 7) / 8);
+        for (int k = 0; k < nb; k++)
+            first[k] = (uint16_t)(8 * k);
+        sfp_buf b = {0};
+        sfp_put_weights(&b, basis, nt, w, nb, first);
+        CHECK(!b.failed);
+        CHECK(sfp_decode_weights(b.data, b.len, &basis2, &nt2, again, 65536) == SFP_OK);
+        CHECK(basis2 == basis && nt2 == nt);
+        for (int t = 0; t < nt; t++)
+            CHECK(w[t] == again[t]); /* a run of zeros, -0 among them, is left out */
+        sfp_buf_free(&b);
+    }
     sfp_characters ch;
     if (sfp_decode_characters(p, n, &ch) == SFP_OK) {
         sfp_buf b = {0};
