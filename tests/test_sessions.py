@@ -1189,6 +1189,24 @@ class LocalControlSessionTest(unittest.TestCase):
             body = body[16 + n:]
         self.assertEqual(len(replies), 5)
         self.assertEqual(replies[-1]["mesh"], frame["mesh"])
+        # ?mesh=weights: keyframe weights once, a blend per frame; the last
+        # frame rebuilt from basis.glb is the session's mesh of that pose.
+        status, h, body = ts.request(self.srv.http_port, "GET",
+                                     "/v1/sessions/%s/animation?fps=4&mesh=weights" % sid, None,
+                                     {"Accept": "application/json"})
+        self.assertEqual(status, 200)
+        doc = json.loads(body)
+        info = http(self.srv, "GET", "/v1/characters/" + CHAR)[1]["basis"]
+        self.assertEqual((doc["basis"], len(doc["keyframe_weights"]), len(doc["frames"])), (info["tag"], 2, 5))
+        basis = Basis(ts.request(self.srv.http_port, "GET", info["url"])[2])
+        last = doc["frames"][-1]["blend"]
+        w = [sum(b * k[t] for b, k in zip(last, doc["keyframe_weights"])) for t in range(len(basis.targets))]
+        raw = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/mesh" % sid, None,
+                         {"Accept": "application/octet-stream"})[2]
+        m = basis.mesh(w)
+        self.assertLess(ts.max_error(ts.raw_vertices(raw), [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+        self.assertEqual(ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/animation?mesh=weights" % sid,
+                                    None, {"Accept": "model/gltf-binary"})[0], 406)
 
 
 class PersistenceTest(unittest.TestCase):

@@ -34,6 +34,7 @@ typedef struct anim_job {
     sf_keyframes k;
     double fps;
     int offer;
+    int weights;                /* ?mesh=weights (JSON): keyframe weights and frame blends */
     /* the reply */
     int status;
     const char *error;
@@ -49,6 +50,61 @@ static int fail(anim_job *j, int status, const char *error)
     return status;
 }
 
+static void put_json(anim_job *j, json_t *doc)
+{
+    /* As every JSON reply is written (sf_http_respond_json). */
+    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
+    json_decref(doc);
+    if (text)
+        sfp_put_bytes(&j->body, text, strlen(text));
+    free(text);
+    if (!text || j->body.failed)
+        fail(j, 503, "out of memory");
+}
+
+/* ?mesh=weights: the keyframes' morph weights (basis.glb's targets) once, and
+ * per frame the spline's blend of the keyframes: frame i's weights are
+ * Σ_k blend[i][k] keyframe_weights[k], exactly (the maps are linear), so a
+ * client plays the animation on the face it already shows. */
+static void frames_weights(anim_job *j, const sf_anim_frames *f)
+{
+    const sf_keyframes *k = &j->k;
+    const sf_model *m = &j->entry->model;
+    int n = m->morph.n_targets;
+    float *w = k->weights ? NULL : malloc(sizeof *w * (size_t)n * k->n);
+    const float *kw = k->weights ? k->weights : w;
+    json_t *keys = json_array(), *frames = json_array();
+    for (int i = 0; kw && i < k->n; i++) {
+        if (w && sf_morph_weights(m, k->values + (size_t)i * k->dim, NULL, w + (size_t)n * i,
+                                  &j->err) != SF_OK) {
+            fail(j, 500, "posing failed");
+            break;
+        }
+        json_t *row = json_array();
+        for (int t = 0; t < n; t++)
+            json_array_append_new(row, json_real(kw[(size_t)n * i + t]));
+        json_array_append_new(keys, row);
+    }
+    for (int i = 0; i < f->n_frames; i++) {
+        json_t *blend = json_array();
+        for (int q = 0; q < k->n; q++)
+            json_array_append_new(blend, json_real(f->weights[(size_t)i * k->n + q]));
+        json_array_append_new(frames, json_pack("{s:f, s:o}", "time", f->times[i], "blend", blend));
+    }
+    free(w);
+    char tag[16];
+    snprintf(tag, sizeof tag, "%08x", (unsigned)m->morph.tag);
+    if (j->status != 200 || !kw) {
+        json_decref(keys), json_decref(frames);
+        if (j->status == 200)
+            fail(j, 503, "out of memory");
+        return;
+    }
+    put_json(j, json_pack("{s:f, s:f, s:i, s:s, s:o, s:o}", "fps", j->fps, "tension", k->tension,
+                          "keyframes", k->n, "basis", tag, "keyframe_weights", keys, "frames",
+                          frames));
+}
+
 static void frames_json(anim_job *j)
 {
     const sf_keyframes *k = &j->k;
@@ -56,6 +112,11 @@ static void frames_json(anim_job *j)
     if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &f, &j->err) !=
         SF_OK) {
         fail(j, 400, "bad animation");
+        return;
+    }
+    if (j->weights) {
+        frames_weights(j, &f);
+        sf_anim_frames_free(&f);
         return;
     }
     json_t *frames = json_array();
@@ -69,17 +130,9 @@ static void frames_json(anim_job *j)
                                                 "feature_points", xyz));
     }
     free(fp);
-    json_t *doc = json_pack("{s:f, s:f, s:i, s:o}", "fps", j->fps, "tension", k->tension,
-                            "keyframes", k->n, "frames", frames);
-    /* As every JSON reply is written (sf_http_respond_json). */
-    char *text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
-    json_decref(doc);
-    if (text)
-        sfp_put_bytes(&j->body, text, strlen(text));
-    free(text);
+    put_json(j, json_pack("{s:f, s:f, s:i, s:o}", "fps", j->fps, "tension", k->tension,
+                          "keyframes", k->n, "frames", frames));
     sf_anim_frames_free(&f);
-    if (!text || j->body.failed)
-        fail(j, 503, "out of memory");
 }
 
 /* Frame i's mesh is posed from its own FPs (as `sketchface animate
@@ -198,6 +251,13 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
         return;
     }
     int offer = sf_http_negotiate(sf_http_header_value(r, "accept"), offers, 3);
+    char mq[16];
+    int weights = sf_http_query_param(r, "mesh", mq, sizeof mq) > 0 && !strcmp(mq, "weights") ? 2 : 0;
+    if (weights && offer != 1) {
+        sf_http_respond_error(c, r, 406, "not acceptable",
+                              "mesh=weights animations come as application/json");
+        return;
+    }
     if (offer < 0) {
         sf_http_respond_error(c, r, 406, "not acceptable",
                               "animations come as model/gltf-binary, application/json or "
@@ -230,6 +290,7 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
     j->entry = e;
     j->fps = fps;
     j->offer = offer;
+    j->weights = weights == 2;
     j->job.run = anim_run;
     j->job.done = anim_done;
     sf_conn_job_submit(c, &j->job);

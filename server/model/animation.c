@@ -56,6 +56,7 @@ void sf_keyframes_free(sf_keyframes *k)
     free(k->values);
     free(k->labels);
     free(k->meshes);
+    free(k->weights);
     memset(k, 0, sizeof *k);
 }
 

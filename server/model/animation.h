@@ -59,6 +59,10 @@ typedef struct sf_keyframes {
      * the model's mesh of its FPs (a session's keyframes, whose poses have
      * region coefficients: posing.h, sf_pose_layered). Its maker sorts. */
     double *meshes;
+    /* NULL, or n × n_weights: each keyframe's morph weights (morph_basis.h)
+     * where its mesh is not its FPs' (a session's, as meshes above). */
+    int n_weights;
+    float *weights;
     /* NULL, or n: how the curve leaves each keyframe (NULL: spline, no
      * easing, everywhere). sf_keyframes_sort moves it with its keyframe. */
     sf_key_timing *timing;

@@ -1578,7 +1578,10 @@ sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err
     const sf_model *m = &s->entry->model;
     size_t nv3 = 3 * (size_t)m->character.n_vertices;
     k->timing = malloc(sizeof *k->timing * (size_t)st->n_keys);
-    if (!(k->meshes = malloc(sizeof *k->meshes * nv3 * (size_t)st->n_keys)) || !k->timing) {
+    k->n_weights = m->morph.n_targets;
+    k->weights = malloc(sizeof *k->weights * (size_t)k->n_weights * st->n_keys);
+    if (!(k->meshes = malloc(sizeof *k->meshes * nv3 * (size_t)st->n_keys)) || !k->timing ||
+        !k->weights) {
         sf_keyframes_free(k);
         return sf_fail(err, SF_ERR_NOMEM, "out of memory for %d keyframe meshes", st->n_keys);
     }
@@ -1589,7 +1592,9 @@ sf_code sf_session_keyframes(const sf_session *s, sf_keyframes *k, sf_error *err
         snprintf(k->labels[i], sizeof k->labels[i], "keyframe %lld", (long long)st->keys[i].id);
         k->timing[i] = st->keys[i].timing;
         if ((rc = sf_pose_layered(m, st->keys[i].origin, st->keys[i].coeffs, NULL,
-                                  k->meshes + nv3 * (size_t)i, err)) != SF_OK) {
+                                  k->meshes + nv3 * (size_t)i, err)) != SF_OK ||
+            (rc = sf_morph_weights(m, st->keys[i].origin, st->keys[i].coeffs,
+                                   k->weights + (size_t)k->n_weights * i, err)) != SF_OK) {
             sf_keyframes_free(k);
             return rc;
         }

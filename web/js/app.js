@@ -207,7 +207,8 @@ class App {
     const pose = state.pose || { feature_points: [], strokes: [] };
     if (frame.format === MESH_WEIGHTS) {
       if (!this.basis || frame.basis !== this.basis.tag) { this.dropBasis(); return; }
-      this.viewer.setWeights(frame.weights, pose.feature_points.map((f) => f.xyz));
+      this.shownWeights = frame.weights;
+      if (!this.previewing) this.viewer.setWeights(frame.weights, pose.feature_points.map((f) => f.xyz));
       this.showState(state, frame, pose, arrived, performance.now(), keysChanged);
       return;
     }
@@ -458,12 +459,15 @@ class App {
     if (this.timeline.selected !== null) this.edit({ type: 'keyframe_delete', id: this.timeline.selected });
   }
 
-  // The session's animation as glTF morph targets, fetched again only when the keyframes change.
+  // The session's animation, fetched again only when the keyframes change:
+  // with the morph basis, the keyframes' weights and each frame's blend of
+  // them (played on the face itself); otherwise glTF morph targets (a scene
+  // of its own).
   async loadAnimation() {
     const key = JSON.stringify(this.state.keyframes);
     if (this.animation && this.animation.key === key) return this.animation;
     if (this.loading && this.loading.key === key) return this.loading.promise;
-    const promise = (async () => {
+    const promise = this.basis ? this.loadAnimationWeights(key) : (async () => {
       const reply = await api(`/v1/sessions/${encodeURIComponent(this.sessionId)}/animation.glb?fps=${FPS}`);
       const gltf = await this.gltf.parseAsync(await reply.arrayBuffer(), '');
       const mixer = new THREE.AnimationMixer(gltf.scene);
@@ -484,6 +488,27 @@ class App {
     }
   }
 
+  async loadAnimationWeights(key) {
+    const reply = await api(`/v1/sessions/${encodeURIComponent(this.sessionId)}/animation?fps=${FPS}&mesh=weights`,
+      { headers: { Accept: 'application/json' } });
+    const doc = await reply.json();
+    if (doc.basis !== this.basis.tag) throw new Error('the animation is of another basis: reload the page');
+    const keys = doc.keyframe_weights.map((w) => Float32Array.from(w));
+    this.animation = { key, frames: doc.frames, keys, blend: null };
+    return this.animation;
+  }
+
+  // The frame at time t (held before the first and after the last): its
+  // blend of the keyframes and the face's weights Σ blend_k · keyframe_k.
+  animationFrame(anim, t) {
+    const f = anim.frames;
+    let i = 0;
+    while (i + 1 < f.length && f[i + 1].time <= t + 1e-9) i++;
+    const w = new Float32Array(this.basis.count);
+    f[i].blend.forEach((b, k) => { const kw = anim.keys[k]; for (let j = 0; j < w.length; j++) w[j] += b * kw[j]; });
+    return { blend: f[i].blend, weights: w };
+  }
+
   async onTime(t) {
     if (!this.state || this.state.keyframes.length < 2) {
       if (this.previewing) this.endPreview(); // nothing left to preview
@@ -495,6 +520,18 @@ class App {
     } catch (e) {
       this.timeline.pause();
       showError('Cannot load the animation', e.message);
+      return;
+    }
+    if (anim.frames) { // on the face, by the basis
+      if (!this.previewing) {
+        this.previewing = true;
+        $('preview-badge').hidden = false;
+        this.applyLayers();
+      }
+      const { blend, weights } = this.animationFrame(anim, this.timeline.time);
+      anim.blend = blend;
+      this.viewer.setWeights(weights);
+      if (this.onFrameShown) this.onFrameShown(this.timeline.time, blend);
       return;
     }
     if (!this.previewing || this.viewer.preview !== anim.scene) {
@@ -516,6 +553,7 @@ class App {
     this.timeline.pause();
     this.previewing = false;
     this.viewer.setPreview(null);
+    if (this.basis && this.shownWeights) this.viewer.setWeights(this.shownWeights); // the session's pose again
     $('preview-badge').hidden = true;
     this.applyLayers();
   }
@@ -673,7 +711,8 @@ class App {
       shownFrames: () => shown.slice(),
       animation: () => ({
         playing: app.timeline.playing, time: app.timeline.time, frame: app.timeline.frame,
-        weights: app.animation && app.animation.mesh ? Array.from(app.animation.mesh.morphTargetInfluences) : null,
+        weights: !app.animation ? null : app.animation.mesh ? Array.from(app.animation.mesh.morphTargetInfluences)
+          : app.animation.blend ? Array.from(app.animation.blend) : null,
       }),
     };
   }
