@@ -1070,9 +1070,9 @@ static void test_pose_request_bad_values(void **state)
     expect_bad_value(&b, run_pose_request, "method 2");
     sfp_buf_free(&b);
     r = sample_pose_request(SFP_VIEW_NAMED);
-    r.mesh_format = 4;
+    r.mesh_format = 5; /* past SFP_MESH_WEIGHTS */
     sfp_encode_pose_request(&b, 1, &r);
-    expect_bad_value(&b, run_pose_request, "mesh_format 4");
+    expect_bad_value(&b, run_pose_request, "mesh_format 5");
     sfp_buf_free(&b);
     /* No mesh wanted is fine in a pose request. */
     r.mesh_format = SFP_MESH_NONE;
@@ -1087,7 +1087,7 @@ static void test_other_bad_values(void **state)
     sfp_buf b = {0};
     /* Mesh request: a mesh must be asked for in a known format. */
     sfp_mesh_request mq = sample_mesh_request();
-    const uint8_t bad_formats[] = {SFP_MESH_NONE, 4, 255};
+    const uint8_t bad_formats[] = {SFP_MESH_NONE, 5, 255};
     for (int i = 0; i < 3; i++) {
         mq.mesh_format = bad_formats[i];
         sfp_encode_mesh_request(&b, 1, &mq);
@@ -1095,9 +1095,9 @@ static void test_other_bad_values(void **state)
         sfp_buf_free(&b);
     }
     /* Mesh reply: format, and the size a format implies. */
-    sfp_mesh_reply mr = {4, 0, 0, NULL};
+    sfp_mesh_reply mr = {5, 0, 0, NULL};
     sfp_encode_mesh_reply(&b, 1, &mr);
-    expect_bad_value(&b, run_mesh_reply, "mesh reply format 4");
+    expect_bad_value(&b, run_mesh_reply, "mesh reply format 5");
     sfp_buf_free(&b);
     mr = (sfp_mesh_reply){SFP_MESH_NONE, 0, 5, (const unsigned char *)"DRACO"};
     sfp_encode_mesh_reply(&b, 1, &mr);
@@ -1130,9 +1130,9 @@ static void test_other_bad_values(void **state)
     expect_bad_value(&b, run_pose_reply, "placed feature");
     sfp_buf_free(&b);
     placed1[0].feature = 2;
-    p.mesh_format = 4;
+    p.mesh_format = 5;
     sfp_encode_pose_reply(&b, 1, &p);
-    expect_bad_value(&b, run_pose_reply, "pose reply format 4");
+    expect_bad_value(&b, run_pose_reply, "pose reply format 5");
     sfp_buf_free(&b);
     p.mesh_format = SFP_MESH_RAW;
     p.mesh_size = 23;
@@ -1666,6 +1666,41 @@ static void test_fuzz_random_bytes(void **state)
     }
 }
 
+/* Mesh format 4: one run per block with a non-zero weight, decoded back to
+ * the same weights; malformed runs refused. */
+static void test_weights_runs(void **state)
+{
+    (void)state;
+    float w[10] = {0, 0, 0, 1.5f, -2.0f, 0, 0, 0, 0.25f, 0}, back[16];
+    const uint16_t first[4] = {0, 3, 6, 8}; /* blocks [0,3) [3,6) [6,8) [8,10) */
+    sfp_buf b = {0};
+    sfp_put_weights(&b, 0xdeadbeefu, 10, w, 4, first);
+    assert_int_equal(b.len, 8 + (4 + 12) + (4 + 8)); /* two runs */
+    uint32_t basis;
+    uint16_t n;
+    assert_int_equal(sfp_decode_weights(b.data, b.len, &basis, &n, back, 16), SFP_OK);
+    assert_int_equal(basis, 0xdeadbeefu);
+    assert_int_equal(n, 10);
+    assert_memory_equal(back, w, sizeof w);
+    assert_int_equal(sfp_decode_weights(b.data, b.len, &basis, &n, back, 9), SFP_BAD_VALUE);
+    assert_int_equal(sfp_decode_weights(b.data, b.len - 1, &basis, &n, back, 16), SFP_TRUNCATED);
+    unsigned char bad[64];
+    memcpy(bad, b.data, b.len);
+    bad[24] = 4; /* the second run starts inside the first ([3, 6)) */
+    assert_int_equal(sfp_decode_weights(bad, b.len, &basis, &n, back, 16), SFP_BAD_VALUE);
+    memcpy(bad, b.data, b.len);
+    bad[8 + 2] = 9; /* the first run runs past n_targets */
+    assert_int_equal(sfp_decode_weights(bad, b.len, &basis, &n, back, 16), SFP_BAD_VALUE);
+    memcpy(bad, b.data, b.len);
+    memset(bad + 12, 0xff, 4); /* a NaN */
+    assert_int_equal(sfp_decode_weights(bad, b.len, &basis, &n, back, 16), SFP_BAD_VALUE);
+    sfp_buf_free(&b);
+    float zero[3] = {0, 0, 0};
+    sfp_put_weights(&b, 1, 3, zero, 1, first);
+    assert_int_equal(b.len, 8); /* the neutral: no run */
+    sfp_buf_free(&b);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1690,6 +1725,7 @@ int main(void)
         cmocka_unit_test(test_pose_request_bad_values),
         cmocka_unit_test(test_other_bad_values),
         cmocka_unit_test(test_huge_counts),
+        cmocka_unit_test(test_weights_runs),
         cmocka_unit_test(test_pose_request_v2_frame_bytes),
         cmocka_unit_test(test_pose_request_v2_round_trip),
         cmocka_unit_test(test_pose_request_old_frames),
