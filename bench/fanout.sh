@@ -14,7 +14,8 @@ mode=${4:-}
 tmp=$(mktemp -d)
 # The default --max-participants (64) is below the bench's clients.
 "$build/server/sketchfaced" --listen 127.0.0.1:0 --models "$tmp" --data "$tmp/data" \
-  --max-participants $((clients + 8)) --access-log off 2>"$tmp/log" &
+  --max-participants $((clients + 8)) --max-connections $((clients + 64)) \
+  --max-connections-per-ip $((clients + 64)) --access-log off 2>"$tmp/log" &
 pid=$!
 trap 'kill $pid 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"' EXIT
 for _ in $(seq 600); do grep -q ready "$tmp/log" && break; sleep 0.1; done

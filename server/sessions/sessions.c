@@ -309,8 +309,11 @@ static json_t *input_json(const sf_entry *e, const sf_session_state *st)
 }
 
 /* {"session", "character", "seq", "pose", "input", "keyframes", "pins", "poses",
- * "can_undo", "can_redo", "participants"} */
-static json_t *state_json(const sf_session *s)
+ * "can_undo", "can_redo"[, "participants"]}: the list in the welcome and the
+ * HTTP state, not in every state message (the "participants" message says
+ * when it changes; at 1 000 participants the list was 30 KB of every state
+ * to every participant). */
+static json_t *state_json(const sf_session *s, int with_participants)
 {
     const sf_session_state *st = current_state(s);
     sf_stroke strokes[SF_MAX_STROKES];
@@ -319,12 +322,15 @@ static json_t *state_json(const sf_session *s)
     sf_pose_request req;
     sf_session_state_request(st, SF_METHOD_DEFAULT, strokes, fixed, dragged, &req);
     json_t *pose = sf_pose_outcome_json(s->entry, &req, &s->current);
-    return json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:o, s:o, s:b, s:b, s:o}", "session", s->id,
-                     "character", s->entry->id, "seq", (json_int_t)s->seq, "pose",
-                     pose ? pose : json_null(), "input", input_json(s->entry, st), "keyframes",
-                     keyframes_json(st), "pins", fp_ids_json(s->entry, st->pins), "poses",
-                     poses_json(s->entry, st, 0), "can_undo", s->cursor > 0, "can_redo",
-                     s->cursor + 1 < s->n_history, "participants", participants_json(s));
+    json_t *doc = json_pack("{s:s, s:s, s:I, s:o, s:o, s:o, s:o, s:o, s:b, s:b}", "session", s->id,
+                            "character", s->entry->id, "seq", (json_int_t)s->seq, "pose",
+                            pose ? pose : json_null(), "input", input_json(s->entry, st),
+                            "keyframes", keyframes_json(st), "pins",
+                            fp_ids_json(s->entry, st->pins), "poses", poses_json(s->entry, st, 0),
+                            "can_undo", s->cursor > 0, "can_redo", s->cursor + 1 < s->n_history);
+    if (doc && with_participants)
+        json_object_set_new(doc, "participants", participants_json(s));
+    return doc;
 }
 
 static int send_json(participant *p, json_t *doc)
@@ -354,7 +360,7 @@ static void build_frame(sf_session *s, sfp_buf *frame, const sfp_buf *mesh, uint
  * sent (frame_for, full_frame), around the state's encodings. */
 static void render_latest(sf_session *s, int by, const char *edit)
 {
-    json_t *doc = state_json(s);
+    json_t *doc = state_json(s, 0);
     json_object_set_new(doc, "type", json_string("state"));
     json_object_set_new(doc, "by", by ? json_integer(by) : json_null());
     json_object_set_new(doc, "edit", json_string(edit));
@@ -1184,7 +1190,7 @@ static void on_open(sf_conn *c, void *ctx)
     s->n_stream += p->stream == SF_SESSION_MESH_STREAM;
     list_changed(s);
     p->seen_list = s->list_version; /* the welcome has the list */
-    json_t *hello = state_json(s);
+    json_t *hello = state_json(s, 1);
     json_object_set_new(hello, "type", json_string("welcome"));
     json_object_set_new(hello, "you", json_pack("{s:i, s:s}", "id", p->id, "name", p->name));
     /* The full mesh is a stream participant's base too; weights need none. */
@@ -1465,7 +1471,7 @@ const char *sf_session_id(const sf_session *s) { return s->id; }
 const sf_entry *sf_session_entry(const sf_session *s) { return s->entry; }
 int64_t sf_session_seq(const sf_session *s) { return s->seq; }
 int sf_session_n_participants(const sf_session *s) { return s->n_participants; }
-json_t *sf_session_json(const sf_session *s) { return state_json(s); }
+json_t *sf_session_json(const sf_session *s) { return state_json(s, 1); }
 
 const double *sf_session_vertices(const sf_session *s) { return s->current.result.vertices; }
 

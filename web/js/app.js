@@ -198,7 +198,7 @@ class App {
     this.state = state;
     $('undo').disabled = !state.can_undo;
     $('redo').disabled = !state.can_redo;
-    this.showParticipants({ participants: state.participants, you: this.session.you });
+    if (state.participants) this.showParticipants({ participants: state.participants, you: this.session.you });
     if (keysChanged) {
       this.timeline.setKeys(state.keyframes);
       this.showSelectedKey(this.timeline.selected);
