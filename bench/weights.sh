@@ -37,6 +37,12 @@ again=$(curl -s -o /dev/null -w '%{time_total}' "$url/basis.glb")
 ms=$(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.0f", (b - a) * 1000}')
 emit "{\"section\":\"basis\",\"bytes\":$glb,\"first_ms\":$ms,\"cached_s\":$again}"
 echo "basis.glb: $glb bytes, first request ${ms} ms (built), again ${again} s (cached)"
+t0=$(date +%s.%N)
+packed=$(curl -s "$url/basis.glb?compress=meshopt" | wc -c)
+t1=$(date +%s.%N)
+ms=$(awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.0f", (b - a) * 1000}')
+emit "{\"section\":\"basis\",\"compress\":\"meshopt\",\"bytes\":$packed,\"first_ms\":$ms}"
+echo "basis.glb?compress=meshopt: $packed bytes, first request ${ms} ms (built)"
 
 # Throughput: closed loop, 64 connections, the binary port.
 for format in none weights stream draco; do
