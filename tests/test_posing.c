@@ -1063,6 +1063,50 @@ static void test_morph_weights(void **state)
            b->n_blocks, worst);
 }
 
+/* With two mapping components (k_map = 2) the map picks a component per
+ * pose, and the weights still rebuild its mesh: the choice is in the
+ * weights, the targets are the same (morph_basis.h). */
+static void test_morph_weights_two_components(void **state)
+{
+    (void)state;
+    sf_train_opts o;
+    sf_train_opts_default(&o);
+    o.dual.k_map = 2;
+    sf_model two;
+    sf_poser p2;
+    sf_error err = {0};
+    assert_int_equal(sf_model_train(&ch, &o, &two, &err), SF_OK);
+    assert_int_equal(sf_poser_init(&p2, &two, &err), SF_OK);
+    assert_int_equal(two.dual.map.k, 2);
+    int nf = ch.n_features, seen[2] = {0, 0};
+    double *rebuilt = malloc(sizeof *rebuilt * 3 * ch.n_vertices), worst = 0.0;
+    for (int pose = 1; pose < ch.n_poses; pose++) {
+        sf_fixed_fp fx[256];
+        int n = fixed_fps(&ch, two.fp_poses + (size_t)pose * 3 * nf, 0, fx);
+        sf_pose_request req = {.n_fixed = n, .fixed = fx, .rest = SF_REST_INFER, .want_mesh = 1,
+                               .want_weights = 1};
+        sf_view_named("front", &req.view, NULL);
+        sf_pose_result r;
+        assert_int_equal(sf_pose(&p2, &req, &r, &err), SF_OK);
+        int component;
+        assert_int_equal(sf_dual_ppca_map(&two.dual, r.fps, rebuilt, &component, &err), SF_OK);
+        seen[component] = 1;
+        double mean, max;
+        assert_int_equal(sf_morph_apply(&two, r.weights, rebuilt, &err), SF_OK);
+        mesh_errors(rebuilt, r.vertices, ch.n_vertices, &mean, &max);
+        worst = fmax(worst, max);
+        sf_pose_result_free(&r);
+    }
+    assert_true(worst < 1e-3);
+    assert_true(seen[0] && seen[1]); /* both components posed some */
+    printf("two mapping components (used: %d, %d): rebuilt within %.2g cm\n", seen[0], seen[1],
+           worst);
+    (void)nf;
+    free(rebuilt);
+    sf_poser_free(&p2);
+    sf_model_free(&two);
+}
+
 static void test_local_control_json(void **state)
 {
     (void)state;
@@ -1116,6 +1160,7 @@ int main(void)
         cmocka_unit_test(test_symmetry),
         cmocka_unit_test(test_local_control_json),
         cmocka_unit_test(test_morph_weights),
+        cmocka_unit_test(test_morph_weights_two_components),
         cmocka_unit_test(test_stroke_reach),
         cmocka_unit_test(test_one_stroke_closes_the_eye),
         cmocka_unit_test(test_alternatives_on_request),
