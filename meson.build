@@ -50,6 +50,7 @@ crypto_dep = dependency('libcrypto')
 http_parser_dep = cc.find_library('http_parser')
 # libmeshoptimizer-dev ships no .pc either; its header is C.
 meshopt_dep = cc.find_library('meshoptimizer', has_headers : ['meshoptimizer.h'])
+tinygltf_dep = dependency('tinygltf') # Debian's shared build: the glTF importer
 cmocka_dep = dependency('cmocka', required : get_option('tests'))
 
 characters_dir = meson.project_source_root() / 'characters'

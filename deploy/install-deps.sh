@@ -7,7 +7,7 @@ packages=(
   build-essential pkg-config meson ninja-build
   libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
-  libmeshoptimizer-dev  # the compressed morph basis (EXT_meshopt_compression)
+  libmeshoptimizer-dev libtinygltf-dev  # the compressed morph basis; the glTF importer
   libcmocka-dev python3 python3-numpy python3-sklearn
   nodejs chromium nginx openssl
   assimp-utils gltfpack  # real glTF consumers, in the tests of the exports

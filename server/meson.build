@@ -4,6 +4,7 @@ cli_lib = static_library('sketchface_cli', 'tools/cli.c')
 cli_dep = declare_dependency(link_with : cli_lib, include_directories : include_directories('tools'))
 subdir('model')
 sketchface_train = executable('sketchface-train', 'tools/sketchface_train.c',
+  c_args : ['-DSKETCHFACE_CHARACTERS_DIR="' + characters_dir + '"'],
   dependencies : [model_dep, cli_dep], install : true)
 
 subdir('formats')

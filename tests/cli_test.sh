@@ -36,6 +36,18 @@ check "animate (obj frames + glb)" sh -c "'$bin/sketchface' animate --model '$tm
   test \$(grep -c '^v ' '$tmp/frames/frame_0024.obj') -eq 9409 && test \$(grep -c '^f ' '$tmp/frames/frame_0012.obj') -eq 9230 &&
   test \"\$(head -c 4 '$tmp/a.glb')\" = glTF && test \$(stat -c %s '$tmp/a.glb') -gt \$((9409 * 12 * 4)) &&
   grep -aq '\"targetNames\":\[\"neutral\",\"smile_open\",\"surprise\"\]' '$tmp/a.glb'"
+# Your own character as glTF shape keys (sketchface animate writes one morph
+# target per keyframe, the neutral the base): trained from the file, its FPs
+# found by its topology, or given.
+keys=$(awk -F'\t' 'NR > 2 { printf "%s{\"time\": %d, \"pose\": \"%s\"}", (n++ ? ", " : ""), n, $2 }' "$chars/ict-generic/poses.tsv")
+echo "{\"keyframes\": [$keys]}" > "$tmp/all.json"
+check "train --from-glb (shape keys, topology of a bundled face)" sh -c "'$bin/sketchface' animate --model '$tmp/g.skm' --keyframes '$tmp/all.json' --glb '$tmp/face.glb' >/dev/null &&
+  '$bin/sketchface-train' --from-glb '$tmp/face.glb' -o '$tmp/face.skm' > '$tmp/sum' 2>'$tmp/err' &&
+  grep -q 'ict-generic.s topology' '$tmp/err' && grep -q '36 poses' '$tmp/sum'"
+check "train --from-glb --features" "$bin/sketchface-train" -q --from-glb "$tmp/face.glb" --features "$chars/ict-generic/features.tsv" -o "$tmp/face2.skm"
+head -c 5000 "$tmp/face.glb" > "$tmp/cut.glb"
+check "train --from-glb: a truncated file refused" sh -c "! '$bin/sketchface-train' -q --from-glb '$tmp/cut.glb' -o '$tmp/x.skm' 2>'$tmp/err' && grep -q 'not a readable glTF' '$tmp/err'"
+check "train --from-glb: --features without it is a usage error" sh -c "'$bin/sketchface-train' --features x -o y '$chars/ict-generic' 2>/dev/null; test \$? -eq 2"
 # Whole FP poses as keyframes: the neutral's FPs (features.tsv vertices of the neutral mesh).
 awk -F'\t' 'BEGIN { c = 0 } FNR == NR { if (FNR > 1) { id[++n] = $1; vx[n] = $4 } next }
   /^v / { split($0, a, " "); X[c] = a[2]; Y[c] = a[3]; Z[c++] = a[4] }

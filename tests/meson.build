@@ -49,6 +49,10 @@ test_gltf = executable('test_gltf', 'test_gltf.c',
   c_args : test_args,
   dependencies : [core_dep, cmocka_dep])
 test('gltf', test_gltf, env : test_env, timeout : 300)
+test_gltf_import = executable('test_gltf_import', 'test_gltf_import.c',
+  c_args : test_args,
+  dependencies : [core_dep, cmocka_dep])
+test('gltf-import', test_gltf_import, env : test_env, timeout : 300)
 
 # The protocol codec; --wrap lets the test count and fail the codec's allocations.
 test_proto_wrap = ['-Wl,--wrap=malloc', '-Wl,--wrap=realloc']

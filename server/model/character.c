@@ -544,11 +544,9 @@ static sf_code parse_chain(char *s, int **chain, int *n, const char **bad)
 
 /* Parse the optional contours.tsv into the groups' contours; run after the
  * features and the meshes are loaded (chains are checked against both). */
-static sf_code load_contours(sf_character *c, const char *dir, sf_error *err)
+static sf_code load_contours(sf_character *c, const char *path, sf_error *err)
 {
     static const char *const header[] = {"group", "closed", "vertices"};
-    char path[1024];
-    path_join(path, sizeof path, dir, "contours.tsv");
     struct stat st;
     if (stat(path, &st) != 0 && errno == ENOENT)
         return SF_OK; /* no contours: strokes follow the FP polylines */
@@ -633,6 +631,18 @@ done:
     return rc;
 }
 
+static sf_code check_feature_vertices(const sf_character *c, const char *path, const int *lines,
+                                      sf_error *err)
+{
+    for (int i = 0; i < c->n_features; i++)
+        if (c->features[i].vertex >= c->n_vertices)
+            return sf_fail(err, SF_ERR_FORMAT,
+                           "%s:%d: feature '%s' vertex %d is out of range (mesh has %d vertices)",
+                           path, lines[i], c->features[i].id, c->features[i].vertex,
+                           c->n_vertices);
+    return SF_OK;
+}
+
 sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err)
 {
     sf_error local;
@@ -656,17 +666,31 @@ sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err)
         path_join(poses_path, sizeof poses_path, dir, "poses.tsv");
         rc = load_poses(c, dir, poses_path, err);
     }
-    for (int i = 0; rc == SF_OK && i < c->n_features; i++)
-        if (c->features[i].vertex >= c->n_vertices)
-            rc = sf_fail(err, SF_ERR_FORMAT,
-                         "%s:%d: feature '%s' vertex %d is out of range (mesh has %d vertices)",
-                         path, lines[i], c->features[i].id, c->features[i].vertex,
-                         c->n_vertices);
-    free(lines);
     if (rc == SF_OK)
-        rc = load_contours(c, dir, err);
+        rc = check_feature_vertices(c, path, lines, err);
+    free(lines);
+    char contours[1024];
+    path_join(contours, sizeof contours, dir, "contours.tsv");
+    if (rc == SF_OK)
+        rc = load_contours(c, contours, err);
     if (rc != SF_OK)
         sf_character_free(c);
+    return rc;
+}
+
+sf_code sf_character_add_features(sf_character *c, const char *features_path,
+                                  const char *contours_path, sf_error *err)
+{
+    sf_error local;
+    if (!err)
+        err = &local;
+    int *lines = NULL;
+    sf_code rc = load_features(c, features_path, &lines, err);
+    if (rc == SF_OK)
+        rc = check_feature_vertices(c, features_path, lines, err);
+    free(lines);
+    if (rc == SF_OK && contours_path)
+        rc = load_contours(c, contours_path, err);
     return rc;
 }
 

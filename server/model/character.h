@@ -52,6 +52,13 @@ sf_code sf_character_load(const char *dir, sf_character *c, sf_error *err);
 
 void sf_character_free(sf_character *c);
 
+/* The FPs (a features.tsv) and, where contours_path is not NULL and the file
+ * exists, the contours of a character whose meshes were read another way (a
+ * glTF import: name, poses, pose names and faces set), checked as the folder
+ * loader checks them. On failure c keeps what it had; free it as ever. */
+sf_code sf_character_add_features(sf_character *c, const char *features_path,
+                                  const char *contours_path, sf_error *err);
+
 /* Rows of FP coordinates: out[p][3f + j] = pose p, feature f, axis j
  * (n_poses × 3·n_features, caller frees). */
 double *sf_character_feature_matrix(const sf_character *c);

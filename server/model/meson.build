@@ -6,6 +6,7 @@ model_lib = static_library('sketchface_model',
   'linalg.c',
   'tsv.c',
   'mesh_io_openmesh.cpp',
+  'gltf_import.cpp',
   'character.c',
   'kmeans.c',
   'gmm.c',
@@ -27,7 +28,7 @@ model_lib = static_library('sketchface_model',
   'model_summary.c',
   'animation.c',
   include_directories : model_inc,
-  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep])
 model_dep = declare_dependency(link_with : model_lib,
   include_directories : model_inc,
-  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep])
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep])

@@ -9,7 +9,11 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <dirent.h>
+#include <sys/stat.h>
+
 #include "character.h"
+#include "gltf_import.h"
 #include "model.h"
 #include "model_file.h"
 #include "model_summary.h"
@@ -18,11 +22,19 @@
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
 #endif
+#ifndef SKETCHFACE_CHARACTERS_DIR
+#define SKETCHFACE_CHARACTERS_DIR "characters"
+#endif
+
+/* The fewest example poses (the neutral counted) a character trains with. */
+#define MIN_POSES 4
 
 static void usage(FILE *f)
 {
     fprintf(f,
             "usage: sketchface-train CHARACTER_DIR -o FILE [options]\n"
+            "       sketchface-train --from-glb FILE.glb [--features FEATURES.tsv]\n"
+            "                        [--contours CONTOURS.tsv] -o FILE [options]\n"
             "       sketchface-train --summary FILE\n"
             "  -o, --output FILE   model file to write\n"
             "  -q, --quiet         no progress output\n"
@@ -32,6 +44,13 @@ static void usage(FILE *f)
             "                      the variance floor keeps the numerical rank)\n"
             "      --map-k N       dual PPCA mapping components (default 1)\n"
             "      --seed N        K-means seed (default 1)\n"
+            "      --from-glb FILE glTF binary: the mesh the neutral, each morph target\n"
+            "                      (shape key) an example pose, metres (docs/own-character.md)\n"
+            "      --features F    its FPs (features.tsv); without it, those of the\n"
+            "                      character in --characters of the same topology\n"
+            "      --contours C    its feature curves (contours.tsv; default: next to F)\n"
+            "      --characters D  where to look for a character of the same topology\n"
+            "                      (default " SKETCHFACE_CHARACTERS_DIR ")\n"
             "      --summary FILE  print what a model file holds and exit\n"
             "      --version       print the version and exit\n"
             "  progress goes to stderr, the model summary to stdout\n"
@@ -59,6 +78,99 @@ static void progress(void *ctx, const char *stage, int iteration, double log_lik
                 iteration, log_lik);
 }
 
+static unsigned char *read_all(const char *path, size_t *n, sf_error *err)
+{
+    FILE *f = fopen(path, "rb");
+    unsigned char *data = NULL;
+    if (!f) {
+        sf_fail(err, SF_ERR_IO, "%s: cannot open", path);
+        return NULL;
+    }
+    long len = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
+    if (len < 0 || fseek(f, 0, SEEK_SET) != 0 || !(data = malloc((size_t)len + 1)) ||
+        fread(data, 1, (size_t)len, f) != (size_t)len) {
+        sf_fail(err, SF_ERR_IO, "%s: cannot read", path);
+        free(data);
+        data = NULL;
+    }
+    fclose(f);
+    *n = (size_t)(len > 0 ? len : 0);
+    return data;
+}
+
+/* c's FPs: from features (and contours, or the contours.tsv beside it), or
+ * else from the character folder in dir whose mesh has c's topology. */
+static sf_code import_features(sf_character *c, const char *features, const char *contours,
+                               const char *dir, int quiet, sf_error *err)
+{
+    char path[1024], cpath[1024];
+    if (features) {
+        if (!contours) {
+            snprintf(cpath, sizeof cpath, "%s", features);
+            char *slash = strrchr(cpath, '/');
+            snprintf(slash ? slash + 1 : cpath, sizeof cpath - (size_t)(slash ? slash + 1 - cpath : 0),
+                     "contours.tsv");
+            contours = cpath;
+        }
+        return sf_character_add_features(c, features, contours, err);
+    }
+    /* In name order: where several share the topology, the first. */
+    struct dirent **names = NULL;
+    int n = scandir(dir, &names, NULL, alphasort);
+    sf_code rc = SF_OK;
+    int found = 0;
+    for (int i = 0; i < n; i++) {
+        char folder[768];
+        int k = snprintf(folder, sizeof folder, "%s/%s", dir, names[i]->d_name);
+        if (found || names[i]->d_name[0] == '.' || k < 0 || (size_t)k >= sizeof folder)
+            continue; /* found already, hidden, or a path too long */
+        snprintf(path, sizeof path, "%s/features.tsv", folder);
+        struct stat st;
+        sf_character known;
+        if (stat(path, &st) != 0 || sf_character_load(folder, &known, NULL) != SF_OK)
+            continue;
+        int same = sf_character_same_topology(c, &known);
+        sf_character_free(&known);
+        if (!same)
+            continue;
+        if (!quiet)
+            fprintf(stderr, "the mesh has %s's topology: its feature points and contours\n", folder);
+        snprintf(cpath, sizeof cpath, "%s/contours.tsv", folder);
+        rc = sf_character_add_features(c, path, cpath, err);
+        found = 1;
+    }
+    for (int i = 0; i < n; i++)
+        free(names[i]);
+    free(names);
+    if (found)
+        return rc;
+    return sf_fail(err, SF_ERR_INVALID,
+                   "%s: no character in %s has this mesh's topology (%d vertices, %d faces): "
+                   "give its feature points with --features FEATURES.tsv", c->name, dir,
+                   c->n_vertices, c->n_faces);
+}
+
+/* FILE.glb as a character named after the file. */
+static sf_code import_glb(const char *glb, const char *features, const char *contours,
+                          const char *dir, int quiet, sf_character *c, sf_error *err)
+{
+    size_t n;
+    unsigned char *data = read_all(glb, &n, err);
+    if (!data)
+        return err->code;
+    char name[SF_NAME_LEN];
+    const char *base = strrchr(glb, '/');
+    snprintf(name, sizeof name, "%s", base ? base + 1 : glb);
+    char *dot = strrchr(name, '.');
+    if (dot && dot != name)
+        *dot = 0;
+    sf_code rc = sf_glb_read_character(data, n, name, MIN_POSES, c, err);
+    free(data);
+    if (rc == SF_OK && (rc = import_features(c, features, contours, dir, quiet, err)) != SF_OK)
+        sf_character_free(c);
+    return rc;
+}
+
 static int parse_count(const char *s, const char *flag, int *out)
 {
     char *end;
@@ -74,7 +186,8 @@ static int parse_count(const char *s, const char *flag, int *out)
 int main(int argc, char **argv)
 {
     sf_cli_name("sketchface-train");
-    enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY, OPT_VERSION };
+    enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY, OPT_VERSION,
+           OPT_GLB, OPT_FEATURES, OPT_CONTOURS, OPT_CHARACTERS };
     static const struct option longopts[] = {
         {"output", required_argument, NULL, 'o'},
         {"quiet", no_argument, NULL, 'q'},
@@ -86,10 +199,15 @@ int main(int argc, char **argv)
         {"seed", required_argument, NULL, OPT_SEED},
         {"summary", required_argument, NULL, OPT_SUMMARY},
         {"version", no_argument, NULL, OPT_VERSION},
+        {"from-glb", required_argument, NULL, OPT_GLB},
+        {"features", required_argument, NULL, OPT_FEATURES},
+        {"contours", required_argument, NULL, OPT_CONTOURS},
+        {"characters", required_argument, NULL, OPT_CHARACTERS},
         {NULL, 0, NULL, 0}};
     sf_train_opts opts;
     sf_train_opts_default(&opts);
-    const char *output = NULL, *summary = NULL;
+    const char *output = NULL, *summary = NULL, *glb = NULL, *features = NULL, *contours = NULL;
+    const char *characters = SKETCHFACE_CHARACTERS_DIR;
     int quiet = 0, ch, v;
     opterr = 0;
     while ((ch = getopt_long(argc, argv, ":o:qh", longopts, NULL)) != -1) {
@@ -110,14 +228,24 @@ int main(int argc, char **argv)
             break;
         case OPT_SUMMARY: summary = optarg; break;
         case OPT_VERSION: printf("sketchface-train %s\n", SKETCHFACE_VERSION); return 0;
+        case OPT_GLB: glb = optarg; break;
+        case OPT_FEATURES: features = optarg; break;
+        case OPT_CONTOURS: contours = optarg; break;
+        case OPT_CHARACTERS: characters = optarg; break;
         default: return sf_cli_bad_option(ch, argv);
         }
     }
-    if (summary && (optind != argc || output))
-        return sf_cli_usage_error("--summary FILE takes no CHARACTER_DIR or -o");
-    if (!summary) {
+    if (summary && (optind != argc || output || glb))
+        return sf_cli_usage_error("--summary FILE takes no CHARACTER_DIR, --from-glb or -o");
+    if (!glb && (features || contours))
+        return sf_cli_usage_error("--features and --contours go with --from-glb");
+    if (glb && optind != argc)
+        return sf_cli_usage_error("--from-glb takes no CHARACTER_DIR ('%s')", argv[optind]);
+    if (glb && !output)
+        return sf_cli_usage_error("missing -o FILE");
+    if (!summary && !glb) {
         if (optind == argc)
-            return sf_cli_usage_error("missing CHARACTER_DIR");
+            return sf_cli_usage_error("missing CHARACTER_DIR (or --from-glb FILE.glb)");
         if (optind < argc - 1)
             return sf_cli_usage_error("unexpected argument '%s'", argv[optind + 1]);
         if (!output)
@@ -134,7 +262,7 @@ int main(int argc, char **argv)
         sf_model_free(&model);
         return 0;
     }
-    const char *dir = argv[optind];
+    const char *dir = glb ? glb : argv[optind];
     progress_state ps = {NULL, isatty(STDERR_FILENO)};
     if (!quiet) {
         opts.progress = progress;
@@ -142,7 +270,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "loading %s\n", dir);
     }
     sf_character c;
-    if (sf_character_load(dir, &c, &err) != SF_OK) {
+    if ((glb ? import_glb(glb, features, contours, characters, quiet, &c, &err)
+             : sf_character_load(dir, &c, &err)) != SF_OK) {
         fprintf(stderr, "sketchface-train: %s\n", err.message);
         return 1;
     }
