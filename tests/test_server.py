@@ -998,6 +998,34 @@ class BadCharacterTest(unittest.TestCase):
             self.assertEqual(srv.stop(), 0)
 
 
+class ModelOnlyTest(unittest.TestCase):
+    """A model file in --models with no character folder (an imported glTF:
+    sketchface-train --from-glb) is served from the file alone; one that
+    cannot be read is listed as failed, the rest serve."""
+
+    def test_a_model_file_alone_serves(self):
+        chars = tempfile.mkdtemp(prefix="sketchface-chars-", dir=SCRATCH)
+        models = tempfile.mkdtemp(prefix="sketchface-models-", dir=SCRATCH)
+        os.symlink(os.path.join(CHARACTERS, "ict-identity-b"), os.path.join(chars, "ict-identity-b"))
+        subprocess.run([os.path.join(BUILD, "server", "sketchface-train"), "-q",
+                        os.path.join(CHARACTERS, CHAR), "-o", os.path.join(models, CHAR + ".skfm")],
+                       check=True, stdout=subprocess.DEVNULL)
+        with open(os.path.join(models, "junk.skfm"), "wb") as f:
+            f.write(b"not a model")
+        srv = Server("--characters", chars, "--models", models)
+        try:
+            self.assertTrue(any("(no character folder)" in l for l in srv.log), srv.log)
+            doc = json.loads(request(srv.http_port, "GET", "/v1/characters")[2])
+            self.assertEqual([c["id"] for c in doc["characters"]], [CHAR, "ict-identity-b"])
+            self.assertEqual([f["id"] for f in doc["failed"]], ["junk"])
+            self.assertIn("bad magic", doc["failed"][0]["message"])
+            status, h, body = post_json(srv.http_port, "/v1/characters/%s/pose" % CHAR, SMILE,
+                                        accept="application/json")
+            self.assertEqual(status, 200)
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
 class ComputeThreadsTest(unittest.TestCase):
     """Posing off the loop (--threads N), and on it (--threads 0): many
     connections pipelining pose frames (binary port) and HTTP requests at
