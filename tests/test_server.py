@@ -887,8 +887,7 @@ class ServerTest(unittest.TestCase):
             self.assertEqual((status, h["content-type"], len(w)), (200, "application/octet-stream", 4 * n))
             self.assertEqual((h["x-sketchface-mesh"], h["x-sketchface-basis"]), ("weights", b.tag))
             weights = struct.unpack("<%df" % n, w)
-            m = b.mesh(weights)
-            self.assertLess(max_error(raw, [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+            self.assertLess(b.error(weights, raw), 1e-3)
             doc = json.loads(request(self.port, "POST", "/v1/characters/%s/pose?mesh=weights" % CHAR, data,
                                      {"Content-Type": "application/json", "Accept": "application/json"})[2])
             self.assertEqual(doc["morph_weights"]["basis"], b.tag)
@@ -907,8 +906,7 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(tag, b.tag)
         self.assertLess(len(rep["mesh"]), 400, "a global-map pose is its global block alone")
         verts = training_fps(19)[0]
-        m = b.mesh(weights)
-        self.assertLess(max_error(verts, [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+        self.assertLess(b.error(weights, verts), 1e-3)
         # Training poses by the mesh route too; the neutral is all zeros.
         status, h, w = request(self.port, "GET", "/v1/characters/%s/mesh?mesh=weights" % CHAR)
         self.assertEqual((status, len(w)), (200, 4 * n))

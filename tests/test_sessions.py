@@ -1153,9 +1153,7 @@ class LocalControlSessionTest(unittest.TestCase):
             sizes.append(len(frame["mesh"]))
             raw = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/mesh" % sid, None,
                              {"Accept": "application/octet-stream"})[2]
-            m = basis.mesh(weights)
-            err = ts.max_error(ts.raw_vertices(raw), [m[i:i + 3] for i in range(0, len(m), 3)])
-            self.assertLess(err, 1e-3, edit)
+            self.assertLess(basis.error(weights, ts.raw_vertices(raw)), 1e-3, edit)
         self.assertLess(sizes[0], 400, "one region's weights")
         w.close()
 
@@ -1203,8 +1201,7 @@ class LocalControlSessionTest(unittest.TestCase):
         w = [sum(b * k[t] for b, k in zip(last, doc["keyframe_weights"])) for t in range(len(basis.targets))]
         raw = ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/mesh" % sid, None,
                          {"Accept": "application/octet-stream"})[2]
-        m = basis.mesh(w)
-        self.assertLess(ts.max_error(ts.raw_vertices(raw), [m[i:i + 3] for i in range(0, len(m), 3)]), 1e-3)
+        self.assertLess(basis.error(w, ts.raw_vertices(raw)), 1e-3)
         self.assertEqual(ts.request(self.srv.http_port, "GET", "/v1/sessions/%s/animation?mesh=weights" % sid,
                                     None, {"Accept": "model/gltf-binary"})[0], 406)
 

@@ -3,6 +3,7 @@ the neutral, each target's positions (dense or sparse accessors) and the
 mesh a weight vector gives. Written from the glTF spec, not the server's
 code, so that the tests check the file a viewer reads."""
 import json
+import math
 import struct
 
 
@@ -63,6 +64,37 @@ class Basis:
                 for i, x in enumerate(vals):
                     out[i] += w * x
         return out
+
+
+    def error(self, weights, reference, step=5):
+        """The largest distance from the rebuilt mesh to reference (a list of
+        xyz, OBJ order) over every step-th vertex: the rebuild is pure
+        Python, and every fifth vertex covers every region's support."""
+        n = len(self.neutral) // 3
+        picked = range(0, n, step)
+        out = {v: list(self.neutral[3 * v:3 * v + 3]) for v in picked}
+        for w, t in zip(weights, self.targets):
+            if w == 0.0:
+                continue
+            a = self.doc["accessors"][t["POSITION"]]
+            if "sparse" in a:
+                s = a["sparse"]
+                idx = self.view(s["indices"]["bufferView"], "I", s["count"])
+                vals = self.view(s["values"]["bufferView"], "f", 3 * s["count"])
+                for i, v in enumerate(idx):
+                    if v % step == 0:
+                        o = out[v]
+                        o[0] += w * vals[3 * i]
+                        o[1] += w * vals[3 * i + 1]
+                        o[2] += w * vals[3 * i + 2]
+            else:
+                vals = self.view(a["bufferView"], "f", 3 * a["count"])
+                for v in picked:
+                    o = out[v]
+                    o[0] += w * vals[3 * v]
+                    o[1] += w * vals[3 * v + 1]
+                    o[2] += w * vals[3 * v + 2]
+        return max(math.dist(out[v], reference[v]) for v in picked)
 
 
 def decode_runs(mesh, n_targets):
