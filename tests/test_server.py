@@ -1116,6 +1116,69 @@ class DracoWriterTest(unittest.TestCase):
             self.assertEqual(draco.stop(), 0)
 
 
+class TrustedProxyTest(unittest.TestCase):
+    """--trusted-proxy: a load balancer's connections are not counted per
+    address; each request or WebSocket through it counts for its client,
+    the right-most X-Forwarded-For entry not itself a trusted proxy, which
+    the access log names too."""
+
+    def upgrade(self, sid, xff):
+        sk = connect(self.srv.http_port)
+        sk.sendall(("GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
+                    "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                    "Sec-WebSocket-Version: 13\r\nX-Forwarded-For: %s\r\n\r\n" % (sid, xff)).encode())
+        line = b""
+        while b"\r\n" not in line:
+            chunk = sk.recv(4096)
+            if not chunk:
+                break
+            line += chunk
+        return sk, int(line.split()[1])
+
+    def test_clients_behind_a_proxy(self):
+        log = os.path.join(tempfile.mkdtemp(prefix="sketchface-log-", dir=SCRATCH), "access.log")
+        self.srv = Server("--trusted-proxy", "127.0.0.1/32, ::1", "--max-connections-per-ip", "2",
+                          "--access-log", log)
+        socks = []
+        try:
+            # Four connections from the proxy's one address: none refused.
+            for i in range(4):
+                sk = connect(self.srv.http_port)
+                socks.append(sk)
+                status = request(self.srv.http_port, "GET", "/healthz", sock=sk,
+                                 headers={"X-Forwarded-For": "10.0.0.%d" % i})[0]
+                self.assertEqual(status, 200)
+            # A client holds a place per WebSocket: its third is refused, another client's is not.
+            sid = json.loads(request(self.srv.http_port, "POST", "/v1/sessions",
+                                     json.dumps({"character": CHAR}).encode(),
+                                     {"Content-Type": "application/json"})[2])["id"]
+            codes = []
+            for xff in ("10.9.9.9", "10.9.9.9", "10.9.9.9", "10.9.9.8"):
+                sk, code = self.upgrade(sid, xff)
+                socks.append(sk)
+                codes.append(code)
+            self.assertEqual(codes, [101, 101, 429, 101])
+            # The client is the right-most entry no trusted proxy wrote.
+            self.assertEqual(request(self.srv.http_port, "GET", "/healthz",
+                                     headers={"X-Forwarded-For": "10.1.2.3, 127.0.0.1"})[0], 200)
+        finally:
+            for sk in socks:
+                sk.close()
+            self.assertEqual(self.srv.stop(), 0)
+        with open(log) as f:
+            text = f.read()
+        peers = [line.split()[1] for line in text.splitlines()]
+        self.assertIn("10.1.2.3", peers)  # not the proxy's 127.0.0.1
+        self.assertIn("10.9.9.8", peers)
+        self.assertEqual(peers.count("127.0.0.1"), 1)  # the session's POST, sent without one
+
+    def test_bad_blocks_are_a_usage_error(self):
+        run = subprocess.run([os.path.join(BUILD, "server", "sketchfaced"), "--trusted-proxy", "10.0.0.0/40"],
+                             capture_output=True, text=True)
+        self.assertEqual(run.returncode, 2)
+        self.assertIn("prefix length", run.stderr)
+
+
 class LimitsTest(unittest.TestCase):
     """A server with tight limits: connection caps and the request timeout."""
 

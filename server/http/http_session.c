@@ -159,6 +159,9 @@ static int on_headers_complete(http_parser *p)
     if (hosts > 1 || (hosts == 0 && p->http_major == 1 && p->http_minor >= 1))
         return refuse(h, 400, hosts ? "more than one Host header"
                                     : "an HTTP/1.1 request needs a Host header");
+    /* Through a trusted proxy: the client is X-Forwarded-For's, counted per request. */
+    if (sf_conn_client_begin(c, sf_http_header_value(r, "x-forwarded-for")) == 429)
+        return refuse(h, 429, "too many requests from this address");
     struct http_parser_url u;
     http_parser_url_init(&u);
     if (http_parser_parse_url(r->target, r->target_len, p->method == HTTP_CONNECT, &u) != 0 ||
@@ -394,6 +397,7 @@ void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const cha
     sf_metrics_request(&c->srv->metrics, r->route, status, seconds);
     sf_access_log(c, r->method_name ? r->method_name : "-", r->target ? r->target : "-",
                   r->target ? r->target_len : 1, status, body_len, seconds);
+    sf_conn_client_end(c); /* the request is answered (a WebSocket keeps its place) */
 }
 
 /* JSON string contents with quotes, backslashes and control bytes escaped. */

@@ -86,7 +86,57 @@ static void link_conn(sf_server *s, sf_conn *c, int counted)
     if (counted) {
         c->counted = 1;
         s->n_counted++;
-        s->ip_counts[ip_slot(c)]++;
+        if (!c->proxied)
+            s->ip_counts[ip_slot(c)]++;
+    }
+}
+
+int sf_conn_client_begin(sf_conn *c, const char *xff)
+{
+    if (!c->proxied)
+        return 0;
+    sf_conn_client_end(c);
+    unsigned char addr[16], best[16];
+    int best_len = 0;
+    char entry[64];
+    /* From the right: the first entry no trusted proxy wrote. */
+    for (const char *end = xff ? xff + strlen(xff) : NULL; end && end > xff;) {
+        const char *start = end;
+        while (start > xff && start[-1] != ',')
+            start--;
+        const char *a = start, *b = end;
+        while (a < b && (*a == ' ' || *a == '\t'))
+            a++;
+        while (b > a && (b[-1] == ' ' || b[-1] == '\t'))
+            b--;
+        snprintf(entry, sizeof entry, "%.*s", (int)(b - a < 63 ? b - a : 63), a);
+        int len = strchr(entry, ':') ? 16 : 4;
+        if (inet_pton(len == 16 ? AF_INET6 : AF_INET, entry, addr) != 1)
+            break; /* not an address: nothing left of it can be believed */
+        memcpy(best, addr, (size_t)len);
+        best_len = len;
+        if (!sf_trusted_proxy(&c->srv->cfg, addr, len))
+            break;
+        end = start > xff ? start - 1 : xff;
+    }
+    if (best_len)
+        inet_ntop(best_len == 16 ? AF_INET6 : AF_INET, best, c->peer, sizeof c->peer);
+    else
+        inet_ntop(c->addr_len == 16 ? AF_INET6 : AF_INET, c->addr, c->peer, sizeof c->peer);
+    unsigned slot = best_len ? sf_addr_slot(best, best_len) : ip_slot(c);
+    if (c->srv->ip_counts[slot] >= (unsigned)c->srv->cfg.max_connections_per_ip)
+        return 429;
+    c->srv->ip_counts[slot]++;
+    c->client_slot = slot;
+    c->client_counted = 1;
+    return 0;
+}
+
+void sf_conn_client_end(sf_conn *c)
+{
+    if (c->client_counted) {
+        c->srv->ip_counts[c->client_slot]--;
+        c->client_counted = 0;
     }
 }
 
@@ -105,6 +155,7 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_servic
     c->proto_ctx = service->ctx;
     c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     record_peer(c, sockaddr);
+    c->proxied = sf_trusted_proxy(&s->cfg, c->addr, c->addr_len);
     int one = 1;
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
     if (refusal) {
@@ -143,8 +194,10 @@ void sf_conn_free(sf_conn *c)
     if (c->next)
         c->next->prev = c->prev;
     s->metrics.connections_open--;
+    sf_conn_client_end(c);
     if (c->counted) {
-        s->ip_counts[ip_slot(c)]--;
+        if (!c->proxied)
+            s->ip_counts[ip_slot(c)]--;
         s->n_counted--;
         if (c->proto)
             c->proto->free(c);

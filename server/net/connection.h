@@ -48,7 +48,11 @@ struct sf_conn {
     int fd;
     unsigned char addr[16];      /* peer address (IPv4 uses the first 4) */
     int addr_len;
-    char peer[48];               /* printable peer address, for logs */
+    char peer[48];               /* printable peer address, for logs (through a trusted
+                                    proxy: the current request's client) */
+    int proxied;                 /* the peer is a trusted proxy: not counted per address */
+    int client_counted;          /* a request or WebSocket of it holds client_slot */
+    unsigned client_slot;
     sfp_buf in;
     size_t in_off;               /* bytes of in already consumed */
     sfp_buf out;
@@ -87,6 +91,15 @@ void sf_conn_free(sf_conn *c);
  * connection's input). 0 if the connection was freed. Inside c's own feed
  * it does nothing (1): c is written when the feed returns. */
 int sf_conn_progress(sf_conn *c);
+
+/* Through a trusted proxy (c->proxied), the request's client: the
+ * right-most entry of xff (an X-Forwarded-For value; NULL: none) not itself
+ * a trusted proxy, else the proxy; it becomes c->peer and holds a place
+ * under the per-address limit until sf_conn_client_end (or the connection
+ * ends: a WebSocket holds it for its life). 0, or 429 over the limit. A
+ * connection not from a trusted proxy: 0, nothing changes. */
+int sf_conn_client_begin(sf_conn *c, const char *xff);
+void sf_conn_client_end(sf_conn *c);
 
 /* Peer addresses are counted in SF_ADDR_SLOTS hashed slots (for the
  * per-address connection limit; a collision only makes it stricter). */

@@ -104,6 +104,13 @@ static unsigned slot_of(const struct sockaddr_storage *sa)
     return sf_addr_slot((const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr, 4);
 }
 
+static int trusted(const sf_server *s, const struct sockaddr_storage *sa)
+{
+    if (sa->ss_family == AF_INET6)
+        return sf_trusted_proxy(&s->cfg, (const unsigned char *)&((const struct sockaddr_in6 *)sa)->sin6_addr, 16);
+    return sf_trusted_proxy(&s->cfg, (const unsigned char *)&((const struct sockaddr_in *)sa)->sin_addr, 4);
+}
+
 /* A canned refusal in the listener's protocol: 429 (this address has too
  * many connections) or 503 (the server has). */
 static void refusal(const sf_conn_proto *proto, int status, sfp_buf *out)
@@ -124,7 +131,8 @@ static void admit(sf_server *s, int cfd, const struct sockaddr_storage *sa,
     s->metrics.connections_accepted++;
     if (s->n_counted >= s->cfg.max_connections)
         status = 503;
-    else if (s->ip_counts[slot_of(sa)] >= (unsigned)s->cfg.max_connections_per_ip)
+    else if (s->ip_counts[slot_of(sa)] >= (unsigned)s->cfg.max_connections_per_ip &&
+             !trusted(s, sa)) /* a trusted proxy's clients are counted per request */
         status = 429;
     if (status) {
         s->metrics.connections_rejected++;

@@ -1,5 +1,10 @@
 #include "server_config.h"
 
+#include <arpa/inet.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
 #ifndef SKETCHFACE_CHARACTERS_DIR
 #define SKETCHFACE_CHARACTERS_DIR "characters"
 #endif
@@ -30,4 +35,53 @@ void sf_server_config_default(sf_server_config *c)
         .threads = -1,
         .loops = 1,
     };
+}
+
+int sf_trusted_proxies_parse(sf_server_config *c, const char *spec, char *why, size_t cap)
+{
+    c->n_trusted_proxies = 0;
+    char buf[1024];
+    snprintf(buf, sizeof buf, "%s", spec);
+    for (char *save = NULL, *tok = strtok_r(buf, ", ", &save); tok; tok = strtok_r(NULL, ", ", &save)) {
+        if (c->n_trusted_proxies == SF_MAX_TRUSTED_PROXIES) {
+            snprintf(why, cap, "at most %d address blocks", SF_MAX_TRUSTED_PROXIES);
+            return -1;
+        }
+        sf_cidr *b = &c->trusted_proxies[c->n_trusted_proxies];
+        char *slash = strchr(tok, '/');
+        if (slash)
+            *slash = 0;
+        b->len = strchr(tok, ':') ? 16 : 4;
+        if (inet_pton(b->len == 16 ? AF_INET6 : AF_INET, tok, b->addr) != 1) {
+            snprintf(why, cap, "'%.64s' is not an IPv4 or IPv6 address", tok);
+            return -1;
+        }
+        char *end = NULL;
+        long bits = slash ? strtol(slash + 1, &end, 10) : 8L * b->len;
+        if (slash && (!*(slash + 1) || *end || bits < 0 || bits > 8L * b->len)) {
+            snprintf(why, cap, "'%.64s' is not a prefix length for that address", slash + 1);
+            return -1;
+        }
+        b->bits = (int)bits;
+        c->n_trusted_proxies++;
+    }
+    if (!c->n_trusted_proxies) {
+        snprintf(why, cap, "no address block given");
+        return -1;
+    }
+    return 0;
+}
+
+int sf_trusted_proxy(const sf_server_config *c, const unsigned char *addr, int len)
+{
+    for (int i = 0; i < c->n_trusted_proxies; i++) {
+        const sf_cidr *b = &c->trusted_proxies[i];
+        if (b->len != len)
+            continue;
+        int full = b->bits / 8, rest = b->bits % 8;
+        if (memcmp(b->addr, addr, (size_t)full) == 0 &&
+            (!rest || ((b->addr[full] ^ addr[full]) & (0xff << (8 - rest)) & 0xff) == 0))
+            return 1;
+    }
+    return 0;
 }

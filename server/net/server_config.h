@@ -6,6 +6,14 @@
 #include <stddef.h>
 
 
+/* An address block, e.g. 10.0.0.0/8 or fd00::/8 (IPv4 in 4 bytes). */
+typedef struct sf_cidr {
+    unsigned char addr[16];
+    int len, bits;
+} sf_cidr;
+
+#define SF_MAX_TRUSTED_PROXIES 16
+
 typedef struct sf_server_config {
     const char *listen;          /* HTTP, "127.0.0.1:8080" */
     const char *listen_binary;   /* binary protocol port, NULL: none */
@@ -29,6 +37,11 @@ typedef struct sf_server_config {
     long long max_session_bytes; /* edit log bytes a session may hold: 507 beyond */
     const char *instance_name;   /* X-Sketchface-Instance and /healthz, NULL: none */
     const char *cors_origins;    /* other origins allowed, comma-separated ("*": any); NULL: none */
+    /* --trusted-proxy: peers whose connections are not counted per address;
+     * a request through them counts against its client's address, the
+     * right-most X-Forwarded-For entry not itself trusted. */
+    sf_cidr trusted_proxies[SF_MAX_TRUSTED_PROXIES];
+    int n_trusted_proxies;
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
     int loops;                   /* event loops sharing the ports (SO_REUSEPORT), each posing on
                                     its own thread; 1: one loop and the compute pool */
@@ -37,5 +50,12 @@ typedef struct sf_server_config {
 } sf_server_config;
 
 void sf_server_config_default(sf_server_config *c);
+
+/* "CIDR[,CIDR...]" (an address alone is all its bits) into c's trusted
+ * proxies; 0, or -1 with what is wrong in why (cap bytes). */
+int sf_trusted_proxies_parse(sf_server_config *c, const char *spec, char *why, size_t cap);
+
+/* Whether addr (len 4 or 16 bytes) lies in one of c's trusted proxies. */
+int sf_trusted_proxy(const sf_server_config *c, const unsigned char *addr, int len);
 
 #endif

@@ -49,7 +49,9 @@ class DeployTest(unittest.TestCase):
         for name, data in zip(("alpha", "beta"), cls.dirs):  # beta loads alpha's cached models
             cls.backends[name] = ts.Server("--data", data, "--instance-name", name,
                                            "--characters", cls.chars,
-                                           "--models", shared_models(ts.BUILD))
+                                           "--models", shared_models(ts.BUILD),
+                                           "--trusted-proxy", "127.0.0.1/32",
+                                           "--max-participants", "400")
         cls.nginx = Nginx([s.http_port for s in cls.backends.values()])
         cls.tls = ssl.create_default_context(cafile=cls.nginx.cert)
 
@@ -128,6 +130,36 @@ class DeployTest(unittest.TestCase):
         other = next(s for n, s in self.backends.items() if n != home)
         self.assertEqual(ts.request(other.http_port, "GET", "/v1/sessions/" + sid)[0], 404)
         self.assertEqual(self.call("DELETE", "/v1/sessions/" + sid)[0], 204)
+
+    def test_300_websockets_through_nginx(self):
+        """Behind nginx every connection comes from nginx's address: with
+        --trusted-proxy the backend counts clients by X-Forwarded-For, so 320
+        WebSocket clients (80 from each of four addresses) all join one
+        session; without it the 257th got 429 (the per-address limit)."""
+        status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR})
+        self.assertEqual(status, 201, doc)
+        socks, codes = [], []
+        try:
+            for i in range(320):
+                sk = socket.create_connection(("127.0.0.1", self.nginx.port), timeout=20,
+                                              source_address=("127.0.0.%d" % (2 + i % 4), 0))
+                socks.append(sk)
+                sk.sendall(("GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                            "Upgrade: websocket\r\nConnection: Upgrade\r\n"
+                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+                            "Sec-WebSocket-Version: 13\r\n\r\n" % doc["id"]).encode())
+            for sk in socks:
+                line = b""
+                while b"\r\n" not in line:
+                    chunk = sk.recv(4096)
+                    if not chunk:
+                        break
+                    line += chunk
+                codes.append(int(line.split()[1]) if line else 0)
+        finally:
+            for sk in socks:
+                sk.close()
+        self.assertEqual(codes.count(101), 320, sorted(set(codes)))
 
     def test_sessions_spread_and_stay(self):
         homes = {}
