@@ -319,7 +319,7 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?pose=nope" % CHAR)[0], 404)
         # HEAD: the same headers, no body.
         sock = connect(self.port)
-        sock.sendall(("HEAD %s HTTP/1.1\r\nHost: x\r\n\r\nGET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+        sock.sendall(("HEAD %s HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\nGET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
                       % base).encode())
         buf = b""
         while b"\r\n\r\n" not in buf:
@@ -502,11 +502,11 @@ class ServerTest(unittest.TestCase):
     def test_http_pipelining_and_keep_alive(self):
         sock = connect(self.port)
         body = json.dumps(SMILE).encode()
-        pose = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        pose = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                 "Accept: application/json\r\nContent-Length: %d\r\n\r\n" % (CHAR, len(body))).encode() + body
-        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n" + pose +
-                     b"GET /v1/characters/nobody HTTP/1.1\r\nHost: x\r\n\r\n" + pose +
-                     b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n" + pose +
+                     b"GET /v1/characters/nobody HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n" + pose +
+                     b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
         rest = b""
         statuses = []
         for _ in range(5):
@@ -542,7 +542,7 @@ class ServerTest(unittest.TestCase):
 
     def test_stalled_client_does_not_block_others(self):
         stalled = connect(self.port)
-        stalled.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: "
+        stalled.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
                         b"application/json\r\nContent-Length: 500\r\n\r\n{\"strokes\":" % CHAR.encode())
         t0 = time.time()
         for _ in range(5):
@@ -774,16 +774,16 @@ class ServerTest(unittest.TestCase):
                                  {"Content-Type": "application/x-www-form-urlencoded"}), 415)
         self.assertError(post_json(self.port, pose, SMILE, "text/html"), 406)
         sock = connect(self.port)  # POST without a length: 411
-        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\r\n" % pose).encode())
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n\r\n" % pose).encode())
         self.assertError(read_response(sock)[:3], 411)
         sock.close()
         sock = connect(self.port)  # an announced body over the limit: 413 before it is sent
-        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                       "Content-Length: 999999999\r\n\r\n" % pose).encode() + b"x" * 100000)
         self.assertError(read_response(sock)[:3], 413)
         sock.close()
         sock = connect(self.port)  # a chunked body over the limit: 413
-        sock.sendall(("POST %s HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        sock.sendall(("POST %s HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                       "Transfer-Encoding: chunked\r\n\r\n" % pose).encode())
         try:
             for _ in range(40):
@@ -1047,10 +1047,10 @@ class ComputeThreadsTest(unittest.TestCase):
         # HTTP keep-alive pipelining: JSON poses and a health check between them.
         sock = connect(srv.http_port)
         body = json.dumps(SMILE).encode()
-        one = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        one = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                "Accept: application/json\r\nContent-Length: %d\r\n\r\n" % (CHAR, len(body))).encode() + body
-        health = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
-        sock.sendall(one + health + one + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        health = b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
+        sock.sendall(one + health + one + b"GET /nowhere HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
         buf = b""
         got = []
         for _ in range(4):
@@ -1179,6 +1179,33 @@ class TrustedProxyTest(unittest.TestCase):
         self.assertIn("prefix length", run.stderr)
 
 
+class ServerNameTest(unittest.TestCase):
+    """DNS rebinding: a Host name the server was not told to answer gets 421
+    (a page of evil.example resolving to 127.0.0.1 cannot use the API); IP
+    addresses and localhost are always answered; --server-name adds names."""
+
+    def status(self, srv, host):
+        sock = connect(srv.http_port)
+        sock.sendall(("GET /v1/characters HTTP/1.1\r\nHost: %s\r\n\r\n" % host).encode())
+        status, _, body, _ = read_response(sock)
+        sock.close()
+        return status, body
+
+    def test_names(self):
+        srv = Server("--server-name", "faces.studio.lan, other.lan")
+        try:
+            for host in ("127.0.0.1:8080", "localhost", "LOCALHOST:1", "app.localhost", "10.1.2.3",
+                         "[::1]:8080", "faces.studio.lan", "Faces.Studio.Lan:8080", "other.lan"):
+                self.assertEqual(self.status(srv, host)[0], 200, host)
+            for host in ("evil.example", "evil.example:8080", "faces.studio.lan.evil", "[::1",
+                         "localhost.evil", "127.0.0.1.nip.io"):
+                status, body = self.status(srv, host)
+                self.assertEqual(status, 421, host)
+                self.assertIn("--server-name", json.loads(body)["detail"])
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
 class LimitsTest(unittest.TestCase):
     """A server with tight limits: connection caps and the request timeout."""
 
@@ -1226,7 +1253,7 @@ class LimitsTest(unittest.TestCase):
         srv = Server()
         body = json.dumps(SMILE).encode()
         sock = connect(srv.http_port)
-        head = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        head = ("POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                 "Content-Length: %d\r\n\r\n" % (CHAR, len(body))).encode()
         sock.sendall(head + body[:100])
         idle = connect(srv.http_port)
@@ -1320,8 +1347,8 @@ class SecurityTest(unittest.TestCase):
         status, _, data = request(self.port, "GET", "/v1/sessions/%s/ws" % sid, headers=upgrade)
         self.assertEqual((status, json.loads(data)["error"]), (403, "origin not allowed"))
         sock = connect(self.port)
-        text = "GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: h:1\r\n" % sid
-        text += "".join("%s: %s\r\n" % kv for kv in dict(upgrade, Origin="http://h:1").items())
+        text = "GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: localhost:1\r\n" % sid
+        text += "".join("%s: %s\r\n" % kv for kv in dict(upgrade, Origin="http://localhost:1").items())
         sock.sendall((text + "\r\n").encode())
         self.assertTrue(sock.recv(64).startswith(b"HTTP/1.1 101 "))  # same origin: joined
         sock.close()

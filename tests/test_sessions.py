@@ -44,7 +44,7 @@ class WS:
         else:
             self.sock = ts.connect(port, timeout)
         key = base64.b64encode(os.urandom(16)).decode()
-        self.sock.sendall(("GET %s HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\n"
+        self.sock.sendall(("GET %s HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
                            "Connection: Upgrade\r\nSec-WebSocket-Key: %s\r\n"
                            "Sec-WebSocket-Version: 13\r\n\r\n" % (path, key)).encode())
         buf = b""
@@ -764,7 +764,7 @@ class SessionOrderTest(unittest.TestCase):
             socks = []
             for i in range(10):
                 sk = ts.connect(self.srv.http_port)
-                sk.sendall(("GET /v1/sessions/%s/ws?name=j%d HTTP/1.1\r\nHost: x\r\n"
+                sk.sendall(("GET /v1/sessions/%s/ws?name=j%d HTTP/1.1\r\nHost: 127.0.0.1\r\n"
                             "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: "
                             "%s\r\nSec-WebSocket-Version: 13\r\n\r\n"
                             % (sid, i, base64.b64encode(os.urandom(16)).decode())).encode())

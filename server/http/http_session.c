@@ -159,6 +159,12 @@ static int on_headers_complete(http_parser *p)
     if (hosts > 1 || (hosts == 0 && p->http_major == 1 && p->http_minor >= 1))
         return refuse(h, 400, hosts ? "more than one Host header"
                                     : "an HTTP/1.1 request needs a Host header");
+    /* DNS rebinding: a page of another name that resolves to this server
+     * must not reach it (a proxy in front validates names itself). */
+    const char *host = sf_http_header_value(r, "host");
+    if (host && !c->proxied && !sf_host_allowed(&c->srv->cfg, host))
+        return refuse(h, 421, "this server does not answer to that Host name: start it with "
+                              "--server-name NAME (IP addresses and localhost are always answered)");
     /* Through a trusted proxy: the client is X-Forwarded-For's, counted per request. */
     if (sf_conn_client_begin(c, sf_http_header_value(r, "x-forwarded-for")) == 429)
         return refuse(h, 429, "too many requests from this address");
@@ -341,6 +347,7 @@ static const char *http_reason(int status)
     case 411: return "Length Required";
     case 413: return "Payload Too Large";
     case 415: return "Unsupported Media Type";
+    case 421: return "Misdirected Request";
     case 422: return "Unprocessable Entity";
     case 426: return "Upgrade Required";
     case 429: return "Too Many Requests";

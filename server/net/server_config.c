@@ -4,6 +4,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 
 #ifndef SKETCHFACE_CHARACTERS_DIR
 #define SKETCHFACE_CHARACTERS_DIR "characters"
@@ -82,6 +83,47 @@ int sf_trusted_proxy(const sf_server_config *c, const unsigned char *addr, int l
         if (memcmp(b->addr, addr, (size_t)full) == 0 &&
             (!rest || ((b->addr[full] ^ addr[full]) & (0xff << (8 - rest)) & 0xff) == 0))
             return 1;
+    }
+    return 0;
+}
+
+int sf_host_allowed(const sf_server_config *c, const char *host)
+{
+    char name[256];
+    size_t n = strlen(host);
+    if (n >= sizeof name)
+        return 0;
+    if (host[0] == '[') { /* an IPv6 literal, perhaps with a port */
+        const char *end = strchr(host, ']');
+        if (!end)
+            return 0;
+        snprintf(name, sizeof name, "%.*s", (int)(end - host - 1), host + 1);
+        unsigned char a[16];
+        return inet_pton(AF_INET6, name, a) == 1;
+    }
+    snprintf(name, sizeof name, "%s", host);
+    char *colon = strrchr(name, ':');
+    if (colon && colon[1] && strspn(colon + 1, "0123456789") == strlen(colon + 1))
+        *colon = 0;
+    size_t len = strlen(name);
+    while (len && name[len - 1] == '.') /* "localhost." is localhost */
+        name[--len] = 0;
+    unsigned char a[16];
+    if (inet_pton(AF_INET, name, a) == 1 || strcasecmp(name, "localhost") == 0 ||
+        (len > 10 && strcasecmp(name + len - 10, ".localhost") == 0))
+        return 1;
+    for (const char *p = c->server_names; p && *p;) {
+        const char *end = strchr(p, ',');
+        size_t k = end ? (size_t)(end - p) : strlen(p);
+        while (k && *p == ' ')
+            p++, k--;
+        while (k && p[k - 1] == ' ')
+            k--;
+        if ((k == 1 && *p == '*') || (k == len && strncasecmp(p, name, len) == 0))
+            return 1;
+        p = end ? end + 1 : p + k;
+        if (!end)
+            break;
     }
     return 0;
 }

@@ -42,6 +42,8 @@ typedef struct sf_server_config {
      * right-most X-Forwarded-For entry not itself trusted. */
     sf_cidr trusted_proxies[SF_MAX_TRUSTED_PROXIES];
     int n_trusted_proxies;
+    const char *server_names;    /* --server-name: Host names answered, comma-separated ("*":
+                                    any); IP addresses and localhost always */
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */
     int loops;                   /* event loops sharing the ports (SO_REUSEPORT), each posing on
                                     its own thread; 1: one loop and the compute pool */
@@ -54,6 +56,11 @@ void sf_server_config_default(sf_server_config *c);
 /* "CIDR[,CIDR...]" (an address alone is all its bits) into c's trusted
  * proxies; 0, or -1 with what is wrong in why (cap bytes). */
 int sf_trusted_proxies_parse(sf_server_config *c, const char *spec, char *why, size_t cap);
+
+/* Whether a request's Host (a name or address, perhaps with a port) is one
+ * this server answers: an IP address, localhost (or a *.localhost name),
+ * or one of c->server_names. */
+int sf_host_allowed(const sf_server_config *c, const char *host);
 
 /* Whether addr (len 4 or 16 bytes) lies in one of c's trusted proxies. */
 int sf_trusted_proxy(const sf_server_config *c, const unsigned char *addr, int len);

@@ -71,6 +71,8 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "                              (1-64 of A-Z a-z 0-9 . _ -; default: none)\n"
             "  --cors-origin LIST          other origins whose pages may call the API, comma-separated\n"
             "                              (e.g. https://tools.studio.lan; default: same origin only)\n"
+            "  --server-name NAME[,...]    Host names answered besides IP addresses and localhost\n"
+            "                              (others: 421, against DNS rebinding; * any)\n"
             "  --trusted-proxy CIDR[,...]  load balancers (e.g. 127.0.0.1/32): their connections are not\n"
             "                              counted per address; each request through them counts for\n"
             "                              its client, X-Forwarded-For's right-most untrusted entry\n"
@@ -165,7 +167,7 @@ int main(int argc, char **argv)
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, MAX_SESSION_BYTES, DRACO_BITS,
            DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
-           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH, TRUSTED_PROXY };
+           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH, TRUSTED_PROXY, SERVER_NAME };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -198,6 +200,7 @@ int main(int argc, char **argv)
         {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"trusted-proxy", required_argument, NULL, TRUSTED_PROXY},
+        {"server-name", required_argument, NULL, SERVER_NAME},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
         {"help", no_argument, NULL, 'h'},
         {"version", no_argument, NULL, 'V'},
@@ -248,6 +251,7 @@ int main(int argc, char **argv)
             cfg.instance_name = optarg;
             break;
         case CORS_ORIGIN: cfg.cors_origins = optarg; break;
+        case SERVER_NAME: cfg.server_names = optarg; break;
         case TRUSTED_PROXY: {
             char why[128];
             if (sf_trusted_proxies_parse(&cfg, optarg, why, sizeof why) != 0)

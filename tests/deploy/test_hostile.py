@@ -138,7 +138,7 @@ class HostileTest(unittest.TestCase):
         for i in range(N_SLOW):
             s = attacker(2, i)
             socks.append(s)
-        line = b"GET /v1/characters HTTP/1.1\r\nHost: x\r\nX-Slow: " + b"a" * 10000
+        line = b"GET /v1/characters HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: " + b"a" * 10000
         pos, cut, replies = 0, [], []
         deadline = time.time() + REQUEST_TIMEOUT_S + 6
         while socks and time.time() < deadline:
@@ -184,14 +184,14 @@ class HostileTest(unittest.TestCase):
     def big_bodies(self, res):
         s = attacker(4, 0)
         t0 = time.time()
-        s.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        s.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                   b"Content-Length: 1073741824\r\n\r\n" % ts.CHAR.encode())
         status = ts.read_response(s)[0]
         res.put("gib_content_length", {"status": status, "ms": round(1000 * (time.time() - t0), 1)})
         s.close()
         # Chunked: 64 KiB chunks until the server refuses; bounded at 64 MiB.
         s = attacker(4, 1)
-        s.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        s.sendall(b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
                   b"Transfer-Encoding: chunked\r\n\r\n" % ts.CHAR.encode())
         chunk = b"10000\r\n" + b"[" * 65536 + b"\r\n"
         sent, status = 0, None
@@ -247,7 +247,7 @@ class HostileTest(unittest.TestCase):
         res.put("random_bytes", {"connections": n, "answers": answers})
 
     def pipeline_flood(self, res):
-        req = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+        req = b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
         per = 20000
         s = attacker(6, 0)
         got = [0]

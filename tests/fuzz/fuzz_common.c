@@ -93,6 +93,7 @@ sf_server *fuzz_server(void)
     s->cfg.characters_dir = characters_dir();
     s->cfg.models_dir = NULL;
     s->cfg.access_log = "off";
+    s->cfg.server_names = "*"; /* the corpora's requests say Host: x */
     /* Small limits keep each input cheap; the limit code paths are the same. */
     s->cfg.max_body_bytes = 64 << 10;
     s->cfg.max_frame_bytes = 64 << 10;
