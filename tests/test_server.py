@@ -942,6 +942,32 @@ class ServerTest(unittest.TestCase):
                              {"Content-Type": "application/json", "Accept": accept})[0]
             self.assertEqual(status, 400, q)
 
+    def test_animation_on_the_rigs_targets(self):
+        # ?targets=rig: one morph target per example pose, named as the pose,
+        # and per frame the rig's weights of the frame's mesh.
+        keys = {"keyframes": [{"time": 0, "pose": "smile"}, {"time": 1, "pose": "jaw_open"}]}
+        status, h, glb = request(self.port, "POST", "/v1/characters/%s/animate?targets=rig&fps=4" % CHAR,
+                                 json.dumps(keys).encode(), {"Content-Type": "application/json"})
+        self.assertEqual((status, glb[:4]), (200, b"glTF"))
+        self.assertLess(float(h["x-sketchface-rig-residual-cm"]), 0.01)
+        b = Basis(glb)  # a glTF reader: the targets and the animation's accessors
+        names = b.extras["targetNames"]
+        self.assertEqual(len(names), 35)
+        self.assertIn("smile", names)
+        out = b.doc["animations"][0]["samplers"][0]["output"]
+        a = b.doc["accessors"][out]
+        w = b.view(a["bufferView"], "f", a["count"])
+        frames = [w[i:i + 35] for i in range(0, len(w), 35)]
+        self.assertEqual(len(frames), 5)
+        for frame, pose in ((frames[0], "smile"), (frames[-1], "jaw_open")):
+            i = names.index(pose)
+            self.assertAlmostEqual(frame[i], 1.0, delta=0.02)
+            self.assertLess(sum(x for j, x in enumerate(frame) if j != i), 0.05)
+            self.assertTrue(all(0.0 <= x <= 1.0 for x in frame))
+        self.assertEqual(request(self.port, "POST", "/v1/characters/%s/animate?targets=rig" % CHAR,
+                                 json.dumps(keys).encode(),
+                                 {"Content-Type": "application/json", "Accept": "application/json"})[0], 400)
+
     def test_strict_request_heads(self):
         # RFC 9112: exactly one Host in HTTP/1.1; field names are tokens.
         for head in (b"GET /healthz HTTP/1.1\r\n\r\n",

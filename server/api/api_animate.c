@@ -35,12 +35,13 @@ typedef struct anim_job {
     double fps;
     int offer;
     int weights;                /* ?mesh=weights (JSON): keyframe weights and frame blends */
+    int rig;                    /* ?targets=rig (glTF): weight curves on the rig's own targets */
     /* the reply */
     int status;
     const char *error;
     sf_error err;
     sfp_buf body;
-    char headers[96];
+    char headers[128];
 } anim_job;
 
 static int fail(anim_job *j, int status, const char *error)
@@ -195,8 +196,12 @@ static void frames_glb(anim_job *j)
 {
     sf_gltf_buf glb = {0};
     int n_frames = 0;
-    if (sf_gltf_keyframe_animation(&j->entry->model, &j->k, j->fps, &glb, &n_frames, &j->err) !=
-        SF_OK) {
+    double rms = 0.0;
+    sf_code rc = j->rig ? sf_gltf_rig_animation(&j->entry->model, &j->k, j->fps, &glb, &n_frames,
+                                                &rms, &j->err)
+                        : sf_gltf_keyframe_animation(&j->entry->model, &j->k, j->fps, &glb,
+                                                     &n_frames, &j->err);
+    if (rc != SF_OK) {
         fail(j, j->err.code == SF_ERR_NOMEM ? 503 : 400, "bad animation");
     } else {
         sfp_put_bytes(&j->body, glb.data, glb.len);
@@ -204,7 +209,11 @@ static void frames_glb(anim_job *j)
             fail(j, 503, "out of memory");
     }
     free(glb.data);
-    snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\n");
+    if (j->rig) /* how far the rig's weights are from the frames' meshes */
+        snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\nX-Sketchface-Rig-Residual-Cm: %.4f\r\n",
+                 rms);
+    else
+        snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\n");
 }
 
 /* On a compute thread: only the job's own data and the read-only model. */
@@ -251,8 +260,16 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
         return;
     }
     int offer = sf_http_negotiate(sf_http_header_value(r, "accept"), offers, 3);
-    char mq[16];
+    char mq[16], tq[16];
     int weights = sf_http_query_param(r, "mesh", mq, sizeof mq) > 0 && !strcmp(mq, "weights") ? 2 : 0;
+    int tf = sf_http_query_param(r, "targets", tq, sizeof tq);
+    int rig = tf > 0 && !strcmp(tq, "rig");
+    if (tf < 0 || (tf > 0 && (!rig || offer != 0))) {
+        sf_http_respond_error(c, r, 400, "bad query",
+                              "targets=rig, with a glTF reply (model/gltf-binary): weight curves "
+                              "on the rig's own targets");
+        return;
+    }
     if (weights && offer != 1) {
         sf_http_respond_error(c, r, 406, "not acceptable",
                               "mesh=weights animations come as application/json");
@@ -291,6 +308,7 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
     j->fps = fps;
     j->offer = offer;
     j->weights = weights == 2;
+    j->rig = rig;
     j->job.run = anim_run;
     j->job.done = anim_done;
     sf_conn_job_submit(c, &j->job);

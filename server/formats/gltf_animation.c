@@ -340,3 +340,63 @@ sf_code sf_gltf_keyframe_animation(const sf_model *m, const sf_keyframes *k, dou
     sf_anim_frames_free(&frames);
     return rc;
 }
+
+sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double fps,
+                              sf_gltf_buf *out, int *n_frames, double *worst_rms_cm,
+                              sf_error *err)
+{
+    out->len = 0;
+    if (n_frames)
+        *n_frames = 0;
+    const sf_character *c = &m->character;
+    const sf_regions *rs = &m->regions;
+    int nv = c->n_vertices, n_ex = rs->n_ex;
+    if (k->dim != 3 * c->n_features)
+        return sf_fail(err, SF_ERR_INVALID,
+                       "glTF animation: keyframes of %d values, the model has %d FP coordinates",
+                       k->dim, 3 * c->n_features);
+    sf_anim_frames frames;
+    sf_code rc = sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, fps, &frames, err);
+    if (rc != SF_OK)
+        return rc;
+    size_t mesh = (size_t)3 * nv;
+    double *keys = malloc(sizeof *keys * mesh * k->n), *frame = malloc(sizeof *frame * mesh);
+    double *targets = malloc(sizeof *targets * mesh * n_ex);
+    double *weights = malloc(sizeof *weights * (size_t)frames.n_frames * n_ex);
+    if (!keys || !frame || !targets || !weights)
+        rc = sf_fail(err, SF_ERR_NOMEM, "glTF animation: out of memory");
+    for (int i = 0; i < k->n && rc == SF_OK; i++)
+        if (k->meshes)
+            memcpy(keys + i * mesh, k->meshes + i * mesh, sizeof *keys * mesh);
+        else
+            rc = sf_model_fps_to_mesh(m, k->values + (size_t)i * k->dim, keys + i * mesh, err);
+    for (int t = 0; t < n_ex && rc == SF_OK; t++) { /* the examples as the model has them */
+        double *v = sf_model_training_mesh(m, t + 1, err);
+        if (!v)
+            rc = err && err->code ? err->code : SF_ERR_NOMEM;
+        else
+            memcpy(targets + t * mesh, v, sizeof *targets * mesh);
+        free(v);
+    }
+    double worst = 0.0;
+    for (int f = 0; f < frames.n_frames && rc == SF_OK; f++) {
+        sf_spline_blend(frames.weights + (size_t)f * k->n, k->n, keys, (int)mesh, frame);
+        double rms;
+        rc = sf_regions_rig_weights(rs, m->neutral, frame, nv, weights + (size_t)f * n_ex, &rms, err);
+        worst = rms > worst ? rms : worst;
+    }
+    if (rc == SF_OK) {
+        sf_gltf_morph_animation a = {
+            .character = c, .base = m->neutral, .n_targets = n_ex, .targets = targets,
+            .target_names = (const char(*)[SF_NAME_LEN])(c->pose_names + 1),
+            .n_frames = frames.n_frames, .times = frames.times, .weights = weights};
+        rc = sf_gltf_write_morph_animation(&a, out, err);
+        if (rc == SF_OK && n_frames)
+            *n_frames = frames.n_frames;
+        if (worst_rms_cm)
+            *worst_rms_cm = worst;
+    }
+    free(keys), free(frame), free(targets), free(weights);
+    sf_anim_frames_free(&frames);
+    return rc;
+}

@@ -58,4 +58,15 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
 sf_code sf_gltf_keyframe_animation(const sf_model *m, const sf_keyframes *k, double fps,
                                    sf_gltf_buf *out, int *n_frames, sf_error *err);
 
+/* The same animation as weight curves on the rig's own targets: the
+ * character's example poses (for an imported glTF, its shape keys), named
+ * as they are, so the file drops onto the artist's rig. Frame by frame, the
+ * weights in [0, 1] whose blend of the examples best reproduces the
+ * frame's mesh (bounded least squares, sf_regions_rig_weights); a viewer
+ * interpolates them linearly between frames. *worst_rms_cm (may be NULL):
+ * the largest frame's RMS vertex distance left by the fit. */
+sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double fps,
+                              sf_gltf_buf *out, int *n_frames, double *worst_rms_cm,
+                              sf_error *err);
+
 #endif

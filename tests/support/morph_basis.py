@@ -21,8 +21,9 @@ class Basis:
         self.neutral = self.floats(prim["attributes"]["POSITION"])
         self.targets = prim["targets"]
         self.extras = self.doc["meshes"][0]["extras"]
-        self.tag = self.extras["sketchface"]["basis"]
-        self.blocks = self.extras["sketchface"]["blocks"]
+        ours = self.extras.get("sketchface", {})  # basis.glb's; other glTFs have none
+        self.tag = ours.get("basis")
+        self.blocks = ours.get("blocks")
 
     def view(self, index, fmt, count):
         v = self.doc["bufferViews"][index]
