@@ -239,6 +239,21 @@ def parse_pose_reply(payload):
             "mesh": payload[at:at + size], "trailing": len(payload) - at - size}
 
 
+VALIDATOR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "gltf_validate.mjs")
+
+
+def gltf_errors(named):
+    """The Khronos validator's report ("" when clean) on {name: GLB bytes}."""
+    with tempfile.TemporaryDirectory() as d:
+        paths = []
+        for name, data in named.items():
+            paths.append(os.path.join(d, name + ".glb"))
+            with open(paths[-1], "wb") as f:
+                f.write(data)
+        run = subprocess.run(["node", VALIDATOR] + paths, capture_output=True, text=True)
+        return "" if run.returncode == 0 else run.stdout + run.stderr
+
+
 def training_fps(index):
     path, _ = pose_obj(index)
     verts = read_obj_vertices(path)
@@ -833,6 +848,9 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(status, 200)
         self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?gltf=zip" % CHAR,
                                  headers={"Accept": "model/gltf-binary"})[0], 400)
+        draco_glb = request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile" % CHAR,
+                            headers={"Accept": "model/gltf-binary"})[2]
+        self.assertEqual(gltf_errors({"plain": body, "posed": posed, "draco": draco_glb}), "")
         with tempfile.TemporaryDirectory() as d:
             path = os.path.join(d, "pose.glb")
             with open(path, "wb") as f:
@@ -875,6 +893,7 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(doc_c["extensionsRequired"], ["EXT_meshopt_compression", "KHR_mesh_quantization"])
         self.assertEqual(len(doc_c["meshes"][0]["extras"]["sketchface"]["targetScales"]), info["targets"])
         self.assertLess(len(packed), len(glb) / 2)
+        self.assertEqual(gltf_errors({"basis": glb, "basis_meshopt": packed}), "")
         self.assertEqual(request(self.port, "GET", info["url"] + "&compress=zip")[0], 400)
         n = len(b.targets)
         raw_h = {"Content-Type": "application/json", "Accept": "application/octet-stream"}
@@ -950,6 +969,9 @@ class ServerTest(unittest.TestCase):
                                  json.dumps(keys).encode(), {"Content-Type": "application/json"})
         self.assertEqual((status, glb[:4]), (200, b"glTF"))
         self.assertLess(float(h["x-sketchface-rig-residual-cm"]), 0.01)
+        plain_anim = request(self.port, "POST", "/v1/characters/%s/animate?fps=4" % CHAR,
+                             json.dumps(keys).encode(), {"Content-Type": "application/json"})[2]
+        self.assertEqual(gltf_errors({"rig": glb, "keyframes": plain_anim}), "")
         b = Basis(glb)  # a glTF reader: the targets and the animation's accessors
         names = b.extras["targetNames"]
         self.assertEqual(len(names), 35)
