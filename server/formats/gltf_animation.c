@@ -133,7 +133,9 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     append(prims, prim, &bad);
     set(prim, "attributes", attrs, &bad);
     set(attrs, "POSITION", json_integer(0), &bad);
+    set(attrs, "NORMAL", json_integer(4 + T), &bad);
     set(prim, "indices", json_integer(1), &bad);
+    set(prim, "material", json_integer(0), &bad);
     set(prim, "mode", json_integer(SF_GL_TRIANGLES), &bad);
     set(prim, "targets", targets, &bad);
     set(mesh, "weights", weights, &bad);
@@ -142,8 +144,10 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     for (int i = 0; i < T; i++) {
         json_t *t = json_object();
         append(targets, t, &bad);
-        if (t)
+        if (t) {
             set(t, "POSITION", json_integer(2 + i), &bad);
+            set(t, "NORMAL", json_integer(5 + T + i), &bad);
+        }
         double w0 = a->initial_weights ? a->initial_weights[i] : a->weights[i];
         append(weights, json_real((double)(float)w0), &bad);
         char name[SF_NAME_LEN + 16];
@@ -166,10 +170,19 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
            &bad);
     append(accessors, accessor(3 + T, SF_GL_FLOAT, (json_int_t)a->n_frames * T, "SCALAR", NULL,
                                NULL, 0, &bad), &bad);
+    /* The base's normals and each target's normal deltas (after the frames:
+     * the numbering above stays as it was). */
+    for (int i = 0; i <= T; i++)
+        append(accessors, accessor(4 + T + i, SF_GL_FLOAT, nv, "VEC3", NULL, NULL, 0, &bad), &bad);
+    set(root, "materials", json_pack("[{s:s, s:{s:[f,f,f,f], s:f, s:f}}]", "name", "skin",
+                                     "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62, 0.52,
+                                     1.0, "metallicFactor", 0.0, "roughnessFactor", 0.6),
+        &bad);
     set(root, "bufferViews", views, &bad);
     size_t offset = 0;
-    for (int v = 0; v < 4 + T; v++) {
-        int tgt = v == 1 ? SF_GL_ELEMENT_ARRAY_BUFFER : v < 2 + T ? SF_GL_ARRAY_BUFFER : 0;
+    for (int v = 0; v < 5 + 2 * T; v++) {
+        int tgt = v == 1 ? SF_GL_ELEMENT_ARRAY_BUFFER
+                  : v < 2 + T || v >= 4 + T ? SF_GL_ARRAY_BUFFER : 0;
         append(views, buffer_view(offset, view_len[v], tgt, &bad), &bad);
         offset += view_len[v];
     }
@@ -258,9 +271,10 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
         return rc;
     }
 
-    /* Buffer views: base, indices, T targets, times, weights (all multiples
-     * of 4 bytes, so no padding between them). */
-    size_t *view_len = malloc(sizeof *view_len * (4 + (size_t)T));
+    /* Buffer views: base, indices, T targets, times, weights, the base's
+     * normals, T normal deltas (all multiples of 4 bytes, so no padding
+     * between them). */
+    size_t *view_len = malloc(sizeof *view_len * (5 + 2 * (size_t)T));
     char *json = NULL;
     if (!view_len) {
         free(bounds);
@@ -273,7 +287,9 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
         view_len[2 + i] = (size_t)nv * 12;
     view_len[2 + T] = (size_t)nf * 4;
     view_len[3 + T] = (size_t)nf * T * 4;
-    for (int v = 0; v < 4 + T; v++)
+    for (int i = 0; i <= T; i++)
+        view_len[4 + T + i] = (size_t)nv * 12;
+    for (int v = 0; v < 5 + 2 * T; v++)
         bin += view_len[v];
     float t_lo = (float)a->times[0], t_hi = (float)a->times[nf - 1];
     json = make_json(a, 3 * n_tri, bounds, t_lo, t_hi, view_len);
@@ -297,6 +313,21 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
         p = sf_glb_put_float(p, (float)a->times[j]);
     for (size_t j = 0; j < (size_t)nf * T; j++)
         p = sf_glb_put_float(p, (float)a->weights[j]);
+    float *n0 = malloc(sizeof *n0 * 3 * (size_t)nv), *n1 = malloc(sizeof *n1 * 3 * (size_t)nv);
+    if (!n0 || !n1) {
+        free(n0), free(n1);
+        out->len = 0;
+        return sf_fail(err, SF_ERR_NOMEM, "glTF animation: out of memory for the normals");
+    }
+    sf_glb_vertex_normals(c, a->base, n0);
+    for (int i = 0; i < 3 * nv; i++)
+        p = sf_glb_put_float(p, n0[i]);
+    for (int t = 0; t < T; t++) { /* linear blends of these, as every morph rig's */
+        sf_glb_vertex_normals(c, a->targets + (size_t)t * 3 * nv, n1);
+        for (int i = 0; i < 3 * nv; i++)
+            p = sf_glb_put_float(p, n1[i] - n0[i]);
+    }
+    free(n0), free(n1);
     return SF_OK;
 }
 

@@ -13,8 +13,11 @@
  *   animation 0: one sampler, input = frame times (float32 s, min/max),
  *     output = n_frames × n_targets weights (float32), interpolation LINEAR;
  *     one channel, target node 0, path "weights".
- *   BIN chunk: base positions, indices, the targets, times, weights, in that
- *     order, each in its own buffer view.
+ *   NORMAL: the base's vertex normals, targets[i].NORMAL: mesh i's minus the
+ *     base's (blended linearly by viewers); one default material.
+ *   BIN chunk: base positions, indices, the targets, times, weights, the
+ *     base's normals, the normal deltas, in that order, each in its own
+ *     buffer view.
  *
  * A viewer shows base + Σ_i w_i (mesh_i − base), which is Σ_i w_i mesh_i
  * whenever Σ_i w_i = 1, as spline weights do (animation.h): the base can be
