@@ -11,8 +11,8 @@
  *  - one per region (regions.h): w_r ⊙ (D v) for each right singular vector
  *    v of w_r ⊙ D whose singular value is above SF_MORPH_CUT_CM; region r's
  *    part of a kept pose, w_r ⊙ (D z_r), is then Σ_v (vᵀz_r) w_r ⊙ (D v)
- *    within SF_MORPH_CUT_CM ‖z_r‖. (The bundled characters' one-sided
- *    examples sum to their two-sided ones: 30 of 35 directions remain.)
+ *    within SF_MORPH_CUT_CM ‖z_r‖. (For the bundled face 30 of the 35
+ *    directions remain; the others are combinations of the rest.)
  * With more than one mapping component the choice of component is in the
  * weights, never in the targets: every mesh the model poses lies in the
  * basis, so a weights reply is never an approximation of the mesh reply. */
