@@ -54,6 +54,7 @@ typedef struct writer {
     unsigned char *view_stride; /* per view: bytes per element (12 VEC3, 4 index) */
     unsigned char *view_float;  /* per view: float data (meshopt's exponential filter) */
     ring *rings;     /* per region */
+    float (*bounds)[2][3]; /* per target: its POSITION accessor's min and max (write_bin) */
     float *disp;     /* one target, n_vertices×3 */
     double *pos;     /* neutral + disp */
     float *n0, *n1;  /* the neutral's normals, the target's */
@@ -64,7 +65,7 @@ static void writer_free(writer *w)
     for (int r = 0; w->rings && r < w->m->regions.n; r++)
         free(w->rings[r].v);
     free(w->rings), free(w->disp), free(w->pos), free(w->n0), free(w->n1);
-    free(w->view_stride), free(w->view_float);
+    free(w->view_stride), free(w->view_float), free(w->bounds);
 }
 
 static const ring *target_ring(const writer *w, int t)
@@ -91,7 +92,8 @@ static size_t put_view(writer *w, json_t *views, size_t *at, size_t len, int str
     return json_array_size(views) - 1;
 }
 
-/* The JSON: accessors and views in the order the BIN chunk is written. */
+/* The JSON: accessors and views in the order the BIN chunk is written
+ * (write_bin, which runs first: it finds each target's bounds). */
 static json_t *basis_json(writer *w, size_t *bin_len)
 {
     const sf_model *m = w->m;
@@ -125,14 +127,7 @@ static json_t *basis_json(writer *w, size_t *bin_len)
     for (int t = 0; ring_view && t < b->n_targets; t++) {
         const ring *g = target_ring(w, t);
         size_t n = g ? (size_t)g->n : (size_t)nv;
-        sf_morph_target(m, t, w->disp);
-        float tlo[3] = {0, 0, 0}, thi[3] = {0, 0, 0}; /* off the ring it is zero */
-        if (!g)
-            tlo[0] = tlo[1] = tlo[2] = INFINITY, thi[0] = thi[1] = thi[2] = -INFINITY;
-        for (int i = 0; i < 3 * nv; i++) {
-            tlo[i % 3] = fminf(tlo[i % 3], w->disp[i]);
-            thi[i % 3] = fmaxf(thi[i % 3], w->disp[i]);
-        }
+        const float *tlo = w->bounds[t][0], *thi = w->bounds[t][1];
         size_t pv = put_view(w, views, &at, 12 * n, 12, 1);
         size_t nvw = put_view(w, views, &at, 12 * n, 12, 1);
         json_t *pa, *na;
@@ -205,7 +200,23 @@ static unsigned char *put_dense(unsigned char *p, const float *v, size_t n)
     return p;
 }
 
-/* The BIN chunk's bytes, in the order basis_json laid them out. */
+/* The BIN chunk's length: what basis_json lays out. */
+static size_t bin_length(const writer *w)
+{
+    const sf_model *m = w->m;
+    size_t nv = (size_t)m->character.n_vertices;
+    size_t len = 24 * nv + 12 * (size_t)sf_glb_fan_triangles(&m->character);
+    for (int r = 0; r < m->regions.n; r++)
+        len += 4 * (size_t)w->rings[r].n;
+    for (int t = 0; t < m->morph.n_targets; t++) {
+        const ring *g = target_ring(w, t);
+        len += 24 * (g ? (size_t)g->n : nv);
+    }
+    return len;
+}
+
+/* The BIN chunk's bytes, in the order basis_json lays them out; each
+ * target's bounds into w->bounds on the way. */
 static void write_bin(writer *w, unsigned char *p)
 {
     const sf_model *m = w->m;
@@ -222,8 +233,14 @@ static void write_bin(writer *w, unsigned char *p)
     for (int t = 0; t < m->morph.n_targets; t++) {
         const ring *g = target_ring(w, t);
         sf_morph_target(m, t, w->disp);
-        for (size_t i = 0; i < nv3; i++)
+        float *lo = w->bounds[t][0], *hi = w->bounds[t][1];
+        for (int j = 0; j < 3; j++) /* a region's target is 0 off its ring */
+            lo[j] = g ? 0.0f : INFINITY, hi[j] = g ? 0.0f : -INFINITY;
+        for (size_t i = 0; i < nv3; i++) {
             w->pos[i] = m->neutral[i] + w->disp[i];
+            lo[i % 3] = fminf(lo[i % 3], w->disp[i]);
+            hi[i % 3] = fmaxf(hi[i % 3], w->disp[i]);
+        }
         sf_glb_vertex_normals(c, w->pos, w->n1);
         for (size_t i = 0; i < nv3; i++)
             w->n1[i] -= w->n0[i];
@@ -385,7 +402,9 @@ sf_code sf_basis_glb_write(const sf_model *m, int compress, sf_gltf_buf *out, sf
     w.pos = malloc(sizeof *w.pos * nv3);
     w.n0 = malloc(sizeof *w.n0 * nv3);
     w.n1 = malloc(sizeof *w.n1 * nv3);
-    if (!w.view_stride || !w.view_float || !w.rings || !w.disp || !w.pos || !w.n0 || !w.n1) {
+    w.bounds = malloc(sizeof *w.bounds * ((size_t)m->morph.n_targets + 1));
+    if (!w.view_stride || !w.view_float || !w.rings || !w.disp || !w.pos || !w.n0 || !w.n1 ||
+        !w.bounds) {
         writer_free(&w);
         return sf_fail(err, SF_ERR_NOMEM, "basis glTF: out of memory");
     }
@@ -394,12 +413,18 @@ sf_code sf_basis_glb_write(const sf_model *m, int compress, sf_gltf_buf *out, sf
             writer_free(&w);
             return sf_fail(err, SF_ERR_NOMEM, "basis glTF: out of memory");
         }
-    size_t bin_len = 0;
-    json_t *root = basis_json(&w, &bin_len);
-    unsigned char *bin = root ? malloc(bin_len + 1) : NULL, *packed = NULL;
-    sf_code rc = bin ? SF_OK : sf_fail(err, SF_ERR_NOMEM, "basis glTF: out of memory");
-    if (rc == SF_OK)
+    size_t bin_len = bin_length(&w), laid_out = 0;
+    unsigned char *bin = malloc(bin_len + 1), *packed = NULL;
+    json_t *root = NULL;
+    if (bin) {
         write_bin(&w, bin);
+        root = basis_json(&w, &laid_out);
+    }
+    sf_code rc = !root ? sf_fail(err, SF_ERR_NOMEM, "basis glTF: out of memory")
+                 : laid_out != bin_len
+                     ? sf_fail(err, SF_ERR_INVALID, "basis glTF: %zu bytes laid out, %zu written",
+                               laid_out, bin_len)
+                     : SF_OK;
     size_t packed_len = 0;
     if (rc == SF_OK && compress)
         rc = meshopt_views(&w, root, bin, bin_len, &packed, &packed_len, err);
