@@ -275,7 +275,8 @@ static int pack_view(packer *pk, json_t *v, const void *src, size_t count, int s
             return -1;
         pk->data = grown, pk->cap = cap;
     }
-    pk->len = (pk->len + 3) & ~(size_t)3;
+    while (pk->len % 4) /* padding to the next view: zeros, not heap bytes */
+        pk->data[pk->len++] = 0;
     size_t got = meshopt_encodeVertexBuffer(pk->data + pk->len, pk->cap - pk->len, src, count, stride);
     json_t *ext = json_pack("{s:i, s:I, s:I, s:i, s:I, s:s}", "buffer", 0, "byteOffset",
                             (json_int_t)pk->len, "byteLength", (json_int_t)got, "byteStride",
