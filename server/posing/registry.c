@@ -50,9 +50,9 @@ static char **character_folders(const char *dir, int *n, sf_error *err)
     return names;
 }
 
-/* Add to names (n of them, cap) the <id>.skfm files of models_dir whose id
- * is no folder's: characters known only by their model file (an imported
- * glTF: sketchface-train --from-glb), marked by a leading '\001'. */
+/* Add to names (n of them; the first `folders` the character folders) the
+ * <id>.skfm files of models_dir whose id is no folder's: characters known
+ * only by their model file (an imported glTF: sketchface-train --from-glb). */
 static char **model_only_names(const char *models_dir, char **names, int *n, int folders)
 {
     DIR *d = models_dir ? opendir(models_dir) : NULL;
@@ -68,23 +68,12 @@ static char **model_only_names(const char *models_dir, char **names, int *n, int
         if (!nn)
             break;
         names = nn;
-        if (!known && (names[*n] = malloc(len - 3))) {
-            names[*n][0] = '\001';
-            memcpy(names[*n] + 1, de->d_name, len - 5);
-            names[*n][len - 4] = 0;
+        if (!known && (names[*n] = strndup(de->d_name, len - 5)))
             ++*n;
-        }
     }
     if (d)
         closedir(d);
     return names;
-}
-
-/* Sort by id, the marker aside. */
-static int by_id(const void *a, const void *b)
-{
-    const char *x = *(char *const *)a, *y = *(char *const *)b;
-    return strcmp(x + (x[0] == '\001'), y + (y[0] == '\001'));
 }
 
 /* A cached model that matches the character folder's name, else NULL. */
@@ -174,8 +163,9 @@ static sf_code load_entry(sf_entry *e, const char *characters_dir, const char *n
                           sf_error *err)
 {
     char dir[4096], cache[4096];
-    int model_only = name[0] == '\001'; /* no folder: the model file is all there is */
-    name += model_only;
+    snprintf(dir, sizeof dir, "%s/%s/features.tsv", characters_dir, name);
+    struct stat st;
+    int model_only = stat(dir, &st) != 0; /* no folder: the model file is all there is */
     snprintf(dir, sizeof dir, "%s/%s", characters_dir, name);
     snprintf(cache, sizeof cache, "%s/%s.skfm", models_dir ? models_dir : "", name);
     sf_code rc = SF_OK;
@@ -242,7 +232,7 @@ sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char 
         return err->code;
     names = model_only_names(models_dir, names, &n, n);
     if (names)
-        qsort(names, (size_t)n, sizeof *names, by_id);
+        qsort(names, (size_t)n, sizeof *names, by_name);
     sf_code rc = SF_OK;
     if (n == 0)
         rc = sf_fail(err, SF_ERR_INVALID, "%s: no character folders (with features.tsv)",
@@ -261,13 +251,12 @@ sf_code sf_registry_load(sf_registry *r, const char *characters_dir, const char 
         if (c == SF_OK) {
             r->n++;
         } else if (c == SF_ERR_NOMEM) {
-            rc = sf_fail(err, c, "%s: %s", names[i] + (names[i][0] == '\001'), one.message);
+            rc = sf_fail(err, c, "%s: %s", names[i], one.message);
         } else {
-            const char *id = names[i] + (names[i][0] == '\001');
             if (log)
-                fprintf(log, "sketchfaced: %s: not served: %s\n", id, one.message);
+                fprintf(log, "sketchfaced: %s: not served: %s\n", names[i], one.message);
             sf_failed_character *f = &r->failed[r->n_failed++];
-            snprintf(f->id, sizeof f->id, "%.*s", (int)sizeof f->id - 1, id);
+            snprintf(f->id, sizeof f->id, "%.*s", (int)sizeof f->id - 1, names[i]);
             snprintf(f->message, sizeof f->message, "%.*s", (int)sizeof f->message - 1, one.message);
             memset(&r->entries[r->n], 0, sizeof r->entries[r->n]);
         }
