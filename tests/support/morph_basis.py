@@ -30,71 +30,50 @@ class Basis:
         assert struct.calcsize("<" + fmt) * count <= v["byteLength"]
         return struct.unpack_from("<%d%s" % (count, fmt), self.bin, v.get("byteOffset", 0))
 
+    def values(self, accessor):
+        """An accessor's stored values: (indices, values), indices the
+        vertices a sparse accessor gives (None: dense, every element)."""
+        a = self.doc["accessors"][accessor]
+        n = {"VEC3": 3, "SCALAR": 1}[a["type"]]
+        if "sparse" not in a:
+            return None, self.view(a["bufferView"], "f", n * a["count"])
+        assert "bufferView" not in a, "a sparse accessor on zeros"
+        s = a["sparse"]
+        assert s["indices"]["componentType"] == 5125
+        idx = self.view(s["indices"]["bufferView"], "I", s["count"])
+        assert list(idx) == sorted(set(idx)), "sparse indices strictly increase"
+        return idx, self.view(s["values"]["bufferView"], "f", n * s["count"])
+
     def floats(self, accessor):
         """An accessor's float values, flat (sparse ones expanded)."""
         a = self.doc["accessors"][accessor]
-        n = a["count"] * {"VEC3": 3, "SCALAR": 1}[a["type"]]
-        out = list(self.view(a["bufferView"], "f", n)) if "bufferView" in a else [0.0] * n
-        if "sparse" in a:
-            s = a["sparse"]
-            assert s["indices"]["componentType"] == 5125
-            idx = self.view(s["indices"]["bufferView"], "I", s["count"])
-            vals = self.view(s["values"]["bufferView"], "f", 3 * s["count"])
-            assert list(idx) == sorted(set(idx)), "sparse indices strictly increase"
-            for i, v in enumerate(idx):
-                out[3 * v:3 * v + 3] = vals[3 * i:3 * i + 3]
+        n = {"VEC3": 3, "SCALAR": 1}[a["type"]]
+        idx, vals = self.values(accessor)
+        if idx is None:
+            return list(vals)
+        out = [0.0] * (n * a["count"])
+        for i, v in enumerate(idx):
+            out[n * v:n * v + n] = vals[n * i:n * i + n]
         return out
-
-    def mesh(self, weights):
-        """neutral + Σ w_t target_t, as [x, y, z, ...]."""
-        assert len(weights) == len(self.targets)
-        out = list(self.neutral)
-        for w, t in zip(weights, self.targets):
-            if w == 0.0:
-                continue
-            a = self.doc["accessors"][t["POSITION"]]
-            if "sparse" in a:
-                s = a["sparse"]
-                idx = self.view(s["indices"]["bufferView"], "I", s["count"])
-                vals = self.view(s["values"]["bufferView"], "f", 3 * s["count"])
-                for i, v in enumerate(idx):
-                    for j in range(3):
-                        out[3 * v + j] += w * vals[3 * i + j]
-            else:
-                vals = self.view(a["bufferView"], "f", 3 * a["count"])
-                for i, x in enumerate(vals):
-                    out[i] += w * x
-        return out
-
 
     def error(self, weights, reference, step=5):
-        """The largest distance from the rebuilt mesh to reference (a list of
-        xyz, OBJ order) over every step-th vertex: the rebuild is pure
-        Python, and every fifth vertex covers every region's support."""
-        n = len(self.neutral) // 3
-        picked = range(0, n, step)
+        """The largest distance from neutral + Σ w_t target_t to reference (a
+        list of xyz, OBJ order) over every step-th vertex: the rebuild is
+        pure Python, and every fifth vertex covers every region's support."""
+        assert len(weights) == len(self.targets)
+        picked = range(0, len(self.neutral) // 3, step)
         out = {v: list(self.neutral[3 * v:3 * v + 3]) for v in picked}
         for w, t in zip(weights, self.targets):
             if w == 0.0:
                 continue
-            a = self.doc["accessors"][t["POSITION"]]
-            if "sparse" in a:
-                s = a["sparse"]
-                idx = self.view(s["indices"]["bufferView"], "I", s["count"])
-                vals = self.view(s["values"]["bufferView"], "f", 3 * s["count"])
-                for i, v in enumerate(idx):
-                    if v % step == 0:
-                        o = out[v]
-                        o[0] += w * vals[3 * i]
-                        o[1] += w * vals[3 * i + 1]
-                        o[2] += w * vals[3 * i + 2]
-            else:
-                vals = self.view(a["bufferView"], "f", 3 * a["count"])
-                for v in picked:
+            idx, vals = self.values(t["POSITION"])
+            pairs = enumerate(idx) if idx is not None else ((v, v) for v in picked)
+            for i, v in pairs:
+                if v % step == 0:
                     o = out[v]
-                    o[0] += w * vals[3 * v]
-                    o[1] += w * vals[3 * v + 1]
-                    o[2] += w * vals[3 * v + 2]
+                    o[0] += w * vals[3 * i]
+                    o[1] += w * vals[3 * i + 1]
+                    o[2] += w * vals[3 * i + 2]
         return max(math.dist(out[v], reference[v]) for v in picked)
 
 
