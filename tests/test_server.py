@@ -254,6 +254,24 @@ def gltf_errors(named):
         return "" if run.returncode == 0 else run.stdout + run.stderr
 
 
+def ws_upgrade_request(sid, extra=""):
+    """A session's WebSocket upgrade request, with extra header lines."""
+    return ("GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
+            "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+            "Sec-WebSocket-Version: 13\r\n%s\r\n" % (sid, extra)).encode()
+
+
+def status_line(sock):
+    """The status of the response arriving on sock (0 if it closes first)."""
+    line = b""
+    while b"\r\n" not in line:
+        chunk = sock.recv(4096)
+        if not chunk:
+            break
+        line += chunk
+    return int(line.split()[1]) if line else 0
+
+
 def training_fps(index):
     path, _ = pose_obj(index)
     verts = read_obj_vertices(path)
@@ -1172,16 +1190,8 @@ class TrustedProxyTest(unittest.TestCase):
 
     def upgrade(self, sid, xff):
         sk = connect(self.srv.http_port)
-        sk.sendall(("GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\n"
-                    "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                    "Sec-WebSocket-Version: 13\r\nX-Forwarded-For: %s\r\n\r\n" % (sid, xff)).encode())
-        line = b""
-        while b"\r\n" not in line:
-            chunk = sk.recv(4096)
-            if not chunk:
-                break
-            line += chunk
-        return sk, int(line.split()[1])
+        sk.sendall(ws_upgrade_request(sid, "X-Forwarded-For: %s\r\n" % xff))
+        return sk, status_line(sk)
 
     def test_clients_behind_a_proxy(self):
         log = os.path.join(tempfile.mkdtemp(prefix="sketchface-log-", dir=SCRATCH), "access.log")

@@ -138,24 +138,14 @@ class DeployTest(unittest.TestCase):
         session; without it the 257th got 429 (the per-address limit)."""
         status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR})
         self.assertEqual(status, 201, doc)
-        socks, codes = [], []
+        socks, codes = [], []  # codes: filled once every upgrade is sent
         try:
             for i in range(320):
                 sk = socket.create_connection(("127.0.0.1", self.nginx.port), timeout=20,
                                               source_address=("127.0.0.%d" % (2 + i % 4), 0))
                 socks.append(sk)
-                sk.sendall(("GET /v1/sessions/%s/ws HTTP/1.1\r\nHost: 127.0.0.1\r\n"
-                            "Upgrade: websocket\r\nConnection: Upgrade\r\n"
-                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                            "Sec-WebSocket-Version: 13\r\n\r\n" % doc["id"]).encode())
-            for sk in socks:
-                line = b""
-                while b"\r\n" not in line:
-                    chunk = sk.recv(4096)
-                    if not chunk:
-                        break
-                    line += chunk
-                codes.append(int(line.split()[1]) if line else 0)
+                sk.sendall(ts.ws_upgrade_request(doc["id"]))
+            codes = [ts.status_line(sk) for sk in socks]
         finally:
             for sk in socks:
                 sk.close()
