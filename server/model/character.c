@@ -737,19 +737,16 @@ static void *dup_bytes(const void *src, size_t n)
     return p;
 }
 
-sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
-                                   sf_error *err)
+/* dst's own copies of src's FP tables (features, groups and their
+ * contours); 1, or 0 out of memory with dst's tables left NULL or partly
+ * copied (freed with dst as ever). */
+static int copy_feature_tables(const sf_character *src, sf_character *dst)
 {
-    *dst = *src;
-    dst->poses = NULL;
-    dst->pose_names = dup_bytes(src->pose_names, sizeof *src->pose_names * src->n_poses);
-    dst->face_start = dup_bytes(src->face_start, sizeof(int) * (src->n_faces + 1));
-    dst->face_vertices = dup_bytes(src->face_vertices,
-                                   sizeof(int) * src->face_start[src->n_faces]);
+    dst->n_features = src->n_features;
+    dst->n_groups = src->n_groups;
     dst->features = dup_bytes(src->features, sizeof *src->features * src->n_features);
     dst->groups = dup_bytes(src->groups, sizeof *src->groups * src->n_groups);
-    int ok = dst->pose_names && dst->face_start && dst->face_vertices && dst->features &&
-             dst->groups;
+    int ok = dst->features && dst->groups;
     /* The contours are the source's until copied: none is freed with dst. */
     for (int g = 0; dst->groups && g < dst->n_groups; g++)
         dst->groups[g].contour = NULL;
@@ -759,8 +756,52 @@ sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
             ok = (gr->contour = dup_bytes(src->groups[g].contour,
                                           sizeof(int) * (size_t)src->groups[g].contour_n)) != NULL;
         }
+    return ok;
+}
+
+sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
+                                   sf_error *err)
+{
+    *dst = *src;
+    dst->poses = NULL;
+    dst->features = NULL;
+    dst->groups = NULL;
+    dst->pose_names = dup_bytes(src->pose_names, sizeof *src->pose_names * src->n_poses);
+    dst->face_start = dup_bytes(src->face_start, sizeof(int) * (src->n_faces + 1));
+    dst->face_vertices = dup_bytes(src->face_vertices,
+                                   sizeof(int) * src->face_start[src->n_faces]);
+    int ok = copy_feature_tables(src, dst) && dst->pose_names && dst->face_start &&
+             dst->face_vertices;
     if (!ok) {
         sf_character_free(dst);
+        return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");
+    }
+    return SF_OK;
+}
+
+int sf_character_same_topology(const sf_character *a, const sf_character *b)
+{
+    if (a->n_vertices != b->n_vertices || a->n_faces != b->n_faces ||
+        a->face_start[a->n_faces] != b->face_start[b->n_faces])
+        return 0;
+    return !memcmp(a->face_start, b->face_start, sizeof(int) * (size_t)(a->n_faces + 1)) &&
+           !memcmp(a->face_vertices, b->face_vertices,
+                   sizeof(int) * (size_t)a->face_start[a->n_faces]);
+}
+
+sf_code sf_character_copy_features(const sf_character *src, sf_character *dst, sf_error *err)
+{
+    if (!sf_character_same_topology(src, dst))
+        return sf_fail(err, SF_ERR_INVALID, "%s and %s differ in topology: no FPs to transfer",
+                       src->name, dst->name);
+    if (dst->features || dst->groups)
+        return sf_fail(err, SF_ERR_INVALID, "%s has its feature points already", dst->name);
+    if (!copy_feature_tables(src, dst)) {
+        free(dst->features);
+        for (int g = 0; dst->groups && g < dst->n_groups; g++)
+            free(dst->groups[g].contour);
+        free(dst->groups);
+        dst->features = NULL, dst->groups = NULL, dst->n_features = dst->n_groups = 0;
         return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");
     }
     return SF_OK;

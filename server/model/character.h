@@ -69,6 +69,15 @@ int sf_character_sketchable_count(const sf_character *c);
 sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
                                    sf_error *err);
 
+/* Whether a and b have the same vertex count and the same faces, vertex for
+ * vertex (their FPs then transfer as they are). */
+int sf_character_same_topology(const sf_character *a, const sf_character *b);
+
+/* dst (a mesh read another way, e.g. a glTF import, without FPs yet) gets
+ * src's FPs, groups and contours: src and dst must share the topology
+ * (sf_character_same_topology), vertex for vertex. */
+sf_code sf_character_copy_features(const sf_character *src, sf_character *dst, sf_error *err);
+
 /* Whether chain (n vertices) can be group g's contour: g sketchable, at
  * least 2 vertices, each a vertex of the mesh, none the same as the one
  * before it (nor, in a closed group, the last the same as the first), and

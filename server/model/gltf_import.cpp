@@ -522,12 +522,3 @@ extern "C" sf_code sf_glb_read_character(const unsigned char *data, size_t size,
         return sf_fail(err, SF_ERR_FORMAT, "%s: not a readable glTF binary (%s)", name, x.what());
     }
 }
-
-extern "C" int sf_character_same_topology(const sf_character *a, const sf_character *b)
-{
-    if (a->n_vertices != b->n_vertices || a->n_faces != b->n_faces ||
-        a->face_start[a->n_faces] != b->face_start[b->n_faces])
-        return 0;
-    return !std::memcmp(a->face_start, b->face_start, sizeof(int) * (a->n_faces + 1)) &&
-           !std::memcmp(a->face_vertices, b->face_vertices, sizeof(int) * a->face_start[a->n_faces]);
-}

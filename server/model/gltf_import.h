@@ -38,10 +38,6 @@ extern "C" { /* character.h is plain C, without guards of its own */
 sf_code sf_glb_read_character(const unsigned char *data, size_t size, const char *name,
                               int min_poses, sf_character *c, sf_error *err);
 
-/* Whether a and b have the same vertex count and the same faces, vertex for
- * vertex (their FPs then transfer as they are). */
-int sf_character_same_topology(const sf_character *a, const sf_character *b);
-
 #ifdef __cplusplus
 }
 #endif

@@ -13,6 +13,9 @@
 #include "regions.h"
 #include "sf_error.h"
 
+/* The fewest example poses (the neutral counted) a character trains with. */
+#define SF_MIN_POSES 4
+
 /* Progress of training: stage ("fp-mppca", "emission-gmm"), EM iteration and
  * log-likelihood. */
 typedef void (*sf_train_progress)(void *ctx, const char *stage, int iteration,

@@ -1,5 +1,7 @@
 #include "model_file.h"
 
+#include "file_io.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
@@ -7,6 +9,8 @@
 #include <stdlib.h>
 #include <string.h>
 #include <zlib.h>
+
+#include "file_io.h"
 
 #define MAGIC "SKFMODEL"
 #define HEADER_BYTES 24
@@ -542,25 +546,10 @@ sf_code sf_model_save(const sf_model *m, const char *path, size_t *bytes,
     sf_code rc = sf_model_encode(m, &data, &size, err);
     if (rc != SF_OK)
         return rc;
-    char tmp[4096];
-    if (snprintf(tmp, sizeof tmp, "%s.tmp", path) >= (int)sizeof tmp) {
-        free(data);
-        return sf_fail(err, SF_ERR_INVALID, "%s: path too long", path);
-    }
-    FILE *f = fopen(tmp, "wb");
-    if (!f) {
-        free(data);
-        return sf_fail(err, SF_ERR_IO, "%s: cannot create: %s", tmp, strerror(errno));
-    }
-    int ok = fwrite(data, 1, size, f) == size;
-    ok = (fflush(f) == 0) && ok;
-    ok = (fclose(f) == 0) && ok;
+    rc = sf_file_write_atomic(path, data, size, err);
     free(data);
-    if (!ok || rename(tmp, path) != 0) {
-        int e = errno;
-        remove(tmp);
-        return sf_fail(err, SF_ERR_IO, "%s: cannot write: %s", path, strerror(e));
-    }
+    if (rc != SF_OK)
+        return rc;
     if (bytes)
         *bytes = size;
     return SF_OK;

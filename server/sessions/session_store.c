@@ -11,6 +11,8 @@
 
 #include <sqlite3.h>
 
+#include "file_io.h"
+
 #define DB_NAME "sketchface.db"
 /* Only another process (a backup, the sqlite3 shell) can hold the lock; wait
  * for it a while rather than failing an edit outright. */
@@ -135,59 +137,6 @@ static sf_code finish(sf_store *s, sf_code c, sf_error *err)
 }
 
 /* ---- opening ---- */
-
-/* So that a folder created here survives a crash along with the database
- * inside it (SQLite syncs the files, not the folders above them). Best
- * effort: a folder that cannot be synced still works. */
-static void sync_parent(const char *path)
-{
-    char parent[PATH_MAX];
-    snprintf(parent, sizeof parent, "%s", path);
-    char *slash = strrchr(parent, '/');
-    if (slash == parent)
-        slash[1] = '\0';
-    else if (slash)
-        *slash = '\0';
-    else
-        snprintf(parent, sizeof parent, ".");
-    int fd = open(parent, O_RDONLY | O_DIRECTORY);
-    if (fd >= 0) {
-        fsync(fd);
-        close(fd);
-    }
-}
-
-/* mkdir -p, every folder it creates mode 0700 (the XDG rule for data). */
-static sf_code make_dirs(const char *dir, sf_error *err)
-{
-    char path[PATH_MAX];
-    size_t n = strlen(dir);
-    if (n == 0 || n >= sizeof path)
-        return sf_fail(err, SF_ERR_INVALID, "data folder name empty or too long");
-    memcpy(path, dir, n + 1);
-    for (size_t i = 1; i <= n; i++) {
-        if (path[i] != '/' && path[i] != '\0')
-            continue;
-        if (path[i - 1] == '/')
-            continue; /* doubled or trailing slash */
-        char c = path[i];
-        path[i] = '\0';
-        struct stat st;
-        if (mkdir(path, 0700) == 0) {
-            sync_parent(path);
-        } else {
-            int e = errno; /* EACCES on an existing folder is fine: go on */
-            if (e != EEXIST && !(stat(path, &st) == 0 && S_ISDIR(st.st_mode)))
-                return sf_fail(err, SF_ERR_IO, "%s: cannot create the folder: %s", path,
-                               strerror(e));
-        }
-        path[i] = c;
-    }
-    struct stat st;
-    if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode))
-        return sf_fail(err, SF_ERR_IO, "%s: not a folder", dir);
-    return SF_OK;
-}
 
 /* A one-off statement at open; the first column of its first row, if any,
  * goes to buf as text. */
@@ -347,7 +296,7 @@ sf_code sf_store_open(const char *dir, sf_store **out, sf_error *err)
                            "no data folder: set SKETCHFACE_DATA, XDG_DATA_HOME or HOME");
         dir = fallback;
     }
-    sf_code c = make_dirs(dir, err);
+    sf_code c = sf_make_dirs(dir, err);
     if (c != SF_OK)
         return c;
     if (access(dir, W_OK | X_OK) != 0)

@@ -18,6 +18,7 @@
 #include "model_file.h"
 #include "model_summary.h"
 #include "cli.h"
+#include "file_io.h"
 
 #ifndef SKETCHFACE_VERSION
 #define SKETCHFACE_VERSION "unknown"
@@ -25,9 +26,6 @@
 #ifndef SKETCHFACE_CHARACTERS_DIR
 #define SKETCHFACE_CHARACTERS_DIR "characters"
 #endif
-
-/* The fewest example poses (the neutral counted) a character trains with. */
-#define MIN_POSES 4
 
 static void usage(FILE *f)
 {
@@ -76,26 +74,6 @@ static void progress(void *ctx, const char *stage, int iteration, double log_lik
     else if (iteration % 10 == 0) /* logs get every tenth iteration */
         fprintf(stderr, "  %s EM iteration %d log-likelihood %.6f\n", stage,
                 iteration, log_lik);
-}
-
-static unsigned char *read_all(const char *path, size_t *n, sf_error *err)
-{
-    FILE *f = fopen(path, "rb");
-    unsigned char *data = NULL;
-    if (!f) {
-        sf_fail(err, SF_ERR_IO, "%s: cannot open", path);
-        return NULL;
-    }
-    long len = fseek(f, 0, SEEK_END) == 0 ? ftell(f) : -1;
-    if (len < 0 || fseek(f, 0, SEEK_SET) != 0 || !(data = malloc((size_t)len + 1)) ||
-        fread(data, 1, (size_t)len, f) != (size_t)len) {
-        sf_fail(err, SF_ERR_IO, "%s: cannot read", path);
-        free(data);
-        data = NULL;
-    }
-    fclose(f);
-    *n = (size_t)(len > 0 ? len : 0);
-    return data;
 }
 
 /* c's FPs: from features (and contours, or the contours.tsv beside it), or
@@ -155,7 +133,7 @@ static sf_code import_glb(const char *glb, const char *features, const char *con
                           const char *dir, int quiet, sf_character *c, sf_error *err)
 {
     size_t n;
-    unsigned char *data = read_all(glb, &n, err);
+    unsigned char *data = sf_file_read_all(glb, &n, err);
     if (!data)
         return err->code;
     char name[SF_NAME_LEN];
@@ -164,7 +142,7 @@ static sf_code import_glb(const char *glb, const char *features, const char *con
     char *dot = strrchr(name, '.');
     if (dot && dot != name)
         *dot = 0;
-    sf_code rc = sf_glb_read_character(data, n, name, MIN_POSES, c, err);
+    sf_code rc = sf_glb_read_character(data, n, name, SF_MIN_POSES, c, err);
     free(data);
     if (rc == SF_OK && (rc = import_features(c, features, contours, dir, quiet, err)) != SF_OK)
         sf_character_free(c);
