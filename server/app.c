@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "binary_session.h"
+#include "file_io.h"
 #include "routes.h"
 #include "session_store.h"
 #include "sessions.h"
@@ -39,8 +40,17 @@ sf_code sf_app_start(sf_app *a, const sf_server_config *cfg, const sf_draco_opts
                                   stderr, err);
     if (rc != SF_OK)
         return rc;
-    for (int i = 0; i < a->registry.n; i++)
-        a->registry.entries[i].poser.labeler.reach_cm = stroke_reach_cm;
+    /* Characters uploaded while it ran before (POST /v1/characters). */
+    snprintf(a->data_dir, sizeof a->data_dir, "%s", data_dir);
+    net.data_dir = a->data_dir;
+    char uploads[4096 + 16];
+    snprintf(uploads, sizeof uploads, "%s/characters", data_dir);
+    sf_error dir_err = {0};
+    if (sf_make_dirs(uploads, &dir_err) != SF_OK) /* the others still serve */
+        fprintf(stderr, "sketchfaced: %s; uploads will fail\n", dir_err.message);
+    if ((rc = sf_registry_load_uploads(&a->registry, uploads, stderr, err)) != SF_OK)
+        goto fail;
+    sf_registry_set_reach(&a->registry, stroke_reach_cm);
     /* One set of encoders per thread that encodes: the loop (slot 0), each
      * compute thread, or each loop. */
     int slots = net.threads + 1 > loops ? net.threads + 1 : loops;

@@ -14,6 +14,7 @@ typedef struct sf_app {
     sf_server server;            /* loop 0 (and, with --loops, its peers) */
     struct sf_sessions *sessions;
     int web_fd;                  /* -1: no static files */
+    char data_dir[4096];         /* sessions and uploads (the server's cfg.data_dir) */
 } sf_app;
 
 /* Load (or train) the characters (their strokes matched within

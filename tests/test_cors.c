@@ -310,8 +310,8 @@ static void test_preflights(void **state)
     assert_int_equal(sf_http_cors(&x.c, &x.r), 1);
     const char *out = written(&x);
     assert_true(strncmp(out, "HTTP/1.1 204 ", 13) == 0);
-    assert_non_null(strstr(out, "\r\nAccess-Control-Allow-Methods: GET, HEAD, POST, DELETE\r\n"));
-    assert_non_null(strstr(out, "\r\nAccess-Control-Allow-Headers: Content-Type, Accept\r\n"));
+    assert_non_null(strstr(out, "\r\nAccess-Control-Allow-Methods: GET, HEAD, POST, PUT, DELETE\r\n"));
+    assert_non_null(strstr(out, "\r\nAccess-Control-Allow-Headers: Content-Type, Accept, Authorization\r\n"));
     assert_non_null(strstr(out, "\r\nAccess-Control-Max-Age: 600\r\n"));
     assert_non_null(strstr(out, "\r\nAccess-Control-Allow-Origin: http://studio.example\r\n"));
     assert_non_null(strstr(out, "\r\nContent-Length: 0\r\n"));

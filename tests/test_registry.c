@@ -55,12 +55,12 @@ static void test_bundled_characters(void **state)
         fail_msg("%s", err.message);
     /* Both bundled characters, sorted by id. */
     assert_int_equal(r.n, 2);
-    assert_string_equal(r.entries[0].id, "ict-generic");
-    assert_string_equal(r.entries[1].id, "ict-identity-b");
+    assert_string_equal(r.entries[0]->id, "ict-generic");
+    assert_string_equal(r.entries[1]->id, "ict-identity-b");
     assert_int_equal(r.n_slots, 1);
     assert_int_equal(r.draco.position_bits, draco.position_bits);
     for (int i = 0; i < r.n; i++) {
-        const sf_entry *e = &r.entries[i];
+        const sf_entry *e = r.entries[i];
         assert_ptr_equal(e->id, e->model.character.name);
         assert_ptr_equal(e->poser.model, &e->model);
         assert_int_equal(e->model.character.n_features, 46);
@@ -71,12 +71,12 @@ static void test_bundled_characters(void **state)
         assert_ptr_equal(sf_entry_codecs_here(e), &e->codecs[0]);
     }
     /* Lookup by id: exact bytes of exactly len. */
-    assert_ptr_equal(sf_registry_find(&r, "ict-generic", 11), &r.entries[0]);
-    assert_ptr_equal(sf_registry_find(&r, "ict-identity-b", 14), &r.entries[1]);
-    assert_ptr_equal(sf_registry_find(&r, "ict-generic/poses", 11), &r.entries[0]);
+    assert_ptr_equal(sf_registry_find(&r, "ict-generic", 11), r.entries[0]);
+    assert_ptr_equal(sf_registry_find(&r, "ict-identity-b", 14), r.entries[1]);
+    assert_ptr_equal(sf_registry_find(&r, "ict-generic/poses", 11), r.entries[0]);
     char *exact = malloc(14);
     memcpy(exact, "ict-identity-b", 14);
-    assert_ptr_equal(sf_registry_find(&r, exact, 14), &r.entries[1]);
+    assert_ptr_equal(sf_registry_find(&r, exact, 14), r.entries[1]);
     free(exact);
     /* Unknown ids: prefixes, extensions, case, nothing. */
     assert_null(sf_registry_find(&r, "ict-generic", 10));
@@ -88,7 +88,7 @@ static void test_bundled_characters(void **state)
     assert_null(sf_registry_find(&r, "ict-generic\0", 12));
     assert_null(sf_registry_find(&r, "nobody", 6));
     /* Training poses by name. */
-    const sf_entry *e = &r.entries[0];
+    const sf_entry *e = r.entries[0];
     const sf_character *c = &e->model.character;
     assert_int_equal(sf_entry_pose_index(e, "neutral", 7), 0);
     for (int p = 0; p < c->n_poses; p++)
@@ -103,7 +103,7 @@ static void test_bundled_characters(void **state)
     assert_int_equal(sf_registry_set_slots(&r, 2, &err), SF_OK);
     assert_int_equal(r.n_slots, 3);
     for (int i = 0; i < r.n; i++) {
-        const sf_entry *x = &r.entries[i];
+        const sf_entry *x = r.entries[i];
         assert_ptr_equal(x->draco, x->codecs[0].draco);
         for (int k = 0; k < 3; k++) {
             assert_non_null(x->codecs[k].draco);
@@ -175,15 +175,15 @@ static void test_which_folders_count(void **state)
     if (sf_registry_load(&r, dir, NULL, &draco, NULL, &err) != SF_OK)
         fail_msg("%s", err.message);
     assert_int_equal(r.n, 2);
-    assert_string_equal(r.entries[0].id, "a-tiny");
-    assert_string_equal(r.entries[1].id, "b-tiny");
-    assert_int_equal(r.entries[0].model.character.n_vertices, TU_GRID * TU_GRID);
+    assert_string_equal(r.entries[0]->id, "a-tiny");
+    assert_string_equal(r.entries[1]->id, "b-tiny");
+    assert_int_equal(r.entries[0]->model.character.n_vertices, TU_GRID * TU_GRID);
     assert_non_null(sf_registry_find(&r, "b-tiny", 6));
     assert_null(sf_registry_find(&r, ".hidden", 7));
     assert_null(sf_registry_find(&r, "empty", 5));
     assert_null(sf_registry_find(&r, "weird", 5));
-    assert_int_equal(sf_entry_pose_index(&r.entries[1], "pose_7", 6), 7);
-    assert_int_equal(sf_entry_pose_index(&r.entries[1], "pose_8", 6), -1);
+    assert_int_equal(sf_entry_pose_index(r.entries[1], "pose_7", 6), 7);
+    assert_int_equal(sf_entry_pose_index(r.entries[1], "pose_8", 6), -1);
     sf_registry_free(&r);
     tu_remove_dir(dir);
 }
@@ -213,7 +213,7 @@ static void test_model_cache(void **state)
     free(log);
     assert_int_equal(r.n, 2);
     for (int i = 0; i < 2; i++) {
-        const sf_model *a = &first.entries[i].model, *b = &r.entries[i].model;
+        const sf_model *a = &first.entries[i]->model, *b = &r.entries[i]->model;
         assert_string_equal(b->character.name, a->character.name);
         size_t n3 = 3 * (size_t)a->character.n_vertices;
         assert_memory_equal(b->neutral, a->neutral, sizeof *a->neutral * n3);
@@ -241,8 +241,8 @@ static void test_model_cache(void **state)
     assert_int_equal(load_logged(&r, dir, models, &log, &err), SF_OK);
     expect_in_log(log, "holds character b-tiny, not a-tiny; retraining");
     free(log);
-    assert_string_equal(r.entries[0].id, "a-tiny");
-    assert_memory_equal(r.entries[0].model.neutral, first.entries[0].model.neutral,
+    assert_string_equal(r.entries[0]->id, "a-tiny");
+    assert_memory_equal(r.entries[0]->model.neutral, first.entries[0]->model.neutral,
                         sizeof(double) * 3 * TU_GRID * TU_GRID);
     sf_registry_free(&r);
     /* A cache folder that can't be written: served anyway, and said. */
@@ -285,12 +285,14 @@ static void test_failures_leave_nothing(void **state)
         err = (sf_error){0};
         assert_int_equal(sf_registry_load(&r, dir, NULL, &draco, NULL, &err), SF_OK);
         assert_int_equal(r.n, 1);
-        assert_string_equal(r.entries[0].id, "a-tiny");
-        assert_int_equal(r.n_failed, 1);
-        assert_string_equal(r.failed[0].id, order ? "0-broken" : "b-tiny");
-        assert_non_null(strstr(r.failed[0].message, "features.tsv"));
-        assert_non_null(sf_registry_failed(&r, r.failed[0].id, strlen(r.failed[0].id)));
-        assert_null(sf_registry_find(&r, r.failed[0].id, strlen(r.failed[0].id)));
+        assert_string_equal(r.entries[0]->id, "a-tiny");
+        assert_int_equal(r.n_status, 1);
+        const sf_character_status *st = r.status[0];
+        assert_string_equal(st->id, order ? "0-broken" : "b-tiny");
+        assert_int_equal(atomic_load(&st->state), SF_CHARACTER_FAILED);
+        assert_non_null(strstr(st->message, "features.tsv"));
+        assert_ptr_equal(sf_registry_status(&r, st->id, strlen(st->id)), st);
+        assert_null(sf_registry_find(&r, st->id, strlen(st->id)));
         sf_registry_free(&r);
         assert_registry_empty(&r);
     }

@@ -30,6 +30,7 @@ DRACO_CHECK = os.path.join(BUILD, "tests", "draco_check")
 CHAR = "ict-generic"
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "support"))
 from morph_basis import Basis, decode_runs  # noqa: E402
+from glb_writer import morph_glb  # noqa: E402
 # Trained models and the servers' data folders live in one temporary folder,
 # removed at exit (only the tests' own: never $HOME/.local/share/sketchface).
 SCRATCH = tempfile.mkdtemp(prefix="sketchface-test-")
@@ -801,7 +802,7 @@ class ServerTest(unittest.TestCase):
         self.assertError(request(self.port, "GET", "/v1/nothing"), 404)
         got = request(self.port, "DELETE", "/v1/characters")
         self.assertError(got, 405)
-        self.assertEqual(got[1]["allow"], "GET, HEAD")
+        self.assertEqual(got[1]["allow"], "GET, HEAD, POST")
         self.assertError(request(self.port, "GET", pose), 405)
         self.assertError(request(self.port, "POST", pose, b"a=b",
                                  {"Content-Type": "application/x-www-form-urlencoded"}), 415)
@@ -1086,6 +1087,228 @@ class ModelOnlyTest(unittest.TestCase):
             status, h, body = post_json(srv.http_port, "/v1/characters/%s/pose" % CHAR, SMILE,
                                         accept="application/json")
             self.assertEqual(status, 200)
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
+GRID = 6
+GRID_FEATURES = ("id\tname\tgroup\tvertex\tsketchable\tboundary\n"
+                 "4.6\tbrow_outer\tbrow_r\t30\t1\t1\n4.4\tbrow_mid\tbrow_r\t31\t1\t0\n"
+                 "4.2\tbrow_inner\tbrow_r\t32\t1\t1\n3.8\teye_outer\teye_r\t13\t1\t1\n"
+                 "3.2\teye_upper\teye_r\t19\t1\t0\n3.12\teye_inner\teye_r\t20\t1\t1\n"
+                 "3.4\teye_lower\teye_r\t14\t1\t0\n9.3\tnose_tip\tnose\t2\t0\t0\n"
+                 "9.15\tnose_bridge\tnose\t3\t0\t0\n")
+
+
+def grid_glb(n_poses=8, targets=True):
+    """A 6×6 vertex sheet (a topology no bundled face has) with n_poses - 1
+    shape keys mixing three smooth modes, in metres."""
+    import random
+    rng = random.Random(7)
+    n = GRID * GRID
+    neutral = [((v % GRID) / 100.0, (v // GRID) / 100.0, 0.0) for v in range(n)]
+    modes = [[[0.003 * math.sin((m + 1) * 0.7 * (v % GRID) + j) * math.cos((m + 2) * 0.5 * (v // GRID) - j)
+               for j in range(3)] for v in range(n)] for m in range(3)]
+    shapes = []
+    for _ in range(n_poses - 1):
+        w = [rng.gauss(0, 1) for _ in range(3)]
+        shapes.append([tuple(sum(w[m] * modes[m][v][j] for m in range(3)) for j in range(3))
+                       for v in range(n)])
+    tris = []
+    for r in range(GRID - 1):
+        for c in range(GRID - 1):
+            a = r * GRID + c
+            tris += [(a, a + 1, a + 1 + GRID), (a, a + 1 + GRID, a + GRID)]
+    return morph_glb(neutral, shapes if targets else [], tris,
+                     ["key_%d" % i for i in range(1, n_poses)])
+
+
+class UploadTest(unittest.TestCase):
+    """POST /v1/characters: a glTF with shape keys becomes a character while
+    the server runs (FPs from a served character of the same topology, or
+    PUT later), trained on the background thread, stored under --data and
+    back after a restart; DELETE removes it. Every refusal names its cause."""
+
+    GLB = "model/gltf-binary"
+
+    @classmethod
+    def setUpClass(cls):
+        cls.data = tempfile.mkdtemp(prefix="data-", dir=SCRATCH)
+        cls.srv = Server("--data", cls.data, "--max-upload-bytes", "20000000")
+        cls.port = cls.srv.http_port
+        names = json.loads(request(cls.port, "GET", "/v1/characters/" + CHAR)[2])["poses"]
+        keys = [{"time": i, "pose": name} for i, name in enumerate(names[1:])]
+        status, _, cls.face = request(cls.port, "POST", "/v1/characters/%s/animate?fps=1" % CHAR,
+                                      json.dumps({"keyframes": keys}).encode(),
+                                      {"Content-Type": "application/json"})
+        assert status == 200 and cls.face[:4] == b"glTF"
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+
+    def upload(self, cid, glb, wait=True, headers=None, port=None):
+        h = {"Content-Type": self.GLB}
+        h.update(headers or {})
+        return request(port or self.port, "POST", "/v1/characters?id=%s%s" % (cid, "&wait=1" if wait else ""),
+                       glb, h)
+
+    def status(self, cid, port=None):
+        status, _, body = request(port or self.port, "GET", "/v1/characters/" + cid)
+        return status, json.loads(body)
+
+    def test_face_of_a_known_topology(self):
+        t0 = time.time()
+        status, h, body = self.upload("my-face", self.face)
+        took = time.time() - t0
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"], doc["uploaded"]), (201, "ready", True), body)
+        self.assertLess(took, 3.0)  # import + train of 9409 vertices, 36 poses (the issue's target)
+        self.assertEqual(len(doc["poses"]), 36)
+        # Its FPs came from ict-generic's topology; its poses are the bundled face's.
+        for pose in ("smile", "jaw_open"):
+            mine = request(self.port, "GET", "/v1/characters/my-face/mesh?pose=" + pose,
+                           headers={"Accept": "application/octet-stream"})[2]
+            theirs = request(self.port, "GET", "/v1/characters/%s/mesh?pose=%s" % (CHAR, pose),
+                             headers={"Accept": "application/octet-stream"})[2]
+            self.assertLess(max_error(raw_vertices(mine), raw_vertices(theirs)), 1e-3)
+        mine = post_json(self.port, "/v1/characters/my-face/pose", SMILE, accept="application/octet-stream")
+        theirs = post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE, accept="application/octet-stream")
+        self.assertEqual(mine[0], 200)
+        self.assertLess(max_error(raw_vertices(mine[2]), raw_vertices(theirs[2])), 1e-3)
+        # Its FP tables, to download: the bundled files, byte for byte.
+        for table in ("features.tsv", "contours.tsv"):
+            status, h, body = request(self.port, "GET", "/v1/characters/my-face/" + table)
+            self.assertEqual((status, h["content-type"].split(";")[0]), (200, "text/tab-separated-values"))
+            with open(os.path.join(CHARACTERS, CHAR, table), "rb") as f:
+                self.assertEqual(body, f.read())
+        listed = json.loads(request(self.port, "GET", "/v1/characters")[2])
+        self.assertIn(("my-face", "ready", True), [(c["id"], c["status"], c["uploaded"]) for c in listed["characters"]])
+        # Taken: a second upload of that id, and a bundled id.
+        self.assertEqual(self.upload("my-face", self.face)[0], 409)
+        self.assertEqual(self.upload(CHAR, self.face)[0], 409)
+        # Deleted: gone from the list, the disk and the routes.
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/my-face")[0], 204)
+        self.assertEqual(self.status("my-face")[0], 404)
+        self.assertFalse(os.path.exists(os.path.join(self.data, "characters", "my-face.skfm")))
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/my-face")[0], 404)
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/" + CHAR)[0], 403)
+
+    def test_without_waiting_and_serving_meanwhile(self):
+        # 202 at once; the status moves on to ready while other requests are answered.
+        status, h, body = self.upload("later", self.face, wait=False)
+        self.assertEqual((status, json.loads(body)["status"], h["location"]),
+                         (202, "importing", "/v1/characters/later"))
+        worst, seen = 0.0, set()
+        deadline = time.time() + 30
+        while time.time() < deadline:
+            t = time.time()
+            self.assertEqual(request(self.port, "GET", "/healthz")[0], 200)
+            worst = max(worst, time.time() - t)
+            code, doc = self.status("later")
+            seen.add(doc["status"])
+            if doc["status"] == "ready":
+                break
+            self.assertEqual(post_json(self.port, "/v1/characters/later/pose", SMILE)[0], 409)
+            time.sleep(0.02)
+        self.assertEqual(doc["status"], "ready", seen)
+        self.assertLess(worst, 0.25)  # training is on its own thread, not the loop's
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/later")[0], 204)
+
+    def test_needs_features_then_features_given(self):
+        glb = grid_glb()
+        status, h, body = self.upload("sheet", glb)
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"]), (202, "needs_features"), body)
+        self.assertIn("features.tsv", doc["message"])
+        self.assertEqual(self.status("sheet")[1]["status"], "needs_features")
+        self.assertEqual(post_json(self.port, "/v1/characters/sheet/pose", SMILE)[0], 409)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/sheet/features.tsv")[0], 409)
+        # Features that don't fit: it waits for better ones, told why.
+        bad = GRID_FEATURES.replace("\t30\t", "\t3000\t").encode()
+        status, h, body = request(self.port, "PUT", "/v1/characters/sheet/features.tsv?wait=1", bad,
+                                  {"Content-Type": "text/tab-separated-values"})
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"]), (202, "needs_features"), body)
+        self.assertIn("3000", doc["message"])
+        status, h, body = request(self.port, "PUT", "/v1/characters/sheet/features.tsv?wait=1",
+                                  GRID_FEATURES.encode(), {"Content-Type": "text/tab-separated-values"})
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"], len(doc["feature_points"]), len(doc["poses"])),
+                         (201, "ready", 9, 8), body)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/sheet/features.tsv")[2],
+                         GRID_FEATURES.encode())
+        # A pose on its FPs: the sheet's own training pose comes back.
+        mesh = request(self.port, "GET", "/v1/characters/sheet/mesh?pose=key_3",
+                       headers={"Accept": "application/octet-stream"})[2]
+        self.assertEqual(len(raw_vertices(mesh)), GRID * GRID)
+        # Now ready, features are not wanted again.
+        self.assertEqual(request(self.port, "PUT", "/v1/characters/sheet/features.tsv",
+                                 GRID_FEATURES.encode())[0], 409)
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/sheet")[0], 204)
+
+    def test_refusals(self):
+        cases = [
+            (self.upload("x", self.face[:5000]), 400, "truncated"),
+            (self.upload("x", b"not a glb at all"), 400, "glTF"),
+            (self.upload("x", self.face, headers={"Content-Type": "application/json"}), 415, "gltf-binary"),
+            (self.upload(".hidden", self.face), 400, "NAME"),
+            (self.upload("a/b", self.face), 400, "NAME"),
+            (request(self.port, "POST", "/v1/characters", self.face, {"Content-Type": self.GLB}), 400, "NAME"),
+            (self.upload("flat", grid_glb(targets=False)), 422, "morph target"),
+            (self.upload("few", grid_glb(n_poses=3)), 422, "pose"),
+            (request(self.port, "PUT", "/v1/characters/%s/features.tsv" % CHAR, b"x"), 409, "needs_features"),
+            (request(self.port, "PUT", "/v1/characters/%s/contours.tsv" % CHAR, b"x"), 405, ""),
+        ]
+        for (status, h, body), want, words in cases:
+            self.assertEqual(status, want, body)
+            self.assertIn(words, json.loads(body)["detail"], body)
+        # Failed uploads are listed with their message, and may be sent again.
+        self.assertEqual(self.status("flat")[1]["status"], "failed")
+        failed = {f["id"]: f for f in json.loads(request(self.port, "GET", "/v1/characters")[2])["failed"]}
+        self.assertIn("morph target", failed["flat"]["message"])
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/flat")[0], 204)
+        # Over --max-upload-bytes: 413 before the body is read, the pose limit untouched.
+        sk = connect(self.port)
+        sk.sendall(b"POST /v1/characters?id=big HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                   b"Content-Type: model/gltf-binary\r\nContent-Length: 30000000\r\n\r\n")
+        self.assertEqual(read_response(sk)[0], 413)
+        sk.close()
+        big_pose = json.dumps({"pad": "x" * 2000000}).encode()
+        self.assertEqual(request(self.port, "POST", "/v1/characters/%s/pose" % CHAR, big_pose,
+                                 {"Content-Type": "application/json"})[0], 413)
+
+    def test_survives_a_restart(self):
+        self.assertEqual(self.upload("kept", self.face)[0], 201)
+        self.assertEqual(self.upload("kept-sheet", grid_glb())[0], 202)
+        other = Server("--data", self.data)  # the same folder, a second process reading it
+        try:
+            self.assertTrue(any("kept: loaded" in l and "(uploaded)" in l for l in other.log), other.log)
+            code, doc = self.status("kept", other.http_port)
+            self.assertEqual((code, doc["status"], doc["uploaded"]), (200, "ready", True))
+            self.assertEqual(self.status("kept-sheet", other.http_port)[1]["status"], "needs_features")
+            self.assertEqual(post_json(other.http_port, "/v1/characters/kept/pose", SMILE)[0], 200)
+        finally:
+            self.assertEqual(other.stop(), 0)
+        for cid in ("kept", "kept-sheet"):
+            self.assertEqual(request(self.port, "DELETE", "/v1/characters/" + cid)[0], 204)
+
+    def test_who_may_upload(self):
+        token = "s3cret-token-of-the-studio"
+        srv = Server("--trusted-proxy", "127.0.0.1/32", "--admin-token", token)
+        try:
+            remote = {"X-Forwarded-For": "10.1.2.3"}
+            status, _, body = self.upload("r", self.face, headers=remote, port=srv.http_port)
+            self.assertEqual(status, 403)
+            self.assertIn("admin-token", json.loads(body)["detail"])
+            wrong = dict(remote, Authorization="Bearer not-the-token-at-all")
+            self.assertEqual(self.upload("r", self.face, headers=wrong, port=srv.http_port)[0], 403)
+            right = dict(remote, Authorization="Bearer " + token)
+            self.assertEqual(self.upload("r", self.face, headers=right, port=srv.http_port)[0], 201)
+            self.assertEqual(request(srv.http_port, "DELETE", "/v1/characters/r", headers=remote)[0], 403)
+            # A client on this machine, through the proxy: allowed.
+            self.assertEqual(request(srv.http_port, "DELETE", "/v1/characters/r",
+                                     headers={"X-Forwarded-For": "127.0.0.1"})[0], 204)
         finally:
             self.assertEqual(srv.stop(), 0)
 
@@ -1376,7 +1599,7 @@ class SecurityTest(unittest.TestCase):
         self.assertEqual(h["access-control-max-age"], "600")
         # OPTIONS that is not a preflight stays a method the route doesn't take.
         status, h, _ = request(self.port, "OPTIONS", "/v1/characters")
-        self.assertEqual((status, h["allow"]), (405, "GET, HEAD"))
+        self.assertEqual((status, h["allow"]), (405, "GET, HEAD, POST"))
 
     def test_other_origins_refused(self):
         for origin in ("http://evil.example", "null", "http://tools.studio.lan.evil.example",

@@ -27,6 +27,21 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const struct sf_entry *e,
                     struct sf_keyframes *k);
 /* /v1/sessions[/{id}[/ws|/animation|/animation.glb]] */
 void sf_api_sessions(sf_conn *c, sf_http_request *r);
+/* POST /v1/characters?id=NAME[&wait=1]: a glTF binary becomes a character
+ * (api_uploads.c). */
+void sf_api_upload(sf_conn *c, sf_http_request *r);
+/* GET, HEAD or DELETE /v1/characters/{id}: a served character's JSON, or
+ * the status of one not served (yet). */
+void sf_api_character(sf_conn *c, sf_http_request *r, const char *id);
+/* /v1/characters/{id}/features.tsv (GET, PUT) and contours.tsv (GET); e
+ * the served character of id, or NULL. */
+void sf_api_character_tables(sf_conn *c, sf_http_request *r, const char *id,
+                             const struct sf_entry *e, const char *table);
+/* {"id", "status", "message", "uploaded"} of a character not served. */
+struct sf_character_status;
+struct json_t *sf_api_status_json(const struct sf_character_status *st);
+/* The handler's body limit: an upload's is its own (--max-upload-bytes). */
+size_t sf_api_body_limit(const sf_conn *c, const sf_http_request *r);
 /* GET /metrics */
 void sf_api_metrics(sf_conn *c, sf_http_request *r);
 

@@ -245,6 +245,7 @@ static void anim_done(sf_job *job)
     }
     sf_keyframes_free(&j->k);
     sfp_buf_free(&j->body);
+    sf_entry_release(j->entry);
     free(j);
     if (c)
         sf_conn_progress(c); /* write the reply, then the pipelined requests */
@@ -304,7 +305,7 @@ void sf_api_animate(sf_conn *c, sf_http_request *r, const sf_entry *e, sf_keyfra
             return;
         }
     }
-    j->entry = e;
+    j->entry = sf_entry_hold(e);
     j->fps = fps;
     j->offer = offer;
     j->weights = weights == 2;

@@ -61,6 +61,7 @@ static void basis_done(sf_job *job)
         else
             sf_http_respond_error(c, r, 503, "the basis could not be built", j->err.message);
     }
+    sf_entry_release(j->entry);
     free(j);
     if (c)
         sf_conn_progress(c);
@@ -109,7 +110,7 @@ void sf_api_basis(sf_conn *c, sf_http_request *r, const sf_entry *e)
         sf_http_respond_error(c, r, 503, "out of memory", "");
         return;
     }
-    j->entry = e;
+    j->entry = sf_entry_hold(e);
     j->variant = variant;
     memcpy(j->headers, headers, sizeof headers);
     j->job.run = basis_run;

@@ -93,8 +93,8 @@ json_t *sf_api_character_json(const sf_entry *e)
     char id[96];
     path_segment(e->id, id, sizeof id);
     snprintf(url, sizeof url, "/v1/characters/%s/basis.glb?basis=%s", id, tag);
-    return json_pack("{s:s, s:i, s:i, s:o, s:o, s:o, s:{s:s, s:i, s:s}}", "id", e->id,
-                     "vertices", c->n_vertices, "faces", c->n_faces, "feature_points", fps,
+    return json_pack("{s:s, s:s, s:b, s:i, s:i, s:o, s:o, s:o, s:{s:s, s:i, s:s}}", "id", e->id,
+                     "status", "ready", "uploaded", e->uploaded, "vertices", c->n_vertices, "faces", c->n_faces, "feature_points", fps,
                      "poses", poses, "regions", regions, "basis", "tag", tag, "targets",
                      b->n_targets, "url", url);
 }
@@ -104,13 +104,16 @@ void sf_api_characters(sf_conn *c, sf_http_request *r)
     const sf_registry *reg = c->srv->registry;
     json_t *list = json_array();
     for (int i = 0; i < reg->n; i++)
-        json_array_append_new(list, sf_api_character_json(&reg->entries[i]));
-    json_t *failed = json_array();
-    for (int i = 0; i < reg->n_failed; i++)
-        json_array_append_new(failed, json_pack("{s:s, s:s, s:s}", "id", reg->failed[i].id,
-                                                "status", "failed", "message",
-                                                reg->failed[i].message));
-    sf_http_respond_json(c, r, 200, json_pack("{s:o, s:o}", "characters", list, "failed", failed));
+        json_array_append_new(list, sf_api_character_json(reg->entries[i]));
+    /* Those not served: failed, and uploads on their way (importing, training,
+     * needs_features). */
+    json_t *failed = json_array(), *pending = json_array();
+    for (int i = 0; i < reg->n_status; i++)
+        json_array_append_new(atomic_load(&reg->status[i]->state) == SF_CHARACTER_FAILED ? failed
+                                                                                        : pending,
+                              sf_api_status_json(reg->status[i]));
+    sf_http_respond_json(c, r, 200, json_pack("{s:o, s:o, s:o}", "characters", list, "failed",
+                                              failed, "pending", pending));
 }
 
 /* In sf_mesh_format's order (the index negotiated is the format). */

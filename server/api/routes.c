@@ -3,6 +3,7 @@
 
 #include <http_parser.h>
 #include <jansson.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "api.h"
@@ -22,6 +23,11 @@ static int path_is(const sf_http_request *r, const char *p)
     return r->path_len == strlen(p) && memcmp(r->path, p, r->path_len) == 0;
 }
 
+static int action_is(const char *action, const char *end, const char *name)
+{
+    return action && (size_t)(end - action) == strlen(name) && memcmp(action, name, strlen(name)) == 0;
+}
+
 /* /v1/characters/{id}[/{action}] */
 static void character_routes(sf_conn *c, sf_http_request *r)
 {
@@ -32,15 +38,32 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     const char *action = slash ? slash + 1 : NULL;
     char decoded[128];
     int idl = sf_url_decode(id, (size_t)((slash ? slash : end) - id), decoded, sizeof decoded, 0);
-    int animate = action && (size_t)(end - action) == 7 && memcmp(action, "animate", 7) == 0;
-    int basis = action && (size_t)(end - action) == 9 && memcmp(action, "basis.glb", 9) == 0;
-    r->route = animate || (action && (size_t)(end - action) == 4 && memcmp(action, "pose", 4) == 0)
-                   ? SF_ROUTE_POSE
-               : basis || (action && (size_t)(end - action) == 4 && memcmp(action, "mesh", 4) == 0)
-                   ? SF_ROUTE_MESH
-               : action ? SF_ROUTE_OTHER : SF_ROUTE_CHARACTERS;
+    int animate = action_is(action, end, "animate"), basis = action_is(action, end, "basis.glb");
+    const char *table = action_is(action, end, "features.tsv")   ? "features.tsv"
+                        : action_is(action, end, "contours.tsv") ? "contours.tsv"
+                                                                 : NULL;
+    r->route = animate || action_is(action, end, "pose")        ? SF_ROUTE_POSE
+               : basis || action_is(action, end, "mesh")          ? SF_ROUTE_MESH
+               : action && !table                                ? SF_ROUTE_OTHER
+                                                                 : SF_ROUTE_CHARACTERS;
     if (r->route == SF_ROUTE_OTHER) {
-        sf_http_respond_error(c, r, 404, "not found", "routes under a character: /mesh, /pose, /animate, /basis.glb");
+        sf_http_respond_error(c, r, 404, "not found",
+                              "routes under a character: /mesh, /pose, /animate, /basis.glb, "
+                              "/features.tsv, /contours.tsv");
+        return;
+    }
+    if (idl <= 0) {
+        sf_http_respond_error(c, r, 404, "unknown character",
+                              "GET /v1/characters lists the characters");
+        return;
+    }
+    if (!action) {
+        sf_api_character(c, r, decoded);
+        return;
+    }
+    const sf_entry *e = sf_registry_find(c->srv->registry, decoded, (size_t)idl);
+    if (table) {
+        sf_api_character_tables(c, r, decoded, e, table);
         return;
     }
     const char *allow = r->route == SF_ROUTE_POSE ? "POST" : "GET, HEAD";
@@ -48,11 +71,17 @@ static void character_routes(sf_conn *c, sf_http_request *r)
         sf_http_method_not_allowed(c, r, allow);
         return;
     }
-    const sf_entry *e = idl > 0 ? sf_registry_find(c->srv->registry, decoded, (size_t)idl) : NULL;
-    const sf_failed_character *broken =
-        e || idl <= 0 ? NULL : sf_registry_failed(c->srv->registry, decoded, (size_t)idl);
-    if (broken) {
-        sf_http_respond_error(c, r, 503, "character failed to load", broken->message);
+    const sf_character_status *st =
+        e ? NULL : sf_registry_status(c->srv->registry, decoded, (size_t)idl);
+    if (st && atomic_load(&st->state) == SF_CHARACTER_FAILED) {
+        sf_http_respond_error(c, r, 503, "character failed to load", st->message);
+        return;
+    }
+    if (st) {
+        char why[160];
+        snprintf(why, sizeof why, "its status is %s: GET /v1/characters/%s says when it is ready",
+                 sf_character_state_name((sf_character_state)atomic_load(&st->state)), st->id);
+        sf_http_respond_error(c, r, 409, "character not ready", why);
         return;
     }
     if (!e) {
@@ -66,10 +95,8 @@ static void character_routes(sf_conn *c, sf_http_request *r)
         sf_api_pose(c, r, e->id, strlen(e->id));
     else if (basis)
         sf_api_basis(c, r, e);
-    else if (r->route == SF_ROUTE_MESH)
-        sf_api_mesh(c, r, e);
     else
-        sf_http_respond_json(c, r, 200, sf_api_character_json(e));
+        sf_api_mesh(c, r, e);
 }
 
 static void route(sf_conn *c, sf_http_request *r)
@@ -86,8 +113,9 @@ static void route(sf_conn *c, sf_http_request *r)
         else {
             const sf_registry *reg = c->srv->registry;
             json_t *failed = json_array();
-            for (int i = 0; i < reg->n_failed; i++)
-                json_array_append_new(failed, json_string(reg->failed[i].id));
+            for (int i = 0; i < reg->n_status; i++)
+                if (atomic_load(&reg->status[i]->state) == SF_CHARACTER_FAILED)
+                    json_array_append_new(failed, json_string(reg->status[i]->id));
             json_t *doc = json_pack("{s:s, s:i, s:o, s:s*}", "status", "ok", "characters",
                                     reg->n, "failed", failed, "instance",
                                     c->srv->cfg.instance_name);
@@ -103,8 +131,10 @@ static void route(sf_conn *c, sf_http_request *r)
             sf_api_metrics(c, r);
     } else if (path_is(r, "/v1/characters")) {
         r->route = SF_ROUTE_CHARACTERS;
-        if (!is_get(r))
-            sf_http_method_not_allowed(c, r, "GET, HEAD");
+        if (r->method == HTTP_POST)
+            sf_api_upload(c, r);
+        else if (!is_get(r))
+            sf_http_method_not_allowed(c, r, "GET, HEAD, POST");
         else
             sf_api_characters(c, r);
     } else if (r->path_len > sizeof prefix - 1 &&
@@ -135,4 +165,4 @@ static void route(sf_conn *c, sf_http_request *r)
     }
 }
 
-const sf_http_handler sf_api_handler = {.on_req = route};
+const sf_http_handler sf_api_handler = {.on_req = route, .body_limit = sf_api_body_limit};

@@ -8,8 +8,8 @@
 #include "media_types.h"
 #include "server.h"
 
-#define CORS_METHODS "GET, HEAD, POST, DELETE"
-#define CORS_HEADERS "Content-Type, Accept"
+#define CORS_METHODS "GET, HEAD, POST, PUT, DELETE"
+#define CORS_HEADERS "Content-Type, Accept, Authorization"
 /* An origin is scheme://host[:port]; anything longer is not one we know. */
 #define MAX_ORIGIN 200
 

@@ -23,6 +23,7 @@ typedef struct http_session {
     int n_headers;
     enum { IN_TARGET, IN_NAME, IN_VALUE } part;
     sfp_buf body;
+    size_t body_limit;          /* this request's (the handler's say, else max_body_bytes) */
     int in_message;
     int early_status;           /* a limit refused the request while parsing */
     const char *early_detail;
@@ -78,6 +79,8 @@ static int on_message_begin(http_parser *p)
     h->n_headers = 0;
     h->part = IN_TARGET;
     h->body.len = 0;
+    if (h->body.cap > c->srv->cfg.max_body_bytes) /* an upload's: not kept for the next */
+        sfp_buf_free(&h->body);
     h->in_message = 1;
     memset(&h->req, 0, sizeof h->req);
     h->req.started = sf_monotonic_seconds();
@@ -179,7 +182,9 @@ static int on_headers_complete(http_parser *p)
         r->query = r->target + u.field_data[UF_QUERY].off;
         r->query_len = u.field_data[UF_QUERY].len;
     }
-    const size_t limit = c->srv->cfg.max_body_bytes;
+    const sf_http_handler *handler = c->proto_ctx;
+    const size_t limit = h->body_limit =
+        handler->body_limit ? handler->body_limit(c, r) : c->srv->cfg.max_body_bytes;
     int chunked = (p->flags & F_CHUNKED) != 0;
     int has_length = (p->flags & F_CONTENTLENGTH) != 0;
     if (has_length && p->content_length > limit)
@@ -197,9 +202,8 @@ static int on_headers_complete(http_parser *p)
 
 static int on_body(http_parser *p, const char *at, size_t len)
 {
-    sf_conn *c = conn_of(p);
     http_session *h = session_of(p);
-    if (h->body.len + len > c->srv->cfg.max_body_bytes)
+    if (h->body.len + len > h->body_limit)
         return refuse(h, 413, "the request body exceeds the body limit");
     sfp_put_bytes(&h->body, at, len);
     return h->body.failed ? refuse(h, 503, "out of memory for the request body") : 0;

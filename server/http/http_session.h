@@ -42,6 +42,9 @@ typedef struct sf_http_request {
  * (or hands the request to a job, pose_job.h, that will). */
 typedef struct sf_http_handler {
     void (*on_req)(sf_conn *c, sf_http_request *r);
+    /* The body limit of a request whose head (method, path, headers) is in;
+     * NULL: cfg.max_body_bytes for every request. */
+    size_t (*body_limit)(const sf_conn *c, const sf_http_request *r);
 } sf_http_handler;
 
 /* The request last received on c: the one a job (pose_job.h) answers; it

@@ -119,6 +119,7 @@ int sf_conn_client_begin(sf_conn *c, const char *xff)
             break;
         end = start > xff ? start - 1 : xff;
     }
+    c->client_from_xff = best_len != 0;
     if (best_len)
         inet_ntop(best_len == 16 ? AF_INET6 : AF_INET, best, c->peer, sizeof c->peer);
     else
@@ -130,6 +131,26 @@ int sf_conn_client_begin(sf_conn *c, const char *xff)
     c->client_slot = slot;
     c->client_counted = 1;
     return 0;
+}
+
+static int loopback_address(const unsigned char *a, int len)
+{
+    static const unsigned char v6_loopback[16] = {[15] = 1};
+    static const unsigned char v4_mapped[12] = {[10] = 0xff, [11] = 0xff};
+    if (len == 4)
+        return a[0] == 127;
+    return !memcmp(a, v6_loopback, 16) || (!memcmp(a, v4_mapped, 12) && a[12] == 127);
+}
+
+int sf_conn_client_is_loopback(const sf_conn *c)
+{
+    if (!c->proxied)
+        return loopback_address(c->addr, c->addr_len);
+    /* Through a proxy only what X-Forwarded-For says: the proxy's own address is no client's. */
+    unsigned char a[16];
+    int len = strchr(c->peer, ':') ? 16 : 4;
+    return c->client_from_xff && inet_pton(len == 16 ? AF_INET6 : AF_INET, c->peer, a) == 1 &&
+           loopback_address(a, len);
 }
 
 void sf_conn_client_end(sf_conn *c)

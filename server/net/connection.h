@@ -52,6 +52,7 @@ struct sf_conn {
                                     proxy: the current request's client) */
     int proxied;                 /* the peer is a trusted proxy: not counted per address */
     int client_counted;          /* a request or WebSocket of it holds client_slot */
+    int client_from_xff;         /* proxied: peer is X-Forwarded-For's, not the proxy's */
     unsigned client_slot;
     sfp_buf in;
     size_t in_off;               /* bytes of in already consumed */
@@ -100,6 +101,10 @@ int sf_conn_progress(sf_conn *c);
  * connection not from a trusted proxy: 0, nothing changes. */
 int sf_conn_client_begin(sf_conn *c, const char *xff);
 void sf_conn_client_end(sf_conn *c);
+
+/* Whether the request's client is on this machine (a loopback address);
+ * through a trusted proxy, by X-Forwarded-For only. */
+int sf_conn_client_is_loopback(const sf_conn *c);
 
 /* Peer addresses are counted in SF_ADDR_SLOTS hashed slots (for the
  * per-address connection limit; a collision only makes it stricter). */

@@ -415,6 +415,10 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_serv
         rc = err && err->code ? err->code : SF_ERR_NOMEM;
         goto fail;
     }
+    if (loops == 1 && !(s->background = sf_pool_new(s->loop, 1, NULL, err))) {
+        rc = err && err->code ? err->code : SF_ERR_NOMEM;
+        goto fail;
+    }
     if (loops > 1)
         fprintf(stderr, "sketchfaced: %d event loops %s, each posing on its own thread; "
                         "sessions off\n", loops,
@@ -507,6 +511,7 @@ void sf_server_free(sf_server *s)
     }
     if (!s->main)
         sf_access_log_close(s->access_log);
+    sf_pool_free(s->background); /* an upload in training finishes and is published */
     sf_pool_free(s->pool); /* its jobs' connections are gone: their replies are dropped */
     sf_loop_free(s->loop);
     memset(s, 0, sizeof *s);

@@ -19,7 +19,7 @@
  * server only carries it to the handlers (c->srv). */
 typedef struct sf_server_parts {
     sf_service http, binary;
-    const struct sf_registry *registry;  /* the characters, read-only once serving */
+    struct sf_registry *registry;        /* the characters: changed on loop 0's thread only */
     int web_fd;                          /* the static files' folder, -1 if absent */
     void (*thread_start)(int slot);      /* on each compute thread and peer loop, first */
 } sf_server_parts;
@@ -34,10 +34,13 @@ typedef struct sf_listener {
 struct sf_server {
     sf_server_config cfg;
     sf_loop *loop;
-    const struct sf_registry *registry; /* the characters (posing/registry.h) */
+    struct sf_registry *registry; /* the characters (posing/registry.h): uploads change it, on
+                                     loop 0's thread only (they are off with --loops) */
     struct sf_sessions *sessions; /* shared posing sessions (sessions/sessions.h), NULL: off;
                                      the app's, set once they are open */
     struct sf_pool *pool;        /* compute threads for posing (compute_pool.h) */
+    struct sf_pool *background;  /* one thread for long jobs (training an upload), which
+                                    must never hold up posing; loop 0 only */
     void (*thread_start)(int slot);
     sf_metrics metrics;
     FILE *access_log;            /* NULL: off */

@@ -24,6 +24,7 @@ void sf_server_config_default(sf_server_config *c)
         .max_connections_per_ip = 256,
         .max_header_bytes = 16 << 10,
         .max_body_bytes = 1 << 20,
+        .max_upload_bytes = 64 << 20,
         .max_frame_bytes = 1 << 20,
         .max_output_bytes = 8 << 20,
         .request_timeout_ms = 10000,

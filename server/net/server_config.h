@@ -25,6 +25,9 @@ typedef struct sf_server_config {
     int max_connections_per_ip;  /* over it: 429 */
     size_t max_header_bytes;     /* request line + headers: 431 */
     size_t max_body_bytes;       /* HTTP body: 413 (411 without a length) */
+    size_t max_upload_bytes;     /* a character upload's body (POST /v1/characters): 413 */
+    const char *admin_token;     /* uploads and deletes from beyond loopback present it as
+                                    "Authorization: Bearer TOKEN"; NULL: loopback only */
     size_t max_frame_bytes;      /* binary payload: error 413 */
     size_t max_output_bytes;     /* replies queued per connection before it stops reading */
     int request_timeout_ms;      /* first byte to complete request: 408 */

@@ -250,7 +250,7 @@ void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
     size_t frame = sfp_frame_begin(b, SFP_CHARACTERS, request_id);
     sfp_put_u16(b, (uint16_t)r->n);
     for (int i = 0; i < r->n; i++) {
-        const sf_character *c = &r->entries[i].model.character;
+        const sf_character *c = &r->entries[i]->model.character;
         sfp_put_str(b, c->name, strlen(c->name));
         sfp_put_u32(b, (uint32_t)c->n_vertices);
         sfp_put_u32(b, (uint32_t)c->n_faces);

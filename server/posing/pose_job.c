@@ -9,7 +9,7 @@ sf_pose_job *sf_pose_job_new(const sf_entry *e, void (*reply)(sf_pose_job *j, sf
 {
     sf_pose_job *j = calloc(1, sizeof *j);
     if (j) {
-        j->entry = e;
+        j->entry = sf_entry_hold(e);
         j->reply = reply;
     }
     return j;
@@ -22,6 +22,7 @@ void sf_pose_job_free(sf_pose_job *j)
     sf_pose_outcome_free(&j->outcome);
     sf_pose_json_free(&j->json);
     sf_frame_request_free(&j->frame);
+    sf_entry_release(j->entry);
     free(j);
 }
 
@@ -48,13 +49,15 @@ static void done(sf_job *job)
         sf_conn_progress(c); /* write the reply, then the pipelined requests */
 }
 
-void sf_conn_job_submit(sf_conn *c, sf_job *job)
+void sf_conn_job_submit_to(sf_conn *c, sf_pool *pool, sf_job *job)
 {
     job->owner = c;
     c->job = job;
     c->request_started_ms = 0; /* received whole: no request timeout while it computes */
-    sf_pool_submit(c->srv->pool, job);
+    sf_pool_submit(pool, job);
 }
+
+void sf_conn_job_submit(sf_conn *c, sf_job *job) { sf_conn_job_submit_to(c, c->srv->pool, job); }
 
 void sf_pose_job_submit(sf_pose_job *j, sf_conn *c)
 {

@@ -43,6 +43,8 @@ void sf_pose_job_submit(sf_pose_job *j, sf_conn *c);
 /* The same for any request's job (run and done set): owned by c, which
  * reads nothing more and has no request timeout until done clears c->job. */
 void sf_conn_job_submit(sf_conn *c, sf_job *job);
+/* The same on another pool (the server's background one). */
+void sf_conn_job_submit_to(sf_conn *c, sf_pool *pool, sf_job *job);
 
 /* Free a job that was never submitted. */
 void sf_pose_job_free(sf_pose_job *j);

@@ -1057,6 +1057,7 @@ static void job_free(session_job *j)
     sf_pose_outcome_free(&j->o);
     sfp_buf_free(&j->stream_mesh);
     sfp_buf_free(&j->record_state);
+    sf_entry_release(j->entry);
     free(j);
 }
 
@@ -1134,7 +1135,7 @@ static void apply_edit(sf_session *s, const edit_msg *msg)
     j->job.run = job_run;
     j->job.done = job_done;
     j->job.owner = s;
-    j->entry = s->entry;
+    j->entry = sf_entry_hold(s->entry);
     j->all = s->all;
     j->plan = pl;
     j->target = target;
@@ -1318,6 +1319,7 @@ static void session_free(sf_session *s)
     for (int i = 0; i < s->n_history; i++)
         sf_session_state_free(s->history[i]);
     sf_pose_outcome_free(&s->current);
+    sf_entry_release(s->entry);
     sfp_buf_free(&s->text);
     sfp_buf_free(&s->frame);
     sfp_buf_free(&s->stream_frame);
@@ -1374,7 +1376,7 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
     if (!s)
         return sf_fail(err, SF_ERR_NOMEM, "out of memory");
     snprintf(s->id, sizeof s->id, "%s", ss->id);
-    s->entry = e;
+    s->entry = sf_entry_hold(e);
     s->created = ss->created;
     s->seq = ss->seq;
     int n = ss->n_states < HISTORY ? ss->n_states : HISTORY;
@@ -1494,7 +1496,7 @@ sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *prop
     else
         for (int i = 0; i < 16; i++)
             snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
-    s->entry = e;
+    s->entry = sf_entry_hold(e);
     s->all = all;
     s->created = wall_seconds();
     s->history[0] =

@@ -38,6 +38,11 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "  --max-connections-per-ip N  over it: 429 (default %d)\n"
             "  --max-header-bytes N        request line + headers, else 431 (default %zu)\n"
             "  --max-body-bytes N          HTTP body, else 413 (default %zu)\n"
+            "  --max-upload-bytes N        a character upload (POST /v1/characters), else 413\n"
+            "                              (default %zu)\n"
+            "  --admin-token TOKEN         clients beyond loopback may upload and delete characters\n"
+            "                              with \"Authorization: Bearer TOKEN\" (default: loopback only;\n"
+            "                              also $SKETCHFACE_ADMIN_TOKEN, which ps does not show)\n"
             "  --max-frame-bytes N         binary frame payload, else error 413 (default %zu)\n"
             "  --max-output-bytes N        replies queued per connection before it stops reading (default %zu)\n"
             "  --request-timeout-ms N      first byte to whole request, else 408 (default %d)\n"
@@ -80,7 +85,7 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "  --allow-root                run as root on a non-loopback address (not advised)\n"
             "exit status: 0 stopped (SIGTERM), 1 could not start, 2 usage error\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
-            d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes,
+            d->max_connections_per_ip, d->max_header_bytes, d->max_body_bytes, d->max_upload_bytes,
             d->max_frame_bytes, d->max_output_bytes, d->request_timeout_ms, d->idle_timeout_ms,
             d->write_timeout_ms, d->drain_timeout_ms, d->max_sessions, d->max_participants,
             d->max_session_bytes, draco->position_bits, draco->speed);
@@ -167,7 +172,8 @@ int main(int argc, char **argv)
            MAX_CONN_IP, MAX_HEADER, MAX_BODY, MAX_FRAME, MAX_OUTPUT, REQ_TIMEOUT, IDLE_TIMEOUT,
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, MAX_SESSION_BYTES, DRACO_BITS,
            DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
-           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH, TRUSTED_PROXY, SERVER_NAME };
+           INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH, TRUSTED_PROXY, SERVER_NAME,
+           MAX_UPLOAD, ADMIN_TOKEN };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -179,6 +185,8 @@ int main(int argc, char **argv)
         {"max-connections-per-ip", required_argument, NULL, MAX_CONN_IP},
         {"max-header-bytes", required_argument, NULL, MAX_HEADER},
         {"max-body-bytes", required_argument, NULL, MAX_BODY},
+        {"max-upload-bytes", required_argument, NULL, MAX_UPLOAD},
+        {"admin-token", required_argument, NULL, ADMIN_TOKEN},
         {"max-frame-bytes", required_argument, NULL, MAX_FRAME},
         {"max-output-bytes", required_argument, NULL, MAX_OUTPUT},
         {"request-timeout-ms", required_argument, NULL, REQ_TIMEOUT},
@@ -223,6 +231,8 @@ int main(int argc, char **argv)
         case MAX_CONN_IP: cfg.max_connections_per_ip = (int)number(name, optarg, 1, 1 << 20); break;
         case MAX_HEADER: cfg.max_header_bytes = (size_t)number(name, optarg, 256, 1 << 20); break;
         case MAX_BODY: cfg.max_body_bytes = (size_t)number(name, optarg, 16, 1 << 30); break;
+        case MAX_UPLOAD: cfg.max_upload_bytes = (size_t)number(name, optarg, 1024, 1LL << 32); break;
+        case ADMIN_TOKEN: cfg.admin_token = optarg; break;
         case MAX_FRAME: cfg.max_frame_bytes = (size_t)number(name, optarg, 16, 1 << 30); break;
         case MAX_OUTPUT: cfg.max_output_bytes = (size_t)number(name, optarg, 4096, 1LL << 32); break;
         case REQ_TIMEOUT: cfg.request_timeout_ms = (int)number(name, optarg, 1, INT_MAX); break;
@@ -266,6 +276,10 @@ int main(int argc, char **argv)
     }
     if (optind != argc)
         return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
+    if (!cfg.admin_token && getenv("SKETCHFACE_ADMIN_TOKEN") && *getenv("SKETCHFACE_ADMIN_TOKEN"))
+        cfg.admin_token = getenv("SKETCHFACE_ADMIN_TOKEN");
+    if (cfg.admin_token && strlen(cfg.admin_token) < 16)
+        return sf_cli_usage_error("--admin-token must be at least 16 characters");
     if (cfg.loops > 1 && cfg.threads > 0)
         return sf_cli_usage_error("--loops poses on each loop: give --threads 0 or leave it out");
     int http_loopback = 1, binary_loopback = 1;

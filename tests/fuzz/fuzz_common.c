@@ -125,7 +125,7 @@ sf_server *fuzz_server(void)
     return s;
 }
 
-const sf_model *fuzz_model(void) { return &fuzz_server()->registry->entries[0].model; }
+const sf_model *fuzz_model(void) { return &fuzz_server()->registry->entries[0]->model; }
 
 sfp_buf fuzz_http_exchange(const void *request, size_t len)
 {

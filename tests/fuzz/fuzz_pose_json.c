@@ -14,7 +14,7 @@ FUZZ_INITIALIZE_WITH_SERVER
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    const sf_entry *e = &fuzz_server()->registry->entries[0];
+    const sf_entry *e = fuzz_server()->registry->entries[0];
     sf_pose_json pj;
     sf_error err = {0};
     if (sf_pose_json_parse((const char *)data, size, &e->model, &pj, &err) == SF_OK) {
