@@ -16,6 +16,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "model_file.h"
 #include "registry.h"
 #include "test_util.h"
 
@@ -305,6 +306,64 @@ static void test_failures_leave_nothing(void **state)
     tu_remove_dir(dir);
 }
 
+/* While serving: an entry added in id order (replacing the id's status),
+ * removed while a job holds it (freed by the last release: ASan checks),
+ * statuses set, moved on and dropped. */
+static void test_changes_while_serving(void **state)
+{
+    (void)state;
+    char *dir = tiny_characters();
+    sf_registry r;
+    sf_error err = {0};
+    if (sf_registry_load(&r, dir, NULL, &draco, NULL, &err) != SF_OK)
+        fail_msg("%s", err.message);
+    assert_int_equal(sf_registry_set_slots(&r, 2, &err), SF_OK);
+    sf_registry_set_reach(&r, 0.5);
+    /* A copy of a-tiny under another id, as an upload makes it. */
+    sf_model m;
+    char path[600];
+    snprintf(path, sizeof path, "%s/a.skfm", dir);
+    assert_int_equal(sf_model_save(&r.entries[0]->model, path, NULL, &err), SF_OK);
+    assert_int_equal(sf_model_load(path, &m, &err), SF_OK);
+    snprintf(m.character.name, sizeof m.character.name, "ab-tiny");
+    sf_character_status *st = sf_registry_set_status(&r, "ab-tiny", SF_CHARACTER_TRAINING, 1, "");
+    assert_non_null(st);
+    assert_ptr_equal(sf_registry_status(&r, "ab-tiny", 7), st);
+    assert_string_equal(sf_character_state_name(SF_CHARACTER_TRAINING), "training");
+    sf_entry *e = sf_entry_new(&r, &m, 1, &err);
+    assert_non_null(e);
+    assert_null(m.neutral); /* taken */
+    assert_int_equal(e->n_codecs, 2);
+    assert_true(e->poser.labeler.reach_cm == 0.5);
+    assert_int_equal(sf_registry_add(&r, e, &err), SF_OK);
+    assert_null(sf_registry_status(&r, "ab-tiny", 7)); /* served now */
+    assert_int_equal(r.n, 3);
+    assert_string_equal(r.entries[1]->id, "ab-tiny"); /* between a-tiny and b-tiny */
+    assert_ptr_equal(sf_registry_find(&r, "ab-tiny", 7), e);
+    assert_ptr_equal(sf_registry_find(&r, "b-tiny", 6), r.entries[2]);
+    /* The same id again: refused. */
+    sf_entry dup = {.id = "ab-tiny"};
+    assert_int_equal(sf_registry_add(&r, &dup, &err), SF_ERR_INVALID);
+    /* Removed while held: still whole for its holder. */
+    const sf_entry *held = sf_entry_hold(e);
+    assert_int_equal(sf_registry_remove(&r, "ab-tiny"), 1);
+    assert_int_equal(sf_registry_remove(&r, "ab-tiny"), 0);
+    assert_null(sf_registry_find(&r, "ab-tiny", 7));
+    assert_int_equal(r.n, 2);
+    assert_int_equal(held->model.character.n_vertices, TU_GRID * TU_GRID);
+    sf_entry_release(held);
+    /* Statuses: set, changed in place, dropped. */
+    st = sf_registry_set_status(&r, "up", SF_CHARACTER_IMPORTING, 1, NULL);
+    assert_ptr_equal(sf_registry_set_status(&r, "up", SF_CHARACTER_FAILED, 1, "why"), st);
+    assert_int_equal(atomic_load(&st->state), SF_CHARACTER_FAILED);
+    assert_string_equal(st->message, "why");
+    sf_registry_drop_status(&r, "up");
+    assert_null(sf_registry_status(&r, "up", 2));
+    sf_registry_drop_status(&r, "up");
+    sf_registry_free(&r);
+    tu_remove_dir(dir);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -312,6 +371,7 @@ int main(void)
         cmocka_unit_test(test_which_folders_count),
         cmocka_unit_test(test_model_cache),
         cmocka_unit_test(test_failures_leave_nothing),
+        cmocka_unit_test(test_changes_while_serving),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -1145,7 +1145,8 @@ class UploadTest(unittest.TestCase):
 
     @classmethod
     def tearDownClass(cls):
-        cls.srv.stop()
+        code = cls.srv.stop()  # (under ASan a memory error makes it non-zero)
+        assert code == 0, "".join(cls.srv.log)
 
     def upload(self, cid, glb, wait=True, headers=None, port=None):
         h = {"Content-Type": self.GLB}
@@ -1187,7 +1188,12 @@ class UploadTest(unittest.TestCase):
         # Taken: a second upload of that id, and a bundled id.
         self.assertEqual(self.upload("my-face", self.face)[0], 409)
         self.assertEqual(self.upload(CHAR, self.face)[0], 409)
-        # Deleted: gone from the list, the disk and the routes.
+        # Not while a session poses it; then deleted: gone from the list, the disk and the routes.
+        sid = json.loads(post_json(self.port, "/v1/sessions", {"character": "my-face"})[2])["id"]
+        status, _, body = request(self.port, "DELETE", "/v1/characters/my-face")
+        self.assertEqual(status, 409)
+        self.assertIn("1 session pose it", json.loads(body)["detail"])
+        self.assertEqual(request(self.port, "DELETE", "/v1/sessions/" + sid)[0], 204)
         self.assertEqual(request(self.port, "DELETE", "/v1/characters/my-face")[0], 204)
         self.assertEqual(self.status("my-face")[0], 404)
         self.assertFalse(os.path.exists(os.path.join(self.data, "characters", "my-face.skfm")))

@@ -14,6 +14,7 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
+#include <sys/syscall.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -389,6 +390,16 @@ static sf_code start_peer(sf_server *p, sf_server *m, int index, int max_fds, sf
     return SF_OK;
 }
 
+/* The background thread (training an upload, a second or so of CPU) gives
+ * way to the loop and the posing threads when they want the cores. */
+static void background_thread_start(int slot)
+{
+    (void)slot;
+    if (setpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid), 10) != 0)
+        fprintf(stderr, "sketchfaced: cannot lower the background thread's priority: %s\n",
+                strerror(errno));
+}
+
 sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_server_parts *parts,
                         sf_error *err)
 {
@@ -415,7 +426,7 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_serv
         rc = err && err->code ? err->code : SF_ERR_NOMEM;
         goto fail;
     }
-    if (loops == 1 && !(s->background = sf_pool_new(s->loop, 1, NULL, err))) {
+    if (loops == 1 && !(s->background = sf_pool_new(s->loop, 1, background_thread_start, err))) {
         rc = err && err->code ? err->code : SF_ERR_NOMEM;
         goto fail;
     }
