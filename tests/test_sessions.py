@@ -1391,6 +1391,54 @@ class StartupCheckTest(unittest.TestCase):
         self.assertIn("move it aside", str(cm.exception))
 
 
+class StorageTroubleTest(unittest.TestCase):
+    """When the store stops taking writes (here a file-size limit put on the
+    running server, as a full disk would), edits get 500 "edit not saved",
+    /healthz says so with 503 and /metrics counts the failures; once writes
+    succeed again both are back to ok."""
+
+    def test_healthz_reports_a_failing_store(self):
+        import resource
+        data = tempfile.mkdtemp(prefix="sketchface-data-")
+        srv = ts.Server("--data", data)
+        try:
+            health = http(srv, "GET", "/healthz")[1]
+            self.assertTrue(health["storage"]["ok"], health)
+            self.assertGreater(health["storage"]["free_bytes"], 0)
+            sid = http(srv, "POST", "/v1/sessions", {"character": CHAR})[1]["id"]
+            a = WS(srv.http_port, "/v1/sessions/%s/ws" % sid)
+            a.recv_state()
+            files = [os.path.join(data, f) for f in os.listdir(data) if f.startswith("sketchface.db")]
+            limit = max(os.path.getsize(f) for f in files) + 16384
+            resource.prlimit(srv.proc.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+            refused = None
+            for i in range(400):
+                a.send_json({"type": "set_fps", "ref": "e%d" % i,
+                             "feature_points": {"8.3": [0.01 * i, 0.02 * i, 0.0]}})
+                reply = a.recv_json(("ack", "error"))
+                if reply["type"] == "error":
+                    refused = reply
+                    break
+            self.assertIsNotNone(refused, "the limit never bit")
+            self.assertEqual((refused["status"], refused["error"]), (500, "edit not saved"))
+            status, health = http(srv, "GET", "/healthz")
+            self.assertEqual((status, health["status"], health["storage"]["ok"]),
+                             (503, "storage failing", False), health)
+            self.assertIn("sessions store failed", health["storage"]["error"])
+            metrics = ts.request(srv.http_port, "GET", "/metrics")[2].decode()
+            self.assertRegex(metrics, r"sketchface_store_write_failures_total [1-9]")
+            # The disk has room again: the next edit is saved, and all is well.
+            resource.prlimit(srv.proc.pid, resource.RLIMIT_FSIZE,
+                             (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+            a.send_json({"type": "set_fps", "ref": "again", "feature_points": {"8.3": [0.5, 0.5, 0.0]}})
+            self.assertEqual(a.recv_json(("ack", "error"))["type"], "ack")
+            status, health = http(srv, "GET", "/healthz")
+            self.assertEqual((status, health["storage"]["ok"]), (200, True), health)
+            a.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+
 class SessionTimeoutsTest(unittest.TestCase):
     """What ends a WebSocket whose client stops taking part: short limits,
     so that each case takes seconds."""

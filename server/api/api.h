@@ -42,6 +42,8 @@ struct sf_character_status;
 struct json_t *sf_api_status_json(const struct sf_character_status *st);
 /* The handler's body limit: an upload's is its own (--max-upload-bytes). */
 size_t sf_api_body_limit(const sf_conn *c, const sf_http_request *r);
+/* GET /healthz (api_health.c) */
+void sf_api_healthz(sf_conn *c, sf_http_request *r);
 /* GET /metrics */
 void sf_api_metrics(sf_conn *c, sf_http_request *r);
 

@@ -1,4 +1,4 @@
-/* GET /v1/characters[/{id}[/mesh]] and /metrics. */
+/* GET /v1/characters[/{id}[/mesh]]. */
 #include "api.h"
 
 #include <jansson.h>
@@ -163,17 +163,4 @@ void sf_api_mesh(sf_conn *c, sf_http_request *r, const sf_entry *e)
     else
         sf_http_respond(c, r, 200, mesh_offers[f], mesh.data, mesh.len, headers);
     sfp_buf_free(&mesh);
-}
-
-void sf_api_metrics(sf_conn *c, sf_http_request *r)
-{
-    sfp_buf text = {0};
-    if (c->srv->sessions) /* read when scraped, not on every edit */
-        c->srv->metrics.store_bytes = sf_sessions_store_bytes(c->srv->sessions);
-    sf_metrics_render(&c->srv->metrics, &text);
-    if (text.failed)
-        sf_http_respond_error(c, r, 503, "out of memory", "");
-    else
-        sf_http_respond(c, r, 200, "text/plain; version=0.0.4", text.data, text.len, NULL);
-    sfp_buf_free(&text);
 }

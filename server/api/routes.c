@@ -108,21 +108,8 @@ static void route(sf_conn *c, sf_http_request *r)
         r->route = SF_ROUTE_HEALTHZ;
         if (!is_get(r))
             sf_http_method_not_allowed(c, r, "GET, HEAD");
-        else if (c->srv->draining)
-            sf_http_respond_error(c, r, 503, "draining", "the server is shutting down");
-        else {
-            const sf_registry *reg = c->srv->registry;
-            json_t *failed = json_array();
-            for (int i = 0; i < reg->n_status; i++)
-                if (atomic_load(&reg->status[i]->state) == SF_CHARACTER_FAILED)
-                    json_array_append_new(failed, json_string(reg->status[i]->id));
-            json_t *doc = json_pack("{s:s, s:i, s:o, s:s*}", "status", "ok", "characters",
-                                    reg->n, "failed", failed, "instance",
-                                    c->srv->cfg.instance_name);
-            if (doc && c->srv->cfg.loops > 1) /* which loop answered (--loops) */
-                json_object_set_new(doc, "loop", json_integer(c->srv->loop_index));
-            sf_http_respond_json(c, r, 200, doc);
-        }
+        else
+            sf_api_healthz(c, r);
     } else if (path_is(r, "/metrics")) {
         r->route = SF_ROUTE_METRICS;
         if (!is_get(r))

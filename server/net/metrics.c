@@ -105,6 +105,16 @@ void sf_metrics_render(const sf_metrics *m, sfp_buf *out)
              "sketchface_session_mesh_encodes_total{mesh=\"full\"} %llu\n"
              "sketchface_session_mesh_encodes_total{mesh=\"stream\"} %llu\n",
         (unsigned long long)m->session_encodes[0], (unsigned long long)m->session_encodes[1]);
+    if (m->store_bytes > 0) {
+        put(out, "# HELP sketchface_store_write_failures_total Writes to the sessions' store that failed.\n"
+                 "# TYPE sketchface_store_write_failures_total counter\n"
+                 "sketchface_store_write_failures_total %llu\n",
+            (unsigned long long)m->store_failures);
+        if (m->store_free_bytes >= 0)
+            put(out, "# HELP sketchface_store_free_bytes Free space for the sessions' store.\n"
+                     "# TYPE sketchface_store_free_bytes gauge\nsketchface_store_free_bytes %lld\n",
+                (long long)m->store_free_bytes);
+    }
     if (m->store_bytes > 0)
         put(out, "# HELP sketchface_store_bytes The sessions' SQLite database (pages in use x page size).\n"
                  "# TYPE sketchface_store_bytes gauge\nsketchface_store_bytes %lld\n",

@@ -40,6 +40,8 @@ typedef struct sf_metrics {
      * stream point cloud (each once per state at most, for everyone). */
     uint64_t session_encodes[2];
     int64_t store_bytes; /* the sessions' database, read at each scrape (0: none) */
+    int64_t store_free_bytes; /* free space in its folder, at each scrape (-1: unknown) */
+    uint64_t store_failures;  /* its writes failed since start, at each scrape */
 } sf_metrics;
 
 void sf_metrics_request(sf_metrics *m, sf_route r, int status, double seconds);

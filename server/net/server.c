@@ -413,6 +413,7 @@ sf_code sf_server_start(sf_server *s, const sf_server_config *cfg, const sf_serv
     s->spare_fd = s->wake_pipe[0] = s->wake_pipe[1] = -1;
     s->handoff_pipe[0] = s->handoff_pipe[1] = -1;
     signal(SIGPIPE, SIG_IGN);
+    signal(SIGXFSZ, SIG_IGN); /* a file-size limit fails the write (EFBIG), not the process */
     int max_fds = raise_fd_limit();
     int loops = cfg->loops > 1 ? cfg->loops : 1;
     s->cfg.loops = loops;

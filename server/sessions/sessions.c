@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/random.h>
+#include <sys/statvfs.h>
 #include <time.h>
 
 #include "animation.h"
@@ -125,7 +126,22 @@ struct sf_sessions {
     char (*unreadable)[33]; /* stored sessions that could not be restored */
     int n_unreadable;
     int lists_hooked;      /* send_lists runs before the loop sleeps */
+    char data_dir[1024];   /* the store's folder: its free space for /healthz */
+    char store_error[256]; /* the last write's failure, "" once one succeeds again */
+    uint64_t store_failures;
 };
+
+/* The store's health for /healthz: the last write's outcome (loop thread). */
+static void note_store(sf_sessions *all, int ok, const sf_error *err)
+{
+    if (ok) {
+        all->store_error[0] = 0;
+        return;
+    }
+    all->store_failures++;
+    snprintf(all->store_error, sizeof all->store_error, "%.*s",
+             (int)sizeof all->store_error - 1, err && err->message[0] ? err->message : "write failed");
+}
 
 /* Posing a state off the loop: the job owns a copy of what it poses. */
 struct session_job {
@@ -626,9 +642,12 @@ static int commit(sf_sessions *all, sf_session *s, const char *kind, const char 
 {
     sfp_buf blob = {0};
     sf_store_edit e;
-    int rc = edit_record(s, kind, payload, next, new_cursor, replace, &e, &blob, err) == 0 &&
-                     sf_store_commit_edit(all->store, &e, err) == SF_OK
-                 ? 0 : -1;
+    int rc = edit_record(s, kind, payload, next, new_cursor, replace, &e, &blob, err);
+    if (rc == 0) {
+        sf_code c = sf_store_commit_edit(all->store, &e, err);
+        note_store(all, c == SF_OK, err);
+        rc = c == SF_OK ? 0 : -1;
+    }
     sfp_buf_free(&blob);
     if (rc == 0)
         make_current(s, next, new_cursor, replace);
@@ -1072,6 +1091,8 @@ static void job_done(sf_job *job)
     }
     s->job = NULL;
     s->busy = 1; /* what the pushes make readable waits for run_edits */
+    if (j->stored || j->store_failed)
+        note_store(s->all, j->stored, &j->err);
     if (j->status == 200) {
         sf_metrics *m = &s->all->srv->metrics;
         sf_metrics_stages(m, j->o.stage_seconds);
@@ -1418,6 +1439,25 @@ static sf_code restore_one(void *ctx, const sf_stored_session *ss, sf_error *err
 
 int64_t sf_sessions_store_bytes(sf_sessions *all) { return sf_store_bytes(all->store); }
 
+int sf_sessions_storage(const sf_sessions *all, char *why, size_t cap, int64_t *free_bytes,
+                        uint64_t *failures)
+{
+    struct statvfs v;
+    *free_bytes = statvfs(all->data_dir, &v) == 0 ? (int64_t)v.f_bavail * (int64_t)v.f_frsize : -1;
+    *failures = all->store_failures;
+    if (all->store_error[0]) {
+        snprintf(why, cap, "the last write to the sessions store failed: %s", all->store_error);
+        return 0;
+    }
+    if (*free_bytes >= 0 && *free_bytes < SF_STORE_MIN_FREE_BYTES) {
+        snprintf(why, cap, "%s has %lld bytes free: edits will soon fail", all->data_dir,
+                 (long long)*free_bytes);
+        return 0;
+    }
+    why[0] = 0;
+    return 1;
+}
+
 int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len)
 {
     for (int k = 0; k < all->n_unreadable; k++)
@@ -1437,6 +1477,7 @@ sf_code sf_sessions_open(sf_server *srv, const char *data_dir, sf_sessions **out
         return sf_fail(err, SF_ERR_NOMEM, "cannot create a mutex");
     }
     all->job_lock_ready = 1;
+    snprintf(all->data_dir, sizeof all->data_dir, "%s", data_dir);
     sf_code rc = sf_store_open(data_dir, &all->store, err);
     if (rc == SF_OK)
         rc = sf_store_load(all->store, restore_one, all, err);
@@ -1508,6 +1549,8 @@ sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *prop
     sf_code rc = !s->history[0] || blob.failed ? sf_fail(err, SF_ERR_NOMEM, "out of memory")
                  : sf_store_create_session(all->store, s->id, e->id, s->created, blob.data,
                                            blob.len, err);
+    if (s->history[0] && !blob.failed)
+        note_store(all, rc == SF_OK, err);
     sfp_buf_free(&blob);
     if (rc == SF_OK && pose_state(e, s->history[0], &s->current, err) != 200)
         rc = err->code ? err->code : SF_ERR_NOMEM;
@@ -1525,6 +1568,7 @@ sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *prop
 sf_code sf_sessions_delete(sf_sessions *all, sf_session *s, sf_error *err)
 {
     sf_code rc = sf_store_delete_session(all->store, s->id, err);
+    note_store(all, rc == SF_OK, err);
     if (rc != SF_OK)
         return rc;
     for (participant *p = s->participants; p; p = p->next)

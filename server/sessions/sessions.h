@@ -28,6 +28,15 @@ sf_session *sf_sessions_at(const sf_sessions *all, int i);
 sf_session *sf_sessions_find(const sf_sessions *all, const char *id, size_t len);
 /* The sessions' database size in bytes (-1 if unknown), for /metrics. */
 int64_t sf_sessions_store_bytes(sf_sessions *all);
+/* Below this much free space in the data folder /healthz reports trouble. */
+#define SF_STORE_MIN_FREE_BYTES (16LL << 20)
+
+/* Whether the store can take edits, for /healthz: 1, or 0 with why (the
+ * last write failed and none has succeeded since, or the data folder's
+ * disk is nearly full); *free_bytes the folder's free space (-1: unknown),
+ * *failures the writes failed since start. */
+int sf_sessions_storage(const sf_sessions *all, char *why, size_t cap, int64_t *free_bytes,
+                        uint64_t *failures);
 /* 1 if id names a stored session that could not be restored at start. */
 int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len);
 
