@@ -9,7 +9,7 @@ packages=(
   libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev
   libmeshoptimizer-dev libtinygltf-dev  # the compressed morph basis; the glTF importer
   libcmocka-dev python3 python3-numpy python3-sklearn
-  nodejs chromium nginx openssl
+  nodejs chromium nginx libnginx-mod-stream openssl  # stream: the binary port through nginx
   assimp-utils gltfpack  # real glTF consumers, in the tests of the exports
   clang-14 libclang-rt-14-dev binutils  # the fuzz build (tests/fuzz), readelf for the hardening check
   # bench/run.sh only: load (wrk), curl, instruction counts (nginx, above, is also its HTTP peer)

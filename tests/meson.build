@@ -75,8 +75,8 @@ test_compute_pool = executable('test_compute_pool', 'test_compute_pool.c',
 test('compute-pool', test_compute_pool, env : test_env, timeout : 120)
 
 # The server's pure parts: Accept negotiation, the CORS policy, URL decoding,
-# a session's state and its blob, the character registry.
-foreach t : ['negotiate', 'cors', 'url', 'session_state', 'registry']
+# a session's state and its blob, the character registry, the PROXY header.
+foreach t : ['negotiate', 'cors', 'url', 'session_state', 'registry', 'proxy_protocol']
   exe = executable('test_' + t, 'test_' + t + '.c',
     c_args : test_args,
     link_with : test_util,

@@ -1466,6 +1466,94 @@ class TrustedProxyTest(unittest.TestCase):
         self.assertIn("prefix length", run.stderr)
 
 
+class ProxyProtocolTest(unittest.TestCase):
+    """--proxy-protocol: a connection from a trusted proxy begins with a
+    PROXY header (v1 or v2, HAProxy's send-proxy), on both ports; its client
+    address is counted, limited and logged as a direct client's; without a
+    valid header the connection is closed unanswered."""
+
+    V2 = b"\r\n\r\n\x00\r\nQUIT\n"
+
+    def v2(self, addr, command=1):
+        block = socket.inet_aton(addr) + socket.inet_aton("127.0.0.1") + struct.pack(">HH", 40000, 8081)
+        return self.V2 + bytes([0x20 | command, 0x11]) + struct.pack(">H", len(block)) + block
+
+    def test_both_versions_and_ports(self):
+        log = os.path.join(tempfile.mkdtemp(prefix="sketchface-log-", dir=SCRATCH), "access.log")
+        srv = Server("--trusted-proxy", "127.0.0.1/32", "--proxy-protocol", "all",
+                     "--max-connections-per-ip", "2", "--access-log", log)
+        socks = []
+        try:
+            v1 = b"PROXY TCP4 10.5.5.5 127.0.0.1 40000 8080\r\n"
+            get = b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"
+            sk = connect(srv.http_port)
+            sk.sendall(v1 + get)
+            self.assertEqual(read_response(sk)[0], 200)
+            sk.close()
+            # The header split over reads, then the request.
+            sk = connect(srv.http_port)
+            for piece in (v1[:9], v1[9:30], v1[30:] + get[:5], get[5:]):
+                sk.sendall(piece)
+                time.sleep(0.05)
+            self.assertEqual(read_response(sk)[0], 200)
+            sk.close()
+            # Version 2 on the binary port: the character list.
+            sk = connect(srv.binary_port)
+            sk.sendall(self.v2("10.6.6.6") + frame(1, 7))
+            ftype, rid, payload, _ = read_frame(sk)
+            self.assertEqual((ftype, rid), (0x81, 7))
+            sk.close()
+            # LOCAL (the balancer's health check): served as the proxy.
+            sk = connect(srv.http_port)
+            sk.sendall(self.v2("0.0.0.0", command=0) + get)
+            self.assertEqual(read_response(sk)[0], 200)
+            sk.close()
+            # The client's own limit: two connections of 10.7.7.7 open, the third 429.
+            for i in range(3):
+                sk = connect(srv.http_port)
+                socks.append(sk)
+                sk.sendall(b"PROXY TCP4 10.7.7.7 127.0.0.1 %d 8080\r\n" % (5000 + i))
+            time.sleep(0.2)
+            socks[2].sendall(get)
+            self.assertEqual(read_response(socks[2])[0], 429)
+            socks[0].sendall(get)
+            self.assertEqual(read_response(socks[0])[0], 200)
+            # No header, or a broken one: closed without a word.
+            for bad in (get, b"PROXY TCP4 nonsense\r\n" + get, self.V2 + b"\x31\x11\x00\x0c" + bytes(12)):
+                sk = connect(srv.http_port)
+                sk.sendall(bad)
+                self.assertEqual(sk.recv(100), b"")
+                sk.close()
+        finally:
+            for sk in socks:
+                sk.close()
+            self.assertEqual(srv.stop(), 0)
+        with open(log) as f:
+            peers = [line.split()[1] for line in f.read().splitlines()]
+        self.assertIn("10.5.5.5", peers)
+        self.assertIn("10.7.7.7", peers)
+        self.assertIn("127.0.0.1", peers)  # the LOCAL health check
+
+    def test_one_port_only(self):
+        # nginx proxies HTTP (X-Forwarded-For) and streams the binary port (PROXY).
+        srv = Server("--trusted-proxy", "127.0.0.1/32", "--proxy-protocol", "binary")
+        try:
+            self.assertEqual(request(srv.http_port, "GET", "/healthz")[0], 200)
+            sk = connect(srv.binary_port)
+            sk.sendall(b"PROXY TCP4 10.5.5.5 127.0.0.1 40000 8081\r\n" + frame(1, 9))
+            self.assertEqual(read_frame(sk)[:2], (0x81, 9))
+            sk.close()
+        finally:
+            self.assertEqual(srv.stop(), 0)
+
+    def test_usage(self):
+        for args, words in ((["--proxy-protocol", "all"], "--trusted-proxy"),
+                            (["--trusted-proxy", "127.0.0.1", "--proxy-protocol", "yes"], "http, binary or all")):
+            out = subprocess.run([SERVER] + args, capture_output=True, text=True)
+            self.assertEqual(out.returncode, 2)
+            self.assertIn(words, out.stderr)
+
+
 class ServerNameTest(unittest.TestCase):
     """DNS rebinding: a Host name the server was not told to answer gets 421
     (a page of evil.example resolving to 127.0.0.1 cannot use the API); IP

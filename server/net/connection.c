@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "compute_pool.h"
+#include "proxy_protocol.h"
 #include "server.h"
 
 #define READ_CHUNK (64u << 10)
@@ -177,6 +178,12 @@ sf_conn *sf_conn_new(sf_server *s, int fd, const void *sockaddr, const sf_servic
     c->last_activity_ms = c->last_read_ms = sf_loop_now_ms(s->loop);
     record_peer(c, sockaddr);
     c->proxied = sf_trusted_proxy(&s->cfg, c->addr, c->addr_len);
+    int port = s->binary.service.proto && proto == s->binary.service.proto ? SF_PROXY_ON_BINARY
+                                                                           : SF_PROXY_ON_HTTP;
+    if (c->proxied && (s->cfg.proxy_protocol & port) && !refusal) {
+        c->awaiting_proxy_header = 1;
+        c->request_started_ms = c->last_activity_ms; /* a header that never comes times out */
+    }
     int one = 1;
     setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
     if (refusal) {
@@ -348,8 +355,44 @@ static int switch_proto(sf_conn *c)
 /* The protocol consumes input. A progress of c asked for meanwhile (the
  * protocol pushing to many connections, c among them) does nothing: what
  * it queued is written when the feed returns (conn_progress goes on). */
+/* A PROXY protocol header in front of the protocol's bytes: the client's
+ * address replaces the proxy's, and the connection counts as that client's
+ * (as if it had come directly). 1 once it is read, 0 while incomplete, -1
+ * when the connection is to close (no valid header, or the client over its
+ * limit: answered in the protocol). */
+static int read_proxy_header(sf_conn *c)
+{
+    sf_proxy_header h;
+    const char *why;
+    int r = sf_proxy_header_parse(c->in.data + c->in_off, c->in.len - c->in_off, &h, &why);
+    if (r <= 0) {
+        if (r < 0)
+            c->close_after_write = 1; /* nothing the peer sent can be trusted */
+        return r;
+    }
+    c->in_off += h.size;
+    c->awaiting_proxy_header = 0;
+    c->request_started_ms = 0;
+    if (h.local)
+        return 1; /* the balancer's own connection (a health check): still the proxy */
+    memcpy(c->addr, h.addr, (size_t)h.addr_len);
+    c->addr_len = h.addr_len;
+    inet_ntop(h.addr_len == 16 ? AF_INET6 : AF_INET, h.addr, c->peer, sizeof c->peer);
+    unsigned slot = ip_slot(c);
+    if (c->srv->ip_counts[slot] >= (unsigned)c->srv->cfg.max_connections_per_ip) {
+        c->proto->refuse(429, "too many connections from this address", &c->out);
+        c->close_after_write = 1;
+        return -1;
+    }
+    c->srv->ip_counts[slot]++;
+    c->proxied = 0; /* a direct client now: counted, limited and logged as one */
+    return 1;
+}
+
 static void feed(sf_conn *c)
 {
+    if (c->awaiting_proxy_header && read_proxy_header(c) <= 0)
+        return;
     c->feeding = 1;
     c->proto->feed(c);
     c->feeding = 0;

@@ -51,6 +51,7 @@ struct sf_conn {
     char peer[48];               /* printable peer address, for logs (through a trusted
                                     proxy: the current request's client) */
     int proxied;                 /* the peer is a trusted proxy: not counted per address */
+    int awaiting_proxy_header;   /* --proxy-protocol: its PROXY header is still to come */
     int client_counted;          /* a request or WebSocket of it holds client_slot */
     int client_from_xff;         /* proxied: peer is X-Forwarded-For's, not the proxy's */
     unsigned client_slot;

@@ -14,6 +14,9 @@ typedef struct sf_cidr {
 
 #define SF_MAX_TRUSTED_PROXIES 16
 
+/* --proxy-protocol http|binary|all */
+enum { SF_PROXY_ON_HTTP = 1, SF_PROXY_ON_BINARY = 2 };
+
 typedef struct sf_server_config {
     const char *listen;          /* HTTP, "127.0.0.1:8080" */
     const char *listen_binary;   /* binary protocol port, NULL: none */
@@ -45,6 +48,8 @@ typedef struct sf_server_config {
      * right-most X-Forwarded-For entry not itself trusted. */
     sf_cidr trusted_proxies[SF_MAX_TRUSTED_PROXIES];
     int n_trusted_proxies;
+    int proxy_protocol;          /* SF_PROXY_ON_*: the ports whose connections from the trusted
+                                    proxies begin with a PROXY protocol header (v1 or v2) */
     const char *server_names;    /* --server-name: Host names answered, comma-separated ("*":
                                     any); IP addresses and localhost always */
     int threads;                 /* compute threads for posing and encoding; -1: online CPUs */

@@ -82,6 +82,10 @@ static void usage(FILE *f, const sf_server_config *d, const sf_draco_opts *draco
             "                              counted per address; each request through them counts for\n"
             "                              its client, X-Forwarded-For's right-most untrusted entry\n"
             "                              (also in the access log)\n"
+            "  --proxy-protocol PORTS      http, binary or all: on those ports, connections from the\n"
+            "                              trusted proxies begin with a PROXY protocol header (v1 or\n"
+            "                              v2: HAProxy's send-proxy, nginx stream's proxy_protocol on)\n"
+            "                              giving the client's address\n"
             "  --allow-root                run as root on a non-loopback address (not advised)\n"
             "exit status: 0 stopped (SIGTERM), 1 could not start, 2 usage error\n",
             d->listen, d->characters_dir, d->web_dir, d->max_connections,
@@ -173,7 +177,7 @@ int main(int argc, char **argv)
            WRITE_TIMEOUT, DRAIN_TIMEOUT, DATA, MAX_SESSIONS, MAX_PARTICIPANTS, MAX_SESSION_BYTES, DRACO_BITS,
            DRACO_SPEED, DRACO_STREAM_ENTROPY, DRACO_ENCODER_ONLY, THREADS, LOOPS, LOOPS_HANDOFF,
            INSTANCE_NAME, CORS_ORIGIN, ALLOW_ROOT, STROKE_REACH, TRUSTED_PROXY, SERVER_NAME,
-           MAX_UPLOAD, ADMIN_TOKEN };
+           MAX_UPLOAD, ADMIN_TOKEN, PROXY_PROTOCOL };
     static const struct option opts[] = {
         {"listen", required_argument, NULL, LISTEN},
         {"listen-binary", required_argument, NULL, LISTEN_BINARY},
@@ -208,6 +212,7 @@ int main(int argc, char **argv)
         {"instance-name", required_argument, NULL, INSTANCE_NAME},
         {"cors-origin", required_argument, NULL, CORS_ORIGIN},
         {"trusted-proxy", required_argument, NULL, TRUSTED_PROXY},
+        {"proxy-protocol", required_argument, NULL, PROXY_PROTOCOL},
         {"server-name", required_argument, NULL, SERVER_NAME},
         {"allow-root", no_argument, NULL, ALLOW_ROOT},
         {"help", no_argument, NULL, 'h'},
@@ -268,6 +273,14 @@ int main(int argc, char **argv)
                 return sf_cli_usage_error("--trusted-proxy: %s", why);
             break;
         }
+        case PROXY_PROTOCOL:
+            cfg.proxy_protocol = !strcmp(optarg, "http")     ? SF_PROXY_ON_HTTP
+                                 : !strcmp(optarg, "binary") ? SF_PROXY_ON_BINARY
+                                 : !strcmp(optarg, "all")    ? SF_PROXY_ON_HTTP | SF_PROXY_ON_BINARY
+                                                             : 0;
+            if (!cfg.proxy_protocol)
+                return sf_cli_usage_error("--proxy-protocol takes http, binary or all, not '%s'", optarg);
+            break;
         case ALLOW_ROOT: allow_root = 1; break;
         case 'h': usage(stdout, &cfg, &draco); return 0;
         case 'V': printf("sketchfaced %s\n", SKETCHFACE_VERSION); return 0;
@@ -278,6 +291,8 @@ int main(int argc, char **argv)
         return sf_cli_usage_error("unexpected argument '%s'", argv[optind]);
     if (!cfg.admin_token && getenv("SKETCHFACE_ADMIN_TOKEN") && *getenv("SKETCHFACE_ADMIN_TOKEN"))
         cfg.admin_token = getenv("SKETCHFACE_ADMIN_TOKEN");
+    if (cfg.proxy_protocol && cfg.n_trusted_proxies == 0)
+        return sf_cli_usage_error("--proxy-protocol needs --trusted-proxy: the addresses that send it");
     if (cfg.admin_token && strlen(cfg.admin_token) < 16)
         return sf_cli_usage_error("--admin-token must be at least 16 characters");
     if (cfg.loops > 1 && cfg.threads > 0)

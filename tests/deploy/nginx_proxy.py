@@ -14,6 +14,8 @@ import tempfile
 import time
 
 ROUTING = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy", "nginx")
+# Debian's libnginx-mod-stream: the binary port through nginx's stream proxy.
+STREAM_MODULE = "/usr/lib/nginx/modules/ngx_stream_module.so"
 
 
 def free_port():
@@ -37,9 +39,12 @@ def wait_port(port, proc, seconds=10):
 
 
 class Nginx:
-    """nginx on 127.0.0.1: plain HTTP on .port, TLS on .tls_port (cert at .cert)."""
+    """nginx on 127.0.0.1: plain HTTP on .port, TLS on .tls_port (cert at .cert),
+    and given binary_backends (and the stream module) their binary port
+    streamed on .binary_port with proxy_protocol on, as
+    deploy/nginx/sketchface-stream.conf has it (else .binary_port is None)."""
 
-    def __init__(self, backends):
+    def __init__(self, backends, binary_backends=()):
         self.dir = tempfile.mkdtemp(prefix="sketchface-nginx-")
         self.cert = os.path.join(self.dir, "cert.pem")
         key = os.path.join(self.dir, "key.pem")
@@ -54,6 +59,23 @@ class Nginx:
         for attempt in range(5):  # a free port can be taken before nginx binds it
             self.port, self.tls_port = free_port(), free_port()
             d = self.dir
+            stream = ""
+            self.binary_port = None
+            if binary_backends and os.path.exists(STREAM_MODULE):
+                self.binary_port = free_port()
+                listed = "".join("        server 127.0.0.1:%d;\n" % p for p in binary_backends)
+                stream = f"""stream {{
+    upstream sketchface_binary {{
+        least_conn;
+{listed}    }}
+    server {{
+        listen 127.0.0.1:{self.binary_port};
+        proxy_pass sketchface_binary;
+        proxy_protocol on;
+    }}
+}}
+"""
+                user = "load_module %s;\n%s" % (STREAM_MODULE, user)
             conf = f"""{user}worker_processes 1;
 pid {d}/nginx.pid;
 error_log {d}/error.log warn;
@@ -82,7 +104,7 @@ http {{
         include {ROUTING}/sketchface-locations.conf.inc;
     }}
 }}
-"""
+{stream}"""
             with open(os.path.join(d, "nginx.conf"), "w") as f:
                 f.write(conf)
             self.proc = subprocess.Popen(

@@ -51,8 +51,10 @@ class DeployTest(unittest.TestCase):
                                            "--characters", cls.chars,
                                            "--models", shared_models(ts.BUILD),
                                            "--trusted-proxy", "127.0.0.1/32",
+                                           "--proxy-protocol", "binary",
                                            "--max-participants", "400")
-        cls.nginx = Nginx([s.http_port for s in cls.backends.values()])
+        cls.nginx = Nginx([s.http_port for s in cls.backends.values()],
+                          [s.binary_port for s in cls.backends.values()])
         cls.tls = ssl.create_default_context(cafile=cls.nginx.cert)
 
     @classmethod
@@ -202,6 +204,30 @@ class DeployTest(unittest.TestCase):
         status, _, _ = self.call("POST", "/v1/characters/%s/pose" % ts.CHAR,
                                  {"pad": "x" * (2 << 20)})
         self.assertEqual(status, 413)
+
+    def test_binary_port_through_nginx_stream(self):
+        """The binary port streamed by nginx with proxy_protocol on (its
+        PROXY header read by backends run with --proxy-protocol binary):
+        pose frames on six connections are answered, the training pose's
+        mesh within 1e-3 cm; a trusted peer without the header is closed
+        unanswered."""
+        if self.nginx.binary_port is None:
+            self.skipTest("no nginx stream module (Debian: libnginx-mod-stream)")
+        index = {fid: i for i, (fid, _, _) in enumerate(ts.features())}
+        verts, fps = ts.training_fps(5)
+        payload = ts.pose_payload(ts.CHAR, fixed=[(index[f], x) for f, x in fps])
+        for k in range(6):
+            sock = socket.create_connection(("127.0.0.1", self.nginx.binary_port), timeout=20)
+            sock.sendall(ts.frame(2, k, payload))
+            ftype, rid, reply, _ = ts.read_frame(sock)
+            self.assertEqual((ftype, rid), (0x82, k))
+            mesh = ts.raw_vertices(ts.parse_pose_reply(reply)["mesh"])
+            self.assertLess(ts.max_error(mesh, verts), 1e-3)
+            sock.close()
+        direct = socket.create_connection(("127.0.0.1", self.backends["alpha"].binary_port), timeout=20)
+        direct.sendall(ts.frame(1, 1))
+        self.assertEqual(direct.recv(100), b"")
+        direct.close()
 
     def test_systemd_unit(self):
         unit = os.path.join(DEPLOY, "sketchfaced.service")
