@@ -3,7 +3,7 @@
 # committed seed corpus; in every other build each links replay_main.c and
 # the `replay-*` tests run the seed corpus and the regression inputs once.
 fs = import('fs')
-fuzz_targets = ['proto', 'pose_json', 'http', 'websocket', 'character', 'model_file', 'glb']
+fuzz_targets = ['proto', 'pose_json', 'http', 'websocket', 'character', 'model_file', 'glb', 'proxy']
 fuzz_deps = [server_dep]
 fuzz_common = static_library('fuzz_common', 'fuzz_common.c', '../test_util.c',
   c_args : ['-DFUZZ_WEB_DIR="' + meson.project_source_root() / 'web' + '"'],
