@@ -49,9 +49,9 @@ test_gltf = executable('test_gltf', 'test_gltf.c',
   c_args : test_args,
   dependencies : [core_dep, cmocka_dep])
 test('gltf', test_gltf, env : test_env, timeout : 300)
-test_gltf_import = executable('test_gltf_import', 'test_gltf_import.c',
+test_gltf_import = executable('test_gltf_import', 'test_gltf_import.c', 'support/draco_glb.cpp',
   c_args : test_args,
-  dependencies : [core_dep, cmocka_dep])
+  dependencies : [core_dep, cmocka_dep, draco_dep, jansson_dep])
 test('gltf-import', test_gltf_import, env : test_env, timeout : 300)
 
 # The protocol codec; --wrap lets the test count and fail the codec's allocations.

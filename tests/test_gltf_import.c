@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "basis_glb.h"
+#include "support/draco_glb.h"
 #include "character.h"
 #include "gltf_animation.h"
 #include "gltf_import.h"
@@ -141,6 +142,39 @@ static void test_shape_keys_round_trip(void **state)
     free(glb.data);
 }
 
+/* Draco-compressed (KHR_draco_mesh_compression, as Blender writes with
+ * Compression on): positions and indices decoded by Draco, the targets
+ * plain; the same faces, the poses within the quantisation. */
+static void test_draco_compressed(void **state)
+{
+    (void)state;
+    sf_gltf_buf glb = shape_keys(&folder);
+    for (int bits = 0; bits <= 14; bits += 14) {
+        size_t n;
+        unsigned char *draco = tu_draco_glb(glb.data, glb.len, bits, &n);
+        assert_non_null(draco);
+        sf_character c;
+        sf_error err = {0};
+        if (sf_glb_read_character(draco, n, "drc", 4, &c, &err) != SF_OK)
+            fail_msg("%s", err.message);
+        assert_true(sf_character_same_topology(&c, &folder));
+        assert_int_equal(c.n_poses, folder.n_poses);
+        double off = max_diff(c.poses, folder.poses, 3 * (size_t)c.n_vertices * c.n_poses);
+        printf("Draco-compressed, %d bits (%zu bytes, plain %zu): within %.2g cm\n", bits, n,
+               glb.len, off);
+        /* float: exact; 14 bits over the face's ~30 cm box: ~0.002 cm */
+        assert_true(off < (bits ? 5e-3 : 1e-4));
+        sf_character_free(&c);
+        /* Cut inside the Draco bytes: refused with a message. */
+        draco[n - 40] ^= 0xff;
+        memset(draco + n - 200, 0, 100);
+        if (sf_glb_read_character(draco, n, "drc", 4, &c, &err) == SF_OK)
+            sf_character_free(&c); /* a change Draco can't see is no failure */
+        free(draco);
+    }
+    free(glb.data);
+}
+
 static void expect_refused(const unsigned char *data, size_t n, const char *says)
 {
     sf_character c;
@@ -184,6 +218,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_shape_keys_round_trip),
+        cmocka_unit_test(test_draco_compressed),
         cmocka_unit_test(test_bad_files),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -7,6 +7,7 @@
 #include <jansson.h>
 #include <meshoptimizer.h>
 #include <tiny_gltf.h>
+#include <draco/compression/decode.h>
 
 #include <cmath>
 #include <cstdio>
@@ -38,16 +39,17 @@ const tinygltf::Value *member(const tinygltf::Value &v, const char *key)
     return v.IsObject() && v.Has(key) ? &v.Get(key) : nullptr;
 }
 
-size_t number(const tinygltf::Value &v, const char *key, size_t fallback)
+size_t number(const tinygltf::Value &v, const char *key, size_t fallback,
+              const char *ext = "EXT_meshopt_compression")
 {
     const tinygltf::Value *m = member(v, key);
     if (!m)
         return fallback;
     if (!m->IsNumber() && !m->IsInt())
-        fail(std::string("EXT_meshopt_compression: '") + key + "' is not a number");
+        fail(std::string(ext) + ": '" + key + "' is not a number");
     double d = m->GetNumberAsDouble();
     if (!(d >= 0 && d < 1e12))
-        fail(std::string("EXT_meshopt_compression: '") + key + "' is out of range");
+        fail(std::string(ext) + ": '" + key + "' is out of range");
     return static_cast<size_t>(d);
 }
 
@@ -105,6 +107,93 @@ void decode_meshopt(tinygltf::Model &m)
         bv.byteLength = count * stride;
         bv.byteStride = how == "ATTRIBUTES" && bv.byteStride ? bv.byteStride : 0;
     }
+}
+
+// A new buffer of bytes, and a view over all of it: its index.
+int add_view(tinygltf::Model &m, std::vector<unsigned char> bytes)
+{
+    tinygltf::Buffer b;
+    b.data = std::move(bytes);
+    m.buffers.push_back(std::move(b));
+    tinygltf::BufferView bv;
+    bv.buffer = static_cast<int>(m.buffers.size() - 1);
+    bv.byteOffset = 0;
+    bv.byteLength = m.buffers.back().data.size();
+    m.bufferViews.push_back(bv);
+    return static_cast<int>(m.bufferViews.size() - 1);
+}
+
+// Every KHR_draco_mesh_compression primitive decoded by Draco's decoder: its
+// POSITION and indices accessors then read plain float and uint32 views of
+// their own, in the decoded point order. The extension makes that order the
+// order of the primitive's uncompressed accessors, its morph targets among
+// them (exporters encode such meshes sequentially, which keeps it).
+void decode_draco(tinygltf::Model &m)
+{
+    static const char ext[] = "KHR_draco_mesh_compression";
+    for (tinygltf::Mesh &me : m.meshes)
+        for (tinygltf::Primitive &p : me.primitives) {
+            auto it = p.extensions.find(ext);
+            if (it == p.extensions.end())
+                continue;
+            const tinygltf::Value &e = it->second;
+            size_t view = number(e, "bufferView", SIZE_MAX, ext);
+            const tinygltf::Value *attrs = member(e, "attributes");
+            size_t id = attrs ? number(*attrs, "POSITION", SIZE_MAX, ext) : SIZE_MAX;
+            auto pos = p.attributes.find("POSITION");
+            if (id > INT32_MAX || pos == p.attributes.end() || p.indices < 0)
+                fail("KHR_draco_mesh_compression: a primitive without POSITION or indices");
+            if (view >= m.bufferViews.size())
+                fail("KHR_draco_mesh_compression: its bufferView does not exist");
+            const tinygltf::BufferView &bv = m.bufferViews[view];
+            if (bv.buffer < 0 || size_t(bv.buffer) >= m.buffers.size() ||
+                bv.byteLength > m.buffers[bv.buffer].data.size() ||
+                bv.byteOffset > m.buffers[bv.buffer].data.size() - bv.byteLength)
+                fail("KHR_draco_mesh_compression: its bytes lie outside their buffer");
+            draco::DecoderBuffer in;
+            in.Init(reinterpret_cast<const char *>(m.buffers[bv.buffer].data.data() + bv.byteOffset),
+                    bv.byteLength);
+            draco::Decoder decoder;
+            auto decoded = decoder.DecodeMeshFromBuffer(&in);
+            if (!decoded.ok())
+                fail(std::string("KHR_draco_mesh_compression: a primitive does not decode (") +
+                     decoded.status().error_msg() + ")");
+            std::unique_ptr<draco::Mesh> dm = std::move(decoded).value();
+            const draco::PointAttribute *a = dm->GetAttributeByUniqueId(uint32_t(id));
+            if (!a || a->num_components() != 3)
+                fail("KHR_draco_mesh_compression: no 3-component attribute of the POSITION id");
+            size_t n = dm->num_points(), nf = dm->num_faces();
+            if (n > (size_t(1) << 24) || nf > (size_t(1) << 25))
+                fail("KHR_draco_mesh_compression: too many points or faces");
+            tinygltf::Accessor &pa = m.accessors.at(size_t(pos->second));
+            tinygltf::Accessor &ia = m.accessors.at(size_t(p.indices));
+            if (pa.count != n || ia.count != 3 * nf)
+                fail("KHR_draco_mesh_compression: the decoded counts are not the accessors'");
+            std::vector<unsigned char> xyz(12 * n), tri(12 * nf);
+            for (size_t i = 0; i < n; i++) {
+                float v[3];
+                if (!a->ConvertValue<float>(a->mapped_index(draco::PointIndex(uint32_t(i))), 3, v))
+                    fail("KHR_draco_mesh_compression: a position does not convert to float");
+                std::memcpy(&xyz[12 * i], v, 12);
+            }
+            for (size_t f = 0; f < nf; f++) {
+                const draco::Mesh::Face &face = dm->face(draco::FaceIndex(uint32_t(f)));
+                for (int k = 0; k < 3; k++) {
+                    uint32_t v = face[k].value();
+                    std::memcpy(&tri[12 * f + 4 * k], &v, 4);
+                }
+            }
+            pa.bufferView = add_view(m, std::move(xyz));
+            pa.byteOffset = 0;
+            pa.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+            pa.normalized = false;
+            pa.sparse.isSparse = false;
+            ia.bufferView = add_view(m, std::move(tri));
+            ia.byteOffset = 0;
+            ia.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
+            ia.sparse.isSparse = false;
+            p.extensions.erase(it);
+        }
 }
 
 size_t component_size(int type)
@@ -368,12 +457,16 @@ void put_le32(std::vector<unsigned char> &out, uint32_t v)
         out.push_back(static_cast<unsigned char>(v >> (8 * i)));
 }
 
-// EXT_meshopt_compression's fallback buffers have no data; tinygltf 2.7
-// would take any buffer without a uri for the GLB's BIN chunk and refuse a
-// fallback longer than it. A GLB with one gets its JSON rewritten first:
-// each fallback buffer 1 byte long (its views are decoded into buffers of
-// their own, decode_meshopt). Empty: nothing to rewrite.
-std::vector<unsigned char> without_fallbacks(const unsigned char *data, size_t size)
+// Two things tinygltf 2.7 refuses that the extensions allow, fixed in the
+// GLB's JSON before it reads it (empty: nothing to rewrite):
+//  - EXT_meshopt_compression's fallback buffers have no data, and tinygltf
+//    would take any buffer without a uri for the BIN chunk and refuse a
+//    fallback longer than it: each becomes 1 byte long (its views are
+//    decoded into buffers of their own, decode_meshopt);
+//  - a KHR_draco_mesh_compression primitive's indices accessor has no view,
+//    which tinygltf (built without Draco) calls invalid: it gets the Draco
+//    view for now, and its own once decoded (decode_draco).
+std::vector<unsigned char> for_tinygltf(const unsigned char *data, size_t size)
 {
     std::vector<unsigned char> out;
     if (size < 20 || le32(data) != 0x46546C67u || le32(data + 16) != 0x4E4F534Au)
@@ -382,13 +475,14 @@ std::vector<unsigned char> without_fallbacks(const unsigned char *data, size_t s
     if (json_len > size - 20)
         return out;
     const char *text = reinterpret_cast<const char *>(data + 20);
-    static const char key[] = "\"fallback\"";
-    if (std::search(text, text + json_len, key, key + sizeof key - 1) == text + json_len)
+    static const char fallback[] = "\"fallback\"", draco[] = "KHR_draco_mesh_compression";
+    if (std::search(text, text + json_len, fallback, fallback + sizeof fallback - 1) == text + json_len &&
+        std::search(text, text + json_len, draco, draco + sizeof draco - 1) == text + json_len)
         return out;
     json_t *root = json_loadb(text, json_len, 0, nullptr);
     json_t *buffers = root ? json_object_get(root, "buffers") : nullptr;
-    size_t i;
-    json_t *b;
+    size_t i, j;
+    json_t *b, *mesh, *prim;
     int changed = 0;
     json_array_foreach(buffers, i, b) {
         json_t *f = json_object_get(json_object_get(json_object_get(b, "extensions"),
@@ -397,6 +491,20 @@ std::vector<unsigned char> without_fallbacks(const unsigned char *data, size_t s
         if (json_is_true(f) && !json_object_get(b, "uri")) {
             json_object_set_new(b, "byteLength", json_integer(1));
             changed = 1;
+        }
+    }
+    json_t *accessors = root ? json_object_get(root, "accessors") : nullptr;
+    json_array_foreach(root ? json_object_get(root, "meshes") : nullptr, i, mesh) {
+        json_array_foreach(json_object_get(mesh, "primitives"), j, prim) {
+            json_t *view = json_object_get(json_object_get(json_object_get(prim, "extensions"), draco),
+                                           "bufferView");
+            json_t *idx = json_object_get(prim, "indices");
+            json_t *a = json_is_integer(idx) ? json_array_get(accessors, (size_t)json_integer_value(idx))
+                                             : nullptr;
+            if (json_is_integer(view) && json_is_object(a) && !json_object_get(a, "bufferView")) {
+                json_object_set(a, "bufferView", view);
+                changed = 1;
+            }
         }
     }
     char *dumped = changed ? json_dumps(root, JSON_COMPACT) : nullptr;
@@ -419,13 +527,10 @@ std::vector<unsigned char> without_fallbacks(const unsigned char *data, size_t s
 void check_extensions(const tinygltf::Model &m)
 {
     static const std::set<std::string> known = {"EXT_meshopt_compression", "KHR_mesh_quantization",
+                                                "KHR_draco_mesh_compression",
                                                 "KHR_materials_emissive_strength",
                                                 "KHR_texture_transform", "KHR_materials_unlit"};
     for (const std::string &e : m.extensionsRequired) {
-        if (e == "KHR_draco_mesh_compression")
-            fail("the file is Draco-compressed (KHR_draco_mesh_compression), which this importer "
-                 "does not read yet: export it without Draco (Blender: Compression off), or "
-                 "with meshopt (gltfpack -c)");
         if (!known.count(e))
             fail("the file requires the extension " + e + ", which this importer does not know");
     }
@@ -447,13 +552,14 @@ extern "C" sf_code sf_glb_read_character(const unsigned char *data, size_t size,
                const unsigned char *, int, void *) { return true; }, // images are not needed
             nullptr);
         std::string e, w;
-        std::vector<unsigned char> rewritten = without_fallbacks(data, size);
+        std::vector<unsigned char> rewritten = for_tinygltf(data, size);
         if (!rewritten.empty())
             data = rewritten.data(), size = rewritten.size();
         if (!loader.LoadBinaryFromMemory(&m, &e, &w, data, static_cast<unsigned>(size), ""))
             fail("not a readable glTF binary: " + (e.empty() ? std::string("?") : e.substr(0, 300)));
         check_extensions(m);
         decode_meshopt(m);
+        decode_draco(m);
         const double identity[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
         double world[16];
         int mesh = -1;

@@ -14,8 +14,10 @@
  *    else "pose_1", "pose_2", ...
  *  - Accessors: float, or integers (KHR_mesh_quantization, normalized or
  *    not), dense or sparse; buffer views compressed by EXT_meshopt_compression
- *    (meshoptimizer's decoders, its filters included). Draco-compressed files
- *    (KHR_draco_mesh_compression) are refused with a message saying so.
+ *    (meshoptimizer's decoders, its filters included); Draco-compressed
+ *    primitives (KHR_draco_mesh_compression: Blender's Compression option)
+ *    through Draco's decoder, their morph targets plain accessors in the
+ *    decoded point order.
  *
  * Everything is checked as the folder loader checks it: counts, indices,
  * finite coordinates within SF_MAX_COORD_CM, unique names; a hostile file

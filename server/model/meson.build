@@ -30,7 +30,7 @@ model_lib = static_library('sketchface_model',
   'model_summary.c',
   'animation.c',
   include_directories : model_inc,
-  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep])
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep, draco_dep])
 model_dep = declare_dependency(link_with : model_lib,
   include_directories : model_inc,
-  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep])
+  dependencies : [openblas_dep, lapacke_dep, openmesh_dep, zlib_dep, m_dep, tinygltf_dep, meshopt_dep, jansson_dep, draco_dep])
