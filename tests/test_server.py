@@ -1024,6 +1024,47 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(read_response(sock)[0], 200)
         sock.close()
 
+    def test_strict_framing(self):
+        # RFC 9112 framing the lenient parser would let through: each is
+        # refused at once (no 408 wait), naming what is wrong.
+        pose = b"POST /v1/characters/%s/pose HTTP/1.1\r\nHost: 127.0.0.1\r\n" % CHAR.encode()
+        chunked = pose + b"Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n"
+        body = json.dumps(SMILE).encode()
+        cases = [
+            (b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nX-A: one\r\n two\r\n\r\n", 400, "obs-fold"),
+            (pose + b"Content-Length: 2\r\n\t0\r\n\r\n{}", 400, "obs-fold"),
+            (chunked + b"2;ext\nxx\r\n{}\r\n0\r\n\r\n", 400, "bare LF"),
+            (chunked + b"80000000\r\n{}", 413, "body limit"),
+            (chunked + b"1FFFFFFFFFFFFFFFFF\r\n{}", 400, "16 hex digits"),
+            (chunked + b"2\r\n{}XY0\r\n\r\n", 400, "CRLF"),
+            (chunked + b";x\r\n", 400, "size"),
+            (chunked + b"2;a=\x01\r\n{}\r\n0\r\n\r\n", 400, "character"),
+            (chunked + b"0\r\n folded: trailer\r\n\r\n", 400, "obs-fold"),
+        ]
+        for raw, want, words in cases:
+            sock = connect(self.port, timeout=5)
+            t = time.time()
+            sock.sendall(raw)
+            status, _, reply, _ = read_response(sock)
+            sock.close()
+            self.assertEqual(status, want, raw)
+            self.assertIn(words, json.loads(reply)["detail"], raw)
+            self.assertLess(time.time() - t, 2.0)
+        # What RFC 9112 allows still works: extensions (quoted, with an
+        # escape), trailers, bare-LF head lines, CRLF before the request
+        # line, and pipelined chunked requests split anywhere.
+        ok = (chunked + b"%x;name=value;q=\"a \\\" b\"\r\n%s\r\n0\r\nX-Trailer: t\r\n\r\n" % (len(body), body))
+        self.assertEqual(request(self.port, "GET", "/healthz")[0], 200)
+        sock = connect(self.port)
+        stream = b"\r\n" + ok + ok + b"GET /healthz HTTP/1.1\nHost: 127.0.0.1\n\n"
+        for k in range(0, len(stream), 7):
+            sock.sendall(stream[k:k + 7])
+        rest = b""
+        for _ in range(3):
+            status, _, _, rest = read_response(sock, rest)
+            self.assertEqual(status, 200)
+        sock.close()
+
     def test_metrics_and_health(self):
         post_json(self.port, "/v1/characters/%s/pose" % CHAR, SMILE)
         status, h, body = request(self.port, "GET", "/metrics")

@@ -9,6 +9,7 @@
 #include <strings.h>
 
 #include "access_log.h"
+#include "http_framing.h"
 #include "media_types.h"
 #include "server.h"
 
@@ -22,6 +23,7 @@ typedef struct http_session {
     size_t name_off[SF_HTTP_MAX_HEADERS], value_off[SF_HTTP_MAX_HEADERS];
     int n_headers;
     enum { IN_TARGET, IN_NAME, IN_VALUE } part;
+    sf_http_framing framing;    /* RFC 9112 framing checked ahead of the parser */
     sfp_buf body;
     size_t body_limit;          /* this request's (the handler's say, else max_body_bytes) */
     int in_message;
@@ -197,6 +199,7 @@ static int on_headers_complete(http_parser *p)
         static const char cont[] = "HTTP/1.1 100 Continue\r\n\r\n";
         sfp_put_bytes(&c->out, cont, sizeof cont - 1);
     }
+    sf_http_framing_body(&h->framing, chunked);
     return 0;
 }
 
@@ -221,6 +224,7 @@ static int on_message_complete(http_parser *p)
     handler->on_req(c, r);
     h->in_message = 0;
     c->request_started_ms = 0;
+    sf_http_framing_start(&h->framing); /* the next message from the byte after this one */
     if (!r->keep_alive && !c->next_proto && !c->job) /* a job's reply closes it */
         sf_conn_close_after_write(c);
     /* Stop after each request: feed() decides whether to go on. */
@@ -303,8 +307,21 @@ static void http_feed(sf_conn *c)
             return;
         }
         size_t avail = c->in.len - c->in_off;
+        int status;
+        const char *why;
+        size_t room = h->body_limit > h->body.len ? h->body_limit - h->body.len : 0;
+        size_t checked = sf_http_framing_check(&h->framing, c->in.data + c->in_off, avail, room,
+                                               &status, &why);
+        if (status) {
+            abort_request(c, h, status,
+                          status == 413 ? "request body too large" : "malformed HTTP request", why);
+            return;
+        }
+        if (checked == 0)
+            return; /* nothing the parser may have yet */
         size_t n = http_parser_execute(&h->parser, &settings, (const char *)c->in.data + c->in_off,
-                                       avail);
+                                       checked);
+        sf_http_framing_consumed(&h->framing, n);
         c->in_off += n;
         if (c->next_proto)
             return; /* upgraded: what follows is not HTTP */

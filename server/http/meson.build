@@ -3,7 +3,7 @@
 http_inc = include_directories('.')
 formats_headers = include_directories('../formats') # media_types.h only
 http_lib = static_library('sketchface_http',
-  'http_session.c', 'http_request.c', 'http_cors.c', 'http_negotiate.c', 'static_files.c',
+  'http_session.c', 'http_framing.c', 'http_request.c', 'http_cors.c', 'http_negotiate.c', 'static_files.c',
   'websocket.c',
   include_directories : [http_inc, formats_headers],
   dependencies : [net_dep, http_parser_dep, jansson_dep, wslay_dep, crypto_dep])
