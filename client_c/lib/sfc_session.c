@@ -244,8 +244,8 @@ sfc_session *sfc_session_join(const char *addr, int port, const char *session_id
     static const sfc_session_options none = {0};
     if (!opt)
         opt = &none;
-    if (!session_id || !*session_id || strlen(session_id) > 64) {
-        sfc_fail(err, SFC_ERR_INVALID, "a session id (1-64 characters) is needed");
+    if (!session_id || !*session_id || strlen(session_id) >= SFC_SESSION_ID_SIZE) {
+        sfc_fail(err, SFC_ERR_INVALID, "a session id (1-95 characters) is needed");
         return NULL;
     }
     sfc_session *s = calloc(1, sizeof *s);

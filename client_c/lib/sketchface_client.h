@@ -166,7 +166,7 @@ void sfc_mesh_result_free(sfc_mesh_result *m);
  * WebSocket connection (an sfc_session). The server orders every edit: each
  * participant sees the same states, with the same sequence numbers, in the
  * same order (README "Shared sessions"). */
-#define SFC_SESSION_ID_SIZE 65
+#define SFC_SESSION_ID_SIZE 96
 sfc_code sfc_session_create(sfc_client *c, const char *character, char id[SFC_SESSION_ID_SIZE],
                             sfc_error *err);
 

@@ -1,22 +1,25 @@
 # sketchface routing, http{} level: included by sketchface.conf (production)
 # and by the generated config of tests/deploy/test_deploy.py.
 #
-# Affinity key. Every request of a session carries its id in the path,
-# /v1/sessions/{id}/..., and the key is that id. POST /v1/sessions has no id
-# yet: its key is $request_id (32 random hex digits nginx makes per request),
-# and the same value goes to the backend as X-Sketchface-Session-Id, which
-# the backend takes as the new session's id. So the backend that creates a
-# session is the one `hash $sf_affinity consistent` sends its id to later.
+# A session's home. Each backend runs with its own --instance-name and
+# names every session it creates after itself: "<instance>.<24 hex>". Every
+# request of a session carries the id in its path, /v1/sessions/{id}/..., so
+# nginx sends it to that one backend ($sf_session_upstream, a map the
+# deployment writes: home -> upstream of that backend alone), and when that
+# backend is down answers 503 "session's server is down" (retry) instead of
+# letting another backend say 404 (the session is in the home's database).
+map $uri $sf_home {
+    # quoted: the braces of {24} would end the block
+    "~^/v1/sessions/([A-Za-z0-9._-]+)\.[0-9a-f]{24}(/|$)"  $1;
+    default                                                "";
+}
+
+# Sessions whose id names no home (made by backends without --instance-name,
+# or by the hash scheme of earlier releases) keep the consistent hash of
+# their id (upstream sketchface_sessions).
 map $uri $sf_affinity {
     ~^/v1/sessions/([^/]+)  $1;
     default                 $request_id;
-}
-
-# The proposed id: only on creation. An empty value makes nginx drop the
-# header, so a client can't choose an id that hashes to another backend.
-map "$request_method $uri" $sf_proposed_id {
-    "POST /v1/sessions"  $request_id;
-    default              "";
 }
 
 # WebSocket upgrades pass Upgrade/Connection through; other requests send

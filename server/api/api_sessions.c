@@ -24,10 +24,10 @@ static int session_id_valid(const char *id)
            strspn(id, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-") == n;
 }
 
-/* POST /v1/sessions. The id is random unless the request proposes one in
- * X-Sketchface-Session-Id: a proxy that routes sessions by a hash of their
- * id (deploy/nginx.conf) proposes the key it hashed this request by, so the
- * backend that creates the session is the one its id will be routed to. */
+/* POST /v1/sessions. The id is random, named after this server's
+ * --instance-name where it has one (a proxy routes the session home by it:
+ * deploy/nginx), unless the request proposes one in X-Sketchface-Session-Id
+ * (a proxy hashing ids it chose itself; the bundled nginx config drops it). */
 static void create_session(sf_conn *c, sf_http_request *r)
 {
     sf_sessions *all = c->srv->sessions;
@@ -55,7 +55,7 @@ static void create_session(sf_conn *c, sf_http_request *r)
         sf_http_respond_error(c, r, err.code == SF_ERR_NOMEM ? 503 : 500,
                               "cannot create a session", err.message);
     } else {
-        char ws[96];
+        char ws[SF_SESSION_ID_CAP + 32];
         snprintf(ws, sizeof ws, "/v1/sessions/%s/ws", sf_session_id(s));
         sf_http_respond_json(c, r, 201, json_pack("{s:s, s:s, s:s}", "id", sf_session_id(s),
                                                   "character", e->id, "ws", ws));

@@ -75,7 +75,7 @@ typedef struct edit_plan {
 typedef struct session_job session_job;
 
 struct sf_session {
-    char id[33];
+    char id[SF_SESSION_ID_CAP];
     sf_sessions *all;
     const sf_entry *entry;
     double created;
@@ -123,7 +123,7 @@ struct sf_sessions {
     int n, cap;
     int lists_changed;     /* a list changed since send_lists last ran */
     sf_session *dirty;     /* the sessions send_lists is to walk (list_dirty) */
-    char (*unreadable)[33]; /* stored sessions that could not be restored */
+    char (*unreadable)[SF_SESSION_ID_CAP]; /* stored sessions that could not be restored */
     int n_unreadable;
     int lists_hooked;      /* send_lists runs before the loop sleeps */
     char data_dir[1024];   /* the store's folder: its free space for /healthz */
@@ -158,7 +158,7 @@ struct session_job {
     sfp_buf stream_mesh;
     int mesh_ok, stream_ok;
     /* the edit's commit, made by the job once its pose is known good */
-    char session_id[33];
+    char session_id[SF_SESSION_ID_CAP];
     sf_store_edit record;
     sfp_buf record_state;
     int stored;            /* committed: the loop only makes it current */
@@ -1376,7 +1376,7 @@ static sf_code unreadable(sf_sessions *all, const char *id, const char *fmt, ...
     vsnprintf(why, sizeof why, fmt, ap);
     va_end(ap);
     fprintf(stderr, "sketchfaced: session %s: %s; not restored (the other sessions are)\n", id, why);
-    char (*more)[33] = realloc(all->unreadable, sizeof *more * (size_t)(all->n_unreadable + 1));
+    char (*more)[SF_SESSION_ID_CAP] = realloc(all->unreadable, sizeof *more * (size_t)(all->n_unreadable + 1));
     if (more) {
         all->unreadable = more;
         snprintf(all->unreadable[all->n_unreadable++], sizeof *more, "%s", id);
@@ -1532,11 +1532,15 @@ sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *prop
         free(s);
         return sf_fail(err, SF_ERR_NOMEM, "out of memory or entropy");
     }
-    if (proposed)
+    const char *home = all->srv->cfg.instance_name;
+    if (proposed) {
         snprintf(s->id, sizeof s->id, "%s", proposed);
-    else
-        for (int i = 0; i < 16; i++)
-            snprintf(s->id + 2 * i, 3, "%02x", raw[i]);
+    } else {
+        /* The home names the server that holds it: a proxy routes by it. */
+        int at = home ? snprintf(s->id, sizeof s->id, "%s.", home) : 0, bytes = home ? 12 : 16;
+        for (int i = 0; i < bytes; i++)
+            snprintf(s->id + at + 2 * i, 3, "%02x", raw[i]);
+    }
     s->entry = sf_entry_hold(e);
     s->all = all;
     s->created = wall_seconds();

@@ -40,8 +40,15 @@ int sf_sessions_storage(const sf_sessions *all, char *why, size_t cap, int64_t *
 /* 1 if id names a stored session that could not be restored at start. */
 int sf_sessions_unreadable(const sf_sessions *all, const char *id, size_t len);
 
+/* A session id's bytes, its NUL included, at most: a home (the server's
+ * --instance-name, up to 64), a dot and 24 hex digits. */
+#define SF_SESSION_ID_CAP 96
+
 /* A new session of e, stored, with the id proposed (a valid one: the
- * caller checks) or a random one. */
+ * caller checks), else a random one: 32 hex digits, or, where the server
+ * has an --instance-name, that name, a dot and 24 hex digits (96 random
+ * bits), so that a proxy can route the session to its home and say so when
+ * that server is down (deploy/nginx). */
 sf_code sf_sessions_create(sf_sessions *all, const sf_entry *e, const char *proposed,
                            sf_session **out, sf_error *err);
 /* Delete s from the store and the table; its participants are closed

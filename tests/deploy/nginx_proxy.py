@@ -44,7 +44,7 @@ class Nginx:
     streamed on .binary_port with proxy_protocol on, as
     deploy/nginx/sketchface-stream.conf has it (else .binary_port is None)."""
 
-    def __init__(self, backends, binary_backends=()):
+    def __init__(self, backends, binary_backends=(), homes=None):
         self.dir = tempfile.mkdtemp(prefix="sketchface-nginx-")
         self.cert = os.path.join(self.dir, "cert.pem")
         key = os.path.join(self.dir, "key.pem")
@@ -53,13 +53,19 @@ class Nginx:
                         "-keyout", key, "-out", self.cert],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         servers = "".join("        server 127.0.0.1:%d;\n" % p for p in backends)
+        # Each backend's own upstream and the map from its --instance-name
+        # (homes: name -> HTTP port), as deploy/nginx/sketchface.conf has them.
+        homes = homes or {}
+        home_upstreams = "".join("    upstream sketchface_home_%s {\n        server 127.0.0.1:%d;\n"
+                                 "        keepalive 8;\n    }\n" % (n, p) for n, p in homes.items())
+        home_map = "".join("        %s sketchface_home_%s;\n" % (n, n) for n in homes)
         # As root nginx would switch its workers to nobody, who can't read
         # this 0700 folder: keep them as the current user.
         user = "user %s;\n" % pwd.getpwuid(os.geteuid()).pw_name if os.geteuid() == 0 else ""
         for attempt in range(5):  # a free port can be taken before nginx binds it
             self.port, self.tls_port = free_port(), free_port()
             d = self.dir
-            stream = ""
+            stream = modules = ""
             self.binary_port = None
             if binary_backends and os.path.exists(STREAM_MODULE):
                 self.binary_port = free_port()
@@ -75,8 +81,8 @@ class Nginx:
     }}
 }}
 """
-                user = "load_module %s;\n%s" % (STREAM_MODULE, user)
-            conf = f"""{user}worker_processes 1;
+                modules = "load_module %s;\n" % STREAM_MODULE
+            conf = f"""{modules}{user}worker_processes 1;
 pid {d}/nginx.pid;
 error_log {d}/error.log warn;
 events {{ worker_connections 4096; }}
@@ -88,6 +94,9 @@ http {{
     uwsgi_temp_path {d}/uwsgi;
     scgi_temp_path {d}/scgi;
     include {ROUTING}/sketchface-maps.conf.inc;
+{home_upstreams}    map $sf_home $sf_session_upstream {{
+{home_map}        default sketchface_sessions;
+    }}
     upstream sketchface_sessions {{
         hash $sf_affinity consistent;
 {servers}        keepalive 8;

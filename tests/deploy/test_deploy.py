@@ -20,6 +20,8 @@ import ssl
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import unittest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -27,7 +29,7 @@ sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 import test_server as ts  # noqa: E402  (argv: BUILD_DIR CHARACTERS_DIR)
 from test_sessions import WS  # noqa: E402
-from nginx_proxy import Nginx  # noqa: E402
+from nginx_proxy import Nginx, free_port  # noqa: E402
 from one_character import one_character, shared_models  # noqa: E402
 
 DEPLOY = os.path.join(os.path.dirname(os.path.dirname(HERE)), "deploy")
@@ -54,7 +56,8 @@ class DeployTest(unittest.TestCase):
                                            "--proxy-protocol", "binary",
                                            "--max-participants", "400")
         cls.nginx = Nginx([s.http_port for s in cls.backends.values()],
-                          [s.binary_port for s in cls.backends.values()])
+                          [s.binary_port for s in cls.backends.values()],
+                          homes={n: s.http_port for n, s in cls.backends.items()})
         cls.tls = ssl.create_default_context(cafile=cls.nginx.cert)
 
     @classmethod
@@ -100,7 +103,8 @@ class DeployTest(unittest.TestCase):
         status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR}, tls=True)
         self.assertEqual(status, 201, doc)
         sid, home = doc["id"], h[INSTANCE]
-        self.assertRegex(sid, "^[0-9a-f]{32}$")  # nginx's $request_id
+        self.assertRegex(sid, r"^(alpha|beta)\.[0-9a-f]{24}$")
+        self.assertEqual(sid.split(".")[0], home)  # named after the backend that holds it
         a, home_a = self.join(sid, "alice", tls=True)
         b, home_b = self.join(sid, "bob", tls=False)
         self.assertEqual((home_a, home_b), (home, home))
@@ -159,9 +163,9 @@ class DeployTest(unittest.TestCase):
             status, h, doc = self.call("POST", "/v1/sessions", {"character": ts.CHAR})
             self.assertEqual(status, 201, doc)
             homes[doc["id"]] = h[INSTANCE]
-        # With consistent hashing over random ids, 16 sessions all on one of
-        # two backends has a chance of 2^-15.
+        # Created by the backend with the fewest connections: both get some.
         self.assertEqual(set(homes.values()), {"alpha", "beta"})
+        self.assertTrue(all(sid.startswith(home + ".") for sid, home in homes.items()))
         for sid, home in homes.items():
             status, h, _ = self.call("GET", "/v1/sessions/" + sid)
             self.assertEqual((status, h[INSTANCE]), (200, home))
@@ -229,6 +233,13 @@ class DeployTest(unittest.TestCase):
         self.assertEqual(direct.recv(100), b"")
         direct.close()
 
+    def test_an_id_without_a_home_keeps_the_hash(self):
+        # Ids of the earlier scheme (no home) are routed by the consistent
+        # hash of the id, as before: the backend the hash picks answers.
+        status, h, _ = self.call("GET", "/v1/sessions/0123456789abcdef0123456789abcdef")
+        self.assertEqual(status, 404)
+        self.assertIn(h[INSTANCE], ("alpha", "beta"))
+
     def test_systemd_unit(self):
         unit = os.path.join(DEPLOY, "sketchfaced.service")
         text = read(unit)
@@ -248,6 +259,26 @@ class DeployTest(unittest.TestCase):
                         if "sketchfaced.service" in line]
             self.assertEqual(problems, [], r.stdout + r.stderr)
 
+    def test_production_config_passes_nginx_t(self):
+        """deploy/nginx/sketchface.conf as installed (its includes, its
+        upstreams and home map) is one nginx accepts: `nginx -t`."""
+        nginx_dir = os.path.join(DEPLOY, "nginx")
+        text = read(os.path.join(nginx_dir, "sketchface.conf"))
+        key = os.path.join(self.nginx.dir, "key.pem")
+        text = (text.replace("/etc/nginx/conf.d/", nginx_dir + "/")
+                .replace("/etc/ssl/certs/sketchface.pem", self.nginx.cert)
+                .replace("/etc/ssl/private/sketchface.key", key))
+        with tempfile.TemporaryDirectory() as d:
+            with open(os.path.join(d, "sketchface.conf"), "w") as f:
+                f.write(text)
+            main = os.path.join(d, "nginx.conf")
+            with open(main, "w") as f:
+                f.write("pid %s/nginx.pid;\nerror_log %s/error.log;\nevents {}\n"
+                        "http { include %s/sketchface.conf; }\n" % (d, d, d))
+            r = subprocess.run(["nginx", "-t", "-p", d, "-c", main, "-e", d + "/error.log"],
+                               capture_output=True, text=True)
+            self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+
     def test_dockerfile_shape(self):
         text = read(os.path.join(DEPLOY, "Dockerfile"))
         froms = re.findall(r"(?m)^FROM\s+(\S+)", text)
@@ -257,6 +288,117 @@ class DeployTest(unittest.TestCase):
         self.assertIn("meson", text)
         self.assertIn("web/build.sh", text)  # the browser client's vendored modules
         self.assertRegex(text, r"(?m)^HEALTHCHECK")
+
+
+class BackendDeathTest(unittest.TestCase):
+    """Issue 20, item 5: a backend killed with -9 under load. Its sessions
+    answer 503 "session's server is down" through nginx (never another
+    backend's 404), sessions created meanwhile land on the survivor and are
+    named after it, posing goes on, and once the backend is back on its
+    port every acknowledged edit of every session is reachable through
+    nginx, each session on its own backend."""
+
+    def test_kill_9_under_load(self):
+        data = {n: tempfile.mkdtemp(prefix="sketchface-data-") for n in ("alpha", "beta")}
+        chars = one_character(ts.CHARACTERS)
+        ports = {n: free_port() for n in data}
+
+        def start(name):
+            return ts.Server("--data", data[name], "--instance-name", name, "--characters", chars,
+                             "--models", shared_models(ts.BUILD), "--trusted-proxy", "127.0.0.1/32",
+                             "--listen", "127.0.0.1:%d" % ports[name])
+
+        backends = {n: start(n) for n in data}
+        nginx = Nginx([ports[n] for n in data], homes=ports)
+        stop, load_errors, load_ok = threading.Event(), [], [0]
+
+        def load():  # stateless posing through nginx all along
+            while not stop.is_set():
+                try:
+                    c = http.client.HTTPConnection("127.0.0.1", nginx.port, timeout=20)
+                    c.request("POST", "/v1/characters/%s/pose" % ts.CHAR, json.dumps(ts.SMILE),
+                              {"Content-Type": "application/json"})
+                    r = c.getresponse()
+                    r.read()
+                    c.close()
+                    if r.status == 200:
+                        load_ok[0] += 1
+                    else:
+                        load_errors.append(r.status)
+                except OSError as e:
+                    load_errors.append(repr(e))
+
+        def call(method, path, doc=None):
+            c = http.client.HTTPConnection("127.0.0.1", nginx.port, timeout=20)
+            c.request(method, path, json.dumps(doc) if doc is not None else None,
+                      {"Content-Type": "application/json"} if doc is not None else {})
+            r = c.getresponse()
+            body = r.read()
+            c.close()
+            return r.status, {k.lower(): v for k, v in r.getheaders()}, body
+
+        acked = {}  # session id -> the seq of its last acknowledged edit
+
+        def edit_session(sid, n):
+            sock = socket.create_connection(("127.0.0.1", nginx.port), timeout=20)
+            ws = WS(None, "/v1/sessions/%s/ws" % sid, sock=sock)
+            self.assertEqual(ws.status, 101, ws.head)
+            ws.recv_state()
+            for i in range(n):
+                ws.send_json({"type": "keyframe_add", "ref": "k%d" % i, "time": 0.25 * (i + 1)})
+                m = ws.recv_json(("ack", "error"))
+                self.assertEqual(m["type"], "ack", m)
+                acked[sid] = m["seq"]
+            ws.close()
+
+        def create():
+            status, h, body = call("POST", "/v1/sessions", {"character": ts.CHAR})
+            self.assertEqual(status, 201, body)
+            return json.loads(body)["id"], h[INSTANCE]
+
+        loader = threading.Thread(target=load, daemon=True)
+        try:
+            before = [create() for _ in range(6)]
+            self.assertEqual({h for _, h in before}, {"alpha", "beta"})
+            for sid, _ in before:
+                edit_session(sid, 3)
+            loader.start()
+            time.sleep(0.5)
+            backends["alpha"].proc.kill()  # kill -9, edits and poses in flight
+            backends["alpha"].proc.wait()
+            # The outage: alpha's sessions say their server is down; beta's serve.
+            for sid, home in before:
+                status, h, body = call("GET", "/v1/sessions/" + sid)
+                if home == "alpha":
+                    self.assertEqual(status, 503, body)
+                    self.assertIn("session's server is down", json.loads(body)["error"])
+                    self.assertEqual(h.get("retry-after"), "5")
+                else:
+                    self.assertEqual((status, json.loads(body)["seq"]), (200, acked[sid]))
+            during = [create() for _ in range(4)]
+            self.assertEqual({h for _, h in during}, {"beta"})
+            self.assertTrue(all(sid.startswith("beta.") for sid, _ in during))
+            for sid, _ in during:
+                edit_session(sid, 2)
+            backends["alpha"] = start("alpha")  # back on its port, its database as it was
+            time.sleep(0.5)
+            stop.set()
+            loader.join(timeout=30)
+            # Every acknowledged edit of every session, each through its home.
+            for sid, home in before + during:
+                status, h, body = call("GET", "/v1/sessions/" + sid)
+                self.assertEqual((status, h[INSTANCE]), (200, home), body)
+                self.assertEqual(json.loads(body)["seq"], acked[sid], sid)
+            self.assertGreater(load_ok[0], 10)
+            # Posing never failed: a pose the dead backend never answered went to the other.
+            self.assertEqual(load_errors, [])
+        finally:
+            stop.set()
+            nginx.cleanup()
+            for s in backends.values():
+                s.stop()
+            for d in list(data.values()) + [chars]:
+                shutil.rmtree(d, ignore_errors=True)
 
 
 if __name__ == "__main__":
