@@ -12,7 +12,7 @@ add_test_setup('isolated', is_default : true,
   env : {'SKETCHFACE_DATA' : '/dev/null/tests-give-every-server---data'})
 test_args = ['-DCHARACTERS_DIR="' + characters_dir + '"']
 
-foreach t : ['character', 'mixtures', 'model']
+foreach t : ['character', 'feature_proposal', 'mixtures', 'model']
   exe = executable('test_' + t, 'test_' + t + '.c',
     c_args : test_args,
     link_with : test_util,

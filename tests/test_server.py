@@ -1164,6 +1164,41 @@ def grid_glb(n_poses=8, targets=True):
                      ["key_%d" % i for i in range(1, n_poses)])
 
 
+def shuffled_face_glb(seed=3):
+    """A face neither bundled character is: the two blended half and half,
+    pose for pose, as glTF shape keys (metres), its vertices in a shuffled
+    order (a topology no served character has). Returns the glb and perm
+    (perm[bundled vertex] = its index in the glb); the FPs the artists put
+    on both faces sit on the same vertices."""
+    import random
+    folder = os.path.join(CHARACTERS, CHAR)
+    other = os.path.join(CHARACTERS, "ict-identity-b")
+    with open(os.path.join(folder, "poses.tsv")) as f:
+        rows = [line.rstrip("\n").split("\t") for line in f][1:]
+    poses = [[tuple(0.5 * (a + b) for a, b in zip(p, q))
+              for p, q in zip(read_obj_vertices(os.path.join(folder, row[2])),
+                              read_obj_vertices(os.path.join(other, row[2])))]
+             for row in rows]
+    faces = []
+    with open(os.path.join(folder, rows[0][2])) as f:
+        for line in f:
+            if line.startswith("f "):
+                faces.append([int(x.split("/")[0]) - 1 for x in line.split()[1:]])
+    n = len(poses[0])
+    perm = list(range(n))
+    random.Random(seed).shuffle(perm)
+    def moved(pose):
+        out = [None] * n
+        for v, p in enumerate(pose):
+            out[perm[v]] = (p[0] / 100.0, p[1] / 100.0, p[2] / 100.0)
+        return out
+    neutral = moved(poses[0])
+    targets = [[tuple(a - b for a, b in zip(p, q)) for p, q in zip(moved(pose), neutral)]
+               for pose in poses[1:]]
+    tris = [(perm[f[0]], perm[f[k]], perm[f[k + 1]]) for f in faces for k in range(1, len(f) - 1)]
+    return morph_glb(neutral, targets, tris, [row[1] for row in rows[1:]]), perm
+
+
 class UploadTest(unittest.TestCase):
     """POST /v1/characters: a glTF with shape keys becomes a character while
     the server runs (FPs from a served character of the same topology, or
@@ -1271,6 +1306,9 @@ class UploadTest(unittest.TestCase):
         self.assertEqual(self.status("sheet")[1]["status"], "needs_features")
         self.assertEqual(post_json(self.port, "/v1/characters/sheet/pose", SMILE)[0], 409)
         self.assertEqual(request(self.port, "GET", "/v1/characters/sheet/features.tsv")[0], 409)
+        # A sheet is not a face: nothing proposed for it.
+        self.assertIn("nor a face that aligns", doc["message"])
+        self.assertEqual(request(self.port, "GET", "/v1/characters/sheet/proposal")[0], 404)
         # Features that don't fit: it waits for better ones, told why.
         bad = GRID_FEATURES.replace("\t30\t", "\t3000\t").encode()
         status, h, body = request(self.port, "PUT", "/v1/characters/sheet/features.tsv?wait=1", bad,
@@ -1293,6 +1331,55 @@ class UploadTest(unittest.TestCase):
         self.assertEqual(request(self.port, "PUT", "/v1/characters/sheet/features.tsv",
                                  GRID_FEATURES.encode())[0], 409)
         self.assertEqual(request(self.port, "DELETE", "/v1/characters/sheet")[0], 204)
+
+    def test_another_topology_gets_proposed_features(self):
+        """A face no served character shares the topology of: its FPs are
+        proposed from the bundled face that fits it best, with a confidence
+        each, checked against where the artist put them; the proposal PUT
+        back as it is trains the character, with contours derived on its
+        own edges."""
+        glb, perm = shuffled_face_glb()
+        status, h, body = self.upload("own-head", glb)
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"]), (202, "needs_features"), body)
+        self.assertRegex(doc["message"], r"proposed from ict-(generic|identity-b) \(fit")
+        self.assertIn("/features.html?character=own-head", doc["message"])
+        status, h, body = request(self.port, "GET", "/v1/characters/own-head/proposal")
+        self.assertEqual((status, h["content-type"]), (200, "application/json"), body)
+        prop = json.loads(body)
+        self.assertEqual(len(prop["feature_points"]), 46)
+        self.assertIn(prop["reference"], doc["message"])
+        self.assertEqual(len(prop["mesh"]["positions"]), 3 * len(perm))
+        self.assertLess(prop["fit_rms_cm"], 0.3)
+        truth = {}
+        with open(os.path.join(CHARACTERS, CHAR, "features.tsv")) as f:
+            for line in list(f)[1:]:
+                cols = line.split("\t")
+                truth[cols[0]] = perm[int(cols[3])]
+        pos = prop["mesh"]["positions"]
+        errors = []
+        for fp in prop["feature_points"]:
+            self.assertTrue(0 <= fp["confidence"] <= 1, fp)
+            self.assertEqual(fp["position"], pos[3 * fp["vertex"]:3 * fp["vertex"] + 3])
+            want = pos[3 * truth[fp["id"]]:3 * truth[fp["id"]] + 3]
+            errors.append(math.dist(want, fp["position"]))
+        self.assertLess(sum(errors) / len(errors), 0.2)  # cm: 0.10 measured
+        self.assertLess(max(errors), 0.8)                # 0.36 measured (a brow)
+        status, h, table = request(self.port, "GET", "/v1/characters/own-head/features.tsv")
+        self.assertEqual((status, h.get("x-sketchface-proposed")), (200, "1"))
+        self.assertEqual(len(table.decode().splitlines()), 47)
+        status, h, body = request(self.port, "PUT", "/v1/characters/own-head/features.tsv?wait=1",
+                                  table, {"Content-Type": "text/tab-separated-values"})
+        doc = json.loads(body)
+        self.assertEqual((status, doc["status"]), (201, "ready"), body)
+        status, h, contours = request(self.port, "GET", "/v1/characters/own-head/contours.tsv")
+        self.assertEqual(status, 200)
+        self.assertEqual(len(contours.decode().splitlines()), 1 + 6)  # every sketchable group
+        self.assertEqual(post_json(self.port, "/v1/characters/own-head/pose", SMILE)[0], 200)
+        self.assertEqual(request(self.port, "GET", "/v1/characters/own-head/proposal")[0], 404)
+        self.assertEqual(sorted(f for f in os.listdir(os.path.join(self.data, "characters"))
+                                if f.startswith("own-head")), ["own-head.skfm"])
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/own-head")[0], 204)
 
     def test_refusals(self):
         cases = [

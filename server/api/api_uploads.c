@@ -352,16 +352,43 @@ static void get_table(sf_conn *c, sf_http_request *r, const sf_entry *e, int con
     free(text);
 }
 
+/* The stored proposal of an upload waiting for its FPs (character_upload.c):
+ * 1 if it was sent. */
+static int send_proposal(sf_conn *c, sf_http_request *r, const char *id, int json)
+{
+    char dir[2048], path[4096];
+    uploads_dir(c->srv, dir, sizeof dir);
+    snprintf(path, sizeof path, "%s/%s%s", dir, id, json ? ".proposal.json" : ".proposed.tsv");
+    size_t n;
+    sf_error err = {0};
+    unsigned char *text = sf_file_read_all(path, &n, &err);
+    if (!text)
+        return 0;
+    sf_http_respond(c, r, 200, json ? SF_MEDIA_JSON : "text/tab-separated-values; charset=utf-8",
+                    text, n, json ? NULL : "X-Sketchface-Proposed: 1\r\n");
+    free(text);
+    return 1;
+}
+
 void sf_api_character_tables(sf_conn *c, sf_http_request *r, const char *id, const sf_entry *e,
                              const char *table)
 {
-    int contours = strcmp(table, "contours.tsv") == 0;
-    if (r->method == HTTP_PUT && !contours) {
+    int contours = strcmp(table, "contours.tsv") == 0, proposal = !strcmp(table, "proposal");
+    const sf_character_status *st = e ? NULL : sf_registry_status(c->srv->registry, id, strlen(id));
+    int waiting = st && atomic_load(&st->state) == SF_CHARACTER_NEEDS_FEATURES && !st->busy;
+    if (r->method == HTTP_PUT && !contours && !proposal) {
         put_features(c, r, id);
     } else if (r->method != HTTP_GET && r->method != HTTP_HEAD) {
-        sf_http_method_not_allowed(c, r, contours ? "GET, HEAD" : "GET, HEAD, PUT");
+        sf_http_method_not_allowed(c, r, contours || proposal ? "GET, HEAD" : "GET, HEAD, PUT");
+    } else if (proposal) { /* the JSON to check them by */
+        if (!waiting || !send_proposal(c, r, id, 1))
+            sf_http_respond_error(c, r, 404, "no proposal",
+                                  "only an upload waiting for its feature points "
+                                  "(needs_features) whose face aligns with a served one has "
+                                  "proposed ones");
+    } else if (waiting && !contours && send_proposal(c, r, id, 0)) {
+        /* its FPs as proposed: a features.tsv to PUT back as it is or edited */
     } else if (!e) {
-        const sf_character_status *st = sf_registry_status(c->srv->registry, id, strlen(id));
         if (st)
             respond_status(c, r, 409, st);
         else

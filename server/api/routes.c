@@ -41,6 +41,7 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     int animate = action_is(action, end, "animate"), basis = action_is(action, end, "basis.glb");
     const char *table = action_is(action, end, "features.tsv")   ? "features.tsv"
                         : action_is(action, end, "contours.tsv") ? "contours.tsv"
+                        : action_is(action, end, "proposal")     ? "proposal"
                                                                  : NULL;
     r->route = animate || action_is(action, end, "pose")        ? SF_ROUTE_POSE
                : basis || action_is(action, end, "mesh")          ? SF_ROUTE_MESH
@@ -49,7 +50,7 @@ static void character_routes(sf_conn *c, sf_http_request *r)
     if (r->route == SF_ROUTE_OTHER) {
         sf_http_respond_error(c, r, 404, "not found",
                               "routes under a character: /mesh, /pose, /animate, /basis.glb, "
-                              "/features.tsv, /contours.tsv");
+                              "/features.tsv, /contours.tsv, /proposal");
         return;
     }
     if (idl <= 0) {

@@ -707,6 +707,15 @@ void sf_character_free(sf_character *c)
     memset(c, 0, sizeof *c);
 }
 
+void sf_character_clear_features(sf_character *c)
+{
+    free(c->features);
+    for (int g = 0; c->groups && g < c->n_groups; g++)
+        free(c->groups[g].contour);
+    free(c->groups);
+    c->features = NULL, c->groups = NULL, c->n_features = c->n_groups = 0;
+}
+
 double *sf_character_feature_matrix(const sf_character *c)
 {
     int cols = 3 * c->n_features;
@@ -797,11 +806,7 @@ sf_code sf_character_copy_features(const sf_character *src, sf_character *dst, s
     if (dst->features || dst->groups)
         return sf_fail(err, SF_ERR_INVALID, "%s has its feature points already", dst->name);
     if (!copy_feature_tables(src, dst)) {
-        free(dst->features);
-        for (int g = 0; dst->groups && g < dst->n_groups; g++)
-            free(dst->groups[g].contour);
-        free(dst->groups);
-        dst->features = NULL, dst->groups = NULL, dst->n_features = dst->n_groups = 0;
+        sf_character_clear_features(dst);
         return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");
     }
     return SF_OK;

@@ -59,6 +59,9 @@ void sf_character_free(sf_character *c);
 sf_code sf_character_add_features(sf_character *c, const char *features_path,
                                   const char *contours_path, sf_error *err);
 
+/* Drop c's FPs, groups and contours (c keeps its meshes). */
+void sf_character_clear_features(sf_character *c);
+
 /* Rows of FP coordinates: out[p][3f + j] = pose p, feature f, axis j
  * (n_poses × 3·n_features, caller frees). */
 double *sf_character_feature_matrix(const sf_character *c);
