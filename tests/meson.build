@@ -138,7 +138,7 @@ test('sessions', python3,
 node = find_program('node', required : false)
 if node.found() and get_option('b_sanitize') == 'none'
   test('browser', node,
-    args : ['--test', files('browser/client.test.mjs')],
+    args : ['--test', files('browser/client.test.mjs', 'browser/features.test.mjs')],
     env : {'SKETCHFACED' : sketchfaced.full_path(), 'SKETCHFACE_CHARACTERS' : characters_dir,
            'SKETCHFACE_WEB' : meson.project_source_root() / 'web',
            'SKETCHFACE_ARTIFACTS' : meson.project_source_root() / 'tests' / 'artifacts'},

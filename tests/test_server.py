@@ -31,6 +31,7 @@ CHAR = "ict-generic"
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "support"))
 from morph_basis import Basis, decode_runs  # noqa: E402
 from glb_writer import morph_glb  # noqa: E402
+from shuffled_face import shuffled_face_glb  # noqa: E402
 # Trained models and the servers' data folders live in one temporary folder,
 # removed at exit (only the tests' own: never $HOME/.local/share/sketchface).
 SCRATCH = tempfile.mkdtemp(prefix="sketchface-test-")
@@ -1164,41 +1165,6 @@ def grid_glb(n_poses=8, targets=True):
                      ["key_%d" % i for i in range(1, n_poses)])
 
 
-def shuffled_face_glb(seed=3):
-    """A face neither bundled character is: the two blended half and half,
-    pose for pose, as glTF shape keys (metres), its vertices in a shuffled
-    order (a topology no served character has). Returns the glb and perm
-    (perm[bundled vertex] = its index in the glb); the FPs the artists put
-    on both faces sit on the same vertices."""
-    import random
-    folder = os.path.join(CHARACTERS, CHAR)
-    other = os.path.join(CHARACTERS, "ict-identity-b")
-    with open(os.path.join(folder, "poses.tsv")) as f:
-        rows = [line.rstrip("\n").split("\t") for line in f][1:]
-    poses = [[tuple(0.5 * (a + b) for a, b in zip(p, q))
-              for p, q in zip(read_obj_vertices(os.path.join(folder, row[2])),
-                              read_obj_vertices(os.path.join(other, row[2])))]
-             for row in rows]
-    faces = []
-    with open(os.path.join(folder, rows[0][2])) as f:
-        for line in f:
-            if line.startswith("f "):
-                faces.append([int(x.split("/")[0]) - 1 for x in line.split()[1:]])
-    n = len(poses[0])
-    perm = list(range(n))
-    random.Random(seed).shuffle(perm)
-    def moved(pose):
-        out = [None] * n
-        for v, p in enumerate(pose):
-            out[perm[v]] = (p[0] / 100.0, p[1] / 100.0, p[2] / 100.0)
-        return out
-    neutral = moved(poses[0])
-    targets = [[tuple(a - b for a, b in zip(p, q)) for p, q in zip(moved(pose), neutral)]
-               for pose in poses[1:]]
-    tris = [(perm[f[0]], perm[f[k]], perm[f[k + 1]]) for f in faces for k in range(1, len(f) - 1)]
-    return morph_glb(neutral, targets, tris, [row[1] for row in rows[1:]]), perm
-
-
 class UploadTest(unittest.TestCase):
     """POST /v1/characters: a glTF with shape keys becomes a character while
     the server runs (FPs from a served character of the same topology, or
@@ -1338,7 +1304,7 @@ class UploadTest(unittest.TestCase):
         each, checked against where the artist put them; the proposal PUT
         back as it is trains the character, with contours derived on its
         own edges."""
-        glb, perm = shuffled_face_glb()
+        glb, perm = shuffled_face_glb(CHARACTERS)
         status, h, body = self.upload("own-head", glb)
         doc = json.loads(body)
         self.assertEqual((status, doc["status"]), (202, "needs_features"), body)

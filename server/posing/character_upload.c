@@ -47,20 +47,24 @@ static double now_seconds(void)
 }
 
 /* The proposal for the guided page and the API (GET .../proposal): the
- * reference, the fit, each FP with its vertex, position and confidence,
+ * reference, the fit, each FP with its vertex, position, confidence and
+ * where the reference has it (on the reference's neutral, cm),
  * and the neutral mesh (cm to 1 µm, triangles) to place them on. */
-static json_t *proposal_json(const sf_character *c, const char *reference, const sf_fp_proposal *p)
+static json_t *proposal_json(const sf_character *c, const sf_model *ref, const sf_fp_proposal *p)
 {
+    const char *reference = ref->character.name;
     json_t *fps = json_array(), *pos = json_array(), *tris = json_array();
     for (int f = 0; f < c->n_features; f++) {
         const sf_feature *ft = &c->features[f];
         const double *x = c->poses + 3 * ft->vertex;
+        const double *y = ref->neutral + 3 * ref->character.features[f].vertex;
         json_array_append_new(
-            fps, json_pack("{s:s, s:s, s:s, s:i, s:b, s:b, s:f, s:[f,f,f]}", "id", ft->id, "name",
-                           ft->name, "group", c->groups[ft->group].name, "vertex", ft->vertex,
-                           "sketchable", ft->sketchable, "boundary", ft->boundary, "confidence",
-                           round(p->confidence[f] * 1000) / 1000, "position", round(x[0] * 1e4) / 1e4,
-                           round(x[1] * 1e4) / 1e4, round(x[2] * 1e4) / 1e4));
+            fps, json_pack("{s:s, s:s, s:s, s:i, s:b, s:b, s:f, s:[f,f,f], s:[f,f,f]}", "id",
+                           ft->id, "name", ft->name, "group", c->groups[ft->group].name, "vertex",
+                           ft->vertex, "sketchable", ft->sketchable, "boundary", ft->boundary,
+                           "confidence", round(p->confidence[f] * 1000) / 1000, "position",
+                           round(x[0] * 1e4) / 1e4, round(x[1] * 1e4) / 1e4,
+                           round(x[2] * 1e4) / 1e4, "reference_position", y[0], y[1], y[2]));
     }
     for (int i = 0; i < 3 * c->n_vertices; i++)
         json_array_append_new(pos, json_real(round(c->poses[i] * 1e4) / 1e4));
@@ -78,7 +82,7 @@ static json_t *proposal_json(const sf_character *c, const char *reference, const
 
 /* Store c's proposed FPs: <id>.proposed.tsv (a features.tsv to PUT back as
  * it is, or edited) and <id>.proposal.json. */
-static sf_code store_proposal(sf_upload *u, const sf_character *c, const char *reference,
+static sf_code store_proposal(sf_upload *u, const sf_character *c, const sf_model *ref,
                               const sf_fp_proposal *p)
 {
     char path[4096], *text = NULL;
@@ -90,7 +94,7 @@ static sf_code store_proposal(sf_upload *u, const sf_character *c, const char *r
     sf_code rc = ok ? sf_file_write_atomic(path, text, n, &u->err)
                     : sf_fail(&u->err, SF_ERR_NOMEM, "out of memory");
     free(text);
-    json_t *doc = rc == SF_OK ? proposal_json(c, reference, p) : NULL;
+    json_t *doc = rc == SF_OK ? proposal_json(c, ref, p) : NULL;
     text = doc ? json_dumps(doc, JSON_COMPACT | JSON_REAL_PRECISION(7)) : NULL;
     json_decref(doc);
     path_of(path, sizeof path, u->dir, u->id, ".proposal.json");
@@ -120,7 +124,7 @@ static sf_code propose_features(sf_upload *u, sf_character *c)
             if (p.confidence[f] < low)
                 low = p.confidence[f], lowest = f;
         if (fit < best) {
-            if (store_proposal(u, c, k->name, &p) != SF_OK) {
+            if (store_proposal(u, c, m, &p) != SF_OK) {
                 sf_fp_proposal_free(&p);
                 sf_character_clear_features(c);
                 return SF_ERR_IO;
