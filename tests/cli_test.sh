@@ -46,6 +46,13 @@ check "train --from-glb (shape keys, topology of a bundled face)" sh -c "'$bin/s
   grep -q 'ict-generic.s topology' '$tmp/err' && grep -q '36 poses' '$tmp/sum'"
 check "train --from-glb --features" "$bin/sketchface-train" -q --from-glb "$tmp/face.glb" --features "$chars/ict-generic/features.tsv" -o "$tmp/face2.skm"
 head -c 5000 "$tmp/face.glb" > "$tmp/cut.glb"
+# A new topology: FPs proposed from the bundled faces, then trained with them
+# (contours derived on its own edges); stdout stays the table with "-".
+python3 "$(dirname "$0")/support/shuffled_face.py" "$chars" "$tmp/own.glb"
+check "train --from-glb --propose-features (a new topology)" sh -c "'$bin/sketchface-train' --from-glb '$tmp/own.glb' --characters '$chars' --propose-features - > '$tmp/own.tsv' 2>'$tmp/err' &&
+  test \$(wc -l < '$tmp/own.tsv') -eq 47 && grep -q 'confidence' '$tmp/err' &&
+  '$bin/sketchface-train' -q --from-glb '$tmp/own.glb' --features '$tmp/own.tsv' -o '$tmp/own.skm'"
+check "train --propose-features needs --from-glb and no -o" sh -c "'$bin/sketchface-train' --propose-features x -o y '$chars/ict-generic' 2>/dev/null; test \$? -eq 2"
 check "train --from-glb: a truncated file refused" sh -c "! '$bin/sketchface-train' -q --from-glb '$tmp/cut.glb' -o '$tmp/x.skm' 2>'$tmp/err' && grep -q 'not a readable glTF' '$tmp/err'"
 check "train --from-glb: --features without it is a usage error" sh -c "'$bin/sketchface-train' --features x -o y '$chars/ict-generic' 2>/dev/null; test \$? -eq 2"
 # Whole FP poses as keyframes: the neutral's FPs (features.tsv vertices of the neutral mesh).

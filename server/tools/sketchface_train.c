@@ -13,6 +13,8 @@
 #include <sys/stat.h>
 
 #include "character.h"
+#include "character_tables.h"
+#include "feature_proposal.h"
 #include "gltf_import.h"
 #include "model.h"
 #include "model_file.h"
@@ -33,6 +35,7 @@ static void usage(FILE *f)
             "usage: sketchface-train CHARACTER_DIR -o FILE [options]\n"
             "       sketchface-train --from-glb FILE.glb [--features FEATURES.tsv]\n"
             "                        [--contours CONTOURS.tsv] -o FILE [options]\n"
+            "       sketchface-train --from-glb FILE.glb --propose-features OUT.tsv\n"
             "       sketchface-train --summary FILE\n"
             "  -o, --output FILE   model file to write\n"
             "  -q, --quiet         no progress output\n"
@@ -46,7 +49,12 @@ static void usage(FILE *f)
             "                      (shape key) an example pose, metres (docs/own-character.md)\n"
             "      --features F    its FPs (features.tsv); without it, those of the\n"
             "                      character in --characters of the same topology\n"
-            "      --contours C    its feature curves (contours.tsv; default: next to F)\n"
+            "      --contours C    its feature curves (contours.tsv; default: next to F;\n"
+            "                      none there: shortest edge paths through the FPs)\n"
+            "      --propose-features OUT  for a mesh of a new topology: write the FPs\n"
+            "                      of the best-fitting face in --characters, carried\n"
+            "                      onto it, to OUT (a features.tsv; - for stdout), each\n"
+            "                      FP's confidence to stderr, and exit (no training)\n"
             "      --characters D  where to look for a character of the same topology\n"
             "                      (default " SKETCHFACE_CHARACTERS_DIR ")\n"
             "      --summary FILE  print what a model file holds and exit\n"
@@ -90,7 +98,12 @@ static sf_code import_features(sf_character *c, const char *features, const char
                      "contours.tsv");
             contours = cpath;
         }
-        return sf_character_add_features(c, features, contours, err);
+        struct stat st;
+        int have_contours = stat(contours, &st) == 0;
+        sf_code rc = sf_character_add_features(c, features, contours, err);
+        if (rc == SF_OK && !have_contours)
+            rc = sf_features_derive_contours(c, err);
+        return rc;
     }
     /* In name order: where several share the topology, the first. */
     struct dirent **names = NULL;
@@ -128,6 +141,64 @@ static sf_code import_features(sf_character *c, const char *features, const char
                    c->n_vertices, c->n_faces);
 }
 
+/* import_glb's features when they are to be proposed: none read. */
+static const char PROPOSE[] = "";
+
+/* c's FPs proposed from the character in dir whose face fits c's best
+ * (feature_proposal.h), written to out as a features.tsv. */
+static sf_code propose(sf_character *c, const char *dir, const char *out, int quiet, sf_error *err)
+{
+    struct dirent **names = NULL;
+    int n = scandir(dir, &names, NULL, alphasort);
+    double best = -1;
+    sf_code rc = SF_OK;
+    for (int i = 0; i < n && rc == SF_OK; i++) {
+        char folder[768], features[1024];
+        int k = snprintf(folder, sizeof folder, "%s/%s", dir, names[i]->d_name);
+        snprintf(features, sizeof features, "%s/features.tsv", folder);
+        struct stat st;
+        sf_character ref;
+        if (names[i]->d_name[0] == '.' || k < 0 || (size_t)k >= sizeof folder ||
+            stat(features, &st) != 0 || sf_character_load(folder, &ref, NULL) != SF_OK)
+            continue;
+        sf_fp_proposal p;
+        sf_error why = {0};
+        if (sf_features_propose(&ref, ref.poses, c, &p, &why) != SF_OK) {
+            if (!quiet)
+                fprintf(stderr, "%s: %s\n", ref.name, why.message);
+            sf_character_free(&ref);
+            continue;
+        }
+        double fit = p.fit_rms_cm / p.scale;
+        if (!quiet)
+            fprintf(stderr, "%s: fits to %.3f cm (scale %.3f)\n", ref.name, p.fit_rms_cm, p.scale);
+        if (best < 0 || fit < best) {
+            best = fit;
+            FILE *f = strcmp(out, "-") ? fopen(out, "w") : stdout;
+            int ok = f && sf_character_write_features(c, f) == 0;
+            ok = f && (f == stdout ? fflush(f) : fclose(f)) == 0 && ok;
+            if (!ok)
+                rc = sf_fail(err, SF_ERR_IO, "%s: cannot write the proposal", out);
+            for (int j = 0; !quiet && ok && j < c->n_features; j++)
+                fprintf(stderr, "  %-6s %-16s vertex %6d  confidence %.2f\n", c->features[j].id,
+                        c->features[j].name, c->features[j].vertex, p.confidence[j]);
+        }
+        sf_fp_proposal_free(&p);
+        sf_character_clear_features(c);
+        sf_character_free(&ref);
+    }
+    for (int i = 0; i < n; i++)
+        free(names[i]);
+    free(names);
+    if (rc == SF_OK && best < 0)
+        rc = sf_fail(err, SF_ERR_INVALID, "%s: no face in %s aligns with this mesh (Y up, facing "
+                     "+Z): place its feature points by hand", c->name, dir);
+    if (rc == SF_OK && !quiet)
+        fprintf(stderr, "proposed feature points written to %s: check them, then train with "
+                "--features %s\n", out, out);
+    return rc;
+}
+
 /* FILE.glb as a character named after the file. */
 static sf_code import_glb(const char *glb, const char *features, const char *contours,
                           const char *dir, int quiet, sf_character *c, sf_error *err)
@@ -144,7 +215,8 @@ static sf_code import_glb(const char *glb, const char *features, const char *con
         *dot = 0;
     sf_code rc = sf_glb_read_character(data, n, name, SF_MIN_POSES, c, err);
     free(data);
-    if (rc == SF_OK && (rc = import_features(c, features, contours, dir, quiet, err)) != SF_OK)
+    if (rc == SF_OK && features != PROPOSE &&
+        (rc = import_features(c, features, contours, dir, quiet, err)) != SF_OK)
         sf_character_free(c);
     return rc;
 }
@@ -165,7 +237,7 @@ int main(int argc, char **argv)
 {
     sf_cli_name("sketchface-train");
     enum { OPT_FP_K = 256, OPT_FP_Q, OPT_DUAL_Q, OPT_MAP_K, OPT_SEED, OPT_SUMMARY, OPT_VERSION,
-           OPT_GLB, OPT_FEATURES, OPT_CONTOURS, OPT_CHARACTERS };
+           OPT_GLB, OPT_FEATURES, OPT_CONTOURS, OPT_CHARACTERS, OPT_PROPOSE };
     static const struct option longopts[] = {
         {"output", required_argument, NULL, 'o'},
         {"quiet", no_argument, NULL, 'q'},
@@ -181,11 +253,12 @@ int main(int argc, char **argv)
         {"features", required_argument, NULL, OPT_FEATURES},
         {"contours", required_argument, NULL, OPT_CONTOURS},
         {"characters", required_argument, NULL, OPT_CHARACTERS},
+        {"propose-features", required_argument, NULL, OPT_PROPOSE},
         {NULL, 0, NULL, 0}};
     sf_train_opts opts;
     sf_train_opts_default(&opts);
     const char *output = NULL, *summary = NULL, *glb = NULL, *features = NULL, *contours = NULL;
-    const char *characters = SKETCHFACE_CHARACTERS_DIR;
+    const char *characters = SKETCHFACE_CHARACTERS_DIR, *proposal = NULL;
     int quiet = 0, ch, v;
     opterr = 0;
     while ((ch = getopt_long(argc, argv, ":o:qh", longopts, NULL)) != -1) {
@@ -210,6 +283,7 @@ int main(int argc, char **argv)
         case OPT_FEATURES: features = optarg; break;
         case OPT_CONTOURS: contours = optarg; break;
         case OPT_CHARACTERS: characters = optarg; break;
+        case OPT_PROPOSE: proposal = optarg; break;
         default: return sf_cli_bad_option(ch, argv);
         }
     }
@@ -219,7 +293,9 @@ int main(int argc, char **argv)
         return sf_cli_usage_error("--features and --contours go with --from-glb");
     if (glb && optind != argc)
         return sf_cli_usage_error("--from-glb takes no CHARACTER_DIR ('%s')", argv[optind]);
-    if (glb && !output)
+    if (proposal && (!glb || features || output))
+        return sf_cli_usage_error("--propose-features goes with --from-glb, without --features or -o");
+    if (glb && !output && !proposal)
         return sf_cli_usage_error("missing -o FILE");
     if (!summary && !glb) {
         if (optind == argc)
@@ -248,10 +324,17 @@ int main(int argc, char **argv)
         fprintf(stderr, "loading %s\n", dir);
     }
     sf_character c;
-    if ((glb ? import_glb(glb, features, contours, characters, quiet, &c, &err)
+    if ((glb ? import_glb(glb, proposal ? PROPOSE : features, contours, characters, quiet, &c, &err)
              : sf_character_load(dir, &c, &err)) != SF_OK) {
         fprintf(stderr, "sketchface-train: %s\n", err.message);
         return 1;
+    }
+    if (proposal) {
+        sf_code rc = propose(&c, characters, proposal, quiet, &err);
+        sf_character_free(&c);
+        if (rc != SF_OK)
+            fprintf(stderr, "sketchface-train: %s\n", err.message);
+        return rc == SF_OK ? 0 : 1;
     }
     if (!quiet)
         fprintf(stderr, "training %s: %d poses, %d vertices, %d feature points\n",
