@@ -88,6 +88,33 @@ def connect(port, timeout=20):
     return s
 
 
+def read_chunked(sock, buf):
+    """A chunked body (RFC 9112 §7.1) to its last chunk: (body, rest). A
+    body cut before the 0-size chunk raises."""
+    body = b""
+
+    def need(n):
+        nonlocal buf
+        while len(buf) < n:
+            chunk = sock.recv(65536)
+            if not chunk:
+                raise EOFError("connection closed inside a chunked body")
+            buf += chunk
+
+    while True:
+        while b"\r\n" not in buf:
+            need(len(buf) + 1)
+        line, buf = buf.split(b"\r\n", 1)
+        size = int(line.split(b";")[0], 16)
+        need(size + 2)
+        if buf[size:size + 2] != b"\r\n":
+            raise ValueError("a chunk without its CRLF")
+        body += buf[:size]
+        buf = buf[size + 2:]
+        if size == 0:
+            return body, buf
+
+
 def read_response(sock, buf=b""):
     """One HTTP response from sock: (status, headers, body, rest)."""
     while b"\r\n\r\n" not in buf:
@@ -104,6 +131,8 @@ def read_response(sock, buf=b""):
         headers[k.strip().lower()] = v.strip()
     if status == 100:
         return read_response(sock, buf)
+    if headers.get("transfer-encoding") == "chunked":
+        return (status, headers) + read_chunked(sock, buf)
     n = int(headers.get("content-length", "0"))
     while len(buf) < n:
         chunk = sock.recv(65536)

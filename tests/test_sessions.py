@@ -10,6 +10,7 @@ keyframes, slow consumers, bad frames, persistence across kill -9.
 import base64
 import hashlib
 import json
+import re
 import os
 import signal
 import socket
@@ -427,6 +428,84 @@ class SessionTest(unittest.TestCase):
             t.join()
         self.assertEqual(results, [200] * 4)
         self.assertLess(worst, 0.5, "/healthz waited %.2f s" % worst)
+
+    def test_draco_frames_are_streamed(self):
+        """577 Draco frames come as they are encoded (chunked, in parts):
+        the first bytes long before the last; an HTTP/1.0 client gets them
+        to the close; a client that stops reading holds the encoding back
+        (one part queued, not the reply) and one that leaves mid-stream
+        costs nothing after."""
+        keys = {"keyframes": [{"time": 0, "pose": "neutral"}, {"time": 1.2, "pose": "smile"},
+                              {"time": 2.4, "pose": "surprise"}]}
+        path = "/v1/characters/%s/animate?fps=240" % CHAR
+        body = json.dumps(keys).encode()
+        head = ("POST %s HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                "Accept: application/x-sketchface\r\nContent-Length: %d\r\n\r\n" % (path, len(body)))
+        sock = socket.create_connection(("127.0.0.1", self.srv.http_port), timeout=30)
+        t0 = time.time()
+        sock.sendall(head.encode() + body)
+        first = sock.recv(65536)
+        ttfb = time.time() - t0
+        status, h, data, _ = ts.read_response(sock, first)
+        total = time.time() - t0
+        sock.close()
+        self.assertEqual((status, h["transfer-encoding"], h["x-sketchface-frames"]), (200, "chunked", "577"))
+        self.assertNotIn("content-length", h)
+        self.assertEqual(self.frame_ids(data), list(range(577)))
+        self.assertLess(ttfb, total / 4, "first bytes %.3f s, all %.3f s" % (ttfb, total))
+        # HTTP/1.0: no chunks, the body runs to the close; the same frames.
+        sock = socket.create_connection(("127.0.0.1", self.srv.http_port), timeout=30)
+        sock.sendall(head.replace("HTTP/1.1", "HTTP/1.0").encode() + body)
+        raw = b""
+        while True:
+            chunk = sock.recv(1 << 20)
+            if not chunk:
+                break
+            raw += chunk
+        sock.close()
+        head10, body10 = raw.split(b"\r\n\r\n", 1)
+        self.assertIn(b"Connection: close", head10)
+        self.assertNotIn(b"Transfer-Encoding", head10)
+        self.assertEqual(self.frame_ids(body10), list(range(577)))  # (timings differ)
+        # A client that reads nothing: the server stops encoding once a part
+        # waits on it (frames encoded so far well short of the reply), and
+        # goes on when it reads.
+        sock = socket.create_connection(("127.0.0.1", self.srv.http_port), timeout=30)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+        before = self.frames_encoded()
+        sock.sendall(head.encode() + body)
+        time.sleep(1.5)  # all 577 take ~1 s to encode on two cores
+        stalled = self.frames_encoded() - before
+        self.assertLess(stalled, 400, "%d frames encoded for a client reading nothing" % stalled)
+        self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
+        status, h, late, _ = ts.read_response(sock)
+        self.assertEqual(self.frame_ids(late), list(range(577)))
+        sock.close()
+        # One that leaves mid-stream: its job is dropped, the server goes on.
+        for _ in range(3):
+            sock = socket.create_connection(("127.0.0.1", self.srv.http_port), timeout=30)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+            sock.sendall(head.encode() + body)
+            sock.recv(1000)
+            sock.close()
+        time.sleep(0.3)
+        self.assertEqual(http(self.srv, "GET", "/healthz")[0], 200)
+
+    def frame_ids(self, data):
+        """The request ids of back-to-back POSE_REPLY frames, all of data."""
+        ids, at = [], 0
+        while at < len(data):
+            magic, _, typ, _, rid, length = struct.unpack_from("<4sBBHII", data, at)
+            self.assertEqual((magic, typ), (b"SKFP", 0x82))
+            ids.append(rid)
+            at += 16 + length
+        self.assertEqual(at, len(data))
+        return ids
+
+    def frames_encoded(self):
+        """Draco animation frames the server encoded so far (its /metrics)."""
+        text = http(self.srv, "GET", "/metrics")[1].decode()
+        return int(re.search(r"(?m)^sketchface_animation_frames_total (\d+)$", text).group(1))
 
     def test_animation_draco_frames(self):
         """Accept: application/x-sketchface: one POSE_REPLY frame per animation

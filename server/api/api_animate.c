@@ -24,6 +24,10 @@ static const char *const offers[] = {SF_MEDIA_GLB, SF_MEDIA_JSON, SF_MEDIA_FRAME
 
 /* Draco frames cost ~1-5 ms each: a bound keeps one reply to seconds. */
 #define MAX_DRACO_FRAMES 600
+/* Draco frames are streamed in parts of about this many bytes (~16 frames
+ * of the bundled face): the next part is encoded once the client has read
+ * most of what is queued, so a reply holds one part in memory. */
+#define PART_BYTES (256u << 10)
 
 /* An animation reply, built on a compute thread (a 600-frame Draco reply,
  * or a 256-keyframe JSON one, used to stall the event loop for seconds):
@@ -40,8 +44,14 @@ typedef struct anim_job {
     int status;
     const char *error;
     sf_error err;
-    sfp_buf body;
+    sfp_buf body;               /* all of it, or (Draco frames) the part made last */
     char headers[128];
+    /* Draco frames: the frames, the next to encode, the mesh being made */
+    sf_anim_frames frames;
+    int next_frame;
+    int counted;                /* frames already in the metrics */
+    int streaming;              /* its head went out: parts follow */
+    sf_pose_outcome o;
 } anim_job;
 
 static int fail(anim_job *j, int status, const char *error)
@@ -136,60 +146,68 @@ static void frames_json(anim_job *j)
     sf_anim_frames_free(&f);
 }
 
-/* Frame i's mesh is posed from its own FPs (as `sketchface animate
- * --obj-dir`), or blended from the keyframes' own meshes where they have
- * them (a session's), and Draco-encoded; the frames go back to back,
- * request id i. */
-static void frames_sketchface(anim_job *j)
+/* The frames' timing and the buffers every part reuses; 0 on failure. */
+static int frames_start(anim_job *j)
 {
     const sf_keyframes *k = &j->k;
-    const sf_entry *e = j->entry;
-    sf_anim_frames f;
-    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &f, &j->err) !=
-        SF_OK) {
-        fail(j, 400, "bad animation");
-        return;
-    }
-    if (f.n_frames > MAX_DRACO_FRAMES) {
+    const sf_model *m = &j->entry->model;
+    if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &j->frames,
+                                  &j->err) != SF_OK)
+        return fail(j, 400, "bad animation"), 0;
+    if (j->frames.n_frames > MAX_DRACO_FRAMES) {
         sf_fail(&j->err, SF_ERR_INVALID,
                 "%d frames; Draco frames are limited to %d: lower fps, or ask for glTF",
-                f.n_frames, MAX_DRACO_FRAMES);
-        fail(j, 400, "too many frames");
-        sf_anim_frames_free(&f);
-        return;
+                j->frames.n_frames, MAX_DRACO_FRAMES);
+        return fail(j, 400, "too many frames"), 0;
     }
+    j->o.result.component = -1; /* no FP-model component: a blend of keyframes */
+    j->o.result.fps = malloc(sizeof(double) * (size_t)k->dim);
+    j->o.result.vertices = malloc(sizeof(double) * 3 * (size_t)m->character.n_vertices);
+    if (!j->o.result.fps || !j->o.result.vertices)
+        return fail(j, 503, "out of memory"), 0;
+    snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\nX-Sketchface-Frames: %d\r\n",
+             j->frames.n_frames);
+    return 1;
+}
+
+/* The next part of the Draco frames: frame i's mesh is posed from its own
+ * FPs (as `sketchface animate --obj-dir`), or blended from the keyframes'
+ * own meshes where they have them (a session's), and Draco-encoded; the
+ * frames go back to back, request id i. */
+static void frames_sketchface(anim_job *j)
+{
+    if (!j->o.result.vertices && !frames_start(j))
+        return;
+    const sf_keyframes *k = &j->k;
+    const sf_entry *e = j->entry;
     const sf_model *m = &e->model;
-    sf_pose_outcome o = {0};
-    o.result.component = -1; /* no FP-model component: a blend of keyframes */
-    o.result.fps = malloc(sizeof(double) * (size_t)k->dim);
-    o.result.vertices = malloc(sizeof(double) * 3 * (size_t)m->character.n_vertices);
+    const sf_anim_frames *f = &j->frames;
+    sf_pose_outcome *o = &j->o;
     sfp_pose_request want = {.mesh_format = SFP_MESH_DRACO};
-    j->status = o.result.fps && o.result.vertices ? 200 : 503;
-    for (int i = 0; i < f.n_frames && j->status == 200; i++) {
+    j->body.len = 0;
+    for (; j->next_frame < f->n_frames && j->status == 200 && j->body.len < PART_BYTES;
+         j->next_frame++) {
+        int i = j->next_frame;
         double t0 = sf_monotonic_seconds();
-        sf_spline_blend(f.weights + (size_t)i * k->n, k->n, k->values, k->dim, o.result.fps);
+        sf_spline_blend(f->weights + (size_t)i * k->n, k->n, k->values, k->dim, o->result.fps);
         if (k->meshes) /* the FP → mesh map is affine: a blend of the keyframes' meshes */
-            sf_spline_blend(f.weights + (size_t)i * k->n, k->n, k->meshes,
-                            3 * m->character.n_vertices, o.result.vertices);
-        else if (sf_model_fps_to_mesh(m, o.result.fps, o.result.vertices, &j->err) != SF_OK)
+            sf_spline_blend(f->weights + (size_t)i * k->n, k->n, k->meshes,
+                            3 * m->character.n_vertices, o->result.vertices);
+        else if (sf_model_fps_to_mesh(m, o->result.fps, o->result.vertices, &j->err) != SF_OK)
             j->status = 500;
-        o.stage_seconds[2] = sf_monotonic_seconds() - t0;
-        o.mesh.len = 0;
+        o->stage_seconds[2] = sf_monotonic_seconds() - t0;
+        o->mesh.len = 0;
         if (j->status == 200 &&
-            sf_pose_encode_mesh(e, o.result.vertices, SF_MESH_FORMAT_DRACO, &o.mesh,
-                                &o.stage_seconds[3], &j->err) != SF_OK)
+            sf_pose_encode_mesh(e, o->result.vertices, SF_MESH_FORMAT_DRACO, &o->mesh,
+                                &o->stage_seconds[3], &j->err) != SF_OK)
             j->status = 500;
         if (j->status == 200)
-            sf_frame_pose_reply(&j->body, (uint32_t)i, e, &want, &o);
+            sf_frame_pose_reply(&j->body, (uint32_t)i, e, &want, o);
     }
     if (j->body.failed && j->status == 200)
         j->status = 503;
     if (j->status != 200)
         j->error = "animation frames failed";
-    snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\nX-Sketchface-Frames: %d\r\n",
-             f.n_frames);
-    sf_pose_outcome_free(&o);
-    sf_anim_frames_free(&f);
 }
 
 static void frames_glb(anim_job *j)
@@ -229,6 +247,26 @@ static void anim_run(sf_job *job)
         frames_glb(j);
 }
 
+/* Draco frames: queue the part made, and have the next made once the
+ * client has read most of it. 1 while parts are still to come. */
+static int stream_part(anim_job *j, sf_conn *c, sf_http_request *r)
+{
+    if (!j->streaming && j->status == 200) {
+        sf_http_stream_begin(c, r, 200, offers[j->offer], j->headers);
+        j->streaming = 1;
+    }
+    if (j->status == 200)
+        sf_http_stream_write(c, r, j->body.data, j->body.len);
+    c->srv->metrics.animation_frames += (uint64_t)(j->next_frame - j->counted);
+    j->counted = j->next_frame;
+    if (j->status == 200 && j->next_frame < j->frames.n_frames && !r->head) {
+        sf_conn_job_resume_when_drained(c, c->srv->pool, &j->job);
+        return 1;
+    }
+    sf_http_stream_end(c, r, j->status == 200);
+    return 0;
+}
+
 static void anim_done(sf_job *job)
 {
     anim_job *j = (anim_job *)job;
@@ -236,15 +274,23 @@ static void anim_done(sf_job *job)
     if (c) {
         c->job = NULL;
         sf_http_request *r = sf_http_current_request(c);
-        if (j->status != 200)
+        if (j->offer == 2 && (j->streaming || j->status == 200)) {
+            if (stream_part(j, c, r)) {
+                sf_conn_progress(c); /* write it; the job comes back when drained */
+                return;
+            }
+        } else if (j->status != 200) {
             sf_http_respond_error(c, r, j->status, j->error,
                                   j->status == 503 && !j->err.message[0] ? "out of memory"
                                                                         : j->err.message);
-        else
+        } else {
             sf_http_respond(c, r, 200, offers[j->offer], j->body.data, j->body.len, j->headers);
+        }
     }
     sf_keyframes_free(&j->k);
     sfp_buf_free(&j->body);
+    sf_anim_frames_free(&j->frames);
+    sf_pose_outcome_free(&j->o);
     sf_entry_release(j->entry);
     free(j);
     if (c)

@@ -149,6 +149,7 @@ static int on_headers_complete(http_parser *p)
     r->method = p->method;
     r->method_name = http_method_str(p->method);
     r->head = p->method == HTTP_HEAD;
+    r->http_1_1 = p->http_major > 1 || (p->http_major == 1 && p->http_minor >= 1);
     r->target = h->head;
     r->target_len = strlen(h->head);
     r->n_headers = h->n_headers;
@@ -401,31 +402,83 @@ const sf_conn_proto sf_http_proto = {
     .refuse = http_refuse,
 };
 
-void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
-                     const void *body, size_t body_len, const char *extra_headers)
+/* The status line and headers; framing: "Content-Length: N" or
+ * "Transfer-Encoding: chunked" (or nothing: to the close). */
+static void put_head(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
+                     const char *framing, int keep, const char *extra_headers)
 {
     char head[2048];
-    int keep = r->keep_alive && !c->srv->draining;
     const char *instance = c->srv->cfg.instance_name;
     int n = snprintf(head, sizeof head,
                      "HTTP/1.1 %d %s\r\nServer: sketchface\r\n%s%s%sContent-Type: %s\r\n"
-                     "Content-Length: %zu\r\nConnection: %s\r\n%s%s\r\n",
+                     "%s%sConnection: %s\r\n%s%s\r\n",
                      status, http_reason(status), instance ? "X-Sketchface-Instance: " : "",
-                     instance ? instance : "", instance ? "\r\n" : "", content_type, body_len,
-                     keep ? "keep-alive" : "close", extra_headers ? extra_headers : "", r->cors);
+                     instance ? instance : "", instance ? "\r\n" : "", content_type, framing,
+                     *framing ? "\r\n" : "", keep ? "keep-alive" : "close",
+                     extra_headers ? extra_headers : "", r->cors);
     if (n < 0 || (size_t)n >= sizeof head)
         n = snprintf(head, sizeof head, "HTTP/1.1 500 Internal Server Error\r\n"
                                         "Content-Length: 0\r\nConnection: close\r\n\r\n");
     sfp_put_bytes(&c->out, head, (size_t)n);
-    if (!r->head && body_len)
-        sfp_put_bytes(&c->out, body, body_len);
-    if (!keep)
-        sf_conn_close_after_write(c);
+}
+
+/* The request is answered: its metrics and access log line. */
+static void answered(sf_conn *c, const sf_http_request *r, int status, size_t body_len)
+{
     double seconds = sf_monotonic_seconds() - r->started;
     sf_metrics_request(&c->srv->metrics, r->route, status, seconds);
     sf_access_log(c, r->method_name ? r->method_name : "-", r->target ? r->target : "-",
                   r->target ? r->target_len : 1, status, body_len, seconds);
-    sf_conn_client_end(c); /* the request is answered (a WebSocket keeps its place) */
+    sf_conn_client_end(c); /* (a WebSocket keeps its place) */
+}
+
+void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
+                     const void *body, size_t body_len, const char *extra_headers)
+{
+    int keep = r->keep_alive && !c->srv->draining;
+    char length[40];
+    snprintf(length, sizeof length, "Content-Length: %zu", body_len);
+    put_head(c, r, status, content_type, length, keep, extra_headers);
+    if (!r->head && body_len)
+        sfp_put_bytes(&c->out, body, body_len);
+    if (!keep)
+        sf_conn_close_after_write(c);
+    answered(c, r, status, body_len);
+}
+
+void sf_http_stream_begin(sf_conn *c, sf_http_request *r, int status, const char *content_type,
+                          const char *extra_headers)
+{
+    int keep = r->keep_alive && !c->srv->draining && r->http_1_1;
+    r->keep_alive = keep;
+    r->streamed = 0;
+    r->stream_status = status;
+    put_head(c, r, status, content_type,
+             r->head ? "" : r->http_1_1 ? "Transfer-Encoding: chunked" : "", keep, extra_headers);
+}
+
+void sf_http_stream_write(sf_conn *c, sf_http_request *r, const void *data, size_t len)
+{
+    if (r->head || !len)
+        return;
+    r->streamed += len;
+    if (r->http_1_1) {
+        char size[24];
+        int n = snprintf(size, sizeof size, "%zx\r\n", len);
+        sfp_put_bytes(&c->out, size, (size_t)n);
+    }
+    sfp_put_bytes(&c->out, data, len);
+    if (r->http_1_1)
+        sfp_put_bytes(&c->out, "\r\n", 2);
+}
+
+void sf_http_stream_end(sf_conn *c, sf_http_request *r, int ok)
+{
+    if (ok && r->http_1_1 && !r->head)
+        sfp_put_bytes(&c->out, "0\r\n\r\n", 5);
+    if (!ok || !r->keep_alive)
+        sf_conn_close_after_write(c);
+    answered(c, r, r->stream_status, r->streamed);
 }
 
 /* JSON string contents with quotes, backslashes and control bytes escaped. */

@@ -32,6 +32,9 @@ typedef struct sf_http_request {
     size_t body_len;
     int keep_alive;
     int head;                   /* HEAD: headers only */
+    int http_1_1;               /* HTTP/1.1 or later: a streamed reply may be chunked */
+    size_t streamed;            /* body bytes of a streamed reply so far (sf_http_stream_*) */
+    int stream_status;          /* and its status */
     double started;             /* monotonic seconds at the first byte */
     sf_route route;             /* set by the router, for metrics */
     char cors[320];             /* CORS headers every reply carries (http_cors.h) */
@@ -57,6 +60,16 @@ const char *sf_http_header_value(const sf_http_request *r, const char *name);
 /* Queue a complete response. extra_headers: "Name: value\r\n" lines or NULL. */
 void sf_http_respond(sf_conn *c, const sf_http_request *r, int status, const char *content_type,
                      const void *body, size_t body_len, const char *extra_headers);
+
+/* A reply whose body is made in parts (an animation, streamed as its frames
+ * are encoded): the head now, then each part, then the end. Chunked to an
+ * HTTP/1.1 client; to an HTTP/1.0 one, the body runs to the close. end
+ * with ok 0 (a part failed after the 200 went out) closes the connection
+ * without the last chunk, so the client sees the body cut, not complete. */
+void sf_http_stream_begin(sf_conn *c, sf_http_request *r, int status, const char *content_type,
+                          const char *extra_headers);
+void sf_http_stream_write(sf_conn *c, sf_http_request *r, const void *data, size_t len);
+void sf_http_stream_end(sf_conn *c, sf_http_request *r, int ok);
 
 /* Queue {"error": error, "detail": detail} with status. */
 void sf_http_respond_error(sf_conn *c, const sf_http_request *r, int status, const char *error,

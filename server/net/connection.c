@@ -230,6 +230,12 @@ void sf_conn_free(sf_conn *c)
         if (c->proto)
             c->proto->free(c);
     }
+    if (c->parked) { /* not in the pool: nothing else will call it */
+        sf_job *j = c->parked;
+        c->parked = c->job = NULL;
+        j->owner = NULL;
+        j->done(j);
+    }
     if (c->job)
         c->job->owner = NULL; /* its reply is dropped when it comes back */
     free(c->next_ctx);
@@ -398,6 +404,23 @@ static void feed(sf_conn *c)
     c->feeding = 0;
 }
 
+static int drained(const sf_conn *c)
+{
+    return sf_conn_pending(c) < c->srv->cfg.max_output_bytes / 2;
+}
+
+void sf_conn_job_resume_when_drained(sf_conn *c, struct sf_pool *pool, sf_job *j)
+{
+    j->owner = c;
+    c->job = j;
+    if (drained(c)) {
+        sf_pool_submit(pool, j);
+        return;
+    }
+    c->parked = j;
+    c->parked_pool = pool;
+}
+
 /* Let the protocol consume input, write, and resume a paused reader once
  * its replies have drained. Returns 0 if the connection was freed. */
 static int conn_progress(sf_conn *c)
@@ -417,6 +440,11 @@ static int conn_progress(sf_conn *c)
         size_t queued = sf_conn_pending(c);
         if (!conn_write(c))
             return 0;
+        if (c->parked && drained(c)) { /* the next part of a streamed reply */
+            sf_job *j = c->parked;
+            c->parked = NULL;
+            sf_pool_submit(c->parked_pool, j);
+        }
         if (queued && !sf_conn_pending(c) && !c->close_after_write && !c->read_paused && !c->job) {
             /* Drained: a protocol that pushes (WebSocket) may have more. */
             feed(c);

@@ -68,6 +68,9 @@ struct sf_conn {
     int lingering;               /* closing: draining unread input first */
     int counted;                 /* holds a slot in the connection limits */
     sf_job *job;                 /* a request computing off the loop: read nothing more */
+    sf_job *parked;              /* c->job between parts of a streamed reply (waits for
+                                    the output to drain) */
+    struct sf_pool *parked_pool; /* where it goes back */
     int input_held;              /* the protocol parses no more input for now: read nothing */
     int feeding;                 /* inside proto->feed: sf_conn_progress waits for it */
     sf_conn *prev, *next;        /* the server's list of connections */
@@ -120,6 +123,14 @@ sf_conn *sf_conn_new_detached(sf_server *s, const sf_service *service);
  * written (may be NULL). Returns 1 while the connection would stay open,
  * 0 once it asked to close (it is not freed: call sf_conn_free). */
 int sf_conn_pump(sf_conn *c, const void *data, size_t len, sfp_buf *written);
+
+/* A reply computed in parts (a streamed animation): c's job j goes back to
+ * pool once c's queued output is under half of --max-output-bytes (at once
+ * if it is already), so a slow reader holds one part in memory, not the
+ * whole reply, and a fast one never waits. c still reads nothing; if it
+ * closes first (the write timeout cuts a reader that stopped), j's done()
+ * runs with its owner NULL. */
+void sf_conn_job_resume_when_drained(sf_conn *c, struct sf_pool *pool, sf_job *j);
 
 /* Bytes queued and not yet written. */
 size_t sf_conn_pending(const sf_conn *c);

@@ -105,6 +105,10 @@ void sf_metrics_render(const sf_metrics *m, sfp_buf *out)
              "sketchface_session_mesh_encodes_total{mesh=\"full\"} %llu\n"
              "sketchface_session_mesh_encodes_total{mesh=\"stream\"} %llu\n",
         (unsigned long long)m->session_encodes[0], (unsigned long long)m->session_encodes[1]);
+    put(out, "# HELP sketchface_animation_frames_total Draco animation frames encoded and queued.\n"
+             "# TYPE sketchface_animation_frames_total counter\n"
+             "sketchface_animation_frames_total %llu\n",
+        (unsigned long long)m->animation_frames);
     if (m->store_bytes > 0) {
         put(out, "# HELP sketchface_store_write_failures_total Writes to the sessions' store that failed.\n"
                  "# TYPE sketchface_store_write_failures_total counter\n"

@@ -39,6 +39,7 @@ typedef struct sf_metrics {
     /* Session states' pose frames encoded: [0] the full mesh, [1] a pose
      * stream point cloud (each once per state at most, for everyone). */
     uint64_t session_encodes[2];
+    uint64_t animation_frames;   /* Draco animation frames encoded for a connection */
     int64_t store_bytes; /* the sessions' database, read at each scrape (0: none) */
     int64_t store_free_bytes; /* free space in its folder, at each scrape (-1: unknown) */
     uint64_t store_failures;  /* its writes failed since start, at each scrape */
