@@ -178,6 +178,14 @@ size_t sfp_frame_begin(sfp_buf *b, sfp_type type, uint32_t request_id)
     return offset;
 }
 
+void sfp_frame_set_flags(sfp_buf *b, size_t frame_offset, uint16_t flags)
+{
+    if (b->failed || frame_offset > b->len || b->len - frame_offset < SFP_HEADER_SIZE)
+        return;
+    b->data[frame_offset + 6] = (unsigned char)flags;
+    b->data[frame_offset + 7] = (unsigned char)(flags >> 8);
+}
+
 void sfp_frame_end(sfp_buf *b, size_t frame_offset)
 {
     if (b->failed || frame_offset > b->len ||
@@ -687,6 +695,14 @@ void sfp_encode_pose_reply(sfp_buf *b, uint32_t request_id, const sfp_pose_reply
     sfp_put_u8(b, r->mesh_format);
     sfp_put_u32(b, r->mesh_size);
     sfp_put_bytes(b, r->mesh, r->mesh_size);
+    if (r->n_rig > 0) { /* version 2: the rig's weights */
+        if (!b->failed)
+            b->data[f + 4] = SFP_VERSION_2;
+        sfp_put_u16(b, r->n_rig);
+        for (uint16_t i = 0; i < r->n_rig; i++)
+            sfp_put_f32(b, r->rig_weights[i]);
+        sfp_put_f32(b, r->rig_residual_cm);
+    }
     sfp_frame_end(b, f);
 }
 
@@ -694,13 +710,14 @@ void sfp_encode_pose_reply(sfp_buf *b, uint32_t request_id, const sfp_pose_reply
 typedef struct pose_reply_fill {
     int16_t *point_feature;
     sfp_placed *placed;
+    float *rig;
 } pose_reply_fill;
 
 typedef struct pose_reply_counts {
     size_t points, placed;
 } pose_reply_counts;
 
-static sfp_status walk_pose_reply(reader *r, sfp_pose_reply *m,
+static sfp_status walk_pose_reply(reader *r, uint8_t version, sfp_pose_reply *m,
                                   const pose_reply_fill *fill, pose_reply_counts *c)
 {
     TRY(get_u16(r, &m->component));
@@ -755,15 +772,36 @@ static sfp_status walk_pose_reply(reader *r, sfp_pose_reply *m,
     TRY(take(r, m->mesh_size, &m->mesh));
     if (m->mesh_size == 0)
         m->mesh = NULL;
+    if (version >= SFP_VERSION_2) {
+        TRY(get_u16(r, &m->n_rig));
+        TRY(check_count(r, m->n_rig, 4));
+        if (fill)
+            m->rig_weights = m->n_rig ? fill->rig : NULL;
+        for (uint16_t i = 0; i < m->n_rig; i++) {
+            float w;
+            TRY(get_f32s(r, &w, 1));
+            if (fill)
+                m->rig_weights[i] = w;
+        }
+        TRY(get_f32s(r, &m->rig_residual_cm, 1));
+    }
     return check_end(r);
 }
 
 sfp_status sfp_decode_pose_reply(const void *payload, size_t n, sfp_pose_reply *m)
 {
+    return sfp_decode_pose_reply_version(payload, n, SFP_VERSION, m);
+}
+
+sfp_status sfp_decode_pose_reply_version(const void *payload, size_t n, uint8_t version,
+                                         sfp_pose_reply *m)
+{
     memset(m, 0, sizeof *m);
+    if (version < SFP_VERSION || version > SFP_VERSION_2)
+        return SFP_BAD_VERSION;
     reader r = reader_of(payload, n);
     pose_reply_counts c;
-    sfp_status s = walk_pose_reply(&r, m, NULL, &c);
+    sfp_status s = walk_pose_reply(&r, version, m, NULL, &c);
     if (s != SFP_OK) {
         memset(m, 0, sizeof *m);
         return s;
@@ -773,6 +811,7 @@ sfp_status sfp_decode_pose_reply(const void *payload, size_t n, sfp_pose_reply *
     size_t strokes_at = block_add(&b, m->n_strokes, sizeof *m->strokes, &overflow);
     size_t placed_at = block_add(&b, c.placed, sizeof(sfp_placed), &overflow);
     size_t fps_at = block_add(&b, m->n_features, 3 * sizeof(float), &overflow);
+    size_t rig_at = block_add(&b, m->n_rig, sizeof(float), &overflow);
     size_t labels_at = block_add(&b, c.points, sizeof(int16_t), &overflow);
     if ((s = block_alloc(&b, overflow)) != SFP_OK) {
         memset(m, 0, sizeof *m);
@@ -782,9 +821,9 @@ sfp_status sfp_decode_pose_reply(const void *payload, size_t n, sfp_pose_reply *
     m->fps = block_at(&b, fps_at, m->n_features);
     m->storage_ = b.base;
     pose_reply_fill fill = {block_at(&b, labels_at, c.points),
-                            block_at(&b, placed_at, c.placed)};
+                            block_at(&b, placed_at, c.placed), block_at(&b, rig_at, m->n_rig)};
     r = reader_of(payload, n);
-    return walk_pose_reply(&r, m, &fill, &c); /* valid: cannot fail */
+    return walk_pose_reply(&r, version, m, &fill, &c); /* valid: cannot fail */
 }
 
 void sfp_pose_reply_free(sfp_pose_reply *m)

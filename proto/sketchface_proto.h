@@ -104,6 +104,11 @@ void sfp_buf_free(sfp_buf *b);
  * sfp_frame_end. Returns the frame's offset in b. A payload-less request
  * (SFP_LIST_CHARACTERS) is sfp_frame_begin then sfp_frame_end. */
 size_t sfp_frame_begin(sfp_buf *b, sfp_type type, uint32_t request_id);
+/* Set the header flags of the frame at frame_offset (after encoding it). */
+void sfp_frame_set_flags(sfp_buf *b, size_t frame_offset, uint16_t flags);
+/* POSE header flag: reply with the rig's weights (a version-2 POSE_REPLY).
+ * A server that does not know it ignores it and replies in version 1. */
+#define SFP_FLAG_RIG_WEIGHTS 0x0001u
 void sfp_frame_end(sfp_buf *b, size_t frame_offset);
 /* Primitive writers (little-endian). */
 void sfp_put_u8(sfp_buf *b, uint8_t v);
@@ -225,10 +230,22 @@ typedef struct sfp_pose_reply {
     uint8_t mesh_format;
     uint32_t mesh_size;
     const unsigned char *mesh;  /* points into the payload */
+    /* Version 2 (asked for by SFP_FLAG_RIG_WEIGHTS; zero before): the rig's
+     * targets' weights in [0, 1] (the character's example poses after the
+     * neutral, CHARACTERS order) that best reproduce the mesh, and the RMS
+     * distance (cm) they leave. */
+    uint16_t n_rig;
+    float *rig_weights;
+    float rig_residual_cm;
     void *storage_;
 } sfp_pose_reply;
 
+/* Version 2 when r->n_rig > 0, else version 1. */
 void sfp_encode_pose_reply(sfp_buf *b, uint32_t request_id, const sfp_pose_reply *r);
+/* The payload of a frame of the given header version (1 or 2). */
+sfp_status sfp_decode_pose_reply_version(const void *payload, size_t n, uint8_t version,
+                                         sfp_pose_reply *m);
+/* A version-1 payload. */
 sfp_status sfp_decode_pose_reply(const void *payload, size_t n, sfp_pose_reply *m);
 void sfp_pose_reply_free(sfp_pose_reply *m);
 

@@ -562,6 +562,19 @@ static void live(int http_port, int binary_port)
     }
     sfc_pose_result_free(&rh);
     sfc_pose_result_free(&rb);
+    /* The rig's weights (SFP_FLAG_RIG_WEIGHTS): one per example pose, in [0, 1],
+     * the same over both transports, the mesh as asked. */
+    CHECK(sfc_pose_flags(h, ch->id, &req, SFP_FLAG_RIG_WEIGHTS, &rh, &err) == SFC_OK);
+    CHECK(sfc_pose_flags(b, ch->id, &req, SFP_FLAG_RIG_WEIGHTS, &rb, &err) == SFC_OK);
+    if (rh.payload_ && rb.payload_) {
+        CHECK(rh.reply.n_rig == ch->n_poses - 1 && rb.reply.n_rig == rh.reply.n_rig);
+        for (int i = 0; i < rh.reply.n_rig; i++)
+            CHECK(rh.reply.rig_weights[i] >= 0 && rh.reply.rig_weights[i] <= 1 &&
+                  rh.reply.rig_weights[i] == rb.reply.rig_weights[i]);
+        CHECK(rh.reply.mesh_size == ch->n_vertices * 12 && rh.reply.rig_residual_cm >= 0);
+    }
+    sfc_pose_result_free(&rh);
+    sfc_pose_result_free(&rb);
     /* Error replies leave the connection usable. */
     sfc_request_set_view(&req, "sideways");
     CHECK(sfc_pose(h, ch->id, &req, &rh, &err) == SFC_ERR_SERVER && err.status == 400);

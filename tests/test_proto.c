@@ -137,6 +137,48 @@ static sfp_pose_reply sample_pose_reply(void)
     return r;
 }
 
+/* Version 2: the rig's weights after the mesh, asked for by the request's
+ * header flag; a version-1 decoder calls those bytes trailing, and every
+ * shorter payload is truncated. */
+static void test_pose_reply_v2_rig_weights(void **state)
+{
+    (void)state;
+    static float w[3] = {0.0f, 1.0f, 0.25f};
+    sfp_pose_reply r = sample_pose_reply();
+    r.n_rig = 3;
+    r.rig_weights = w;
+    r.rig_residual_cm = 0.0625f;
+    sfp_buf b = {0};
+    sfp_encode_pose_reply(&b, 9, &r);
+    sfp_header h;
+    assert_int_equal(sfp_header_decode(b.data, b.len, 1 << 20, &h), SFP_OK);
+    assert_int_equal(h.version, SFP_VERSION_2);
+    const unsigned char *payload = b.data + SFP_HEADER_SIZE;
+    sfp_pose_reply m;
+    assert_int_equal(sfp_decode_pose_reply_version(payload, h.length, 2, &m), SFP_OK);
+    assert_int_equal(m.n_rig, 3);
+    assert_memory_equal(m.rig_weights, w, sizeof w);
+    assert_true(m.rig_residual_cm == 0.0625f);
+    assert_int_equal(m.mesh_size, sizeof raw_mesh);
+    sfp_pose_reply_free(&m);
+    assert_int_equal(sfp_decode_pose_reply(payload, h.length, &m), SFP_TRAILING);
+    for (size_t cut = h.length - 18; cut < h.length; cut++)
+        assert_int_equal(sfp_decode_pose_reply_version(payload, cut, 2, &m), SFP_TRUNCATED);
+    assert_int_equal(sfp_decode_pose_reply_version(payload, h.length, 3, &m), SFP_BAD_VERSION);
+    /* Without weights: version 1, as before. */
+    r.n_rig = 0;
+    sfp_buf v1 = {0};
+    sfp_encode_pose_reply(&v1, 9, &r);
+    assert_int_equal(v1.data[4], SFP_VERSION);
+    assert_int_equal(v1.len, b.len - 2 - 3 * 4 - 4);
+    /* The request's flag, set on an encoded frame. */
+    sfp_frame_set_flags(&v1, 0, SFP_FLAG_RIG_WEIGHTS);
+    assert_int_equal(sfp_header_decode(v1.data, v1.len, 1 << 20, &h), SFP_OK);
+    assert_int_equal(h.flags, SFP_FLAG_RIG_WEIGHTS);
+    sfp_buf_free(&b);
+    sfp_buf_free(&v1);
+}
+
 static sfp_mesh_request sample_mesh_request(void)
 {
     sfp_mesh_request r = {str_of("ict-identity-b"), str_of("smile"), SFP_MESH_RAW};
@@ -1716,6 +1758,7 @@ int main(void)
         cmocka_unit_test(test_pose_request_round_trip),
         cmocka_unit_test(test_pose_request_empty),
         cmocka_unit_test(test_pose_reply_round_trip),
+        cmocka_unit_test(test_pose_reply_v2_rig_weights),
         cmocka_unit_test(test_mesh_round_trips),
         cmocka_unit_test(test_characters_round_trip),
         cmocka_unit_test(test_minimal_elements),

@@ -1003,6 +1003,35 @@ class ServerTest(unittest.TestCase):
         self.assertTrue(all(0.0 <= x <= 1.0 for x in w.values()))
         self.assertLess(sum(x for k, x in w.items() if k != top), 0.05)
         self.assertLess(doc["rig_residual_cm"], 0.01)
+        # In the binary protocol: the request's header flag SFP_FLAG_RIG_WEIGHTS
+        # (1) gives a version-2 POSE_REPLY with them after the (here absent) mesh.
+        order = [f["id"] for f in json.loads(request(self.port, "GET", "/v1/characters/" + CHAR)[2])["feature_points"]]
+        given = [(order.index(k), xyz) for k, xyz in fps]
+        body = MAGIC + struct.pack("<BBHII", 1, 2, 1, 7, 0)
+        payload = pose_payload(fixed=given, mesh_format=0)
+        body = body[:12] + struct.pack("<I", len(payload)) + payload
+        status, h, reply = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR, body,
+                                   {"Content-Type": "application/x-sketchface"})
+        self.assertEqual(status, 200)
+        version, ftype = reply[4], reply[5]
+        self.assertEqual((version, ftype), (2, 0x82))
+        rep = parse_pose_reply(reply[16:])
+        self.assertEqual((rep["mesh_format"], len(rep["mesh"]), rep["trailing"]), (0, 0, 2 + 4 * 35 + 4))
+        tail = reply[len(reply) - rep["trailing"]:]
+        n_rig, = struct.unpack_from("<H", tail)
+        bw = struct.unpack_from("<%df" % n_rig, tail, 2)
+        residual, = struct.unpack_from("<f", tail, 2 + 4 * n_rig)
+        names = json.loads(request(self.port, "GET", "/v1/characters/" + CHAR)[2])["poses"][1:]
+        self.assertEqual(n_rig, 35)
+        self.assertLess(max(abs(bw[i] - w[names[i]]) for i in range(35)), 1e-5)
+        self.assertLess(residual, 0.01)
+        # Not with morph weights as the mesh (they are another basis's).
+        payload = pose_payload(fixed=given, mesh_format=4)
+        body = MAGIC + struct.pack("<BBHII", 1, 2, 1, 8, len(payload)) + payload
+        status, h, reply = request(self.port, "POST", "/v1/characters/%s/pose" % CHAR, body,
+                                   {"Content-Type": "application/x-sketchface"})
+        self.assertEqual((status, reply[5]), (400, 0xff))
+        self.assertIn(b"mesh_format 0 to 3", reply)
         # Only with a JSON reply, and only "rig".
         for q, accept in (("weights=rig", "application/x-draco"), ("weights=all", "application/json")):
             status = request(self.port, "POST", "/v1/characters/%s/pose?%s" % (CHAR, q),
@@ -1171,7 +1200,24 @@ GRID_FEATURES = ("id\tname\tgroup\tvertex\tsketchable\tboundary\n"
                  "9.15\tnose_bridge\tnose\t3\t0\t0\n")
 
 
-def grid_glb(n_poses=8, targets=True):
+def glb_parts(data):
+    """A GLB's JSON document and BIN chunk."""
+    js_len = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + js_len])
+    at = 20 + js_len
+    bin_len = struct.unpack_from("<I", data, at)[0]
+    return doc, data[at + 8:at + 8 + bin_len]
+
+
+def glb_floats(doc, binary, accessor):
+    """A float accessor's values (tightly packed views, as sketchface writes them)."""
+    a = doc["accessors"][accessor]
+    v = doc["bufferViews"][a["bufferView"]]
+    n = a["count"] * {"SCALAR": 1, "VEC2": 2, "VEC3": 3}[a["type"]]
+    return list(struct.unpack_from("<%df" % n, binary, v.get("byteOffset", 0) + a.get("byteOffset", 0)))
+
+
+def grid_glb(n_poses=8, targets=True, uvs=None):
     """A 6×6 vertex sheet (a topology no bundled face has) with n_poses - 1
     shape keys mixing three smooth modes, in metres."""
     import random
@@ -1191,7 +1237,7 @@ def grid_glb(n_poses=8, targets=True):
             a = r * GRID + c
             tris += [(a, a + 1, a + 1 + GRID), (a, a + 1 + GRID, a + GRID)]
     return morph_glb(neutral, shapes if targets else [], tris,
-                     ["key_%d" % i for i in range(1, n_poses)])
+                     ["key_%d" % i for i in range(1, n_poses)], uvs=uvs)
 
 
 class UploadTest(unittest.TestCase):
@@ -1375,6 +1421,40 @@ class UploadTest(unittest.TestCase):
         self.assertEqual(sorted(f for f in os.listdir(os.path.join(self.data, "characters"))
                                 if f.startswith("own-head")), ["own-head.skfm"])
         self.assertEqual(request(self.port, "DELETE", "/v1/characters/own-head")[0], 204)
+
+    def test_texture_coordinates_reach_the_exports(self):
+        """A glTF's TEXCOORD_0 comes back in the plain glTF pose, the
+        animation glTF and the OBJ, vertex for vertex (so a textured face
+        keeps its texture; the model file keeps them: tests/test_model.c)."""
+        uvs = [((v % GRID) / (GRID - 1.0), 1.0 - (v // GRID) / (GRID - 1.0)) for v in range(GRID * GRID)]
+        self.assertEqual(self.upload("textured", grid_glb(uvs=uvs))[0], 202)
+        status, h, body = request(self.port, "PUT", "/v1/characters/textured/features.tsv?wait=1",
+                                  GRID_FEATURES.encode(), {"Content-Type": "text/tab-separated-values"})
+        self.assertEqual(status, 201, body)
+        want = [c for t in uvs for c in t]
+        for path in ("/v1/characters/textured/mesh?pose=key_2&gltf=plain",):
+            status, h, glb = request(self.port, "GET", path, headers={"Accept": "model/gltf-binary"})
+            self.assertEqual(status, 200, glb[:200])
+            doc, binary = glb_parts(glb)
+            attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+            got = glb_floats(doc, binary, attrs["TEXCOORD_0"])
+            self.assertEqual(len(got), len(want))
+            self.assertLess(max(abs(a - b) for a, b in zip(got, want)), 1e-6)
+        keys = {"keyframes": [{"time": 0, "pose": "key_1"}, {"time": 1, "pose": "key_3"}]}
+        status, h, glb = post_json(self.port, "/v1/characters/textured/animate?fps=4", keys,
+                                   accept="model/gltf-binary")
+        self.assertEqual(status, 200, glb[:200])
+        doc, binary = glb_parts(glb)
+        got = glb_floats(doc, binary, doc["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_0"])
+        self.assertLess(max(abs(a - b) for a, b in zip(got, want)), 1e-6)
+        status, h, obj = request(self.port, "GET", "/v1/characters/textured/mesh?pose=key_2",
+                                 headers={"Accept": "model/obj"})
+        lines = obj.decode().splitlines()
+        vt = [tuple(float(x) for x in l.split()[1:]) for l in lines if l.startswith("vt ")]
+        self.assertEqual(len(vt), GRID * GRID)
+        self.assertLess(max(abs(a - u) + abs(b - (1 - v)) for (a, b), (u, v) in zip(vt, uvs)), 1e-5)
+        self.assertTrue(all("/" in l for l in lines if l.startswith("f ")))
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/textured")[0], 204)
 
     def test_refusals(self):
         cases = [

@@ -138,13 +138,14 @@ sfc_code sfc_list_characters(sfc_client *c, sfc_characters *out, sfc_error *err)
 typedef struct pose_ctx {
     const char *character;
     const sfp_pose_request *req;
+    uint16_t flags;
     sfc_pose_result *out;
 } pose_ctx;
 
-static sfc_code decode_pose_reply(unsigned char *payload, size_t n, sfc_pose_result *out,
-                                  sfc_error *err)
+static sfc_code decode_pose_reply(unsigned char *payload, size_t n, uint8_t version,
+                                  sfc_pose_result *out, sfc_error *err)
 {
-    sfp_status st = sfp_decode_pose_reply(payload, n, &out->reply);
+    sfp_status st = sfp_decode_pose_reply_version(payload, n, version, &out->reply);
     if (st != SFP_OK) {
         memset(&out->reply, 0, sizeof out->reply);
         return sfc_fail(err, SFC_ERR_PROTOCOL, "pose reply: %s", sfp_status_message(st));
@@ -163,13 +164,14 @@ static sfc_code pose_exchange(sfc_client *c, void *ctx, int64_t deadline, sfc_er
         req.character.s = x->character;
         req.character.len = (uint16_t)strlen(x->character);
         sfp_encode_pose_request(&b, id, &req);
+        sfp_frame_set_flags(&b, 0, x->flags);
         unsigned char *payload;
         size_t n;
         if ((rc = check_buf(&b, err)) != SFC_OK ||
             (rc = sfc_binary_call(c, &b, id, SFP_POSE_REPLY, &payload, &n, deadline, err)) !=
                 SFC_OK)
             goto done;
-        if ((rc = decode_pose_reply(payload, n, x->out, err)) == SFC_OK)
+        if ((rc = decode_pose_reply(payload, n, c->reply_version, x->out, err)) == SFC_OK)
             x->out->payload_ = payload;
         else
             free(payload);
@@ -177,6 +179,7 @@ static sfc_code pose_exchange(sfc_client *c, void *ctx, int64_t deadline, sfc_er
         req.character.s = ""; /* the URL names it */
         req.character.len = 0;
         sfp_encode_pose_request(&frame, id, &req);
+        sfp_frame_set_flags(&frame, 0, x->flags);
         sfp_buf path = {0};
         sfp_put_bytes(&path, "/v1/characters/", 15);
         sfc_http_put_escaped(&path, x->character);
@@ -204,8 +207,8 @@ static sfc_code pose_exchange(sfc_client *c, void *ctx, int64_t deadline, sfc_er
             rc = sfc_http_error(&r, err);
         } else if (h.type != SFP_POSE_REPLY) {
             rc = sfc_fail(err, SFC_ERR_PROTOCOL, "pose reply: a frame of type 0x%02x", h.type);
-        } else if ((rc = decode_pose_reply(r.body + SFP_HEADER_SIZE, h.length, x->out, err)) ==
-                   SFC_OK) {
+        } else if ((rc = decode_pose_reply(r.body + SFP_HEADER_SIZE, h.length, h.version, x->out,
+                                           err)) == SFC_OK) {
             x->out->payload_ = r.body;
             r.body = NULL;
         }
@@ -229,6 +232,12 @@ static sfc_code check_character(const char *character, sfc_error *err)
 sfc_code sfc_pose(sfc_client *c, const char *character, const sfp_pose_request *req,
                   sfc_pose_result *out, sfc_error *err)
 {
+    return sfc_pose_flags(c, character, req, 0, out, err);
+}
+
+sfc_code sfc_pose_flags(sfc_client *c, const char *character, const sfp_pose_request *req,
+                        uint16_t flags, sfc_pose_result *out, sfc_error *err)
+{
     memset(out, 0, sizeof *out);
     if (!req)
         return sfc_fail(err, SFC_ERR_INVALID, "no request given");
@@ -248,7 +257,7 @@ sfc_code sfc_pose(sfc_client *c, const char *character, const sfp_pose_request *
     for (int s = 0; s < req->n_strokes; s++)
         if (req->strokes[s].n && !req->strokes[s].uv)
             return sfc_fail(err, SFC_ERR_INVALID, "stroke %d has no points", s);
-    pose_ctx x = {character, req, out};
+    pose_ctx x = {character, req, flags, out};
     return run(c, pose_exchange, &x, err);
 }
 

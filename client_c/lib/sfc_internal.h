@@ -21,6 +21,7 @@ struct sfc_client {
     int timeout_ms;
     uint32_t next_id;             /* binary request ids */
     int reused;                   /* a reply was already read on this connection */
+    uint8_t reply_version; /* the header version of the last binary reply */
     int got_reply_bytes;          /* the current call received some reply bytes */
 };
 

@@ -84,5 +84,6 @@ sfc_code sfc_binary_call(sfc_client *c, const sfp_buf *req, uint32_t req_id, sfp
     }
     *payload = p;
     *payload_len = h.length;
+    c->reply_version = h.version;
     return SFC_OK;
 }

@@ -142,6 +142,11 @@ typedef struct sfc_pose_result {
  * caller frees out with sfc_pose_result_free; on failure out is zeroed. */
 sfc_code sfc_pose(sfc_client *c, const char *character, const sfp_pose_request *req,
                   sfc_pose_result *out, sfc_error *err);
+/* The same with the request's header flags: SFP_FLAG_RIG_WEIGHTS fills
+ * reply.n_rig and reply.rig_weights (the rig's targets' weights, from a
+ * server that knows the flag; an older one leaves n_rig 0). */
+sfc_code sfc_pose_flags(sfc_client *c, const char *character, const sfp_pose_request *req,
+                        uint16_t flags, sfc_pose_result *out, sfc_error *err);
 void sfc_pose_result_free(sfc_pose_result *r);
 
 /* ---- Training meshes ---- */

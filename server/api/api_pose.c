@@ -23,19 +23,16 @@ static const sf_mesh_format offer_format[N_OFFERS] = {
 
 /* ?weights=rig: the rig's targets (for the bundled characters, the example
  * poses) weighted in [0, 1] to reproduce the pose's mesh, by bounded least
- * squares, and how far that mesh is from the pose (RMS, cm). */
-static void add_rig_weights(json_t *doc, const sf_entry *e, const double *vertices)
+ * squares (fitted with the pose, pose_job.c), and how far that mesh is from
+ * the pose (RMS, cm). */
+static void add_rig_weights(json_t *doc, const sf_entry *e, const sf_pose_outcome *o)
 {
-    const sf_model *m = &e->model;
-    double w[64], rms;
-    if (!vertices || sf_regions_rig_weights(&m->regions, m->neutral, vertices,
-                                            m->character.n_vertices, w, &rms, NULL) != SF_OK)
-        return;
     json_t *weights = json_object();
-    for (int i = 0; i < m->regions.n_ex; i++)
-        json_object_set_new(weights, m->character.pose_names[i + 1], json_real(w[i]));
+    for (int i = 0; i < o->n_rig; i++)
+        json_object_set_new(weights, e->model.character.pose_names[i + 1],
+                            json_real(o->rig_weights[i]));
     json_object_set_new(doc, "rig_weights", weights);
-    json_object_set_new(doc, "rig_residual_cm", json_real(rms));
+    json_object_set_new(doc, "rig_residual_cm", json_real(o->rig_residual_cm));
 }
 
 /* ?mesh=weights with a JSON reply: the basis's tag and every weight. */
@@ -60,7 +57,7 @@ static void json_reply(sf_pose_job *j, sf_conn *c)
     } else if (j->offer == OFFER_JSON) {
         json_t *doc = sf_pose_outcome_json(j->entry, j->req, &j->outcome);
         if (doc && j->rig)
-            add_rig_weights(doc, j->entry, j->outcome.result.vertices);
+            add_rig_weights(doc, j->entry, &j->outcome);
         if (doc && j->outcome.result.weights)
             add_morph_weights(doc, j->entry, j->outcome.result.weights);
         sf_http_respond_json(c, r, 200, doc);
@@ -170,7 +167,7 @@ static void pose_from_frame(sf_conn *c, sf_http_request *r, const char *id, size
                                        "this route takes SFP_POSE frames");
     } else {
         sf_pose_job *j;
-        status = sf_frame_pose_job(&reply, h.request_id, h.version, c->srv->registry, id, id_len,
+        status = sf_frame_pose_job(&reply, &h, c->srv->registry, id, id_len,
                                    r->body + SFP_HEADER_SIZE, h.length, &j);
         if (j) {
             j->reply = frame_reply;

@@ -85,8 +85,7 @@ static int answer(sf_conn *c, const sfp_header *h, const unsigned char *payload)
         return 200;
     case SFP_POSE: {
         sf_pose_job *j;
-        int status = sf_frame_pose_job(&c->out, h->request_id, h->version, reg, "", 0, payload,
-                                       h->length, &j);
+        int status = sf_frame_pose_job(&c->out, h, reg, "", 0, payload, h->length, &j);
         if (j) {
             j->reply = pose_reply;
             sf_pose_job_submit(j, c);

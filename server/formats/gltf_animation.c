@@ -134,6 +134,9 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     set(prim, "attributes", attrs, &bad);
     set(attrs, "POSITION", json_integer(0), &bad);
     set(attrs, "NORMAL", json_integer(4 + T), &bad);
+    int uvs = a->character->uvs != NULL, n_views = 5 + 2 * T + uvs;
+    if (uvs) /* the character's texture coordinates: the last accessor */
+        set(attrs, "TEXCOORD_0", json_integer(5 + 2 * T), &bad);
     set(prim, "indices", json_integer(1), &bad);
     set(prim, "material", json_integer(0), &bad);
     set(prim, "mode", json_integer(SF_GL_TRIANGLES), &bad);
@@ -174,13 +177,15 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
      * the numbering above stays as it was). */
     for (int i = 0; i <= T; i++)
         append(accessors, accessor(4 + T + i, SF_GL_FLOAT, nv, "VEC3", NULL, NULL, 0, &bad), &bad);
+    if (uvs)
+        append(accessors, accessor(5 + 2 * T, SF_GL_FLOAT, nv, "VEC2", NULL, NULL, 0, &bad), &bad);
     set(root, "materials", json_pack("[{s:s, s:{s:[f,f,f,f], s:f, s:f}}]", "name", "skin",
                                      "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62, 0.52,
                                      1.0, "metallicFactor", 0.0, "roughnessFactor", 0.6),
         &bad);
     set(root, "bufferViews", views, &bad);
     size_t offset = 0;
-    for (int v = 0; v < 5 + 2 * T; v++) {
+    for (int v = 0; v < n_views; v++) {
         int tgt = v == 1 ? SF_GL_ELEMENT_ARRAY_BUFFER
                   : v < 2 + T || v >= 4 + T ? SF_GL_ARRAY_BUFFER : 0;
         append(views, buffer_view(offset, view_len[v], tgt, &bad), &bad);
@@ -272,9 +277,10 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
     }
 
     /* Buffer views: base, indices, T targets, times, weights, the base's
-     * normals, T normal deltas (all multiples of 4 bytes, so no padding
-     * between them). */
-    size_t *view_len = malloc(sizeof *view_len * (5 + 2 * (size_t)T));
+     * normals, T normal deltas, the texture coordinates if any (all
+     * multiples of 4 bytes, so no padding between them). */
+    int n_views = 5 + 2 * T + (c->uvs != NULL);
+    size_t *view_len = malloc(sizeof *view_len * (size_t)n_views);
     char *json = NULL;
     if (!view_len) {
         free(bounds);
@@ -289,7 +295,9 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
     view_len[3 + T] = (size_t)nf * T * 4;
     for (int i = 0; i <= T; i++)
         view_len[4 + T + i] = (size_t)nv * 12;
-    for (int v = 0; v < 5 + 2 * T; v++)
+    if (c->uvs)
+        view_len[5 + 2 * T] = (size_t)nv * 8;
+    for (int v = 0; v < n_views; v++)
         bin += view_len[v];
     float t_lo = (float)a->times[0], t_hi = (float)a->times[nf - 1];
     json = make_json(a, 3 * n_tri, bounds, t_lo, t_hi, view_len);
@@ -328,6 +336,8 @@ sf_code sf_gltf_write_morph_animation(const sf_gltf_morph_animation *a, sf_gltf_
             p = sf_glb_put_float(p, n1[i] - n0[i]);
     }
     free(n0), free(n1);
+    for (int i = 0; c->uvs && i < 2 * nv; i++)
+        p = sf_glb_put_float(p, c->uvs[i]);
     return SF_OK;
 }
 

@@ -50,6 +50,22 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
         "byteOffset", (json_int_t)(2 * pos_len), "byteLength", (json_int_t)idx_len, "target",
         SF_GL_ELEMENT_ARRAY_BUFFER,
         "buffers", "byteLength", (json_int_t)(2 * pos_len + idx_len));
+    /* The character's texture coordinates, where it has them: accessor 3. */
+    size_t uv_len = c->uvs ? 8 * (size_t)nv : 0, bin_len = 2 * pos_len + idx_len + uv_len;
+    if (root && c->uvs) {
+        json_t *prim = json_array_get(json_object_get(json_array_get(json_object_get(root, "meshes"), 0),
+                                                      "primitives"), 0);
+        json_object_set_new(json_object_get(prim, "attributes"), "TEXCOORD_0", json_integer(3));
+        json_array_append_new(json_object_get(root, "accessors"),
+                              json_pack("{s:i, s:i, s:i, s:s}", "bufferView", 3, "componentType",
+                                        SF_GL_FLOAT, "count", nv, "type", "VEC2"));
+        json_array_append_new(json_object_get(root, "bufferViews"),
+                              json_pack("{s:i, s:I, s:I, s:i}", "buffer", 0, "byteOffset",
+                                        (json_int_t)(2 * pos_len + idx_len), "byteLength",
+                                        (json_int_t)uv_len, "target", SF_GL_ARRAY_BUFFER));
+        json_object_set_new(json_array_get(json_object_get(root, "buffers"), 0), "byteLength",
+                            json_integer((json_int_t)bin_len));
+    }
     char *json = root ? json_dumps(root, JSON_COMPACT) : NULL;
     json_decref(root);
     float *normals = malloc(sizeof *normals * 3 * (size_t)nv);
@@ -59,7 +75,7 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
         return sf_fail(err, SF_ERR_NOMEM, "glTF: out of memory");
     }
     sf_glb_vertex_normals(c, vertices, normals);
-    unsigned char *p = sf_glb_layout(out, json, strlen(json), 2 * pos_len + idx_len, "glTF", err);
+    unsigned char *p = sf_glb_layout(out, json, strlen(json), bin_len, "glTF", err);
     free(json);
     if (!p) {
         free(normals);
@@ -71,5 +87,7 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
         p = sf_glb_put_float(p, normals[i]);
     free(normals);
     p = sf_glb_put_fan_indices(p, c);
+    for (size_t i = 0; i < uv_len / 4; i++)
+        p = sf_glb_put_float(p, c->uvs[i]);
     return SF_OK;
 }

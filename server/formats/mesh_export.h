@@ -6,7 +6,8 @@
 
 #include "character.h"
 
-/* OBJ: "v x y z" per vertex, then the character's faces (1-based). */
+/* OBJ: "v x y z" per vertex, "vt u v" per vertex where the character has
+ * texture coordinates, then its faces (1-based, "v/vt" with them). */
 int sf_write_obj(FILE *f, const sf_character *c, const double *vertices);
 
 /* Little-endian float32 x, y, z per vertex, in OBJ vertex order. */

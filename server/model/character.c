@@ -700,6 +700,7 @@ void sf_character_free(sf_character *c)
     free(c->pose_names);
     free(c->face_start);
     free(c->face_vertices);
+    free(c->uvs);
     free(c->features);
     for (int g = 0; c->groups && g < c->n_groups; g++)
         free(c->groups[g].contour);
@@ -779,8 +780,9 @@ sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
     dst->face_start = dup_bytes(src->face_start, sizeof(int) * (src->n_faces + 1));
     dst->face_vertices = dup_bytes(src->face_vertices,
                                    sizeof(int) * src->face_start[src->n_faces]);
+    dst->uvs = src->uvs ? dup_bytes(src->uvs, sizeof(float) * 2 * (size_t)src->n_vertices) : NULL;
     int ok = copy_feature_tables(src, dst) && dst->pose_names && dst->face_start &&
-             dst->face_vertices;
+             dst->face_vertices && (dst->uvs || !src->uvs);
     if (!ok) {
         sf_character_free(dst);
         return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");

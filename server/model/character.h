@@ -42,6 +42,8 @@ typedef struct sf_character {
     char (*pose_names)[SF_NAME_LEN];
     int *face_start;        /* n_faces+1 offsets into face_vertices */
     int *face_vertices;
+    float *uvs;             /* n_vertices × 2 texture coordinates as glTF's TEXCOORD_0
+                               (u right, v down), carried to the exports; NULL: none */
     sf_feature *features;
     sf_feature_group *groups;
 } sf_character;

@@ -192,6 +192,30 @@ void decode_draco(tinygltf::Model &m)
             ia.byteOffset = 0;
             ia.componentType = TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT;
             ia.sparse.isSparse = false;
+            // Texture coordinates, where compressed with the positions.
+            size_t uv_id = attrs ? number(*attrs, "TEXCOORD_0", SIZE_MAX, ext) : SIZE_MAX;
+            auto uv = p.attributes.find("TEXCOORD_0");
+            const draco::PointAttribute *ua =
+                uv_id <= INT32_MAX ? dm->GetAttributeByUniqueId(uint32_t(uv_id)) : nullptr;
+            if (uv != p.attributes.end() && ua && ua->num_components() == 2) {
+                tinygltf::Accessor &ta = m.accessors.at(size_t(uv->second));
+                if (ta.count != n)
+                    fail("KHR_draco_mesh_compression: the decoded TEXCOORD_0 count is not its accessor's");
+                std::vector<unsigned char> st(8 * n);
+                for (size_t i = 0; i < n; i++) {
+                    float v[2];
+                    if (!ua->ConvertValue<float>(ua->mapped_index(draco::PointIndex(uint32_t(i))), 2, v))
+                        fail("KHR_draco_mesh_compression: a texture coordinate does not convert to float");
+                    std::memcpy(&st[8 * i], v, 8);
+                }
+                ta.bufferView = add_view(m, std::move(st));
+                ta.byteOffset = 0;
+                ta.componentType = TINYGLTF_COMPONENT_TYPE_FLOAT;
+                ta.normalized = false;
+                ta.sparse.isSparse = false;
+            } else if (uv != p.attributes.end()) {
+                p.attributes.erase(uv); // not in the Draco data: read as none
+            }
             p.extensions.erase(it);
         }
 }
@@ -257,15 +281,17 @@ void read_view(const tinygltf::Model &m, int view, size_t offset, size_t count, 
             out[i * n + j] = component(p + i * stride + j * component_size(type), type, normalized);
 }
 
-// An accessor's values as doubles, n components each (VEC3: 3, SCALAR: 1).
+// An accessor's values as doubles, n components each (VEC3: 3, VEC2: 2, SCALAR: 1).
 std::vector<double> read_accessor(const tinygltf::Model &m, int index, int n)
 {
     if (index < 0 || static_cast<size_t>(index) >= m.accessors.size())
         fail("an attribute names no accessor");
     const tinygltf::Accessor &a = m.accessors[index];
-    int want = n == 3 ? TINYGLTF_TYPE_VEC3 : TINYGLTF_TYPE_SCALAR;
+    int want = n == 3 ? TINYGLTF_TYPE_VEC3 : n == 2 ? TINYGLTF_TYPE_VEC2 : TINYGLTF_TYPE_SCALAR;
     if (a.type != want)
-        fail(n == 3 ? "a POSITION accessor is not VEC3" : "an index accessor is not SCALAR");
+        fail(n == 3 ? "a POSITION accessor is not VEC3"
+             : n == 2 ? "a TEXCOORD_0 accessor is not VEC2"
+                      : "an index accessor is not SCALAR");
     if (a.count > (size_t(1) << 26))
         fail("an accessor holds more than 2^26 elements");
     std::vector<double> out(a.count * n, 0.0);
@@ -359,6 +385,8 @@ struct geometry {
     std::vector<std::vector<double>> deltas; // per target, n × 3, cm
     std::vector<std::vector<int>> faces;
     std::vector<std::string> names;
+    std::vector<double> uvs; // TEXCOORD_0 of every primitive, else empty
+    bool uvs_everywhere = true;
 };
 
 void read_mesh(const tinygltf::Model &m, int mesh, const double *world, geometry &g)
@@ -398,6 +426,15 @@ void read_mesh(const tinygltf::Model &m, int mesh, const double *world, geometry
                         x += world[k * 4 + r] * d[3 * i + k];
                     g.deltas[t].push_back(100.0 * x);
                 }
+        }
+        auto uv = p.attributes.find("TEXCOORD_0");
+        if (uv == p.attributes.end()) {
+            g.uvs_everywhere = false;
+        } else if (g.uvs_everywhere) {
+            std::vector<double> t = read_accessor(m, uv->second, 2);
+            if (t.size() != 2 * n)
+                fail("a TEXCOORD_0 accessor has another vertex count than its POSITION");
+            g.uvs.insert(g.uvs.end(), t.begin(), t.end());
         }
         std::vector<double> idx;
         if (p.indices >= 0)
@@ -616,6 +653,16 @@ extern "C" sf_code sf_glb_read_character(const unsigned char *data, size_t size,
                 c->face_vertices[at++] = v;
         }
         c->face_start[g.faces.size()] = int(at);
+        if (g.uvs_everywhere && g.uvs.size() == 2 * nv) { // a mesh textured in part has none
+            c->uvs = static_cast<float *>(std::malloc(sizeof(float) * 2 * nv));
+            if (!c->uvs)
+                fail("out of memory", SF_ERR_NOMEM);
+            for (size_t i = 0; i < 2 * nv; i++) {
+                if (!std::isfinite(g.uvs[i]) || std::fabs(g.uvs[i]) > 1e6)
+                    fail("vertex " + std::to_string(i / 2) + ": a texture coordinate is not finite");
+                c->uvs[i] = float(g.uvs[i]);
+            }
+        }
         return SF_OK;
     } catch (const failure &f) {
         sf_character_free(c);

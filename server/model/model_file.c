@@ -279,6 +279,10 @@ static void put_model(writer *w, const sf_model *m)
         put_i32(w, c->groups[g].contour_n);
         put_i32s(w, c->groups[g].contour, (size_t)c->groups[g].contour_n);
     }
+    /* Version 3: the texture coordinates, where the character has them. */
+    put_i32(w, c->uvs != NULL);
+    for (size_t i = 0; c->uvs && i < 2 * (size_t)c->n_vertices; i++)
+        put_f64(w, c->uvs[i]);
     put_f64s(w, m->neutral, 3 * (size_t)c->n_vertices);
     put_f64s(w, m->fp_poses, (size_t)c->n_poses * 3 * c->n_features);
     put_i32(w, m->n_sketchable);
@@ -368,7 +372,7 @@ static const char *check_model(const sf_model *m)
     return NULL;
 }
 
-static const char *get_model(reader *r, sf_model *m)
+static const char *get_model(reader *r, uint32_t version, sf_model *m)
 {
     sf_character *c = &m->character;
     get_str(r, c->name, SF_NAME_LEN, "character name");
@@ -414,6 +418,18 @@ static const char *get_model(reader *r, sf_model *m)
             gr->contour = get_i32s(r, (size_t)gr->contour_n, "contours");
         if (!gr->contour)
             gr->contour_n = 0; /* none, or the reader failed */
+    }
+    if (version >= 3 && get_count(r, 0, 1, "texture coordinates flag") == 1) {
+        double *uv = get_f64s(r, 2 * (size_t)c->n_vertices, "texture coordinates");
+        c->uvs = uv ? malloc(sizeof *c->uvs * 2 * (size_t)c->n_vertices) : NULL;
+        for (size_t i = 0; c->uvs && i < 2 * (size_t)c->n_vertices; i++) {
+            if (!isfinite(uv[i]) && !r->what)
+                r->what = "texture coordinates";
+            c->uvs[i] = (float)uv[i];
+        }
+        if (uv && !c->uvs && !r->what)
+            r->what = "texture coordinates";
+        free(uv);
     }
     int F3 = 3 * c->n_features;
     m->neutral = get_f64s(r, 3 * (size_t)c->n_vertices, "neutral mesh");
@@ -506,10 +522,10 @@ sf_code sf_model_decode(const unsigned char *data, size_t size, sf_model *m,
     if (bom != BOM)
         return sf_fail(err, SF_ERR_CORRUPT, "model file: byte-order mark 0x%08x, expected 0x%08x",
                        bom, BOM);
-    if (version != SF_MODEL_FILE_VERSION)
+    if (version < SF_MODEL_FILE_OLDEST || version > SF_MODEL_FILE_VERSION)
         return sf_fail(err, SF_ERR_CORRUPT,
-                       "model file: format version %u, this build reads version %u (re-train)",
-                       version, SF_MODEL_FILE_VERSION);
+                       "model file: format version %u, this build reads versions %u to %u "
+                       "(re-train)", version, SF_MODEL_FILE_OLDEST, SF_MODEL_FILE_VERSION);
     if (payload != size - HEADER_BYTES - 4)
         return sf_fail(err, SF_ERR_CORRUPT,
                        "model file: truncated or padded (header says %llu payload bytes, file has %zu)",
@@ -522,7 +538,7 @@ sf_code sf_model_decode(const unsigned char *data, size_t size, sf_model *m,
                        "model file: checksum mismatch (stored 0x%08x, computed 0x%08x)",
                        stored, crc);
     reader r = {data + HEADER_BYTES, data + size - 4, NULL};
-    const char *bad = get_model(&r, m);
+    const char *bad = get_model(&r, version, m);
     if (bad) {
         sf_model_free(m);
         return sf_fail(err, SF_ERR_CORRUPT, "model file: bad or inconsistent %s", bad);

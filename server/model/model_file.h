@@ -17,11 +17,13 @@
 #include "model.h"
 #include "sf_error.h"
 
-/* 2: the groups' contours (contours.tsv) after the group table. A file of
- * another version is refused (SF_ERR_CORRUPT, "format version N, this build
- * reads version 2 (re-train)"); the server's model cache retrains and
- * rewrites it. */
-#define SF_MODEL_FILE_VERSION 2u
+/* 2: the groups' contours (contours.tsv) after the group table.
+ * 3: then the texture coordinates (i32 1 and n_vertices × 2 f64, or i32 0).
+ * Version 3 is written; 2 is still read (no texture coordinates). Any other
+ * is refused (SF_ERR_CORRUPT, "format version N, this build reads versions
+ * 2 and 3 (re-train)"); the server's model cache retrains and rewrites it. */
+#define SF_MODEL_FILE_VERSION 3u
+#define SF_MODEL_FILE_OLDEST 2u
 
 /* Write atomically (a temporary file renamed over path). *bytes may be NULL. */
 sf_code sf_model_save(const sf_model *m, const char *path, size_t *bytes,

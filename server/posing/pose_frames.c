@@ -239,9 +239,19 @@ void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
             sfp_put_f32(b, (float)l->placed[j].uv[1]);
         }
     }
+    /* A mesh computed only for the rig's weights is not sent. */
+    size_t mesh_len = m->mesh_format ? o->mesh.len : 0;
     sfp_put_u8(b, m->mesh_format);
-    sfp_put_u32(b, (uint32_t)o->mesh.len);
-    sfp_put_bytes(b, o->mesh.data, o->mesh.len);
+    sfp_put_u32(b, (uint32_t)mesh_len);
+    sfp_put_bytes(b, o->mesh.data, mesh_len);
+    if (o->n_rig > 0) { /* version 2: the rig's weights */
+        if (!b->failed)
+            b->data[frame + 4] = SFP_VERSION_2;
+        sfp_put_u16(b, (uint16_t)o->n_rig);
+        for (int i = 0; i < o->n_rig; i++)
+            sfp_put_f32(b, (float)o->rig_weights[i]);
+        sfp_put_f32(b, (float)o->rig_residual_cm);
+    }
     sfp_frame_end(b, frame);
 }
 

@@ -32,6 +32,8 @@ static void run(sf_job *job)
     sf_pose_job *j = (sf_pose_job *)job;
     j->status = sf_pose_serve(j->entry, j->req, j->with_mesh, j->format, NULL, &j->outcome,
                               &j->err);
+    if (j->status == 200 && j->rig && sf_pose_rig_weights(j->entry, &j->outcome, &j->err) != SF_OK)
+        j->status = sf_status_of(j->err.code);
 }
 
 static void done(sf_job *job)
@@ -66,13 +68,15 @@ void sf_pose_job_submit(sf_pose_job *j, sf_conn *c)
     sf_conn_job_submit(c, &j->job);
 }
 
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf_registry *r,
+int sf_frame_pose_job(sfp_buf *b, const sfp_header *h, const sf_registry *r,
                       const char *default_id, size_t default_len, const void *payload, size_t n,
                       sf_pose_job **job)
 {
     *job = NULL;
+    uint32_t request_id = h->request_id;
+    int rig = (h->flags & SFP_FLAG_RIG_WEIGHTS) != 0;
     sfp_pose_request m;
-    sfp_status st = sfp_decode_pose_request_version(payload, n, version, &m);
+    sfp_status st = sfp_decode_pose_request_version(payload, n, h->version, &m);
     if (st != SFP_OK)
         return sf_frame_error(b, request_id, 400, "malformed pose request", sfp_status_message(st));
     const sf_entry *e = m.character.len ? sf_registry_find(r, m.character.s, m.character.len)
@@ -83,6 +87,10 @@ int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf
     if (!e)
         status = sf_frame_error(b, request_id, 404, "unknown character",
                              "GET /v1/characters lists the characters");
+    else if (rig && m.mesh_format == SFP_MESH_WEIGHTS)
+        status = sf_frame_error(b, request_id, 400, "bad pose request",
+                                "the rig's weights come with mesh_format 0 to 3, not with morph "
+                                "weights (4)");
     else if (!(j = sf_pose_job_new(e, NULL)))
         status = sf_frame_error(b, request_id, 503, "out of memory", "");
     else if (sf_frame_request_from(e, &m, &j->frame, &err) != SF_OK)
@@ -92,6 +100,9 @@ int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf
     } else {
         j->req = &j->frame.req;
         j->with_mesh = sf_frame_mesh_format(&m, &j->format);
+        j->rig = rig;
+        if (rig && !j->with_mesh) /* the weights are fitted to the mesh: made, not sent */
+            j->with_mesh = 1, j->format = SF_MESH_FORMAT_RAW;
         j->request_id = request_id;
         j->sfp_mesh_format = m.mesh_format;
         *job = j;

@@ -29,7 +29,8 @@ struct sf_pose_job {
     /* the transport's reply, on the loop thread, while the connection lives */
     void (*reply)(sf_pose_job *j, sf_conn *c);
     int offer, stream;           /* HTTP: the negotiated type, ?mesh=stream */
-    int rig;                     /* HTTP JSON: ?weights=rig (the mesh kept, raw) */
+    int rig;                     /* the rig's weights wanted (?weights=rig, or the frame's
+                                    SFP_FLAG_RIG_WEIGHTS): computed with the pose */
     uint32_t request_id;         /* frames: the request's id and mesh format */
     uint8_t sfp_mesh_format;
 };
@@ -53,7 +54,7 @@ void sf_pose_job_free(sf_pose_job *j);
  * character named in it (or, when that is empty, default_id) as a job to
  * compute (its reply function still to set): 0 and *job, or an SFP_ERROR
  * frame appended to b and its status. */
-int sf_frame_pose_job(sfp_buf *b, uint32_t request_id, uint8_t version, const sf_registry *r,
+int sf_frame_pose_job(sfp_buf *b, const sfp_header *h, const sf_registry *r,
                       const char *default_id, size_t default_len, const void *payload, size_t n,
                       sf_pose_job **job);
 

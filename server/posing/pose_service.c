@@ -1,5 +1,6 @@
 #include "pose_service.h"
 
+#include <stdlib.h>
 #include <string.h>
 
 #include "event_loop.h"
@@ -54,8 +55,27 @@ sf_code sf_pose_encode_mesh(const sf_entry *e, const double *vertices, sf_mesh_f
     return rc;
 }
 
+sf_code sf_pose_rig_weights(const sf_entry *e, sf_pose_outcome *o, sf_error *err)
+{
+    const sf_model *m = &e->model;
+    if (!o->result.vertices)
+        return sf_fail(err, SF_ERR_INVALID, "rig weights need the posed mesh");
+    int n = m->regions.n_ex;
+    free(o->rig_weights);
+    o->n_rig = 0;
+    if (!(o->rig_weights = malloc(sizeof *o->rig_weights * (size_t)(n ? n : 1))))
+        return sf_fail(err, SF_ERR_NOMEM, "rig weights: out of memory");
+    sf_code rc = sf_regions_rig_weights(&m->regions, m->neutral, o->result.vertices,
+                                        m->character.n_vertices, o->rig_weights,
+                                        &o->rig_residual_cm, err);
+    if (rc == SF_OK)
+        o->n_rig = n;
+    return rc;
+}
+
 void sf_pose_outcome_free(sf_pose_outcome *o)
 {
+    free(o->rig_weights);
     sf_pose_result_free(&o->result);
     sfp_buf_free(&o->mesh);
     memset(o, 0, sizeof *o);

@@ -12,7 +12,17 @@ typedef struct sf_pose_outcome {
     sf_pose_result result;
     double stage_seconds[SF_STAGE_COUNT]; /* labelling, completion, mesh, encoding */
     sfp_buf mesh;                         /* the encoded mesh (empty without one) */
+    /* The rig's weights, where asked for (sf_pose_rig_weights): n_rig of
+     * them (0: none), and the RMS (cm) they leave. */
+    double *rig_weights;
+    int n_rig;
+    double rig_residual_cm;
 } sf_pose_outcome;
+
+/* The weights in [0, 1] of e's rig targets (its example poses) that best
+ * reproduce o's posed mesh (bounded least squares), into o. SF_OK, or the
+ * reason (no mesh, out of memory). */
+sf_code sf_pose_rig_weights(const sf_entry *e, sf_pose_outcome *o, sf_error *err);
 
 /* Pose req on e; with_mesh 0 skips the mesh; metrics may be NULL (a compute
  * thread: the loop accounts the stages). Returns the HTTP-style status

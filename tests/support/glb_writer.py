@@ -10,9 +10,10 @@ def _pad(b, byte=b"\0"):
     return b + byte * (-len(b) % 4)
 
 
-def morph_glb(neutral, targets, triangles, names=None):
+def morph_glb(neutral, targets, triangles, names=None, uvs=None):
     """neutral: [(x, y, z)] in metres; targets: a list of displacement lists
-    like it; triangles: [(a, b, c)] vertex indices; names: one per target."""
+    like it; triangles: [(a, b, c)] vertex indices; names: one per target;
+    uvs: [(u, v)] per vertex (TEXCOORD_0), or None."""
     n = len(neutral)
     bin_ = b""
     views, accessors = [], []
@@ -37,6 +38,9 @@ def morph_glb(neutral, targets, triangles, names=None):
     flat = [i for t in triangles for i in t]
     idx = add(struct.pack("<%dI" % len(flat), *flat), len(flat), "SCALAR", 5125)
     prim = {"attributes": {"POSITION": pos}, "indices": idx, "mode": 4}
+    if uvs:
+        prim["attributes"]["TEXCOORD_0"] = add(
+            struct.pack("<%df" % (2 * len(uvs)), *[c for t in uvs for c in t]), len(uvs), "VEC2", 5126)
     if targets:
         prim["targets"] = [{"POSITION": vec3(t)} for t in targets]
     mesh = {"primitives": [prim]}
