@@ -1332,7 +1332,10 @@ class UploadTest(unittest.TestCase):
             seen.add(doc["status"])
             if doc["status"] == "ready":
                 break
-            self.assertEqual(post_json(self.port, "/v1/characters/later/pose", SMILE)[0], 409)
+            # Not ready: 409 (unless it became ready since the status was read).
+            posed = post_json(self.port, "/v1/characters/later/pose", SMILE)[0]
+            if posed != 409:
+                self.assertEqual((posed, self.status("later")[1]["status"]), (200, "ready"))
             time.sleep(0.02)
         self.assertEqual(doc["status"], "ready", seen)
         self.assertLess(worst, 0.25)  # training is on its own thread, not the loop's

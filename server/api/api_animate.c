@@ -146,28 +146,29 @@ static void frames_json(anim_job *j)
     sf_anim_frames_free(&f);
 }
 
-/* The frames' timing and the buffers every part reuses; 0 on failure. */
+/* The frames' timing and the buffers every part reuses; the reply's status
+ * (200, or the failure's with j's error set). */
 static int frames_start(anim_job *j)
 {
     const sf_keyframes *k = &j->k;
     const sf_model *m = &j->entry->model;
     if (sf_animation_frames_timed(k->times, k->timing, k->n, k->tension, j->fps, &j->frames,
                                   &j->err) != SF_OK)
-        return fail(j, 400, "bad animation"), 0;
+        return fail(j, 400, "bad animation");
     if (j->frames.n_frames > MAX_DRACO_FRAMES) {
         sf_fail(&j->err, SF_ERR_INVALID,
                 "%d frames; Draco frames are limited to %d: lower fps, or ask for glTF",
                 j->frames.n_frames, MAX_DRACO_FRAMES);
-        return fail(j, 400, "too many frames"), 0;
+        return fail(j, 400, "too many frames");
     }
     j->o.result.component = -1; /* no FP-model component: a blend of keyframes */
     j->o.result.fps = malloc(sizeof(double) * (size_t)k->dim);
     j->o.result.vertices = malloc(sizeof(double) * 3 * (size_t)m->character.n_vertices);
     if (!j->o.result.fps || !j->o.result.vertices)
-        return fail(j, 503, "out of memory"), 0;
+        return fail(j, 503, "out of memory");
     snprintf(j->headers, sizeof j->headers, "Vary: Accept\r\nX-Sketchface-Frames: %d\r\n",
              j->frames.n_frames);
-    return 1;
+    return 200;
 }
 
 /* The next part of the Draco frames: frame i's mesh is posed from its own
@@ -176,7 +177,7 @@ static int frames_start(anim_job *j)
  * frames go back to back, request id i. */
 static void frames_sketchface(anim_job *j)
 {
-    if (!j->o.result.vertices && !frames_start(j))
+    if (!j->o.result.vertices && frames_start(j) != 200)
         return;
     const sf_keyframes *k = &j->k;
     const sf_entry *e = j->entry;
