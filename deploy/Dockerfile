@@ -12,6 +12,7 @@ RUN apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --
       build-essential pkg-config meson ninja-build \
       libopenmesh-dev libdraco-dev liblapacke-dev libopenblas-dev zlib1g-dev \
       libhttp-parser-dev libwslay-dev libssl-dev libjansson-dev libsqlite3-dev \
+      libmeshoptimizer-dev libtinygltf-dev \
       nodejs npm ca-certificates \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
@@ -32,7 +33,8 @@ RUN rm -rf build* node_modules web/vendor \
 FROM debian:bookworm-slim
 RUN apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
       libopenmesh1 libdraco7 liblapacke libopenblas0-pthread zlib1g \
-      libhttp-parser2.9 libwslay1 libssl3 libjansson4 libsqlite3-0 libstdc++6 curl \
+      libhttp-parser2.9 libwslay1 libssl3 libjansson4 libsqlite3-0 libstdc++6 \
+      libmeshoptimizer2d libtinygltf2d curl \
     && rm -rf /var/lib/apt/lists/* \
     && useradd --system --uid 10001 --home-dir /var/lib/sketchface --create-home sketchface
 COPY --from=build /usr/local /usr/local
