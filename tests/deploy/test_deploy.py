@@ -288,6 +288,13 @@ class DeployTest(unittest.TestCase):
         self.assertIn("meson", text)
         self.assertIn("web/build.sh", text)  # the browser client's vendored modules
         self.assertRegex(text, r"(?m)^HEALTHCHECK")
+        # Every library the build needs (install-deps.sh's -dev packages, but
+        # the tests' and the fuzz build's) is installed in the build stage.
+        deps = read(os.path.join(DEPLOY, "install-deps.sh"))
+        needed = set(re.findall(r"\blib[a-z0-9.+-]+-dev\b", deps)) - {"libcmocka-dev", "libclang-rt-14-dev"}
+        build_stage = text.split("\nFROM ")[1]
+        missing = sorted(p for p in needed if not re.search(r"\b%s\b" % re.escape(p), build_stage))
+        self.assertEqual(missing, [], "the Dockerfile's build stage lacks these")
 
 
 class BackendDeathTest(unittest.TestCase):
