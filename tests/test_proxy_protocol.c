@@ -93,7 +93,8 @@ static size_t v2(unsigned char *out, int command, int family, const unsigned cha
     out[14] = (unsigned char)(len >> 8);
     out[15] = (unsigned char)len;
     memset(out + 16, 0, len);
-    memcpy(out + 16, addr, addr_len);
+    if (addr_len) /* a LOCAL header has none (addr NULL) */
+        memcpy(out + 16, addr, addr_len);
     return 16 + len;
 }
 
