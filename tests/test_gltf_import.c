@@ -210,6 +210,17 @@ static void test_bad_files(void **state)
     assert_non_null(count);
     memcpy(count, "\"count\":9999", 12);
     expect_refused(bad, glb.len, "past the end");
+    /* A BIN chunk longer than what follows it (the header's total left
+     * right): tinygltf trusted it and read past the buffer (fuzz_glb). */
+    memcpy(bad, glb.data, glb.len);
+    uint32_t json_len;
+    memcpy(&json_len, bad + 12, 4);
+    uint32_t bin_len;
+    memcpy(&bin_len, bad + 20 + json_len, 4);
+    bin_len += 4308;
+    memcpy(bad + 20 + json_len, &bin_len, 4);
+    expect_refused(bad, glb.len, "the BIN chunk says");
+    expect_refused(bad, glb.len - 4, "truncated or padded");
     free(bad);
     free(glb.data);
 }

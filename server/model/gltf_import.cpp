@@ -494,6 +494,30 @@ void put_le32(std::vector<unsigned char> &out, uint32_t v)
         out.push_back(static_cast<unsigned char>(v >> (8 * i)));
 }
 
+// The GLB container checked before tinygltf sees it (it trusts the BIN
+// chunk's length: one running past the file was read past the buffer, found
+// by fuzz_glb): the header, its length the file's, the JSON chunk and the BIN
+// chunk (if any) within it.
+void check_container(const unsigned char *data, size_t size)
+{
+    if (size < 20 || le32(data) != 0x46546C67u)
+        fail("not a readable glTF binary: no 'glTF' header (export .glb, not .gltf)");
+    if (le32(data + 4) != 2)
+        fail("not a readable glTF binary: version " + std::to_string(le32(data + 4)) +
+             " (only 2 is read)");
+    if (le32(data + 8) != size)
+        fail("not a readable glTF binary: truncated or padded (the header says " +
+             std::to_string(le32(data + 8)) + " bytes, the file has " + std::to_string(size) + ")");
+    size_t json_len = le32(data + 12);
+    if (le32(data + 16) != 0x4E4F534Au || json_len > size - 20)
+        fail("not a readable glTF binary: its first chunk is not JSON within the file");
+    size_t at = 20 + json_len;
+    if (size - at >= 8 && le32(data + at + 4) == 0x004E4942u && le32(data + at) > size - at - 8)
+        fail("not a readable glTF binary: truncated (the BIN chunk says " +
+             std::to_string(le32(data + at)) + " bytes, " + std::to_string(size - at - 8) +
+             " follow)");
+}
+
 // Two things tinygltf 2.7 refuses that the extensions allow, fixed in the
 // GLB's JSON before it reads it (empty: nothing to rewrite):
 //  - EXT_meshopt_compression's fallback buffers have no data, and tinygltf
@@ -589,6 +613,7 @@ extern "C" sf_code sf_glb_read_character(const unsigned char *data, size_t size,
                const unsigned char *, int, void *) { return true; }, // images are not needed
             nullptr);
         std::string e, w;
+        check_container(data, size);
         std::vector<unsigned char> rewritten = for_tinygltf(data, size);
         if (!rewritten.empty())
             data = rewritten.data(), size = rewritten.size();
