@@ -12,6 +12,7 @@ import { MESH_STREAM, MESH_WEIGHTS } from './pose_frame.js';
 import { loadBasis, canBlend, softwareRenderer } from './morph_basis.js';
 import { Timeline, FPS } from './timeline.js';
 import { showError, showNotice, hideNotice } from './errors.js';
+import { api } from './api.js';
 
 const $ = (id) => document.getElementById(id);
 const GROUP_COLORS = ['#ff6b6b', '#ffa94d', '#ffd43b', '#69db7c', '#38d9a9', '#4dabf7', '#748ffc',
@@ -19,24 +20,6 @@ const GROUP_COLORS = ['#ff6b6b', '#ffa94d', '#ffd43b', '#69db7c', '#38d9a9', '#4
 const UNLABELLED = '#7a7f88';
 // In the Points tool, an FP within this many pixels of a press is dragged or clicked.
 const FP_HIT_PX = 12;
-
-async function api(path, options = {}) {
-  let reply;
-  try {
-    reply = await fetch(path, options);
-  } catch (e) {
-    throw Object.assign(new Error('cannot reach the sketchface server (' + e.message + ')'), { offline: true });
-  }
-  if (!reply.ok) {
-    let detail = reply.statusText;
-    try {
-      const body = await reply.json();
-      detail = body.detail ? `${body.error}: ${body.detail}` : body.error || detail;
-    } catch { /* not JSON */ }
-    throw Object.assign(new Error(detail), { status: reply.status });
-  }
-  return reply;
-}
 
 function download(blob, name) {
   const a = document.createElement('a');

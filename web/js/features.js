@@ -7,6 +7,7 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { showError } from './errors.js';
+import { api } from './api.js';
 
 const $ = (id) => document.getElementById(id);
 const PLACED = '#4dabf7';
@@ -17,18 +18,6 @@ const FP_RADIUS = 0.2;
 // Red (unsure) through yellow to green (sure).
 const confidenceColor = (c) => new THREE.Color().setHSL(0.33 * Math.max(0, Math.min(1, c)), 0.75, 0.5);
 
-async function api(path, options = {}) {
-  const reply = await fetch(path, options);
-  if (!reply.ok) {
-    let detail = reply.statusText;
-    try {
-      const body = await reply.json();
-      detail = body.detail ? `${body.error}: ${body.detail}` : body.error || detail;
-    } catch { /* not JSON */ }
-    throw Object.assign(new Error(detail), { status: reply.status });
-  }
-  return reply;
-}
 
 // One canvas with an orthographic camera looking at -Z, orbitable.
 class View {
