@@ -1,8 +1,9 @@
 // The guided placement of an uploaded face's feature points
 // (web/features.html) in headless Chromium against a real sketchfaced: a
 // face of a new topology is uploaded, its proposed FPs are shown least sure
-// first with the reference face beside, a click on the face moves the
-// selected FP, undo puts it back, and "Confirm and train" trains it.
+// first with the reference face beside, the sketch page points a user there,
+// a click on the face moves the selected FP, undo puts it back, and
+// "Confirm and train" trains it.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import { execFileSync } from 'node:child_process';
@@ -51,6 +52,15 @@ test('the proposal is shown least sure first, beside the reference face', async 
   mkdirSync(ARTIFACTS(), { recursive: true });
   await page.screenshot({ path: join(ARTIFACTS(), 'features-page.png') });
   assert.deepEqual(page.errors, []);
+});
+
+test('the sketch page sends a waiting upload to the feature-point page', async () => {
+  const other = await page.context().newPage();
+  await other.goto(`${server.url}?character=own-head`);
+  const link = other.locator('#notice a[href="/features.html?character=own-head"]');
+  await link.waitFor({ timeout: 20000 });
+  assert.match(await other.locator('#notice').textContent(), /own-head needs its feature points/);
+  await other.close();
 });
 
 test('a click on the face moves the selected FP; undo puts it back', async () => {

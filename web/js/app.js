@@ -44,11 +44,20 @@ function participantName() {
 
 export async function start() {
   const params = new URLSearchParams(location.search);
-  let characters;
+  let characters, pending;
   try {
-    characters = (await (await api('/v1/characters')).json()).characters;
+    ({ characters, pending = [] } = await (await api('/v1/characters')).json());
   } catch (e) {
     showNotice('Cannot load the characters: ' + e.message + '. Is <code>sketchfaced</code> running? Reload to retry.');
+    return;
+  }
+  // An upload that is not ready yet: say what it waits for (its feature points: the guided page).
+  const waiting = pending.find((c) => c.id === params.get('character'));
+  if (waiting) {
+    const id = encodeURIComponent(waiting.id), name = waiting.id.replace(/</g, '&lt;');
+    showNotice(waiting.status === 'needs_features'
+      ? `${name} needs its feature points: <a href="/features.html?character=${id}">check and place them</a>, then sketch on it.`
+      : `${name} is ${waiting.status}: <a href="/?character=${id}">reload</a> in a moment.`);
     return;
   }
   // The session: ?session=ID joins one (the share link); otherwise start one.
