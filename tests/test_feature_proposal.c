@@ -1,8 +1,9 @@
 /* Feature points proposed for a mesh of unknown topology
  * (feature_proposal.h): the second bundled face, its vertices shuffled (so
  * no topology matches) and moved, scaled and turned as another tool might
- * export it, gets the first face's FPs carried over; each lands within a
- * few millimetres of where that face's own artist put it. */
+ * export it, or simplified to another mesh density, gets the first face's
+ * FPs carried over; each lands within a few millimetres of where that
+ * face's own artist put it. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -13,6 +14,7 @@
 #include <time.h>
 
 #include <cmocka.h>
+#include <meshoptimizer.h>
 
 #include "character.h"
 #include "feature_proposal.h"
@@ -140,6 +142,83 @@ static void test_another_face_scaled_and_turned(void **state)
     check_proposal("ict-identity-b", "ict-generic", 1.15, 8, 0.2, 0.8); /* 0.12, 0.53 */
 }
 
+/* Another mesh density: the second face simplified by meshoptimizer to
+ * 40 % of its triangles (vertices renumbered, the artist's FP vertices
+ * mostly gone). Each proposed FP is measured against the artist's point
+ * itself, beside the best any vertex left could do. */
+static void test_a_simplified_mesh(void **state)
+{
+    (void)state;
+    sf_character ref, target;
+    load("ict-generic", &ref);
+    load("ict-identity-b", &target);
+    size_t n_idx = 0;
+    for (int f = 0; f < target.n_faces; f++)
+        n_idx += 3 * (size_t)(target.face_start[f + 1] - target.face_start[f] - 2);
+    unsigned *idx = malloc(sizeof *idx * n_idx), *kept = malloc(sizeof *kept * n_idx);
+    size_t k = 0;
+    for (int f = 0; f < target.n_faces; f++)
+        for (int j = target.face_start[f] + 1; j + 1 < target.face_start[f + 1]; j++) {
+            idx[k++] = (unsigned)target.face_vertices[target.face_start[f]];
+            idx[k++] = (unsigned)target.face_vertices[j];
+            idx[k++] = (unsigned)target.face_vertices[j + 1];
+        }
+    int nv = target.n_vertices;
+    float *pos = malloc(sizeof *pos * 3 * (size_t)nv);
+    for (int i = 0; i < 3 * nv; i++)
+        pos[i] = (float)target.poses[i];
+    size_t n_kept = meshopt_simplify(kept, idx, n_idx, pos, (size_t)nv, 12,
+                                     (size_t)(0.4 * (double)n_idx) / 3 * 3, 0.01f, 0, NULL);
+    int *remap = malloc(sizeof *remap * (size_t)nv), m = 0;
+    for (int i = 0; i < nv; i++)
+        remap[i] = -1;
+    for (size_t i = 0; i < n_kept; i++)
+        if (remap[kept[i]] < 0)
+            remap[kept[i]] = m++;
+    sf_character t;
+    memset(&t, 0, sizeof t);
+    snprintf(t.name, sizeof t.name, "simplified");
+    t.n_vertices = m, t.n_faces = (int)(n_kept / 3), t.n_poses = 1;
+    t.poses = malloc(sizeof(double) * 3 * (size_t)m);
+    for (int i = 0; i < nv; i++)
+        if (remap[i] >= 0)
+            memcpy(t.poses + 3 * remap[i], target.poses + 3 * i, sizeof(double) * 3);
+    t.face_start = malloc(sizeof(int) * ((size_t)t.n_faces + 1));
+    t.face_vertices = malloc(sizeof(int) * n_kept);
+    for (int f = 0; f <= t.n_faces; f++)
+        t.face_start[f] = 3 * f;
+    for (size_t i = 0; i < n_kept; i++)
+        t.face_vertices[i] = remap[kept[i]];
+    sf_fp_proposal p;
+    sf_error err = {0};
+    assert_int_equal(sf_features_propose(&ref, ref.poses, &t, &p, &err), SF_OK);
+    double sum = 0, worst = 0, floor_sum = 0;
+    for (int f = 0; f < t.n_features; f++) {
+        const double *want = target.poses + 3 * target.features[f].vertex;
+        const double *got = t.poses + 3 * t.features[f].vertex;
+        double d = sqrt((want[0] - got[0]) * (want[0] - got[0]) + (want[1] - got[1]) * (want[1] - got[1]) +
+                        (want[2] - got[2]) * (want[2] - got[2]));
+        double best = INFINITY;
+        for (int v = 0; v < m; v++) {
+            const double *q = t.poses + 3 * v;
+            best = fmin(best, sqrt((want[0] - q[0]) * (want[0] - q[0]) +
+                                   (want[1] - q[1]) * (want[1] - q[1]) +
+                                   (want[2] - q[2]) * (want[2] - q[2])));
+        }
+        sum += d, floor_sum += best, worst = fmax(worst, d);
+    }
+    printf("# ict-generic -> ict-identity-b simplified to %d vertices, %d triangles: FPs %.3f cm "
+           "mean (the nearest vertex left: %.3f), %.3f cm worst; fit %.3f cm\n",
+           m, t.n_faces, sum / t.n_features, floor_sum / t.n_features, worst, p.fit_rms_cm);
+    assert_true(sum / t.n_features < 0.3);
+    assert_true(worst < 1.0);
+    sf_fp_proposal_free(&p);
+    sf_character_free(&t);
+    free(idx), free(kept), free(pos), free(remap);
+    sf_character_free(&target);
+    sf_character_free(&ref);
+}
+
 static void test_derived_contours_on_a_bundled_face(void **state)
 {
     (void)state;
@@ -164,6 +243,7 @@ int main(void)
         cmocka_unit_test(test_same_face_shuffled_comes_back_exactly),
         cmocka_unit_test(test_another_face_shuffled_and_moved),
         cmocka_unit_test(test_another_face_scaled_and_turned),
+        cmocka_unit_test(test_a_simplified_mesh),
         cmocka_unit_test(test_derived_contours_on_a_bundled_face),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
