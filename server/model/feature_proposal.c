@@ -21,6 +21,11 @@
 /* Confidence falls to e^-1/2 at this local residual or snap distance (cm). */
 #define SIGMA_FIT_CM 0.15
 #define SIGMA_SNAP_CM 0.3
+/* ... and with how freely the neighbourhood could slide along itself: the
+ * second eigenvalue of its normals' scatter over the first (0 on a plane or
+ * a ridge, where ICP cannot tell where along it a point belongs; a brow on
+ * a smooth forehead) below this. */
+#define PINNED_RATIO 0.3
 /* A face that fits the reference's no better than this (cm, RMS of the
  * nearest 80%) is not taken for one: two human faces fit to ~0.1-0.15. */
 #define MAX_FIT_CM 0.35
@@ -274,6 +279,21 @@ static double icp(const grid *g, const double *p, const double *pn, const int *i
     return rms;
 }
 
+/* How well the surface around an FP pins it down along the surface, in
+ * [0, 1]: from the scatter of the patch's normals (idx[0..n)), √(min(1,
+ * (λ2/λ1)/PINNED_RATIO)). A corner or a curved feature scores 1. */
+static double pinned(const double *normals, const int *idx, int n)
+{
+    double C[9] = {0}, w[3];
+    for (int i = 0; i < n; i++)
+        for (int a = 0; a < 3; a++)
+            for (int b = 0; b < 3; b++)
+                C[3 * a + b] += normals[3 * idx[i] + a] * normals[3 * idx[i] + b];
+    if (n < 3 || la_sym_eig_desc(3, C, w) != 0 || !(w[0] > 0))
+        return 1.0; /* nothing to say: the fit and snap decide */
+    return sqrt(fmin(1.0, w[1] / w[0] / PINNED_RATIO));
+}
+
 /* ---- the proposal ---- */
 
 void sf_fp_proposal_free(sf_fp_proposal *p)
@@ -398,7 +418,7 @@ sf_code sf_features_propose(const sf_character *ref, const double *ref_neutral, 
         }
         dst->features[f].vertex = v;
         double a = rms / (SIGMA_FIT_CM * best.s), b = snap / (SIGMA_SNAP_CM * best.s);
-        out->confidence[f] = exp(-0.5 * (a * a + b * b));
+        out->confidence[f] = exp(-0.5 * (a * a + b * b)) * pinned(rn, idx, n);
     }
     /* Two FPs on one vertex: at most one of them is right. */
     for (int f = 0; f < nf; f++)
