@@ -90,26 +90,14 @@ unsigned char *sf_glb_layout(sf_gltf_buf *out, const char *json, size_t json_len
 
 void sf_glb_vertex_normals(const sf_character *c, const double *v, float *n)
 {
-    double *acc = calloc(3 * (size_t)c->n_vertices, sizeof *acc);
-    for (int f = 0; acc && f < c->n_faces; f++) {
-        const int *fv = c->face_vertices + c->face_start[f];
-        int deg = c->face_start[f + 1] - c->face_start[f];
-        for (int k = 1; k + 1 < deg; k++) {
-            const double *a = v + 3 * fv[0], *b = v + 3 * fv[k], *d = v + 3 * fv[k + 1];
-            double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-            double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
-            double x[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                           e1[0] * e2[1] - e1[1] * e2[0]};
-            for (int j = 0; j < 3; j++)
-                for (int i = 0; i < 3; i++)
-                    acc[3 * (size_t)(j == 0 ? fv[0] : j == 1 ? fv[k] : fv[k + 1]) + i] += x[i];
-        }
-    }
-    for (int i = 0; i < c->n_vertices; i++) {
-        double *a = acc ? acc + 3 * (size_t)i : NULL;
-        double len = a ? sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) : 0.0;
+    double *acc = malloc(sizeof *acc * 3 * (size_t)c->n_vertices);
+    if (acc)
+        sf_character_vertex_normals(c, v, acc);
+    for (size_t i = 0; i < (size_t)c->n_vertices; i++) {
+        const double *a = acc ? acc + 3 * i : NULL;
+        int none = !a || (a[0] == 0 && a[1] == 0 && a[2] == 0); /* glTF wants unit normals */
         for (int j = 0; j < 3; j++)
-            n[3 * (size_t)i + j] = len > 0 ? (float)(a[j] / len) : j == 2;
+            n[3 * i + j] = none ? (float)(j == 2) : (float)a[j];
     }
     free(acc);
 }

@@ -717,6 +717,30 @@ void sf_character_clear_features(sf_character *c)
     c->features = NULL, c->groups = NULL, c->n_features = c->n_groups = 0;
 }
 
+void sf_character_vertex_normals(const sf_character *c, const double *v, double *n)
+{
+    memset(n, 0, sizeof *n * 3 * (size_t)c->n_vertices);
+    for (int f = 0; f < c->n_faces; f++) {
+        const int *fv = c->face_vertices + c->face_start[f];
+        int deg = c->face_start[f + 1] - c->face_start[f];
+        for (int k = 1; k + 1 < deg; k++) {
+            const double *a = v + 3 * fv[0], *b = v + 3 * fv[k], *d = v + 3 * fv[k + 1];
+            double e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+            double e2[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
+            double x[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                           e1[0] * e2[1] - e1[1] * e2[0]};
+            for (int j = 0; j < 3; j++)
+                for (int i = 0; i < 3; i++)
+                    n[3 * (size_t)(j == 0 ? fv[0] : j == 1 ? fv[k] : fv[k + 1]) + i] += x[i];
+        }
+    }
+    for (int i = 0; i < c->n_vertices; i++) {
+        double *a = n + 3 * (size_t)i, len = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+        for (int j = 0; j < 3; j++)
+            a[j] = len > 0 ? a[j] / len : 0.0;
+    }
+}
+
 double *sf_character_feature_matrix(const sf_character *c)
 {
     int cols = 3 * c->n_features;

@@ -64,6 +64,11 @@ sf_code sf_character_add_features(sf_character *c, const char *features_path,
 /* Drop c's FPs, groups and contours (c keeps its meshes). */
 void sf_character_clear_features(sf_character *c);
 
+/* Area-weighted unit normals at each vertex of c's faces (polygons fanned
+ * from their first vertex) with vertices at positions (n_vertices × 3);
+ * (0, 0, 0) where a vertex's faces have no area. */
+void sf_character_vertex_normals(const sf_character *c, const double *positions, double *normals);
+
 /* Rows of FP coordinates: out[p][3f + j] = pose p, feature f, axis j
  * (n_poses × 3·n_features, caller frees). */
 double *sf_character_feature_matrix(const sf_character *c);

@@ -143,31 +143,12 @@ static int grid_nearest(const grid *g, const double *q, const double *nq, double
 
 /* ---- geometry ---- */
 
-/* Area-weighted vertex normals of c's faces at positions p (fans). */
+/* c's vertex normals at positions p, allocated (NULL: out of memory). */
 static double *vertex_normals(const sf_character *c, const double *p)
 {
-    double *n = calloc((size_t)c->n_vertices * 3, sizeof *n);
-    if (!n)
-        return NULL;
-    for (int f = 0; f < c->n_faces; f++) {
-        const int *v = c->face_vertices + c->face_start[f];
-        int k = c->face_start[f + 1] - c->face_start[f];
-        for (int t = 1; t + 1 < k; t++) {
-            const double *a = p + 3 * v[0], *b = p + 3 * v[t], *d = p + 3 * v[t + 1];
-            double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-            double w[3] = {d[0] - a[0], d[1] - a[1], d[2] - a[2]};
-            double x[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
-                           u[0] * w[1] - u[1] * w[0]};
-            for (int j = 0; j < k; j++)
-                for (int e = 0; e < 3; e++)
-                    n[3 * v[j] + e] += x[e];
-        }
-    }
-    for (int i = 0; i < c->n_vertices; i++) {
-        double l = sqrt(dist2(n + 3 * i, (double[3]){0, 0, 0}));
-        for (int e = 0; e < 3; e++)
-            n[3 * i + e] = l > 0 ? n[3 * i + e] / l : 0;
-    }
+    double *n = malloc(sizeof *n * 3 * (size_t)c->n_vertices);
+    if (n)
+        sf_character_vertex_normals(c, p, n);
     return n;
 }
 
