@@ -219,6 +219,33 @@ static void test_a_simplified_mesh(void **state)
     sf_character_free(&ref);
 }
 
+/* Of several references the one whose face fits wins: the first face,
+ * shuffled, offered the second face then itself, comes back exactly. */
+static void test_the_best_fitting_reference_wins(void **state)
+{
+    (void)state;
+    sf_character a, b, t;
+    load("ict-identity-b", &a);
+    load("ict-generic", &b);
+    int *perm = malloc(sizeof *perm * b.n_vertices);
+    const double shift[3] = {0, 0, 0};
+    shuffled_neutral(&b, 1.0, 0, shift, perm, &t);
+    const sf_character *refs[2] = {&a, &b};
+    const double *neutrals[2] = {a.poses, b.poses};
+    sf_fp_proposal p;
+    sf_error err = {0};
+    int chosen = -1;
+    assert_int_equal(sf_features_propose_best(refs, neutrals, 2, &t, &p, &chosen, &err), SF_OK);
+    assert_int_equal(chosen, 1);
+    for (int f = 0; f < t.n_features; f++)
+        assert_int_equal(t.features[f].vertex, perm[b.features[f].vertex]);
+    sf_fp_proposal_free(&p);
+    sf_character_free(&t);
+    free(perm);
+    sf_character_free(&a);
+    sf_character_free(&b);
+}
+
 static void test_derived_contours_on_a_bundled_face(void **state)
 {
     (void)state;
@@ -244,6 +271,7 @@ int main(void)
         cmocka_unit_test(test_another_face_shuffled_and_moved),
         cmocka_unit_test(test_another_face_scaled_and_turned),
         cmocka_unit_test(test_a_simplified_mesh),
+        cmocka_unit_test(test_the_best_fitting_reference_wins),
         cmocka_unit_test(test_derived_contours_on_a_bundled_face),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);

@@ -421,6 +421,45 @@ done:
     return rc;
 }
 
+sf_code sf_features_propose_best(const sf_character *const *refs, const double *const *neutrals,
+                                 int n, sf_character *dst, sf_fp_proposal *out, int *chosen,
+                                 sf_error *err)
+{
+    /* The best so far: its FP tables, moved out of dst while the next tries. */
+    sf_character best = {0};
+    sf_fp_proposal best_p = {0};
+    *chosen = -1;
+    sf_code rc = sf_fail(err, SF_ERR_INVALID, "no reference character to propose from");
+    for (int i = 0; i < n; i++) {
+        sf_fp_proposal p;
+        if ((rc = sf_features_propose(refs[i], neutrals[i], dst, &p, err)) != SF_OK) {
+            if (rc == SF_ERR_NOMEM)
+                break;
+            continue;
+        }
+        if (*chosen >= 0 && p.fit_rms_cm / p.scale >= best_p.fit_rms_cm / best_p.scale) {
+            sf_fp_proposal_free(&p);
+            sf_character_clear_features(dst);
+            continue;
+        }
+        sf_character_clear_features(&best);
+        sf_fp_proposal_free(&best_p);
+        best.features = dst->features, best.groups = dst->groups;
+        best.n_features = dst->n_features, best.n_groups = dst->n_groups;
+        dst->features = NULL, dst->groups = NULL, dst->n_features = dst->n_groups = 0;
+        best_p = p;
+        *chosen = i;
+    }
+    if (*chosen < 0) {
+        sf_character_clear_features(&best);
+        return rc;
+    }
+    dst->features = best.features, dst->groups = best.groups;
+    dst->n_features = best.n_features, dst->n_groups = best.n_groups;
+    *out = best_p;
+    return SF_OK;
+}
+
 /* ---- contours: shortest edge paths ---- */
 
 typedef struct graph {

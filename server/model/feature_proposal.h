@@ -22,6 +22,14 @@ typedef struct sf_fp_proposal {
 sf_code sf_features_propose(const sf_character *ref, const double *ref_neutral, sf_character *dst,
                             sf_fp_proposal *out, sf_error *err);
 
+/* The same from whichever of n references (refs[i], its neutral at
+ * neutrals[i]) fits dst's face best (the lowest fit per unit of scale):
+ * dst gets its FPs, *chosen its index. When none aligns, err has the last
+ * reference's reason. */
+sf_code sf_features_propose_best(const sf_character *const *refs, const double *const *neutrals,
+                                 int n, sf_character *dst, sf_fp_proposal *out, int *chosen,
+                                 sf_error *err);
+
 /* Each sketchable group's contour as the shortest path along c's edges
  * (lengths in the neutral) through its FPs in row order, a closed group's
  * back to its first; groups whose path fails the contour rules keep none

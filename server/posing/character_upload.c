@@ -109,43 +109,42 @@ static sf_code store_proposal(sf_upload *u, const sf_character *c, const sf_mode
  * for the user to confirm; u->err says where to look. */
 static sf_code propose_features(sf_upload *u, sf_character *c)
 {
-    double best = INFINITY;
-    int chosen = -1;
-    for (int i = 0; i < u->n_known; i++) {
-        const sf_model *m = &u->known[i]->model;
-        const sf_character *k = &m->character;
-        sf_fp_proposal p;
-        sf_error err = {0};
-        if (sf_features_propose(k, m->neutral, c, &p, &err) != SF_OK)
-            continue;
-        double fit = p.fit_rms_cm / p.scale, low = 1;
-        int lowest = 0;
-        for (int f = 0; f < c->n_features; f++)
-            if (p.confidence[f] < low)
-                low = p.confidence[f], lowest = f;
-        if (fit < best) {
-            if (store_proposal(u, c, m, &p) != SF_OK) {
-                sf_fp_proposal_free(&p);
-                sf_character_clear_features(c);
-                return SF_ERR_IO;
-            }
-            best = fit, chosen = i;
-            /* (the status keeps 255 bytes of it) */
-            sf_fail(&u->err, SF_ERR_INVALID,
-                    "a new topology: feature points proposed from %s (fit %.2f cm; least sure "
-                    "%s, %.2f): check them (/features.html?character=%s, or GET .../proposal), "
-                    "then PUT /v1/characters/%s/features.tsv",
-                    k->name, p.fit_rms_cm, c->features[lowest].name, low, u->id, u->id);
-        }
-        sf_fp_proposal_free(&p);
-        sf_character_clear_features(c);
+    const sf_character **refs = malloc(sizeof *refs * (size_t)(u->n_known + 1));
+    const double **neutrals = malloc(sizeof *neutrals * (size_t)(u->n_known + 1));
+    if (!refs || !neutrals) {
+        free(refs), free(neutrals);
+        return sf_fail(&u->err, SF_ERR_NOMEM, "out of memory");
     }
-    if (chosen < 0)
+    for (int i = 0; i < u->n_known; i++)
+        refs[i] = &u->known[i]->model.character, neutrals[i] = u->known[i]->model.neutral;
+    sf_fp_proposal p;
+    sf_error why = {0};
+    int chosen;
+    sf_code rc = sf_features_propose_best(refs, neutrals, u->n_known, c, &p, &chosen, &why);
+    free(refs), free(neutrals);
+    if (rc != SF_OK) {
         sf_fail(&u->err, SF_ERR_INVALID,
                 "no served character has this mesh's topology (%d vertices, %d faces), nor a "
                 "face that aligns with it (Y up, facing +Z): PUT its feature points to "
                 "/v1/characters/%s/features.tsv", c->n_vertices, c->n_faces, u->id);
-    return SF_OK;
+        return SF_OK; /* waiting for a features.tsv */
+    }
+    const sf_model *m = &u->known[chosen]->model;
+    int lowest = 0;
+    for (int f = 1; f < c->n_features; f++)
+        if (p.confidence[f] < p.confidence[lowest])
+            lowest = f;
+    rc = store_proposal(u, c, m, &p);
+    if (rc == SF_OK) /* (the status keeps 255 bytes of it) */
+        sf_fail(&u->err, SF_ERR_INVALID,
+                "a new topology: feature points proposed from %s (fit %.2f cm; least sure "
+                "%s, %.2f): check them (/features.html?character=%s, or GET .../proposal), "
+                "then PUT /v1/characters/%s/features.tsv",
+                m->character.name, p.fit_rms_cm, c->features[lowest].name, p.confidence[lowest],
+                u->id, u->id);
+    sf_fp_proposal_free(&p);
+    sf_character_clear_features(c);
+    return rc;
 }
 
 /* c's FPs: the given features.tsv (contours derived on c's edges), else a

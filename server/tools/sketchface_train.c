@@ -84,6 +84,47 @@ static void progress(void *ctx, const char *stage, int iteration, double log_lik
                 iteration, log_lik);
 }
 
+/* The character folders in dir, in name order, one at a time: those with a
+ * features.tsv that load (hidden ones, paths too long and unreadable
+ * folders are skipped). */
+typedef struct folder_walk {
+    struct dirent **names;
+    int n, i;
+    const char *dir;
+    char folder[768];
+} folder_walk;
+
+static void walk_start(folder_walk *w, const char *dir)
+{
+    memset(w, 0, sizeof *w);
+    w->dir = dir;
+    w->n = scandir(dir, &w->names, NULL, alphasort);
+}
+
+/* The next one into c (and w->folder): 1, or 0 at the end. */
+static int walk_next(folder_walk *w, sf_character *c)
+{
+    while (w->i < w->n) {
+        const char *name = w->names[w->i++]->d_name;
+        char features[1024];
+        int k = snprintf(w->folder, sizeof w->folder, "%s/%s", w->dir, name);
+        struct stat st;
+        if (name[0] == '.' || k < 0 || (size_t)k >= sizeof w->folder)
+            continue;
+        snprintf(features, sizeof features, "%s/features.tsv", w->folder);
+        if (stat(features, &st) == 0 && sf_character_load(w->folder, c, NULL) == SF_OK)
+            return 1;
+    }
+    return 0;
+}
+
+static void walk_end(folder_walk *w)
+{
+    for (int i = 0; i < w->n; i++)
+        free(w->names[i]);
+    free(w->names);
+}
+
 /* c's FPs: from features (and contours, or the contours.tsv beside it), or
  * else from the character folder in dir whose mesh has c's topology. */
 static sf_code import_features(sf_character *c, const char *features, const char *contours,
@@ -106,34 +147,24 @@ static sf_code import_features(sf_character *c, const char *features, const char
         return rc;
     }
     /* In name order: where several share the topology, the first. */
-    struct dirent **names = NULL;
-    int n = scandir(dir, &names, NULL, alphasort);
-    sf_code rc = SF_OK;
-    int found = 0;
-    for (int i = 0; i < n; i++) {
-        char folder[768];
-        int k = snprintf(folder, sizeof folder, "%s/%s", dir, names[i]->d_name);
-        if (found || names[i]->d_name[0] == '.' || k < 0 || (size_t)k >= sizeof folder)
-            continue; /* found already, hidden, or a path too long */
-        snprintf(path, sizeof path, "%s/features.tsv", folder);
-        struct stat st;
-        sf_character known;
-        if (stat(path, &st) != 0 || sf_character_load(folder, &known, NULL) != SF_OK)
-            continue;
+    folder_walk w;
+    sf_character known;
+    sf_code rc = SF_ERR_INVALID;
+    walk_start(&w, dir);
+    while (rc == SF_ERR_INVALID && walk_next(&w, &known)) {
         int same = sf_character_same_topology(c, &known);
         sf_character_free(&known);
         if (!same)
             continue;
         if (!quiet)
-            fprintf(stderr, "the mesh has %s's topology: its feature points and contours\n", folder);
-        snprintf(cpath, sizeof cpath, "%s/contours.tsv", folder);
+            fprintf(stderr, "the mesh has %s's topology: its feature points and contours\n",
+                    w.folder);
+        snprintf(path, sizeof path, "%s/features.tsv", w.folder);
+        snprintf(cpath, sizeof cpath, "%s/contours.tsv", w.folder);
         rc = sf_character_add_features(c, path, cpath, err);
-        found = 1;
     }
-    for (int i = 0; i < n; i++)
-        free(names[i]);
-    free(names);
-    if (found)
+    walk_end(&w);
+    if (rc != SF_ERR_INVALID)
         return rc;
     return sf_fail(err, SF_ERR_INVALID,
                    "%s: no character in %s has this mesh's topology (%d vertices, %d faces): "
@@ -148,54 +179,44 @@ static const char PROPOSE[] = "";
  * (feature_proposal.h), written to out as a features.tsv. */
 static sf_code propose(sf_character *c, const char *dir, const char *out, int quiet, sf_error *err)
 {
-    struct dirent **names = NULL;
-    int n = scandir(dir, &names, NULL, alphasort);
-    double best = -1;
+    sf_character refs[64]; /* the first 64 character folders: more than anyone has */
+    const sf_character *ref[64];
+    const double *neutral[64];
+    int n = 0;
+    folder_walk w;
+    walk_start(&w, dir);
+    while (n < 64 && walk_next(&w, &refs[n])) {
+        ref[n] = &refs[n], neutral[n] = refs[n].poses;
+        n++;
+    }
+    walk_end(&w);
+    sf_fp_proposal p;
+    sf_error why = {0};
+    int chosen = -1;
     sf_code rc = SF_OK;
-    for (int i = 0; i < n && rc == SF_OK; i++) {
-        char folder[768], features[1024];
-        int k = snprintf(folder, sizeof folder, "%s/%s", dir, names[i]->d_name);
-        snprintf(features, sizeof features, "%s/features.tsv", folder);
-        struct stat st;
-        sf_character ref;
-        if (names[i]->d_name[0] == '.' || k < 0 || (size_t)k >= sizeof folder ||
-            stat(features, &st) != 0 || sf_character_load(folder, &ref, NULL) != SF_OK)
-            continue;
-        sf_fp_proposal p;
-        sf_error why = {0};
-        if (sf_features_propose(&ref, ref.poses, c, &p, &why) != SF_OK) {
-            if (!quiet)
-                fprintf(stderr, "%s: %s\n", ref.name, why.message);
-            sf_character_free(&ref);
-            continue;
-        }
-        double fit = p.fit_rms_cm / p.scale;
-        if (!quiet)
-            fprintf(stderr, "%s: fits to %.3f cm (scale %.3f)\n", ref.name, p.fit_rms_cm, p.scale);
-        if (best < 0 || fit < best) {
-            best = fit;
-            FILE *f = strcmp(out, "-") ? fopen(out, "w") : stdout;
-            int ok = f && sf_character_write_features(c, f) == 0;
-            ok = f && (f == stdout ? fflush(f) : fclose(f)) == 0 && ok;
-            if (!ok)
-                rc = sf_fail(err, SF_ERR_IO, "%s: cannot write the proposal", out);
-            for (int j = 0; !quiet && ok && j < c->n_features; j++)
+    if (sf_features_propose_best(ref, neutral, n, c, &p, &chosen, &why) != SF_OK)
+        rc = sf_fail(err, SF_ERR_INVALID, "%s: no face in %s aligns with this mesh (Y up, facing "
+                     "+Z): place its feature points by hand (%s)", c->name, dir, why.message);
+    if (rc == SF_OK) {
+        FILE *f = strcmp(out, "-") ? fopen(out, "w") : stdout;
+        int ok = f && sf_character_write_features(c, f) == 0;
+        ok = f && (f == stdout ? fflush(f) : fclose(f)) == 0 && ok;
+        if (!ok)
+            rc = sf_fail(err, SF_ERR_IO, "%s: cannot write the proposal", out);
+        if (!quiet && ok) {
+            fprintf(stderr, "%s fits to %.3f cm (scale %.3f):\n", refs[chosen].name, p.fit_rms_cm,
+                    p.scale);
+            for (int j = 0; j < c->n_features; j++)
                 fprintf(stderr, "  %-6s %-16s vertex %6d  confidence %.2f\n", c->features[j].id,
                         c->features[j].name, c->features[j].vertex, p.confidence[j]);
+            fprintf(stderr, "proposed feature points written to %s: check them, then train with "
+                    "--features %s\n", out, out);
         }
         sf_fp_proposal_free(&p);
         sf_character_clear_features(c);
-        sf_character_free(&ref);
     }
     for (int i = 0; i < n; i++)
-        free(names[i]);
-    free(names);
-    if (rc == SF_OK && best < 0)
-        rc = sf_fail(err, SF_ERR_INVALID, "%s: no face in %s aligns with this mesh (Y up, facing "
-                     "+Z): place its feature points by hand", c->name, dir);
-    if (rc == SF_OK && !quiet)
-        fprintf(stderr, "proposed feature points written to %s: check them, then train with "
-                "--features %s\n", out, out);
+        sf_character_free(&refs[i]);
     return rc;
 }
 
