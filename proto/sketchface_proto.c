@@ -178,12 +178,26 @@ size_t sfp_frame_begin(sfp_buf *b, sfp_type type, uint32_t request_id)
     return offset;
 }
 
-void sfp_frame_set_flags(sfp_buf *b, size_t frame_offset, uint16_t flags)
+/* The header of the frame at frame_offset, or NULL (a failed or short buffer). */
+static unsigned char *frame_header(sfp_buf *b, size_t frame_offset)
 {
     if (b->failed || frame_offset > b->len || b->len - frame_offset < SFP_HEADER_SIZE)
-        return;
-    b->data[frame_offset + 6] = (unsigned char)flags;
-    b->data[frame_offset + 7] = (unsigned char)(flags >> 8);
+        return NULL;
+    return b->data + frame_offset;
+}
+
+void sfp_frame_set_flags(sfp_buf *b, size_t frame_offset, uint16_t flags)
+{
+    unsigned char *h = frame_header(b, frame_offset);
+    if (h)
+        h[6] = (unsigned char)flags, h[7] = (unsigned char)(flags >> 8);
+}
+
+void sfp_frame_set_version(sfp_buf *b, size_t frame_offset, uint8_t version)
+{
+    unsigned char *h = frame_header(b, frame_offset);
+    if (h)
+        h[4] = version;
 }
 
 void sfp_frame_end(sfp_buf *b, size_t frame_offset)
@@ -440,8 +454,7 @@ void sfp_encode_pose_request(sfp_buf *b, uint32_t request_id, const sfp_pose_req
 {
     uint8_t version = sfp_pose_request_version(r);
     size_t f = sfp_frame_begin(b, SFP_POSE, request_id);
-    if (!b->failed && b->len - f >= SFP_HEADER_SIZE)
-        b->data[f + 4] = version;
+    sfp_frame_set_version(b, f, version);
     put_sfp_str(b, r->character);
     sfp_put_u8(b, r->view_kind);
     if (r->view_kind == SFP_VIEW_NAMED) {
@@ -696,8 +709,7 @@ void sfp_encode_pose_reply(sfp_buf *b, uint32_t request_id, const sfp_pose_reply
     sfp_put_u32(b, r->mesh_size);
     sfp_put_bytes(b, r->mesh, r->mesh_size);
     if (r->n_rig > 0) { /* version 2: the rig's weights */
-        if (!b->failed)
-            b->data[f + 4] = SFP_VERSION_2;
+        sfp_frame_set_version(b, f, SFP_VERSION_2);
         sfp_put_u16(b, r->n_rig);
         for (uint16_t i = 0; i < r->n_rig; i++)
             sfp_put_f32(b, r->rig_weights[i]);

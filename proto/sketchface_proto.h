@@ -104,8 +104,10 @@ void sfp_buf_free(sfp_buf *b);
  * sfp_frame_end. Returns the frame's offset in b. A payload-less request
  * (SFP_LIST_CHARACTERS) is sfp_frame_begin then sfp_frame_end. */
 size_t sfp_frame_begin(sfp_buf *b, sfp_type type, uint32_t request_id);
-/* Set the header flags of the frame at frame_offset (after encoding it). */
+/* Set the header flags, or the version, of the frame at frame_offset (after
+ * sfp_frame_begin: a frame that needs a later version than SFP_VERSION). */
 void sfp_frame_set_flags(sfp_buf *b, size_t frame_offset, uint16_t flags);
+void sfp_frame_set_version(sfp_buf *b, size_t frame_offset, uint8_t version);
 /* POSE header flag: reply with the rig's weights (a version-2 POSE_REPLY).
  * A server that does not know it ignores it and replies in version 1. */
 #define SFP_FLAG_RIG_WEIGHTS 0x0001u

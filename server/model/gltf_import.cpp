@@ -527,14 +527,11 @@ void check_container(const unsigned char *data, size_t size)
 //  - a KHR_draco_mesh_compression primitive's indices accessor has no view,
 //    which tinygltf (built without Draco) calls invalid: it gets the Draco
 //    view for now, and its own once decoded (decode_draco).
+// The container is check_container's, already checked.
 std::vector<unsigned char> for_tinygltf(const unsigned char *data, size_t size)
 {
     std::vector<unsigned char> out;
-    if (size < 20 || le32(data) != 0x46546C67u || le32(data + 16) != 0x4E4F534Au)
-        return out;
     size_t json_len = le32(data + 12);
-    if (json_len > size - 20)
-        return out;
     const char *text = reinterpret_cast<const char *>(data + 20);
     static const char fallback[] = "\"fallback\"", draco[] = "KHR_draco_mesh_compression";
     if (std::search(text, text + json_len, fallback, fallback + sizeof fallback - 1) == text + json_len &&

@@ -420,16 +420,13 @@ static const char *get_model(reader *r, uint32_t version, sf_model *m)
             gr->contour_n = 0; /* none, or the reader failed */
     }
     if (version >= 3 && get_count(r, 0, 1, "texture coordinates flag") == 1) {
-        double *uv = get_f64s(r, 2 * (size_t)c->n_vertices, "texture coordinates");
-        c->uvs = uv ? malloc(sizeof *c->uvs * 2 * (size_t)c->n_vertices) : NULL;
+        c->uvs = alloc_array(r, 2 * (size_t)c->n_vertices, sizeof *c->uvs, "texture coordinates");
         for (size_t i = 0; c->uvs && i < 2 * (size_t)c->n_vertices; i++) {
-            if (!isfinite(uv[i]) && !r->what)
+            double x = get_f64(r, "texture coordinates");
+            if (!isfinite(x) && !r->what)
                 r->what = "texture coordinates";
-            c->uvs[i] = (float)uv[i];
+            c->uvs[i] = (float)x;
         }
-        if (uv && !c->uvs && !r->what)
-            r->what = "texture coordinates";
-        free(uv);
     }
     int F3 = 3 * c->n_features;
     m->neutral = get_f64s(r, 3 * (size_t)c->n_vertices, "neutral mesh");

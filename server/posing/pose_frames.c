@@ -245,8 +245,7 @@ void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
     sfp_put_u32(b, (uint32_t)mesh_len);
     sfp_put_bytes(b, o->mesh.data, mesh_len);
     if (o->n_rig > 0) { /* version 2: the rig's weights */
-        if (!b->failed)
-            b->data[frame + 4] = SFP_VERSION_2;
+        sfp_frame_set_version(b, frame, SFP_VERSION_2);
         sfp_put_u16(b, (uint16_t)o->n_rig);
         for (int i = 0; i < o->n_rig; i++)
             sfp_put_f32(b, (float)o->rig_weights[i]);
