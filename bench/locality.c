@@ -115,6 +115,10 @@ typedef struct fold_stats {
  * view's missing depth costs). */
 static const double *exact_fps;
 static int exact_in_view;
+/* SF_MESH_CONTOURS=1: strokes traced along the held-out pose's mesh and
+ * measured against the posed mesh's contour, instead of the neutral's
+ * contour moved with the FPs (synthetic_strokes.h) for both. */
+static int mesh_contours;
 
 static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const synth_stroke *s,
                     int n, int want_mesh, sf_pose_result *r)
@@ -196,6 +200,7 @@ int main(int argc, char **argv)
     if (argc < 2 || argc > 4)
         return fputs(usage, stderr), 2;
     int folds = argc > 2 ? atoi(argv[2]) : 0;
+    mesh_contours = getenv("SF_MESH_CONTOURS") && !strcmp(getenv("SF_MESH_CONTOURS"), "1");
     unsigned seed = argc > 3 ? (unsigned)atoi(argv[3]) : 1;
     sf_character c;
     sf_error err = {0};
@@ -228,6 +233,8 @@ int main(int argc, char **argv)
             exact_fps = fps, exact_in_view = !strcmp(getenv("SF_EXACT"), "view");
         synth_opts so = {.spacing = 0.15, .noise = 0.05, .seed = seed * 1000u + (unsigned)p};
         synth_opts exact = {.spacing = 0.02, .noise = 0.0, .seed = so.seed};
+        if (mesh_contours)
+            so.vertices = exact.vertices = c.poses + (size_t)p * 3 * nv;
         synth_stroke s[MAX_STROKES], drawn[MAX_STROKES];
         int n = synth_strokes(&m, fps, NULL, &front, &so, s, MAX_STROKES);
         int n_moving = 0;
@@ -252,7 +259,10 @@ int main(int argc, char **argv)
                 /* The stroke against the posed feature: the same arc through
                  * the posed FPs, without noise. */
                 synth_stroke posed[MAX_STROKES];
-                int np = synth_strokes(&m, r.fps, NULL, &front, &exact, posed, MAX_STROKES);
+                synth_opts on_pose = exact;
+                if (mesh_contours)
+                    on_pose.vertices = r.vertices;
+                int np = synth_strokes(&m, r.fps, NULL, &front, &on_pose, posed, MAX_STROKES);
                 for (int k = 0; k < np; k++)
                     if (same_arc(&posed[k], &s[i])) {
                         double d = to_curve(&s[i], &posed[k]);
@@ -286,6 +296,15 @@ int main(int argc, char **argv)
                 return 1;
             double me, mx;
             vertex_errors(r.vertices, true_mesh, nv, &me, &mx);
+            if (getenv("SF_DEBUG") && !one_sided) {
+                int wrong = 0;
+                for (int k = 0; k < r.n_strokes; k++)
+                    wrong += r.labels[k].n_placed &&
+                             m.character.features[r.labels[k].placed[0].feature].group !=
+                                 m.character.features[s[k].fps[0]].group;
+                fprintf(stderr, "whole %-16s %s %.3f, %d of %d strokes read as another feature\n",
+                        name, mode ? "infer" : "keep ", me, wrong, r.n_strokes);
+            }
             if (!one_sided)
                 add(mode ? &st.whole_infer : &st.whole_keep, me);
             int k = 0;

@@ -15,6 +15,10 @@
 typedef struct prepared {
     int n;
     double *uv, *cum; /* n×2 points, cumulative length */
+    /* Each point's position along the chord from the first point to the
+     * last (0 to 1), kept non-decreasing (its running maximum); NULL where
+     * the stroke's ends nearly meet. */
+    double *along;
     double len;
     double raw_len;
     const double *raw_uv;
@@ -22,6 +26,14 @@ typedef struct prepared {
 } prepared;
 
 #define RESAMPLE_CM 0.25
+/* FPs go where the stroke is as far along its chord as they are along the
+ * run's mean shape: a jaw opening deepens the lower lip's curve and moves
+ * its FPs down, hardly sideways, so their place along the chord keeps while
+ * their share of the arc length does not (jaw_open's 8.7 is 17 % of the way
+ * along the neutral's lower lip, 47 % along its own). Runs and strokes whose
+ * ends come closer than this share of their length (a lid and more) keep
+ * arc-length fractions. */
+#define CHORD_MIN 0.5
 #define CANDIDATES 20      /* hypotheses per stroke kept for the joint search */
 #define W_INDEP 0.5       /* weight of the per-FP term in the joint objective */
 #define CONFLICT 1000.0   /* two strokes claiming one FP (other than shared ends) */
@@ -90,6 +102,16 @@ static int prepare(const double *uv, int n, prepared *p)
     cumulative(p->uv, m, p->cum);
     p->len = p->cum[m - 1];
     free(raw_cum), free(tmp);
+    const double *a = p->uv, *b = p->uv + 2 * (m - 1);
+    double d[2] = {b[0] - a[0], b[1] - a[1]}, chord2 = d[0] * d[0] + d[1] * d[1];
+    if (chord2 < CHORD_MIN * CHORD_MIN * p->len * p->len)
+        return 1;
+    if (!(p->along = malloc(sizeof *p->along * m)))
+        return 0;
+    for (int i = 0; i < m; i++) {
+        double t = ((p->uv[2 * i] - a[0]) * d[0] + (p->uv[2 * i + 1] - a[1]) * d[1]) / chord2;
+        p->along[i] = i > 0 && t < p->along[i - 1] ? p->along[i - 1] : t;
+    }
     return 1;
 }
 
@@ -97,14 +119,38 @@ static void release(prepared *p)
 {
     free(p->uv);
     free(p->cum);
+    free(p->along);
 }
 
-/* Arc-length fractions of a run's FPs along its mean shape in this view;
- * returns the run's length (0 if degenerate). */
+/* Arc length along the stroke where its chord position first reaches t. */
+static double arc_at_along(const prepared *p, double t)
+{
+    if (t <= p->along[0])
+        return 0.0;
+    int lo = 0, hi = p->n - 1;
+    if (t >= p->along[hi])
+        return p->len;
+    while (hi - lo > 1) {
+        int mid = (lo + hi) / 2;
+        if (p->along[mid] < t)
+            lo = mid;
+        else
+            hi = mid;
+    }
+    double span = p->along[hi] - p->along[lo], a = span > 0 ? (t - p->along[lo]) / span : 0.0;
+    return p->cum[lo] + a * (p->cum[hi] - p->cum[lo]);
+}
+
+/* Arc-length fractions of a run's FPs along its mean shape in this view
+ * (frac), and where they are along its chord (along: increasing from 0 to
+ * 1, or NAN throughout where the shape doubles back or its ends nearly
+ * meet); returns the run's length (0 if degenerate). */
 static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *g,
-                            double *frac)
+                            double *frac, double *along)
 {
     const int *st = l->run_states + r->first;
+    const double *a = g[st[0]].mu, *b = g[st[r->length - 1]].mu;
+    double d[2] = {b[0] - a[0], b[1] - a[1]}, chord2 = d[0] * d[0] + d[1] * d[1];
     frac[0] = 0.0;
     for (int j = 1; j < r->length; j++)
         frac[j] = frac[j - 1] + dist2d(g[st[j]].mu[0] - g[st[j - 1]].mu[0],
@@ -112,8 +158,16 @@ static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *
     double len = frac[r->length - 1];
     if (len < 1e-9)
         return 0.0;
-    for (int j = 1; j < r->length; j++)
+    int chord_ok = chord2 >= CHORD_MIN * CHORD_MIN * len * len;
+    for (int j = 0; j < r->length; j++) {
         frac[j] /= len;
+        along[j] = chord_ok ? ((g[st[j]].mu[0] - a[0]) * d[0] + (g[st[j]].mu[1] - a[1]) * d[1]) /
+                                  chord2
+                            : NAN;
+        chord_ok = chord_ok && (j == 0 || along[j] > along[j - 1]);
+    }
+    for (int j = 0; !chord_ok && j < r->length; j++)
+        along[j] = NAN;
     return len;
 }
 
@@ -121,7 +175,7 @@ static double run_fractions(const sf_labeler *l, const sf_run *r, const gauss2 *
  * 0 for a degenerate run) in this view: they depend on the view only, so
  * they are computed once per request, not once per stroke. */
 typedef struct run_shapes {
-    double *frac, *len;
+    double *frac, *along, *len;
     unsigned char *hidden; /* per run: run_hidden() in this view */
 } run_shapes;
 
@@ -134,9 +188,10 @@ static int build_run_shapes(const sf_labeler *l, const sf_view *view, const gaus
     for (int i = 0; i < l->n_runs; i++)
         total += (size_t)l->runs[i].length;
     rs->frac = malloc(sizeof *rs->frac * (total + 1));
+    rs->along = malloc(sizeof *rs->along * (total + 1));
     rs->len = malloc(sizeof *rs->len * (l->n_runs + 1));
     rs->hidden = malloc((size_t)l->n_runs + l->n_states + 1);
-    if (!rs->frac || !rs->len || !rs->hidden)
+    if (!rs->frac || !rs->along || !rs->len || !rs->hidden)
         return 0;
     unsigned char *state_hidden = rs->hidden + l->n_runs;
     for (int st = 0; st < l->n_states; st++) {
@@ -144,10 +199,18 @@ static int build_run_shapes(const sf_labeler *l, const sf_view *view, const gaus
         state_hidden[st] = n[0] * view->toward[0] + n[1] * view->toward[1] + n[2] * view->toward[2] < HIDDEN_COS;
     }
     for (int i = 0; i < l->n_runs; i++) {
-        rs->len[i] = run_fractions(l, &l->runs[i], g, rs->frac + l->runs[i].first);
+        rs->len[i] = run_fractions(l, &l->runs[i], g, rs->frac + l->runs[i].first,
+                                   rs->along + l->runs[i].first);
         rs->hidden[i] = (unsigned char)run_hidden(l, &l->runs[i], state_hidden);
     }
     return 1;
+}
+
+/* Arc length along stroke p where run i places its FP j. */
+static double run_arc(const prepared *p, const run_shapes *rs, int first, int j)
+{
+    double t = rs->along[first + j];
+    return p->along && !isnan(t) ? arc_at_along(p, t) : rs->frac[first + j] * p->len;
 }
 
 static double length_term(double stroke_len, double run_len)
@@ -205,11 +268,10 @@ static double run_distance(const sf_labeler *l, const prepared *p, const gauss2 
                            const run_shapes *rs, int i)
 {
     const sf_run *r = &l->runs[i];
-    const double *frac = rs->frac + r->first;
     double total = 0.0, pt[2];
     for (int j = 0; j < r->length; j++) {
         int s = l->run_states[r->first + j];
-        polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
+        polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pt);
         double m2 = lab_maha2(&g[s], pt), far = hypot(pt[0] - g[s].mu[0], pt[1] - g[s].mu[1]);
         if (m2 > REACH_SIGMAS * REACH_SIGMAS)
             total += far * (1.0 - REACH_SIGMAS / sqrt(m2));
@@ -244,7 +306,7 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
-        const double *frac = rs->frac + r->first, run_len = rs->len[i];
+        const double run_len = rs->len[i];
         if (forced) {
             if (run_len <= 0.0 || !run_matches(l, i, forced))
                 continue;
@@ -268,7 +330,7 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         }
         int j = 0;
         for (; j < r->length && d2 < worst; j++) {
-            polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, pt);
+            polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pt);
             d2 += lab_maha2(&g[l->run_states[r->first + j]], pt);
         }
         if (j < r->length)
@@ -314,9 +376,8 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         c->info = calloc(k, sizeof *c->info);
         if (!c->uv || !c->info)
             return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-        const double *frac = rs->frac + r->first;
         for (int j = 0; j < r->length; j++)
-            polyline_at(p->uv, p->cum, p->n, frac[j] * p->len, c->uv + 2 * j);
+            polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), c->uv + 2 * j);
     }
     return SF_OK;
 }
@@ -987,14 +1048,13 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
         sf_stroke_labels *o = &out[s];
         if ((rc = lab_alloc_labels(o, strokes[s].n, r->length, err)) != SF_OK)
             goto done;
-        const double *frac = rs.frac + r->first;
         for (int j = 0; j < r->length; j++) {
             sf_placed_fp *pf = &o->placed[o->n_placed++];
             pf->feature = m->sketchable[l->run_states[r->first + j]];
             pf->uv[0] = c->uv[2 * j];
             pf->uv[1] = c->uv[2 * j + 1];
             pf->weight = 1.0;
-            pf->arc = frac[j] * prep[s].len;
+            pf->arc = run_arc(&prep[s], &rs, r->first, j);
         }
         o->curve_n = prep[s].n;
         o->curve = prep[s].uv;
@@ -1005,8 +1065,9 @@ sf_code lab_label_runs(const sf_labeler *l, const sf_view *view, const sf_stroke
             if (t > 0)
                 cum += dist2d(strokes[s].uv[2 * t] - strokes[s].uv[2 * t - 2],
                              strokes[s].uv[2 * t + 1] - strokes[s].uv[2 * t - 1]);
-            double f = cum / prep[s].raw_len;
-            while (j + 1 < r->length && fabs(frac[j + 1] - f) <= fabs(frac[j] - f))
+            double f = cum / prep[s].raw_len * prep[s].len;
+            while (j + 1 < r->length &&
+                   fabs(o->placed[j + 1].arc - f) <= fabs(o->placed[j].arc - f))
                 j++;
             o->point_feature[t] = o->placed[j].feature;
         }
@@ -1020,6 +1081,6 @@ done:
         free_cands(sc, n_strokes, m->fp_model.k);
     if (alt)
         free_cands(alt, n_strokes, m->fp_model.k);
-    free(prep), free(choice), free(rs.frac), free(rs.len), free(rs.hidden);
+    free(prep), free(choice), free(rs.frac), free(rs.along), free(rs.len), free(rs.hidden);
     return rc;
 }

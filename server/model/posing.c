@@ -6,6 +6,7 @@
 #include <time.h>
 
 #include "completion.h"
+#include "reading_contour.h"
 
 /* Default mode: variance (cm²) of a sketched FP across and along its stroke
  * in the completion (chosen by the synthetic-stroke study, README), and the
@@ -14,6 +15,7 @@
 #define SKETCH_NOISE 0.01
 #define SKETCH_NOISE_TANGENT 0.02
 #define REFINE_ROUNDS 2
+#define HELD_NOISE_TANGENT 1e-5
 
 /* The paper completes from the mixture alone; the default lets the
  * interpolating PPCA of the training poses (the dual model's FP space)
@@ -153,12 +155,13 @@ static sf_code refine_placements(const sf_poser *p, const sf_pose_request *req,
  * 0.137 cm.) */
 #define STILL_CM 0.05
 /* A keep edit leaves a region whose sketched FPs lie this close (cm, mean
- * across their strokes) to where the base has them: 1.6 times the
+ * across their strokes) to where the base has them: 1.7 times the
  * synthetic strokes' noise, a pixel or two of a hand's. 0.05 left a
  * one-sided smile's far half 0.07 cm off the neutral, 0.065 the right brow
- * of brow_up_left 0.02; 0.1 costs the stroke-to-curve figure 6 %
- * (docs/local-control.md). */
-#define STILL_REGION_CM 0.08
+ * of brow_up_left 0.02; 0.09 costs the stroke-to-curve figure 2 %
+ * (docs/local-control.md). Placing FPs by their place along the chord
+ * put smile_left's far half at 0.081 (0.078 by arc length). */
+#define STILL_REGION_CM 0.085
 
 /* Mean distance in the view from the stroke's points nearest each of the
  * n FPs fps to where the base has that FP. */
@@ -336,6 +339,118 @@ static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const
     return SF_OK;
 }
 
+/* Where a keep request's strokes put their FPs: the observations and each
+ * stroke's placements, saved to try another way of placing them. */
+typedef struct placements {
+    sf_fp_obs *obs;
+    sf_placed_fp *placed;
+} placements;
+
+static int placements_alloc(const sf_model *m, const sf_pose_result *out, placements *pl)
+{
+    size_t n = 0;
+    for (int s = 0; s < out->n_strokes; s++)
+        n += (size_t)out->labels[s].n_placed;
+    pl->obs = malloc(sizeof *pl->obs * (size_t)m->character.n_features);
+    pl->placed = malloc(sizeof *pl->placed * (n ? n : 1));
+    return pl->obs && pl->placed;
+}
+
+/* copy 1: into pl; 0: back from it. */
+static void placements_copy(const sf_model *m, sf_pose_result *out, sf_fp_obs *obs,
+                            placements *pl, int save)
+{
+    size_t nf = (size_t)m->character.n_features, at = 0;
+    memcpy(save ? pl->obs : obs, save ? obs : pl->obs, sizeof *obs * nf);
+    for (int s = 0; s < out->n_strokes; s++) {
+        sf_stroke_labels *l = &out->labels[s];
+        size_t bytes = sizeof *l->placed * (size_t)l->n_placed;
+        memcpy(save ? pl->placed + at : l->placed, save ? l->placed : pl->placed + at, bytes);
+        at += (size_t)l->n_placed;
+    }
+}
+
+/* The reading a stroke's placements make, first to last in the group's
+ * row order (round a loop, the way the stroke runs). */
+static sf_reading placed_reading(const sf_character *c, const sf_stroke_labels *l)
+{
+    const sf_feature_group *g = &c->groups[l->group];
+    int a = l->placed[0].feature, b = l->placed[l->n_placed - 1].feature;
+    if (g->closed && l->n_placed > 1 &&
+        (l->placed[1].feature - a + g->count) % g->count != 1)
+        return (sf_reading){.group = l->group, .first = b, .last = a};
+    return (sf_reading){.group = l->group, .first = a, .last = b};
+}
+
+/* How far the strokes lie from their features' contours once the base is
+ * edited with obs (summed over strokes; -1 where a feature has none).
+ * fps: scratch, receives the edited FPs. */
+static double contour_misfit(const sf_poser *p, const sf_pose_request *req, const double *base,
+                             const sf_pose_result *out, const sf_fp_obs *obs, double *fps,
+                             sf_error *err, sf_code *rc)
+{
+    const sf_model *m = p->model;
+    memcpy(fps, base, sizeof *fps * 3 * (size_t)m->character.n_features);
+    if ((*rc = edit_regions(p, req, obs, fps, NULL, NULL, err)) != SF_OK)
+        return -1.0;
+    double total = 0.0;
+    for (int s = 0; s < out->n_strokes; s++) {
+        if (out->labels[s].n_placed == 0)
+            continue;
+        sf_reading r = placed_reading(&m->character, &out->labels[s]);
+        double d = sf_reading_contour_distance(m, &r, fps, &req->view, &req->strokes[s]);
+        if (d < 0.0)
+            return -1.0;
+        total += d;
+    }
+    return total;
+}
+
+/* Where each stroke's FPs sit along it, two ways: slid to where the edit
+ * itself puts them, or to where the whole-face model does, then held
+ * there. The edit alone lets an FP that is loose along its stroke stay
+ * near the base (the least change), so a jaw opening drawn as a deep lower
+ * lip keeps the lip's side FPs up by the corners (jaw_open's outer lower
+ * lip 0.30 cm from its stroke); the whole-face model knows where an open
+ * lip's FPs go, and misplaces others (a closing lid). Each is scored by
+ * how far the strokes then lie from their contours, and the closer kept. */
+static sf_code place_on_strokes(const sf_poser *p, const sf_pose_request *req,
+                                const double *base, sf_pose_result *out, sf_fp_obs *obs,
+                                const double *weight, sf_error *err)
+{
+    const sf_model *m = p->model;
+    size_t n3 = 3 * (size_t)m->character.n_features;
+    placements start = {0}, by_edit = {0};
+    sf_code rc = SF_OK;
+    if (!placements_alloc(m, out, &start) || !placements_alloc(m, out, &by_edit)) {
+        rc = sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+        goto done;
+    }
+    placements_copy(m, out, obs, &start, 1);
+    for (int it = 0; it < REFINE_ROUNDS; it++) {
+        memcpy(out->fps, base, sizeof *out->fps * n3);
+        if ((rc = edit_regions(p, req, obs, out->fps, NULL, NULL, err)) != SF_OK)
+            goto done;
+        slide_placements(req, out, obs, weight, out->fps);
+    }
+    double edit_misfit = contour_misfit(p, req, base, out, obs, out->fps, err, &rc);
+    if (rc != SF_OK || edit_misfit < 0.0)
+        goto done;
+    placements_copy(m, out, obs, &by_edit, 1);
+    placements_copy(m, out, obs, &start, 0);
+    if ((rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
+        goto done;
+    for (int f = 0; f < m->character.n_features; f++)
+        if (obs[f].noise_tangent > 0.0)
+            obs[f].noise_tangent = HELD_NOISE_TANGENT;
+    double model_misfit = contour_misfit(p, req, base, out, obs, out->fps, err, &rc);
+    if (rc == SF_OK && !(model_misfit >= 0.0 && model_misfit < edit_misfit))
+        placements_copy(m, out, obs, &by_edit, 0);
+done:
+    free(start.obs), free(start.placed), free(by_edit.obs), free(by_edit.placed);
+    return rc;
+}
+
 /* base: the base's FPs (its origin's with its coefficients). */
 static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, const double *base,
                          sf_pose_result *out, sf_fp_obs *obs, const double *weight, sf_error *err)
@@ -343,15 +458,9 @@ static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, const do
     const sf_model *m = p->model;
     size_t n3 = 3 * (size_t)m->character.n_features, nz = sf_regions_n_coeffs(&m->regions);
     sf_code rc;
-    /* Fit where each stroke's FPs sit along it, as the default completion
-     * does, with the edit as the model. */
-    for (int it = 0; req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 && it < REFINE_ROUNDS;
-         it++) {
-        memcpy(out->fps, base, sizeof *out->fps * n3);
-        if ((rc = edit_regions(p, req, obs, out->fps, NULL, NULL, err)) != SF_OK)
-            return rc;
-        slide_placements(req, out, obs, weight, out->fps);
-    }
+    if (req->method == SF_METHOD_DEFAULT && out->n_strokes > 0 &&
+        (rc = place_on_strokes(p, req, base, out, obs, weight, err)) != SF_OK)
+        return rc;
     add_fixed(req, obs);
     memcpy(out->fps, base, sizeof *out->fps * n3);
     out->component = -1;

@@ -1,5 +1,7 @@
 #include "synthetic_strokes.h"
 
+#include "reading_contour.h"
+
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -102,33 +104,15 @@ static void fp_polyline_stroke(const double *fps, const sf_view *view, const syn
 }
 
 /* A point of group g's contour, chain index k, in the pose: the pose's
- * vertex where given; else the neutral's vertex moved as the FPs around it
- * moved (the displacements of the FPs before and after it on the chain,
- * blended by arc length along the neutral chain; cum: that length at each
- * chain index, cum[contour_n] round a closed loop). pos: the FPs' chain
- * indices. */
+ * vertex where given; else the neutral's moved with the FPs
+ * (reading_contour.h). */
 static void contour_point(const sf_model *m, int g, const int *pos, const double *cum,
                           const double *fps, const double *vertices, int k, double out[3])
 {
-    const sf_character *c = &m->character;
-    const sf_feature_group *gr = &c->groups[g];
-    int v = gr->contour[k];
-    if (vertices) {
-        memcpy(out, vertices + 3 * (size_t)v, sizeof(double) * 3);
-        return;
-    }
-    int j = 0;
-    while (j + 1 < gr->count && pos[j + 1] <= k)
-        j++;
-    int next = j + 1 < gr->count ? j + 1 : gr->closed ? 0 : j;
-    int end = j + 1 < gr->count ? pos[j + 1] : gr->closed ? gr->contour_n : pos[j];
-    double span = cum[end] - cum[pos[j]];
-    double t = span > 0 ? (cum[k] - cum[pos[j]]) / span : 0.0;
-    const sf_feature *fa = &c->features[gr->first + j], *fb = &c->features[gr->first + next];
-    for (int a = 0; a < 3; a++)
-        out[a] = m->neutral[3 * (size_t)v + a] +
-                 (1 - t) * (fps[3 * (gr->first + j) + a] - m->neutral[3 * (size_t)fa->vertex + a]) +
-                 t * (fps[3 * (gr->first + next) + a] - m->neutral[3 * (size_t)fb->vertex + a]);
+    if (vertices)
+        memcpy(out, vertices + 3 * (size_t)m->character.groups[g].contour[k], sizeof(double) * 3);
+    else
+        sf_contour_point(m, g, pos, cum, fps, k, out);
 }
 
 /* The contour mode: the group's contour from the stroke's first FP to its
@@ -148,13 +132,7 @@ static void contour_stroke(const sf_model *m, int g, const int *pos, const doubl
     int n = (to - from + cn) % cn + 1;
     double *cum = malloc(sizeof *cum * (cn + 1)), *pts = malloc(sizeof *pts * 2 * n),
            *len = malloc(sizeof *len * n);
-    cum[0] = 0.0;
-    for (int k = 1; k <= cn; k++) {
-        const double *a = m->neutral + 3 * (size_t)gr->contour[k - 1],
-                     *b = m->neutral + 3 * (size_t)gr->contour[k % cn];
-        cum[k] = cum[k - 1] + sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                                   (a[2] - b[2]) * (a[2] - b[2]));
-    }
+    sf_contour_neutral_lengths(m, g, cum);
     for (int i = 0; i < n; i++) {
         int k = (from + (reverse ? n - 1 - i : i)) % cn;
         double xyz[3];
