@@ -115,10 +115,31 @@ typedef struct fold_stats {
  * view's missing depth costs). */
 static const double *exact_fps;
 static int exact_in_view;
+/* SF_EXACT_NOISE=σ (cm) with SF_EXACT=view: those points with Gaussian
+ * noise: how much the depth inferred from one view depends on where the
+ * FPs are in it. */
+static double exact_noise;
+static unsigned exact_seed = 7;
 /* SF_MESH_CONTOURS=1: strokes traced along the held-out pose's mesh and
  * measured against the posed mesh's contour, instead of the neutral's
  * contour moved with the FPs (synthetic_strokes.h) for both. */
 static int mesh_contours;
+
+/* SF_TRUE_READINGS=1: each stroke's reading forced to the feature it was
+ * traced from ("labels"): what the strokes give once the user has picked
+ * the right reading from the alternatives. */
+static int true_readings;
+
+/* The reading a synthetic stroke was traced from, in its group's row
+ * order. */
+static sf_reading true_reading(const sf_character *c, const synth_stroke *s)
+{
+    const sf_feature_group *g = &c->groups[c->features[s->fps[0]].group];
+    int a = s->fps[0], b = s->fps[s->n_fps - 1];
+    int forward = g->closed ? (s->fps[1] - a + g->count) % g->count == 1 : b > a;
+    return forward ? (sf_reading){c->features[a].group, a, b}
+                   : (sf_reading){c->features[a].group, b, a};
+}
 
 static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const synth_stroke *s,
                     int n, int want_mesh, sf_pose_result *r)
@@ -136,14 +157,21 @@ static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const
                 continue; /* a corner ends two strokes */
             if (exact_in_view) {
                 dr[n_dr].feature = f;
-                sf_view_project(view, exact_fps + 3 * f, dr[n_dr++].uv);
+                sf_view_project(view, exact_fps + 3 * f, dr[n_dr].uv);
+                for (int c = 0; c < 2; c++)
+                    dr[n_dr].uv[c] += exact_noise * synth_gauss(&exact_seed);
+                n_dr++;
                 continue;
             }
             fx[n_fx].feature = f;
             memcpy(fx[n_fx++].xyz, exact_fps + 3 * f, sizeof fx->xyz);
         }
     }
+    sf_reading truth[MAX_STROKES];
+    for (int i = 0; i < n && true_readings; i++)
+        truth[i] = true_reading(&ps->model->character, &s[i]);
     sf_pose_request req = {.view = *view, .method = SF_METHOD_DEFAULT, .n_strokes = exact_fps ? 0 : n,
+                           .labels = true_readings ? truth : NULL,
                            .strokes = st, .want_mesh = want_mesh, .rest = rest,
                            .n_fixed = n_fx, .fixed = fx, .n_dragged = n_dr, .dragged = dr};
     sf_error err = {0};
@@ -201,6 +229,8 @@ int main(int argc, char **argv)
         return fputs(usage, stderr), 2;
     int folds = argc > 2 ? atoi(argv[2]) : 0;
     mesh_contours = getenv("SF_MESH_CONTOURS") && !strcmp(getenv("SF_MESH_CONTOURS"), "1");
+    exact_noise = getenv("SF_EXACT_NOISE") ? atof(getenv("SF_EXACT_NOISE")) : 0.0;
+    true_readings = getenv("SF_TRUE_READINGS") && !strcmp(getenv("SF_TRUE_READINGS"), "1");
     unsigned seed = argc > 3 ? (unsigned)atoi(argv[3]) : 1;
     sf_character c;
     sf_error err = {0};
