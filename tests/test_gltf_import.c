@@ -44,13 +44,15 @@ static int teardown(void **state)
     return 0;
 }
 
-/* folder as a GLB: the neutral, a morph target per example pose, named. */
-static sf_gltf_buf shape_keys(const sf_character *c)
+/* folder as a GLB: the neutral, a morph target per example pose, named
+ * (and with ranges, where ranges is not NULL: n_poses - 1 pairs). */
+static sf_gltf_buf shape_keys_ranged(const sf_character *c, const double *ranges)
 {
     size_t nv3 = 3 * (size_t)c->n_vertices;
     double times[1] = {0}, *weights = calloc((size_t)c->n_poses, sizeof *weights);
     sf_gltf_morph_animation a = {.character = c, .base = c->poses, .n_targets = c->n_poses - 1,
                                  .targets = c->poses + nv3, .target_names = c->pose_names + 1,
+                                 .target_ranges = ranges,
                                  .n_frames = 1, .times = times, .weights = weights};
     sf_gltf_buf out = {0};
     sf_error err = {0};
@@ -58,6 +60,8 @@ static sf_gltf_buf shape_keys(const sf_character *c)
     free(weights);
     return out;
 }
+
+static sf_gltf_buf shape_keys(const sf_character *c) { return shape_keys_ranged(c, NULL); }
 
 static double max_diff(const double *a, const double *b, size_t n)
 {
@@ -185,6 +189,31 @@ static void expect_refused(const unsigned char *data, size_t n, const char *says
     assert_null(c.poses);
 }
 
+/* The rig's weight ranges (mesh.extras.targetRanges, as the animation
+ * writer puts them) come back with the targets; without them, none. */
+static void test_target_ranges(void **state)
+{
+    (void)state;
+    int n = folder.n_poses - 1;
+    double *ranges = malloc(sizeof *ranges * 2 * (size_t)n);
+    for (int t = 0; t < n; t++)
+        ranges[2 * t] = t % 3 ? 0.0 : -1.0, ranges[2 * t + 1] = 1.0 + 0.5 * (t % 2);
+    sf_gltf_buf glb = shape_keys_ranged(&folder, ranges);
+    sf_character c;
+    sf_error err = {0};
+    assert_int_equal(sf_glb_read_character(glb.data, glb.len, "ranged", 4, &c, &err), SF_OK);
+    assert_non_null(c.target_range);
+    assert_memory_equal(c.target_range + 2, ranges, sizeof *ranges * 2 * (size_t)n);
+    sf_character_free(&c);
+    free(glb.data);
+    glb = shape_keys(&folder);
+    assert_int_equal(sf_glb_read_character(glb.data, glb.len, "plain", 4, &c, &err), SF_OK);
+    assert_null(c.target_range);
+    sf_character_free(&c);
+    free(glb.data);
+    free(ranges);
+}
+
 static void test_bad_files(void **state)
 {
     (void)state;
@@ -230,6 +259,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_shape_keys_round_trip),
         cmocka_unit_test(test_draco_compressed),
+        cmocka_unit_test(test_target_ranges),
         cmocka_unit_test(test_bad_files),
     };
     return cmocka_run_group_tests(tests, setup, teardown);

@@ -302,30 +302,13 @@ static size_t contour_offset(const unsigned char *data, size_t size, const sf_fe
     return at;
 }
 
-/* Texture coordinates (an imported glTF's TEXCOORD_0) go through the file;
- * a version-2 file (before them: no flag) still reads, without any. */
-static void test_model_file_texture_coordinates_and_version_2(void **state)
+/* The file as an older version wrote it: the last `flags` i32 flags
+ * before the neutral (version 4's weight-ranges flag, version 3's texture
+ * coordinates flag before it) cut out, version set, length and checksum
+ * made to match. data: a file of a character with neither. */
+static unsigned char *older_version(const unsigned char *data, size_t size, int flags,
+                                    uint32_t version, size_t *out_size)
 {
-    (void)state;
-    sf_character *c = &generic.m.character;
-    c->uvs = malloc(sizeof *c->uvs * 2 * (size_t)c->n_vertices);
-    for (int i = 0; i < c->n_vertices; i++)
-        c->uvs[2 * i] = 0.01f * (float)i, c->uvs[2 * i + 1] = 1.0f - 0.001f * (float)i;
-    unsigned char *data;
-    size_t size;
-    assert_int_equal(sf_model_encode(&generic.m, &data, &size, NULL), SF_OK);
-    sf_model back;
-    sf_error err = {0};
-    assert_int_equal(sf_model_decode(data, size, &back, &err), SF_OK);
-    assert_non_null(back.character.uvs);
-    assert_memory_equal(back.character.uvs, c->uvs, sizeof *c->uvs * 2 * (size_t)c->n_vertices);
-    sf_model_free(&back);
-    free(data);
-    free(c->uvs);
-    c->uvs = NULL;
-
-    /* Version 2: the same bytes without the flag (just before the neutral). */
-    assert_int_equal(sf_model_encode(&generic.m, &data, &size, NULL), SF_OK);
     unsigned char neutral[24];
     for (int j = 0; j < 3; j++) {
         uint64_t u;
@@ -337,20 +320,61 @@ static void test_model_file_texture_coordinates_and_version_2(void **state)
     while (at + 24 <= size && memcmp(data + at, neutral, 24) != 0)
         at++;
     assert_true(at + 24 <= size);
-    unsigned char *v2 = malloc(size - 4);
-    memcpy(v2, data, at - 4);
-    memcpy(v2 + at - 4, data + at, size - at - 4);
-    size_t n2 = size - 4;
-    put_u32(v2 + 8, 2);
-    uint64_t payload = n2 - 24 - 4;
+    size_t cut = 4 * (size_t)flags, n = size - cut;
+    unsigned char *old = malloc(n);
+    memcpy(old, data, at - cut);
+    memcpy(old + at - cut, data + at, size - at);
+    put_u32(old + 8, version);
+    uint64_t payload = n - 24 - 4;
     for (int i = 0; i < 8; i++)
-        v2[16 + i] = (unsigned char)(payload >> (8 * i));
-    put_u32(v2 + n2 - 4, (uint32_t)crc32_z(0L, v2, n2 - 4));
-    assert_int_equal(sf_model_decode(v2, n2, &back, &err), SF_OK);
-    assert_null(back.character.uvs);
-    assert_memory_equal(back.neutral, generic.m.neutral, sizeof(double) * 3 * (size_t)c->n_vertices);
+        old[16 + i] = (unsigned char)(payload >> (8 * i));
+    put_u32(old + n - 4, (uint32_t)crc32_z(0L, old, n - 4));
+    *out_size = n;
+    return old;
+}
+
+/* Texture coordinates (an imported glTF's TEXCOORD_0) and the rig's weight
+ * ranges (mesh.extras.targetRanges) go through the file; a version-2 file
+ * (before both: no flags) and a version-3 one (no ranges flag) still
+ * read, without them. */
+static void test_model_file_texture_coordinates_ranges_and_older_versions(void **state)
+{
+    (void)state;
+    sf_character *c = &generic.m.character;
+    c->uvs = malloc(sizeof *c->uvs * 2 * (size_t)c->n_vertices);
+    for (int i = 0; i < c->n_vertices; i++)
+        c->uvs[2 * i] = 0.01f * (float)i, c->uvs[2 * i + 1] = 1.0f - 0.001f * (float)i;
+    c->target_range = malloc(sizeof *c->target_range * 2 * (size_t)c->n_poses);
+    for (int p = 0; p < c->n_poses; p++)
+        c->target_range[2 * p] = p % 2 ? -1.0 : 0.0, c->target_range[2 * p + 1] = 1.0 + p;
+    unsigned char *data;
+    size_t size;
+    assert_int_equal(sf_model_encode(&generic.m, &data, &size, NULL), SF_OK);
+    sf_model back;
+    sf_error err = {0};
+    assert_int_equal(sf_model_decode(data, size, &back, &err), SF_OK);
+    assert_non_null(back.character.uvs);
+    assert_memory_equal(back.character.uvs, c->uvs, sizeof *c->uvs * 2 * (size_t)c->n_vertices);
+    assert_non_null(back.character.target_range);
+    assert_memory_equal(back.character.target_range, c->target_range,
+                        sizeof *c->target_range * 2 * (size_t)c->n_poses);
     sf_model_free(&back);
-    free(v2);
+    free(data);
+    free(c->uvs), free(c->target_range);
+    c->uvs = NULL, c->target_range = NULL;
+
+    assert_int_equal(sf_model_encode(&generic.m, &data, &size, NULL), SF_OK);
+    for (int flags = 1; flags <= 2; flags++) {
+        size_t n;
+        unsigned char *old = older_version(data, size, flags, 4u - (uint32_t)flags, &n);
+        assert_int_equal(sf_model_decode(old, n, &back, &err), SF_OK);
+        assert_null(back.character.uvs);
+        assert_null(back.character.target_range);
+        assert_memory_equal(back.neutral, generic.m.neutral,
+                            sizeof(double) * 3 * (size_t)c->n_vertices);
+        sf_model_free(&back);
+        free(old);
+    }
     free(data);
 }
 
@@ -387,7 +411,7 @@ static void test_model_file_rejects_damage(void **state)
      * server's model cache then retrains and rewrites it). */
     memcpy(copy, data, size);
     put_u32(copy + 8, 1);
-    expect_corrupt(copy, size, "format version 1, this build reads versions 2 to 3 (re-train)");
+    expect_corrupt(copy, size, "format version 1, this build reads versions 2 to 4 (re-train)");
 
     /* Cut inside the contours, with the length and checksum made to match:
      * the reader runs out there and says where. */
@@ -459,7 +483,7 @@ int main(void)
         cmocka_unit_test(test_model_file_round_trip),
         cmocka_unit_test(test_model_file_contours_optional),
         cmocka_unit_test(test_model_file_rejects_damage),
-        cmocka_unit_test(test_model_file_texture_coordinates_and_version_2),
+        cmocka_unit_test(test_model_file_texture_coordinates_ranges_and_older_versions),
     };
     return cmocka_run_group_tests(tests, setup, teardown);
 }

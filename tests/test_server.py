@@ -1209,6 +1209,15 @@ def glb_parts(data):
     return doc, data[at + 8:at + 8 + bin_len]
 
 
+def glb_from_parts(doc, binary):
+    """A GLB of a JSON document and BIN chunk (glb_parts' inverse)."""
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    binary += b"\0" * (-len(binary) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + struct.pack("<II", len(binary), 0x004E4942) + binary
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
 def glb_floats(doc, binary, accessor):
     """A float accessor's values (tightly packed views, as sketchface writes them)."""
     a = doc["accessors"][accessor]
@@ -1489,6 +1498,47 @@ class UploadTest(unittest.TestCase):
         big_pose = json.dumps({"pad": "x" * 2000000}).encode()
         self.assertEqual(request(self.port, "POST", "/v1/characters/%s/pose" % CHAR, big_pose,
                                  {"Content-Type": "application/json"})[0], 413)
+
+    def test_rig_ranges(self):
+        """mesh.extras.targetRanges: the rig's own ranges bound ?weights=rig
+        (and are listed as rig_ranges); bad ones are refused by name."""
+        doc, binary = glb_parts(self.face)
+        mesh = next(m for m in doc["meshes"] if m["primitives"][0].get("targets"))
+        names = mesh["extras"]["targetNames"]
+        _, up = pose_obj(1)
+        _, down = pose_obj(2)
+        mesh["extras"]["targetRanges"] = {up: [0, 2], down: [-1, 1]}
+        self.assertEqual(self.upload("ranged", glb_from_parts(doc, binary))[0], 201)
+        ranges = self.status("ranged")[1]["rig_ranges"]
+        self.assertEqual((ranges[up], ranges[down], ranges[names[5]]), ([0, 2], [-1, 1], [0, 1]))
+        neutral = dict(training_fps(0)[1])
+        for index, scale, cid, want in ((1, 1.6, "ranged", 1.6), (1, 1.6, CHAR, 1.0),
+                                        (2, -1.0, "ranged", -1.0), (2, -1.0, CHAR, 0.0)):
+            fps = {k: [n + scale * (x - n) for n, x in zip(neutral[k], xyz)]
+                   for k, xyz in training_fps(index)[1]}
+            status, _, body = request(self.port, "POST", "/v1/characters/%s/pose?weights=rig" % cid,
+                                      json.dumps({"feature_points": fps}).encode(),
+                                      {"Content-Type": "application/json", "Accept": "application/json"})
+            self.assertEqual(status, 200, body)
+            w = json.loads(body)["rig_weights"][pose_obj(index)[1]]
+            self.assertAlmostEqual(w, want, delta=0.05, msg=(cid, index))
+        # The animation export carries them back to the rig.
+        keys = [{"time": 0, "pose": up}, {"time": 1, "pose": down}]
+        status, _, out = request(self.port, "POST", "/v1/characters/ranged/animate?fps=2&targets=rig",
+                                 json.dumps({"keyframes": keys}).encode(),
+                                 {"Content-Type": "application/json"})
+        self.assertEqual(status, 200, out)
+        extras = glb_parts(out)[0]["meshes"][0]["extras"]
+        self.assertEqual(extras["targetRanges"][names.index(up)], [0, 2])
+        self.assertEqual(request(self.port, "DELETE", "/v1/characters/ranged")[0], 204)
+        for ranges, words in (([[0, 1]] * 3, "3 entries for 35"), ({"nobody": [0, 1]}, "'nobody'"),
+                              ({up: [1, 0]}, "min must be below max"), ({up: [0]}, "[min, max] pair"),
+                              ("wide", "neither a list nor an object")):
+            mesh["extras"]["targetRanges"] = ranges
+            status, _, body = self.upload("bad-ranges", glb_from_parts(doc, binary))
+            self.assertEqual(status, 422, body)
+            self.assertIn(words, json.loads(body)["detail"])
+            self.assertEqual(request(self.port, "DELETE", "/v1/characters/bad-ranges")[0], 204)
 
     def test_survives_a_restart(self):
         self.assertEqual(self.upload("kept", self.face)[0], 201)

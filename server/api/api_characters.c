@@ -76,6 +76,12 @@ json_t *sf_api_character_json(const sf_entry *e)
     }
     for (int p = 0; p < c->n_poses; p++)
         json_array_append_new(poses, json_string(c->pose_names[p]));
+    /* The range of each example pose's weight on the rig (?weights=rig). */
+    json_t *ranges = json_object();
+    for (int p = 1; p < c->n_poses; p++)
+        json_object_set_new(ranges, c->pose_names[p],
+                            json_pack("[f, f]", c->target_range ? c->target_range[2 * p] : 0.0,
+                                      c->target_range ? c->target_range[2 * p + 1] : 1.0));
     /* The regions a keep edit moves one at a time, and "pins" names. */
     const sf_regions *rs = &e->model.regions;
     json_t *regions = json_array();
@@ -93,10 +99,11 @@ json_t *sf_api_character_json(const sf_entry *e)
     char id[96];
     path_segment(e->id, id, sizeof id);
     snprintf(url, sizeof url, "/v1/characters/%s/basis.glb?basis=%s", id, tag);
-    return json_pack("{s:s, s:s, s:b, s:i, s:i, s:o, s:o, s:o, s:{s:s, s:i, s:s}}", "id", e->id,
-                     "status", "ready", "uploaded", e->uploaded, "vertices", c->n_vertices, "faces", c->n_faces, "feature_points", fps,
-                     "poses", poses, "regions", regions, "basis", "tag", tag, "targets",
-                     b->n_targets, "url", url);
+    return json_pack("{s:s, s:s, s:b, s:i, s:i, s:o, s:o, s:o, s:o, s:{s:s, s:i, s:s}}", "id",
+                     e->id, "status", "ready", "uploaded", e->uploaded, "vertices", c->n_vertices,
+                     "faces", c->n_faces, "feature_points", fps, "poses", poses, "rig_ranges",
+                     ranges, "regions", regions, "basis", "tag", tag, "targets", b->n_targets,
+                     "url", url);
 }
 
 void sf_api_characters(sf_conn *c, sf_http_request *r)

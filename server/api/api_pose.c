@@ -22,8 +22,9 @@ static const sf_mesh_format offer_format[N_OFFERS] = {
     SF_MESH_FORMAT_GLB};
 
 /* ?weights=rig: the rig's targets (for the bundled characters, the example
- * poses) weighted in [0, 1] to reproduce the pose's mesh, by bounded least
- * squares (fitted with the pose, pose_job.c), and how far that mesh is from
+ * poses) weighted within their ranges ([0, 1], or an imported rig's own)
+ * to reproduce the pose's mesh, by bounded least squares (fitted with the
+ * pose, pose_job.c), and how far that mesh is from
  * the pose (RMS, cm). */
 static void add_rig_weights(json_t *doc, const sf_entry *e, const sf_pose_outcome *o)
 {

@@ -144,6 +144,13 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
     set(mesh, "weights", weights, &bad);
     set(mesh, "extras", extras, &bad);
     set(extras, "targetNames", names, &bad);
+    if (a->target_ranges) {
+        json_t *ranges = json_array();
+        for (int i = 0; i < T; i++)
+            append(ranges, json_pack("[f, f]", a->target_ranges[2 * i], a->target_ranges[2 * i + 1]),
+                   &bad);
+        set(extras, "targetRanges", ranges, &bad);
+    }
     for (int i = 0; i < T; i++) {
         json_t *t = json_object();
         append(targets, t, &bad);
@@ -423,13 +430,16 @@ sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double f
     for (int f = 0; f < frames.n_frames && rc == SF_OK; f++) {
         sf_spline_blend(frames.weights + (size_t)f * k->n, k->n, keys, (int)mesh, frame);
         double rms;
-        rc = sf_regions_rig_weights(rs, m->neutral, frame, nv, weights + (size_t)f * n_ex, &rms, err);
+        rc = sf_regions_rig_weights(rs, m->neutral, frame, nv,
+                                    c->target_range ? c->target_range + 2 : NULL,
+                                    weights + (size_t)f * n_ex, &rms, err);
         worst = rms > worst ? rms : worst;
     }
     if (rc == SF_OK) {
         sf_gltf_morph_animation a = {
             .character = c, .base = m->neutral, .n_targets = n_ex, .targets = targets,
             .target_names = (const char(*)[SF_NAME_LEN])(c->pose_names + 1),
+            .target_ranges = c->target_range ? c->target_range + 2 : NULL,
             .n_frames = frames.n_frames, .times = frames.times, .weights = weights};
         rc = sf_gltf_write_morph_animation(&a, out, err);
         if (rc == SF_OK && n_frames)

@@ -39,6 +39,8 @@ typedef struct sf_gltf_morph_animation {
     const double *targets;          /* n_targets × n_vertices×3 whole meshes (the
                                        file stores target − base) */
     const char (*target_names)[SF_NAME_LEN]; /* n_targets, or NULL; empty: "key<i>" */
+    const double *target_ranges;    /* n_targets × 2 (min, max): the rig's weight ranges,
+                                       written as mesh.extras.targetRanges; NULL: none */
     const double *initial_weights;  /* n_targets, or NULL: the first frame's */
     int n_frames;                   /* 1 .. SF_ANIM_MAX_FRAMES */
     const double *times;            /* n_frames s, ≥ 0, strictly increasing in float32 */
@@ -63,9 +65,10 @@ sf_code sf_gltf_keyframe_animation(const sf_model *m, const sf_keyframes *k, dou
 
 /* The same animation as weight curves on the rig's own targets: the
  * character's example poses (for an imported glTF, its shape keys), named
- * as they are, so the file drops onto the artist's rig. Frame by frame, the
- * weights in [0, 1] whose blend of the examples best reproduces the
- * frame's mesh (bounded least squares, sf_regions_rig_weights); a viewer
+ * as they are, with their ranges, so the file drops onto the artist's rig.
+ * Frame by frame, the weights (each within its range,
+ * sf_character.target_range) whose blend of the examples best reproduces
+ * the frame's mesh (bounded least squares, sf_regions_rig_weights); a viewer
  * interpolates them linearly between frames. *worst_rms_cm (may be NULL):
  * the largest frame's RMS vertex distance left by the fit. */
 sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double fps,

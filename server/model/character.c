@@ -701,6 +701,7 @@ void sf_character_free(sf_character *c)
     free(c->face_start);
     free(c->face_vertices);
     free(c->uvs);
+    free(c->target_range);
     free(c->features);
     for (int g = 0; c->groups && g < c->n_groups; g++)
         free(c->groups[g].contour);
@@ -805,8 +806,12 @@ sf_code sf_character_copy_topology(const sf_character *src, sf_character *dst,
     dst->face_vertices = dup_bytes(src->face_vertices,
                                    sizeof(int) * src->face_start[src->n_faces]);
     dst->uvs = src->uvs ? dup_bytes(src->uvs, sizeof(float) * 2 * (size_t)src->n_vertices) : NULL;
+    dst->target_range = src->target_range
+                            ? dup_bytes(src->target_range, sizeof(double) * 2 * (size_t)src->n_poses)
+                            : NULL;
     int ok = copy_feature_tables(src, dst) && dst->pose_names && dst->face_start &&
-             dst->face_vertices && (dst->uvs || !src->uvs);
+             dst->face_vertices && (dst->uvs || !src->uvs) &&
+             (dst->target_range || !src->target_range);
     if (!ok) {
         sf_character_free(dst);
         return sf_fail(err, SF_ERR_NOMEM, "character: out of memory");

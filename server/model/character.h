@@ -44,6 +44,10 @@ typedef struct sf_character {
     int *face_vertices;
     float *uvs;             /* n_vertices × 2 texture coordinates as glTF's TEXCOORD_0
                                (u right, v down), carried to the exports; NULL: none */
+    double *target_range;   /* n_poses × 2: the range of each example pose's weight
+                               on the artist's rig (its morph target; glTF
+                               mesh.extras.targetRanges), pose 0's unused; NULL:
+                               [0, 1] each */
     sf_feature *features;
     sf_feature_group *groups;
 } sf_character;

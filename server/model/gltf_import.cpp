@@ -387,7 +387,54 @@ struct geometry {
     std::vector<std::string> names;
     std::vector<double> uvs; // TEXCOORD_0 of every primitive, else empty
     bool uvs_everywhere = true;
+    std::vector<double> ranges; // per target: min, max (mesh.extras.targetRanges), else empty
 };
+
+// One [min, max] of mesh.extras.targetRanges into ranges[2t], [2t + 1].
+void read_range(const tinygltf::Value &v, const std::string &what, size_t t,
+                std::vector<double> &ranges)
+{
+    if (!v.IsArray() || v.ArrayLen() != 2 || !(v.Get(0).IsNumber() || v.Get(0).IsInt()) ||
+        !(v.Get(1).IsNumber() || v.Get(1).IsInt()))
+        fail("mesh.extras.targetRanges: " + what + " is not a [min, max] pair of numbers");
+    double lo = v.Get(0).GetNumberAsDouble(), hi = v.Get(1).GetNumberAsDouble();
+    if (!(lo < hi) || !std::isfinite(lo) || !std::isfinite(hi) || std::fabs(lo) > 1000 ||
+        std::fabs(hi) > 1000)
+        fail("mesh.extras.targetRanges: " + what + ": min must be below max, both within ±1000");
+    ranges[2 * t] = lo;
+    ranges[2 * t + 1] = hi;
+}
+
+// The rig's own ranges for its weights: mesh.extras.targetRanges, a
+// [min, max] per morph target in target order or {"name": [min, max], ...}
+// for some (this project's convention: Blender keeps a shape key's slider
+// range but its exporter writes none). Targets not named keep [0, 1].
+void read_ranges(const tinygltf::Value &extras, geometry &g)
+{
+    const tinygltf::Value *r = member(extras, "targetRanges");
+    if (!r)
+        return;
+    size_t n = g.names.size();
+    g.ranges.assign(2 * n, 0.0);
+    for (size_t t = 0; t < n; t++)
+        g.ranges[2 * t + 1] = 1.0;
+    if (r->IsArray()) {
+        if (r->ArrayLen() != n)
+            fail("mesh.extras.targetRanges has " + std::to_string(r->ArrayLen()) +
+                 " entries for " + std::to_string(n) + " morph targets");
+        for (size_t t = 0; t < n; t++)
+            read_range(r->Get(int(t)), "entry " + std::to_string(t), t, g.ranges);
+    } else if (r->IsObject()) {
+        for (const std::string &key : r->Keys()) {
+            size_t t = std::find(g.names.begin(), g.names.end(), key) - g.names.begin();
+            if (t == n)
+                fail("mesh.extras.targetRanges names '" + key + "', which is no morph target");
+            read_range(r->Get(key), "'" + key + "'", t, g.ranges);
+        }
+    } else {
+        fail("mesh.extras.targetRanges is neither a list nor an object");
+    }
+}
 
 void read_mesh(const tinygltf::Model &m, int mesh, const double *world, geometry &g)
 {
@@ -484,6 +531,7 @@ void read_mesh(const tinygltf::Model &m, int mesh, const double *world, geometry
             fail("two morph targets are called '" + s + "' (or one 'neutral', the base's name)");
         g.names.push_back(s);
     }
+    read_ranges(me.extras, g);
 }
 
 uint32_t le32(const unsigned char *p) { return p[0] | p[1] << 8 | p[2] << 16 | uint32_t(p[3]) << 24; }
@@ -684,6 +732,13 @@ extern "C" sf_code sf_glb_read_character(const unsigned char *data, size_t size,
                     fail("vertex " + std::to_string(i / 2) + ": a texture coordinate is not finite");
                 c->uvs[i] = float(g.uvs[i]);
             }
+        }
+        if (!g.ranges.empty()) {
+            c->target_range = static_cast<double *>(std::malloc(sizeof(double) * 2 * np));
+            if (!c->target_range)
+                fail("out of memory", SF_ERR_NOMEM);
+            c->target_range[0] = 0.0, c->target_range[1] = 1.0; // the neutral's: unused
+            std::memcpy(c->target_range + 2, g.ranges.data(), sizeof(double) * 2 * (np - 1));
         }
         return SF_OK;
     } catch (const failure &f) {

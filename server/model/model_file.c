@@ -283,6 +283,10 @@ static void put_model(writer *w, const sf_model *m)
     put_i32(w, c->uvs != NULL);
     for (size_t i = 0; c->uvs && i < 2 * (size_t)c->n_vertices; i++)
         put_f64(w, c->uvs[i]);
+    /* Version 4: the rig's weight ranges, where the character has them. */
+    put_i32(w, c->target_range != NULL);
+    if (c->target_range)
+        put_f64s(w, c->target_range, 2 * (size_t)c->n_poses);
     put_f64s(w, m->neutral, 3 * (size_t)c->n_vertices);
     put_f64s(w, m->fp_poses, (size_t)c->n_poses * 3 * c->n_features);
     put_i32(w, m->n_sketchable);
@@ -427,6 +431,12 @@ static const char *get_model(reader *r, uint32_t version, sf_model *m)
                 r->what = "texture coordinates";
             c->uvs[i] = (float)x;
         }
+    }
+    if (version >= 4 && get_count(r, 0, 1, "weight ranges flag") == 1) {
+        c->target_range = get_f64s(r, 2 * (size_t)c->n_poses, "weight ranges");
+        for (int p = 1; c->target_range && p < c->n_poses; p++)
+            if (!(c->target_range[2 * p] < c->target_range[2 * p + 1]) && !r->what)
+                r->what = "weight ranges";
     }
     int F3 = 3 * c->n_features;
     m->neutral = get_f64s(r, 3 * (size_t)c->n_vertices, "neutral mesh");

@@ -19,10 +19,12 @@
 
 /* 2: the groups' contours (contours.tsv) after the group table.
  * 3: then the texture coordinates (i32 1 and n_vertices × 2 f64, or i32 0).
- * Version 3 is written; 2 is still read (no texture coordinates). Any other
- * is refused (SF_ERR_CORRUPT, "format version N, this build reads versions
- * 2 and 3 (re-train)"); the server's model cache retrains and rewrites it. */
-#define SF_MODEL_FILE_VERSION 3u
+ * 4: then the rig's weight ranges (i32 1 and n_poses × 2 f64, or i32 0).
+ * Version 4 is written; 2 and 3 are still read (no texture coordinates, no
+ * ranges). Any other is refused (SF_ERR_CORRUPT, "format version N, this
+ * build reads versions 2 to 4 (re-train)"); the server's model cache
+ * retrains and rewrites it. */
+#define SF_MODEL_FILE_VERSION 4u
 #define SF_MODEL_FILE_OLDEST 2u
 
 /* Write atomically (a temporary file renamed over path). *bytes may be NULL. */

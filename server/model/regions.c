@@ -546,7 +546,8 @@ void sf_regions_free(sf_regions *rs)
 }
 
 sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, const double *vertices,
-                               int n_vertices, double *w, double *rms_cm, sf_error *err)
+                               int n_vertices, const double *range, double *w, double *rms_cm,
+                               sf_error *err)
 {
     int n = rs->n_ex;
     if (n > 64)
@@ -562,8 +563,12 @@ sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, cons
     /* min ½ wᵀGw − bᵀw over the box, by projected coordinate descent: the
      * problem is small (n × n) and convex; sweeps until nothing moves. */
     const double *G = rs->mesh_gram;
-    for (int i = 0; i < n; i++)
-        w[i] = 0.0;
+    double lo[64], hi[64];
+    for (int i = 0; i < n; i++) {
+        lo[i] = range ? range[2 * i] : 0.0;
+        hi[i] = range ? range[2 * i + 1] : 1.0;
+        w[i] = 0.0 < lo[i] ? lo[i] : 0.0 > hi[i] ? hi[i] : 0.0; /* the neutral, where it can be */
+    }
     for (int sweep = 0; sweep < 500; sweep++) {
         double moved = 0.0;
         for (int i = 0; i < n; i++) {
@@ -573,7 +578,7 @@ sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, cons
             for (int k = 0; k < n; k++)
                 g += G[(size_t)i * n + k] * w[k];
             double x = w[i] - g / G[(size_t)i * n + i];
-            x = x < 0.0 ? 0.0 : x > 1.0 ? 1.0 : x;
+            x = x < lo[i] ? lo[i] : x > hi[i] ? hi[i] : x;
             moved = fmax(moved, fabs(x - w[i]));
             w[i] = x;
         }

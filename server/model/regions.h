@@ -44,12 +44,15 @@ typedef struct sf_regions {
 sf_code sf_regions_build(sf_regions *rs, const struct sf_model *m, sf_error *err);
 void sf_regions_free(sf_regions *rs);
 
-/* The weights in [0, 1] of the examples (the rig's targets: mesh = neutral
- * + Σ w_i (example_i − neutral)) that best reproduce vertices (n_vertices×3),
- * by bounded least squares; w gets n_ex values, *rms_cm (may be NULL) the
+/* The weights of the examples (the rig's targets: mesh = neutral +
+ * Σ w_i (example_i − neutral)) that best reproduce vertices (n_vertices×3),
+ * by bounded least squares, each within its range: range[2i], range[2i+1]
+ * (the rig's own, sf_character.target_range from example 1 on), or [0, 1]
+ * each where range is NULL. w gets n_ex values, *rms_cm (may be NULL) the
  * vertices' RMS distance to the weights' mesh. */
 sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, const double *vertices,
-                               int n_vertices, double *w, double *rms_cm, sf_error *err);
+                               int n_vertices, const double *range, double *w, double *rms_cm,
+                               sf_error *err);
 
 /* Index of a region by name, or -1. */
 int sf_regions_find(const sf_regions *rs, const char *name);

@@ -19,8 +19,9 @@ typedef struct sf_pose_outcome {
     double rig_residual_cm;
 } sf_pose_outcome;
 
-/* The weights in [0, 1] of e's rig targets (its example poses) that best
- * reproduce o's posed mesh (bounded least squares), into o. SF_OK, or the
+/* The weights (each within its range, sf_character.target_range) of e's rig
+ * targets (its example poses) that best reproduce o's posed mesh (bounded
+ * least squares), into o. SF_OK, or the
  * reason (no mesh, out of memory). */
 sf_code sf_pose_rig_weights(const sf_entry *e, sf_pose_outcome *o, sf_error *err);
 
