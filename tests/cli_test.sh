@@ -24,6 +24,9 @@ check "pose from FPs (raw)" sh -c "'$bin/sketchface' pose --model '$tmp/g.skm' -
   test \$(stat -c %s '$tmp/a.raw') -eq $((9409 * 12))"
 check "pose from FPs (drc)" sh -c "'$bin/sketchface' pose --model '$tmp/g.skm' --fps '$data/lip_corners.json' --format drc -o '$tmp/a.drc' >/dev/null &&
   test \$(stat -c %s '$tmp/a.drc') -gt 1000"
+check "pose from FPs (glb: plain glTF in metres, assimp reads it)" sh -c "'$bin/sketchface' pose --model '$tmp/g.skm' --fps '$data/lip_corners.json' --format glb -o '$tmp/a.glb' >/dev/null &&
+  test \"\$(head -c 4 '$tmp/a.glb')\" = glTF && ! grep -aq KHR_draco '$tmp/a.glb' && grep -aq '\"scale\":\[0.01' '$tmp/a.glb' &&
+  { ! command -v assimp >/dev/null || assimp info '$tmp/a.glb' | grep -Eq 'Vertices:[[:space:]]+9409'; }"
 echo '{"strokes": [[[0, 0]]]}' > "$tmp/one.json"
 check "one-point stroke refused" sh -c "! '$bin/sketchface' pose --model '$tmp/g.skm' --strokes '$tmp/one.json' -o '$tmp/x.obj' 2>'$tmp/err' && grep -q 'at least 2 points' '$tmp/err'"
 echo '{"feature_points": {"99.9": [0, 0, 0]}}' > "$tmp/unknown.json"

@@ -365,14 +365,16 @@ class ServerTest(unittest.TestCase):
         status, h, obj = request(self.port, "GET", base, headers={"Accept": "model/obj"})
         self.assertEqual((status, h["content-type"]), (200, "model/obj"))
         self.assertEqual(obj.count(b"\nv "), 9409)
-        status, h, glb = request(self.port, "GET", base, headers={"Accept": "model/gltf-binary"})
-        self.assertEqual((status, h["content-type"]), (200, "model/gltf-binary"))
-        magic, version, length = struct.unpack_from("<4sII", glb, 0)
-        self.assertEqual((magic, version, length), (b"glTF", 2, len(glb)))
-        jlen, jtype = struct.unpack_from("<I4s", glb, 12)
-        gltf = json.loads(glb[20:20 + jlen])
-        self.assertEqual(jtype, b"JSON")
-        self.assertIn("KHR_draco_mesh_compression", gltf["extensionsRequired"])
+        # glTF: plain unless ?gltf=draco asks for the Draco one.
+        for query, draco in (("", False), ("&gltf=draco", True), ("&gltf=plain", False)):
+            status, h, glb = request(self.port, "GET", base + query, headers={"Accept": "model/gltf-binary"})
+            self.assertEqual((status, h["content-type"]), (200, "model/gltf-binary"))
+            magic, version, length = struct.unpack_from("<4sII", glb, 0)
+            self.assertEqual((magic, version, length), (b"glTF", 2, len(glb)))
+            jlen, jtype = struct.unpack_from("<I4s", glb, 12)
+            gltf = json.loads(glb[20:20 + jlen])
+            self.assertEqual(jtype, b"JSON")
+            self.assertEqual("KHR_draco_mesh_compression" in gltf.get("extensionsRequired", []), draco, query)
         status, h, drc = request(self.port, "GET", base)  # Draco is the default
         self.assertEqual((status, h["content-type"]), (200, "application/x-draco"))
         self.assertLess(len(drc), len(raw) / 3)
@@ -897,8 +899,10 @@ class ServerTest(unittest.TestCase):
         self.assertEqual(status, 200)
         self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?gltf=zip" % CHAR,
                                  headers={"Accept": "model/gltf-binary"})[0], 400)
-        draco_glb = request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile" % CHAR,
+        draco_glb = request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile&gltf=draco" % CHAR,
                             headers={"Accept": "model/gltf-binary"})[2]
+        self.assertEqual(request(self.port, "GET", "/v1/characters/%s/mesh?pose=smile" % CHAR,
+                                 headers={"Accept": "model/gltf-binary"})[2], body, "plain is the default")
         self.assertEqual(gltf_errors({"plain": body, "posed": posed, "draco": draco_glb}), "")
         with tempfile.TemporaryDirectory() as d:
             path = os.path.join(d, "pose.glb")
@@ -1636,8 +1640,8 @@ class DracoWriterTest(unittest.TestCase):
         ours, draco = Server("--threads", "2"), Server("--threads", "2", "--draco-encoder-only")
         try:
             path = "/v1/characters/%s/pose" % CHAR
-            for accept in (None, "model/gltf-binary"):
-                a, b = (post_json(s.http_port, path, SMILE, accept) for s in (ours, draco))
+            for query, accept in (("", None), ("?gltf=draco", "model/gltf-binary")):
+                a, b = (post_json(s.http_port, path + query, SMILE, accept) for s in (ours, draco))
                 self.assertEqual((a[0], b[0]), (200, 200))
                 self.assertEqual(a[2], b[2])
             for name in ("neutral", "smile"):

@@ -53,8 +53,10 @@ void sf_api_metrics(sf_conn *c, sf_http_request *r);
  * answering 400 (an unknown value) or 406 (stream but Accept chose another
  * type). */
 int sf_api_mesh_stream(sf_conn *c, sf_http_request *r, int is_draco, int weights_ok);
-/* ?gltf=plain on a glTF reply (is_glb): 1, a plain GLB (no extension);
- * absent or =draco: 0; anything else answered 400 here: -1. */
+/* Which glTF a glTF reply (is_glb) is: 1, plain (no extension: what DCC
+ * tools, assimp and gltfpack open), unless ?gltf=draco asks for the
+ * KHR_draco_mesh_compression one (0); ?gltf=plain says so; anything else
+ * answered 400 here: -1. 0 for other replies. */
 int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb);
 
 #endif

@@ -1,7 +1,7 @@
 /* sketchface: command-line posing and keyframe animation.
  *   sketchface pose --model FILE (--strokes S.json | --fps F.json)
  *                   [--view front|left|right|top] [--method default|paper]
- *                   [--format obj|raw|drc] -o OUT
+ *                   [--format obj|raw|drc|glb] -o OUT
  * Prints each stroke's labels and the chosen mixture component.
  *   sketchface animate --model FILE --keyframes K.json [--fps 24] [--tension C]
  *                      [--obj-dir DIR] [--glb OUT.glb]
@@ -24,6 +24,7 @@
 #include "draco_codec.h"
 #include "keyframes_json.h"
 #include "gltf_animation.h"
+#include "gltf_plain.h"
 #include "mesh_export.h"
 #include "model_file.h"
 #include "pose_json.h"
@@ -39,7 +40,8 @@ static void usage(FILE *f)
     fprintf(f,
             "usage: sketchface pose --model FILE (--strokes S.json | --fps F.json)\n"
             "                       [--view front|left|right|top] [--method default|paper]\n"
-            "                       [--format obj|raw|drc] -o OUT\n"
+            "                       [--format obj|raw|drc|glb] -o OUT\n"
+            "  glb: glTF 2.0 without extensions, in metres, with normals (DCC tools open it)\n"
             "  S.json: {\"view\": \"front\", \"strokes\": [[[u,v], ...], ...]}\n"
             "  F.json: {\"feature_points\": {\"8.3\": [x,y,z], ...}}\n"
             "  (one file may hold both; --view/--method override the file's)\n"
@@ -136,8 +138,9 @@ static int pose_main(int argc, char **argv)
         return sf_cli_usage_error("missing --strokes S.json or --fps F.json");
     if (!output)
         return sf_cli_usage_error("missing -o OUT");
-    if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0 && strcmp(format, "drc") != 0)
-        return sf_cli_usage_error("--format must be obj, raw or drc, not '%s'", format);
+    if (strcmp(format, "obj") != 0 && strcmp(format, "raw") != 0 && strcmp(format, "drc") != 0 &&
+        strcmp(format, "glb") != 0)
+        return sf_cli_usage_error("--format must be obj, raw, drc or glb, not '%s'", format);
     /* Every option checked before the model is read. */
     sf_error err = {0};
     sf_view view_v;
@@ -204,6 +207,11 @@ static int pose_main(int argc, char **argv)
         werr = !enc || sf_draco_encode(enc, res.vertices, &data, &size, &err) != SF_OK ||
                fwrite(data, 1, size, f) != size;
         sf_draco_encoder_free(enc);
+    } else if (strcmp(format, "glb") == 0) {
+        sf_gltf_buf glb = {0};
+        werr = sf_gltf_write_plain(c, res.vertices, &glb, &err) != SF_OK ||
+               fwrite(glb.data, 1, glb.len, f) != glb.len;
+        free(glb.data);
     } else {
         werr = strcmp(format, "raw") == 0 ? sf_write_raw(f, c->n_vertices, res.vertices)
                                           : sf_write_obj(f, c, res.vertices);
