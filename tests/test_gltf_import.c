@@ -177,6 +177,30 @@ static void test_draco_compressed(void **state)
         free(draco);
     }
     free(glb.data);
+    /* Texture coordinates in the Draco buffer too (Blender's Compression
+     * with UVs): decoded, stored as floats, exact. */
+    sf_character textured;
+    sf_error err = {0};
+    assert_int_equal(sf_character_copy_topology(&folder, &textured, &err), SF_OK);
+    textured.poses = folder.poses;
+    textured.uvs = malloc(sizeof *textured.uvs * 2 * (size_t)folder.n_vertices);
+    for (int i = 0; i < folder.n_vertices; i++)
+        textured.uvs[2 * i] = (float)(i % 97) / 97.0f, textured.uvs[2 * i + 1] = (float)(i % 89) / 89.0f;
+    glb = shape_keys(&textured);
+    size_t n;
+    unsigned char *draco = tu_draco_glb(glb.data, glb.len, 14, &n);
+    assert_non_null(draco);
+    assert_non_null(strstr((const char *)draco + 20, "\"TEXCOORD_0\":"));
+    sf_character c;
+    if (sf_glb_read_character(draco, n, "drc-uv", 4, &c, &err) != SF_OK)
+        fail_msg("%s", err.message);
+    assert_non_null(c.uvs);
+    assert_memory_equal(c.uvs, textured.uvs, sizeof *c.uvs * 2 * (size_t)c.n_vertices);
+    sf_character_free(&c);
+    free(draco);
+    free(glb.data);
+    textured.poses = NULL;
+    sf_character_free(&textured);
 }
 
 static void expect_refused(const unsigned char *data, size_t n, const char *says)

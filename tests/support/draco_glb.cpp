@@ -63,6 +63,18 @@ extern "C" unsigned char *tu_draco_glb(const unsigned char *glb, size_t n, int b
     int att = mesh.AddAttribute(ga, true, uint32_t(nv));
     for (size_t i = 0; i < nv; i++)
         mesh.attribute(att)->SetAttributeValue(draco::AttributeValueIndex(uint32_t(i)), pos + 12 * i);
+    // TEXCOORD_0 (float VEC2), where the primitive has it, into the same buffer.
+    json_t *tc = json_object_get(json_object_get(prim, "attributes"), "TEXCOORD_0");
+    json_t *ta = tc ? json_array_get(accs, (size_t)json_integer_value(tc)) : nullptr;
+    int tatt = -1;
+    if (ta && json_integer_value(json_object_get(ta, "componentType")) == 5126) {
+        const unsigned char *uv = view_bytes(doc, bin, ta);
+        draco::GeometryAttribute gt;
+        gt.Init(draco::GeometryAttribute::TEX_COORD, nullptr, 2, draco::DT_FLOAT32, false, 8, 0);
+        tatt = mesh.AddAttribute(gt, true, uint32_t(nv));
+        for (size_t i = 0; i < nv; i++)
+            mesh.attribute(tatt)->SetAttributeValue(draco::AttributeValueIndex(uint32_t(i)), uv + 8 * i);
+    }
     for (size_t t = 0; t + 2 < ni; t += 3) {
         draco::Mesh::Face f;
         for (int k = 0; k < 3; k++) {
@@ -97,10 +109,15 @@ extern "C" unsigned char *tu_draco_glb(const unsigned char *glb, size_t n, int b
     json_object_del(pa, "byteOffset");
     json_object_del(ia, "bufferView");
     json_object_del(ia, "byteOffset");
+    json_t *ext_attrs = json_pack("{s:i}", "POSITION", mesh.attribute(att)->unique_id());
+    if (tatt >= 0) {
+        json_object_del(ta, "bufferView");
+        json_object_del(ta, "byteOffset");
+        json_object_set_new(ext_attrs, "TEXCOORD_0", json_integer(mesh.attribute(tatt)->unique_id()));
+    }
     json_object_set_new(prim, "extensions",
-                        json_pack("{s:{s:I, s:{s:i}}}", "KHR_draco_mesh_compression", "bufferView",
-                                  (json_int_t)json_array_size(views) - 1, "attributes", "POSITION",
-                                  mesh.attribute(att)->unique_id()));
+                        json_pack("{s:{s:I, s:o}}", "KHR_draco_mesh_compression", "bufferView",
+                                  (json_int_t)json_array_size(views) - 1, "attributes", ext_attrs));
     json_object_set_new(doc, "extensionsUsed", json_pack("[s]", "KHR_draco_mesh_compression"));
     json_object_set_new(doc, "extensionsRequired", json_pack("[s]", "KHR_draco_mesh_compression"));
     json_object_set_new(json_array_get(json_object_get(doc, "buffers"), 0), "byteLength",

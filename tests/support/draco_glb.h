@@ -1,5 +1,6 @@
 /* A glTF binary with morph targets rewritten as Blender writes it with
- * Draco compression on: the base mesh's positions and indices in one
+ * Draco compression on: the base mesh's positions, indices and texture
+ * coordinates (TEXCOORD_0, where it has them) in one
  * KHR_draco_mesh_compression buffer (Draco's own encoder, sequential, so
  * the points keep their order), the morph targets left as plain accessors.
  * For the importer's tests (tests/support/draco_glb.cpp). */
