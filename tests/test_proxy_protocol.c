@@ -3,7 +3,8 @@
  * checks), every prefix of a valid header asking for more, and the
  * refusals: no header, a v1 line too long or not CRLF-ended, bad
  * addresses or ports, v2 of another version or command, a v2 address
- * block shorter than its family's, a v2 header past the cap. */
+ * block shorter than its family's, a v2 header past the cap; nothing yet
+ * (no buffer) waits. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -44,6 +45,9 @@ static void test_v1(void **state)
     assert_int_equal(h.addr_len, 4);
     assert_memory_equal(h.addr, ((unsigned char[]){10, 1, 2, 3}), 4);
     assert_prefixes_wait((const unsigned char *)line, head);
+    /* Nothing read yet, not even a buffer: wait (it passed NULL to memcmp,
+     * which UBSan caught under CI's ASan run). */
+    assert_int_equal(parse(NULL, 0, &h), 0);
     const char *six = "PROXY TCP6 2001:db8::7 ::1 1 2\r\n";
     assert_int_equal(parse(six, strlen(six), &h), 1);
     unsigned char want[16];

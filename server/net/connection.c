@@ -370,6 +370,8 @@ static int read_proxy_header(sf_conn *c)
 {
     sf_proxy_header h;
     const char *why;
+    if (c->in.len <= c->in_off)
+        return 0; /* nothing read yet (the buffer may not exist) */
     int r = sf_proxy_header_parse(c->in.data + c->in_off, c->in.len - c->in_off, &h, &why);
     if (r <= 0) {
         if (r < 0)

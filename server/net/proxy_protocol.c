@@ -80,6 +80,8 @@ int sf_proxy_header_parse(const unsigned char *data, size_t n, sf_proxy_header *
 {
     memset(h, 0, sizeof *h);
     *why = "";
+    if (n == 0)
+        return 0; /* nothing yet (data may be NULL: memcmp must not see it) */
     static const char v1_start[] = "PROXY ";
     size_t k = n < 6 ? n : 6;
     if (memcmp(data, v1_start, k) == 0)
