@@ -173,14 +173,13 @@ static json_t *basis_json(writer *w, size_t *bin_len)
     return json_pack(
         "{s:{s:s, s:s}, s:i, s:[{s:[i]}], s:[{s:i, s:[f,f,f], s:s}],"
         " s:[{s:[{s:{s:i, s:i}, s:i, s:i, s:i, s:o}], s:{s:o, s:{s:s, s:o}}}],"
-        " s:[{s:s, s:{s:[f,f,f,f], s:f, s:f}}], s:o, s:o, s:[{s:I}]}",
+        " s:[o], s:o, s:o, s:[{s:I}]}",
         "asset", "version", "2.0", "generator", "sketchface", "scene", 0, "scenes", "nodes", 0,
         "nodes", "mesh", 0, "scale", 0.01, 0.01, 0.01, "name", c->name, "meshes",
         "primitives", "attributes", "POSITION", 0, "NORMAL", 1, "indices", 2, "material", 0,
         "mode", SF_GL_TRIANGLES, "targets", targets, "extras", "targetNames", names,
-        "sketchface", "basis", tag, "blocks", blocks, "materials", "name", "skin",
-        "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62, 0.52, 1.0, "metallicFactor", 0.0,
-        "roughnessFactor", 0.6, "accessors", acc, "bufferViews", views, "buffers", "byteLength",
+        "sketchface", "basis", tag, "blocks", blocks, "materials", sf_glb_material(),
+        "accessors", acc, "bufferViews", views, "buffers", "byteLength",
         (json_int_t)at);
 }
 

@@ -101,3 +101,10 @@ void sf_glb_vertex_normals(const sf_character *c, const double *v, float *n)
     }
     free(acc);
 }
+
+json_t *sf_glb_material(void)
+{
+    return json_pack("{s:s, s:{s:[f,f,f,f], s:f, s:f}, s:b}", "name", "skin",
+                     "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62, 0.52, 1.0,
+                     "metallicFactor", 0.0, "roughnessFactor", 0.6, "doubleSided", 0);
+}

@@ -5,6 +5,7 @@
 #ifndef SF_GLB_CONTAINER_H
 #define SF_GLB_CONTAINER_H
 
+#include <jansson.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -36,6 +37,11 @@ unsigned char *sf_glb_put_float(unsigned char *p, float x);
  * triangle; returns the end). */
 long long sf_glb_fan_triangles(const sf_character *c);
 unsigned char *sf_glb_put_fan_indices(unsigned char *p, const sf_character *c);
+
+/* The one material every writer gives its mesh (a matte skin tone: a
+ * viewer shows the face lit, not in its default grey), as a new reference
+ * for the "materials" array; NULL out of memory. */
+json_t *sf_glb_material(void);
 
 /* Area-weighted vertex normals of c's polygon fans at positions v
  * (n_vertices×3), unit length; a vertex of no polygon gets +z. */

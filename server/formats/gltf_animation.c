@@ -186,10 +186,7 @@ static char *make_json(const sf_gltf_morph_animation *a, long long n_indices,
         append(accessors, accessor(4 + T + i, SF_GL_FLOAT, nv, "VEC3", NULL, NULL, 0, &bad), &bad);
     if (uvs)
         append(accessors, accessor(5 + 2 * T, SF_GL_FLOAT, nv, "VEC2", NULL, NULL, 0, &bad), &bad);
-    set(root, "materials", json_pack("[{s:s, s:{s:[f,f,f,f], s:f, s:f}}]", "name", "skin",
-                                     "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62, 0.52,
-                                     1.0, "metallicFactor", 0.0, "roughnessFactor", 0.6),
-        &bad);
+    set(root, "materials", json_pack("[o]", sf_glb_material()), &bad);
     set(root, "bufferViews", views, &bad);
     size_t offset = 0;
     for (int v = 0; v < n_views; v++) {

@@ -28,7 +28,7 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
     json_t *root = json_pack(
         "{s:{s:s, s:s}, s:i, s:[{s:[i]}], s:[{s:i, s:[f,f,f], s:s}],"
         " s:[{s:[{s:{s:i, s:i}, s:i, s:i, s:i}]}],"
-        " s:[{s:s, s:{s:[f,f,f,f], s:f, s:f}, s:b}],"
+        " s:[o],"
         " s:[{s:i, s:i, s:i, s:s, s:[f,f,f], s:[f,f,f]}, {s:i, s:i, s:i, s:s},"
         " {s:i, s:i, s:I, s:s}],"
         " s:[{s:i, s:I, s:I, s:i}, {s:i, s:I, s:I, s:i}, {s:i, s:I, s:I, s:i}],"
@@ -37,8 +37,7 @@ sf_code sf_gltf_write_plain(const sf_character *c, const double *vertices, sf_gl
         "nodes", "mesh", 0, "scale", 0.01, 0.01, 0.01, "name", c->name,
         "meshes", "primitives", "attributes", "POSITION", 0, "NORMAL", 1, "indices", 2,
         "material", 0, "mode", SF_GL_TRIANGLES,
-        "materials", "name", "skin", "pbrMetallicRoughness", "baseColorFactor", 0.80, 0.62,
-        0.52, 1.0, "metallicFactor", 0.0, "roughnessFactor", 0.6, "doubleSided", 0,
+        "materials", sf_glb_material(),
         "accessors", "bufferView", 0, "componentType", SF_GL_FLOAT, "count", nv, "type", "VEC3",
         "min", (double)lo[0], (double)lo[1], (double)lo[2], "max", (double)hi[0], (double)hi[1],
         (double)hi[2], "bufferView", 1, "componentType", SF_GL_FLOAT, "count", nv, "type", "VEC3",
