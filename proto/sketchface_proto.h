@@ -232,9 +232,10 @@ typedef struct sfp_pose_reply {
     uint8_t mesh_format;
     uint32_t mesh_size;
     const unsigned char *mesh;  /* points into the payload */
-    /* Version 2 (asked for by SFP_FLAG_RIG_WEIGHTS; zero before): the rig's
-     * targets' weights in [0, 1] (the character's example poses after the
-     * neutral, CHARACTERS order) that best reproduce the mesh, and the RMS
+    /* Version 2 (asked for by SFP_FLAG_RIG_WEIGHTS; zero before): the
+     * weights of the rig's targets (the character's example poses after the
+     * neutral, CHARACTERS order), each within its range ([0, 1], or an
+     * imported rig's own), that best reproduce the mesh, and the RMS
      * distance (cm) they leave. */
     uint16_t n_rig;
     float *rig_weights;
