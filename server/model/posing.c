@@ -292,13 +292,9 @@ static void add_fixed(const sf_pose_request *req, sf_fp_obs *obs)
     }
 }
 
-/* "rest": "keep": every region the observations touch is edited from the
- * base (regions.h), the others stay exactly as the base has them. fps
- * holds the base and receives the pose; vertices (may be NULL) likewise. */
-/* A region only sketched, whose strokes pass where it already is (its
- * sketched FPs' mean distance across their strokes from the base below
- * STILL_REGION_CM), is drawn where it is: it stays. One stroke along both lips
- * that lifts one corner leaves the other side's half as it was. */
+/* Whether region r is only sketched, its strokes passing where it already
+ * is: its sketched FPs' mean distance across their strokes from the base
+ * below STILL_REGION_CM. */
 static int drawn_where_it_is(const sf_regions *rs, int r, const sf_view *view,
                              const sf_fp_obs *obs, const double *fps)
 {
@@ -320,23 +316,39 @@ static int drawn_where_it_is(const sf_regions *rs, int r, const sf_view *view,
     return n > 0 && total / n < STILL_REGION_CM;
 }
 
+/* "rest": "keep": every region the observations touch is edited from the
+ * base (regions.h), the others stay exactly as the base has them. fps
+ * holds the base and receives the pose; vertices (may be NULL) likewise.
+ * A region drawn where it is stays too, beside one that moves: the far half
+ * of a stroke along both lips that lifts one corner leaves its side as it
+ * was. Where every region drawn is where it is, the strokes are a small
+ * correction, made: the user drew because something should move (one
+ * stroke to its posed curve 0.108 -> 0.105 cm). */
 static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const sf_fp_obs *obs,
                             double *fps, double *vertices, double *coeffs, sf_error *err)
 {
     const sf_regions *rs = &p->model->regions;
+    enum { UNTOUCHED, MOVES, STILL };
+    unsigned char *state = malloc((size_t)rs->n + 1);
+    if (!state)
+        return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    int any_moves = 0;
     for (int r = 0; r < rs->n; r++) {
         int touched = 0;
         for (int i = 0; i < rs->r[r].n_fps && !touched; i++)
             touched = obs[rs->r[r].fps[i]].kind != SF_OBS_NONE;
-        if (touched && drawn_where_it_is(rs, r, &req->view, obs, fps))
-            touched = 0;
-        sf_code rc;
-        if (touched &&
-            (rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices,
-                                 coeffs ? coeffs + (size_t)r * rs->n_ex : NULL, err)) != SF_OK)
-            return rc;
+        state[r] = !touched                                            ? UNTOUCHED
+                   : drawn_where_it_is(rs, r, &req->view, obs, fps) ? STILL
+                                                                        : MOVES;
+        any_moves |= state[r] == MOVES;
     }
-    return SF_OK;
+    sf_code rc = SF_OK;
+    for (int r = 0; r < rs->n && rc == SF_OK; r++)
+        if (state[r] == MOVES || (state[r] == STILL && !any_moves))
+            rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices,
+                                coeffs ? coeffs + (size_t)r * rs->n_ex : NULL, err);
+    free(state);
+    return rc;
 }
 
 /* Where a keep request's strokes put their FPs: the observations and each
