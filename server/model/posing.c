@@ -450,8 +450,16 @@ static sf_code place_on_strokes(const sf_poser *p, const sf_pose_request *req,
         goto done;
     placements_copy(m, out, obs, &by_edit, 1);
     placements_copy(m, out, obs, &start, 0);
-    if ((rc = refine_placements(p, req, out, obs, weight, err)) != SF_OK)
+    /* The whole-face model failing (a singular fit) leaves the edit's. */
+    sf_error model_err = {0};
+    if ((rc = refine_placements(p, req, out, obs, weight, &model_err)) != SF_OK) {
+        placements_copy(m, out, obs, &by_edit, 0);
+        if (rc == SF_ERR_NOMEM)
+            sf_fail(err, rc, "%s", model_err.message);
+        else
+            rc = SF_OK;
         goto done;
+    }
     for (int f = 0; f < m->character.n_features; f++)
         if (obs[f].noise_tangent > 0.0)
             obs[f].noise_tangent = HELD_NOISE_TANGENT;
