@@ -80,10 +80,11 @@ json_t *sf_api_character_json(const sf_entry *e)
         json_array_append_new(poses, json_string(c->pose_names[p]));
     /* The range of each example pose's weight on the rig (?weights=rig). */
     json_t *ranges = json_object();
+    const double *range = sf_character_example_ranges(c);
     for (int p = 1; p < c->n_poses; p++)
         json_object_set_new(ranges, c->pose_names[p],
-                            json_pack("[f, f]", c->target_range ? c->target_range[2 * p] : 0.0,
-                                      c->target_range ? c->target_range[2 * p + 1] : 1.0));
+                            json_pack("[f, f]", range ? range[2 * (p - 1)] : 0.0,
+                                      range ? range[2 * (p - 1) + 1] : 1.0));
     /* The regions a keep edit moves one at a time, and "pins" names. */
     const sf_regions *rs = &e->model.regions;
     json_t *regions = json_array();

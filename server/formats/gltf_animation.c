@@ -427,8 +427,7 @@ sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double f
     for (int f = 0; f < frames.n_frames && rc == SF_OK; f++) {
         sf_spline_blend(frames.weights + (size_t)f * k->n, k->n, keys, (int)mesh, frame);
         double rms;
-        rc = sf_regions_rig_weights(rs, m->neutral, frame, nv,
-                                    c->target_range ? c->target_range + 2 : NULL,
+        rc = sf_regions_rig_weights(rs, m->neutral, frame, nv, sf_character_example_ranges(c),
                                     weights + (size_t)f * n_ex, &rms, err);
         worst = rms > worst ? rms : worst;
     }
@@ -436,7 +435,7 @@ sf_code sf_gltf_rig_animation(const sf_model *m, const sf_keyframes *k, double f
         sf_gltf_morph_animation a = {
             .character = c, .base = m->neutral, .n_targets = n_ex, .targets = targets,
             .target_names = (const char(*)[SF_NAME_LEN])(c->pose_names + 1),
-            .target_ranges = c->target_range ? c->target_range + 2 : NULL,
+            .target_ranges = sf_character_example_ranges(c),
             .n_frames = frames.n_frames, .times = frames.times, .weights = weights};
         rc = sf_gltf_write_morph_animation(&a, out, err);
         if (rc == SF_OK && n_frames)

@@ -73,6 +73,13 @@ void sf_character_clear_features(sf_character *c);
  * (0, 0, 0) where a vertex's faces have no area. */
 void sf_character_vertex_normals(const sf_character *c, const double *positions, double *normals);
 
+/* The rig's ranges of the example poses' weights, pose 1 on (n_poses - 1
+ * min, max pairs), or NULL: [0, 1] each (sf_regions_rig_weights' range). */
+static inline const double *sf_character_example_ranges(const sf_character *c)
+{
+    return c->target_range ? c->target_range + 2 : NULL;
+}
+
 /* Rows of FP coordinates: out[p][3f + j] = pose p, feature f, axis j
  * (n_poses × 3·n_features, caller frees). */
 double *sf_character_feature_matrix(const sf_character *c);

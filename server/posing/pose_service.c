@@ -65,9 +65,9 @@ sf_code sf_pose_rig_weights(const sf_entry *e, sf_pose_outcome *o, sf_error *err
     o->n_rig = 0;
     if (!(o->rig_weights = malloc(sizeof *o->rig_weights * (size_t)(n ? n : 1))))
         return sf_fail(err, SF_ERR_NOMEM, "rig weights: out of memory");
-    const double *range = m->character.target_range ? m->character.target_range + 2 : NULL;
     sf_code rc = sf_regions_rig_weights(&m->regions, m->neutral, o->result.vertices,
-                                        m->character.n_vertices, range, o->rig_weights,
+                                        m->character.n_vertices,
+                                        sf_character_example_ranges(&m->character), o->rig_weights,
                                         &o->rig_residual_cm, err);
     if (rc == SF_OK)
         o->n_rig = n;
