@@ -39,15 +39,12 @@ int sf_api_gltf_plain(sf_conn *c, sf_http_request *r, int is_glb)
 {
     char v[16];
     int found = sf_http_query_param(r, "gltf", v, sizeof v);
+    if (found == 0 || (found > 0 && strcmp(v, "plain") == 0))
+        return is_glb;
     if (found > 0 && strcmp(v, "draco") == 0)
         return 0;
-    if (found == 0)
-        return is_glb;
-    if (found < 0 || strcmp(v, "plain") != 0) {
-        sf_http_respond_error(c, r, 400, "bad query", "gltf= takes plain or draco");
-        return -1;
-    }
-    return is_glb;
+    sf_http_respond_error(c, r, 400, "bad query", "gltf= takes plain or draco");
+    return -1;
 }
 
 /* s percent-encoded as one path segment (unreserved bytes as they are). */
