@@ -885,6 +885,67 @@ static void test_keep_moves_only_its_region(void **state)
     }
 }
 
+/* A keep edit's mesh is its coefficients' (sf_pose_layered, as a session
+ * re-poses it) bit for bit, and the one-pass blend over overlapping
+ * supports is the sum of each region's w_r ⊙ (D z_r): the outer lips of
+ * smile_left given on the neutral edit the mouth's three regions. Vertices
+ * under no edited region are the neutral's exactly. */
+static void test_keep_mesh_is_its_coefficients(void **state)
+{
+    (void)state;
+    int nv = ch.n_vertices;
+    sf_fixed_fp fx[16];
+    int n = group_fps("lips_outer", pose_index("smile_left"), fx);
+    sf_pose_request req = {.n_fixed = n, .fixed = fx, .want_mesh = 1, .rest = SF_REST_KEEP};
+    sf_view_named("front", &req.view, NULL);
+    sf_pose_result r;
+    sf_error err = {0};
+    assert_int_equal(sf_pose(&poser, &req, &r, &err), SF_OK);
+    const sf_regions *rs = &full.regions;
+    double *layered = malloc(sizeof *layered * 3 * (size_t)nv);
+    double *sum = malloc(sizeof *sum * 3 * (size_t)nv);
+    unsigned char *under = calloc((size_t)nv, 1);
+    assert_non_null(layered), assert_non_null(sum), assert_non_null(under);
+    assert_int_equal(sf_pose_layered(&full, NULL, r.coeffs, NULL, layered, &err), SF_OK);
+    assert_memory_equal(layered, r.vertices, sizeof *layered * 3 * (size_t)nv);
+    memcpy(sum, full.neutral, sizeof *sum * 3 * (size_t)nv);
+    int edited = 0;
+    for (int k = 0; k < rs->n; k++) {
+        const double *z = r.coeffs + (size_t)k * rs->n_ex;
+        int any = 0;
+        for (int j = 0; j < rs->n_ex; j++)
+            any |= z[j] != 0.0;
+        if (!any)
+            continue;
+        edited++;
+        const sf_region *g = &rs->r[k];
+        for (int i = 0; i < g->n_support; i++) {
+            int v = g->support[i];
+            under[v] = 1;
+            for (int c = 0; c < 3; c++) {
+                const float *row = rs->D + (size_t)(3 * v + c) * rs->ld;
+                double d = 0.0;
+                for (int j = 0; j < rs->n_ex; j++)
+                    d += (double)row[j] * z[j];
+                sum[3 * v + c] += g->weight[i] * d;
+            }
+        }
+    }
+    assert_true(edited >= 3); /* mouth, mouth_l, mouth_r */
+    double worst = 0.0;
+    for (int v = 0; v < nv; v++)
+        for (int c = 0; c < 3; c++) {
+            double d = fabs(r.vertices[3 * v + c] - sum[3 * v + c]);
+            worst = d > worst ? d : worst;
+            if (!under[v])
+                assert_true(r.vertices[3 * v + c] == full.neutral[3 * v + c]);
+        }
+    print_message("  one pass against the sum of regions: within %.1e cm\n", worst);
+    assert_true(worst < 1e-4); /* float arithmetic on cm-sized motions */
+    free(layered), free(sum), free(under);
+    sf_pose_result_free(&r);
+}
+
 /* One-sided poses from strokes: the lip strokes of smile_left (each from
  * corner to corner, noise 0.05 cm) drawn on the neutral with keep lift the
  * left corner and leave the face's right half exactly as it was: its
@@ -1155,6 +1216,7 @@ int main(void)
         cmocka_unit_test(test_bad_input),
         cmocka_unit_test(test_json_requests),
         cmocka_unit_test(test_keep_moves_only_its_region),
+        cmocka_unit_test(test_keep_mesh_is_its_coefficients),
         cmocka_unit_test(test_keep_base_and_pins),
         cmocka_unit_test(test_one_sided_smile_from_strokes),
         cmocka_unit_test(test_symmetry),

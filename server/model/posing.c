@@ -318,14 +318,15 @@ static int drawn_where_it_is(const sf_regions *rs, int r, const sf_view *view,
 
 /* "rest": "keep": every region the observations touch is edited from the
  * base (regions.h), the others stay exactly as the base has them. fps
- * holds the base and receives the pose; vertices (may be NULL) likewise.
+ * holds the base and receives the pose; coeffs (may be NULL) the base's
+ * region coefficients, and receives the edit's added.
  * A region drawn where it is stays too, beside one that moves: the far half
  * of a stroke along both lips that lifts one corner leaves its side as it
  * was. Where every region drawn is where it is, the strokes are a small
  * correction, made: the user drew because something should move (one
  * stroke to its posed curve 0.108 -> 0.105 cm). */
 static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const sf_fp_obs *obs,
-                            double *fps, double *vertices, double *coeffs, sf_error *err)
+                            double *fps, double *coeffs, sf_error *err)
 {
     const sf_regions *rs = &p->model->regions;
     enum { UNTOUCHED, MOVES, STILL };
@@ -345,7 +346,7 @@ static sf_code edit_regions(const sf_poser *p, const sf_pose_request *req, const
     sf_code rc = SF_OK;
     for (int r = 0; r < rs->n && rc == SF_OK; r++)
         if (state[r] == MOVES || (state[r] == STILL && !any_moves))
-            rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps, vertices,
+            rc = sf_region_keep(rs, r, &req->view, obs, req->pinned, fps,
                                 coeffs ? coeffs + (size_t)r * rs->n_ex : NULL, err);
     free(state);
     return rc;
@@ -403,7 +404,7 @@ static double contour_misfit(const sf_poser *p, const sf_pose_request *req, cons
 {
     const sf_model *m = p->model;
     memcpy(fps, base, sizeof *fps * 3 * (size_t)m->character.n_features);
-    if ((*rc = edit_regions(p, req, obs, fps, NULL, NULL, err)) != SF_OK)
+    if ((*rc = edit_regions(p, req, obs, fps, NULL, err)) != SF_OK)
         return -1.0;
     double total = 0.0;
     for (int s = 0; s < out->n_strokes; s++) {
@@ -441,7 +442,7 @@ static sf_code place_on_strokes(const sf_poser *p, const sf_pose_request *req,
     placements_copy(m, out, obs, &start, 1);
     for (int it = 0; it < REFINE_ROUNDS; it++) {
         memcpy(out->fps, base, sizeof *out->fps * n3);
-        if ((rc = edit_regions(p, req, obs, out->fps, NULL, NULL, err)) != SF_OK)
+        if ((rc = edit_regions(p, req, obs, out->fps, NULL, err)) != SF_OK)
             goto done;
         slide_placements(req, out, obs, weight, out->fps);
     }
@@ -488,15 +489,12 @@ static sf_code pose_keep(const sf_poser *p, const sf_pose_request *req, const do
         return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
     if (req->base_coeffs)
         memcpy(out->coeffs, req->base_coeffs, sizeof *out->coeffs * nz);
-    if (req->want_mesh) {
-        size_t nv3 = 3 * (size_t)m->character.n_vertices;
-        if (!(out->vertices = malloc(sizeof *out->vertices * nv3)))
-            return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
-        if ((rc = sf_pose_layered(m, req->base, req->base_coeffs, NULL, out->vertices, err)) !=
-            SF_OK)
-            return rc;
-    }
-    return edit_regions(p, req, obs, out->fps, out->vertices, out->coeffs, err);
+    if ((rc = edit_regions(p, req, obs, out->fps, out->coeffs, err)) != SF_OK || !req->want_mesh)
+        return rc;
+    /* The mesh of the edited coefficients, as a session re-poses it. */
+    if (!(out->vertices = malloc(sizeof *out->vertices * 3 * (size_t)m->character.n_vertices)))
+        return sf_fail(err, SF_ERR_NOMEM, "posing: out of memory");
+    return sf_pose_layered(m, req->base, out->coeffs, NULL, out->vertices, err);
 }
 
 sf_code sf_pose_layered(const sf_model *m, const double *origin, const double *coeffs,
@@ -515,15 +513,9 @@ sf_code sf_pose_layered(const sf_model *m, const double *origin, const double *c
         else if ((rc = sf_model_fps_to_mesh(m, origin, vertices, err)) != SF_OK)
             return rc;
     }
-    for (int r = 0; coeffs && r < rs->n; r++) {
-        const double *z = coeffs + (size_t)r * rs->n_ex;
-        int any = 0;
-        for (int i = 0; i < rs->n_ex && !any; i++)
-            any = z[i] != 0.0;
-        if (any)
-            sf_region_add(rs, r, z, fps, vertices);
-    }
-    return SF_OK;
+    for (int r = 0; coeffs && fps && r < rs->n; r++)
+        sf_region_add_fps(rs, r, coeffs + (size_t)r * rs->n_ex, fps);
+    return coeffs && vertices ? sf_regions_add_mesh(rs, coeffs, vertices, err) : SF_OK;
 }
 
 static int in_range(double v) { return isfinite(v) && fabs(v) <= SF_MAX_COORD_CM; }

@@ -442,6 +442,37 @@ done:
     return rc;
 }
 
+/* Per vertex, the regions over it: the mesh pass's table. */
+static sf_code build_vertex_regions(sf_regions *rs, int n_vertices, sf_error *err)
+{
+    size_t total = 0;
+    for (int k = 0; k < rs->n; k++)
+        total += (size_t)rs->r[k].n_support;
+    rs->n_vertices = n_vertices;
+    rs->vertex_start = calloc((size_t)n_vertices + 1, sizeof *rs->vertex_start);
+    rs->vertex_region = malloc(sizeof *rs->vertex_region * (total ? total : 1));
+    rs->vertex_weight = malloc(sizeof *rs->vertex_weight * (total ? total : 1));
+    if (!rs->vertex_start || !rs->vertex_region || !rs->vertex_weight)
+        return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+    for (int k = 0; k < rs->n; k++)
+        for (int i = 0; i < rs->r[k].n_support; i++)
+            rs->vertex_start[rs->r[k].support[i] + 1]++;
+    for (int v = 0; v < n_vertices; v++)
+        rs->vertex_start[v + 1] += rs->vertex_start[v];
+    int *fill = malloc(sizeof *fill * (size_t)(n_vertices ? n_vertices : 1));
+    if (!fill)
+        return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+    memcpy(fill, rs->vertex_start, sizeof *fill * (size_t)n_vertices);
+    for (int k = 0; k < rs->n; k++) /* region order within a vertex: the sum's order */
+        for (int i = 0; i < rs->r[k].n_support; i++) {
+            int at = fill[rs->r[k].support[i]]++;
+            rs->vertex_region[at] = k;
+            rs->vertex_weight[at] = rs->r[k].weight[i];
+        }
+    free(fill);
+    return SF_OK;
+}
+
 /* ---- the examples ---- */
 
 static sf_code build_examples(sf_regions *rs, const sf_model *m, sf_error *err)
@@ -524,7 +555,9 @@ sf_code sf_regions_build(sf_regions *rs, const sf_model *m, sf_error *err)
         return sf_fail(err, SF_ERR_INVALID, "regions: the character has no example but the neutral");
     sf_code rc;
     if ((rc = build_examples(rs, m, err)) != SF_OK || (rc = assign_fps(rs, m, err)) != SF_OK ||
-        (rc = build_weights(rs, m, err)) != SF_OK || (rc = build_grams(rs, m, err)) != SF_OK)
+        (rc = build_weights(rs, m, err)) != SF_OK ||
+        (rc = build_vertex_regions(rs, m->character.n_vertices, err)) != SF_OK ||
+        (rc = build_grams(rs, m, err)) != SF_OK)
         sf_regions_free(rs);
     return rc;
 }
@@ -542,6 +575,9 @@ void sf_regions_free(sf_regions *rs)
     free(rs->D);
     free(rs->F);
     free(rs->mesh_gram);
+    free(rs->vertex_start);
+    free(rs->vertex_region);
+    free(rs->vertex_weight);
     memset(rs, 0, sizeof *rs);
 }
 
@@ -612,11 +648,11 @@ size_t sf_regions_n_coeffs(const sf_regions *rs)
     return (size_t)rs->n * (size_t)rs->n_ex;
 }
 
-void sf_region_add(const sf_regions *rs, int r, const double *z, double *fps, double *vertices)
+void sf_region_add_fps(const sf_regions *rs, int r, const double *z, double *fps)
 {
     const sf_region *g = &rs->r[r];
     int n = rs->n_ex;
-    for (int i = 0; fps && i < g->n_fps; i++) {
+    for (int i = 0; i < g->n_fps; i++) {
         int f = g->fps[i];
         for (int c = 0; c < 3; c++) {
             const double *row = rs->F + (size_t)(3 * f + c) * n;
@@ -626,24 +662,77 @@ void sf_region_add(const sf_regions *rs, int r, const double *z, double *fps, do
             fps[3 * f + c] += d;
         }
     }
-    /* The mesh: w ⊙ (D z) over the region's support, in float (D is), 8
-     * examples at a time: a few hundred thousand multiply-adds per region. */
-    typedef float v8f __attribute__((vector_size(32), aligned(4), may_alias));
-    float bz[64] __attribute__((aligned(32))) = {0};
-    for (int j = 0; j < n && j < 64; j++)
-        bz[j] = (float)z[j];
-    for (int s = 0; vertices && s < g->n_support; s++) {
-        int v = g->support[s];
-        float w = g->weight[s];
-        for (int c = 0; c < 3; c++) {
-            const float *row = rs->D + (size_t)(3 * v + c) * rs->ld;
+}
+
+typedef float v8f __attribute__((vector_size(32), aligned(4), may_alias));
+
+/* The mesh in float (D is), 8 examples at a time; bz: per region its
+ * coefficients as floats (ld of them, zero past n_ex), active: the regions
+ * with any, blend: ld floats of scratch. About a million multiply-adds for
+ * a lip stroke. */
+LA_HOT static void add_mesh(const sf_regions *rs, const float *bz, const unsigned char *active,
+                            float *blend, double *vertices)
+{
+    int ld = rs->ld;
+    for (int v = 0; v < rs->n_vertices; v++) {
+        const float *c = NULL;
+        float scale = 1.0f;
+        int k = 0;
+        for (int e = rs->vertex_start[v]; e < rs->vertex_start[v + 1]; e++) {
+            int r = rs->vertex_region[e];
+            if (!active[r])
+                continue;
+            const float *z = bz + (size_t)r * ld;
+            float w = rs->vertex_weight[e];
+            if (k == 0) { /* one region: scale its dot product instead */
+                c = z, scale = w;
+            } else {
+                if (k == 1) {
+                    for (int j = 0; j < ld; j += 8)
+                        *(v8f *)(blend + j) = scale * *(const v8f *)(c + j);
+                    c = blend, scale = 1.0f;
+                }
+                for (int j = 0; j < ld; j += 8)
+                    *(v8f *)(blend + j) += w * *(const v8f *)(z + j);
+            }
+            k++;
+        }
+        if (k == 0)
+            continue;
+        for (int a = 0; a < 3; a++) {
+            const float *row = rs->D + (size_t)(3 * v + a) * ld;
             v8f acc = {0};
-            for (int j = 0; j < rs->ld; j += 8)
-                acc += *(const v8f *)(row + j) * *(const v8f *)(bz + j);
+            for (int j = 0; j < ld; j += 8)
+                acc += *(const v8f *)(row + j) * *(const v8f *)(c + j);
             float d = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
-            vertices[3 * v + c] += w * d;
+            vertices[3 * v + a] += scale * d;
         }
     }
+}
+
+sf_code sf_regions_add_mesh(const sf_regions *rs, const double *coeffs, double *vertices,
+                            sf_error *err)
+{
+    size_t nz = (size_t)rs->n * rs->ld;
+    float *bz = malloc(sizeof *bz * (nz + (size_t)rs->ld));
+    unsigned char *active = calloc((size_t)rs->n + 1, 1);
+    int any = 0;
+    if (!bz || !active) {
+        free(bz), free(active);
+        return sf_fail(err, SF_ERR_NOMEM, "regions: out of memory");
+    }
+    for (int r = 0; r < rs->n; r++) {
+        const double *z = coeffs + (size_t)r * rs->n_ex;
+        for (int j = 0; j < rs->ld; j++)
+            bz[(size_t)r * rs->ld + j] = j < rs->n_ex ? (float)z[j] : 0.0f;
+        for (int j = 0; j < rs->n_ex && !active[r]; j++)
+            active[r] = z[j] != 0.0;
+        any |= active[r];
+    }
+    if (any)
+        add_mesh(rs, bz, active, bz + nz, vertices);
+    free(bz), free(active);
+    return SF_OK;
 }
 
 /* One observed row: weight w on (dir · F_f) Δz = target. */
@@ -663,8 +752,7 @@ static void add_row(const sf_regions *rs, int f, const double dir[3], double tar
 }
 
 sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const sf_fp_obs *obs,
-                       const unsigned char *pinned, double *fps, double *vertices, double *dz,
-                       sf_error *err)
+                       const unsigned char *pinned, double *fps, double *dz, sf_error *err)
 {
     int n = rs->n_ex;
     if (r < 0 || r >= rs->n)
@@ -720,7 +808,7 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
         return SF_OK;
     if (la_cholesky(n, H) != 0 || la_cholesky_solve(n, H, 1, b) != 0)
         return sf_fail(err, SF_ERR_NUMERIC, "region %s: the edit's system is singular", g->name);
-    sf_region_add(rs, r, b, fps, vertices);
+    sf_region_add_fps(rs, r, b, fps);
     for (int i = 0; dz && i < n; i++)
         dz[i] += b[i];
     return SF_OK;

@@ -37,6 +37,10 @@ typedef struct sf_regions {
     double *F;               /* 3·n_features × n_ex: the same at the FPs */
     double ridge;            /* λ of the prior on Δz (scaled to ‖F‖²) */
     double *mesh_gram;       /* n_ex × n_ex: DᵀD over the whole mesh (rig weights) */
+    int n_vertices;
+    int *vertex_start;       /* n_vertices + 1: per vertex, the regions whose supports hold it */
+    int *vertex_region;      /* ... as region indices */
+    float *vertex_weight;    /* ... and their weights there */
 } sf_regions;
 
 /* Regions, weights and bases from m (its training poses, topology and, when
@@ -57,15 +61,15 @@ sf_code sf_regions_rig_weights(const sf_regions *rs, const double *neutral, cons
 /* Index of a region by name, or -1. */
 int sf_regions_find(const sf_regions *rs, const char *name);
 
-/* Edit region r of a pose in place: fps (3·n_features) and, when not NULL,
- * vertices (3·n_vertices) hold the base and receive the edit. obs says what
+/* Edit region r of a pose's FPs in place: fps (3·n_features) holds the
+ * base and receives the edit (the mesh follows from dz: sf_regions_add_mesh).
+ * obs says what
  * the request gives for each FP (only region r's are read: SF_OBS_VIEW in
  * view, SF_OBS_FULL); pinned (per FP, may be NULL) marks FPs that must not
  * move. With nothing observed the pose is left as it is. dz (n_ex, may be
  * NULL) receives the edit's coefficients added to what it holds. */
 sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const sf_fp_obs *obs,
-                       const unsigned char *pinned, double *fps, double *vertices, double *dz,
-                       sf_error *err);
+                       const unsigned char *pinned, double *fps, double *dz, sf_error *err);
 
 /* A pose's region coefficients: n_ex per region, region after region
  * (sf_regions_n_coeffs of them). A pose edited with "rest": "keep" is its
@@ -74,7 +78,15 @@ sf_code sf_region_keep(const sf_regions *rs, int r, const sf_view *view, const s
 size_t sf_regions_n_coeffs(const struct sf_regions *rs);
 
 /* Add region r's part of coefficients z (n_ex) to fps (3·n_features, r's
- * FPs only) and vertices (3·n_vertices, r's support); either may be NULL. */
-void sf_region_add(const sf_regions *rs, int r, const double *z, double *fps, double *vertices);
+ * FPs only). */
+void sf_region_add_fps(const sf_regions *rs, int r, const double *z, double *fps);
+
+/* Add Σ_r w_r ⊙ (D z_r) to vertices (3·n_vertices), coeffs holding every
+ * region's z_r (sf_regions_n_coeffs values; a region of zeros adds
+ * nothing). One pass over the mesh: where supports overlap (the mouth's
+ * three regions, over most of theirs) each vertex's coefficients are
+ * blended first and meet D once. */
+sf_code sf_regions_add_mesh(const sf_regions *rs, const double *coeffs, double *vertices,
+                            sf_error *err);
 
 #endif
