@@ -21,23 +21,35 @@ void vertex_errors(const double *a, const double *b, int nv, double *mean, doubl
     *max = mx;
 }
 
-int loo_without_pose(const sf_character *c, int out, sf_character *sub)
+int loo_without_poses(const sf_character *c, const int *out, int n_out, sf_character *sub)
 {
     size_t V3 = 3 * (size_t)c->n_vertices;
     *sub = *c;
-    sub->n_poses = c->n_poses - 1;
-    sub->poses = malloc(sizeof *sub->poses * V3 * sub->n_poses);
+    sub->n_poses = c->n_poses;
+    for (int p = 0; p < c->n_poses; p++)
+        for (int k = 0; k < n_out; k++)
+            if (out[k] == p) {
+                sub->n_poses--;
+                break;
+            }
+    sub->poses = malloc(sizeof *sub->poses * V3 * (size_t)(sub->n_poses ? sub->n_poses : 1));
     if (!sub->poses)
         return 0;
-    for (int p = 0, q = 0; p < c->n_poses; p++)
-        if (p != out)
+    for (int p = 0, q = 0; p < c->n_poses; p++) {
+        int kept = 1;
+        for (int k = 0; k < n_out; k++)
+            kept &= out[k] != p;
+        if (kept)
             memcpy(sub->poses + V3 * q++, c->poses + V3 * p, sizeof *sub->poses * V3);
+    }
     return 1;
 }
 
-/* Least squares over pose deltas: weights w minimising the observed-FP
- * residual of neutral + Σ w_i (pose_i − neutral), then the same blend of
- * meshes. Solved by SVD-based least squares (minimum norm). */
+int loo_without_pose(const sf_character *c, int out, sf_character *sub)
+{
+    return loo_without_poses(c, &out, 1, sub);
+}
+
 void baseline_least_squares(const sf_character *sub, const double *fps,
                                    const double *target_fps,
                                    const unsigned char *obs, double *mesh)

@@ -9,6 +9,8 @@
 /* The character without pose `out`: topology shared with c, poses copied
  * (free sub->poses only). Returns 0 if out of memory. */
 int loo_without_pose(const sf_character *c, int out, sf_character *sub);
+/* The same without each of the n_out poses out[] (indices into c). */
+int loo_without_poses(const sf_character *c, const int *out, int n_out, sf_character *sub);
 
 /* Mean and largest distance between corresponding vertices (nv×3 each). */
 void vertex_errors(const double *a, const double *b, int nv, double *mean, double *max);

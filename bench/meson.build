@@ -38,5 +38,8 @@ sketchface_load = executable('sketchface-load', 'sketchface_load.c',
   dependencies : [client_dep, http_parser_dep, m_dep, cli_dep], install : true)
 # Local control (issue 17): one stroke's reach, one-sided poses, whole sketches.
 sketchface_locality = executable('sketchface-locality', 'locality.c', dependencies : bench_dep)
+# The region model on faces no example shows (issue 17): parts of three examples.
+sketchface_combinations = executable('sketchface-combinations', 'combinations.c',
+  dependencies : bench_dep)
 # How accuracy follows the number of example poses (issue 19).
 sketchface_pose_count = executable('sketchface-pose-count', 'pose_count.c', dependencies : bench_dep)

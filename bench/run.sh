@@ -55,6 +55,7 @@ echo
 for dir in characters/*/; do
   "$build/bench/sketchface-locality" "$dir"
   SF_EXACT=1 "$build/bench/sketchface-locality" "$dir" | sed 's/^/exact FPs: /'
+  "$build/bench/sketchface-combinations" "$dir"
 done
 echo
 
