@@ -219,39 +219,56 @@ void sf_frame_pose_reply(sfp_buf *b, uint32_t request_id, const sf_entry *e,
 {
     const sf_character *c = &e->model.character;
     const sf_pose_result *res = &o->result;
-    size_t frame = sfp_frame_begin(b, SFP_POSE_REPLY, request_id);
-    sfp_put_u16(b, (uint16_t)res->component);
-    sfp_put_u16(b, (uint16_t)c->n_features);
-    for (int i = 0; i < 3 * c->n_features; i++)
-        sfp_put_f32(b, (float)res->fps[i]);
-    for (int s = 0; s < SF_STAGE_COUNT; s++)
-        sfp_put_f32(b, (float)(o->stage_seconds[s] * 1e3));
-    sfp_put_u16(b, (uint16_t)res->n_strokes);
+    size_t points = 0, placed = 0;
+    for (int s = 0; s < res->n_strokes; s++)
+        points += (size_t)res->labels[s].n_points, placed += (size_t)res->labels[s].n_placed;
+    /* The reply's arrays in the codec's types, in one block, the most
+     * aligned first. */
+    size_t n3 = 3 * (size_t)c->n_features;
+    sfp_stroke_labels *strokes =
+        malloc(sizeof *strokes * (size_t)res->n_strokes + sizeof(sfp_placed) * placed +
+               sizeof(float) * (n3 + (size_t)o->n_rig) + sizeof(int16_t) * points + 1);
+    if (!strokes) {
+        b->failed = 1; /* as any allocation the frame needs */
+        return;
+    }
+    sfp_placed *at = (sfp_placed *)(strokes + res->n_strokes);
+    float *fps = (float *)(at + placed), *rig = fps + n3;
+    int16_t *point_feature = (int16_t *)(rig + o->n_rig);
+    for (size_t i = 0; i < n3; i++)
+        fps[i] = (float)res->fps[i];
+    for (int i = 0; i < o->n_rig; i++)
+        rig[i] = (float)o->rig_weights[i];
     for (int s = 0; s < res->n_strokes; s++) {
         const sf_stroke_labels *l = &res->labels[s];
-        sfp_put_u32(b, (uint32_t)l->n_points);
+        strokes[s] = (sfp_stroke_labels){.n_points = (uint32_t)l->n_points,
+                                         .point_feature = point_feature,
+                                         .n_placed = (uint16_t)l->n_placed,
+                                         .placed = at};
         for (int t = 0; t < l->n_points; t++)
-            sfp_put_u16(b, (uint16_t)(int16_t)l->point_feature[t]);
-        sfp_put_u16(b, (uint16_t)l->n_placed);
-        for (int j = 0; j < l->n_placed; j++) {
-            sfp_put_u16(b, (uint16_t)l->placed[j].feature);
-            sfp_put_f32(b, (float)l->placed[j].uv[0]);
-            sfp_put_f32(b, (float)l->placed[j].uv[1]);
-        }
+            *point_feature++ = (int16_t)l->point_feature[t];
+        for (int j = 0; j < l->n_placed; j++, at++)
+            *at = (sfp_placed){.feature = (uint16_t)l->placed[j].feature,
+                               .uv = {(float)l->placed[j].uv[0], (float)l->placed[j].uv[1]}};
     }
     /* A mesh computed only for the rig's weights is not sent. */
     size_t mesh_len = m->mesh_format ? o->mesh.len : 0;
-    sfp_put_u8(b, m->mesh_format);
-    sfp_put_u32(b, (uint32_t)mesh_len);
-    sfp_put_bytes(b, o->mesh.data, mesh_len);
-    if (o->n_rig > 0) { /* version 2: the rig's weights */
-        sfp_frame_set_version(b, frame, SFP_VERSION_2);
-        sfp_put_u16(b, (uint16_t)o->n_rig);
-        for (int i = 0; i < o->n_rig; i++)
-            sfp_put_f32(b, (float)o->rig_weights[i]);
-        sfp_put_f32(b, (float)o->rig_residual_cm);
-    }
-    sfp_frame_end(b, frame);
+    sfp_pose_reply r = {.component = (uint16_t)res->component,
+                        .n_features = (uint16_t)c->n_features,
+                        .fps = fps,
+                        .n_strokes = (uint16_t)res->n_strokes,
+                        .strokes = strokes,
+                        .mesh_format = m->mesh_format,
+                        .mesh_size = (uint32_t)mesh_len,
+                        .mesh = o->mesh.data,
+                        .n_rig = (uint16_t)o->n_rig,
+                        .rig_weights = rig,
+                        .rig_residual_cm = (float)o->rig_residual_cm};
+    _Static_assert(SF_STAGE_COUNT == sizeof r.stage_ms / sizeof *r.stage_ms, "the reply's stages");
+    for (int s = 0; s < SF_STAGE_COUNT; s++)
+        r.stage_ms[s] = (float)(o->stage_seconds[s] * 1e3);
+    sfp_encode_pose_reply(b, request_id, &r);
+    free(strokes);
 }
 
 void sf_frame_characters(sfp_buf *b, uint32_t request_id, const sf_registry *r)
