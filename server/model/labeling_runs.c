@@ -264,19 +264,24 @@ static int run_hidden(const sf_labeler *l, const sf_run *r, const unsigned char 
  * disc of its range would not do: the lower lip's 3.6 cm of jaw opening
  * would reach up to the eyes. */
 #define REACH_SIGMAS 3.0
-static double run_distance(const sf_labeler *l, const prepared *p, const gauss2 *g,
-                           const run_shapes *rs, int i)
+static double run_distance(const sf_labeler *l, const gauss2 *g, const sf_run *r, const double *pts)
 {
-    const sf_run *r = &l->runs[i];
-    double total = 0.0, pt[2];
+    double total = 0.0;
     for (int j = 0; j < r->length; j++) {
-        int s = l->run_states[r->first + j];
-        polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pt);
-        double m2 = lab_maha2(&g[s], pt), far = hypot(pt[0] - g[s].mu[0], pt[1] - g[s].mu[1]);
+        const gauss2 *fp = &g[l->run_states[r->first + j]];
+        const double *pt = pts + 2 * j;
+        double m2 = lab_maha2(fp, pt);
         if (m2 > REACH_SIGMAS * REACH_SIGMAS)
-            total += far * (1.0 - REACH_SIGMAS / sqrt(m2));
+            total += dist2d(pt[0] - fp->mu[0], pt[1] - fp->mu[1]) * (1.0 - REACH_SIGMAS / sqrt(m2));
     }
     return total / r->length;
+}
+
+/* Where stroke p places run r's FPs: pts, 2 per FP. */
+static void run_points(const prepared *p, const run_shapes *rs, const sf_run *r, double *pts)
+{
+    for (int j = 0; j < r->length; j++)
+        polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pts + 2 * j);
 }
 
 /* Whether run i reads as f (an open group's either way round). */
@@ -302,36 +307,44 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
     const sf_model *m = l->model;
     struct { int run; double indep, length; } top[CANDIDATES];
     int n_top = 0, nearest_run = -1;
-    double pt[2], nearest = INFINITY;
+    double nearest = INFINITY;
+    /* A run's FPs on the stroke, placed once for both its reach and its score. */
+    double *pts = malloc(sizeof *pts * 2 * (size_t)(l->n_states ? l->n_states : 1));
+    if (!pts)
+        return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
     for (int pass = 0; pass < 2 && n_top == 0; pass++)
     for (int i = 0; i < l->n_runs; i++) {
         const sf_run *r = &l->runs[i];
         const double run_len = rs->len[i];
-        if (forced) {
-            if (run_len <= 0.0 || !run_matches(l, i, forced))
-                continue;
-        } else if (run_len <= 0.0 || (pass == 0 && rs->hidden[i])) {
+        if (forced ? run_len <= 0.0 || !run_matches(l, i, forced)
+                   : run_len <= 0.0 || (pass == 0 && rs->hidden[i]))
             continue;
-        } else if (l->reach_cm > 0.0) {
-            double d = run_distance(l, p, g, rs, i);
-            if (d < nearest)
-                nearest = d, nearest_run = i;
-            if (d > l->reach_cm)
-                continue;
-        }
         /* Once the list is full its worst total bounds what can enter, and
          * both terms only grow as FPs are added: stop as soon as the run
-         * cannot (exact, and most runs stop at the length or the first FP). */
+         * cannot (exact, and most runs stop at the length or the first FP).
+         * A full list holds runs within reach, so nothing is refused and
+         * the nearest run no longer matters. */
         double len = length_term(p->len, run_len), worst = INFINITY, d2 = 0.0;
         if (n_top == CANDIDATES) {
             worst = (top[CANDIDATES - 1].indep + top[CANDIDATES - 1].length - len) * r->length;
             if (worst <= 0.0)
                 continue;
         }
+        int placed = 0;
+        if (!forced && l->reach_cm > 0.0) {
+            run_points(p, rs, r, pts);
+            placed = r->length;
+            double d = run_distance(l, g, r, pts);
+            if (d < nearest)
+                nearest = d, nearest_run = i;
+            if (d > l->reach_cm)
+                continue;
+        }
         int j = 0;
         for (; j < r->length && d2 < worst; j++) {
-            polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pt);
-            d2 += lab_maha2(&g[l->run_states[r->first + j]], pt);
+            if (j >= placed)
+                polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pts + 2 * j);
+            d2 += lab_maha2(&g[l->run_states[r->first + j]], pts + 2 * j);
         }
         if (j < r->length)
             continue;
@@ -351,6 +364,7 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         top[pos].indep = indep;
         top[pos].length = len;
     }
+    free(pts);
     if (n_top == 0 && nearest_run >= 0) {
         const sf_run *r = &l->runs[nearest_run];
         const sf_feature *first = &m->character.features[m->sketchable[l->run_states[r->first]]];
