@@ -19,6 +19,7 @@
 #include "baselines.h"
 #include "character.h"
 #include "posing.h"
+#include "reading_contour.h"
 #include "synthetic_strokes.h"
 
 #ifndef SKETCHFACE_VERSION
@@ -60,22 +61,7 @@ static double dist3(const double *a, const double *b)
 /* Mean distance (in the view) from the points of s to the polyline c. */
 static double to_curve(const synth_stroke *s, const synth_stroke *c)
 {
-    double total = 0.0;
-    for (int i = 0; i < s->n; i++) {
-        double best = INFINITY;
-        const double *p = s->uv + 2 * i;
-        for (int j = 0; j + 1 < c->n; j++) {
-            const double *a = c->uv + 2 * j, *b = a + 2;
-            double ab[2] = {b[0] - a[0], b[1] - a[1]}, ap[2] = {p[0] - a[0], p[1] - a[1]};
-            double l2 = ab[0] * ab[0] + ab[1] * ab[1];
-            double t = l2 > 0 ? (ap[0] * ab[0] + ap[1] * ab[1]) / l2 : 0.0;
-            t = t < 0 ? 0 : t > 1 ? 1 : t;
-            double d = hypot(ap[0] - t * ab[0], ap[1] - t * ab[1]);
-            best = d < best ? d : best;
-        }
-        total += best;
-    }
-    return s->n ? total / s->n : 0.0;
+    return sf_mean_distance_to_polyline(s->uv, s->n, c->uv, c->n);
 }
 
 /* The same arc (its FPs in either direction)? */
@@ -130,17 +116,6 @@ static int mesh_contours;
  * the right reading from the alternatives. */
 static int true_readings;
 
-/* The reading a synthetic stroke was traced from, in its group's row
- * order. */
-static sf_reading true_reading(const sf_character *c, const synth_stroke *s)
-{
-    const sf_feature_group *g = &c->groups[c->features[s->fps[0]].group];
-    int a = s->fps[0], b = s->fps[s->n_fps - 1];
-    int forward = g->closed ? (s->fps[1] - a + g->count) % g->count == 1 : b > a;
-    return forward ? (sf_reading){c->features[a].group, a, b}
-                   : (sf_reading){c->features[a].group, b, a};
-}
-
 static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const synth_stroke *s,
                     int n, int want_mesh, sf_pose_result *r)
 {
@@ -169,7 +144,9 @@ static int pose_one(const sf_poser *ps, const sf_view *view, sf_rest rest, const
     }
     sf_reading truth[MAX_STROKES];
     for (int i = 0; i < n && true_readings; i++)
-        truth[i] = true_reading(&ps->model->character, &s[i]);
+        truth[i] = sf_reading_of_sequence(&ps->model->character, s[i].fps[0],
+                                          s[i].n_fps > 1 ? s[i].fps[1] : -1,
+                                          s[i].fps[s[i].n_fps - 1]);
     sf_pose_request req = {.view = *view, .method = SF_METHOD_DEFAULT, .n_strokes = exact_fps ? 0 : n,
                            .labels = true_readings ? truth : NULL,
                            .strokes = st, .want_mesh = want_mesh, .rest = rest,

@@ -141,6 +141,16 @@ int sf_reading_fps(const sf_character *c, const sf_reading *r, int *fps)
     return n;
 }
 
+sf_reading sf_reading_of_sequence(const sf_character *c, int first, int second, int last)
+{
+    int group = c->features[first].group;
+    const sf_feature_group *g = &c->groups[group];
+    int forward = g->closed ? second < 0 || (second - first + g->count) % g->count == 1
+                            : last >= first;
+    return forward ? (sf_reading){.group = group, .first = first, .last = last}
+                   : (sf_reading){.group = group, .first = last, .last = first};
+}
+
 sf_code sf_labeler_init(sf_labeler *l, const sf_model *m, sf_error *err)
 {
     memset(l, 0, sizeof *l);

@@ -150,6 +150,11 @@ sf_reading sf_run_reading(const sf_labeler *l, int r);
  * count); returns how many. */
 int sf_reading_fps(const sf_character *c, const sf_reading *r, int *fps);
 
+/* The reading that FPs of one group make in the order a stroke passes
+ * them (first, the one after it or -1 for a single FP, last), as
+ * sf_run_reading gives it: forward in the group's table order. */
+sf_reading sf_reading_of_sequence(const sf_character *c, int first, int second, int last);
+
 void sf_stroke_labels_free(sf_stroke_labels *s);
 
 const char *sf_method_name(sf_method m);

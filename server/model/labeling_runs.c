@@ -277,11 +277,17 @@ static double run_distance(const sf_labeler *l, const gauss2 *g, const sf_run *r
     return total / r->length;
 }
 
-/* Where stroke p places run r's FPs: pts, 2 per FP. */
+/* Where stroke p places FP j of run r: out, 2 values. */
+static void run_point(const prepared *p, const run_shapes *rs, const sf_run *r, int j, double *out)
+{
+    polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), out);
+}
+
+/* The same for all of run r's FPs: pts, 2 per FP. */
 static void run_points(const prepared *p, const run_shapes *rs, const sf_run *r, double *pts)
 {
     for (int j = 0; j < r->length; j++)
-        polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pts + 2 * j);
+        run_point(p, rs, r, j, pts + 2 * j);
 }
 
 /* Whether run i reads as f (an open group's either way round). */
@@ -343,7 +349,7 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         int j = 0;
         for (; j < r->length && d2 < worst; j++) {
             if (j >= placed)
-                polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), pts + 2 * j);
+                run_point(p, rs, r, j, pts + 2 * j);
             d2 += lab_maha2(&g[l->run_states[r->first + j]], pts + 2 * j);
         }
         if (j < r->length)
@@ -390,8 +396,7 @@ static sf_code find_candidates(const sf_labeler *l, const prepared *p, const gau
         c->info = calloc(k, sizeof *c->info);
         if (!c->uv || !c->info)
             return sf_fail(err, SF_ERR_NOMEM, "labeling: out of memory");
-        for (int j = 0; j < r->length; j++)
-            polyline_at(p->uv, p->cum, p->n, run_arc(p, rs, r->first, j), c->uv + 2 * j);
+        run_points(p, rs, r, c->uv);
     }
     return SF_OK;
 }

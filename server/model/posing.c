@@ -383,18 +383,6 @@ static void placements_copy(const sf_model *m, sf_pose_result *out, sf_fp_obs *o
     }
 }
 
-/* The reading a stroke's placements make, first to last in the group's
- * row order (round a loop, the way the stroke runs). */
-static sf_reading placed_reading(const sf_character *c, const sf_stroke_labels *l)
-{
-    const sf_feature_group *g = &c->groups[l->group];
-    int a = l->placed[0].feature, b = l->placed[l->n_placed - 1].feature;
-    if (g->closed && l->n_placed > 1 &&
-        (l->placed[1].feature - a + g->count) % g->count != 1)
-        return (sf_reading){.group = l->group, .first = b, .last = a};
-    return (sf_reading){.group = l->group, .first = a, .last = b};
-}
-
 /* How far the strokes lie from their features' contours once the base is
  * edited with obs (summed over strokes; -1 where a feature has none).
  * fps: scratch, receives the edited FPs. */
@@ -410,7 +398,10 @@ static double contour_misfit(const sf_poser *p, const sf_pose_request *req, cons
     for (int s = 0; s < out->n_strokes; s++) {
         if (out->labels[s].n_placed == 0)
             continue;
-        sf_reading r = placed_reading(&m->character, &out->labels[s]);
+        const sf_stroke_labels *l = &out->labels[s];
+        sf_reading r = sf_reading_of_sequence(&m->character, l->placed[0].feature,
+                                              l->n_placed > 1 ? l->placed[1].feature : -1,
+                                              l->placed[l->n_placed - 1].feature);
         double d = sf_reading_contour_distance(m, &r, fps, &req->view, &req->strokes[s]);
         if (d < 0.0)
             return -1.0;

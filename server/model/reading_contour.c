@@ -38,7 +38,7 @@ void sf_contour_point(const sf_model *m, int g, const int *pos, const double *cu
                  t * (fps[3 * (gr->first + next) + a] - m->neutral[3 * (size_t)fb->vertex + a]);
 }
 
-/* Distance from p to the polyline uv (n points). */
+/* Distance from p to the polyline uv (n ≥ 2 points). */
 static double to_polyline(const double *p, const double *uv, int n)
 {
     double best = INFINITY;
@@ -52,6 +52,15 @@ static double to_polyline(const double *p, const double *uv, int n)
         best = d2 < best ? d2 : best;
     }
     return sqrt(best);
+}
+
+double sf_mean_distance_to_polyline(const double *pts, int n, const double *poly, int m)
+{
+    double total = 0.0;
+    for (int i = 0; i < n; i++)
+        total += m > 1 ? to_polyline(pts + 2 * i, poly, m)
+                       : hypot(pts[2 * i] - poly[0], pts[2 * i + 1] - poly[1]);
+    return n > 0 ? total / n : 0.0;
 }
 
 double sf_reading_contour_distance(const sf_model *m, const sf_reading *r, const double *fps,
@@ -77,11 +86,7 @@ double sf_reading_contour_distance(const sf_model *m, const sf_reading *r, const
         sf_contour_point(m, r->group, pos, cum, fps, (from + i) % cn, xyz);
         sf_view_project(view, xyz, uv + 2 * i);
     }
-    total = 0.0;
-    for (int i = 0; i < stroke->n; i++)
-        total += n > 1 ? to_polyline(stroke->uv + 2 * i, uv, n)
-                       : hypot(stroke->uv[2 * i] - uv[0], stroke->uv[2 * i + 1] - uv[1]);
-    total /= stroke->n;
+    total = sf_mean_distance_to_polyline(stroke->uv, stroke->n, uv, n);
 done:
     free(pos), free(cum), free(uv);
     return total;

@@ -23,6 +23,10 @@ void sf_contour_neutral_lengths(const sf_model *m, int g, double *cum);
 void sf_contour_point(const sf_model *m, int g, const int *pos, const double *cum,
                       const double *fps, int k, double out[3]);
 
+/* Mean distance from n view points pts (2 each) to the polyline poly of
+ * m ≥ 1 points (one point: the distance to it); 0 without points. */
+double sf_mean_distance_to_polyline(const double *pts, int n, const double *poly, int m);
+
 /* Mean distance in the view from the stroke's points to the contour of
  * reading r (first FP to last; the way round that passes the FPs between
  * on a loop) under fps; -1 where the group has no contour. */
