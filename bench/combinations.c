@@ -132,17 +132,18 @@ typedef struct errors {
     int n;
 } errors;
 
-/* One face through the three methods, every FP given exactly. */
+/* One face through the three methods, every FP given exactly; sub: the
+ * character ps's model was trained on. */
 static int measure(const sf_character *sub, const sf_poser *ps, const double *mesh, errors *e)
 {
     const sf_character *c = sub;
     int nf = c->n_features, nv = c->n_vertices;
+    const double *train = ps->model->fp_poses; /* the training FPs, as least squares fits them */
     sf_fixed_fp *fx = malloc(sizeof *fx * (size_t)nf);
     double *target = malloc(sizeof *target * 3 * (size_t)nf);
     double *lsq = malloc(sizeof *lsq * 3 * (size_t)nv);
     unsigned char *obs = malloc(3 * (size_t)nf);
-    double *train = sf_character_feature_matrix(sub);
-    if (!fx || !target || !lsq || !obs || !train)
+    if (!fx || !target || !lsq || !obs)
         return fprintf(stderr, "sketchface-combinations: out of memory\n"), -1;
     for (int f = 0; f < nf; f++) {
         fx[f].feature = f;
@@ -172,7 +173,7 @@ static int measure(const sf_character *sub, const sf_poser *ps, const double *me
         e->worst[method] = mean > e->worst[method] ? mean : e->worst[method];
     }
     e->n++;
-    free(fx), free(target), free(lsq), free(obs), free(train);
+    free(fx), free(target), free(lsq), free(obs);
     return 0;
 }
 
